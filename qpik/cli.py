@@ -1,0 +1,55 @@
+"""The ``qpik`` command line.
+
+Subcommands live in :mod:`qpik.commands` and register in :mod:`qpik.commands.registry`.
+A user error (bad config, unknown solver, bad value) prints one line to stderr and exits with
+code 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from . import __version__
+from .commands.registry import COMMANDS
+from .errors import QPIKError
+
+def _load_commands() -> None:
+    # Importing the modules registers their subcommands.
+    from . import commands  # noqa: F401  (import registers the subcommands)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every registered subcommand."""
+    _load_commands()
+    parser = argparse.ArgumentParser(
+        prog="qpik",
+        description="Constrained inverse-kinematics control of redundant arms (SI units).",
+    )
+    parser.add_argument("--version", action="version", version=f"qpik {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (text, add, _run) in sorted(COMMANDS.items()):
+        add(sub.add_parser(name, help=text, description=text))
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``qpik`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    try:
+        return COMMANDS[args.command][2](args)
+    except QPIKError as exc:
+        print(f"qpik {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        print(f"qpik {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,32 @@
+"""Exception hierarchy.
+
+Every error raised on purpose by qpik derives from :class:`QPIKError`. Expected outcomes that are
+not bugs (a bound-limited step, a solver fallback, an unreachable target) are reported through
+status enums on result objects instead, never through exceptions.
+"""
+
+from __future__ import annotations
+
+
+class QPIKError(Exception):
+    """Root of all qpik exceptions."""
+
+
+class InvalidInputError(QPIKError, ValueError):
+    """An argument has the wrong shape, a non-finite value, or is out of its valid range."""
+
+
+class ConfigError(QPIKError, ValueError):
+    """A configuration (dict or TOML file) is malformed or fails validation."""
+
+
+class LimitsError(InvalidInputError):
+    """Joint limits are inconsistent (for example ``q_min > q_max`` or a negative ``v_max``)."""
+
+
+class SolverNotFoundError(QPIKError, ValueError):
+    """The requested QP solver is unknown or not installed."""
+
+
+class SolverError(QPIKError, RuntimeError):
+    """A QP solver failed in a way that cannot be recovered by the fallback."""
