@@ -81,8 +81,12 @@ def _check_transform(name: str, t: object) -> np.ndarray:
     if arr.shape != (4, 4) or not np.all(np.isfinite(arr)):
         raise InvalidInputError(f"{name} must be a finite 4x4 homogeneous transform")
     r = arr[:3, :3]
-    if not np.allclose(r @ r.T, np.eye(3), atol=1e-9) or not np.allclose(arr[3], [0, 0, 0, 1]):
-        raise InvalidInputError(f"{name} must be a rigid transform (orthonormal rotation block)")
+    rigid = np.allclose(r @ r.T, np.eye(3), atol=1e-9) and np.linalg.det(r) > 0.0
+    if not rigid or not np.allclose(arr[3], [0, 0, 0, 1]):
+        raise InvalidInputError(
+            f"{name} must be a rigid transform (rotation block orthonormal with det +1, last row "
+            f"0 0 0 1), got\n{arr}"
+        )
     return arr
 
 
@@ -114,9 +118,7 @@ class DHChain:
         name: str = "dh_chain",
     ) -> None:
         if convention not in CONVENTIONS:
-            raise InvalidInputError(
-                f"convention must be one of {CONVENTIONS}, got {convention!r}"
-            )
+            raise InvalidInputError(f"convention must be one of {CONVENTIONS}, got {convention!r}")
         if len(rows) == 0:
             raise InvalidInputError("DH table must have at least one row, got 0 rows")
         parsed = []
@@ -129,7 +131,10 @@ class DHChain:
                         f"{vals!r}"
                     )
                 row = DHRow(*vals)
-            arr = np.array([row.d, row.a, row.alpha, row.offset], dtype=float)
+            try:
+                arr = np.array([row.d, row.a, row.alpha, row.offset], dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise InvalidInputError(f"DH row {i} must be numeric, got {row!r}") from exc
             if not np.all(np.isfinite(arr)):
                 raise InvalidInputError(f"DH row {i} must be finite, got {row!r}")
             parsed.append(DHRow(*map(float, arr)))
@@ -281,6 +286,9 @@ def _hessian(jac: np.ndarray, z: np.ndarray) -> np.ndarray:
 
 
 def _w_and_grad(jac: np.ndarray, hess: np.ndarray) -> tuple[float, np.ndarray]:
+    m, n = jac.shape
+    if n < m:  # J Jᵀ (m x m) has rank <= n < m: w = 0 identically, and so is its gradient
+        return 0.0, np.zeros(n)
     u, s, vt = np.linalg.svd(jac, full_matrices=False)  # u (3,k), s (k,), vt (k,n)
     k = s.shape[0]
     w = float(np.prod(s))

@@ -113,4 +113,3 @@ class JointLimits:
         )
 
     __hash__ = None  # type: ignore[assignment]
-
