@@ -146,6 +146,8 @@ def from_table(spec: Mapping[str, object]) -> DHChain:
         ):
             raise ConfigError("robot.dh must be a list of [d, a, alpha, offset] rows")
         n = len(rows)
+        if n == 0:
+            raise ConfigError("robot.dh must have at least one [d, a, alpha, offset] row, got 0")
         missing = {"q_min", "q_max", "v_max", "a_max"} - set(limits_spec)
         if missing:
             raise ConfigError(f"robot.limits is missing {sorted(missing)} (required with robot.dh)")

@@ -64,8 +64,8 @@ class JointLimits:
         if bad.size:
             i = int(bad[0])
             raise LimitsError(
-                f"q_min must be <= q_max for every joint; joint {i}: q_min={lo[i]!r} > "
-                f"q_max={hi[i]!r} [rad]"
+                f"q_min must be <= q_max for every joint; joint {i}: q_min={float(lo[i])!r} > "
+                f"q_max={float(hi[i])!r} [rad]"
             )
         arrays = {"v_max": v_max, "a_max": a_max}
         if j_max is not None:
@@ -77,7 +77,8 @@ class JointLimits:
             if bad.size:
                 i = int(bad[0])
                 raise LimitsError(
-                    f"{name} must be finite and > 0 for every joint; joint {i}: {name}={arr[i]!r}"
+                    f"{name} must be finite and > 0 for every joint; joint {i}: "
+                    f"{name}={float(arr[i])!r}"
                 )
             checked[name] = arr
         return cls(lo, hi, checked["v_max"], checked["a_max"], checked.get("j_max"))

@@ -1,0 +1,96 @@
+"""Shared fixtures and helpers of the test suite (add, don't rewrite)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from qpik.robots import BUILTIN, CONVENTIONS, DHChain, JointLimits
+
+BUILTIN_ARMS = sorted(BUILTIN)  # ["panda", "paper_arm", "ur5"]
+
+
+@pytest.fixture(params=BUILTIN_ARMS)
+def builtin_arm(request: pytest.FixtureRequest) -> DHChain:
+    """Each built-in arm (``paper_arm``, ``ur5``, ``panda``) with its default limits."""
+    return BUILTIN[request.param]()
+
+
+def random_q(chain: DHChain, rng: np.random.Generator, margin: float = 0.0) -> np.ndarray:
+    """A uniform random configuration (n,) [rad] inside the position limits.
+
+    Each joint is drawn from ``[q_min + margin, q_max - margin]`` intersected with ``[-π, π]``
+    (so unlimited joints still give bounded angles).
+    """
+    lo = np.maximum(chain.limits.q_min + margin, -np.pi)
+    hi = np.minimum(chain.limits.q_max - margin, np.pi)
+    return rng.uniform(lo, hi)
+
+
+def central_difference(f: Callable[[np.ndarray], object], x: np.ndarray, h: float) -> np.ndarray:
+    """Central-difference derivative of ``f`` at ``x``, stacked as ``D[i] = ∂f/∂x_i``.
+
+    ``D[i] = (f(x + h e_i) - f(x - h e_i)) / (2 h)``, shape ``(len(x), *np.shape(f(x)))``. Its
+    error per entry is about ``h²/6 · |f'''| + ε |f| / h`` (truncation plus rounding, ``ε``
+    the machine epsilon), smallest near ``h = (3 ε |f| / |f'''|)^(1/3)``, i.e. ~1e-5 when
+    ``f`` and its derivatives have the same scale.
+    """
+    x = np.asarray(x, dtype=float)
+    out = []
+    for i in range(x.shape[0]):
+        e = np.zeros_like(x)
+        e[i] = h
+        plus, minus = np.asarray(f(x + e), dtype=float), np.asarray(f(x - e), dtype=float)
+        out.append((plus - minus) / (2 * h))
+    return np.array(out)
+
+
+def reach(chain: DHChain) -> float:
+    """Summed link lengths ``Σ(|a_i| + |d_i|) + |tool translation|`` [m]: a length scale."""
+    links = sum(abs(r.a) + abs(r.d) for r in chain.rows)
+    return float(links + np.linalg.norm(chain.tool[:3, 3]))
+
+
+def offset_chain(convention: str) -> DHChain:
+    """A 5-joint test chain in ``convention`` that exercises every DH feature.
+
+    Nonzero offsets on every joint, a zero-length link (row 2: ``d = a = 0``), a rotated and
+    translated base and tool, and an unlimited joint (joint 3, ``±inf``).
+    """
+    rows = [
+        (0.10, 0.00, 0.3, 0.2),  # (d [m], a [m], alpha [rad], offset [rad])
+        (0.00, 0.00, -np.pi / 2, -0.4),  # zero-length link
+        (0.05, 0.20, np.pi / 2, 1.0),
+        (0.00, 0.15, 0.0, -0.7),
+        (0.03, 0.08, -1.1, 0.5),
+    ]
+    inf = np.inf
+    limits = JointLimits.create(
+        5, [-2.0, -2.5, -inf, -1.5, -3.0], [2.0, 2.5, inf, 1.0, 3.0], 1.0, 10.0
+    )
+    return DHChain(
+        rows,
+        limits,
+        convention=convention,
+        base=_pose(0.4, [0.1, -0.2, 0.3], [0.3, -0.5, 0.8]),
+        tool=_pose(-1.2, [0.6, 0.0, 0.8], [0.01, 0.02, 0.05]),
+        name=f"offset_{convention}",
+    )
+
+
+def _pose(angle: float, axis: list[float], pos: list[float]) -> np.ndarray:
+    """Homogeneous transform: rotation ``angle`` [rad] about ``axis`` (Rodrigues), then ``pos``."""
+    k = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    t = np.eye(4)
+    t[:3, :3] = np.eye(3) + np.sin(angle) * kx + (1 - np.cos(angle)) * kx @ kx
+    t[:3, 3] = pos
+    return t
+
+
+@pytest.fixture(params=CONVENTIONS)
+def custom_chain(request: pytest.FixtureRequest) -> DHChain:
+    """:func:`offset_chain` in the standard and in the modified convention."""
+    return offset_chain(request.param)
