@@ -153,9 +153,20 @@ def from_table(spec: Mapping[str, object]) -> DHChain:
             raise ConfigError(f"robot.limits is missing {sorted(missing)} (required with robot.dh)")
         limits = JointLimits.create(n, **limits_spec)  # type: ignore[arg-type]
         tool = np.eye(4)
-        tool[2, 3] = float(spec.get("tool_z", 0.0))  # type: ignore[arg-type]
+        tool[2, 3] = _tool_z(spec.get("tool_z", 0.0))
         return DHChain(rows, limits, convention=str(convention), tool=tool, name=str(name))
     except ConfigError:
         raise
     except (QPIKError, TypeError, ValueError) as exc:
         raise ConfigError(f"robot: {exc}") from exc
+
+
+def _tool_z(value: object) -> float:
+    """``robot.tool_z`` [m] as a finite float, or a ConfigError naming it."""
+    try:
+        tool_z = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        tool_z = float("nan")
+    if not np.isfinite(tool_z):
+        raise ConfigError(f"robot.tool_z must be finite, a number [m], got {value!r}")
+    return tool_z
