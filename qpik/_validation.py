@@ -14,7 +14,9 @@ from .errors import InvalidInputError
 
 
 def _short(x: object) -> str:
-    text = np.array2string(np.asarray(x), precision=4, threshold=12) if _is_arraylike(x) else repr(x)
+    text = (
+        np.array2string(np.asarray(x), precision=4, threshold=12) if _is_arraylike(x) else repr(x)
+    )
     return text if len(text) < 200 else text[:197] + "..."
 
 
@@ -22,7 +24,9 @@ def _is_arraylike(x: object) -> bool:
     return isinstance(x, (np.ndarray, list, tuple))
 
 
-def check_vector(name: str, x: object, size: int | None = None, *, finite: bool = True) -> np.ndarray:
+def check_vector(
+    name: str, x: object, size: int | None = None, *, finite: bool = True
+) -> np.ndarray:
     """Return ``x`` as a 1-D float array of length ``size``, or raise naming ``name``."""
     try:
         arr = np.asarray(x, dtype=float)

@@ -15,6 +15,7 @@ from . import __version__
 from .commands.registry import COMMANDS
 from .errors import QPIKError
 
+
 def _load_commands() -> None:
     # Importing the modules registers their subcommands.
     from . import commands  # noqa: F401  (import registers the subcommands)

@@ -6,8 +6,8 @@ import argparse
 
 import numpy as np
 
-from .registry import command
 from ..robots import BUILTIN
+from .registry import command
 
 
 def _add(parser: argparse.ArgumentParser) -> None:

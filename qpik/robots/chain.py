@@ -152,6 +152,7 @@ class DHChain:
         self.name = name
         tab = np.array([[r.d, r.a, r.alpha, r.offset] for r in self.rows])
         self._d, self._a, self._alpha, self._offset = tab.T.copy()
+        self._cos_alpha, self._sin_alpha = np.cos(self._alpha), np.sin(self._alpha)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -185,40 +186,58 @@ class DHChain:
         return _rx(r.alpha) @ _trans(r.a, 0, 0) @ _rz(theta) @ _trans(0, 0, r.d)
 
     # ------------------------------------------------------------- kinematics
+    def _links(self, theta: np.ndarray) -> np.ndarray:
+        """All link transforms (n, 4, 4) at joint angles ``theta``, built at once."""
+        ct, st = np.cos(theta), np.sin(theta)
+        ca, sa = self._cos_alpha, self._sin_alpha
+        a, d = self._a, self._d
+        links = np.zeros((self.n, 4, 4))
+        links[:, 3, 3] = 1.0
+        if self.convention == "standard":
+            links[:, 0, 0], links[:, 0, 1], links[:, 0, 2], links[:, 0, 3] = (
+                ct,
+                -st * ca,
+                st * sa,
+                a * ct,
+            )
+            links[:, 1, 0], links[:, 1, 1], links[:, 1, 2], links[:, 1, 3] = (
+                st,
+                ct * ca,
+                -ct * sa,
+                a * st,
+            )
+            links[:, 2, 1], links[:, 2, 2], links[:, 2, 3] = sa, ca, d
+        else:
+            links[:, 0, 0], links[:, 0, 1], links[:, 0, 3] = ct, -st, a
+            links[:, 1, 0], links[:, 1, 1], links[:, 1, 2], links[:, 1, 3] = (
+                st * ca,
+                ct * ca,
+                -sa,
+                -d * sa,
+            )
+            links[:, 2, 0], links[:, 2, 1], links[:, 2, 2], links[:, 2, 3] = (
+                st * sa,
+                ct * sa,
+                ca,
+                d * ca,
+            )
+        return links
+
     def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint axes ``z`` (n, 3), points on them ``p`` (n, 3), end-effector pose (4, 4)."""
         n = self.n
-        theta = q + self._offset
+        links = self._links(q + self._offset)
         z = np.empty((n, 3))
         p = np.empty((n, 3))
-        t = self.base.copy()
+        t = self.base
         standard = self.convention == "standard"
         for i in range(n):
-            ct, st = np.cos(theta[i]), np.sin(theta[i])
-            ca, sa = np.cos(self._alpha[i]), np.sin(self._alpha[i])
-            a, d = self._a[i], self._d[i]
-            if standard:
+            if standard:  # joint i turns about z of frame i-1
                 z[i] = t[:3, 2]
                 p[i] = t[:3, 3]
-                link = np.array(
-                    [
-                        [ct, -st * ca, st * sa, a * ct],
-                        [st, ct * ca, -ct * sa, a * st],
-                        [0.0, sa, ca, d],
-                        [0.0, 0.0, 0.0, 1.0],
-                    ]
-                )
-                t = t @ link
-            else:
-                link = np.array(
-                    [
-                        [ct, -st, 0.0, a],
-                        [st * ca, ct * ca, -sa, -d * sa],
-                        [st * sa, ct * sa, ca, d * ca],
-                        [0.0, 0.0, 0.0, 1.0],
-                    ]
-                )
-                t = t @ link
+                t = t @ links[i]
+            else:  # joint i turns about z of frame i
+                t = t @ links[i]
                 z[i] = t[:3, 2]
                 p[i] = t[:3, 3]
         return z, p, t @ self.tool
@@ -234,7 +253,7 @@ class DHChain:
     def _jac(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         z, p, t = self._frames(q)
         pe = t[:3, 3]
-        jac = np.cross(z, pe - p).T  # (3, n)
+        jac = cross(z, pe - p).T  # (3, n)
         return jac, z, pe
 
     def jacobian(self, q: object) -> np.ndarray:
@@ -274,29 +293,41 @@ class DHChain:
         return pe.copy(), jac, w, grad
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (``np.cross`` without its per-call overhead)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
 def _hessian(jac: np.ndarray, z: np.ndarray) -> np.ndarray:
     n = jac.shape[1]
-    h = np.empty((n, 3, n))
-    cols = jac.T  # (n, 3)
-    for i in range(n):
-        for j in range(n):
-            lo, hi = (i, j) if i <= j else (j, i)
-            h[i, :, j] = np.cross(z[lo], cols[hi])
-    return h
+    idx = np.arange(n)
+    lo = np.minimum.outer(idx, idx)
+    hi = np.maximum.outer(idx, idx)
+    # h[i, j] = z[min(i, j)] x J[:, max(i, j)]  -> (n, n, 3), then (n, 3, n)
+    return cross(z[lo], jac.T[hi]).transpose(0, 2, 1)
 
 
 def _w_and_grad(jac: np.ndarray, hess: np.ndarray) -> tuple[float, np.ndarray]:
-    m, n = jac.shape
-    if n < m:  # J Jᵀ (m x m) has rank <= n < m: w = 0 identically, and so is its gradient
-        return 0.0, np.zeros(n)
-    u, s, vt = np.linalg.svd(jac, full_matrices=False)  # u (3,k), s (k,), vt (k,n)
+    """``w`` and ``∇w``: trace form when well conditioned, singular-value form near singularity."""
+    a = jac @ jac.T
+    det = float(np.linalg.det(a))
+    scale = float(np.trace(a)) / a.shape[0]
+    if det > 1e-12 * scale ** a.shape[0]:
+        w = float(np.sqrt(det))
+        # ∂w/∂q_j = w tr(A⁻¹ H_j Jᵀ) = w Σ_ab H_j[a, b] (A⁻¹ J)[a, b]
+        return w, w * np.einsum("jab,ab->j", hess, np.linalg.solve(a, jac))
+    u, s, vt = np.linalg.svd(jac, full_matrices=False)  # u (m,k), s (k,), vt (k,n)
     k = s.shape[0]
-    w = float(np.prod(s))
-    # prod_{l != k} sigma_l, computed without division so it is exact at sigma_k = 0
+    # prod_{l != k} sigma_l without division, exact at sigma_k = 0
     others = np.array([np.prod(np.delete(s, i)) for i in range(k)])
-    # dsigma_k/dq_j = u_k^T H_j v_k
-    dsig = np.einsum("ak,jab,kb->jk", u, hess, vt)  # (n, k)
-    return w, dsig @ others
+    dsig = np.einsum("ak,jab,kb->jk", u, hess, vt)  # dsigma_k/dq_j = u_k^T H_j v_k
+    return float(np.prod(s)), dsig @ others
 
 
 def manipulability_gradient_from(jac: np.ndarray, hess: np.ndarray) -> np.ndarray:

@@ -1,0 +1,333 @@
+r"""Per-step IK controllers: the damped task-priority QP and its closed-form reference.
+
+Both controllers share one interface, ``step(q, v_prev, u, z=None) -> StepResult``:
+
+* ``q`` — joint position the command integrates from [rad] (the commanded position of a
+  position-controlled arm);
+* ``v_prev`` — previous command [rad/s];
+* ``u`` — task-space velocity command [m/s] (for example ``ẋ_d + K (x_d − x̂)``);
+* ``z`` — secondary joint velocity [rad/s]; ``None`` means ``z = k ∇w(q)`` with
+  ``k = config.nullspace_gain``.
+
+:class:`QPController` solves the QP of :mod:`qpik.qp` under the never-empty joint box of
+:mod:`qpik.bounds` and never returns a command outside that box or a non-finite one. If the solver
+fails (raises, reports failure, returns NaN or a point outside the box), it falls back to the
+closed-form step scaled uniformly into the box about the box point nearest zero,
+``v = c + α (v_dls − c)`` with the largest ``α ∈ [0, 1]`` that fits, and says so in the status.
+:class:`DLSController` is the unbounded closed-form reference path.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from ._validation import check_matrix, check_scalar, check_vector
+from .bounds import JointBox, joint_box
+from .config import ControllerConfig
+from .dls import _dls
+from .errors import InvalidInputError
+from .qp import strict_stage1_qp, strict_stage2_qp, weighted_qp
+from .robots.chain import DHChain
+from .robots.limits import JointLimits
+from .solvers import QP, QPSolver, make_solver
+
+#: a solution component is "at a bound" within this distance [rad/s]
+ACTIVE_TOL = 1e-9
+#: a solver point farther than this outside the box counts as a solver failure [rad/s]
+BOX_VIOLATION_TOL = 1e-6
+
+
+class StepStatus(Enum):
+    """Outcome of one control step (none of them is an error)."""
+
+    OPTIMAL = "optimal"  #: QP solved, no joint bound active, task not scaled
+    BOUND_LIMITED = "bound_limited"  #: QP solved with a joint bound active or task scaled
+    FALLBACK = "fallback"  #: solver failed; closed form scaled into the box
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Result of one control step.
+
+    Attributes
+    ----------
+    v : (n,) array
+        Joint-velocity command [rad/s], finite and inside ``box``.
+    status : StepStatus
+    box : JointBox
+        The joint box of this step.
+    active : (n,) bool array
+        Joints at a box edge.
+    scale : float
+        Task-scaling variable ``s`` in ``[0, 1]`` (1 when ``u_scalable`` is not used).
+    x : (3,) array
+        End-effector position at ``q`` [m].
+    w : float
+        Manipulability at ``q`` [m³].
+    solve_time : float
+        Wall time of the whole step [s].
+    message : str
+        Solver message when the fallback was used.
+    """
+
+    v: np.ndarray
+    status: StepStatus
+    box: JointBox
+    active: np.ndarray
+    scale: float
+    x: np.ndarray
+    w: float
+    solve_time: float
+    message: str = ""
+
+
+def scale_into_box(v: np.ndarray, box: JointBox) -> np.ndarray:
+    """``c + α (v − c)``, ``c`` the box point nearest 0, ``α ∈ [0, 1]`` largest that fits."""
+    c = box.clip(np.zeros_like(v))
+    d = v - c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        room = np.where(d > 0, (box.hi - c) / d, np.where(d < 0, (box.lo - c) / d, np.inf))
+    alpha = float(min(1.0, np.min(room))) if room.size else 1.0
+    return box.clip(c + max(alpha, 0.0) * d)
+
+
+class _Base:
+    def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
+        if config is None:
+            config = ControllerConfig()
+        if not isinstance(config, ControllerConfig):
+            raise InvalidInputError(
+                f"config must be a ControllerConfig, got {type(config).__name__}"
+            )
+        self.robot = robot
+        self.config = config
+        self.limits: JointLimits = (
+            config.limits.apply(robot.limits) if config.limits is not None else robot.limits
+        )
+        self.n = robot.n
+
+    def _inputs(
+        self,
+        q: object,
+        v_prev: object,
+        u: object,
+        z: object,
+        damping: float | None,
+        nullspace_gain: float | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, float, float]:
+        q = check_vector("q", q, self.n)
+        v_prev = check_vector("v_prev", v_prev, self.n)
+        u = check_vector("u", u, 3)
+        z = None if z is None else check_vector("z", z, self.n)
+        lam = self.config.damping if damping is None else check_scalar("damping", damping, low=0)
+        k = (
+            self.config.nullspace_gain
+            if nullspace_gain is None
+            else check_scalar("nullspace_gain", nullspace_gain, low=0)
+        )
+        return q, v_prev, u, z, lam, k
+
+    def _kinematics(
+        self, q: np.ndarray, need_grad: bool
+    ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray | None]:
+        if need_grad:
+            return self.robot.kinematics(q)
+        x, jac = self.robot.position_and_jacobian(q)
+        return x, jac, float("nan"), None
+
+
+class DLSController(_Base):
+    """Closed-form reference: ``v = dls_step(J, u, λ, z)``, no bounds (DESIGN.md §3)."""
+
+    def reset(self) -> None:
+        """No internal state; present for interface parity."""
+
+    def step(
+        self,
+        q: object,
+        v_prev: object,
+        u: object,
+        z: object | None = None,
+        *,
+        damping: float | None = None,
+        nullspace_gain: float | None = None,
+        **_ignored: object,
+    ) -> StepResult:
+        """One closed-form step; see the module docstring for the arguments."""
+        t0 = time.perf_counter()
+        q, v_prev, u, z, lam, k = self._inputs(q, v_prev, u, z, damping, nullspace_gain)
+        x, jac, w, grad = self.robot.kinematics(q)
+        if z is None:
+            z = k * grad
+        v = _dls(jac, u, lam, z)
+        box = JointBox.unbounded(self.n)
+        return StepResult(
+            v,
+            StepStatus.OPTIMAL,
+            box,
+            np.zeros(self.n, bool),
+            1.0,
+            x,
+            w,
+            time.perf_counter() - t0,
+        )
+
+
+class QPController(_Base):
+    """Damped task-priority QP under the never-empty joint box (DESIGN.md §4–§5).
+
+    Parameters
+    ----------
+    robot : DHChain
+        The arm (any object with ``n``, ``limits``, ``kinematics(q)``).
+    config : ControllerConfig
+        Damping [m], null-space gain, solver name, priority, ``dt`` [s], limit overrides...
+    """
+
+    def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
+        super().__init__(robot, config)
+        cfg = self.config
+        self.solver: QPSolver = make_solver(cfg.solver, cfg.solver_options, fast=cfg.fast_path)
+        self._stage2: QPSolver | None = (
+            make_solver(cfg.solver, cfg.solver_options, fast=cfg.fast_path)
+            if cfg.priority == "strict"
+            else None
+        )
+
+    def reset(self) -> None:
+        """Forget the solver workspaces and warm starts."""
+        self.solver.reset()
+        if self._stage2 is not None:
+            self._stage2.reset()
+
+    def box(self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None = None) -> JointBox:
+        """The joint box this controller would use at ``(q, v_prev)``."""
+        return joint_box(q, v_prev, self.config.dt, self.limits, a_prev, self.config.use_jerk)
+
+    def step(
+        self,
+        q: object,
+        v_prev: object,
+        u: object,
+        z: object | None = None,
+        *,
+        a_prev: object | None = None,
+        G: object | None = None,
+        h: object | None = None,
+        u_scalable: object | None = None,
+        W: object | None = None,
+        damping: float | None = None,
+        nullspace_gain: float | None = None,
+    ) -> StepResult:
+        """One control step.
+
+        Parameters
+        ----------
+        q, v_prev, u, z
+            See the module docstring. Shapes ``(n,)``, ``(n,)``, ``(3,)``, ``(n,)``.
+        a_prev : (n,) array, optional
+            Previous acceleration [rad/s²] for the jerk bound (``config.use_jerk``).
+        G, h : (p, n) and (p,) arrays, optional
+            Extra task-space rows ``G v <= h`` (e.g. a corridor around a line).
+        u_scalable : (3,) array, optional
+            Feed-forward task velocity [m/s] multiplied by the scale variable ``s ∈ [0, 1]``.
+        W : (3, 3) array, optional
+            Symmetric positive semi-definite task weight (weighted form).
+        damping, nullspace_gain : float, optional
+            Per-step overrides of ``λ`` [m] and ``k`` (e.g. the paper's handover interpolation).
+
+        Returns
+        -------
+        StepResult
+        """
+        t0 = time.perf_counter()
+        q, v_prev, u, z, lam, k = self._inputs(q, v_prev, u, z, damping, nullspace_gain)
+        n = self.n
+        a_prev = None if a_prev is None else check_vector("a_prev", a_prev, n)
+        if (G is None) != (h is None):
+            raise InvalidInputError("G and h must be given together")
+        if G is not None:
+            G = check_matrix("G", G, (None, n))
+            h = check_vector("h", h, G.shape[0])
+        u_s = None if u_scalable is None else check_vector("u_scalable", u_scalable, 3)
+        if W is not None:
+            W = check_matrix("W", W, (3, 3))
+            if not np.allclose(W, W.T) or np.min(np.linalg.eigvalsh(W)) < -1e-12:
+                raise InvalidInputError("W must be symmetric positive semi-definite")
+
+        x, jac, w, grad = self.robot.kinematics(q)
+        if z is None:
+            z = k * grad
+        box = self.box(q, v_prev, a_prev)
+        v, scale, message = self._solve(jac, u, z, lam, box, G, h, u_s, W)  # type: ignore[arg-type]
+        if v is None:
+            v = scale_into_box(_dls(jac, u, lam, z), box)
+            status = StepStatus.FALLBACK
+            scale = 1.0
+        else:
+            v = box.clip(v)
+            status = StepStatus.OPTIMAL
+        active = (v <= box.lo + ACTIVE_TOL) | (v >= box.hi - ACTIVE_TOL)
+        if status is StepStatus.OPTIMAL and (active.any() or scale < 1.0 - 1e-9):
+            status = StepStatus.BOUND_LIMITED
+        return StepResult(v, status, box, active, scale, x, w, time.perf_counter() - t0, message)
+
+    # ----------------------------------------------------------------- internals
+    def _run(self, solver: QPSolver, qp: QP) -> tuple[np.ndarray | None, str]:
+        try:
+            out = solver.solve(qp)
+        except Exception as exc:
+            solver.reset()
+            return None, f"{solver.name} raised {type(exc).__name__}: {exc}"
+        x = out.x
+        if not out.found or x is None:
+            return None, out.message or f"{solver.name}: no solution"
+        x = np.asarray(x, dtype=float)
+        if x.shape != (qp.n,) or not np.all(np.isfinite(x)):
+            solver.reset()
+            return None, f"{solver.name} returned a non-finite or mis-shaped point"
+        if np.any(x < qp.lb - BOX_VIOLATION_TOL) or np.any(x > qp.ub + BOX_VIOLATION_TOL):
+            solver.reset()
+            return None, f"{solver.name} returned a point outside the box"
+        return x, ""
+
+    def _solve(
+        self,
+        jac: np.ndarray,
+        u: np.ndarray,
+        z: np.ndarray,
+        lam: float,
+        box: JointBox,
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        u_s: np.ndarray | None,
+        W: np.ndarray | None,
+    ) -> tuple[np.ndarray | None, float, str]:
+        n = self.n
+        cfg = self.config
+        kw = {"W": W, "G": G, "h": h, "u_scalable": u_s, "scale_weight": cfg.scale_weight}
+        if cfg.priority == "weighted":
+            x, msg = self._run(self.solver, weighted_qp(jac, u, z, lam, box, **kw))  # type: ignore[arg-type]
+            if x is None:
+                return None, 1.0, msg
+            return x[:n], float(x[n]) if u_s is not None else 1.0, ""
+        # strict: stage 1 task only, stage 2 secondary objective at the achieved task velocity
+        x1, msg = self._run(
+            self.solver, strict_stage1_qp(jac, u, box, cfg.strict_regularization, **kw)
+        )
+        if x1 is None:
+            return None, 1.0, msg
+        v1 = x1[:n]
+        scale = float(x1[n]) if u_s is not None else 1.0
+        tol = 1e-9 + 1e-9 * float(np.linalg.norm(u))
+        assert self._stage2 is not None
+        x2, msg = self._run(
+            self._stage2, strict_stage2_qp(jac, jac @ v1, z, box, tolerance=tol, G=G, h=h)
+        )
+        if x2 is None:  # stage 2 failing still leaves a valid stage-1 command
+            return v1, scale, msg
+        return x2, scale, ""

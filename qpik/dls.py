@@ -1,0 +1,56 @@
+r"""The closed-form damped-least-squares reference step (DESIGN.md §3).
+
+.. math::
+
+    J_\lambda = J^T (J J^T + \lambda^2 I)^{-1}, \qquad
+    v_{dls} = J_\lambda u + (I - J_\lambda J) z .
+
+The projector is the **damped** one, :math:`I - J_\lambda J = \lambda^2 (J^T J + \lambda^2 I)^{-1}`,
+which makes :math:`v_{dls}` the exact minimiser of
+:math:`\tfrac12\|J v - u\|^2 + \tfrac12\lambda^2\|v - z\|^2` (DESIGN.md §4).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._validation import check_matrix, check_scalar, check_vector
+
+
+def dls_step(
+    J: np.ndarray,
+    u: np.ndarray,
+    damping: float,
+    z: np.ndarray | None = None,
+) -> np.ndarray:
+    r"""Closed-form damped least-squares step with a damped null-space term.
+
+    Parameters
+    ----------
+    J : (m, n) array
+        Task Jacobian [m/rad].
+    u : (m,) array
+        Task-space velocity command [m/s].
+    damping : float
+        Damping :math:`\lambda \ge 0` [m] (units of ``J``).
+    z : (n,) array, optional
+        Secondary joint velocity [rad/s] projected by :math:`I - J_\lambda J`; zero if omitted.
+
+    Returns
+    -------
+    v : (n,) array
+        :math:`J_\lambda u + (I - J_\lambda J) z` [rad/s].
+    """
+    J = check_matrix("J", J, (None, None))
+    m, n = J.shape
+    u = check_vector("u", u, m)
+    lam = check_scalar("damping", damping, low=0.0)
+    z = np.zeros(n) if z is None else check_vector("z", z, n)
+    return _dls(J, u, lam, z)
+
+
+def _dls(J: np.ndarray, u: np.ndarray, lam: float, z: np.ndarray) -> np.ndarray:
+    """Unchecked :func:`dls_step`: ``z + J_λ (u − J z)`` (the same formula, one solve)."""
+    a = J @ J.T
+    a[np.diag_indices_from(a)] += lam * lam
+    return z + J.T @ np.linalg.solve(a, u - J @ z)
