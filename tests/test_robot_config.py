@@ -103,8 +103,8 @@ def test_custom_table_uses_offsets_and_tool_z() -> None:
         ({"name": "ur5", "limits": {"v_max": -1.0}}, "v_max must be finite and > 0"),
         ({"name": "ur5", "limits": {"q_min": 7.0}}, "q_min must be <= q_max"),
         ({"name": "ur5", "limits": 3}, "robot.limits must be a table, got int"),
-        ({"dh": [[0, 0.1, 0]], "limits": LIMITS, "tool_z": "long"}, "robot.tool_z must be finite"),
-        ({"dh": [[0, 0.1, 0]], "limits": LIMITS, "tool_z": np.inf}, "robot.tool_z must be finite"),
+        ({"dh": [[0, 0.1, 0]], "limits": LIMITS, "tool_z": "long"}, "tool_z must be a finite"),
+        ({"dh": [[0, 0.1, 0]], "limits": LIMITS, "tool_z": np.inf}, "tool_z must be a finite"),
     ],
 )
 def test_bad_tables_raise_config_errors_naming_the_key(spec: dict, message: str) -> None:

@@ -168,5 +168,5 @@ def _tool_z(value: object) -> float:
     except (TypeError, ValueError):
         tool_z = float("nan")
     if not np.isfinite(tool_z):
-        raise ConfigError(f"robot.tool_z must be finite, a number [m], got {value!r}")
+        raise ConfigError(f"robot.tool_z must be a finite number [m], got {value!r}")
     return tool_z
