@@ -315,6 +315,8 @@ def _hessian(jac: np.ndarray, z: np.ndarray) -> np.ndarray:
 
 def _w_and_grad(jac: np.ndarray, hess: np.ndarray) -> tuple[float, np.ndarray]:
     """``w`` and ``∇w``: trace form when well conditioned, singular-value form near singularity."""
+    if jac.shape[1] < jac.shape[0]:  # rank J <= n < m: w = 0 identically, and so is ∇w
+        return 0.0, np.zeros(jac.shape[1])
     a = jac @ jac.T
     det = float(np.linalg.det(a))
     scale = float(np.trace(a)) / a.shape[0]
