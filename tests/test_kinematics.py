@@ -65,20 +65,54 @@ def test_custom_chain_derivatives_match_central_differences(custom_chain: DHChai
         np.testing.assert_allclose(grad, grad_fd, atol=FD_RTOL * scale**3)
 
 
+def _svd_form(jac: np.ndarray, hess: np.ndarray) -> np.ndarray:
+    """∂w/∂q_j = Σ_k (Π_{l≠k} σ_l) u_kᵀ H_j v_k, from dσ_k = u_kᵀ dJ v_k (distinct σ)."""
+    u, s, vt = np.linalg.svd(jac, full_matrices=False)
+    others = np.array([np.prod(np.delete(s, k)) for k in range(s.size)])
+    return np.array([others @ np.einsum("ak,ab,kb->k", u, hj, vt) for hj in hess])
+
+
+def _trace_form(jac: np.ndarray, hess: np.ndarray) -> np.ndarray:
+    """∂w/∂q_j = w tr((J Jᵀ)⁻¹ H_j Jᵀ) (DESIGN §2)."""
+    a = jac @ jac.T
+    w = np.sqrt(np.linalg.det(a))
+    return np.array([w * np.trace(np.linalg.inv(a) @ hj @ jac.T) for hj in hess])
+
+
 def test_trace_formula_equals_svd_form_away_from_singularities(builtin_arm: DHChain) -> None:
-    # DESIGN §2: ∂w/∂q_j = w tr((J Jᵀ)⁻¹ H_j Jᵀ); the code uses the SVD form. Away from
-    # singularities (σ_min/σ_max > 0.05 checked) the inverse costs at most cond² ε ≈ 1e-13
-    # relative, so 1e-10 of the gradient's scale w is a safe bound.
+    # Away from singularities (σ_min/σ_max > 0.05 checked) the inverse costs at most
+    # cond² ε ≈ 1e-13 relative, so 1e-10 of the gradient's scale w [m³/rad] is a safe bound.
     for q in _configs(builtin_arm, seed=6):
         jac, hess = builtin_arm.jacobian(q), builtin_arm.hessian(q)
         sigma = np.linalg.svd(jac, compute_uv=False)
         assert sigma[-1] / sigma[0] > 0.05, "random pose unexpectedly near a singularity"
-        w = builtin_arm.manipulability(q)
-        inv = np.linalg.inv(jac @ jac.T)
-        trace = np.array([w * np.trace(inv @ hj @ jac.T) for hj in hess])
-        svd_form = builtin_arm.manipulability_gradient(q)
-        np.testing.assert_allclose(svd_form, trace, rtol=0, atol=1e-10 * w)
-        np.testing.assert_allclose(manipulability_gradient_from(jac, hess), svd_form, atol=0)
+        tol = 1e-10 * builtin_arm.manipulability(q)
+        trace, svd_form = _trace_form(jac, hess), _svd_form(jac, hess)
+        np.testing.assert_allclose(trace, svd_form, rtol=0, atol=tol)
+        np.testing.assert_allclose(builtin_arm.manipulability_gradient(q), svd_form, atol=tol)
+        np.testing.assert_allclose(manipulability_gradient_from(jac, hess), svd_form, atol=tol)
+
+
+def test_gradient_near_a_singularity_matches_svd_form_and_differences() -> None:
+    # δ = 1e-6 rad from the stretched pose: σ_3 ≈ 7e-8 m, w ≈ 2e-9 m³, cond(J Jᵀ) ≈ 6e12, where
+    # the trace form loses ~1e-5 of ∇w and the SVD form does not. w has a kink at the
+    # singularity, so its third derivative is ~|∇w| / δ² and the step must be h << δ: with
+    # h = δ / 1000 the truncation (h/δ)²/6 |∇w| ≈ 2e-7 |∇w| dominates the rounding
+    # (ε σ_1² σ_2 / h ≈ 1e-11 m³/rad, w taken as the product of the singular values, since
+    # sqrt(det(J Jᵀ)) loses 2e-5 of w here). Tolerance 1e-6 |∇w|.
+    arm = paper_arm()
+    delta = 1e-6  # [rad]
+    q = np.array([0.3, delta, -delta, 2 * delta, delta])
+    jac, hess = arm.jacobian(q), arm.hessian(q)
+    grad = arm.manipulability_gradient(q)
+    tol = 1e-6 * np.linalg.norm(grad)  # [m³/rad]
+    np.testing.assert_allclose(grad, _svd_form(jac, hess), rtol=0, atol=tol)
+
+    def w_svd(qq: np.ndarray) -> float:
+        return float(np.prod(np.linalg.svd(arm.jacobian(qq), compute_uv=False)))
+
+    fd = central_difference(w_svd, q, delta / 1000)
+    np.testing.assert_allclose(grad, fd, rtol=0, atol=tol)
 
 
 def test_kinematics_bundle_equals_the_separate_calls(builtin_arm: DHChain) -> None:
