@@ -1,0 +1,282 @@
+"""Scenario configuration: one TOML file (or dict) describing a whole run.
+
+Tables (every number in SI units; the packaged default is ``qpik/data/default.toml``)::
+
+    method = "qpik"        # or a baseline: lm, lm_loop, quintic, ruckig, mink, paper, paper_motion
+    seed = 0               # seed of the sensor-noise generator
+    [robot]                # qpik.robots.from_table: a built-in name plus [robot.limits] overrides
+    [controller]           # qpik.config.ControllerConfig (tracking controller)
+    [trajectory]           # TrajectoryConfig
+    [plant]                # PlantConfig
+    [tracking]             # TrackingConfig
+    [cold_start]           # ColdStartConfig
+    [metrics]              # MetricsConfig
+    [methods.<name>]       # options of one baseline (validated by that baseline)
+
+Validation happens before anything runs; every failure is a :class:`~qpik.errors.ConfigError`
+naming the field, the value and what is valid, so a run never crashes half-way on bad input.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from .config import ControllerConfig, load_toml, validate_model
+from .errors import ConfigError, QPIKError
+from .robots import DHChain, from_table
+from .trajectory import Ellipse, Segment, Trajectory
+
+Vec3 = tuple[float, float, float]
+_FROZEN = ConfigDict(extra="forbid", frozen=True)
+
+
+def _finite_all(name: str, value: Any) -> Any:
+    if value is not None and not np.all(np.isfinite(np.asarray(value, dtype=float))):
+        raise ValueError(f"{name} must be finite (no NaN or inf), got {value!r}")
+    return value
+
+
+class TrajectoryConfig(BaseModel):
+    """The reference to track.
+
+    ``kind = "ellipse"``: the paper's ellipse through ``start`` with ``semi_axes`` along
+    ``major_axis``/``minor_axis``, ``period`` [s], start ``phase`` [rad].
+    ``kind = "segment"``: a straight minimum-jerk line from ``start`` to ``end`` in
+    ``segment_duration`` [s], then at rest.
+    """
+
+    model_config = _FROZEN
+
+    kind: Literal["ellipse", "segment"] = "ellipse"
+    start: Vec3 = (0.070, 0.030, 0.060)  # [m]
+    semi_axes: tuple[float, float] = (0.020, 0.010)  # [m]
+    major_axis: Vec3 = (1.0, 0.0, 0.0)  # [1]
+    minor_axis: Vec3 = (0.0, 1.0, 0.0)  # [1]
+    period: float = Field(5.0, gt=0.0)  # [s]
+    phase: float = 0.0  # [rad]
+    end: Vec3 | None = None  # [m]
+    segment_duration: float = Field(2.0, gt=0.0)  # [s]
+
+    @field_validator("start", "semi_axes", "major_axis", "minor_axis", "period", "phase", "end")
+    @classmethod
+    def _finite(cls, value: Any, info: Any) -> Any:
+        return _finite_all(info.field_name, value)
+
+    def build(self) -> Trajectory:
+        """The trajectory object (errors re-raised as ConfigError naming ``trajectory``)."""
+        try:
+            if self.kind == "ellipse":
+                return Ellipse(
+                    self.start,
+                    self.semi_axes,
+                    self.major_axis,
+                    self.minor_axis,
+                    self.period,
+                    self.phase,
+                )
+            if self.end is None:
+                raise ConfigError("trajectory.end is required when trajectory.kind = 'segment'")
+            return Segment(self.start, self.end, self.segment_duration)
+        except ConfigError:
+            raise
+        except QPIKError as exc:
+            raise ConfigError(f"trajectory: {exc}") from exc
+
+    def horizon(self) -> float:
+        """Time over which the trajectory moves [s] (one period, or the segment duration)."""
+        return self.period if self.kind == "ellipse" else self.segment_duration
+
+
+class PlantConfig(BaseModel):
+    """The simulated arm (DESIGN.md §7) and the feedback estimator."""
+
+    model_config = _FROZEN
+
+    kind: Literal["kinematic"] = "kinematic"
+    lag: float = Field(0.005, ge=0.0)  # T_d [s]
+    noise_std: float = Field(0.0005, ge=0.0)  # σ per axis [m]
+    estimator: Literal["fusion", "measurement"] = "fusion"
+    estimator_time_constant: float = Field(0.5, gt=0.0)  # τ_b [s]
+
+    @field_validator("lag", "noise_std", "estimator_time_constant")
+    @classmethod
+    def _finite(cls, value: float, info: Any) -> float:
+        return _finite_all(info.field_name, value)
+
+
+class TrackingConfig(BaseModel):
+    """Tracking phase: ``u = ẋ_d + K (x_d − x̂)`` on the time-warped trajectory."""
+
+    model_config = _FROZEN
+
+    duration: float = Field(3.0, gt=0.0)  # [s] of tracking after the handover
+    gain: float = Field(50.0, ge=0.0)  # K [1/s]
+    ramp_time: float = Field(0.5, ge=0.0)  # [s] ramp-in of the trajectory clock
+
+    @field_validator("duration", "gain", "ramp_time")
+    @classmethod
+    def _finite(cls, value: float, info: Any) -> float:
+        return _finite_all(info.field_name, value)
+
+
+class ColdStartConfig(BaseModel):
+    """Cold start (DESIGN.md §6). See :mod:`qpik.cold_start` for the meaning of each field."""
+
+    model_config = _FROZEN
+
+    mode: Literal["motion", "static"] = "motion"
+    q_home: list[float] | None = None  # [rad]; None: 0.5 rad on every joint
+    tolerance: float = Field(1e-4, gt=0.0)  # ε [m]
+    max_iterations: int = Field(20, ge=1)  # static mode hard cap
+    static_damping: float = Field(0.01, ge=0.0)  # λ of the static iterations [m]
+    static_nullspace_gain: float = Field(0.05, ge=0.0)  # k per iteration [rad / (m³/rad)]
+    damping: float = Field(1e-3, ge=0.0)  # λ during the motion [m]
+    nullspace_gain: float = Field(300.0, ge=0.0)  # k during the motion [rad/s / (m³/rad)]
+    speed_fraction: float = Field(0.5, gt=0.0, le=1.0)  # η, share of the joint limits planned
+    scale_weight: float = Field(0.1, gt=0.0)  # μ of the QP's task scaling [1]
+    time_cap: float = Field(10.0, gt=0.0)  # hard cap on the motion [s]
+    handover: Literal["smooth", "linear"] = "smooth"
+    blend_time: float = Field(0.05, ge=0.0)  # [s] of the λ, k interpolation at the handover
+
+    @field_validator("q_home")
+    @classmethod
+    def _home_finite(cls, value: list[float] | None) -> list[float] | None:
+        return _finite_all("q_home", value)
+
+    @field_validator(
+        "tolerance",
+        "static_damping",
+        "static_nullspace_gain",
+        "damping",
+        "nullspace_gain",
+        "scale_weight",
+        "time_cap",
+        "blend_time",
+    )
+    @classmethod
+    def _finite(cls, value: float, info: Any) -> float:
+        return _finite_all(info.field_name, value)
+
+
+class MetricsConfig(BaseModel):
+    """Parameters of the metrics (DESIGN.md §8)."""
+
+    model_config = _FROZEN
+
+    sync_tolerance: float = Field(1e-4, gt=0.0)  # [m]
+    window_skip: float = Field(0.5, ge=0.0)  # [s] after the handover
+
+
+class Scenario(BaseModel):
+    """A whole run: method, robot, controller, trajectory, plant, cold start, seed."""
+
+    model_config = _FROZEN
+
+    method: str = "qpik"
+    seed: int = Field(0, ge=0)
+    robot: dict[str, Any] = Field(default_factory=lambda: {"name": "paper_arm"})
+    controller: ControllerConfig = Field(default_factory=ControllerConfig)
+    trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig)
+    plant: PlantConfig = Field(default_factory=PlantConfig)
+    tracking: TrackingConfig = Field(default_factory=TrackingConfig)
+    cold_start: ColdStartConfig = Field(default_factory=ColdStartConfig)
+    metrics: MetricsConfig = Field(default_factory=MetricsConfig)
+    methods: dict[str, dict[str, Any]] = Field(default_factory=dict)
+
+    # ---------------------------------------------------------------- loading
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, where: str = "scenario") -> Scenario:
+        """Validate a mapping; errors name the offending field."""
+        scenario = validate_model(cls, data, where)
+        scenario.check()
+        return scenario
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Scenario:
+        """Load and validate a TOML scenario file."""
+        return cls.from_dict(load_toml(path), where=str(Path(path).name))
+
+    def replace(self, **tables: Any) -> Scenario:
+        """A validated copy with some fields or tables updated (tables are merged)::
+
+        scenario.replace(method="lm", tracking={"duration": 0.5}, plant={"noise_std": 0.0})
+        """
+        data = self.model_dump()
+        for key, value in tables.items():
+            if isinstance(value, Mapping) and isinstance(data.get(key), dict):
+                data[key] = {**data[key], **value}
+            else:
+                data[key] = value
+        return Scenario.from_dict(data)
+
+    # --------------------------------------------------------------- building
+    def build_robot(self) -> DHChain:
+        """The arm, from the ``[robot]`` table (``ConfigError`` naming ``robot``)."""
+        return from_table(self.robot)
+
+    def home(self, robot: DHChain) -> np.ndarray:
+        """``q_home`` [rad]: the configured one, or 0.5 rad on every joint (the paper)."""
+        if self.cold_start.q_home is None:
+            return np.full(robot.n, 0.5)
+        q = np.asarray(self.cold_start.q_home, dtype=float)
+        if q.shape != (robot.n,):
+            raise ConfigError(
+                f"cold_start.q_home must have {robot.n} entries (one per joint of "
+                f"{robot.name}), got {q.shape[0]}: {self.cold_start.q_home!r}"
+            )
+        lim = robot.limits
+        bad = np.flatnonzero((q < lim.q_min) | (q > lim.q_max))
+        if bad.size:
+            i = int(bad[0])
+            raise ConfigError(
+                f"cold_start.q_home[{i}]={q[i]!r} rad is outside the joint range "
+                f"[{lim.q_min[i]!r}, {lim.q_max[i]!r}] rad"
+            )
+        return q
+
+    def check(self) -> None:
+        """Cross-field checks that need the robot: reach of the trajectory, ``q_home``."""
+        robot = self.build_robot()
+        self.home(robot)
+        traj = self.trajectory.build()
+        reach = chain_reach(robot)
+        base = robot.base[:3, 3]
+        times = np.linspace(0.0, self.trajectory.horizon(), 257)
+        dist = np.linalg.norm(traj.positions(times) - base, axis=1)
+        k = int(np.argmax(dist))
+        if dist[k] > reach:
+            where = "trajectory.start" if k == 0 else f"trajectory point at t={times[k]:.3g} s"
+            raise ConfigError(
+                f"{where} {np.round(traj.positions(times[k : k + 1])[0], 6).tolist()} m is "
+                f"{dist[k]:.4g} m from the base of {robot.name}, beyond its reach "
+                f"{reach:.4g} m (unreachable)"
+            )
+        if not math.isfinite(self.controller.dt) or self.controller.dt > self.tracking.duration:
+            raise ConfigError(
+                f"controller.dt={self.controller.dt!r} s must be <= tracking.duration="
+                f"{self.tracking.duration!r} s"
+            )
+
+
+def chain_reach(robot: DHChain) -> float:
+    """Upper bound of the distance from the base to the end effector [m]: the sum of the link
+    translations ``Σ sqrt(a_i² + d_i²)`` plus the tool offset."""
+    links = sum(math.hypot(r.a, r.d) for r in robot.rows)
+    return float(links + np.linalg.norm(robot.tool[:3, 3]))
+
+
+def default_scenario_path() -> Path:
+    """Path of the packaged default scenario, ``qpik/data/default.toml``."""
+    return Path(str(resources.files("qpik") / "data" / "default.toml"))
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """Load a scenario file, or the packaged default when ``path`` is None."""
+    return Scenario.from_toml(default_scenario_path() if path is None else path)

@@ -1,0 +1,387 @@
+r"""Run a whole scenario and return its :class:`~qpik.simlog.SimLog` (DESIGN.md §7).
+
+One step ``k`` of every method, in this order:
+
+1. measure ``x_meas,k`` on the plant (seeded generator) and update the estimate ``x̂_k``;
+2. the method computes the command ``v_k`` (for the QP methods from
+   ``u = ẋ_d + K (x_d − x̂)`` at the commanded joint position ``q_cmd,k``);
+3. the plant applies ``v_k`` over ``dt``; the estimator predicts with it;
+   ``q_cmd,k+1 = q_cmd,k + v_k dt``.
+
+The ``qpik`` method is the product: a ``motion`` cold start (:mod:`qpik.cold_start`) then
+tracking of the time-warped trajectory with the QP controller of ``[controller]``. With
+``cold_start.mode = "static"`` it runs the paper's static iterations first and jumps
+(teleports) the commanded position to ``q*`` in one step, logged as such. Baselines
+(:mod:`baselines`) run on the same :class:`Setup`, loop and log format.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .cold_start import ColdStartResult, motion_cold_start, smoothstep, static_cold_start
+from .config import ControllerConfig
+from .errors import ConfigError
+from .estimator import Estimator, make_estimator
+from .plant import KinematicPlant, Plant
+from .robots import DHChain
+from .scenario import Scenario
+from .simlog import LogRecorder, Phase, SimLog
+from .trajectory import TimeWarp, Trajectory
+
+
+class ClosedLoop:
+    """Plant + estimator + log at one state; methods call :meth:`observe` then :meth:`apply`.
+
+    Parameters
+    ----------
+    robot : DHChain
+    plant : Plant
+    estimator : Estimator
+    rng : np.random.Generator or None
+        Sensor-noise generator (None only for a noise-free plant).
+    q0 : (n,) array
+        Initial configuration [rad], at rest.
+    progress : object, optional
+        A ``tqdm`` bar updated once per step.
+    """
+
+    def __init__(
+        self,
+        robot: DHChain,
+        plant: Plant,
+        estimator: Estimator,
+        rng: np.random.Generator | None,
+        q0: np.ndarray,
+        progress: Any = None,
+    ) -> None:
+        self.robot = robot
+        self.plant = plant
+        self.estimator = estimator
+        self.rng = rng
+        self.dt = float(plant.dt)
+        q0 = robot.check_q(q0, "q0")
+        plant.reset(q0)
+        estimator.reset(q0)
+        self.q_cmd = q0.copy()
+        self.v_prev = np.zeros(robot.n)
+        self.a_prev = np.zeros(robot.n)
+        self.k = 0
+        self.recorder = LogRecorder()
+        self.progress = progress
+        self._obs: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def t(self) -> float:
+        """Time of the current sample [s]."""
+        return self.k * self.dt
+
+    def observe(self) -> np.ndarray:
+        """Measure once at this sample and return the estimate ``x̂`` (3,) [m]."""
+        if self._obs is None:
+            x_meas = self.plant.measure(self.rng)
+            self._obs = (x_meas, self.estimator.correct(x_meas))
+        return self._obs[1]
+
+    def _record_state(self, x_ref: np.ndarray, x_target: np.ndarray, phase: Phase) -> None:
+        self.observe()
+        assert self._obs is not None
+        self.recorder.state(
+            self.t,
+            self.q_cmd.copy(),
+            self.plant.q,
+            self.plant.ee_position(),
+            self._obs[0],
+            self._obs[1],
+            np.asarray(x_ref, dtype=float),
+            np.asarray(x_target, dtype=float),
+            phase,
+        )
+
+    def apply(
+        self,
+        v: np.ndarray,
+        *,
+        x_ref: np.ndarray,
+        x_target: np.ndarray,
+        phase: Phase,
+        status: str,
+        scale: float = 1.0,
+        compute_time: float = 0.0,
+    ) -> None:
+        """Log the current sample and command ``v`` [rad/s], then advance one step."""
+        v = np.asarray(v, dtype=float)
+        self._record_state(x_ref, x_target, phase)
+        self.recorder.command(v.copy(), status, float(scale), float(compute_time))
+        self.plant.step(v)
+        self.estimator.predict(v)
+        self.q_cmd = self.q_cmd + v * self.dt
+        self.a_prev = (v - self.v_prev) / self.dt
+        self.v_prev = v.copy()
+        self.k += 1
+        self._obs = None
+        if self.progress is not None:
+            self.progress.update(1)
+
+    def build_log(
+        self,
+        *,
+        method: str,
+        x_home: np.ndarray,
+        x_start: np.ndarray,
+        handover_index: int,
+        x_ref: np.ndarray,
+        x_target: np.ndarray,
+        phase: Phase,
+        cold_start_time: float = 0.0,
+        info: dict[str, Any] | None = None,
+        notes: tuple[str, ...] = (),
+    ) -> SimLog:
+        """Record the final sample and return the log (``w`` of the actual configurations)."""
+        self._record_state(x_ref, x_target, phase)
+        q_act = np.asarray(self.recorder._s["q_act"])
+        w = np.array([self.robot.manipulability(q) for q in q_act])
+        return self.recorder.build(
+            method=method,
+            dt=self.dt,
+            w=w,
+            x_home=x_home,
+            x_start=x_start,
+            handover_index=handover_index,
+            cold_start_time=cold_start_time,
+            info=info,
+            notes=notes,
+        )
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Everything a method needs, built once from a validated :class:`Scenario`."""
+
+    scenario: Scenario
+    robot: DHChain
+    controller: ControllerConfig
+    trajectory: Trajectory
+    q_home: np.ndarray
+    x_home: np.ndarray
+    x_start: np.ndarray
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return self.controller.dt
+
+    @property
+    def gain(self) -> float:
+        """Feedback gain ``K`` [1/s]."""
+        return self.scenario.tracking.gain
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> Setup:
+        """Build robot, trajectory and home pose (``ConfigError`` on bad input)."""
+        scenario.check()
+        robot = scenario.build_robot()
+        q_home = scenario.home(robot)
+        traj = scenario.trajectory.build()
+        return cls(
+            scenario,
+            robot,
+            scenario.controller,
+            traj,
+            q_home,
+            robot.position(q_home),
+            traj.position(0.0),
+        )
+
+    def new_loop(self, progress: Any = None) -> ClosedLoop:
+        """A fresh loop at ``q_home`` with the scenario's plant, estimator and seeded noise."""
+        p = self.scenario.plant
+        plant = KinematicPlant(self.robot, self.dt, lag=p.lag, noise_std=p.noise_std)
+        est = make_estimator(p.estimator, self.robot, self.dt, p.lag, p.estimator_time_constant)
+        rng = np.random.default_rng(self.scenario.seed)
+        return ClosedLoop(self.robot, plant, est, rng, self.q_home, progress)
+
+    def options(self, method: str) -> dict[str, Any]:
+        """The ``[methods.<method>]`` table (empty if absent)."""
+        return dict(self.scenario.methods.get(method, {}))
+
+    def steps(self, duration: float) -> int:
+        """Number of control steps in ``duration`` [s]."""
+        return math.ceil(duration / self.dt - 1e-9)
+
+
+def track(
+    loop: ClosedLoop,
+    controller: Any,
+    trajectory: Trajectory,
+    steps: int,
+    *,
+    gain: float,
+    blend: Callable[[float], tuple[float | None, float | None]] | None = None,
+) -> None:
+    """Track ``trajectory`` (its time 0 = now) for ``steps`` steps with ``u = ẋ_d + K (x_d − x̂)``.
+
+    ``blend(t) -> (damping, nullspace_gain)`` gives per-step overrides (``None``: the
+    controller's own), ``t`` [s] since the start of tracking.
+    """
+    k0 = loop.k
+    for _ in range(steps):
+        t = (loop.k - k0) * loop.dt
+        ref = trajectory.sample(t)
+        x_hat = loop.observe()
+        u = ref.velocity + gain * (ref.position - x_hat)
+        lam, kns = blend(t) if blend is not None else (None, None)
+        res = controller.step(
+            loop.q_cmd, loop.v_prev, u, a_prev=loop.a_prev, damping=lam, nullspace_gain=kns
+        )
+        loop.apply(
+            res.v,
+            x_ref=ref.position,
+            x_target=ref.position,
+            phase=Phase.TRACKING,
+            status=res.status.value,
+            scale=res.scale,
+            compute_time=res.solve_time,
+        )
+
+
+def handover_blend(
+    setup: Setup, result: ColdStartResult | None = None
+) -> Callable[[float], tuple[float | None, float | None]] | None:
+    """``λ(t), k(t)`` from the cold-start values to the tracking controller's (module doc of
+    :mod:`qpik.cold_start`); None when there is nothing to blend."""
+    cs = setup.scenario.cold_start
+    T = cs.blend_time
+    lam1, k1 = setup.controller.damping, setup.controller.nullspace_gain
+    if T <= 0.0:
+        return None
+    lam0 = cs.damping
+    k0 = cs.nullspace_gain if cs.handover == "linear" else 0.0
+    shape = smoothstep if cs.handover == "smooth" else (lambda u: min(max(u, 0.0), 1.0))
+
+    def blend(t: float) -> tuple[float | None, float | None]:
+        if t >= T:
+            return None, None
+        h = shape(t / T)
+        return lam0 + (lam1 - lam0) * h, k0 + (k1 - k0) * h
+
+    return blend
+
+
+def tracking_reference(setup: Setup) -> TimeWarp:
+    """The trajectory with its clock ramped in from rest (``tracking.ramp_time``)."""
+    return TimeWarp(setup.trajectory, setup.scenario.tracking.ramp_time)
+
+
+def run_qpik(setup: Setup, progress: Any = None) -> SimLog:
+    """The product: cold start (``motion``, or ``static`` + teleport), then QP tracking."""
+    from .controller import QPController
+
+    sc = setup.scenario
+    cs = sc.cold_start
+    loop = setup.new_loop(progress)
+    tracker = QPController(setup.robot, setup.controller)
+    notes: tuple[str, ...] = ()
+    cold_time = 0.0
+    if cs.mode == "motion":
+        cfg = setup.controller.model_copy(update={"scale_weight": cs.scale_weight})
+        result = motion_cold_start(
+            loop, QPController(setup.robot, cfg), setup.x_start, cs, gain=setup.gain
+        )
+    else:
+        result = static_cold_start(
+            setup.robot,
+            setup.q_home,
+            setup.x_start,
+            damping=cs.static_damping,
+            nullspace_gain=cs.static_nullspace_gain,
+            tolerance=cs.tolerance,
+            max_iterations=cs.max_iterations,
+        )
+        cold_time = result.compute_time
+        loop.observe()
+        loop.apply(
+            (result.q_star - setup.q_home) / setup.dt,
+            x_ref=setup.x_start,
+            x_target=setup.x_start,
+            phase=Phase.COLD_START,
+            status="teleport",
+        )
+        notes = ("static cold start: q_cmd jumps from q_home to q* in one step (teleport)",)
+    handover = loop.k
+    track(
+        loop,
+        tracker,
+        tracking_reference(setup),
+        setup.steps(sc.tracking.duration),
+        gain=setup.gain,
+        blend=handover_blend(setup, result),
+    )
+    end = tracking_reference(setup).position((loop.k - handover) * setup.dt)
+    return loop.build_log(
+        method="qpik" if cs.mode == "motion" else "qpik_static",
+        x_home=setup.x_home,
+        x_start=setup.x_start,
+        handover_index=handover,
+        x_ref=end,
+        x_target=end,
+        phase=Phase.TRACKING,
+        cold_start_time=cold_time,
+        info=cold_start_info(result),
+        notes=notes,
+    )
+
+
+def cold_start_info(result: ColdStartResult) -> dict[str, Any]:
+    """The facts of a cold start for :attr:`SimLog.info`."""
+    return {
+        "cold_start_mode": result.mode,
+        "cold_start_status": result.status.value,
+        "cold_start_iterations": result.iterations,
+        "cold_start_final_error": result.final_error,
+        "w_before": result.w_before,
+        "w_after": result.w_after,
+        **result.info,
+    }
+
+
+OWN_METHODS: dict[str, Callable[..., SimLog]] = {"qpik": run_qpik}
+
+
+def method_registry() -> dict[str, Callable[..., SimLog]]:
+    """Every method by name: qpik's own and the baselines (:mod:`baselines`)."""
+    methods = dict(OWN_METHODS)
+    try:
+        from baselines import METHODS
+    except ImportError:  # pragma: no cover - baselines ship with the package
+        return methods
+    methods.update(METHODS)
+    return methods
+
+
+def available_methods() -> list[str]:
+    """Names accepted by :func:`simulate`."""
+    return sorted(method_registry())
+
+
+def simulate(scenario: Scenario, method: str | None = None, *, progress: Any = None) -> SimLog:
+    """Run ``scenario`` with ``method`` (default ``scenario.method``) and return the log.
+
+    Raises
+    ------
+    ConfigError
+        Unknown method or invalid scenario (checked before anything runs).
+    """
+    name = scenario.method if method is None else method
+    registry = method_registry()
+    if name not in registry:
+        raise ConfigError(
+            f"method={name!r} is not a known method; choose one of {sorted(registry)}"
+        )
+    setup = Setup.from_scenario(scenario)
+    return registry[name](setup, progress)
