@@ -1,6 +1,10 @@
 """qpik: constrained inverse-kinematics control of redundant arms."""
 
 from . import robots
+from .bounds import JointBox, joint_box
+from .config import ControllerConfig
+from .controller import DLSController, QPController, StepResult, StepStatus
+from .dls import dls_step
 from .errors import (
     ConfigError,
     InvalidInputError,
@@ -9,16 +13,26 @@ from .errors import (
     SolverError,
     SolverNotFoundError,
 )
+from .solvers import available_solvers
 
 __version__ = "0.1.0"
 
 __all__ = [
     "ConfigError",
+    "ControllerConfig",
+    "DLSController",
     "InvalidInputError",
+    "JointBox",
     "LimitsError",
+    "QPController",
     "QPIKError",
     "SolverError",
     "SolverNotFoundError",
+    "StepResult",
+    "StepStatus",
     "__version__",
+    "available_solvers",
+    "dls_step",
+    "joint_box",
     "robots",
 ]

@@ -90,8 +90,10 @@ class ControllerConfig(BaseModel):
     strict_regularization : float
         Stage-1 regularisation ``ε`` [m] of the strict form (``½ε²‖v‖²``), ``>= 0``.
     scale_weight : float
-        Weight ``μ`` [1] of ``½ μ ‖u_s‖² (1 − s)²`` for the task-scaling variable ``s`` (relative to
-        the squared norm of the scalable command), ``> 0``.
+        Weight ``μ`` [1] of ``½ μ ‖u_s‖² (1 − s)²`` in the task-scaling stage (relative to the
+        squared norm of the scalable command), ``> 0``. At saturation the achieved task velocity
+        misses the commanded direction by about ``μ ‖u_s‖`` [m/s]: small values make ``s`` drop to
+        what the box allows instead of bending the direction.
     limits : LimitsOverride, optional
         Overrides of the robot's joint limits.
     solver_options : dict
@@ -108,7 +110,7 @@ class ControllerConfig(BaseModel):
     use_jerk: bool = False
     fast_path: bool = True
     strict_regularization: float = Field(1e-5, ge=0.0)  # [m]
-    scale_weight: float = Field(10.0, gt=0.0)  # [1]
+    scale_weight: float = Field(1e-5, gt=0.0)  # [1]
     limits: LimitsOverride | None = None
     solver_options: dict[str, Any] = Field(default_factory=dict)
 

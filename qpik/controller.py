@@ -309,25 +309,61 @@ class QPController(_Base):
     ) -> tuple[np.ndarray | None, float, str]:
         n = self.n
         cfg = self.config
-        kw = {"W": W, "G": G, "h": h, "u_scalable": u_s, "scale_weight": cfg.scale_weight}
+        s = 1.0
+        if u_s is None:
+            x, msg = self._solve_priority(jac, u, z, lam, box, G, h, W)
+        else:
+            # Task scaling: first the full feed-forward (s = 1). If that leaves a bound active,
+            # solve the scaled QP with a nearly undamped task (ε = strict_regularization, z kept
+            # as a tie-breaker) so that s drops to what the box allows while the achieved task
+            # velocity keeps the commanded direction.
+            x, msg = self._solve_priority(jac, u + u_s, z, lam, box, G, h, W)
+            active = x is not None and bool(
+                np.any((x <= box.lo + ACTIVE_TOL) | (x >= box.hi - ACTIVE_TOL))
+            )
+            if active:
+                eps = max(cfg.strict_regularization, 1e-7)
+                qp = weighted_qp(
+                    jac,
+                    u,
+                    z,
+                    eps,
+                    box,
+                    W=W,
+                    G=G,
+                    h=h,
+                    u_scalable=u_s,
+                    scale_weight=cfg.scale_weight,
+                )
+                xs, msg = self._run(self.solver, qp)
+                if xs is None:
+                    return None, 1.0, msg
+                x, s = xs[:n], float(np.clip(xs[n], 0.0, 1.0))
+        return x, s, msg
+
+    def _solve_priority(
+        self,
+        jac: np.ndarray,
+        u: np.ndarray,
+        z: np.ndarray,
+        lam: float,
+        box: JointBox,
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        W: np.ndarray | None,
+    ) -> tuple[np.ndarray | None, str]:
+        cfg = self.config
         if cfg.priority == "weighted":
-            x, msg = self._run(self.solver, weighted_qp(jac, u, z, lam, box, **kw))  # type: ignore[arg-type]
-            if x is None:
-                return None, 1.0, msg
-            return x[:n], float(x[n]) if u_s is not None else 1.0, ""
-        # strict: stage 1 task only, stage 2 secondary objective at the achieved task velocity
-        x1, msg = self._run(
-            self.solver, strict_stage1_qp(jac, u, box, cfg.strict_regularization, **kw)
+            return self._run(self.solver, weighted_qp(jac, u, z, lam, box, W=W, G=G, h=h))
+        # strict: stage 1 the task only, stage 2 the secondary objective at stage 1's task velocity
+        v1, msg = self._run(
+            self.solver, strict_stage1_qp(jac, u, box, cfg.strict_regularization, W=W, G=G, h=h)
         )
-        if x1 is None:
-            return None, 1.0, msg
-        v1 = x1[:n]
-        scale = float(x1[n]) if u_s is not None else 1.0
+        if v1 is None:
+            return None, msg
         tol = 1e-9 + 1e-9 * float(np.linalg.norm(u))
         assert self._stage2 is not None
-        x2, msg = self._run(
+        v2, msg = self._run(
             self._stage2, strict_stage2_qp(jac, jac @ v1, z, box, tolerance=tol, G=G, h=h)
         )
-        if x2 is None:  # stage 2 failing still leaves a valid stage-1 command
-            return v1, scale, msg
-        return x2, scale, ""
+        return (v1, msg) if v2 is None else (v2, "")

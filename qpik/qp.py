@@ -46,7 +46,7 @@ def weighted_qp(
     G: np.ndarray | None = None,
     h: np.ndarray | None = None,
     u_scalable: np.ndarray | None = None,
-    scale_weight: float = 10.0,
+    scale_weight: float = 1e-5,
 ) -> QP:
     """The weighted-form QP (scaled): variables ``v`` (n,), plus ``s`` if ``u_scalable`` is set."""
     n = J.shape[1]
@@ -97,12 +97,21 @@ def strict_stage2_qp(
     r"""Stage 2: :math:`\min \tfrac12\|v - z\|^2` keeping :math:`|J v - J v_1| \le \delta`.
 
     ``task_velocity`` is stage 1's achieved :math:`J v_1` [m/s]; ``tolerance`` is
-    :math:`\delta` [m/s] (rows ``±J v ≤ ±J v_1 + δ`` stay well-posed when ``J`` loses rank).
+    :math:`\delta` [m/s]; the rows are two-sided, ``J v_1 − δ ≤ J v ≤ J v_1 + δ``, which stays
+    well-posed when ``J`` loses rank.
     """
     n = J.shape[1]
-    rows = [J, -J]
-    rhs = [task_velocity + tolerance, -task_velocity + tolerance]
+    rows, hi, lo = [J], [task_velocity + tolerance], [task_velocity - tolerance]
     if G is not None and h is not None:
         rows.append(G)
-        rhs.append(h)
-    return QP(np.eye(n), -z.astype(float), box.lo, box.hi, np.vstack(rows), np.concatenate(rhs))
+        hi.append(h)
+        lo.append(np.full(G.shape[0], -np.inf))
+    return QP(
+        np.eye(n),
+        -z.astype(float),
+        box.lo,
+        box.hi,
+        np.vstack(rows),
+        np.concatenate(hi),
+        np.concatenate(lo),
+    )

@@ -43,10 +43,10 @@ ACCURATE_OPTIONS: dict[str, dict[str, Any]] = {
     },
     "proxqp": {"eps_abs": 1e-14, "eps_rel": 0.0},
     "clarabel": {
-        "tol_gap_abs": 1e-12,
-        "tol_gap_rel": 1e-12,
-        "tol_feas": 1e-12,
-        "tol_ktratio": 1e-10,
+        "tol_gap_abs": 1e-11,
+        "tol_gap_rel": 1e-11,
+        "tol_feas": 1e-11,
+        "tol_ktratio": 1e-9,
         "verbose": False,
     },
     "piqp": {
@@ -62,7 +62,11 @@ ACCURATE_OPTIONS: dict[str, dict[str, Any]] = {
 
 @dataclass(frozen=True)
 class QP:
-    """``min ½ xᵀPx + cᵀx`` s.t. ``lb ≤ x ≤ ub`` and ``G x ≤ h`` (``G``/``h`` may be None)."""
+    """``min ½ xᵀPx + cᵀx`` s.t. ``lb ≤ x ≤ ub`` and ``h_lo ≤ G x ≤ h``.
+
+    ``G``/``h`` may be None; ``h_lo`` None means ``-inf`` (one-sided rows). Two-sided rows go to
+    solvers that take them natively (daqp, proxqp, osqp); others get ``[G; -G]``.
+    """
 
     P: np.ndarray
     c: np.ndarray
@@ -70,6 +74,18 @@ class QP:
     ub: np.ndarray
     G: np.ndarray | None = None
     h: np.ndarray | None = None
+    h_lo: np.ndarray | None = None
+
+    def one_sided(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """``(G, h)`` with two-sided rows split into ``G x ≤ h`` and ``-G x ≤ -h_lo``."""
+        if self.G is None or self.h_lo is None:
+            return self.G, self.h
+        return np.vstack([self.G, -self.G]), np.concatenate([self.h, -self.h_lo])  # type: ignore[list-item]
+
+    def row_lower(self) -> np.ndarray:
+        """Lower bounds of the rows (``-inf`` where one-sided)."""
+        p = self.n_ineq
+        return np.full(p, -np.inf) if self.h_lo is None else self.h_lo
 
     @property
     def n(self) -> int:
@@ -142,10 +158,12 @@ class QpsolversSolver:
         import qpsolvers
         from qpsolvers.warnings import SparseConversionWarning
 
-        problem = qpsolvers.Problem(qp.P, qp.c, qp.G, qp.h, None, None, qp.lb, qp.ub)
+        g, h = qp.one_sided()
+        problem = qpsolvers.Problem(qp.P, qp.c, g, h, None, None, qp.lb, qp.ub)
         x0 = self._x0 if self._x0 is not None and self._x0.shape == qp.c.shape else None
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SparseConversionWarning)
+            warnings.simplefilter("ignore", PendingDeprecationWarning)  # osqp's raise_error
             sol = qpsolvers.solve_problem(problem, solver=self.name, initvals=x0, **self.options)
         if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
             return QPOutcome(None, False, f"{self.name}: not found")
@@ -175,7 +193,7 @@ class DaqpSolver:
         if p:
             a = qp.G
             bu = np.concatenate([qp.ub, qp.h])  # type: ignore[list-item]
-            bl = np.concatenate([qp.lb, np.full(p, -1e30)])
+            bl = np.concatenate([qp.lb, np.maximum(qp.row_lower(), -1e30)])
         else:
             a = np.zeros((0, n))
             bu, bl = qp.ub, qp.lb
@@ -219,7 +237,7 @@ class ProxqpSolver:
         n, p = qp.n, qp.n_ineq
         c_mat = qp.G if p else None
         u_vec = qp.h if p else None
-        l_vec = np.full(p, -1e20) if p else None
+        l_vec = qp.row_lower() if p else None
         if self._shape != (n, p):
             solver = self._proxqp.dense.QP(n, 0, p, True)
             solver.settings.eps_abs = self.options.get("eps_abs", 1e-14)
@@ -265,7 +283,7 @@ class OsqpSolver:
         sp = self._sparse
         n, p = qp.n, qp.n_ineq
         a_dense = np.vstack([np.eye(n), qp.G]) if p else np.eye(n)
-        lo = np.concatenate([qp.lb, np.full(p, -np.inf)]) if p else qp.lb
+        lo = np.concatenate([qp.lb, qp.row_lower()]) if p else qp.lb
         hi = np.concatenate([qp.ub, qp.h]) if p else qp.ub  # type: ignore[list-item]
         if self._shape != (n, p):
             # dense upper-triangular pattern so that updates never change the sparsity
@@ -279,7 +297,7 @@ class OsqpSolver:
         # CSC stores column-major: take the upper triangle column by column
         px = _triu_csc_values(qp.P)
         self._solver.update(Px=px, q=qp.c, Ax=a_dense.T.ravel(), l=lo, u=hi)
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         x = np.asarray(res.x, dtype=float)
         status = str(getattr(res.info, "status", "")).lower()
         if "solved" not in status or "inaccurate" in status or not np.all(np.isfinite(x)):
