@@ -30,3 +30,7 @@ class SolverNotFoundError(QPIKError, ValueError):
 
 class SolverError(QPIKError, RuntimeError):
     """A QP solver failed in a way that cannot be recovered by the fallback."""
+
+
+class MissingDependencyError(QPIKError, ImportError):
+    """An optional dependency (a pip extra of qpik) is not installed; the message names the extra."""

@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .._validation import check_scalar, check_vector
-from ..errors import InvalidInputError, QPIKError
+from ..errors import InvalidInputError, MissingDependencyError
 from .chain import DHChain
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -61,10 +61,6 @@ GRAVITY_SAG = 0.01  # [rad/s], bound on the default velocity servo's steady erro
 _RADIUS_PER_REACH = 0.03  # default link radius as a fraction of the summed link lengths [-]
 _FALLBACK_RADIUS = 0.01  # [m], when every link has zero length
 _GRAVITY = 9.81  # [m/s²], along -z of the world (= the chain's base-expression frame)
-
-
-class MissingDependencyError(QPIKError, ImportError):
-    """An optional dependency (a pip extra of qpik) is not installed."""
 
 
 def _import_mujoco() -> ModuleType:
