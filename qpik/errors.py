@@ -33,4 +33,4 @@ class SolverError(QPIKError, RuntimeError):
 
 
 class MissingDependencyError(QPIKError, ImportError):
-    """An optional dependency (a pip extra of qpik) is not installed; the message names the extra."""
+    """An optional dependency (a pip extra of qpik) is missing; the message names the extra."""
