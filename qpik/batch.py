@@ -1,0 +1,167 @@
+r"""Kinematics and closed-form DLS steps of many arms at once (one chain, ``N`` states).
+
+For each row ``i`` of ``Q`` (N, n), with the chain's position ``x(q)`` and Jacobian ``J(q)``:
+
+.. math::
+
+    V_i = J_\lambda U_i + (I - J_\lambda J) Z_i
+        = Z_i + J^T (J J^T + \lambda^2 I)^{-1} (U_i - J Z_i), \qquad J = J(Q_i),
+
+the reference step of DESIGN §3, vectorised. Two backends compute it from one source, the
+kernels of :mod:`qpik._kernels`:
+
+* ``"numba"`` (needs the ``qpik[fast]`` extra): the compiled per-arm kernels in a ``prange``
+  loop over the arms, on all cores;
+* ``"numpy"``: the same kernels run as plain Python on arrays with a trailing batch axis, so
+  every scalar operation becomes one numpy operation over the ``N`` arms (forward pass, cross
+  products and the closed-form ``L D Lᵀ`` solve of the 3x3 systems).
+
+``backend="auto"`` picks ``"numba"`` when it is installed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _kernels
+from ._validation import check_matrix, check_scalar
+from .errors import InvalidInputError
+from .robots.chain import DHChain
+
+BACKENDS = ("numpy", "numba")
+
+
+def available_backends() -> tuple[str, ...]:
+    """The backends usable here: ``("numpy", "numba")``, or ``("numpy",)`` without numba."""
+    return BACKENDS if _kernels.HAVE_NUMBA else ("numpy",)
+
+
+def _resolve(backend: str) -> str:
+    if backend == "auto":
+        return available_backends()[-1]
+    if backend not in BACKENDS:
+        raise InvalidInputError(f"backend must be one of {['auto', *BACKENDS]}, got {backend!r}")
+    if backend not in available_backends():
+        raise InvalidInputError(
+            f"backend={backend!r} needs numba, which is not installed: pip install 'qpik[fast]' "
+            f"(available: {list(available_backends())})"
+        )
+    return backend
+
+
+# ----------------------------------------------------------------------------- numpy backend
+def _numpy_frames(dh: _kernels.DHArrays, Q: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Batch-last forward pass: ``x`` (3, N), ``J`` (3, n, N), joint axes (n, 3, N)."""
+    plain = _kernels.plain_kernels()
+    n, N = Q.shape[1], Q.shape[0]
+    axes, points = np.empty((n, 3, N)), np.empty((n, 3, N))
+    x, J = np.empty((3, N)), np.empty((3, n, N))
+    plain.chain_frames(np.ascontiguousarray(Q.T), *dh.args, axes, points, x)
+    plain.jacobian(axes, points, x, J)
+    return x, J, axes
+
+
+def _numpy_kinematics(dh: _kernels.DHArrays, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    x, J, _ = _numpy_frames(dh, Q)
+    return np.ascontiguousarray(x.T), np.ascontiguousarray(np.moveaxis(J, 2, 0))
+
+
+def _numpy_dls(dh, Q, U, damping, Z):
+    _, J, _ = _numpy_frames(dh, Q)
+    z = np.zeros((dh.n, 1)) if Z is None else np.ascontiguousarray(Z.T)
+    V = np.empty((dh.n, Q.shape[0]))
+    _kernels.plain_kernels().dls_kernel(J, np.ascontiguousarray(U.T), damping, z, V)
+    return np.ascontiguousarray(V.T)
+
+
+# ----------------------------------------------------------------------------- numba backend
+def _numba_buffers(N: int, n: int) -> tuple[np.ndarray, ...]:
+    """``X`` (N, 3), ``J`` (N, 3, n) and the joint axes and points workspaces (N, n, 3)."""
+    return np.empty((N, 3)), np.empty((N, 3, n)), np.empty((N, n, 3)), np.empty((N, n, 3))
+
+
+def _numba_kinematics(dh: _kernels.DHArrays, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    X, J, axes, points = _numba_buffers(*Q.shape)
+    _kernels.batch_kinematics_kernel(np.ascontiguousarray(Q), *dh.args, X, J, axes, points)
+    return X, J
+
+
+def _numba_dls(dh, Q, U, damping, Z):
+    N, n = Q.shape
+    Z = np.zeros((N, n)) if Z is None else np.ascontiguousarray(Z)
+    V = np.empty((N, n))
+    _kernels.batch_dls_kernel(
+        np.ascontiguousarray(Q),
+        *dh.args,
+        np.ascontiguousarray(U),
+        damping,
+        Z,
+        V,
+        *_numba_buffers(N, n),
+    )
+    return V
+
+
+_KINEMATICS = {"numpy": _numpy_kinematics, "numba": _numba_kinematics}
+_DLS = {"numpy": _numpy_dls, "numba": _numba_dls}
+
+
+# ----------------------------------------------------------------------------- public API
+def batch_kinematics(
+    chain: DHChain, Q: object, *, backend: str = "auto"
+) -> tuple[np.ndarray, np.ndarray]:
+    """End-effector positions and position Jacobians of ``N`` configurations of ``chain``.
+
+    Parameters
+    ----------
+    chain : DHChain
+    Q : (N, n) array
+        Joint configurations [rad], one per row.
+    backend : {"auto", "numpy", "numba"}
+
+    Returns
+    -------
+    X : (N, 3) array
+        ``X[i] = x(Q[i])`` [m].
+    J : (N, 3, n) array
+        ``J[i] = J(Q[i])`` [m/rad].
+    """
+    Q = check_matrix("Q", Q, (None, chain.n))
+    return _KINEMATICS[_resolve(backend)](_kernels.DHArrays.from_chain(chain), Q)
+
+
+def batch_dls_step(
+    chain: DHChain,
+    Q: object,
+    U: object,
+    damping: float,
+    Z: object | None = None,
+    *,
+    backend: str = "auto",
+) -> np.ndarray:
+    r"""Closed-form DLS step (module docstring) for ``N`` arms at once.
+
+    Parameters
+    ----------
+    chain : DHChain
+    Q : (N, n) array
+        Joint configurations [rad].
+    U : (N, 3) array
+        Task-space velocity commands [m/s].
+    damping : float
+        λ [m], ``> 0``.
+    Z : (N, n) array, optional
+        Secondary joint velocities [rad/s] (default 0).
+    backend : {"auto", "numpy", "numba"}
+
+    Returns
+    -------
+    V : (N, n) array
+        Joint velocities [rad/s].
+    """
+    Q = check_matrix("Q", Q, (None, chain.n))
+    U = check_matrix("U", U, (Q.shape[0], 3))
+    damping = check_scalar("damping", damping, low=0.0, low_open=True)
+    if Z is not None:
+        Z = check_matrix("Z", Z, Q.shape)
+    return _DLS[_resolve(backend)](_kernels.DHArrays.from_chain(chain), Q, U, damping, Z)
