@@ -101,6 +101,8 @@ class ColdStartResult:
         Planning facts (segment duration, Cartesian limits, ...).
     log : SimLog or None
         The executed motion, when :func:`cold_start` ran it standalone.
+    q_history : (iterations + 1, n) array or None
+        Static mode: the iterates ``q_0 = q_home, ..., q_m = q*`` [rad].
     """
 
     mode: str
@@ -114,6 +116,7 @@ class ColdStartResult:
     compute_time: float
     info: dict[str, Any] = field(default_factory=dict)
     log: SimLog | None = None
+    q_history: np.ndarray | None = None
 
     @property
     def converged(self) -> bool:
@@ -165,6 +168,7 @@ def static_cold_start(
         raise InvalidInputError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
     w_before = robot.manipulability(q)
     errors = []
+    history = [q]
     iterations = 0
     while True:
         x, jac, _, grad = robot.kinematics(q)
@@ -173,6 +177,7 @@ def static_cold_start(
         if errors[-1] < tol or iterations >= max_iterations:
             break
         q = q + _dls(jac, e, lam, k * grad)
+        history.append(q)
         iterations += 1
     status = ColdStartStatus.CONVERGED if errors[-1] < tol else ColdStartStatus.ITERATION_CAPPED
     lim = robot.limits
@@ -188,6 +193,7 @@ def static_cold_start(
         0.0,
         time.perf_counter() - t0,
         info,
+        q_history=np.array(history),
     )
 
 
@@ -278,6 +284,7 @@ def motion_cold_start(
     options: ColdStartConfig,
     *,
     gain: float,
+    plan: TransitionPlan | None = None,
 ) -> ColdStartResult:
     """Execute the bounded transition on ``loop`` (module doc); the loop is left at the handover.
 
@@ -292,19 +299,22 @@ def motion_cold_start(
     options : ColdStartConfig
     gain : float
         Feedback gain ``K`` [1/s].
+    plan : TransitionPlan, optional
+        A precomputed timing (default: :func:`plan_transition` with the controller's limits).
     """
     t_wall = time.perf_counter()
     robot = loop.robot
     q_home = loop.q_cmd.copy()
-    plan = plan_transition(
-        robot,
-        q_home,
-        x_start,
-        limits=controller.limits,
-        damping=options.damping,
-        speed_fraction=options.speed_fraction,
-        min_duration=loop.dt,
-    )
+    if plan is None:
+        plan = plan_transition(
+            robot,
+            q_home,
+            x_start,
+            limits=controller.limits,
+            damping=options.damping,
+            speed_fraction=options.speed_fraction,
+            min_duration=loop.dt,
+        )
     seg, T = plan.segment, plan.duration
     falls = options.handover == "smooth"
     tau = 0.0
