@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from qpik.robots.mjcf import MissingDependencyError, joint_names, load_model
+from qpik.errors import MissingDependencyError
+from qpik.robots.mjcf import joint_names, load_model
 from qpik.simlog import Phase, SimLog
 from qpik.simulate import Setup
 

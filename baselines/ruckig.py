@@ -14,8 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from qpik.errors import SolverError
-from qpik.robots.mjcf import MissingDependencyError
+from qpik.errors import MissingDependencyError, SolverError
 from qpik.simlog import SimLog
 from qpik.simulate import Setup
 

@@ -2,6 +2,7 @@
 
 from . import robots
 from .bounds import JointBox, joint_box
+from .cold_start import ColdStartResult, ColdStartStatus, cold_start
 from .config import ControllerConfig
 from .controller import DLSController, QPController, StepResult, StepStatus
 from .dls import dls_step
@@ -19,6 +20,8 @@ from .solvers import available_solvers
 __version__ = "0.1.0"
 
 __all__ = [
+    "ColdStartResult",
+    "ColdStartStatus",
     "ConfigError",
     "ControllerConfig",
     "DLSController",
@@ -34,6 +37,7 @@ __all__ = [
     "StepStatus",
     "__version__",
     "available_solvers",
+    "cold_start",
     "dls_step",
     "joint_box",
     "robots",

@@ -1,0 +1,70 @@
+"""``qpik run``: run a scenario (TOML) and print its metrics as a table or JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from ..metrics import compute_metrics, format_table
+from ..scenario import default_scenario_path, load_scenario
+from ..simulate import available_methods, simulate
+from .registry import command
+
+
+def _add(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--config",
+        metavar="FILE",
+        help=f"scenario TOML file (default: the packaged {default_scenario_path().name})",
+    )
+    parser.add_argument(
+        "--method",
+        action="append",
+        metavar="NAME",
+        help="method to run instead of the config's (repeatable; 'all' runs every method: "
+        + ", ".join(available_methods())
+        + ")",
+    )
+    parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _progress(name: str, quiet: bool):  # type: ignore[no-untyped-def]
+    from tqdm import tqdm
+
+    return tqdm(desc=name, unit="step", leave=False, disable=quiet or not sys.stderr.isatty())
+
+
+@command("run", "run a scenario (cold start + tracking) and print its metrics")(_add)
+def run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.config)
+    names = args.method or [scenario.method]
+    if "all" in names:
+        names = available_methods()
+    robot = scenario.build_robot()
+    results = []
+    for name in names:
+        with _progress(name, args.quiet) as bar:
+            log = simulate(scenario, name, progress=bar)
+        results.append(
+            compute_metrics(
+                log,
+                robot,
+                sync_tolerance=scenario.metrics.sync_tolerance,
+                window_skip=scenario.metrics.window_skip,
+            )
+        )
+    if args.json:
+        out = {
+            "config": str(args.config or default_scenario_path()),
+            "units": "SI (rad, rad/s, rad/s², rad/s³, m, m³, s)",
+            "results": [m.to_dict() for m in results],
+        }
+        print(json.dumps(out, indent=2))
+    else:
+        print(format_table(results))
+        for m in results:
+            for note in m.notes:
+                print(f"note ({m.method}): {note}")
+    return 0
