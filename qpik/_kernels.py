@@ -37,8 +37,9 @@ and :math:`w R^{-1} = \mathrm{adj}(R)`,
 
 which is the DESIGN formula with the 3x3 inverse replaced by the adjugate of the triangular
 factor. Forming :math:`J J^T` and its cofactor inverse would square the condition number
-:math:`\kappa = \sigma_1/\sigma_3` (relative error :math:`\sim \varepsilon\kappa^2`, measured
-1.5e-12 at κ = 230 on the paper arm); the factor form has error :math:`\sim \varepsilon\kappa`.
+:math:`\kappa = \sigma_1/\sigma_3` (relative error :math:`\sim \varepsilon\kappa^2`, above 1e-12
+for the κ of a few hundred that random states of the built-in arms reach); the factor form has
+error :math:`\sim \varepsilon\kappa` at the same cost.
 With :math:`H_j[:, k] = z_{\min(j,k)} \times J_{\max(j,k)}` and the triple product, the contraction
 is O(n) instead of O(n²):
 
@@ -578,7 +579,8 @@ class CompiledKinematics:
 
     Holds the chain's packed arrays and one buffer, so :meth:`update` allocates nothing. The
     arrays it returns are views into that buffer, overwritten by the next call: copy what you
-    keep. Without numba (``HAVE_NUMBA`` false) the same kernels run as plain Python.
+    keep (and use one instance per thread). Without numba (``HAVE_NUMBA`` false) the same
+    kernels run as plain Python.
 
     Parameters
     ----------

@@ -38,7 +38,7 @@ def available_backends() -> tuple[str, ...]:
 
 def _resolve(backend: str) -> str:
     if backend == "auto":
-        return available_backends()[-1]
+        return "numba" if _kernels.HAVE_NUMBA else "numpy"
     if backend not in BACKENDS:
         raise InvalidInputError(f"backend must be one of {['auto', *BACKENDS]}, got {backend!r}")
     if backend not in available_backends():
@@ -66,7 +66,9 @@ def _numpy_kinematics(dh: _kernels.DHArrays, Q: np.ndarray) -> tuple[np.ndarray,
     return np.ascontiguousarray(x.T), np.ascontiguousarray(np.moveaxis(J, 2, 0))
 
 
-def _numpy_dls(dh, Q, U, damping, Z):
+def _numpy_dls(
+    dh: _kernels.DHArrays, Q: np.ndarray, U: np.ndarray, damping: float, Z: np.ndarray | None
+) -> np.ndarray:
     _, J, _ = _numpy_frames(dh, Q)
     z = np.zeros((dh.n, 1)) if Z is None else np.ascontiguousarray(Z.T)
     V = np.empty((dh.n, Q.shape[0]))
@@ -86,7 +88,9 @@ def _numba_kinematics(dh: _kernels.DHArrays, Q: np.ndarray) -> tuple[np.ndarray,
     return X, J
 
 
-def _numba_dls(dh, Q, U, damping, Z):
+def _numba_dls(
+    dh: _kernels.DHArrays, Q: np.ndarray, U: np.ndarray, damping: float, Z: np.ndarray | None
+) -> np.ndarray:
     N, n = Q.shape
     Z = np.zeros((N, n)) if Z is None else np.ascontiguousarray(Z)
     V = np.empty((N, n))

@@ -55,8 +55,8 @@ def test_compiled_matches_numpy_kinematics(any_chain):
 
     Tolerances: ``x``, ``J`` to ``1e-13 · reach`` (same products, other order: ~ε · reach).
     ``w`` and ``∇w`` (relative to ``max|∇w|``) to ``1e-13 + 4 ε κ²``: the numpy path forms
-    ``det(J Jᵀ)`` and solves with ``J Jᵀ``, whose rounding error grows like ``ε κ²`` (measured
-    ≤ 0.5 ε κ², 1.5e-12 at κ ≈ 230); the kernel's pivoted Gram–Schmidt errs by ~ε κ.
+    ``det(J Jᵀ)`` and solves with ``J Jᵀ`` (condition κ², κ = σ1/σ3), so its rounding error is a
+    small multiple of ``ε κ²``; the kernel's pivoted Gram–Schmidt errs by ~ε κ.
     """
     rng = np.random.default_rng(8)
     chain = any_chain
