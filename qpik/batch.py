@@ -25,7 +25,7 @@ import numpy as np
 
 from . import _kernels
 from ._validation import check_matrix, check_scalar
-from .errors import InvalidInputError
+from .errors import InvalidInputError, MissingDependencyError
 from .robots.chain import DHChain
 
 BACKENDS = ("numpy", "numba")
@@ -42,7 +42,7 @@ def _resolve(backend: str) -> str:
     if backend not in BACKENDS:
         raise InvalidInputError(f"backend must be one of {['auto', *BACKENDS]}, got {backend!r}")
     if backend not in available_backends():
-        raise InvalidInputError(
+        raise MissingDependencyError(
             f"backend={backend!r} needs numba, which is not installed: pip install 'qpik[fast]' "
             f"(available: {list(available_backends())})"
         )
@@ -129,6 +129,13 @@ def batch_kinematics(
         ``X[i] = x(Q[i])`` [m].
     J : (N, 3, n) array
         ``J[i] = J(Q[i])`` [m/rad].
+
+    Raises
+    ------
+    InvalidInputError
+        On a wrong shape, a non-finite entry or an unknown backend.
+    MissingDependencyError
+        For ``backend="numba"`` without numba (the ``qpik[fast]`` extra).
     """
     Q = check_matrix("Q", Q, (None, chain.n))
     return _KINEMATICS[_resolve(backend)](_kernels.DHArrays.from_chain(chain), Q)
@@ -162,6 +169,13 @@ def batch_dls_step(
     -------
     V : (N, n) array
         Joint velocities [rad/s].
+
+    Raises
+    ------
+    InvalidInputError
+        On a wrong shape, a non-finite entry, ``damping <= 0`` or an unknown backend.
+    MissingDependencyError
+        For ``backend="numba"`` without numba (the ``qpik[fast]`` extra).
     """
     Q = check_matrix("Q", Q, (None, chain.n))
     U = check_matrix("U", U, (Q.shape[0], 3))

@@ -16,7 +16,7 @@ from conftest import BUILTIN_ARMS, central_difference, offset_chain, random_q, r
 
 from qpik import _kernels, batch
 from qpik.batch import available_backends, batch_dls_step, batch_kinematics
-from qpik.errors import InvalidInputError
+from qpik.errors import InvalidInputError, MissingDependencyError
 from qpik.robots import BUILTIN, CONVENTIONS, DHChain, JointLimits, paper_arm
 
 EPS = np.finfo(float).eps
@@ -228,7 +228,7 @@ def test_module_imports_and_works_without_numba(monkeypatch):
     assert available_backends() == ("numpy",)
     Q = np.full((2, chain.n), 0.4)
     np.testing.assert_array_equal(batch_kinematics(chain, Q)[1][0], want[1])
-    with pytest.raises(InvalidInputError, match=r"qpik\[fast\]"):
+    with pytest.raises(MissingDependencyError, match=r"qpik\[fast\]"):
         batch_kinematics(chain, Q, backend="numba")
 
 
