@@ -142,7 +142,10 @@ def test_update_returns_views_and_validates():
     kin = _kernels.CompiledKinematics(chain)
     x, J, _, grad = kin.update(np.full(5, 0.5))
     assert x is kin.x and J is kin.J and grad is kin.grad
-    np.testing.assert_array_equal(kin.update([0.5] * 5)[1], J)  # lists go through check_q
+    J_first = J.copy()
+    kin.update(np.zeros(5))
+    np.testing.assert_array_equal(kin.update([0.5] * 5)[1], J_first)  # lists go via check_q
+    np.testing.assert_array_equal(kin.update(np.full(10, 0.5)[::2])[1], J_first)  # strided
     for bad in (np.zeros(4), np.zeros((5, 1)), np.array([0, 0, np.nan, 0, 0.0])):
         with pytest.raises(InvalidInputError, match="q must"):
             kin.update(bad)
