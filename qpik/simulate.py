@@ -144,8 +144,7 @@ class ClosedLoop:
     ) -> SimLog:
         """Record the final sample and return the log (``w`` of the actual configurations)."""
         self._record_state(x_ref, x_target, phase)
-        q_act = np.asarray(self.recorder._s["q_act"])
-        w = np.array([self.robot.manipulability(q) for q in q_act])
+        w = manipulabilities(self.robot, np.asarray(self.recorder._s["q_act"]))
         return self.recorder.build(
             method=method,
             dt=self.dt,
@@ -157,6 +156,16 @@ class ClosedLoop:
             info=info,
             notes=notes,
         )
+
+
+def manipulabilities(robot: DHChain, Q: np.ndarray) -> np.ndarray:
+    """``w(q) = sqrt(det(J Jᵀ))`` [m³] of every row of ``Q`` (N, n), vectorised."""
+    if isinstance(robot, DHChain) and robot.n >= 3:
+        from .batch import batch_kinematics
+
+        _, jac = batch_kinematics(robot, Q, backend="numpy")
+        return np.sqrt(np.maximum(np.linalg.det(jac @ jac.transpose(0, 2, 1)), 0.0))
+    return np.array([robot.manipulability(q) for q in Q])
 
 
 @dataclass(frozen=True)
