@@ -1,0 +1,182 @@
+"""Cold start: the paper's static procedure and the bounded motion (DESIGN.md §6).
+
+The motion requirements are checked on the default paper scenario (|q̇| <= 1 rad/s,
+|q̈| <= 10 rad/s², dt = 1 ms, motion mode) without and with sensor noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import short_scenario
+
+import qpik
+from qpik.cold_start import (
+    ColdStartStatus,
+    motion_cold_start,
+    nullspace_envelope,
+    plan_transition,
+    static_cold_start,
+)
+from qpik.errors import InvalidInputError
+from qpik.metrics import check_limits, compute_metrics, path_deviation
+from qpik.robots import paper_arm
+from qpik.simlog import Phase
+from qpik.simulate import simulate
+
+ROBOT = paper_arm()
+Q_HOME = np.full(5, 0.5)  # [rad]
+X_START = np.array([0.070, 0.030, 0.060])  # [m]
+EPS = 1e-4  # [m], the paper's 0.1 mm
+
+
+# ------------------------------------------------------------------------------- static mode
+def test_static_mode_reproduces_the_paper_procedure() -> None:
+    r = static_cold_start(ROBOT, Q_HOME, X_START)
+    assert r.status is ColdStartStatus.CONVERGED and r.converged
+    assert 1 <= r.iterations <= 20
+    assert r.errors.shape == (r.iterations + 1,)
+    assert r.errors[0] == pytest.approx(np.linalg.norm(X_START - ROBOT.position(Q_HOME)))
+    assert np.all(np.diff(r.errors) < 0)  # monotone, as the paper states
+    assert r.final_error < EPS
+    assert np.linalg.norm(ROBOT.position(r.q_star) - X_START) == pytest.approx(r.final_error)
+    assert r.w_before == pytest.approx(ROBOT.manipulability(Q_HOME))
+    assert r.w_after == pytest.approx(ROBOT.manipulability(r.q_star))
+    assert r.q_history is not None and r.q_history.shape == (r.iterations + 1, 5)
+    np.testing.assert_array_equal(r.q_history[-1], r.q_star)
+    assert r.duration == 0.0 and r.mode == "static"
+    same = qpik.cold_start(ROBOT, Q_HOME, X_START, mode="static")
+    np.testing.assert_allclose(same.q_star, r.q_star)
+
+
+def test_static_mode_hard_cap_and_unreachable_target() -> None:
+    capped = static_cold_start(ROBOT, Q_HOME, X_START, max_iterations=1)
+    assert capped.status is ColdStartStatus.ITERATION_CAPPED and capped.iterations == 1
+    far = static_cold_start(ROBOT, Q_HOME, [0.3, 0.0, 0.0])  # beyond the 135 mm reach
+    assert far.status is ColdStartStatus.ITERATION_CAPPED and far.iterations == 20
+    assert np.all(np.isfinite(far.q_star))
+
+
+def test_cold_start_rejects_bad_input() -> None:
+    with pytest.raises(InvalidInputError, match="q_home"):
+        qpik.cold_start(ROBOT, np.full(5, np.nan), X_START, mode="static")
+    with pytest.raises(InvalidInputError, match="mode"):
+        qpik.cold_start(ROBOT, Q_HOME, X_START, mode="teleport")
+    with pytest.raises(InvalidInputError, match="max_iterations"):
+        static_cold_start(ROBOT, Q_HOME, X_START, max_iterations=0)
+
+
+# ------------------------------------------------------------------------------- motion mode
+def test_plan_is_timed_from_the_bounds() -> None:
+    plan = plan_transition(ROBOT, Q_HOME, X_START, speed_fraction=0.8)
+    assert plan.length == pytest.approx(np.linalg.norm(X_START - ROBOT.position(Q_HOME)))
+    assert plan.ik_residual < 1e-6
+    # the duration honours the Cartesian limits derived from the joint limits
+    assert 15 / 8 * plan.length / plan.duration <= plan.speed * (1 + 1e-12)
+    slower = plan_transition(ROBOT, Q_HOME, X_START, speed_fraction=0.4)
+    assert slower.duration > plan.duration
+    assert nullspace_envelope(0.0, True) == 0.0 and nullspace_envelope(1.0, True) == 0.0
+    assert nullspace_envelope(0.5, True) == 1.0 and nullspace_envelope(1.0, False) == 1.0
+
+
+@pytest.mark.parametrize("which", ["default_log_noiseless", "default_log"])
+def test_motion_on_the_default_scenario_respects_every_joint_bound(which, request) -> None:  # type: ignore[no-untyped-def]
+    """Zero samples over any position/velocity/acceleration bound, commanded or actual, over the
+    whole run (so including the handover), and the velocity jump there <= a_max dt."""
+    log = request.getfixturevalue(which)
+    assert log.info["cold_start_status"] == "converged"
+    report = check_limits(log, ROBOT)
+    for source in ("commanded", "actual"):
+        for quantity in ("position", "velocity", "acceleration"):
+            assert report.counts[f"{quantity}_{source}"] == 0, (which, quantity, source)
+    h = log.handover_index
+    assert 0 < h < log.n_steps and log.phase[h - 1] == Phase.COLD_START
+    assert log.phase[h] == Phase.TRACKING
+    jump = np.abs(log.v_cmd[h] - log.v_cmd[h - 1])
+    assert np.all(jump <= ROBOT.limits.a_max * log.dt * (1 + 1e-9))
+
+
+def test_motion_without_noise_stays_on_the_segment_and_converges(default_log_noiseless) -> None:  # type: ignore[no-untyped-def]
+    log = default_log_noiseless
+    m = compute_metrics(log, ROBOT)
+    assert m.max_path_deviation <= EPS  # ≤ 0.1 mm from the straight segment
+    assert log.info["cold_start_final_error"] < EPS
+    assert m.sync_time is not None and m.sync_time <= log.handover_time + 0.5
+    assert m.tracking_max_true < EPS  # converged to < 0.1 mm and stays there
+    assert log.info["w_after"] > log.info["w_before"]  # the null-space term raised w
+    assert m.total_over_limits == 0  # jerk too (j_max = 1000 rad/s³), not only the bounds
+
+
+def test_motion_with_noise_converges(default_log) -> None:  # type: ignore[no-untyped-def]
+    m = compute_metrics(default_log, ROBOT)
+    assert m.sync_time is not None
+    assert m.tracking_max_true < EPS
+    # the noise reaches the path only through the filtered estimate: still well inside 0.1 mm
+    assert m.max_path_deviation < EPS
+
+
+def test_saturated_motion_slows_down_on_the_line() -> None:
+    """A timing planned for v_max = 1 rad/s executed under v_max = 0.5 rad/s: the QP's scale
+    variable slows the path (s < 1) and the end effector stays on the segment."""
+    from qpik.config import ControllerConfig
+    from qpik.controller import QPController
+    from qpik.estimator import MeasurementEstimator
+    from qpik.plant import KinematicPlant
+    from qpik.scenario import ColdStartConfig
+    from qpik.simulate import ClosedLoop
+
+    opts = ColdStartConfig(speed_fraction=1.0)
+    plan = plan_transition(ROBOT, Q_HOME, X_START, damping=opts.damping, speed_fraction=1.0)
+    cfg = ControllerConfig(scale_weight=opts.scale_weight, limits={"v_max": 0.5})
+    loop = ClosedLoop(
+        ROBOT, KinematicPlant(ROBOT, 1e-3, 5e-3, 0.0), MeasurementEstimator(), None, Q_HOME
+    )
+    result = motion_cold_start(loop, QPController(ROBOT, cfg), X_START, opts, gain=50.0, plan=plan)
+    log = loop.build_log(
+        method="saturated",
+        x_home=ROBOT.position(Q_HOME),
+        x_start=X_START,
+        handover_index=loop.k,
+        x_ref=X_START,
+        x_target=X_START,
+        phase=Phase.TRACKING,
+    )
+    assert result.converged
+    assert log.scale.min() < 0.95  # it did slow down
+    assert result.duration > plan.duration
+    assert path_deviation(log).max() <= EPS
+    tight = ROBOT.with_limits(ROBOT.limits.with_overrides(v_max=0.5))
+    counts = check_limits(log, tight).counts
+    assert counts["velocity_commanded"] == counts["acceleration_commanded"] == 0
+
+
+def test_time_cap_gives_a_status_and_the_run_continues() -> None:
+    sc = short_scenario(cold_start={"time_cap": 0.2}, plant={"noise_std": 0.0})
+    log = simulate(sc)
+    assert log.info["cold_start_status"] == "time_capped"
+    assert log.handover_index == 200
+    assert check_limits(log, ROBOT).counts["velocity_commanded"] == 0
+    assert np.all(np.isfinite(log.q_cmd))
+
+
+def test_linear_handover_option() -> None:
+    """The paper's linear interpolation of λ and k at the handover: bounds still hold."""
+    sc = short_scenario(cold_start={"handover": "linear", "blend_time": 0.1})
+    log = simulate(sc)
+    counts = check_limits(log, ROBOT).counts
+    assert all(
+        counts[f"{q}_{s}"] == 0
+        for q in ("velocity", "acceleration")
+        for s in ("commanded", "actual")
+    )
+    h = log.handover_index
+    assert np.all(np.abs(log.v_cmd[h] - log.v_cmd[h - 1]) <= 10.0 * 1e-3 * (1 + 1e-9))
+
+
+def test_standalone_motion_cold_start_returns_its_log() -> None:
+    r = qpik.cold_start(ROBOT, Q_HOME, X_START, mode="motion", lag=5e-3)
+    assert r.converged and r.mode == "motion"
+    assert r.log is not None and r.log.n_steps == r.iterations
+    assert r.duration == pytest.approx(r.iterations * 1e-3)
+    assert np.linalg.norm(ROBOT.position(r.q_star) - X_START) < EPS
+    assert r.errors.shape == (r.iterations + 1,)
