@@ -15,6 +15,17 @@ fails (raises, reports failure, returns NaN or a point outside the box), it fall
 closed-form step scaled uniformly into the box about the box point nearest zero,
 ``v = c + α (v_dls − c)`` with the largest ``α ∈ [0, 1]`` that fits, and says so in the status.
 :class:`DLSController` is the unbounded closed-form reference path.
+
+Unreachable commands
+--------------------
+Both controllers flag a step whose task command no joint motion can serve, to first order,
+within the position limits (:func:`task_progress_ratio`): the commanded direction ``u`` is
+(nearly) orthogonal to ``J P`` where ``P`` frees every joint not pressed against a position
+limit. That is the first-order optimality condition of ``min ‖x_d − x(q)‖`` over the joint
+range, so in the closed loop (``u = K (x_d − x̂)``) the flag comes up when the arm has
+converged to the closest reachable point of a target it cannot reach (stretched toward it, or
+blocked by a position limit) — or is stuck on a singular saddle (fully stretched with the target
+on its axis, ``k = 0``). The command stays finite and inside the box; only the status changes.
 """
 
 from __future__ import annotations
@@ -39,6 +50,10 @@ from .solvers import QP, QPSolver, make_solver
 ACTIVE_TOL = 1e-9
 #: a solver point farther than this outside the box counts as a solver failure [rad/s]
 BOX_VIOLATION_TOL = 1e-6
+#: a step is "unreachable" when ``task_progress_ratio`` is below this [1] (see module doc)
+UNREACHABLE_RATIO = 1e-2
+#: largest distance to a position limit at which a joint counts as pressed against it [rad]
+PRESSED_TOL = 1e-6
 
 
 class StepStatus(Enum):
@@ -46,7 +61,12 @@ class StepStatus(Enum):
 
     OPTIMAL = "optimal"  #: QP solved, no joint bound active, task not scaled
     BOUND_LIMITED = "bound_limited"  #: QP solved with a joint bound active or task scaled
-    FALLBACK = "fallback"  #: solver failed; closed form scaled into the box
+    #: a solver failed; a substitute inside the box was used: the closed form scaled into the
+    #: box, or (strict form, only stage 2 failed) stage 1's solution. ``message`` says which.
+    FALLBACK = "fallback"
+    #: solved (no fallback), but the task command is not achievable from here to first order
+    #: within the position limits (module doc); takes precedence over BOUND_LIMITED/OPTIMAL
+    UNREACHABLE = "unreachable"
 
 
 @dataclass(frozen=True)
@@ -72,6 +92,9 @@ class StepResult:
         Wall time of the whole step [s].
     message : str
         Solver message when the fallback was used.
+    unreachable : bool
+        The task command is not achievable to first order within the position limits (module
+        doc). Also set on FALLBACK steps, whose status does not show it.
     """
 
     v: np.ndarray
@@ -83,16 +106,58 @@ class StepResult:
     w: float
     solve_time: float
     message: str = ""
+    unreachable: bool = False
 
 
 def scale_into_box(v: np.ndarray, box: JointBox) -> np.ndarray:
-    """``c + α (v − c)``, ``c`` the box point nearest 0, ``α ∈ [0, 1]`` largest that fits."""
+    """``c + α (v − c)``, ``c`` the box point nearest 0, ``α ∈ [0, 1]`` largest that fits.
+
+    A non-finite ``v`` gives ``c`` (brake toward rest as fast as the box allows).
+    """
     c = box.clip(np.zeros_like(v))
+    if not np.all(np.isfinite(v)):
+        return c
     d = v - c
     with np.errstate(divide="ignore", invalid="ignore"):
         room = np.where(d > 0, (box.hi - c) / d, np.where(d < 0, (box.lo - c) / d, np.inf))
     alpha = float(min(1.0, np.min(room))) if room.size else 1.0
     return box.clip(c + max(alpha, 0.0) * d)
+
+
+def task_progress_ratio(
+    jac: np.ndarray,
+    u: np.ndarray,
+    q: np.ndarray,
+    limits: JointLimits,
+    dt: float,
+) -> float:
+    r"""How much of the task command ``u`` the joints can serve, to first order, in ``[0, 1]``.
+
+    .. math::
+
+        \rho = \frac{\|P\,J^T u\|}{\|J\|_F\,\|u\|},
+
+    ``P`` zeroing the joints pressed against a position limit in the direction ``Jᵀu`` asks for
+    (within ``min(a_max dt², PRESSED_TOL)`` of ``q_max`` and ``(Jᵀu)_i > 0``, or of ``q_min``
+    and ``< 0``; beyond a limit counts as pressed). The braking bound lets a joint pushed
+    outward land on its limit exactly (to rounding), so the margin only absorbs rounding and
+    slow final approaches. ``ρ = 1`` for ``u = 0``; ``ρ = 0`` when
+    ``J = 0``. ``ρ`` is the cosine-like measure of the best first-order descent of
+    ``‖u − J v‖`` over the free joints; ``ρ → 0`` at a stationary point of the task error.
+    """
+    nu = float(np.linalg.norm(u))
+    if nu == 0.0:
+        return 1.0
+    nj = float(np.linalg.norm(jac))
+    if nj == 0.0:
+        return 0.0
+    g = jac.T @ u
+    quantum = np.minimum(limits.a_max * dt * dt, PRESSED_TOL)
+    pressed = ((g > 0.0) & (q >= limits.q_max - quantum)) | (
+        (g < 0.0) & (q <= limits.q_min + quantum)
+    )
+    g = np.where(pressed, 0.0, g)
+    return float(np.linalg.norm(g)) / (nj * nu)
 
 
 class _Base:
@@ -139,6 +204,10 @@ class _Base:
         x, jac = self.robot.position_and_jacobian(q)
         return x, jac, float("nan"), None
 
+    def _unreachable(self, jac: np.ndarray, u: np.ndarray, q: np.ndarray) -> bool:
+        ratio = task_progress_ratio(jac, u, q, self.limits, self.config.dt)
+        return ratio < UNREACHABLE_RATIO
+
 
 class DLSController(_Base):
     """Closed-form reference: ``v = dls_step(J, u, λ, z)``, no bounds (DESIGN.md §3)."""
@@ -165,15 +234,17 @@ class DLSController(_Base):
             z = k * grad
         v = _dls(jac, u, lam, z)
         box = JointBox.unbounded(self.n)
+        unreachable = self._unreachable(jac, u, q)
         return StepResult(
             v,
-            StepStatus.OPTIMAL,
+            StepStatus.UNREACHABLE if unreachable else StepStatus.OPTIMAL,
             box,
             np.zeros(self.n, bool),
             1.0,
             x,
             w,
             time.perf_counter() - t0,
+            unreachable=unreachable,
         )
 
 
@@ -263,18 +334,28 @@ class QPController(_Base):
         if z is None:
             z = k * grad
         box = self.box(q, v_prev, a_prev)
-        v, scale, message = self._solve(jac, u, z, lam, box, G, h, u_s, W)  # type: ignore[arg-type]
+        v, scale, message, fallback = self._solve(jac, u, z, lam, box, G, h, u_s, W)  # type: ignore[arg-type]
         if v is None:
+            # The feed-forward u_s is not applied by the fallback: report s = 0 so that a path
+            # clock driven by s (motion cold start) waits while the feedback holds the arm.
             v = scale_into_box(_dls(jac, u, lam, z), box)
-            status = StepStatus.FALLBACK
-            scale = 1.0
+            scale = 1.0 if u_s is None else 0.0
+            fallback = True
         else:
             v = box.clip(v)
-            status = StepStatus.OPTIMAL
+        unreachable = self._unreachable(jac, u if u_s is None else u + u_s, q)
         active = (v <= box.lo + ACTIVE_TOL) | (v >= box.hi - ACTIVE_TOL)
-        if status is StepStatus.OPTIMAL and (active.any() or scale < 1.0 - 1e-9):
+        if fallback:
+            status = StepStatus.FALLBACK
+        elif unreachable:
+            status = StepStatus.UNREACHABLE
+        elif active.any() or scale < 1.0 - 1e-9:
             status = StepStatus.BOUND_LIMITED
-        return StepResult(v, status, box, active, scale, x, w, time.perf_counter() - t0, message)
+        else:
+            status = StepStatus.OPTIMAL
+        return StepResult(
+            v, status, box, active, scale, x, w, time.perf_counter() - t0, message, unreachable
+        )
 
     # ----------------------------------------------------------------- internals
     def _run(self, solver: QPSolver, qp: QP) -> tuple[np.ndarray | None, str]:
@@ -306,7 +387,8 @@ class QPController(_Base):
         h: np.ndarray | None,
         u_s: np.ndarray | None,
         W: np.ndarray | None,
-    ) -> tuple[np.ndarray | None, float, str]:
+    ) -> tuple[np.ndarray | None, float, str, bool]:
+        """``(v, s, message, stage1_only)``; ``v`` None when the closed-form fallback is due."""
         n = self.n
         cfg = self.config
         s = 1.0
@@ -337,9 +419,10 @@ class QPController(_Base):
                 )
                 xs, msg = self._run(self.solver, qp)
                 if xs is None:
-                    return None, 1.0, msg
+                    return None, 1.0, msg, True
                 x, s = xs[:n], float(np.clip(xs[n], 0.0, 1.0))
-        return x, s, msg
+        # a message with a solution means the strict form's stage 2 failed (stage 1 kept)
+        return x, s, msg, x is not None and bool(msg)
 
     def _solve_priority(
         self,
@@ -366,4 +449,6 @@ class QPController(_Base):
         v2, msg = self._run(
             self._stage2, strict_stage2_qp(jac, jac @ v1, z, box, tolerance=tol, G=G, h=h)
         )
-        return (v1, msg) if v2 is None else (v2, "")
+        if v2 is None:
+            return v1, f"strict stage 2 failed, stage 1 solution used: {msg}"
+        return v2, ""

@@ -50,7 +50,17 @@ def dls_step(
 
 
 def _dls(J: np.ndarray, u: np.ndarray, lam: float, z: np.ndarray) -> np.ndarray:
-    """Unchecked :func:`dls_step`: ``z + J_λ (u − J z)`` (the same formula, one solve)."""
+    """Unchecked :func:`dls_step`: ``z + J_λ (u − J z)`` (the same formula, one solve).
+
+    ``J Jᵀ + λ² I`` is singular only for ``λ = 0`` at a singular configuration; there the
+    minimum-norm solution of the 3x3 system is used, which gives the undamped pseudo-inverse
+    step ``z + J⁺ (u − J z)`` (the ``λ → 0`` limit), never an exception.
+    """
     a = J @ J.T
     a[np.diag_indices_from(a)] += lam * lam
-    return z + J.T @ np.linalg.solve(a, u - J @ z)
+    r = u - J @ z
+    try:
+        y = np.linalg.solve(a, r)
+    except np.linalg.LinAlgError:
+        y = np.linalg.lstsq(a, r, rcond=None)[0]
+    return z + J.T @ y

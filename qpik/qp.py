@@ -31,8 +31,10 @@ from .solvers import QP
 
 
 def objective_scale(J: np.ndarray, damping: float) -> float:
-    """Normalisation ``κ = ‖J‖_F² + λ²`` [m²] of the objective."""
-    return float(np.sum(J * J) + damping * damping)
+    """Normalisation ``κ = ‖J‖_F² + λ²`` [m²] of the objective (1 when both vanish: ``J = 0``,
+    ``λ = 0``, e.g. a chain of zero-length links, where the objective is identically 0)."""
+    kappa = float(np.sum(J * J) + damping * damping)
+    return kappa if kappa > 0.0 else 1.0
 
 
 def weighted_qp(
