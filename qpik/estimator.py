@@ -1,6 +1,7 @@
 r"""End-effector estimators ``x̂`` for the feedback law ``u = ẋ_d + K (x_d − x̂)`` (DESIGN.md §7).
 
-Two estimators share one small interface (``reset(q0)``, ``predict(v)``, ``correct(x_meas)``):
+Two estimators share one small interface (``reset(q0)``, ``predict(v)``, ``correct(x_meas)``,
+and ``without_measurement()`` for a sample whose measurement is missing, i.e. not finite):
 
 * :class:`MeasurementEstimator` — ``x̂ = x_meas`` (the paper's raw feedback).
 * :class:`FusionEstimator` — the model prediction fused with the measurement. The controller
@@ -55,16 +56,24 @@ class Estimator(Protocol):
 
 
 class MeasurementEstimator:
-    """``x̂ = x_meas``: feedback straight from the sensor."""
+    """``x̂ = x_meas``: feedback straight from the sensor; a missing sample holds the last one."""
+
+    def __init__(self) -> None:
+        self._last: np.ndarray | None = None
 
     def reset(self, q0: np.ndarray) -> None:
-        return None
+        self._last = None
 
     def predict(self, v: np.ndarray) -> None:
         return None
 
     def correct(self, x_meas: np.ndarray) -> np.ndarray:
-        return np.asarray(x_meas, dtype=float).copy()
+        self._last = np.asarray(x_meas, dtype=float).copy()
+        return self._last.copy()
+
+    def without_measurement(self) -> np.ndarray | None:
+        """The last good measurement [m] (None before the first one)."""
+        return None if self._last is None else self._last.copy()
 
 
 class FusionEstimator:
@@ -109,6 +118,10 @@ class FusionEstimator:
     def prediction(self) -> np.ndarray:
         """``x_pred = x(q̂_a)`` (3,) [m]."""
         return self.robot.position(self._q_act)  # type: ignore[attr-defined]
+
+    def without_measurement(self) -> np.ndarray:
+        """``x̂ = x_pred + b`` with the bias kept: the model predicts through a missing sample."""
+        return self.prediction() + self.bias
 
     def correct(self, x_meas: np.ndarray) -> np.ndarray:
         x_pred = self.prediction()

@@ -28,7 +28,8 @@ from .cold_start import ColdStartResult, motion_cold_start, smoothstep, static_c
 from .config import ControllerConfig
 from .errors import ConfigError
 from .estimator import Estimator, make_estimator
-from .plant import KinematicPlant, Plant
+from .plant import Plant
+from .plants import make_plant
 from .robots import DHChain
 from .scenario import Scenario
 from .simlog import LogRecorder, Phase, SimLog
@@ -75,6 +76,8 @@ class ClosedLoop:
         self.recorder = LogRecorder()
         self.progress = progress
         self._obs: tuple[np.ndarray, np.ndarray] | None = None
+        self._x_hat: np.ndarray | None = None
+        self.missing_measurements = 0  #: samples whose measurement was not finite
 
     @property
     def t(self) -> float:
@@ -82,10 +85,28 @@ class ClosedLoop:
         return self.k * self.dt
 
     def observe(self) -> np.ndarray:
-        """Measure once at this sample and return the estimate ``x̂`` (3,) [m]."""
+        """Measure once at this sample and return the estimate ``x̂`` (3,) [m].
+
+        A measurement with a NaN or inf is a missing sample: it is logged as measured, not
+        fused, and counted in :attr:`missing_measurements`. The estimate then comes from the
+        estimator's ``without_measurement()`` (the fusion estimator predicts with its model and
+        keeps its bias), else it holds the last estimate, else (no sample yet) it is the model
+        ``x(q_cmd)`` of the commanded position.
+        """
         if self._obs is None:
-            x_meas = self.plant.measure(self.rng)
-            self._obs = (x_meas, self.estimator.correct(x_meas))
+            x_meas = np.asarray(self.plant.measure(self.rng), dtype=float)
+            if np.all(np.isfinite(x_meas)):
+                x_hat = self.estimator.correct(x_meas)
+            else:
+                self.missing_measurements += 1
+                coast = getattr(self.estimator, "without_measurement", None)
+                x_hat = coast() if coast is not None else None
+                if x_hat is None:
+                    x_hat = self._x_hat
+                if x_hat is None:
+                    x_hat = self.robot.position(self.q_cmd)
+            self._x_hat = np.asarray(x_hat, dtype=float).copy()
+            self._obs = (x_meas, self._x_hat)
         return self._obs[1]
 
     def _record_state(self, x_ref: np.ndarray, x_target: np.ndarray, phase: Phase) -> None:
@@ -210,7 +231,7 @@ class Setup:
     def new_loop(self, progress: Any = None) -> ClosedLoop:
         """A fresh loop at ``q_home`` with the scenario's plant, estimator and seeded noise."""
         p = self.scenario.plant
-        plant = KinematicPlant(self.robot, self.dt, lag=p.lag, noise_std=p.noise_std)
+        plant = make_plant(p, self.robot, self.dt)
         est = make_estimator(p.estimator, self.robot, self.dt, p.lag, p.estimator_time_constant)
         rng = np.random.default_rng(self.scenario.seed)
         return ClosedLoop(self.robot, plant, est, rng, self.q_home, progress)
