@@ -15,6 +15,7 @@ from .errors import (
     SolverError,
     SolverNotFoundError,
 )
+from .metrics import check_limits
 from .solvers import available_solvers
 
 __version__ = "0.1.0"
@@ -37,6 +38,7 @@ __all__ = [
     "StepStatus",
     "__version__",
     "available_solvers",
+    "check_limits",
     "cold_start",
     "dls_step",
     "joint_box",
