@@ -99,11 +99,16 @@ class PlantConfig(BaseModel):
 
     model_config = _FROZEN
 
-    kind: Literal["kinematic"] = "kinematic"
+    kind: Literal["kinematic", "mujoco"] = "kinematic"
     lag: float = Field(0.005, ge=0.0)  # T_d [s]
     noise_std: float = Field(0.0005, ge=0.0)  # σ per axis [m]
     estimator: Literal["fusion", "measurement"] = "fusion"
     estimator_time_constant: float = Field(0.5, gt=0.0)  # τ_b [s]
+    # kind = "mujoco" (qpik.plants.MujocoPlant); lag is then also the servo time constant
+    actuator: Literal["velocity", "position"] = "velocity"  # servo kind
+    substeps: int = Field(4, ge=1)  # physics steps per control period [1]
+    gravity: bool = True
+    gravity_compensation: bool = True  # MuJoCo gravcomp on every body
 
     @field_validator("lag", "noise_std", "estimator_time_constant")
     @classmethod
@@ -190,6 +195,11 @@ class Scenario(BaseModel):
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
     methods: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
+    @field_validator("plant", mode="before")
+    @classmethod
+    def _plant_kind(cls, value: Any) -> Any:
+        return {"kind": value} if isinstance(value, str) else value  # plant = "mujoco"
+
     # ---------------------------------------------------------------- loading
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, where: str = "scenario") -> Scenario:
@@ -219,6 +229,10 @@ class Scenario(BaseModel):
     # --------------------------------------------------------------- building
     def build_robot(self) -> DHChain:
         """The arm, from the ``[robot]`` table (``ConfigError`` naming ``robot``)."""
+        if "mjcf" in self.robot:  # a user's MuJoCo model (qpik.plants.robot_from_table)
+            from .plants import robot_from_table
+
+            return robot_from_table(self.robot)  # type: ignore[return-value]
         return from_table(self.robot)
 
     def home(self, robot: DHChain) -> np.ndarray:
@@ -268,6 +282,8 @@ class Scenario(BaseModel):
 def chain_reach(robot: DHChain) -> float:
     """Upper bound of the distance from the base to the end effector [m]: the sum of the link
     translations ``Σ sqrt(a_i² + d_i²)`` plus the tool offset."""
+    if not isinstance(robot, DHChain):  # e.g. qpik.plants.MujocoRobot
+        return float(robot.reach())
     links = sum(math.hypot(r.a, r.d) for r in robot.rows)
     return float(links + np.linalg.norm(robot.tool[:3, 3]))
 
