@@ -1,0 +1,295 @@
+"""Shared helpers of the experiment scripts.
+
+Every experiment module ``experiments.NAME`` has ``run(out_dir, quick, **kw) -> dict`` (a
+JSON-ready dict of what it measured, with the figure files it wrote under ``"figures"``) and runs
+alone as ``python -m experiments.NAME --out DIR [--quick] [--jobs N] [--backend NAME]``
+(:func:`main`).
+
+Parallel work goes through :func:`parallel`, i.e. ``joblib.Parallel`` with a selectable backend:
+``loky`` (default, local processes), ``threading``, ``multiprocessing``, ``sequential``, or a
+cluster: ``dask`` (needs ``dask[distributed]``; connects to ``$DASK_SCHEDULER_ADDRESS`` or starts
+a local cluster) and ``ray`` (needs ``ray``; connects to ``$RAY_ADDRESS`` or starts locally).
+The same experiment code runs unchanged on any of them.
+
+Units: the API is SI (m, rad, s); figures and tables show mm where the paper does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from qpik.errors import ConfigError, MissingDependencyError
+from qpik.metrics import compute_metrics
+from qpik.scenario import Scenario, load_scenario
+from qpik.simlog import SimLog
+
+#: the paper's three methods (its Figs. 3-5): Cold-Start, direct LM, joint-space quintic
+PAPER_METHODS = ("paper", "lm", "quintic")
+#: every method we compare, ours first
+ALL_METHODS = ("qpik", "paper", "paper_motion", "lm", "lm_loop", "quintic", "ruckig", "mink")
+#: total reach of the paper arm, L1 + L2 + L3 + L4 [m] (a length scale for normalised readings)
+PAPER_REACH = 0.135
+#: joblib backends accepted by :func:`parallel`
+BACKENDS = ("loky", "threading", "multiprocessing", "sequential", "dask", "ray")
+
+#: plot style of each method: (colour, line style, label)
+STYLE: dict[str, tuple[str, str, str]] = {
+    "qpik": ("black", "-", "qpik (QP, bounded motion cold start)"),
+    "paper": ("tab:blue", "-", "paper Cold-Start (static DLS, jump to q*)"),
+    "paper_motion": ("tab:cyan", "-.", "paper iterations executed as motion"),
+    "paper_measurement": ("tab:purple", ":", "paper Cold-Start, raw measurement feedback"),
+    "lm": ("tab:red", "--", "direct LM IK"),
+    "lm_loop": ("tab:pink", "--", "LM IK + joint-space P loop"),
+    "quintic": ("tab:green", ":", "joint-space quintic"),
+    "ruckig": ("tab:olive", ":", "Ruckig (jerk-limited, joint space)"),
+    "mink": ("tab:orange", "-.", "mink differential IK"),
+}
+
+
+def style(method: str) -> dict[str, Any]:
+    """``plot`` keyword arguments (colour, line style, label) of ``method``."""
+    color, ls, label = STYLE.get(method, ("gray", "-", method))
+    return {"color": color, "linestyle": ls, "label": label}
+
+
+# --------------------------------------------------------------------------- scenario
+def default_scenario(quick: bool = False, **tables: Any) -> Scenario:
+    """The packaged default scenario, with ``tables`` merged in (:meth:`Scenario.replace`).
+
+    ``quick`` shortens the tracking phase to 1 s (CI); everything else is unchanged.
+    """
+    sc = load_scenario()
+    if quick:
+        tables = {**tables, "tracking": {**tables.get("tracking", {}), "duration": 1.0}}
+    return sc.replace(**tables) if tables else sc
+
+
+@dataclass(frozen=True)
+class MethodRun:
+    """One simulated method: its log, or why it did not run (a missing optional dependency)."""
+
+    method: str
+    log: SimLog | None
+    skipped: str = ""
+    wall_time: float = 0.0
+
+
+def simulate_one(scenario: Scenario, method: str, name: str | None = None) -> MethodRun:
+    """Simulate ``method`` on ``scenario``; a missing optional dependency gives a skipped run.
+
+    Any other error propagates: nothing fails silently.
+    """
+    from qpik.simulate import simulate
+
+    t0 = time.perf_counter()
+    try:
+        log = simulate(scenario, method)
+    except MissingDependencyError as exc:
+        return MethodRun(name or method, None, f"skipped: {exc}")
+    return MethodRun(name or method, log, "", time.perf_counter() - t0)
+
+
+def run_methods(
+    scenario: Scenario,
+    methods: Iterable[str | tuple[str, str, Scenario]],
+    *,
+    jobs: int = 1,
+    backend: str = "loky",
+) -> dict[str, MethodRun]:
+    """Simulate several methods in parallel.
+
+    ``methods`` holds method names (run on ``scenario``) or ``(name, method, scenario)`` triples
+    (a variant under its own name). Returns ``{name: MethodRun}`` in the given order.
+    """
+    tasks = [(m, m, scenario) if isinstance(m, str) else m for m in methods]
+    runs = parallel(
+        [(simulate_one, (sc, method, name)) for name, method, sc in tasks], jobs, backend
+    )
+    return {r.method: r for r in runs}
+
+
+# --------------------------------------------------------------------------- parallel
+@contextlib.contextmanager
+def backend_context(backend: str) -> Iterator[str]:
+    """Make ``backend`` usable by joblib (register dask/ray); yields the joblib backend name."""
+    if backend not in BACKENDS:
+        raise ConfigError(f"backend={backend!r} is not supported; choose one of {list(BACKENDS)}")
+    if backend == "dask":
+        try:
+            from dask.distributed import Client  # registers joblib's "dask" backend
+        except ImportError as exc:
+            raise MissingDependencyError(
+                "backend='dask' needs dask.distributed: pip install 'dask[distributed]'"
+            ) from exc
+        address = os.environ.get("DASK_SCHEDULER_ADDRESS")
+        with Client(address) if address else Client(processes=True) as client:
+            del client
+            yield "dask"
+        return
+    if backend == "ray":
+        try:
+            import ray
+            from ray.util.joblib import register_ray
+        except ImportError as exc:
+            raise MissingDependencyError("backend='ray' needs ray: pip install ray") from exc
+        register_ray()
+        if not ray.is_initialized():
+            ray.init(address=os.environ.get("RAY_ADDRESS"))
+        yield "ray"
+        return
+    yield backend
+
+
+def parallel(
+    tasks: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]],
+    jobs: int = 1,
+    backend: str = "loky",
+) -> list[Any]:
+    """``[f(*args) for f, args in tasks]`` through ``joblib.Parallel`` (module doc).
+
+    ``jobs = 1`` or one task runs in this process (no worker start-up); ``jobs = -1`` uses every
+    core.
+    """
+    if jobs == 1 or len(tasks) <= 1 or backend == "sequential":
+        return [f(*args) for f, args in tasks]
+    from joblib import Parallel, delayed
+
+    with backend_context(backend) as name:
+        return list(Parallel(n_jobs=jobs, backend=name)(delayed(f)(*a) for f, a in tasks))
+
+
+# --------------------------------------------------------------------------- metrics
+def metrics_dict(log: SimLog, scenario: Scenario) -> dict[str, Any]:
+    """DESIGN §8 metrics of ``log`` as a JSON-ready dict (SI units, see :mod:`qpik.metrics`)."""
+    m = compute_metrics(
+        log,
+        scenario.build_robot(),
+        sync_tolerance=scenario.metrics.sync_tolerance,
+        window_skip=scenario.metrics.window_skip,
+    )
+    d = m.to_dict()
+    d["total_over_limits"] = m.total_over_limits
+    return jsonable(d)
+
+
+def peak_speed(log: SimLog, start: int = 0, stop: int | None = None) -> float:
+    """``max_{k,i} |v_cmd,k,i|`` over steps ``start..stop`` [rad/s]."""
+    v = log.v_cmd[start:stop]
+    return float(np.max(np.abs(v))) if v.size else math.nan
+
+
+def accelerations(log: SimLog) -> np.ndarray:
+    """Commanded joint accelerations ``(v_k − v_{k−1})/dt`` with rest before t = 0, (N, n)."""
+    v0 = np.vstack([np.zeros((1, log.v_cmd.shape[1])), log.v_cmd])
+    return np.diff(v0, axis=0) / log.dt
+
+
+# --------------------------------------------------------------------------- IO
+def jsonable(x: Any) -> Any:
+    """``x`` with numpy types, tuples and non-finite floats made JSON-ready (NaN/inf -> None)."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (np.integer, int)):
+        return int(x)
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(float(x)) else None
+    return x
+
+
+def write_json(path: str | Path, data: Any) -> Path:
+    """Write ``data`` as indented JSON (via :func:`jsonable`)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(jsonable(data), indent=2, ensure_ascii=False) + "\n")
+    return p
+
+
+def save_figure(fig: Any, out_dir: str | Path, name: str) -> str:
+    """Save ``fig`` as ``out_dir/name.png`` (150 dpi), close it, return the file name."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fname = f"{name}.png"
+    fig.savefig(out / fname, dpi=150, bbox_inches="tight")
+    plt.close(fig)
+    return fname
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+    """A GitHub markdown table (cells converted with ``str``; ``|`` escaped)."""
+
+    def cell(c: Any) -> str:
+        return str(c).replace("|", "\\|").replace("\n", " ")
+
+    lines = ["| " + " | ".join(cell(h) for h in header) + " |"]
+    lines.append("| " + " | ".join("---" for _ in header) + " |")
+    lines += ["| " + " | ".join(cell(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def fmt(x: Any, digits: int = 3, scale: float = 1.0) -> str:
+    """A number to ``digits`` significant digits after ``scale``; None/NaN as ``-``."""
+    if x is None:
+        return "-"
+    if isinstance(x, (bool, np.bool_)):
+        return str(bool(x))
+    if isinstance(x, (int, np.integer)):
+        return str(int(x) * scale if scale != 1.0 else int(x))
+    v = float(x) * scale
+    if not math.isfinite(v):
+        return "-"
+    return f"{v:.{digits}g}"
+
+
+# --------------------------------------------------------------------------- CLI
+def add_common_args(parser: argparse.ArgumentParser, default_out: str = "results") -> None:
+    """``--out``, ``--quick``, ``--jobs``, ``--backend``."""
+    parser.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
+    parser.add_argument("--quick", action="store_true", help="short runs for CI (< 60 s in all)")
+    parser.add_argument("--jobs", type=int, default=1, help="parallel workers (-1: every core)")
+    parser.add_argument(
+        "--backend", default="loky", choices=BACKENDS, help="joblib backend (default loky)"
+    )
+
+
+def main(run: Callable[..., dict[str, Any]], name: str, argv: Sequence[str] | None = None) -> int:
+    """Command line of one experiment: run it, write ``OUT/NAME.json``, print a summary."""
+    parser = argparse.ArgumentParser(prog=f"python -m experiments.{name}", description=run.__doc__)
+    add_common_args(parser, default_out=f"results/{name}")
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    result = run(Path(args.out), args.quick, jobs=args.jobs, backend=args.backend)
+    result.setdefault("wall_time_s", time.perf_counter() - t0)
+    path = write_json(Path(args.out) / f"{name}.json", result)
+    figs = result.get("figures", [])
+    print(f"{name}: {time.perf_counter() - t0:.1f} s, {len(figs)} figure(s), data in {path}")
+    for line in result.get("summary", []):
+        print("  " + line)
+    return 0
+
+
+def exit_main(run: Callable[..., dict[str, Any]], name: str) -> None:
+    """``sys.exit(main(run, name))`` for ``if __name__ == "__main__"``."""
+    sys.exit(main(run, name))

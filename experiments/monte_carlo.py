@@ -1,0 +1,242 @@
+"""Monte Carlo over random home poses: success rate and distributions per method.
+
+``N`` home poses ``q_home ~ U([-π/2, π/2]^5)`` (seeded ``np.random.default_rng(seed)``), each run
+with every method on the default scenario (same trajectory, noise, lag, limits), tracking for
+``tracking`` seconds after the handover. Per method:
+
+* **success** — the run synchronises (the true error stays below 0.1 mm from some time to the
+  end) *and* no commanded sample exceeds the velocity or acceleration limit;
+* distributions (median, 90th percentile, max) of the peak commanded speed [rad/s], peak
+  commanded acceleration [rad/s²] and max deviation from the straight line during the
+  transition [mm];
+* bound violations: share of runs with any commanded velocity / acceleration / position sample
+  over its limit, and the mean count of such samples.
+
+Every (pose, method) pair is one joblib task, so the experiment runs unchanged on a cluster by
+choosing the joblib backend: ``--backend dask`` (with ``DASK_SCHEDULER_ADDRESS`` set to the
+scheduler, or a local cluster) or ``--backend ray`` (with ``RAY_ADDRESS``), see
+:mod:`experiments.common`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from .common import (
+    add_common_args,
+    default_scenario,
+    fmt,
+    markdown_table,
+    metrics_dict,
+    parallel,
+    save_figure,
+    simulate_one,
+    style,
+    write_json,
+)
+
+METHODS = ("qpik", "paper", "quintic", "ruckig", "lm", "mink")
+QUICK_METHODS = ("qpik", "paper", "quintic", "lm")
+N_FULL, N_QUICK = 10, 2  # default pose counts (the full run must stay under 5 min on 2 cores)
+HOME_RANGE = np.pi / 2  # [rad], q_home ~ U(-HOME_RANGE, HOME_RANGE) per joint
+SEED = 7
+
+
+def one_run(
+    q_home: list[float], method: str, tracking: float, time_cap: float | None = None
+) -> dict[str, Any]:
+    """Simulate ``method`` from ``q_home`` [rad] and return the numbers of the module doc
+    (``time_cap`` [s] overrides the cold start's hard cap)."""
+    cap = {} if time_cap is None else {"time_cap": time_cap}
+    sc = default_scenario(
+        cold_start={"q_home": q_home, **cap},
+        tracking={"duration": tracking},
+        metrics={"window_skip": min(0.3, tracking / 2)},
+    )
+    t0 = time.perf_counter()
+    r = simulate_one(sc, method)
+    if r.log is None:
+        return {"method": method, "skipped": r.skipped}
+    m = metrics_dict(r.log, sc)
+    o = m["over_limits"]
+    return {
+        "method": method,
+        "q_home": q_home,
+        "distance_m": float(np.linalg.norm(r.log.x_home - r.log.x_start)),
+        "synchronised": m["sync_time"] is not None,
+        "peak_speed": m["peak_speed_cmd"],
+        "peak_accel": m["peak_accel_cmd"],
+        "line_deviation": m["max_path_deviation"],
+        "over_velocity": o.get("velocity_commanded", 0),
+        "over_acceleration": o.get("acceleration_commanded", 0),
+        "over_position": o.get("position_commanded", 0) + o.get("position_actual", 0),
+        "handover_time": m["handover_time"],
+        "tracking_rms": m["tracking_rms_true"],
+        "wall_time": time.perf_counter() - t0,
+    }
+
+
+def _dist(x: list[float]) -> dict[str, float | None]:
+    a = np.asarray([v for v in x if v is not None], dtype=float)
+    if a.size == 0:
+        return {"median": None, "p90": None, "max": None}
+    return {
+        "median": float(np.median(a)),
+        "p90": float(np.percentile(a, 90)),
+        "max": float(np.max(a)),
+    }
+
+
+def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per-method success rate, distributions and violation statistics."""
+    out: dict[str, Any] = {}
+    for method in dict.fromkeys(r["method"] for r in runs):
+        rs = [r for r in runs if r["method"] == method and "skipped" not in r]
+        if not rs:
+            out[method] = {"skipped": next(r["skipped"] for r in runs if r["method"] == method)}
+            continue
+        va = [r["over_velocity"] + r["over_acceleration"] == 0 for r in rs]
+        sync = [r["synchronised"] for r in rs]
+        out[method] = {
+            "runs": len(rs),
+            "success_rate": float(np.mean([s and v for s, v in zip(sync, va, strict=True)])),
+            "sync_rate": float(np.mean(sync)),
+            "within_va_limits_rate": float(np.mean(va)),
+            "peak_speed": _dist([r["peak_speed"] for r in rs]),
+            "peak_accel": _dist([r["peak_accel"] for r in rs]),
+            "line_deviation": _dist([r["line_deviation"] for r in rs]),
+            "runs_over_velocity": float(np.mean([r["over_velocity"] > 0 for r in rs])),
+            "runs_over_acceleration": float(np.mean([r["over_acceleration"] > 0 for r in rs])),
+            "runs_over_position": float(np.mean([r["over_position"] > 0 for r in rs])),
+            "mean_over_velocity_samples": float(np.mean([r["over_velocity"] for r in rs])),
+            "mean_over_acceleration_samples": float(np.mean([r["over_acceleration"] for r in rs])),
+        }
+    return out
+
+
+def table_markdown(summary: dict[str, Any]) -> str:
+    """One row per method."""
+    rows = []
+    for m, s in summary.items():
+        if "skipped" in s:
+            rows.append([m, s["skipped"]] + ["-"] * 6)
+            continue
+        rows.append(
+            [
+                m,
+                f"{s['success_rate']:.0%} ({s['runs']} runs)",
+                f"{s['sync_rate']:.0%}",
+                f"{fmt(s['peak_speed']['median'])} / {fmt(s['peak_speed']['max'])}",
+                f"{fmt(s['peak_accel']['median'])} / {fmt(s['peak_accel']['max'])}",
+                f"{fmt(s['line_deviation']['median'], scale=1e3)} / "
+                f"{fmt(s['line_deviation']['max'], scale=1e3)}",
+                f"{s['runs_over_velocity']:.0%} / {s['runs_over_acceleration']:.0%}",
+                f"{s['runs_over_position']:.0%}",
+            ]
+        )
+    return markdown_table(
+        [
+            "method",
+            "success",
+            "synchronised",
+            "peak |q̇| median / max [rad/s]",
+            "peak |q̈| median / max [rad/s²]",
+            "line deviation median / max [mm]",
+            "runs over v / a limit",
+            "runs over q limit",
+        ],
+        rows,
+    )
+
+
+def _figure(runs: list[dict[str, Any]], summary: dict[str, Any], out: Path) -> str:
+    methods = [m for m in summary if "skipped" not in summary[m]]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
+    for ax, key, scale, label in (
+        (axes[0], "peak_speed", 1.0, "peak |q̇| commanded [rad/s]"),
+        (axes[1], "peak_accel", 1.0, "peak |q̈| commanded [rad/s²]"),
+        (axes[2], "line_deviation", 1e3, "max deviation from the line [mm]"),
+    ):
+        data = [
+            [max(r[key] * scale, 1e-6) for r in runs if r["method"] == m and "skipped" not in r]
+            for m in methods
+        ]
+        parts = ax.boxplot(data, orientation="horizontal", whis=(0, 100))
+        for patch, m in zip(parts["boxes"], methods, strict=True):
+            patch.set_color(style(m)["color"])
+        ax.set_yticks(range(1, len(methods) + 1), methods, fontsize=8)
+        ax.set_xscale("log")
+        ax.set_xlabel(label + " (log)")
+        ax.grid(True, axis="x", alpha=0.3)
+    n = summary[methods[0]]["runs"] if methods else 0
+    fig.suptitle(
+        f"Monte Carlo over {n} random home poses q_home ~ U(±π/2)⁵ (whiskers: min-max)",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    return save_figure(fig, out, "monte_carlo")
+
+
+def run(
+    out_dir: str | Path,
+    quick: bool = False,
+    *,
+    jobs: int = 1,
+    backend: str = "loky",
+    n: int | None = None,
+    seed: int = SEED,
+    methods: tuple[str, ...] | None = None,
+    **_: Any,
+) -> dict[str, Any]:
+    """``n`` random home poses x every method (module doc); ``n`` defaults to 2 quick, 10 full.
+
+    ``quick`` also restricts the methods to :data:`QUICK_METHODS` and caps the cold start at 3 s.
+    """
+    out = Path(out_dir)
+    n = (N_QUICK if quick else N_FULL) if n is None else n
+    methods = (QUICK_METHODS if quick else METHODS) if methods is None else methods
+    tracking = 0.3 if quick else 0.5
+    time_cap = 3.0 if quick else None
+    rng = np.random.default_rng(seed)
+    homes = rng.uniform(-HOME_RANGE, HOME_RANGE, (n, 5))
+    tasks = [(one_run, (q.tolist(), m, tracking, time_cap)) for q in homes for m in methods]
+    runs = parallel(tasks, jobs, backend)
+    summary = summarise(runs)
+    return {
+        "n": n,
+        "seed": seed,
+        "home_range_rad": HOME_RANGE,
+        "tracking_s": tracking,
+        "time_cap_s": time_cap if time_cap is not None else default_scenario().cold_start.time_cap,
+        "methods": list(methods),
+        "summary": summary,
+        "runs": runs,
+        "markdown": table_markdown(summary),
+        "figures": [_figure(runs, summary, out)],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: ``--out DIR [--quick] [--n N] [--seed S] [--jobs J] [--backend B]``."""
+    parser = argparse.ArgumentParser(prog="python -m experiments.monte_carlo", description=__doc__)
+    add_common_args(parser, default_out="results/monte_carlo")
+    parser.add_argument("--n", type=int, default=None, help="number of home poses")
+    parser.add_argument("--seed", type=int, default=SEED, help="seed of the home poses")
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    res = run(args.out, args.quick, jobs=args.jobs, backend=args.backend, n=args.n, seed=args.seed)
+    write_json(Path(args.out) / "monte_carlo.json", res)
+    print(f"monte_carlo: {time.perf_counter() - t0:.1f} s, N = {res['n']}")
+    print(res["markdown"])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
