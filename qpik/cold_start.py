@@ -36,7 +36,11 @@ would still have to travel from ``q_home`` to ``q*``. In SI units the paper's ``
 * Handover: when the path is done and ``‖x_start − x̂‖ < ε`` (or at the hard ``time_cap``,
   status :attr:`ColdStartStatus.TIME_CAPPED`) tracking starts from the current state, so the
   joint velocity is continuous and its change bounded by ``a_max dt`` (the box). The trajectory
-  clock ramps in from rest (:class:`~qpik.trajectory.TimeWarp`). ``λ`` and ``k`` move from
+  clock ramps in from rest (:class:`~qpik.trajectory.TimeWarp`). After a time cap the tracking
+  controller takes over from wherever the arm is: still inside the joint box, but no longer on
+  the segment. The plan's duration is known up front (``info["planned_duration_exceeds_cap"]``);
+  one slow point of the segment (near a singularity) slows the whole segment, since the timing
+  uses the worst point. ``λ`` and ``k`` move from
   their cold-start values to the tracking controller's over ``blend_time``: smoothly
   (``"smooth"``, smoothstep) or linearly (``"linear"``, the paper's interpolation; then ``ρ``
   does not fall at the end and ``k`` is interpolated from its cold-start value).
@@ -364,6 +368,7 @@ def motion_cold_start(
         "segment_length": plan.length,
         "planning_ik_residual": plan.ik_residual,
         "path_progress": tau / T,
+        "planned_duration_exceeds_cap": T > options.time_cap,
     }
     return ColdStartResult(
         "motion",

@@ -14,8 +14,10 @@ The same code serves every method. Definitions (``dt`` the control period, ``N``
   the rounding of the finite differences: ``tol = 1e-9·limit + 8·ε·max(1, max|q|)·2^r / dt^r``
   (``r`` = 0, 1, 2, 3 for position, velocity, acceleration, jerk; ``ε`` machine epsilon).
 * **Path deviation** — distance of the actual end effector to the closed segment
-  ``[x_home, x_start]`` over the transition: samples ``0..handover`` when the method has a
-  transition phase, otherwise samples ``0..sync`` (the whole run if it never synchronises).
+  ``[x_home, x_start]`` over the transition: samples ``0..k`` with ``k`` the first sample at or
+  after the handover where the true error is below ``sync_tolerance`` (the arm has *arrived*;
+  this covers the lag after a teleport or a joint-space move, and methods without a transition
+  phase), else the synchronisation sample, else the whole run.
 * **Synchronisation time** — the first time after which the true error
   ``‖x_target − x_act‖`` stays below ``sync_tolerance`` (default 0.1 mm) to the end of the run;
   ``None`` if it does not.
@@ -243,8 +245,11 @@ def sync_index(log: SimLog, tolerance: float = SYNC_TOLERANCE) -> int | None:
 
 def transition_slice(log: SimLog, tolerance: float = SYNC_TOLERANCE) -> slice:
     """Samples of the transition (see module doc)."""
-    if log.handover_index > 0:
-        return slice(0, log.handover_index + 1)
+    h = log.handover_index
+    err = np.linalg.norm(log.error_true[h:], axis=1)
+    arrived = np.flatnonzero(err < tolerance)
+    if arrived.size:
+        return slice(0, h + int(arrived[0]) + 1)
     k = sync_index(log, tolerance)
     return slice(0, log.t.shape[0] if k is None else k + 1)
 

@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.config)
     names = args.method or [scenario.method]
     if "all" in names:
-        names = available_methods()
+        names = ["qpik"] + [m for m in available_methods() if m != "qpik"]
     robot = scenario.build_robot()
     results = []
     for name in names:
