@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from conftest import short_scenario
 
+from qpik.controller import StepStatus
 from qpik.errors import ConfigError
 from qpik.scenario import Scenario, load_scenario
 from qpik.simlog import Phase
@@ -32,7 +33,7 @@ def test_log_is_consistent(default_log) -> None:  # type: ignore[no-untyped-def]
     h = log.handover_index
     assert np.all(log.phase[:h] == Phase.COLD_START) and np.all(log.phase[h:] == Phase.TRACKING)
     np.testing.assert_allclose(log.x_target[:h], np.tile(log.x_start, (h, 1)))
-    assert set(log.status) <= {"optimal", "bound_limited", "fallback"}
+    assert set(log.status) <= {s.value for s in StepStatus}
     assert np.all(log.compute_time > 0)
     assert log.n_steps == h + 3000  # tracking.duration = 3 s at dt = 1 ms
 
