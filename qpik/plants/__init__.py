@@ -5,7 +5,8 @@
 * :class:`MujocoRobot` — the controller's kinematics (``J`` from ``mj_jacSite``, the analytic
   kinematic Hessian, ``∇w``) of a user's MJCF model.
 * :func:`make_plant` — the plant a scenario's ``[plant]`` table asks for.
-* :class:`RecordingPlant` — wraps a plant and keeps its per-step samples (tests, figures).
+* :class:`RecordingPlant`, :func:`simulate_recorded` — a run that also keeps the plant's
+  per-step samples (the measured ``qvel``; tests, figures).
 
 ``mujoco`` (the ``qpik[mujoco]`` extra) is imported only when one of these is built.
 """
@@ -13,7 +14,7 @@
 from .factory import PLANTS, make_plant
 from .model import MjcfSource, MujocoRobot, robot_from_table
 from .mujoco import MujocoPlant, Servo
-from .recording import RecordingPlant
+from .recording import RecordingPlant, simulate_recorded
 
 __all__ = [
     "PLANTS",
@@ -24,4 +25,5 @@ __all__ = [
     "Servo",
     "make_plant",
     "robot_from_table",
+    "simulate_recorded",
 ]

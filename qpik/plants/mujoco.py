@@ -445,15 +445,101 @@ class MujocoPlant:
             out[k] = d.qvel[self.chain.dof]
         return out
 
+    def velocity_torques(self, q: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        r"""Coriolis and centrifugal torques :math:`c(q, \dot q)` (N, n) [N·m] on the
+        controlled joints at samples ``q``, ``qvel`` (N, n): MuJoCo's ``qfrc_bias`` at
+        ``(q, qvel)`` minus it at ``(q, 0)`` (the gravity part)."""
+        mj, m = self._mj, self.model
+        d = mj.MjData(m)
+        dof = self.chain.dof
+        out = []
+        for qk, vk in zip(np.atleast_2d(q), np.atleast_2d(qvel), strict=True):
+            d.qpos[self.chain.qpos] = qk
+            mj.mj_fwdPosition(m, d)
+            d.qvel[dof] = vk
+            mj.mj_fwdVelocity(m, d)
+            moving = d.qfrc_bias[dof].copy()
+            d.qvel[:] = 0.0
+            mj.mj_fwdVelocity(m, d)
+            out.append(moving - d.qfrc_bias[dof])
+        return np.array(out)
+
+    def joint_inertias(self, q: np.ndarray) -> np.ndarray:
+        """Diagonal joint-space inertia :math:`M_{jj}(q)` (N, n) [kg·m²] at samples ``q``."""
+        mj, m = self._mj, self.model
+        d = mj.MjData(m)
+        e, res = np.zeros(m.nv), np.zeros(m.nv)
+        out = np.empty((np.atleast_2d(q).shape[0], self.n))
+        for k, qk in enumerate(np.atleast_2d(q)):
+            d.qpos[self.chain.qpos] = qk
+            mj.mj_fwdPosition(m, d)
+            for i, dof in enumerate(self.chain.dof):
+                e[:] = 0.0
+                e[dof] = 1.0
+                mj.mj_mulM(m, d, res, e)
+                out[k, i] = res[dof]
+        return out
+
+    def command_offsets(self, q: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        r"""Equivalent velocity-command offsets ``e`` (N, n) [rad/s] of the Coriolis and
+        centrifugal torques, which the linear servo model leaves out (module doc).
+
+        A torque :math:`c` on a joint with servo stiffness :math:`K = g^2 k` acts like a ctrl
+        offset :math:`-c/K`: for a velocity servo a velocity offset
+        :math:`e_k = -c_k / (g^2 k_v)`; for a position servo a position offset whose
+        differences are the velocity offset, :math:`e_k = -(c_{k+1} - c_k)/(g^2 k_p\,dt)`.
+        """
+        c = self.velocity_torques(q, qvel)
+        g2 = self.servo.gear**2
+        if self.actuator == "velocity":
+            return -c / (g2 * self.servo.kv)
+        return -np.diff(c, axis=0) / (g2 * self.servo.kp * self.dt)
+
+    def inertia_variation(self, q: np.ndarray) -> np.ndarray:
+        r"""``ρ`` (n,) [1]: :math:`\max_k \tau_{j,k}\,|\Delta \ln M_{jj,k}|/dt` over samples
+        ``q`` (N, n), the first-order change of a servo's response while its inertia changes
+        within its memory :math:`\tau` (velocity: :math:`M_{jj}/(g^2 k_v)`, position:
+        :math:`\sqrt{M_{jj}/(g^2 k_p)}`) (module doc)."""
+        m = self.joint_inertias(q)
+        g2 = self.servo.gear**2
+        if self.actuator == "velocity":
+            tau = m / (g2 * self.servo.kv)
+        else:
+            tau = np.sqrt(m / (g2 * self.servo.kp))
+        if m.shape[0] < 2:
+            return np.zeros(self.n)
+        rate = np.abs(np.diff(np.log(m), axis=0)) / self.dt
+        return np.max(tau[1:] * rate, axis=0)
+
     def measured_bounds(
-        self, limits: JointLimits, configurations: Sequence[np.ndarray] | np.ndarray
+        self,
+        limits: JointLimits,
+        q: np.ndarray,
+        qvel: np.ndarray,
+        *,
+        configurations: int = 6,
     ) -> tuple[np.ndarray, np.ndarray]:
-        r"""``(v_bound, a_bound)`` (n,) on the measured ``|qvel|`` [rad/s] and on its finite
-        difference at ``dt`` [rad/s²]: :math:`\Gamma v_{max}` and :math:`\Gamma a_{max}` with
-        :math:`\Gamma` the elementwise largest :meth:`servo_peak_gain` over ``configurations``
-        (module doc)."""
-        gamma = np.max([self.servo_peak_gain(q) for q in np.atleast_2d(configurations)], axis=0)
-        return gamma @ limits.v_max, gamma @ limits.a_max
+        r"""``(v_bound, a_bound)`` (n,): bounds on the measured ``|qvel|`` [rad/s] and on its
+        finite difference at ``dt`` [rad/s²] over a run whose commands obey ``limits``.
+
+        .. math::
+
+            v_{bound} = (1 + \rho) \odot \Gamma\,(v_{max} + \max_k |e_k|), \qquad
+            a_{bound} = (1 + \rho) \odot \Gamma\,(a_{max} + \max_k |e_{k+1} - e_k| / dt),
+
+        with :math:`\Gamma` the elementwise largest :meth:`servo_peak_gain` at
+        ``configurations`` evenly spaced samples of the run's joint positions ``q`` (N, n),
+        ``e`` the :meth:`command_offsets` and ``ρ`` the :meth:`inertia_variation` of the
+        run's samples ``q``, ``qvel`` (N, n). See the module doc.
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        pick = np.unique(np.linspace(0, q.shape[0] - 1, max(configurations, 1)).round())
+        gamma = np.max([self.servo_peak_gain(q[int(i)]) for i in pick], axis=0)
+        e = self.command_offsets(q, qvel)
+        r_v = np.max(np.abs(e), axis=0)
+        r_a = np.max(np.abs(np.diff(e, axis=0)), axis=0) / self.dt if e.shape[0] > 1 else 0.0
+        grow = 1.0 + self.inertia_variation(q)
+        return grow * (gamma @ (limits.v_max + r_v)), grow * (gamma @ (limits.a_max + r_a))
 
     def describe(self) -> dict[str, Any]:
         """Facts for reports: servo kind, gains, time constants, physics step, compensation."""
