@@ -51,26 +51,38 @@ and the estimator's bias then absorb it); ``gravity=False`` switches gravity off
 Measured motion and its margin over the bounds
 ----------------------------------------------
 ``qvel`` (and MuJoCo's ``qacc``) of the controlled joints are exposed at every sample. Frozen
-at a configuration, without Coriolis terms and with gravity compensated, the servo is linear
-and time invariant from the command sequence ``v_k`` to the sampled velocity:
+at a configuration, without the velocity-dependent torques and with gravity compensated, the
+servo is linear and time invariant from the command sequence ``v_k`` to the sampled velocity:
 :math:`\dot q_k = \sum_{j \ge 0} G_j v_{k-1-j}` with :math:`\sum_j G_j = I` (unit DC gain),
 and the same kernel maps the command increments :math:`\Delta v_k` to the increments of
-:math:`\dot q`. Hence, per joint ``i``,
+:math:`\dot q`. Hence, per joint ``i``, whenever the commands satisfy the box of
+:mod:`qpik.bounds`,
 
 .. math::
 
     |\dot q_{k,i}| \le \sum_l \Gamma_{il}\, v_{max,l}, \qquad
     \frac{|\dot q_{k+1,i} - \dot q_{k,i}|}{dt} \le \sum_l \Gamma_{il}\, a_{max,l}, \qquad
-    \Gamma = \sum_{j \ge 0} |G_j| \;(\text{elementwise}),
+    \Gamma = \sum_{j \ge 0} |G_j| \;(\text{elementwise}).
 
-whenever the commands satisfy the box of :mod:`qpik.bounds`. For an uncoupled joint the
-kernel is non-negative (a first-order lag, or a critically damped pair of poles), so
-:math:`\Gamma = I` and the measured motion stays inside the bounds exactly, as on the kinematic
-plant; the inertial coupling of the links makes the off-diagonal :math:`|G_j|` non-zero and is
-the whole margin. :meth:`MujocoPlant.servo_peak_gain` measures :math:`\Gamma` on the actual
-model (a small command pulse per joint, MuJoCo's own integrator), and
-:meth:`MujocoPlant.measured_bounds` turns it into the bounds above. MuJoCo's instantaneous
-``qacc`` right after a command step can exceed ``a_max`` by up to
+For an uncoupled joint the kernel is non-negative (a first-order lag, or a critically or
+over-damped pair of poles), so :math:`\Gamma = I` and the measured motion stays inside the
+bounds exactly, as on the kinematic plant (the convex-average argument of :mod:`qpik.plant`).
+The inertial coupling of the links makes the off-diagonal :math:`|G_j|` non-zero: that is the
+main margin. :meth:`MujocoPlant.servo_peak_gain` measures :math:`\Gamma` on the actual model
+(a small command pulse per joint through MuJoCo's own integrator). Two first-order terms the
+frozen model leaves out are added by :meth:`MujocoPlant.measured_bounds`:
+
+* the Coriolis and centrifugal torques :math:`c(q, \dot q)`, which act like a ctrl offset
+  :math:`-c/K` (:meth:`MujocoPlant.command_offsets`) and so add their equivalent velocity
+  offsets to ``v_max`` and ``a_max``;
+* the change of the inertia within a servo's memory :math:`\tau` (a servo that has built up
+  lag with a larger inertia releases it faster once the inertia drops), a relative growth
+  :math:`\rho = \max_k \tau\,|d \ln M_{jj}/dt|` (:meth:`MujocoPlant.inertia_variation`).
+
+Measured on the paper arm with the commands at their bounds (``experiments/mujoco_plant.py``):
+velocity servos, ``|qvel|`` up to 1.7 % over ``v_max`` and its difference up to 23 % over
+``a_max`` (the elbow, pushed by the shoulder); position servos, both under 1 %. MuJoCo's
+instantaneous ``qacc`` right after a command step can exceed ``a_max`` by up to
 :math:`(dt/T)/(1 - e^{-dt/T}) - 1` (10 % at dt = 1 ms, T = 5 ms) even for one joint: only its
 average over the period (the finite difference above) is bounded by ``a_max``.
 
