@@ -37,6 +37,7 @@ import numpy as np
 
 from qpik.errors import ConfigError, MissingDependencyError
 from qpik.metrics import compute_metrics
+from qpik.report import markdown_table  # noqa: F401  (re-exported for the experiments)
 from qpik.scenario import Scenario, load_scenario
 from qpik.simlog import SimLog
 
@@ -235,18 +236,6 @@ def save_figure(fig: Any, out_dir: str | Path, name: str) -> str:
     fig.savefig(out / fname, dpi=150, bbox_inches="tight")
     plt.close(fig)
     return fname
-
-
-def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
-    """A GitHub markdown table (cells converted with ``str``; ``|`` escaped)."""
-
-    def cell(c: Any) -> str:
-        return str(c).replace("|", "\\|").replace("\n", " ")
-
-    lines = ["| " + " | ".join(cell(h) for h in header) + " |"]
-    lines.append("| " + " | ".join("---" for _ in header) + " |")
-    lines += ["| " + " | ".join(cell(c) for c in r) + " |" for r in rows]
-    return "\n".join(lines)
 
 
 def fmt(x: Any, digits: int = 3, scale: float = 1.0) -> str:

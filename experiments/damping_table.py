@@ -65,6 +65,8 @@ def _tracking_numbers(log: Any, window_skip: float) -> dict[str, float]:
     err = np.linalg.norm(log.error_true, axis=1)
     win_s = log.t >= log.handover_time + window_skip - 1e-12
     return {
+        "initial_speed": float(np.max(np.abs(log.v_cmd[h]))),
+        "peak_accel": float(np.max(np.abs(acc[h:]))),
         "peak_speed": float(np.max(np.abs(log.v_cmd[h:]))),
         "peak_speed_window": float(np.max(np.abs(log.v_cmd[win]))),
         "steady_error_rms": float(np.sqrt(np.mean(err[win_s] ** 2))),
@@ -78,7 +80,7 @@ def run(
 ) -> dict[str, Any]:
     """Table 3 under the ``mm`` and ``m`` readings of λ (module doc)."""
     out = Path(out_dir)
-    base = default_scenario(tracking={"duration": 0.8 if quick else 2.5})
+    base = default_scenario(tracking={"duration": 0.6 if quick else 2.5})
     robot = base.build_robot()
     q_home = base.home(robot)
     x0 = np.asarray(base.trajectory.start)
