@@ -91,7 +91,7 @@ def test_velocity_servo_is_the_papers_lag_per_joint() -> None:
     assert plant.q_cmd[0] - plant.q[0] == pytest.approx(T * v, rel=1e-6)
 
 
-def test_position_servo_follows_the_ramp_with_lag_2T() -> None:
+def test_position_servo_follows_the_ramp_with_lag_T() -> None:
     plant = MujocoPlant(_one_joint(), DT, actuator="position", noise_std=0.0)
     kv, kp = design_gains(joint_inertia(plant.model, plant.chain.dof), "position", T)
     np.testing.assert_allclose(plant.servo.kv, kv, rtol=1e-12)
@@ -101,16 +101,17 @@ def test_position_servo_follows_the_ramp_with_lag_2T() -> None:
     for _ in range(200):
         plant.step([v])
     assert plant.qvel[0] == pytest.approx(v, rel=1e-6)
-    # k_v/k_p = 2T; the discrete servo (explicit spring, implicit damper) is within 2 %
-    assert plant.q_cmd[0] - plant.q[0] == pytest.approx(2 * T * v, rel=0.02)
+    # k_v/k_p = T; the discrete servo (explicit spring, implicit damper) is within 3 %
+    assert plant.q_cmd[0] - plant.q[0] == pytest.approx(T * v, rel=0.03)
 
 
 @pytest.mark.parametrize("actuator", ["velocity", "position"])
 def test_peak_gain_is_identity_without_coupling(actuator: str) -> None:
     # A non-negative kernel with unit DC gain: Γ = 1, the bounds transfer with no margin.
-    # Tolerance: the 0.25 s horizon cuts a tail ~e^(−50) and the pulse is 1e-3 rad/s.
+    # Tolerance: the 0.25 s horizon cuts a tail ~e^(−50); the discrete position servo
+    # (explicit spring at ω h = 2h/T = 0.1) rings slightly, Γ − 1 ≈ 9e-5 (measured).
     plant = MujocoPlant(_one_joint(), DT, actuator=actuator, noise_std=0.0)
-    np.testing.assert_allclose(plant.servo_peak_gain([0.3]), [[1.0]], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(plant.servo_peak_gain([0.3]), [[1.0]], rtol=0, atol=1e-3)
     coupled = MujocoPlant(_planar_two_joint(), DT, actuator=actuator, noise_std=0.0)
     gamma = coupled.servo_peak_gain([0.0, 0.5])
     assert gamma[0, 1] > 0.05 and gamma[1, 0] > 0.05  # the links push each other
@@ -203,6 +204,8 @@ SHORT_MUJOCO = """
 plant = "mujoco"
 [tracking]
 duration = 0.1
+[cold_start]
+time_cap = 0.3
 """
 
 
@@ -212,7 +215,8 @@ def test_qpik_run_on_the_mujoco_plant(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["run", "--config", str(cfg), "--json", "--quiet"]) == 0
     (result,) = json.loads(capsys.readouterr().out)["results"]
     assert result["method"] == "qpik"
-    assert result["info"]["cold_start_status"] == "converged"
+    assert result["info"]["cold_start_status"] == "time_capped"  # 0.3 s of the 1.7 s move
+    assert result["over_limits"]["velocity_commanded"] == 0
 
 
 def test_qpik_run_without_mujoco_prints_the_install_hint(

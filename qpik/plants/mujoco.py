@@ -25,9 +25,13 @@ reference configuration ``qpos0``), the same gains on every joint:
   :math:`T_j \ddot q + \dot q = v` with :math:`T_j = M_{jj}/k_v \le T`, i.e. the paper's
   first-order lag :math:`T \dot q + q = q_{cmd}` (DESIGN.md §7) on the heaviest joint, a
   faster one on the lighter joints, now on the coupled, configuration-dependent dynamics;
-* position: :math:`k_v = 2 \bar M/T`, :math:`k_p = \bar M/T^2` (both poles at :math:`-1/T`
-  on the heaviest joint, over-damped on the others; a ramp is followed with a lag of
-  :math:`k_v/k_p = 2T`).
+* position: :math:`k_v = 4 \bar M/T`, :math:`k_p = 4 \bar M/T^2` (a double pole at
+  :math:`-2/T` on the heaviest joint, over-damped on the others). A ramp is then followed with
+  the lag :math:`k_v/k_p = T` on every joint, the paper's lag again, so the estimator's model
+  (first-order lag ``T``) is right in steady motion. (With both poles at :math:`-1/T` the ramp
+  lag would be :math:`2T`: measured on the default scenario, 0.10 mm RMS tracking error
+  against 0.04 mm, because the estimator's bias filter cannot follow a model error that turns
+  with the ellipse.)
 
 Why one gain for all joints: with :math:`k_{v,j} = M_{jj}/T` per joint the light distal joints
 are too soft against the reaction torques :math:`M_{jl} \ddot q_l` of the proximal ones
@@ -81,7 +85,7 @@ frozen model leaves out are added by :meth:`MujocoPlant.measured_bounds`:
 
 Measured on the paper arm with the commands at their bounds (``experiments/mujoco_plant.py``):
 velocity servos, ``|qvel|`` up to 1.7 % over ``v_max`` and its difference up to 23 % over
-``a_max`` (the elbow, pushed by the shoulder); position servos, both under 1 %. MuJoCo's
+``a_max`` (joint 3, pushed by joint 2); position servos, both under 1 %. MuJoCo's
 instantaneous ``qacc`` right after a command step can exceed ``a_max`` by up to
 :math:`(dt/T)/(1 - e^{-dt/T}) - 1` (10 % at dt = 1 ms, T = 5 ms) even for one joint: only its
 average over the period (the finite difference above) is bounded by ``a_max``.
@@ -137,12 +141,12 @@ class Servo:
 def design_gains(inertia: np.ndarray, kind: str, time_constant: float) -> tuple[np.ndarray, ...]:
     r"""``(k_v, k_p)`` (n,) from joint inertias :math:`M_{jj}` [kg·m²] (module doc), with
     :math:`\bar M = \max_j M_{jj}`: velocity :math:`k_v = \bar M/T`, :math:`k_p = 0`;
-    position :math:`k_v = 2\bar M/T`, :math:`k_p = \bar M/T^2`."""
+    position :math:`k_v = 4\bar M/T`, :math:`k_p = 4\bar M/T^2`."""
     T = time_constant
     m = np.full_like(inertia, float(np.max(inertia)))
     if kind == "velocity":
         return m / T, np.zeros_like(m)
-    return 2.0 * m / T, m / T**2
+    return 4.0 * m / T, 4.0 * m / T**2
 
 
 def joint_inertia(model: mujoco.MjModel, dofs: np.ndarray) -> np.ndarray:
