@@ -117,6 +117,9 @@ def run(
         "saturated": saturated,
         "servo": {p: results[("headline", p, "qpik")].get("servo") for p in plants},
         "markdown": table_markdown(headline, saturated),
+        "explanation": _explanation(
+            headline, saturated, results, plants, float(limits.v_max[0]), float(limits.a_max[0])
+        ),
         "figures": figures,
         "summary": summary,
     }
@@ -245,6 +248,86 @@ def _summary(
             f"{fmt(max(s['bound_qvel']), 3)} rad/s, {fmt(max(s['bound_qvel_diff']), 3)} rad/s²"
         )
     return lines
+
+
+def _get(table: dict[str, Any], plant: str, method: str | None, key: str) -> Any:
+    entry = table.get(plant, {})
+    entry = entry.get(method, {}) if method is not None else entry
+    return entry.get(key)
+
+
+def _sync(t: float | None) -> str:
+    return "never within the run" if t is None else f"after {fmt(t)} s"
+
+
+def _explanation(
+    headline: dict[str, Any],
+    saturated: dict[str, Any],
+    results: dict[tuple[str, str, str], Any],
+    plants: tuple[str, ...],
+    v_max: float,
+    a_max: float,
+) -> list[str]:
+    """Why the plants differ, with this run's numbers (shown in the report); ``v_max`` [rad/s]
+    and ``a_max`` [rad/s²] are the (uniform) limits of the arm."""
+    h, s = headline, saturated
+    mm = 1e3
+    out = []
+    if "mujoco_velocity" in plants:
+        tau = (results[("headline", "mujoco_velocity", "qpik")].get("servo") or {}).get(
+            "servo_time_constant_qpos0", []
+        )
+        out.append(
+            "Velocity servos: qpik tracks with "
+            f"{fmt(_get(h, 'mujoco_velocity', 'qpik', 'tracking_rms_true'), scale=mm)} mm RMS "
+            f"against {fmt(_get(h, 'kinematic', 'qpik', 'tracking_rms_true'), scale=mm)} mm on "
+            "the kinematic plant, and its cold start leaves the line by "
+            f"{fmt(_get(h, 'mujoco_velocity', 'qpik', 'max_path_deviation'), scale=mm)} mm "
+            f"against {fmt(_get(h, 'kinematic', 'qpik', 'max_path_deviation'), scale=mm)} mm. "
+            "The estimator's model lags every joint by T_d = 5 ms, but with one servo gain the "
+            "lighter joints are faster (time constants at q = 0: "
+            + ", ".join(f"{1e3 * t:.2g}" for t in tau)
+            + " ms) and the links push each other; the bias filter (τ_b = 0.5 s) absorbs that "
+            "model error only slowly. The commanded motion is the same ("
+            f"{_get(h, 'mujoco_velocity', 'qpik', 'over_va_commanded')} commanded samples over "
+            "a velocity or acceleration limit)."
+        )
+        out.append(
+            "The paper and LM jump to the IK solution in one step (commands up to "
+            f"{fmt(_get(h, 'mujoco_velocity', 'paper', 'peak_speed_cmd'))} rad/s). On MuJoCo "
+            "the arm really whips: measured qvel up to "
+            f"{fmt(max(_get(h, 'mujoco_velocity', 'paper', 'peak_qvel') or [0]))} rad/s with "
+            "velocity servos. A velocity servo has no position feedback, so the velocity errors "
+            "of that transient stay as joint offsets that only the slow bias filter removes: the "
+            f"paper synchronises {_sync(_get(h, 'mujoco_velocity', 'paper', 'sync_time'))} "
+            f"(kinematic plant: {_sync(_get(h, 'kinematic', 'paper', 'sync_time'))}), LM "
+            f"{_sync(_get(h, 'mujoco_velocity', 'lm', 'sync_time'))} "
+            f"(kinematic plant: {_sync(_get(h, 'kinematic', 'lm', 'sync_time'))})."
+        )
+    if "mujoco_position" in plants:
+        out.append(
+            "Position servos (ramp lag k_v/k_p = T_d, the estimator's model): qpik tracks with "
+            f"{fmt(_get(h, 'mujoco_position', 'qpik', 'tracking_rms_true'), scale=mm)} mm RMS, "
+            "as on the kinematic plant; the jump methods recover quickly too (the servo pulls "
+            "the arm to the commanded position), after a whip of "
+            f"{fmt(max(_get(h, 'mujoco_position', 'paper', 'peak_qvel') or [0]))} rad/s."
+        )
+    for plant in ("mujoco_velocity", "mujoco_position"):
+        d = s.get(plant, {})
+        if "peak_qvel" not in d:
+            continue
+        out.append(
+            f"Commands on their bounds ({plant}): the commanded motion stays inside v_max and "
+            "a_max, the measured one goes beyond them by "
+            f"{fmt(100 * (max(d['peak_qvel']) / v_max - 1.0), 2)} % (qvel) and "
+            f"{fmt(100 * (max(d['peak_qvel_diff']) / a_max - 1.0), 2)} % (Δqvel/dt): the links' "
+            "inertial coupling, which the kinematic plant (a convex average of the commands, "
+            "exactly inside) does not have. The bound derived from the servo dynamics "
+            f"({fmt(max(d['bound_qvel']))} rad/s, {fmt(max(d['bound_qvel_diff']))} rad/s²; "
+            "qpik.plants.MujocoPlant.measured_bounds) holds; it is loose because it assumes the "
+            "worst signs on every coupled joint at once."
+        )
+    return out
 
 
 # --------------------------------------------------------------------------- figures
