@@ -199,7 +199,10 @@ class DaqpSolver:
             bu, bl = qp.ub, qp.lb
         if self._shape != (n, p):
             self._model = self._daqp.Model()
-            self._model.setup(qp.P, qp.c, a, bu, bl)
+            setup_flag = self._model.setup(qp.P, qp.c, a, bu, bl)[0]
+            if setup_flag < 0:  # e.g. infeasible or non-convex at setup: the model is unusable
+                self.reset()
+                return QPOutcome(None, False, f"daqp setup exitflag {setup_flag}")
             settings = self._model.settings
             settings.update(self.settings)
             self._model.settings = settings
