@@ -46,7 +46,7 @@ kinematic plant integrates. A joint transmission with ``gear`` g gets ``g·ctrl`
 Gravity compensation
 --------------------
 A velocity servo under gravity sags: the steady velocity error is :math:`\tau_g / k_v`, about
-0.4 rad/s on the paper arm's shoulder with the gains above. Real arm controllers add the
+0.3 rad/s on the paper arm's shoulder with the gains above. Real arm controllers add the
 model's gravity torque as a feed-forward, so by default (``gravity_compensation=True``) the
 plant sets MuJoCo's ``gravcomp = 1`` on every body: an exact force at each body's centre of
 mass, recomputed at every physics step. ``False`` leaves the sag in (the task-space feedback
@@ -85,7 +85,7 @@ frozen model leaves out are added by :meth:`MujocoPlant.measured_bounds`:
 
 Measured on the paper arm with the commands at their bounds (``experiments/mujoco_plant.py``):
 velocity servos, ``|qvel|`` up to 1.7 % over ``v_max`` and its difference up to 23 % over
-``a_max`` (joint 3, pushed by joint 2); position servos, both under 1 %. MuJoCo's
+``a_max`` (joint 3, pushed by joint 2); position servos, 0.05 % and 1.5 %. MuJoCo's
 instantaneous ``qacc`` right after a command step can exceed ``a_max`` by up to
 :math:`(dt/T)/(1 - e^{-dt/T}) - 1` (10 % at dt = 1 ms, T = 5 ms) even for one joint: only its
 average over the period (the finite difference above) is bounded by ``a_max``.
