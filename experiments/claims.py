@@ -349,7 +349,7 @@ def build_claims(results: dict[str, Any], own: dict[str, Any]) -> list[Claim]:
         ok = any(_near(it, p_it) and _near(v, p_v) and _near(e, p_e) for _, it, v, e in ours)
         add(
             Claim(
-                f"table3_{lam:g}",
+                "table3_lambda_" + f"{lam:.0e}".replace("e-0", "e-"),
                 f"Table 3, λ = {lam:g}: iterations, peak velocity, steady-state error",
                 f"{p_it} it., {p_v:g} rad/s, {p_e:g} mm",
                 "; ".join(

@@ -229,11 +229,11 @@ def write_json(path: str | Path, data: Any) -> Path:
 
 
 def save_figure(fig: Any, out_dir: str | Path, name: str) -> str:
-    """Save ``fig`` as ``out_dir/name.png`` (150 dpi), close it, return the file name."""
+    """Save ``fig`` as ``out_dir/name.png`` (120 dpi), close it, return the file name."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fname = f"{name}.png"
-    fig.savefig(out / fname, dpi=150, bbox_inches="tight")
+    fig.savefig(out / fname, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return fname
 

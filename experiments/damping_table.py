@@ -14,7 +14,8 @@ and the tracking damping):
   from the paper's 20 to 100 because the paper's own table reports 35 iterations;
 * **peak velocity** — ``max |q̇|`` commanded over the whole tracking phase [rad/s];
 * **steady-state error** — RMS of the true error ``‖x_d − x(q_act)‖`` over the tracking window
-  (``[0.5 s, end]`` after the handover) [mm], and its maximum;
+  (``[0.5 s, end]`` after the handover; ``[0.25 s, 0.5 s]`` with ``--quick``) [mm], and
+  its maximum;
 * **acceleration RMS** — RMS of the commanded joint accelerations in the window [rad/s²], a
   measure of the chattering the paper mentions.
 
@@ -80,7 +81,10 @@ def run(
 ) -> dict[str, Any]:
     """Table 3 under the ``mm`` and ``m`` readings of λ (module doc)."""
     out = Path(out_dir)
-    base = default_scenario(tracking={"duration": 0.6 if quick else 2.5})
+    base = default_scenario(
+        tracking={"duration": 0.5 if quick else 2.5},
+        metrics={"window_skip": 0.25 if quick else 0.5},
+    )
     robot = base.build_robot()
     q_home = base.home(robot)
     x0 = np.asarray(base.trajectory.start)

@@ -3,7 +3,7 @@
 Scenario: the packaged default (``qpik/data/default.toml``: Table 1 arm, ``q_home`` = 0.5 rad on
 all five joints, ellipse 20 x 10 mm in the plane z = 60 mm starting at (70, 30, 60) mm, period
 5 s, dt = 1 ms, actuator lag T_d = 5 ms, sensor noise σ = 0.5 mm, K = 50 /s), with the tracking
-phase lasting one full period (5 s, the span of the paper's Fig. 8; 1 s with ``--quick``).
+phase lasting one full period (5 s, the span of the paper's Fig. 8; 0.6 s with ``--quick``).
 
 Methods (:mod:`baselines`, :mod:`qpik.simulate`): the paper's three, ``paper`` (static DLS cold
 start, then the commanded position jumps to ``q*`` in one step), ``lm`` (direct LM IK every step
@@ -11,6 +11,7 @@ from ``q_home``), ``quintic`` (joint-space quintic to ``q*``); and ``qpik`` (our
 cold start + QP tracking), ``paper_motion``, ``lm_loop``, ``ruckig``, ``mink``. Two variants:
 ``qpik_no_nullspace`` (cold-start null-space gain 0, for Fig. 7) and ``paper_measurement``
 (the paper's method fed back the raw noisy measurement instead of the fusion estimate).
+``--quick`` leaves out ``paper_motion``, ``lm_loop`` and ``qpik_no_nullspace`` (CI time).
 
 The static iterations of the paper's cold start (Figs. 6-7, paper versions) are run directly
 (:func:`qpik.cold_start.static_cold_start`) under several readings of its null-space gain
@@ -42,19 +43,22 @@ from .common import (
     default_scenario,
     exit_main,
     metrics_dict,
+    parallel,
     run_methods,
     save_figure,
     style,
 )
 
+#: methods left out of ``--quick`` runs (CI), with the ``qpik_no_nullspace`` variant
+QUICK_SKIP = ("paper_motion", "lm_loop")
 L3 = PAPER_REACH**3  # [m³], the normalising volume of the w / L³ reading
 FLOOR = 1e-6  # lower clip of log-scale plots (values below are drawn at the floor)
 
 
 def figure_scenario(quick: bool) -> Scenario:
-    """The default scenario with one full ellipse period of tracking (1 s when ``quick``)."""
+    """The default scenario with one full ellipse period of tracking (0.6 s when ``quick``)."""
     sc = default_scenario()
-    duration = 1.0 if quick else sc.trajectory.period
+    duration = 0.6 if quick else sc.trajectory.period
     return sc.replace(tracking={"duration": duration})
 
 
@@ -339,6 +343,14 @@ def fig9(logs: dict[str, SimLog], which: str, out: Path, a_max: float) -> str:
     return save_figure(fig, out, f"fig9_{which}")
 
 
+def _subset(logs: dict[str, SimLog], which: str) -> dict[str, SimLog]:
+    """The logs the ``which`` figures draw (fewer to send to a worker)."""
+    if which == "all":
+        return logs
+    keep = (*PAPER_METHODS, "paper_measurement")
+    return {m: log for m, log in logs.items() if m in keep}
+
+
 # ----------------------------------------------------------------------- key numbers
 def key_numbers(logs: dict[str, SimLog], tol: float, robot: Any) -> dict[str, Any]:
     """The numbers the claims need, per method (SI units)."""
@@ -386,8 +398,10 @@ def run(
     sc = figure_scenario(quick)
     robot = sc.build_robot()
     tol = sc.metrics.sync_tolerance
-    variants: list[Any] = list(methods)
-    variants.append(("qpik_no_nullspace", "qpik", sc.replace(cold_start={"nullspace_gain": 0.0})))
+    variants: list[Any] = [m for m in methods if not (quick and m in QUICK_SKIP)]
+    if not quick:
+        ns0 = sc.replace(cold_start={"nullspace_gain": 0.0})
+        variants.append(("qpik_no_nullspace", "qpik", ns0))
     variants.append(("paper_measurement", "paper", sc.replace(plant={"estimator": "measurement"})))
     runs = run_methods(sc, variants, jobs=jobs, backend=backend)
     logs = {name: r.log for name, r in runs.items() if r.log is not None}
@@ -396,17 +410,19 @@ def run(
     lim = robot.limits
     v_max, a_max = float(np.max(lim.v_max)), float(np.max(lim.a_max))
     horizon = max(log.handover_time for log in logs.values()) + 0.3
-    figures = []
+    tasks = []
     for which in ("paper", "all"):
-        figures += [
-            fig3(logs, which, out, tol),
-            fig4(logs, which, out, v_max, horizon),
-            fig5(logs, which, out, a_max, horizon),
-            fig6(logs, static, which, out, tol),
-            fig7(logs, static, which, out),
-            fig8(logs, which, out),
-            fig9(logs, which, out, a_max),
+        sub = _subset(logs, which)
+        tasks += [
+            (fig3, (sub, which, out, tol)),
+            (fig4, (sub, which, out, v_max, horizon)),
+            (fig5, (sub, which, out, a_max, horizon)),
+            (fig6, (sub, static, which, out, tol)),
+            (fig7, (sub, static, which, out)),
+            (fig8, (sub, which, out)),
+            (fig9, (sub, which, out, a_max)),
         ]
+    figures = parallel(tasks, jobs, backend)
     metrics = {name: metrics_dict(log, sc) for name, log in logs.items()}
     return {
         "scenario": {

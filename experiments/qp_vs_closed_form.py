@@ -335,7 +335,7 @@ def run(
     rng = np.random.default_rng(SEED)
     result: dict[str, Any] = {
         "equivalence": equivalence(40 if quick else 400, rng),
-        "violation": violation(1.0 if quick else 2.0, jobs, backend),
+        "violation": violation(0.6 if quick else 2.0, jobs, backend),
         "priority": priority(40 if quick else 400, rng),
         "step_time": step_times(200 if quick else 3000, rng),
     }

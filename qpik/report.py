@@ -19,6 +19,8 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .errors import ConfigError
 
 README_START = "<!-- results:start -->"
@@ -305,10 +307,12 @@ def _jsonable(x: Any) -> Any:
         return [_jsonable(v) for v in x]
     if isinstance(x, float):
         return x if math.isfinite(x) else None
-    if hasattr(x, "item") and callable(x.item):  # numpy scalars
-        return _jsonable(x.item())
-    if hasattr(x, "tolist"):
+    if isinstance(x, np.ndarray):
         return _jsonable(x.tolist())
+    if isinstance(x, np.generic):
+        return _jsonable(x.item())
+    if isinstance(x, Enum):
+        return x.value
     return x
 
 
