@@ -393,6 +393,7 @@ def build_claims(results: dict[str, Any], own: dict[str, Any]) -> list[Claim]:
         )
     )
     g, s = fl["generic"]["total_flops"], fl["structured"]["total_flops"]
+    grad_share = fl["generic"]["stages"].get("4 Hessian and ∇w", 0) / g
     add(
         Claim(
             "flops_850",
@@ -406,7 +407,7 @@ def build_claims(results: dict[str, Any], own: dict[str, Any]) -> list[Claim]:
             "flop_count), checked against the library to 1e-15; + − × ÷ √ = 1 FLOP",
             _v(s * (1 - REL_TOL) <= 850 <= g * (1 + REL_TOL)),
             "850 lies between the dense and the structure-exploiting counts; the manipulability "
-            "gradient (kinematic Hessian) is about 40 % of it.",
+            f"gradient (kinematic Hessian) is {grad_share:.0%} of the dense count.",
             fl,
         )
     )

@@ -82,7 +82,7 @@ def run(
     """Table 3 under the ``mm`` and ``m`` readings of λ (module doc)."""
     out = Path(out_dir)
     base = default_scenario(
-        tracking={"duration": 0.5 if quick else 2.5},
+        tracking={"duration": 0.5 if quick else 2.0},
         metrics={"window_skip": 0.25 if quick else 0.5},
     )
     robot = base.build_robot()
@@ -186,17 +186,17 @@ def _figure(rows: dict[str, list[dict[str, Any]]], out: Path) -> str:
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
     lam = np.array(LAMBDAS)
     paper = np.array([PAPER_TABLE3[x] for x in LAMBDAS])
-    for reading, marker in (("mm", "s"), ("m", "o")):
+    for reading, marker, color in (("mm", "s", "tab:blue"), ("m", "o", "tab:orange")):
         r = rows[reading]
-        axes[0].plot(
-            lam, [x["iterations"] for x in r], marker=marker, label=f"ours, λ in {reading}"
-        )
+        its = [x["iterations"] for x in r]
+        axes[0].plot(lam, its, marker=marker, color=color, label=f"ours, λ in {reading}")
         for est, ls in (("measurement", "-"), ("fusion", "--")):
+            if est not in r[0]:
+                continue
+            kw = {"marker": marker, "ls": ls, "color": color}
             lab = f"ours, λ in {reading}, {est} feedback"
-            axes[1].plot(lam, [x[est]["peak_speed"] for x in r], marker=marker, ls=ls, label=lab)
-            axes[2].plot(
-                lam, [x[est]["steady_error_rms"] * 1e3 for x in r], marker=marker, ls=ls, label=lab
-            )
+            axes[1].plot(lam, [x[est]["peak_speed"] for x in r], label=lab, **kw)
+            axes[2].plot(lam, [x[est]["steady_error_rms"] * 1e3 for x in r], label=lab, **kw)
     for ax, col, ylabel in zip(
         axes,
         range(3),

@@ -44,7 +44,7 @@ from .common import (
 
 METHODS = ("qpik", "paper", "quintic", "ruckig", "lm", "mink")
 QUICK_METHODS = ("qpik", "paper", "quintic", "lm")
-N_FULL, N_QUICK = 10, 2  # default pose counts (the full run must stay under 5 min on 2 cores)
+N_FULL, N_QUICK = 8, 2  # default pose counts (the full run must stay under 5 min on 2 cores)
 HOME_RANGE = np.pi / 2  # [rad], q_home ~ U(-HOME_RANGE, HOME_RANGE) per joint
 SEED = 7
 
@@ -195,14 +195,14 @@ def run(
     methods: tuple[str, ...] | None = None,
     **_: Any,
 ) -> dict[str, Any]:
-    """``n`` random home poses x every method (module doc); ``n`` defaults to 2 quick, 10 full.
+    """``n`` random home poses x every method (module doc); ``n`` defaults to 2 quick, 8 full.
 
     ``quick`` also restricts the methods to :data:`QUICK_METHODS` and caps the cold start at 3 s.
     """
     out = Path(out_dir)
     n = (N_QUICK if quick else N_FULL) if n is None else n
     methods = (QUICK_METHODS if quick else METHODS) if methods is None else methods
-    tracking = 0.3 if quick else 0.5
+    tracking = 0.3 if quick else 0.4
     time_cap = 3.0 if quick else None
     rng = np.random.default_rng(seed)
     homes = rng.uniform(-HOME_RANGE, HOME_RANGE, (n, 5))

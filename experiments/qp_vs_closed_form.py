@@ -337,7 +337,7 @@ def run(
         "equivalence": equivalence(40 if quick else 400, rng),
         "violation": violation(0.6 if quick else 2.0, jobs, backend),
         "priority": priority(40 if quick else 400, rng),
-        "step_time": step_times(200 if quick else 3000, rng),
+        "step_time": step_times(200 if quick else 1500, rng),
     }
     v_max = float(np.max(default_scenario().build_robot().limits.v_max))
     result["figures"] = [_figure(result["violation"], result["step_time"], out, v_max)]

@@ -421,6 +421,13 @@ def readme_section(results: Mapping[str, Any]) -> str:
             headline_markdown(results["headline"]),
             "",
         ]
+    lines += [
+        "Every experiment uses joblib: `qpik reproduce --jobs N --backend NAME` (or "
+        "`python -m experiments.monte_carlo --n 1000 --backend dask`) runs the same code on "
+        "local processes (`loky`, default), threads, or a cluster: `dask` (set "
+        "`DASK_SCHEDULER_ADDRESS`, needs `dask[distributed]`) or `ray` (set `RAY_ADDRESS`).",
+        "",
+    ]
     if "claims" in results:
         s = results.get("claims_summary", {})
         lines += [
