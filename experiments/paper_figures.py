@@ -30,7 +30,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from qpik.cold_start import static_cold_start
-from qpik.metrics import sync_index
+from qpik.metrics import transition_slice
 from qpik.scenario import Scenario
 from qpik.simlog import Phase, SimLog
 from qpik.trajectory import segment_distance
@@ -116,18 +116,12 @@ def static_readings(scenario: Scenario) -> dict[str, dict[str, Any]]:
 
 
 # ----------------------------------------------------------------------- helpers
-def _transition_end(log: SimLog, tol: float) -> int:
-    """Last sample of the transition: the handover, or the sync sample if that is later."""
-    k = sync_index(log, tol)
-    k = log.t.shape[0] - 1 if k is None else k
-    return max(log.handover_index, k)
-
-
 def deviation_series(log: SimLog, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """``(t, d)``: distance [m] of the actual end effector from the straight segment
-    ``x(q_home) → x_start`` until the transition ends (:func:`_transition_end`)."""
-    end = _transition_end(log, tol) + 1
-    return log.t[:end], segment_distance(log.x_act[:end], log.x_home, log.x_start)
+    ``x(q_home) → x_start`` over the transition as :mod:`qpik.metrics` defines it (until the
+    arm first arrives within ``tol`` after the handover)."""
+    sl = transition_slice(log, tol)
+    return log.t[sl], segment_distance(log.x_act[sl], log.x_home, log.x_start)
 
 
 def _legend(ax: Any, **kw: Any) -> None:
@@ -373,7 +367,7 @@ def key_numbers(logs: dict[str, SimLog], tol: float, robot: Any) -> dict[str, An
             )
             if log.t[log.n_steps - 1] >= log.handover_time + 0.5
             else None,
-            "max_deviation_until_sync": float(np.max(dev)),
+            "max_deviation_transition": float(np.max(dev)),
             "transition_end_time": float(t_dev[-1]),
             "w_tracking_min": float(np.min(log.w[track])),
             "w_tracking_max": float(np.max(log.w[track])),

@@ -96,7 +96,7 @@ RESULTS_KEYS: dict[str, str] = {
     "trajectory, q_home.",
     "paper_figures.methods": "Same as top-level `methods`.",
     "paper_figures.key_numbers": "Per method: first-step speed and Δq, tracking-phase peaks "
-    "(speed, acceleration), deviation until synchronisation, w at home/handover, w range in "
+    "(speed, acceleration), max line deviation over the transition, w at home/handover, w range in "
     "tracking (SI).",
     "paper_figures.static": "The paper's static iterations under readings of λ and k (si, "
     "no_nullspace, normalised, normalised_20, mm): errors, w per iteration, q*.",
