@@ -234,6 +234,28 @@ def claims_markdown(claims: Sequence[Mapping[str, Any]]) -> str:
     )
 
 
+#: one line per method of the headline table
+METHOD_NOTES = {
+    "qpik": "ours: bounded motion cold start along the straight line (QP with task scaling), "
+    "then QP tracking of the ramped-in trajectory",
+    "paper": "the paper: static DLS cold start, commanded position jumps to q* in one step, "
+    "DLS tracking (no bounds, no ramp)",
+    "paper_motion": "the paper's iterations executed one per control step",
+    "paper_measurement": "`paper` fed back the raw noisy measurement (no fusion estimate)",
+    "lm": "direct Levenberg-Marquardt IK every step from q_home (no cold start)",
+    "lm_loop": "LM IK + first-order joint-space loop (K_q = 10 /s)",
+    "quintic": "joint-space quintic to q* within the limits, then QP tracking",
+    "ruckig": "Ruckig time-optimal jerk-limited joint motion to q*, then QP tracking",
+    "mink": "mink differential IK toward the start (velocity limits only), then QP tracking",
+    "qpik_no_nullspace": "`qpik` with the cold-start null-space gain set to 0",
+}
+
+
+def methods_markdown(names: Iterable[str]) -> str:
+    """A bullet list explaining the method names."""
+    return "\n".join(f"- `{n}`: {METHOD_NOTES.get(n, '')}" for n in names)
+
+
 #: headline columns: (label, metric key, scale, digits)
 HEADLINE = (
     ("peak |q̇| cmd [rad/s]", "peak_speed_cmd", 1.0),
@@ -357,7 +379,9 @@ def report_markdown(results: Mapping[str, Any]) -> str:
     ]
     lines += [markdown_table(["experiment", "status", "wall time [s]", "note"], rows), ""]
     if "headline" in results:
+        names = [r[0] for r in results["headline"]["rows"]]
         lines += ["## Headline: methods x metrics", "", headline_markdown(results["headline"]), ""]
+        lines += [methods_markdown(names), ""]
     if "claims" in results:
         lines += ["## Claims", "", claims_markdown(list(results["claims"].values())), ""]
     pf = results.get("paper_figures")
@@ -419,6 +443,8 @@ def readme_section(results: Mapping[str, Any]) -> str:
             "### Methods x metrics (default scenario)",
             "",
             headline_markdown(results["headline"]),
+            "",
+            methods_markdown(r[0] for r in results["headline"]["rows"]),
             "",
         ]
     lines += [
