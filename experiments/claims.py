@@ -81,6 +81,11 @@ def manipulability_numbers(static: dict[str, Any], rng: np.random.Generator) -> 
         )
         if r.success and np.linalg.norm(robot.position(r.x) - x0) < 1e-6:
             at_start.append(robot.manipulability(r.x))
+    shares = {}
+    for label, q in (("q_home", sc.home(robot)), ("q_star", np.asarray(static["si"]["q_star"]))):
+        _, jac, _, grad = robot.kinematics(q)
+        proj = np.eye(robot.n) - np.linalg.pinv(jac) @ jac
+        shares[label] = float(np.linalg.norm(proj @ grad) / np.linalg.norm(grad))
     w_home = static["si"]["w_before_m3"]
     w_after = static["si"]["w_after_m3"]
     w_start_max = max(at_start) if at_start else math.nan
@@ -91,6 +96,12 @@ def manipulability_numbers(static: dict[str, Any], rng: np.random.Generator) -> 
         "w_after_static_normalised_20_m3": static["normalised_20"]["w_after_m3"],
         "w_workspace_max_m3": best,
         "w_start_selfmotion_max_m3": w_start_max,
+        "nullspace_share_of_gradient": shares,
+        "mm_reading_static": {
+            "status": static["mm"]["status"],
+            "max_dq_rad": static["mm"]["max_dq_rad"],
+            "w_after_m3": static["mm"]["w_after_m3"],
+        },
         "readings": {
             "m3": {"home": w_home, "after": w_after, "max": best},
             "mm3": {"home": w_home * 1e9, "after": w_after * 1e9, "max": best * 1e9},
@@ -313,9 +324,14 @@ def build_claims(results: dict[str, Any], own: dict[str, Any]) -> list[Claim]:
             f"{mw['w_workspace_max_m3']:.3g} m³); k = 0.05 in SI, normalised and mm units",
             Verdict.DOES_NOT_HOLD,
             "No reading gives both numbers: w/L³ starts near 0.12 but the rise comes from the "
-            "task iterations, not the null space (≤ 1e-3 relative), and 0.35 L³ exceeds the "
+            f"task iterations, not the null space ({ns_gain / mw['w_after_static_m3']:.0e} "
+            "relative), and 0.35 L³ exceeds the "
             f"workspace maximum {r['per_L3']['max']:.3f} L³; at the start point the self-motion "
-            f"allows at most {mw['w_start_selfmotion_max_m3'] / L3:.3f} L³.",
+            f"allows at most {mw['w_start_selfmotion_max_m3'] / L3:.3f} L³ (only "
+            f"{mw['nullspace_share_of_gradient']['q_home']:.1%} of ∇w lies in the null space at "
+            "q_home); read in mm, k∇w moves the joints by "
+            f"{mw['mm_reading_static']['max_dq_rad']:.3g} rad per iteration and the iteration "
+            f"ends {mw['mm_reading_static']['status'].replace('_', ' ')}.",
             mw,
         )
     )
