@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import json
 import math
 import os
@@ -127,6 +128,22 @@ def run_methods(
 
 
 # --------------------------------------------------------------------------- parallel
+def check_backend(backend: str) -> None:
+    """Raise before any work if ``backend`` is unknown (``ConfigError``) or its package is
+    missing (``MissingDependencyError`` naming what to install)."""
+    if backend not in BACKENDS:
+        raise ConfigError(f"backend={backend!r} is not supported; choose one of {list(BACKENDS)}")
+    need = {"dask": ("dask.distributed", "dask[distributed]"), "ray": ("ray", "ray")}
+    if backend in need:
+        module, package = need[backend]
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise MissingDependencyError(
+                f"backend={backend!r} needs {module}: pip install '{package}'"
+            ) from exc
+
+
 @contextlib.contextmanager
 def backend_context(backend: str) -> Iterator[str]:
     """Make ``backend`` usable by joblib (register dask/ray); yields the joblib backend name."""

@@ -138,8 +138,14 @@ def reproduce(
     """Run the experiments and write every output file; returns the results dict."""
     from tqdm import tqdm
 
-    from .. import __version__, report
+    from experiments.common import check_backend
 
+    from .. import __version__, report
+    from ..errors import InvalidInputError
+
+    check_backend(backend)
+    if jobs == 0 or jobs < -1:
+        raise InvalidInputError(f"jobs={jobs!r} must be >= 1, or -1 for every core")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
