@@ -177,8 +177,21 @@ class _Broken:
 WORKSPACE = {"daqp": "_model", "proxqp": "_qp", "osqp": "_solver"}
 
 
+def _general_path_only(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Run the controllers on the general path, whose solver workspaces are injected into here
+    (a compiled hot path, where present, owns other workspaces; qpik.hotpath.ENABLED)."""
+    try:
+        import qpik.hotpath as hotpath
+    except ImportError:
+        return
+    monkeypatch.setattr(hotpath, "ENABLED", False)
+
+
 @pytest.mark.parametrize("solver", sorted(WORKSPACE))
-def test_fast_path_workspace_recovers_after_a_failure(solver: str) -> None:
+def test_fast_path_workspace_recovers_after_a_failure(
+    solver: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _general_path_only(monkeypatch)
     cfg = ControllerConfig(solver=solver, nullspace_gain=50.0, dt=DT)
     ctrl, ref = QPController(ROBOT, cfg), QPController(ROBOT, cfg)
     rng = np.random.default_rng(3)

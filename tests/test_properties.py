@@ -163,7 +163,7 @@ def weighted_tolerance(J: np.ndarray, lam: float, u: np.ndarray, z: np.ndarray, 
     rhs = J.T @ u + lam**2 * z
     v_norm = np.linalg.norm(rhs) / lam**2
     terms = (np.linalg.norm(J) * np.linalg.norm(u) + lam**2 * np.linalg.norm(z)) / lam**2
-    tol = 100.0 * n * EPS * (cond * v_norm + terms)
+    tol = 100.0 * n * EPS * (cond * v_norm + terms) + 1e-300  # (+ an underflow floor)
     if solver == "osqp":
         kappa = float(np.sum(J * J) + lam**2)
         scale = max(np.linalg.norm(rhs, np.inf) / kappa, 1.0)
@@ -282,8 +282,9 @@ def test_every_step_is_finite_inside_a_nonempty_box_and_matches_the_closed_form(
 
     res = DLSController(chain, ControllerConfig(damping=lam, dt=dt)).step(q, v_prev, u, z)
     assert np.all(np.isfinite(res.v)), f"DLS λ={lam}: non-finite {res.v}"
-    if lam > 0.0:
-        np.testing.assert_allclose(res.v, dls_step(J, u, lam, z), rtol=0, atol=1e-12)
+    if lam > 0.0:  # the same linear system, solved by another code path: rounding only
+        tol = weighted_tolerance(J, lam, u, z, "daqp")
+        np.testing.assert_allclose(res.v, dls_step(J, u, lam, z), rtol=0, atol=tol)
     CASES["steps"] += 1
     note(f"kinds: state={state_kind} command={cmd_kind}")
 
