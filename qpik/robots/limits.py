@@ -8,6 +8,15 @@ import numpy as np
 
 from ..errors import InvalidInputError, LimitsError
 
+#: what each limit may be, for the error messages
+_VALID = {
+    "q_min": "a number or ±inf [rad]",
+    "q_max": "a number or ±inf [rad]",
+    "v_max": "finite and > 0 [rad/s]",
+    "a_max": "finite and > 0 [rad/s²]",
+    "j_max": "finite and > 0 [rad/s³]",
+}
+
 
 def _as_limit(name: str, value: object, n: int) -> np.ndarray:
     try:
@@ -19,7 +28,7 @@ def _as_limit(name: str, value: object, n: int) -> np.ndarray:
     if arr.shape != (n,):
         raise LimitsError(f"{name} must be a scalar or have shape ({n},), got shape {arr.shape}")
     if np.any(np.isnan(arr)):
-        raise LimitsError(f"{name} must not contain NaN, got {arr}")
+        raise LimitsError(f"{name} must not contain NaN (valid: {_VALID[name]}), got {arr}")
     return arr.copy()
 
 
