@@ -1,0 +1,116 @@
+"""User errors on the command line: exit code 2, one line on stderr naming what is wrong, no
+traceback, nothing on stdout. Every case fails during validation, before anything runs."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from qpik.cli import main
+
+ROBOT = '[robot]\nname = "paper_arm"\n'
+
+# (scenario TOML, fragments the one-line message must contain)
+BAD_CONFIGS = {
+    "malformed": ("[controller\ndamping = 0.01\n", ["malformed TOML", "line 1"]),
+    "wrong_type": ('[controller]\ndamping = "abc"\n', ["controller.damping='abc'", "number"]),
+    "unknown_key": (
+        "[controller]\ndampng = 0.01\n",
+        ["controller.dampng: unknown key", "valid keys are", "'damping'", "'solver'"],
+    ),
+    "unknown_top_key": ("sed = 1\n", ["sed: unknown key", "'seed'", "'controller'"]),
+    "negative_limit": (
+        ROBOT + "[robot.limits]\nv_max = -1.0\n",
+        ["v_max", "finite and > 0", "-1.0"],
+    ),
+    "nan_limit": (ROBOT + "[robot.limits]\na_max = nan\n", ["a_max", "NaN", "finite and > 0"]),
+    "nan_controller_limit": (
+        "[controller.limits]\nv_max = nan\n",
+        ["controller.limits.v_max=nan", "finite and > 0"],
+    ),
+    "inverted_limits": (
+        ROBOT + "[robot.limits]\nq_min = 1.0\nq_max = -1.0\n",
+        ["q_min must be <= q_max", "joint 0"],
+    ),
+    "negative_duration": (
+        "[tracking]\nduration = -1.0\n",
+        ["tracking.duration=-1.0", "greater than 0"],
+    ),
+    "nan_gain": ("[tracking]\ngain = nan\n", ["tracking.gain=nan", "greater than or equal to 0"]),
+    "unknown_solver": (
+        '[controller]\nsolver = "gurobi"\n',
+        ["'gurobi' is not installed", "installed solvers", "daqp"],
+    ),
+    "unknown_method": ('method = "magic"\n', ["method='magic'", "choose one of", "qpik"]),
+    "bad_priority": ('[controller]\npriority = "lexico"\n', ["'weighted' or 'strict'"]),
+    "q_home_length": ("[cold_start]\nq_home = [0.1, 0.2]\n", ["cold_start.q_home", "5 entries"]),
+    "unreachable_trajectory": (
+        "[trajectory]\nstart = [0.5, 0.0, 0.0]\n",
+        ["beyond its reach", "unreachable"],
+    ),
+    "unknown_robot": ('[robot]\nname = "r2d2"\n', ["r2d2", "not a built-in arm", "paper_arm"]),
+}
+
+
+def _check_one_line_error(rc: int, out: str, err: str, fragments: list[str]) -> None:
+    lines = err.strip().splitlines()
+    assert rc == 2, (rc, err)
+    assert out == "", out
+    assert len(lines) == 1, err
+    assert lines[0].startswith("qpik run: error: "), err
+    assert "Traceback" not in err
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CONFIGS))
+def test_bad_config_is_one_line_exit_2(
+    case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text, fragments = BAD_CONFIGS[case]
+    path = tmp_path / f"{case}.toml"
+    path.write_text(text)
+    rc = main(["run", "--config", str(path), "--quiet"])
+    out, err = capsys.readouterr()
+    _check_one_line_error(rc, out, err, fragments)
+
+
+def test_missing_config_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["run", "--config", str(tmp_path / "nope.toml"), "--quiet"])
+    out, err = capsys.readouterr()
+    _check_one_line_error(rc, out, err, ["nope.toml", "does not exist"])
+
+
+def test_unknown_method_flag(capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["run", "--method", "magic", "--quiet"])
+    out, err = capsys.readouterr()
+    _check_one_line_error(rc, out, err, ["method='magic'", "choose one of"])
+
+
+def test_argparse_errors_exit_2_without_traceback(capsys: pytest.CaptureFixture[str]) -> None:
+    """argparse's own errors print its usage line and one error line (its convention)."""
+    with pytest.raises(SystemExit) as info:
+        main(["run", "--no-such-option"])
+    _out, err = capsys.readouterr()
+    assert info.value.code == 2
+    assert "Traceback" not in err and "unrecognized arguments: --no-such-option" in err
+    assert len(err.strip().splitlines()) <= 2
+
+
+@pytest.mark.parametrize("case", ["malformed", "unknown_solver"])
+def test_console_entry_point_prints_no_traceback(case: str, tmp_path: Path) -> None:
+    """The same through a real process (``python -m qpik.cli``, what the console script runs)."""
+    text, fragments = BAD_CONFIGS[case]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    proc = subprocess.run(
+        [sys.executable, "-m", "qpik.cli", "run", "--config", str(path), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    _check_one_line_error(proc.returncode, proc.stdout, proc.stderr, fragments)
