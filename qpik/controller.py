@@ -212,6 +212,12 @@ class _Base:
 class DLSController(_Base):
     """Closed-form reference: ``v = dls_step(J, u, λ, z)``, no bounds (DESIGN.md §3)."""
 
+    def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
+        super().__init__(robot, config)
+        from .hotpath import dls_hot_path  # the compiled step, when it applies (qpik.hotpath)
+
+        self._hot = dls_hot_path(self)
+
     def reset(self) -> None:
         """No internal state; present for interface parity."""
 
@@ -227,6 +233,10 @@ class DLSController(_Base):
         **_ignored: object,
     ) -> StepResult:
         """One closed-form step; see the module docstring for the arguments."""
+        if self._hot is not None:
+            res = self._hot.step(q, v_prev, u, z, None, damping, nullspace_gain)
+            if res is not None:
+                return res
         t0 = time.perf_counter()
         q, v_prev, u, z, lam, k = self._inputs(q, v_prev, u, z, damping, nullspace_gain)
         x, jac, w, grad = self.robot.kinematics(q)
@@ -268,12 +278,17 @@ class QPController(_Base):
             if cfg.priority == "strict"
             else None
         )
+        from .hotpath import qp_hot_path  # the fused step, when it applies (qpik.hotpath)
+
+        self._hot = qp_hot_path(self)
 
     def reset(self) -> None:
         """Forget the solver workspaces and warm starts."""
         self.solver.reset()
         if self._stage2 is not None:
             self._stage2.reset()
+        if self._hot is not None:
+            self._hot.reset()
 
     def box(self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None = None) -> JointBox:
         """The joint box this controller would use at ``(q, v_prev)``."""
@@ -315,6 +330,11 @@ class QPController(_Base):
         -------
         StepResult
         """
+        hot = self._hot
+        if hot is not None and G is None and h is None and u_scalable is None and W is None:
+            res = hot.step(q, v_prev, u, z, a_prev, damping, nullspace_gain)
+            if res is not None:
+                return res
         t0 = time.perf_counter()
         q, v_prev, u, z, lam, k = self._inputs(q, v_prev, u, z, damping, nullspace_gain)
         n = self.n
