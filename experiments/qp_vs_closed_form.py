@@ -210,14 +210,14 @@ def step_times(repetitions: int, rng: np.random.Generator) -> dict[str, Any]:
         }
         for n, t in times.items()
     }
-    # the bare closed-form formula, without the controller's input checks and kinematics
+    # the public dls_step (validates its inputs; kinematics computed once outside the timing)
     _, jac, _, grad = robot.kinematics(states[0][0])
     bare = []
     for _ in range(repetitions):
         t0 = time.perf_counter()
         dls_step(jac, states[0][2], cfg.damping, grad)
         bare.append(time.perf_counter() - t0)
-    out["dls_step_formula_only"] = {
+    out["dls_step_public_validated"] = {
         "median_s": float(np.median(bare)),
         "p99_s": float(np.percentile(bare, 99)),
         "ratio_to_closed_form": float(np.median(bare)) / base,
