@@ -160,6 +160,7 @@ def priority(n_states: int, rng: np.random.Generator) -> dict[str, Any]:
         )
     a = np.array(rows, dtype=float)
     tol = 1e-7  # [m/s], solver tolerance on the residual
+    gain = (a[:, 0] - a[:, 1]) / np.maximum(a[:, 0], 1e-12)  # relative task-residual reduction
     return {
         "states": n_states,
         "limits": wide_acc,
@@ -169,6 +170,8 @@ def priority(n_states: int, rng: np.random.Generator) -> dict[str, Any]:
         "secondary_distance_median_weighted": float(np.median(a[:, 2])),
         "secondary_distance_median_strict": float(np.median(a[:, 3])),
         "strict_never_worse_share": float(np.mean(a[:, 1] <= a[:, 0] + tol)),
+        "task_residual_relative_gain_median": float(np.median(gain)),
+        "task_residual_relative_gain_max": float(np.max(gain)),
         "strict_better_share": float(np.mean(a[:, 1] < a[:, 0] - tol)),
     }
 
@@ -310,17 +313,25 @@ def tables_markdown(result: dict[str, Any]) -> dict[str, str]:
     )
     p = result["priority"]
     t_pri = markdown_table(
-        ["form", "median task residual ‖Jv − u‖ [m/s]", "median ‖v − z‖ [rad/s]"],
+        [
+            "form",
+            "median task residual ‖Jv − u‖ [m/s]",
+            "median ‖v − z‖ [rad/s]",
+            "task residual lower than weighted (share of states; median / max relative gain)",
+        ],
         [
             [
                 "weighted",
                 fmt(p["task_residual_median_weighted"]),
                 fmt(p["secondary_distance_median_weighted"]),
+                "-",
             ],
             [
                 "strict",
                 fmt(p["task_residual_median_strict"]),
                 fmt(p["secondary_distance_median_strict"]),
+                f"{p['strict_better_share']:.0%}; {fmt(p['task_residual_relative_gain_median'])}"
+                f" / {fmt(p['task_residual_relative_gain_max'])}",
             ],
         ],
     )
