@@ -285,13 +285,17 @@ class OsqpSolver:
     def solve(self, qp: QP) -> QPOutcome:
         sp = self._sparse
         n, p = qp.n, qp.n_ineq
-        a_dense = np.vstack([np.eye(n), qp.G]) if p else np.eye(n)
+        # A = [I; G] column by column: the diagonal entry of I, then the p entries of G
+        ax = np.column_stack([np.ones(n), qp.G.T]).ravel() if p else np.ones(n)  # type: ignore[union-attr]
         lo = np.concatenate([qp.lb, qp.row_lower()]) if p else qp.lb
         hi = np.concatenate([qp.ub, qp.h]) if p else qp.ub  # type: ignore[list-item]
         if self._shape != (n, p):
-            # dense upper-triangular pattern so that updates never change the sparsity
+            # Fixed patterns, so that updates never change the sparsity: P's full upper triangle,
+            # and only the diagonal of I in A (with I's zeros stored explicitly, osqp ended about
+            # half of the bound-active IK QPs of a random Panda state "solved inaccurate").
             p_mat = sp.csc_matrix(np.triu(np.ones((n, n))))
-            a_mat = sp.csc_matrix(np.ones_like(a_dense))
+            rows = np.concatenate([[j, *range(n, n + p)] for j in range(n)])
+            a_mat = sp.csc_matrix((ax, rows, np.arange(0, (1 + p) * n + 1, 1 + p)), (n + p, n))
             solver = self._osqp.OSQP()
             opts = dict(self.options)
             solver.setup(P=p_mat, q=qp.c, A=a_mat, l=lo, u=hi, **opts)
@@ -299,7 +303,7 @@ class OsqpSolver:
             self._shape = (n, p)
         # CSC stores column-major: take the upper triangle column by column
         px = _triu_csc_values(qp.P)
-        self._solver.update(Px=px, q=qp.c, Ax=a_dense.T.ravel(), l=lo, u=hi)
+        self._solver.update(Px=px, q=qp.c, Ax=ax, l=lo, u=hi)
         res = self._solver.solve(raise_error=False)
         x = np.asarray(res.x, dtype=float)
         status = str(getattr(res.info, "status", "")).lower()
