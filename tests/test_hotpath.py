@@ -1,0 +1,337 @@
+"""The fused hot path (qpik.hotpath) against the general numpy path it stands in for.
+
+Tolerances. The hot path forms the same matrices in another order (no BLAS), from the compiled
+kinematics (pivoted Gram–Schmidt ∇w, error ~ε·cond(J) instead of the trace form's ε·cond(J)²),
+so values differ by rounding amplified by the QP's conditioning: with λ ≥ 1e-3 m and
+‖J‖ ≤ 1 m, cond(P) ≤ 1e6 and |v| ≤ ~10 rad/s, i.e. ≲ 1e6 · 1e-16 · 10 = 1e-9 rad/s for the
+direct solvers (daqp, closed form); 1e-6 rad/s is DESIGN §4's accuracy for the iterative ones
+(proxqp, osqp). The joint box uses the numpy version's operations in the same order: equal to
+within one rounding of its inputs (4 ε relative).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from conftest import offset_chain, random_q
+
+import qpik
+from qpik import ControllerConfig, DLSController, QPController, StepStatus, hotpath
+from qpik.bounds import joint_box
+from qpik.controller import task_progress_ratio
+from qpik.qp import weighted_qp
+from qpik.robots import BUILTIN
+
+pytestmark = pytest.mark.skipif(
+    not hotpath.HAVE_NUMBA, reason="the hot path needs numba (qpik[fast]); general path only"
+)
+
+DIRECT_TOL = 1e-9  # [rad/s] daqp and the closed form (module doc)
+ITERATIVE_TOL = 1e-6  # [rad/s] proxqp, osqp (DESIGN §4)
+FAST = [s for s in hotpath.FAST_SOLVERS if s in qpik.available_solvers()]
+
+
+def _pair(cls, robot, cfg, monkeypatch):  # type: ignore[no-untyped-def]
+    """The same controller twice: with the hot path, and forced onto the general path."""
+    hot = cls(robot, cfg)
+    with monkeypatch.context() as m:
+        m.setattr(hotpath, "ENABLED", False)
+        general = cls(robot, cfg)
+    assert hot._hot is not None and general._hot is None
+    return hot, general
+
+
+def _states(robot, rng, count):  # type: ignore[no-untyped-def]
+    """Random ``(q, v_prev, u, a_prev)``: inside, near/beyond a limit, fast; bounds often active."""
+    lim = robot.limits
+    for i in range(count):
+        q = random_q(robot, rng, margin=0.02)
+        kind = i % 4
+        if kind == 1:  # a joint at or just beyond a position limit
+            j = rng.integers(robot.n)
+            edge = lim.q_max[j] if rng.random() < 0.5 else lim.q_min[j]
+            if np.isfinite(edge):
+                q[j] = edge + rng.uniform(-0.02, 0.02)
+        v_prev = rng.uniform(-0.9, 0.9, robot.n) * lim.v_max
+        if kind == 2:  # faster than v_max on one joint
+            v_prev[rng.integers(robot.n)] *= 1.3
+        u = rng.normal(size=3) * (0.5 if kind != 3 else 0.005)  # [m/s]
+        a_prev = rng.normal(size=robot.n) * lim.a_max * 0.5
+        yield q, v_prev, u, a_prev
+
+
+def _assert_same_box(a, b) -> None:  # type: ignore[no-untyped-def]
+    scale = np.maximum(np.abs(b.lo), np.abs(b.hi)) + 1.0
+    np.testing.assert_allclose(
+        a.lo, b.lo, rtol=0, atol=float(4 * np.finfo(float).eps * scale.max())
+    )
+    np.testing.assert_allclose(
+        a.hi, b.hi, rtol=0, atol=float(4 * np.finfo(float).eps * scale.max())
+    )
+    np.testing.assert_array_equal(a.lo_source, b.lo_source)
+    np.testing.assert_array_equal(a.hi_source, b.hi_source)
+    np.testing.assert_array_equal(a.jerk_relaxed, b.jerk_relaxed)
+
+
+CHAINS = {**{k: v for k, v in BUILTIN.items()}, "offset_modified": lambda: offset_chain("modified")}
+
+
+@pytest.mark.parametrize("solver", FAST)
+@pytest.mark.parametrize("arm", sorted(CHAINS))
+def test_hot_qp_step_equals_the_general_path(solver: str, arm: str, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    robot = CHAINS[arm]()
+    rng = np.random.default_rng(abs(hash((solver, arm))) % 2**32)
+    tol = DIRECT_TOL if solver == "daqp" else ITERATIVE_TOL
+    n_active = n_checked = 0
+    for use_jerk in (False, True):
+        cfg = ControllerConfig(solver=solver, nullspace_gain=50.0, damping=0.01, use_jerk=use_jerk)
+        hot, general = _pair(QPController, robot, cfg, monkeypatch)
+        for k, (q, v_prev, u, a_prev) in enumerate(_states(robot, rng, 24)):
+            kwargs = {"a_prev": a_prev} if k % 2 else {}
+            if k % 3 == 0:
+                kwargs["damping"] = 0.02  # per-step override [m]
+            z = rng.normal(size=robot.n) * 0.1 if k % 5 == 0 else None  # [rad/s]
+            r_hot = hot.step(q, v_prev, u, z, **kwargs)
+            r_gen = general.step(q, v_prev, u, z, **kwargs)
+            assert isinstance(r_hot, hotpath.HotStepResult)
+            _assert_same_box(r_hot.box, r_gen.box)
+            assert r_hot.box.contains(r_hot.v) and np.all(np.isfinite(r_hot.v))
+            if r_gen.status is StepStatus.FALLBACK:  # the general solver failed, hot did not
+                continue
+            n_checked += 1
+            n_active += bool(r_gen.active.any())
+            np.testing.assert_allclose(r_hot.v, r_gen.v, rtol=0, atol=tol)
+            assert r_hot.status is r_gen.status, (k, r_hot.status, r_gen.status)
+            np.testing.assert_array_equal(r_hot.active, r_gen.active)
+            np.testing.assert_allclose(r_hot.x, r_gen.x, rtol=0, atol=1e-15)  # [m]
+            assert r_hot.w == pytest.approx(r_gen.w, rel=1e-9, abs=1e-18)  # [m³]
+            assert r_hot.unreachable is r_gen.unreachable and r_hot.scale == r_gen.scale == 1.0
+    assert n_checked >= 40 and n_active >= 10  # bound-active states really were compared
+
+
+def test_hot_dls_step_equals_the_general_path(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(11)
+    for arm in sorted(CHAINS):
+        robot = CHAINS[arm]()
+        cfg = ControllerConfig(damping=0.01, nullspace_gain=50.0)
+        hot, general = _pair(DLSController, robot, cfg, monkeypatch)
+        for k, (q, v_prev, u, _a) in enumerate(_states(robot, rng, 20)):
+            z = rng.normal(size=robot.n) * 0.1 if k % 3 == 0 else None
+            r_hot, r_gen = hot.step(q, v_prev, u, z), general.step(q, v_prev, u, z)
+            assert isinstance(r_hot, hotpath.HotStepResult)
+            np.testing.assert_allclose(r_hot.v, r_gen.v, rtol=0, atol=DIRECT_TOL)
+            assert r_hot.status is r_gen.status and r_hot.unreachable is r_gen.unreachable
+            np.testing.assert_array_equal(r_hot.box.lo, r_gen.box.lo)  # unbounded: -inf
+            np.testing.assert_array_equal(r_hot.active, r_gen.active)
+
+
+def test_daqp_direct_is_bitwise_the_daqp_model(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The direct C calls and ``daqp.Model`` on the same buffers: one algorithm, bit for bit."""
+    robot = qpik.robots.paper_arm()
+    cfg = ControllerConfig(nullspace_gain=50.0)
+    direct = QPController(robot, cfg)
+    if direct._hot.backend != "daqp-direct":
+        pytest.skip(f"daqp {hotpath.importlib.metadata.version('daqp')}: no direct binding")
+    monkeypatch.setattr(hotpath, "_direct_verified", lambda: False)
+    model = QPController(robot, cfg)
+    assert model._hot.backend == "daqp-model"
+    for q, v_prev, u, a_prev in _states(robot, np.random.default_rng(2), 40):
+        a, b = direct.step(q, v_prev, u, a_prev=a_prev), model.step(q, v_prev, u, a_prev=a_prev)
+        np.testing.assert_array_equal(a.v, b.v)
+        assert a.status is b.status
+
+
+def test_inputs_the_kernels_do_not_take_go_through_the_general_path(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    robot = qpik.robots.paper_arm()
+    hot, general = _pair(QPController, robot, ControllerConfig(nullspace_gain=50.0), monkeypatch)
+    q, v0, u = np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01])
+    ref = general.step(q, v0, u).v
+    read_only = q.copy()
+    read_only.flags.writeable = False
+    strided = np.repeat(q, 2)[::2]
+    for args in [
+        (list(q), v0, u),
+        (read_only, v0, u),
+        (strided, v0, u),
+        (q, v0, u.astype(np.float32)),
+    ]:
+        res = hot.step(*args)
+        assert not isinstance(res, hotpath.HotStepResult)  # the general path ran it
+        np.testing.assert_allclose(res.v, ref, rtol=0, atol=1e-6)
+    # bad values raise the general path's errors, naming the field
+    with pytest.raises(qpik.InvalidInputError, match="q must have shape"):
+        hot.step(np.zeros(4), v0, u)
+    with pytest.raises(qpik.InvalidInputError, match="u must be finite"):
+        hot.step(q, v0, np.array([np.nan, 0.0, 0.0]))
+    with pytest.raises(qpik.InvalidInputError, match="v_prev must be finite"):
+        hot.step(q, np.full(5, np.inf), u)
+    with pytest.raises(qpik.InvalidInputError, match="a_prev"):
+        hot.step(q, v0, u, a_prev=np.full(5, np.nan))
+    with pytest.raises(qpik.InvalidInputError, match="damping"):
+        hot.step(q, v0, u, damping=-1.0)
+    with pytest.raises(qpik.InvalidInputError, match="nullspace_gain"):
+        hot.step(q, v0, u, nullspace_gain=float("nan"))
+    dls = DLSController(robot, ControllerConfig())
+    with pytest.raises(qpik.InvalidInputError, match="z must have shape"):
+        dls.step(q, v0, u, np.zeros(4))
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        {"priority": "strict"},
+        {"fast_path": False},
+        {"solver": "quadprog"},
+    ],
+)
+def test_other_configurations_have_no_hot_path(cfg: dict) -> None:
+    if cfg.get("solver", "daqp") not in qpik.available_solvers():
+        pytest.skip("solver not installed")
+    assert QPController(qpik.robots.paper_arm(), ControllerConfig(**cfg))._hot is None
+
+
+def test_rows_weights_and_task_scaling_take_the_general_path() -> None:
+    robot = qpik.robots.paper_arm()
+    ctrl = QPController(robot, ControllerConfig())
+    q, v0, u = np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01])
+    for kwargs in [
+        {"G": np.ones((1, 5)), "h": np.ones(1)},
+        {"W": np.eye(3)},
+        {"u_scalable": np.array([0.01, 0.0, 0.0])},
+    ]:
+        assert not isinstance(ctrl.step(q, v0, u, **kwargs), hotpath.HotStepResult)
+    assert isinstance(ctrl.step(q, v0, u), hotpath.HotStepResult)
+
+
+def test_a_replaced_solver_or_limits_disable_the_hot_path() -> None:
+    robot = qpik.robots.paper_arm()
+    q, v0, u = np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01])
+    ctrl = QPController(robot, ControllerConfig())
+    ctrl.solver = qpik.solvers.make_solver("daqp")  # e.g. a test's fault injection
+    assert not isinstance(ctrl.step(q, v0, u), hotpath.HotStepResult)
+    ctrl = QPController(robot, ControllerConfig())
+    ctrl.limits = robot.limits.with_overrides(v_max=0.1)
+    res = ctrl.step(q, v0, u)
+    assert not isinstance(res, hotpath.HotStepResult) and np.all(np.abs(res.v) <= 0.1)
+
+
+def test_solver_failure_falls_back_on_the_general_path_and_recovers() -> None:
+    """``iter_limit = 2``: daqp fails whenever more than one bound must enter the working set."""
+    robot = qpik.robots.paper_arm()
+    ctrl = QPController(
+        robot, ControllerConfig(nullspace_gain=50.0, solver_options={"iter_limit": 2})
+    )
+    assert ctrl._hot is not None
+    rng = np.random.default_rng(4)
+    statuses = set()
+    for q, v_prev, u, _a in _states(robot, rng, 40):
+        res = ctrl.step(q, v_prev, u)
+        statuses.add(res.status)
+        assert np.all(np.isfinite(res.v)) and res.box.contains(res.v)
+        if res.status is StepStatus.FALLBACK:
+            assert "daqp" in res.message and not isinstance(res, hotpath.HotStepResult)
+    assert StepStatus.FALLBACK in statuses  # the failure path was exercised
+    # after failures the hot workspace was reset and solves again
+    easy = ctrl.step(np.full(5, 0.3), np.zeros(5), np.array([1e-5, 0.0, 1e-5]), nullspace_gain=0.0)
+    assert isinstance(easy, hotpath.HotStepResult) and easy.status is StepStatus.OPTIMAL
+
+
+def test_results_are_independent_and_complete() -> None:
+    robot = qpik.robots.paper_arm()
+    ctrl = QPController(robot, ControllerConfig(nullspace_gain=50.0))
+    q, v0 = np.full(5, 0.3), np.zeros(5)
+    a = ctrl.step(q, v0, np.array([0.01, 0.0, 0.01]))
+    v_a = a.v.copy()
+    b = ctrl.step(q + 0.1, a.v, np.array([-0.02, 0.01, 0.0]))
+    np.testing.assert_array_equal(a.v, v_a)  # the second step did not overwrite the first
+    assert not np.shares_memory(a.v, b.v)
+    for field in dataclasses.fields(qpik.StepResult):
+        getattr(b, field.name)  # every field readable
+    c = dataclasses.replace(b, message="copied")
+    np.testing.assert_array_equal(c.box.lo, b.box.lo)
+    assert c.message == "copied" and c.status is b.status
+
+
+def test_hot_closed_loop_keeps_every_bound_with_jerk() -> None:
+    """Recursive feasibility through the hot path (the suite's 10,000-step test covers daqp)."""
+    robot = qpik.robots.panda()
+    lim, dt = robot.limits, 1e-3
+    ctrl = QPController(robot, ControllerConfig(nullspace_gain=0.0, dt=dt, use_jerk=True))
+    rng = np.random.default_rng(9)
+    q, v, a = random_q(robot, rng, margin=0.05), np.zeros(robot.n), np.zeros(robot.n)
+    for k in range(1500):
+        if k % 300 == 0:
+            target = rng.normal(size=3) * 0.8  # [m], often unreachable
+            z = rng.normal(size=robot.n) * 3.0  # pushing joints into their limits [rad/s]
+        res = ctrl.step(q, v, 20.0 * (target - robot.position(q)), z, a_prev=a)
+        assert isinstance(res, hotpath.HotStepResult)
+        assert np.all(np.abs(res.v) <= lim.v_max * (1 + 1e-12))
+        assert np.all(np.abs(res.v - v) <= lim.a_max * dt * (1 + 1e-9))
+        a, v = (res.v - v) / dt, res.v
+        q = q + v * dt
+        assert np.all(q <= lim.q_max + 1e-12) and np.all(q >= lim.q_min - 1e-12), (k, q)
+
+
+def test_without_numba_the_controllers_use_the_numpy_path(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setattr(hotpath, "HAVE_NUMBA", False)
+    robot = qpik.robots.paper_arm()
+    assert QPController(robot, ControllerConfig())._hot is None
+    assert DLSController(robot, ControllerConfig())._hot is None
+
+
+# --------------------------------------------------------------- kernels, plain and compiled
+def test_box_qp_and_ratio_kernels_equal_their_numpy_versions() -> None:
+    """The plain-Python and the compiled kernels against bounds/qp/controller (numpy)."""
+    plain = hotpath.plain_kernels()
+    rng = np.random.default_rng(6)
+    robot = qpik.robots.panda()
+    lim, dt, n = robot.limits, 1e-3, robot.n
+    packed = np.array(
+        [lim.q_min, lim.q_max, lim.v_max, lim.a_max, lim.j_max, np.minimum(lim.a_max * dt**2, 1e-6)]
+    )
+    for q, v_prev, u, a_prev in _states(robot, rng, 12):
+        for use_jerk in (False, True):
+            want = joint_box(q, v_prev, dt, lim, a_prev, use_jerk)
+            for kernel in (hotpath.joint_box_kernel, plain.joint_box_kernel):
+                lo, hi, ls, hs, rel = (np.empty(n) for _ in range(5))
+                kernel(q, v_prev, a_prev, dt, use_jerk, packed, lo, hi, ls, hs, rel)
+                np.testing.assert_array_equal(lo, want.lo)  # same operations, same order
+                np.testing.assert_array_equal(hi, want.hi)
+                np.testing.assert_array_equal(ls, want.lo_source)
+                np.testing.assert_array_equal(hs, want.hi_source)
+                np.testing.assert_array_equal(rel != 0, want.jerk_relaxed)
+        J = robot.jacobian(q)
+        z = rng.normal(size=n)
+        qp = weighted_qp(J, u, z, 0.01, want)
+        for kernel in (hotpath.weighted_qp_kernel, plain.weighted_qp_kernel):
+            P, c = np.empty((n, n)), np.empty(n)
+            kernel(J, u, z, 0.01, P, c)
+            np.testing.assert_allclose(
+                P, qp.P, rtol=1e-14, atol=1e-16
+            )  # BLAS sums in another order
+            np.testing.assert_allclose(c, qp.c, rtol=1e-13, atol=1e-16)
+            ratio = (
+                hotpath.progress_ratio_kernel
+                if kernel is hotpath.weighted_qp_kernel
+                else plain.progress_ratio_kernel
+            )(J, u, q, packed)
+            assert ratio == pytest.approx(
+                task_progress_ratio(J, u, q, lim, dt), rel=1e-12, abs=1e-15
+            )
+
+
+def test_plain_build_kernel_equals_the_compiled_one() -> None:
+    plain = hotpath.plain_kernels()
+    robot = qpik.robots.paper_arm()
+    hot = QPController(robot, ControllerConfig(nullspace_gain=50.0))._hot
+    rng = np.random.default_rng(8)
+    for q, v_prev, u, a_prev in _states(robot, rng, 4):
+        outs = []
+        for kernel in (hotpath.qp_build_kernel, plain.qp_build_kernel):
+            ws, out = hot.ws.copy(), np.zeros(hot.out_size)
+            assert kernel(q, v_prev, u, hotpath._EMPTY, a_prev, 0.01, 50.0, ws, out) == hotpath.OK
+            outs.append((ws, out))
+        np.testing.assert_allclose(outs[0][1], outs[1][1], rtol=1e-13, atol=1e-16)
+        np.testing.assert_allclose(outs[0][0], outs[1][0], rtol=1e-13, atol=1e-16)
