@@ -210,8 +210,8 @@ def _figure(rows: dict[str, list[dict[str, Any]]], out: Path) -> str:
         ax.grid(True, alpha=0.3)
     axes[1].set_yscale("log")
     axes[2].set_yscale("log")
-    axes[2].legend(fontsize=6)
-    axes[0].legend(fontsize=6)
+    axes[2].legend(fontsize=6, loc="upper left")
+    axes[0].legend(fontsize=6, loc="upper left")
     fig.suptitle(
         "Paper Table 3: damping sensitivity under σ = 0.5 mm noise, T_d = 5 ms", fontsize=10
     )

@@ -43,7 +43,7 @@ from .common import (
 )
 
 METHODS = ("qpik", "paper", "quintic", "ruckig", "lm", "mink")
-QUICK_METHODS = ("qpik", "paper", "quintic", "lm")
+QUICK_METHODS = ("qpik", "paper", "lm")
 N_FULL, N_QUICK = 8, 2  # default pose counts (the full run must stay under 5 min on 2 cores)
 HOME_RANGE = np.pi / 2  # [rad], q_home ~ U(-HOME_RANGE, HOME_RANGE) per joint
 SEED = 7

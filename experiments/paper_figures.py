@@ -124,8 +124,9 @@ def deviation_series(log: SimLog, tol: float) -> tuple[np.ndarray, np.ndarray]:
     return log.t[sl], segment_distance(log.x_act[sl], log.x_home, log.x_start)
 
 
-def _legend(ax: Any, **kw: Any) -> None:
-    ax.legend(fontsize=7, **kw)
+def _legend(ax: Any, loc: str) -> None:
+    # an explicit location: loc="best" searches every data point and is slow on long series
+    ax.legend(fontsize=7, loc=loc)
 
 
 def _secondary_w_axis(ax: Any) -> None:
@@ -156,7 +157,7 @@ def fig3(logs: dict[str, SimLog], which: str, out: Path, tol: float) -> str:
     ax.set_ylabel("distance from line x(q_home)→x_start [mm]")
     _title(ax, 3, "Cartesian deviation during the transition", which)
     ax.grid(True, alpha=0.3)
-    _legend(ax)
+    _legend(ax, loc="upper left")
     return save_figure(fig, out, f"fig3_{which}")
 
 
@@ -178,7 +179,7 @@ def fig4(logs: dict[str, SimLog], which: str, out: Path, v_max: float, horizon: 
     ax.set_ylabel("max_i |q̇_i| commanded [rad/s] (log)")
     _title(ax, 4, "joint velocity at start-up", which)
     ax.grid(True, alpha=0.3)
-    _legend(ax)
+    _legend(ax, loc="upper right")
     return save_figure(fig, out, f"fig4_{which}")
 
 
@@ -197,7 +198,7 @@ def fig5(logs: dict[str, SimLog], which: str, out: Path, a_max: float, horizon: 
     ax.set_ylabel("max_i |q̈_i| commanded [rad/s²] (log)")
     _title(ax, 5, "joint acceleration at start-up", which)
     ax.grid(True, alpha=0.3)
-    _legend(ax)
+    _legend(ax, loc="upper right")
     return save_figure(fig, out, f"fig5_{which}")
 
 
@@ -212,7 +213,7 @@ def fig6(logs: dict[str, SimLog], static: dict[str, Any], which: str, out: Path,
         a0.set_ylabel("‖x_start − x(q_i)‖ [mm] (log)")
         a0.set_title("static cold start (t = 0)", fontsize=9)
         a0.grid(True, alpha=0.3)
-        _legend(a0)
+        _legend(a0, loc="upper right")
         for m in ("paper", "paper_measurement"):
             if m not in logs:
                 continue
@@ -225,7 +226,7 @@ def fig6(logs: dict[str, SimLog], static: dict[str, Any], which: str, out: Path,
         a1.set_xlabel("time since handover [s]")
         a1.set_ylabel("true error ‖x_d − x(q_act)‖ [mm] (log)")
         a1.grid(True, alpha=0.3)
-        _legend(a1)
+        _legend(a1, loc="upper right")
         fig.suptitle("Paper Fig. 6: tracking-error convergence (paper's method)", fontsize=10)
     else:
         fig, a1 = plt.subplots(figsize=(8, 4))
@@ -246,7 +247,7 @@ def fig6(logs: dict[str, SimLog], static: dict[str, Any], which: str, out: Path,
 def fig7(logs: dict[str, SimLog], static: dict[str, Any], which: str, out: Path) -> str:
     """Manipulability during the cold start, with and without the null-space term."""
     panels = 1 if which == "paper" else 2
-    fig, axes = plt.subplots(1, panels, figsize=(5 + 4 * (panels - 1), 4), squeeze=False)
+    fig, axes = plt.subplots(1, panels, figsize=(6 + 6 * (panels - 1), 4.2), squeeze=False)
     ax = axes[0, 0]
     labels = {
         "no_nullspace": ("tab:red", "--", "without null space (k = 0)"),
@@ -264,7 +265,7 @@ def fig7(logs: dict[str, SimLog], static: dict[str, Any], which: str, out: Path)
     ax.set_title("Paper Fig. 7: manipulability in the static cold start", fontsize=9)
     ax.grid(True, alpha=0.3)
     _secondary_w_axis(ax)
-    _legend(ax)
+    _legend(ax, loc="center right")
     if which != "paper":
         ax = axes[0, 1]
         for m in ("qpik", "qpik_no_nullspace", "paper_motion", "quintic", "ruckig", "mink"):
@@ -281,7 +282,8 @@ def fig7(logs: dict[str, SimLog], static: dict[str, Any], which: str, out: Path)
         ax.set_title("executed cold starts (with qpik and baselines)", fontsize=9)
         ax.grid(True, alpha=0.3)
         _secondary_w_axis(ax)
-        _legend(ax)
+        _legend(ax, loc="lower right")
+        fig.subplots_adjust(wspace=0.45)
     return save_figure(fig, out, f"fig7_{which}")
 
 
@@ -299,7 +301,7 @@ def fig8(logs: dict[str, SimLog], which: str, out: Path) -> str:
     _title(ax, 8, "manipulability during tracking", which)
     ax.grid(True, alpha=0.3)
     _secondary_w_axis(ax)
-    _legend(ax)
+    _legend(ax, loc="upper right")
     return save_figure(fig, out, f"fig8_{which}")
 
 
@@ -328,7 +330,7 @@ def fig9(logs: dict[str, SimLog], which: str, out: Path, a_max: float) -> str:
         ax.grid(True, alpha=0.3)
     for ax in list(axes.flat)[len(names) :]:
         ax.axis("off")
-    axes[0, 0].legend(fontsize=6)
+    axes[0, 0].legend(fontsize=6, loc="upper right")
     suffix = "paper's method" if which == "paper" else "with qpik and other baselines"
     fig.suptitle(
         f"Paper Fig. 9: acceleration continuity at the handover ({suffix}); "

@@ -243,7 +243,7 @@ def _figure(viol: dict[str, Any], times: dict[str, Any], out: Path, v_max: float
     a0.set_ylabel("max_i |q̇_i| commanded [rad/s] (log)")
     a0.set_title("no cold start, full 51 mm mismatch: closed form vs QP", fontsize=9)
     a0.grid(True, alpha=0.3)
-    a0.legend(fontsize=7)
+    a0.legend(fontsize=7, loc="upper right")
     c = times["controllers"]
     names = sorted(c, key=lambda n: c[n]["median_s"])
     med = [c[n]["median_s"] * 1e6 for n in names]
@@ -255,7 +255,7 @@ def _figure(viol: dict[str, Any], times: dict[str, Any], out: Path, v_max: float
     a1.set_xscale("log")
     a1.set_xlabel("wall time per control step [µs] (log)")
     a1.set_title("step time per solver (interleaved, one process)", fontsize=9)
-    a1.legend(fontsize=7)
+    a1.legend(fontsize=7, loc="lower right")
     a1.grid(True, axis="x", alpha=0.3)
     fig.tight_layout()
     return _save(fig, out, "qp_vs_closed_form")
