@@ -1,3 +1,3 @@
 """CLI subcommands; importing this package registers them with :mod:`qpik.cli`."""
 
-from . import info, reproduce, run  # noqa: F401
+from . import bench, info, reproduce, run  # noqa: F401

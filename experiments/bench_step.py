@@ -1,0 +1,671 @@
+"""Per-step latency of qpik's controllers against mink and pink, on one machine, in one process.
+
+    python -m experiments.bench_step --out DIR [--quick] [--steps N]    (or: qpik bench)
+
+What is timed (``time.perf_counter`` around each call, after a warm-up; GC off while timing):
+
+* **per-step cases**, on the paper arm (5-DOF) and the Panda (7-DOF), every one on the same
+  sequence of states: position task ``u = K (x_target − x(q))`` (``K`` = :data:`GAIN`), the
+  null-space gradient ``z = k ∇w`` (``k`` = :data:`NULLSPACE_GAIN`), the full joint box
+  (position with braking, velocity, acceleration), ``dt`` = :data:`DT`, ``λ`` = :data:`DAMPING`:
+
+  - ``dls``: :class:`~qpik.controller.DLSController` — forward kinematics + ``J`` + analytic
+    ``∇w`` + the closed-form solve; the reference of every ratio (same run, same states);
+  - ``qp <solver> fast``: :class:`~qpik.controller.QPController` with the solver's fast path
+    (the compiled hot path of :mod:`qpik.hotpath`), for daqp, proxqp, osqp;
+  - ``qp daqp fast, numpy path``: the same with the hot path switched off (the general path);
+  - ``qp <solver> qpsolvers``: ``fast_path=False`` (``qpsolvers.solve_problem`` every step),
+    every installed solver;
+  - ``mink``: ``Configuration.update(q)``, ``FrameTask.set_target``, ``mink.solve_ik`` with
+    daqp on the MJCF of the same DH chain (:func:`qpik.robots.mjcf.load_model`, site ``ee``),
+    position cost only, task gain ``K dt`` (the same ``u``), ``ConfigurationLimit`` and
+    ``VelocityLimit`` (the robot's ``v_max``); mink has no acceleration limit;
+  - ``pink``: the same with pink on a Pinocchio model of the same chain (Pinocchio's MJCF
+    loader on that MJCF, frame ``ee``, ``velocityLimit = v_max``), ``ConfigurationLimit`` and
+    ``VelocityLimit``, daqp.
+
+  The state sequence is a closed loop of the daqp controller toward random targets (a jump
+  every :data:`HOLD` steps, ``0.2`` of the reach), so that bounds are active on a share of the
+  steps (reported). Cases are **interleaved**: each round takes the next block of states and
+  runs every case on it, in a shuffled order; the statistics pool the rounds.
+* **procedures**: the static cold start (the paper's iterations, whole procedure, from the
+  scenario's ``q_home`` to the trajectory start), and the motion cold start (planning +
+  executed bounded transition on a noise-free kinematic plant) as compute time per simulated
+  second;
+* **batched closed form**: :func:`qpik.batch.batch_dls_step` for ``N`` = :data:`BATCH_N` arms,
+  per arm, for each backend (numba on every core and on one, numpy).
+
+Ratios divide medians of the same run; the machine is shared, so compare ratios, not absolute
+numbers across runs. The timer's own floor (an empty timed call) is reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qpik import hotpath
+from qpik._kernels import CompiledKinematics
+from qpik.config import ControllerConfig
+from qpik.controller import DLSController, QPController
+from qpik.errors import InvalidInputError, MissingDependencyError
+from qpik.robots import BUILTIN, DHChain
+from qpik.solvers import available_solvers
+
+NAME = "bench_step"
+SEED = 8
+ARMS = ("paper_arm", "panda")
+DT = 1e-3  # control period [s]
+GAIN = 5.0  # K of u = K (x_target − x) [1/s]
+DAMPING = 0.01  # λ [m]
+NULLSPACE_GAIN = 50.0  # k of z = k ∇w [rad/s per m³/rad]
+HOLD = 500  # steps between target jumps
+JUMP = 0.2  # target jump, share of the summed link lengths [1]
+BATCH_N = 10_000  # arms of the batched closed form
+FULL_STEPS = 10_000  # timed steps per case (>= 10,000 for the report)
+QUICK_STEPS = 200
+BLOCK = 100  # consecutive states per case and round (QUICK: 50)
+FAST_SOLVERS = ("daqp", "proxqp", "osqp")
+
+
+# ============================================================================ states
+def reach(robot: DHChain) -> float:
+    """Summed link lengths ``Σ(|a| + |d|)`` plus the tool offset [m]."""
+    return float(sum(abs(r.a) + abs(r.d) for r in robot.rows) + np.linalg.norm(robot.tool[:3, 3]))
+
+
+def home(robot: DHChain) -> np.ndarray:
+    """A start configuration [rad]: 0.4 rad on every joint, kept 0.1 rad inside the limits."""
+    lim = robot.limits
+    return np.clip(np.full(robot.n, 0.4), lim.q_min + 0.1, lim.q_max - 0.1)
+
+
+@dataclass
+class States:
+    """The benchmark's input sequence: ``Q, V`` (S, n) [rad, rad/s], ``U`` (S, 3) [m/s],
+    targets ``X`` (S, 3) [m], and the share of steps with a bound active."""
+
+    Q: np.ndarray
+    V: np.ndarray
+    U: np.ndarray
+    X: np.ndarray
+    active_share: float
+
+    def rows(self) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+        """``Q, V, U`` as lists of contiguous row vectors (what a control loop hands over)."""
+        return list(self.Q), list(self.V), list(self.U)
+
+
+def closed_loop_states(robot: DHChain, count: int, rng: np.random.Generator) -> States:
+    """``count`` consecutive states of the daqp controller toward random targets (module doc)."""
+    ctrl = QPController(robot, _config("daqp"))
+    kin = CompiledKinematics(robot)
+    q, v = home(robot), np.zeros(robot.n)
+    x0 = kin.update(q)[0].copy()
+    Q, V = np.empty((count, robot.n)), np.empty((count, robot.n))
+    U, X = np.empty((count, 3)), np.empty((count, 3))
+    target, active = x0, 0
+    for k in range(count):
+        if k % HOLD == 0:
+            target = x0 + rng.normal(size=3) / np.sqrt(3.0) * JUMP * reach(robot)
+        u = GAIN * (target - kin.update(q)[0])
+        Q[k], V[k], U[k], X[k] = q, v, u, target
+        res = ctrl.step(q, v, u)
+        active += bool(res.active.any())
+        v = res.v
+        q = q + v * DT
+    return States(Q, V, U, X, active / count)
+
+
+def _config(solver: str, fast: bool = True) -> ControllerConfig:
+    return ControllerConfig(
+        solver=solver, fast_path=fast, damping=DAMPING, nullspace_gain=NULLSPACE_GAIN, dt=DT
+    )
+
+
+# ============================================================================ cases
+Block = Callable[[int, int, np.ndarray, int], None]
+"""``run(start, stop, out, pos)``: time steps ``start..stop-1`` into ``out[pos:]`` [s]."""
+
+
+@dataclass
+class Case:
+    """One per-step case: its label, the arm, how its steps are timed, and facts about it."""
+
+    name: str
+    arm: str
+    run: Block
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def controller_block(ctrl: Any, states: States) -> Block:
+    """Time ``ctrl.step(q, v_prev, u)`` over the states."""
+    Q, V, U = states.rows()
+    step = ctrl.step
+    pc = time.perf_counter
+
+    def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            q, v, u = Q[i], V[i], U[i]
+            t0 = pc()
+            step(q, v, u)
+            out[pos] = pc() - t0
+            pos += 1
+
+    return run
+
+
+def with_hot_path(enabled: bool, make: Callable[[], Any]) -> Any:
+    """``make()`` with :data:`qpik.hotpath.ENABLED` set to ``enabled`` meanwhile."""
+    saved = hotpath.ENABLED
+    hotpath.ENABLED = enabled
+    try:
+        return make()
+    finally:
+        hotpath.ENABLED = saved
+
+
+def qpik_cases(robot: DHChain, states: States) -> list[Case]:
+    """``dls``, the fast paths, the numpy path and every solver through plain qpsolvers."""
+    arm = robot.name
+    dls = DLSController(robot, _config("daqp"))
+    cases = [Case("dls", arm, controller_block(dls, states), {"hot": dls._hot is not None})]
+    installed = available_solvers()
+    for solver in FAST_SOLVERS:
+        if solver in installed:
+            ctrl = QPController(robot, _config(solver))
+            backend = ctrl._hot.backend if ctrl._hot is not None else "general"
+            cases.append(
+                Case(f"qp {solver} fast", arm, controller_block(ctrl, states), {"path": backend})
+            )
+    general = with_hot_path(False, lambda: QPController(robot, _config("daqp")))
+    cases.append(
+        Case("qp daqp fast, numpy path", arm, controller_block(general, states), {"path": "numpy"})
+    )
+    for solver in installed:
+        ctrl = QPController(robot, _config(solver, fast=False))
+        cases.append(Case(f"qp {solver} qpsolvers", arm, controller_block(ctrl, states)))
+    return cases
+
+
+# ---------------------------------------------------------------------------- mink
+def target_rotations(robot: DHChain, states: States) -> list[np.ndarray]:
+    """The end effector's own orientation at each state: the peers' ``FrameTask`` error is the
+    SE(3) logarithm, whose linear part is the plain position error only when the target has
+    the current orientation; with these targets their task is ``u = K (x_t − x)`` up to the
+    first-order coupling of the SE(3) log's Jacobian (relative ``O(‖x_t − x‖ / reach)``)."""
+    return [robot.transform(q)[:3, :3] for q in states.Q]
+
+
+def mink_setup(robot: DHChain) -> tuple[Any, Any, Any, list[Any]]:
+    """``(mink, configuration, FrameTask on site ee, [ConfigurationLimit, VelocityLimit])``."""
+    try:
+        import mink
+    except ImportError as exc:
+        raise MissingDependencyError("the mink case needs `pip install 'qpik[mink]'`") from exc
+    from qpik.robots.mjcf import joint_names, load_model
+
+    model = load_model(robot)
+    configuration = mink.Configuration(model)
+    task = mink.FrameTask("ee", "site", position_cost=1.0, orientation_cost=0.0, gain=GAIN * DT)
+    velocities = {
+        nm: float(v) for nm, v in zip(joint_names(robot), robot.limits.v_max, strict=True)
+    }
+    limits = [mink.ConfigurationLimit(model), mink.VelocityLimit(model, velocities)]
+    return mink, configuration, task, limits
+
+
+def mink_block(robot: DHChain, states: States) -> Block:
+    """Time mink's whole step: ``update(q)``, ``set_target``, ``solve_ik`` (module doc)."""
+    mink, configuration, task, limits = mink_setup(robot)
+    Q, _V, _U = states.rows()
+    targets = [
+        mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(r), x)
+        for r, x in zip(target_rotations(robot, states), states.X, strict=True)
+    ]
+    solve, update, set_target = mink.solve_ik, configuration.update, task.set_target
+    tasks = [task]
+    pc = time.perf_counter
+
+    def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            q, target = Q[i], targets[i]
+            t0 = pc()
+            update(q)
+            set_target(target)
+            solve(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
+            out[pos] = pc() - t0
+            pos += 1
+
+    return run
+
+
+# ---------------------------------------------------------------------------- pink
+def pink_model(robot: DHChain) -> Any:
+    """A Pinocchio model of ``robot`` (Pinocchio's MJCF loader on :func:`qpik.robots.mjcf.to_mjcf`,
+    frame ``ee``), with ``velocityLimit = v_max``; position limits come from the MJCF ranges."""
+    try:
+        import pinocchio as pin
+    except ImportError as exc:
+        raise MissingDependencyError("the pink case needs `pip install 'qpik[pink]'`") from exc
+    from qpik.robots.mjcf import to_mjcf
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{robot.name}.xml"
+        path.write_text(to_mjcf(robot))
+        model = pin.buildModelFromMJCF(str(path))
+    model.velocityLimit[:] = robot.limits.v_max
+    return model
+
+
+def pink_setup(robot: DHChain, q: np.ndarray) -> tuple[Any, Any, Any, list[Any]]:
+    """``(pink, configuration at q, FrameTask on ee, [ConfigurationLimit, VelocityLimit])``."""
+    try:
+        import pink
+        from pink.limits import ConfigurationLimit, VelocityLimit
+        from pink.tasks import FrameTask
+    except ImportError as exc:
+        raise MissingDependencyError("the pink case needs `pip install 'qpik[pink]'`") from exc
+    model = pink_model(robot)
+    configuration = pink.Configuration(model, model.createData(), q)
+    task = FrameTask("ee", position_cost=1.0, orientation_cost=0.0, gain=GAIN * DT)
+    return pink, configuration, task, [ConfigurationLimit(model), VelocityLimit(model)]
+
+
+def pink_block(robot: DHChain, states: States) -> Block:
+    """Time pink's whole step: ``update(q)``, ``set_target``, ``solve_ik`` (module doc)."""
+    import pinocchio as pin
+
+    Q, _V, _U = states.rows()
+    pink, configuration, task, limits = pink_setup(robot, Q[0])
+    targets = [
+        pin.SE3(r, x) for r, x in zip(target_rotations(robot, states), states.X, strict=True)
+    ]
+    solve, update, set_target = pink.solve_ik, configuration.update, task.set_target
+    tasks = [task]
+    pc = time.perf_counter
+
+    def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            q, target = Q[i], targets[i]
+            t0 = pc()
+            update(q)
+            set_target(target)
+            solve(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
+            out[pos] = pc() - t0
+            pos += 1
+
+    return run
+
+
+def peer_cases(robot: DHChain, states: States) -> tuple[list[Case], list[str]]:
+    """The mink and pink cases (skipped, with a note, when not installed)."""
+    cases, notes = [], []
+    for name, make in (("mink", mink_block), ("pink", pink_block)):
+        try:
+            cases.append(Case(f"{name} solve_ik daqp", robot.name, make(robot, states)))
+        except MissingDependencyError as exc:
+            notes.append(f"{name} skipped: {exc}")
+    return cases, notes
+
+
+# ============================================================================ timing
+def stats(seconds: np.ndarray) -> dict[str, float]:
+    """Median, p99, p99.9 and mean [µs] of per-call times [s]."""
+    us = np.asarray(seconds) * 1e6
+    return {
+        "median_us": float(np.median(us)),
+        "p99_us": float(np.percentile(us, 99)),
+        "p999_us": float(np.percentile(us, 99.9)),
+        "mean_us": float(np.mean(us)),
+        "n": int(us.size),
+    }
+
+
+def timer_floor(calls: int = 20_000) -> float:
+    """Median of an empty timed call [µs]."""
+    pc = time.perf_counter
+    t = np.empty(calls)
+    for i in range(calls):
+        t0 = pc()
+        t[i] = pc() - t0
+    return float(np.median(t) * 1e6)
+
+
+def interleave(
+    cases: list[Case], n_states: int, steps: int, block: int, rng: np.random.Generator
+) -> dict[str, np.ndarray]:
+    """Run every case on the same blocks of states, a shuffled case order in each round."""
+    times = {id(c): np.empty(steps) for c in cases}
+    for c in cases:  # warm-up: compile, load caches, set solvers up
+        c.run(0, min(block, n_states), np.empty(block), 0)
+    rounds = -(-steps // block)
+    gc.collect()
+    gc.disable()
+    try:
+        for r in range(rounds):
+            start = (r * block) % (n_states - block + 1)
+            count = min(block, steps - r * block)
+            for i in rng.permutation(len(cases)):
+                c = cases[i]
+                c.run(start, start + count, times[id(c)], r * block)
+            gc.collect()
+    finally:
+        gc.enable()
+    return {f"{c.arm}/{c.name}": times[id(c)] for c in cases}
+
+
+# ============================================================================ procedures
+def cold_start_inputs(robot: DHChain) -> tuple[np.ndarray, np.ndarray]:
+    """``(q_home, x_start)``: the scenario's for the paper arm; for another arm ``home(robot)``
+    and a start 0.15 of the reach away."""
+    from qpik.scenario import load_scenario
+
+    sc = load_scenario()
+    if robot.name == "paper_arm":
+        return np.asarray(sc.cold_start.q_home, float), np.asarray(sc.trajectory.start, float)
+    q = home(robot)
+    return q, robot.position(q) + np.array([1.0, -1.0, -1.0]) / np.sqrt(3.0) * 0.15 * reach(robot)
+
+
+def time_static(robot: DHChain, runs: int) -> dict[str, Any]:
+    """The paper's static cold start, whole procedure [ms]."""
+    from qpik.cold_start import static_cold_start
+    from qpik.scenario import load_scenario
+
+    opts = load_scenario().cold_start
+    q_home, x_start = cold_start_inputs(robot)
+    t = np.empty(runs)
+    for i in range(runs):
+        t0 = time.perf_counter()
+        res = static_cold_start(
+            robot,
+            q_home,
+            x_start,
+            damping=opts.static_damping,
+            nullspace_gain=opts.static_nullspace_gain,
+            tolerance=opts.tolerance,
+            max_iterations=opts.max_iterations,
+        )
+        t[i] = time.perf_counter() - t0
+    s = stats(t)
+    return {**s, "iterations": res.iterations, "status": res.status.value}
+
+
+def time_motion(robot: DHChain, runs: int) -> dict[str, Any]:
+    """The motion cold start: compute time per simulated second [ms/s]."""
+    from qpik.cold_start import cold_start
+    from qpik.scenario import load_scenario
+
+    opts = load_scenario().cold_start
+    q_home, x_start = cold_start_inputs(robot)
+    per_second, durations = [], []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        res = cold_start(robot, q_home, x_start, mode="motion", options=opts)
+        wall = time.perf_counter() - t0
+        per_second.append(wall / res.duration)
+        durations.append(res.duration)
+    return {
+        "median_ms_per_s": float(np.median(per_second) * 1e3),
+        "max_ms_per_s": float(np.max(per_second) * 1e3),
+        "simulated_s": float(np.median(durations)),
+        "steps": round(float(np.median(durations)) / DT),
+        "status": res.status.value,
+        "runs": runs,
+    }
+
+
+def time_batch(robot: DHChain, reps: int, rng: np.random.Generator) -> dict[str, Any]:
+    """:func:`qpik.batch.batch_dls_step` per arm at N = :data:`BATCH_N` [µs], per backend."""
+    from qpik.batch import available_backends, batch_dls_step
+
+    lim = robot.limits
+    Q = rng.uniform(np.maximum(lim.q_min, -np.pi), np.minimum(lim.q_max, np.pi), (BATCH_N, robot.n))
+    U = rng.normal(scale=0.05, size=(BATCH_N, 3))  # [m/s]
+    Z = rng.normal(scale=0.1, size=(BATCH_N, robot.n))  # [rad/s]
+    out: dict[str, Any] = {}
+    variants: list[tuple[str, str, int | None]] = [("numpy", "numpy", None)]
+    if "numba" in available_backends():
+        import numba
+
+        threads = numba.config.NUMBA_NUM_THREADS
+        variants = [
+            ("numba", f"numba, {threads} threads", threads),
+            ("numba", "numba, 1 thread", 1),
+        ]
+        variants.append(("numpy", "numpy", None))
+    for backend, label, nthreads in variants:
+        if nthreads is not None:
+            import numba
+
+            numba.set_num_threads(nthreads)
+        batch_dls_step(robot, Q, U, DAMPING, Z, backend=backend)  # warm-up
+        t = np.empty(reps if backend == "numba" else max(2, reps // 5))
+        for i in range(t.size):
+            t0 = time.perf_counter()
+            batch_dls_step(robot, Q, U, DAMPING, Z, backend=backend)
+            t[i] = time.perf_counter() - t0
+        out[label] = {"per_arm_us": float(np.median(t) / BATCH_N * 1e6), "calls": int(t.size)}
+    if "numba" in available_backends():
+        import numba
+
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    return out
+
+
+# ============================================================================ machine
+def machine() -> dict[str, Any]:
+    """What the numbers were measured on (CPU, Python, numpy/BLAS, numba, solver versions)."""
+    import importlib.metadata as md
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            names = [ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")]
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    blas: Any = None
+    try:
+        cfg = np.show_config(mode="dicts")
+        blas = cfg.get("Build Dependencies", {}).get("blas") if isinstance(cfg, dict) else None
+    except (TypeError, ValueError):  # older numpy: no dict mode
+        blas = None
+    versions = {}
+    for pkg in ("numpy", "numba", "daqp", "proxsuite", "osqp", "qpsolvers", "mink", "mujoco"):
+        try:
+            versions[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            versions[pkg] = None
+    for pkg in ("pin-pink", "pin"):
+        try:
+            versions[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            versions[pkg] = None
+    return {
+        "cpu": cpu,
+        "cpus": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": sys.version.split()[0],
+        "blas": blas,
+        "versions": versions,
+        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "numba_threads": _numba_threads(),
+    }
+
+
+def _numba_threads() -> int | None:
+    try:
+        import numba
+    except ImportError:
+        return None
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
+# ============================================================================ report
+def _fmt(x: float | None, digits: int = 3) -> str:
+    if x is None or not np.isfinite(x):
+        return "–"
+    return f"{x:.{digits}g}" if abs(x) < 1000 else f"{x:.0f}"
+
+
+def tables(result: dict[str, Any]) -> str:
+    """The markdown report: per-step latency (µs, ratio to ``dls``), procedures, batch."""
+    lines = [
+        "Per-step latency [µs] (median, p99, p99.9 over the timed steps; × dls = median / the "
+        "closed-form step's median, same arm, same run)",
+        "",
+        "| arm | case | median | p99 | p99.9 | × dls | p99 / median | steps |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for key, s in result["steps"].items():
+        arm, case = key.split("/", 1)
+        lines.append(
+            f"| {arm} | {case} | {_fmt(s['median_us'])} | {_fmt(s['p99_us'])} | "
+            f"{_fmt(s['p999_us'])} | {_fmt(s['ratio_to_dls'])} | "
+            f"{_fmt(s['p99_us'] / s['median_us'])} | {s['n']} |"
+        )
+    lines += [
+        "",
+        "| arm | procedure | median | p99 / max | unit | runs | note |",
+        "| --- | --- | ---: | ---: | --- | ---: | --- |",
+    ]
+    for arm, p in result["procedures"].items():
+        st, mo = p["static"], p["motion"]
+        lines.append(
+            f"| {arm} | static cold start (whole procedure) | {_fmt(st['median_us'] / 1e3)} | "
+            f"{_fmt(st['p99_us'] / 1e3)} | ms | {st['n']} | {st['iterations']} iterations, "
+            f"{st['status']} |"
+        )
+        lines.append(
+            f"| {arm} | motion cold start, compute per simulated second | "
+            f"{_fmt(mo['median_ms_per_s'])} | {_fmt(mo['max_ms_per_s'])} | ms/s | {mo['runs']} | "
+            f"{mo['simulated_s']:.3f} s simulated ({mo['steps']} steps), {mo['status']} |"
+        )
+        for label, b in p["batch"].items():
+            lines.append(
+                f"| {arm} | batched closed form, N = {BATCH_N:,}, {label} | "
+                f"{_fmt(b['per_arm_us'])} | – | µs/arm | {b['calls']} | |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+# ============================================================================ run
+def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_: Any) -> dict:
+    """Run the benchmark; write ``OUT/bench_step.json`` and ``OUT/bench_step.md``.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder (created).
+    quick : bool
+        A short run for CI (:data:`QUICK_STEPS` steps per case, few procedure runs).
+    steps : int, optional
+        Timed steps per case (default :data:`FULL_STEPS`, or :data:`QUICK_STEPS` if ``quick``).
+    """
+    t_start = time.perf_counter()
+    steps = int(steps) if steps is not None else (QUICK_STEPS if quick else FULL_STEPS)
+    if steps < 1:
+        raise InvalidInputError(f"steps must be an integer >= 1, got {steps}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    block = min(50 if quick else BLOCK, steps)
+    rng = np.random.default_rng(SEED)
+    result: dict[str, Any] = {
+        "command": "qpik bench" + (" --quick" if quick else "") + f" --steps {steps}",
+        "machine": machine(),
+        "settings": {
+            "dt_s": DT,
+            "gain_per_s": GAIN,
+            "damping_m": DAMPING,
+            "nullspace_gain": NULLSPACE_GAIN,
+            "steps_per_case": steps,
+            "block": block,
+            "batch_n": BATCH_N,
+            "quick": quick,
+        },
+        "timer_floor_us": timer_floor(),
+        "arms": {},
+        "notes": [],
+    }
+    cases: list[Case] = []
+    lengths = []
+    for name in ARMS:
+        robot = BUILTIN[name]()
+        n_states = max(steps, 2 * block) if quick else max(steps, HOLD * 4)
+        states = closed_loop_states(robot, min(n_states, 20_000), rng)
+        arm_cases = qpik_cases(robot, states)
+        peers, notes = peer_cases(robot, states)
+        result["notes"] += notes
+        cases += arm_cases + peers
+        result["arms"][name] = {
+            "n": robot.n,
+            "states": int(states.Q.shape[0]),
+            "active_share": states.active_share,
+            "cases": {c.name: c.info for c in arm_cases + peers},
+        }
+        lengths.append(states.Q.shape[0])
+    times = interleave(cases, min(lengths), steps, block, rng)
+    result["steps"] = {key: stats(t) for key, t in times.items()}
+    for key, s in result["steps"].items():
+        ref = result["steps"].get(f"{key.split('/', 1)[0]}/dls")
+        s["ratio_to_dls"] = s["median_us"] / ref["median_us"] if ref else None
+    result["procedures"] = {}
+    for name in ARMS:
+        robot = BUILTIN[name]()
+        result["procedures"][name] = {
+            "static": time_static(robot, 5 if quick else 200),
+            "motion": time_motion(robot, 1 if quick else 3),
+            "batch": time_batch(robot, 3 if quick else 30, rng),
+        }
+    result["machine"]["load_average_end"] = (
+        list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    )
+    result["wall_time_s"] = time.perf_counter() - t_start
+    table = tables(result)
+    result["table"] = table
+    (out / f"{NAME}.json").write_text(json.dumps(result, indent=2) + "\n")
+    (out / f"{NAME}.md").write_text(table)
+    result["files"] = [str(out / f"{NAME}.json"), str(out / f"{NAME}.md")]
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m experiments.bench_step --out DIR [--quick] [--steps N]``."""
+    parser = argparse.ArgumentParser(prog=f"python -m experiments.{NAME}", description=__doc__)
+    add_arguments(parser, default_out=f"results/{NAME}")
+    args = parser.parse_args(argv)
+    res = run(args.out, args.quick, args.steps)
+    print(res["table"])
+    print(f"{NAME}: {res['wall_time_s']:.1f} s; wrote {', '.join(res['files'])}")
+    return 0
+
+
+def add_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
+    """``--out``, ``--quick``, ``--steps`` (shared with ``qpik bench``)."""
+    parser.add_argument("--out", default=default_out, metavar="DIR", help="output folder")
+    parser.add_argument("--quick", action="store_true", help=f"{QUICK_STEPS} steps per case (CI)")
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"timed steps per case (default {FULL_STEPS:,}; {QUICK_STEPS} with --quick)",
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,108 @@
+"""``qpik bench`` smoke test (no timing asserts) and the peers' models against our kinematics."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import random_q
+
+from qpik.cli import main
+from qpik.robots import BUILTIN
+
+ARMS = ("paper_arm", "panda")
+
+
+def test_bench_quick_runs_and_writes_its_files(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    assert main(["bench", "--quick", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "bench_step.json").read_text())
+    table = (tmp_path / "bench_step.md").read_text()
+    assert {"machine", "steps", "procedures", "settings"} <= set(data)
+    assert "paper_arm/dls" in data["steps"] and "panda/qp daqp fast" in data["steps"]
+    assert "| arm | case | median |" in table and table in capsys.readouterr().out
+
+
+def test_bench_rejects_a_bad_step_count(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    assert main(["bench", "--steps", "0", "--out", str(tmp_path / "x")]) == 2
+    assert "steps must be an integer >= 1, got 0" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()  # rejected before any work
+
+
+@pytest.mark.parametrize("arm", ARMS)
+def test_mink_model_agrees_with_our_kinematics(arm: str) -> None:
+    pytest.importorskip("mink")
+    import mujoco
+
+    from experiments.bench_step import mink_setup
+
+    robot = BUILTIN[arm]()
+    _mink, configuration, _task, _limits = mink_setup(robot)
+    model, data = configuration.model, configuration.data
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "ee")
+    jac = np.zeros((3, model.nv))
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        q = random_q(robot, rng)
+        configuration.update(q)
+        mujoco.mj_jacSite(model, data, jac, None, site)
+        x, J = robot.position_and_jacobian(q)
+        # the MJCF's 17-digit poses reproduce the chain to rounding: 1e-12 m is ~1000 ε·reach
+        np.testing.assert_allclose(data.site_xpos[site], x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(jac, J, rtol=0, atol=1e-12)  # [m/rad]
+
+
+@pytest.mark.parametrize("arm", ARMS)
+def test_pink_model_agrees_with_our_kinematics(arm: str) -> None:
+    pytest.importorskip("pink")
+    import pinocchio as pin
+
+    from experiments.bench_step import pink_model
+
+    robot = BUILTIN[arm]()
+    model = pink_model(robot)
+    data = model.createData()
+    frame = model.getFrameId("ee")
+    np.testing.assert_array_equal(model.velocityLimit, robot.limits.v_max)
+    np.testing.assert_allclose(model.lowerPositionLimit, robot.limits.q_min, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(model.upperPositionLimit, robot.limits.q_max, rtol=0, atol=1e-15)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        q = random_q(robot, rng)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J6 = pin.getFrameJacobian(model, data, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        x, J = robot.position_and_jacobian(q)
+        np.testing.assert_allclose(data.oMf[frame].translation, x, rtol=0, atol=1e-12)  # [m]
+        np.testing.assert_allclose(J6[:3], J, rtol=0, atol=1e-12)  # [m/rad]
+
+
+@pytest.mark.parametrize("peer", ["mink", "pink"])
+def test_peers_solve_the_same_position_task(peer: str) -> None:
+    """Inside the limits and slow, each peer's step achieves the commanded ``u = K (x_t − x)``
+    (targets carry the current orientation, as in the benchmark: see ``target_rotations``)."""
+    pytest.importorskip(peer)
+    from experiments import bench_step as b
+
+    robot = BUILTIN["paper_arm"]()
+    q = b.home(robot)
+    x = robot.position(q)
+    target = x + np.array([1e-4, -2e-4, 1e-4])  # [m]: u = K · 0.24 mm, far from v_max
+    if peer == "mink":
+        mink, configuration, task, limits = b.mink_setup(robot)
+        configuration.update(q)
+        rot = mink.SO3.from_matrix(robot.transform(q)[:3, :3])  # the task is position only
+        task.set_target(mink.SE3.from_rotation_and_translation(rot, target))
+        v = mink.solve_ik(configuration, [task], b.DT, "daqp", damping=1e-12, limits=limits)
+    else:
+        import pinocchio as pin
+
+        pink, configuration, task, limits = b.pink_setup(robot, q)
+        task.set_target(pin.SE3(robot.transform(q)[:3, :3], target))
+        v = pink.solve_ik(configuration, [task], b.DT, "daqp", damping=1e-12, limits=limits)
+    u = b.GAIN * (target - x)  # [m/s]
+    # The peers' error is the SE(3) log of the pose error, whose Jacobian couples the 0.24 mm
+    # position error with the angular velocity: a relative deviation ~ ‖e‖ / link length
+    # (2.4e-4 m / 0.025 m ≈ 1e-2 at most; measured ~1e-3). Their 1e-12 damping adds ~1e-9.
+    np.testing.assert_allclose(robot.jacobian(q) @ v, u, rtol=1e-2, atol=1e-12)
+    assert np.all(np.abs(v) <= robot.limits.v_max)
