@@ -466,6 +466,57 @@ def time_batch(robot: DHChain, reps: int, rng: np.random.Generator) -> dict[str,
     return out
 
 
+# ============================================================================ profile
+def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, float]:
+    """Where the hot daqp step's time goes [µs, medians], by timing its parts separately on the
+    same states (the parts run inside one compiled kernel in the real step):
+
+    ``python_call``: ``QPController.step`` → ``QPHotPath.step`` → an empty kernel of the same
+    signature, i.e. the Python calls, argument dispatch and result object; ``kinematics``:
+    ``fk_jac_grad`` (FK + J + ∇w) through a 3-argument kernel; ``build``: the whole build
+    kernel (checks, kinematics, box, QP, ratio); ``daqp_kernel``: build + daqp + finish;
+    ``daqp_c_solve``: daqp's own ``solve_time`` of ``daqp_solve`` (its profiling timer);
+    ``step``: the real ``QPController.step``.
+    """
+    from qpik import _kernels
+
+    ctrl = QPController(robot, _config("daqp"))
+    hot = ctrl._hot
+    if hot is None or hot.backend != "daqp-direct":
+        return {}
+    Q, V, U = states.rows()
+    E = hotpath._EMPTY
+    out = np.empty(hot.out_size)
+    kin = _kernels.CompiledKinematics(robot)
+    lam, k, ws, handles = DAMPING, NULLSPACE_GAIN, hot.ws, hot._handles
+    build, fused = hotpath.qp_build_kernel, hotpath.qp_daqp_kernel
+    solve_time = handles.view(np.float64)[8 + 6 :]  # DAQPResult.solve_time [s]
+    m = min(calls, len(Q))
+    parts: dict[str, Callable[[int], Any]] = {
+        "step": lambda i: ctrl.step(Q[i], V[i], U[i]),
+        "daqp_kernel": lambda i: fused(Q[i], V[i], U[i], E, E, lam, k, ws, out, handles),
+        "build": lambda i: build(Q[i], V[i], U[i], E, E, lam, k, ws, out),
+        "kinematics": lambda i: kin.update(Q[i]),
+    }
+    res: dict[str, float] = {}
+    pc = time.perf_counter
+    for name, fn in parts.items():
+        t = np.empty(m)
+        for i in range(m):
+            t0 = pc()
+            fn(i)
+            t[i] = pc() - t0
+        res[name] = float(np.median(t) * 1e6)
+    c_times = np.empty(m)
+    for i in range(m):
+        fused(Q[i], V[i], U[i], E, E, lam, k, ws, out, handles)
+        c_times[i] = solve_time[0]
+    res["daqp_c_solve"] = float(np.median(c_times) * 1e6)
+    res["python_call"] = res["step"] - res["daqp_kernel"]
+    res["daqp_update_and_solve"] = res["daqp_kernel"] - res["build"]
+    return res
+
+
 # ============================================================================ machine
 def machine() -> dict[str, Any]:
     """What the numbers were measured on (CPU, Python, numpy/BLAS, numba, solver versions)."""

@@ -936,7 +936,14 @@ class QPHotPath(_HotBase):
             if code == SOLVER_FAILED:
                 self.solver.reset()
             return None
-        return _result(HotStepResult, out, n, code, t0)
+        res = _new(HotStepResult)  # _result inlined: this is the hot path
+        d = res.__dict__
+        d["v"] = out[:n]
+        d["status"] = status = _STATUSES[code]
+        if status is _UNREACHABLE:
+            d["unreachable"] = True
+        d["solve_time"] = time.perf_counter() - t0
+        return res
 
 
 class DLSHotPath(_HotBase):
