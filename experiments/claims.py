@@ -23,6 +23,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from qpik.cold_start import static_cold_start
+from qpik.controller import DLSController
 from qpik.dls import dls_step
 from qpik.report import Claim, Verdict
 
@@ -117,7 +118,9 @@ def timing_numbers(repetitions: int) -> dict[str, Any]:
     robot = sc.build_robot()
     q0, x0 = sc.home(robot), np.asarray(sc.trajectory.start)
     cs = sc.cold_start
-    to_eps, twenty, step = [], [], []
+    ctrl = DLSController(robot, sc.controller)
+    zero = np.zeros(robot.n)
+    to_eps, twenty, step, ctrl_step = [], [], [], []
     for _ in range(repetitions):
         t0 = time.perf_counter()
         r = static_cold_start(robot, q0, x0, damping=cs.static_damping, nullspace_gain=0.05)
@@ -129,12 +132,16 @@ def timing_numbers(repetitions: int) -> dict[str, Any]:
         x, jac, _, grad = robot.kinematics(q0)
         dls_step(jac, x0 - x, 0.01, 0.05 * grad)
         step.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        ctrl.step(q0, zero, x0 - x)
+        ctrl_step.append(time.perf_counter() - t0)
     return {
         "repetitions": repetitions,
         "static_to_eps_median_s": float(np.median(to_eps)),
         "static_to_eps_iterations": r.iterations,
         "static_20_iterations_median_s": float(np.median(twenty)),
         "closed_form_iteration_median_s": float(np.median(step)),
+        "dls_controller_step_median_s": float(np.median(ctrl_step)),
     }
 
 
@@ -392,13 +399,14 @@ def build_claims(results: dict[str, Any], own: dict[str, Any]) -> list[Claim]:
             "computation is not the cost that matters: a real arm needs seconds to move to q*.",
         )
     )
-    step = tm["closed_form_iteration_median_s"]
+    step = tm["closed_form_iteration_median_s"]  # the slowest closed-form path
     add(
         Claim(
             "tracking_step_3_2ms",
             "the tracking loop takes 3.2 ms per step (312 Hz)",
             "3.2 ms (Mathematica)",
-            f"{step * 1e6:.0f} µs per closed-form step; "
+            f"{tm['dls_controller_step_median_s'] * 1e6:.0f} µs per DLSController step, "
+            f"{step * 1e6:.0f} µs via the public kinematics() + dls_step(); "
             f"{fmt(methods['paper']['step_time_median'], scale=1e6)} µs per DLS step in the "
             f"loop; {fmt(methods['qpik']['step_time_median'], scale=1e6)} µs per QP step",
             "median wall time of one step (kinematics, ∇w, solve), Python + numpy",
