@@ -33,6 +33,8 @@ path runs the step from the start: its validation raises the usual errors and it
 
 Results are :class:`~qpik.controller.StepResult` instances whose array fields live in one
 buffer per step; ``box`` and ``active`` are built on first access (:class:`HotStepResult`).
+Like the solvers' warm starts, a hot path's buffers belong to its controller: use one
+controller per thread.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ import functools
 import importlib.metadata
 import os
 import time
+import warnings
 from collections.abc import Callable
 from types import FunctionType, SimpleNamespace
 from typing import Any
@@ -88,16 +91,28 @@ _ACC, _VEL, _POS, _JERK = (
 
 
 # =========================================================================== kernels
+COMPILE_ERRORS: list[str] = []
+"""Kernels that failed to compile here (an untested numba/LLVM): the hot path is then off."""
+
+
 def _entry(signature: str) -> Any:
     """``njit`` with an explicit signature for the kernels called from Python: an argument of
     another type (read-only, strided, another dtype) raises ``TypeError`` instead of compiling
     a new specialisation in the middle of a control loop; the caller then takes the general
-    path. Plain Python (``.py_func`` set) without numba."""
+    path. Plain Python (``.py_func`` set) without numba, or if compiling fails (recorded in
+    :data:`COMPILE_ERRORS`; the controllers then use the general path)."""
     if not HAVE_NUMBA:
         return _kernels._plain
     import numba
 
-    return numba.njit(signature, cache=True, error_model="numpy")
+    def decorate(fn: Any) -> Any:
+        try:
+            return numba.njit(signature, cache=True, error_model="numpy")(fn)
+        except Exception as exc:  # the controllers must keep working on the general path
+            COMPILE_ERRORS.append(f"{fn.__name__}: {type(exc).__name__}: {exc}")
+            return _kernels._plain(fn)
+
+    return decorate
 
 
 _A = "float64[::1]"
@@ -574,8 +589,20 @@ def _qp_daqp_kernel(q, v_prev, u, z, a_prev, damping, gain, ws, out, handles):
     return qp_finish_kernel(workspace_solution(ws), True, out, int(ws[0]))
 
 
-#: compiled only when daqp's C layout is known (its symbols must exist to link the kernel)
-qp_daqp_kernel = _entry(_DAQP_SIG)(_qp_daqp_kernel) if daqp_library() is not None else None
+def _compile_daqp_kernel() -> Any:
+    """:func:`_qp_daqp_kernel` compiled, only when daqp's C layout is known (its symbols must
+    exist to link it); ``None`` otherwise or if it does not compile (then daqp.Model is used)."""
+    if daqp_library() is None:
+        return None
+    before = len(COMPILE_ERRORS)
+    kernel = _entry(_DAQP_SIG)(_qp_daqp_kernel)
+    if len(COMPILE_ERRORS) > before:  # not fatal: the hot path uses daqp.Model instead
+        del COMPILE_ERRORS[before:]
+        return None
+    return kernel
+
+
+qp_daqp_kernel = _compile_daqp_kernel()
 
 
 class DaqpDirect:
@@ -980,7 +1007,23 @@ FAST_SOLVERS = ("daqp", "proxqp", "osqp")
 
 
 def _usable(controller: Any) -> bool:
-    return HAVE_NUMBA and ENABLED and isinstance(controller.robot, DHChain)
+    if COMPILE_ERRORS and not _warned:
+        _warn_compile_errors()
+    return HAVE_NUMBA and ENABLED and not COMPILE_ERRORS and isinstance(controller.robot, DHChain)
+
+
+_warned = False
+
+
+def _warn_compile_errors() -> None:
+    global _warned
+    _warned = True
+    warnings.warn(
+        "qpik's compiled hot path is off (the controllers use the numpy path): "
+        + "; ".join(COMPILE_ERRORS),
+        RuntimeWarning,
+        stacklevel=3,
+    )
 
 
 @functools.cache

@@ -281,6 +281,18 @@ def test_without_numba_the_controllers_use_the_numpy_path(monkeypatch) -> None: 
     assert DLSController(robot, ControllerConfig())._hot is None
 
 
+def test_a_kernel_that_does_not_compile_turns_the_hot_path_off_with_a_warning(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setattr(hotpath, "COMPILE_ERRORS", ["qp_build_kernel: TypingError: (simulated)"])
+    monkeypatch.setattr(hotpath, "_warned", False)
+    robot = qpik.robots.paper_arm()
+    with pytest.warns(RuntimeWarning, match="hot path is off.*simulated"):
+        ctrl = QPController(robot, ControllerConfig())
+    assert ctrl._hot is None
+    res = ctrl.step(np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01]))
+    assert not isinstance(res, hotpath.HotStepResult)  # the numpy path ran it
+    assert res.status is not StepStatus.FALLBACK and res.box.contains(res.v)
+
+
 # --------------------------------------------------------------- kernels, plain and compiled
 def test_box_qp_and_ratio_kernels_equal_their_numpy_versions() -> None:
     """The plain-Python and the compiled kernels against bounds/qp/controller (numpy)."""
