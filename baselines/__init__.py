@@ -10,12 +10,15 @@ name           method
 =============  ==============================================================================
 lm             LM IK for the current target every step, commanded directly (:mod:`.lm`)
 lm_loop        first-order joint-space loop toward the LM IK solution (:mod:`.lm`)
-quintic        joint-space quintic to the paper's ``q*``, then tracking (:mod:`.quintic`)
-ruckig         Ruckig time-optimal jerk-limited motion to ``q*``, then tracking (:mod:`.ruckig`)
+quintic        joint-space quintic to an in-limit IK ``q*``, then tracking (:mod:`.quintic`)
+ruckig         Ruckig jerk-limited motion to the same ``q*``, then tracking (:mod:`.ruckig`)
 mink           mink ``solve_ik`` toward the start, then tracking (:mod:`.mink`)
 paper          the paper: static DLS cold start, jump to ``q*``, DLS tracking (:mod:`.paper`)
 paper_motion   the paper's iterations executed as motion, then DLS tracking (:mod:`.paper`)
 =============  ==============================================================================
+
+The in-limit ``q*`` of quintic and ruckig: the paper's static DLS iterations from ``q_home``
+with joint clamping to the position limits (:data:`.common.IK_SOLUTION`).
 """
 
 from __future__ import annotations

@@ -1,7 +1,9 @@
 r"""``quintic``: joint-space quintic from ``q_home`` to an IK solution of the start, then tracking.
 
-IK solution: the paper's static cold start ``q*`` from ``q_home`` (:func:`.common.start_solution`,
-DLS + null space with the ``[cold_start]`` static settings). Path, rest to rest with zero
+IK solution: :func:`.common.start_solution`, the paper's static DLS iterations from ``q_home``
+with *joint clamping* to the position limits (less a 0.01 rad margin), so ``q*`` is inside the
+position limits (the paper's own ``q*`` is outside them for many home poses); see
+:data:`.common.IK_SOLUTION`. Path, rest to rest with zero
 acceleration at both ends: ``q(t) = q_home + (q* − q_home) s(t/T)``,
 ``s(u) = 10u³ − 15u⁴ + 6u⁵``. Duration: the shortest that keeps every joint within
 ``η`` = ``speed_fraction`` of its velocity, acceleration and jerk limits,

@@ -1,10 +1,12 @@
 """``ruckig``: time-optimal jerk-limited joint motion to the IK solution, then tracking.
 
 What an industrial user would pick instead of a cold start: Ruckig's offline trajectory from
-``q_home`` (at rest) to the same ``q*`` as :mod:`.quintic` (at rest), under the robot's velocity,
-acceleration and jerk limits (jerk unlimited if the robot has none), all joints synchronised to
-arrive together (Ruckig's default). Sampled at ``dt`` as commanded positions; then the common
-tracking phase. Needs the optional ``ruckig`` package (``pip install 'qpik[ruckig]'``).
+``q_home`` (at rest) to the same in-limit IK solution ``q*`` as :mod:`.quintic` (the paper's
+static DLS iterations with joint clamping, :func:`.common.start_solution`; at rest), under the
+robot's velocity, acceleration and jerk limits (jerk unlimited if the robot has none), all joints
+synchronised to arrive together (Ruckig's default). Sampled at ``dt`` as commanded positions;
+then the common tracking phase. Needs the optional ``ruckig`` package
+(``pip install 'qpik[ruckig]'``).
 """
 
 from __future__ import annotations

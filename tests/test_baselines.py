@@ -137,3 +137,34 @@ def test_paper_teleports_and_paper_motion_executes_the_iterations(logs) -> None:
 def test_bad_baseline_options_are_config_errors(method: str, options: dict, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         simulate(short_scenario(methods={method: options}), method)
+
+
+def test_joint_space_targets_are_inside_the_position_limits() -> None:
+    """quintic/ruckig move to the limit-aware IK solution: inside the position limits even for
+    seeded Monte Carlo homes where the paper's unconstrained q* leaves ±π (experiments.
+    monte_carlo, seed 7: homes 2, 4, 6), and still a solution of the start (< ε = 0.1 mm)."""
+    from baselines.common import start_solution
+    from qpik.cold_start import static_cold_start
+    from qpik.simulate import Setup
+
+    homes = np.random.default_rng(7).uniform(-np.pi / 2, np.pi / 2, (8, 5))
+    lim = ROBOT.limits
+    outside_before = 0
+    for i in (2, 4, 6):
+        setup = Setup.from_scenario(short_scenario(cold_start={"q_home": homes[i].tolist()}))
+        paper_q = static_cold_start(ROBOT, homes[i], setup.x_start).q_star
+        outside_before += int(np.any(np.abs(paper_q) > np.pi))
+        sol = start_solution(setup)
+        assert sol.converged and np.all((sol.q_star >= lim.q_min) & (sol.q_star <= lim.q_max))
+        assert np.linalg.norm(ROBOT.position(sol.q_star) - setup.x_start) < 1e-4
+    assert outside_before == 3  # the unfair target these baselines used to move to
+
+
+@pytest.mark.parametrize("name", ["quintic", "ruckig"])
+def test_joint_space_baseline_from_a_hard_home_has_no_position_violation(name: str) -> None:
+    homes = np.random.default_rng(7).uniform(-np.pi / 2, np.pi / 2, (8, 5))
+    sc = short_scenario(cold_start={"q_home": homes[6].tolist()}, tracking={"duration": 0.05})
+    log = simulate(sc, name)
+    assert log.info["q_star_within_position_limits"]
+    counts = check_limits(log, ROBOT).counts
+    assert counts["position_commanded"] == counts["position_actual"] == 0

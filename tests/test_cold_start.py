@@ -70,9 +70,18 @@ def test_cold_start_rejects_bad_input() -> None:
 def test_plan_is_timed_from_the_bounds() -> None:
     plan = plan_transition(ROBOT, Q_HOME, X_START, speed_fraction=0.8)
     assert plan.length == pytest.approx(np.linalg.norm(X_START - ROBOT.position(Q_HOME)))
-    assert plan.ik_residual < 1e-6
-    # the duration honours the Cartesian limits derived from the joint limits
-    assert 15 / 8 * plan.length / plan.duration <= plan.speed * (1 + 1e-12)
+    assert plan.ik_residual < 1e-6 and plan.feasible and plan.reason == ""
+    # the planned joint path (finite differences over the time grid) stays within η of v_max
+    # (1 % for the spline/grid discretisation), and within the position limits
+    ts = np.linspace(0.0, plan.duration, 2001)
+    s = np.array([plan.segment.arc(float(t))[0] for t in ts])
+    from scipy.interpolate import CubicSpline
+
+    q = CubicSpline(np.linspace(0.0, plan.length, plan.q_path.shape[0]), plan.q_path)(s)
+    assert np.max(np.abs(np.diff(q, axis=0)) / np.diff(ts)[:, None]) <= 0.8 * 1.01
+    assert np.all(np.abs(plan.q_path) <= np.pi)
+    # the path-velocity profile is never slower than the one-speed timing of the slowest point
+    assert plan.duration <= plan.uniform_duration
     slower = plan_transition(ROBOT, Q_HOME, X_START, speed_fraction=0.4)
     assert slower.duration > plan.duration
     assert nullspace_envelope(0.0, True) == 0.0 and nullspace_envelope(1.0, True) == 0.0
@@ -180,3 +189,41 @@ def test_standalone_motion_cold_start_returns_its_log() -> None:
     assert r.duration == pytest.approx(r.iterations * 1e-3)
     assert np.linalg.norm(ROBOT.position(r.q_star) - X_START) < EPS
     assert r.errors.shape == (r.iterations + 1,)
+
+
+# Seeded Monte Carlo homes (experiments.monte_carlo, seed 7) that used to hit the 10 s cap.
+MC_HOMES = np.random.default_rng(7).uniform(-np.pi / 2, np.pi / 2, (8, 5))
+
+
+def test_previously_capped_home_near_the_base_axis_now_holds_the_line() -> None:
+    """MC home 3: the line passes 8 mm from the base axis, so the old one-speed timing needed
+    36 s (> 10 s cap). The path-velocity profile slows down only there (~9 s), and the move
+    converges on the line within every joint bound (noise-free, no lag: 0.1 mm)."""
+    r = qpik.cold_start(ROBOT, MC_HOMES[3], X_START, mode="motion")
+    assert r.status is ColdStartStatus.CONVERGED
+    assert r.info["uniform_timing_duration"] > 3 * r.info["segment_duration"]
+    assert r.info["segment_duration"] < 10.0
+    assert abs(r.info["slowest_point"] - 0.45) < 0.05 and r.info["slowest_joint"] == 0
+    assert r.log is not None
+    assert path_deviation(r.log).max() <= EPS
+    counts = check_limits(r.log, ROBOT).counts
+    assert all(counts[f"{q}_commanded"] == 0 for q in ("position", "velocity", "acceleration"))
+
+
+def test_infeasible_line_reports_its_status_and_falls_back_to_a_joint_move() -> None:
+    """MC home 4: the limit-aware continuation of the line cannot stay inside ±π (its IK point
+    at s/L ≈ 0.84 is unreachable from the branch): LINE_INFEASIBLE with the reason, then the
+    documented joint-space fallback ends at the start, inside every joint bound."""
+    plan = plan_transition(ROBOT, MC_HOMES[4], X_START, speed_fraction=0.8)
+    assert not plan.feasible and "not reachable within the position limits" in plan.reason
+    r = qpik.cold_start(ROBOT, MC_HOMES[4], X_START, mode="motion")
+    assert r.status is ColdStartStatus.LINE_INFEASIBLE and not r.converged
+    assert r.info["fallback"] == "joint_space_min_jerk" and r.info["line_infeasible_reason"]
+    assert np.linalg.norm(ROBOT.position(r.q_star) - X_START) < EPS
+    assert r.log is not None
+    counts = check_limits(r.log, ROBOT).counts
+    assert all(
+        counts[f"{q}_{s}"] == 0
+        for q in ("position", "velocity", "acceleration")
+        for s in ("commanded", "actual")
+    )
