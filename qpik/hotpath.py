@@ -16,7 +16,7 @@ states, bounds active or not); the hot path only removes overhead:
 2. **The solver**, on those buffers. For ``daqp`` the same kernel also calls daqp's C routines
    ``daqp_update_ldp`` and ``daqp_solve`` on a workspace owned here (:class:`DaqpDirect`), the
    two calls ``daqp.Model.update`` and ``daqp.Model.solve`` make, without their Python
-   argument handling (≈ 8 µs of the Model's ≈ 9 µs here). This binds daqp's C structs, so it
+   argument handling (≈ 7 µs of the Model's ≈ 9 µs here). This binds daqp's C structs, so it
    is enabled only for the daqp releases whose headers :class:`DaqpDirect` mirrors
    (:data:`DAQP_ABI_VERSIONS`), and after a self-check against ``daqp.Model``; otherwise the
    step uses ``daqp.Model`` on the kernel's buffers. ``proxqp`` and ``osqp`` are called
@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from . import _kernels
+from . import bounds as _bounds
 from ._kernels import _jit, dls_kernel, fk_jac_grad, unpack_buffer, unpack_params
 from .bounds import BoundSource, JointBox
 from .controller import (
@@ -71,6 +72,12 @@ HAVE_NUMBA: bool = _kernels.HAVE_NUMBA
 ENABLED: bool = os.environ.get("QPIK_HOTPATH", "1") != "0"
 """Set the environment variable ``QPIK_HOTPATH=0`` to run every step on the general path."""
 
+JERK_VIABILITY: bool = hasattr(_bounds, "jerk_stop_distance")
+"""Whether :func:`qpik.bounds.joint_box` has the jerk-aware viability bounds (velocity ramp-down
+and jerk-limited stop), which the kernel then applies too; without them the jerk option is the
+plain jerk interval. (Both generations of ``qpik.bounds`` are mirrored while the jerk bounds
+are being introduced; the tests compare the kernel with whichever is installed.)"""
+
 DAQP_ABI_VERSIONS = ("0.11.0",)
 """daqp releases whose C structs :class:`DaqpDirect` mirrors (from their ``csrc/include``)."""
 
@@ -79,7 +86,6 @@ OK = 0
 BAD_INPUT = -1  # a non-finite input: the general path raises the error naming it
 SOLVER_FAILED = -2  # the solver failed or returned an unusable point: the general path decides
 _STATUSES = (StepStatus.OPTIMAL, StepStatus.BOUND_LIMITED, StepStatus.UNREACHABLE)
-_F64 = np.dtype(np.float64)
 _EMPTY = np.zeros(0)
 
 _ACC, _VEL, _POS, _JERK = (
@@ -140,14 +146,98 @@ def _clip(x, lo, hi):
 
 
 @_jit()
-def joint_box_kernel(q, v_prev, a_prev, dt, use_jerk, lim, lo, hi, lo_src, hi_src, relaxed):
+def braking_distance_scalar(v, a_max, dt):
+    """Sampled braking distance ``D(v)`` [rad]: :func:`qpik.bounds.braking_distance`."""
+    step = a_max * dt
+    m = np.floor(v / step)
+    return dt * (v * (m + 1.0) - step * m * (m + 1.0) / 2.0)
+
+
+@_jit()
+def _sum_powers_scalar(lo, hi, power):
+    """``Σ_{m=lo}^{hi} m^power`` (``power`` 1 or 2; 0 where ``hi < lo``)."""
+    if hi < lo:
+        return 0.0
+    k1, k0 = hi, lo - 1.0
+    if power == 1:
+        return k1 * (k1 + 1.0) / 2.0 - k0 * (k0 + 1.0) / 2.0
+    return k1 * (k1 + 1.0) * (2.0 * k1 + 1.0) / 6.0 - k0 * (k0 + 1.0) * (2.0 * k0 + 1.0) / 6.0
+
+
+@_jit()
+def jerk_stop_distance_scalar(v, a, a_max, j_max, dt):
+    """Jerk-limited sampled stop distance [rad]: :func:`qpik.bounds.jerk_stop_distance`."""
+    c = j_max * dt
+    p = max(np.ceil((a + a_max) / c) - 1.0, 0.0)
+    alpha, beta, gamma = v, dt * (a - 0.5 * c), -0.5 * dt * c
+    disc = beta * beta - 4.0 * alpha * gamma
+    root = np.sqrt(max(disc, 0.0))
+    r1 = (-beta + root) / (2.0 * gamma)
+    r2 = (-beta - root) / (2.0 * gamma)
+    m_lo = max(np.floor(r1) + 1.0, 0.0)
+    m_hi = min(np.ceil(r2) - 1.0, p)
+    count = max(m_hi - m_lo + 1.0, 0.0)
+    ramp = 0.0
+    if disc > 0.0 and count > 0.0:
+        s1 = _sum_powers_scalar(m_lo, m_hi, 1)
+        s2 = _sum_powers_scalar(m_lo, m_hi, 2)
+        ramp = alpha * count + beta * s1 + gamma * s2
+    v_p = max(v + dt * (a * p - c * p * (p + 1.0) / 2.0), 0.0)
+    tail = braking_distance_scalar(v_p, a_max, dt) / dt - v_p
+    return dt * (max(ramp, 0.0) + max(tail, 0.0))
+
+
+@_jit()
+def jerk_position_bound_scalar(v_prev, lo, hi, room, a_max, j_max, dt):
+    """Largest ``v ∈ [lo, hi]`` whose jerk-limited stop fits in ``room`` [rad] (``+inf`` if
+    ``hi`` fits, ``lo`` if nothing does): ``qpik.bounds._jerk_position_bound`` for one joint,
+    the same screen and the same Illinois iteration (stopped per joint, not for all at once)."""
+    acc = max((hi - v_prev) / dt, 0.0)
+    v_pk = abs(hi) + acc * dt + acc * acc / (2.0 * j_max)
+    steps = (acc + a_max) / (j_max * dt) + v_pk / (a_max * dt) + 2.0
+    if not room <= v_pk * dt * steps:
+        return np.inf
+    if not jerk_stop_distance_scalar(hi, (hi - v_prev) / dt, a_max, j_max, dt) > room:
+        return np.inf
+    x_lo, x_hi = lo, hi
+    f_lo = jerk_stop_distance_scalar(x_lo, (x_lo - v_prev) / dt, a_max, j_max, dt) - room
+    f_hi = jerk_stop_distance_scalar(x_hi, (x_hi - v_prev) / dt, a_max, j_max, dt) - room
+    ok_lo = f_lo <= 0.0
+    side = 0.0
+    for _ in range(40):
+        if x_hi - x_lo <= 1e-14 * max(1.0, abs(x_hi)):
+            break
+        denom = f_hi - f_lo
+        x = x_hi - f_hi * (x_hi - x_lo) / denom if denom > 0.0 else 0.0
+        if not (x > x_lo and x < x_hi):
+            x = 0.5 * (x_lo + x_hi)
+        f = jerk_stop_distance_scalar(x, (x - v_prev) / dt, a_max, j_max, dt) - room
+        if f <= 0.0:
+            if side < 0.0:
+                f_hi = 0.5 * f_hi
+            f_lo, x_lo, side = f, x, -1.0
+        else:
+            if side > 0.0:
+                f_lo = 0.5 * f_lo
+            f_hi, x_hi, side = f, x, 1.0
+    return x_lo if ok_lo else lo
+
+
+@_jit()
+def joint_box_kernel(
+    q, v_prev, a_prev, dt, use_jerk, viability, lim, lo, hi, lo_src, hi_src, relaxed
+):
     """:func:`qpik.bounds.joint_box` per joint, into ``lo, hi`` [rad/s] and the float-coded
     ``lo_src, hi_src`` (:class:`~qpik.bounds.BoundSource`) and ``relaxed`` (0/1).
 
     ``lim`` (6, n): ``q_min, q_max`` [rad], ``v_max`` [rad/s], ``a_max`` [rad/s²], ``j_max``
     [rad/s³], and the pressed margin of :func:`progress_ratio_kernel` [rad]. ``a_prev`` of
-    length 0 means zero previous acceleration; ``use_jerk`` is False when there is no ``j_max``.
-    The operations and their order are those of the numpy version.
+    length 0 means zero previous acceleration; ``use_jerk`` is False when there is no ``j_max``;
+    ``viability`` adds the jerk-aware viability bounds of :mod:`qpik.bounds` (see
+    :data:`JERK_VIABILITY`).
+    The operations and their order are those of the numpy version, but for the iteration of the
+    jerk-aware position bound, which stops per joint here (all joints at once there): the two
+    differ by less than its stopping tolerance, ``1e-14 max(1, |v|)``.
     """
     for i in range(q.shape[0]):
         q_min, q_max, vmax, amax = lim[0, i], lim[1, i], lim[2, i], lim[3, i]
@@ -179,6 +269,31 @@ def joint_box_kernel(q, v_prev, a_prev, dt, use_jerk, lim, lo, hi, lo_src, hi_sr
             jmax = lim[4, i]
             jerk_lo = v_prev[i] + (a0 - jmax * dt) * dt
             jerk_hi = v_prev[i] + (a0 + jmax * dt) * dt
+            # jerk-aware viability, ranked with the position bound (qpik.bounds module doc)
+            via_hi = v_prev[i] + dt * braking_velocity_scalar(max(vmax - v_prev[i], 0.0), jmax, dt)
+            via_lo = v_prev[i] - dt * braking_velocity_scalar(max(vmax + v_prev[i], 0.0), jmax, dt)
+            search_lo, search_hi = max(b_lo, jerk_lo), min(b_hi, jerk_hi)
+            if search_lo > search_hi:
+                search_lo, search_hi = b_lo, b_hi
+            if not viability:
+                via_hi, via_lo = np.inf, -np.inf
+            elif not (above or below):
+                up_j = jerk_position_bound_scalar(
+                    v_prev[i], search_lo, search_hi, q_max - q[i], amax, jmax, dt
+                )
+                down_j = -jerk_position_bound_scalar(
+                    -v_prev[i], -search_hi, -search_lo, q[i] - q_min, amax, jmax, dt
+                )
+                via_hi, via_lo = min(via_hi, up_j), max(via_lo, down_j)
+            else:
+                via_hi, via_lo = np.inf, -np.inf
+            new_hi = _clip(via_hi, b_lo, b_hi)
+            new_lo = _clip(via_lo, b_lo, new_hi)
+            if new_hi < b_hi:
+                s_hi = _POS
+            if new_lo > b_lo:
+                s_lo = _POS
+            b_lo, b_hi = new_lo, new_hi
             if jerk_hi < b_lo or jerk_lo > b_hi:
                 r = 1.0
             new_lo = _clip(jerk_lo, b_lo, b_hi)
@@ -317,6 +432,7 @@ def qp_build_kernel(q, v_prev, u, z, a_prev, damping, gain, ws, out):
     n = int(ws[0])
     dt = ws[1]
     use_jerk = ws[2] != 0.0
+    viability = ws[2] == 2.0
     if not (0.0 <= damping < np.inf and 0.0 <= gain < np.inf):
         return BAD_INPUT
     if q.shape[0] != n or v_prev.shape[0] != n or u.shape[0] != 3:
@@ -335,7 +451,9 @@ def qp_build_kernel(q, v_prev, u, z, a_prev, damping, gain, ws, out):
     for i in range(n):
         zz[i] = gain * grad[i] if z.shape[0] == 0 else z[i]
     x_out[0], x_out[1], x_out[2] = x[0], x[1], x[2]
-    joint_box_kernel(q, v_prev, a_prev, dt, use_jerk, lim, lo, hi, lo_src, hi_src, relaxed)
+    joint_box_kernel(
+        q, v_prev, a_prev, dt, use_jerk, viability, lim, lo, hi, lo_src, hi_src, relaxed
+    )
     for i in range(n):
         lo_s[i] = lo[i]
         hi_s[i] = hi[i]
@@ -880,16 +998,13 @@ class _HotBase:
         ws = np.zeros(workspace_size_kernel.py_func(n))
         ws[0], ws[1] = n, cfg.dt
         use_jerk = bool(getattr(cfg, "use_jerk", False)) and limits.j_max is not None
-        ws[2] = 1.0 if use_jerk else 0.0
+        ws[2] = (2.0 if JERK_VIABILITY else 1.0) if use_jerk else 0.0
         params, _kin, lim, *_ = workspace_views.py_func(ws)
         params[:] = _kernels.DHArrays.from_chain(robot).packed()
         lim[0], lim[1], lim[2], lim[3] = limits.q_min, limits.q_max, limits.v_max, limits.a_max
         lim[4] = limits.j_max if limits.j_max is not None else np.inf
         lim[5] = np.minimum(limits.a_max * cfg.dt * cfg.dt, PRESSED_TOL)
         self.ws = ws
-
-    def _applies(self) -> bool:
-        return self.controller.limits is self.limits
 
 
 class QPHotPath(_HotBase):
