@@ -17,14 +17,27 @@ would still have to travel from ``q_home`` to ``q*``. In SI units the paper's ``
 
 ``motion`` — the product: a physically executed move under the joint box of §5.
 
-* Path: the straight segment ``x(q_home) → x_start`` with a minimum-jerk timing of duration
-  ``T`` (:class:`~qpik.trajectory.Segment`). ``T`` comes from the bounds
-  (:func:`plan_transition`): along the segment (IK at ``M`` points, seeded one from the other)
-  the joint velocity per unit Cartesian speed is ``r = J_λ d̂`` [rad/m]; with
-  ``η`` = ``speed_fraction`` the Cartesian limits are ``v_c = η min_i v_max,i/|r_i|``,
-  ``a_c = η min_i a_max,i/|r_i|`` and ``j_c = η min_i j_max,i/|r_i|`` (the worst point), and
-  ``T = minimum_jerk_duration(L, v_c, a_c, j_c)``. The curvature term ``J̇ q̇`` is left to the
-  margin ``η`` and to the scaling below.
+* Path: the straight segment ``x(q_home) → x_start`` with a *path-velocity profile*
+  (:func:`plan_transition`, :class:`LinePath`). The joint path ``q(s)`` comes from a
+  limit-aware IK continuation (:func:`limit_aware_ik`, joint clamping ``LINE_MARGIN`` inside the
+  position limits) at ``points`` + 1 points, each seeded with the previous one, and a cubic
+  spline through them. The slowness ``w(s) = max_i |q_i'(s)| / (η v_max,i)`` [s/m] (``η`` =
+  ``speed_fraction``) is the inverse of the Cartesian speed the joint velocity limits allow at
+  ``s``; smoothed from above, its normalised integral ``φ(s)`` follows a minimum-jerk shape in
+  time, so the speed ``ṡ ∝ 1/w(s)`` drops only where the arm is slow (near the base axis, a
+  folded elbow) instead of timing the whole segment from its slowest point (the previous
+  one-speed timing, ``info["uniform_timing_duration"]``). ``T`` is the shortest uniform time
+  scaling for which the planned joint velocity, acceleration and jerk (chain rule through
+  ``q(s)``, including the curvature terms) stay within ``η`` of the limits.
+* Feasibility: the line is *infeasible* (:attr:`ColdStartStatus.LINE_INFEASIBLE`,
+  ``info["line_infeasible_reason"]``) when a point of the continuation cannot be reached inside
+  the position limits (residual > ``PLAN_RESIDUAL``), or the joint path jumps by more than
+  ``MAX_POINT_STEP`` between neighbouring points (a singularity on the line). The paper arm's
+  workspace is a ball, so every segment stays in it; what fails is the branch the arm is on:
+  holding the line would need a joint beyond ``±π``. Then, and only then, the documented
+  fallback runs: a minimum-jerk *joint-space* move (``η`` of the velocity, acceleration and jerk
+  limits, rest to rest, inside the position box) to an in-limit IK solution of ``x_start``
+  (:func:`in_limit_ik`); the end effector leaves the line, and the status says so.
 * Control: at each step ``u = K (x_d(τ) − x̂)`` and the feed-forward ``u_s = ẋ_d(τ)`` enter the
   QP as its *scalable* part, ``½‖J v − u − s u_s‖² + ½λ²‖v − z‖² + ½μ‖u_s‖²(1 − s)²``, so that
   when the box saturates the QP slows the motion down along the line (``s < 1``) instead of
@@ -33,14 +46,14 @@ would still have to travel from ``q_home`` to ``q*``. In SI units the paper's ``
 * Null space: ``z = k ρ(τ/T) ∇w(q)`` raises the manipulability during the move; the envelope
   ``ρ`` rises smoothly over the first 20 % of the segment and (``handover = "smooth"``) falls
   back to zero over the last 20 %, so the secondary motion starts and ends at rest.
-* Handover: when the path is done and ``‖x_start − x̂‖ < ε`` (or at the hard ``time_cap``,
-  status :attr:`ColdStartStatus.TIME_CAPPED`) tracking starts from the current state, so the
-  joint velocity is continuous and its change bounded by ``a_max dt`` (the box). The trajectory
-  clock ramps in from rest (:class:`~qpik.trajectory.TimeWarp`). After a time cap the tracking
-  controller takes over from wherever the arm is: still inside the joint box, but no longer on
-  the segment. The plan's duration is known up front (``info["planned_duration_exceeds_cap"]``);
-  one slow point of the segment (near a singularity) slows the whole segment, since the timing
-  uses the worst point. ``λ`` and ``k`` move from
+* Handover: when the path is done and ``‖x_start − x̂‖ < ε`` (or at the time cap
+  ``min(time_cap, CAP_FACTOR T + CAP_SLACK)``, i.e. the hard ``time_cap`` or three times the
+  planned duration plus 1 s, status :attr:`ColdStartStatus.TIME_CAPPED`) tracking starts from
+  the current state, so the joint velocity is continuous and its change bounded by
+  ``a_max dt`` (the box). The trajectory clock ramps in from rest
+  (:class:`~qpik.trajectory.TimeWarp`). After a time cap the tracking controller takes over from
+  wherever the arm is: still inside the joint box, but no longer on the segment. The plan's
+  duration is known up front (``info["planned_duration_exceeds_cap"]``). ``λ`` and ``k`` move from
   their cold-start values to the tracking controller's over ``blend_time``: smoothly
   (``"smooth"``, smoothstep) or linearly (``"linear"``, the paper's interpolation; then ``ρ``
   does not fall at the end and ``k`` is interpolated from its cold-start value).
