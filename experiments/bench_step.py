@@ -370,14 +370,14 @@ def interleave(
 # ============================================================================ procedures
 def cold_start_inputs(robot: DHChain) -> tuple[np.ndarray, np.ndarray]:
     """``(q_home, x_start)``: the scenario's for the paper arm; for another arm ``home(robot)``
-    and a start 0.15 of the reach away."""
+    and a start 0.1 of the reach away along ``+x`` (a straight line the Panda can follow)."""
     from qpik.scenario import load_scenario
 
     sc = load_scenario()
     if robot.name == "paper_arm":
         return np.asarray(sc.cold_start.q_home, float), np.asarray(sc.trajectory.start, float)
     q = home(robot)
-    return q, robot.position(q) + np.array([1.0, -1.0, -1.0]) / np.sqrt(3.0) * 0.15 * reach(robot)
+    return q, robot.position(q) + np.array([0.1 * reach(robot), 0.0, 0.0])
 
 
 def time_static(robot: DHChain, runs: int) -> dict[str, Any]:
