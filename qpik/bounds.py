@@ -22,7 +22,29 @@ must satisfy, by decreasing precedence:
    shifts by exactly ``v_k dt``) and lies in the acceleration box: the bounds are recursively
    feasible, with no overshoot beyond rounding. The continuous-time form ``v² ≤ 2 a (q_max −
    q_next)`` underestimates the sampled braking distance and overshoots by ``O(a dt²)``.
-4. **jerk** (optional, best effort): ``a_prev − j_max dt ≤ (v − v_prev)/dt ≤ a_prev + j_max dt``.
+4. **jerk** (optional): ``a_prev − j_max dt ≤ (v − v_prev)/dt ≤ a_prev + j_max dt``, made
+   recursively feasible by two jerk-aware viability bounds (``a = (v − v_prev)/dt``,
+   ``c = j_max dt`` the largest change of ``a`` per step):
+
+   * velocity: the acceleration must be able to ramp down to 0 at ``j_max`` before ``|v|``
+     passes ``v_max``. Ramping from ``a > 0`` adds ``dt (a + (a − c) + (a − 2c) + …)`` to
+     ``v_prev``, the same sum as the sampled braking distance with ``(v, a_max) → (a, j_max)``:
+     ``D_j(a) ≤ v_max − v_prev``, i.e. ``v ≤ v_prev + dt D_j⁻¹(v_max − v_prev)``
+     (:func:`braking_velocity` with ``j_max``), and symmetrically from below. Along the
+     ramp the condition holds again at the next step (``D_j`` shifts by exactly ``a dt``).
+   * position: after the step the joint must be able to stop before the limit with the
+     *jerk-limited* stop: ``a_m = max(a − m c, −a_max)``, ``v_m = v_{m−1} + a_m dt``, distance
+     ``E(v) = dt Σ_m max(v_m, 0)`` (:func:`jerk_stop_distance`, closed form); the bound is
+     ``q + E(v) ≤ q_max``, the largest such ``v`` found by bisection (only for joints where
+     it can bind), and symmetrically for ``q_min``. The stop from the next state is the rest of
+     the same stop, so this bound too holds again along it.
+
+   From a state at rest inside the limits the whole box is then non-empty at every step with
+   the jerk interval inside it (no relaxation), provided the stop's own tail fits: the
+   velocity swing of ramping ``a`` from ``−a_max`` back to 0, ``D_j(a_max)`` (about
+   ``a_max²/(2 j_max)``), is below ``v_max``, and the range ``q_max − q_min`` exceeds the
+   stop's backward drift. The published limits of the built-in arms satisfy both by orders
+   of magnitude; otherwise (and from states outside the limits) the jerk is best effort.
 
 Intersection rule (never empty): each lower-precedence interval is clipped endpoint-wise into the
 higher-precedence one; clipping an ordered pair into an interval keeps it ordered, so the box is
@@ -30,7 +52,9 @@ never empty. Consequences: a joint faster than ``v_max`` gets the point ``v_prev
 (brake as hard as allowed); a joint outside ``[q_min, q_max]`` gets the single velocity that
 returns fastest — toward the limit, at most ``v_max``, braking-safe for the opposite limit —
 clipped into the acceleration box; where the jerk interval misses the box, the box endpoint
-nearest to it is used (jerk is then exceeded, and :attr:`JointBox.jerk_relaxed` says so).
+nearest to it is used (jerk is then exceeded, and :attr:`JointBox.jerk_relaxed` says so). The
+jerk-aware viability bounds rank with the position bound (below acceleration and velocity,
+above the jerk interval).
 """
 
 from __future__ import annotations
@@ -105,6 +129,105 @@ def braking_velocity(s: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
     return np.where(np.isfinite(s), v, np.inf)
 
 
+def jerk_stop_distance(
+    v: np.ndarray, a: np.ndarray, a_max: np.ndarray, j_max: np.ndarray, dt: float
+) -> np.ndarray:
+    r"""Distance [rad] covered in the ``+`` direction by the jerk-limited sampled stop.
+
+    One step at ``v`` [rad/s] (reached with acceleration ``a`` [rad/s²]), then
+    ``a_m = max(a − m c, −a_max)``, ``c = j_max dt``, ``v_m = v_{m−1} + a_m dt``:
+    :math:`E = dt \sum_{m \ge 0} \max(v_m, 0)`. During the ramp (``m ≤ P``,
+    ``P = ⌈(a + a_max)/c⌉ − 1`` steps with ``a_m > −a_max``)
+    :math:`v_m = v + dt\,(a m − c\,m(m+1)/2)`, a concave quadratic in ``m`` whose positive
+    part is summed in closed form between its roots; after it the stop continues at
+    ``−a_max``: the sampled braking distance :func:`braking_distance` of ``v_P``.
+    """
+    c = j_max * dt
+    p = np.maximum(np.ceil((a + a_max) / c) - 1.0, 0.0)
+    # v_m = α + β m + γ m², positive between the roots r1 < r2
+    alpha, beta, gamma = v, dt * (a - 0.5 * c), -0.5 * dt * c
+    disc = beta * beta - 4.0 * alpha * gamma
+    root = np.sqrt(np.maximum(disc, 0.0))
+    r1 = (-beta + root) / (2.0 * gamma)  # γ < 0: this is the smaller root
+    r2 = (-beta - root) / (2.0 * gamma)
+    m_lo = np.maximum(np.floor(r1) + 1.0, 0.0)
+    m_hi = np.minimum(np.ceil(r2) - 1.0, p)
+    count = np.maximum(m_hi - m_lo + 1.0, 0.0)
+    s1_m = _sum_powers(m_lo, m_hi, 1)
+    s2_m = _sum_powers(m_lo, m_hi, 2)
+    ramp = np.where((disc > 0.0) & (count > 0.0), alpha * count + beta * s1_m + gamma * s2_m, 0.0)
+    v_p = np.maximum(v + dt * (a * p - c * p * (p + 1.0) / 2.0), 0.0)
+    tail = braking_distance(v_p, a_max, dt) / dt - v_p  # the steps after m = P at −a_max
+    return dt * (np.maximum(ramp, 0.0) + np.maximum(tail, 0.0))
+
+
+def _sum_powers(lo: np.ndarray, hi: np.ndarray, power: int) -> np.ndarray:
+    """``Σ_{m=lo}^{hi} m^power`` for integer-valued ``lo ≤ hi`` (0 where ``hi < lo``)."""
+
+    def prefix(k: np.ndarray) -> np.ndarray:  # Σ_{m=0}^{k} m^power, k >= -1
+        if power == 1:
+            return k * (k + 1.0) / 2.0
+        return k * (k + 1.0) * (2.0 * k + 1.0) / 6.0
+
+    return np.where(hi >= lo, prefix(hi) - prefix(lo - 1.0), 0.0)
+
+
+def _jerk_position_bound(
+    q: np.ndarray,
+    v_prev: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    room: np.ndarray,
+    a_max: np.ndarray,
+    j_max: np.ndarray,
+    dt: float,
+) -> np.ndarray:
+    """Largest ``v ∈ [lo, hi]`` with ``jerk_stop_distance(v, (v − v_prev)/dt) ≤ room`` (the
+    ``+`` direction; ``lo`` where even ``lo`` stops too late, ``+inf`` where ``hi`` fits)."""
+
+    out = np.full(q.shape[0], np.inf)
+    # cheap screen: the stop from hi moves at most at v_pk = |hi| + a⁺dt + a⁺²/(2 j_max) for at
+    # most (a⁺ + a_max)/(j_max dt) + v_pk/(a_max dt) + 2 steps; joints with more room are free
+    acc = np.maximum((hi - v_prev) / dt, 0.0)
+    v_pk = np.abs(hi) + acc * dt + acc * acc / (2.0 * j_max)
+    steps = (acc + a_max) / (j_max * dt) + v_pk / (a_max * dt) + 2.0
+    near = np.flatnonzero(room <= v_pk * dt * steps)
+    if near.size == 0:
+        return out
+    e_hi = jerk_stop_distance(
+        hi[near], (hi[near] - v_prev[near]) / dt, a_max[near], j_max[near], dt
+    )
+    idx = near[e_hi > room[near]]
+    if idx.size == 0:
+        return out
+    vp, am, jm, rm = v_prev[idx], a_max[idx], j_max[idx], room[idx]
+
+    def excess(v: np.ndarray) -> np.ndarray:  # > 0: stops too late
+        return jerk_stop_distance(v, (v - vp) / dt, am, jm, dt) - rm
+
+    x_lo, x_hi = lo[idx], hi[idx]
+    f_lo, f_hi = excess(x_lo), excess(x_hi)
+    ok_lo = f_lo <= 0.0
+    # Illinois (regula falsi with halving) on the bracket [x_lo feasible, x_hi not]: E is
+    # increasing and piecewise smooth, so it converges superlinearly; x_lo always fits.
+    side = np.zeros(idx.size)
+    for _ in range(40):
+        if np.all(x_hi - x_lo <= 1e-14 * np.maximum(1.0, np.abs(x_hi))):
+            break
+        denom = f_hi - f_lo
+        x = np.where(denom > 0.0, x_hi - f_hi * (x_hi - x_lo) / np.where(denom > 0, denom, 1), 0)
+        bad = ~((x > x_lo) & (x < x_hi))
+        x = np.where(bad, 0.5 * (x_lo + x_hi), x)
+        f = excess(x)
+        fits = f <= 0.0
+        f_hi = np.where(~fits, f, np.where(side < 0, 0.5 * f_hi, f_hi))
+        f_lo = np.where(fits, f, np.where(side > 0, 0.5 * f_lo, f_lo))
+        x_lo, x_hi = np.where(fits, x, x_lo), np.where(fits, x_hi, x)
+        side = np.where(fits, -1.0, 1.0)  # which end moved (Illinois halves the other)
+    out[idx] = np.where(ok_lo, x_lo, lo[idx])
+    return out
+
+
 def joint_box(
     q: np.ndarray,
     v_prev: np.ndarray,
@@ -166,9 +289,36 @@ def joint_box(
     relaxed = np.zeros(n, dtype=bool)
     if use_jerk and limits.j_max is not None:
         a0 = np.zeros(n) if a_prev is None else a_prev
-        jerk_lo = v_prev + (a0 - limits.j_max * dt) * dt
-        jerk_hi = v_prev + (a0 + limits.j_max * dt) * dt
-        relaxed = (jerk_hi < lo) | (jerk_lo > hi)
+        jmax = limits.j_max
+        jerk_lo = v_prev + (a0 - jmax * dt) * dt
+        jerk_hi = v_prev + (a0 + jmax * dt) * dt
+        # jerk-aware viability (module doc), ranked with the position bound
+        via_hi = v_prev + dt * braking_velocity(np.maximum(vmax - v_prev, 0.0), jmax, dt)
+        via_lo = v_prev - dt * braking_velocity(np.maximum(vmax + v_prev, 0.0), jmax, dt)
+        inside = ~(above | below)
+        search_lo, search_hi = np.maximum(lo, jerk_lo), np.minimum(hi, jerk_hi)
+        empty = search_lo > search_hi
+        search_lo, search_hi = np.where(empty, lo, search_lo), np.where(empty, hi, search_hi)
+        a_max = limits.a_max
+        up = _jerk_position_bound(
+            q, v_prev, search_lo, search_hi, limits.q_max - q, a_max, jmax, dt
+        )
+        down = -_jerk_position_bound(
+            -q, -v_prev, -search_hi, -search_lo, q - limits.q_min, a_max, jmax, dt
+        )
+        via_hi = np.where(inside, np.minimum(via_hi, up), np.inf)
+        via_lo = np.where(inside, np.maximum(via_lo, down), -np.inf)
+        new_hi = np.clip(via_hi, lo, hi)
+        new_lo = np.clip(via_lo, lo, new_hi)
+        hi_src = np.where(new_hi < hi, BoundSource.POSITION, hi_src)
+        lo_src = np.where(new_lo > lo, BoundSource.POSITION, lo_src)
+        lo, hi = new_lo, new_hi
+        # relaxed: the jerk interval misses the box by more than the rounding of the bounds,
+        # a position rounding 16 ε |q| seen as a velocity over dt (a jerk error < 1e-8 rad/s³
+        # at dt = 1 ms, far below what check_limits resolves)
+        eps = np.finfo(float).eps
+        tol = 1e-12 * np.maximum(1.0, np.abs(v_prev)) + 16.0 * eps * np.maximum(1.0, np.abs(q)) / dt
+        relaxed = (jerk_hi < lo - tol) | (jerk_lo > hi + tol)
         new_lo = np.clip(jerk_lo, lo, hi)
         new_hi = np.clip(jerk_hi, lo, hi)
         lo_src = np.where(new_lo > lo, BoundSource.JERK, lo_src)

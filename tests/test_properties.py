@@ -27,7 +27,7 @@ from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
 from qpik import ControllerConfig, DLSController, QPController, StepStatus, dls_step
-from qpik.bounds import braking_distance, joint_box
+from qpik.bounds import braking_distance, jerk_stop_distance, joint_box
 from qpik.robots import DHChain, JointLimits
 
 EPS = np.finfo(float).eps
@@ -51,6 +51,7 @@ CASES: dict[str, int] = {
     "strict_checked": 0,
     "fallback": 0,
     "unreachable": 0,
+    "jerk_steps": 0,
 }
 
 
@@ -294,6 +295,12 @@ def viable_states(draw: st.DrawFn, chain: DHChain) -> tuple[np.ndarray, np.ndarr
     """A state from which the limits can be kept: inside, ``|v| ≤ v_max``, able to brake."""
     lim = chain.limits
     q, v, _a, _kind = draw(states(chain).filter(lambda s: s[3] == "inside"))
+    # some joints start within 0.02 rad of a limit, where the braking bounds bind
+    near = np.array([draw(st.sampled_from([-1, 0, 0, 1])) for _ in range(chain.n)])
+    gap = np.array([draw(st.floats(0.0, 0.02)) for _ in range(chain.n)])
+    q = np.where((near > 0) & np.isfinite(lim.q_max), lim.q_max - gap, q)
+    q = np.where((near < 0) & np.isfinite(lim.q_min), lim.q_min + gap, q)
+    q = np.clip(q, lim.q_min, lim.q_max)
     v = np.clip(v, -lim.v_max, lim.v_max)
     room = np.where(v > 0, lim.q_max - q, q - lim.q_min)
     # shrink the speed until the sampled braking distance D(|v|) fits in the room left
@@ -306,33 +313,83 @@ def viable_states(draw: st.DrawFn, chain: DHChain) -> tuple[np.ndarray, np.ndarr
     return q, v
 
 
-@settings(max_examples=60, **PROFILE)
+@settings(max_examples=50, **PROFILE)
 @given(data=st.data())
 def test_closed_loop_from_a_viable_state_never_leaves_the_limits(data) -> None:  # type: ignore[no-untyped-def]
     chain = data.draw(chains(), "chain")
     q, v = data.draw(viable_states(chain), "viable state")
     solver, priority = data.draw(st.sampled_from(QP_VARIANTS), "solver, priority")
+    lim = chain.limits
+    # The jerk bound is recursively feasible from rest when the stop's tail fits (bounds.py):
+    # D_j(a_max) < v_max and a range wider than the stop's backward drift. Then no step may
+    # relax it; otherwise it is best effort and only the other limits are asserted.
+    use_jerk = data.draw(st.booleans(), "use_jerk")
+    if use_jerk:  # a jerk limit a_max²/v_max · [2, 50] [rad/s³]: mostly inside the assumption
+        factor = data.draw(st.floats(2.0, 50.0), "j_max / (a_max² / v_max)")
+        chain = chain.with_limits(lim.with_overrides(j_max=factor * lim.a_max**2 / lim.v_max))
+        lim = chain.limits
+    jerk_exact = use_jerk and bool(
+        np.all(braking_distance(lim.a_max, lim.j_max, 1e-3) < 0.5 * lim.v_max)
+        and np.all(lim.q_max - lim.q_min > 0.1)
+    )
+    if use_jerk:
+        v = np.zeros(chain.n)  # from rest (a state with v ≠ 0 may not be jerk-viable)
     target = chain.base[:3, 3] + np.array(
         data.draw(st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3), "target dir")
     ) * 1.5 * _reach(chain)
     z = np.array(data.draw(st.lists(st.floats(-3, 3), min_size=chain.n, max_size=chain.n)))
-    dt, lim = 1e-3, chain.limits
-    ctrl = QPController(
-        chain, ControllerConfig(solver=solver, priority=priority, damping=1e-2, dt=dt)
-    )
-    note(f"rows={chain.rows} q0={q!r} v0={v!r} target={target!r}")
+    dt = 1e-3
+    cfg = ControllerConfig(solver=solver, priority=priority, damping=1e-2, dt=dt, use_jerk=use_jerk)
+    ctrl = QPController(chain, cfg)
+    note(f"rows={chain.rows} q0={q!r} v0={v!r} target={target!r} jerk_exact={jerk_exact}")
     CASES["examples"] += 1
-    for k in range(40):
-        res = ctrl.step(q, v, 20.0 * (target - chain.position(q)), z)
+    a = np.zeros(chain.n)
+    for k in range(60):
+        res = ctrl.step(q, v, 20.0 * (target - chain.position(q)), z, a_prev=a)
         _check_step(res, res.box, chain.n, f"step {k} {solver}/{priority}")
         # velocity and acceleration bounds, up to the rounding of v ± a dt
         assert np.all(np.abs(res.v) <= lim.v_max * (1 + 1e-12)), (k, res.v)
         assert np.all(np.abs(res.v - v) <= lim.a_max * dt * (1 + 1e-9) + 1e-15), (k, res.v - v)
-        v = res.v
+        a_new = (res.v - v) / dt
+        if jerk_exact:
+            assert not res.box.jerk_relaxed.any(), (k, res.box.jerk_relaxed)
+            # |Δa| ≤ j_max dt up to the rounding of v_prev + (a ± j dt) dt, divided by dt
+            slack = 1e-9 * lim.j_max * dt + 8 * EPS * np.maximum(1.0, np.abs(v)) / dt
+            assert np.all(np.abs(a_new - a) <= lim.j_max * dt + slack), (k, a_new - a)
+            CASES["jerk_steps"] += 1
+        v, a = res.v, a_new
         q = q + v * dt
         # position: exact sampled braking, up to the rounding of q + v dt (≈ ε |q|)
         slack = 1e-12 * np.maximum(1.0, np.abs(q))
         assert np.all(q <= lim.q_max + slack) and np.all(q >= lim.q_min - slack), (k, q)
+
+
+def _simulated_jerk_stop(v: float, a: float, a_max: float, j_max: float, dt: float) -> float:
+    """The stop of ``qpik.bounds.jerk_stop_distance`` step by step (the reference)."""
+    dist = max(v, 0.0) * dt
+    while True:
+        a = max(a - j_max * dt, -a_max)
+        v += a * dt
+        if v <= 0.0 and a <= 0.0:
+            return dist
+        dist += max(v, 0.0) * dt
+
+
+@settings(max_examples=300, **PROFILE)
+@given(
+    v=st.one_of(st.floats(-0.5, 3.0), st.floats(-1e-3, 1e-3)),  # [rad/s]
+    a_share=st.floats(-1.0, 1.0),
+    a_max=st.floats(1.0, 50.0),  # [rad/s²]
+    j_max=st.floats(100.0, 1e4),  # [rad/s³]
+)
+def test_jerk_stop_distance_is_the_simulated_stop(v, a_share, a_max, j_max) -> None:  # type: ignore[no-untyped-def]
+    a = a_share * a_max
+    ref = _simulated_jerk_stop(v, a, a_max, j_max, 1e-3)
+    got = jerk_stop_distance(
+        np.array([v]), np.array([a]), np.array([a_max]), np.array([j_max]), 1e-3
+    )
+    # closed form vs a sum of up to ~10⁴ terms: rounding of the sums, relative 1e-10
+    assert abs(got[0] - ref) <= 1e-10 * max(ref, 1e-9)
 
 
 def test_zz_report_case_counts() -> None:
