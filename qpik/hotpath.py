@@ -52,7 +52,6 @@ from typing import Any
 import numpy as np
 
 from . import _kernels
-from . import bounds as _bounds
 from ._kernels import _jit, dls_kernel, fk_jac_grad, unpack_buffer, unpack_params
 from .bounds import BoundSource, JointBox
 from .controller import (
@@ -72,12 +71,6 @@ HAVE_NUMBA: bool = _kernels.HAVE_NUMBA
 ENABLED: bool = os.environ.get("QPIK_HOTPATH", "1") != "0"
 """Set the environment variable ``QPIK_HOTPATH=0`` to run every step on the general path."""
 
-JERK_VIABILITY: bool = hasattr(_bounds, "jerk_stop_distance")
-"""Whether :func:`qpik.bounds.joint_box` has the jerk-aware viability bounds (velocity ramp-down
-and jerk-limited stop), which the kernel then applies too; without them the jerk option is the
-plain jerk interval. (Both generations of ``qpik.bounds`` are mirrored while the jerk bounds
-are being introduced; the tests compare the kernel with whichever is installed.)"""
-
 DAQP_ABI_VERSIONS = ("0.11.0",)
 """daqp releases whose C structs :class:`DaqpDirect` mirrors (from their ``csrc/include``)."""
 
@@ -86,6 +79,7 @@ OK = 0
 BAD_INPUT = -1  # a non-finite input: the general path raises the error naming it
 SOLVER_FAILED = -2  # the solver failed or returned an unusable point: the general path decides
 _STATUSES = (StepStatus.OPTIMAL, StepStatus.BOUND_LIMITED, StepStatus.UNREACHABLE)
+_EPS = float(np.finfo(float).eps)
 _EMPTY = np.zeros(0)
 
 _ACC, _VEL, _POS, _JERK = (
@@ -224,17 +218,14 @@ def jerk_position_bound_scalar(v_prev, lo, hi, room, a_max, j_max, dt):
 
 
 @_jit()
-def joint_box_kernel(
-    q, v_prev, a_prev, dt, use_jerk, viability, lim, lo, hi, lo_src, hi_src, relaxed
-):
+def joint_box_kernel(q, v_prev, a_prev, dt, use_jerk, lim, lo, hi, lo_src, hi_src, relaxed):
     """:func:`qpik.bounds.joint_box` per joint, into ``lo, hi`` [rad/s] and the float-coded
     ``lo_src, hi_src`` (:class:`~qpik.bounds.BoundSource`) and ``relaxed`` (0/1).
 
     ``lim`` (6, n): ``q_min, q_max`` [rad], ``v_max`` [rad/s], ``a_max`` [rad/s²], ``j_max``
     [rad/s³], and the pressed margin of :func:`progress_ratio_kernel` [rad]. ``a_prev`` of
-    length 0 means zero previous acceleration; ``use_jerk`` is False when there is no ``j_max``;
-    ``viability`` adds the jerk-aware viability bounds of :mod:`qpik.bounds` (see
-    :data:`JERK_VIABILITY`).
+    length 0 means zero previous acceleration; ``use_jerk`` (False when there is no ``j_max``)
+    adds the jerk-aware viability bounds and the jerk interval of :mod:`qpik.bounds`.
     The operations and their order are those of the numpy version, but for the iteration of the
     jerk-aware position bound, which stops per joint here (all joints at once there): the two
     differ by less than its stopping tolerance, ``1e-14 max(1, |v|)``.
@@ -275,9 +266,7 @@ def joint_box_kernel(
             search_lo, search_hi = max(b_lo, jerk_lo), min(b_hi, jerk_hi)
             if search_lo > search_hi:
                 search_lo, search_hi = b_lo, b_hi
-            if not viability:
-                via_hi, via_lo = np.inf, -np.inf
-            elif not (above or below):
+            if not (above or below):
                 up_j = jerk_position_bound_scalar(
                     v_prev[i], search_lo, search_hi, q_max - q[i], amax, jmax, dt
                 )
@@ -294,7 +283,9 @@ def joint_box_kernel(
             if new_lo > b_lo:
                 s_lo = _POS
             b_lo, b_hi = new_lo, new_hi
-            if jerk_hi < b_lo or jerk_lo > b_hi:
+            # relaxed: missed by more than the rounding of the bounds (as qpik.bounds)
+            tol = 1e-12 * max(1.0, abs(v_prev[i])) + 16.0 * _EPS * max(1.0, abs(q[i])) / dt
+            if jerk_hi < b_lo - tol or jerk_lo > b_hi + tol:
                 r = 1.0
             new_lo = _clip(jerk_lo, b_lo, b_hi)
             new_hi = _clip(jerk_hi, b_lo, b_hi)
@@ -432,7 +423,6 @@ def qp_build_kernel(q, v_prev, u, z, a_prev, damping, gain, ws, out):
     n = int(ws[0])
     dt = ws[1]
     use_jerk = ws[2] != 0.0
-    viability = ws[2] == 2.0
     if not (0.0 <= damping < np.inf and 0.0 <= gain < np.inf):
         return BAD_INPUT
     if q.shape[0] != n or v_prev.shape[0] != n or u.shape[0] != 3:
@@ -451,9 +441,7 @@ def qp_build_kernel(q, v_prev, u, z, a_prev, damping, gain, ws, out):
     for i in range(n):
         zz[i] = gain * grad[i] if z.shape[0] == 0 else z[i]
     x_out[0], x_out[1], x_out[2] = x[0], x[1], x[2]
-    joint_box_kernel(
-        q, v_prev, a_prev, dt, use_jerk, viability, lim, lo, hi, lo_src, hi_src, relaxed
-    )
+    joint_box_kernel(q, v_prev, a_prev, dt, use_jerk, lim, lo, hi, lo_src, hi_src, relaxed)
     for i in range(n):
         lo_s[i] = lo[i]
         hi_s[i] = hi[i]
@@ -998,7 +986,7 @@ class _HotBase:
         ws = np.zeros(workspace_size_kernel.py_func(n))
         ws[0], ws[1] = n, cfg.dt
         use_jerk = bool(getattr(cfg, "use_jerk", False)) and limits.j_max is not None
-        ws[2] = (2.0 if JERK_VIABILITY else 1.0) if use_jerk else 0.0
+        ws[2] = 1.0 if use_jerk else 0.0
         params, _kin, lim, *_ = workspace_views.py_func(ws)
         params[:] = _kernels.DHArrays.from_chain(robot).packed()
         lim[0], lim[1], lim[2], lim[3] = limits.q_min, limits.q_max, limits.v_max, limits.a_max

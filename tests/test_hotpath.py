@@ -309,8 +309,7 @@ def test_box_qp_and_ratio_kernels_equal_their_numpy_versions() -> None:
             want = joint_box(q, v_prev, dt, lim, a_prev, use_jerk)
             for kernel in (hotpath.joint_box_kernel, plain.joint_box_kernel):
                 lo, hi, ls, hs, rel = (np.empty(n) for _ in range(5))
-                via = hotpath.JERK_VIABILITY
-                kernel(q, v_prev, a_prev, dt, use_jerk, via, packed, lo, hi, ls, hs, rel)
+                kernel(q, v_prev, a_prev, dt, use_jerk, packed, lo, hi, ls, hs, rel)
                 # same operations in the same order (the jerk bound: see _assert_same_box)
                 tol = JERK_TOL * (np.abs(want.hi).max() + 1.0) if use_jerk else 0.0
                 np.testing.assert_allclose(lo, want.lo, rtol=0, atol=tol)
