@@ -54,13 +54,21 @@ def _dls(J: np.ndarray, u: np.ndarray, lam: float, z: np.ndarray) -> np.ndarray:
 
     ``J Jᵀ + λ² I`` is singular only for ``λ = 0`` at a singular configuration; there the
     minimum-norm solution of the 3x3 system is used, which gives the undamped pseudo-inverse
-    step ``z + J⁺ (u − J z)`` (the ``λ → 0`` limit), never an exception.
+    step ``z + J⁺ (u − J z)`` (the ``λ → 0`` limit), never an exception. If even that is not
+    finite (``J`` subnormal), the step is ``z``: the command never contains NaN or inf.
     """
     a = J @ J.T
     a[np.diag_indices_from(a)] += lam * lam
     r = u - J @ z
-    try:
-        y = np.linalg.solve(a, r)
-    except np.linalg.LinAlgError:
-        y = np.linalg.lstsq(a, r, rcond=None)[0]
-    return z + J.T @ y
+    with np.errstate(all="ignore"):
+        try:
+            y = np.linalg.solve(a, r)
+        except np.linalg.LinAlgError:
+            y = None
+        if y is None or not np.all(np.isfinite(y)):
+            # singular or numerically singular (e.g. a subnormal J): minimum-norm solution
+            y = np.linalg.lstsq(a, r, rcond=None)[0]
+        v = z + J.T @ y
+    if not np.all(np.isfinite(v)):  # nothing finite to be had from J: keep the secondary motion
+        return z.copy()
+    return v

@@ -285,7 +285,9 @@ def test_every_step_is_finite_inside_a_nonempty_box_and_matches_the_closed_form(
     assert np.all(np.isfinite(res.v)), f"DLS λ={lam}: non-finite {res.v}"
     if lam > 0.0:  # the same linear system, solved by another code path: rounding only
         tol = weighted_tolerance(J, lam, u, z, "daqp")
-        np.testing.assert_allclose(res.v, dls_step(J, u, lam, z), rtol=0, atol=tol)
+        # rounding is relative: a few ulps of |v| on top of the absolute tolerance (which
+        # underflows when every input is subnormal)
+        np.testing.assert_allclose(res.v, dls_step(J, u, lam, z), rtol=1e-13, atol=tol)
     CASES["steps"] += 1
     note(f"kinds: state={state_kind} command={cmd_kind}")
 
