@@ -153,7 +153,8 @@ def weighted_tolerance(J: np.ndarray, lam: float, u: np.ndarray, z: np.ndarray, 
     * rounding: forming ``r`` sums terms of size ``‖J‖_F‖u‖ + λ²‖z‖`` that may cancel (a
       target straight along ``J``'s null direction gives ``r = 0``), and a backward-stable
       solve errs by ``cond(P) ε ‖v‖``; together ``≲ c n ε (cond(P) ‖v‖ + (‖J‖_F‖u‖ +
-      λ²‖z‖)/λ²)`` (``c = 100``, a safety factor for the constants of those bounds);
+      λ²‖z‖)/λ² + ‖u‖/(2λ) + ‖z‖)`` (``c = 100``, a safety factor for the constants of
+      those bounds; the last term, the largest step of the problem, covers ``J = 0``);
     * osqp stops at a stationarity residual ``‖(P v − r)/κ‖∞ ≤ δ = ε_abs + ε_rel·max(...)``
       (box multipliers of inactive bounds are exactly 0 in ADMM); the error is then
       ``≤ ‖(P/κ)⁻¹‖₂ √n δ = κ √n δ / λ²``. daqp solves the free system directly: no such term.
@@ -164,7 +165,10 @@ def weighted_tolerance(J: np.ndarray, lam: float, u: np.ndarray, z: np.ndarray, 
     rhs = J.T @ u + lam**2 * z
     v_norm = np.linalg.norm(rhs) / lam**2
     terms = (np.linalg.norm(J) * np.linalg.norm(u) + lam**2 * np.linalg.norm(z)) / lam**2
-    tol = 100.0 * n * EPS * (cond * v_norm + terms) + 1e-300  # (+ an underflow floor)
+    # the largest step this problem can produce, ‖u‖/(2λ) + ‖z‖ (‖(JᵀJ + λ²I)⁻¹Jᵀ‖ ≤ 1/(2λ)),
+    # sets the rounding floor when J vanishes (then the first two terms are 0)
+    scale = np.linalg.norm(u) / (2.0 * lam) + np.linalg.norm(z)
+    tol = 100.0 * n * EPS * (cond * v_norm + terms + scale) + 1e-300  # (+ an underflow floor)
     if solver == "osqp":
         kappa = float(np.sum(J * J) + lam**2)
         scale = max(np.linalg.norm(rhs, np.inf) / kappa, 1.0)
