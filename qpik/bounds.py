@@ -59,6 +59,7 @@ above the jerk interval).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -194,38 +195,76 @@ def _jerk_position_bound(
     near = np.flatnonzero(room <= v_pk * dt * steps)
     if near.size == 0:
         return out
-    e_hi = jerk_stop_distance(
-        hi[near], (hi[near] - v_prev[near]) / dt, a_max[near], j_max[near], dt
-    )
-    idx = near[e_hi > room[near]]
-    if idx.size == 0:
-        return out
-    vp, am, jm, rm = v_prev[idx], a_max[idx], j_max[idx], room[idx]
+    for i in near:  # a few joints at most: scalar arithmetic beats numpy on tiny arrays
+        out[i] = _jerk_bound_1(
+            float(v_prev[i]), float(lo[i]), float(hi[i]), float(room[i]),
+            float(a_max[i]), float(j_max[i]), dt,
+        )  # fmt: skip
+    return out
 
-    def excess(v: np.ndarray) -> np.ndarray:  # > 0: stops too late
-        return jerk_stop_distance(v, (v - vp) / dt, am, jm, dt) - rm
 
-    x_lo, x_hi = lo[idx], hi[idx]
-    f_lo, f_hi = excess(x_lo), excess(x_hi)
-    ok_lo = f_lo <= 0.0
-    # Illinois (regula falsi with halving) on the bracket [x_lo feasible, x_hi not]: E is
+def _stop_distance_1(v: float, a: float, a_max: float, j_max: float, dt: float) -> float:
+    """:func:`jerk_stop_distance` for one joint, in scalar arithmetic (the same formulas)."""
+    c = j_max * dt
+    p = max(math.ceil((a + a_max) / c) - 1.0, 0.0)
+    alpha, beta, gamma = v, dt * (a - 0.5 * c), -0.5 * dt * c
+    disc = beta * beta - 4.0 * alpha * gamma
+    ramp = 0.0
+    if disc > 0.0:
+        root = math.sqrt(disc)
+        m_lo = max(math.floor((-beta + root) / (2.0 * gamma)) + 1.0, 0.0)
+        m_hi = min(math.ceil((-beta - root) / (2.0 * gamma)) - 1.0, p)
+        if m_hi >= m_lo:
+            s1 = m_hi * (m_hi + 1.0) / 2.0 - (m_lo - 1.0) * m_lo / 2.0
+            s2 = (
+                m_hi * (m_hi + 1.0) * (2.0 * m_hi + 1.0) - (m_lo - 1.0) * m_lo * (2.0 * m_lo - 1.0)
+            ) / 6.0
+            ramp = max(alpha * (m_hi - m_lo + 1.0) + beta * s1 + gamma * s2, 0.0)
+    v_p = max(v + dt * (a * p - c * p * (p + 1.0) / 2.0), 0.0)
+    step = a_max * dt
+    m = math.floor(v_p / step)
+    tail = (v_p * (m + 1.0) - step * m * (m + 1.0) / 2.0) - v_p  # braking_distance / dt − v_p
+    return dt * (ramp + max(tail, 0.0))
+
+
+def _jerk_bound_1(
+    v_prev: float, lo: float, hi: float, room: float, a_max: float, j_max: float, dt: float
+) -> float:
+    """Largest ``v ∈ [lo, hi]`` whose jerk-limited stop fits in ``room`` (one joint): ``inf`` if
+    ``hi`` fits, ``lo`` if nothing does; Illinois iteration, the result always fits."""
+
+    def excess(v: float) -> float:  # > 0: stops too late
+        return _stop_distance_1(v, (v - v_prev) / dt, a_max, j_max, dt) - room
+
+    f_hi = excess(hi)
+    if f_hi <= 0.0:
+        return math.inf
+    x_lo, x_hi = lo, hi
+    f_lo = excess(lo)
+    if f_lo > 0.0:
+        return lo
+    # Illinois (regula falsi with halving) on the bracket [x_lo fits, x_hi does not]: E is
     # increasing and piecewise smooth, so it converges superlinearly; x_lo always fits.
-    side = np.zeros(idx.size)
+    side = 0
     for _ in range(40):
-        if np.all(x_hi - x_lo <= 1e-14 * np.maximum(1.0, np.abs(x_hi))):
+        if x_hi - x_lo <= 1e-14 * max(1.0, abs(x_hi)):
             break
         denom = f_hi - f_lo
-        x = np.where(denom > 0.0, x_hi - f_hi * (x_hi - x_lo) / np.where(denom > 0, denom, 1), 0)
-        bad = ~((x > x_lo) & (x < x_hi))
-        x = np.where(bad, 0.5 * (x_lo + x_hi), x)
+        x = x_hi - f_hi * (x_hi - x_lo) / denom if denom > 0.0 else 0.5 * (x_lo + x_hi)
+        if not x_lo < x < x_hi:
+            x = 0.5 * (x_lo + x_hi)
         f = excess(x)
-        fits = f <= 0.0
-        f_hi = np.where(~fits, f, np.where(side < 0, 0.5 * f_hi, f_hi))
-        f_lo = np.where(fits, f, np.where(side > 0, 0.5 * f_lo, f_lo))
-        x_lo, x_hi = np.where(fits, x, x_lo), np.where(fits, x_hi, x)
-        side = np.where(fits, -1.0, 1.0)  # which end moved (Illinois halves the other)
-    out[idx] = np.where(ok_lo, x_lo, lo[idx])
-    return out
+        if f <= 0.0:
+            x_lo, f_lo = x, f
+            if side < 0:
+                f_hi *= 0.5
+            side = -1
+        else:
+            x_hi, f_hi = x, f
+            if side > 0:
+                f_lo *= 0.5
+            side = 1
+    return x_lo
 
 
 def joint_box(
