@@ -245,10 +245,12 @@ def test_every_step_is_finite_inside_a_nonempty_box_and_matches_the_closed_form(
         else:
             pinv = np.linalg.pinv(J)
             ref = pinv @ u + (np.eye(chain.n) - pinv @ J) @ z
-        big = float(np.max(np.abs(ref) / chain.limits.v_max))
-        alpha = min(1.0, 0.5 / big) if big > 0 else 1.0
-        u, z = alpha * u, alpha * z
-        v_prev, a_prev = alpha * ref, np.zeros(chain.n)
+        with np.errstate(all="ignore"):  # pinv of a subnormal J may overflow: then skip
+            big = float(np.max(np.abs(ref) / chain.limits.v_max))
+        if np.isfinite(big):
+            alpha = min(1.0, 0.5 / big) if big > 0 else 1.0
+            u, z = alpha * u, alpha * z
+            v_prev, a_prev = alpha * ref, np.zeros(chain.n)
     note(f"rows={[tuple(round(v, 6) for v in (r.d, r.a, r.alpha, r.offset)) for r in chain.rows]}")
     note(f"convention={chain.convention} q={q!r} v_prev={v_prev!r} u={u!r} w={w:.3e}")
     CASES["examples"] += 1
@@ -275,7 +277,8 @@ def test_every_step_is_finite_inside_a_nonempty_box_and_matches_the_closed_form(
                 CASES["equivalence_checked"] += 1
         if priority == "strict" and inside and res.status is not StepStatus.FALLBACK:
             sigma = np.linalg.svd(J, compute_uv=False)
-            if sigma.min() > 1e-2 * max(sigma.max(), 1e-300):  # full rank, cond(J) < 100
+            # full rank, cond(J) < 100, and not at subnormal scale (where pinv overflows)
+            if sigma.min() > 1e-2 * sigma.max() and sigma.max() > 1e-100:
                 pinv = np.linalg.pinv(J)
                 ref = pinv @ u + (np.eye(chain.n) - pinv @ J) @ z
                 if np.all(res.box.lo < ref) and np.all(ref < res.box.hi):
