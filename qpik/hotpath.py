@@ -1054,7 +1054,10 @@ class QPHotPath(_HotBase):
             else:
                 code = qp_build_kernel(q, v_prev, u, z, a_prev, lam, k, self.ws, out)
                 if code == OK:
-                    xs = self.solver.solve(self._P, self._c, self._lo, self._hi)
+                    try:
+                        xs = self.solver.solve(self._P, self._c, self._lo, self._hi)
+                    except Exception:  # a solver fault: the general path decides (fallback)
+                        xs = None
                     code = (
                         SOLVER_FAILED
                         if xs is None

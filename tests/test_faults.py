@@ -215,6 +215,21 @@ def test_fast_path_workspace_recovers_after_a_failure(
     assert worst <= 1e-6, f"{solver}: recovered steps differ by {worst:.3e} rad/s"
 
 
+@pytest.mark.parametrize("solver", ["osqp", "quadprog"])
+def test_a_real_solver_raising_every_step_is_a_fallback_not_a_crash(solver: str) -> None:
+    """osqp rejects an unknown setting when it sets up (inside the compiled hot path, where it
+    applies), quadprog when it is called: either way the step is a FALLBACK naming it."""
+    ctrl = QPController(ROBOT, ControllerConfig(solver=solver, solver_options={"bogus": 1}))
+    q, v = Q0.copy(), np.zeros(5)
+    for _ in range(3):
+        res = ctrl.step(q, v, np.array([0.01, 0.0, 0.0]))
+        FAULTS_INJECTED["solver_option"] += 1
+        assert res.status is StepStatus.FALLBACK and "bogus" in res.message
+        assert res.box.contains(res.v)
+        v = res.v
+        q = q + v * DT
+
+
 # --------------------------------------------------------------------------- sensor faults
 class DropoutPlant(KinematicPlant):
     """A kinematic plant whose sensor returns NaN (or inf) at chosen samples."""
