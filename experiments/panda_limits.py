@@ -41,7 +41,7 @@ READY = (0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4)
 WORKSPACE_TRAJECTORY = {"start": [0.45, 0.10, 0.45], "semi_axes": [0.10, 0.05]}
 METHODS = ("qpik", "paper", "paper_motion", "lm", "lm_loop", "quintic", "ruckig", "mink")
 QUICK_METHODS = ("qpik", "lm", "quintic")
-N_MC, N_MC_QUICK = 20, 3
+N_MC, N_MC_QUICK = 6, 3  # full mode sized for the 5-minute `qpik reproduce` budget
 MC_MARGIN = 0.2  # [rad] kept from each position limit when drawing q_home
 SEED = 2024
 
