@@ -67,6 +67,9 @@ import numpy as np
 
 from .robots.limits import JointLimits
 
+#: a joint is outside its range only beyond ``OUTSIDE_SLACK · max(1, |q|)`` [rad] (rounding)
+OUTSIDE_SLACK = 16.0 * float(np.finfo(float).eps)
+
 
 class BoundSource(IntEnum):
     """Which limit defines an edge of the box."""
@@ -306,8 +309,11 @@ def joint_box(
     # braking-safe return velocity (a point), which the clipping below makes reachable.
     up = braking_velocity(limits.q_max - q, limits.a_max, dt)
     down = braking_velocity(q - limits.q_min, limits.a_max, dt)
-    above = q > limits.q_max
-    below = q < limits.q_min
+    # Outside means beyond the rounding of q + v dt (16 ε max(1, |q|)); a joint within it is at
+    # its limit (no room: no outward motion), not given a full-acceleration return.
+    slack = OUTSIDE_SLACK * np.maximum(1.0, np.abs(q))
+    above = q > limits.q_max + slack
+    below = q < limits.q_min - slack
     pos_hi = np.where(above, -np.minimum(down, vmax), up)
     pos_lo = np.where(below, np.minimum(up, vmax), -down)
     pos_hi = np.where(below, pos_lo, pos_hi)

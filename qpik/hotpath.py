@@ -53,7 +53,7 @@ import numpy as np
 
 from . import _kernels
 from ._kernels import _jit, dls_kernel, fk_jac_grad, unpack_buffer, unpack_params
-from .bounds import BoundSource, JointBox
+from .bounds import OUTSIDE_SLACK, BoundSource, JointBox
 from .controller import (
     ACTIVE_TOL,
     BOX_VIOLATION_TOL,
@@ -236,8 +236,9 @@ def joint_box_kernel(q, v_prev, a_prev, dt, use_jerk, lim, lo, hi, lo_src, hi_sr
         acc_hi = v_prev[i] + amax * dt
         up = braking_velocity_scalar(q_max - q[i], amax, dt)
         down = braking_velocity_scalar(q[i] - q_min, amax, dt)
-        above = q[i] > q_max
-        below = q[i] < q_min
+        slack = OUTSIDE_SLACK * max(1.0, abs(q[i]))  # rounding: see qpik.bounds.joint_box
+        above = q[i] > q_max + slack
+        below = q[i] < q_min - slack
         pos_hi = -min(down, vmax) if above else up
         pos_lo = min(up, vmax) if below else -down
         if below:
