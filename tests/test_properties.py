@@ -404,7 +404,10 @@ def test_jerk_stop_distance_is_the_simulated_stop(v, a_share, a_max, j_max) -> N
 def test_zz_report_case_counts() -> None:
     """Print how many random cases the properties above tried (shown with ``pytest -s``)."""
     print(f"\nproperty-based cases: {CASES}")
-    # the properties were exercised, not vacuous (only meaningful when the file runs whole)
+    # The properties were exercised, not vacuous (only meaningful when the file runs whole).
+    # Hypothesis mixes literals of the loaded modules into its floats, so the examples (not
+    # their number) depend on which test files run in the same session: 36–124 weighted and
+    # 30–40 strict comparisons were seen; the thresholds only catch a vacuous run.
     if CASES["examples"]:
-        assert CASES["equivalence_checked"] > 50
-        assert CASES["strict_checked"] > 10
+        assert CASES["equivalence_checked"] > 20
+        assert CASES["strict_checked"] > 5
