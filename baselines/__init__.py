@@ -1,7 +1,7 @@
 """Baselines: the methods qpik is compared against, on the same scenario and log format.
 
-Every method is ``run(setup: qpik.simulate.Setup, progress=None) -> qpik.simlog.SimLog`` and is
-looked up by name in :data:`METHODS` (``qpik.simulate.simulate`` merges it with qpik's own
+Every method is ``run(setup: qpik.sim.simulate.Setup, progress=None) -> qpik.sim.log.SimLog`` and is
+looked up by name in :data:`METHODS` (``qpik.sim.simulate.simulate`` merges it with qpik's own
 ``"qpik"``). Modules are imported on first use, so optional dependencies (ruckig, mink) are only
 needed by the methods that use them.
 

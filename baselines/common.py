@@ -12,8 +12,8 @@ from pydantic import BaseModel
 
 from qpik.cold_start import ColdStartResult, ColdStartStatus, in_limit_ik
 from qpik.config import validate_model
-from qpik.simlog import Phase, SimLog
-from qpik.simulate import ClosedLoop, Setup, track, tracking_reference
+from qpik.sim.log import Phase, SimLog
+from qpik.sim.simulate import ClosedLoop, Setup, track, tracking_reference
 
 
 def options(setup: Setup, name: str, model: type[BaseModel]) -> Any:

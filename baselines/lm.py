@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from qpik.simlog import Phase, SimLog
-from qpik.simulate import Setup
+from qpik.sim.log import Phase, SimLog
+from qpik.sim.simulate import Setup
 
 from .common import options
 

@@ -20,8 +20,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from qpik.errors import MissingDependencyError
 from qpik.robots.mjcf import joint_names, load_model
-from qpik.simlog import Phase, SimLog
-from qpik.simulate import Setup
+from qpik.sim.log import Phase, SimLog
+from qpik.sim.simulate import Setup
 
 from .common import options, track_and_log
 

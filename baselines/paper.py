@@ -25,8 +25,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from qpik.cold_start import static_cold_start
 from qpik.controller import DLSController
-from qpik.simlog import Phase, SimLog
-from qpik.simulate import Setup
+from qpik.sim.log import Phase, SimLog
+from qpik.sim.simulate import Setup
 
 from .common import options, track_and_log
 

@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from qpik.simlog import SimLog
-from qpik.simulate import Setup
+from qpik.sim.log import SimLog
+from qpik.sim.simulate import Setup
 from qpik.trajectory import minimum_jerk, minimum_jerk_duration
 
 from .common import options, run_joint_path, solution_info, start_solution, track_and_log

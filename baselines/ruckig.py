@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 
 from qpik.errors import MissingDependencyError, SolverError
-from qpik.simlog import SimLog
-from qpik.simulate import Setup
+from qpik.sim.log import SimLog
+from qpik.sim.simulate import Setup
 
 from .common import run_joint_path, solution_info, start_solution, track_and_log
 

@@ -371,7 +371,7 @@ def interleave(
 def cold_start_inputs(robot: DHChain) -> tuple[np.ndarray, np.ndarray]:
     """``(q_home, x_start)``: the scenario's for the paper arm; for another arm ``home(robot)``
     and a start 0.1 of the reach away along ``+x`` (a straight line the Panda can follow)."""
-    from qpik.scenario import load_scenario
+    from qpik.sim.scenario import load_scenario
 
     sc = load_scenario()
     if robot.name == "paper_arm":
@@ -383,7 +383,7 @@ def cold_start_inputs(robot: DHChain) -> tuple[np.ndarray, np.ndarray]:
 def time_static(robot: DHChain, runs: int) -> dict[str, Any]:
     """The paper's static cold start, whole procedure [ms]."""
     from qpik.cold_start import static_cold_start
-    from qpik.scenario import load_scenario
+    from qpik.sim.scenario import load_scenario
 
     opts = load_scenario().cold_start
     q_home, x_start = cold_start_inputs(robot)
@@ -407,7 +407,7 @@ def time_static(robot: DHChain, runs: int) -> dict[str, Any]:
 def time_motion(robot: DHChain, runs: int) -> dict[str, Any]:
     """The motion cold start: compute time per simulated second [ms/s]."""
     from qpik.cold_start import cold_start
-    from qpik.scenario import load_scenario
+    from qpik.sim.scenario import load_scenario
 
     opts = load_scenario().cold_start
     q_home, x_start = cold_start_inputs(robot)

@@ -25,7 +25,7 @@ from scipy.optimize import minimize
 from qpik.cold_start import static_cold_start
 from qpik.controller import DLSController
 from qpik.dls import dls_step
-from qpik.report import Claim, Verdict
+from qpik.sim.report import Claim, Verdict
 
 from . import flop_count
 from .common import PAPER_REACH, default_scenario, exit_main, fmt

@@ -37,10 +37,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from qpik.errors import ConfigError, MissingDependencyError
-from qpik.metrics import compute_metrics
-from qpik.report import markdown_table  # noqa: F401  (re-exported for the experiments)
-from qpik.scenario import Scenario, load_scenario
-from qpik.simlog import SimLog
+from qpik.sim.log import SimLog
+from qpik.sim.metrics import compute_metrics
+from qpik.sim.report import markdown_table  # noqa: F401  (re-exported for the experiments)
+from qpik.sim.scenario import Scenario, load_scenario
 
 #: the paper's three methods (its Figs. 3-5): Cold-Start, direct LM, joint-space quintic
 PAPER_METHODS = ("paper", "lm", "quintic")
@@ -98,11 +98,12 @@ def simulate_one(scenario: Scenario, method: str, name: str | None = None) -> Me
 
     Any other error propagates: nothing fails silently.
     """
-    from qpik.simulate import simulate
+    from baselines import METHODS
+    from qpik.sim.simulate import OWN_METHODS, simulate
 
     t0 = time.perf_counter()
     try:
-        log = simulate(scenario, method)
+        log = simulate(scenario, method, methods={**OWN_METHODS, **METHODS})
     except MissingDependencyError as exc:
         return MethodRun(name or method, None, f"skipped: {exc}")
     return MethodRun(name or method, log, "", time.perf_counter() - t0)
@@ -195,7 +196,8 @@ def parallel(
 
 # --------------------------------------------------------------------------- metrics
 def metrics_dict(log: SimLog, scenario: Scenario) -> dict[str, Any]:
-    """DESIGN §8 metrics of ``log`` as a JSON-ready dict (SI units, see :mod:`qpik.metrics`)."""
+    """docs/design.md §8 metrics of ``log`` as a JSON-ready dict (SI units, see
+    :mod:`qpik.sim.metrics`)."""
     m = compute_metrics(
         log,
         scenario.build_robot(),

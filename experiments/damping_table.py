@@ -1,7 +1,7 @@
 """Table 3 of the paper: sensitivity of the Cold-Start to the damping λ, under two unit readings.
 
 The paper gives λ ∈ {1e-4, 1e-3, 1e-2, 1e-1} with no length unit. λ has the units of ``J``
-(DESIGN §1), so its meaning depends on the length unit of the model:
+(docs/design.md §1), so its meaning depends on the length unit of the model:
 
 * ``mm`` reading — the model in millimetres: ``λ`` mm, i.e. ``λ · 1e-3`` m in SI;
 * ``m`` reading — the model in metres: ``λ`` m as is (qpik's convention).

@@ -1,6 +1,6 @@
 """Soak test: 10⁶ steps of the closed loop with noise, random target switches and sensor dropouts.
 
-The loop is :class:`qpik.simulate.ClosedLoop`'s without its log (so that memory measures the
+The loop is :class:`qpik.sim.simulate.ClosedLoop`'s without its log (so that memory measures the
 controller, plant and estimator, not the recording): each step ``k`` (``dt = 1 ms``)
 
 1. measures ``x_meas = x(q_act) + N(0, σ² I)`` (σ = 0.5 mm); with probability
@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 
 from qpik import ControllerConfig, QPController
-from qpik.estimator import FusionEstimator
-from qpik.plant import KinematicPlant
 from qpik.robots import BUILTIN
+from qpik.sim.estimator import FusionEstimator
+from qpik.sim.plant import KinematicPlant
 
 from .common import exit_main, save_figure, write_json
 

@@ -7,7 +7,7 @@ work. Here the same scenario (the packaged default: paper arm, q_home = 0.5 rad,
 * ``kinematic`` — the paper's §3.1 model, ``T_d q̇ + q = q_cmd`` with ``T_d`` = 5 ms;
 * ``mujoco_velocity`` — the arm as rigid aluminium links (:func:`qpik.robots.mjcf.to_mjcf`) in
   MuJoCo with joint velocity servos of time constant 5 ms on the heaviest joint, gravity
-  compensated, 4 physics steps per control period (:class:`qpik.plants.MujocoPlant`);
+  compensated, 4 physics steps per control period (:class:`qpik.sim.plants.MujocoPlant`);
 * ``mujoco_position`` (full run only) — the same arm with position servos tracking ``∫v dt``.
 
 Methods: ``qpik`` (QP, bounded motion cold start, tracking), ``paper`` (static DLS cold start,
@@ -15,9 +15,9 @@ jump to q*, DLS tracking) and ``lm`` (LM IK each step, commanded directly). A se
 **saturated**, runs ``qpik`` on a fast ellipse (period 0.7 s) with the cold start timed at the
 full limits, so the commands sit on ``v_max`` and ``a_max``; it shows how far the measured joint
 motion (MuJoCo's ``qvel`` and its difference at dt) goes beyond the commanded bounds, beside the
-bound derived from the servo dynamics (:meth:`qpik.plants.MujocoPlant.measured_bounds`).
+bound derived from the servo dynamics (:meth:`qpik.sim.plants.MujocoPlant.measured_bounds`).
 
-Metrics are those of :mod:`qpik.metrics` (the "actual" velocity is the forward difference of
+Metrics are those of :mod:`qpik.sim.metrics` (the "actual" velocity is the forward difference of
 the actual joint position at dt on every plant), plus the measured ``qvel`` on MuJoCo.
 """
 
@@ -30,7 +30,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from qpik.errors import MissingDependencyError
-from qpik.scenario import Scenario
+from qpik.sim.scenario import Scenario
 
 from .common import (
     default_scenario,
@@ -61,10 +61,12 @@ SATURATED = {
 
 def _case(scenario: Scenario, method: str, bounds: bool) -> dict[str, Any]:
     """One run: its log, the measured ``qvel`` (MuJoCo), and the derived bounds if asked."""
-    from qpik.plants import simulate_recorded
+    from baselines import METHODS
+    from qpik.sim.recorded import simulate_recorded
+    from qpik.sim.simulate import OWN_METHODS
 
     try:
-        log, rec = simulate_recorded(scenario, method)
+        log, rec = simulate_recorded(scenario, method, methods={**OWN_METHODS, **METHODS})
     except MissingDependencyError as exc:
         return {"skipped": str(exc)}
     out: dict[str, Any] = {"log": log, "metrics": metrics_dict(log, scenario)}
@@ -324,8 +326,8 @@ def _explanation(
             "inertial coupling, which the kinematic plant (a convex average of the commands, "
             "exactly inside) does not have. The bound derived from the servo dynamics "
             f"({fmt(max(d['bound_qvel']))} rad/s, {fmt(max(d['bound_qvel_diff']))} rad/s²; "
-            "qpik.plants.MujocoPlant.measured_bounds) holds; it is loose because it assumes the "
-            "worst signs on every coupled joint at once."
+            "qpik.sim.plants.MujocoPlant.measured_bounds) holds; it is loose because it assumes "
+            "the worst signs on every coupled joint at once."
         )
     return out
 

@@ -28,10 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from qpik.metrics import check_limits
 from qpik.robots import panda
 from qpik.robots.library import PANDA_A_MAX, PANDA_J_MAX, PANDA_Q_MAX, PANDA_Q_MIN, PANDA_V_MAX
-from qpik.scenario import Scenario, load_scenario
+from qpik.sim.metrics import check_limits
+from qpik.sim.scenario import Scenario, load_scenario
 
 from .common import exit_main, markdown_table, parallel, simulate_one, write_json
 
@@ -59,7 +59,7 @@ def published_limits() -> dict[str, list[float]]:
 
 def panda_scenario(**tables: Any) -> Scenario:
     """The default scenario on the Panda (published limits, jerk bound on, ready pose), with
-    ``tables`` merged in (:meth:`~qpik.scenario.Scenario.replace`).
+    ``tables`` merged in (:meth:`~qpik.sim.scenario.Scenario.replace`).
 
     The limits are given explicitly: ``replace`` merges tables, so ``robot = {"name":
     "panda"}`` alone would keep the default scenario's ``[robot.limits]`` (the paper arm's).

@@ -5,7 +5,7 @@ all five joints, ellipse 20 x 10 mm in the plane z = 60 mm starting at (70, 30, 
 5 s, dt = 1 ms, actuator lag T_d = 5 ms, sensor noise σ = 0.5 mm, K = 50 /s), with the tracking
 phase lasting one full period (5 s, the span of the paper's Fig. 8; 0.6 s with ``--quick``).
 
-Methods (:mod:`baselines`, :mod:`qpik.simulate`): the paper's three, ``paper`` (static DLS cold
+Methods (:mod:`baselines`, :mod:`qpik.sim.simulate`): the paper's three, ``paper`` (static DLS cold
 start, then the commanded position jumps to ``q*`` in one step), ``lm`` (direct LM IK every step
 from ``q_home``), ``quintic`` (joint-space quintic to ``q*``); and ``qpik`` (our bounded motion
 cold start + QP tracking), ``paper_motion``, ``lm_loop``, ``ruckig``, ``mink``. Two variants:
@@ -30,9 +30,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from qpik.cold_start import static_cold_start
-from qpik.metrics import transition_slice
-from qpik.scenario import Scenario
-from qpik.simlog import Phase, SimLog
+from qpik.sim.log import Phase, SimLog
+from qpik.sim.metrics import transition_slice
+from qpik.sim.scenario import Scenario
 from qpik.trajectory import segment_distance
 
 from .common import (
@@ -118,7 +118,7 @@ def static_readings(scenario: Scenario) -> dict[str, dict[str, Any]]:
 # ----------------------------------------------------------------------- helpers
 def deviation_series(log: SimLog, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """``(t, d)``: distance [m] of the actual end effector from the straight segment
-    ``x(q_home) → x_start`` over the transition as :mod:`qpik.metrics` defines it (until the
+    ``x(q_home) → x_start`` over the transition as :mod:`qpik.sim.metrics` defines it (until the
     arm first arrives within ``tol`` after the handover)."""
     sl = transition_slice(log, tol)
     return log.t[sl], segment_distance(log.x_act[sl], log.x_home, log.x_start)

@@ -1,16 +1,16 @@
-"""The damped task-priority QP against the closed-form DLS step (DESIGN §3-§5).
+"""The damped task-priority QP against the closed-form DLS step (docs/design.md §3-§5).
 
 Four measurements on the paper arm:
 
 1. **Equivalence with no bound active** — random states (``q`` uniform in ``[-π, π]``, task
    command ``u`` with ``‖u‖ ≤ 0.1 m/s``, secondary ``z = k ∇w`` with random ``k``), every installed
    solver, limits raised so that no bound can be active (``v_max = 1e6 rad/s``,
-   ``a_max = 1e9 rad/s²``): ``max |v_qp − v_dls|`` [rad/s]. DESIGN §4 asks for ≤ 1e-6 rad/s.
+   ``a_max = 1e9 rad/s²``): ``max |v_qp − v_dls|`` [rad/s]. docs/design.md §4 asks for ≤ 1e-6 rad/s.
 2. **A scenario where the closed form violates the limits and the QP does not** — no cold start:
    from ``q_home`` the controller tracks the (ramped-in) ellipse with the full 51 mm mismatch and
    ``u = ẋ_d + K (x_d − x̂)``: ``dls`` (closed form, unbounded), ``qp_weighted`` and
    ``qp_strict`` under the default limits (``v_max = 1 rad/s``, ``a_max = 10 rad/s²``). Metrics
-   of DESIGN §8, over-limit counts in particular.
+   of docs/design.md §8, over-limit counts in particular.
 3. **Weighted vs strict priority** — random states with an active, tight box (``v_prev`` random,
    ``a_max dt`` small), a large task command and a large secondary ``z``: task residual
    ``‖J v − u‖`` and secondary distance ``‖v − z‖`` of each form. The strict form must never have
@@ -33,15 +33,15 @@ import numpy as np
 from qpik.config import ControllerConfig
 from qpik.controller import DLSController, QPController, StepStatus
 from qpik.dls import dls_step
-from qpik.simlog import Phase
-from qpik.simulate import Setup, track, tracking_reference
+from qpik.sim.log import Phase
+from qpik.sim.simulate import Setup, track, tracking_reference
 from qpik.solvers import available_solvers
 
 from .common import default_scenario, exit_main, fmt, markdown_table, metrics_dict, parallel
 from .common import save_figure as _save
 
 SEED = 20260512
-EQUIV_TOL = 1e-6  # [rad/s], DESIGN §4
+EQUIV_TOL = 1e-6  # [rad/s], docs/design.md §4
 
 
 def _with(cfg: ControllerConfig, **update: Any) -> ControllerConfig:

@@ -1,4 +1,13 @@
-"""qpik: constrained inverse-kinematics control of redundant arms."""
+"""qpik: constrained inverse-kinematics control of redundant arms.
+
+The controller library (robots, limits, QP, solvers, controllers) is imported here; the
+simulator (:mod:`qpik.sim`: plants, estimator, closed loop, logs, scenario, metrics) only when
+one of its names is first used (``qpik.check_limits``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
 
 from . import robots
 from .bounds import JointBox, joint_box
@@ -15,10 +24,23 @@ from .errors import (
     SolverError,
     SolverNotFoundError,
 )
-from .metrics import check_limits
 from .solvers import available_solvers
 
 __version__ = "0.1.0"
+
+#: names exported from the simulator, imported on first use
+_SIM_EXPORTS = {"check_limits": "qpik.sim.metrics"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _SIM_EXPORTS:
+        import importlib
+
+        value = getattr(importlib.import_module(_SIM_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'qpik' has no attribute {name!r}")
+
 
 __all__ = [
     "ColdStartResult",

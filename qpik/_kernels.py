@@ -35,7 +35,7 @@ and :math:`w R^{-1} = \mathrm{adj}(R)`,
     \frac{\partial w}{\partial q_j} = w\,\mathrm{tr}\big((J J^T)^{-1} H_j J^T\big)
     = \mathrm{tr}\big(N^T H_j\big), \qquad N = P^T \mathrm{adj}(R)\, Q^T \quad (3 \times n),
 
-which is the DESIGN formula with the 3x3 inverse replaced by the adjugate of the triangular
+which is the docs/design.md formula with the 3x3 inverse replaced by the adjugate of the triangular
 factor. Forming :math:`J J^T` and its cofactor inverse would square the condition number
 :math:`\kappa = \sigma_1/\sigma_3` (relative error :math:`\sim \varepsilon\kappa^2`, above 1e-12
 for the κ of a few hundred that random states of the built-in arms reach); the factor form has

@@ -7,7 +7,7 @@ For each row ``i`` of ``Q`` (N, n), with the chain's position ``x(q)`` and Jacob
     V_i = J_\lambda U_i + (I - J_\lambda J) Z_i
         = Z_i + J^T (J J^T + \lambda^2 I)^{-1} (U_i - J Z_i), \qquad J = J(Q_i),
 
-the reference step of DESIGN §3, vectorised. Two backends compute it from one source, the
+the reference step of docs/design.md §3, vectorised. Two backends compute it from one source, the
 kernels of :mod:`qpik._kernels`:
 
 * ``"numba"`` (needs the ``qpik[fast]`` extra): the compiled per-arm kernels in a ``prange``

@@ -1,4 +1,4 @@
-r"""The per-step joint-velocity box, never empty (DESIGN.md §5).
+r"""The per-step joint-velocity box, never empty (docs/design.md §5).
 
 For joint ``i`` with state ``(q, v_prev)`` and limits ``q_min, q_max, v_max, a_max`` (optionally
 ``j_max`` with the previous acceleration ``a_prev``), the next command ``v`` held over ``dt``

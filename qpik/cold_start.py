@@ -1,4 +1,4 @@
-r"""Cold start: from an arbitrary pose ``q_home`` to the trajectory's start (DESIGN.md §6).
+r"""Cold start: from an arbitrary pose ``q_home`` to the trajectory's start (docs/design.md §6).
 
 Two modes.
 
@@ -72,15 +72,14 @@ import numpy as np
 from ._validation import check_scalar, check_vector
 from .dls import _dls
 from .errors import InvalidInputError
-from .simlog import Phase
 from .trajectory import TrajectorySample, minimum_jerk, minimum_jerk_duration
 
 if TYPE_CHECKING:  # pragma: no cover
     from .config import ControllerConfig
     from .robots import DHChain
-    from .scenario import ColdStartConfig
-    from .simlog import SimLog
-    from .simulate import ClosedLoop
+    from .sim.log import SimLog
+    from .sim.scenario import ColdStartConfig
+    from .sim.simulate import ClosedLoop
 
 ENVELOPE_SHARE = 0.2  # share of the segment over which the null-space gain ramps in and out
 
@@ -625,6 +624,8 @@ def _follow_line(
     errors: list[float],
 ) -> tuple[ColdStartStatus, float]:
     """The line under the QP with task scaling (module doc); ``(status, τ)``."""
+    from .sim.log import Phase
+
     falls = options.handover == "smooth"
     tau = 0.0
     dt = loop.dt
@@ -679,6 +680,8 @@ def _joint_fallback(
     zero and from the plan's last point; the converged one nearest ``q``), timed within
     ``speed_fraction`` of the velocity, acceleration and jerk limits. Rest to rest, inside the
     position box (a convex combination of two in-box points); the end effector leaves the line."""
+    from .sim.log import Phase
+
     lim = controller.limits
     q0 = loop.q_cmd.copy()
     extra = [] if plan.q_path is None else [plan.q_path[-1]]
@@ -727,7 +730,7 @@ def cold_start(
     (use :func:`qpik.simulate.simulate` for a whole scenario with noise); the result then
     carries the executed :class:`~qpik.simlog.SimLog`.
     """
-    from .scenario import ColdStartConfig
+    from .sim.scenario import ColdStartConfig
 
     opts = ColdStartConfig() if options is None else options
     if mode not in ("static", "motion"):
@@ -746,9 +749,10 @@ def cold_start(
         )
     from .config import ControllerConfig
     from .controller import QPController
-    from .estimator import MeasurementEstimator
-    from .plant import KinematicPlant
-    from .simulate import ClosedLoop
+    from .sim.estimator import MeasurementEstimator
+    from .sim.log import Phase
+    from .sim.plant import KinematicPlant
+    from .sim.simulate import ClosedLoop
 
     cfg = ControllerConfig() if controller_config is None else controller_config
     cfg = cfg.model_copy(update={"scale_weight": opts.scale_weight})

@@ -210,7 +210,7 @@ class _Base:
 
 
 class DLSController(_Base):
-    """Closed-form reference: ``v = dls_step(J, u, λ, z)``, no bounds (DESIGN.md §3)."""
+    """Closed-form reference: ``v = dls_step(J, u, λ, z)``, no bounds (docs/design.md §3)."""
 
     def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
         super().__init__(robot, config)
@@ -259,7 +259,7 @@ class DLSController(_Base):
 
 
 class QPController(_Base):
-    """Damped task-priority QP under the never-empty joint box (DESIGN.md §4–§5).
+    """Damped task-priority QP under the never-empty joint box (docs/design.md §4–§5).
 
     Parameters
     ----------

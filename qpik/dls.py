@@ -1,4 +1,4 @@
-r"""The closed-form damped-least-squares reference step (DESIGN.md §3).
+r"""The closed-form damped-least-squares reference step (docs/design.md §3).
 
 .. math::
 
@@ -7,7 +7,7 @@ r"""The closed-form damped-least-squares reference step (DESIGN.md §3).
 
 The projector is the **damped** one, :math:`I - J_\lambda J = \lambda^2 (J^T J + \lambda^2 I)^{-1}`,
 which makes :math:`v_{dls}` the exact minimiser of
-:math:`\tfrac12\|J v - u\|^2 + \tfrac12\lambda^2\|v - z\|^2` (DESIGN.md §4).
+:math:`\tfrac12\|J v - u\|^2 + \tfrac12\lambda^2\|v - z\|^2` (docs/design.md §4).
 """
 
 from __future__ import annotations

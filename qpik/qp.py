@@ -1,4 +1,4 @@
-r"""Building the damped task-priority QP of one control step (DESIGN.md §4).
+r"""Building the damped task-priority QP of one control step (docs/design.md §4).
 
 Build and solve are separate: the functions here return a :class:`~qpik.solvers.QP` that tests
 can inspect without a solver.

@@ -7,7 +7,7 @@ between steps and warm-starts it (a ``daqp.Model`` updated in place, a
 
 The problem is always ``min ½ xᵀPx + cᵀx  s.t.  lb ≤ x ≤ ub,  G x ≤ h`` with box bounds passed as
 box bounds. Default options are tight enough that, on qpik's (scaled) IK QP, every supported
-solver agrees with the closed form to 1e-6 rad/s when no bound is active (DESIGN.md §4); user
+solver agrees with the closed form to 1e-6 rad/s when no bound is active (docs/design.md §4); user
 ``solver_options`` override them.
 """
 

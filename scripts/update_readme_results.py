@@ -6,7 +6,7 @@ Usage::
     python scripts/update_readme_results.py --docs      # rewrite docs/results.md from the schema
 
 Only the text between ``<!-- results:start -->`` and ``<!-- results:end -->`` is replaced; the
-rest of the README is left as it is (qpik.report.update_readme).
+rest of the README is left as it is (qpik.sim.report.update_readme).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from qpik import report
+from qpik.sim import report, results_json
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -29,10 +29,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.docs:
         path = ROOT / "docs" / "results.md"
-        path.write_text(report.results_keys_markdown())
+        path.write_text(results_json.results_keys_markdown())
         print(f"wrote {path}")
         return 0
-    changed = report.update_readme(args.readme, report.load_results(args.results))
+    changed = report.update_readme(args.readme, results_json.load_results(args.results))
     print(f"{args.readme}: {'updated' if changed else 'already current'}")
     return 0
 

@@ -104,7 +104,7 @@ def custom_chain(request: pytest.FixtureRequest) -> DHChain:
 @pytest.fixture(scope="session")
 def default_scenario():  # type: ignore[no-untyped-def]
     """The packaged default scenario (paper arm, ellipse, motion cold start, σ = 0.5 mm)."""
-    from qpik.scenario import load_scenario
+    from qpik.sim.scenario import load_scenario
 
     return load_scenario()
 
@@ -112,7 +112,7 @@ def default_scenario():  # type: ignore[no-untyped-def]
 @pytest.fixture(scope="session")
 def default_log_noiseless(default_scenario):  # type: ignore[no-untyped-def]
     """``qpik`` on the default scenario without sensor noise (``noise_std = 0``)."""
-    from qpik.simulate import simulate
+    from qpik.sim.simulate import simulate
 
     return simulate(default_scenario.replace(plant={"noise_std": 0.0}))
 
@@ -120,14 +120,14 @@ def default_log_noiseless(default_scenario):  # type: ignore[no-untyped-def]
 @pytest.fixture(scope="session")
 def default_log(default_scenario):  # type: ignore[no-untyped-def]
     """``qpik`` on the default scenario as shipped (with sensor noise, seed 0)."""
-    from qpik.simulate import simulate
+    from qpik.sim.simulate import simulate
 
     return simulate(default_scenario)
 
 
 def short_scenario(**tables: object):  # type: ignore[no-untyped-def]
     """The default scenario with a short tracking phase (0.3 s) and some tables updated."""
-    from qpik.scenario import load_scenario
+    from qpik.sim.scenario import load_scenario
 
     tracking = {"duration": 0.3, **dict(tables.pop("tracking", {}))}  # type: ignore[arg-type]
     return load_scenario().replace(tracking=tracking, **tables)

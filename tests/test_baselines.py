@@ -10,21 +10,22 @@ from conftest import short_scenario
 
 from baselines import METHODS
 from qpik.errors import ConfigError
-from qpik.metrics import check_limits, compute_metrics, kinematic_series
 from qpik.robots import paper_arm
-from qpik.simlog import Phase
-from qpik.simulate import simulate
+from qpik.sim.log import Phase
+from qpik.sim.metrics import check_limits, compute_metrics, kinematic_series
+from qpik.sim.simulate import OWN_METHODS, simulate
 
 ROBOT = paper_arm()
 DT = 1e-3  # [s]
 Q_HOME = np.full(5, 0.5)  # [rad]
+ALL_METHODS = {**OWN_METHODS, **METHODS}
 
 
 @pytest.fixture(scope="module")
 def logs():  # type: ignore[no-untyped-def]
     """One run of every baseline on the default scenario with 0.3 s of tracking."""
     sc = short_scenario()
-    return {name: simulate(sc, name) for name in METHODS}
+    return {name: simulate(sc, name, methods=ALL_METHODS) for name in METHODS}
 
 
 @pytest.mark.parametrize("name", sorted(METHODS))
@@ -59,15 +60,19 @@ def test_lm_spike_is_the_whole_mismatch_in_one_step(logs) -> None:  # type: igno
 
 
 def test_lm_spike_scales_with_dt_and_the_loop_spike_with_the_gain() -> None:
-    fast = simulate(short_scenario(tracking={"duration": 0.02}), "lm")
-    slow = simulate(short_scenario(tracking={"duration": 0.02}, controller={"dt": 2e-3}), "lm")
+    fast = simulate(short_scenario(tracking={"duration": 0.02}), "lm", methods=ALL_METHODS)
+    slow = simulate(
+        short_scenario(tracking={"duration": 0.02}, controller={"dt": 2e-3}),
+        "lm",
+        methods=ALL_METHODS,
+    )
     # the targets differ by 1 ms of trajectory (~0.03 mm): Δq agrees to ~1e-3 relative
     ratio = np.abs(fast.v_cmd[0]).max() / np.abs(slow.v_cmd[0]).max()
     assert ratio == pytest.approx(2.0, rel=1e-2)
     spikes = []
     for gain in (10.0, 20.0):
         sc = short_scenario(tracking={"duration": 0.02}, methods={"lm_loop": {"gain": gain}})
-        log = simulate(sc, "lm_loop")
+        log = simulate(sc, "lm_loop", methods=ALL_METHODS)
         spikes.append(np.abs(log.v_cmd[0]).max())
         assert spikes[-1] == pytest.approx(gain * log.info["first_step_max_dq"])
     assert spikes[1] / spikes[0] == pytest.approx(2.0, rel=1e-12)
@@ -118,6 +123,7 @@ def test_paper_teleports_and_paper_motion_executes_the_iterations(logs) -> None:
             tracking={"duration": 0.02}, methods={"paper_motion": {"iteration_period": 0.01}}
         ),
         "paper_motion",
+        methods=ALL_METHODS,
     )
     # ten times longer per iteration: a ten times smaller spike
     ratio = np.abs(motion.v_cmd).max() / np.abs(slow.v_cmd[: slow.handover_index]).max()
@@ -136,7 +142,7 @@ def test_paper_teleports_and_paper_motion_executes_the_iterations(logs) -> None:
 )
 def test_bad_baseline_options_are_config_errors(method: str, options: dict, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
-        simulate(short_scenario(methods={method: options}), method)
+        simulate(short_scenario(methods={method: options}), method, methods=ALL_METHODS)
 
 
 def test_joint_space_targets_are_inside_the_position_limits() -> None:
@@ -145,7 +151,7 @@ def test_joint_space_targets_are_inside_the_position_limits() -> None:
     monte_carlo, seed 7: homes 2, 4, 6), and still a solution of the start (< ε = 0.1 mm)."""
     from baselines.common import start_solution
     from qpik.cold_start import static_cold_start
-    from qpik.simulate import Setup
+    from qpik.sim.simulate import Setup
 
     homes = np.random.default_rng(7).uniform(-np.pi / 2, np.pi / 2, (8, 5))
     lim = ROBOT.limits
@@ -164,7 +170,7 @@ def test_joint_space_targets_are_inside_the_position_limits() -> None:
 def test_joint_space_baseline_from_a_hard_home_has_no_position_violation(name: str) -> None:
     homes = np.random.default_rng(7).uniform(-np.pi / 2, np.pi / 2, (8, 5))
     sc = short_scenario(cold_start={"q_home": homes[6].tolist()}, tracking={"duration": 0.05})
-    log = simulate(sc, name)
+    log = simulate(sc, name, methods=ALL_METHODS)
     assert log.info["q_star_within_position_limits"]
     counts = check_limits(log, ROBOT).counts
     assert counts["position_commanded"] == counts["position_actual"] == 0

@@ -1,4 +1,4 @@
-"""The never-empty joint box (DESIGN.md §5)."""
+"""The never-empty joint box (docs/design.md §5)."""
 
 from __future__ import annotations
 

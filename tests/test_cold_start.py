@@ -1,4 +1,4 @@
-"""Cold start: the paper's static procedure and the bounded motion (DESIGN.md §6).
+"""Cold start: the paper's static procedure and the bounded motion (docs/design.md §6).
 
 The motion requirements are checked on the default paper scenario (|q̇| <= 1 rad/s,
 |q̈| <= 10 rad/s², dt = 1 ms, motion mode) without and with sensor noise.
@@ -19,10 +19,10 @@ from qpik.cold_start import (
     static_cold_start,
 )
 from qpik.errors import InvalidInputError
-from qpik.metrics import check_limits, compute_metrics, path_deviation
 from qpik.robots import paper_arm
-from qpik.simlog import Phase
-from qpik.simulate import simulate
+from qpik.sim.log import Phase
+from qpik.sim.metrics import check_limits, compute_metrics, path_deviation
+from qpik.sim.simulate import simulate
 
 ROBOT = paper_arm()
 Q_HOME = np.full(5, 0.5)  # [rad]
@@ -129,10 +129,10 @@ def test_saturated_motion_slows_down_on_the_line() -> None:
     variable slows the path (s < 1) and the end effector stays on the segment."""
     from qpik.config import ControllerConfig
     from qpik.controller import QPController
-    from qpik.estimator import MeasurementEstimator
-    from qpik.plant import KinematicPlant
-    from qpik.scenario import ColdStartConfig
-    from qpik.simulate import ClosedLoop
+    from qpik.sim.estimator import MeasurementEstimator
+    from qpik.sim.plant import KinematicPlant
+    from qpik.sim.scenario import ColdStartConfig
+    from qpik.sim.simulate import ClosedLoop
 
     opts = ColdStartConfig(speed_fraction=1.0)
     plan = plan_transition(ROBOT, Q_HOME, X_START, damping=opts.damping, speed_fraction=1.0)

@@ -1,4 +1,4 @@
-"""The closed-form reference and the identity behind the QP (DESIGN.md §3–§4)."""
+"""The closed-form reference and the identity behind the QP (docs/design.md §3–§4)."""
 
 from __future__ import annotations
 

@@ -20,11 +20,11 @@ import pytest
 import qpik
 from qpik import ControllerConfig, QPController, StepStatus, check_limits
 from qpik.cold_start import ColdStartStatus, motion_cold_start, static_cold_start
-from qpik.estimator import FusionEstimator, MeasurementEstimator
-from qpik.plant import KinematicPlant
-from qpik.scenario import ColdStartConfig
-from qpik.simlog import Phase
-from qpik.simulate import ClosedLoop, track
+from qpik.sim.estimator import FusionEstimator, MeasurementEstimator
+from qpik.sim.log import Phase
+from qpik.sim.plant import KinematicPlant
+from qpik.sim.scenario import ColdStartConfig
+from qpik.sim.simulate import ClosedLoop, track
 from qpik.solvers import QPOutcome
 from qpik.trajectory import Ellipse, TimeWarp
 
@@ -208,7 +208,8 @@ def test_fast_path_workspace_recovers_after_a_failure(
             assert res.status is StepStatus.FALLBACK and "corrupted" in res.message
         else:
             assert res.status is good.status, (k, res.status, res.message)
-            if k > 20:  # rebuilt from scratch; agrees to DESIGN §4's 1e-6 rad/s solver accuracy
+            # rebuilt from scratch; agrees to docs/design.md §4's 1e-6 rad/s solver accuracy
+            if k > 20:
                 worst = max(worst, float(np.max(np.abs(res.v - good.v))))
         v = good.v
         q = q + v * DT

@@ -4,9 +4,9 @@ Tolerances. The hot path forms the same matrices in another order (no BLAS), fro
 kinematics (pivoted Gram–Schmidt ∇w, error ~ε·cond(J) instead of the trace form's ε·cond(J)²),
 so values differ by rounding amplified by the QP's conditioning: with λ ≥ 1e-3 m and
 ‖J‖ ≤ 1 m, cond(P) ≤ 1e6 and |v| ≤ ~10 rad/s, i.e. ≲ 1e6 · 1e-16 · 10 = 1e-9 rad/s for the
-direct solvers (daqp, closed form); 1e-6 rad/s is DESIGN §4's accuracy for the iterative ones
-(proxqp, osqp). The joint box uses the numpy version's operations in the same order: equal to
-within one rounding of its inputs (4 ε relative).
+direct solvers (daqp, closed form); 1e-6 rad/s is docs/design.md §4's accuracy for the
+iterative ones (proxqp, osqp). The joint box uses the numpy version's operations in the same
+order: equal to within one rounding of its inputs (4 ε relative).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ pytestmark = pytest.mark.skipif(
 
 DIRECT_TOL = 1e-9  # [rad/s] daqp and the closed form (module doc)
 JERK_TOL = 1e-13  # relative: 10× the stopping tolerance of the jerk bound's iteration
-ITERATIVE_TOL = 1e-6  # [rad/s] proxqp, osqp (DESIGN §4)
+ITERATIVE_TOL = 1e-6  # [rad/s] proxqp, osqp (docs/design.md §4)
 FAST = [s for s in hotpath.FAST_SOLVERS if s in qpik.available_solvers()]
 
 

@@ -1,8 +1,8 @@
 """Compiled kernels (qpik._kernels) and the batched step (qpik.batch) against references.
 
 References: ``DHChain.kinematics`` (numpy, SVD/trace form) for ``x, J, w, ∇w``; the normal
-equations of DESIGN §4, ``(JᵀJ + λ²I) v = Jᵀu + λ²z``, solved by ``np.linalg.solve`` for the DLS
-step; central differences of the compiled ``w`` for ``∇w``; per-arm loops for the batch.
+equations of docs/design.md §4, ``(JᵀJ + λ²I) v = Jᵀu + λ²z``, solved by ``np.linalg.solve``
+for the DLS step; central differences of the compiled ``w`` for ``∇w``; per-arm loops for the batch.
 """
 
 from __future__ import annotations
@@ -30,7 +30,8 @@ def kappa(J: np.ndarray) -> float:
 
 
 def normal_equations_step(J, u, damping, z):
-    """DLS step from ``(JᵀJ + λ²I) v = Jᵀu + λ²z`` (DESIGN §4), independent of the kernel."""
+    """DLS step from ``(JᵀJ + λ²I) v = Jᵀu + λ²z`` (docs/design.md §4), independent of the
+    kernel."""
     n = J.shape[1]
     return np.linalg.solve(J.T @ J + damping**2 * np.eye(n), J.T @ u + damping**2 * z)
 

@@ -73,7 +73,7 @@ def _svd_form(jac: np.ndarray, hess: np.ndarray) -> np.ndarray:
 
 
 def _trace_form(jac: np.ndarray, hess: np.ndarray) -> np.ndarray:
-    """∂w/∂q_j = w tr((J Jᵀ)⁻¹ H_j Jᵀ) (DESIGN §2)."""
+    """∂w/∂q_j = w tr((J Jᵀ)⁻¹ H_j Jᵀ) (docs/design.md §2)."""
     a = jac @ jac.T
     w = np.sqrt(np.linalg.det(a))
     return np.array([w * np.trace(np.linalg.inv(a) @ hj @ jac.T) for hj in hess])

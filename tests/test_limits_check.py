@@ -13,8 +13,8 @@ import pytest
 
 import qpik
 from experiments.panda_limits import WORKSPACE_TRAJECTORY, monte_carlo_homes, panda_scenario
-from qpik.metrics import check_limits
-from qpik.simulate import simulate
+from qpik.sim.metrics import check_limits
+from qpik.sim.simulate import simulate
 
 PANDA = qpik.robots.panda()
 TRACK = {"duration": 1.0}  # [s] of tracking after the cold start (CI size)

@@ -7,7 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from qpik.metrics import (
+from qpik.robots import paper_arm
+from qpik.sim.log import Phase, SimLog
+from qpik.sim.metrics import (
     check_limits,
     compute_metrics,
     differences,
@@ -15,8 +17,6 @@ from qpik.metrics import (
     path_deviation,
     sync_index,
 )
-from qpik.robots import paper_arm
-from qpik.simlog import Phase, SimLog
 
 DT = 1e-3  # [s]
 ROBOT = paper_arm()  # |q| <= π, |q̇| <= 1, |q̈| <= 10, |q⃛| <= 1000

@@ -12,14 +12,16 @@ from conftest import short_scenario
 
 from qpik.cli import main
 from qpik.errors import ConfigError, InvalidInputError
-from qpik.metrics import check_limits
-from qpik.plant import Plant
-from qpik.plants import MujocoPlant, MujocoRobot, simulate_recorded
-from qpik.plants.mujoco import design_gains, joint_inertia
 from qpik.robots import DHChain, JointLimits, paper_arm
 from qpik.robots.mjcf import to_mjcf
-from qpik.scenario import load_scenario
-from qpik.simulate import simulate
+from qpik.robots.mujoco import MujocoRobot
+from qpik.sim.metrics import check_limits
+from qpik.sim.plant import Plant
+from qpik.sim.plants import MujocoPlant
+from qpik.sim.plants.mujoco import design_gains, joint_inertia
+from qpik.sim.recorded import simulate_recorded
+from qpik.sim.scenario import load_scenario
+from qpik.sim.simulate import simulate
 
 DT = 1e-3  # [s]
 T = 5e-3  # [s] servo time constant (the paper's lag)

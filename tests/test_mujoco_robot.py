@@ -10,10 +10,11 @@ import pytest
 from conftest import central_difference, random_q
 
 from qpik.errors import ConfigError, InvalidInputError
-from qpik.plants import MujocoPlant, MujocoRobot, robot_from_table
 from qpik.robots import DHChain
 from qpik.robots.mjcf import MissingDependencyError, to_mjcf
-from qpik.scenario import Scenario
+from qpik.robots.mujoco import MujocoRobot, robot_from_table
+from qpik.sim.plants import MujocoPlant
+from qpik.sim.scenario import Scenario
 
 EXAMPLE = "qpik:example_arm.xml"
 ARM_JOINTS = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_pitch", "wrist_yaw"]

@@ -7,10 +7,10 @@ import pytest
 from scipy.linalg import expm
 
 from qpik.errors import InvalidInputError
-from qpik.estimator import FusionEstimator, MeasurementEstimator, make_estimator
-from qpik.metrics import differences
-from qpik.plant import KinematicPlant, Plant, lag_coefficients
 from qpik.robots import paper_arm
+from qpik.sim.estimator import FusionEstimator, MeasurementEstimator, make_estimator
+from qpik.sim.metrics import differences
+from qpik.sim.plant import KinematicPlant, Plant, lag_coefficients
 
 Q0 = np.full(5, 0.5)  # [rad]
 

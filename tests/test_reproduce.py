@@ -1,8 +1,8 @@
 """``qpik reproduce --quick``: outputs exist, are valid, documented, and their data make sense.
 
 One quick run per test session (``reproduced`` fixture, ~45 s on 2 cores); every test reads its
-outputs. Tolerances: limits are checked with the relative slack of :mod:`qpik.metrics`
-(1e-9 of the limit), the QP/closed-form equivalence with DESIGN §4's 1e-6 rad/s.
+outputs. Tolerances: limits are checked with the relative slack of :mod:`qpik.sim.metrics`
+(1e-9 of the limit), the QP/closed-form equivalence with docs/design.md §4's 1e-6 rad/s.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from qpik import report
 from qpik.commands import reproduce as rp
 from qpik.errors import ConfigError
+from qpik.sim import report, results_json
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 EXPECTED_FIGURES = {
@@ -121,9 +121,11 @@ def test_claims_md_has_every_claim(reproduced: tuple[Path, dict[str, Any]]) -> N
 
 def test_results_keys_are_documented(reproduced: tuple[Path, dict[str, Any]]) -> None:
     _, res = reproduced
-    assert report.undocumented_keys(res) == []
+    assert results_json.undocumented_keys(res) == []
     docs = (ROOT / "docs" / "results.md").read_text()
-    assert docs == report.results_keys_markdown(), "run scripts/update_readme_results.py --docs"
+    assert docs == results_json.results_keys_markdown(), (
+        "run scripts/update_readme_results.py --docs"
+    )
 
 
 def test_figure_data_sanity(reproduced: tuple[Path, dict[str, Any]]) -> None:
@@ -224,5 +226,5 @@ def test_failing_experiment_is_recorded(tmp_path: Path, monkeypatch: pytest.Monk
 
 
 def test_undocumented_key_is_reported() -> None:
-    assert report.undocumented_keys({"meta": {"quick": True}, "surprise": 1}) == ["surprise"]
-    assert report.undocumented_keys({"methods": {"any_name": {"x": 1}}}) == []
+    assert results_json.undocumented_keys({"meta": {"quick": True}, "surprise": 1}) == ["surprise"]
+    assert results_json.undocumented_keys({"methods": {"any_name": {"x": 1}}}) == []

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from qpik.cli import main
-from qpik.scenario import default_scenario_path, load_scenario
+from qpik.sim.scenario import default_scenario_path, load_scenario
 
 SHORT = """
 method = "qpik"

@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 from conftest import short_scenario
 
+from qpik.commands.methods import available_methods
 from qpik.controller import StepStatus
 from qpik.errors import ConfigError
-from qpik.scenario import Scenario, load_scenario
-from qpik.simlog import Phase
-from qpik.simulate import available_methods, simulate
+from qpik.sim.log import Phase
+from qpik.sim.scenario import Scenario, load_scenario
+from qpik.sim.simulate import simulate
 
 BASELINES = ["lm", "lm_loop", "mink", "paper", "paper_motion", "quintic", "ruckig"]
 

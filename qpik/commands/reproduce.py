@@ -136,12 +136,16 @@ def reproduce(
     quiet: bool = True,
 ) -> dict[str, Any]:
     """Run the experiments and write every output file; returns the results dict."""
-    from tqdm import tqdm
+    from .._optional import require
 
+    tqdm = require("tqdm", "experiments", "qpik reproduce").tqdm
+    require("joblib", "experiments", "qpik reproduce")
+    require("matplotlib", "plots", "qpik reproduce")
     from experiments.common import check_backend
 
-    from .. import __version__, report
+    from .. import __version__
     from ..errors import InvalidInputError
+    from ..sim import report, results_json
 
     check_backend(backend)
     if jobs == 0 or jobs < -1:
@@ -181,7 +185,7 @@ def reproduce(
             results["headline"] = report.headline(result["methods"])
     bar.close()
     results["meta"]["wall_time_s"] = time.perf_counter() - t0
-    report.write_results(out / "results.json", results)
+    results_json.write_results(out / "results.json", results)
     claims = list(results.get("claims", {}).values())
     report.write_claims(out / "claims.md", claims, _claims_meta(results))
     (out / "report.md").write_text(report.report_markdown(results))
@@ -197,7 +201,7 @@ def _claims_meta(results: dict[str, Any]) -> str:
 
 @command("reproduce", "run every experiment of the paper reproduction and write the report")(_add)
 def run(args: argparse.Namespace) -> int:
-    from .. import report
+    from ..sim import report
 
     quiet = args.quiet or not sys.stderr.isatty()
     res = reproduce(

@@ -6,9 +6,10 @@ import argparse
 import json
 import sys
 
-from ..metrics import compute_metrics, format_table
-from ..scenario import default_scenario_path, load_scenario
-from ..simulate import available_methods, simulate
+from ..sim.metrics import compute_metrics, format_table
+from ..sim.scenario import default_scenario_path, load_scenario
+from ..sim.simulate import simulate
+from .methods import available_methods, method_registry
 from .registry import command
 
 
@@ -31,9 +32,11 @@ def _add(parser: argparse.ArgumentParser) -> None:
 
 
 def _progress(name: str, quiet: bool):  # type: ignore[no-untyped-def]
-    from tqdm import tqdm
+    from .progress import progress_bar
 
-    return tqdm(desc=name, unit="step", leave=False, disable=quiet or not sys.stderr.isatty())
+    return progress_bar(
+        desc=name, unit="step", leave=False, disable=quiet or not sys.stderr.isatty()
+    )
 
 
 @command("run", "run a scenario (cold start + tracking) and print its metrics")(_add)
@@ -43,10 +46,11 @@ def run(args: argparse.Namespace) -> int:
     if "all" in names:
         names = ["qpik"] + [m for m in available_methods() if m != "qpik"]
     robot = scenario.build_robot()
+    methods = method_registry()
     results = []
     for name in names:
         with _progress(name, args.quiet) as bar:
-            log = simulate(scenario, name, progress=bar)
+            log = simulate(scenario, name, methods=methods, progress=bar)
         results.append(
             compute_metrics(
                 log,

@@ -28,10 +28,10 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from .config import ControllerConfig, load_toml, validate_model
-from .errors import ConfigError, QPIKError
-from .robots import DHChain, from_table
-from .trajectory import Ellipse, Segment, Trajectory
+from ..config import ControllerConfig, load_toml, validate_model
+from ..errors import ConfigError, QPIKError
+from ..robots import DHChain, from_table
+from ..trajectory import Ellipse, Segment, Trajectory
 
 Vec3 = tuple[float, float, float]
 _FROZEN = ConfigDict(extra="forbid", frozen=True)
@@ -95,7 +95,7 @@ class TrajectoryConfig(BaseModel):
 
 
 class PlantConfig(BaseModel):
-    """The simulated arm (DESIGN.md §7) and the feedback estimator."""
+    """The simulated arm (docs/design.md §7) and the feedback estimator."""
 
     model_config = _FROZEN
 
@@ -104,7 +104,7 @@ class PlantConfig(BaseModel):
     noise_std: float = Field(0.0005, ge=0.0)  # σ per axis [m]
     estimator: Literal["fusion", "measurement"] = "fusion"
     estimator_time_constant: float = Field(0.5, gt=0.0)  # τ_b [s]
-    # kind = "mujoco" (qpik.plants.MujocoPlant); lag is then also the servo time constant
+    # kind = "mujoco" (qpik.sim.plants.MujocoPlant); lag is then also the servo time constant
     actuator: Literal["velocity", "position"] = "velocity"  # servo kind
     substeps: int = Field(4, ge=1)  # physics steps per control period [1]
     gravity: bool = True
@@ -132,7 +132,7 @@ class TrackingConfig(BaseModel):
 
 
 class ColdStartConfig(BaseModel):
-    """Cold start (DESIGN.md §6). See :mod:`qpik.cold_start` for the meaning of each field."""
+    """Cold start (docs/design.md §6). See :mod:`qpik.cold_start` for the meaning of each field."""
 
     model_config = _FROZEN
 
@@ -171,7 +171,7 @@ class ColdStartConfig(BaseModel):
 
 
 class MetricsConfig(BaseModel):
-    """Parameters of the metrics (DESIGN.md §8)."""
+    """Parameters of the metrics (docs/design.md §8)."""
 
     model_config = _FROZEN
 
@@ -229,8 +229,8 @@ class Scenario(BaseModel):
     # --------------------------------------------------------------- building
     def build_robot(self) -> DHChain:
         """The arm, from the ``[robot]`` table (``ConfigError`` naming ``robot``)."""
-        if "mjcf" in self.robot:  # a user's MuJoCo model (qpik.plants.robot_from_table)
-            from .plants import robot_from_table
+        if "mjcf" in self.robot:  # a user's MuJoCo model (qpik.robots.mujoco.robot_from_table)
+            from ..robots.mujoco import robot_from_table
 
             return robot_from_table(self.robot)  # type: ignore[return-value]
         return from_table(self.robot)
@@ -282,7 +282,7 @@ class Scenario(BaseModel):
 def chain_reach(robot: DHChain) -> float:
     """Upper bound of the distance from the base to the end effector [m]: the sum of the link
     translations ``Σ sqrt(a_i² + d_i²)`` plus the tool offset."""
-    if not isinstance(robot, DHChain):  # e.g. qpik.plants.MujocoRobot
+    if not isinstance(robot, DHChain):  # e.g. qpik.robots.mujoco.MujocoRobot
         return float(robot.reach())
     links = sum(math.hypot(r.a, r.d) for r in robot.rows)
     return float(links + np.linalg.norm(robot.tool[:3, 3]))

@@ -1,4 +1,4 @@
-r"""Plants: what the controller's joint-velocity command acts on (DESIGN.md §7).
+r"""Plants: what the controller's joint-velocity command acts on (docs/design.md §7).
 
 A plant is anything that implements the small :class:`Plant` protocol: ``reset(q0)``,
 ``step(v)`` (apply the command ``v`` held over one period ``dt``), ``measure(rng)`` (the noisy
@@ -42,8 +42,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ._validation import check_scalar, check_vector
-from .errors import InvalidInputError
+from .._validation import check_scalar, check_vector
+from ..errors import InvalidInputError
 
 
 @runtime_checkable

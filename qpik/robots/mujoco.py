@@ -4,14 +4,6 @@ r"""Robot kinematics from a MuJoCo model: a user's MJCF, or one generated from a
 ``limits``, ``position``, ``jacobian``, ``hessian``, ``manipulability``,
 ``manipulability_gradient``, ``kinematics``), computed by MuJoCo on the model's own bodies.
 
-Chain
------
-The controlled joints are hinge joints named in the config, each on the path from the world to
-the body of the end-effector site (else it could not move the site). MuJoCo orders joints
-depth-first, and joints of one body act in order, so along that path the joints are totally
-ordered: joint :math:`a` is an ancestor of joint :math:`b` when it comes first. Joints of the
-model that are not named are held at the model's reference ``qpos0``.
-
 Kinematics
 ----------
 With :math:`z_j` the world axis of joint ``j`` (``xaxis``), the position Jacobian comes from
@@ -33,239 +25,25 @@ tests check :math:`H` against finite differences of ``mj_jacSite`` and
 :math:`w = \sqrt{\det(J J^T)}` and its gradient use the same function as the DH chains
 (:func:`qpik.robots.manipulability_gradient_from`).
 
-Limits
-------
-Position limits come from the model's ``jnt_range`` (``±inf`` for a joint without a range);
-MJCF has no velocity or acceleration limits, so ``v_max`` and ``a_max`` (and the optional
-``j_max``) must be given; the config may also override ``q_min``/``q_max``.
+The chain and its limits: :mod:`qpik.robots.mujoco_chain`; the model source:
+:mod:`qpik.robots.mjcf_source`.
 """
 
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
-from types import ModuleType
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._validation import check_vector
 from ..errors import ConfigError, InvalidInputError, QPIKError
-from ..robots.chain import DHChain, cross, manipulability_gradient_from
-from ..robots.limits import JointLimits
-from ..robots.mjcf import EE_SITE, MissingDependencyError, joint_names, to_mjcf
-
-if TYPE_CHECKING:  # pragma: no cover
-    import mujoco
-
-#: prefix of an MJCF path that names a file shipped in ``qpik/data`` (``"qpik:example_arm.xml"``)
-PACKAGE_PREFIX = "qpik:"
-#: MuJoCo version that has ``MjSpec`` (model editing), needed by the MuJoCo plant
-MIN_MUJOCO = "3.2"
-
-
-def import_mujoco() -> ModuleType:
-    """``import mujoco``, or :class:`~qpik.robots.mjcf.MissingDependencyError` with the fix."""
-    try:
-        import mujoco
-    except ImportError as exc:
-        raise MissingDependencyError(
-            "mujoco is required for the MuJoCo robot and plant but is not installed; install "
-            f"it with `pip install 'qpik[mujoco]'` (mujoco>={MIN_MUJOCO})"
-        ) from exc
-    if not hasattr(mujoco, "MjSpec"):
-        raise MissingDependencyError(
-            f"mujoco {getattr(mujoco, '__version__', '?')} is too old for qpik's MuJoCo plant "
-            f"(needs MjSpec, mujoco>={MIN_MUJOCO}); upgrade with `pip install -U 'qpik[mujoco]'`"
-        )
-    return mujoco
-
-
-@dataclass(frozen=True)
-class MjcfSource:
-    """Where a model comes from, so a plant can parse and edit its own copy.
-
-    ``kind`` is ``"file"`` (``text`` is a path; includes and meshes resolve next to it) or
-    ``"xml"`` (``text`` is the MJCF document).
-    """
-
-    kind: str
-    text: str
-
-    @classmethod
-    def file(cls, path: str | Path) -> MjcfSource:
-        """A file source; ``"qpik:NAME"`` names a file shipped in ``qpik/data``."""
-        return cls("file", str(resolve_path(path)))
-
-    @classmethod
-    def xml(cls, xml: str) -> MjcfSource:
-        """An MJCF document held in memory."""
-        return cls("xml", str(xml))
-
-    def spec(self) -> mujoco.MjSpec:
-        """A fresh, editable ``mujoco.MjSpec`` of the model."""
-        mj = import_mujoco()
-        try:
-            if self.kind == "file":
-                return mj.MjSpec.from_file(self.text)
-            return mj.MjSpec.from_string(self.text)
-        except Exception as exc:  # MuJoCo raises ValueError with the parser's message
-            where = self.text if self.kind == "file" else "the MJCF string"
-            raise InvalidInputError(f"could not load MJCF from {where}: {exc}") from exc
-
-    def compile(self) -> mujoco.MjModel:
-        """The compiled model."""
-        return compile_spec(self.spec(), self)
-
-    @property
-    def label(self) -> str:
-        """File path or ``"<xml>"``, for messages."""
-        return self.text if self.kind == "file" else "<xml>"
-
-
-def compile_spec(spec: mujoco.MjSpec, source: MjcfSource) -> mujoco.MjModel:
-    """``spec.compile()`` with MuJoCo's error re-raised as :class:`InvalidInputError`."""
-    try:
-        return spec.compile()
-    except Exception as exc:
-        raise InvalidInputError(f"could not compile MJCF {source.label}: {exc}") from exc
-
-
-def resolve_path(path: str | Path) -> Path:
-    """An existing MJCF path: absolute, relative to the working directory, or ``qpik:NAME``."""
-    text = str(path)
-    if text.startswith(PACKAGE_PREFIX):
-        name = text[len(PACKAGE_PREFIX) :]
-        found = Path(str(resources.files("qpik") / "data" / name))
-        shipped = sorted(p.name for p in Path(str(resources.files("qpik") / "data")).glob("*.xml"))
-        if not found.is_file():
-            raise InvalidInputError(
-                f"mjcf={text!r}: qpik ships no file {name!r}; shipped MJCF files: {shipped}"
-            )
-        return found
-    p = Path(text).expanduser()
-    if not p.is_file():
-        raise InvalidInputError(
-            f"mjcf={text!r}: no such file (resolved to {p.resolve()}; relative paths are taken "
-            f"from the working directory, and 'qpik:NAME' names a file shipped with qpik)"
-        )
-    return p.resolve()
-
-
-# ------------------------------------------------------------------------------ the chain
-@dataclass(frozen=True)
-class Chain:
-    """Indices of the controlled joints in a compiled model (see :func:`find_chain`).
-
-    ``joints`` the names (user order), ``jnt`` joint ids, ``qpos``/``dof`` their addresses,
-    ``rank`` their depth along the path to the site (0 = nearest the world), ``site`` the site
-    id and ``path`` every joint id from the world to the site body, in order.
-    """
-
-    joints: tuple[str, ...]
-    jnt: np.ndarray
-    qpos: np.ndarray
-    dof: np.ndarray
-    rank: np.ndarray
-    site: int
-    path: tuple[int, ...]
-
-
-def _names(model: mujoco.MjModel, obj: str, count: int) -> list[str]:
-    return [getattr(model, obj)(i).name for i in range(count)]
-
-
-def path_joints(model: mujoco.MjModel, body: int) -> list[int]:
-    """Joint ids from the world down to ``body``, in the order MuJoCo applies them."""
-    bodies = []
-    while body > 0:
-        bodies.append(body)
-        body = int(model.body_parentid[body])
-    out: list[int] = []
-    for b in reversed(bodies):
-        adr, num = int(model.body_jntadr[b]), int(model.body_jntnum[b])
-        out.extend(range(adr, adr + num))
-    return out
-
-
-def find_chain(model: mujoco.MjModel, joints: Sequence[str] | None, site: str) -> Chain:
-    """Locate and validate the controlled joints and the site (errors name what is valid).
-
-    ``joints=None`` takes every hinge joint on the path from the world to the site, in order.
-    """
-    mj = import_mujoco()
-    sites = _names(model, "site", model.nsite)
-    if site not in sites:
-        raise InvalidInputError(f"site={site!r} is not a site of the model; its sites: {sites}")
-    site_id = sites.index(site)
-    path = path_joints(model, int(model.site_bodyid[site_id]))
-    hinge = int(mj.mjtJoint.mjJNT_HINGE)
-    if joints is None:
-        joints = [model.joint(j).name for j in path if int(model.jnt_type[j]) == hinge]
-        if not joints:
-            raise InvalidInputError(f"no hinge joint moves site {site!r}")
-    all_joints = _names(model, "joint", model.njnt)
-    names = [str(j) for j in joints]
-    if len(set(names)) != len(names) or not names:
-        raise InvalidInputError(f"joints must be distinct and non-empty, got {names}")
-    ids = []
-    for name in names:
-        if name not in all_joints:
-            raise InvalidInputError(
-                f"joint {name!r} is not a joint of the model; its joints: {all_joints}"
-            )
-        j = all_joints.index(name)
-        if int(model.jnt_type[j]) != hinge:
-            kind = mj.mjtJoint(int(model.jnt_type[j])).name
-            raise InvalidInputError(
-                f"joint {name!r} is a {kind} joint; qpik controls hinge joints only"
-            )
-        if j not in path:
-            on_path = [model.joint(k).name for k in path]
-            raise InvalidInputError(
-                f"joint {name!r} does not move site {site!r} (it is not on the path from the "
-                f"world to the site's body); joints on that path: {on_path}"
-            )
-        ids.append(j)
-    jnt = np.array(ids)
-    return Chain(
-        tuple(names),
-        jnt,
-        model.jnt_qposadr[jnt].copy(),
-        model.jnt_dofadr[jnt].copy(),
-        np.array([path.index(j) for j in ids]),
-        site_id,
-        tuple(path),
-    )
-
-
-def model_limits(
-    model: mujoco.MjModel, chain: Chain, overrides: Mapping[str, object]
-) -> JointLimits:
-    """Joint limits: ``q_min``/``q_max`` from ``jnt_range`` (``±inf`` without a range) unless
-    overridden; ``v_max``, ``a_max`` (required) and ``j_max`` from ``overrides``."""
-    missing = sorted({"v_max", "a_max"} - set(overrides))
-    if missing:
-        raise InvalidInputError(
-            f"limits are missing {missing}: MJCF has no joint velocity or acceleration limits, "
-            "give them in [robot.limits] (rad/s, rad/s²)"
-        )
-    unknown = sorted(set(overrides) - {"q_min", "q_max", "v_max", "a_max", "j_max"})
-    if unknown:
-        raise InvalidInputError(
-            f"limits: unknown key(s) {unknown}; valid: ['a_max', 'j_max', 'q_max', 'q_min', "
-            "'v_max']"
-        )
-    limited = model.jnt_limited[chain.jnt].astype(bool)
-    rng = model.jnt_range[chain.jnt]
-    q_min = np.where(limited, rng[:, 0], -math.inf)
-    q_max = np.where(limited, rng[:, 1], math.inf)
-    fields: dict[str, Any] = {"q_min": q_min, "q_max": q_max, **overrides}
-    return JointLimits.create(len(chain.joints), **fields)
+from .chain import DHChain, cross, manipulability_gradient_from
+from .limits import JointLimits
+from .mjcf import EE_SITE, MissingDependencyError, joint_names, to_mjcf
+from .mjcf_source import MjcfSource, import_mujoco
+from .mujoco_chain import find_chain, model_limits
 
 
 # ------------------------------------------------------------------------------ the robot

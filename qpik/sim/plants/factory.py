@@ -5,9 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from ..errors import ConfigError, QPIKError
+from ...errors import ConfigError, QPIKError
+from ...robots.mjcf import MissingDependencyError
 from ..plant import KinematicPlant, Plant
-from ..robots.mjcf import MissingDependencyError
 from .mujoco import MujocoPlant
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -1,4 +1,4 @@
-r"""End-effector estimators ``x̂`` for the feedback law ``u = ẋ_d + K (x_d − x̂)`` (DESIGN.md §7).
+r"""End-effector estimators ``x̂`` for the feedback ``u = ẋ_d + K (x_d − x̂)`` (docs/design.md §7).
 
 Two estimators share one small interface (``reset(q0)``, ``predict(v)``, ``correct(x_meas)``,
 and ``without_measurement()`` for a sample whose measurement is missing, i.e. not finite):
@@ -6,7 +6,7 @@ and ``without_measurement()`` for a sample whose measurement is missing, i.e. no
 * :class:`MeasurementEstimator` — ``x̂ = x_meas`` (the paper's raw feedback).
 * :class:`FusionEstimator` — the model prediction fused with the measurement. The controller
   knows its own commands, so it runs the nominal plant model (the first-order lag of
-  :mod:`qpik.plant`, time constant ``T_d``) on them and predicts the actual joint position
+  :mod:`qpik.sim.plant`, time constant ``T_d``) on them and predicts the actual joint position
   :math:`\hat q_a`, hence :math:`x_{pred} = x(\hat q_a)`. A slowly varying task-space bias
   :math:`b` absorbs what the model gets wrong (model error, a physics plant's gravity sag): it is
   the residual :math:`r_k = x_{meas,k} - x_{pred,k}` through a critically damped second-order
@@ -34,8 +34,8 @@ from typing import Protocol
 
 import numpy as np
 
-from ._validation import check_scalar, check_vector
-from .errors import InvalidInputError
+from .._validation import check_scalar, check_vector
+from ..errors import InvalidInputError
 from .plant import lag_coefficients
 
 

@@ -1,11 +1,11 @@
-r"""Metrics of DESIGN.md §8 as functions of a :class:`~qpik.simlog.SimLog`.
+r"""Metrics of docs/design.md §8 as functions of a :class:`~qpik.sim.log.SimLog`.
 
 The same code serves every method. Definitions (``dt`` the control period, ``N`` steps):
 
 * **Velocity** — commanded: the logged ``v_k``; actual: forward differences
   ``(q_{a,k+1} − q_{a,k})/dt``. Both are the average over step ``k``; for the commanded one that
   is exact (zero-order hold), and for the kinematic plant's lag the in-step actual velocity is
-  monotone between samples (see :mod:`qpik.plant`).
+  monotone between samples (see :mod:`qpik.sim.plant`).
 * **Acceleration, jerk** — backward differences of the velocity series at ``dt``, with the arm at
   rest before ``t = 0`` (``v_{-1} = 0``, ``a_{-1} = 0``): ``a_k = (v_k − v_{k−1})/dt``,
   ``j_k = (a_k − a_{k−1})/dt``. A first command ``v_0 ≠ 0`` therefore shows as an acceleration
@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from .simlog import Phase, SimLog
-from .trajectory import segment_distance
+from ..trajectory import segment_distance
+from .log import Phase, SimLog
 
 QUANTITIES = ("position", "velocity", "acceleration", "jerk")
 SOURCES = ("commanded", "actual")
@@ -173,7 +173,7 @@ def check_limits(log: SimLog, robot: object) -> LimitReport:
 
 @dataclass(frozen=True)
 class Metrics:
-    """DESIGN.md §8 metrics of one log (SI units: rad, rad/s, rad/s², rad/s³, m, m³, s)."""
+    """docs/design.md §8 metrics of one log (SI units: rad, rad/s, rad/s², rad/s³, m, m³, s)."""
 
     method: str
     peak_speed_cmd: float

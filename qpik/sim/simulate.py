@@ -1,4 +1,4 @@
-r"""Run a whole scenario and return its :class:`~qpik.simlog.SimLog` (DESIGN.md §7).
+r"""Run a whole scenario and return its :class:`~qpik.sim.log.SimLog` (docs/design.md §7).
 
 One step ``k`` of every method, in this order:
 
@@ -18,22 +18,23 @@ tracking of the time-warped trajectory with the QP controller of ``[controller]`
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
-from .cold_start import ColdStartResult, motion_cold_start, smoothstep, static_cold_start
-from .config import ControllerConfig
-from .errors import ConfigError
+from ..cold_start import ColdStartResult, motion_cold_start, smoothstep, static_cold_start
+from ..config import ControllerConfig
+from ..errors import ConfigError
+from ..robots import DHChain
+from ..trajectory import TimeWarp, Trajectory
 from .estimator import Estimator, make_estimator
+from .log import LogRecorder, Phase, SimLog
 from .plant import Plant
 from .plants import make_plant
-from .robots import DHChain
 from .scenario import Scenario
-from .simlog import LogRecorder, Phase, SimLog
-from .trajectory import TimeWarp, Trajectory
 
 
 class ClosedLoop:
@@ -182,7 +183,7 @@ class ClosedLoop:
 def manipulabilities(robot: DHChain, Q: np.ndarray) -> np.ndarray:
     """``w(q) = sqrt(det(J Jᵀ))`` [m³] of every row of ``Q`` (N, n), vectorised."""
     if isinstance(robot, DHChain) and robot.n >= 3:
-        from .batch import batch_kinematics
+        from ..batch import batch_kinematics
 
         _, jac = batch_kinematics(robot, Q, backend="numpy")
         return np.sqrt(np.maximum(np.linalg.det(jac @ jac.transpose(0, 2, 1)), 0.0))
@@ -310,7 +311,7 @@ def tracking_reference(setup: Setup) -> TimeWarp:
 
 def run_qpik(setup: Setup, progress: Any = None) -> SimLog:
     """The product: cold start (``motion``, or ``static`` + teleport), then QP tracking."""
-    from .controller import QPController
+    from ..controller import QPController
 
     sc = setup.scenario
     cs = sc.cold_start
@@ -380,38 +381,37 @@ def cold_start_info(result: ColdStartResult) -> dict[str, Any]:
     }
 
 
-OWN_METHODS: dict[str, Callable[..., SimLog]] = {"qpik": run_qpik}
+#: A method: ``run(setup: Setup, progress) -> SimLog``.
+Method = Callable[..., SimLog]
+
+#: qpik's own methods. The baselines (:mod:`baselines`) are outside the library: the CLI passes
+#: them in (:func:`qpik.commands.methods.method_registry`).
+OWN_METHODS: Mapping[str, Method] = MappingProxyType({"qpik": run_qpik})
 
 
-def method_registry() -> dict[str, Callable[..., SimLog]]:
-    """Every method by name: qpik's own and the baselines (:mod:`baselines`)."""
-    methods = dict(OWN_METHODS)
-    try:
-        from baselines import METHODS
-    except ImportError:  # pragma: no cover - baselines ship with the package
-        return methods
-    methods.update(METHODS)
-    return methods
+def find_method(name: str, methods: Mapping[str, Method]) -> Method:
+    """``methods[name]``, or :class:`ConfigError` naming the known methods."""
+    if name not in methods:
+        raise ConfigError(f"method={name!r} is not a known method; choose one of {sorted(methods)}")
+    return methods[name]
 
 
-def available_methods() -> list[str]:
-    """Names accepted by :func:`simulate`."""
-    return sorted(method_registry())
-
-
-def simulate(scenario: Scenario, method: str | None = None, *, progress: Any = None) -> SimLog:
+def simulate(
+    scenario: Scenario,
+    method: str | None = None,
+    *,
+    methods: Mapping[str, Method] = OWN_METHODS,
+    progress: Any = None,
+) -> SimLog:
     """Run ``scenario`` with ``method`` (default ``scenario.method``) and return the log.
+
+    ``methods`` maps the accepted names to their runs (default :data:`OWN_METHODS`).
 
     Raises
     ------
     ConfigError
         Unknown method or invalid scenario (checked before anything runs).
     """
-    name = scenario.method if method is None else method
-    registry = method_registry()
-    if name not in registry:
-        raise ConfigError(
-            f"method={name!r} is not a known method; choose one of {sorted(registry)}"
-        )
+    run = find_method(scenario.method if method is None else method, methods)
     setup = Setup.from_scenario(scenario)
-    return registry[name](setup, progress)
+    return run(setup, progress)

@@ -1,0 +1,59 @@
+"""The package layout: the controller does not load the simulator, extras or the baselines."""
+
+from __future__ import annotations
+
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+#: top-level modules the controller must not load: the simulator, the optional extras
+#: (plots, experiments) and the packages outside the library
+FORBIDDEN = ("qpik.sim", "matplotlib", "joblib", "tqdm", "baselines", "experiments")
+
+
+def _loaded_after(statement: str) -> list[str]:
+    code = f"import json, sys; {statement}; print(json.dumps(sorted(sys.modules)))"
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    return json.loads(out.stdout)
+
+
+@pytest.mark.parametrize(
+    "statement",
+    ["import qpik", "from qpik.controller import QPController", "from qpik import QPController"],
+)
+def test_the_controller_path_loads_no_simulator_and_no_extra(statement: str) -> None:
+    loaded = _loaded_after(statement)
+    bad = [m for m in loaded if m.split(".")[0] in FORBIDDEN or m.startswith("qpik.sim")]
+    assert bad == []
+
+
+def test_simulator_names_of_qpik_load_on_first_use() -> None:
+    loaded = _loaded_after("import qpik; qpik.check_limits")
+    assert "qpik.sim.metrics" in loaded
+
+
+def _imported_top_levels(path: Path) -> set[str]:
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def test_only_the_cli_layer_imports_baselines_or_experiments() -> None:
+    offenders = [
+        str(p.relative_to(ROOT))
+        for p in sorted((ROOT / "qpik").rglob("*.py"))
+        if "commands" not in p.relative_to(ROOT / "qpik").parts
+        and _imported_top_levels(p) & {"baselines", "experiments"}
+    ]
+    assert offenders == []
