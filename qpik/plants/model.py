@@ -411,6 +411,22 @@ class MujocoRobot:
         jac = self._jac(self.check_q(q))
         return self._data.site_xpos[self.chain.site].copy(), jac
 
+    def pose(self, q: object) -> np.ndarray:
+        """World pose of the site ``T(q)`` (4, 4): ``site_xmat`` and ``site_xpos`` [m]."""
+        self._forward(self.check_q(q))
+        t = np.eye(4)
+        t[:3, :3] = self._data.site_xmat[self.chain.site].reshape(3, 3)
+        t[:3, 3] = self._data.site_xpos[self.chain.site]
+        return t
+
+    def pose_jacobian(self, q: object) -> np.ndarray:
+        """World Jacobian ``[J_v; J_ω]`` (6, n) of the site (LOCAL_WORLD_ALIGNED), from
+        ``mj_jacSite``'s ``jacp`` [m/rad] and ``jacr`` [rad/rad]."""
+        self._forward(self.check_q(q))
+        jacp, jacr = np.zeros((3, self.model.nv)), np.zeros((3, self.model.nv))
+        self._mj.mj_jacSite(self.model, self._data, jacp, jacr, self.chain.site)
+        return np.vstack([jacp[:, self.chain.dof], jacr[:, self.chain.dof]])
+
     def axes(self, q: object) -> np.ndarray:
         """World axes ``z_j`` (n, 3) [1] of the controlled joints (MuJoCo's ``xaxis``)."""
         self._forward(self.check_q(q))

@@ -22,6 +22,7 @@ import numpy as np
 from ..errors import ConfigError, QPIKError
 from .chain import CONVENTIONS, DHChain, DHRow
 from .limits import JointLimits
+from .urdf import urdf_robot_from_table
 
 PAPER_LINKS_M = (0.045, 0.035, 0.030, 0.025)  # L1..L4 [m], Table 1 of the paper
 
@@ -110,6 +111,8 @@ def from_table(spec: Mapping[str, object]) -> DHChain:
     """
     if not isinstance(spec, Mapping):
         raise ConfigError(f"robot must be a table, got {type(spec).__name__}")
+    if "urdf" in spec:  # a URDF chain (qpik.robots.urdf)
+        return urdf_robot_from_table(spec)  # type: ignore[return-value]
     unknown = set(spec) - _ROBOT_KEYS
     if unknown:
         raise ConfigError(

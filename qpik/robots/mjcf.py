@@ -45,6 +45,7 @@ from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .._validation import check_scalar, check_vector
 from ..errors import InvalidInputError, MissingDependencyError
@@ -96,24 +97,9 @@ def fixed_transforms(chain: DHChain) -> list[np.ndarray]:
 
 
 def _quat_wxyz(r: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``(w, x, y, z)`` of a rotation matrix (Shepperd's method)."""
-    tr = float(np.trace(r))
-    diag = np.diag(r)
-    k = int(np.argmax(diag))
-    if tr >= diag[k]:
-        w = 0.5 * math.sqrt(1.0 + tr)
-        q = [w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w)]
-        q.append((r[1, 0] - r[0, 1]) / (4 * w))
-    else:
-        i, j, m = k, (k + 1) % 3, (k + 2) % 3
-        s = 0.5 * math.sqrt(1.0 + r[i, i] - r[j, j] - r[m, m])
-        q = [0.0, 0.0, 0.0, 0.0]
-        q[0] = (r[m, j] - r[j, m]) / (4 * s)
-        q[1 + i] = s
-        q[1 + j] = (r[j, i] + r[i, j]) / (4 * s)
-        q[1 + m] = (r[m, i] + r[i, m]) / (4 * s)
-    out = np.array(q)
-    return out / np.linalg.norm(out)
+    """Unit quaternion ``(w, x, y, z)`` of a rotation matrix (MuJoCo's order; scipy's is
+    ``(x, y, z, w)``)."""
+    return np.roll(Rotation.from_matrix(r).as_quat(), 1)
 
 
 def _fmt(values: Sequence[float] | np.ndarray) -> str:

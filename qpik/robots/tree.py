@@ -1,0 +1,265 @@
+r"""A serial chain of revolute, continuous and prismatic joints given by fixed transforms and axes.
+
+:class:`TreeChain` is the robot a URDF chain becomes (:func:`qpik.robots.from_urdf`): the model
+:math:`T(q) = M_0 X_1(q_1) M_1 \cdots X_n(q_n) M_n` of :mod:`qpik.robots._tree`, whose kernels
+compute the pose, the world Jacobian and the positional Hessian, compiled with numba when it is
+installed (the ``qpik[fast]`` extra) and as plain Python otherwise. The manipulability and its
+gradient use the same function as the DH chains
+(:func:`qpik.robots.manipulability_gradient_from`).
+
+Units
+-----
+``q_i`` is an angle [rad] for a revolute or continuous joint and a length [m] for a prismatic
+one; its limits follow (rad, rad/s, ... or m, m/s, ...). The position Jacobian ``J`` has columns
+in m/rad (revolute) and m/m (prismatic). The manipulability :math:`w = \sqrt{\det(J J^T)}` is in
+m³ for a chain of revolute joints only; with prismatic joints, the columns mix those units, and
+``w`` is the volume of the velocity ellipsoid for unit joint speeds in SI units (1 rad/s and
+1 m/s counted alike): comparable between configurations of one robot, not between robots.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .._validation import check_vector
+from ..errors import InvalidInputError, MissingDependencyError
+from . import _tree
+from .chain import manipulability_gradient_from
+from .limits import JointLimits
+
+_RIGID_TOL = 1e-9  # tolerance of the orthonormality check of a fixed rotation [-]
+
+
+def _check_fixed(fixed: object, n: int) -> np.ndarray:
+    arr = np.array(fixed, dtype=float)
+    if arr.shape != (n + 1, 4, 4) or not np.all(np.isfinite(arr)):
+        raise InvalidInputError(
+            f"fixed must be finite with shape ({n + 1}, 4, 4), got shape {arr.shape}"
+        )
+    for i, m in enumerate(arr):
+        r = m[:3, :3]
+        rigid = np.allclose(r @ r.T, np.eye(3), atol=_RIGID_TOL) and np.linalg.det(r) > 0.0
+        if not rigid or not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0]):
+            raise InvalidInputError(
+                f"fixed[{i}] must be a rigid transform (orthonormal rotation, det +1, last row "
+                f"0 0 0 1), got {m.tolist()}"
+            )
+    return np.ascontiguousarray(arr)
+
+
+def _check_axis(axis: object, n: int) -> np.ndarray:
+    arr = np.array(axis, dtype=float)
+    if arr.shape != (n, 3) or not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"axis must be finite with shape ({n}, 3), got shape {arr.shape}")
+    norm = np.linalg.norm(arr, axis=1)
+    bad = np.flatnonzero(norm == 0.0)
+    if bad.size:
+        raise InvalidInputError(f"axis[{int(bad[0])}] must be non-zero, got {arr[bad[0]]}")
+    return np.ascontiguousarray(arr / norm[:, None])
+
+
+class TreeChain:
+    r"""Kinematics of a serial chain :math:`T(q) = M_0 X_1(q_1) M_1 \cdots X_n(q_n) M_n`.
+
+    Parameters
+    ----------
+    fixed : (n + 1, 4, 4) array
+        Fixed rigid transforms ``M_0 .. M_n`` (translations in metres).
+    axis : (n, 3) array
+        Joint axes in their joint frames (normalised here; non-zero).
+    prismatic : (n,) bools
+        ``True`` for a prismatic joint (``q_i`` in metres), ``False`` for a revolute or
+        continuous one (``q_i`` in radians).
+    limits : JointLimits
+        Limits of the ``n`` joints (SI: rad or m, per joint type).
+    joint_names : sequence of str, optional
+        One name per joint, in the order of ``q`` (default ``joint1 .. jointN``).
+    name : str
+        A label for reports.
+    compiled : bool, optional
+        ``True``: the numba kernels (needs ``qpik[fast]``); ``False``: the same kernels as plain
+        Python; ``None`` (default): compiled when numba is installed.
+
+    Notes
+    -----
+    "World" is the frame ``M_0`` is expressed in: a URDF chain's ``base`` link.
+    """
+
+    def __init__(
+        self,
+        fixed: object,
+        axis: object,
+        prismatic: Sequence[bool] | np.ndarray,
+        limits: JointLimits,
+        *,
+        joint_names: Sequence[str] | None = None,
+        name: str = "tree_chain",
+        compiled: bool | None = None,
+    ) -> None:
+        kinds = np.array(prismatic)
+        if kinds.ndim != 1 or kinds.shape[0] < 1 or kinds.dtype != np.bool_:
+            raise InvalidInputError(
+                f"prismatic must be a non-empty 1-D sequence of bools, got {prismatic!r}"
+            )
+        n = int(kinds.shape[0])
+        if not isinstance(limits, JointLimits):
+            raise InvalidInputError(f"limits must be a JointLimits, got {type(limits).__name__}")
+        if limits.n != n:
+            raise InvalidInputError(f"limits are for {limits.n} joints but the chain has {n}")
+        names = tuple(f"joint{i + 1}" for i in range(n)) if joint_names is None else joint_names
+        if len(names) != n or len(set(names)) != n:
+            raise InvalidInputError(f"joint_names must be {n} distinct names, got {names!r}")
+        if compiled and not _tree.HAVE_NUMBA:
+            raise MissingDependencyError(
+                "compiled=True needs numba, which is not installed; install it with "
+                "`pip install 'qpik[fast]'`, or pass compiled=None to run the plain kernels"
+            )
+        self._fixed = _check_fixed(fixed, n)
+        self._axis = _check_axis(axis, n)
+        self._prismatic = np.ascontiguousarray(kinds)
+        self.limits = limits
+        self.joint_names: tuple[str, ...] = tuple(str(s) for s in names)
+        self.name = str(name)
+        self.compiled = _tree.HAVE_NUMBA if compiled is None else bool(compiled)
+        self._k = _tree.compiled_kernels() if self.compiled else _tree.plain_kernels()
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return int(self._prismatic.shape[0])
+
+    @property
+    def fixed(self) -> np.ndarray:
+        """The fixed transforms ``M_0 .. M_n`` (n + 1, 4, 4) (a copy)."""
+        return self._fixed.copy()
+
+    @property
+    def axis(self) -> np.ndarray:
+        """Unit joint axes (n, 3), each in its joint frame (a copy)."""
+        return self._axis.copy()
+
+    @property
+    def prismatic(self) -> np.ndarray:
+        """(n,) bools, ``True`` for a prismatic joint (a copy)."""
+        return self._prismatic.copy()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, n={self.n})"
+
+    def _replace(self, *, limits: JointLimits, compiled: bool | None) -> TreeChain:
+        return TreeChain(
+            self._fixed,
+            self._axis,
+            self._prismatic,
+            limits,
+            joint_names=self.joint_names,
+            name=self.name,
+            compiled=compiled,
+        )
+
+    def with_limits(self, limits: JointLimits) -> TreeChain:
+        """A copy with other joint limits."""
+        return self._replace(limits=limits, compiled=self.compiled)
+
+    def with_kernels(self, compiled: bool) -> TreeChain:
+        """A copy that runs the compiled (``True``) or the plain Python (``False``) kernels."""
+        return self._replace(limits=self.limits, compiled=compiled)
+
+    def check_q(self, q: object, name: str = "q") -> np.ndarray:
+        """Validate a joint vector: shape ``(n,)``, finite."""
+        return check_vector(name, q, self.n)
+
+    # ------------------------------------------------------------- kinematics
+    def _forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pose, jac = np.empty((4, 4)), np.empty((6, self.n))
+        points = np.empty((self.n, 3))
+        q = np.ascontiguousarray(q)
+        self._k.pose_jacobian(q, self._fixed, self._axis, self._prismatic, pose, jac, points)
+        return pose, jac
+
+    def _hess(self, jac: np.ndarray) -> np.ndarray:
+        out = np.empty((self.n, 3, self.n))
+        self._k.position_hessian(jac, out)
+        return out
+
+    def pose(self, q: object) -> np.ndarray:
+        """World pose of the tip ``T(q)`` (4, 4) (translation [m])."""
+        return self._forward(self.check_q(q))[0]
+
+    def pose_jacobian(self, q: object) -> np.ndarray:
+        """World Jacobian ``[J_v; J_ω]`` (6, n) at the tip origin (LOCAL_WORLD_ALIGNED).
+
+        Rows 0–2: linear velocity of the tip [m/s per joint unit]; rows 3–5: angular velocity
+        [rad/s per joint unit]; both in world axes.
+        """
+        return self._forward(self.check_q(q))[1]
+
+    def pose_and_jacobian(self, q: object) -> tuple[np.ndarray, np.ndarray]:
+        """``(T(q), [J_v; J_ω])`` from one forward pass."""
+        return self._forward(self.check_q(q))
+
+    def transform(self, q: object) -> np.ndarray:
+        """Tip pose ``T(q)`` (4, 4): the same as :meth:`pose`."""
+        return self.pose(q)
+
+    def position(self, q: object) -> np.ndarray:
+        """Tip position ``x(q)`` (3,) [m]."""
+        return self._forward(self.check_q(q))[0][:3, 3].copy()
+
+    def jacobian(self, q: object) -> np.ndarray:
+        """Position Jacobian ``J(q) = ∂x/∂q`` (3, n) [m/rad or m/m]."""
+        return self._forward(self.check_q(q))[1][:3].copy()
+
+    def position_and_jacobian(self, q: object) -> tuple[np.ndarray, np.ndarray]:
+        """``(x(q), J(q))`` from one forward pass."""
+        pose, jac = self._forward(self.check_q(q))
+        return pose[:3, 3].copy(), jac[:3].copy()
+
+    def hessian(self, q: object) -> np.ndarray:
+        r"""Positional kinematic Hessian ``H`` (n, 3, n), ``H[i] = ∂J/∂q_i``:
+        :math:`H[i][:, j] = J_{\omega,\min(i,j)} \times J_{v,\max(i,j)}`
+        (:mod:`qpik.robots._tree`)."""
+        return self._hess(self._forward(self.check_q(q))[1])
+
+    def manipulability(self, q: object) -> float:
+        """Yoshikawa manipulability ``w = sqrt(det(J Jᵀ))`` [m³ for revolute joints; see the
+        module docstring with prismatic joints]."""
+        return _w(self.jacobian(q))
+
+    def manipulability_gradient(self, q: object) -> np.ndarray:
+        """Analytic ``∇w(q)`` (n,) from the kinematic Hessian (finite at singularities)."""
+        jac6 = self._forward(self.check_q(q))[1]
+        return manipulability_gradient_from(jac6[:3], self._hess(jac6))
+
+    def kinematics(self, q: object) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+        """``(x, J, w, ∇w)`` from one forward pass: what a controller step needs."""
+        pose, jac6 = self._forward(self.check_q(q))
+        jac = jac6[:3].copy()
+        return pose[:3, 3].copy(), jac, _w(jac), manipulability_gradient_from(jac, self._hess(jac6))
+
+    # ------------------------------------------------------------- scenario support
+    @property
+    def base(self) -> np.ndarray:
+        """(4, 4) transform whose translation is the first joint's origin [m] (rotation
+        identity): the centre of the reach sphere of :meth:`reach`."""
+        t = np.eye(4)
+        t[:3, 3] = self._fixed[0, :3, 3]
+        return t
+
+    def reach(self) -> float:
+        """Upper bound of ``‖x(q) − base‖`` [m]: ``Σ_{i ≥ 1} ‖t(M_i)‖`` plus the largest travel
+        ``max(|q_min|, |q_max|)`` of each prismatic joint (``inf`` if one is unlimited)."""
+        links = float(np.linalg.norm(self._fixed[1:, :3, 3], axis=1).sum())
+        lim = self.limits
+        travel = np.maximum(np.abs(lim.q_min), np.abs(lim.q_max))[self._prismatic]
+        return links + float(travel.sum())
+
+
+def _w(jac: np.ndarray) -> float:
+    """``sqrt(det(J Jᵀ))``, and 0 when ``J`` has fewer columns than rows."""
+    if jac.shape[1] < jac.shape[0]:
+        return 0.0
+    return float(np.sqrt(max(np.linalg.det(jac @ jac.T), 0.0)))

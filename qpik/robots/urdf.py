@@ -1,0 +1,400 @@
+r"""Robots from URDF: the serial chain from a base link to a tip link of a kinematic tree.
+
+:func:`from_urdf` parses the file with `yourdfpy <https://github.com/clemense/yourdfpy>`_ (the
+``qpik[urdf]`` extra; geometry and meshes are not loaded) and walks the tree from the ``tip`` link
+up to the ``base`` link (default: the root). On that path:
+
+* every ``<joint>`` contributes its ``<origin>`` (``xyz`` [m], ``rpy`` [rad], i.e.
+  :math:`R = R_z(y) R_y(p) R_x(r)`), which yourdfpy turns into a 4×4 transform;
+* ``fixed`` joints are folded into the transforms around them, so a flange or a rotated tool
+  frame after the last moving joint is part of :math:`M_n`, and the tip is the ``tip`` link's
+  own frame;
+* ``revolute`` and ``continuous`` joints turn about their ``<axis>`` (any unit vector, default
+  ``1 0 0``), ``prismatic`` joints slide along it; ``floating`` and ``planar`` joints, and
+  ``<mimic>`` joints, are rejected, naming the joint.
+
+The result is a :class:`UrdfRobot`, a :class:`~qpik.robots.tree.TreeChain` (kinematics, units and
+the meaning of the manipulability with prismatic joints are documented there). Joint limits:
+``lower``/``upper`` and ``velocity`` of each joint's ``<limit>`` (``±inf`` position limits for a
+continuous joint; ``effort`` and ``<safety_controller>`` are not used). URDF has no acceleration
+or jerk limits, so ``a_max`` and the optional ``j_max`` are arguments.
+
+MuJoCo's URDF compiler is not used: it fuses bodies joined by fixed joints, and the tool frame
+with them.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, InvalidInputError, MissingDependencyError, QPIKError
+from .limits import JointLimits
+from .tree import TreeChain
+
+#: prefix of a path that names a file shipped in ``qpik/data`` (``"qpik:example_arm7.urdf"``)
+PACKAGE_PREFIX = "qpik:"
+#: joint types a chain may contain, and whether they move
+MOVING = ("revolute", "continuous", "prismatic")
+EXAMPLE_ARM7 = "qpik:example_arm7.urdf"
+EXAMPLE_ARM7_TIP = "tool"
+_SHOWN = 24  # link names listed at most in an error message
+
+
+class UrdfError(InvalidInputError):
+    """A URDF cannot be turned into a robot: a link, joint or limit is missing or unsupported."""
+
+
+class UrdfRobot(TreeChain):
+    """A :class:`~qpik.robots.tree.TreeChain` read from a URDF (see :func:`from_urdf`).
+
+    Extra attributes: ``base_link`` and ``tip_link`` (link names; poses are of the tip link's
+    frame in the base link's frame) and ``source`` (the file, or ``"<string>"``).
+    """
+
+    def __init__(
+        self,
+        fixed: object,
+        axis: object,
+        prismatic: Sequence[bool] | np.ndarray,
+        limits: JointLimits,
+        *,
+        joint_names: Sequence[str],
+        name: str,
+        base_link: str,
+        tip_link: str,
+        source: str = "<string>",
+        compiled: bool | None = None,
+    ) -> None:
+        super().__init__(
+            fixed, axis, prismatic, limits, joint_names=joint_names, name=name, compiled=compiled
+        )
+        self.base_link = str(base_link)
+        self.tip_link = str(tip_link)
+        self.source = str(source)
+
+    def __repr__(self) -> str:
+        return (
+            f"UrdfRobot(name={self.name!r}, n={self.n}, base_link={self.base_link!r}, "
+            f"tip_link={self.tip_link!r})"
+        )
+
+    def _replace(self, *, limits: JointLimits, compiled: bool | None) -> UrdfRobot:
+        return UrdfRobot(
+            self._fixed,
+            self._axis,
+            self._prismatic,
+            limits,
+            joint_names=self.joint_names,
+            name=self.name,
+            base_link=self.base_link,
+            tip_link=self.tip_link,
+            source=self.source,
+            compiled=compiled,
+        )
+
+
+# ------------------------------------------------------------------------------ parsing
+def _import_yourdfpy() -> Any:
+    try:
+        import yourdfpy
+    except ImportError as exc:
+        raise MissingDependencyError(
+            "yourdfpy is required to read URDF files but is not installed; install it with "
+            "`pip install 'qpik[urdf]'`"
+        ) from exc
+    return yourdfpy
+
+
+def _parse(source: str | io.BytesIO, label: str) -> Any:
+    """The ``yourdfpy.Robot`` of a file path or an XML byte stream (no geometry loaded)."""
+    yourdfpy = _import_yourdfpy()
+    try:
+        urdf = yourdfpy.URDF.load(
+            source, build_scene_graph=False, load_meshes=False, load_collision_meshes=False
+        )
+    except Exception as exc:  # yourdfpy/lxml raise ValueError, AttributeError, XMLSyntaxError
+        raise UrdfError(f"could not parse URDF {label}: {type(exc).__name__}: {exc}") from exc
+    if urdf.robot is None:
+        raise UrdfError(f"could not parse URDF {label}: no <robot> element")
+    return urdf.robot
+
+
+def _listing(names: Sequence[str]) -> str:
+    shown = sorted(names)[:_SHOWN]
+    more = f" (+{len(names) - _SHOWN} more)" if len(names) > _SHOWN else ""
+    return f"{shown}{more}"
+
+
+def _path(robot: Any, tip: str, base: str | None, label: str) -> tuple[list[Any], str]:
+    """The joints from ``base`` (default: the root above ``tip``) down to ``tip``, in order."""
+    links = [link.name for link in robot.links]
+    for role, link in (("tip", tip), ("base", base)):
+        if link is not None and link not in links:
+            raise UrdfError(
+                f"{role}={link!r} is not a link of URDF {label}; its links: {_listing(links)}"
+            )
+    parent_joint: dict[str, Any] = {}
+    for joint in robot.joints:
+        if joint.child in parent_joint:
+            raise UrdfError(
+                f"link {joint.child!r} of URDF {label} is the child of two joints "
+                f"({parent_joint[joint.child].name!r}, {joint.name!r}): not a tree"
+            )
+        parent_joint[joint.child] = joint
+    path, link, above = [], tip, [tip]
+    while link != base and link in parent_joint:
+        joint = parent_joint[link]
+        path.append(joint)
+        link = joint.parent
+        if link in above:
+            raise UrdfError(f"the joints above link {tip!r} of URDF {label} form a cycle")
+        above.append(link)
+    if base is not None and link != base:
+        raise UrdfError(
+            f"tip={tip!r} is not reachable from base={base!r} in URDF {label}: the links from "
+            f"the tip up to the root are {above}"
+        )
+    return path[::-1], link
+
+
+def _joint_limits(joint: Any, label: str) -> tuple[float, float, float]:
+    """``(lower, upper, velocity)`` of a moving joint from its ``<limit>``, or a UrdfError."""
+    unit = "m" if joint.type == "prismatic" else "rad"
+    where = f"joint {joint.name!r} ({joint.type}) of URDF {label}"
+    lim = joint.limit
+    if lim is None or lim.velocity is None:
+        raise UrdfError(
+            f"{where} has no <limit velocity=...>: the velocity limit [{unit}/s] must be given"
+        )
+    if not (math.isfinite(lim.velocity) and lim.velocity > 0.0):
+        raise UrdfError(
+            f"{where}: <limit velocity> must be finite and > 0 [{unit}/s], got {lim.velocity!r}"
+        )
+    if joint.type == "continuous":
+        return -math.inf, math.inf, float(lim.velocity)
+    if lim.lower is None or lim.upper is None:
+        raise UrdfError(f"{where} has no <limit lower=... upper=...> [{unit}]")
+    if not (lim.lower <= lim.upper) or math.isnan(lim.lower + lim.upper):
+        raise UrdfError(
+            f"{where}: <limit lower> must be <= upper [{unit}], got lower={lim.lower!r}, "
+            f"upper={lim.upper!r}"
+        )
+    return float(lim.lower), float(lim.upper), float(lim.velocity)
+
+
+def _axis(joint: Any, label: str) -> np.ndarray:
+    axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
+    norm = float(np.linalg.norm(axis)) if axis.shape == (3,) else 0.0
+    if not (math.isfinite(norm) and norm > 0.0):
+        raise UrdfError(
+            f"joint {joint.name!r} of URDF {label}: <axis xyz> must be a non-zero 3-vector, got "
+            f"{joint.axis!r}"
+        )
+    return axis / norm
+
+
+def _build(
+    robot: Any,
+    tip: str,
+    *,
+    a_max: object,
+    j_max: object | None,
+    base: str | None,
+    label: str,
+    compiled: bool | None,
+) -> UrdfRobot:
+    for name, value in (("tip", tip), ("base", base)):
+        if value is not None and not isinstance(value, str):
+            raise UrdfError(f"{name} must be a link name (str), got {value!r}")
+    path, base_link = _path(robot, tip, base, label)
+    fixed, axes, prismatic, names, bounds = [], [], [], [], []
+    acc = np.eye(4)
+    for joint in path:
+        acc = acc @ (np.eye(4) if joint.origin is None else np.asarray(joint.origin, float))
+        if joint.type == "fixed":
+            continue
+        if joint.type not in MOVING:
+            raise UrdfError(
+                f"joint {joint.name!r} of URDF {label} has type {joint.type!r}; a chain may "
+                f"have {list(MOVING)} and fixed joints"
+            )
+        if joint.mimic is not None:
+            raise UrdfError(
+                f"joint {joint.name!r} of URDF {label} mimics joint {joint.mimic.joint!r}; "
+                "coupled (mimic) joints are not supported"
+            )
+        bounds.append(_joint_limits(joint, label))
+        axes.append(_axis(joint, label))
+        prismatic.append(joint.type == "prismatic")
+        names.append(joint.name)
+        fixed.append(acc)
+        acc = np.eye(4)
+    fixed.append(acc)
+    if not names:
+        raise UrdfError(
+            f"no moving joint between base={base_link!r} and tip={tip!r} in URDF {label}"
+        )
+    lo, hi, vel = (np.array(col) for col in zip(*bounds, strict=True))
+    limits = JointLimits.create(len(names), lo, hi, vel, a_max, j_max)
+    return UrdfRobot(
+        np.array(fixed),
+        np.array(axes),
+        np.array(prismatic, dtype=bool),
+        limits,
+        joint_names=names,
+        name=robot.name or "urdf_robot",
+        base_link=base_link,
+        tip_link=tip,
+        source=label,
+        compiled=compiled,
+    )
+
+
+# ------------------------------------------------------------------------------ public API
+def resolve_urdf(path: str | Path) -> Path:
+    """An existing URDF path: absolute, relative to the working directory, or ``qpik:NAME``."""
+    text = str(path)
+    if text.startswith(PACKAGE_PREFIX):
+        name = text[len(PACKAGE_PREFIX) :]
+        data = Path(str(resources.files("qpik") / "data"))
+        if not (data / name).is_file():
+            shipped = sorted(p.name for p in data.glob("*.urdf"))
+            raise UrdfError(f"urdf={text!r}: qpik ships no file {name!r}; shipped URDF: {shipped}")
+        return data / name
+    p = Path(text).expanduser()
+    if not p.is_file():
+        raise UrdfError(
+            f"urdf={text!r}: no such file (resolved to {p.resolve()}; relative paths are taken "
+            "from the working directory, and 'qpik:NAME' names a file shipped with qpik)"
+        )
+    return p.resolve()
+
+
+def from_urdf(
+    path: str | Path,
+    tip: str,
+    *,
+    a_max: object,
+    j_max: object | None = None,
+    base: str | None = None,
+    compiled: bool | None = None,
+) -> UrdfRobot:
+    """The serial chain from ``base`` to ``tip`` of a URDF file (module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+        The URDF: a path (absolute, or from the working directory) or ``"qpik:NAME"`` for a
+        file shipped with qpik.
+    tip : str
+        Name of the end-effector link; poses and Jacobians are of its frame's origin.
+    a_max : float or (n,) array
+        Acceleration limits [rad/s² or m/s²], finite and > 0 (URDF has none).
+    j_max : float or (n,) array, optional
+        Jerk limits [rad/s³ or m/s³], finite and > 0.
+    base : str, optional
+        Name of the link whose frame is the world (default: the root link above ``tip``).
+    compiled : bool, optional
+        Kernel choice of :class:`~qpik.robots.tree.TreeChain` (default: compiled if numba is
+        installed).
+
+    Raises
+    ------
+    UrdfError
+        Naming the link, the joint or the limit that is missing or unsupported.
+    LimitsError
+        For invalid ``a_max`` / ``j_max``.
+    MissingDependencyError
+        If yourdfpy (the ``qpik[urdf]`` extra) is not installed.
+    """
+    resolved = resolve_urdf(path)
+    robot = _parse(str(resolved), str(resolved))
+    return _build(
+        robot, tip, a_max=a_max, j_max=j_max, base=base, label=str(resolved), compiled=compiled
+    )
+
+
+def from_urdf_string(
+    xml: str,
+    tip: str,
+    *,
+    a_max: object,
+    j_max: object | None = None,
+    base: str | None = None,
+    compiled: bool | None = None,
+) -> UrdfRobot:
+    """:func:`from_urdf` for a URDF document held in a string."""
+    robot = _parse(io.BytesIO(str(xml).encode()), "<string>")
+    return _build(
+        robot, tip, a_max=a_max, j_max=j_max, base=base, label="<string>", compiled=compiled
+    )
+
+
+def example_arm7(
+    a_max: object = 10.0,  # [rad/s²]
+    j_max: object | None = 1000.0,  # [rad/s³]
+    *,
+    compiled: bool | None = None,
+) -> UrdfRobot:
+    """The 7-DOF example arm shipped with qpik (``qpik/data/example_arm7.urdf``), tip ``tool``.
+
+    An iiwa-like arm, 1.27 m from the floor to the flange when stretched upward, with a tool
+    frame 0.12 m beyond the flange, tilted 30° and turned -45° about the flange axis.
+    """
+    return from_urdf(EXAMPLE_ARM7, EXAMPLE_ARM7_TIP, a_max=a_max, j_max=j_max, compiled=compiled)
+
+
+# ------------------------------------------------------------------------------ config table
+ROBOT_KEYS = ("urdf", "tip", "base", "a_max", "j_max", "name")
+
+
+def urdf_robot_from_table(spec: Mapping[str, object]) -> UrdfRobot:
+    """A :class:`UrdfRobot` from a ``[robot]`` table with a ``urdf`` key::
+
+        [robot]
+        urdf = "qpik:example_arm7.urdf"   # or a path (absolute, or from the working directory)
+        tip = "tool"                      # end-effector link
+        base = "base_link"                # optional: default the root link
+        a_max = 10.0                      # [rad/s²], scalar or one per joint (URDF has none)
+        j_max = 1000.0                    # [rad/s³], optional
+        name = "my_arm"                   # optional label (default: the URDF's robot name)
+
+    Raises
+    ------
+    ConfigError
+        One line naming the key and what is valid.
+    """
+    unknown = sorted(set(spec) - set(ROBOT_KEYS))
+    if unknown:
+        raise ConfigError(
+            f"robot: unknown key(s) {unknown} with robot.urdf; valid keys are {sorted(ROBOT_KEYS)}"
+        )
+    for key in ("urdf", "tip", "a_max"):
+        if key not in spec:
+            raise ConfigError(f"robot.{key} is required with robot.urdf (valid keys: {ROBOT_KEYS})")
+    for key in ("urdf", "tip", "base", "name"):
+        value = spec.get(key)
+        if value is not None and not isinstance(value, str):
+            raise ConfigError(f"robot.{key} must be a string, got {value!r}")
+    try:
+        robot = from_urdf(
+            str(spec["urdf"]),
+            str(spec["tip"]),
+            a_max=spec["a_max"],
+            j_max=spec.get("j_max"),
+            base=spec.get("base"),  # type: ignore[arg-type]
+        )
+    except MissingDependencyError:
+        raise
+    except (QPIKError, TypeError, ValueError) as exc:
+        raise ConfigError(f"robot: {exc}") from exc
+    if spec.get("name") is not None:
+        robot.name = str(spec["name"])
+    return robot
