@@ -120,7 +120,8 @@ def _parse(source: str | io.BytesIO, label: str) -> Any:
             source, build_scene_graph=False, load_meshes=False, load_collision_meshes=False
         )
     except Exception as exc:  # yourdfpy/lxml raise ValueError, AttributeError, XMLSyntaxError
-        raise UrdfError(f"could not parse URDF {label}: {type(exc).__name__}: {exc}") from exc
+        detail = " ".join(str(exc).split())  # one line
+        raise UrdfError(f"could not parse URDF {label}: {type(exc).__name__}: {detail}") from exc
     if urdf.robot is None:
         raise UrdfError(f"could not parse URDF {label}: no <robot> element")
     return urdf.robot
@@ -345,8 +346,10 @@ def example_arm7(
 ) -> UrdfRobot:
     """The 7-DOF example arm shipped with qpik (``qpik/data/example_arm7.urdf``), tip ``tool``.
 
-    An iiwa-like arm, 1.27 m from the floor to the flange when stretched upward, with a tool
-    frame 0.12 m beyond the flange, tilted 30° and turned -45° about the flange axis.
+    An iiwa-like arm (link lengths 0.1575 to 0.045 m, iiwa 14 joint ranges and speeds), its
+    flange 1.306 m above the base when stretched upward (``q = 0``, a singular configuration),
+    with a tool frame 0.12 m beyond the flange, tilted 30° and turned -45° about the flange
+    axis. ``a_max`` [rad/s²] and ``j_max`` [rad/s³] are ours (KUKA publishes neither).
     """
     return from_urdf(EXAMPLE_ARM7, EXAMPLE_ARM7_TIP, a_max=a_max, j_max=j_max, compiled=compiled)
 
