@@ -368,3 +368,18 @@ def test_config_table_errors_name_the_field(spec: dict, message: str) -> None:
     with pytest.raises(ConfigError, match=message) as info:
         from_table({"urdf": "qpik:example_arm7.urdf", **spec})
     assert "\n" not in str(info.value)
+
+
+def test_scenario_builds_and_checks_a_urdf_robot() -> None:
+    from qpik.scenario import Scenario
+
+    robot_table = {"urdf": "qpik:example_arm7.urdf", "tip": "tool", "a_max": 10.0}
+    trajectory = {"kind": "ellipse", "start": [0.55, 0.1, 0.8], "semi_axes": [0.05, 0.03]}
+    home = {"q_home": [0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0]}  # [rad]
+    data = {"robot": robot_table, "trajectory": trajectory, "cold_start": home}
+    robot = Scenario.from_dict(data).build_robot()
+    assert isinstance(robot, UrdfRobot) and robot.tip_link == "tool"
+    # reach: Σ‖t(M_i)‖ from joint 1 = 1.306 - 0.1575 + 0.12 m; 2 m away is out of it
+    far = {**trajectory, "start": [2.0, 0.0, 0.8]}
+    with pytest.raises(ConfigError, match=r"beyond its reach 1.26"):
+        Scenario.from_dict({**data, "trajectory": far})
