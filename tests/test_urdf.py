@@ -7,6 +7,7 @@ import sys
 import xml.etree.ElementTree as ET
 from importlib import metadata
 from pathlib import Path
+from types import FunctionType
 
 import numpy as np
 import pytest
@@ -199,10 +200,11 @@ def test_hessian_and_manipulability_gradient_match_finite_differences(which: str
 def test_compiled_and_plain_kernels_agree() -> None:
     pytest.importorskip("numba")
     rng = np.random.default_rng(16)
+    assert isinstance(_tree.plain_kernels().pose_jacobian, FunctionType)  # plain Python
+    assert not isinstance(_tree.compiled_kernels().pose_jacobian, FunctionType)  # numba
     for compiled in (example_arm7(compiled=True), small_robot(compiled=True)):
         plain = compiled.with_kernels(False)
         assert compiled.compiled and not plain.compiled
-        assert compiled._k.pose_jacobian is not plain._k.pose_jacobian  # numba vs Python
         for _ in range(20):
             q = draw_q(compiled, rng)
             for method in ("pose", "pose_jacobian", "hessian", "manipulability_gradient"):
