@@ -22,7 +22,7 @@ from qpik.robots import (
 )
 
 mujoco = pytest.importorskip("mujoco")
-from qpik.plants import MujocoRobot  # noqa: E402
+from qpik.robots.mujoco import MujocoRobot  # noqa: E402
 
 
 def _panda_urdf() -> Path:

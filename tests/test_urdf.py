@@ -373,7 +373,7 @@ def test_config_table_errors_name_the_field(spec: dict, message: str) -> None:
 
 
 def test_scenario_builds_and_checks_a_urdf_robot() -> None:
-    from qpik.scenario import Scenario
+    from qpik.sim.scenario import Scenario
 
     robot_table = {"urdf": "qpik:example_arm7.urdf", "tip": "tool", "a_max": 10.0}
     trajectory = {"kind": "ellipse", "start": [0.55, 0.1, 0.8], "semi_axes": [0.05, 0.03]}

@@ -1,7 +1,7 @@
 r"""What a robot gives the controllers and tasks: the :class:`Robot` protocol.
 
 Implemented by :class:`~qpik.robots.DHChain`, :class:`~qpik.robots.tree.TreeChain` (and its URDF
-form :class:`~qpik.robots.urdf.UrdfRobot`) and :class:`qpik.plants.MujocoRobot`.
+form :class:`~qpik.robots.urdf.UrdfRobot`) and :class:`qpik.robots.mujoco.MujocoRobot`.
 
 Conventions
 -----------
