@@ -1,0 +1,556 @@
+r"""Time-optimal timing of a joint path under joint velocity, acceleration and jerk limits.
+
+Given a joint path ``q(s)``, ``s ∈ [0, L]`` (``L`` the length of the Cartesian line [m], ``s``
+its arc length), :func:`time_optimal` finds the fastest path motion ``s(t)`` whose joint motion
+
+.. math::
+
+    \dot q = q'(s)\,\dot s, \qquad \ddot q = q'(s)\,\ddot s + q''(s)\,\dot s^2, \qquad
+    \dddot q = q'(s)\,\dddot s + 3\,q''(s)\,\dot s\,\ddot s + q'''(s)\,\dot s^3
+
+stays within ``|q̇_j| ≤ v_j``, ``|q̈_j| ≤ a_j`` (and, best effort, ``|q⃛_j| ≤ j_j``), from
+``ṡ(0) = sdot_start`` to rest at ``s = L`` (``docs/design.md`` §11).
+
+Method (TOPP-RA, Pham & Pham 2018, solved exactly)
+--------------------------------------------------
+On a grid ``s_0 < … < s_N`` with steps ``Δ_i`` the state is ``x_i = ṡ_i²`` and the control
+``u_i = s̈`` is constant on ``[s_i, s_{i+1}]``, so ``x_{i+1} = x_i + 2Δ_i u_i``. The velocity limits
+give ``x_i ≤ min_j v_j² / q_j'(s_i)²``; the acceleration limits, imposed at both ends of each
+interval (toppra's *interpolation* scheme: at ``s_i`` with ``x_i``, at ``s_{i+1}`` with
+``x_i + 2Δ_i u_i``), are ``2n`` rows ``|A_k u_i + B_k x_i| ≤ C_k`` (:func:`phase_plane_grid`).
+Each row with ``A_k ≠ 0`` bounds ``u`` between ``−α_k − β_k x`` and ``α_k − β_k x``
+(``α_k = C_k/|A_k|``, ``β_k = B_k/A_k``), so every "LP" of TOPP-RA is a 2-D problem solved in
+closed form by intersecting half-lines in ``x``:
+
+1. backward, the controllable sets ``K_i = [0, h_i]``, ``h_N = 0`` (rest at the end): ``h_i`` is
+   the largest ``x`` with ``max_k(−α_k − β_k x) ≤ min_k(α_k − β_k x)`` (the rows are compatible:
+   ``x ≤ (α_k + α_l)/(β_l − β_k)`` for ``β_l > β_k``) from which some admissible ``u`` lands in
+   ``[0, h_{i+1}]`` (``x + 2Δ_i(−α_k − β_k x) ≤ h_{i+1}`` and ``x + 2Δ_i(α_k − β_k x) ≥ 0``);
+2. forward, greedily, ``u_i = min(min_k(α_k − β_k x_i), (h_{i+1} − x_i)/(2Δ_i))`` from
+   ``x_0 = sdot_start²`` (clamped to ``h_0``: status :attr:`TimingStatus.START_CLAMPED`).
+
+This is the bang-bang phase-plane solution (Bobrow): maximum ``s̈`` until the backward
+maximum-deceleration curve or the velocity-limit curve is met, then along it. The time between
+grid points is ``2Δ_i / (ṡ_i + ṡ_{i+1})``. It converges to the same duration as ``toppra``
+(``tests/test_timing.py`` checks it on arm paths and random ones).
+
+Jerk (when ``j_max`` is given)
+------------------------------
+The bang-bang ``s̈`` jumps at the switching points. It is smoothed by a moving average of
+width ``w`` [s] in time: ``s̃(t) = (1/w) ∫_{t−w}^{t} s(τ) dτ``, so ``s̃̈`` is continuous and
+``s̃⃛(t) = (s̈(t) − s̈(t − w))/w``; each jump becomes a constant-jerk ramp of duration ``w``
+(a few ``a_max/j_max``). Before ``t = 0`` the path is taken at constant speed ``sdot_start``
+(zero ``s̈``), so the smoothed motion starts from ``(0, sdot_start, 0)``; with
+``sdot_start > 0`` the bang-bang plan is solved on ``[δ, L]``, ``δ = sdot_start · w/2``, so that
+the smoothed one still starts at ``s = 0`` and ends at rest at ``L``. The duration grows by
+``w``. ``w`` starts at ``max |q_j'(s_i) Δs̈_i| / j_j`` over the jumps and grows (up to 4 times,
+at most to a quarter of the duration) until the planned joint jerk is within ``j_max`` at the
+check samples.
+
+What is guaranteed
+------------------
+* ``s(0) = 0``, ``ṡ(0) = sdot_start`` (unless clamped), ``s(T) = L``, ``ṡ(T) = 0``; ``s`` is
+  nondecreasing; with ``j_max`` also ``s̈(0) = s̈(T) = 0`` and ``s̈`` is continuous.
+* From rest, a final uniform time scaling ``t → t·κ`` (``κ = max(1, ρ_v, √ρ_a, ∛ρ_j)``, ``ρ`` the
+  peak ratio of the planned joint velocity, acceleration and jerk to the limits) makes the
+  planned joint velocity, acceleration (and jerk, when ``j_max`` is set) within the limits at
+  the check samples (each grid interval's ends and midpoint, or ``4N + 1`` times along the
+  smoothed plan). Between the samples the excess is of the order of the grid's discretisation
+  error (``tests/test_timing.py`` states the tolerance it checks on dense samples).
+* From a moving start (``sdot_start > 0``) the scaling would change the start speed, so it is
+  not applied: the peak ratios are reported (:attr:`PathTiming.peak_ratios`), best effort.
+* The jerk bound is best effort in general: the smoothing bounds the jerk of the switches, not
+  the curvature terms ``3 q'' ṡ s̈ + q''' ṡ³``, which the time scaling covers at the samples.
+  A controller's joint box enforces all bounds anyway; the plan only has to be close to them.
+
+Interface for a controller (called at every replan)
+---------------------------------------------------
+* Needs the path as ``path(s, nu) -> (..., n)`` (the ``nu``-th derivative at ``s``, e.g. a
+  :class:`scipy.interpolate.CubicSpline` through IK points along the line), or a tuple
+  ``(q, dq, ddq[, dddq])`` of callables ``s -> (..., n)``; ``length`` ``L`` [m]; the joint limits
+  ``v_max``, ``a_max``, optionally ``j_max``, each (n,); the current path speed ``sdot_start``
+  [m/s] when replanning from a moving state.
+* Returns :class:`PathTiming`: ``duration`` ``T`` [s], ``status``, and per cycle
+  ``sample(t) -> (s, ṡ, s̈)`` [m, m/s, m/s²] and ``sdot(s)`` [m/s]; ``t`` is clipped to
+  ``[0, T]``. Both evaluate precomputed arrays (a binary search and a few products); they
+  accept scalars (returning floats) or arrays. The grid arrays ``s_grid``, ``sdot_grid``,
+  ``sdot_limit`` and ``t_grid`` are there for plots.
+* Cost per plan: the path derivatives at ``grid + 1`` points (and at ``4 grid + 1`` points per
+  jerk iteration) plus two compiled O(grid·n²) passes: the median wall time on the paper arm's
+  default move (``grid = 1000``, numba) is about 1.5 ms without and 6 ms with ``j_max``
+  (``experiments/timing_vs_toppra.py`` measures it). Without numba the passes run as plain
+  Python (the same source), ~100× slower.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+import numpy as np
+
+from .._validation import check_scalar, check_vector
+from ..errors import InvalidInputError
+
+try:
+    import numba
+except ImportError:  # the optional extra qpik[fast]
+    numba = None
+
+#: joint path slope below which a joint is treated as not moving along the path [rad/m]
+TINY_SLOPE = 1e-12
+#: at most this many widenings of the jerk smoothing
+JERK_ITERATIONS = 4
+#: the smoothing width stays below this share of the bang-bang duration
+MAX_SMOOTHING_SHARE = 0.25
+
+PathDerivative = Callable[[np.ndarray, int], np.ndarray]
+
+
+def _jit(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``numba.njit`` when numba is installed; else the function itself (plain Python)."""
+    return fn if numba is None else numba.njit(cache=True, error_model="numpy")(fn)
+
+
+class TimingStatus(Enum):
+    """How the plan relates to the requested start (none is an error)."""
+
+    OK = "ok"  #: the plan starts at ``sdot_start``
+    #: ``sdot_start`` exceeds the velocity limit at ``s = 0`` or the largest speed from which the
+    #: path can still end at rest at ``L``: the plan starts from that largest speed instead
+    START_CLAMPED = "start_clamped"
+
+
+@dataclass(frozen=True)
+class PhasePlaneGrid:
+    """The discretised problem of :func:`time_optimal`: rows ``|A u_i + B x_i| ≤ C`` per interval.
+
+    Attributes
+    ----------
+    s : (N + 1,) array
+        Grid [m].
+    a_coef, b_coef : (N, 2n) arrays
+        ``A`` [rad/m] and ``B`` [rad/m²] of interval ``i``: the acceleration of every joint at
+        ``s_i`` (rows ``0..n−1``: ``q'(s_i)``, ``q''(s_i)``) and at ``s_{i+1}`` (rows
+        ``n..2n−1``: ``q'(s_{i+1}) + 2Δ_i q''(s_{i+1})``, ``q''(s_{i+1})``).
+    bound : (2n,) array
+        ``C = (a_max, a_max)`` [rad/s²].
+    x_velocity : (N + 1,) array
+        ``min_j v_j² / q_j'(s_i)²`` [m²/s²], the velocity-limit curve in ``x = ṡ²``.
+    """
+
+    s: np.ndarray
+    a_coef: np.ndarray
+    b_coef: np.ndarray
+    bound: np.ndarray
+    x_velocity: np.ndarray
+
+
+def phase_plane_grid(
+    s: np.ndarray, d1: np.ndarray, d2: np.ndarray, v_max: np.ndarray, a_max: np.ndarray
+) -> PhasePlaneGrid:
+    """Build the rows of TOPP-RA's interpolation scheme (module doc) from ``q'``, ``q''``.
+
+    Parameters
+    ----------
+    s : (N + 1,) array
+        Increasing grid [m].
+    d1, d2 : (N + 1, n) arrays
+        ``q'(s_i)`` [rad/m] and ``q''(s_i)`` [rad/m²].
+    v_max, a_max : (n,) arrays
+        Limits [rad/s], [rad/s²].
+    """
+    delta = np.diff(s)[:, None]
+    a_coef = np.hstack([d1[:-1], d1[1:] + 2.0 * delta * d2[1:]])
+    b_coef = np.hstack([d2[:-1], d2[1:]])
+    slope = np.maximum(np.abs(d1), TINY_SLOPE)
+    x_velocity = np.min((v_max / slope) ** 2, axis=1)
+    return PhasePlaneGrid(s, a_coef, b_coef, np.concatenate([a_max, a_max]), x_velocity)
+
+
+@_jit
+def _controllable(alpha, beta, x_cap, delta):  # type: ignore[no-untyped-def]
+    """Backward pass: ``h_i``, the top of the controllable set ``K_i = [0, h_i]`` (module doc)."""
+    n_int, m = alpha.shape
+    hi = np.empty(n_int + 1)
+    hi[n_int] = 0.0
+    for i in range(n_int - 1, -1, -1):
+        h = 2.0 * delta[i]
+        bound = x_cap[i]
+        for k in range(m):
+            for r in range(m):
+                db = beta[i, r] - beta[i, k]
+                if db > 0.0:
+                    bound = min(bound, (alpha[i, r] + alpha[i, k]) / db)
+            c = 1.0 - h * beta[i, k]
+            if c > 0.0:
+                bound = min(bound, (hi[i + 1] + h * alpha[i, k]) / c)
+            elif c < 0.0:
+                bound = min(bound, h * alpha[i, k] / -c)
+        hi[i] = max(bound, 0.0)
+    return hi
+
+
+@_jit
+def _forward(alpha, beta, hi, delta, x0):  # type: ignore[no-untyped-def]
+    """Forward pass: the greedy ``x_i = ṡ_i²`` and ``u_i = s̈`` inside the controllable sets."""
+    n_int, m = alpha.shape
+    x = np.empty(n_int + 1)
+    u = np.empty(n_int)
+    x[0] = x0
+    for i in range(n_int):
+        h = 2.0 * delta[i]
+        xi = x[i]
+        up = (hi[i + 1] - xi) / h
+        lo = -np.inf
+        for k in range(m):
+            up = min(up, alpha[i, k] - beta[i, k] * xi)
+            lo = max(lo, -alpha[i, k] - beta[i, k] * xi)
+        up = max(up, lo)  # rounding at the edge of the controllable set
+        xn = xi + h * up
+        if xn < 0.0:
+            xn = 0.0
+        x[i + 1] = xn
+        u[i] = (xn - xi) / h
+    return x, u
+
+
+@dataclass(frozen=True)
+class _Profile:
+    """Piecewise-constant ``s̈`` in time: knots ``t, s, ṡ, ∫s`` and ``s̈`` per interval.
+
+    Before ``t = 0`` the path moves at ``ṡ_0`` (``s̈ = 0``); after the last knot it rests at
+    ``s_N``. ``P(t) = ∫_0^t s`` is kept for the moving average of the jerk smoothing.
+    """
+
+    t: np.ndarray
+    s: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    p: np.ndarray
+
+    @classmethod
+    def from_grid(cls, s: np.ndarray, x: np.ndarray, u: np.ndarray) -> _Profile:
+        v = np.sqrt(x)
+        with np.errstate(divide="ignore"):
+            dt = 2.0 * np.diff(s) / (v[:-1] + v[1:])
+        if not np.all(np.isfinite(dt)):
+            raise InvalidInputError(
+                "path: the timing stalls (zero speed inside the path); the limits leave no "
+                "motion along it"
+            )
+        t = np.concatenate([[0.0], np.cumsum(dt)])
+        dp = s[:-1] * dt + v[:-1] * dt**2 / 2.0 + u * dt**3 / 6.0
+        return cls(t, s, v, u, np.concatenate([[0.0], np.cumsum(dp)]))
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``(s, ṡ, s̈, P)`` at the times ``t`` (any shape) [m, m/s, m/s², m·s]."""
+        i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.u.shape[0] - 1)
+        tau = t - self.t[i]
+        si, vi, ui = self.s[i], self.v[i], self.u[i]
+        s = si + tau * (vi + tau * ui / 2.0)
+        v = vi + tau * ui
+        a = ui + 0.0 * tau
+        p = self.p[i] + tau * (si + tau * (vi / 2.0 + tau * ui / 6.0))
+        before, after = t < 0.0, t > self.t[-1]
+        s0, v0, s_end, tail = self.s[0], self.v[0], self.s[-1], t - self.t[-1]
+        s = np.where(before, s0 + v0 * t, np.where(after, s_end, s))
+        v = np.where(before, v0, np.where(after, 0.0, v))
+        a = np.where(before | after, 0.0, a)
+        p = np.where(before, t * (s0 + v0 * t / 2.0), np.where(after, self.p[-1] + s_end * tail, p))
+        return s, v, a, p
+
+
+@dataclass(frozen=True)
+class PathTiming:
+    """A time law ``s(t)`` along a joint path (:func:`time_optimal`).
+
+    Attributes
+    ----------
+    duration : float
+        ``T`` [s]: ``s(T) = L``, at rest.
+    length : float
+        ``L`` [m].
+    status : TimingStatus
+    sdot_start : float
+        ``ṡ(0)`` of the plan [m/s] (the requested one unless clamped).
+    smoothing : float
+        Width ``w`` [s] of the jerk smoothing (0 without ``j_max``).
+    time_scale : float
+        ``κ ≥ 1``, the final uniform time scaling (module doc).
+    peak_ratios : (3,) array
+        Largest ``|q̇_j|/v_j``, ``|q̈_j|/a_j``, ``|q⃛_j|/j_j`` of the plan at the check samples
+        (the limits times ``margin``; jerk ``nan`` without ``j_max``) [1].
+    s_grid, sdot_grid, sdot_limit, t_grid : (N + 1,) arrays
+        The grid [m], the bang-bang plan's ``ṡ`` on it [m/s] (before smoothing, after the time
+        scaling), the velocity-limit curve ``√x_velocity`` [m/s], and the plan's time at each
+        grid point [s] (before smoothing).
+    """
+
+    duration: float
+    length: float
+    status: TimingStatus
+    sdot_start: float
+    smoothing: float
+    time_scale: float
+    peak_ratios: np.ndarray
+    s_grid: np.ndarray
+    sdot_grid: np.ndarray
+    sdot_limit: np.ndarray
+    t_grid: np.ndarray
+    _profile: _Profile = field(repr=False)
+    _s_table: np.ndarray = field(repr=False)
+    _v_table: np.ndarray = field(repr=False)
+
+    def _raw(self, t: object) -> tuple[np.ndarray, ...]:
+        """``(s, ṡ, s̈, s⃛)`` at plan times ``t`` in the unscaled time of the profile."""
+        tr = np.clip(np.asarray(t, dtype=float), 0.0, self.duration) / self.time_scale
+        prof, w = self._profile, self.smoothing
+        if w == 0.0:
+            s, v, a, _ = prof.evaluate(tr)
+            return s, v, a, np.zeros_like(s)
+        now, ago = prof.evaluate(tr), prof.evaluate(tr - w)
+        s, v, a, j = ((now[k] - ago[k]) / w for k in (3, 0, 1, 2))
+        return np.clip(s, 0.0, self.length), np.maximum(v, 0.0), a, j
+
+    def _scaled(self, t: object) -> tuple[np.ndarray, ...]:
+        s, v, a, j = self._raw(t)
+        k = self.time_scale
+        return s, v / k, a / k**2, j / k**3
+
+    def sample(self, t: object) -> tuple[Any, Any, Any]:
+        """``(s, ṡ, s̈)`` [m, m/s, m/s²] at time ``t`` [s], clipped to ``[0, T]``.
+
+        ``t`` a float (floats returned) or an array (arrays of its shape).
+        """
+        s, v, a, _ = self._scaled(t)
+        if np.ndim(t) == 0:
+            return float(s), float(v), float(a)
+        return s, v, a
+
+    def sdddot(self, t: object) -> Any:
+        """``s⃛`` [m/s³] at ``t`` [s] (0 without smoothing, where ``s̈`` is piecewise constant)."""
+        j = self._scaled(t)[3]
+        return float(j) if np.ndim(t) == 0 else j
+
+    def sdot(self, s: object) -> Any:
+        """``ṡ`` [m/s] when the plan passes ``s`` [m] (clipped to ``[0, L]``).
+
+        Exact on the bang-bang plan (``ṡ² = ṡ_i² + 2 s̈_i (s − s_i)``); interpolated from
+        ``4N + 1`` samples of the smoothed one.
+        """
+        sq = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        if self.smoothing == 0.0:
+            prof = self._profile
+            i = np.clip(np.searchsorted(prof.s, sq, side="right") - 1, 0, prof.u.shape[0] - 1)
+            x = prof.v[i] ** 2 + 2.0 * prof.u[i] * (sq - prof.s[i])
+            v = np.sqrt(np.maximum(x, 0.0)) / self.time_scale
+        else:
+            v = np.interp(sq, self._s_table, self._v_table)
+        return float(v) if np.ndim(s) == 0 else v
+
+
+def _path_function(path: object, length: float) -> PathDerivative:
+    """``path`` as ``f(s, nu) -> (len(s), n)`` for ``nu = 1, 2, 3`` (module doc)."""
+    if isinstance(path, Sequence) and not isinstance(path, str):
+        funcs = list(path)
+        if not 3 <= len(funcs) <= 4 or not all(callable(f) for f in funcs):
+            raise InvalidInputError(
+                "path must be a callable path(s, nu) or a tuple (q, dq, ddq[, dddq]) of "
+                f"callables, got a sequence of {len(funcs)} item(s)"
+            )
+        h = 1e-6 * length
+
+        def tabled(s: np.ndarray, nu: int) -> np.ndarray:
+            if nu < len(funcs):
+                return np.asarray(funcs[nu](s), dtype=float)
+            return (np.asarray(funcs[2](s + h)) - np.asarray(funcs[2](s - h))) / (2.0 * h)
+
+        return tabled
+    if not callable(path):
+        raise InvalidInputError(
+            f"path must be a callable path(s, nu) or a tuple of callables, got {type(path)!r}"
+        )
+    return lambda s, nu: np.asarray(path(s, nu), dtype=float)  # type: ignore[operator]
+
+
+def _derivatives(f: PathDerivative, s: np.ndarray, nu: int, n: int | None) -> np.ndarray:
+    d = f(s, nu).reshape(s.shape[0], -1)
+    if (n is not None and d.shape[1] != n) or not np.all(np.isfinite(d)):
+        raise InvalidInputError(
+            f"path(s, {nu}) must give finite values of shape ({s.shape[0]}, n) with n = {n} "
+            f"joints, got shape {d.shape}"
+        )
+    return d
+
+
+def _solve(
+    f: PathDerivative, s0: float, length: float, grid: int, v: np.ndarray, a: np.ndarray, x0: float
+) -> tuple[_Profile, PhasePlaneGrid, bool]:
+    """The bang-bang plan on ``[s0, L]`` from ``ṡ² = x0``: ``(profile, grid, clamped)``."""
+    s = np.linspace(s0, length, grid + 1)
+    pg = phase_plane_grid(s, _derivatives(f, s, 1, v.shape[0]), _derivatives(f, s, 2, None), v, a)
+    moving = np.abs(pg.a_coef) > TINY_SLOPE
+    with np.errstate(divide="ignore", invalid="ignore"):
+        alpha = np.where(moving, pg.bound / np.abs(pg.a_coef), np.inf)
+        beta = np.where(moving, pg.b_coef / np.where(moving, pg.a_coef, 1.0), 0.0)
+        still = np.where(moving, np.inf, pg.bound / np.abs(pg.b_coef))  # |B| x ≤ C alone
+    x_cap = pg.x_velocity.copy()
+    x_cap[:-1] = np.minimum(x_cap[:-1], np.min(still, axis=1))
+    delta = np.diff(s)
+    hi = _controllable(alpha, beta, x_cap, delta)
+    x, u = _forward(alpha, beta, hi, delta, min(x0, hi[0]))
+    return _Profile.from_grid(s, x, u), pg, x0 > hi[0] * (1.0 + 1e-12)
+
+
+def _peaks(
+    f: PathDerivative, plan: PathTiming, t: np.ndarray, limits: tuple[np.ndarray, ...]
+) -> np.ndarray:
+    """Largest ``|q̇|/v``, ``|q̈|/a``, ``|q⃛|/j`` over the joints and the times ``t`` (chain rule)."""
+    s, v, a, j = plan._scaled(t)
+    d1, d2 = _derivatives(f, s, 1, None), _derivatives(f, s, 2, None)
+    out = [
+        np.max(np.abs(d1 * v[:, None]) / limits[0]),
+        np.max(np.abs(d1 * a[:, None] + d2 * (v**2)[:, None]) / limits[1]),
+        math.nan,
+    ]
+    if len(limits) == 3:
+        d3 = _derivatives(f, s, 3, None)
+        jerk = d1 * j[:, None] + 3.0 * d2 * (v * a)[:, None] + d3 * (v**3)[:, None]
+        out[2] = np.max(np.abs(jerk) / limits[2])
+    return np.array(out)
+
+
+def _check_times(prof: _Profile, smoothing: float, grid: int) -> np.ndarray:
+    """Profile times at which the limits are checked (module doc)."""
+    if smoothing == 0.0:
+        mid = 0.5 * (prof.t[:-1] + prof.t[1:])
+        return np.sort(np.concatenate([prof.t, mid]))
+    return np.linspace(0.0, prof.duration + smoothing, 4 * grid + 1)
+
+
+def _assemble(
+    prof: _Profile,
+    pg: PhasePlaneGrid,
+    length: float,
+    status: TimingStatus,
+    smoothing: float,
+    scale: float,
+    peaks: np.ndarray,
+) -> PathTiming:
+    """A :class:`PathTiming` of ``prof`` smoothed by ``smoothing`` [s] and scaled by ``scale``."""
+    return PathTiming(
+        duration=scale * (prof.duration + smoothing),
+        length=length,
+        status=status,
+        sdot_start=float(prof.v[0]) / scale,
+        smoothing=smoothing,
+        time_scale=scale,
+        peak_ratios=peaks,
+        s_grid=prof.s,
+        sdot_grid=prof.v / scale,
+        sdot_limit=np.sqrt(pg.x_velocity),
+        t_grid=prof.t * scale,
+        _profile=prof,
+        _s_table=prof.s,
+        _v_table=prof.v / scale,
+    )
+
+
+def _with_table(plan: PathTiming, grid: int) -> PathTiming:
+    """``plan`` with the ``(s, ṡ)`` table of :meth:`PathTiming.sdot` of a smoothed plan."""
+    t = np.linspace(0.0, plan.duration, 4 * grid + 1)
+    s, v, _ = plan.sample(t)
+    return PathTiming(**{**plan.__dict__, "_s_table": s, "_v_table": v})
+
+
+def _first_width(prof: _Profile, d1: np.ndarray, j_max: np.ndarray) -> float:
+    """``max |q_j'(s_i) Δs̈_i| / j_j`` over the jumps of ``s̈`` at the knots (rest outside)."""
+    jumps = np.diff(np.concatenate([[0.0], prof.u, [0.0]]))
+    return float(np.max(np.abs(d1 * jumps[:, None]) / j_max))
+
+
+def time_optimal(
+    path: object,
+    length: float,
+    v_max: object,
+    a_max: object,
+    *,
+    j_max: object | None = None,
+    grid: int = 1000,
+    sdot_start: float = 0.0,
+    margin: float = 1.0,
+) -> PathTiming:
+    """The time-optimal time law along ``q(s)``, ``s ∈ [0, L]``, to rest at ``L`` (module doc).
+
+    Parameters
+    ----------
+    path : callable or tuple of callables
+        ``path(s, nu) -> (len(s), n)``, the ``nu``-th derivative ``d^nu q / ds^nu`` at the
+        points ``s`` (``nu = 1, 2`` and, with ``j_max``, ``3``), e.g. a
+        :class:`scipy.interpolate.CubicSpline`; or ``(q, dq, ddq[, dddq])``, callables
+        ``s -> (len(s), n)`` (a missing ``dddq`` is a central difference of ``ddq``).
+        Units rad, rad/m, rad/m², rad/m³.
+    length : float
+        ``L`` [m], > 0.
+    v_max, a_max : (n,) arrays
+        Joint limits [rad/s], [rad/s²], > 0.
+    j_max : (n,) array, optional
+        Joint jerk limit [rad/s³], > 0: smooth the switching points (module doc).
+    grid : int
+        Number of grid intervals ``N`` (>= 2).
+    sdot_start : float
+        ``ṡ(0)`` [m/s], >= 0 (replanning from a moving state).
+    margin : float
+        Share of the limits used, in ``(0, 1]``.
+    """
+    length = check_scalar("length", length, low=0.0, low_open=True)
+    ds0 = check_scalar("sdot_start", sdot_start, low=0.0)
+    eta = check_scalar("margin", margin, low=0.0, high=1.0, low_open=True)
+    if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)) or grid < 2:
+        raise InvalidInputError(f"grid must be an integer >= 2, got {grid!r}")
+    f = _path_function(path, length)
+    n = _derivatives(f, np.zeros(1), 1, None).shape[1]
+    limits = [eta * _positive(name, x, n) for name, x in (("v_max", v_max), ("a_max", a_max))]
+    if j_max is not None:
+        limits.append(eta * _positive("j_max", j_max, n))
+    prof, pg, clamped = _solve(f, 0.0, length, int(grid), *limits[:2], ds0**2)
+    status = TimingStatus.START_CLAMPED if clamped else TimingStatus.OK
+    width = 0.0
+    if j_max is not None:
+        width = _first_width(prof, _derivatives(f, prof.s, 1, None), limits[2])
+        if prof.v[0] > 0.0:  # a moving start: re-solve on [δ, L], δ = ṡ0 w/2 (module doc)
+            width = min(width, length / prof.v[0])
+            prof, pg, again = _solve(f, prof.v[0] * width / 2, length, grid, *limits[:2], ds0**2)
+            status = TimingStatus.START_CLAMPED if clamped or again else TimingStatus.OK
+        else:
+            for _ in range(JERK_ITERATIONS):
+                trial = _assemble(prof, pg, length, status, width, 1.0, np.zeros(3))
+                rho = _peaks(f, trial, _check_times(prof, width, grid), tuple(limits))[2]
+                cap = MAX_SMOOTHING_SHARE * prof.duration
+                if rho <= 1.0 or width >= cap:
+                    break
+                width = min(width * rho, cap)
+    unscaled = _assemble(prof, pg, length, status, width, 1.0, np.zeros(3))
+    peaks = _peaks(f, unscaled, _check_times(prof, width, grid), tuple(limits))
+    scale = 1.0
+    if prof.v[0] == 0.0:
+        jerk_root = float(np.nan_to_num(peaks[2])) ** (1.0 / 3.0)
+        scale = max(1.0, peaks[0], math.sqrt(peaks[1]), jerk_root)
+    roots = np.array([scale, scale**2, scale**3])
+    plan = _assemble(prof, pg, length, status, width, scale, peaks / roots)
+    return _with_table(plan, grid) if width > 0.0 else plan
+
+
+def _positive(name: str, x: object, n: int) -> np.ndarray:
+    arr = check_vector(name, x, n)
+    if np.any(arr <= 0.0):
+        raise InvalidInputError(f"{name} must be > 0 for every joint, got {arr!r}")
+    return arr
