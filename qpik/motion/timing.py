@@ -522,22 +522,24 @@ def time_optimal(
     if j_max is not None:
         limits.append(eta * _positive("j_max", j_max, n))
     prof, pg, clamped = _solve(f, 0.0, length, int(grid), *limits[:2], ds0**2)
-    status = TimingStatus.START_CLAMPED if clamped else TimingStatus.OK
     width = 0.0
     if j_max is not None:
+        v0, bang_duration = float(prof.v[0]), prof.duration
         width = _first_width(prof, _derivatives(f, prof.s, 1, None), limits[2])
-        if prof.v[0] > 0.0:  # a moving start: re-solve on [δ, L], δ = ṡ0 w/2 (module doc)
-            width = min(width, length / prof.v[0])
-            prof, pg, again = _solve(f, prof.v[0] * width / 2, length, grid, *limits[:2], ds0**2)
-            status = TimingStatus.START_CLAMPED if clamped or again else TimingStatus.OK
-        else:
-            for _ in range(JERK_ITERATIONS):
-                trial = _assemble(prof, pg, length, status, width, 1.0, np.zeros(3))
-                rho = _peaks(f, trial, _check_times(prof, width, grid), tuple(limits))[2]
-                cap = MAX_SMOOTHING_SHARE * prof.duration
-                if rho <= 1.0 or width >= cap:
-                    break
-                width = min(width * rho, cap)
+        for it in range(JERK_ITERATIONS + 1):
+            cap = MAX_SMOOTHING_SHARE * bang_duration
+            if v0 > 0.0:  # a moving start: solve on [δ, L], δ = ṡ0 w/2 ≤ L/2 (module doc)
+                cap = min(cap, length / v0)
+                width = min(width, cap)
+                prof, pg, again = _solve(f, v0 * width / 2, length, grid, *limits[:2], v0**2)
+                clamped = clamped or again
+            width = min(width, cap)
+            trial = _assemble(prof, pg, length, TimingStatus.OK, width, 1.0, np.zeros(3))
+            rho = _peaks(f, trial, _check_times(prof, width, grid), tuple(limits))[2]
+            if rho <= 1.0 or width >= cap or it == JERK_ITERATIONS:
+                break
+            width *= rho
+    status = TimingStatus.START_CLAMPED if clamped else TimingStatus.OK
     unscaled = _assemble(prof, pg, length, status, width, 1.0, np.zeros(3))
     peaks = _peaks(f, unscaled, _check_times(prof, width, grid), tuple(limits))
     scale = 1.0
