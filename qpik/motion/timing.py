@@ -54,9 +54,10 @@ What is guaranteed
 * From rest, a final uniform time scaling ``t → t·κ`` (``κ = max(1, ρ_v, √ρ_a, ∛ρ_j)``, ``ρ`` the
   peak ratio of the planned joint velocity, acceleration and jerk to the limits) makes the
   planned joint velocity, acceleration (and jerk, when ``j_max`` is set) within the limits at
-  the check samples (each grid interval's ends and midpoint, or ``4N + 1`` times along the
-  smoothed plan). Between the samples the excess is of the order of the grid's discretisation
-  error (``tests/test_timing.py`` states the tolerance it checks on dense samples).
+  the check samples: the breakpoints of ``s̈`` (the grid points, with ``j_max`` also delayed by
+  ``w``) and the midpoints between them. Between the samples the excess is of the order of the
+  grid's discretisation error (``tests/test_timing.py`` states the tolerance it checks on
+  dense samples).
 * From a moving start (``sdot_start > 0``) the scaling would change the start speed, so it is
   not applied: the peak ratios are reported (:attr:`PathTiming.peak_ratios`), best effort.
 * The jerk bound is best effort in general: the smoothing bounds the jerk of the switches, not
@@ -75,8 +76,8 @@ Interface for a controller (called at every replan)
   ``[0, T]``. Both evaluate precomputed arrays (a binary search and a few products); they
   accept scalars (returning floats) or arrays. The grid arrays ``s_grid``, ``sdot_grid``,
   ``sdot_limit`` and ``t_grid`` are there for plots.
-* Cost per plan: the path derivatives at ``grid + 1`` points (and at ``4 grid + 1`` points per
-  jerk iteration) plus two compiled O(grid·n²) passes: the median wall time on the paper arm's
+* Cost per plan: the path derivatives at ``grid + 1`` points (and at ``4 grid`` points per jerk
+  iteration) plus two compiled O(grid·n²) passes: the median wall time on the paper arm's
   default move (``grid = 1000``, numba) is about 1.5 ms without and 6 ms with ``j_max``
   (``experiments/timing_vs_toppra.py`` measures it). Without numba the passes run as plain
   Python (the same source), ~100× slower.
@@ -84,6 +85,7 @@ Interface for a controller (called at every replan)
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -132,12 +134,13 @@ class PhasePlaneGrid:
     ----------
     s : (N + 1,) array
         Grid [m].
-    a_coef, b_coef : (N, 2n) arrays
+    a_coef, b_coef : (N, 3n) arrays
         ``A`` [rad/m] and ``B`` [rad/m²] of interval ``i``: the acceleration of every joint at
-        ``s_i`` (rows ``0..n−1``: ``q'(s_i)``, ``q''(s_i)``) and at ``s_{i+1}`` (rows
-        ``n..2n−1``: ``q'(s_{i+1}) + 2Δ_i q''(s_{i+1})``, ``q''(s_{i+1})``).
-    bound : (2n,) array
-        ``C = (a_max, a_max)`` [rad/s²].
+        ``s_i`` (rows ``0..n−1``: ``q'(s_i)``, ``q''(s_i)``), at the midpoint ``s_m`` where
+        ``x = x_i + Δ_i u`` (rows ``n..2n−1``: ``q'(s_m) + Δ_i q''(s_m)``, ``q''(s_m)``) and at
+        ``s_{i+1}`` (rows ``2n..3n−1``: ``q'(s_{i+1}) + 2Δ_i q''(s_{i+1})``, ``q''(s_{i+1})``).
+    bound : (3n,) array
+        ``C = (a_max, a_max, a_max)`` [rad/s²].
     x_velocity : (N + 1,) array
         ``min_j v_j² / q_j'(s_i)²`` [m²/s²], the velocity-limit curve in ``x = ṡ²``.
     """
@@ -150,9 +153,15 @@ class PhasePlaneGrid:
 
 
 def phase_plane_grid(
-    s: np.ndarray, d1: np.ndarray, d2: np.ndarray, v_max: np.ndarray, a_max: np.ndarray
+    s: np.ndarray,
+    d1: np.ndarray,
+    d2: np.ndarray,
+    d1_mid: np.ndarray,
+    d2_mid: np.ndarray,
+    v_max: np.ndarray,
+    a_max: np.ndarray,
 ) -> PhasePlaneGrid:
-    """Build the rows of TOPP-RA's interpolation scheme (module doc) from ``q'``, ``q''``.
+    """Build the rows of the interpolation scheme (module doc) from ``q'``, ``q''``.
 
     Parameters
     ----------
@@ -160,15 +169,17 @@ def phase_plane_grid(
         Increasing grid [m].
     d1, d2 : (N + 1, n) arrays
         ``q'(s_i)`` [rad/m] and ``q''(s_i)`` [rad/m²].
+    d1_mid, d2_mid : (N, n) arrays
+        The same at the interval midpoints ``(s_i + s_{i+1})/2``.
     v_max, a_max : (n,) arrays
         Limits [rad/s], [rad/s²].
     """
     delta = np.diff(s)[:, None]
-    a_coef = np.hstack([d1[:-1], d1[1:] + 2.0 * delta * d2[1:]])
-    b_coef = np.hstack([d2[:-1], d2[1:]])
+    a_coef = np.hstack([d1[:-1], d1_mid + delta * d2_mid, d1[1:] + 2.0 * delta * d2[1:]])
+    b_coef = np.hstack([d2[:-1], d2_mid, d2[1:]])
     slope = np.maximum(np.abs(d1), TINY_SLOPE)
     x_velocity = np.min((v_max / slope) ** 2, axis=1)
-    return PhasePlaneGrid(s, a_coef, b_coef, np.concatenate([a_max, a_max]), x_velocity)
+    return PhasePlaneGrid(s, a_coef, b_coef, np.tile(a_max, 3), x_velocity)
 
 
 @_jit
@@ -231,6 +242,11 @@ class _Profile:
     v: np.ndarray
     u: np.ndarray
     p: np.ndarray
+    lists: tuple[list[float], ...] = field(init=False, repr=False)  # the same, for :meth:`at`
+
+    def __post_init__(self) -> None:
+        arrays = (self.t, self.s, self.v, self.u, self.p)
+        object.__setattr__(self, "lists", tuple(x.tolist() for x in arrays))
 
     @classmethod
     def from_grid(cls, s: np.ndarray, x: np.ndarray, u: np.ndarray) -> _Profile:
@@ -250,6 +266,28 @@ class _Profile:
     def duration(self) -> float:
         return float(self.t[-1])
 
+    def at(self, t: float) -> tuple[float, float, float, float]:
+        """:meth:`evaluate` at one time, in plain floats (the per-cycle path)."""
+        knots, ss, vs, us, ps = self.lists
+        if t < 0.0:
+            return ss[0] + vs[0] * t, vs[0], 0.0, t * (ss[0] + vs[0] * t / 2.0)
+        if t > knots[-1]:
+            return ss[-1], 0.0, 0.0, ps[-1] + ss[-1] * (t - knots[-1])
+        i = min(bisect.bisect_right(knots, t) - 1, len(us) - 1)
+        tau, si, vi, ui = t - knots[i], ss[i], vs[i], us[i]
+        s = si + tau * (vi + tau * ui / 2.0)
+        return s, vi + tau * ui, ui, ps[i] + tau * (si + tau * (vi / 2.0 + tau * ui / 6.0))
+
+    def smoothed_at(self, t: float, width: float) -> tuple[float, float, float, float]:
+        """:func:`_smoothed` at one time, in plain floats."""
+        now = self.at(t)
+        if width == 0.0:
+            return now[0], now[1], now[2], 0.0
+        ago = self.at(t - width)
+        s = min(max((now[3] - ago[3]) / width, 0.0), self.lists[1][-1])
+        v = max((now[0] - ago[0]) / width, 0.0)
+        return s, v, (now[1] - ago[1]) / width, (now[2] - ago[2]) / width
+
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
         """``(s, ṡ, s̈, P)`` at the times ``t`` (any shape) [m, m/s, m/s², m·s]."""
         i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.u.shape[0] - 1)
@@ -266,6 +304,16 @@ class _Profile:
         a = np.where(before | after, 0.0, a)
         p = np.where(before, t * (s0 + v0 * t / 2.0), np.where(after, self.p[-1] + s_end * tail, p))
         return s, v, a, p
+
+
+def _smoothed(prof: _Profile, width: float, t: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``(s, ṡ, s̈, s⃛)`` of ``prof`` averaged over ``[t − width, t]`` (module doc), any shape."""
+    if width == 0.0:
+        s, v, a, _ = prof.evaluate(t)
+        return s, v, a, np.zeros_like(s)
+    now, ago = prof.evaluate(t), prof.evaluate(t - width)
+    s, v, a, j = ((now[k] - ago[k]) / width for k in (3, 0, 1, 2))
+    return np.clip(s, 0.0, prof.s[-1]), np.maximum(v, 0.0), a, j
 
 
 @dataclass(frozen=True)
@@ -309,16 +357,13 @@ class PathTiming:
     _s_table: np.ndarray = field(repr=False)
     _v_table: np.ndarray = field(repr=False)
 
-    def _raw(self, t: object) -> tuple[np.ndarray, ...]:
+    def _raw(self, t: object) -> tuple[Any, ...]:
         """``(s, ṡ, s̈, s⃛)`` at plan times ``t`` in the unscaled time of the profile."""
+        if np.ndim(t) == 0:
+            tr = min(max(float(t), 0.0), self.duration) / self.time_scale  # type: ignore[arg-type]
+            return self._profile.smoothed_at(tr, self.smoothing)
         tr = np.clip(np.asarray(t, dtype=float), 0.0, self.duration) / self.time_scale
-        prof, w = self._profile, self.smoothing
-        if w == 0.0:
-            s, v, a, _ = prof.evaluate(tr)
-            return s, v, a, np.zeros_like(s)
-        now, ago = prof.evaluate(tr), prof.evaluate(tr - w)
-        s, v, a, j = ((now[k] - ago[k]) / w for k in (3, 0, 1, 2))
-        return np.clip(s, 0.0, self.length), np.maximum(v, 0.0), a, j
+        return _smoothed(self._profile, self.smoothing, tr)
 
     def _scaled(self, t: object) -> tuple[np.ndarray, ...]:
         s, v, a, j = self._raw(t)
@@ -344,7 +389,7 @@ class PathTiming:
         """``ṡ`` [m/s] when the plan passes ``s`` [m] (clipped to ``[0, L]``).
 
         Exact on the bang-bang plan (``ṡ² = ṡ_i² + 2 s̈_i (s − s_i)``); interpolated from
-        ``4N + 1`` samples of the smoothed one.
+        ``4N + 1`` samples of the smoothed one, uniform in time.
         """
         sq = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
         if self.smoothing == 0.0:
@@ -396,7 +441,10 @@ def _solve(
 ) -> tuple[_Profile, PhasePlaneGrid, bool]:
     """The bang-bang plan on ``[s0, L]`` from ``ṡ² = x0``: ``(profile, grid, clamped)``."""
     s = np.linspace(s0, length, grid + 1)
-    pg = phase_plane_grid(s, _derivatives(f, s, 1, v.shape[0]), _derivatives(f, s, 2, None), v, a)
+    mid = 0.5 * (s[:-1] + s[1:])
+    n = v.shape[0]
+    d1, d2 = _derivatives(f, s, 1, n), _derivatives(f, s, 2, n)
+    pg = phase_plane_grid(s, d1, d2, _derivatives(f, mid, 1, n), _derivatives(f, mid, 2, n), v, a)
     moving = np.abs(pg.a_coef) > TINY_SLOPE
     with np.errstate(divide="ignore", invalid="ignore"):
         alpha = np.where(moving, pg.bound / np.abs(pg.a_coef), np.inf)
@@ -411,10 +459,11 @@ def _solve(
 
 
 def _peaks(
-    f: PathDerivative, plan: PathTiming, t: np.ndarray, limits: tuple[np.ndarray, ...]
-) -> np.ndarray:
-    """Largest ``|q̇|/v``, ``|q̈|/a``, ``|q⃛|/j`` over the joints and the times ``t`` (chain rule)."""
-    s, v, a, j = plan._scaled(t)
+    f: PathDerivative, prof: _Profile, width: float, t: np.ndarray, limits: list[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Largest ``|q̇|/v``, ``|q̈|/a``, ``|q⃛|/j`` over the joints and the profile times ``t``
+    (chain rule) of ``prof`` smoothed by ``width`` [s]; also ``s`` and ``ṡ`` at ``t``."""
+    s, v, a, j = _smoothed(prof, width, t)
     d1, d2 = _derivatives(f, s, 1, None), _derivatives(f, s, 2, None)
     out = [
         np.max(np.abs(d1 * v[:, None]) / limits[0]),
@@ -425,15 +474,14 @@ def _peaks(
         d3 = _derivatives(f, s, 3, None)
         jerk = d1 * j[:, None] + 3.0 * d2 * (v * a)[:, None] + d3 * (v**3)[:, None]
         out[2] = np.max(np.abs(jerk) / limits[2])
-    return np.array(out)
+    return np.array(out), s, v
 
 
-def _check_times(prof: _Profile, smoothing: float, grid: int) -> np.ndarray:
-    """Profile times at which the limits are checked (module doc)."""
-    if smoothing == 0.0:
-        mid = 0.5 * (prof.t[:-1] + prof.t[1:])
-        return np.sort(np.concatenate([prof.t, mid]))
-    return np.linspace(0.0, prof.duration + smoothing, 4 * grid + 1)
+def _check_times(prof: _Profile, smoothing: float) -> np.ndarray:
+    """Profile times at which the limits are checked: the breakpoints of ``s̈`` (the knots, and
+    the knots delayed by the smoothing width) and the midpoints between them."""
+    knots = prof.t if smoothing == 0.0 else np.union1d(prof.t, prof.t + smoothing)
+    return np.sort(np.concatenate([knots, 0.5 * (knots[:-1] + knots[1:])]))
 
 
 def _assemble(
@@ -462,13 +510,6 @@ def _assemble(
         _s_table=prof.s,
         _v_table=prof.v / scale,
     )
-
-
-def _with_table(plan: PathTiming, grid: int) -> PathTiming:
-    """``plan`` with the ``(s, ṡ)`` table of :meth:`PathTiming.sdot` of a smoothed plan."""
-    t = np.linspace(0.0, plan.duration, 4 * grid + 1)
-    s, v, _ = plan.sample(t)
-    return PathTiming(**{**plan.__dict__, "_s_table": s, "_v_table": v})
 
 
 def _first_width(prof: _Profile, d1: np.ndarray, j_max: np.ndarray) -> float:
@@ -522,33 +563,51 @@ def time_optimal(
     if j_max is not None:
         limits.append(eta * _positive("j_max", j_max, n))
     prof, pg, clamped = _solve(f, 0.0, length, int(grid), *limits[:2], ds0**2)
-    width = 0.0
-    if j_max is not None:
-        v0, bang_duration = float(prof.v[0]), prof.duration
-        width = _first_width(prof, _derivatives(f, prof.s, 1, None), limits[2])
-        for it in range(JERK_ITERATIONS + 1):
-            cap = MAX_SMOOTHING_SHARE * bang_duration
-            if v0 > 0.0:  # a moving start: solve on [δ, L], δ = ṡ0 w/2 ≤ L/2 (module doc)
-                cap = min(cap, length / v0)
-                width = min(width, cap)
-                prof, pg, again = _solve(f, v0 * width / 2, length, grid, *limits[:2], v0**2)
-                clamped = clamped or again
-            width = min(width, cap)
-            trial = _assemble(prof, pg, length, TimingStatus.OK, width, 1.0, np.zeros(3))
-            rho = _peaks(f, trial, _check_times(prof, width, grid), tuple(limits))[2]
-            if rho <= 1.0 or width >= cap or it == JERK_ITERATIONS:
-                break
-            width *= rho
+    width, times = 0.0, _check_times(prof, 0.0)
+    if j_max is None:
+        peaks = _peaks(f, prof, 0.0, times, limits)
+    else:
+        prof, pg, width, times, peaks, again = _smooth(f, prof, pg, length, grid, limits)
+        clamped = clamped or again
     status = TimingStatus.START_CLAMPED if clamped else TimingStatus.OK
-    unscaled = _assemble(prof, pg, length, status, width, 1.0, np.zeros(3))
-    peaks = _peaks(f, unscaled, _check_times(prof, width, grid), tuple(limits))
     scale = 1.0
     if prof.v[0] == 0.0:
-        jerk_root = float(np.nan_to_num(peaks[2])) ** (1.0 / 3.0)
-        scale = max(1.0, peaks[0], math.sqrt(peaks[1]), jerk_root)
+        jerk_root = float(np.nan_to_num(peaks[0][2])) ** (1.0 / 3.0)
+        scale = max(1.0, peaks[0][0], math.sqrt(peaks[0][1]), jerk_root)
     roots = np.array([scale, scale**2, scale**3])
-    plan = _assemble(prof, pg, length, status, width, scale, peaks / roots)
-    return _with_table(plan, grid) if width > 0.0 else plan
+    plan = _assemble(prof, pg, length, status, width, scale, peaks[0] / roots)
+    if width == 0.0:
+        return plan
+    t = np.linspace(0.0, prof.duration + width, 4 * grid + 1)
+    s_table, v_table, _, _ = _smoothed(prof, width, t)
+    return PathTiming(**{**plan.__dict__, "_s_table": s_table, "_v_table": v_table / scale})
+
+
+def _smooth(
+    f: PathDerivative,
+    prof: _Profile,
+    pg: PhasePlaneGrid,
+    length: float,
+    grid: int,
+    limits: list[np.ndarray],
+) -> tuple[_Profile, PhasePlaneGrid, float, np.ndarray, tuple[np.ndarray, ...], bool]:
+    """The jerk smoothing (module doc): ``(profile, grid, w, times, peaks, clamped)``."""
+    v0, bang_duration, clamped = float(prof.v[0]), prof.duration, False
+    width = _first_width(prof, _derivatives(f, prof.s, 1, None), limits[2])
+    for it in range(JERK_ITERATIONS + 1):
+        cap = MAX_SMOOTHING_SHARE * bang_duration
+        if v0 > 0.0:  # a moving start: solve on [δ, L], δ = ṡ0 w/2 ≤ L/2 (module doc)
+            cap = min(cap, length / v0)
+            width = min(width, cap)
+            prof, pg, again = _solve(f, v0 * width / 2, length, grid, *limits[:2], v0**2)
+            clamped = clamped or again
+        width = min(width, cap)
+        times = _check_times(prof, width)
+        peaks = _peaks(f, prof, width, times, limits)
+        if peaks[0][2] <= 1.0 or width >= cap or it == JERK_ITERATIONS:
+            break
+        width *= peaks[0][2]
+    return prof, pg, width, times, peaks, clamped
 
 
 def _positive(name: str, x: object, n: int) -> np.ndarray:
