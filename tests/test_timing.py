@@ -16,6 +16,7 @@ from scipy.interpolate import CubicSpline
 
 from qpik.cold_start import LINE_MARGIN, limit_aware_ik
 from qpik.errors import InvalidInputError
+from qpik.motion import timing
 from qpik.motion.timing import PathTiming, TimingStatus, time_optimal
 from qpik.robots import DHChain, paper_arm
 
@@ -38,7 +39,9 @@ LIMIT_RTOL = 5e-3
 JERK_RTOL = 2e-2
 
 
-def line_joint_path(robot: DHChain, q_home: np.ndarray, x_target: np.ndarray, points: int = 128):
+def line_joint_path(
+    robot: DHChain, q_home: np.ndarray, x_target: np.ndarray, points: int = 128
+) -> tuple[CubicSpline, float]:
     """``(CubicSpline q(s), L)`` of the straight line ``x(q_home) → x_target`` [m]: limit-aware
     IK continuation at ``points + 1`` points, each seeded with the previous one (as the cold
     start plans its line)."""
@@ -54,7 +57,9 @@ def line_joint_path(robot: DHChain, q_home: np.ndarray, x_target: np.ndarray, po
     return CubicSpline(s, np.array(qs)), length
 
 
-def random_path(rng: np.random.Generator) -> tuple[CubicSpline, float, np.ndarray, ...]:
+def random_path(
+    rng: np.random.Generator,
+) -> tuple[CubicSpline, float, np.ndarray, np.ndarray, np.ndarray]:
     """A random joint path (cubic spline through 3–7 waypoints, 2–7 joints) and random limits."""
     n, k = int(rng.integers(2, 8)), int(rng.integers(3, 8))
     length = rng.uniform(0.05, 0.5)  # [m]
@@ -65,7 +70,9 @@ def random_path(rng: np.random.Generator) -> tuple[CubicSpline, float, np.ndarra
     return spline, length, v, a, j
 
 
-def toppra_duration(spline: CubicSpline, v, a, sdot_start: float = 0.0) -> float | None:  # type: ignore[no-untyped-def]
+def toppra_duration(
+    spline: CubicSpline, v: np.ndarray, a: np.ndarray, sdot_start: float = 0.0
+) -> float | None:
     """toppra's time-optimal duration [s] of the same path (its own spline through the knots)."""
     path = toppra.SplineInterpolator(spline.x, spline(spline.x))
     constraints = [
@@ -78,7 +85,13 @@ def toppra_duration(spline: CubicSpline, v, a, sdot_start: float = 0.0) -> float
     return None if traj is None else float(traj.duration)
 
 
-def peak_ratios(plan: PathTiming, spline: CubicSpline, v, a, j=None) -> np.ndarray:  # type: ignore[no-untyped-def]
+def peak_ratios(
+    plan: PathTiming,
+    spline: CubicSpline,
+    v: np.ndarray,
+    a: np.ndarray,
+    j: np.ndarray | None = None,
+) -> np.ndarray:
     """Largest ``|q̇|/v``, ``|q̈|/a`` (chain rule) and ``|Δq̈/Δt|/j`` on 20 001 samples; also
     checks ``s, ṡ, s̈`` against each other by finite differences and the joint velocity against
     the finite difference of ``q(s(t))``."""
@@ -190,6 +203,17 @@ def test_sampling_interface() -> None:
     funcs = (spline, spline.derivative(1), spline.derivative(2))
     same = time_optimal(funcs, length, v, a, grid=200)
     assert same.duration == pytest.approx(time_optimal(spline, length, v, a, grid=200).duration)
+
+
+def test_plain_python_passes_give_the_compiled_plan(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The backward and forward passes are one source, compiled (numba) or plain Python."""
+    spline, length, v, a, _ = random_path(np.random.default_rng(7))
+    compiled = time_optimal(spline, length, v, a, grid=100)
+    for name in ("_controllable", "_forward"):
+        monkeypatch.setattr(timing, name, getattr(timing, name).py_func)
+    plain = time_optimal(spline, length, v, a, grid=100)
+    np.testing.assert_allclose(plain.sdot_grid, compiled.sdot_grid, rtol=1e-12, atol=1e-15)
+    assert plain.duration == pytest.approx(compiled.duration, rel=1e-12)
 
 
 @pytest.mark.parametrize(

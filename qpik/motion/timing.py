@@ -113,8 +113,12 @@ PathDerivative = Callable[[np.ndarray, int], np.ndarray]
 
 
 def _jit(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``numba.njit`` when numba is installed; else the function itself (plain Python)."""
-    return fn if numba is None else numba.njit(cache=True, error_model="numpy")(fn)
+    """``numba.njit`` when numba is installed; else the function itself (plain Python). Both
+    have ``.py_func``, the plain source."""
+    if numba is None:
+        fn.py_func = fn  # type: ignore[attr-defined]
+        return fn
+    return numba.njit(cache=True, error_model="numpy")(fn)
 
 
 class TimingStatus(Enum):
