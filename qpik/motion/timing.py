@@ -44,8 +44,8 @@ width ``w`` [s] in time: ``s̃(t) = (1/w) ∫_{t−w}^{t} s(τ) dτ``, so ``s̃�
 ``sdot_start > 0`` the bang-bang plan is solved on ``[δ, L]``, ``δ = sdot_start · w/2``, so that
 the smoothed one still starts at ``s = 0`` and ends at rest at ``L``. The duration grows by
 ``w``. ``w`` starts at ``max |q_j'(s_i) Δs̈_i| / j_j`` over the jumps and grows (up to 4 times,
-at most to a quarter of the duration) until the planned joint jerk is within ``j_max`` at the
-check samples.
+at most to a quarter of the duration) until the planned joint jerk is within 1 % of ``j_max``
+at the check samples; the final time scaling takes the rest.
 
 What is guaranteed
 ------------------
@@ -106,6 +106,9 @@ except ImportError:  # the optional extra qpik[fast]
 TINY_SLOPE = 1e-12
 #: at most this many widenings of the jerk smoothing
 JERK_ITERATIONS = 4
+#: the smoothing stops widening once the planned jerk is within this share over ``j_max`` (the
+#: final time scaling takes the rest, ``∛1.01 − 1`` = 0.3 % of the duration at most) [1]
+JERK_SLACK = 0.01
 #: the smoothing width stays below this share of the bang-bang duration
 MAX_SMOOTHING_SHARE = 0.25
 
@@ -310,6 +313,10 @@ class _Profile:
         return s, v, a, p
 
 
+def _is_scalar(t: object) -> bool:
+    return isinstance(t, (int, float)) or np.ndim(t) == 0
+
+
 def _smoothed(prof: _Profile, width: float, t: np.ndarray) -> tuple[np.ndarray, ...]:
     """``(s, ṡ, s̈, s⃛)`` of ``prof`` averaged over ``[t − width, t]`` (module doc), any shape."""
     if width == 0.0:
@@ -363,7 +370,7 @@ class PathTiming:
 
     def _raw(self, t: object) -> tuple[Any, ...]:
         """``(s, ṡ, s̈, s⃛)`` at plan times ``t`` in the unscaled time of the profile."""
-        if np.ndim(t) == 0:
+        if _is_scalar(t):
             tr = min(max(float(t), 0.0), self.duration) / self.time_scale  # type: ignore[arg-type]
             return self._profile.smoothed_at(tr, self.smoothing)
         tr = np.clip(np.asarray(t, dtype=float), 0.0, self.duration) / self.time_scale
@@ -380,14 +387,14 @@ class PathTiming:
         ``t`` a float (floats returned) or an array (arrays of its shape).
         """
         s, v, a, _ = self._scaled(t)
-        if np.ndim(t) == 0:
+        if _is_scalar(t):
             return float(s), float(v), float(a)
         return s, v, a
 
     def sdddot(self, t: object) -> Any:
         """``s⃛`` [m/s³] at ``t`` [s] (0 without smoothing, where ``s̈`` is piecewise constant)."""
         j = self._scaled(t)[3]
-        return float(j) if np.ndim(t) == 0 else j
+        return float(j) if _is_scalar(t) else j
 
     def sdot(self, s: object) -> Any:
         """``ṡ`` [m/s] when the plan passes ``s`` [m] (clipped to ``[0, L]``).
@@ -403,7 +410,7 @@ class PathTiming:
             v = np.sqrt(np.maximum(x, 0.0)) / self.time_scale
         else:
             v = np.interp(sq, self._s_table, self._v_table)
-        return float(v) if np.ndim(s) == 0 else v
+        return float(v) if _is_scalar(s) else v
 
 
 def _path_function(path: object, length: float) -> PathDerivative:
@@ -608,7 +615,7 @@ def _smooth(
         width = min(width, cap)
         times = _check_times(prof, width)
         peaks = _peaks(f, prof, width, times, limits)
-        if peaks[0][2] <= 1.0 or width >= cap or it == JERK_ITERATIONS:
+        if peaks[0][2] <= 1.0 + JERK_SLACK or width >= cap or it == JERK_ITERATIONS:
             break
         width *= peaks[0][2]
     return prof, pg, width, times, peaks, clamped
