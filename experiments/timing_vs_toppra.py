@@ -15,9 +15,11 @@ Cases: the paper arm's default move (``q_home`` = 0.5 rad on every joint to (70,
 and 20 homes uniform in ``[−π/2, π/2]⁵`` (seed :data:`SEED`); the Panda from its "ready" pose
 and 20 homes uniform in its joint range shrunk by 0.2 rad, to (0.45, 0.10, 0.45) m. Homes whose
 line is infeasible within the position limits (the cold start then moves in joint space) are
-counted and left out of the ratios. Reported: the ratios to toppra (median and max) and the
-median wall time of one plan. Planned durations only: the executed closed-loop duration is the
-controller's.
+counted and left out of the ratios. Reported: the ratios to toppra (median and max), the
+largest planned joint velocity, acceleration and jerk over the limits on 20 001 samples of
+each plan (chain rule through ``q(s)``, jerk by finite differences of ``q̈``), and the median
+(and smallest) wall time of one plan. Planned durations only: the executed closed-loop
+duration is the controller's.
 
 ``python -m experiments.timing_vs_toppra --out DIR [--quick]`` (quick: 3 homes per arm).
 """
@@ -43,6 +45,7 @@ SEED = 12
 N_HOMES, N_HOMES_QUICK = 20, 3
 GRID = 1000  # grid intervals of time_optimal and toppra
 REPEATS = 5  # plans per case for the median wall time
+DENSE = 20001  # samples of the independent limit check
 PAPER_START = (0.070, 0.030, 0.060)  # [m], the default trajectory's start
 
 
@@ -69,8 +72,24 @@ def _toppra(spline: CubicSpline, robot: DHChain) -> tuple[float, np.ndarray, np.
     return float(traj.duration), grid, np.asarray(algo.problem_data.sd_vec), wall
 
 
-def _ours(spline: CubicSpline, robot: DHChain, jerk: bool) -> tuple[PathTiming, float]:
-    """The plan and the median wall time of :data:`REPEATS` plans [s]."""
+def dense_peaks(plan: PathTiming, spline: CubicSpline, robot: DHChain) -> list[float]:
+    """Largest ``|q̇|/v``, ``|q̈|/a`` (chain rule) and ``|Δq̈/Δt|/j`` of the plan on
+    :data:`DENSE` samples: an independent check of the limits, not the planner's own."""
+    lim = robot.limits
+    t = np.linspace(0.0, plan.duration, DENSE)
+    s, sd, sdd = plan.sample(t)
+    d1 = spline(s, 1)
+    qdd = d1 * sdd[:, None] + spline(s, 2) * (sd**2)[:, None]
+    jerk = np.abs(np.diff(qdd, axis=0)) / (t[1] - t[0])
+    return [
+        float(np.max(np.abs(d1 * sd[:, None]) / lim.v_max)),
+        float(np.max(np.abs(qdd) / lim.a_max)),
+        float(np.max(jerk / lim.j_max)) if lim.j_max is not None else float("nan"),
+    ]
+
+
+def _ours(spline: CubicSpline, robot: DHChain, jerk: bool) -> tuple[PathTiming, float, float]:
+    """The plan, the median and the smallest wall time of :data:`REPEATS` plans [s]."""
     lim = robot.limits
     j_max = lim.j_max if jerk else None
     walls = []
@@ -78,7 +97,7 @@ def _ours(spline: CubicSpline, robot: DHChain, jerk: bool) -> tuple[PathTiming, 
         t0 = time.perf_counter()
         plan = time_optimal(spline, spline.x[-1], lim.v_max, lim.a_max, j_max=j_max, grid=GRID)
         walls.append(time.perf_counter() - t0)
-    return plan, float(np.median(walls))
+    return plan, float(np.median(walls)), float(np.min(walls))
 
 
 def one_case(robot: DHChain, q_home: np.ndarray, x_start: np.ndarray) -> dict[str, Any]:
@@ -95,8 +114,8 @@ def one_case(robot: DHChain, q_home: np.ndarray, x_start: np.ndarray) -> dict[st
         return row
     s = np.linspace(0.0, current.length, current.q_path.shape[0])
     spline = CubicSpline(s, current.q_path)
-    plain, wall = _ours(spline, robot, jerk=False)
-    smooth, wall_jerk = _ours(spline, robot, jerk=True)
+    plain, wall, wall_min = _ours(spline, robot, jerk=False)
+    smooth, wall_jerk, wall_jerk_min = _ours(spline, robot, jerk=True)
     reference, grid, sd_ref, wall_ref = _toppra(spline, robot)
     row.update(
         time_optimal_s=plain.duration,
@@ -106,10 +125,12 @@ def one_case(robot: DHChain, q_home: np.ndarray, x_start: np.ndarray) -> dict[st
         ratio_jerk=smooth.duration / reference,
         ratio_plan_transition=current.duration / reference,
         smoothing_s=smooth.smoothing,
-        peak_ratios=plain.peak_ratios.tolist(),
-        peak_ratios_jerk=smooth.peak_ratios.tolist(),
+        dense_peaks=dense_peaks(plain, spline, robot)[:2],
+        dense_peaks_jerk=dense_peaks(smooth, spline, robot),
         wall_s=wall,
         wall_jerk_s=wall_jerk,
+        wall_min_s=wall_min,
+        wall_jerk_min_s=wall_jerk_min,
         wall_toppra_s=wall_ref,
     )
     row["_curves"] = (spline, plain, smooth, current, grid, sd_ref)
@@ -131,8 +152,10 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     for key in ("ratio", "ratio_jerk", "ratio_plan_transition"):
         vals = np.array([r[key] for r in ok])
         out[key] = {"median": float(np.median(vals)), "max": float(np.max(vals))}
-    for key in ("wall_s", "wall_jerk_s", "wall_toppra_s"):
+    for key in ("wall_s", "wall_jerk_s", "wall_min_s", "wall_jerk_min_s", "wall_toppra_s"):
         out[key] = float(np.median([r[key] for r in ok]))
+    out["dense_peaks"] = np.max([r["dense_peaks"] for r in ok], axis=0).tolist()
+    out["dense_peaks_jerk"] = np.max([r["dense_peaks_jerk"] for r in ok], axis=0).tolist()
     return out
 
 
@@ -179,7 +202,10 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
                 f"{s['feasible']} / {s['cases']}",
                 *cells,
                 f"{p['median']:.2f} / {p['max']:.2f}",
-                f"{s['wall_s'] * 1e3:.2f} / {s['wall_jerk_s'] * 1e3:.2f}",
+                " / ".join(f"{x:.4f}" for x in s["dense_peaks"]),
+                " / ".join(f"{x:.4f}" for x in s["dense_peaks_jerk"]),
+                f"{s['wall_s'] * 1e3:.2f} ({s['wall_min_s'] * 1e3:.2f})",
+                f"{s['wall_jerk_s'] * 1e3:.2f} ({s['wall_jerk_min_s'] * 1e3:.2f})",
                 f"{s['wall_toppra_s'] * 1e3:.2f}",
             ]
         )
@@ -189,7 +215,10 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
         "time_optimal / toppra (median / max)",
         "with jerk / toppra",
         "plan_transition / toppra",
-        "wall per plan [ms] (plain / jerk)",
+        "peak v / a (dense)",
+        "with jerk: peak v / a / j (dense)",
+        "wall per plan [ms]: median (min)",
+        "with jerk [ms]",
         "toppra wall [ms]",
     ]
     return markdown_table(header, body)

@@ -54,10 +54,10 @@ What is guaranteed
 * From rest, a final uniform time scaling ``t → t·κ`` (``κ = max(1, ρ_v, √ρ_a, ∛ρ_j)``, ``ρ`` the
   peak ratio of the planned joint velocity, acceleration and jerk to the limits) makes the
   planned joint velocity, acceleration (and jerk, when ``j_max`` is set) within the limits at
-  the check samples: the breakpoints of ``s̈`` (the grid points, with ``j_max`` also delayed by
-  ``w``) and the midpoints between them. Between the samples the excess is of the order of the
-  grid's discretisation error (``tests/test_timing.py`` states the tolerance it checks on
-  dense samples).
+  the check samples: the breakpoints of ``s̈`` and three equally spaced times between each two
+  (with ``j_max``: the grid points and the grid points delayed by ``w``, and the midpoints).
+  Between the samples the excess is of the order of the grid's discretisation error
+  (``tests/test_timing.py`` states the tolerance it checks on dense samples).
 * From a moving start (``sdot_start > 0``) the scaling would change the start speed, so it is
   not applied: the peak ratios are reported (:attr:`PathTiming.peak_ratios`), best effort.
 * The jerk bound is best effort in general: the smoothing bounds the jerk of the switches, not
@@ -489,10 +489,14 @@ def _peaks(
 
 
 def _check_times(prof: _Profile, smoothing: float) -> np.ndarray:
-    """Profile times at which the limits are checked: the breakpoints of ``s̈`` (the knots, and
-    the knots delayed by the smoothing width) and the midpoints between them."""
-    knots = prof.t if smoothing == 0.0 else np.union1d(prof.t, prof.t + smoothing)
-    return np.sort(np.concatenate([knots, 0.5 * (knots[:-1] + knots[1:])]))
+    """Profile times at which the limits are checked (module doc): the breakpoints of ``s̈`` and
+    three equally spaced times between each two (with smoothing: the midpoint)."""
+    if smoothing == 0.0:
+        b, shares = prof.t, (0.25, 0.5, 0.75)
+    else:
+        b, shares = np.union1d(prof.t, prof.t + smoothing), (0.5,)
+    inner = [b[:-1] + f * (b[1:] - b[:-1]) for f in shares]
+    return np.sort(np.concatenate([b, *inner]))
 
 
 def _assemble(
