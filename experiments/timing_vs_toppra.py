@@ -49,8 +49,11 @@ DENSE = 20001  # samples of the independent limit check
 PAPER_START = (0.070, 0.030, 0.060)  # [m], the default trajectory's start
 
 
-def _toppra(spline: CubicSpline, robot: DHChain) -> tuple[float, np.ndarray, np.ndarray, float]:
-    """toppra's ``(duration [s], grid s [m], ṡ on it [m/s], wall time [s])``."""
+def _toppra(
+    spline: CubicSpline, robot: DHChain
+) -> tuple[float, np.ndarray, np.ndarray, float, list]:
+    """toppra's ``(duration [s], grid s [m], ṡ on it [m/s], wall time [s], dense peaks)``: the
+    peaks are the largest ``|q̇|/v`` and ``|q̈|/a`` of its trajectory on :data:`DENSE` samples."""
     import toppra
     import toppra.algorithm
     import toppra.constraint
@@ -68,8 +71,12 @@ def _toppra(spline: CubicSpline, robot: DHChain) -> tuple[float, np.ndarray, np.
     traj = algo.compute_trajectory(0.0, 0.0)
     wall = time.perf_counter() - t0
     if traj is None:
-        return float("nan"), grid, np.full_like(grid, np.nan), wall
-    return float(traj.duration), grid, np.asarray(algo.problem_data.sd_vec), wall
+        return float("nan"), grid, np.full_like(grid, np.nan), wall, [float("nan")] * 2
+    t = np.linspace(0.0, traj.duration, DENSE)
+    peaks = [
+        float(np.max(np.abs(traj(t, k)) / lim_k)) for k, lim_k in ((1, lim.v_max), (2, lim.a_max))
+    ]
+    return float(traj.duration), grid, np.asarray(algo.problem_data.sd_vec), wall, peaks
 
 
 def dense_peaks(plan: PathTiming, spline: CubicSpline, robot: DHChain) -> list[float]:
@@ -116,7 +123,7 @@ def one_case(robot: DHChain, q_home: np.ndarray, x_start: np.ndarray) -> dict[st
     spline = CubicSpline(s, current.q_path)
     plain, wall, wall_min = _ours(spline, robot, jerk=False)
     smooth, wall_jerk, wall_jerk_min = _ours(spline, robot, jerk=True)
-    reference, grid, sd_ref, wall_ref = _toppra(spline, robot)
+    reference, grid, sd_ref, wall_ref, peaks_ref = _toppra(spline, robot)
     row.update(
         time_optimal_s=plain.duration,
         time_optimal_jerk_s=smooth.duration,
@@ -126,6 +133,7 @@ def one_case(robot: DHChain, q_home: np.ndarray, x_start: np.ndarray) -> dict[st
         ratio_plan_transition=current.duration / reference,
         smoothing_s=smooth.smoothing,
         dense_peaks=dense_peaks(plain, spline, robot)[:2],
+        dense_peaks_toppra=peaks_ref,
         dense_peaks_jerk=dense_peaks(smooth, spline, robot),
         wall_s=wall,
         wall_jerk_s=wall_jerk,
@@ -155,7 +163,8 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     for key in ("wall_s", "wall_jerk_s", "wall_min_s", "wall_jerk_min_s", "wall_toppra_s"):
         out[key] = float(np.median([r[key] for r in ok]))
     out["dense_peaks"] = np.max([r["dense_peaks"] for r in ok], axis=0).tolist()
-    out["dense_peaks_jerk"] = np.max([r["dense_peaks_jerk"] for r in ok], axis=0).tolist()
+    for key in ("dense_peaks_jerk", "dense_peaks_toppra"):
+        out[key] = np.max([r[key] for r in ok], axis=0).tolist()
     return out
 
 
@@ -204,6 +213,7 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
                 f"{p['median']:.2f} / {p['max']:.2f}",
                 " / ".join(f"{x:.4f}" for x in s["dense_peaks"]),
                 " / ".join(f"{x:.4f}" for x in s["dense_peaks_jerk"]),
+                " / ".join(f"{x:.4f}" for x in s["dense_peaks_toppra"]),
                 f"{s['wall_s'] * 1e3:.2f} ({s['wall_min_s'] * 1e3:.2f})",
                 f"{s['wall_jerk_s'] * 1e3:.2f} ({s['wall_jerk_min_s'] * 1e3:.2f})",
                 f"{s['wall_toppra_s'] * 1e3:.2f}",
@@ -217,6 +227,7 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
         "plan_transition / toppra",
         "peak v / a (dense)",
         "with jerk: peak v / a / j (dense)",
+        "toppra: peak v / a (dense)",
         "wall per plan [ms]: median (min)",
         "with jerk [ms]",
         "toppra wall [ms]",

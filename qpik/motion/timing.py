@@ -76,11 +76,14 @@ Interface for a controller (called at every replan)
   ``[0, T]``. Both evaluate precomputed arrays (a binary search and a few products); they
   accept scalars (returning floats) or arrays. The grid arrays ``s_grid``, ``sdot_grid``,
   ``sdot_limit`` and ``t_grid`` are there for plots.
-* Cost per plan: the path derivatives at ``grid + 1`` points (and at ``4 grid`` points per jerk
-  iteration) plus two compiled O(grid·n²) passes: the median wall time on the paper arm's
-  default move (``grid = 1000``, numba) is about 1.5 ms without and 6 ms with ``j_max``
-  (``experiments/timing_vs_toppra.py`` measures it). Without numba the passes run as plain
-  Python (the same source), ~100× slower.
+* Cost per plan: the path derivatives at ``2 grid + 1`` points (and at ``4 grid`` points per
+  jerk iteration, one or two) plus two compiled O(grid·(3n)²) passes. On the paper arm's default
+  move (``grid = 1000``, numba) the smallest wall time is about 2 ms without and 3.5 ms with
+  ``j_max`` (medians of 6 and 11 ms on a loaded machine; ``experiments/timing_vs_toppra.py``
+  measures it; toppra takes ~55 ms on the same grid). Without numba the passes run as plain
+  Python (the same source), ~0.4 s. The first call compiles them (cached on disk afterwards).
+* Per cycle: :meth:`PathTiming.sample` at a float costs a few µs (a bisection and plain float
+  arithmetic); :meth:`PathTiming.sdot` about ten.
 """
 
 from __future__ import annotations
