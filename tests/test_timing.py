@@ -205,6 +205,34 @@ def test_sampling_interface() -> None:
     assert same.duration == pytest.approx(time_optimal(spline, length, v, a, grid=200).duration)
 
 
+def test_invariants_on_random_inputs() -> None:
+    """Seeded random paths, limits (jerk from loose to so tight that the smoothing is capped)
+    and start speeds (up to past the controllable one): no NaN, ``s`` from 0 to ``L`` without
+    going back, ``ṡ ≥ 0``, at rest at ``T``, the requested start unless reported clamped."""
+    rng = np.random.default_rng(11)
+    for _ in range(24):
+        spline, length, v, a, j = random_path(rng)
+        j_max = None if rng.uniform() < 0.3 else j * 10.0 ** rng.uniform(-3.0, 2.0)
+        sd0 = (
+            0.0
+            if rng.uniform() < 0.3
+            else rng.uniform(0.0, 2.0)
+            * float(np.min(v / np.maximum(np.abs(spline(0.0, 1)), 1e-12)))
+        )
+        plan = time_optimal(spline, length, v, a, j_max=j_max, grid=100, sdot_start=sd0)
+        t = np.linspace(0.0, plan.duration, 2001)
+        s, sd, sdd = plan.sample(t)
+        assert np.all(np.isfinite(s) & np.isfinite(sd) & np.isfinite(sdd))
+        assert np.isfinite(plan.duration) and plan.duration > 0.0
+        assert np.all(np.diff(s) >= -1e-15) and np.all(sd >= 0.0)
+        assert s[0] == 0.0 and s[-1] == pytest.approx(length, abs=1e-9 * length)
+        assert sd[-1] == pytest.approx(0.0, abs=1e-6 * max(1.0, float(np.max(sd))))
+        if plan.status is TimingStatus.OK:
+            assert sd[0] == pytest.approx(sd0, rel=1e-9, abs=1e-12)
+        else:
+            assert plan.status is TimingStatus.START_CLAMPED and sd[0] < sd0
+
+
 def test_plain_python_passes_give_the_compiled_plan(monkeypatch: pytest.MonkeyPatch) -> None:
     """The backward and forward passes are one source, compiled (numba) or plain Python."""
     spline, length, v, a, _ = random_path(np.random.default_rng(7))

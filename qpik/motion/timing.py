@@ -292,7 +292,7 @@ class _Profile:
         """:func:`_smoothed` at one time, in plain floats."""
         now = self.at(t)
         if width == 0.0:
-            return now[0], now[1], now[2], 0.0
+            return now[0], max(now[1], 0.0), now[2], 0.0
         ago = self.at(t - width)
         s = min(max((now[3] - ago[3]) / width, 0.0), self.lists[1][-1])
         v = max((now[0] - ago[0]) / width, 0.0)
@@ -324,7 +324,7 @@ def _smoothed(prof: _Profile, width: float, t: np.ndarray) -> tuple[np.ndarray, 
     """``(s, ṡ, s̈, s⃛)`` of ``prof`` averaged over ``[t − width, t]`` (module doc), any shape."""
     if width == 0.0:
         s, v, a, _ = prof.evaluate(t)
-        return s, v, a, np.zeros_like(s)
+        return s, np.maximum(v, 0.0), a, np.zeros_like(s)  # ṡ ≥ 0 also after rounding
     now, ago = prof.evaluate(t), prof.evaluate(t - width)
     s, v, a, j = ((now[k] - ago[k]) / width for k in (3, 0, 1, 2))
     return np.clip(s, 0.0, prof.s[-1]), np.maximum(v, 0.0), a, j
