@@ -17,7 +17,9 @@ On a grid ``s_0 < … < s_N`` with steps ``Δ_i`` the state is ``x_i = ṡ_i²``
 ``u_i = s̈`` is constant on ``[s_i, s_{i+1}]``, so ``x_{i+1} = x_i + 2Δ_i u_i``. The velocity limits
 give ``x_i ≤ min_j v_j² / q_j'(s_i)²``; the acceleration limits, imposed at both ends of each
 interval (toppra's *interpolation* scheme: at ``s_i`` with ``x_i``, at ``s_{i+1}`` with
-``x_i + 2Δ_i u_i``), are ``2n`` rows ``|A_k u_i + B_k x_i| ≤ C_k`` (:func:`phase_plane_grid`).
+``x_i + 2Δ_i u_i``) and at its midpoint (with ``x_i + Δ_i u_i``, so that a path whose ``q''``
+turns quickly within an interval does not bulge past the limit between grid points), are
+``3n`` rows ``|A_k u_i + B_k x_i| ≤ C_k`` (:func:`phase_plane_grid`).
 Each row with ``A_k ≠ 0`` bounds ``u`` between ``−α_k − β_k x`` and ``α_k − β_k x``
 (``α_k = C_k/|A_k|``, ``β_k = B_k/A_k``), so every "LP" of TOPP-RA is a 2-D problem solved in
 closed form by intersecting half-lines in ``x``:
@@ -68,7 +70,8 @@ Interface for a controller (called at every replan)
 ---------------------------------------------------
 * Needs the path as ``path(s, nu) -> (..., n)`` (the ``nu``-th derivative at ``s``, e.g. a
   :class:`scipy.interpolate.CubicSpline` through IK points along the line), or a tuple
-  ``(q, dq, ddq[, dddq])`` of callables ``s -> (..., n)``; ``length`` ``L`` [m]; the joint limits
+  ``(q, dq, ddq[, dddq])`` of callables ``s -> (..., n)``; ``length`` ``L > 0`` [m] (a move of
+  zero length needs no plan: :func:`time_optimal` rejects it); the joint limits
   ``v_max``, ``a_max``, optionally ``j_max``, each (n,); the current path speed ``sdot_start``
   [m/s] when replanning from a moving state.
 * Returns :class:`PathTiming`: ``duration`` ``T`` [s], ``status``, and per cycle
@@ -580,12 +583,13 @@ def time_optimal(
     limits = [eta * _positive(name, x, n) for name, x in (("v_max", v_max), ("a_max", a_max))]
     if j_max is not None:
         limits.append(eta * _positive("j_max", j_max, n))
-    prof, pg, clamped = _solve(f, 0.0, length, int(grid), *limits[:2], ds0**2)
-    width, times = 0.0, _check_times(prof, 0.0)
+    grid = int(grid)
+    prof, pg, clamped = _solve(f, 0.0, length, grid, *limits[:2], ds0**2)
+    width = 0.0
     if j_max is None:
-        peaks = _peaks(f, prof, 0.0, times, limits)
+        peaks = _peaks(f, prof, 0.0, _check_times(prof, 0.0), limits)
     else:
-        prof, pg, width, times, peaks, again = _smooth(f, prof, pg, length, grid, limits)
+        prof, pg, width, peaks, again = _smooth(f, prof, pg, length, grid, limits)
         clamped = clamped or again
     status = TimingStatus.START_CLAMPED if clamped else TimingStatus.OK
     scale = 1.0
@@ -608,8 +612,8 @@ def _smooth(
     length: float,
     grid: int,
     limits: list[np.ndarray],
-) -> tuple[_Profile, PhasePlaneGrid, float, np.ndarray, tuple[np.ndarray, ...], bool]:
-    """The jerk smoothing (module doc): ``(profile, grid, w, times, peaks, clamped)``."""
+) -> tuple[_Profile, PhasePlaneGrid, float, tuple[np.ndarray, ...], bool]:
+    """The jerk smoothing (module doc): ``(profile, grid, w, peaks, clamped)``."""
     v0, bang_duration, clamped = float(prof.v[0]), prof.duration, False
     width = _first_width(prof, _derivatives(f, prof.s, 1, None), limits[2])
     for it in range(JERK_ITERATIONS + 1):
@@ -620,12 +624,11 @@ def _smooth(
             prof, pg, again = _solve(f, v0 * width / 2, length, grid, *limits[:2], v0**2)
             clamped = clamped or again
         width = min(width, cap)
-        times = _check_times(prof, width)
-        peaks = _peaks(f, prof, width, times, limits)
+        peaks = _peaks(f, prof, width, _check_times(prof, width), limits)
         if peaks[0][2] <= 1.0 + JERK_SLACK or width >= cap or it == JERK_ITERATIONS:
             break
         width *= peaks[0][2]
-    return prof, pg, width, times, peaks, clamped
+    return prof, pg, width, peaks, clamped
 
 
 def _positive(name: str, x: object, n: int) -> np.ndarray:
