@@ -262,3 +262,18 @@ def test_bad_input_names_the_field(kwargs: dict, field: str) -> None:
     args = {"path": spline, "length": 1.0, "v_max": np.ones(2), "a_max": np.ones(2)}
     with pytest.raises(InvalidInputError, match=field):
         time_optimal(**{**args, **kwargs})
+
+
+def test_benchmark_default_move_row() -> None:
+    """The benchmark's row of the default move: both planners on the cold start's own joint
+    path; today's timing (speed fraction 0.8, minimum-jerk shape) takes about twice as long."""
+    from experiments.timing_vs_toppra import one_case, summarise, table_markdown
+
+    row = one_case(ROBOT, Q_HOME, X_START)
+    assert row["feasible"] and row["ratio"] == pytest.approx(1.0, abs=DURATION_RTOL)
+    assert 1.0 <= row["ratio_jerk"] <= 1.05
+    assert row["ratio_plan_transition"] > 1.5
+    assert max(row["dense_peaks"]) <= 1.0 + LIMIT_RTOL
+    assert max(row["dense_peaks_jerk"][:2]) <= 1.0 + LIMIT_RTOL
+    assert row["dense_peaks_jerk"][2] <= 1.0 + JERK_RTOL
+    assert "paper_arm" in table_markdown({"paper_arm": summarise([row])})
