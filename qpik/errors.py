@@ -34,3 +34,17 @@ class SolverError(QPIKError, RuntimeError):
 
 class MissingDependencyError(QPIKError, ImportError):
     """An optional dependency (a pip extra of qpik) is missing; the message names the extra."""
+
+
+class SimulationDivergedError(QPIKError, RuntimeError):
+    """A physics simulation became numerically unstable (non-finite or huge state).
+
+    ``joint`` names the first joint found diverging, ``time`` is the simulated time [s] of the
+    control step in which it happened, and ``detail`` carries the simulator's own message.
+    """
+
+    def __init__(self, message: str, *, joint: str, time: float, detail: str = "") -> None:
+        super().__init__(message)
+        self.joint = joint
+        self.time = time
+        self.detail = detail

@@ -18,7 +18,7 @@ from qpik.robots.mujoco import MujocoRobot
 from qpik.sim.metrics import check_limits
 from qpik.sim.plant import Plant
 from qpik.sim.plants import MujocoPlant
-from qpik.sim.plants.mujoco import design_gains, joint_inertia
+from qpik.sim.plants.servo import design_gains, joint_inertia
 from qpik.sim.recorded import simulate_recorded
 from qpik.sim.scenario import load_scenario
 from qpik.sim.simulate import simulate

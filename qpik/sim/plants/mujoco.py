@@ -29,7 +29,8 @@ plant sets MuJoCo's ``gravcomp = 1`` on every body: an exact force at each body'
 mass, recomputed at every physics step. ``False`` leaves the sag in (the task-space feedback
 and the estimator's bias then absorb it); ``gravity=False`` switches gravity off altogether.
 
-Measured motion and its margin over the bounds: :mod:`qpik.sim.plants.margins`.
+Measured motion and its margin over the bounds: :mod:`qpik.sim.plants.margins`. Numerical
+stability (the integrator, a divergence check after every step): :mod:`qpik.sim.plants.stability`.
 
 Sensor: :math:`x_{meas} = x_{site} + \mathcal N(0, \sigma^2 I_3)` from the caller's
 ``np.random.Generator``, as on the kinematic plant.
@@ -61,6 +62,12 @@ from .servo import (
     design_gains,
     joint_actuators,
     joint_inertia,
+)
+from .stability import (
+    DivergenceGuard,
+    captured_warnings,
+    choose_integrator,
+    design_time_constant,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -136,6 +143,8 @@ class MujocoPlant(ServoMargins):
         self.gravity_compensation = bool(gravity_compensation)
         self.n = len(self.chain.joints)
         self.data = mj.MjData(self.model)
+        self._guard = DivergenceGuard(mj, self.model, self.chain)
+        self._time = 0.0
         self._q_cmd = np.zeros(self.n)
         self._stale = True
         self.reset(self.model.qpos0[self.chain.qpos])
@@ -164,7 +173,8 @@ class MujocoPlant(ServoMargins):
         found = joint_actuators(model, chain)
         missing = [i for i, a in enumerate(found) if a is None]
         inertia = joint_inertia(model, chain.dof)
-        kv_d, kp_d = design_gains(inertia, self.actuator, self.servo_time_constant)
+        T = design_time_constant(self.servo_time_constant, float(model.opt.timestep))
+        kv_d, kp_d = design_gains(inertia, self.actuator, T)
         kv_arr = check_gains("kv", kv, kv_d)
         kp_arr = check_gains("kp", kp, kp_d) if self.actuator == "position" else kp_d
         for i in missing:
@@ -173,7 +183,11 @@ class MujocoPlant(ServoMargins):
             model = compile_spec(spec, src)
             chain = find_chain(model, chain.joints, site)
             found = joint_actuators(model, chain)
-        return model, chain, self._servo(model, chain, found, missing, inertia)
+        servo = self._servo(model, chain, found, missing, inertia)
+        model.opt.integrator, self.integrator_note = choose_integrator(
+            model, servo, inertia, chain.joints
+        )
+        return model, chain, servo
 
     def _servo(
         self,
@@ -222,12 +236,24 @@ class MujocoPlant(ServoMargins):
         hold = self.servo.gear * q0 if self.actuator == "position" else np.zeros(self.n)
         d.ctrl[self.servo.actuator] = hold
         self._mj.mj_forward(m, d)
+        self._time = 0.0
         self._stale = False
 
     def step(self, v: np.ndarray) -> np.ndarray:
-        """Apply ``v`` (n,) [rad/s] over ``dt`` (``substeps`` physics steps); return ``q``."""
+        """Apply ``v`` (n,) [rad/s] over ``dt`` (``substeps`` physics steps); return ``q``.
+
+        Raises
+        ------
+        SimulationDivergedError
+            The state became non-finite or huge (:mod:`qpik.sim.plants.stability`).
+        """
         v = check_vector("v", v, self.n)
-        advance(self._mj, self.model, self.data, self.servo, self._q_cmd, v, self.substeps)
+        guard = self._guard
+        before = guard.counts(self.data)
+        with captured_warnings(self._mj, guard.messages):
+            advance(self._mj, self.model, self.data, self.servo, self._q_cmd, v, self.substeps)
+        guard.check(self.data, before, self._time, self.dt)
+        self._time += self.dt
         self._q_cmd = self._q_cmd + v * self.dt
         self._stale = True
         return self.q
@@ -278,6 +304,8 @@ class MujocoPlant(ServoMargins):
             "actuator": s.kind,
             "substeps": self.substeps,
             "physics_step": self.model.opt.timestep,
+            "integrator": self._mj.mjtIntegrator(int(self.model.opt.integrator)).name,
+            "integrator_note": self.integrator_note,
             "gravity": self.model.opt.gravity.tolist(),
             "gravity_compensation": self.gravity_compensation,
             "servo_added": s.added.tolist(),
