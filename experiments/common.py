@@ -7,8 +7,9 @@ alone as ``python -m experiments.NAME --out DIR [--quick] [--jobs N] [--backend 
 
 Parallel work goes through :func:`parallel`, i.e. ``joblib.Parallel`` with a selectable backend:
 ``loky`` (default, local processes), ``threading``, ``multiprocessing``, ``sequential``, or a
-cluster: ``dask`` (needs ``dask[distributed]``; connects to ``$DASK_SCHEDULER_ADDRESS`` or starts
-a local cluster) and ``ray`` (needs ``ray``; connects to ``$RAY_ADDRESS`` or starts locally).
+cluster: ``dask`` (connects to ``$DASK_SCHEDULER_ADDRESS`` or starts a local cluster) and ``ray``
+(connects to ``$RAY_ADDRESS`` or starts locally), both in the ``qpik[cluster]`` extra
+(:mod:`experiments.cluster`, ``docs/cluster.md``).
 The same experiment code runs unchanged on any of them.
 
 Units: the API is SI (m, rad, s); figures and tables show mm where the paper does.
@@ -17,14 +18,12 @@ Units: the API is SI (m, rad, s); figures and tables show mm where the paper doe
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib
 import json
 import math
-import os
 import sys
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +40,8 @@ from qpik.sim.log import SimLog
 from qpik.sim.metrics import compute_metrics
 from qpik.sim.report import markdown_table  # noqa: F401  (re-exported for the experiments)
 from qpik.sim.scenario import Scenario, load_scenario
+
+from .cluster import CLUSTERS, REQUIREMENTS, run_on_cluster
 
 #: the paper's three methods (its Figs. 3-5): Cold-Start, direct LM, joint-space quintic
 PAPER_METHODS = ("paper", "lm", "quintic")
@@ -134,46 +135,14 @@ def check_backend(backend: str) -> None:
     missing (``MissingDependencyError`` naming what to install)."""
     if backend not in BACKENDS:
         raise ConfigError(f"backend={backend!r} is not supported; choose one of {list(BACKENDS)}")
-    need = {"dask": ("dask.distributed", "dask[distributed]"), "ray": ("ray", "ray")}
-    if backend in need:
-        module, package = need[backend]
+    modules = {"dask": "dask.distributed", "ray": "ray.util.joblib"}
+    if backend in modules:
         try:
-            importlib.import_module(module)
+            importlib.import_module(modules[backend])
         except ImportError as exc:
             raise MissingDependencyError(
-                f"backend={backend!r} needs {module}: pip install '{package}'"
+                f"backend={backend!r} needs {REQUIREMENTS[backend]}: pip install 'qpik[cluster]'"
             ) from exc
-
-
-@contextlib.contextmanager
-def backend_context(backend: str) -> Iterator[str]:
-    """Make ``backend`` usable by joblib (register dask/ray); yields the joblib backend name."""
-    if backend not in BACKENDS:
-        raise ConfigError(f"backend={backend!r} is not supported; choose one of {list(BACKENDS)}")
-    if backend == "dask":
-        try:
-            from dask.distributed import Client  # registers joblib's "dask" backend
-        except ImportError as exc:
-            raise MissingDependencyError(
-                "backend='dask' needs dask.distributed: pip install 'dask[distributed]'"
-            ) from exc
-        address = os.environ.get("DASK_SCHEDULER_ADDRESS")
-        with Client(address) if address else Client(processes=True) as client:
-            del client
-            yield "dask"
-        return
-    if backend == "ray":
-        try:
-            import ray
-            from ray.util.joblib import register_ray
-        except ImportError as exc:
-            raise MissingDependencyError("backend='ray' needs ray: pip install ray") from exc
-        register_ray()
-        if not ray.is_initialized():
-            ray.init(address=os.environ.get("RAY_ADDRESS"))
-        yield "ray"
-        return
-    yield backend
 
 
 def parallel(
@@ -184,14 +153,18 @@ def parallel(
     """``[f(*args) for f, args in tasks]`` through ``joblib.Parallel`` (module doc).
 
     ``jobs = 1`` or one task runs in this process (no worker start-up); ``jobs = -1`` uses every
-    core.
+    core. ``dask`` and ``ray`` always run the tasks on their cluster
+    (:func:`experiments.cluster.run_on_cluster`).
     """
+    if backend in CLUSTERS:
+        return run_on_cluster(backend, tasks, jobs)
     if jobs == 1 or len(tasks) <= 1 or backend == "sequential":
         return [f(*args) for f, args in tasks]
-    from joblib import Parallel, delayed
+    from qpik._optional import require
 
-    with backend_context(backend) as name:
-        return list(Parallel(n_jobs=jobs, backend=name)(delayed(f)(*a) for f, a in tasks))
+    joblib = require("joblib", "experiments", "parallel experiments")
+    calls = [joblib.delayed(f)(*a) for f, a in tasks]
+    return list(joblib.Parallel(n_jobs=jobs, backend=backend)(calls))
 
 
 # --------------------------------------------------------------------------- metrics
@@ -278,7 +251,10 @@ def add_common_args(parser: argparse.ArgumentParser, default_out: str = "results
     parser.add_argument("--quick", action="store_true", help="short runs for CI (< 60 s in all)")
     parser.add_argument("--jobs", type=int, default=1, help="parallel workers (-1: every core)")
     parser.add_argument(
-        "--backend", default="loky", choices=BACKENDS, help="joblib backend (default loky)"
+        "--backend",
+        default="loky",
+        choices=BACKENDS,
+        help="parallel backend (default loky; dask, ray: docs/cluster.md)",
     )
 
 

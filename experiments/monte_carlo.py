@@ -12,10 +12,10 @@ with every method on the default scenario (same trajectory, noise, lag, limits),
 * bound violations: share of runs with any commanded velocity / acceleration / position sample
   over its limit, and the mean count of such samples.
 
-Every (pose, method) pair is one joblib task, so the experiment runs unchanged on a cluster by
-choosing the joblib backend: ``--backend dask`` (with ``DASK_SCHEDULER_ADDRESS`` set to the
-scheduler, or a local cluster) or ``--backend ray`` (with ``RAY_ADDRESS``), see
-:mod:`experiments.common`.
+Every (pose, method) pair is one task, so the experiment runs unchanged on a cluster:
+``--backend dask`` (with ``DASK_SCHEDULER_ADDRESS`` set to the scheduler, or a local cluster) or
+``--backend ray`` (with ``RAY_ADDRESS``, or a local instance), see :mod:`experiments.cluster`
+and ``docs/cluster.md``.
 """
 
 from __future__ import annotations

@@ -1,0 +1,103 @@
+"""Running the experiments' parallel work on a cluster: dask.distributed or Ray, directly.
+
+``joblib.Parallel(backend="dask")`` fails unless the backend was registered first, and both
+joblib cluster backends run the tasks *in the calling process* whenever the cluster has a single
+worker thread or CPU (joblib then takes ``n_jobs = 1`` and goes sequential). So the tasks are
+submitted to the cluster itself, one per call, and gathered in order:
+
+* ``dask``: the current default client if there is one (e.g. one the caller created), else a
+  client of the scheduler at ``$DASK_SCHEDULER_ADDRESS`` (``tcp://host:8786``), else a local
+  cluster of ``jobs`` single-threaded worker processes (every core for ``jobs = -1``), closed
+  afterwards; ``client.submit`` then ``client.gather``;
+* ``ray``: the running Ray instance if there is one, else ``ray.init(address=$RAY_ADDRESS)``
+  (a local instance when unset), shut down afterwards if it was started here; one
+  ``ray.remote`` task per call, then ``ray.get``.
+
+The tasks are pickled to the workers, so the workers need the same ``qpik`` (and this
+repository's ``experiments`` and ``baselines``) importable; see ``docs/cluster.md``. Results do
+not depend on the backend: every task seeds its own generators.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from qpik.errors import MissingDependencyError
+
+Task = tuple[Callable[..., Any], tuple[Any, ...]]
+
+#: pip requirement of each cluster backend (the ``qpik[cluster]`` extra has both)
+REQUIREMENTS = {"dask": "dask[distributed]", "ray": "ray"}
+
+
+def _missing(backend: str, exc: ImportError) -> MissingDependencyError:
+    return MissingDependencyError(
+        f"backend={backend!r} needs {REQUIREMENTS[backend]}: pip install 'qpik[cluster]' "
+        f"(or '{REQUIREMENTS[backend]}'); {exc}"
+    )
+
+
+def call(f: Callable[..., Any], args: tuple[Any, ...]) -> Any:
+    """``f(*args)``: one task, as the workers run it."""
+    return f(*args)
+
+
+def _on_dask(tasks: Sequence[Task], jobs: int) -> list[Any]:
+    try:
+        from dask.distributed import Client, LocalCluster, default_client
+    except ImportError as exc:
+        raise _missing("dask", exc) from exc
+
+    def gather(client: Any) -> list[Any]:
+        futures = [client.submit(call, f, args, pure=False) for f, args in tasks]
+        return list(client.gather(futures))
+
+    try:
+        return gather(default_client())
+    except ValueError:  # no client yet
+        pass
+    address = os.environ.get("DASK_SCHEDULER_ADDRESS")
+    if address:
+        with Client(address) as client:
+            return gather(client)
+    workers = None if jobs < 1 else jobs
+    with (
+        LocalCluster(n_workers=workers, threads_per_worker=1, processes=True) as cluster,
+        Client(cluster) as client,
+    ):
+        return gather(client)
+
+
+def _on_ray(tasks: Sequence[Task], jobs: int) -> list[Any]:
+    del jobs  # a Ray instance schedules over its own CPUs
+    try:
+        import ray
+    except ImportError as exc:
+        raise _missing("ray", exc) from exc
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=os.environ.get("RAY_ADDRESS"))
+    try:
+        remote = ray.remote(call)
+        return list(ray.get([remote.remote(f, args) for f, args in tasks]))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+#: ``(tasks, jobs) -> results`` by backend name
+CLUSTERS: dict[str, Callable[[Sequence[Task], int], list[Any]]] = {
+    "dask": _on_dask,
+    "ray": _on_ray,
+}
+
+
+def run_on_cluster(backend: str, tasks: Sequence[Task], jobs: int) -> list[Any]:
+    """``[f(*args) for f, args in tasks]`` on the ``backend`` cluster (module doc), in order.
+
+    ``jobs`` [1] (``-1`` every core) sizes a local dask cluster; an existing cluster keeps its
+    size.
+    """
+    return CLUSTERS[backend](tasks, jobs)
