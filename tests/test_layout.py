@@ -57,3 +57,26 @@ def test_only_the_cli_layer_imports_baselines_or_experiments() -> None:
         and _imported_top_levels(p) & {"baselines", "experiments"}
     ]
     assert offenders == []
+
+
+def _run_without(module: str, statement: str) -> subprocess.CompletedProcess[str]:
+    """Run ``statement`` in a fresh interpreter where ``import module`` fails."""
+    code = f"import sys; sys.modules[{module!r}] = None\n{statement}"
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+
+
+def test_experiments_without_matplotlib_name_the_plots_extra() -> None:
+    out = _run_without("matplotlib", "import experiments.common")
+    assert out.returncode != 0
+    assert "MissingDependencyError" in out.stderr and "qpik[plots]" in out.stderr
+
+
+def test_run_progress_without_tqdm_is_a_no_op() -> None:
+    statement = (
+        "from qpik.commands.progress import NoProgress, progress_bar\n"
+        "bar = progress_bar(desc='x', disable=False)\n"
+        "assert isinstance(bar, NoProgress)\n"
+        "with bar as b:\n    b.update(1)\n"
+    )
+    out = _run_without("tqdm", statement)
+    assert out.returncode == 0, out.stderr

@@ -53,7 +53,7 @@ def _add(parser: argparse.ArgumentParser) -> None:
         "--backend",
         default="loky",
         metavar="NAME",
-        help="joblib backend: loky (default), threading, multiprocessing, sequential, dask, ray",
+        help="parallel backend: loky (default), threading, multiprocessing, sequential, dask, ray",
     )
     parser.add_argument(
         "--only",

@@ -26,7 +26,7 @@ RESULTS_KEYS: dict[str, str] = {
     "meta.qpik_version": "qpik version.",
     "meta.quick": "True for `--quick` (CI) runs: shorter tracking, fewer repetitions and poses.",
     "meta.jobs": "Parallel workers (`--jobs`).",
-    "meta.backend": "joblib backend (`--backend`).",
+    "meta.backend": "Parallel backend (`--backend`; dask and ray: docs/cluster.md).",
     "meta.started": "UTC start time, ISO 8601.",
     "meta.wall_time_s": "Wall time of the whole run [s].",
     "meta.python": "Python version.",
