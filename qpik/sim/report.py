@@ -264,10 +264,11 @@ def readme_section(results: Mapping[str, Any]) -> str:
             "",
         ]
     lines += [
-        "Every experiment uses joblib: `qpik reproduce --jobs N --backend NAME` (or "
+        "`qpik reproduce --jobs N --backend NAME` (or "
         "`python -m experiments.monte_carlo --n 1000 --backend dask`) runs the same code on "
         "local processes (`loky`, default), threads, or a cluster: `dask` (set "
-        "`DASK_SCHEDULER_ADDRESS`, needs `dask[distributed]`) or `ray` (set `RAY_ADDRESS`).",
+        "`DASK_SCHEDULER_ADDRESS`) or `ray` (set `RAY_ADDRESS`), both in `qpik[cluster]`; "
+        "see [docs/cluster.md](docs/cluster.md).",
         "",
     ]
     if "claims" in results:
