@@ -40,7 +40,9 @@ teleported arm. :class:`DivergenceGuard` compares those counters (and checks the
 joints' state for non-finite values) after every control step and raises
 :class:`~qpik.errors.SimulationDivergedError` naming the joint and the simulated time.
 While it steps, MuJoCo's warning text is captured instead of being printed and written to
-``MUJOCO_LOG.TXT`` in the working directory (:func:`captured_warnings`).
+``MUJOCO_LOG.TXT`` in the working directory (:func:`captured_warnings`). MuJoCo's warning
+handler is process-wide: plants stepping at once in several threads share it, and then the text
+may land in another plant's list; the counters, which decide, are per ``mjData``.
 """
 
 from __future__ import annotations
