@@ -144,13 +144,17 @@ class DivergenceGuard:
         """Raise if ``data`` diverged in the control step ``[t0, t0 + dt]`` [s]; ``before`` the
         :meth:`counts` at ``t0``."""
         after = self.counts(data)
-        dof = None
-        for k, b, a in zip(self._kinds, before, after, strict=True):
+        m, c = self._model, self._chain
+        jnt = None
+        for name, k, b, a in zip(BAD_STATE, self._kinds, before, after, strict=True):
             if a > b:
-                dof = int(data.warning[k].lastinfo)
+                i = int(data.warning[k].lastinfo)  # a qpos address for BADQPOS, else a dof
+                if name == "mjWARN_BADQPOS":
+                    jnt = int(np.searchsorted(m.jnt_qposadr, i, side="right")) - 1
+                else:
+                    jnt = int(m.dof_jntid[i])
                 break
-        c = self._chain
-        if dof is None:
+        if jnt is None:
             bad = ~(
                 np.isfinite(data.qpos[c.qpos])
                 & np.isfinite(data.qvel[c.dof])
@@ -158,8 +162,8 @@ class DivergenceGuard:
             )
             if not bad.any():
                 return
-            dof = int(c.dof[int(np.argmax(bad))])
-        joint = self._model.joint(int(self._model.dof_jntid[dof])).name if dof >= 0 else "?"
+            jnt = int(c.jnt[int(np.argmax(bad))])
+        joint = m.joint(jnt).name or f"joint #{jnt}"
         detail = self.messages[-1] if self.messages else "non-finite state"
         raise SimulationDivergedError(
             f"the MuJoCo simulation diverged at joint {joint!r} between t = {t0:.4f} s and "
