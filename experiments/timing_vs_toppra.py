@@ -36,7 +36,7 @@ from scipy.interpolate import CubicSpline
 from qpik.cold_start import plan_transition
 from qpik.motion.timing import PathTiming, time_optimal
 from qpik.robots import DHChain, panda, paper_arm
-from qpik.scenario import ColdStartConfig
+from qpik.sim.scenario import ColdStartConfig
 
 from .common import exit_main, markdown_table, save_figure
 from .panda_limits import MC_MARGIN, READY, WORKSPACE_TRAJECTORY
