@@ -1,7 +1,12 @@
 """Input validators shared by the whole package.
 
 Each validator raises :class:`~qpik.errors.InvalidInputError` naming the argument, the offending
-value and what is valid, and returns a clean ``float64`` array.
+value and what is valid, and returns a clean ``float64`` array (or ``float``).
+
+What counts as a real number: Python ``int`` and ``float``, numpy integer and floating scalars,
+and arrays (or nested lists/tuples) of them. Rejected, never converted: ``bool`` (``True`` is not
+1 s), strings (``"0.001"``), complex numbers (no silent loss of the imaginary part), ``None``
+and object arrays. Every message is one line.
 """
 
 from __future__ import annotations
@@ -12,46 +17,93 @@ import numpy as np
 
 from .errors import InvalidInputError
 
+#: dtype kinds accepted as real numbers: signed/unsigned integers and floats
+_REAL_KINDS = frozenset("iuf")
+_KIND_NAMES = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes"}
 
-def _short(x: object) -> str:
-    text = (
-        np.array2string(np.asarray(x), precision=4, threshold=12) if _is_arraylike(x) else repr(x)
-    )
+
+def short_repr(x: object) -> str:
+    """A one-line, at most 200-character rendering of ``x`` for error messages."""
+    if isinstance(x, np.ndarray):
+        text = np.array2string(x, precision=4, threshold=12, separator=", ")
+    elif isinstance(x, (np.integer, np.floating)):
+        text = repr(x.item())  # 9.0, not np.float64(9.0)
+    else:
+        text = repr(x)
+    text = " ".join(text.split())
     return text if len(text) < 200 else text[:197] + "..."
 
 
-def _is_arraylike(x: object) -> bool:
-    return isinstance(x, (np.ndarray, list, tuple))
+def _has_bool(x: object) -> bool:
+    """True if ``x`` is a bool or a (nested) list/tuple holding one."""
+    if isinstance(x, (bool, np.bool_)):
+        return True
+    if isinstance(x, (list, tuple)):
+        return any(_has_bool(e) for e in x)
+    return False
+
+
+def as_real_array(name: str, x: object, what: str = "a numeric array") -> np.ndarray:
+    """``x`` as a ``float64`` array of real numbers (any shape), or raise naming ``name``.
+
+    Integers are accepted and converted; booleans, strings, complex numbers, ``None`` and object
+    arrays are rejected (see module docstring). A ``float64`` array is returned as is (no copy).
+    """
+    if isinstance(x, np.ndarray) and x.dtype == np.float64:
+        return x
+    if isinstance(x, (str, bytes)) or _has_bool(x):
+        raise InvalidInputError(
+            f"{name} must be {what} (not a bool or a string), got {short_repr(x)}"
+        )
+    try:
+        raw = np.asarray(x)
+    except (TypeError, ValueError) as exc:  # ragged nesting
+        raise InvalidInputError(f"{name} must be {what}, got {short_repr(x)}") from exc
+    if raw.dtype.kind not in _REAL_KINDS:
+        kind = _KIND_NAMES.get(raw.dtype.kind, f"{raw.dtype} values")
+        raise InvalidInputError(
+            f"{name} must be {what} of real numbers, got {kind}: {short_repr(x)}"
+        )
+    return raw.astype(np.float64, copy=False)
 
 
 def check_vector(
     name: str, x: object, size: int | None = None, *, finite: bool = True
 ) -> np.ndarray:
     """Return ``x`` as a 1-D float array of length ``size``, or raise naming ``name``."""
-    try:
-        arr = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be a numeric array, got {_short(x)}") from exc
+    arr = as_real_array(name, x)
     if arr.ndim != 1 or (size is not None and arr.shape[0] != size):
         want = f"shape ({size},)" if size is not None else "a 1-D array"
         raise InvalidInputError(f"{name} must have {want}, got shape {arr.shape}")
     if finite and not np.all(np.isfinite(arr)):
-        raise InvalidInputError(f"{name} must be finite (no NaN or inf), got {_short(arr)}")
+        raise InvalidInputError(f"{name} must be finite (no NaN or inf), got {short_repr(arr)}")
     return arr
 
 
 def check_matrix(name: str, x: object, shape: tuple[int | None, int | None]) -> np.ndarray:
     """Return ``x`` as a finite 2-D float array of ``shape`` (``None`` = any), or raise."""
-    try:
-        arr = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be a numeric matrix, got {_short(x)}") from exc
+    arr = as_real_array(name, x, "a numeric matrix")
     ok = arr.ndim == 2 and all(s is None or s == a for s, a in zip(shape, arr.shape, strict=False))
     if not ok:
         raise InvalidInputError(f"{name} must have shape {shape}, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise InvalidInputError(f"{name} must be finite (no NaN or inf), got {_short(arr)}")
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise InvalidInputError(
+            f"{name} must be finite (no NaN or inf); entry [{bad[0]}, {bad[1]}] is "
+            f"{float(arr[tuple(bad)])!r}: {short_repr(arr)}"
+        )
     return arr
+
+
+def check_real_scalar(name: str, x: object) -> float:
+    """``x`` as a Python float if it is a real number (int or float, not bool), else raise."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+        if isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in _REAL_KINDS:
+            return float(x)
+        raise InvalidInputError(
+            f"{name} must be a number (not a bool or a string), got {short_repr(x)}"
+        )
+    return float(x)
 
 
 def check_scalar(
@@ -63,10 +115,7 @@ def check_scalar(
     low_open: bool = False,
 ) -> float:
     """Return ``x`` as a finite float in ``[low, high]`` (``(low, high]`` if ``low_open``)."""
-    try:
-        val = float(x)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be a number, got {_short(x)}") from exc
+    val = check_real_scalar(name, x)
     bad_low = val <= low if low_open else val < low
     if not math.isfinite(val) or bad_low or val > high:
         lb = "(" if low_open else "["

@@ -2,39 +2,81 @@
 
 Every field is in SI units. Validation errors are raised as :class:`~qpik.errors.ConfigError`
 naming the field, the offending value and what is valid; unknown keys list the valid keys.
+Types are strict (:class:`StrictModel`): no bool or string is taken for a number or a flag.
 """
 
 from __future__ import annotations
 
-import math
+import stat
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 import tomllib
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
-from .errors import ConfigError
-from .robots.limits import JointLimits
+from ._validation import short_repr
+from .errors import ConfigError, LimitsError
+from .robots.limits import JointLimits, limit_array, valid_range
+
+#: valid control period ``dt`` [s]: 10 µs to 1 s (see :mod:`qpik.robots.limits` for why the
+#: limits and ``dt`` are bounded)
+DT_RANGE = (1e-5, 1.0)
 
 LimitValue = float | list[float]
 
 
-def _finite(name: str, value: float) -> float:
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+def _plain(value: Any) -> Any:
+    """numpy scalars and arrays as Python numbers and lists (bools stay bools, and fail)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
     return value
 
 
-class LimitsOverride(BaseModel):
-    """Override some of a robot's joint limits (scalars apply to every joint).
+class StrictModel(BaseModel):
+    """Base of every configuration table: strict types, unknown keys rejected, frozen.
 
-    ``q_min``/``q_max`` [rad], ``v_max`` [rad/s] > 0, ``a_max`` [rad/s²] > 0,
-    ``j_max`` [rad/s³] > 0. Omitted fields keep the robot's own values.
+    Strict means no coercion: a bool is not a number (``dt = true`` is an error, not 1 s), a
+    string is not a number or a flag (``"0.001"``, ``use_jerk = "off"``), a float is not an
+    integer (``seed = 1.0``). One conversion is allowed on purpose: an integer where a float
+    is meant (TOML writes ``1`` for ``1.0``). Floats must be finite unless a field says
+    otherwise. numpy scalars and arrays are taken as the Python numbers and lists they hold.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _numpy_to_python(cls, data: Any) -> Any:
+        if isinstance(data, Mapping):
+            return {k: _plain(v) for k, v in data.items()}
+        return data
+
+
+def as_tuple(value: Any) -> Any:
+    """A list (a TOML array) as a tuple, for fixed-length fields; anything else unchanged."""
+    return tuple(value) if isinstance(value, list) else value
+
+
+class LimitsOverride(StrictModel):
+    """Override some of a robot's joint limits (scalars apply to every joint).
+
+    ``q_min``/``q_max`` [rad], ``v_max`` [rad/s], ``a_max`` [rad/s²], ``j_max`` [rad/s³], each
+    in the range of :mod:`qpik.robots.limits` (checked here, entry by entry, and again against
+    the robot's joint count when applied). Omitted fields keep the robot's own values.
+    """
+
+    model_config = ConfigDict(allow_inf_nan=True)  # q_min = -inf, q_max = +inf: continuous
 
     q_min: LimitValue | None = None
     q_max: LimitValue | None = None
@@ -42,38 +84,42 @@ class LimitsOverride(BaseModel):
     a_max: LimitValue | None = None
     j_max: LimitValue | None = None
 
-    @field_validator("v_max", "a_max", "j_max")
+    @field_validator("q_min", "q_max", "v_max", "a_max", "j_max", mode="before")
     @classmethod
-    def _positive(cls, value: LimitValue | None) -> LimitValue | None:
+    def _in_range(cls, value: Any, info: Any) -> Any:
         if value is None:
             return value
-        vals = np.atleast_1d(np.asarray(value, dtype=float))
-        if not np.all(np.isfinite(vals)) or np.any(vals <= 0):
-            raise ValueError(f"must be finite and > 0, got {value!r}")
-        return value
+        if isinstance(value, (list, tuple)):  # per joint: the message names the joint
+            return limit_array(info.field_name, list(value)).tolist()
+        try:
+            return float(limit_array(info.field_name, value)[0])
+        except LimitsError:
+            raise ValueError(f"must be {valid_range(info.field_name)}") from None
 
-    @field_validator("q_min", "q_max")
-    @classmethod
-    def _not_nan(cls, value: LimitValue | None) -> LimitValue | None:
-        if value is not None and np.any(np.isnan(np.asarray(value, dtype=float))):
-            raise ValueError(f"must not be NaN, got {value!r}")
-        return value
+    def apply(self, limits: JointLimits, *, where: str = "controller.limits") -> JointLimits:
+        """``limits`` with these overrides, validated for the robot's ``n``.
 
-    def apply(self, limits: JointLimits) -> JointLimits:
-        """``limits`` with these overrides, validated for the robot's ``n``."""
-        return limits.with_overrides(**self.model_dump())
+        Raises
+        ------
+        LimitsError
+            Naming ``where`` (the table of the overrides), the limit, the joint and the value.
+        """
+        try:
+            return limits.with_overrides(**self.model_dump())
+        except LimitsError as exc:
+            raise LimitsError(f"{where}: {exc}") from None
 
 
-class ControllerConfig(BaseModel):
+class ControllerConfig(StrictModel):
     """Configuration of :class:`~qpik.controller.QPController` / ``DLSController``.
 
     Attributes
     ----------
     damping : float
-        DLS damping ``λ`` [m] (units of ``J``), ``>= 0``. Weight of ``½λ²‖v − z‖²``.
+        DLS damping ``λ`` [m] (units of ``J``), in ``[0, 1e3]``. Weight of ``½λ²‖v − z‖²``.
     nullspace_gain : float
-        ``k`` in ``z = k ∇w(q)`` [rad/s per m³ of manipulability gradient], ``>= 0``. Used when
-        ``step`` gets no ``z``.
+        ``k`` in ``z = k ∇w(q)`` [rad/s per m³ of manipulability gradient], in ``[0, 1e6]``.
+        Used when ``step`` gets no ``z``.
     solver : str
         QP solver name (see :func:`qpik.available_solvers`), e.g. ``"daqp"``, ``"proxqp"``,
         ``"osqp"``, ``"quadprog"``, ``"clarabel"``, ``"piqp"``.
@@ -81,43 +127,36 @@ class ControllerConfig(BaseModel):
         ``weighted``: ``½‖Jv − u‖² + ½λ²‖v − z‖²`` (exact twin of ``dls_step``); ``strict``:
         task first, then the secondary objective without degrading the task.
     dt : float
-        Control period [s], ``> 0``.
+        Control period [s], in ``[1e-5, 1]`` (:data:`DT_RANGE`).
     use_jerk : bool
         Apply the robot's jerk limit in the joint box (best effort, see :mod:`qpik.bounds`).
     fast_path : bool
         Use a persistent, warm-started solver workspace where qpik has one (daqp, proxqp, osqp);
         otherwise go through ``qpsolvers.solve_problem`` every step.
     strict_regularization : float
-        Stage-1 regularisation ``ε`` [m] of the strict form (``½ε²‖v‖²``), ``>= 0``.
+        Stage-1 regularisation ``ε`` [m] of the strict form (``½ε²‖v‖²``), in ``[0, 1e3]``.
     scale_weight : float
         Weight ``μ`` [1] of ``½ μ ‖u_s‖² (1 − s)²`` in the task-scaling stage (relative to the
-        squared norm of the scalable command), ``> 0``. At saturation the achieved task velocity
-        misses the commanded direction by about ``μ ‖u_s‖`` [m/s]: small values make ``s`` drop to
-        what the box allows instead of bending the direction.
+        squared norm of the scalable command), in ``(0, 1e3]``. At saturation the achieved task
+        velocity misses the commanded direction by about ``μ ‖u_s‖`` [m/s]: small values make
+        ``s`` drop to what the box allows instead of bending the direction.
     limits : LimitsOverride, optional
         Overrides of the robot's joint limits.
     solver_options : dict
         Extra keyword arguments for the solver (override qpik's accuracy settings).
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    damping: float = Field(0.01, ge=0.0)  # [m]
-    nullspace_gain: float = Field(0.0, ge=0.0)  # [rad/s / (m³/rad)]
+    damping: float = Field(0.01, ge=0.0, le=1e3)  # [m]
+    nullspace_gain: float = Field(0.0, ge=0.0, le=1e6)  # [rad/s / (m³/rad)]
     solver: str = "daqp"
     priority: Literal["weighted", "strict"] = "weighted"
-    dt: float = Field(1e-3, gt=0.0, le=1.0)  # [s]
+    dt: float = Field(1e-3, ge=DT_RANGE[0], le=DT_RANGE[1])  # [s]
     use_jerk: bool = False
     fast_path: bool = True
-    strict_regularization: float = Field(1e-5, ge=0.0)  # [m]
-    scale_weight: float = Field(1e-5, gt=0.0)  # [1]
+    strict_regularization: float = Field(1e-5, ge=0.0, le=1e3)  # [m]
+    scale_weight: float = Field(1e-5, gt=0.0, le=1e3)  # [1]
     limits: LimitsOverride | None = None
     solver_options: dict[str, Any] = Field(default_factory=dict)
-
-    @field_validator("damping", "nullspace_gain", "dt", "strict_regularization", "scale_weight")
-    @classmethod
-    def _is_finite(cls, value: float, info: Any) -> float:
-        return _finite(info.field_name, value)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, where: str = "controller") -> ControllerConfig:
@@ -136,15 +175,49 @@ class ControllerConfig(BaseModel):
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file, raising :class:`ConfigError` with the file and line on a syntax error."""
+    """Read a TOML file (UTF-8, as TOML requires).
+
+    Raises
+    ------
+    ConfigError
+        One line: the file does not exist, is not a regular file (a directory, a device such
+        as ``/dev/null``, ...), cannot be read, is not UTF-8, or is malformed (with the line).
+    """
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"config file {str(p)!r} does not exist")
+    try:
+        mode = p.stat().st_mode
+    except FileNotFoundError:
+        raise ConfigError(f"config file {str(p)!r} does not exist") from None
+    except OSError as exc:
+        raise ConfigError(f"config file {str(p)!r} cannot be read: {exc.strerror}") from None
+    if not stat.S_ISREG(mode):
+        raise ConfigError(
+            f"config file {str(p)!r} is {_file_kind(mode)}, not a regular file (give a TOML file)"
+        )
     try:
         with p.open("rb") as fh:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: malformed TOML: {exc}") from exc
+        raise ConfigError(f"{p}: malformed TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{p}: not UTF-8 text (TOML files are UTF-8): byte {exc.object[exc.start]:#04x} at "
+            f"offset {exc.start} cannot be decoded"
+        ) from None
+    except OSError as exc:
+        raise ConfigError(f"config file {str(p)!r} cannot be read: {exc.strerror}") from None
+
+
+def _file_kind(mode: int) -> str:
+    """What a non-regular file is, from its ``st_mode``."""
+    kinds = (
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISFIFO, "a named pipe"),
+        (stat.S_ISSOCK, "a socket"),
+    )
+    return next((text for test, text in kinds if test(mode)), "not a regular file")
 
 
 def validate_model(model: type[BaseModel], data: Any, where: str) -> Any:
@@ -157,6 +230,45 @@ def validate_model(model: type[BaseModel], data: Any, where: str) -> Any:
         raise ConfigError(_format_errors(model, exc, where)) from None
 
 
+#: messages of pydantic's strict type errors, in the words of a TOML file
+_TYPE_MESSAGES = {
+    "float_type": "must be a number (an integer or a float, not a bool or a string)",
+    "int_type": "must be an integer (not a bool, a float or a string)",
+    "bool_type": "must be true or false (a boolean, not a string or a number)",
+    "string_type": "must be a string",
+    "finite_number": "must be finite (no NaN or inf)",
+    "list_type": "must be an array",
+    "tuple_type": "must be an array",
+    "dict_type": "must be a table",
+    "model_type": "must be a table",
+}
+
+
+def _sub_model(model: Any, key: Any) -> Any:
+    """The model class of field ``key`` of ``model`` (``None`` if it is not a model)."""
+    field = model.model_fields.get(key) if hasattr(model, "model_fields") else None
+    ann = getattr(field, "annotation", None)
+    return next((a for a in getattr(ann, "__args__", (ann,)) if hasattr(a, "model_fields")), None)
+
+
+def _field_range(model: Any, loc: tuple[Any, ...]) -> str:
+    """The ``Field(ge=..., le=...)`` range of the field at ``loc``, e.g. ``"[0, 1000]"``."""
+    for key in loc[:-1]:
+        model = _sub_model(model, key)
+    field = model.model_fields.get(loc[-1]) if hasattr(model, "model_fields") else None
+    if field is None:
+        return ""
+    lo, hi = "(-inf", "inf)"
+    for m in field.metadata:
+        for attr, text in (("ge", "[{:g}"), ("gt", "({:g}")):
+            if getattr(m, attr, None) is not None:
+                lo = text.format(getattr(m, attr))
+        for attr, text in (("le", "{:g}]"), ("lt", "{:g})")):
+            if getattr(m, attr, None) is not None:
+                hi = text.format(getattr(m, attr))
+    return "" if (lo, hi) == ("(-inf", "inf)") else f"{lo}, {hi}"
+
+
 def _format_errors(model: type[BaseModel], exc: ValidationError, where: str) -> str:
     parts = []
     for err in exc.errors():
@@ -164,15 +276,13 @@ def _format_errors(model: type[BaseModel], exc: ValidationError, where: str) -> 
         if err["type"] == "extra_forbidden":
             sub: Any = model
             for key in err["loc"][:-1]:
-                field = sub.model_fields.get(key) if hasattr(sub, "model_fields") else None
-                ann = getattr(field, "annotation", None)
-                sub = next(
-                    (a for a in getattr(ann, "__args__", (ann,)) if hasattr(a, "model_fields")),
-                    None,
-                )
+                sub = _sub_model(sub, key)
             valid = sorted(sub.model_fields) if sub is not None else []
             parts.append(f"{loc}: unknown key; valid keys are {valid}")
-        else:
-            msg = err["msg"].removeprefix("Value error, ")
-            parts.append(f"{loc}={err.get('input')!r}: {msg}")
-    return "; ".join(parts)
+            continue
+        msg = _TYPE_MESSAGES.get(err["type"], err["msg"].removeprefix("Value error, "))
+        valid = _field_range(model, err["loc"]) if err["loc"] else ""
+        if valid and valid not in msg:
+            msg += f" (valid: {valid})"
+        parts.append(f"{loc}={short_repr(err.get('input'))}: {msg}")
+    return " ".join("; ".join(parts).split())

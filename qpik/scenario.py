@@ -15,6 +15,8 @@ Tables (every number in SI units; the packaged default is ``qpik/data/default.to
 
 Validation happens before anything runs; every failure is a :class:`~qpik.errors.ConfigError`
 naming the field, the value and what is valid, so a run never crashes half-way on bad input.
+Types are strict (:class:`~qpik.config.StrictModel`): every number finite, no bool or string
+taken for a number or a flag, an integer accepted where a float is meant.
 """
 
 from __future__ import annotations
@@ -23,27 +25,22 @@ import math
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BeforeValidator, Field, field_validator
 
-from .config import ControllerConfig, load_toml, validate_model
-from .errors import ConfigError, QPIKError
+from .config import ControllerConfig, StrictModel, as_tuple, load_toml, validate_model
+from .errors import ConfigError, LimitsError, QPIKError
 from .robots import DHChain, from_table
 from .trajectory import Ellipse, Segment, Trajectory
 
-Vec3 = tuple[float, float, float]
-_FROZEN = ConfigDict(extra="forbid", frozen=True)
+Vec3 = Annotated[tuple[float, float, float], BeforeValidator(as_tuple)]
+Vec2 = Annotated[tuple[float, float], BeforeValidator(as_tuple)]
+Vector = Annotated[list[float], BeforeValidator(lambda v: list(v) if isinstance(v, tuple) else v)]
 
 
-def _finite_all(name: str, value: Any) -> Any:
-    if value is not None and not np.all(np.isfinite(np.asarray(value, dtype=float))):
-        raise ValueError(f"{name} must be finite (no NaN or inf), got {value!r}")
-    return value
-
-
-class TrajectoryConfig(BaseModel):
+class TrajectoryConfig(StrictModel):
     """The reference to track.
 
     ``kind = "ellipse"``: the paper's ellipse through ``start`` with ``semi_axes`` along
@@ -52,22 +49,15 @@ class TrajectoryConfig(BaseModel):
     ``segment_duration`` [s], then at rest.
     """
 
-    model_config = _FROZEN
-
     kind: Literal["ellipse", "segment"] = "ellipse"
     start: Vec3 = (0.070, 0.030, 0.060)  # [m]
-    semi_axes: tuple[float, float] = (0.020, 0.010)  # [m]
+    semi_axes: Vec2 = (0.020, 0.010)  # [m]
     major_axis: Vec3 = (1.0, 0.0, 0.0)  # [1]
     minor_axis: Vec3 = (0.0, 1.0, 0.0)  # [1]
     period: float = Field(5.0, gt=0.0)  # [s]
     phase: float = 0.0  # [rad]
     end: Vec3 | None = None  # [m]
     segment_duration: float = Field(2.0, gt=0.0)  # [s]
-
-    @field_validator("start", "semi_axes", "major_axis", "minor_axis", "period", "phase", "end")
-    @classmethod
-    def _finite(cls, value: Any, info: Any) -> Any:
-        return _finite_all(info.field_name, value)
 
     def build(self) -> Trajectory:
         """The trajectory object (errors re-raised as ConfigError naming ``trajectory``)."""
@@ -94,10 +84,8 @@ class TrajectoryConfig(BaseModel):
         return self.period if self.kind == "ellipse" else self.segment_duration
 
 
-class PlantConfig(BaseModel):
+class PlantConfig(StrictModel):
     """The simulated arm (DESIGN.md §7) and the feedback estimator."""
-
-    model_config = _FROZEN
 
     kind: Literal["kinematic", "mujoco"] = "kinematic"
     lag: float = Field(0.005, ge=0.0)  # T_d [s]
@@ -110,34 +98,20 @@ class PlantConfig(BaseModel):
     gravity: bool = True
     gravity_compensation: bool = True  # MuJoCo gravcomp on every body
 
-    @field_validator("lag", "noise_std", "estimator_time_constant")
-    @classmethod
-    def _finite(cls, value: float, info: Any) -> float:
-        return _finite_all(info.field_name, value)
 
-
-class TrackingConfig(BaseModel):
+class TrackingConfig(StrictModel):
     """Tracking phase: ``u = ẋ_d + K (x_d − x̂)`` on the time-warped trajectory."""
-
-    model_config = _FROZEN
 
     duration: float = Field(3.0, gt=0.0)  # [s] of tracking after the handover
     gain: float = Field(50.0, ge=0.0)  # K [1/s]
     ramp_time: float = Field(0.5, ge=0.0)  # [s] ramp-in of the trajectory clock
 
-    @field_validator("duration", "gain", "ramp_time")
-    @classmethod
-    def _finite(cls, value: float, info: Any) -> float:
-        return _finite_all(info.field_name, value)
 
-
-class ColdStartConfig(BaseModel):
+class ColdStartConfig(StrictModel):
     """Cold start (DESIGN.md §6). See :mod:`qpik.cold_start` for the meaning of each field."""
 
-    model_config = _FROZEN
-
     mode: Literal["motion", "static"] = "motion"
-    q_home: list[float] | None = None  # [rad]; None: 0.5 rad on every joint
+    q_home: Vector | None = None  # [rad]; None: 0.5 rad on every joint
     tolerance: float = Field(1e-4, gt=0.0)  # ε [m]
     max_iterations: int = Field(20, ge=1)  # static mode hard cap
     static_damping: float = Field(0.01, ge=0.0)  # λ of the static iterations [m]
@@ -150,39 +124,16 @@ class ColdStartConfig(BaseModel):
     handover: Literal["smooth", "linear"] = "smooth"
     blend_time: float = Field(0.05, ge=0.0)  # [s] of the λ, k interpolation at the handover
 
-    @field_validator("q_home")
-    @classmethod
-    def _home_finite(cls, value: list[float] | None) -> list[float] | None:
-        return _finite_all("q_home", value)
 
-    @field_validator(
-        "tolerance",
-        "static_damping",
-        "static_nullspace_gain",
-        "damping",
-        "nullspace_gain",
-        "scale_weight",
-        "time_cap",
-        "blend_time",
-    )
-    @classmethod
-    def _finite(cls, value: float, info: Any) -> float:
-        return _finite_all(info.field_name, value)
-
-
-class MetricsConfig(BaseModel):
+class MetricsConfig(StrictModel):
     """Parameters of the metrics (DESIGN.md §8)."""
 
-    model_config = _FROZEN
-
-    sync_tolerance: float = Field(1e-4, gt=0.0)  # [m]
+    sync_tolerance: float = Field(1e-4, gt=0.0, le=1.0)  # [m]
     window_skip: float = Field(0.5, ge=0.0)  # [s] after the handover
 
 
-class Scenario(BaseModel):
+class Scenario(StrictModel):
     """A whole run: method, robot, controller, trajectory, plant, cold start, seed."""
-
-    model_config = _FROZEN
 
     method: str = "qpik"
     seed: int = Field(0, ge=0)
@@ -250,14 +201,19 @@ class Scenario(BaseModel):
         if bad.size:
             i = int(bad[0])
             raise ConfigError(
-                f"cold_start.q_home[{i}]={q[i]!r} rad is outside the joint range "
-                f"[{lim.q_min[i]!r}, {lim.q_max[i]!r}] rad"
+                f"cold_start.q_home[{i}]={float(q[i])!r} rad is outside the joint range "
+                f"[{float(lim.q_min[i])!r}, {float(lim.q_max[i])!r}] rad"
             )
         return q
 
     def check(self) -> None:
         """Cross-field checks that need the robot: reach of the trajectory, ``q_home``."""
         robot = self.build_robot()
+        if self.controller.limits is not None:
+            try:
+                self.controller.limits.apply(robot.limits)
+            except LimitsError as exc:
+                raise ConfigError(str(exc)) from None
         self.home(robot)
         traj = self.trajectory.build()
         reach = chain_reach(robot)

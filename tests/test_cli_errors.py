@@ -39,7 +39,7 @@ BAD_CONFIGS = {
         "[tracking]\nduration = -1.0\n",
         ["tracking.duration=-1.0", "greater than 0"],
     ),
-    "nan_gain": ("[tracking]\ngain = nan\n", ["tracking.gain=nan", "greater than or equal to 0"]),
+    "nan_gain": ("[tracking]\ngain = nan\n", ["tracking.gain=nan", "must be finite", "[0, inf)"]),
     "unknown_solver": (
         '[controller]\nsolver = "gurobi"\n',
         ["'gurobi' is not installed", "installed solvers", "daqp"],

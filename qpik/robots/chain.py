@@ -43,11 +43,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validation import check_vector
+from .._validation import as_real_array, check_vector, short_repr
 from ..errors import InvalidInputError
 from .limits import JointLimits
 
 CONVENTIONS = ("standard", "modified")
+MAX_LENGTH = 100.0  # [m], largest |d|, |a| of a DH row and largest base/tool translation
+MAX_ANGLE = 1e3  # [rad], largest |alpha|, |offset| of a DH row
 
 
 @dataclass(frozen=True)
@@ -77,17 +79,57 @@ def _trans(x: float, y: float, z: float) -> np.ndarray:
 
 
 def _check_transform(name: str, t: object) -> np.ndarray:
-    arr = np.asarray(t, dtype=float)
+    """A rigid 4x4 transform with a translation of at most :data:`MAX_LENGTH`, or raise."""
+    arr = as_real_array(name, t, "a 4x4 homogeneous transform")
     if arr.shape != (4, 4) or not np.all(np.isfinite(arr)):
-        raise InvalidInputError(f"{name} must be a finite 4x4 homogeneous transform")
+        raise InvalidInputError(
+            f"{name} must be a finite 4x4 homogeneous transform, got shape {arr.shape}: "
+            f"{short_repr(arr)}"
+        )
     r = arr[:3, :3]
     rigid = np.allclose(r @ r.T, np.eye(3), atol=1e-9) and np.linalg.det(r) > 0.0
     if not rigid or not np.allclose(arr[3], [0, 0, 0, 1]):
         raise InvalidInputError(
             f"{name} must be a rigid transform (rotation block orthonormal with det +1, last row "
-            f"0 0 0 1), got\n{arr}"
+            f"0 0 0 1), got {short_repr(arr)}"
         )
-    return arr
+    if np.max(np.abs(arr[:3, 3])) > MAX_LENGTH:
+        raise InvalidInputError(
+            f"{name} translation must be within {MAX_LENGTH:g} m on each axis, got "
+            f"{short_repr(arr[:3, 3])} m"
+        )
+    return arr.copy()
+
+
+def _check_row(i: int, row: DHRow | Sequence[float]) -> DHRow:
+    """DH row ``i`` as floats: lengths within :data:`MAX_LENGTH`, angles within
+    :data:`MAX_ANGLE`, or an error naming the row, the entry and the valid range."""
+    if isinstance(row, DHRow):
+        vals: list[object] = [row.d, row.a, row.alpha, row.offset]
+    else:
+        vals = list(row)
+        if len(vals) not in (3, 4):
+            raise InvalidInputError(
+                f"DH row {i} must be (d, a, alpha[, offset]), got {len(vals)} values: {vals!r}"
+            )
+        vals += [0.0] * (4 - len(vals))
+    arr = as_real_array(f"DH row {i}", vals, "numeric: (d, a, alpha[, offset])")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"DH row {i} must be finite, got {vals!r}")
+    for k, (key, limit, unit) in enumerate(
+        (
+            ("d", MAX_LENGTH, "m"),
+            ("a", MAX_LENGTH, "m"),
+            ("alpha", MAX_ANGLE, "rad"),
+            ("offset", MAX_ANGLE, "rad"),
+        )
+    ):
+        if abs(arr[k]) > limit:
+            raise InvalidInputError(
+                f"DH row {i}: {key}={float(arr[k])!r} {unit} is out of range; valid: "
+                f"|{key}| <= {limit:g} {unit}"
+            )
+    return DHRow(*map(float, arr))
 
 
 class DHChain:
@@ -96,13 +138,15 @@ class DHChain:
     Parameters
     ----------
     rows : sequence of DHRow, or of (d, a, alpha[, offset]) tuples
-        The table, one row per joint. Lengths [m], angles [rad].
+        The table, one row per joint. Lengths [m] with ``|d|, |a| <= 100`` (``MAX_LENGTH``),
+        angles [rad] with ``|alpha|, |offset| <= 1e3`` (``MAX_ANGLE``).
     limits : JointLimits
         Joint limits of the ``n`` joints.
     convention : {"standard", "modified"}
         DH convention of ``rows`` (see module docstring).
     base, tool : (4, 4) arrays, optional
-        Fixed transforms before the first and after the last link.
+        Fixed rigid transforms before the first and after the last link (translations within
+        ``MAX_LENGTH`` = 100 m per axis).
     name : str
         A label for reports.
     """
@@ -121,23 +165,7 @@ class DHChain:
             raise InvalidInputError(f"convention must be one of {CONVENTIONS}, got {convention!r}")
         if len(rows) == 0:
             raise InvalidInputError("DH table must have at least one row, got 0 rows")
-        parsed = []
-        for i, row in enumerate(rows):
-            if not isinstance(row, DHRow):
-                vals = list(row)
-                if len(vals) not in (3, 4):
-                    raise InvalidInputError(
-                        f"DH row {i} must be (d, a, alpha[, offset]), got {len(vals)} values: "
-                        f"{vals!r}"
-                    )
-                row = DHRow(*vals)
-            try:
-                arr = np.array([row.d, row.a, row.alpha, row.offset], dtype=float)
-            except (TypeError, ValueError) as exc:
-                raise InvalidInputError(f"DH row {i} must be numeric, got {row!r}") from exc
-            if not np.all(np.isfinite(arr)):
-                raise InvalidInputError(f"DH row {i} must be finite, got {row!r}")
-            parsed.append(DHRow(*map(float, arr)))
+        parsed = [_check_row(i, row) for i, row in enumerate(rows)]
         if not isinstance(limits, JointLimits):
             raise InvalidInputError(f"limits must be a JointLimits, got {type(limits).__name__}")
         if limits.n != len(parsed):

@@ -19,8 +19,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..errors import ConfigError, QPIKError
-from .chain import CONVENTIONS, DHChain, DHRow
+from .._validation import check_scalar, short_repr
+from ..errors import ConfigError, InvalidInputError, QPIKError
+from .chain import CONVENTIONS, MAX_LENGTH, DHChain, DHRow
 from .limits import JointLimits
 
 PAPER_LINKS_M = (0.045, 0.035, 0.030, 0.025)  # L1..L4 [m], Table 1 of the paper
@@ -95,8 +96,9 @@ def from_table(spec: Mapping[str, object]) -> DHChain:
         name = "my_arm"
         convention = "standard"            # or "modified"
         dh = [[d, a, alpha, offset], ...]  # [m], [m], [rad], [rad]; offset optional
-        tool_z = 0.0                       # [m], optional translation along the last z
-        [limits]                           # scalars or per-joint lists, SI units
+        tool_z = 0.0                       # [m], optional translation along the last z, |.| <= 100
+        [limits]                           # scalars or per-joint lists, SI units, in the
+                                           # ranges of qpik.robots.limits
         q_min = -3.14
         q_max = 3.14
         v_max = 1.0
@@ -124,6 +126,8 @@ def from_table(spec: Mapping[str, object]) -> DHChain:
             f"robot.limits: unknown key(s) {sorted(bad)}; valid keys are {sorted(_LIMIT_KEYS)}"
         )
     name = spec.get("name", "custom")
+    if not isinstance(name, str):
+        raise ConfigError(f"robot.name must be a string, got {name!r}")
     try:
         if "dh" not in spec:
             if name not in BUILTIN:
@@ -162,11 +166,11 @@ def from_table(spec: Mapping[str, object]) -> DHChain:
 
 
 def _tool_z(value: object) -> float:
-    """``robot.tool_z`` [m] as a finite float, or a ConfigError naming it."""
+    """``robot.tool_z`` [m] as a float within ``±MAX_LENGTH``, or a ConfigError naming it."""
     try:
-        tool_z = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        tool_z = float("nan")
-    if not np.isfinite(tool_z):
-        raise ConfigError(f"robot.tool_z must be a finite number [m], got {value!r}")
-    return tool_z
+        return check_scalar("robot.tool_z", value, low=-MAX_LENGTH, high=MAX_LENGTH)
+    except InvalidInputError:
+        raise ConfigError(
+            f"robot.tool_z must be a finite number in [{-MAX_LENGTH:g}, {MAX_LENGTH:g}] m (not a "
+            f"bool or a string), got {short_repr(value)}"
+        ) from None

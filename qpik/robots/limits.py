@@ -1,4 +1,22 @@
-"""Joint limits of a serial chain: position, velocity, acceleration and optional jerk."""
+"""Joint limits of a serial chain: position, velocity, acceleration and optional jerk.
+
+Every limit is bounded to a physically meaningful range (:data:`RANGES`), wide enough for any
+arm and narrow enough that the joint box of :mod:`qpik.bounds` (products such as
+``a_max dt²`` and ``j_max dt³``, quotients such as ``v_max² / a_max``) stays finite and
+normal in float64 at every control period ``dt`` in :data:`qpik.config.DT_RANGE`:
+
+* ``q_min``, ``q_max``: ``[-1e3, 1e3]`` rad, or ``q_min = -inf`` with ``q_max = +inf`` for a
+  continuous joint (no position limit; one infinite side alone is rejected);
+* ``v_max``: ``[1e-6, 1e6]`` rad/s;
+* ``a_max``: ``[1e-4, 1e9]`` rad/s²;
+* ``j_max`` (optional): ``[1e-2, 1e12]`` rad/s³.
+
+The upper ends are far above any arm so that a test or a study can make a limit inactive.
+
+The arrays are read-only: a changed limit is a new :class:`JointLimits`
+(:meth:`JointLimits.with_overrides`, ``robot.with_limits``), so that every consumer (the
+general controller path and the compiled one alike) sees the limits it was built with.
+"""
 
 from __future__ import annotations
 
@@ -6,46 +24,90 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._validation import as_real_array, short_repr
 from ..errors import InvalidInputError, LimitsError
 
-#: what each limit may be, for the error messages
-_VALID = {
-    "q_min": "a number or ±inf [rad]",
-    "q_max": "a number or ±inf [rad]",
-    "v_max": "finite and > 0 [rad/s]",
-    "a_max": "finite and > 0 [rad/s²]",
-    "j_max": "finite and > 0 [rad/s³]",
+Q_ABS_MAX = 1e3  # [rad], largest finite |q_min|, |q_max|
+#: ``name -> (low, high, unit)``: the closed range every finite entry of a rate limit must be in
+RANGES: dict[str, tuple[float, float, str]] = {
+    "v_max": (1e-6, 1e6, "rad/s"),
+    "a_max": (1e-4, 1e9, "rad/s²"),
+    "j_max": (1e-2, 1e12, "rad/s³"),
+}
+_Q_VALID = {
+    "q_min": f"in [{-Q_ABS_MAX:g}, {Q_ABS_MAX:g}] rad, or -inf (with q_max = +inf) for a "
+    "continuous joint",
+    "q_max": f"in [{-Q_ABS_MAX:g}, {Q_ABS_MAX:g}] rad, or +inf (with q_min = -inf) for a "
+    "continuous joint",
 }
 
 
-def _as_limit(name: str, value: object, n: int) -> np.ndarray:
+def valid_range(name: str) -> str:
+    """What ``name`` (a limit field) may be, as written in the error messages."""
+    if name in _Q_VALID:
+        return _Q_VALID[name]
+    low, high, unit = RANGES[name]
+    return f"finite and > 0, in [{low:g}, {high:g}] {unit}"
+
+
+def limit_array(name: str, value: object, n: int | None = None) -> np.ndarray:
+    """``value`` as a new 1-D float array of ``n`` entries (a scalar is broadcast), checked
+    against the range of the limit ``name`` (joint by joint; ``q_min <= q_max`` is checked by
+    :class:`JointLimits`).
+
+    Raises
+    ------
+    LimitsError
+        Naming the limit, the first offending joint, its value and the valid range.
+    """
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise LimitsError(f"{name} must be numeric, got {value!r}") from exc
+        arr = as_real_array(name, value, "numeric: a number or a list of numbers")
+    except InvalidInputError as exc:
+        raise LimitsError(f"{exc} (valid: {valid_range(name)})") from None
     if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise LimitsError(f"{name} must be a scalar or have shape ({n},), got shape {arr.shape}")
+        arr = np.full(1 if n is None else n, float(arr))
+    if arr.ndim != 1 or (n is not None and arr.shape != (n,)):
+        want = f"shape ({n},)" if n is not None else "one dimension"
+        raise LimitsError(f"{name} must be a scalar or have {want}, got shape {arr.shape}")
     if np.any(np.isnan(arr)):
-        raise LimitsError(f"{name} must not contain NaN (valid: {_VALID[name]}), got {arr}")
-    return arr.copy()
+        raise LimitsError(f"{name} must not contain NaN (valid: {valid_range(name)}), got {arr}")
+    if name in _Q_VALID:
+        unlimited = -np.inf if name == "q_min" else np.inf
+        bad = np.flatnonzero((np.abs(arr) > Q_ABS_MAX) & (arr != unlimited))
+    else:
+        low, high, _ = RANGES[name]
+        bad = np.flatnonzero(~np.isfinite(arr) | (arr < low) | (arr > high))
+    if bad.size:
+        i = int(bad[0])
+        raise LimitsError(
+            f"{name} must be {valid_range(name)} for every joint; joint {i}: "
+            f"{name}={float(arr[i])!r}"
+        )
+    out = np.array(arr, dtype=np.float64)  # a copy the caller cannot write through
+    out.setflags(write=False)
+    return out
 
 
 @dataclass(frozen=True)
 class JointLimits:
-    """Per-joint limits, all in SI units.
+    """Per-joint limits, all in SI units, validated and read-only (module docstring).
 
     Attributes
     ----------
     q_min, q_max : (n,) arrays
-        Position limits [rad]. ``q_min <= q_max``; ``±inf`` means unlimited.
+        Position limits [rad], ``q_min <= q_max``, ``|q| <= 1e3`` or, for a continuous joint,
+        ``q_min = -inf`` and ``q_max = +inf``.
     v_max : (n,) array
-        Velocity limit [rad/s], ``|q̇| <= v_max``, finite and ``> 0``.
+        Velocity limit [rad/s], ``|q̇| <= v_max``, in ``[1e-6, 1e6]``.
     a_max : (n,) array
-        Acceleration limit [rad/s²], ``|q̈| <= a_max``, finite and ``> 0``.
+        Acceleration limit [rad/s²], ``|q̈| <= a_max``, in ``[1e-4, 1e9]``.
     j_max : (n,) array or None
-        Optional jerk limit [rad/s³], finite and ``> 0``.
+        Optional jerk limit [rad/s³], in ``[1e-2, 1e12]``.
+
+    Raises
+    ------
+    LimitsError
+        At construction, naming the limit, the joint, the value and the valid range.
     """
 
     q_min: np.ndarray
@@ -53,6 +115,31 @@ class JointLimits:
     v_max: np.ndarray
     a_max: np.ndarray
     j_max: np.ndarray | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        n = None
+        for name in ("q_min", "q_max", "v_max", "a_max", "j_max"):
+            value = getattr(self, name)
+            if value is None and name == "j_max":
+                continue
+            arr = limit_array(name, value, n)
+            n = arr.shape[0]
+            object.__setattr__(self, name, arr)
+        lo, hi = self.q_min, self.q_max
+        bad = np.flatnonzero(lo > hi)
+        if bad.size:
+            i = int(bad[0])
+            raise LimitsError(
+                f"q_min must be <= q_max for every joint; joint {i}: q_min={float(lo[i])!r} > "
+                f"q_max={float(hi[i])!r} [rad]"
+            )
+        bad = np.flatnonzero(np.isinf(lo) != np.isinf(hi))
+        if bad.size:
+            i = int(bad[0])
+            raise LimitsError(
+                "q_min and q_max must be both finite, or -inf and +inf (a continuous joint), for "
+                f"every joint; joint {i}: q_min={float(lo[i])!r}, q_max={float(hi[i])!r} [rad]"
+            )
 
     @classmethod
     def create(
@@ -65,32 +152,16 @@ class JointLimits:
         j_max: object | None = None,
     ) -> JointLimits:
         """Validate and broadcast limits for ``n`` joints (scalars apply to every joint)."""
-        if not isinstance(n, (int, np.integer)) or n < 1:
-            raise InvalidInputError(f"n must be a positive integer, got {n!r}")
-        lo = _as_limit("q_min", q_min, n)
-        hi = _as_limit("q_max", q_max, n)
-        bad = np.flatnonzero(lo > hi)
-        if bad.size:
-            i = int(bad[0])
-            raise LimitsError(
-                f"q_min must be <= q_max for every joint; joint {i}: q_min={float(lo[i])!r} > "
-                f"q_max={float(hi[i])!r} [rad]"
-            )
-        arrays = {"v_max": v_max, "a_max": a_max}
-        if j_max is not None:
-            arrays["j_max"] = j_max
-        checked = {}
-        for name, value in arrays.items():
-            arr = _as_limit(name, value, n)
-            bad = np.flatnonzero(~np.isfinite(arr) | (arr <= 0.0))
-            if bad.size:
-                i = int(bad[0])
-                raise LimitsError(
-                    f"{name} must be finite and > 0 for every joint; joint {i}: "
-                    f"{name}={float(arr[i])!r}"
-                )
-            checked[name] = arr
-        return cls(lo, hi, checked["v_max"], checked["a_max"], checked.get("j_max"))
+        if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise InvalidInputError(f"n must be a positive integer, got {short_repr(n)}")
+        n = int(n)
+        return cls(
+            limit_array("q_min", q_min, n),
+            limit_array("q_max", q_max, n),
+            limit_array("v_max", v_max, n),
+            limit_array("a_max", a_max, n),
+            None if j_max is None else limit_array("j_max", j_max, n),
+        )
 
     @property
     def n(self) -> int:
