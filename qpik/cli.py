@@ -1,8 +1,10 @@
 """The ``qpik`` command line.
 
 Subcommands live in :mod:`qpik.commands` and register in :mod:`qpik.commands.registry`.
-A user error (bad config, unknown solver, bad value) prints one line to stderr and exits with
-code 2, without a traceback.
+A user error prints one line to stderr and exits with code 2, without a traceback: any
+:class:`~qpik.errors.QPIKError` (bad config, unknown solver, bad value), an ``OSError`` on a
+file or folder the user named (missing, a directory, not writable) and a decoding error of a
+file that is not UTF-8.
 """
 
 from __future__ import annotations
@@ -45,11 +47,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return COMMANDS[args.command][2](args)
     except QPIKError as exc:
-        print(f"qpik {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
-        print(f"qpik {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return _fail(args.command, str(exc))
+    except OSError as exc:  # a file or folder named by the user: missing, a directory, ...
+        where = f": {exc.filename}" if exc.filename else ""
+        return _fail(args.command, f"{exc.strerror or exc}{where}")
+    except UnicodeError as exc:  # a file named by the user that is not UTF-8 text
+        return _fail(args.command, f"cannot decode text: {exc}")
+
+
+def _fail(command: str, message: str) -> int:
+    """Print ``message`` as one line on stderr; return the user-error exit code, 2."""
+    print(f"qpik {command}: error: {' '.join(message.split())}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":

@@ -94,7 +94,9 @@ class LimitsOverride(StrictModel):
         try:
             return float(limit_array(info.field_name, value)[0])
         except LimitsError:
-            raise ValueError(f"must be {valid_range(info.field_name)}") from None
+            real = isinstance(value, (int, float)) and not isinstance(value, bool)
+            kind = "" if real else "a number or a list of numbers (not a bool or a string), "
+            raise ValueError(f"must be {kind}{valid_range(info.field_name)}") from None
 
     def apply(self, limits: JointLimits, *, where: str = "controller.limits") -> JointLimits:
         """``limits`` with these overrides, validated for the robot's ``n``.

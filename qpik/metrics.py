@@ -11,8 +11,13 @@ The same code serves every method. Definitions (``dt`` the control period, ``N``
   ``j_k = (a_k − a_{k−1})/dt``. A first command ``v_0 ≠ 0`` therefore shows as an acceleration
   of ``v_0/dt``, which is what an arm at rest would have to do.
 * **Over-limit samples** — a sample ``(k, joint)`` counts when it exceeds its limit by more than
-  the rounding of the finite differences: ``tol = 1e-9·limit + 8·ε·max(1, max|q|)·2^r / dt^r``
-  (``r`` = 0, 1, 2, 3 for position, velocity, acceleration, jerk; ``ε`` machine epsilon).
+  a fixed tolerance, ``tol = LIMIT_ATOL[quantity] + LIMIT_RTOL·|limit|``: ``1e-9`` rad,
+  ``1e-9`` rad/s, ``1e-6`` rad/s², ``1e-3`` rad/s³ plus ``1e-9`` of the limit. It never depends
+  on ``dt``, so a shorter control period cannot hide a violation. The rounding of the finite
+  differences, ``8·ε·max(1, max|q|)·2^r / dt^r`` (``r`` = 0, 1, 2, 3 for position, velocity,
+  acceleration, jerk; ``ε`` machine epsilon), is reported beside the counts
+  (:attr:`LimitReport.resolution`): at ``dt <= 1e-4`` s it can exceed the jerk tolerance, and a
+  reported jerk excess below it may be rounding rather than motion.
 * **Path deviation** — distance of the actual end effector to the closed segment
   ``[x_home, x_start]`` over the transition: samples ``0..k`` with ``k`` the first sample at or
   after the handover where the true error is below ``sync_tolerance`` (the arm has *arrived*;
@@ -42,6 +47,13 @@ from .trajectory import segment_distance
 QUANTITIES = ("position", "velocity", "acceleration", "jerk")
 SOURCES = ("commanded", "actual")
 LIMIT_RTOL = 1e-9  # relative tolerance on a limit [1]
+#: absolute tolerance of each quantity over its limit, in its SI unit
+LIMIT_ATOL = {
+    "position": 1e-9,  # [rad]
+    "velocity": 1e-9,  # [rad/s]
+    "acceleration": 1e-6,  # [rad/s²]
+    "jerk": 1e-3,  # [rad/s³]
+}
 SYNC_TOLERANCE = 1e-4  # [m], the paper's ε = 0.1 mm
 
 
@@ -76,11 +88,16 @@ class LimitReport:
         absent when the robot has no jerk limit.
     peaks : dict
         ``"<quantity>_<source>" -> max |value|`` (position: max ``|q|``) in SI units.
+    resolution : dict
+        ``"<quantity>" -> 8 ε max(1, max|q|) 2^r / dt^r``: the rounding of the finite
+        differences at the log's ``dt`` (information; the counts use the fixed
+        :data:`LIMIT_ATOL`, :data:`LIMIT_RTOL`).
     """
 
     violations: tuple[LimitViolation, ...]
     counts: dict[str, int]
     peaks: dict[str, float]
+    resolution: dict[str, float] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -113,9 +130,16 @@ def kinematic_series(log: SimLog) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def _tolerance(limit: np.ndarray, order: int, qscale: float, dt: float) -> np.ndarray:
-    eps = np.finfo(float).eps
-    return LIMIT_RTOL * np.abs(limit) + 8.0 * eps * qscale * (2.0**order) / dt**order
+def limit_tolerance(quantity: str, limit: np.ndarray) -> np.ndarray:
+    """How far a sample may exceed ``limit`` before it counts over it:
+    ``LIMIT_ATOL[quantity] + LIMIT_RTOL |limit|`` (SI unit of ``quantity``, independent of
+    ``dt``; infinite for an infinite limit, which nothing exceeds)."""
+    return LIMIT_ATOL[quantity] + LIMIT_RTOL * np.abs(limit)
+
+
+def _resolution(order: int, qscale: float, dt: float) -> float:
+    """Rounding of an ``order``-th finite difference of positions of size ``qscale`` at ``dt``."""
+    return float(8.0 * np.finfo(float).eps * qscale * (2.0**order) / dt**order)
 
 
 def check_limits(log: SimLog, robot: object) -> LimitReport:
@@ -138,21 +162,22 @@ def check_limits(log: SimLog, robot: object) -> LimitReport:
     counts: dict[str, int] = {}
     peaks: dict[str, float] = {}
     bounds = {"velocity": lim.v_max, "acceleration": lim.a_max, "jerk": lim.j_max}
+    resolution = {q: _resolution(r, qscale, log.dt) for r, q in enumerate(QUANTITIES)}
     for source in SOURCES:
-        for order, quantity in enumerate(QUANTITIES):
+        for quantity in QUANTITIES:
             x = series[source][quantity]
             key = f"{quantity}_{source}"
             peaks[key] = float(np.max(np.abs(x))) if x.size else 0.0
             if quantity == "position":
-                tol_lo = _tolerance(lim.q_min, 0, qscale, log.dt)
-                tol_hi = _tolerance(lim.q_max, 0, qscale, log.dt)
+                tol_lo = limit_tolerance(quantity, lim.q_min)
+                tol_hi = limit_tolerance(quantity, lim.q_max)
                 over = (x < lim.q_min - tol_lo) | (x > lim.q_max + tol_hi)
                 signed = np.where(x < lim.q_min, lim.q_min, lim.q_max)
             else:
                 bound = bounds[quantity]
                 if bound is None:
                     continue
-                over = np.abs(x) > bound + _tolerance(bound, order, qscale, log.dt)
+                over = np.abs(x) > bound + limit_tolerance(quantity, bound)
                 signed = np.broadcast_to(bound, x.shape)
             counts[key] = int(np.count_nonzero(over))
             times = log.t[: x.shape[0]]
@@ -168,7 +193,7 @@ def check_limits(log: SimLog, robot: object) -> LimitReport:
                         float(signed[k, i]),
                     )
                 )
-    return LimitReport(tuple(violations), counts, peaks)
+    return LimitReport(tuple(violations), counts, peaks, resolution)
 
 
 @dataclass(frozen=True)

@@ -131,3 +131,34 @@ def short_scenario(**tables: object):  # type: ignore[no-untyped-def]
 
     tracking = {"duration": 0.3, **dict(tables.pop("tracking", {}))}  # type: ignore[arg-type]
     return load_scenario().replace(tracking=tracking, **tables)
+
+
+def commanded_log(robot: DHChain, v: np.ndarray, dt: float):  # type: ignore[no-untyped-def]
+    """A :class:`~qpik.simlog.SimLog` whose commanded and actual positions both integrate the
+    velocities ``v`` (N, n) [rad/s] from ``q = 0`` at period ``dt`` [s]; EE = ``x(q)``."""
+    from qpik.simlog import Phase, SimLog
+
+    n_steps, n = v.shape
+    q = np.vstack([np.zeros(n), np.cumsum(v, axis=0) * dt])
+    x = np.array([robot.position(qi) for qi in q])
+    return SimLog(
+        method="synthetic",
+        dt=dt,
+        t=np.arange(n_steps + 1) * dt,
+        q_cmd=q,
+        q_act=q,
+        v_cmd=v,
+        x_act=x,
+        x_meas=x,
+        x_est=x,
+        x_ref=x,
+        x_target=x.copy(),
+        w=np.zeros(n_steps + 1),
+        phase=np.full(n_steps + 1, Phase.TRACKING, dtype=np.int8),
+        status=np.array(["ok"] * n_steps),
+        scale=np.ones(n_steps),
+        compute_time=np.full(n_steps, 1e-4),
+        x_home=x[0],
+        x_start=x[0],
+        handover_index=0,
+    )

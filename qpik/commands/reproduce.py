@@ -146,8 +146,7 @@ def reproduce(
     check_backend(backend)
     if jobs == 0 or jobs < -1:
         raise InvalidInputError(f"jobs={jobs!r} must be >= 1, or -1 for every core")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_dir(Path(out))
     t0 = time.perf_counter()
     names = [n for n in EXPERIMENTS if only is None or n in only]
     results: dict[str, Any] = {
@@ -186,6 +185,23 @@ def reproduce(
     report.write_claims(out / "claims.md", claims, _claims_meta(results))
     (out / "report.md").write_text(report.report_markdown(results))
     return results
+
+
+def _output_dir(out: Path) -> Path:
+    """Create ``out`` (and its parents); an :class:`InvalidInputError` if it cannot be."""
+    from ..errors import InvalidInputError
+
+    blocker = next((p for p in (out, *out.parents) if p.exists()), None)
+    if blocker is not None and not blocker.is_dir():
+        what = "is an existing file" if blocker == out else f"is under {str(blocker)!r}, a file"
+        raise InvalidInputError(f"output folder {str(out)!r} {what}, not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InvalidInputError(
+            f"output folder {str(out)!r} cannot be created: {exc.strerror}"
+        ) from None
+    return out
 
 
 def _claims_meta(results: dict[str, Any]) -> str:

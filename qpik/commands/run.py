@@ -6,8 +6,9 @@ import argparse
 import json
 import sys
 
+from ..errors import ConfigError, QPIKError
 from ..metrics import compute_metrics, format_table
-from ..scenario import default_scenario_path, load_scenario
+from ..scenario import Scenario, default_scenario_path, load_scenario
 from ..simulate import available_methods, simulate
 from .registry import command
 
@@ -36,6 +37,25 @@ def _progress(name: str, quiet: bool):  # type: ignore[no-untyped-def]
     return tqdm(desc=name, unit="step", leave=False, disable=quiet or not sys.stderr.isatty())
 
 
+def _check_solver_options(scenario: Scenario, robot: object) -> None:
+    """Build the controller once so that ``controller.solver_options`` the solver rejects fail
+    here, as one :class:`ConfigError`, before any step runs."""
+    from ..controller import QPController
+
+    options = scenario.controller.solver_options
+    if not options:
+        return
+    try:
+        QPController(robot, scenario.controller)  # type: ignore[arg-type]
+    except QPIKError:
+        raise
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise ConfigError(
+            f"controller.solver_options={options!r}: rejected by solver "
+            f"{scenario.controller.solver!r}: {type(exc).__name__}: {exc}"
+        ) from None
+
+
 @command("run", "run a scenario (cold start + tracking) and print its metrics")(_add)
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.config)
@@ -43,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     if "all" in names:
         names = ["qpik"] + [m for m in available_methods() if m != "qpik"]
     robot = scenario.build_robot()
+    _check_solver_options(scenario, robot)
     results = []
     for name in names:
         with _progress(name, args.quiet) as bar:
