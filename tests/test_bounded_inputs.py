@@ -278,3 +278,17 @@ def test_limits_copy_the_callers_arrays() -> None:
     assert not direct.v_max.flags.writeable  # direct construction is validated and frozen too
     with pytest.raises(LimitsError, match="v_max must be finite and > 0"):
         JointLimits(np.array([-1.0]), np.array([1.0]), np.array([0.0]), np.array([10.0]))
+
+
+@pytest.mark.parametrize("fast_path", [True, False])
+def test_controller_step_rejects_a_complex_q_on_both_paths(fast_path: bool) -> None:
+    ctrl = qpik.QPController(paper_arm(), ControllerConfig(fast_path=fast_path))
+    q = np.full(5, 0.5) + 1e-3j  # the imaginary part must not be dropped silently
+    with pytest.raises(InvalidInputError, match="q must be a numeric array of real numbers"):
+        ctrl.step(q, np.zeros(5), np.zeros(3))
+
+
+def test_general_controller_step_rejects_a_bool_damping() -> None:
+    ctrl = qpik.QPController(paper_arm(), ControllerConfig(fast_path=False))
+    with pytest.raises(InvalidInputError, match="damping must be a number"):
+        ctrl.step(np.full(5, 0.5), np.zeros(5), np.zeros(3), damping=True)

@@ -52,16 +52,46 @@ BAD_CONFIGS = {
         ["beyond its reach", "unreachable"],
     ),
     "unknown_robot": ('[robot]\nname = "r2d2"\n', ["r2d2", "not a built-in arm", "paper_arm"]),
+    "bool_dt": ("[controller]\ndt = true\n", ["controller.dt=True", "must be a number"]),
+    "string_dt": ('[controller]\ndt = "0.001"\n', ["controller.dt='0.001'", "must be a number"]),
+    "string_flag": ('[controller]\nuse_jerk = "off"\n', ["use_jerk='off'", "true or false"]),
+    "string_seed": ('seed = "1"\n', ["seed='1'", "must be an integer"]),
+    "tiny_dt": ("[controller]\ndt = 1e-200\n", ["controller.dt=1e-200", "[1e-05, 1]"]),
+    "tiny_a_max": (
+        ROBOT + "[robot.limits]\na_max = 1e-310\n",
+        ["a_max=1e-310", "[0.0001, 1e+09] rad/s²"],
+    ),
+    "infinite_position_limits": (
+        ROBOT + "[robot.limits]\nq_min = inf\nq_max = inf\n",
+        ["q_min", "or -inf (with q_max = +inf) for a continuous joint"],
+    ),
+    "huge_dh_length": (
+        "[robot]\ndh = [[1e160, 0.1, 0.0], [0.0, 0.1, 0.0]]\n[robot.limits]\nq_min = -1.0\n"
+        "q_max = 1.0\nv_max = 1.0\na_max = 10.0\n",
+        ["DH row 0: d=1e+160 m is out of range", "|d| <= 100 m"],
+    ),
+    "infinite_window_skip": ("[metrics]\nwindow_skip = inf\n", ["metrics.window_skip=inf"]),
+    "inverted_controller_limits": (
+        "[controller.limits]\nq_min = 1.0\nq_max = -1.0\n",
+        ["controller.limits: q_min must be <= q_max", "joint 0"],
+    ),
+    "q_home_outside": (
+        "[cold_start]\nq_home = [9.0, 0.5, 0.5, 0.5, 0.5]\n",
+        ["cold_start.q_home[0]=9.0 rad is outside", "[-3.14159"],
+    ),
 }
 
 
-def _check_one_line_error(rc: int, out: str, err: str, fragments: list[str]) -> None:
+def _check_one_line_error(
+    rc: int, out: str, err: str, fragments: list[str], command: str = "run"
+) -> None:
     lines = err.strip().splitlines()
     assert rc == 2, (rc, err)
     assert out == "", out
     assert len(lines) == 1, err
-    assert lines[0].startswith("qpik run: error: "), err
+    assert lines[0].startswith(f"qpik {command}: error: "), err
     assert "Traceback" not in err
+    assert "np.float64" not in err  # numbers print plainly
     for fragment in fragments:
         assert fragment in lines[0], (fragment, lines[0])
 
@@ -114,3 +144,65 @@ def test_console_entry_point_prints_no_traceback(case: str, tmp_path: Path) -> N
         check=False,
     )
     _check_one_line_error(proc.returncode, proc.stdout, proc.stderr, fragments)
+
+
+def test_non_utf8_config_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(
+        "[controller]\ndamping = 0.01  # λ, \u00e9t\u00e9\n".encode("latin-1", "replace")
+    )
+    rc = main(["run", "--config", str(path), "--quiet"])
+    out, err = capsys.readouterr()
+    _check_one_line_error(rc, out, err, ["latin1.toml: not UTF-8", "byte 0x"])
+
+
+@pytest.mark.parametrize(("which", "fragment"), [("dir", "is a directory"), ("null", "device")])
+def test_config_that_is_not_a_regular_file_says_what_it_is(
+    which: str, fragment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = str(tmp_path) if which == "dir" else "/dev/null"
+    rc = main(["run", "--config", path, "--quiet"])
+    out, err = capsys.readouterr()
+    _check_one_line_error(rc, out, err, [path, fragment, "not a regular file"])
+    assert "does not exist" not in err
+
+
+@pytest.mark.parametrize(
+    ("where", "fragment"), [("file", "is an existing file"), ("under", "a file")]
+)
+def test_reproduce_out_on_or_under_a_file_is_one_line(
+    where: str, fragment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "taken"
+    blocker.write_text("not a folder")
+    out_dir = blocker if where == "file" else blocker / "results"
+    rc = main(["reproduce", "--out", str(out_dir), "--only", "claims", "--quiet", "--jobs", "1"])
+    out, err = capsys.readouterr()
+    _check_one_line_error(rc, out, err, [str(out_dir), fragment, "not a directory"], "reproduce")
+    assert blocker.read_text() == "not a folder"  # nothing written
+
+
+def test_solver_options_the_solver_rejects_are_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "opts.toml"
+    path.write_text('[controller]\nsolver = "daqp"\nsolver_options = {eps_prox = "x"}\n')
+    rc = main(["run", "--config", str(path), "--quiet"])
+    out, err = capsys.readouterr()
+    _check_one_line_error(rc, out, err, ["controller.solver_options", "eps_prox", "daqp"])
+
+
+def test_any_qpik_error_prints_one_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from qpik.commands.registry import COMMANDS
+    from qpik.errors import SolverError
+
+    def fail(_args: object) -> int:
+        raise SolverError("first line\nsecond line\n  third")
+
+    text, add, _run = COMMANDS["run"]
+    monkeypatch.setitem(COMMANDS, "run", (text, add, fail))
+    rc = main(["run", "--quiet"])
+    out, err = capsys.readouterr()
+    _check_one_line_error(rc, out, err, ["first line second line third"])

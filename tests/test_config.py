@@ -38,6 +38,8 @@ def test_from_toml_with_limits_override(tmp_path: Path) -> None:
         ({"nullspace_gain": "big"}, "controller.nullspace_gain='big'"),
         ({"priority": "lexico"}, "'weighted' or 'strict'"),
         ({"limits": {"v_max": -2.0}}, "controller.limits.v_max=-2.0: must be finite and > 0"),
+        ({"dt": 2.0}, "controller.dt=2.0: Input should be less than or equal to 1"),
+        ({"damping": 1e300}, "controller.damping=1e+300"),
         ({"limits": {"a_max": float("nan")}}, "controller.limits.a_max=nan"),
     ],
 )
@@ -67,4 +69,19 @@ def test_malformed_toml_names_file_and_position(tmp_path: Path) -> None:
 def test_limits_override_of_wrong_length_fails_at_construction() -> None:
     cfg = ControllerConfig.from_dict({"limits": {"v_max": [1.0, 1.0]}})
     with pytest.raises(qpik.LimitsError, match=r"v_max must be a scalar or have shape \(5,\)"):
+        qpik.QPController(qpik.robots.paper_arm(), cfg)
+
+
+def test_from_toml_of_non_utf8_or_a_directory_is_a_config_error(tmp_path: Path) -> None:
+    path = tmp_path / "cp1252.toml"
+    path.write_bytes(b"[controller]\ndamping = 0.01  # \xe9\n")
+    with pytest.raises(ConfigError, match=r"cp1252.toml: not UTF-8 .*byte 0xe9 at offset 31"):
+        ControllerConfig.from_toml(path, table="controller")
+    with pytest.raises(ConfigError, match="is a directory, not a regular file"):
+        ControllerConfig.from_toml(tmp_path)
+
+
+def test_inverted_limits_override_names_its_table() -> None:
+    cfg = ControllerConfig.from_dict({"limits": {"q_min": 1.0, "q_max": -1.0}})
+    with pytest.raises(qpik.LimitsError, match=r"^controller.limits: q_min must be <= q_max"):
         qpik.QPController(qpik.robots.paper_arm(), cfg)
