@@ -37,7 +37,14 @@ from .trajectory import Ellipse, Segment, Trajectory
 
 Vec3 = Annotated[tuple[float, float, float], BeforeValidator(as_tuple)]
 Vec2 = Annotated[tuple[float, float], BeforeValidator(as_tuple)]
-Vector = Annotated[list[float], BeforeValidator(lambda v: list(v) if isinstance(v, tuple) else v)]
+
+
+def _as_list(value: Any) -> Any:
+    """A tuple as a list, for variable-length fields; anything else unchanged."""
+    return list(value) if isinstance(value, tuple) else value
+
+
+Vector = Annotated[list[float], BeforeValidator(_as_list)]
 
 
 class TrajectoryConfig(StrictModel):
