@@ -150,14 +150,14 @@ class ControllerConfig(StrictModel):
         Extra keyword arguments for the solver (override qpik's accuracy settings).
     """
 
-    damping: float = Field(0.01, ge=0.0, le=1e3)  # [m]
+    damping: float = Field(0.01, ge=0.0, le=1e3, json_schema_extra={"unit": "m"})
     nullspace_gain: float = Field(0.0, ge=0.0, le=1e6)  # [rad/s / (m³/rad)]
     solver: str = "daqp"
     priority: Literal["weighted", "strict"] = "weighted"
-    dt: float = Field(1e-3, ge=DT_RANGE[0], le=DT_RANGE[1])  # [s]
+    dt: float = Field(1e-3, ge=DT_RANGE[0], le=DT_RANGE[1], json_schema_extra={"unit": "s"})
     use_jerk: bool = False
     fast_path: bool = True
-    strict_regularization: float = Field(1e-5, ge=0.0, le=1e3)  # [m]
+    strict_regularization: float = Field(1e-5, ge=0.0, le=1e3, json_schema_extra={"unit": "m"})
     scale_weight: float = Field(1e-5, gt=0.0, le=1e3)  # [1]
     limits: LimitsOverride | None = None
     solver_options: dict[str, Any] = Field(default_factory=dict)
@@ -204,9 +204,10 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: malformed TOML: {exc}") from None
     except UnicodeDecodeError as exc:
+        line = exc.object[: exc.start].count(b"\n") + 1
         raise ConfigError(
             f"{p}: not UTF-8 text (TOML files are UTF-8): byte {exc.object[exc.start]:#04x} at "
-            f"offset {exc.start} cannot be decoded"
+            f"offset {exc.start} (line {line}) cannot be decoded"
         ) from None
     except OSError as exc:
         raise ConfigError(f"config file {str(p)!r} cannot be read: {exc.strerror}") from None
@@ -270,7 +271,14 @@ def _field_range(model: Any, loc: tuple[Any, ...]) -> str:
         for attr, text in (("le", "{:g}]"), ("lt", "{:g})")):
             if getattr(m, attr, None) is not None:
                 hi = text.format(getattr(m, attr))
-    return "" if (lo, hi) == ("(-inf", "inf)") else f"{lo}, {hi}"
+    if (lo, hi) == ("(-inf", "inf)"):
+        return ""
+    unit = (
+        (field.json_schema_extra or {}).get("unit")
+        if isinstance(field.json_schema_extra, dict)
+        else None
+    )
+    return f"{lo}, {hi}" + (f" {unit}" if unit else "")
 
 
 def _format_errors(model: type[BaseModel], exc: ValidationError, where: str) -> str:

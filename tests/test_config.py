@@ -75,7 +75,9 @@ def test_limits_override_of_wrong_length_fails_at_construction() -> None:
 def test_from_toml_of_non_utf8_or_a_directory_is_a_config_error(tmp_path: Path) -> None:
     path = tmp_path / "cp1252.toml"
     path.write_bytes(b"[controller]\ndamping = 0.01  # \xe9\n")
-    with pytest.raises(ConfigError, match=r"cp1252.toml: not UTF-8 .*byte 0xe9 at offset 31"):
+    with pytest.raises(
+        ConfigError, match=r"cp1252.toml: not UTF-8 .*byte 0xe9 at offset 31 \(line 2\)"
+    ):
         ControllerConfig.from_toml(path, table="controller")
     with pytest.raises(ConfigError, match="is a directory, not a regular file"):
         ControllerConfig.from_toml(tmp_path)
