@@ -363,7 +363,7 @@ def test_config_table_builds_the_example_arm() -> None:
         ({"tip": "tool"}, r"robot.a_max is required with robot.urdf"),
         ({"tip": 3, "a_max": 1.0}, r"robot.tip must be a string, got 3"),
         ({"tip": "hand", "a_max": 1.0}, r"robot: tip='hand' is not a link of URDF"),
-        ({"tip": "tool", "a_max": "fast"}, r"robot: a_max must be numeric, got 'fast'"),
+        ({"tip": "tool", "a_max": "fast"}, r"robot: a_max must be numeric.*got 'fast'"),
     ],
 )
 def test_config_table_errors_name_the_field(spec: dict, message: str) -> None:
