@@ -18,20 +18,22 @@ tracking of the time-warped trajectory with the QP controller of ``[controller]`
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .cold_start import ColdStartResult, motion_cold_start, smoothstep, static_cold_start
+from .cold_start import ColdStartResult, motion_result, smoothstep, static_cold_start
 from .config import ControllerConfig
 from .errors import ConfigError
 from .estimator import Estimator, make_estimator
+from .motion import ColdStart, MotionPhase, MotionStep
 from .plant import Plant
 from .plants import make_plant
 from .robots import DHChain
-from .scenario import Scenario
+from .scenario import ColdStartConfig, Scenario
 from .simlog import LogRecorder, Phase, SimLog
 from .trajectory import TimeWarp, Trajectory
 
@@ -308,62 +310,121 @@ def tracking_reference(setup: Setup) -> TimeWarp:
     return TimeWarp(setup.trajectory, setup.scenario.tracking.ramp_time)
 
 
+def drive_motion(
+    loop: ClosedLoop, motion: ColdStart, tracking_steps: int
+) -> tuple[ColdStartResult, int, MotionStep]:
+    """Drive the online controller ``motion`` on ``loop``: its move, then ``tracking_steps``.
+
+    Each step observes ``x̂``, calls ``motion.step(q_cmd, v_prev, x̂, a_prev)`` and applies
+    its command. Returns the move's result, the handover index (first sample after the move)
+    and the last (unapplied) cycle's output, whose reference is the final sample's.
+    """
+    t_wall = time.perf_counter()
+    handover = -1
+    errors: list[float] = []
+    result: ColdStartResult | None = None
+    while True:
+        x_hat = loop.observe()
+        out = motion.step(loop.q_cmd, loop.v_prev, x_hat, a_prev=loop.a_prev)
+        if result is None:
+            errors.append(float(np.linalg.norm(motion.target - loop.plant.ee_position())))
+            if out.phase is not MotionPhase.COLD_START:
+                handover = loop.k
+                result = motion_result(motion, errors, loop.q_cmd, time.perf_counter() - t_wall)
+        if result is not None and loop.k - handover >= tracking_steps:
+            return result, handover, out
+        loop.apply(
+            out.v,
+            x_ref=out.reference,
+            x_target=out.target,
+            phase=Phase.COLD_START if result is None else Phase.TRACKING,
+            status=out.step.status.value if out.step is not None else out.kind.value,
+            scale=out.scale,
+            compute_time=out.solve_time,
+        )
+
+
+def motion_cold_start(
+    loop: ClosedLoop,
+    controller: Any,
+    x_start: np.ndarray,
+    options: ColdStartConfig,
+    *,
+    gain: float,
+) -> ColdStartResult:
+    """The move of :class:`~qpik.motion.ColdStart` on ``loop`` (left at the handover)."""
+    motion = ColdStart.from_config(controller, x_start, options, gain=gain)
+    return drive_motion(loop, motion, 0)[0]
+
+
 def run_qpik(setup: Setup, progress: Any = None) -> SimLog:
-    """The product: cold start (``motion``, or ``static`` + teleport), then QP tracking."""
+    """The product: :class:`~qpik.motion.ColdStart` (``motion``: the move, the handover and
+    the tracking), or the static cold start, a teleport and QP tracking (``static``)."""
     from .controller import QPController
 
     sc = setup.scenario
     cs = sc.cold_start
     loop = setup.new_loop(progress)
-    tracker = QPController(setup.robot, setup.controller)
-    notes: tuple[str, ...] = ()
-    cold_time = 0.0
+    steps = setup.steps(sc.tracking.duration)
     if cs.mode == "motion":
         cfg = setup.controller.model_copy(update={"scale_weight": cs.scale_weight})
-        result = motion_cold_start(
-            loop, QPController(setup.robot, cfg), setup.x_start, cs, gain=setup.gain
-        )
-    else:
-        result = static_cold_start(
-            setup.robot,
-            setup.q_home,
+        motion = ColdStart.from_config(
+            QPController(setup.robot, cfg),
             setup.x_start,
-            damping=cs.static_damping,
-            nullspace_gain=cs.static_nullspace_gain,
-            tolerance=cs.tolerance,
-            max_iterations=cs.max_iterations,
+            cs,
+            trajectory=setup.trajectory,
+            gain=setup.gain,
+            ramp_time=sc.tracking.ramp_time,
         )
-        cold_time = result.compute_time
-        loop.observe()
-        loop.apply(
-            (result.q_star - setup.q_home) / setup.dt,
-            x_ref=setup.x_start,
-            x_target=setup.x_start,
-            phase=Phase.COLD_START,
-            status="teleport",
+        result, handover, last = drive_motion(loop, motion, steps)
+        return loop.build_log(
+            method="qpik",
+            x_home=setup.x_home,
+            x_start=setup.x_start,
+            handover_index=handover,
+            x_ref=last.reference,
+            x_target=last.target,
+            phase=Phase.TRACKING,
+            info=cold_start_info(result),
         )
-        notes = ("static cold start: q_cmd jumps from q_home to q* in one step (teleport)",)
+    result = static_cold_start(
+        setup.robot,
+        setup.q_home,
+        setup.x_start,
+        damping=cs.static_damping,
+        nullspace_gain=cs.static_nullspace_gain,
+        tolerance=cs.tolerance,
+        max_iterations=cs.max_iterations,
+    )
+    loop.observe()
+    loop.apply(
+        (result.q_star - setup.q_home) / setup.dt,
+        x_ref=setup.x_start,
+        x_target=setup.x_start,
+        phase=Phase.COLD_START,
+        status="teleport",
+    )
     handover = loop.k
     track(
         loop,
-        tracker,
+        QPController(setup.robot, setup.controller),
         tracking_reference(setup),
-        setup.steps(sc.tracking.duration),
+        steps,
         gain=setup.gain,
         blend=handover_blend(setup, result),
     )
     end = tracking_reference(setup).position((loop.k - handover) * setup.dt)
     return loop.build_log(
-        method="qpik" if cs.mode == "motion" else "qpik_static",
+        method="qpik_static",
         x_home=setup.x_home,
         x_start=setup.x_start,
         handover_index=handover,
         x_ref=end,
         x_target=end,
         phase=Phase.TRACKING,
-        cold_start_time=cold_time,
+        cold_start_time=result.compute_time,
         info=cold_start_info(result),
-        notes=notes,
+        notes=("static cold start: q_cmd jumps from q_home to q* in one step (teleport)",),
     )
 
 

@@ -131,3 +131,28 @@ def short_scenario(**tables: object):  # type: ignore[no-untyped-def]
 
     tracking = {"duration": 0.3, **dict(tables.pop("tracking", {}))}  # type: ignore[arg-type]
     return load_scenario().replace(tracking=tracking, **tables)
+
+
+def joint_limit_violations(
+    q: np.ndarray, v: np.ndarray, limits: JointLimits, dt: float, *, rel: float = 1e-9
+) -> dict[str, int]:
+    """Samples over each joint limit of an executed motion (an independent checker).
+
+    ``q`` (N+1, n) joint positions [rad], ``v`` (N, n) the command held over each step
+    [rad/s], from rest (``v_{-1} = 0``, ``a_{-1} = 0``). Acceleration ``a_k = (v_k − v_{k-1})/dt``
+    and jerk ``(a_k − a_{k-1})/dt`` by finite differences. A sample counts as over when it
+    exceeds the limit by more than ``rel`` of it (rounding of ``v_prev ± a_max dt``), positions
+    by more than 1e-9 rad. Jerk is counted only when ``limits.j_max`` is set.
+    """
+    v_ext = np.vstack([np.zeros((1, v.shape[1])), v])
+    a = np.diff(v_ext, axis=0) / dt
+    a_ext = np.vstack([np.zeros((1, v.shape[1])), a])
+    jerk = np.diff(a_ext, axis=0) / dt
+    counts = {
+        "position": int(np.sum((q < limits.q_min - 1e-9) | (q > limits.q_max + 1e-9))),
+        "velocity": int(np.sum(np.abs(v) > limits.v_max * (1 + rel))),
+        "acceleration": int(np.sum(np.abs(a) > limits.a_max * (1 + rel))),
+    }
+    if limits.j_max is not None:
+        counts["jerk"] = int(np.sum(np.abs(jerk) > limits.j_max * (1 + rel)))
+    return counts

@@ -19,12 +19,12 @@ import pytest
 
 import qpik
 from qpik import ControllerConfig, QPController, StepStatus, check_limits
-from qpik.cold_start import ColdStartStatus, motion_cold_start, static_cold_start
+from qpik.cold_start import ColdStartStatus, static_cold_start
 from qpik.estimator import FusionEstimator, MeasurementEstimator
 from qpik.plant import KinematicPlant
 from qpik.scenario import ColdStartConfig
 from qpik.simlog import Phase
-from qpik.simulate import ClosedLoop, track
+from qpik.simulate import ClosedLoop, motion_cold_start, track
 from qpik.solvers import QPOutcome
 from qpik.trajectory import Ellipse, TimeWarp
 

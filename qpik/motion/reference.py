@@ -1,0 +1,215 @@
+r"""What the online motion controller needs of a task and of a plan (DESIGN.md §11, §12).
+
+Two small interfaces keep :class:`~qpik.motion.online.ColdStart` independent of the task kind
+and of the timing method:
+
+* a **timed path** (:class:`PathTiming`): ``duration`` ``T`` [s] and ``sample(τ)`` giving the
+  reference ``x_d(τ)`` and its path velocity ``ẋ_d(τ)`` for ``τ ∈ [0, T]`` (at rest outside);
+* a **planner** (:data:`LinePlanner`): from the current joint position and the target, a
+  :class:`PlannedPath` (the timed path, whether the line can be held, why not, the planned
+  joint path's last point). :func:`plan_line_path` wraps :func:`~qpik.motion.line.plan_transition`
+  (IK continuation along the line, path-velocity profile); a time-optimal planner with the same
+  signature replaces it as the default in one line (``DEFAULT_PLANNER`` of
+  :mod:`qpik.motion.online`);
+* a **task reference** (:class:`PositionReference`): how the task value is measured from the
+  model (``x = x(q)``), how an error is formed (``e = x_d − x``, :math:`\|e\|` against the
+  tolerance) and how a command is passed to the QP (``u`` and the scalable ``u_s``, both (3,)).
+
+A pose task plugs into the same seam with ``measure(q) = (p, R)`` (a (4, 4) transform),
+``error = [p* − p; rotvec(R* Rᵀ)]`` (DESIGN.md §10), a planner moving ``p`` on the line and
+``R`` by slerp on one time law, and a ``solve`` that passes the 6-vector commands to a pose task
+of the QP. The QP's ``step`` takes position commands only (``u`` of shape (3,)), so only the
+position reference is provided here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+
+from ..trajectory import TrajectorySample
+from .line import plan_transition
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..controller import StepResult
+
+
+class PathTiming(Protocol):
+    """A timed path: ``duration`` [s] and ``sample(τ)`` → ``(x_d, ẋ_d, ẍ_d)`` [m, m/s, m/s²]."""
+
+    @property
+    def duration(self) -> float:
+        """``T`` [s]."""
+
+    def sample(self, t: float) -> TrajectorySample:
+        """The reference at path time ``t`` [s]."""
+
+
+class TaskTrajectory(Protocol):
+    """Anything with ``sample(t)`` whose result has ``position`` and ``velocity`` (SI)."""
+
+    def sample(self, t: float) -> Any:
+        """The reference at time ``t`` [s]."""
+
+
+@dataclass(frozen=True)
+class PlannedPath:
+    """A plan of the move from the current state to the target.
+
+    Attributes
+    ----------
+    timing : PathTiming
+        The timed straight path (used when ``feasible``).
+    feasible : bool
+        False when the line cannot be held within the position limits.
+    reason : str
+        Why the line is infeasible ("" when feasible).
+    q_end : (n,) array
+        Last point of the planned joint path [rad] (a seed for the fallback's IK).
+    facts : mapping
+        Planning facts for reports (segment length [m], Cartesian peaks, ...).
+    joint_reference : callable or None
+        ``τ ↦ (q_p(τ), q̇_p(τ))`` [rad], [rad/s]: the planned joint path on the same clock (the
+        timing holds along it; the controller's null space follows it).
+    """
+
+    timing: PathTiming
+    feasible: bool
+    reason: str
+    q_end: np.ndarray
+    facts: Mapping[str, Any] = field(default_factory=dict)
+    joint_reference: Callable[[float], tuple[np.ndarray, np.ndarray]] | None = None
+
+    @property
+    def duration(self) -> float:
+        """Planned duration ``T`` [s]."""
+        return float(self.timing.duration)
+
+
+#: ``planner(robot, q, x_target, *, limits, speed_fraction, min_duration) -> PlannedPath``
+LinePlanner = Callable[..., PlannedPath]
+
+
+def plan_line_path(
+    robot: Any,
+    q: np.ndarray,
+    x_target: np.ndarray,
+    *,
+    limits: Any,
+    speed_fraction: float,
+    min_duration: float,
+) -> PlannedPath:
+    """The straight line ``x(q) → x_target`` timed by :func:`~qpik.motion.line.plan_transition`.
+
+    Parameters
+    ----------
+    robot : robot
+        Any object of the robot interface (``position``, ``position_and_jacobian``, ...).
+    q : (n,) array
+        Joint position the line starts from [rad].
+    x_target : (3,) array
+        End of the line [m].
+    limits : JointLimits
+        The limits the timing respects (the controller's).
+    speed_fraction : float
+        ``η``: share of the limits planned [1].
+    min_duration : float
+        Lower bound of ``T`` [s] (one control period).
+    """
+    plan = plan_transition(
+        robot,
+        q,
+        x_target,
+        limits=limits,
+        speed_fraction=speed_fraction,
+        min_duration=min_duration,
+    )
+    from scipy.interpolate import CubicSpline
+
+    q_end = np.asarray(q, dtype=float) if plan.q_path is None else plan.q_path[-1]
+    joint_reference = None
+    if plan.q_path is not None and plan.q_path.shape[0] > 1 and plan.length > 0.0:
+        spline = CubicSpline(np.linspace(0.0, plan.length, plan.q_path.shape[0]), plan.q_path)
+        segment = plan.segment
+
+        def joint_reference(tau: float) -> tuple[np.ndarray, np.ndarray]:
+            s, ds = segment.arc(tau)
+            return spline(s), spline(s, 1) * ds
+
+    facts = {
+        "segment_duration": plan.duration,
+        "cartesian_speed_limit": plan.speed,
+        "cartesian_accel_limit": plan.acceleration,
+        "cartesian_jerk_limit": plan.jerk,
+        "segment_length": plan.length,
+        "planning_ik_residual": plan.ik_residual,
+        "uniform_timing_duration": plan.uniform_duration,
+        "slowest_point": plan.slowest,
+        "slowest_joint": plan.slowest_joint,
+    }
+    return PlannedPath(
+        plan.segment, plan.feasible, plan.reason, q_end.copy(), facts, joint_reference
+    )
+
+
+@dataclass(frozen=True)
+class HoldReference:
+    """A reference resting at ``position`` (3,) [m]: what tracking holds without a trajectory."""
+
+    position: np.ndarray
+
+    def sample(self, t: float) -> TrajectorySample:
+        """``(x, 0, 0)`` at any ``t`` [s]."""
+        zero = np.zeros_like(self.position)
+        return TrajectorySample(self.position, zero, zero)
+
+
+class PositionReference:
+    """The position task: ``x = x(q)`` (3,) [m], ``e = x_d − x``, commands ``u, u_s`` (3,) [m/s].
+
+    Parameters
+    ----------
+    robot : robot
+        Any object of the robot interface (``position(q)``).
+    """
+
+    dim = 3
+
+    def __init__(self, robot: Any) -> None:
+        self.robot = robot
+
+    def measure(self, q: np.ndarray) -> np.ndarray:
+        """``x(q)`` [m], the model's end-effector position."""
+        return np.asarray(self.robot.position(q), dtype=float)
+
+    def error(self, target: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """``e = target − x`` [m]."""
+        return target - x
+
+    def solve(
+        self,
+        controller: Any,
+        q: np.ndarray,
+        v_prev: np.ndarray,
+        u: np.ndarray,
+        *,
+        u_scalable: np.ndarray | None,
+        a_prev: np.ndarray | None,
+        damping: float | None,
+        nullspace_gain: float | None,
+        z: np.ndarray | None = None,
+    ) -> StepResult:
+        """One QP step ``controller.step(q, v_prev, u, z, a_prev=..., u_scalable=..., ...)``."""
+        return controller.step(
+            q,
+            v_prev,
+            u,
+            z,
+            a_prev=a_prev,
+            u_scalable=u_scalable,
+            damping=damping,
+            nullspace_gain=nullspace_gain,
+        )
