@@ -6,10 +6,15 @@ cycle of the move (phase :attr:`MotionPhase.COLD_START`):
 
 1. read the state ``(q, v_prev[, a_prev], x̂)``; ``x̂ = x(q)`` when no measurement is given;
 2. sample the plan at the path clock ``τ``: ``x_d(τ), ẋ_d(τ)``;
-3. solve the QP with the feedback ``u = K (x_d − x̂)``, the *scalable* feed-forward
-   ``u_s = ẋ_d`` and the null-space gain ``k ρ(τ/T)``: the QP's scale ``s ∈ [0, 1]`` slows the
+3. solve the QP with the feedback ``u = K (x_d − x̂) − d`` (``d`` the second-order drift of a
+   step, :meth:`ColdStart._drift`), the *scalable* feed-forward
+   ``u_s = (x_d(τ + dt) − x_d(τ)) / dt ≈ ẋ_d`` (the reference's chord over the step) and the
+   null-space term (:meth:`ColdStart._secondary`): the QP's scale ``s ∈ [0, 1]`` slows the
    path down along the line instead of leaving it when the joint box saturates;
 4. advance ``τ ← min(τ + s̃ dt, T)``.
+
+The second-order drift is ``d = (x(q + v_prev dt) − x(q) − J v_prev dt) / dt``; the null space
+follows the planned joint path, ``z = f (q̇_p + K_p (q_p − q)) + k ρ ∇w``.
 
 No stall: the clock follows the scale ``s̃ = s`` only while the feed-forward matters
 (and always on a step whose QP failed, whose substitute applies no feed-forward),
@@ -526,7 +531,9 @@ class ColdStart:
             return self._end_move()
         ref = plan.timing.sample(self._tau)
         u = self.gain * self.task.error(ref.position, x_hat) - self._drift(q, v_prev)
-        ff = np.asarray(ref.velocity, dtype=float)
+        # the reference's chord over this step, not ẋ_d(τ): no O(ẍ_d dt / K) lead on the path
+        ahead = plan.timing.sample(min(self._tau + self.dt, T))
+        ff = (np.asarray(ahead.position, dtype=float) - ref.position) / self.dt
         ff_norm = float(np.linalg.norm(ff))
         scaled = self._tau < T and ff_norm > 1e-12
         k = self.nullspace_gain * nullspace_envelope(self._tau / T, self.handover == "smooth")
