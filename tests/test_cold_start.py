@@ -8,21 +8,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import short_scenario
+from conftest import joint_limit_violations, short_scenario
 
 import qpik
 from qpik.cold_start import (
     ColdStartStatus,
-    motion_cold_start,
     nullspace_envelope,
     plan_transition,
     static_cold_start,
 )
 from qpik.errors import InvalidInputError
-from qpik.metrics import check_limits, compute_metrics, path_deviation
+from qpik.metrics import check_limits, compute_metrics
 from qpik.robots import paper_arm
 from qpik.simlog import Phase
 from qpik.simulate import simulate
+from qpik.trajectory import segment_distance
 
 ROBOT = paper_arm()
 Q_HOME = np.full(5, 0.5)  # [rad]
@@ -129,34 +129,32 @@ def test_saturated_motion_slows_down_on_the_line() -> None:
     variable slows the path (s < 1) and the end effector stays on the segment."""
     from qpik.config import ControllerConfig
     from qpik.controller import QPController
-    from qpik.estimator import MeasurementEstimator
-    from qpik.plant import KinematicPlant
-    from qpik.scenario import ColdStartConfig
-    from qpik.simulate import ClosedLoop
+    from qpik.motion import ColdStart, MotionPhase, MotionStatus, plan_line_path
 
-    opts = ColdStartConfig(speed_fraction=1.0)
-    plan = plan_transition(ROBOT, Q_HOME, X_START, damping=opts.damping, speed_fraction=1.0)
-    cfg = ControllerConfig(scale_weight=opts.scale_weight, limits={"v_max": 0.5})
-    loop = ClosedLoop(
-        ROBOT, KinematicPlant(ROBOT, 1e-3, 5e-3, 0.0), MeasurementEstimator(), None, Q_HOME
-    )
-    result = motion_cold_start(loop, QPController(ROBOT, cfg), X_START, opts, gain=50.0, plan=plan)
-    log = loop.build_log(
-        method="saturated",
-        x_home=ROBOT.position(Q_HOME),
-        x_start=X_START,
-        handover_index=loop.k,
-        x_ref=X_START,
-        x_target=X_START,
-        phase=Phase.TRACKING,
-    )
-    assert result.converged
-    assert log.scale.min() < 0.95  # it did slow down
-    assert result.duration > plan.duration
-    assert path_deviation(log).max() <= EPS
-    tight = ROBOT.with_limits(ROBOT.limits.with_overrides(v_max=0.5))
-    counts = check_limits(log, tight).counts
-    assert counts["velocity_commanded"] == counts["acceleration_commanded"] == 0
+    def fast_plan(robot, q, x, *, limits, speed_fraction, min_duration):  # type: ignore[no-untyped-def]
+        del limits, speed_fraction  # plan for the arm's own limits, at 100 %
+        return plan_line_path(
+            robot, q, x, limits=ROBOT.limits, speed_fraction=1.0, min_duration=min_duration
+        )
+
+    cfg = ControllerConfig(scale_weight=0.01, limits={"v_max": 0.5})
+    motion = ColdStart(QPController(ROBOT, cfg), X_START, planner=fast_plan, q=Q_HOME)
+    q, v, a = Q_HOME.copy(), np.zeros(5), np.zeros(5)
+    qs, vs, scales = [q], [], []
+    while (out := motion.step(q, v, a_prev=a)).phase is MotionPhase.COLD_START:
+        a, v = (out.v - v) / 1e-3, out.v
+        q = q + v * 1e-3
+        qs.append(q)
+        vs.append(v)
+        scales.append(out.scale)
+    assert out.status is MotionStatus.CONVERGED
+    assert min(scales) < 0.95  # it did slow down
+    assert motion.plan is not None and len(vs) * 1e-3 > motion.plan.duration
+    x = np.array([ROBOT.position(qk) for qk in qs])
+    assert segment_distance(x, ROBOT.position(Q_HOME), X_START).max() <= EPS
+    tight = ROBOT.limits.with_overrides(v_max=0.5)
+    counts = joint_limit_violations(np.array(qs), np.array(vs), tight, 1e-3)
+    assert counts["velocity"] == counts["acceleration"] == 0
 
 
 def test_time_cap_gives_a_status_and_the_run_continues() -> None:
@@ -182,13 +180,17 @@ def test_linear_handover_option() -> None:
     assert np.all(np.abs(log.v_cmd[h] - log.v_cmd[h - 1]) <= 10.0 * 1e-3 * (1 + 1e-9))
 
 
-def test_standalone_motion_cold_start_returns_its_log() -> None:
-    r = qpik.cold_start(ROBOT, Q_HOME, X_START, mode="motion", lag=5e-3)
+def test_standalone_motion_cold_start_returns_its_motion() -> None:
+    r = qpik.cold_start(ROBOT, Q_HOME, X_START, mode="motion")
     assert r.converged and r.mode == "motion"
-    assert r.log is not None and r.log.n_steps == r.iterations
+    assert r.q_history is not None and r.v_history is not None
+    assert r.q_history.shape == (r.iterations + 1, 5) and r.v_history.shape == (r.iterations, 5)
+    np.testing.assert_allclose(np.diff(r.q_history, axis=0), r.v_history * 1e-3, atol=1e-15)
     assert r.duration == pytest.approx(r.iterations * 1e-3)
     assert np.linalg.norm(ROBOT.position(r.q_star) - X_START) < EPS
     assert r.errors.shape == (r.iterations + 1,)
+    counts = joint_limit_violations(r.q_history, r.v_history, ROBOT.limits, 1e-3)
+    assert all(c == 0 for k, c in counts.items() if k != "jerk"), counts
 
 
 # Seeded Monte Carlo homes (experiments.monte_carlo, seed 7) that used to hit the 10 s cap.
@@ -204,10 +206,10 @@ def test_previously_capped_home_near_the_base_axis_now_holds_the_line() -> None:
     assert r.info["uniform_timing_duration"] > 3 * r.info["segment_duration"]
     assert r.info["segment_duration"] < 10.0
     assert abs(r.info["slowest_point"] - 0.45) < 0.05 and r.info["slowest_joint"] == 0
-    assert r.log is not None
-    assert path_deviation(r.log).max() <= EPS
-    counts = check_limits(r.log, ROBOT).counts
-    assert all(counts[f"{q}_commanded"] == 0 for q in ("position", "velocity", "acceleration"))
+    x = np.array([ROBOT.position(q) for q in r.q_history])
+    assert segment_distance(x, ROBOT.position(MC_HOMES[3]), X_START).max() <= EPS
+    counts = joint_limit_violations(r.q_history, r.v_history, ROBOT.limits, 1e-3)
+    assert all(c == 0 for k, c in counts.items() if k != "jerk"), counts
 
 
 def test_infeasible_line_reports_its_status_and_falls_back_to_a_joint_move() -> None:
@@ -220,10 +222,5 @@ def test_infeasible_line_reports_its_status_and_falls_back_to_a_joint_move() -> 
     assert r.status is ColdStartStatus.LINE_INFEASIBLE and not r.converged
     assert r.info["fallback"] == "joint_space_min_jerk" and r.info["line_infeasible_reason"]
     assert np.linalg.norm(ROBOT.position(r.q_star) - X_START) < EPS
-    assert r.log is not None
-    counts = check_limits(r.log, ROBOT).counts
-    assert all(
-        counts[f"{q}_{s}"] == 0
-        for q in ("position", "velocity", "acceleration")
-        for s in ("commanded", "actual")
-    )
+    counts = joint_limit_violations(r.q_history, r.v_history, ROBOT.limits, 1e-3)
+    assert all(c == 0 for k, c in counts.items() if k != "jerk"), counts

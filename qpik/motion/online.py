@@ -186,6 +186,14 @@ def brake_command(v_prev: np.ndarray, box: Any) -> np.ndarray:
     return box.clip(beta_lo * v_prev)
 
 
+def _vector(name: str, value: object, n: int) -> np.ndarray:
+    """``value`` as a finite (n,) float array (the per-cycle fast path of ``check_vector``)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == (n,) and math.isfinite(float(np.add.reduce(arr))):
+        return arr
+    return check_vector(name, value, n)  # raises with the field, the value and the shape
+
+
 def _fell_back(res: StepResult) -> bool:
     """True when the QP failed and the closed-form substitute (no feed-forward) was used."""
     return str(res.status.value) == "fallback"
@@ -251,6 +259,7 @@ class ColdStart:
     ) -> None:
         self.controller = controller
         self.robot = controller.robot
+        self._n = int(self.robot.n)
         self.dt = float(controller.config.dt)
         self.limits = controller.limits
         self.task = PositionReference(self.robot)
@@ -429,14 +438,14 @@ class ColdStart:
         MotionStep
         """
         t0 = time.perf_counter()
-        n = self.robot.n
-        q = check_vector("q", q, n)
-        v_prev = check_vector("v_prev", v_prev, n)
-        a_prev = None if a_prev is None else check_vector("a_prev", a_prev, n)
+        n = self._n
+        q = _vector("q", q, n)
+        v_prev = _vector("v_prev", v_prev, n)
+        a_prev = None if a_prev is None else _vector("a_prev", a_prev, n)
         if x_measured is None:
             x_hat = self.task.measure(q)
         else:
-            x_hat = check_vector("x_measured", x_measured, self.task.dim)
+            x_hat = _vector("x_measured", x_measured, self.task.dim)
         if self._phase is MotionPhase.STOPPING:
             out = self._brake(q, v_prev, a_prev, x_hat, stopping=True)
         elif self._phase is MotionPhase.COLD_START:
