@@ -53,7 +53,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from .config import ControllerConfig
     from .robots import DHChain
     from .scenario import ColdStartConfig
-    from .simlog import SimLog
 
 __all__ = [
     "LINE_MARGIN",
@@ -108,8 +107,6 @@ class ColdStartResult:
         Wall time [s].
     info : dict
         Planning facts (segment duration, Cartesian limits, ...).
-    log : SimLog or None
-        A simulated run's log, when a simulator produced the result.
     q_history : (iterations + 1, n) array or None
         Static mode: the iterates ``q_0 = q_home, ..., q_m = q*`` [rad]. Motion mode
         (:func:`cold_start`): the joint position at each sample [rad].
@@ -127,7 +124,6 @@ class ColdStartResult:
     duration: float
     compute_time: float
     info: dict[str, Any] = field(default_factory=dict)
-    log: SimLog | None = None
     q_history: np.ndarray | None = None
     v_history: np.ndarray | None = None
 
@@ -217,7 +213,7 @@ def motion_result(
     """The :class:`ColdStartResult` of a finished move of ``motion`` (a :class:`ColdStart`).
 
     ``errors`` [m] holds ``‖x_start − x‖`` at each sample of the move, ``q_final`` [rad] is the
-    joint position at the handover; ``kw`` sets ``log``, ``q_history``, ``v_history``.
+    joint position at the handover; ``kw`` sets ``q_history``, ``v_history``.
     """
     q_home = motion.q_home if motion.q_home is not None else q_final
     status = {

@@ -109,3 +109,38 @@ def test_segment_trajectory_kind() -> None:
     assert log.info["cold_start_status"] == "converged"
     with pytest.raises(ConfigError, match=r"trajectory\.end"):
         short_scenario(trajectory={"kind": "segment"})
+
+
+def test_the_simulated_qpik_method_is_the_online_cold_start_a_user_calls() -> None:
+    """``simulate`` drives :class:`qpik.motion.ColdStart` itself: on an ideal plant (no lag, no
+    noise, the measurement as the estimate) its commands equal those of a hand-written loop
+    calling the same object, through the move, the handover and the tracking."""
+    import qpik
+    from qpik.motion import ColdStart
+    from qpik.simulate import Setup
+    from qpik.trajectory import TimeWarp
+
+    sc = short_scenario(
+        plant={"lag": 0.0, "noise_std": 0.0, "estimator": "measurement"},
+        tracking={"duration": 0.1},
+    )
+    log = simulate(sc)
+    setup = Setup.from_scenario(sc)
+    cfg = setup.controller.model_copy(update={"scale_weight": sc.cold_start.scale_weight})
+    motion = ColdStart.from_config(
+        qpik.QPController(setup.robot, cfg),
+        setup.x_start,
+        sc.cold_start,
+        trajectory=setup.trajectory,
+        gain=setup.gain,
+        ramp_time=sc.tracking.ramp_time,
+    )
+    q, v, a = setup.q_home.copy(), np.zeros(5), np.zeros(5)
+    for k in range(log.n_steps):
+        out = motion.step(q, v, a_prev=a)
+        np.testing.assert_allclose(out.v, log.v_cmd[k], rtol=0, atol=1e-12)
+        a, v = (out.v - v) / setup.dt, out.v
+        q = q + v * setup.dt
+    assert log.handover_index < log.n_steps
+    warp = TimeWarp(setup.trajectory, sc.tracking.ramp_time)
+    np.testing.assert_allclose(log.x_ref[-1], warp.position(0.1), atol=1e-12)
