@@ -323,6 +323,7 @@ class ColdStart:
         """Reset to a new move towards ``target`` (planned at the next cycle at rest)."""
         self.target = target
         self._plan: PlannedPath | None = None
+        self._samples: dict[float, np.ndarray] = {}
         self._fallback: JointMove | None = None
         self._tau = 0.0
         self._steps = 0  # commands issued by the move
@@ -538,11 +539,10 @@ class ColdStart:
         if self._tau >= T and float(np.linalg.norm(err)) < self.tolerance:
             self._status = MotionStatus.CONVERGED
             return self._end_move()
-        ref = plan.timing.sample(self._tau)
-        u = self.gain * self.task.error(ref.position, x_hat) - self._drift(q, v_prev)
+        x_d = self._sample(self._tau)
+        u = self.gain * self.task.error(x_d, x_hat) - self._drift(q, v_prev)
         # the reference's chord over this step, not ẋ_d(τ): no O(ẍ_d dt / K) lead on the path
-        ahead = plan.timing.sample(min(self._tau + self.dt, T))
-        ff = (np.asarray(ahead.position, dtype=float) - ref.position) / self.dt
+        ff = (self._sample(min(self._tau + self.dt, T)) - x_d) / self.dt
         ff_norm = float(np.linalg.norm(ff))
         scaled = self._tau < T and ff_norm > 1e-12
         k = self.nullspace_gain * nullspace_envelope(self._tau / T, self.handover == "smooth")
@@ -560,10 +560,21 @@ class ColdStart:
         scale = float(res.scale) if scaled else 1.0
         free = ff_norm <= FREE_CLOCK_SHARE * self.gain * self.tolerance and not _fell_back(res)
         clock = 1.0 if free else scale
-        out = self._result(res.v, ref.position, x_hat, scale=scale, step=res)
+        out = self._result(res.v, x_d, x_hat, scale=scale, step=res)
         self._tau = min(self._tau + clock * self.dt, T)
         self._steps += 1
         return out
+
+    def _sample(self, tau: float) -> np.ndarray:
+        """``x_d(τ)`` [m] of the plan (the last two samples are kept: a step at full clock
+        rate asks for the previous step's ``τ + dt`` again)."""
+        cache = self._samples
+        if tau in cache:
+            return cache[tau]
+        assert self._plan is not None
+        x = np.asarray(self._plan.timing.sample(tau).position, dtype=float)
+        self._samples = {k: cache[k] for k in list(cache)[-1:]} | {tau: x}
+        return x
 
     def _drift(self, q: np.ndarray, v_prev: np.ndarray) -> np.ndarray:
         r"""Second-order drift of one step at ``v_prev`` [m/s] (zero for a linear map).
