@@ -263,3 +263,15 @@ def test_the_mujoco_example_runs_headless_and_reports_a_bounded_move() -> None:
     # the plan uses 80 % of v_max = 1 rad/s; the servo's transient may overshoot a little,
     # never the limit
     assert number("peak joint speed") <= 1.0
+
+
+def test_a_mujoco_model_of_the_arm_is_driven_the_same_way() -> None:
+    """The robot interface, not the DH class: the paper arm as a MuJoCo model."""
+    pytest.importorskip("mujoco")
+    from qpik.plants import MujocoRobot
+
+    robot = MujocoRobot.from_chain(qpik.robots.paper_arm())
+    q0, x_start = np.full(5, 0.5), np.array([0.070, 0.030, 0.060])
+    motion = ColdStart(QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01)), x_start)
+    qs, vs, outs, h = run(motion, q0)
+    check_move(robot, q0, x_start, motion, qs, vs, outs, h, jerk=False)
