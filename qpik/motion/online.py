@@ -61,6 +61,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._validation import check_scalar, check_vector
+from ..controller import StepStatus
 from ..errors import InvalidInputError
 from ..trajectory import ramp_clock
 from .line import (
@@ -196,7 +197,7 @@ def _vector(name: str, value: object, n: int) -> np.ndarray:
 
 def _fell_back(res: StepResult) -> bool:
     """True when the QP failed and the closed-form substitute (no feed-forward) was used."""
-    return str(res.status.value) == "fallback"
+    return res.status is StepStatus.FALLBACK
 
 
 class ColdStart:
@@ -236,6 +237,17 @@ class ColdStart:
     planner : callable, optional
         ``planner(robot, q, x_target, *, limits, speed_fraction, min_duration) -> PlannedPath``
         (default :data:`DEFAULT_PLANNER`).
+
+    Examples
+    --------
+    One call per control cycle, from the arm's state (here an ideal position-controlled arm)::
+
+        motion = ColdStart(QPController(robot, ControllerConfig(dt=1e-3)), x_start)
+        q, v = q_home, np.zeros(robot.n)
+        while motion.phase is not MotionPhase.TRACKING:
+            out = motion.step(q, v)  # or step(q, v, x_measured=x_hat, a_prev=a)
+            v = out.v  # [rad/s], inside the joint box
+            q = q + v * 1e-3
     """
 
     def __init__(
