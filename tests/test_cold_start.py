@@ -193,12 +193,12 @@ def test_standalone_motion_cold_start_returns_its_motion() -> None:
     assert all(c == 0 for k, c in counts.items() if k != "jerk"), counts
 
 
-# Seeded Monte Carlo homes (experiments.monte_carlo, seed 7) that used to hit the 10 s cap.
+# Seeded Monte Carlo homes (experiments.monte_carlo, seed 7): one-speed timing beyond the 10 s cap.
 MC_HOMES = np.random.default_rng(7).uniform(-np.pi / 2, np.pi / 2, (8, 5))
 
 
-def test_previously_capped_home_near_the_base_axis_now_holds_the_line() -> None:
-    """MC home 3: the line passes 8 mm from the base axis, so the old one-speed timing needed
+def test_home_near_the_base_axis_holds_the_line() -> None:
+    """MC home 3: the line passes 8 mm from the base axis, so a one-speed timing needs
     36 s (> 10 s cap). The path-velocity profile slows down only there (~9 s), and the move
     converges on the line within every joint bound (noise-free, no lag: 0.1 mm)."""
     r = qpik.cold_start(ROBOT, MC_HOMES[3], X_START, mode="motion")

@@ -21,7 +21,7 @@ from qpik.trajectory import Ellipse, segment_distance
 
 DT = 1e-3  # [s]
 LINE_TOL = 1e-5  # [m]: 0.01 mm from the straight line without noise
-NO_STALL = 0.1  # [s]: 5/K at K = 50 1/s, the feedback's time to close a 0.1 mm error e-fold 5x
+NO_STALL = 0.1  # [s]: 5/K at K = 50 1/s, five time constants of the feedback
 
 
 def run(motion: ColdStart, q0: np.ndarray, steps_after: int = 0, events=None):  # type: ignore[no-untyped-def]

@@ -1,4 +1,4 @@
-r"""The straight-line path of a cold start and its current timing (DESIGN.md §6, §11).
+r"""The straight-line path of a cold start and its path-velocity timing (DESIGN.md §6, §11).
 
 * Path: the straight segment ``x(q_home) → x_start`` with a *path-velocity profile*
   (:func:`plan_transition`, :class:`LinePath`). The joint path ``q(s)`` comes from a
@@ -208,7 +208,7 @@ class TransitionPlan:
     continuation cannot reach, or a branch jump at a singularity on the line). ``q_path``
     holds the planned joint path (points + 1, n) [rad]; ``slowest`` is the share ``s/L`` of the
     slowest point and ``slowest_joint`` the joint limiting it; ``uniform_duration`` is what
-    the previous one-speed timing (the slowest point for the whole segment) would need [s].
+    a one-speed timing (the slowest point's speed for the whole segment) would need [s].
     """
 
     segment: LinePath
@@ -324,7 +324,7 @@ def plan_transition(
             duration, float(np.max(np.cbrt(np.max(np.abs(qddd), axis=0) / (eta * lim.j_max))))
         )
     path = LinePath(x_home, x_s, duration, s_dense, w)
-    uniform = 15.0 / 8.0 * length * float(np.max(w_raw))  # velocity term of the old timing
+    uniform = 15.0 / 8.0 * length * float(np.max(w_raw))  # velocity term of the one-speed timing
     return TransitionPlan(
         path,
         duration,
