@@ -3,8 +3,9 @@
 The paper's 5-joint arm is exported to MJCF with one position servo per joint. Every control
 period the loop reads the joint positions, measures the end effector, calls
 ``ColdStart.step`` and writes the integrated joint position to the servos, then runs MuJoCo.
-Headless; prints the synchronisation time, the deviation from the straight line and the peak
-joint speed. Run: ``python examples/mujoco_cold_start.py``.
+Headless; prints the synchronisation time, the deviation from the straight line, the peak
+joint speed and the median wall time of one ``step`` call.
+Run: ``python examples/mujoco_cold_start.py``.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ def main() -> None:
 
     q_cmd, v, a = q_home.copy(), np.zeros(arm.n), np.zeros(arm.n)
     deviation, peak_speed, sync, handover, k = 0.0, 0.0, None, None, 0
+    cycle_times: dict[bool, list[float]] = {True: [], False: []}  # [s], by "moving"
     while handover is None or k < handover + round(TRACKING / DT):
         x_meas = data.site_xpos[ee].copy()  # measured end effector [m]
         out = motion.step(q_cmd, v, x_measured=x_meas, a_prev=a)
@@ -49,6 +51,7 @@ def main() -> None:
             sync = None if far else (k * DT if sync is None else sync)
             if out.phase is not MotionPhase.COLD_START:
                 handover = k
+        cycle_times[handover is None].append(out.solve_time)
         a, v = (out.v - v) / DT, out.v
         q_cmd = q_cmd + v * DT
         data.ctrl[:] = q_cmd  # position servos follow the integrated command
@@ -64,6 +67,8 @@ def main() -> None:
     print(f"sync time: {'none' if sync is None else f'{sync:.3f} s'}")
     print(f"line deviation: {deviation * 1e3:.4f} mm")
     print(f"peak joint speed: {peak_speed:.4f} rad/s")
+    move, track = (1e6 * np.median(cycle_times[m]) for m in (True, False))
+    print(f"median cycle time: {move:.0f} µs moving, {track:.0f} µs tracking")
 
 
 if __name__ == "__main__":

@@ -275,6 +275,11 @@ class ColdStart:
         self.dt = float(controller.config.dt)
         self.limits = controller.limits
         self.task = PositionReference(self.robot)
+        if np.shape(start) == (4, 4):
+            raise InvalidInputError(
+                "start: a (4, 4) pose needs a pose task, and QPController.step takes position "
+                "commands only (u of shape (3,)); pass the (3,) position of the start"
+            )
         target = check_vector("start", start, self.task.dim)
         if trajectory is not None and not callable(getattr(trajectory, "sample", None)):
             raise InvalidInputError(
@@ -552,12 +557,16 @@ class ColdStart:
             self._status = MotionStatus.CONVERGED
             return self._end_move()
         x_d = self._sample(self._tau)
-        u = self.gain * self.task.error(x_d, x_hat) - self._drift(q, v_prev)
+        k = self.nullspace_gain * nullspace_envelope(self._tau / T, self.handover == "smooth")
+        if k > 0.0:
+            x_m, jac, _, grad = self.robot.kinematics(q)
+        else:
+            (x_m, jac), grad = self.robot.position_and_jacobian(q), None
+        u = self.gain * self.task.error(x_d, x_hat) - self._drift(q, v_prev, x_m, jac)
         # the reference's chord over this step, not ẋ_d(τ): no O(ẍ_d dt / K) lead on the path
         ff = (self._sample(min(self._tau + self.dt, T)) - x_d) / self.dt
         ff_norm = float(np.linalg.norm(ff))
         scaled = self._tau < T and ff_norm > 1e-12
-        k = self.nullspace_gain * nullspace_envelope(self._tau / T, self.handover == "smooth")
         res = self.task.solve(
             self.controller,
             q,
@@ -567,7 +576,7 @@ class ColdStart:
             a_prev=a_prev,
             damping=self.damping,
             nullspace_gain=k,
-            z=self._secondary(q, k, clock_rate=1.0),
+            z=self._secondary(q, k, grad),
         )
         scale = float(res.scale) if scaled else 1.0
         free = ff_norm <= FREE_CLOCK_SHARE * self.gain * self.tolerance and not _fell_back(res)
@@ -588,7 +597,9 @@ class ColdStart:
         self._samples = {k: cache[k] for k in list(cache)[-1:]} | {tau: x}
         return x
 
-    def _drift(self, q: np.ndarray, v_prev: np.ndarray) -> np.ndarray:
+    def _drift(
+        self, q: np.ndarray, v_prev: np.ndarray, x: np.ndarray, jac: np.ndarray
+    ) -> np.ndarray:
         r"""Second-order drift of one step at ``v_prev`` [m/s] (zero for a linear map).
 
         .. math:: d = \big(x(q + v_{prev} dt) - x(q) - J(q) v_{prev} dt\big) / dt
@@ -596,15 +607,17 @@ class ColdStart:
 
         ``J v`` predicts the step to first order; subtracting ``d`` from ``u`` keeps the
         executed chord of a fast move on the line instead of offsetting it by ``≈ d / K``.
+        ``x, jac``: the model's ``x(q)`` [m] and ``J(q)`` [m/rad].
         """
         if not np.any(v_prev):
             return np.zeros(self.task.dim)
-        x, jac = self.robot.position_and_jacobian(q)
         step = v_prev * self.dt
         return (self.task.measure(q + step) - x - jac @ step) / self.dt
 
-    def _secondary(self, q: np.ndarray, k: float, *, clock_rate: float) -> np.ndarray | None:
+    def _secondary(self, q: np.ndarray, k: float, grad: np.ndarray | None) -> np.ndarray | None:
         """``z = f(τ/T) (q̇_p(τ) + K_p (q_p(τ) − q)) + k ∇w(q)`` (None: the controller's).
+
+        ``grad``: ``∇w(q)`` [m³/rad] when ``k > 0``.
 
         ``f`` falls from 1 to 0 over the last 20 % of the path (smoothstep), so the pull towards
         the planned joint path is gone at the handover, where tracking's ``z`` takes over.
@@ -617,9 +630,9 @@ class ColdStart:
         if fall == 0.0 and k == 0.0:
             return None
         q_p, dq_p = plan.joint_reference(self._tau)
-        z = fall * (clock_rate * dq_p + self.posture_gain * (q_p - q))
-        if k > 0.0:
-            z = z + k * self.robot.manipulability_gradient(q)
+        z = fall * (dq_p + self.posture_gain * (q_p - q))
+        if grad is not None:
+            z = z + k * grad
         return z
 
     def _joint_move(
