@@ -233,7 +233,9 @@ class ColdStart:
     posture_gain : float
         ``K_p`` [1/s] of the null-space pull towards the planned joint path (0: none).
     q : (n,) array, optional
-        The current joint position [rad], to plan at construction (else at the first step).
+        The current joint position [rad], to plan at construction (else at the first step;
+        planning takes a few hundred ms with :func:`~qpik.motion.reference.plan_line_path`, so
+        a real-time loop plans before it starts). The time cap counts from the plan.
     planner : callable, optional
         ``planner(robot, q, x_target, *, limits, speed_fraction, min_duration) -> PlannedPath``
         (default :data:`DEFAULT_PLANNER`).
