@@ -78,6 +78,7 @@ from .reference import (
     LinePlanner,
     PlannedPath,
     PositionReference,
+    TaskReference,
     TaskTrajectory,
     plan_line_path,
 )
@@ -276,7 +277,7 @@ class ColdStart:
         self._n = int(self.robot.n)
         self.dt = float(controller.config.dt)
         self.limits = controller.limits
-        self.task = PositionReference(self.robot)
+        self.task: TaskReference = PositionReference(self.robot)
         if np.shape(start) == (4, 4):
             raise InvalidInputError(
                 "start: a (4, 4) pose needs a pose task, and QPController.step takes position "
@@ -341,6 +342,7 @@ class ColdStart:
     def _start(self, target: np.ndarray) -> None:
         """Reset to a new move towards ``target`` (planned at the next cycle at rest)."""
         self.target = target
+        self._hold = HoldReference(target)
         self._plan: PlannedPath | None = None
         self._samples: dict[float, np.ndarray] = {}
         self._fallback: JointMove | None = None
@@ -656,8 +658,9 @@ class ColdStart:
         self._t_track = 0.0
         return None
 
-    def _tracking_reference(self, t: float) -> Any:
-        traj = self._trajectory if self._trajectory is not None else HoldReference(self.target)
+    def _tracking_reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(x_r, ẋ_r)`` of the trajectory on the ramped clock at ``t`` [s] after the handover."""
+        traj = self._trajectory if self._trajectory is not None else self._hold
         sig, dsig, _ = ramp_clock(t, self.ramp_time)
         ref = traj.sample(sig)
         return np.asarray(ref.position, dtype=float), np.asarray(ref.velocity, dtype=float) * dsig

@@ -11,9 +11,10 @@ and of the timing method:
   (IK continuation along the line, path-velocity profile); a time-optimal planner with the same
   signature replaces it as the default in one line (``DEFAULT_PLANNER`` of
   :mod:`qpik.motion.online`);
-* a **task reference** (:class:`PositionReference`): how the task value is measured from the
-  model (``x = x(q)``), how an error is formed (``e = x_d − x``, :math:`\|e\|` against the
-  tolerance) and how a command is passed to the QP (``u`` and the scalable ``u_s``, both (3,)).
+* a **task reference** (:class:`TaskReference`; :class:`PositionReference`): how the task
+  value is measured from the model (``x = x(q)``), how an error is formed (``e = x_d − x``,
+  :math:`\|e\|` against the tolerance) and how a command is passed to the QP (``u`` and the
+  scalable ``u_s``, both (3,)).
 
 A pose task plugs into the same seam with ``measure(q) = (p, R)`` (a (4, 4) transform),
 ``error = [p* − p; rotvec(R* Rᵀ)]`` (DESIGN.md §10), a planner moving ``p`` on the line and
@@ -153,6 +154,28 @@ def plan_line_path(
     return PlannedPath(
         plan.segment, plan.feasible, plan.reason, q_end.copy(), facts, joint_reference
     )
+
+
+class TaskReference(Protocol):
+    """How the online controller measures, compares and commands one task kind.
+
+    ``dim`` is the command size (3 for a position, 6 for a pose twist); ``measure(q)`` the
+    model's task value; ``error(target, x)`` the ``dim``-vector ``e`` whose norm meets the
+    tolerance; ``solve(...)`` one QP step with the feedback ``u`` and the scalable ``u_s``.
+    """
+
+    dim: int
+
+    def measure(self, q: np.ndarray) -> np.ndarray:
+        """The model's task value at ``q``."""
+
+    def error(self, target: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """``e`` (dim,) from ``x`` to ``target``."""
+
+    def solve(
+        self, controller: Any, q: np.ndarray, v_prev: np.ndarray, u: np.ndarray, **kw: Any
+    ) -> StepResult:
+        """One QP step (``u_scalable``, ``a_prev``, ``damping``, ``nullspace_gain``, ``z``)."""
 
 
 @dataclass(frozen=True)
