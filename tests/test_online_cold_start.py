@@ -194,6 +194,11 @@ def test_time_cap_binds_the_line_and_the_joint_fallback() -> None:
     joint = qpik.cold_start(robot, homes[4], x_start, options=opts)
     assert joint.info["fallback"] == "joint_space_min_jerk"
     assert joint.status is qpik.ColdStartStatus.TIME_CAPPED and joint.duration <= 0.2 + DT
+    panda = qpik.robots.panda()
+    q0, x_far = next(random_moves(panda, np.random.default_rng(3), 1, 0.4))
+    capped = qpik.cold_start(panda, q0, x_far, options=opts)
+    assert capped.info["segment_duration"] > 0.2  # the plan needs longer than the cap
+    assert capped.status is qpik.ColdStartStatus.TIME_CAPPED and capped.duration <= 0.2 + DT
 
 
 def test_tracking_after_the_handover_follows_the_trajectory() -> None:
