@@ -302,6 +302,7 @@ class ColdStart:
         self.blend_time = check_scalar("blend_time", blend_time, low=0.0)
         self.ramp_time = check_scalar("ramp_time", ramp_time, low=0.0)
         self.posture_gain = check_scalar("posture_gain", posture_gain, low=0.0)
+        self._t0 = 0.0  # wall clock at the start of the current cycle [s]
         q0 = None if q is None else self.robot.check_q(q, "q")
         self.planner = DEFAULT_PLANNER if planner is None else planner
         self._trajectory = trajectory
@@ -459,7 +460,7 @@ class ColdStart:
         -------
         MotionStep
         """
-        t0 = time.perf_counter()
+        self._t0 = time.perf_counter()
         n = self._n
         q = _vector("q", q, n)
         v_prev = _vector("v_prev", v_prev, n)
@@ -476,25 +477,37 @@ class ColdStart:
             out = None
         if out is None:
             out = self._track(q, v_prev, a_prev, x_hat)
-        return MotionStep(**{**out, "solve_time": time.perf_counter() - t0})
+        return out
 
     # -------------------------------------------------------------- internals
-    def _result(self, v: np.ndarray, reference: np.ndarray, x_hat: np.ndarray, **kw: Any) -> dict:
-        target = kw.pop("target", self.target)
+    def _result(
+        self,
+        v: np.ndarray,
+        reference: np.ndarray,
+        x_hat: np.ndarray,
+        *,
+        target: np.ndarray | None = None,
+        scale: float = 1.0,
+        kind: CommandKind = CommandKind.QP,
+        step: StepResult | None = None,
+    ) -> MotionStep:
+        target = self.target if target is None else target
         T = self.duration
-        return {
-            "v": v,
-            "phase": self._phase,
-            "status": self._status,
-            "progress": self.progress,
-            "duration": 0.0 if T is None else T,
-            "scale": kw.pop("scale", 1.0),
-            "reference": reference,
-            "target": target,
-            "error": float(np.linalg.norm(self.task.error(target, x_hat))),
-            "kind": kw.pop("kind", CommandKind.QP),
-            "step": kw.pop("step", None),
-        }
+        e = self.task.error(target, x_hat)
+        return MotionStep(
+            v=v,
+            phase=self._phase,
+            status=self._status,
+            progress=self.progress,
+            duration=0.0 if T is None else T,
+            scale=scale,
+            reference=reference,
+            target=target,
+            error=math.sqrt(float(e @ e)),
+            kind=kind,
+            step=step,
+            solve_time=time.perf_counter() - self._t0,
+        )
 
     def _brake(
         self,
@@ -504,7 +517,7 @@ class ColdStart:
         x_hat: np.ndarray,
         *,
         stopping: bool,
-    ) -> dict:
+    ) -> MotionStep:
         box = self.controller.box(q, v_prev, a_prev)
         v = brake_command(v_prev, box)
         if stopping and not np.any(v) and not np.any(v_prev):
@@ -538,7 +551,7 @@ class ColdStart:
 
     def _move(
         self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, x_hat: np.ndarray
-    ) -> dict | None:
+    ) -> MotionStep | None:
         """A cycle of the move, or None when it ends now (tracking takes this cycle)."""
         if self._plan is None:
             box = self.controller.box(q, v_prev, a_prev)
@@ -641,7 +654,7 @@ class ColdStart:
 
     def _joint_move(
         self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, x_hat: np.ndarray
-    ) -> dict:
+    ) -> MotionStep:
         move = self._fallback
         assert move is not None
         t = self._steps * self.dt
@@ -679,7 +692,7 @@ class ColdStart:
 
     def _track(
         self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, x_hat: np.ndarray
-    ) -> dict:
+    ) -> MotionStep:
         t = self._t_track
         x_r, v_r = self._tracking_reference(t)
         u = v_r + self.gain * self.task.error(x_r, x_hat)
