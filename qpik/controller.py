@@ -1,38 +1,35 @@
 r"""Per-step IK controllers: the damped task-priority QP and its closed-form reference.
 
-Both controllers share one interface, ``step(q, v_prev, u, z=None) -> StepResult``:
+Both controllers take a step in one of two forms:
 
-* ``q`` — joint position the command integrates from [rad] (the commanded position of a
-  position-controlled arm);
-* ``v_prev`` — previous command [rad/s];
-* ``u`` — task-space velocity command [m/s] (for example ``ẋ_d + K (x_d − x̂)``);
-* ``z`` — secondary joint velocity [rad/s]; ``None`` means ``z = k ∇w(q)`` with
-  ``k = config.nullspace_gain``.
+* **tasks** — ``step(q, v_prev, tasks=[...], limits=(...))``: a flat list of tasks is one
+  weighted level, a list of lists are strict levels, the first highest (:mod:`qpik.hierarchy`
+  says how each level is solved and where ``λ`` and ``z`` enter); ``limits`` add rows
+  ``G v ≤ h`` (:mod:`qpik.limits`) under the joint box.
+* **u** — ``step(q, v_prev, u, z=None)``: one position task with the given task velocity
+  ``u`` (3,) [m/s] (for example ``ẋ_d + K (x_d − x̂)``) plus the null-space term ``z`` (n,)
+  [rad/s] (``None`` means ``z = k ∇w(q)`` with ``k = config.nullspace_gain``); it is the tasks
+  form with one :class:`~qpik.tasks.PositionTask` and a
+  :class:`~qpik.tasks.ManipulabilityTask`, strict when ``config.priority == "strict"``.
+
+``q`` is the joint position the command integrates from [rad] (the commanded position of a
+position-controlled arm) and ``v_prev`` the previous command [rad/s].
 
 :class:`QPController` solves the QP of :mod:`qpik.qp` under the never-empty joint box of
 :mod:`qpik.bounds` and never returns a command outside that box or a non-finite one. If the solver
 fails (raises, reports failure, returns NaN or a point outside the box), it falls back to the
-closed-form step scaled uniformly into the box about the box point nearest zero,
-``v = c + α (v_dls − c)`` with the largest ``α ∈ [0, 1]`` that fits, and says so in the status.
-:class:`DLSController` is the unbounded closed-form reference path.
-
-Unreachable commands
---------------------
-Both controllers flag a step whose task command no joint motion can serve, to first order,
-within the position limits (:func:`task_progress_ratio`): the commanded direction ``u`` is
-(nearly) orthogonal to ``J P`` where ``P`` frees every joint not pressed against a position
-limit. That is the first-order optimality condition of ``min ‖x_d − x(q)‖`` over the joint
-range, so in the closed loop (``u = K (x_d − x̂)``) the flag comes up when the arm has
-converged to the closest reachable point of a target it cannot reach (stretched toward it, or
-blocked by a position limit) — or is stuck on a singular saddle (fully stretched with the target
-on its axis, ``k = 0``). The command stays finite and inside the box; only the status changes.
+closed-form step of the first level scaled uniformly into the box about the box point nearest
+zero, ``v = c + α (v_dls − c)`` with the largest ``α ∈ [0, 1]`` that fits, and says so in the
+status (a lower strict stage failing keeps the last solved stage instead).
+:class:`DLSController` is the unbounded closed-form reference path. Both flag unreachable
+commands (:mod:`qpik.step`).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
-from enum import Enum
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -41,123 +38,43 @@ from .bounds import JointBox, joint_box
 from .config import ControllerConfig
 from .dls import _dls
 from .errors import InvalidInputError
-from .qp import strict_stage1_qp, strict_stage2_qp, weighted_qp
+from .hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
+from .hierarchy import parse_levels as _parse_levels
+from .limits.base import check_limit_rows
+from .limits.joint_box import JointBoxLimit
+from .qp import LevelRows
 from .robots.chain import DHChain
 from .robots.limits import JointLimits
 from .solvers import QP, QPSolver, make_solver
+from .step import (
+    ACTIVE_TOL,
+    BOX_VIOLATION_TOL,
+    PRESSED_TOL,
+    UNREACHABLE_RATIO,
+    LevelReport,
+    StepResult,
+    StepStatus,
+    scale_into_box,
+    step_status,
+    task_progress_ratio,
+)
 
-#: a solution component is "at a bound" within this distance [rad/s]
-ACTIVE_TOL = 1e-9
-#: a solver point farther than this outside the box counts as a solver failure [rad/s]
-BOX_VIOLATION_TOL = 1e-6
-#: a step is "unreachable" when ``task_progress_ratio`` is below this [1] (see module doc)
-UNREACHABLE_RATIO = 1e-2
-#: largest distance to a position limit at which a joint counts as pressed against it [rad]
-PRESSED_TOL = 1e-6
+__all__ = [
+    "ACTIVE_TOL",
+    "BOX_VIOLATION_TOL",
+    "PRESSED_TOL",
+    "UNREACHABLE_RATIO",
+    "DLSController",
+    "LevelReport",
+    "QPController",
+    "StepResult",
+    "StepStatus",
+    "scale_into_box",
+    "task_progress_ratio",
+]
 
-
-class StepStatus(Enum):
-    """Outcome of one control step (none of them is an error)."""
-
-    OPTIMAL = "optimal"  #: QP solved, no joint bound active, task not scaled
-    BOUND_LIMITED = "bound_limited"  #: QP solved with a joint bound active or task scaled
-    #: a solver failed; a substitute inside the box was used: the closed form scaled into the
-    #: box, or (strict form, only stage 2 failed) stage 1's solution. ``message`` says which.
-    FALLBACK = "fallback"
-    #: solved (no fallback), but the task command is not achievable from here to first order
-    #: within the position limits (module doc); takes precedence over BOUND_LIMITED/OPTIMAL
-    UNREACHABLE = "unreachable"
-
-
-@dataclass(frozen=True)
-class StepResult:
-    """Result of one control step.
-
-    Attributes
-    ----------
-    v : (n,) array
-        Joint-velocity command [rad/s], finite and inside ``box``.
-    status : StepStatus
-    box : JointBox
-        The joint box of this step.
-    active : (n,) bool array
-        Joints at a box edge.
-    scale : float
-        Task-scaling variable ``s`` in ``[0, 1]`` (1 when ``u_scalable`` is not used).
-    x : (3,) array
-        End-effector position at ``q`` [m].
-    w : float
-        Manipulability at ``q`` [m³].
-    solve_time : float
-        Wall time of the whole step [s].
-    message : str
-        Solver message when the fallback was used.
-    unreachable : bool
-        The task command is not achievable to first order within the position limits (module
-        doc). Also set on FALLBACK steps, whose status does not show it.
-    """
-
-    v: np.ndarray
-    status: StepStatus
-    box: JointBox
-    active: np.ndarray
-    scale: float
-    x: np.ndarray
-    w: float
-    solve_time: float
-    message: str = ""
-    unreachable: bool = False
-
-
-def scale_into_box(v: np.ndarray, box: JointBox) -> np.ndarray:
-    """``c + α (v − c)``, ``c`` the box point nearest 0, ``α ∈ [0, 1]`` largest that fits.
-
-    A non-finite ``v`` gives ``c`` (brake toward rest as fast as the box allows).
-    """
-    c = box.clip(np.zeros_like(v))
-    if not np.all(np.isfinite(v)):
-        return c
-    d = v - c
-    with np.errstate(divide="ignore", invalid="ignore"):
-        room = np.where(d > 0, (box.hi - c) / d, np.where(d < 0, (box.lo - c) / d, np.inf))
-    alpha = float(min(1.0, np.min(room))) if room.size else 1.0
-    return box.clip(c + max(alpha, 0.0) * d)
-
-
-def task_progress_ratio(
-    jac: np.ndarray,
-    u: np.ndarray,
-    q: np.ndarray,
-    limits: JointLimits,
-    dt: float,
-) -> float:
-    r"""How much of the task command ``u`` the joints can serve, to first order, in ``[0, 1]``.
-
-    .. math::
-
-        \rho = \frac{\|P\,J^T u\|}{\|J\|_F\,\|u\|},
-
-    ``P`` zeroing the joints pressed against a position limit in the direction ``Jᵀu`` asks for
-    (within ``min(a_max dt², PRESSED_TOL)`` of ``q_max`` and ``(Jᵀu)_i > 0``, or of ``q_min``
-    and ``< 0``; beyond a limit counts as pressed). The braking bound lets a joint pushed
-    outward land on its limit exactly (to rounding), so the margin only absorbs rounding and
-    slow final approaches. ``ρ = 1`` for ``u = 0``; ``ρ = 0`` when
-    ``J = 0``. ``ρ`` is the cosine-like measure of the best first-order descent of
-    ``‖u − J v‖`` over the free joints; ``ρ → 0`` at a stationary point of the task error.
-    """
-    nu = float(np.linalg.norm(u))
-    if nu == 0.0:
-        return 1.0
-    nj = float(np.linalg.norm(jac))
-    if nj == 0.0:
-        return 0.0
-    g = jac.T @ u
-    quantum = np.minimum(limits.a_max * dt * dt, PRESSED_TOL)
-    pressed = ((g > 0.0) & (q >= limits.q_max - quantum)) | (
-        (g < 0.0) & (q <= limits.q_min + quantum)
-    )
-    g = np.where(pressed, 0.0, g)
-    return float(np.linalg.norm(g)) / (nj * nu)
+#: keywords of the ``u`` form that the tasks form expresses with tasks and limits instead
+_U_FORM_ONLY = ("u", "z", "G", "h", "u_scalable", "W", "nullspace_gain")
 
 
 class _Base:
@@ -175,6 +92,14 @@ class _Base:
         )
         self.n = robot.n
 
+    @property
+    def joint_box_limit(self) -> JointBoxLimit:
+        """The joint box this controller applies (its current ``limits``, ``dt``, jerk)."""
+        return JointBoxLimit(self.limits, self.config.dt, self.config.use_jerk)
+
+    def _damping(self, damping: float | None) -> float:
+        return self.config.damping if damping is None else check_scalar("damping", damping, low=0)
+
     def _inputs(
         self,
         q: object,
@@ -184,11 +109,13 @@ class _Base:
         damping: float | None,
         nullspace_gain: float | None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, float, float]:
+        if u is None:
+            raise InvalidInputError("step needs a task velocity u (3,) or tasks=[...]")
         q = check_vector("q", q, self.n)
         v_prev = check_vector("v_prev", v_prev, self.n)
         u = check_vector("u", u, 3)
         z = None if z is None else check_vector("z", z, self.n)
-        lam = self.config.damping if damping is None else check_scalar("damping", damping, low=0)
+        lam = self._damping(damping)
         k = (
             self.config.nullspace_gain
             if nullspace_gain is None
@@ -196,21 +123,34 @@ class _Base:
         )
         return q, v_prev, u, z, lam, k
 
-    def _kinematics(
-        self, q: np.ndarray, need_grad: bool
-    ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray | None]:
-        if need_grad:
-            return self.robot.kinematics(q)
-        x, jac = self.robot.position_and_jacobian(q)
-        return x, jac, float("nan"), None
+    def _task_inputs(
+        self, q: object, v_prev: object, tasks: object, given: dict[str, object]
+    ) -> tuple[np.ndarray, np.ndarray, Any]:
+        mixed = sorted(k for k, v in given.items() if v is not None)
+        if mixed:
+            raise InvalidInputError(
+                f"step got tasks= together with {mixed}; express them as tasks and limits "
+                "(PositionTask, ManipulabilityTask, LinearLimit) or use the u form alone"
+            )
+        q = check_vector("q", q, self.n)
+        v_prev = check_vector("v_prev", v_prev, self.n)
+        return q, v_prev, _parse_levels(tasks)
 
     def _unreachable(self, jac: np.ndarray, u: np.ndarray, q: np.ndarray) -> bool:
         ratio = task_progress_ratio(jac, u, q, self.limits, self.config.dt)
         return ratio < UNREACHABLE_RATIO
 
 
+def _first_command(rows: LevelRows) -> np.ndarray:
+    return rows.b if rows.scalable is None else rows.b + rows.scalable
+
+
 class DLSController(_Base):
-    """Closed-form reference: ``v = dls_step(J, u, λ, z)``, no bounds (DESIGN.md §3)."""
+    """Closed-form reference: ``v = dls_step(J, u, λ, z)``, no bounds (``docs/design.md`` §3).
+
+    With ``tasks=`` (one weighted level), ``J`` and ``u`` are the level's stacked weighted
+    rows ``W^{1/2} J`` and ``W^{1/2} u``, ``z`` its null-space terms.
+    """
 
     def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
         super().__init__(robot, config)
@@ -225,14 +165,17 @@ class DLSController(_Base):
         self,
         q: object,
         v_prev: object,
-        u: object,
+        u: object | None = None,
         z: object | None = None,
         *,
+        tasks: object | None = None,
         damping: float | None = None,
         nullspace_gain: float | None = None,
-        **_ignored: object,
+        **_ignored: object,  # the QP controller's box and row keywords: no bounds here
     ) -> StepResult:
         """One closed-form step; see the module docstring for the arguments."""
+        if tasks is not None:
+            return self._step_tasks(q, v_prev, tasks, damping, u, z, nullspace_gain)
         if self._hot is not None:
             res = self._hot.step(q, v_prev, u, z, None, damping, nullspace_gain)
             if res is not None:
@@ -243,50 +186,98 @@ class DLSController(_Base):
         if z is None:
             z = k * grad
         v = _dls(jac, u, lam, z)
-        box = JointBox.unbounded(self.n)
+        return self._result(v, jac, u, q, x, w, t0, ())
+
+    def _step_tasks(
+        self,
+        q: object,
+        v_prev: object,
+        tasks: object,
+        damping: float | None,
+        u: object,
+        z: object,
+        nullspace_gain: object,
+    ) -> StepResult:
+        t0 = time.perf_counter()
+        given = {"u": u, "z": z, "nullspace_gain": nullspace_gain}
+        q, v_prev, parsed = self._task_inputs(q, v_prev, tasks, given)
+        if parsed.strict:
+            raise InvalidInputError(
+                "DLSController takes one weighted level (a flat list of tasks), got "
+                f"{len(parsed.levels)} strict levels"
+            )
+        lam = self._damping(damping)
+        levels, zsum = evaluate_levels(parsed, self.robot, q)
+        rows = levels[0] if levels else LevelRows(np.zeros((0, self.n)), np.zeros(0))
+        zz = np.zeros(self.n) if zsum is None else zsum
+        x, _jac, w, _grad = self.robot.kinematics(q)
+        v = _dls(rows.A, _first_command(rows), lam, zz)
+        return self._result(
+            v, rows.A, _first_command(rows), q, x, w, t0, level_reports(levels, v, 1.0)
+        )
+
+    def _result(
+        self,
+        v: np.ndarray,
+        jac: np.ndarray,
+        u: np.ndarray,
+        q: np.ndarray,
+        x: np.ndarray,
+        w: float,
+        t0: float,
+        reports: tuple[LevelReport, ...],
+    ) -> StepResult:
         unreachable = self._unreachable(jac, u, q)
         return StepResult(
-            v,
-            StepStatus.UNREACHABLE if unreachable else StepStatus.OPTIMAL,
-            box,
-            np.zeros(self.n, bool),
-            1.0,
-            x,
-            w,
-            time.perf_counter() - t0,
+            v=v,
+            status=StepStatus.UNREACHABLE if unreachable else StepStatus.OPTIMAL,
+            box=JointBox.unbounded(self.n),
+            active=np.zeros(self.n, bool),
+            scale=1.0,
+            x=x,
+            w=w,
+            solve_time=time.perf_counter() - t0,
             unreachable=unreachable,
+            levels=reports,
+            levels_solved=len(reports),
         )
 
 
 class QPController(_Base):
-    """Damped task-priority QP under the never-empty joint box (DESIGN.md §4–§5).
+    """Damped task-priority QP under the never-empty joint box (``docs/design.md`` §4–§5, §10).
 
     Parameters
     ----------
     robot : DHChain
-        The arm (any object with ``n``, ``limits``, ``kinematics(q)``).
+        The arm (any object with ``n``, ``limits``, ``kinematics(q)``; the tasks use
+        ``pose``, ``pose_jacobian``, ``position``, ``jacobian``).
     config : ControllerConfig
-        Damping [m], null-space gain, solver name, priority, ``dt`` [s], limit overrides...
+        Damping [m], null-space gain, solver name, priority (of the ``u`` form), ``dt`` [s],
+        limit overrides...
+
+    Each stage of a strict step has its own solver instance (workspace and warm start): stage 1
+    uses ``solver``, the next ones are made on first use.
     """
 
     def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
         super().__init__(robot, config)
         cfg = self.config
-        self.solver: QPSolver = make_solver(cfg.solver, cfg.solver_options, fast=cfg.fast_path)
-        self._stage2: QPSolver | None = (
-            make_solver(cfg.solver, cfg.solver_options, fast=cfg.fast_path)
-            if cfg.priority == "strict"
-            else None
-        )
+        self.solver: QPSolver = self._make_solver()
+        self._stage2: QPSolver | None = self._make_solver() if cfg.priority == "strict" else None
+        self._lower: list[QPSolver] = []  # stages 3, 4, ...
         from .hotpath import qp_hot_path  # the fused step, when it applies (qpik.hotpath)
 
         self._hot = qp_hot_path(self)
 
+    def _make_solver(self) -> QPSolver:
+        cfg = self.config
+        return make_solver(cfg.solver, cfg.solver_options, fast=cfg.fast_path)
+
     def reset(self) -> None:
         """Forget the solver workspaces and warm starts."""
-        self.solver.reset()
-        if self._stage2 is not None:
-            self._stage2.reset()
+        for solver in (self.solver, self._stage2, *self._lower):
+            if solver is not None:
+                solver.reset()
         if self._hot is not None:
             self._hot.reset()
 
@@ -298,9 +289,11 @@ class QPController(_Base):
         self,
         q: object,
         v_prev: object,
-        u: object,
+        u: object | None = None,
         z: object | None = None,
         *,
+        tasks: object | None = None,
+        limits: Sequence[Any] = (),
         a_prev: object | None = None,
         G: object | None = None,
         h: object | None = None,
@@ -313,28 +306,70 @@ class QPController(_Base):
 
         Parameters
         ----------
-        q, v_prev, u, z
-            See the module docstring. Shapes ``(n,)``, ``(n,)``, ``(3,)``, ``(n,)``.
+        q, v_prev : (n,) arrays
+            See the module docstring.
+        u, z : (3,) and (n,) arrays
+            The ``u`` form (module docstring).
+        tasks : list of tasks, or list of lists of tasks
+            The tasks form: one weighted level, or strict levels (:mod:`qpik.hierarchy`).
+        limits : sequence of limits
+            Row constraints ``G v ≤ h`` (:class:`~qpik.limits.LinearLimit` or a user's own
+            :class:`~qpik.limits.Limit`), added to the joint box; both forms.
         a_prev : (n,) array, optional
             Previous acceleration [rad/s²] for the jerk bound (``config.use_jerk``).
         G, h : (p, n) and (p,) arrays, optional
-            Extra task-space rows ``G v <= h`` (e.g. a corridor around a line).
+            ``u`` form: extra rows ``G v <= h`` (e.g. a corridor around a line).
         u_scalable : (3,) array, optional
-            Feed-forward task velocity [m/s] multiplied by the scale variable ``s ∈ [0, 1]``.
+            ``u`` form: feed-forward task velocity [m/s] multiplied by ``s ∈ [0, 1]``.
         W : (3, 3) array, optional
-            Symmetric positive semi-definite task weight (weighted form).
-        damping, nullspace_gain : float, optional
-            Per-step overrides of ``λ`` [m] and ``k`` (e.g. the paper's handover interpolation).
+            ``u`` form: symmetric positive semi-definite task weight.
+        damping : float, optional
+            Per-step override of ``λ`` [m] (e.g. the paper's handover interpolation).
+        nullspace_gain : float, optional
+            ``u`` form: per-step override of ``k``.
 
         Returns
         -------
         StepResult
         """
         hot = self._hot
-        if hot is not None and G is None and h is None and u_scalable is None and W is None:
+        if (
+            hot is not None
+            and tasks is None
+            and G is None
+            and h is None
+            and u_scalable is None
+            and W is None
+            and not limits
+        ):
             res = hot.step(q, v_prev, u, z, a_prev, damping, nullspace_gain)
             if res is not None:
                 return res
+        if tasks is not None:
+            given = {"u": u, "z": z, "G": G, "h": h, "u_scalable": u_scalable, "W": W}
+            return self._step_tasks(
+                q, v_prev, tasks, limits, a_prev, damping, given, nullspace_gain
+            )
+        return self._step_u(
+            q, v_prev, u, z, limits, a_prev, G, h, u_scalable, W, damping, nullspace_gain
+        )
+
+    # ----------------------------------------------------------------- the two forms
+    def _step_u(
+        self,
+        q: object,
+        v_prev: object,
+        u: object,
+        z: object,
+        limits: Sequence[Any],
+        a_prev: object,
+        G: object,
+        h: object,
+        u_scalable: object,
+        W: object,
+        damping: float | None,
+        nullspace_gain: float | None,
+    ) -> StepResult:
         t0 = time.perf_counter()
         q, v_prev, u, z, lam, k = self._inputs(q, v_prev, u, z, damping, nullspace_gain)
         n = self.n
@@ -349,35 +384,125 @@ class QPController(_Base):
             W = check_matrix("W", W, (3, 3))
             if not np.allclose(W, W.T) or np.min(np.linalg.eigvalsh(W)) < -1e-12:
                 raise InvalidInputError("W must be symmetric positive semi-definite")
+        g_rows, h_rows, lo_rows = self._limit_rows(limits, q, G, h)
 
         x, jac, w, grad = self.robot.kinematics(q)
         if z is None:
             z = k * grad
         box = self.box(q, v_prev, a_prev)
-        v, scale, message, fallback = self._solve(jac, u, z, lam, box, G, h, u_s, W)  # type: ignore[arg-type]
-        if v is None:
-            # The feed-forward u_s is not applied by the fallback: report s = 0 so that a path
-            # clock driven by s (motion cold start) waits while the feedback holds the arm.
-            v = scale_into_box(_dls(jac, u, lam, z), box)
-            scale = 1.0 if u_s is None else 0.0
-            fallback = True
+        rows = LevelRows(jac, u, u_s, W)
+        cascade = self._cascade(box, g_rows, h_rows, lo_rows)
+        if self.config.priority == "strict":
+            out = cascade.strict([rows], z)
         else:
-            v = box.clip(v)
-        unreachable = self._unreachable(jac, u if u_s is None else u + u_s, q)
-        active = (v <= box.lo + ACTIVE_TOL) | (v >= box.hi - ACTIVE_TOL)
-        if fallback:
-            status = StepStatus.FALLBACK
-        elif unreachable:
-            status = StepStatus.UNREACHABLE
-        elif active.any() or scale < 1.0 - 1e-9:
-            status = StepStatus.BOUND_LIMITED
+            out = cascade.weighted(rows, z, lam)
+        u_first = u if u_s is None else u + u_s
+        return self._finish(out, box, jac, u, u_first, lam, z, q, x, w, t0, [], u_s is not None)
+
+    def _step_tasks(
+        self,
+        q: object,
+        v_prev: object,
+        tasks: object,
+        limits: Sequence[Any],
+        a_prev: object,
+        damping: float | None,
+        given: dict[str, object],
+        nullspace_gain: object,
+    ) -> StepResult:
+        t0 = time.perf_counter()
+        given = {**given, "nullspace_gain": nullspace_gain}
+        q, v_prev, parsed = self._task_inputs(q, v_prev, tasks, given)
+        n = self.n
+        a_prev = None if a_prev is None else check_vector("a_prev", a_prev, n)
+        lam = self._damping(damping)
+        levels, zsum = evaluate_levels(parsed, self.robot, q)
+        g_rows, h_rows, lo_rows = self._limit_rows(limits, q, None, None)
+        x, _jac, w, _grad = self.robot.kinematics(q)
+        box = self.box(q, v_prev, a_prev)
+        cascade = self._cascade(box, g_rows, h_rows, lo_rows)
+        if parsed.strict:
+            out = cascade.strict(levels, zsum)
         else:
-            status = StepStatus.OPTIMAL
-        return StepResult(
-            v, status, box, active, scale, x, w, time.perf_counter() - t0, message, unreachable
-        )
+            rows = levels[0] if levels else LevelRows(np.zeros((0, n)), np.zeros(0))
+            levels = [rows] if levels else []
+            out = cascade.weighted(rows, np.zeros(n) if zsum is None else zsum, lam)
+        first = levels[0] if levels else LevelRows(np.zeros((0, n)), np.zeros(0))
+        z_fb = np.zeros(n) if zsum is None else zsum
+        scalable = first.scalable is not None
+        return self._finish(
+            out, box, first.A, first.b, _first_command(first), lam, z_fb, q, x, w, t0, levels,
+            scalable,
+        )  # fmt: skip
 
     # ----------------------------------------------------------------- internals
+    def _limit_rows(
+        self, limits: Sequence[Any], q: np.ndarray, G: np.ndarray | None, h: np.ndarray | None
+    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """``G``/``h`` of the ``u`` form and every limit's rows, stacked (``h_lo`` None if
+        every row is one-sided)."""
+        if isinstance(limits, (str, bytes)) or not isinstance(limits, Sequence):
+            raise InvalidInputError(
+                f"limits must be a sequence of limits, got {type(limits).__name__}"
+            )
+        gs, hs, los = ([G], [h], [None]) if G is not None else ([], [], [])
+        for i, limit in enumerate(limits):
+            if not callable(getattr(limit, "compute", None)):
+                raise InvalidInputError(
+                    f"limits[{i}] must be a limit (an object with compute(robot, q, dt) -> "
+                    f"LimitRows), got {type(limit).__name__}"
+                )
+            label = f"limits[{i}] ({type(limit).__name__})"
+            rows = check_limit_rows(label, limit.compute(self.robot, q, self.config.dt), self.n)
+            gs.append(rows.G)
+            hs.append(rows.h)
+            los.append(rows.h_lo)
+        if not gs:
+            return None, None, None
+        if len(gs) == 1 and los[0] is None:
+            return gs[0], hs[0], None
+        lo = None
+        if any(x is not None for x in los):
+            parts = [
+                np.full(g.shape[0], -np.inf) if x is None else x
+                for g, x in zip(gs, los, strict=True)
+            ]
+            lo = np.concatenate(parts)
+        return np.vstack(gs), np.concatenate(hs), lo
+
+    def _cascade(
+        self,
+        box: JointBox,
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        h_lo: np.ndarray | None,
+    ) -> Cascade:
+        cfg = self.config
+        return Cascade(
+            box=box,
+            run=self._run_stage,
+            regularization=cfg.strict_regularization,
+            scale_weight=cfg.scale_weight,
+            G=G,
+            h=h,
+            h_lo=h_lo,
+        )
+
+    def _stage_solver(self, stage: int) -> QPSolver:
+        """The solver of ``stage`` (0-based): ``solver``, ``_stage2``, then ``_lower``."""
+        if stage == 0:
+            return self.solver
+        if stage == 1:
+            if self._stage2 is None:
+                self._stage2 = self._make_solver()
+            return self._stage2
+        while len(self._lower) < stage - 1:
+            self._lower.append(self._make_solver())
+        return self._lower[stage - 2]
+
+    def _run_stage(self, stage: int, qp: QP) -> tuple[np.ndarray | None, str]:
+        return self._run(self._stage_solver(stage), qp)
+
     def _run(self, solver: QPSolver, qp: QP) -> tuple[np.ndarray | None, str]:
         try:
             out = solver.solve(qp)
@@ -396,79 +521,45 @@ class QPController(_Base):
             return None, f"{solver.name} returned a point outside the box"
         return x, ""
 
-    def _solve(
+    def _finish(
         self,
+        out: CascadeResult,
+        box: JointBox,
         jac: np.ndarray,
         u: np.ndarray,
-        z: np.ndarray,
+        u_first: np.ndarray,
         lam: float,
-        box: JointBox,
-        G: np.ndarray | None,
-        h: np.ndarray | None,
-        u_s: np.ndarray | None,
-        W: np.ndarray | None,
-    ) -> tuple[np.ndarray | None, float, str, bool]:
-        """``(v, s, message, stage1_only)``; ``v`` None when the closed-form fallback is due."""
-        n = self.n
-        cfg = self.config
-        s = 1.0
-        if u_s is None:
-            x, msg = self._solve_priority(jac, u, z, lam, box, G, h, W)
+        z: np.ndarray,
+        q: np.ndarray,
+        x: np.ndarray,
+        w: float,
+        t0: float,
+        levels: Sequence[LevelRows],
+        scalable: bool,
+    ) -> StepResult:
+        """Clip, fall back if no stage was solved, choose the status, report the levels."""
+        scale, fallback, message = out.scale, out.fallback, out.message
+        if out.v is None:
+            # The feed-forward u_s is not applied by the fallback: report s = 0 so that a path
+            # clock driven by s (motion cold start) waits while the feedback holds the arm.
+            v = scale_into_box(_dls(jac, u, lam, z), box)
+            scale = 0.0 if scalable else 1.0
+            fallback = True
         else:
-            # Task scaling: first the full feed-forward (s = 1). If that leaves a bound active,
-            # solve the scaled QP with a nearly undamped task (ε = strict_regularization, z kept
-            # as a tie-breaker) so that s drops to what the box allows while the achieved task
-            # velocity keeps the commanded direction.
-            x, msg = self._solve_priority(jac, u + u_s, z, lam, box, G, h, W)
-            active = x is not None and bool(
-                np.any((x <= box.lo + ACTIVE_TOL) | (x >= box.hi - ACTIVE_TOL))
-            )
-            if active:
-                eps = max(cfg.strict_regularization, 1e-7)
-                qp = weighted_qp(
-                    jac,
-                    u,
-                    z,
-                    eps,
-                    box,
-                    W=W,
-                    G=G,
-                    h=h,
-                    u_scalable=u_s,
-                    scale_weight=cfg.scale_weight,
-                )
-                xs, msg = self._run(self.solver, qp)
-                if xs is None:
-                    return None, 1.0, msg, True
-                x, s = xs[:n], float(np.clip(xs[n], 0.0, 1.0))
-        # a message with a solution means the strict form's stage 2 failed (stage 1 kept)
-        return x, s, msg, x is not None and bool(msg)
-
-    def _solve_priority(
-        self,
-        jac: np.ndarray,
-        u: np.ndarray,
-        z: np.ndarray,
-        lam: float,
-        box: JointBox,
-        G: np.ndarray | None,
-        h: np.ndarray | None,
-        W: np.ndarray | None,
-    ) -> tuple[np.ndarray | None, str]:
-        cfg = self.config
-        if cfg.priority == "weighted":
-            return self._run(self.solver, weighted_qp(jac, u, z, lam, box, W=W, G=G, h=h))
-        # strict: stage 1 the task only, stage 2 the secondary objective at stage 1's task velocity
-        v1, msg = self._run(
-            self.solver, strict_stage1_qp(jac, u, box, cfg.strict_regularization, W=W, G=G, h=h)
+            v = box.clip(out.v)
+        unreachable = self._unreachable(jac, u_first, q)
+        active = (v <= box.lo + ACTIVE_TOL) | (v >= box.hi - ACTIVE_TOL)
+        return StepResult(
+            v=v,
+            status=step_status(fallback, unreachable, active, scale),
+            box=box,
+            active=active,
+            scale=scale,
+            x=x,
+            w=w,
+            solve_time=time.perf_counter() - t0,
+            message=message,
+            unreachable=unreachable,
+            levels=level_reports(levels, v, scale),
+            levels_solved=out.solved,
         )
-        if v1 is None:
-            return None, msg
-        tol = 1e-9 + 1e-9 * float(np.linalg.norm(u))
-        assert self._stage2 is not None
-        v2, msg = self._run(
-            self._stage2, strict_stage2_qp(jac, jac @ v1, z, box, tolerance=tol, G=G, h=h)
-        )
-        if v2 is None:
-            return v1, f"strict stage 2 failed, stage 1 solution used: {msg}"
-        return v2, ""

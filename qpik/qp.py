@@ -17,6 +17,12 @@ Task scaling (optional ``u_s``): a variable :math:`s \in [0, 1]` multiplies a fe
 the command, :math:`\tfrac12\|J v - u - s\,u_s\|_W^2 + \tfrac12\mu\|u_s\|^2 (1 - s)^2`; when the
 box saturates the commanded motion keeps its direction and slows down.
 
+Levels (:mod:`qpik.hierarchy`): the tasks of one level are stacked into weighted rows
+:math:`A = W^{1/2} J`, :math:`b = W^{1/2} u` (:func:`stack_level`), so that a level is the
+weighted form with ``J → A``, ``u → b``, ``W = I``. A lower level keeps the levels above by solving
+for ``y`` in :math:`v = \bar v + N y`, ``N`` the directions they leave free (:func:`keep_levels`,
+:func:`level_qp`).
+
 Scaling: the objective is divided by :math:`\kappa = \|J\|_F^2 + \lambda^2` [m²], which leaves the
 minimiser unchanged and brings the curvature to :math:`O(1)` (the paper arm's raw curvature in the
 redundant directions is :math:`\lambda^2 \approx 10^{-4}\,\text{m}^2`).
@@ -24,10 +30,18 @@ redundant directions is :math:`\lambda^2 \approx 10^{-4}\,\text{m}^2`).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
 import numpy as np
 
 from .bounds import JointBox
 from .solvers import QP
+from .tasks.base import TaskRows, weight_sqrt
+
+#: a row of ``N`` (or ``G N``) below this is fixed by the upper levels [1]: ``‖y‖ ≤ 2``-ish
+#: rad/s moves it by ``< 1e-9`` rad/s, far inside the box tolerance
+FIXED_ROW_TOL = 1e-10
 
 
 def objective_scale(J: np.ndarray, damping: float) -> float:
@@ -116,4 +130,162 @@ def strict_stage2_qp(
         np.vstack(rows),
         np.concatenate(hi),
         np.concatenate(lo),
+    )
+
+
+@dataclass(frozen=True)
+class LevelRows:
+    """The stacked rows of one priority level, ``A v ≈ b + s b_s``.
+
+    Attributes
+    ----------
+    A : (m, n) array
+        Weighted Jacobian rows ``W^{1/2} J`` (or ``J`` when ``W`` is given separately).
+    b : (m,) array
+        Weighted command ``W^{1/2} u``.
+    scalable : (m,) array, optional
+        Weighted scalable feed-forward ``W^{1/2} u_s``.
+    W : (m, m) array, optional
+        A weight not folded into ``A`` and ``b`` (the ``u`` form's ``W`` keyword).
+    """
+
+    A: np.ndarray
+    b: np.ndarray
+    scalable: np.ndarray | None = None
+    W: np.ndarray | None = None
+
+    @property
+    def kept(self) -> np.ndarray:
+        """The rows whose values lower levels keep: ``W^{1/2} A`` (``A`` when ``W`` is None)."""
+        return self.A if self.W is None else weight_sqrt(self.W) @ self.A
+
+
+def stack_level(rows: Sequence[TaskRows]) -> LevelRows:
+    """One level's rows ``A = [W_t^{1/2} J_t]``, ``b = [W_t^{1/2} u_t]`` stacked by task."""
+    blocks, cmds, scal = [], [], []
+    any_scalable = any(r.scalable is not None for r in rows)
+    for r in rows:
+        s = weight_sqrt(r.weight)
+        if s.ndim == 1:
+            blocks.append(s[:, None] * r.jacobian)
+            cmds.append(s * r.velocity)
+            if any_scalable:
+                scal.append(np.zeros_like(s) if r.scalable is None else s * r.scalable)
+        else:
+            blocks.append(s @ r.jacobian)
+            cmds.append(s @ r.velocity)
+            if any_scalable:
+                scal.append(np.zeros(s.shape[0]) if r.scalable is None else s @ r.scalable)
+    return LevelRows(
+        np.vstack(blocks), np.concatenate(cmds), np.concatenate(scal) if any_scalable else None
+    )
+
+
+@dataclass(frozen=True)
+class Subspace:
+    r"""The velocities that keep every level above: :math:`v = \bar v + N y`.
+
+    Attributes
+    ----------
+    center : (n,) array
+        :math:`\bar v`, the previous stage's solution [rad/s].
+    N : (n, d) array
+        Orthonormal basis of the directions left free (``d = 0``: none).
+    """
+
+    center: np.ndarray
+    N: np.ndarray
+
+    @property
+    def pinned(self) -> bool:
+        """No direction is left free: the stage has nothing to optimise."""
+        return self.N.shape[1] == 0
+
+    def lift(self, y: np.ndarray) -> np.ndarray:
+        """``v̄ + N y`` (n,) [rad/s]."""
+        return self.center + self.N @ y
+
+
+def keep_levels(
+    blocks: Sequence[np.ndarray], center: np.ndarray, box: JointBox, *, task_tol: float
+) -> Subspace:
+    r"""The subspace through ``center`` on which the stacked upper rows ``A`` keep their values.
+
+    With :math:`A = [A_1; \dots; A_{k-1}] = U \Sigma V^T` (full ``V``), direction ``j`` is fixed
+    when it can move the upper task velocities by more than ``task_tol`` :math:`\tau` over the
+    box, :math:`\sigma_j\,|V_j|^T (v_{hi} - v_{lo}) > \tau`, and free otherwise; ``N`` holds
+    the free directions. So :math:`A v = A \bar v` exactly along the fixed ones, and a lost rank
+    (:math:`\sigma_j \to 0`) frees its direction instead of pinning it: each upper level moves
+    by at most :math:`\sqrt{d}\,\tau` [row units], and the constraint stays well-posed.
+    """
+    a = np.vstack(blocks)
+    n = a.shape[1]
+    _u, sig, vt = np.linalg.svd(a, full_matrices=True)
+    sig_full = np.zeros(n)
+    sig_full[: sig.shape[0]] = sig[:n]
+    span = np.abs(vt) @ np.minimum(box.hi - box.lo, 1e300)
+    free = sig_full * span <= task_tol
+    return Subspace(center, vt[free].T)
+
+
+def level_qp(
+    rows: LevelRows,
+    z: np.ndarray,
+    regularization: float,
+    box: JointBox,
+    *,
+    keep: Subspace | None = None,
+    G: np.ndarray | None = None,
+    h: np.ndarray | None = None,
+    h_lo: np.ndarray | None = None,
+    scalable: bool = False,
+    scale_weight: float = 1e-5,
+) -> QP:
+    r"""One stage: :math:`\tfrac12\|A v - b\|^2_W + \tfrac12 \varepsilon^2 \|v - z\|^2`
+    (the weighted form with ``λ = ε``) under the box and the limit rows ``h_lo ≤ G v ≤ h``.
+
+    Without ``keep`` the variable is ``v`` (with ``scalable``, plus the task-scaling variable of
+    :func:`weighted_qp`). With ``keep`` it is ``y``, ``v = v̄ + N y`` (:func:`keep_levels`):
+    :math:`\tfrac12\|A N y - (b - A\bar v)\|^2 + \tfrac12\varepsilon^2\|y - N^T(z - \bar v)\|^2`
+    (``NᵀN = I``) under the rows :math:`v_{lo} - \bar v \le N y \le v_{hi} - \bar v` and
+    :math:`G N y \le h - G \bar v`; ``y = 0`` is feasible. Rows ``y`` cannot move
+    (entries ``≤`` :data:`FIXED_ROW_TOL`) are dropped. Its box
+    :math:`|y_i| \le 2\|v_{hi} - v_{lo}\| + 1` cannot bind (``‖y‖ = ‖v − v̄‖``).
+    """
+    if keep is None:
+        qp = weighted_qp(
+            rows.A, rows.b, z, regularization, box, W=rows.W, G=G, h=h,
+            u_scalable=rows.scalable if scalable else None, scale_weight=scale_weight,
+        )  # fmt: skip
+        return qp if h_lo is None else replace(qp, h_lo=h_lo)
+    vbar, basis = keep.center, keep.N
+    a = rows.A @ basis
+    r = rows.b - rows.A @ vbar
+    aw = a.T if rows.W is None else a.T @ rows.W
+    lam2 = regularization * regularization
+    kappa = objective_scale(a, regularization)
+    p = aw @ a
+    p[np.diag_indices(basis.shape[1])] += lam2
+    c = -(aw @ r) - lam2 * (basis.T @ (z - vbar))
+    g_rows, hi_rows, lo_rows = [basis], [box.hi - vbar], [box.lo - vbar]
+    if G is not None and h is not None:
+        gv = G @ vbar
+        g_rows.append(G @ basis)
+        hi_rows.append(h - gv)
+        lo_rows.append(np.full(G.shape[0], -np.inf) if h_lo is None else h_lo - gv)
+    g_all = np.vstack(g_rows)
+    # A row that y cannot move (a joint, or G row, the upper levels fix) is met at y = 0 and
+    # dropped: left in, its ~1e-16 coefficients break the solvers' row equilibration.
+    norm = np.linalg.norm(g_all, axis=1)
+    live = norm > FIXED_ROW_TOL  # the others scaled to unit norm
+    reach = 2.0 * float(np.linalg.norm(np.minimum(box.hi - box.lo, 1e150))) + 1.0
+    d = basis.shape[1]
+    return QP(
+        p / kappa,
+        c / kappa,
+        np.full(d, -reach),
+        np.full(d, reach),
+        g_all[live] / norm[live, None],
+        np.concatenate(hi_rows)[live] / norm[live],
+        np.concatenate(lo_rows)[live] / norm[live],
     )

@@ -246,6 +246,19 @@ class DHChain:
         """End-effector pose ``T(q)`` (4, 4) in the base frame."""
         return self._frames(self.check_q(q))[2]
 
+    def pose(self, q: object) -> np.ndarray:
+        """World pose of the tip ``base @ T_1 … T_n @ tool`` (4, 4) [m]."""
+        return self._frames(self.check_q(q))[2]
+
+    def pose_jacobian(self, q: object) -> np.ndarray:
+        r"""World-frame Jacobian of the tip ``[J_v; J_ω]`` (6, n) [m/rad; rad/rad].
+
+        Linear rows first, at the tip point, axes of the world frame (pinocchio's
+        LOCAL_WORLD_ALIGNED): :math:`J_{v,j} = z_j \times (p_e - p_j)`, :math:`J_{\omega,j} = z_j`.
+        """
+        jac, z, _ = self._jac(self.check_q(q))
+        return np.vstack([jac, z.T])
+
     def position(self, q: object) -> np.ndarray:
         """End-effector position ``x(q)`` (3,) [m]."""
         return self._frames(self.check_q(q))[2][:3, 3].copy()

@@ -1,0 +1,63 @@
+r"""The constraint interface: rows ``h_lo ≤ G v ≤ h`` on the joint velocity of one step.
+
+A limit is any object with a method ``compute(robot, q, dt) -> LimitRows``; :class:`Limit` is
+the base class. The controller stacks the rows of every limit of a step under the joint box
+(:class:`~qpik.limits.JointBoxLimit`, which the controller always applies, as box bounds).
+Rows can make the QP infeasible where the box never is: the step then takes the fallback.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validation import check_matrix, check_vector
+from ..errors import InvalidInputError
+
+
+@dataclass(frozen=True)
+class LimitRows:
+    """Rows ``h_lo ≤ G v ≤ h`` [rad/s → row units]; ``h_lo`` None means ``−inf``.
+
+    Attributes
+    ----------
+    G : (p, n) array
+    h : (p,) array
+    h_lo : (p,) array, optional
+    """
+
+    G: np.ndarray
+    h: np.ndarray
+    h_lo: np.ndarray | None = None
+
+
+class Limit(ABC):
+    """Base class of the row constraints."""
+
+    @abstractmethod
+    def compute(self, robot: Any, q: np.ndarray, dt: float) -> LimitRows:
+        """The rows at configuration ``q`` (n,) [rad] for a step of ``dt`` [s]."""
+
+
+def check_limit_rows(label: str, rows: object, n: int) -> LimitRows:
+    """Validate what a limit's ``compute`` returned: ``G`` (p, n), ``h`` (p,), ``h_lo ≤ h``.
+
+    ``h`` may hold ``+inf`` (no upper side) and ``h_lo`` ``−inf``; NaN is rejected.
+    """
+    if not isinstance(rows, LimitRows):
+        raise InvalidInputError(
+            f"{label}.compute must return a qpik.limits.LimitRows, got {type(rows).__name__}"
+        )
+    g = check_matrix(f"{label}: G", rows.G, (None, n))
+    h = check_vector(f"{label}: h", rows.h, g.shape[0], finite=False)
+    if np.any(np.isnan(h)) or np.any(h == -np.inf):
+        raise InvalidInputError(f"{label}: h must not be NaN or -inf, got {h}")
+    lo = None
+    if rows.h_lo is not None:
+        lo = check_vector(f"{label}: h_lo", rows.h_lo, g.shape[0], finite=False)
+        if np.any(np.isnan(lo)) or np.any(lo == np.inf) or np.any(lo > h):
+            raise InvalidInputError(f"{label}: h_lo must satisfy -inf <= h_lo <= h, got {lo}")
+    return LimitRows(g, h, lo)

@@ -1,0 +1,138 @@
+r"""The task interface: what every task gives the QP builder.
+
+A task is any object with a method ``compute(robot, q) -> TaskRows``. :class:`Task` is the
+base class the built-in tasks derive from; a user's own task may derive from it or merely
+provide ``compute`` (duck typing). The controller checks the rows (shapes, finite values, a
+valid weight) before any solver state changes.
+
+One task contributes the term
+
+.. math::
+
+    \tfrac12 \big\| W^{1/2} (J v - u - s\,u_s) \big\|^2
+
+to its level's objective: ``J`` (m, n) its Jacobian rows, ``u`` (m,) its commanded velocity,
+``W`` its weight, ``(m,)`` (diagonal) or ``(m, m)`` (symmetric positive semi-definite), and
+``u_s`` (m,) an optional *scalable* feed-forward multiplied by the step's scale variable
+``s ∈ [0, 1]`` (first level only; see :mod:`qpik.hierarchy`).
+
+Null-space terms
+----------------
+A task whose class sets ``nullspace = True`` (the built-in :class:`~qpik.tasks.ManipulabilityTask`)
+gives ``J = I`` and a joint velocity ``u = z``. It is not stacked as rows: its ``u`` is added to
+the ``z`` of the damping term ``½λ²‖v − z‖²`` (one weighted level, the closed form's
+``(I − J_λ J) z``) or of the final stage ``½‖v − z‖²`` (strict levels). See
+:mod:`qpik.hierarchy`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .._validation import _short, check_scalar, check_vector
+from ..errors import InvalidInputError
+
+
+@dataclass(frozen=True)
+class TaskRows:
+    """The rows one task adds to its level at one configuration.
+
+    Attributes
+    ----------
+    jacobian : (m, n) array
+        ``J``: task velocity per joint velocity.
+    velocity : (m,) array
+        ``u``: commanded task velocity (feed-forward plus feedback).
+    weight : (m,) or (m, m) array
+        ``W``: diagonal weights, or a symmetric positive semi-definite matrix.
+    scalable : (m,) array, optional
+        ``u_s``: feed-forward scaled by ``s ∈ [0, 1]`` (first level only).
+    """
+
+    jacobian: np.ndarray
+    velocity: np.ndarray
+    weight: np.ndarray
+    scalable: np.ndarray | None = None
+
+
+class Task(ABC):
+    """Base class of the tasks: ``compute(robot, q)`` gives the task's :class:`TaskRows`."""
+
+    #: the task's ``u`` is a joint velocity ``z`` for the damping term (module doc)
+    nullspace: ClassVar[bool] = False
+
+    @abstractmethod
+    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+        """The task's rows at configuration ``q`` (n,) [rad] of ``robot``."""
+
+
+def check_gain(name: str, gain: object) -> float:
+    """A feedback gain ``K >= 0`` [1/s]."""
+    return check_scalar(name, gain, low=0.0)
+
+
+def check_weight(name: str, weight: object, m: int | None) -> np.ndarray:
+    """A task weight: a scalar (broadcast to ``(m,)``), ``(m,)`` entries ``>= 0``, or an
+    ``(m, m)`` symmetric positive semi-definite matrix. ``m`` None: any size (a scalar then
+    stays a ``(1,)`` array, broadcast later)."""
+    try:
+        arr = np.asarray(weight, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be numeric, got {_short(weight)}") from exc
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"{name} must be finite, got {_short(arr)}")
+    if arr.ndim == 0:
+        arr = np.full(1 if m is None else m, float(arr))
+    if arr.ndim == 1:
+        if m is not None and arr.shape[0] != m:
+            raise InvalidInputError(
+                f"{name} must be a scalar or have shape ({m},), got {arr.shape}"
+            )
+        if np.any(arr < 0.0):
+            raise InvalidInputError(f"{name} must be >= 0, got {_short(arr)}")
+        return arr
+    if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or (m is not None and arr.shape[0] != m):
+        want = "(m, m)" if m is None else f"({m}, {m})"
+        raise InvalidInputError(f"{name} must be a scalar, a vector or {want}, got {arr.shape}")
+    sym_tol = 1e-12 * max(1.0, float(np.abs(arr).max()))
+    if not np.allclose(arr, arr.T, rtol=0.0, atol=sym_tol):
+        raise InvalidInputError(f"{name} must be symmetric, got\n{arr}")
+    if float(np.linalg.eigvalsh(arr).min()) < -sym_tol:
+        raise InvalidInputError(f"{name} must be positive semi-definite, got\n{arr}")
+    return arr
+
+
+def check_optional_vector(name: str, x: object, size: int) -> np.ndarray | None:
+    """``None`` or a finite ``(size,)`` vector."""
+    return None if x is None else check_vector(name, x, size)
+
+
+def weight_sqrt(weight: np.ndarray) -> np.ndarray:
+    """``W^{1/2}``: elementwise for a diagonal ``(m,)`` weight, the symmetric square root
+    ``Q diag(√max(λ, 0)) Qᵀ`` of an ``(m, m)`` one."""
+    if weight.ndim == 1:
+        return np.sqrt(weight)
+    lam, vec = np.linalg.eigh(weight)
+    return (vec * np.sqrt(np.maximum(lam, 0.0))) @ vec.T
+
+
+def check_rows(label: str, rows: object, n: int) -> TaskRows:
+    """Validate what a task's ``compute`` returned (shapes against ``n``, finite values)."""
+    if not isinstance(rows, TaskRows):
+        raise InvalidInputError(
+            f"{label}.compute must return a qpik.tasks.TaskRows, got {type(rows).__name__}"
+        )
+    jac = np.asarray(rows.jacobian, dtype=float)
+    if jac.ndim != 2 or jac.shape[1] != n or jac.shape[0] == 0:
+        raise InvalidInputError(f"{label}: jacobian must have shape (m, {n}), got {jac.shape}")
+    if not np.all(np.isfinite(jac)):
+        raise InvalidInputError(f"{label}: jacobian must be finite, got {_short(jac)}")
+    m = jac.shape[0]
+    u = check_vector(f"{label}: velocity", rows.velocity, m)
+    w = check_weight(f"{label}: weight", rows.weight, m)
+    us = check_optional_vector(f"{label}: scalable", rows.scalable, m)
+    return TaskRows(jac, u, w, us)

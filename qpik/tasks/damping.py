@@ -1,0 +1,43 @@
+r"""Damping task: joint velocities toward zero.
+
+.. math::
+
+    J = I_n, \qquad u = 0, \qquad \tfrac12 \|W^{1/2} v\|^2 .
+
+In a level of its own below the others it picks, among the velocities that keep every level
+above, the one of least weighted norm. Inside a strict level it damps that level like the
+``λ²`` of the closed form (``weight = λ²`` [m²] next to a position task).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .base import Task, TaskRows, check_weight
+
+
+@dataclass(frozen=True, eq=False)
+class DampingTask(Task):
+    """``½‖W^{1/2} v‖²`` (module doc).
+
+    Parameters
+    ----------
+    weight : float or (n,)
+        ``W`` [task units² per (rad/s)²], ``>= 0``.
+    """
+
+    weight: Any = 1.0
+
+    def __post_init__(self) -> None:
+        w = np.asarray(self.weight, dtype=float)
+        m = None if w.ndim == 0 else w.shape[0]
+        object.__setattr__(self, "weight", check_weight("DampingTask.weight", self.weight, m))
+
+    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+        """``J = I``, ``u = 0``."""
+        n = q.shape[0]
+        w = self.weight if self.weight.shape[0] == n else np.broadcast_to(self.weight, (n,))
+        return TaskRows(np.eye(n), np.zeros(n), w)

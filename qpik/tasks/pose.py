@@ -1,0 +1,109 @@
+r"""Pose task: the tool's position and orientation toward a target pose (a ``FrameTask``).
+
+.. math::
+
+    e = \begin{bmatrix} p^* - p \\ \mathrm{rotvec}(R^* R^T) \end{bmatrix}, \qquad
+    J = \begin{bmatrix} J_v \\ J_\omega \end{bmatrix}, \qquad
+    u = \dot x^* + K e ,
+
+world frame, linear first (``J = robot.pose_jacobian(q)``, LOCAL_WORLD_ALIGNED at the tip
+point), ``ẋ* = [ṗ*; ω*]`` an optional feed-forward twist. For small errors ``ė ≈ ẋ* − J v``.
+The rotation error is the shorter rotation; near π see :mod:`qpik.tasks.orientation`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.linalg import block_diag
+
+from .._validation import _short
+from ..errors import InvalidInputError
+from .base import Task, TaskRows, check_gain, check_optional_vector, check_weight
+from .orientation import check_rotation, rotation_error
+
+
+def check_pose(name: str, target: object) -> np.ndarray:
+    """A rigid transform (4, 4): last row ``0 0 0 1``, rotation block a proper rotation."""
+    try:
+        t = np.asarray(target, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be a (4, 4) transform, got {_short(target)}") from exc
+    if t.shape != (4, 4) or not np.all(np.isfinite(t)):
+        raise InvalidInputError(f"{name} must be a finite (4, 4) transform, got {_short(t)}")
+    if not np.array_equal(t[3], [0.0, 0.0, 0.0, 1.0]):
+        raise InvalidInputError(f"{name} must have last row [0, 0, 0, 1], got {t[3]}")
+    out = np.eye(4)
+    out[:3, :3] = check_rotation(f"{name}[:3, :3]", t[:3, :3])
+    out[:3, 3] = t[:3, 3]
+    return out
+
+
+def _block_weight(position: np.ndarray, orientation: np.ndarray) -> np.ndarray:
+    if position.ndim == 1 and orientation.ndim == 1:
+        return np.concatenate([position, orientation])
+    as_mat = [w if w.ndim == 2 else np.diag(w) for w in (position, orientation)]
+    return block_diag(*as_mat)
+
+
+@dataclass(frozen=True, eq=False)
+class PoseTask(Task):
+    """Drive the tip pose to ``target`` (module doc).
+
+    Parameters
+    ----------
+    target : (4, 4) array
+        Target pose ``[R* p*; 0 1]`` of the tip, world frame [m].
+    gain : float
+        ``K`` [1/s], for both parts.
+    position_weight : float, (3,) or (3, 3)
+        Weight of the linear rows [1/(m/s)²].
+    orientation_weight : float, (3,) or (3, 3)
+        Weight of the angular rows [1/(rad/s)²].
+    feedforward : (6,) array, optional
+        ``ẋ* = [ṗ*; ω*]`` [m/s, rad/s].
+    scalable : (6,) array, optional
+        Feed-forward twist scaled by the step's ``s`` (first level only), e.g. the path
+        velocity of a motion whose timing the box may slow down.
+    """
+
+    target: Any
+    gain: float = 1.0
+    position_weight: Any = 1.0
+    orientation_weight: Any = 1.0
+    feedforward: Any = None
+    scalable: Any = None
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "target", check_pose("PoseTask.target", self.target))
+        set_(self, "gain", check_gain("PoseTask.gain", self.gain))
+        for name in ("position_weight", "orientation_weight"):
+            set_(self, name, check_weight(f"PoseTask.{name}", getattr(self, name), 3))
+        for name in ("feedforward", "scalable"):
+            set_(self, name, check_optional_vector(f"PoseTask.{name}", getattr(self, name), 6))
+
+    @property
+    def weight(self) -> np.ndarray:
+        """The (6,) or (6, 6) weight, position block first."""
+        return _block_weight(self.position_weight, self.orientation_weight)
+
+    def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
+        """``[p* − p; rotvec(R* Rᵀ)]`` (6,) [m, rad]."""
+        return pose_error(self.target, robot.pose(q))
+
+    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+        """``J = [J_v; J_ω]`` (6, n), ``u = ẋ* + K e``."""
+        u = self.gain * pose_error(self.target, robot.pose(q))
+        if self.feedforward is not None:
+            u = u + self.feedforward
+        return TaskRows(robot.pose_jacobian(q), u, self.weight, self.scalable)
+
+
+def pose_error(target: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """``[p* − p; rotvec(R* Rᵀ)]`` (6,) of ``pose`` (4, 4) against ``target`` (4, 4)."""
+    return np.concatenate(
+        [target[:3, 3] - pose[:3, 3], rotation_error(target[:3, :3], pose[:3, :3])]
+    )

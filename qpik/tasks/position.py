@@ -1,0 +1,64 @@
+r"""Position task: one point of the tool toward a target position.
+
+.. math::
+
+    e = p^* - p(q), \qquad J = J_v(q), \qquad u = \dot p^* + K e ,
+
+``J_v`` the position Jacobian (``robot.jacobian(q)``, the linear rows of the pose Jacobian)
+and ``ṗ*`` an optional feed-forward velocity [m/s]. With ``u`` given directly this is the task
+of :meth:`qpik.controller.QPController.step`'s ``u`` form.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validation import check_vector
+from .base import Task, TaskRows, check_gain, check_optional_vector, check_weight
+
+
+@dataclass(frozen=True, eq=False)
+class PositionTask(Task):
+    """Drive the tip position to ``target`` (module doc).
+
+    Parameters
+    ----------
+    target : (3,) array
+        Target position ``p*`` [m], world frame.
+    gain : float
+        ``K`` [1/s].
+    weight : float, (3,) or (3, 3)
+        ``W`` [1/(m/s)²] (relative to the other tasks of the level).
+    feedforward : (3,) array, optional
+        ``ṗ*`` [m/s].
+    scalable : (3,) array, optional
+        Feed-forward [m/s] scaled by the step's ``s`` (first level only).
+    """
+
+    target: Any
+    gain: float = 1.0
+    weight: Any = 1.0
+    feedforward: Any = None
+    scalable: Any = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "target", check_vector("PositionTask.target", self.target, 3))
+        object.__setattr__(self, "gain", check_gain("PositionTask.gain", self.gain))
+        object.__setattr__(self, "weight", check_weight("PositionTask.weight", self.weight, 3))
+        for name in ("feedforward", "scalable"):
+            value = check_optional_vector(f"PositionTask.{name}", getattr(self, name), 3)
+            object.__setattr__(self, name, value)
+
+    def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
+        """``p* − p(q)`` (3,) [m]."""
+        return self.target - robot.position(q)
+
+    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+        """``J = J_v`` (3, n), ``u = ṗ* + K (p* − p)``."""
+        u = self.gain * (self.target - robot.position(q))
+        if self.feedforward is not None:
+            u = u + self.feedforward
+        return TaskRows(robot.jacobian(q), u, self.weight, self.scalable)

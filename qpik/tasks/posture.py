@@ -1,0 +1,58 @@
+r"""Posture task: the joints toward a reference configuration.
+
+.. math::
+
+    J = I_n, \qquad u = K (q^* - q),
+
+a joint-space task (rows in rad/s), usually on a lower level than the tool's pose so that it
+only uses the freedom the pose leaves.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validation import check_vector
+from ..errors import InvalidInputError
+from .base import Task, TaskRows, check_gain, check_weight
+
+
+@dataclass(frozen=True, eq=False)
+class PostureTask(Task):
+    """Drive the joints to ``target`` (module doc).
+
+    Parameters
+    ----------
+    target : (n,) array
+        Reference configuration ``q*`` [rad].
+    gain : float
+        ``K`` [1/s].
+    weight : float or (n,) or (n, n)
+        ``W`` [1/(rad/s)²].
+    """
+
+    target: Any
+    gain: float = 1.0
+    weight: Any = 1.0
+
+    def __post_init__(self) -> None:
+        target = check_vector("PostureTask.target", self.target)
+        object.__setattr__(self, "target", target)
+        object.__setattr__(self, "gain", check_gain("PostureTask.gain", self.gain))
+        w = np.asarray(self.weight, dtype=float)
+        m = None if w.ndim == 0 else target.shape[0]
+        object.__setattr__(self, "weight", check_weight("PostureTask.weight", self.weight, m))
+
+    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+        """``J = I``, ``u = K (q* − q)``."""
+        n = q.shape[0]
+        if self.target.shape[0] != n:
+            raise InvalidInputError(
+                f"PostureTask.target must have shape ({n},) for this {n}-joint robot, got "
+                f"{self.target.shape}"
+            )
+        w = self.weight if self.weight.shape[0] == n else np.broadcast_to(self.weight, (n,))
+        return TaskRows(np.eye(n), self.gain * (self.target - q), w)
