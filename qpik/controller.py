@@ -33,18 +33,16 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import check_matrix, check_scalar, check_vector
+from ._controller_base import ControllerBase, first_command, run_solver
+from ._validation import check_matrix, check_vector
 from .bounds import JointBox, joint_box
 from .config import ControllerConfig
 from .dls import _dls
+from .dls_controller import DLSController
 from .errors import InvalidInputError
 from .hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
-from .hierarchy import parse_levels as _parse_levels
-from .limits.base import check_limit_rows
-from .limits.joint_box import JointBoxLimit
 from .qp import LevelRows
 from .robots.chain import DHChain
-from .robots.limits import JointLimits
 from .solvers import QP, QPSolver, make_solver
 from .step import (
     ACTIVE_TOL,
@@ -73,177 +71,8 @@ __all__ = [
     "task_progress_ratio",
 ]
 
-#: keywords of the ``u`` form that the tasks form expresses with tasks and limits instead
-_U_FORM_ONLY = ("u", "z", "G", "h", "u_scalable", "W", "nullspace_gain")
 
-
-class _Base:
-    def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
-        if config is None:
-            config = ControllerConfig()
-        if not isinstance(config, ControllerConfig):
-            raise InvalidInputError(
-                f"config must be a ControllerConfig, got {type(config).__name__}"
-            )
-        self.robot = robot
-        self.config = config
-        self.limits: JointLimits = (
-            config.limits.apply(robot.limits) if config.limits is not None else robot.limits
-        )
-        self.n = robot.n
-
-    @property
-    def joint_box_limit(self) -> JointBoxLimit:
-        """The joint box this controller applies (its current ``limits``, ``dt``, jerk)."""
-        return JointBoxLimit(self.limits, self.config.dt, self.config.use_jerk)
-
-    def _damping(self, damping: float | None) -> float:
-        return self.config.damping if damping is None else check_scalar("damping", damping, low=0)
-
-    def _inputs(
-        self,
-        q: object,
-        v_prev: object,
-        u: object,
-        z: object,
-        damping: float | None,
-        nullspace_gain: float | None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, float, float]:
-        if u is None:
-            raise InvalidInputError("step needs a task velocity u (3,) or tasks=[...]")
-        q = check_vector("q", q, self.n)
-        v_prev = check_vector("v_prev", v_prev, self.n)
-        u = check_vector("u", u, 3)
-        z = None if z is None else check_vector("z", z, self.n)
-        lam = self._damping(damping)
-        k = (
-            self.config.nullspace_gain
-            if nullspace_gain is None
-            else check_scalar("nullspace_gain", nullspace_gain, low=0)
-        )
-        return q, v_prev, u, z, lam, k
-
-    def _task_inputs(
-        self, q: object, v_prev: object, tasks: object, given: dict[str, object]
-    ) -> tuple[np.ndarray, np.ndarray, Any]:
-        mixed = sorted(k for k, v in given.items() if v is not None)
-        if mixed:
-            raise InvalidInputError(
-                f"step got tasks= together with {mixed}; express them as tasks and limits "
-                "(PositionTask, ManipulabilityTask, LinearLimit) or use the u form alone"
-            )
-        q = check_vector("q", q, self.n)
-        v_prev = check_vector("v_prev", v_prev, self.n)
-        return q, v_prev, _parse_levels(tasks)
-
-    def _unreachable(self, jac: np.ndarray, u: np.ndarray, q: np.ndarray) -> bool:
-        ratio = task_progress_ratio(jac, u, q, self.limits, self.config.dt)
-        return ratio < UNREACHABLE_RATIO
-
-
-def _first_command(rows: LevelRows) -> np.ndarray:
-    return rows.b if rows.scalable is None else rows.b + rows.scalable
-
-
-class DLSController(_Base):
-    """Closed-form reference: ``v = dls_step(J, u, λ, z)``, no bounds (``docs/design.md`` §3).
-
-    With ``tasks=`` (one weighted level), ``J`` and ``u`` are the level's stacked weighted
-    rows ``W^{1/2} J`` and ``W^{1/2} u``, ``z`` its null-space terms.
-    """
-
-    def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
-        super().__init__(robot, config)
-        from .hotpath import dls_hot_path  # the compiled step, when it applies (qpik.hotpath)
-
-        self._hot = dls_hot_path(self)
-
-    def reset(self) -> None:
-        """No internal state; present for interface parity."""
-
-    def step(
-        self,
-        q: object,
-        v_prev: object,
-        u: object | None = None,
-        z: object | None = None,
-        *,
-        tasks: object | None = None,
-        damping: float | None = None,
-        nullspace_gain: float | None = None,
-        **_ignored: object,  # the QP controller's box and row keywords: no bounds here
-    ) -> StepResult:
-        """One closed-form step; see the module docstring for the arguments."""
-        if tasks is not None:
-            return self._step_tasks(q, v_prev, tasks, damping, u, z, nullspace_gain)
-        if self._hot is not None:
-            res = self._hot.step(q, v_prev, u, z, None, damping, nullspace_gain)
-            if res is not None:
-                return res
-        t0 = time.perf_counter()
-        q, v_prev, u, z, lam, k = self._inputs(q, v_prev, u, z, damping, nullspace_gain)
-        x, jac, w, grad = self.robot.kinematics(q)
-        if z is None:
-            z = k * grad
-        v = _dls(jac, u, lam, z)
-        return self._result(v, jac, u, q, x, w, t0, ())
-
-    def _step_tasks(
-        self,
-        q: object,
-        v_prev: object,
-        tasks: object,
-        damping: float | None,
-        u: object,
-        z: object,
-        nullspace_gain: object,
-    ) -> StepResult:
-        t0 = time.perf_counter()
-        given = {"u": u, "z": z, "nullspace_gain": nullspace_gain}
-        q, v_prev, parsed = self._task_inputs(q, v_prev, tasks, given)
-        if parsed.strict:
-            raise InvalidInputError(
-                "DLSController takes one weighted level (a flat list of tasks), got "
-                f"{len(parsed.levels)} strict levels"
-            )
-        lam = self._damping(damping)
-        levels, zsum = evaluate_levels(parsed, self.robot, q)
-        rows = levels[0] if levels else LevelRows(np.zeros((0, self.n)), np.zeros(0))
-        zz = np.zeros(self.n) if zsum is None else zsum
-        x, _jac, w, _grad = self.robot.kinematics(q)
-        v = _dls(rows.A, _first_command(rows), lam, zz)
-        return self._result(
-            v, rows.A, _first_command(rows), q, x, w, t0, level_reports(levels, v, 1.0)
-        )
-
-    def _result(
-        self,
-        v: np.ndarray,
-        jac: np.ndarray,
-        u: np.ndarray,
-        q: np.ndarray,
-        x: np.ndarray,
-        w: float,
-        t0: float,
-        reports: tuple[LevelReport, ...],
-    ) -> StepResult:
-        unreachable = self._unreachable(jac, u, q)
-        return StepResult(
-            v=v,
-            status=StepStatus.UNREACHABLE if unreachable else StepStatus.OPTIMAL,
-            box=JointBox.unbounded(self.n),
-            active=np.zeros(self.n, bool),
-            scale=1.0,
-            x=x,
-            w=w,
-            solve_time=time.perf_counter() - t0,
-            unreachable=unreachable,
-            levels=reports,
-            levels_solved=len(reports),
-        )
-
-
-class QPController(_Base):
+class QPController(ControllerBase):
     """Damped task-priority QP under the never-empty joint box (``docs/design.md`` §4–§5, §10).
 
     Parameters
@@ -431,45 +260,11 @@ class QPController(_Base):
         z_fb = np.zeros(n) if zsum is None else zsum
         scalable = first.scalable is not None
         return self._finish(
-            out, box, first.A, first.b, _first_command(first), lam, z_fb, q, x, w, t0, levels,
+            out, box, first.A, first.b, first_command(first), lam, z_fb, q, x, w, t0, levels,
             scalable,
         )  # fmt: skip
 
     # ----------------------------------------------------------------- internals
-    def _limit_rows(
-        self, limits: Sequence[Any], q: np.ndarray, G: np.ndarray | None, h: np.ndarray | None
-    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
-        """``G``/``h`` of the ``u`` form and every limit's rows, stacked (``h_lo`` None if
-        every row is one-sided)."""
-        if isinstance(limits, (str, bytes)) or not isinstance(limits, Sequence):
-            raise InvalidInputError(
-                f"limits must be a sequence of limits, got {type(limits).__name__}"
-            )
-        gs, hs, los = ([G], [h], [None]) if G is not None else ([], [], [])
-        for i, limit in enumerate(limits):
-            if not callable(getattr(limit, "compute", None)):
-                raise InvalidInputError(
-                    f"limits[{i}] must be a limit (an object with compute(robot, q, dt) -> "
-                    f"LimitRows), got {type(limit).__name__}"
-                )
-            label = f"limits[{i}] ({type(limit).__name__})"
-            rows = check_limit_rows(label, limit.compute(self.robot, q, self.config.dt), self.n)
-            gs.append(rows.G)
-            hs.append(rows.h)
-            los.append(rows.h_lo)
-        if not gs:
-            return None, None, None
-        if len(gs) == 1 and los[0] is None:
-            return gs[0], hs[0], None
-        lo = None
-        if any(x is not None for x in los):
-            parts = [
-                np.full(g.shape[0], -np.inf) if x is None else x
-                for g, x in zip(gs, los, strict=True)
-            ]
-            lo = np.concatenate(parts)
-        return np.vstack(gs), np.concatenate(hs), lo
-
     def _cascade(
         self,
         box: JointBox,
@@ -501,25 +296,7 @@ class QPController(_Base):
         return self._lower[stage - 2]
 
     def _run_stage(self, stage: int, qp: QP) -> tuple[np.ndarray | None, str]:
-        return self._run(self._stage_solver(stage), qp)
-
-    def _run(self, solver: QPSolver, qp: QP) -> tuple[np.ndarray | None, str]:
-        try:
-            out = solver.solve(qp)
-        except Exception as exc:
-            solver.reset()
-            return None, f"{solver.name} raised {type(exc).__name__}: {exc}"
-        x = out.x
-        if not out.found or x is None:
-            return None, out.message or f"{solver.name}: no solution"
-        x = np.asarray(x, dtype=float)
-        if x.shape != (qp.n,) or not np.all(np.isfinite(x)):
-            solver.reset()
-            return None, f"{solver.name} returned a non-finite or mis-shaped point"
-        if np.any(x < qp.lb - BOX_VIOLATION_TOL) or np.any(x > qp.ub + BOX_VIOLATION_TOL):
-            solver.reset()
-            return None, f"{solver.name} returned a point outside the box"
-        return x, ""
+        return run_solver(self._stage_solver(stage), qp)
 
     def _finish(
         self,

@@ -55,6 +55,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.optimize import nnls
 
 from .bounds import JointBox
 from .errors import InvalidInputError
@@ -65,6 +66,12 @@ from .tasks.base import check_rows, weight_sqrt
 
 #: ``τ`` [row units]: a direction that moves the upper levels by less than this is left free
 TASK_TOL = 1e-8
+#: ``ε`` [row units] of the stages below the first, at least (module doc)
+LOWER_REGULARIZATION = 1e-4
+#: a stage row is active at ``y = 0`` when its bound is within this of 0 [rad/s]
+ACTIVE_ROW_TOL = 1e-12
+#: relative KKT residual [1] below which ``y = 0`` solves a stage (scaled objective, O(1))
+KKT_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -223,14 +230,15 @@ class Cascade:
         v = _snap(x, self.box)
         blocks = [levels[0].kept]
         stages: list[tuple[LevelRows, np.ndarray, float]] = [
-            (rows, zero, self.regularization) for rows in levels[1:]
+            (rows, zero, max(self.regularization, LOWER_REGULARIZATION)) for rows in levels[1:]
         ]
         if z is not None:
             stages.append((LevelRows(np.zeros((0, n)), np.zeros(0)), z, 1.0))
         for k, (rows, zk, reg) in enumerate(stages, start=1):
             keep = keep_levels(blocks, v, self.box, task_tol=TASK_TOL)
-            if not keep.pinned:
-                y, msg = self.run(k, self._qp(rows, zk, reg, keep=keep))
+            qp = None if keep.pinned else self._qp(rows, zk, reg, keep=keep)
+            if qp is not None and not center_is_optimal(qp):
+                y, msg = self.run(k, qp)
                 vk = None if y is None else keep.lift(y)
                 if vk is not None and not self.box.contains(vk, BOX_VIOLATION_TOL):
                     vk, msg = None, f"stage {k + 1} solution outside the box"
@@ -241,6 +249,27 @@ class Cascade:
             if rows.A.shape[0]:
                 blocks.append(rows.kept)
         return CascadeResult(v, s, "", False, len(levels))
+
+
+def center_is_optimal(qp: QP) -> bool:
+    r"""Whether ``y = 0`` (the previous stage's solution) already solves the stage ``qp``.
+
+    The KKT conditions at ``y = 0`` with the rows active there (``h_i = 0``: upper, ``h_lo,i
+    = 0``: lower): :math:`c = -\sum_{U} \mu_i g_i + \sum_{L} \nu_i g_i`, ``μ, ν ≥ 0``,
+    checked by non-negative least squares to :data:`KKT_TOL`. Sufficient for this convex QP.
+    A solution pressed into a vertex of the box by the levels above (more active rows than free
+    directions) is such a point, and the one where active-set and interior-point solvers
+    meet a degenerate vertex; this answers it exactly without them.
+    """
+    if qp.G is None or qp.h is None:
+        return False
+    lo = qp.row_lower()
+    upper, lower = np.abs(qp.h) <= ACTIVE_ROW_TOL, np.abs(lo) <= ACTIVE_ROW_TOL
+    if not (upper.any() or lower.any()):
+        return False
+    normals = np.vstack([-qp.G[upper], qp.G[lower]]).T
+    _w, residual = nnls(normals, qp.c)
+    return bool(residual <= KKT_TOL * (1.0 + float(np.linalg.norm(qp.c))))
 
 
 def _snap(v: np.ndarray, box: JointBox) -> np.ndarray:

@@ -1,0 +1,146 @@
+"""What both controllers share: configuration, input checks, limit rows, one guarded solve."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ._validation import check_scalar, check_vector
+from .config import ControllerConfig
+from .errors import InvalidInputError
+from .hierarchy import Levels, parse_levels
+from .limits.base import check_limit_rows
+from .limits.joint_box import JointBoxLimit
+from .qp import LevelRows
+from .robots.chain import DHChain
+from .robots.limits import JointLimits
+from .solvers import QP, QPSolver
+from .step import BOX_VIOLATION_TOL, UNREACHABLE_RATIO, task_progress_ratio
+
+
+class ControllerBase:
+    """Configuration, effective limits and input checks of a controller."""
+
+    def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
+        if config is None:
+            config = ControllerConfig()
+        if not isinstance(config, ControllerConfig):
+            raise InvalidInputError(
+                f"config must be a ControllerConfig, got {type(config).__name__}"
+            )
+        self.robot = robot
+        self.config = config
+        self.limits: JointLimits = (
+            config.limits.apply(robot.limits) if config.limits is not None else robot.limits
+        )
+        self.n = robot.n
+
+    @property
+    def joint_box_limit(self) -> JointBoxLimit:
+        """The joint box this controller applies (its current ``limits``, ``dt``, jerk)."""
+        return JointBoxLimit(self.limits, self.config.dt, self.config.use_jerk)
+
+    def _damping(self, damping: float | None) -> float:
+        return self.config.damping if damping is None else check_scalar("damping", damping, low=0)
+
+    def _inputs(
+        self,
+        q: object,
+        v_prev: object,
+        u: object,
+        z: object,
+        damping: float | None,
+        nullspace_gain: float | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, float, float]:
+        if u is None:
+            raise InvalidInputError("step needs a task velocity u (3,) or tasks=[...]")
+        q = check_vector("q", q, self.n)
+        v_prev = check_vector("v_prev", v_prev, self.n)
+        u = check_vector("u", u, 3)
+        z = None if z is None else check_vector("z", z, self.n)
+        lam = self._damping(damping)
+        k = (
+            self.config.nullspace_gain
+            if nullspace_gain is None
+            else check_scalar("nullspace_gain", nullspace_gain, low=0)
+        )
+        return q, v_prev, u, z, lam, k
+
+    def _task_inputs(
+        self, q: object, v_prev: object, tasks: object, given: dict[str, object]
+    ) -> tuple[np.ndarray, np.ndarray, Levels]:
+        mixed = sorted(k for k, v in given.items() if v is not None)
+        if mixed:
+            raise InvalidInputError(
+                f"step got tasks= together with {mixed}; express them as tasks and limits "
+                "(PositionTask, ManipulabilityTask, LinearLimit) or use the u form alone"
+            )
+        q = check_vector("q", q, self.n)
+        v_prev = check_vector("v_prev", v_prev, self.n)
+        return q, v_prev, parse_levels(tasks)
+
+    def _unreachable(self, jac: np.ndarray, u: np.ndarray, q: np.ndarray) -> bool:
+        ratio = task_progress_ratio(jac, u, q, self.limits, self.config.dt)
+        return ratio < UNREACHABLE_RATIO
+
+    def _limit_rows(
+        self, limits: Sequence[Any], q: np.ndarray, G: np.ndarray | None, h: np.ndarray | None
+    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """``G``/``h`` of the ``u`` form and every limit's rows, stacked (``h_lo`` None if
+        every row is one-sided)."""
+        if isinstance(limits, (str, bytes)) or not isinstance(limits, Sequence):
+            raise InvalidInputError(
+                f"limits must be a sequence of limits, got {type(limits).__name__}"
+            )
+        gs, hs, los = ([G], [h], [None]) if G is not None else ([], [], [])
+        for i, limit in enumerate(limits):
+            if not callable(getattr(limit, "compute", None)):
+                raise InvalidInputError(
+                    f"limits[{i}] must be a limit (an object with compute(robot, q, dt) -> "
+                    f"LimitRows), got {type(limit).__name__}"
+                )
+            label = f"limits[{i}] ({type(limit).__name__})"
+            rows = check_limit_rows(label, limit.compute(self.robot, q, self.config.dt), self.n)
+            gs.append(rows.G)
+            hs.append(rows.h)
+            los.append(rows.h_lo)
+        if not gs:
+            return None, None, None
+        if len(gs) == 1 and los[0] is None:
+            return gs[0], hs[0], None
+        lo = None
+        if any(x is not None for x in los):
+            parts = [
+                np.full(g.shape[0], -np.inf) if x is None else x
+                for g, x in zip(gs, los, strict=True)
+            ]
+            lo = np.concatenate(parts)
+        return np.vstack(gs), np.concatenate(hs), lo
+
+
+def first_command(rows: LevelRows) -> np.ndarray:
+    """The first level's full command ``b + b_s`` (``b`` without a scalable part)."""
+    return rows.b if rows.scalable is None else rows.b + rows.scalable
+
+
+def run_solver(solver: QPSolver, qp: QP) -> tuple[np.ndarray | None, str]:
+    """``solver`` on ``qp``: ``(x, "")``, or ``(None, message)`` when it raises, reports
+    failure, or returns a non-finite, mis-shaped or out-of-box point (reset after a fault)."""
+    try:
+        out = solver.solve(qp)
+    except Exception as exc:
+        solver.reset()
+        return None, f"{solver.name} raised {type(exc).__name__}: {exc}"
+    x = out.x
+    if not out.found or x is None:
+        return None, out.message or f"{solver.name}: no solution"
+    x = np.asarray(x, dtype=float)
+    if x.shape != (qp.n,) or not np.all(np.isfinite(x)):
+        solver.reset()
+        return None, f"{solver.name} returned a non-finite or mis-shaped point"
+    if np.any(x < qp.lb - BOX_VIOLATION_TOL) or np.any(x > qp.ub + BOX_VIOLATION_TOL):
+        solver.reset()
+        return None, f"{solver.name} returned a point outside the box"
+    return x, ""
