@@ -28,9 +28,9 @@ def dls_step(
     Parameters
     ----------
     J : (m, n) array
-        Task Jacobian [m/rad].
+        Task Jacobian, any ``m`` (3 position rows [m/rad], 6 pose rows, stacked tasks...).
     u : (m,) array
-        Task-space velocity command [m/s].
+        Task-space velocity command (units of ``J`` per second).
     damping : float
         Damping :math:`\lambda \ge 0` [m] (units of ``J``).
     z : (n,) array, optional
@@ -52,10 +52,11 @@ def dls_step(
 def _dls(J: np.ndarray, u: np.ndarray, lam: float, z: np.ndarray) -> np.ndarray:
     """Unchecked :func:`dls_step`: ``z + J_λ (u − J z)`` (the same formula, one solve).
 
-    ``J Jᵀ + λ² I`` is singular only for ``λ = 0`` at a singular configuration; there the
-    minimum-norm solution of the 3x3 system is used, which gives the undamped pseudo-inverse
-    step ``z + J⁺ (u − J z)`` (the ``λ → 0`` limit), never an exception. If even that is not
-    finite (``J`` subnormal), the step is ``z``: the command never contains NaN or inf.
+    ``J Jᵀ + λ² I`` (m × m, any task dimension ``m``) is singular only for ``λ = 0`` at a
+    singular configuration; there the minimum-norm solution of the m × m system is used,
+    which gives the undamped pseudo-inverse step ``z + J⁺ (u − J z)`` (the ``λ → 0`` limit),
+    never an exception. If even that is not finite (``J`` subnormal), the step is ``z``: the
+    command never contains NaN or inf.
     """
     a = J @ J.T
     a[np.diag_indices_from(a)] += lam * lam

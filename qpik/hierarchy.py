@@ -18,7 +18,9 @@ Strict (levels ``L_1 > L_2 > … > L_K``)
     .. math:: \min_v \tfrac12\|A_1 v - b_1\|^2 + \tfrac12\varepsilon^2\|v\|^2
               \quad\text{s.t. box, limit rows.}
 
-    Stage ``k`` solves level ``k`` the same way over the velocities that keep every level
+    Stage ``k`` solves level ``k`` the same way (with ``ε ≥`` :data:`LOWER_REGULARIZATION`,
+    which conditions the directions the level does not see and shifts its own optimum by
+    ``~ε²/σ²`` relative) over the velocities that keep every level
     above at the values of the previous stage's solution ``v̄``: ``v = v̄ + N y``, ``N`` an
     orthonormal basis of the directions the stacked upper rows leave free
     (:func:`qpik.qp.keep_levels`), the box and the limit rows becoming rows on ``y``
@@ -43,7 +45,9 @@ Scalable feed-forward (first level only)
     :func:`qpik.qp.weighted_qp` (``ε = max(strict_regularization, 1e-7)``) lets ``s`` drop to
     what the box allows while the achieved velocity keeps its direction.
 
-A stage whose kept rows pin every direction (no freedom left) is not solved. If stage 1 fails
+A stage is not solved when no direction is left free, or when its centre ``y = 0`` already
+satisfies its KKT conditions (:func:`center_is_optimal`: the levels above pressed ``v̄`` into
+a vertex of the box, where solvers meet a degenerate active set). If stage 1 fails
 the controller uses its closed-form fallback; if a later stage fails, the last solved stage's
 solution is kept (status FALLBACK, the message names the stage).
 """
