@@ -28,9 +28,11 @@ Strict (levels ``L_1 > L_2 > … > L_K``)
     strictly convex in its task velocity ``A_i v``, so its optimal set is exactly
     ``{A_i v = A_i v̄}``, here kept by construction whatever the solver's accuracy (no
     tolerance rows ``|A_i v − A_i v̄| ≤ δ`` that an inexact solver would find infeasible, and
-    ``y = 0`` is always feasible). A direction along which the upper rows can change by less
-    than :data:`TASK_TOL` over the whole box (a lost rank) is left free, so the stages stay
-    well-posed at singularities; each level above then moves by at most ``√d · TASK_TOL``.
+    ``y = 0`` is always feasible). Near a singularity the weak directions get some room:
+    along right singular vector ``V_j`` of the upper rows, ``|V_jᵀ(v − v̄)| ≤ τ/σ_j``
+    (``τ =`` :data:`TASK_TOL`) when that is at least :data:`SLAB_WIDTH` (box bounds on ``y``,
+    wide enough for any solver), free when it covers the whole box (a lost rank), so the
+    stages stay well-posed at singularities; each level above moves by at most ``√d · τ``.
     If the last level's null-space terms (or the ``u`` form's ``z``) give a ``z``, a final
     stage solves ``min ½‖v − z‖²`` the same way: the projection of ``z`` onto what the levels
     leave free. ``λ`` does not enter the strict form: a strict level is damped by a
@@ -68,8 +70,10 @@ from .solvers import QP
 from .step import ACTIVE_TOL, BOX_VIOLATION_TOL, LevelReport
 from .tasks.base import check_rows, weight_sqrt
 
-#: ``τ`` [row units]: a direction that moves the upper levels by less than this is left free
+#: ``τ`` [row units]: how much a stage may move the levels above along a weak direction
 TASK_TOL = 1e-8
+#: narrowest slab ``|V_j^T (v − v̄)| ≤ τ/σ_j`` [rad/s] kept as a slab; narrower ones are fixed
+SLAB_WIDTH = 1e-6
 #: ``ε`` [row units] of the stages below the first, at least (module doc)
 LOWER_REGULARIZATION = 1e-4
 #: a stage row is active at ``y = 0`` when its bound is within this of 0 [rad/s]
@@ -239,7 +243,7 @@ class Cascade:
         if z is not None:
             stages.append((LevelRows(np.zeros((0, n)), np.zeros(0)), z, 1.0))
         for k, (rows, zk, reg) in enumerate(stages, start=1):
-            keep = keep_levels(blocks, v, self.box, task_tol=TASK_TOL)
+            keep = keep_levels(blocks, v, self.box, task_tol=TASK_TOL, min_width=SLAB_WIDTH)
             qp = None if keep.pinned else self._qp(rows, zk, reg, keep=keep)
             if qp is not None and not center_is_optimal(qp):
                 y, msg = self.run(k, qp)

@@ -183,22 +183,25 @@ def stack_level(rows: Sequence[TaskRows]) -> LevelRows:
 
 @dataclass(frozen=True)
 class Subspace:
-    r"""The velocities that keep every level above: :math:`v = \bar v + N y`.
+    r"""The velocities that keep every level above: :math:`v = \bar v + N y`, ``|y| ≤ w``.
 
     Attributes
     ----------
     center : (n,) array
         :math:`\bar v`, the previous stage's solution [rad/s].
     N : (n, d) array
-        Orthonormal basis of the directions left free (``d = 0``: none).
+        Orthonormal basis of the directions not fixed (``d = 0``: none).
+    half_width : (d,) array
+        ``w``: how far ``y`` may go along each [rad/s], ``inf`` for a free direction.
     """
 
     center: np.ndarray
     N: np.ndarray
+    half_width: np.ndarray
 
     @property
     def pinned(self) -> bool:
-        """No direction is left free: the stage has nothing to optimise."""
+        """No direction is left: the stage has nothing to optimise."""
         return self.N.shape[1] == 0
 
     def lift(self, y: np.ndarray) -> np.ndarray:
@@ -207,16 +210,27 @@ class Subspace:
 
 
 def keep_levels(
-    blocks: Sequence[np.ndarray], center: np.ndarray, box: JointBox, *, task_tol: float
+    blocks: Sequence[np.ndarray],
+    center: np.ndarray,
+    box: JointBox,
+    *,
+    task_tol: float,
+    min_width: float,
 ) -> Subspace:
-    r"""The subspace through ``center`` on which the stacked upper rows ``A`` keep their values.
+    r"""The velocities through ``center`` that keep the stacked upper rows ``A`` at their values.
 
-    With :math:`A = [A_1; \dots; A_{k-1}] = U \Sigma V^T` (full ``V``), direction ``j`` is fixed
-    when it can move the upper task velocities by more than ``task_tol`` :math:`\tau` over the
-    box, :math:`\sigma_j\,|V_j|^T (v_{hi} - v_{lo}) > \tau`, and free otherwise; ``N`` holds
-    the free directions. So :math:`A v = A \bar v` exactly along the fixed ones, and a lost rank
-    (:math:`\sigma_j \to 0`) frees its direction instead of pinning it: each upper level moves
-    by at most :math:`\sqrt{d}\,\tau` [row units], and the constraint stays well-posed.
+    With :math:`A = [A_1; \dots; A_{k-1}] = U \Sigma V^T` (full ``V``) and the range
+    :math:`s_j = |V_j|^T (v_{hi} - v_{lo})` of direction ``j`` over the box, direction ``j``
+    may move by :math:`|V_j^T (v - \bar v)| \le \tau / \sigma_j` (``task_tol`` :math:`\tau`
+    [row units]: the upper rows change by at most ``τ`` along it). It is
+
+    * free when :math:`\tau/\sigma_j \ge s_j` (a lost rank, :math:`\sigma_j \to 0`);
+    * a slab of half-width :math:`\tau/\sigma_j` when that is at least ``min_width`` [rad/s]
+      (a weak direction near a singularity: wide enough for any solver's accuracy);
+    * fixed otherwise, :math:`A v = A \bar v` exactly along it (eliminated from the stage).
+
+    Each upper level moves by at most :math:`\sqrt{d}\,\tau`, and the stages stay well-posed
+    when the upper levels lose rank.
     """
     a = np.vstack(blocks)
     n = a.shape[1]
@@ -224,8 +238,11 @@ def keep_levels(
     sig_full = np.zeros(n)
     sig_full[: sig.shape[0]] = sig[:n]
     span = np.abs(vt) @ np.minimum(box.hi - box.lo, 1e300)
-    free = sig_full * span <= task_tol
-    return Subspace(center, vt[free].T)
+    width = np.full(n, np.inf)
+    np.divide(task_tol, sig_full, out=width, where=sig_full > 0.0)
+    width = np.where(width >= span, np.inf, width)
+    keep = width >= min_width
+    return Subspace(center, vt[keep].T, width[keep])
 
 
 def level_qp(
@@ -249,8 +266,8 @@ def level_qp(
     :math:`\tfrac12\|A N y - (b - A\bar v)\|^2 + \tfrac12\varepsilon^2\|y - N^T(z - \bar v)\|^2`
     (``NᵀN = I``) under the rows :math:`v_{lo} - \bar v \le N y \le v_{hi} - \bar v` and
     :math:`G N y \le h - G \bar v`; ``y = 0`` is feasible. Rows ``y`` cannot move
-    (entries ``≤`` :data:`FIXED_ROW_TOL`) are dropped. Its box
-    :math:`|y_i| \le 2\|v_{hi} - v_{lo}\| + 1` cannot bind (``‖y‖ = ‖v − v̄‖``).
+    (entries ``≤`` :data:`FIXED_ROW_TOL`) are dropped. Its box is ``|y| ≤ keep.half_width``,
+    capped at :math:`2\|v_{hi} - v_{lo}\| + 1`, which cannot bind (``‖y‖ = ‖v − v̄‖``).
     """
     if keep is None:
         qp = weighted_qp(
@@ -279,12 +296,12 @@ def level_qp(
     norm = np.linalg.norm(g_all, axis=1)
     live = norm > FIXED_ROW_TOL  # the others scaled to unit norm
     reach = 2.0 * float(np.linalg.norm(np.minimum(box.hi - box.lo, 1e150))) + 1.0
-    d = basis.shape[1]
+    width = np.minimum(keep.half_width, reach)
     return QP(
         p / kappa,
         c / kappa,
-        np.full(d, -reach),
-        np.full(d, reach),
+        -width,
+        width,
         g_all[live] / norm[live, None],
         np.concatenate(hi_rows)[live] / norm[live],
         np.concatenate(lo_rows)[live] / norm[live],

@@ -92,8 +92,10 @@ def test_strict_stage2_failure_keeps_stage1_and_says_fallback(mode: str) -> None
     cfg = ControllerConfig(priority="strict", nullspace_gain=50.0)
     ctrl, ref = QPController(ROBOT, cfg), QPController(ROBOT, cfg)
     ctrl._stage2 = AlwaysFails(mode)
-    v_prev = np.array([0.5, -0.9, 0.2, 0.0, 0.99])
-    u = np.array([0.03, -0.02, 0.04])  # [m/s]
+    # from rest with a small command: stage 1 leaves stage 2 room (a stage that the levels
+    # above pin to a vertex of the box has nothing to solve and is not solved)
+    v_prev = np.zeros(5)
+    u = np.array([3e-5, -2e-5, 4e-5])  # [m/s]
     res = ctrl.step(Q0, v_prev, u)
     assert res.status is StepStatus.FALLBACK
     assert "stage 2" in res.message
