@@ -9,7 +9,8 @@ FALLBACK step is a stage the solver could not solve):
 2. **tasks form** on the Panda: ``[[PoseTask(T*, 5 /s)], [PostureTask(q_home, 2 /s)]]``, a new
    random reachable target pose every 500 steps.
 
-Run: ``python -m experiments.strict_fallback [--steps N]``; prints one markdown table.
+Run: ``python -m experiments.strict_fallback [--steps N] [--solvers ...]
+[--strict-regularization EPS]``; prints one markdown table.
 """
 
 from __future__ import annotations
@@ -23,9 +24,11 @@ from qpik import ControllerConfig, QPController, StepStatus
 from qpik.tasks import PoseTask, PostureTask
 
 
-def _u_form(solver: str, steps: int, rng: np.random.Generator) -> tuple[int, int]:
+def _u_form(solver: str, steps: int, rng: np.random.Generator, eps: float) -> tuple[int, int]:
     robot = qpik.robots.paper_arm()
-    cfg = ControllerConfig(solver=solver, priority="strict", nullspace_gain=50.0)
+    cfg = ControllerConfig(
+        solver=solver, priority="strict", nullspace_gain=50.0, strict_regularization=eps
+    )
     ctrl = QPController(robot, cfg)
     q, v = np.array([0.2, 0.5, 0.4, -0.3, 0.6]), np.zeros(robot.n)
     fallbacks = limited = 0
@@ -40,9 +43,9 @@ def _u_form(solver: str, steps: int, rng: np.random.Generator) -> tuple[int, int
     return fallbacks, limited
 
 
-def _tasks_form(solver: str, steps: int, rng: np.random.Generator) -> tuple[int, int]:
+def _tasks_form(solver: str, steps: int, rng: np.random.Generator, eps: float) -> tuple[int, int]:
     robot = qpik.robots.panda()
-    ctrl = QPController(robot, ControllerConfig(solver=solver))
+    ctrl = QPController(robot, ControllerConfig(solver=solver, strict_regularization=eps))
     home = 0.5 * (robot.limits.q_min + robot.limits.q_max)
     q, v = home.copy(), np.zeros(robot.n)
     fallbacks = limited = 0
@@ -65,12 +68,17 @@ def main(argv: list[str] | None = None) -> None:
     """Print the fallback rate of each loop and solver (module doc)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000, help="steps per loop and solver")
+    parser.add_argument("--solvers", nargs="*", default=None, help="default: all installed")
+    parser.add_argument(
+        "--strict-regularization", type=float, default=1e-5, help="ε [m] of the first level"
+    )
     args = parser.parse_args(argv)
+    eps = args.strict_regularization
     print("| solver | u form: fallback | bound active | tasks form: fallback | bound active |")
     print("|---|---|---|---|---|")
-    for solver in qpik.available_solvers():
-        fu, lu = _u_form(solver, args.steps, np.random.default_rng(1))
-        ft, lt = _tasks_form(solver, args.steps, np.random.default_rng(2))
+    for solver in args.solvers or qpik.available_solvers():
+        fu, lu = _u_form(solver, args.steps, np.random.default_rng(1), eps)
+        ft, lt = _tasks_form(solver, args.steps, np.random.default_rng(2), eps)
         n = args.steps
         print(
             f"| {solver} | {fu}/{n} ({100 * fu / n:.2f} %) | {100 * lu / n:.0f} % "
