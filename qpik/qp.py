@@ -1,4 +1,4 @@
-r"""Building the damped task-priority QP of one control step (DESIGN.md §4).
+r"""Building the damped task-priority QP of one control step (``docs/design.md`` §4, §10).
 
 Build and solve are separate: the functions here return a :class:`~qpik.solvers.QP` that tests
 can inspect without a solver.
@@ -87,50 +87,6 @@ def weighted_qp(
         if G is not None:
             G = np.hstack([G, np.zeros((G.shape[0], 1))])
     return QP(p / kappa, c / kappa, lb, ub, G, h)
-
-
-def strict_stage1_qp(
-    J: np.ndarray,
-    u: np.ndarray,
-    box: JointBox,
-    regularization: float,
-    **kwargs: object,
-) -> QP:
-    """Stage 1 of the strict form: the task alone, ``½‖Jv − u‖² + ½ε²‖v‖²``, under the bounds."""
-    return weighted_qp(J, u, np.zeros(J.shape[1]), regularization, box, **kwargs)  # type: ignore[arg-type]
-
-
-def strict_stage2_qp(
-    J: np.ndarray,
-    task_velocity: np.ndarray,
-    z: np.ndarray,
-    box: JointBox,
-    *,
-    tolerance: float,
-    G: np.ndarray | None = None,
-    h: np.ndarray | None = None,
-) -> QP:
-    r"""Stage 2: :math:`\min \tfrac12\|v - z\|^2` keeping :math:`|J v - J v_1| \le \delta`.
-
-    ``task_velocity`` is stage 1's achieved :math:`J v_1` [m/s]; ``tolerance`` is
-    :math:`\delta` [m/s]; the rows are two-sided, ``J v_1 − δ ≤ J v ≤ J v_1 + δ``, which stays
-    well-posed when ``J`` loses rank.
-    """
-    n = J.shape[1]
-    rows, hi, lo = [J], [task_velocity + tolerance], [task_velocity - tolerance]
-    if G is not None and h is not None:
-        rows.append(G)
-        hi.append(h)
-        lo.append(np.full(G.shape[0], -np.inf))
-    return QP(
-        np.eye(n),
-        -z.astype(float),
-        box.lo,
-        box.hi,
-        np.vstack(rows),
-        np.concatenate(hi),
-        np.concatenate(lo),
-    )
 
 
 @dataclass(frozen=True)
