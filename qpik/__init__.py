@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from . import robots
+from . import limits, motion, robots, tasks
 from .bounds import JointBox, joint_box
 from .cold_start import ColdStartResult, ColdStartStatus, cold_start
 from .config import ControllerConfig
@@ -25,6 +25,7 @@ from .errors import (
     SolverNotFoundError,
 )
 from .solvers import available_solvers
+from .step import LevelReport
 
 __version__ = "0.1.0"
 
@@ -50,6 +51,7 @@ __all__ = [
     "DLSController",
     "InvalidInputError",
     "JointBox",
+    "LevelReport",
     "LimitsError",
     "MissingDependencyError",
     "QPController",
@@ -64,5 +66,8 @@ __all__ = [
     "cold_start",
     "dls_step",
     "joint_box",
+    "limits",
+    "motion",
     "robots",
+    "tasks",
 ]

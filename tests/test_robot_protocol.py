@@ -46,6 +46,8 @@ def _prismatic_chain() -> TreeChain:
 
 
 ROBOTS = {
+    "dh_panda": panda,
+    "dh_paper_arm": paper_arm,
     "urdf_example_arm7": example_arm7,
     "tree_prismatic": _prismatic_chain,
     "mujoco_paper_arm": lambda: MujocoRobot.from_chain(paper_arm()),
