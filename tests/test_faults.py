@@ -216,14 +216,29 @@ def test_fast_path_workspace_recovers_after_a_failure(
 
 
 @pytest.mark.parametrize("solver", ["osqp", "quadprog"])
-def test_a_real_solver_raising_every_step_is_a_fallback_not_a_crash(solver: str) -> None:
-    """osqp rejects an unknown setting when it sets up (inside the compiled hot path, where it
-    applies), quadprog when it is called: either way the step is a FALLBACK naming it."""
-    ctrl = QPController(ROBOT, ControllerConfig(solver=solver, solver_options={"bogus": 1}))
+def test_a_real_solver_raising_every_step_is_a_fallback_not_a_crash(
+    solver: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """osqp raising when it sets up (inside the compiled hot path, where it applies, and on the
+    general path), quadprog's qpsolvers call raising: either way the step is a FALLBACK naming
+    the error. (Bad options do not get that far: ``make_solver`` rejects them.)"""
+    ctrl = QPController(ROBOT, ControllerConfig(solver=solver))
+
+    def broken(*_args: object, **_kwargs: object) -> None:
+        raise RuntimeError("bogus backend")
+
+    if solver == "osqp":
+        import osqp
+
+        monkeypatch.setattr(osqp.OSQP, "setup", broken)
+    else:
+        import qpsolvers
+
+        monkeypatch.setattr(qpsolvers, "solve_problem", broken)
     q, v = Q0.copy(), np.zeros(5)
     for _ in range(3):
         res = ctrl.step(q, v, np.array([0.01, 0.0, 0.0]))
-        FAULTS_INJECTED["solver_option"] += 1
+        FAULTS_INJECTED["solver_raising"] += 1
         assert res.status is StepStatus.FALLBACK and "bogus" in res.message
         assert res.box.contains(res.v)
         v = res.v
