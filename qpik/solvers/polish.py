@@ -116,35 +116,79 @@ def polish(
     x = np.asarray(x, dtype=float)
     G, h_lo, h_hi = qp.rows()
     n, p = qp.n, G.shape[0]
-    box = _guess(x, qp.lb, qp.ub, y_box)
-    rows = _guess(G @ x, h_lo, h_hi, y_rows)
     limit = 2 * (n + p) + 2 if max_iter is None else max_iter
+    guesses = (
+        (_guess(x, qp.lb, qp.ub, y_box, GUESS_TOL), _guess(G @ x, h_lo, h_hi, y_rows, GUESS_TOL)),
+        (_guess(x, qp.lb, qp.ub, None, 1e-9), _guess(G @ x, h_lo, h_hi, None, 1e-9)),
+        (_guess(x, qp.lb, qp.ub, None, -1.0), _guess(G @ x, h_lo, h_hi, None, -1.0)),
+    )
+    first: Polished | None = None
+    for box, rows in guesses:
+        result = _active_set_method(qp, G, h_lo, h_hi, x, box, rows, limit)
+        if result.success:
+            return result
+        first = first or result
+    assert first is not None
+    return first
+
+
+def _active_set_method(
+    qp: QP,
+    G: np.ndarray,
+    h_lo: np.ndarray,
+    h_hi: np.ndarray,
+    x: np.ndarray,
+    box: np.ndarray,
+    rows: np.ndarray,
+    limit: int,
+) -> Polished:
+    """Correct the working set ``(box, rows)`` until the KKT point is found (module doc).
+
+    A constraint whose addition makes the equality system inconsistent (dependent on the
+    working set with another value) is put back and not tried again.
+    """
     seen: set[bytes] = set()
+    blocked: set[tuple[int, int]] = set()
+    last = None
+    sol = None
     for it in range(1, limit + 1):
         key = box.tobytes() + rows.tobytes()
         if key in seen:
             return _failed(x, box, rows, it - 1, "the active set cycles")
         seen.add(key)
-        sol = _eqp(qp, G, h_lo, h_hi, box, rows)
-        if sol is None:
-            return _failed(x, box, rows, it, "the KKT system has no solution")
+        new = _eqp(qp, G, h_lo, h_hi, box, rows)
+        if new is None:
+            if last is None or sol is None:
+                return _failed(x, box, rows, it, "the KKT system has no solution")
+            (state, which, i), last = last, None
+            state[i] = _FREE
+            blocked.add((which, i))
+            seen.discard(key)
+        else:
+            sol = new
         xk, yb, yr = sol
-        if _add_violated(qp, G, h_lo, h_hi, xk, box, rows):
+        added = _add_violated(qp, G, h_lo, h_hi, xk, box, rows, blocked)
+        if added is not None:
+            last = added
             continue
+        last = None
         if _drop_wrong_sign(qp, xk, yb, yr, box, rows):
             continue
+        if blocked and _violation(qp, G, h_lo, h_hi, xk, box, rows) > FEASIBILITY_TOL:
+            return _failed(x, box, rows, it, "a violated constraint is dependent")
         xk = np.clip(xk, qp.lb, qp.ub)
         return Polished(xk, True, _active_set(box, rows), yb, yr, it)
     return _failed(x, box, rows, limit, f"no KKT point within {limit} solves")
 
 
 def _guess(
-    value: np.ndarray, lo: np.ndarray, hi: np.ndarray, dual: np.ndarray | None
+    value: np.ndarray, lo: np.ndarray, hi: np.ndarray, dual: np.ndarray | None, tol: float
 ) -> np.ndarray:
-    """Initial state of each constraint ``lo ≤ value ≤ hi``: free, lower, upper or fixed."""
+    """Initial state of each constraint ``lo ≤ value ≤ hi``: free, lower, upper or fixed (within
+    ``tol`` relative of a bound, or with a clearly nonzero multiplier ``dual`` of its sign)."""
     slack_lo = -_excess(lo, value, 1.0)
     slack_hi = -_excess(value, hi, 1.0)
-    near_lo, near_hi = slack_lo <= GUESS_TOL, slack_hi <= GUESS_TOL
+    near_lo, near_hi = slack_lo <= tol, slack_hi <= tol
     if dual is not None and dual.shape == value.shape and np.all(np.isfinite(dual)):
         width = hi - lo
         scale = float(np.max(np.abs(dual), initial=0.0))
@@ -232,26 +276,56 @@ def _add_violated(
     x: np.ndarray,
     box: np.ndarray,
     rows: np.ndarray,
-) -> bool:
-    """Add the most violated constraint outside the working set; False if none is violated."""
+    blocked: set[tuple[int, int]],
+) -> tuple[np.ndarray, int, int] | None:
+    """Add the most violated constraint outside the working set and not ``blocked`` (keys
+    ``(0, i)`` bound ``i``, ``(1, j)`` row ``j``); returns ``(state, kind, index)`` or None."""
+    states = (box, rows)
+    worst, pick = FEASIBILITY_TOL, None
+    for which, side, violation in _violations(qp, G, h_lo, h_hi, x):
+        v = np.where(states[which] == _FREE, violation, -np.inf)
+        for i in np.flatnonzero(v > worst):
+            if (which, int(i)) not in blocked and v[i] > worst:
+                worst, pick = float(v[i]), (which, side, int(i))
+    if pick is None:
+        return None
+    which, side, i = pick
+    states[which][i] = side
+    return states[which], which, i
+
+
+def _violations(
+    qp: QP, G: np.ndarray, h_lo: np.ndarray, h_hi: np.ndarray, x: np.ndarray
+) -> list[tuple[int, int, np.ndarray]]:
+    """Relative violation of each side of each constraint at ``x``: ``(kind, side, v)``, kind
+    0 for the bounds and 1 for the rows."""
     gx = G @ x
     row_scale = np.maximum(1.0, np.abs(G) @ np.abs(x))
-    candidates = [
-        (box, _LOWER, _excess(qp.lb, x, 1.0)),
-        (box, _UPPER, _excess(x, qp.ub, 1.0)),
-        (rows, _LOWER, _excess(h_lo, gx, row_scale)),
-        (rows, _UPPER, _excess(gx, h_hi, row_scale)),
+    return [
+        (0, _LOWER, _excess(qp.lb, x, 1.0)),
+        (0, _UPPER, _excess(x, qp.ub, 1.0)),
+        (1, _LOWER, _excess(h_lo, gx, row_scale)),
+        (1, _UPPER, _excess(gx, h_hi, row_scale)),
     ]
-    worst, pick = FEASIBILITY_TOL, None
-    for state, side, violation in candidates:
-        v = np.where(state == _FREE, violation, -np.inf)
-        if v.size and np.max(v) > worst:
-            worst, pick = float(np.max(v)), (state, side, int(np.argmax(v)))
-    if pick is None:
-        return False
-    state, side, i = pick
-    state[i] = side
-    return True
+
+
+def _violation(
+    qp: QP,
+    G: np.ndarray,
+    h_lo: np.ndarray,
+    h_hi: np.ndarray,
+    x: np.ndarray,
+    box: np.ndarray,
+    rows: np.ndarray,
+) -> float:
+    """Largest relative violation of a constraint outside the working set."""
+    states = (box, rows)
+    worst = -np.inf
+    for which, _side, v in _violations(qp, G, h_lo, h_hi, x):
+        free = states[which] == _FREE
+        if free.any():
+            worst = max(worst, float(np.max(v[free])))
+    return worst
 
 
 def _excess(a: np.ndarray, b: np.ndarray, scale: float | np.ndarray) -> np.ndarray:
