@@ -40,12 +40,13 @@ def finish(qp: QP, x: Any, y_box: Any = None, y_rows: Any = None) -> QPOutcome:
 def rescue(qp: QP, x: Any, y_box: Any, y_rows: Any, why: str) -> QPOutcome:
     """The outcome of a solver that reports failure (``why``) with a point ``x``: its polished
     point if the polish certifies it as the KKT point (a convex QP's optimum, whatever the
-    solver's status), else a failure."""
+    solver's status; ``message`` says so), else a failure."""
     x = None if x is None else np.asarray(x, dtype=float)
     if x is not None and x.shape == (qp.n,) and np.all(np.isfinite(x)):
         pol = polish(qp, x, y_box=_vector(y_box, qp.n), y_rows=_vector(y_rows, qp.n_ineq))
         if pol.success:
-            return QPOutcome(pol.x, True, "", True, pol.active, pol.y_box, pol.y_rows)
+            note = f"{why}; its point polished to the KKT point"
+            return QPOutcome(pol.x, True, note, True, pol.active, pol.y_box, pol.y_rows)
     return QPOutcome(None, False, why)
 
 

@@ -140,7 +140,7 @@ def _probe_failure(build: Callable[[dict[str, Any]], Any], opts: dict[str, Any])
     except Exception as exc:  # the solver's own complaint is the message
         text = " ".join(str(exc).split())[:200]
         return f"rejects it: {type(exc).__name__}: {text}"
-    if not out.found or out.x is None:
+    if not out.found or out.x is None or out.message:
         return f"fails a 2-variable test QP with it ({out.message or 'not found'})"
     err = float(np.max(np.abs(np.asarray(out.x) - _PROBE_X)))
     if not err <= 1e-6:
