@@ -32,8 +32,8 @@ from .backends import (
     triu_csc_values,
 )
 from .options import ACCURATE_OPTIONS, check_options
-from .polish import Polished, polish
 from .problem import QP, ActiveSet, QPOutcome, QPSolver
+from .refine import Polished, polish
 
 __all__ = [
     "ACCURATE_OPTIONS",

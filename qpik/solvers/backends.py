@@ -1,6 +1,6 @@
 """The solvers: any qpsolvers backend, and the warm-started fast paths of daqp, proxqp, osqp.
 
-Every ``solve`` ends with :func:`~qpik.solvers.polish.polish` on the solver's point and
+Every ``solve`` ends with :func:`~qpik.solvers.refine.polish` on the solver's point and
 multipliers: a polished outcome is the QP's exact KKT point (module doc there); when the
 polish fails the solver's own point is returned with ``polished=False``.
 """
@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from .options import ACCURATE_OPTIONS
-from .polish import polish
 from .problem import QP, QPOutcome
+from .refine import polish
 
 #: ``|x − x*|`` bound of a polished answer [units of x]: the KKT solve's rounding on qpik's
 #: scaled QPs (curvature down to ~1e-9 at λ = 1e-4 m), checked against the closed form

@@ -17,8 +17,10 @@ conditions of the full QP: primal feasibility of every constraint not in :math:`
 and the signs of the multipliers of those in it (stationarity
 ``P x + c + Gᵀ y_rows + y_box = 0`` holds by construction). A wrong guess is corrected one
 constraint at a time, as a primal–dual active-set method would (add the most violated
-constraint, else drop the multiplier of the most wrong sign); a working set seen twice, or
-too many changes, ends the polish unsuccessfully and the solver's own point is kept.
+constraint, else drop the multiplier of the most wrong sign; a constraint dependent on the
+working set with another value is skipped). A working set seen twice, or too many changes,
+ends an attempt; the polish then restarts from a tighter guess (bounds hit to 1e-9) and from
+the empty working set, and if those fail too, the solver's own point is kept.
 
 A polished point lies *exactly* on its active bounds (``x_i == lb_i``) and, with no bound
 active, is ``x = −P⁻¹c`` to rounding: with qpik's weighted QP that is the closed form
@@ -117,13 +119,10 @@ def polish(
     G, h_lo, h_hi = qp.rows()
     n, p = qp.n, G.shape[0]
     limit = 2 * (n + p) + 2 if max_iter is None else max_iter
-    guesses = (
-        (_guess(x, qp.lb, qp.ub, y_box, GUESS_TOL), _guess(G @ x, h_lo, h_hi, y_rows, GUESS_TOL)),
-        (_guess(x, qp.lb, qp.ub, None, 1e-9), _guess(G @ x, h_lo, h_hi, None, 1e-9)),
-        (_guess(x, qp.lb, qp.ub, None, -1.0), _guess(G @ x, h_lo, h_hi, None, -1.0)),
-    )
     first: Polished | None = None
-    for box, rows in guesses:
+    for tol, use_duals in ((GUESS_TOL, True), (1e-9, False), (-1.0, False)):
+        box = _guess(x, qp.lb, qp.ub, y_box if use_duals else None, tol)
+        rows = _guess(G @ x, h_lo, h_hi, y_rows if use_duals else None, tol)
         result = _active_set_method(qp, G, h_lo, h_hi, x, box, rows, limit)
         if result.success:
             return result
@@ -172,7 +171,7 @@ def _active_set_method(
             last = added
             continue
         last = None
-        if _drop_wrong_sign(qp, xk, yb, yr, box, rows):
+        if _drop_wrong_sign(qp, xk, yb, yr, box, rows, h_lo, h_hi):
             continue
         if blocked and _violation(qp, G, h_lo, h_hi, xk, box, rows) > FEASIBILITY_TOL:
             return _failed(x, box, rows, it, "a violated constraint is dependent")
@@ -344,8 +343,12 @@ def _drop_wrong_sign(
     y_rows: np.ndarray,
     box: np.ndarray,
     rows: np.ndarray,
+    h_lo: np.ndarray,
+    h_hi: np.ndarray,
 ) -> bool:
-    """Free the constraint whose multiplier has the most wrong sign; False if none has."""
+    """Free the constraint whose multiplier has the most wrong sign, or move it to its other
+    side if that is within :data:`GUESS_TOL` (a near-equality band such as the strict stage
+    2's ``|J v − J v₁| ≤ δ``); False if no multiplier has the wrong sign."""
     scale = float(np.max(np.abs(qp.P) @ np.abs(x) + np.abs(qp.c), initial=0.0))
     tol = DUAL_TOL * max(scale, 1e-300)
     worst, pick = tol, None
@@ -356,7 +359,9 @@ def _drop_wrong_sign(
     if pick is None:
         return False
     state, i = pick
-    state[i] = _FREE
+    lo, hi = (qp.lb, qp.ub) if state is box else (h_lo, h_hi)
+    narrow = hi[i] - lo[i] <= GUESS_TOL * max(1.0, abs(lo[i]), abs(hi[i]))
+    state[i] = -state[i] if narrow else _FREE
     return True
 
 
