@@ -198,6 +198,15 @@ class ProxqpSolver:
     """Fast path: a persistent ``proxsuite.proxqp.dense.QP`` with box constraints, warm-started.
 
     Options are attributes of ``proxqp.dense.QP.settings`` (``eps_abs``, ``max_iter``, ...).
+
+    Determinism: proxqp's own iterates are not bitwise reproducible — its vectorised (AVX2 /
+    AVX-512) kernels round differently with the memory alignment of its buffers, so two fresh
+    solvers on one QP can differ in the last bits, and no setting (threads, preconditioner,
+    initial guess) removes that. The polished answer depends only on the QP and its active set,
+    so it is bitwise reproducible, in one process and across processes, whenever the polish
+    succeeds. A solve that proxqp fails and the polish cannot rescue (some strict-priority
+    stage-2 QPs) leaves the controller to its fallback, and whether that happens can vary from
+    run to run: strict priority with proxqp is outside the bitwise claims.
     """
 
     name = "proxqp"
