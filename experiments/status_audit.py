@@ -18,8 +18,10 @@ every command with its own checker, from the commanded samples only:
   slack ``1e-9 (1 + ‖u‖)`` m/s);
 * **fallback rate** per solver and priority.
 
-Run: ``python -m experiments.status_audit --out DIR [--quick]``; writes ``status_audit.json`` and
-``status_audit.md`` (the table).
+Run: ``python -m experiments.status_audit --out DIR [--quick] [--jobs N]``; writes
+``status_audit.json``, ``status_audit_loops.json`` (per loop) and ``status_audit.md`` (the
+table). With ``QPIK_HOTPATH=0`` in the environment every step runs on the general path
+(:mod:`qpik.hotpath`).
 """
 
 from __future__ import annotations
