@@ -121,6 +121,11 @@ class ControllerConfig(StrictModel):
     ----------
     damping : float
         DLS damping ``λ`` [m] (units of ``J``), in ``[0, 1e3]``. Weight of ``½λ²‖v − z‖²``.
+        With ``λ = 0`` the weighted QP's minimiser is not unique; the controller then solves it as
+        the strict form does: the task first (regularised by ``strict_regularization``), then the
+        ``v`` closest to ``z`` that keeps it, i.e. with no bound active ``J⁺u + (I − J⁺J) z``, the
+        ``λ → 0`` limit of the closed form. ``OPTIMAL``'s 1e-6 rad/s agreement with
+        ``dls_step`` is tested for ``1e-4 ≤ λ ≤ 1`` m.
     nullspace_gain : float
         ``k`` in ``z = k ∇w(q)`` [rad/s per m³ of manipulability gradient], in ``[0, 1e6]``.
         Used when ``step`` gets no ``z``.

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from ._controller_base import ControllerBase, first_command, run_solver
-from ._validation import check_matrix, check_vector
+from ._validation import check_matrix, check_scalar, check_vector
 from .bounds import JointBox, joint_box
 from .config import ControllerConfig
 from .dls import _dls
@@ -161,9 +161,14 @@ class QPController(ControllerBase):
         -------
         StepResult
         """
+        if damping is not None:  # per-step overrides are validated on every path
+            damping = self._damping(damping)
+        if nullspace_gain is not None:
+            nullspace_gain = check_scalar("nullspace_gain", nullspace_gain, low=0.0)
         hot = self._hot
         if (
             hot is not None
+            and (self.config.damping if damping is None else damping) > 0.0
             and tasks is None
             and G is None
             and h is None
@@ -221,7 +226,7 @@ class QPController(ControllerBase):
         box = self.box(q, v_prev, a_prev)
         rows = LevelRows(jac, u, u_s, W)
         cascade = self._cascade(box, g_rows, h_rows, lo_rows)
-        if self.config.priority == "strict":
+        if self.config.priority == "strict" or lam == 0.0:  # λ = 0: see ControllerConfig
             out = cascade.strict([rows], z)
         else:
             out = cascade.weighted(rows, z, lam)
@@ -250,8 +255,8 @@ class QPController(ControllerBase):
         x, _jac, w, _grad = self.robot.kinematics(q)
         box = self.box(q, v_prev, a_prev)
         cascade = self._cascade(box, g_rows, h_rows, lo_rows)
-        if parsed.strict:
-            out = cascade.strict(levels, zsum)
+        if parsed.strict or (lam == 0.0 and levels):  # λ = 0: see ControllerConfig
+            out = cascade.strict(levels if parsed.strict else levels[:1], zsum)
         else:
             rows = levels[0] if levels else LevelRows(np.zeros((0, n)), np.zeros(0))
             levels = [rows] if levels else []
