@@ -50,6 +50,11 @@ def _check_solver_options(scenario: Scenario, robot: object) -> None:
         return
     try:
         QPController(robot, scenario.controller)  # type: ignore[arg-type]
+    except ConfigError as exc:
+        message = str(exc)
+        if message.startswith("solver_options"):  # name the table it came from
+            raise ConfigError(f"controller.{message}") from None
+        raise
     except QPIKError:
         raise
     except (TypeError, ValueError, AttributeError) as exc:
