@@ -479,17 +479,18 @@ def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, fl
     ``step``: the real ``QPController.step``.
     """
     from qpik import _kernels
+    from qpik.compiled import daqp_direct, step_kernels
 
     ctrl = QPController(robot, _config("daqp"))
     hot = ctrl._hot
     if hot is None or hot.backend != "daqp-direct":
         return {}
     Q, V, U = states.rows()
-    E = hotpath._EMPTY
+    E = step_kernels.EMPTY
     out = np.empty(hot.out_size)
     kin = _kernels.CompiledKinematics(robot)
     lam, k, ws, handles = DAMPING, NULLSPACE_GAIN, hot.ws, hot._handles
-    build, fused = hotpath.qp_build_kernel, hotpath.qp_daqp_kernel
+    build, fused = step_kernels.qp_build_kernel, daqp_direct.qp_daqp_kernel
     solve_time = handles.view(np.float64)[8 + 6 :]  # DAQPResult.solve_time [s]
     m = min(calls, len(Q))
     parts: dict[str, Callable[[int], Any]] = {

@@ -12,14 +12,16 @@ within one rounding of its inputs (4 ε relative).
 from __future__ import annotations
 
 import dataclasses
+import importlib.metadata
 
 import numpy as np
 import pytest
 from conftest import offset_chain, random_q
 
 import qpik
-from qpik import ControllerConfig, DLSController, QPController, StepStatus, hotpath
+from qpik import ControllerConfig, DLSController, QPController, StepStatus, bounds, hotpath
 from qpik.bounds import joint_box
+from qpik.compiled import box, qp_kernels, step_kernels
 from qpik.controller import task_progress_ratio
 from qpik.qp import weighted_qp
 from qpik.robots import BUILTIN
@@ -134,8 +136,8 @@ def test_daqp_direct_is_bitwise_the_daqp_model(monkeypatch) -> None:  # type: ig
     cfg = ControllerConfig(nullspace_gain=50.0)
     direct = QPController(robot, cfg)
     if direct._hot.backend != "daqp-direct":
-        pytest.skip(f"daqp {hotpath.importlib.metadata.version('daqp')}: no direct binding")
-    monkeypatch.setattr(hotpath, "_direct_verified", lambda: False)
+        pytest.skip(f"daqp {importlib.metadata.version('daqp')}: no direct binding")
+    monkeypatch.setattr(hotpath, "direct_verified", lambda: False)
     model = QPController(robot, cfg)
     assert model._hot.backend == "daqp-model"
     for q, v_prev, u, a_prev in _states(robot, np.random.default_rng(2), 40):
@@ -294,59 +296,115 @@ def test_a_kernel_that_does_not_compile_turns_the_hot_path_off_with_a_warning(mo
     assert res.status is not StepStatus.FALLBACK and res.box.contains(res.v)
 
 
-# --------------------------------------------------------------- kernels, plain and compiled
-def test_box_qp_and_ratio_kernels_equal_their_numpy_versions() -> None:
-    """The plain-Python and the compiled kernels against bounds/qp/controller (numpy)."""
-    plain = hotpath.plain_kernels()
+# --------------------------------------------------------------- one source, run two ways
+def _limit_rows(lim, dt):  # type: ignore[no-untyped-def]
+    """The kernels' packed limits (6, n): q_min, q_max, v_max, a_max, j_max, pressed margin."""
+    margin = np.minimum(lim.a_max * dt**2, qp_kernels.PRESSED_TOL)
+    return np.array([lim.q_min, lim.q_max, lim.v_max, lim.a_max, lim.j_max, margin])
+
+
+def test_the_box_is_one_source_compiled_and_on_arrays() -> None:
+    """``qpik.bounds.joint_box`` (the element-wise source on numpy vectors) and the compiled
+    kernel (the same source on scalars, joint by joint) and its plain-Python run: the same
+    IEEE operations in the same order, so bit for bit (no fastmath)."""
+    plain = step_kernels.plain_kernels()
     rng = np.random.default_rng(6)
     robot = qpik.robots.panda()
     lim, dt, n = robot.limits, 1e-3, robot.n
-    packed = np.array(
-        [lim.q_min, lim.q_max, lim.v_max, lim.a_max, lim.j_max, np.minimum(lim.a_max * dt**2, 1e-6)]
-    )
-    for q, v_prev, u, a_prev in _states(robot, rng, 12):
+    packed = _limit_rows(lim, dt)
+    for q, v_prev, _u, a_prev in _states(robot, rng, 16):
         for use_jerk in (False, True):
             want = joint_box(q, v_prev, dt, lim, a_prev, use_jerk)
-            for kernel in (hotpath.joint_box_kernel, plain.joint_box_kernel):
+            for kernel in (box.joint_box_kernel, plain.joint_box_kernel):
                 lo, hi, ls, hs, rel = (np.empty(n) for _ in range(5))
                 kernel(q, v_prev, a_prev, dt, use_jerk, packed, lo, hi, ls, hs, rel)
-                # same operations in the same order (the jerk bound: see _assert_same_box)
-                tol = JERK_TOL * (np.abs(want.hi).max() + 1.0) if use_jerk else 0.0
-                np.testing.assert_allclose(lo, want.lo, rtol=0, atol=tol)
-                np.testing.assert_allclose(hi, want.hi, rtol=0, atol=tol)
+                np.testing.assert_array_equal(lo, want.lo)
+                np.testing.assert_array_equal(hi, want.hi)
                 np.testing.assert_array_equal(ls, want.lo_source)
                 np.testing.assert_array_equal(hs, want.hi_source)
                 np.testing.assert_array_equal(rel != 0, want.jerk_relaxed)
+
+
+def test_braking_and_jerk_stop_are_one_source() -> None:
+    """The braking distance, its inverse and the jerk stop: compiled on scalars and on numpy
+    vectors (``qpik.bounds``), bit for bit, on random arguments spanning many ramp lengths."""
+    rng = np.random.default_rng(3)
+    v = np.abs(rng.normal(size=200)) * 2.0  # [rad/s]
+    a = rng.normal(size=200) * 5.0  # [rad/s²]
+    a_max, j_max, dt = np.full(200, 7.5), np.full(200, 400.0), 1e-3
+    s = rng.uniform(0.0, 0.5, 200)  # [rad]
+    dist, vel = bounds.braking_distance(v, a_max, dt), bounds.braking_velocity(s, a_max, dt)
+    stop = bounds.jerk_stop_distance(v, a, a_max, j_max, dt)
+    for i in range(200):
+        assert box.braking_distance(v[i], a_max[i], dt) == dist[i]
+        assert box.braking_velocity(s[i], a_max[i], dt) == vel[i]
+        assert box.jerk_stop_distance(v[i], a[i], a_max[i], j_max[i], dt) == stop[i]
+    assert (
+        box.braking_velocity(np.inf, 7.5, dt) == np.inf == bounds.braking_velocity(np.inf, 7.5, dt)
+    )
+
+
+@pytest.mark.parametrize("m", [3, 6])
+def test_the_qp_assembly_is_one_source(m: int) -> None:
+    """The weighted QP (any ``m``, with ``W`` and task scaling): compiled and plain bit for bit,
+    and equal to ``qpik.qp.weighted_qp``'s numpy/BLAS form to rounding (1e-14 relative: sums of
+    ≤ 7 products in another order)."""
+    plain = qp_kernels.plain_run()
+    rng = np.random.default_rng(m)
+    n, lam = 7, 0.01
+    empty_box = qpik.JointBox.unbounded(n)
+    for k in range(6):
+        J = rng.normal(size=(m, n)) * 0.3
+        u, us, z = rng.normal(size=m), rng.normal(size=m) * 0.1, rng.normal(size=n)
+        a = rng.normal(size=(m, m))
+        W = a @ a.T if k % 2 else None
+        u_s = us if k % 3 == 2 else None
+        P, c = qp_kernels.weighted_qp_matrices(J, u, z, lam, W=W, u_scalable=u_s)
+        Wk = np.zeros((0, 0)) if W is None else W
+        Pp, cp = np.empty_like(P), np.empty_like(c)
+        plain.weighted_qp_kernel(
+            J, u, z, lam, Wk, np.zeros(0) if u_s is None else u_s, 1e-5, Pp, cp
+        )
+        np.testing.assert_array_equal(P, Pp)
+        np.testing.assert_array_equal(c, cp)
+        if m == 3:  # qpik.qp takes a 3-row task
+            ref = weighted_qp(J, u, z, lam, empty_box, W=W, u_scalable=u_s)
+            scale = np.abs(ref.P).max()
+            np.testing.assert_allclose(P, ref.P, rtol=0, atol=1e-14 * scale)
+            np.testing.assert_allclose(c, ref.c, rtol=0, atol=1e-14 * np.abs(ref.c).max())
+
+
+def test_the_progress_ratio_is_one_source() -> None:
+    """Compiled and plain bit for bit; against ``task_progress_ratio`` (numpy norms) to 1e-12."""
+    plain = qp_kernels.plain_run()
+    rng = np.random.default_rng(7)
+    robot = qpik.robots.panda()
+    lim, dt = robot.limits, 1e-3
+    packed = _limit_rows(lim, dt)
+    for q, _v, u, _a in _states(robot, rng, 12):
         J = robot.jacobian(q)
-        z = rng.normal(size=n)
-        qp = weighted_qp(J, u, z, 0.01, want)
-        for kernel in (hotpath.weighted_qp_kernel, plain.weighted_qp_kernel):
-            P, c = np.empty((n, n)), np.empty(n)
-            kernel(J, u, z, 0.01, P, c)
-            np.testing.assert_allclose(
-                P, qp.P, rtol=1e-14, atol=1e-16
-            )  # BLAS sums in another order
-            np.testing.assert_allclose(c, qp.c, rtol=1e-13, atol=1e-16)
-            ratio = (
-                hotpath.progress_ratio_kernel
-                if kernel is hotpath.weighted_qp_kernel
-                else plain.progress_ratio_kernel
-            )(J, u, q, packed)
-            assert ratio == pytest.approx(
-                task_progress_ratio(J, u, q, lim, dt), rel=1e-12, abs=1e-15
-            )
+        args = (np.ascontiguousarray(J), u, q, packed[0], packed[1], packed[5])
+        got = qp_kernels.progress_ratio_kernel(*args)
+        assert got == plain.progress_ratio_kernel(*args)
+        assert got == pytest.approx(task_progress_ratio(J, u, q, lim, dt), rel=1e-12, abs=1e-15)
+
+
+def test_the_step_tolerances_are_those_of_the_controller() -> None:
+    for name in ("ACTIVE_TOL", "BOX_VIOLATION_TOL", "UNREACHABLE_RATIO", "PRESSED_TOL"):
+        assert getattr(qp_kernels, name) == getattr(qpik.controller, name)
 
 
 def test_plain_build_kernel_equals_the_compiled_one() -> None:
-    plain = hotpath.plain_kernels()
+    plain = step_kernels.plain_kernels()
     robot = qpik.robots.paper_arm()
     hot = QPController(robot, ControllerConfig(nullspace_gain=50.0))._hot
     rng = np.random.default_rng(8)
     for q, v_prev, u, a_prev in _states(robot, rng, 4):
         outs = []
-        for kernel in (hotpath.qp_build_kernel, plain.qp_build_kernel):
+        for kernel in (step_kernels.qp_build_kernel, plain.qp_build_kernel):
             ws, out = hot.ws.copy(), np.zeros(hot.out_size)
-            assert kernel(q, v_prev, u, hotpath._EMPTY, a_prev, 0.01, 50.0, ws, out) == hotpath.OK
+            empty = step_kernels.EMPTY
+            assert kernel(q, v_prev, u, empty, a_prev, 0.01, 50.0, ws, out) == step_kernels.OK
             outs.append((ws, out))
-        np.testing.assert_allclose(outs[0][1], outs[1][1], rtol=1e-13, atol=1e-16)
-        np.testing.assert_allclose(outs[0][0], outs[1][0], rtol=1e-13, atol=1e-16)
+        np.testing.assert_array_equal(outs[0][1], outs[1][1])
+        np.testing.assert_array_equal(outs[0][0], outs[1][0])

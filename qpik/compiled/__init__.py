@@ -1,0 +1,12 @@
+"""Compiled kernels of the controllers, each formula written once (numba, or plain Python).
+
+* :mod:`~qpik.compiled.jit` — compiling, and the plain scalar and array runs of one source;
+* :mod:`~qpik.compiled.box` — the joint box: braking, jerk stop, precedence;
+* :mod:`~qpik.compiled.qp_kernels` — the weighted QP, the progress ratio, the status;
+* :mod:`~qpik.compiled.step_kernels` — the hot step's workspace, build and closed form;
+* :mod:`~qpik.compiled.daqp_direct` — daqp's C routines called from the kernels;
+* :mod:`~qpik.compiled.adapters` — daqp.Model, proxqp and osqp on the kernels' buffers;
+* :mod:`~qpik.compiled.hot` — the hot step classes and their result object.
+
+Forward kinematics, the Jacobian and ``∇w`` of DH chains are in :mod:`qpik._kernels`.
+"""

@@ -1,0 +1,110 @@
+"""The other solvers of the hot path, on the kernels' buffers.
+
+``daqp.Model`` (when :class:`~qpik.compiled.daqp_direct.DaqpDirect` is not available), a
+persistent ``proxqp.dense.QP`` and a set-up ``osqp.OSQP``, each with the general solver's
+settings (:mod:`qpik.solvers`). ``solve(P, c, lo, hi)`` returns the solution or ``None``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..solvers import DaqpSolver, OsqpSolver, ProxqpSolver
+
+
+class DaqpModel:
+    """``daqp.Model`` on the kernel's buffers (when :class:`DaqpDirect` is not available)."""
+
+    def __init__(self, general: DaqpSolver, n: int) -> None:
+        self._daqp = general._daqp
+        self.settings = dict(general.settings)
+        self.n = n
+        self._model: Any = None
+
+    def reset(self) -> None:
+        self._model = None
+
+    def solve(self, P: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Any:
+        if self._model is None:
+            model = self._daqp.Model()
+            if model.setup(P, c, np.zeros((0, self.n)), hi, lo)[0] < 0:
+                return None
+            settings = model.settings
+            settings.update(self.settings)
+            model.settings = settings
+            self._model = model
+        else:
+            self._model.update(H=P, f=c, bupper=hi, blower=lo)
+        x, _fval, exitflag, _info = self._model.solve()
+        return x if exitflag >= 1 else None
+
+
+class Proxqp:
+    """A persistent ``proxqp.dense.QP`` with box constraints, as :class:`ProxqpSolver`."""
+
+    def __init__(self, general: ProxqpSolver, n: int) -> None:
+        self._proxqp = general._proxqp
+        self.options = dict(general.options)
+        self.n = n
+        self._qp: Any = None
+        self._solved = general._proxqp.QPSolverOutput.PROXQP_SOLVED
+
+    def reset(self) -> None:
+        self._qp = None
+
+    def solve(self, P: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Any:
+        if self._qp is None:
+            qp = self._proxqp.dense.QP(self.n, 0, 0, True)
+            qp.settings.eps_abs = self.options.get("eps_abs", 1e-14)
+            qp.settings.eps_rel = self.options.get("eps_rel", 0.0)
+            qp.settings.verbose = False
+            qp.settings.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            qp.init(P, c, None, None, None, None, None, lo, hi)
+            self._qp = qp
+        else:
+            self._qp.update(H=P, g=c, l_box=lo, u_box=hi)
+        self._qp.solve()
+        results = self._qp.results
+        return results.x if results.info.status == self._solved else None
+
+
+class Osqp:
+    """A set-up ``osqp.OSQP`` (``A = I``) updated in place, as :class:`OsqpSolver`; the CSC
+    values of ``P``'s upper triangle come from the kernel (``px``)."""
+
+    def __init__(self, general: OsqpSolver, n: int, px: np.ndarray) -> None:
+        self._osqp = general._osqp
+        self._sparse = general._sparse
+        self.options = dict(general.options)
+        self.n = n
+        self._px = px
+        self._solver: Any = None
+
+    def reset(self) -> None:
+        self._solver = None
+
+    def solve(self, P: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Any:
+        if self._solver is None:
+            sp = self._sparse
+            solver = self._osqp.OSQP()
+            solver.setup(
+                P=sp.csc_matrix(np.triu(np.ones((self.n, self.n)))),
+                q=c,
+                A=sp.identity(self.n, format="csc"),
+                l=lo,
+                u=hi,
+                **self.options,
+            )
+            self._solver = solver._solver  # the compiled solver: no per-call Python wrapping
+            self._keep = solver
+        else:
+            self._solver.update_data_vec(q=c, l=lo, u=hi)
+        self._solver.update_data_mat(P_x=self._px, P_i=None, A_x=None, A_i=None)
+        self._solver.solve()
+        info = self._solver.info
+        status = str(info.status).lower()
+        if "solved" not in status or "inaccurate" in status:
+            return None
+        return self._solver.solution.x

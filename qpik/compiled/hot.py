@@ -1,0 +1,240 @@
+"""The hot steps of the controllers: a fused kernel call and one result object.
+
+:class:`QPHotPath` and :class:`DLSHotPath` own the persistent workspace of a controller and
+run its step in the kernels of :mod:`qpik.compiled.step_kernels` (daqp in the same kernel when
+:class:`~qpik.compiled.daqp_direct.DaqpDirect` is available, else a solver adapter of
+:mod:`qpik.compiled.adapters` on the kernel's buffers). ``step`` returns ``None`` whenever the
+general path has to run the step instead. Results are :class:`HotStepResult` instances whose
+array fields live in one buffer per step. Like the solvers' warm starts, a hot path's buffers
+belong to its controller: use one controller per thread.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .. import _kernels
+from ..bounds import JointBox
+from ..controller import StepResult, StepStatus
+from . import daqp_direct
+from .adapters import DaqpModel, Osqp, Proxqp
+from .daqp_direct import DaqpDirect
+from .qp_kernels import PRESSED_TOL
+from .step_kernels import (
+    EMPTY,
+    OK,
+    SOLVER_FAILED,
+    dls_hot_kernel,
+    qp_build_kernel,
+    qp_finish_kernel,
+    workspace_size_kernel,
+    workspace_views,
+)
+
+_STATUSES = (StepStatus.OPTIMAL, StepStatus.BOUND_LIMITED, StepStatus.UNREACHABLE)
+
+
+class HotStepResult(StepResult):
+    """A :class:`~qpik.controller.StepResult` from the hot path.
+
+    ``v`` is a view of the step's buffer (layout of :func:`out_views`); ``x``, ``w``, ``box``
+    and ``active`` are built from that buffer on first access and then kept, so that a step
+    allocates one array. ``scale`` is 1, ``message`` empty; fields that a later version of
+    :class:`StepResult` adds with a default read as that default.
+    """
+
+    scale = 1.0
+    _bounded = True  # the QP's box (False: the closed form's unbounded box)
+
+    def __getattr__(self, name: str) -> Any:
+        d = self.__dict__
+        v = d.get("v")
+        out = None if v is None else v.base
+        if out is None:  # not a lazily built instance (e.g. ``dataclasses.replace``)
+            raise AttributeError(name)
+        n = v.shape[0]
+        if name == "x":
+            value = out[n : n + 3]
+        elif name == "w":
+            value = float(out[7 * n + 3])
+        elif name == "box":
+            if self._bounded:
+                value = JointBox(
+                    out[n + 3 : 2 * n + 3],
+                    out[2 * n + 3 : 3 * n + 3],
+                    out[3 * n + 3 : 4 * n + 3].astype(np.int8),
+                    out[4 * n + 3 : 5 * n + 3].astype(np.int8),
+                    out[5 * n + 3 : 6 * n + 3] != 0.0,
+                )
+            else:
+                value = JointBox.unbounded(n)
+        elif name == "active":
+            value = out[6 * n + 3 : 7 * n + 3] != 0.0 if self._bounded else np.zeros(n, bool)
+        else:
+            field = type(self).__dataclass_fields__.get(name)  # type: ignore[attr-defined]
+            if field is None or field.default is field.default_factory:  # no default: a bug
+                raise AttributeError(name)
+            value = field.default
+        d[name] = value
+        return value
+
+
+class _DLSStepResult(HotStepResult):
+    _bounded = False
+
+
+_new = object.__new__
+_UNREACHABLE = StepStatus.UNREACHABLE
+
+
+def _result(cls: type, out: np.ndarray, n: int, code: int, t0: float) -> HotStepResult:
+    res = _new(cls)
+    d = res.__dict__
+    d["v"] = out[:n]
+    d["status"] = status = _STATUSES[code]
+    if status is _UNREACHABLE:
+        d["unreachable"] = True
+    d["solve_time"] = time.perf_counter() - t0
+    return res
+
+
+# =========================================================================== the hot paths
+class _HotBase:
+    def __init__(self, controller: Any) -> None:
+        robot, cfg, limits = controller.robot, controller.config, controller.limits
+        n = robot.n
+        self.controller = controller
+        self.limits = limits
+        self.n = n
+        self.damping = float(cfg.damping)
+        self.gain = float(cfg.nullspace_gain)
+        self.out_size = 7 * n + 6
+        ws = np.zeros(workspace_size_kernel.py_func(n))
+        ws[0], ws[1] = n, cfg.dt
+        use_jerk = bool(getattr(cfg, "use_jerk", False)) and limits.j_max is not None
+        ws[2] = 1.0 if use_jerk else 0.0
+        params, _kin, lim, *_ = workspace_views.py_func(ws)
+        params[:] = _kernels.DHArrays.from_chain(robot).packed()
+        lim[0], lim[1], lim[2], lim[3] = limits.q_min, limits.q_max, limits.v_max, limits.a_max
+        lim[4] = limits.j_max if limits.j_max is not None else np.inf
+        lim[5] = np.minimum(limits.a_max * cfg.dt * cfg.dt, PRESSED_TOL)
+        self.ws = ws
+
+
+class QPHotPath(_HotBase):
+    """The fused step of :class:`~qpik.controller.QPController` (module doc).
+
+    Built by :func:`qp_hot_path`; :meth:`step` returns ``None`` whenever the general path has
+    to run the step instead.
+    """
+
+    def __init__(self, controller: Any, make_solver: Callable[[QPHotPath], Any]) -> None:
+        super().__init__(controller)
+        self.general_solver = controller.solver
+        _, _, _, _, self._P, self._c, self._lo, self._hi, self._px = workspace_views.py_func(
+            self.ws
+        )
+        self.solver = make_solver(self)
+        self._direct = isinstance(self.solver, DaqpDirect)
+        self._handles = self.solver.handles if self._direct else None
+        self._fused = daqp_direct.qp_daqp_kernel
+
+    @property
+    def backend(self) -> str:
+        """``"daqp-direct"``, ``"daqp-model"``, ``"proxqp"`` or ``"osqp"``."""
+        if self._direct:
+            return "daqp-direct"
+        return {DaqpModel: "daqp-model", Proxqp: "proxqp", Osqp: "osqp"}[type(self.solver)]
+
+    def reset(self) -> None:
+        """Forget the solvers' workspaces and warm starts."""
+        self.solver.reset()
+
+    def step(
+        self,
+        q: object,
+        v_prev: object,
+        u: object,
+        z: object,
+        a_prev: object,
+        damping: object,
+        nullspace_gain: object,
+    ) -> HotStepResult | None:
+        """One step (arguments as :meth:`QPController.step`), or ``None``.
+
+        The arguments are checked by the kernels' signatures (C-contiguous float64 vectors,
+        anything else raises ``TypeError`` there) and by the kernels (lengths, finite values).
+        """
+        t0 = time.perf_counter()
+        ctrl = self.controller
+        if ctrl.solver is not self.general_solver or ctrl.limits is not self.limits:
+            return None
+        out = np.empty(self.out_size)
+        n = self.n
+        z = EMPTY if z is None else z
+        a_prev = EMPTY if a_prev is None else a_prev
+        lam = self.damping if damping is None else damping
+        k = self.gain if nullspace_gain is None else nullspace_gain
+        try:
+            if self._handles is not None:
+                code = self._fused(q, v_prev, u, z, a_prev, lam, k, self.ws, out, self._handles)
+            else:
+                code = qp_build_kernel(q, v_prev, u, z, a_prev, lam, k, self.ws, out)
+                if code == OK:
+                    try:
+                        xs = self.solver.solve(self._P, self._c, self._lo, self._hi)
+                    except Exception:  # a solver fault: the general path decides (fallback)
+                        xs = None
+                    code = (
+                        SOLVER_FAILED
+                        if xs is None
+                        else qp_finish_kernel(np.ascontiguousarray(xs, dtype=float), True, out, n)
+                    )
+        except TypeError:  # an argument the compiled signature does not take (list, read-only...)
+            return None
+        if code < 0:
+            if code == SOLVER_FAILED:
+                self.solver.reset()
+            return None
+        res = _new(HotStepResult)  # _result inlined: this is the hot path
+        d = res.__dict__
+        d["v"] = out[:n]
+        d["status"] = status = _STATUSES[code]
+        if status is _UNREACHABLE:
+            d["unreachable"] = True
+        d["solve_time"] = time.perf_counter() - t0
+        return res
+
+
+class DLSHotPath(_HotBase):
+    """The closed-form step of :class:`~qpik.controller.DLSController` in one kernel."""
+
+    def step(
+        self,
+        q: object,
+        v_prev: object,
+        u: object,
+        z: object,
+        a_prev: object,
+        damping: object,
+        nullspace_gain: object,
+    ) -> HotStepResult | None:
+        """One step (arguments as :meth:`DLSController.step`), or ``None``."""
+        t0 = time.perf_counter()
+        if self.controller.limits is not self.limits:
+            return None
+        out = np.empty(self.out_size)
+        z = EMPTY if z is None else z
+        lam = self.damping if damping is None else damping
+        k = self.gain if nullspace_gain is None else nullspace_gain
+        try:
+            code = dls_hot_kernel(q, v_prev, u, z, lam, k, self.ws, out)
+        except TypeError:
+            return None
+        if code < 0:
+            return None
+        return _result(_DLSStepResult, out, self.n, code, t0)

@@ -1,0 +1,219 @@
+"""The hot step's kernels: the persistent workspace, the build and the closed-form step.
+
+:func:`qp_build_kernel` checks the inputs (lengths, finite values, ``λ, k >= 0``), then runs
+the kinematics (:func:`qpik._kernels.fk_jac_grad`), ``z = k ∇w``, the joint box
+(:func:`qpik.compiled.box.joint_box_kernel`), the progress ratio and the scaled QP
+(:mod:`qpik.compiled.qp_kernels`) on one persistent buffer ``ws`` (:func:`workspace_views`),
+and writes the step's result buffer ``out`` (:func:`out_views`). :func:`qp_finish_kernel`
+finishes a solved step; :func:`dls_hot_kernel` is the closed-form step in one kernel.
+Return codes: :data:`OK`, :data:`BAD_INPUT` (the general path raises the error naming the
+input), :data:`SOLVER_FAILED`, or a status index (:mod:`qpik.compiled.qp_kernels`).
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+
+from .. import _kernels
+from .._kernels import dls_kernel, fk_jac_grad, unpack_buffer, unpack_params
+from . import box, qp_kernels
+from .box import joint_box_kernel
+from .jit import entry, jit, plain_namespace
+from .qp_kernels import (
+    SOLVER_FAILED,
+    STATUS_OPTIMAL,
+    STATUS_UNREACHABLE,
+    UNREACHABLE_RATIO,
+    finish_kernel,
+    progress_ratio_kernel,
+    weighted_qp_kernel,
+)
+
+OK = 0
+BAD_INPUT = -1  # a non-finite input: the general path raises the error naming it
+EMPTY = np.zeros(0)
+
+_A = "float64[::1]"
+BUILD_SIG = f"int64({_A}, {_A}, {_A}, {_A}, {_A}, float64, float64, {_A}, {_A})"
+FINISH_SIG = f"int64({_A}, boolean, {_A}, int64)"
+STATE_SIG = f"int64({_A}, {_A}, {_A}, {_A}, float64, {_A}, {_A})"
+DLS_SIG = f"int64({_A}, {_A}, {_A}, {_A}, float64, float64, {_A}, {_A})"
+
+
+@jit()
+def _all_finite(x):
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return False
+    return True
+
+
+@jit()
+def workspace_views(ws):
+    """Views of the persistent buffer ``ws`` (layout of :func:`workspace_size_kernel`)."""
+    n = int(ws[0])
+    o = 3
+    params = ws[o : o + 5 * n + 33]
+    o += 5 * n + 33
+    kin = ws[o : o + 3 + 13 * n]
+    o += 3 + 13 * n
+    lim = ws[o : o + 6 * n].reshape((6, n))
+    o += 6 * n
+    z = ws[o : o + n]
+    o += n
+    P = ws[o : o + n * n].reshape((n, n))
+    o += n * n
+    c = ws[o : o + n]
+    o += n
+    lo = ws[o : o + n]
+    o += n
+    hi = ws[o : o + n]
+    o += n
+    px = ws[o : o + n * (n + 1) // 2]
+    return params, kin, lim, z, P, c, lo, hi, px
+
+
+@jit()
+def workspace_solution(ws):
+    """The solver-solution slot ``xs`` (n,) of ``ws`` (daqp writes it; ``lam`` (n,) follows)."""
+    n = int(ws[0])
+    end = workspace_size_kernel(n)
+    return ws[end - 2 * n : end - n]
+
+
+@jit()
+def workspace_size_kernel(n):
+    """Length of the persistent buffer: header ``[n, dt, use_jerk]``, chain parameters, the
+    kinematics buffer, limits (6, n), ``z``, ``P`` (n, n), ``c``, ``lo``, ``hi``, the upper
+    triangle of ``P`` column by column ``px`` (osqp's CSC values), ``xs``, ``lam``."""
+    return 3 + (5 * n + 33) + (3 + 13 * n) + 6 * n + n + n * n + 5 * n + n * (n + 1) // 2
+
+
+@jit()
+def out_views(out, n):
+    """Views of a step's result buffer ``out`` (length ``7 n + 6``): ``v, x, lo, hi, lo_src,
+    hi_src, relaxed, active`` and the scalars ``[w, ratio, κ]``."""
+    return (
+        out[0:n],
+        out[n : n + 3],
+        out[n + 3 : 2 * n + 3],
+        out[2 * n + 3 : 3 * n + 3],
+        out[3 * n + 3 : 4 * n + 3],
+        out[4 * n + 3 : 5 * n + 3],
+        out[5 * n + 3 : 6 * n + 3],
+        out[6 * n + 3 : 7 * n + 3],
+        out[7 * n + 3 : 7 * n + 6],
+    )
+
+
+@entry(STATE_SIG)
+def state_kernel(q, v_prev, z, a_prev, gain, ws, out):
+    """The task-independent part of the build: inputs checked (lengths, finite, ``gain``
+    finite and ``>= 0``), kinematics, ``z`` (into the workspace), ``x``, ``w`` and the box
+    (into ``out``); :data:`OK` or :data:`BAD_INPUT`. ``z`` and ``a_prev`` of length 0 mean
+    ``z = gain ∇w`` and ``a_prev = 0``."""
+    n = int(ws[0])
+    dt = ws[1]
+    use_jerk = ws[2] != 0.0
+    if not 0.0 <= gain < np.inf:
+        return BAD_INPUT
+    if q.shape[0] != n or v_prev.shape[0] != n:
+        return BAD_INPUT
+    if (z.shape[0] != n and z.shape[0] != 0) or (a_prev.shape[0] != n and a_prev.shape[0] != 0):
+        return BAD_INPUT
+    if not (_all_finite(q) and _all_finite(v_prev) and _all_finite(z) and _all_finite(a_prev)):
+        return BAD_INPUT
+    params, kin, lim, zz, _P, _c, lo_s, hi_s, _px = workspace_views(ws)
+    d, a, ca, sa, offset, modified, base, tool = unpack_params(params, n)
+    x, J, grad, axes, points, basis = unpack_buffer(kin, n)
+    _v, x_out, lo, hi, lo_src, hi_src, relaxed, _active, scal = out_views(out, n)
+    w = fk_jac_grad(q, d, a, ca, sa, offset, modified, base, tool, x, J, grad, axes, points, basis)
+    for i in range(n):
+        zz[i] = gain * grad[i] if z.shape[0] == 0 else z[i]
+    x_out[0], x_out[1], x_out[2] = x[0], x[1], x[2]
+    joint_box_kernel(q, v_prev, a_prev, dt, use_jerk, lim, lo, hi, lo_src, hi_src, relaxed)
+    for i in range(n):
+        lo_s[i] = lo[i]
+        hi_s[i] = hi[i]
+    scal[0] = w
+    return OK
+
+
+@entry(BUILD_SIG)
+def qp_build_kernel(q, v_prev, u, z, a_prev, damping, gain, ws, out):
+    """The build of the module doc: :func:`state_kernel`, then (``u`` (3,) the position
+    task's velocity [m/s], ``damping`` [m] finite and ``>= 0``) the progress ratio and the
+    scaled QP, and ``P``'s upper triangle for osqp; :data:`OK` or :data:`BAD_INPUT`."""
+    n = int(ws[0])
+    if not 0.0 <= damping < np.inf or u.shape[0] != 3 or not _all_finite(u):
+        return BAD_INPUT
+    code = state_kernel(q, v_prev, z, a_prev, gain, ws, out)
+    if code != OK:
+        return code
+    _params, kin, lim, zz, P, c, _lo, _hi, px = workspace_views(ws)
+    _x, J, _grad, _axes, _points, _basis = unpack_buffer(kin, n)
+    scal = out[7 * n + 3 : 7 * n + 6]
+    scal[1] = progress_ratio_kernel(J, u, q, lim[0], lim[1], lim[5])
+    none = ws[:0]
+    scal[2] = weighted_qp_kernel(J, u, zz, damping, none.reshape((0, 0)), none, 0.0, P, c)
+    k = 0
+    for j in range(n):
+        for i in range(j + 1):
+            px[k] = P[i, j]
+            k += 1
+    return OK
+
+
+@entry(FINISH_SIG)
+def qp_finish_kernel(xs, found, out, n):
+    """:func:`qpik.compiled.qp_kernels.finish_kernel` on the solver's point ``xs`` (n,) and the
+    step's buffer: a status index or :data:`SOLVER_FAILED` (also when ``found`` is False or
+    ``xs`` has the wrong length)."""
+    v, _x, lo, hi, _lo_src, _hi_src, _relaxed, active, scal = out_views(out, n)
+    if not found or xs.shape[0] != n:
+        return SOLVER_FAILED
+    return finish_kernel(xs, lo, hi, v, active, scal[1])
+
+
+@entry(DLS_SIG)
+def dls_hot_kernel(q, v_prev, u, z, damping, gain, ws, out):
+    """The closed-form step of :class:`~qpik.controller.DLSController`: checks, kinematics,
+    ``z``, :func:`qpik._kernels.dls_kernel`, the progress ratio. Returns a status index,
+    :data:`BAD_INPUT` or :data:`SOLVER_FAILED` (a non-finite step: ``λ = 0`` at a singularity,
+    left to the general path's minimum-norm solve)."""
+    n = int(ws[0])
+    if not (0.0 <= damping < np.inf and 0.0 <= gain < np.inf):
+        return BAD_INPUT
+    if q.shape[0] != n or v_prev.shape[0] != n or u.shape[0] != 3:
+        return BAD_INPUT
+    if z.shape[0] != n and z.shape[0] != 0:
+        return BAD_INPUT
+    if not (_all_finite(q) and _all_finite(v_prev) and _all_finite(u) and _all_finite(z)):
+        return BAD_INPUT
+    params, kin, lim, zz, _P, _c, _lo, _hi, _px = workspace_views(ws)
+    d, a, ca, sa, offset, modified, base, tool = unpack_params(params, n)
+    x, J, grad, axes, points, basis = unpack_buffer(kin, n)
+    v, x_out = out[0:n], out[n : n + 3]
+    scal = out[7 * n + 3 : 7 * n + 6]
+    w = fk_jac_grad(q, d, a, ca, sa, offset, modified, base, tool, x, J, grad, axes, points, basis)
+    for i in range(n):
+        zz[i] = gain * grad[i] if z.shape[0] == 0 else z[i]
+    dls_kernel(J, u, damping, zz, v)
+    if not _all_finite(v):
+        return SOLVER_FAILED
+    x_out[0], x_out[1], x_out[2] = x[0], x[1], x[2]
+    scal[0] = w
+    scal[1] = progress_ratio_kernel(J, u, q, lim[0], lim[1], lim[5])
+    return STATUS_UNREACHABLE if scal[1] < UNREACHABLE_RATIO else STATUS_OPTIMAL
+
+
+@functools.cache
+def plain_kernels() -> SimpleNamespace:
+    """Every kernel of the hot step (this module, :mod:`qpik.compiled.box`,
+    :mod:`qpik.compiled.qp_kernels`, :mod:`qpik._kernels`) as plain Python, all the way down,
+    for the tests that compare the two runs of one source."""
+    return plain_namespace([_kernels, box, qp_kernels, sys.modules[__name__]])
