@@ -195,7 +195,7 @@ def test_other_configurations_have_no_hot_path(cfg: dict) -> None:
     assert QPController(qpik.robots.paper_arm(), ControllerConfig(**cfg))._hot is None
 
 
-def test_rows_weights_and_task_scaling_take_the_general_path() -> None:
+def test_rows_weights_and_task_scaling_in_step_take_the_general_path() -> None:
     robot = qpik.robots.paper_arm()
     ctrl = QPController(robot, ControllerConfig())
     q, v0, u = np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01])
@@ -408,3 +408,68 @@ def test_plain_build_kernel_equals_the_compiled_one() -> None:
             outs.append((ws, out))
         np.testing.assert_array_equal(outs[0][1], outs[1][1])
         np.testing.assert_array_equal(outs[0][0], outs[1][0])
+
+
+# --------------------------------------------------------------- the general QP forms
+@pytest.mark.parametrize("arm", ["paper_arm", "panda"])
+def test_general_forms_equal_the_general_path(arm: str, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Task scaling, user rows and a task weight through ``step_general`` against the numpy
+    path: the same QPs (assembled in another order) solved by daqp, so to 1e-9 rad/s (module
+    doc); the scale ``s`` to 1e-7 (it multiplies a ~0.3 m/s command: 3e-8 m/s)."""
+    robot = BUILTIN[arm]()
+    n = robot.n
+    hot, general = _pair(QPController, robot, ControllerConfig(nullspace_gain=50.0), monkeypatch)
+    rng = np.random.default_rng(21)
+    compared, scaled = 0, 0
+    for k, (q, v_prev, u, a_prev) in enumerate(_states(robot, rng, 48)):
+        G = rng.normal(size=(4, n))
+        kwargs = [
+            {"u_scalable": rng.normal(size=3) * 0.3},
+            {"G": G, "h": np.abs(G) @ np.full(n, 0.02)},  # feasible: |G v| <= h at |v| <= 0.02
+            {"W": np.diag(rng.uniform(0.5, 2.0, 3))},
+        ][k % 3]
+        r_hot = hot._hot.step_general(q, v_prev, u, a_prev=a_prev, **kwargs)
+        r_gen = general.step(q, v_prev, u, a_prev=a_prev, **kwargs)
+        if r_gen.status is StepStatus.FALLBACK:
+            assert r_hot is None  # the general path decides
+            continue
+        assert isinstance(r_hot, hotpath.HotStepResult), kwargs.keys()
+        compared += 1
+        scaled += r_gen.scale < 1.0
+        np.testing.assert_allclose(r_hot.v, r_gen.v, rtol=0, atol=DIRECT_TOL)
+        assert r_hot.status is r_gen.status and r_hot.scale == pytest.approx(r_gen.scale, abs=1e-7)
+        assert r_hot.box.contains(r_hot.v)
+        np.testing.assert_array_equal(r_hot.box.lo, r_gen.box.lo)
+    assert compared >= 30 and scaled >= 3  # the scaled QP really ran
+
+
+def test_pose_task_equals_the_numpy_reference() -> None:
+    """The 6-row pose task (``J = [J_v; J_ω]``, ``J_ω`` the joint axes of the numpy forward
+    kinematics) against ``qpik.qp.weighted_qp`` solved by daqp, on the Panda, to 1e-9 rad/s."""
+    robot = qpik.robots.panda()
+    n = robot.n
+    ctrl = QPController(robot, ControllerConfig(nullspace_gain=0.0))
+    solver = qpik.solvers.make_solver("daqp")
+    rng = np.random.default_rng(22)
+    for q, v_prev, _u, _a in _states(robot, rng, 12):
+        u6 = rng.normal(size=6) * 0.2  # [m/s, rad/s]
+        res = ctrl._hot.step_general(q, v_prev, u6)
+        assert isinstance(res, hotpath.HotStepResult)
+        axes, _points, _T = robot._frames(q)
+        J6 = np.vstack([robot.jacobian(q), axes.T])
+        box_ref = joint_box(q, v_prev, 1e-3, robot.limits)
+        qp = weighted_qp(J6, u6, np.zeros(n), ctrl.config.damping, box_ref)
+        ref = np.clip(solver.solve(qp).x, box_ref.lo, box_ref.hi)
+        np.testing.assert_allclose(res.v, ref, rtol=0, atol=DIRECT_TOL)
+        assert res.box.contains(res.v)
+
+
+def test_general_forms_reject_what_the_general_path_must_judge() -> None:
+    robot = qpik.robots.paper_arm()
+    hot = QPController(robot, ControllerConfig())._hot
+    q, v0, u = np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01])
+    assert hot.step_general(q, v0, u, W=-np.eye(3)) is None  # not PSD: the general path raises
+    assert hot.step_general(q, v0, u, G=np.ones((1, 5))) is None  # G without h
+    assert hot.step_general(q, v0, np.zeros(4)) is None  # neither a position nor a pose task
+    assert hot.step_general(q, v0, u, u_scalable=np.full(3, np.nan)) is None
+    assert isinstance(hot.step_general(q, v0, u, u_scalable=np.zeros(3)), hotpath.HotStepResult)

@@ -142,6 +142,7 @@ class QPHotPath(_HotBase):
         self._direct = isinstance(self.solver, DaqpDirect)
         self._handles = self.solver.handles if self._direct else None
         self._fused = daqp_direct.qp_daqp_kernel
+        self._general: Any = None
 
     @property
     def backend(self) -> str:
@@ -153,6 +154,35 @@ class QPHotPath(_HotBase):
     def reset(self) -> None:
         """Forget the solvers' workspaces and warm starts."""
         self.solver.reset()
+        if self._general is not None:
+            self._general.reset()
+
+    def step_general(
+        self,
+        q: object,
+        v_prev: object,
+        u: object,
+        z: object = None,
+        *,
+        a_prev: object = None,
+        G: object = None,
+        h: object = None,
+        W: object = None,
+        u_scalable: object = None,
+        damping: float | None = None,
+        nullspace_gain: float | None = None,
+    ) -> HotStepResult | None:
+        """The general QP forms (:mod:`qpik.compiled.general`): ``u`` (3,) position or (6,)
+        pose task, optional ``W`` (m, m), ``G`` (p, n) / ``h`` (p,), ``u_scalable`` (m,);
+        ``None`` when the general path has to run the step."""
+        if self._general is None:
+            from .general import GeneralStep
+
+            self._general = GeneralStep(self)
+        return self._general.step(
+            q, v_prev, u, z, a_prev=a_prev, G=G, h=h, W=W, u_scalable=u_scalable,
+            damping=damping, nullspace_gain=nullspace_gain,
+        )  # fmt: skip
 
     def step(
         self,
