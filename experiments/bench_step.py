@@ -200,6 +200,54 @@ def qpik_cases(robot: DHChain, states: States) -> list[Case]:
     return cases
 
 
+FEED_FORWARD = np.array([0.05, 0.0, 0.02])  # u_s of the task-scaling case [m/s]
+USER_ROWS = 4  # rows G v <= h of the user-rows case
+
+
+def general_block(step: Callable[..., Any], states: States, kwargs: dict[str, Any]) -> Block:
+    """Time ``step(q, v_prev, u, **kwargs)`` over the states."""
+    Q, V, U = states.rows()
+    pc = time.perf_counter
+
+    def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            q, v, u = Q[i], V[i], U[i]
+            t0 = pc()
+            step(q, v, u, **kwargs)
+            out[pos] = pc() - t0
+            pos += 1
+
+    return run
+
+
+def general_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -> list[Case]:
+    """Task scaling (the cold start's step) and 4 user rows, each on the general path
+    (``QPController.step``) and compiled (``step_general`` of the hot path); on the Panda also
+    the 6-row pose task (compiled; ``u`` = the position command and a seeded angular one)."""
+    ctrl = QPController(robot, _config("daqp"))
+    hot = ctrl._hot
+    if hot is None:
+        return []
+    arm, n = robot.name, robot.n
+    cases = []
+    if robot.name == "paper_arm":
+        scaled = {"u_scalable": FEED_FORWARD, "damping": DAMPING, "nullspace_gain": 10.0}
+        G = rng.normal(size=(USER_ROWS, n))
+        rows = {"G": G, "h": np.abs(G) @ (0.3 * robot.limits.v_max)}
+        general = QPController(robot, _config("daqp"))
+        for label, kw in (("task scaling", scaled), (f"{USER_ROWS} user rows", rows)):
+            slow = general_block(general.step, states, kw)
+            cases.append(Case(f"qp daqp {label}, general path", arm, slow))
+            fast = general_block(hot.step_general, states, kw)
+            cases.append(Case(f"qp daqp {label}, compiled", arm, fast))
+    else:
+        angular = rng.normal(size=(states.Q.shape[0], 3)) * 0.05  # [rad/s]
+        pose = States(states.Q, states.V, np.hstack([states.U, angular]), states.X, 0.0)
+        block = general_block(hot.step_general, pose, {})
+        cases.append(Case("qp daqp pose task (6 rows), compiled", arm, block))
+    return cases
+
+
 # ---------------------------------------------------------------------------- mink
 def target_rotations(robot: DHChain, states: States) -> list[np.ndarray]:
     """The end effector's own orientation at each state: the peers' ``FrameTask`` error is the
@@ -578,16 +626,17 @@ def tables(result: dict[str, Any]) -> str:
     """The markdown report: per-step latency (µs, ratio to ``dls``), procedures, batch."""
     lines = [
         "Per-step latency [µs] (median, p99, p99.9 over the timed steps; × dls = median / the "
-        "closed-form step's median, same arm, same run)",
+        "closed-form step's median, × qp = median / the plain daqp QP step's median, same arm, "
+        "same run)",
         "",
-        "| arm | case | median | p99 | p99.9 | × dls | p99 / median | steps |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| arm | case | median | p99 | p99.9 | × dls | × qp | p99 / median | steps |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for key, s in result["steps"].items():
         arm, case = key.split("/", 1)
         lines.append(
             f"| {arm} | {case} | {_fmt(s['median_us'])} | {_fmt(s['p99_us'])} | "
-            f"{_fmt(s['p999_us'])} | {_fmt(s['ratio_to_dls'])} | "
+            f"{_fmt(s['p999_us'])} | {_fmt(s['ratio_to_dls'])} | {_fmt(s['ratio_to_qp'])} | "
             f"{_fmt(s['p99_us'] / s['median_us'])} | {s['n']} |"
         )
     lines += [
@@ -659,7 +708,7 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
         robot = BUILTIN[name]()
         n_states = max(steps, 2 * block) if quick else max(steps, HOLD * 4)
         states = closed_loop_states(robot, min(n_states, 20_000), rng)
-        arm_cases = qpik_cases(robot, states)
+        arm_cases = qpik_cases(robot, states) + general_form_cases(robot, states, rng)
         peers, notes = peer_cases(robot, states)
         result["notes"] += notes
         cases += arm_cases + peers
@@ -675,6 +724,8 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
     for key, s in result["steps"].items():
         ref = result["steps"].get(f"{key.split('/', 1)[0]}/dls")
         s["ratio_to_dls"] = s["median_us"] / ref["median_us"] if ref else None
+        qp = result["steps"].get(f"{key.split('/', 1)[0]}/qp daqp fast")
+        s["ratio_to_qp"] = s["median_us"] / qp["median_us"] if qp else None
     result["procedures"] = {}
     for name in ARMS:
         robot = BUILTIN[name]()
