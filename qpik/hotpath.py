@@ -89,7 +89,9 @@ def qp_hot_path(controller: Any) -> QPHotPath | None:
         direct = set(general.settings) <= set(DaqpDirect.SETTINGS_NAMES) and direct_verified()
 
         def make(hot: QPHotPath) -> Any:
-            return DaqpDirect(hot.ws, general.settings) if direct else DaqpModel(general, n)
+            if direct:
+                return DaqpDirect.on_workspace(hot.ws, general.settings)
+            return DaqpModel(general, n)
 
     elif isinstance(general, ProxqpSolver):
 

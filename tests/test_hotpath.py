@@ -411,14 +411,21 @@ def test_plain_build_kernel_equals_the_compiled_one() -> None:
 
 
 # --------------------------------------------------------------- the general QP forms
-@pytest.mark.parametrize("arm", ["paper_arm", "panda"])
-def test_general_forms_equal_the_general_path(arm: str, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    """Task scaling, user rows and a task weight through ``step_general`` against the numpy
-    path: the same QPs (assembled in another order) solved by daqp, so to 1e-9 rad/s (module
-    doc); the scale ``s`` to 1e-7 (it multiplies a ~0.3 m/s command: 3e-8 m/s)."""
+@pytest.mark.parametrize(
+    ("arm", "route"), [("paper_arm", "fused"), ("panda", "fused"), ("panda", "model")]
+)
+def test_general_forms_equal_the_general_path(arm: str, route: str, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Task scaling, user rows and a task weight through ``step_general`` (daqp's C routines in
+    the fused kernel, or ``daqp.Model`` through qpik.solvers) against the numpy path: the same
+    QPs (assembled in another order) solved by daqp, so to 1e-9 rad/s (module doc); the scale
+    ``s`` to 1e-7 (it multiplies a ~0.3 m/s command: 3e-8 m/s)."""
     robot = BUILTIN[arm]()
     n = robot.n
+    if route == "model":
+        monkeypatch.setattr(hotpath, "direct_verified", lambda: False)
     hot, general = _pair(QPController, robot, ControllerConfig(nullspace_gain=50.0), monkeypatch)
+    if route == "fused" and hot._hot.backend != "daqp-direct":
+        pytest.skip("no direct daqp binding for this daqp release")
     rng = np.random.default_rng(21)
     compared, scaled = 0, 0
     for k, (q, v_prev, u, a_prev) in enumerate(_states(robot, rng, 48)):

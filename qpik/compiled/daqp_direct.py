@@ -129,7 +129,7 @@ class _Result(ctypes.Structure):
     ]
 
 
-_UPDATE_RINV, _UPDATE_V, _UPDATE_D, _UPDATE_SENSE = 1, 4, 8, 16
+_UPDATE_RINV, _UPDATE_M, _UPDATE_V, _UPDATE_D, _UPDATE_SENSE = 1, 2, 4, 8, 16
 #: what ``daqp.Model.update(H=, f=, bupper=, blower=)`` asks for after a first solve
 DAQP_UPDATE_MASK = _UPDATE_RINV | _UPDATE_V | _UPDATE_D | _UPDATE_SENSE
 _DAQP_FUNCTIONS = (
@@ -261,23 +261,38 @@ class DaqpDirect:
         "time_limit",
     )
 
-    def __init__(self, ws: np.ndarray, settings: dict[str, Any]) -> None:
+    def __init__(
+        self,
+        settings: dict[str, Any],
+        P: np.ndarray,
+        c: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        x: np.ndarray,
+        lam: np.ndarray,
+        A: np.ndarray | None = None,
+    ) -> None:
         lib = daqp_library()
         if lib is None or qp_daqp_kernel is None:
             raise RuntimeError("daqp's C layout is not one qpik mirrors")
         unknown = set(settings) - set(self.SETTINGS_NAMES)
         if unknown:
             raise ValueError(f"daqp settings not supported by the direct path: {sorted(unknown)}")
+        n = P.shape[0]
+        rows = 0 if A is None else A.shape[0]
+        m = n + rows
+        if c.shape != (n,) or lo.shape != (m,) or hi.shape != (m,) or x.shape != (n,):
+            raise ValueError("daqp buffers: P (n, n), c (n,), lo and hi (n + rows,), x (n,)")
+        if lam.shape != (m,) or (A is not None and A.shape != (rows, n)):
+            raise ValueError("daqp buffers: lam (n + rows,), A (rows, n)")
         self._lib = lib
-        self._ws = ws
+        self._buffers = (P, c, lo, hi, x, lam, A)  # kept alive: the C structs point at them
         self.settings = dict(settings)
-        n = int(ws[0])
-        self.n = n
-        _, _, _, _, P, c, lo, hi, _ = workspace_views(ws)
-        xs = workspace_solution(ws)
-        self._sense = np.zeros(n, dtype=np.intc)
+        self.n, self.rows = n, rows
+        self._sense = np.zeros(m, dtype=np.intc)
+        a_ptr = None if A is None else A.ctypes.data
         self._problem = _Problem(
-            n, n, n, P.ctypes.data, c.ctypes.data, None, hi.ctypes.data, lo.ctypes.data
+            n, m, n, P.ctypes.data, c.ctypes.data, a_ptr, hi.ctypes.data, lo.ctypes.data
         )
         self._problem.sense = self._sense.ctypes.data
         self._work = _Workspace()
@@ -287,11 +302,20 @@ class DaqpDirect:
         self.handles[0] = ctypes.addressof(self._work)
         self.handles[1] = ctypes.addressof(self._problem)
         self.handles[2] = self.handles.ctypes.data + 8 * 8
-        self.handles[3] = DAQP_UPDATE_MASK
-        self.handles[8] = xs.ctypes.data  # DAQPResult.x
-        self.handles[9] = xs.ctypes.data + 8 * n  # DAQPResult.lam (the n slots after xs)
+        self.handles[3] = DAQP_UPDATE_MASK | (_UPDATE_M if rows else 0)
+        self.handles[8] = x.ctypes.data  # DAQPResult.x
+        self.handles[9] = lam.ctypes.data  # DAQPResult.lam
         self._live = False
         self.reset()
+
+    @classmethod
+    def on_workspace(cls, ws: np.ndarray, settings: dict[str, Any]) -> DaqpDirect:
+        """The box QP ``P, c, lo, hi`` of the hot path's persistent buffer ``ws``
+        (:func:`~qpik.compiled.step_kernels.workspace_views`), solution into its ``xs``."""
+        _, _, _, _, P, c, lo, hi, _ = workspace_views(ws)
+        n = int(ws[0])
+        end = workspace_size_kernel(n)
+        return cls(settings, P, c, lo, hi, ws[end - 2 * n : end - n], ws[end - n : end], None)
 
     def reset(self) -> None:
         """Free the workspace and set it up again (a cold start, like a new ``daqp.Model``)."""
@@ -302,10 +326,12 @@ class DaqpDirect:
         s = self._work.settings.contents
         for name, value in self.settings.items():
             setattr(s, name, value)
-        _, _, _, _, P, c, lo, hi, _ = workspace_views(self._ws)
+        P, c, lo, hi, _x, _lam, A = self._buffers
         P[...] = np.eye(self.n)  # any well-posed problem: every step overwrites it
         c[...] = 0.0
         lo[...], hi[...] = -1.0, 1.0
+        if A is not None:
+            A[...] = 0.0
         self._problem.sense = self._sense.ctypes.data
         flag = lib.setup_daqp_main(
             ctypes.byref(self._problem), work, ctypes.byref(self._setup_time), 0
@@ -339,7 +365,7 @@ def direct_verified() -> bool:
     ws = np.zeros(workspace_size_kernel.py_func(n))
     ws[0] = n
     settings = dict(ACCURATE_OPTIONS["daqp"])
-    direct = DaqpDirect(ws, settings)
+    direct = DaqpDirect.on_workspace(ws, settings)
     _, _, _, _, P, c, lo, hi, _ = workspace_views.py_func(ws)
     xs = workspace_solution.py_func(ws)
     lib = daqp_library()

@@ -26,9 +26,13 @@ import numpy as np
 
 from ..controller import StepStatus
 from ..solvers import QP, make_solver
+from .daqp_direct import DaqpDirect
+from .general_kernels import general_size, general_step_kernel, general_views
+from .hot import HotStepResult
 from .qp_kernels import (
     ACTIVE_TOL,
     BOX_VIOLATION_TOL,
+    SOLVER_FAILED,
     STATUS_BOUND_LIMITED,
     STATUS_OPTIMAL,
     finish_kernel,
@@ -43,18 +47,24 @@ _F64 = np.dtype(np.float64)
 
 
 def _vector(x: object, size: int) -> np.ndarray | None:
-    """``x`` if it is a finite float64 vector of ``size`` entries (else ``None``)."""
-    if not isinstance(x, np.ndarray) or x.dtype != _F64 or x.shape != (size,):
+    """``x`` if it is a float64 vector of ``size`` entries (else ``None``); the kernels check
+    that it is finite."""
+    if x.__class__ is not np.ndarray or x.dtype is not _F64 or x.shape != (size,):  # type: ignore[attr-defined]
         return None
-    return np.ascontiguousarray(x) if np.all(np.isfinite(x)) else None
+    return x  # type: ignore[return-value]
 
 
 def _matrix(x: object, rows: int | None, cols: int) -> np.ndarray | None:
+    """``x`` if it is a float64 matrix of ``cols`` columns (and ``rows`` rows), else ``None``."""
     if not isinstance(x, np.ndarray) or x.dtype != _F64 or x.ndim != 2 or x.shape[1] != cols:
         return None
     if rows is not None and x.shape[0] != rows:
         return None
-    return np.ascontiguousarray(x) if np.all(np.isfinite(x)) else None
+    return x
+
+
+def _finite(*arrays: np.ndarray | None) -> bool:
+    return all(a is None or bool(np.all(np.isfinite(a))) for a in arrays)
 
 
 class GeneralStep:
@@ -78,10 +88,68 @@ class GeneralStep:
         self._P, self._c = np.empty((n, n)), np.empty(n)
         self._Ps, self._cs = np.empty((n + 1, n + 1)), np.empty(n + 1)
         self._W_ok: tuple[int, np.ndarray] | None = None
+        self._settings = getattr(hot.general_solver, "settings", {})
+        self._fused = general_step_kernel() if hot.backend == "daqp-direct" else None
+        self._spaces: dict[tuple[int, int], tuple[Any, ...]] = {}
 
     def reset(self) -> None:
         for solver in self._solvers.values():
             solver.reset()
+        for _gws, first, scaled, _views in self._spaces.values():
+            first.reset()
+            scaled.reset()
+
+    def _space(self, m: int, p: int) -> tuple[Any, ...]:
+        """The fused kernel's buffer and daqp workspaces for ``m`` task rows, ``p`` user rows."""
+        space = self._spaces.get((m, p))
+        if space is None:
+            n = self.n
+            gws = np.zeros(general_size.py_func(n, m, p))
+            gws[:7] = n, m, p, 0.0, 0.0, self.eps, self.scale_weight
+            *_, qp1, qp2 = general_views.py_func(gws)
+            solvers = []
+            for P, c, A, lo, hi, x, lam in (qp1, qp2):
+                solvers.append(DaqpDirect(self._settings, P, c, lo, hi, x, lam, A if p else None))
+            space = self._spaces[(m, p)] = (gws, solvers[0], solvers[1], general_views.py_func(gws))
+        return space
+
+    def _fused_step(self, q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m):  # type: ignore[no-untyped-def]
+        """The step in :func:`~qpik.compiled.general_kernels.general_step_kernel`."""
+        t0 = time.perf_counter()
+        hot = self.hot
+        p = 0 if Gm is None else Gm.shape[0]
+        gws, first, scaled, views = self._space(m, p)
+        u_sv, W, G, h, *_ = views
+        gws[3] = 0.0 if Wm is _NO_W else 1.0
+        if Wm is not _NO_W:
+            W[...] = Wm
+        gws[4] = 0.0 if u_s is None else 1.0
+        if u_s is not None:
+            u_sv[...] = u_s
+        if p:
+            G[...] = Gm
+            h[...] = hm
+        out = np.empty(hot.out_size)
+        try:
+            code = self._fused(
+                q, v_prev, u, EMPTY if z is None else z, EMPTY if a_prev is None else a_prev,
+                float(lam), float(k), hot.ws, out, gws, first.handles, scaled.handles,
+            )  # fmt: skip
+        except TypeError:  # an argument the compiled signature does not take
+            return None
+        if code < 0:
+            if code <= SOLVER_FAILED:
+                (first if code == SOLVER_FAILED else scaled).reset()
+            return None
+        res = object.__new__(HotStepResult)
+        d = res.__dict__
+        d["v"] = out[: self.n]
+        d["status"] = status = _STATUSES[code]
+        d["scale"] = float(gws[7])
+        if status is StepStatus.UNREACHABLE:
+            d["unreachable"] = True
+        d["solve_time"] = time.perf_counter() - t0
+        return res
 
     def jacobian(self, rows: int) -> np.ndarray:
         """The task Jacobian of the last state: position (3, n) or pose (6, n) [m/rad, 1]."""
@@ -140,8 +208,6 @@ class GeneralStep:
         """One step, or ``None`` (then the general path runs it). ``u`` (3,) is the position
         task, ``u`` (6,) the pose task (module doc); the rest as
         :meth:`qpik.controller.QPController.step`."""
-        from .hot import HotStepResult
-
         t0 = time.perf_counter()
         hot, n = self.hot, self.n
         ctrl = hot.controller
@@ -165,6 +231,10 @@ class GeneralStep:
             hm = None if Gm is None else _vector(h, Gm.shape[0])
             if hm is None:
                 return None
+        if self._fused is not None:
+            return self._fused_step(q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m)
+        if not _finite(u, u_s, Gm, hm):
+            return None
         out = np.empty(hot.out_size)
         try:
             code = state_kernel(
