@@ -103,11 +103,15 @@ def _plain(fn: _F) -> _F:
     return fn
 
 
-def _jit(*, parallel: bool = False) -> Callable[[_F], _F]:
+def _jit(*, parallel: bool = False, inline: bool = False) -> Callable[[_F], _F]:
+    """``numba.njit(cache=True)`` (plain Python without numba); ``inline`` inlines the function
+    into its callers at numba's IR level (small helpers taking arrays, called in loops)."""
     if numba is None:
         return _plain
     # error_model="numpy": no zero-division checks (every division is guarded by the logic)
-    return numba.njit(cache=True, parallel=parallel, error_model="numpy")
+    return numba.njit(
+        cache=True, parallel=parallel, error_model="numpy", inline="always" if inline else "never"
+    )
 
 
 prange = range if numba is None else numba.prange
@@ -146,6 +150,12 @@ def _axpy(p, t, v):
 
 
 @_jit()
+def _scale(v, t):
+    """``t v``."""
+    return (t * v[0], t * v[1], t * v[2])
+
+
+@_jit()
 def _cross(a, b):
     """``a × b``."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
@@ -170,6 +180,13 @@ def _col(m, k):
 
 
 @_jit()
+def _set_col(m, k, v):
+    m[0, k] = v[0]
+    m[1, k] = v[1]
+    m[2, k] = v[2]
+
+
+@_jit()
 def _set_row(m, i, v):
     m[i, 0] = v[0]
     m[i, 1] = v[1]
@@ -178,9 +195,12 @@ def _set_row(m, i, v):
 
 # --------------------------------------------------------------------------- kinematics
 @_jit()
-def chain_frames(q, d, a, cos_alpha, sin_alpha, offset, modified, base, tool, axes, points, x_out):
+def chain_frames(
+    q, d, a, cos_alpha, sin_alpha, offset, modified, base, tool, axes, points, x_out, R_out
+):
     """Forward pass: joint axes ``axes`` (n, 3), points on them ``points`` (n, 3) and the
     end-effector position ``x_out`` (3,) [m], for ``θ = q + offset`` (module docstring).
+    and the tool's world orientation ``R_out`` (3, 3) ``= [c0 c1 c2] tool[:3, :3]``.
     """
     c0, c1, c2 = _col(base, 0), _col(base, 1), _col(base, 2)
     p = _col(base, 3)
@@ -205,6 +225,8 @@ def chain_frames(q, d, a, cos_alpha, sin_alpha, offset, modified, base, tool, ax
     x_out[0] = x[0]
     x_out[1] = x[1]
     x_out[2] = x[2]
+    for k in range(3):
+        _set_col(R_out, k, _axpy(_axpy(_scale(c0, tool[0, k]), tool[1, k], c1), tool[2, k], c2))
 
 
 @_jit()
@@ -338,6 +360,7 @@ def fk_jac_grad(
     axes,
     points,
     basis,
+    R_out,
 ):
     """Fill ``x_out`` (3,) [m], ``J_out`` (3, n) [m/rad], ``grad_out`` (n,) [m³/rad]; return ``w``.
 
@@ -353,6 +376,7 @@ def fk_jac_grad(
     x_out, J_out, grad_out : output buffers
     axes, points : (n, 3) workspaces (joint axes and points on them, valid after the call)
     basis : (3, n) workspace
+    R_out : (3, 3) output: the tool's world orientation (its columns: the tool frame's axes)
 
     Returns ``nan`` (outputs untouched) if ``q`` has a non-finite entry or not ``n`` entries.
     Buffer shapes are not checked: :class:`CompiledKinematics` owns matching ones.
@@ -362,7 +386,9 @@ def fk_jac_grad(
     for i in range(q.shape[0]):
         if not np.isfinite(q[i]):
             return np.nan
-    chain_frames(q, d, a, cos_alpha, sin_alpha, offset, modified, base, tool, axes, points, x_out)
+    chain_frames(
+        q, d, a, cos_alpha, sin_alpha, offset, modified, base, tool, axes, points, x_out, R_out
+    )
     jacobian(axes, points, x_out, J_out)
     return manipulability_gradient(J_out, axes, basis, grad_out)
 
@@ -392,7 +418,8 @@ def unpack_params(params, n):
 
 @_jit()
 def unpack_buffer(buf, n):
-    """Views ``(x, J, grad, axes, points, basis)`` of ``buf`` (length ``3 + 13 n``)."""
+    """Views ``(x, J, grad, axes, points, basis)`` of ``buf`` (length :data:`buffer_size`
+    ``12 + 13 n``; its last 9 entries are the tool's orientation, :func:`unpack_rotation`)."""
     return (
         buf[0:3],
         buf[3 : 3 + 3 * n].reshape((3, n)),
@@ -404,17 +431,30 @@ def unpack_buffer(buf, n):
 
 
 @_jit()
+def unpack_rotation(buf, n):
+    """The tool's world orientation ``R`` (3, 3) in ``buf`` (:func:`unpack_buffer`)."""
+    return buf[3 + 13 * n : 12 + 13 * n].reshape((3, 3))
+
+
+@_jit()
+def buffer_size(n):
+    """Length of the kinematics buffer of :func:`unpack_buffer`: ``12 + 13 n``."""
+    return 12 + 13 * n
+
+
+@_jit()
 def fk_jac_grad_packed(q, params, buf):
     """:func:`fk_jac_grad` on the packed layouts of :func:`unpack_params` and
     :func:`unpack_buffer`; ``nan`` also if their lengths do not match ``n = len(q)``.
     """
     n = q.shape[0]
-    if params.shape[0] != 5 * n + 33 or buf.shape[0] != 3 + 13 * n:
+    if params.shape[0] != 5 * n + 33 or buf.shape[0] != buffer_size(n):
         return np.nan
     d, a, ca, sa, offset, modified, base, tool = unpack_params(params, n)
     x, J, grad, axes, points, basis = unpack_buffer(buf, n)
+    R = unpack_rotation(buf, n)
     return fk_jac_grad(
-        q, d, a, ca, sa, offset, modified, base, tool, x, J, grad, axes, points, basis
+        q, d, a, ca, sa, offset, modified, base, tool, x, J, grad, axes, points, basis, R
     )
 
 
@@ -466,16 +506,18 @@ def dls_kernel(J, u, damping, z, v_out):
 # --------------------------------------------------------------------------- batch (parallel)
 @_jit(parallel=True)
 def batch_kinematics_kernel(
-    Q, d, a, cos_alpha, sin_alpha, offset, modified, base, tool, X, J, axes, points
+    Q, d, a, cos_alpha, sin_alpha, offset, modified, base, tool, X, J, axes, points, R
 ):
     """Per-arm :func:`chain_frames` and :func:`jacobian` over ``Q`` (N, n), in parallel.
 
-    Outputs ``X`` (N, 3), ``J`` (N, 3, n); workspaces ``axes, points`` (N, n, 3).
+    Outputs ``X`` (N, 3), ``J`` (N, 3, n), tool orientations ``R`` (N, 3, 3); workspaces
+    ``axes, points`` (N, n, 3).
     """
     for i in prange(Q.shape[0]):
         chain_frames(
-            Q[i], d, a, cos_alpha, sin_alpha, offset, modified, base, tool, axes[i], points[i], X[i]
-        )
+            Q[i], d, a, cos_alpha, sin_alpha, offset, modified, base, tool, axes[i], points[i],
+            X[i], R[i],
+        )  # fmt: skip
         jacobian(axes[i], points[i], X[i], J[i])
 
 
@@ -498,14 +540,17 @@ def batch_dls_kernel(
     J,
     axes,
     points,
+    R,
 ):
     """Per-arm kinematics and :func:`dls_kernel` over ``Q`` (N, n), ``U`` (N, 3), ``Z`` (N, n)
-    into ``V`` (N, n), in parallel; ``X, J, axes, points`` as in :func:`batch_kinematics_kernel`.
+    into ``V`` (N, n), in parallel; ``X, J, axes, points, R`` as in
+    :func:`batch_kinematics_kernel`.
     """
     for i in prange(Q.shape[0]):
         chain_frames(
-            Q[i], d, a, cos_alpha, sin_alpha, offset, modified, base, tool, axes[i], points[i], X[i]
-        )
+            Q[i], d, a, cos_alpha, sin_alpha, offset, modified, base, tool, axes[i], points[i],
+            X[i], R[i],
+        )  # fmt: skip
         jacobian(axes[i], points[i], X[i], J[i])
         dls_kernel(J[i], U[i], damping, Z[i], V[i])
 
@@ -574,6 +619,56 @@ class DHArrays:
         return np.concatenate([*parts, self.base.ravel(), self.tool.ravel(), flag])
 
 
+@dataclass(frozen=True)
+class ChainKinematics:
+    """The kinematics of a DH chain at one ``q`` (:func:`chain_kinematics`; its own arrays).
+
+    ``x`` (3,) [m], ``J`` (3, n) [m/rad], ``w`` [m³], ``grad`` (n,) [m³/rad], joint axes
+    ``axes`` (n, 3) and points on them ``points`` (n, 3) [m], tool orientation ``R`` (3, 3).
+    """
+
+    x: np.ndarray
+    J: np.ndarray
+    w: float
+    grad: np.ndarray
+    axes: np.ndarray
+    points: np.ndarray
+    R: np.ndarray
+
+    def transform(self) -> np.ndarray:
+        """The tool pose ``T`` (4, 4): ``[[R, x], [0, 0, 0, 1]]``."""
+        T = np.eye(4)
+        T[:3, :3] = self.R
+        T[:3, 3] = self.x
+        return T
+
+
+def chain_kinematics(params: np.ndarray, q: np.ndarray) -> ChainKinematics:
+    """``x, J, w, ∇w``, the joint axes and the tool pose of a chain at ``q`` (n,) [rad], from
+    the kernels (compiled with numba, else plain Python): what :class:`~qpik.robots.DHChain`
+    computes, written once. ``params`` is :meth:`DHArrays.packed`; fresh arrays every call
+    (thread-safe).
+
+    Raises
+    ------
+    InvalidInputError
+        If ``q`` does not have the chain's length or is not finite.
+    """
+    q = np.ascontiguousarray(q, dtype=float)
+    n = q.shape[0]
+    buf = np.empty(buffer_size.py_func(n))
+    kernel = fk_jac_grad_packed if HAVE_NUMBA else plain_kernels().fk_jac_grad_packed
+    w = kernel(q, params, buf)
+    if w != w:
+        from .errors import InvalidInputError
+
+        raise InvalidInputError(
+            f"q must be a finite vector of {(params.shape[0] - 33) // 5}, got {q}"
+        )
+    x, J, grad, axes, points, _ = unpack_buffer.py_func(buf, n)
+    return ChainKinematics(x, J, float(w), grad, axes, points, unpack_rotation.py_func(buf, n))
+
+
 class CompiledKinematics:
     """``(x, J, w, ∇w)`` of a :class:`~qpik.robots.DHChain` from the compiled kernels.
 
@@ -605,8 +700,9 @@ class CompiledKinematics:
         self.n = n = chain.n
         self._shape = (n,)
         self._params = self.dh.packed()
-        self._buf = np.zeros(3 + 13 * n)
+        self._buf = np.zeros(buffer_size.py_func(n))
         self.x, self.J, self.grad, self.axes, self.points, _ = unpack_buffer.py_func(self._buf, n)
+        self.R = unpack_rotation.py_func(self._buf, n)
 
     def update(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
         """Kinematics at ``q`` (n,) [rad]: ``x`` (3,) [m], ``J`` (3, n) [m/rad], ``w`` [m³] and

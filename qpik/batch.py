@@ -55,8 +55,8 @@ def _numpy_frames(dh: _kernels.DHArrays, Q: np.ndarray) -> tuple[np.ndarray, ...
     plain = _kernels.plain_kernels()
     n, N = Q.shape[1], Q.shape[0]
     axes, points = np.empty((n, 3, N)), np.empty((n, 3, N))
-    x, J = np.empty((3, N)), np.empty((3, n, N))
-    plain.chain_frames(np.ascontiguousarray(Q.T), *dh.args, axes, points, x)
+    x, J, R = np.empty((3, N)), np.empty((3, n, N)), np.empty((3, 3, N))
+    plain.chain_frames(np.ascontiguousarray(Q.T), *dh.args, axes, points, x, R)
     plain.jacobian(axes, points, x, J)
     return x, J, axes
 
@@ -78,13 +78,15 @@ def _numpy_dls(
 
 # ----------------------------------------------------------------------------- numba backend
 def _numba_buffers(N: int, n: int) -> tuple[np.ndarray, ...]:
-    """``X`` (N, 3), ``J`` (N, 3, n) and the joint axes and points workspaces (N, n, 3)."""
-    return np.empty((N, 3)), np.empty((N, 3, n)), np.empty((N, n, 3)), np.empty((N, n, 3))
+    """``X`` (N, 3), ``J`` (N, 3, n), the joint axes and points workspaces (N, n, 3) and the
+    tool orientations (N, 3, 3)."""
+    X, J = np.empty((N, 3)), np.empty((N, 3, n))
+    return X, J, np.empty((N, n, 3)), np.empty((N, n, 3)), np.empty((N, 3, 3))
 
 
 def _numba_kinematics(dh: _kernels.DHArrays, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    X, J, axes, points = _numba_buffers(*Q.shape)
-    _kernels.batch_kinematics_kernel(np.ascontiguousarray(Q), *dh.args, X, J, axes, points)
+    X, J, axes, points, R = _numba_buffers(*Q.shape)
+    _kernels.batch_kinematics_kernel(np.ascontiguousarray(Q), *dh.args, X, J, axes, points, R)
     return X, J
 
 

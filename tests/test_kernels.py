@@ -201,7 +201,7 @@ def test_plain_python_kernels_are_identical(builtin_arm):
         for got, want in ((x2, x), (J2, J), (grad2, grad)):
             np.testing.assert_array_equal(got, want)
         out = [np.empty(3), np.empty((3, n)), np.empty(n)]
-        work = [np.empty((n, 3)), np.empty((n, 3)), np.empty((3, n))]
+        work = [np.empty((n, 3)), np.empty((n, 3)), np.empty((3, n)), np.empty((3, 3))]
         assert _kernels.fk_jac_grad.py_func(q, *kin.dh.args, *out, *work) == w
         u, z = rng.normal(size=3), rng.normal(size=n)
         v, v_py = np.empty(n), np.empty(n)

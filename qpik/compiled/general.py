@@ -9,8 +9,10 @@ r"""The hot step of the general QP forms: any task rows, a task weight, user row
   angular rows are the joint axes);
 * an optional task weight ``W`` (m, m), user rows ``G v ≤ h`` and task scaling ``u_s`` (m,),
 
-and solves with the controller's solver kind through :mod:`qpik.solvers` (its own workspaces:
-one for the ``n``-variable QP, one for the scaled ``n + 1``). Task scaling is the rule of
+then the QP. With daqp's C routines bound (:mod:`qpik.compiled.daqp_direct`) all of it is one
+kernel (:mod:`qpik.compiled.general_kernels`, two daqp workspaces per shape: the ``n``-variable
+QP and the scaled ``n + 1``); otherwise the QPs go to the controller's solver kind through
+:mod:`qpik.solvers` (its own two workspaces). Task scaling is the rule of
 :meth:`qpik.controller.QPController.step`: first ``u + u_s`` (``s = 1``); if that leaves a
 joint at a bound, the scaled QP with the nearly undamped task (``ε`` =
 ``max(strict_regularization, 1e-7)``) sets ``s ∈ [0, 1]``. The step returns ``None`` whenever

@@ -2,7 +2,7 @@ r"""The general QP forms in one kernel with daqp: task rows, weight, user rows, 
 
 :func:`general_step_kernel` is the whole step of :mod:`qpik.compiled.general` when daqp's C
 routines are bound (:mod:`qpik.compiled.daqp_direct`): the state
-(:func:`~qpik.compiled.step_kernels.state_kernel`), the task Jacobian (position rows, and for a
+(:func:`~qpik.compiled.step_kernels.state`), the task Jacobian (position rows, and for a
 6-row task the joint axes as the angular rows), the QP of :func:`~qpik.compiled.qp_kernels.
 weighted_qp_kernel` with the user rows ``G v ≤ h`` as daqp's general constraints, daqp, and with
 task scaling the second, scaled QP on its own daqp workspace, then
@@ -28,7 +28,7 @@ from .qp_kernels import (
     progress_ratio_kernel,
     weighted_qp_kernel,
 )
-from .step_kernels import BAD_INPUT, OK, state_kernel, workspace_views
+from .step_kernels import BAD_INPUT, OK, state, workspace_views
 
 #: daqp's "no bound" [same unit as the row]
 DAQP_INF = 1e30
@@ -117,7 +117,7 @@ def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2):
     for r in range(p):
         if not _finite(G[r]):
             return BAD_INPUT
-    code = state_kernel(q, v_prev, z, a_prev, gain, ws, out)
+    code = state(q, v_prev, z, a_prev, gain, ws, out)
     if code != OK:
         return code
     _params, kin, lim, zz, _P, _c, _lo, _hi, _px = workspace_views(ws)

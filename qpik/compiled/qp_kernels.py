@@ -34,55 +34,6 @@ SOLVER_FAILED = -2  # the solver failed or returned an unusable point: the gener
 
 
 @jit()
-def _wdot(J, W, j, x):
-    """``Σ_ab J[a, j] W[a, b] x[b]`` (``W`` of shape (0, 0) means ``I``)."""
-    m = J.shape[0]
-    s = 0.0
-    if W.shape[0] == 0:
-        for a in range(m):
-            s += J[a, j] * x[a]
-        return s
-    for a in range(m):
-        t = 0.0
-        for b in range(m):
-            t += W[a, b] * x[b]
-        s += J[a, j] * t
-    return s
-
-
-@jit()
-def _wcol(J, W, j, k):
-    """``(Jᵀ W J)[j, k]`` (``W`` of shape (0, 0) means ``I``)."""
-    m = J.shape[0]
-    s = 0.0
-    if W.shape[0] == 0:
-        for a in range(m):
-            s += J[a, j] * J[a, k]
-        return s
-    for a in range(m):
-        t = 0.0
-        for b in range(m):
-            t += W[a, b] * J[b, k]
-        s += J[a, j] * t
-    return s
-
-
-@jit()
-def _wquad(W, x, y):
-    """``xᵀ W y`` (``W`` of shape (0, 0) means ``I``)."""
-    s = 0.0
-    for a in range(x.shape[0]):
-        if W.shape[0] == 0:
-            s += x[a] * y[a]
-        else:
-            t = 0.0
-            for b in range(x.shape[0]):
-                t += W[a, b] * y[b]
-            s += x[a] * t
-    return s
-
-
-@jit()
 def weighted_qp_kernel(J, u, z, damping, W, u_s, scale_weight, P, c):
     r"""Fill ``P`` and ``c`` with the scaled weighted QP; return ``κ`` [m²].
 
@@ -98,6 +49,7 @@ def weighted_qp_kernel(J, u, z, damping, W, u_s, scale_weight, P, c):
     :math:`c_n = (u^T W u_s - \mu)/\kappa`, :math:`\mu` = ``scale_weight`` :math:`\|u_s\|^2`.
     """
     m, n = J.shape
+    unit = W.shape[0] == 0
     lam2 = damping * damping
     kappa = lam2
     for a in range(m):
@@ -105,24 +57,60 @@ def weighted_qp_kernel(J, u, z, damping, W, u_s, scale_weight, P, c):
             kappa += J[a, j] * J[a, j]
     if not kappa > 0.0:
         kappa = 1.0
-    for j in range(n):
+    scaled = u_s.shape[0] > 0
+    mu = 0.0
+    for j in range(n):  # P (upper triangle, mirrored), c and, with scaling, the column of s
+        g, gs = 0.0, 0.0  # (J^T W u)_j, (J^T W u_s)_j
+        for a in range(m):
+            if unit:
+                g += J[a, j] * u[a]
+                if scaled:
+                    gs += J[a, j] * u_s[a]
+            else:
+                wu, wus = 0.0, 0.0
+                for b in range(m):
+                    wu += W[a, b] * u[b]
+                    if scaled:
+                        wus += W[a, b] * u_s[b]
+                g += J[a, j] * wu
+                gs += J[a, j] * wus
         for k in range(j, n):
-            s = _wcol(J, W, j, k)
+            s = 0.0
+            if unit and m == 3:  # the same row sum, unrolled for the position task
+                s = J[0, j] * J[0, k] + J[1, j] * J[1, k] + J[2, j] * J[2, k]
+            elif unit:
+                for a in range(m):
+                    s += J[a, j] * J[a, k]
+            else:
+                for a in range(m):
+                    t = 0.0
+                    for b in range(m):
+                        t += W[a, b] * J[b, k]
+                    s += J[a, j] * t
             if j == k:
                 s += lam2
             P[j, k] = s / kappa
             P[k, j] = s / kappa
-        c[j] = (-_wdot(J, W, j, u) - lam2 * z[j]) / kappa
-    if u_s.shape[0] > 0:
-        mu = 0.0
+        c[j] = (-g - lam2 * z[j]) / kappa
+        if scaled:
+            P[j, n] = -gs / kappa
+            P[n, j] = P[j, n]
+    if scaled:
+        uwu, uwus = 0.0, 0.0  # u_s^T W u_s, u^T W u_s
         for a in range(m):
             mu += u_s[a] * u_s[a]
+            if unit:
+                uwu += u_s[a] * u_s[a]
+                uwus += u[a] * u_s[a]
+            else:
+                t = 0.0
+                for b in range(m):
+                    t += W[a, b] * u_s[b]
+                uwu += u_s[a] * t
+                uwus += u[a] * t
         mu *= scale_weight
-        for j in range(n):
-            P[j, n] = -_wdot(J, W, j, u_s) / kappa
-            P[n, j] = P[j, n]
-        P[n, n] = (_wquad(W, u_s, u_s) + mu) / kappa
-        c[n] = (_wquad(W, u, u_s) - mu) / kappa
+        P[n, n] = (uwu + mu) / kappa
+        c[n] = (uwus - mu) / kappa
     return kappa
 
 

@@ -19,7 +19,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .. import _kernels
-from .._kernels import dls_kernel, fk_jac_grad, unpack_buffer, unpack_params
+from .._kernels import dls_kernel, fk_jac_grad, unpack_buffer, unpack_params, unpack_rotation
 from . import box, qp_kernels
 from .box import joint_box_kernel
 from .jit import entry, jit, plain_namespace
@@ -59,8 +59,8 @@ def workspace_views(ws):
     o = 3
     params = ws[o : o + 5 * n + 33]
     o += 5 * n + 33
-    kin = ws[o : o + 3 + 13 * n]
-    o += 3 + 13 * n
+    kin = ws[o : o + 12 + 13 * n]
+    o += 12 + 13 * n
     lim = ws[o : o + 6 * n].reshape((6, n))
     o += 6 * n
     z = ws[o : o + n]
@@ -90,7 +90,7 @@ def workspace_size_kernel(n):
     """Length of the persistent buffer: header ``[n, dt, use_jerk]``, chain parameters, the
     kinematics buffer, limits (6, n), ``z``, ``P`` (n, n), ``c``, ``lo``, ``hi``, the upper
     triangle of ``P`` column by column ``px`` (osqp's CSC values), ``xs``, ``lam``."""
-    return 3 + (5 * n + 33) + (3 + 13 * n) + 6 * n + n + n * n + 5 * n + n * (n + 1) // 2
+    return 3 + (5 * n + 33) + (12 + 13 * n) + 6 * n + n + n * n + 5 * n + n * (n + 1) // 2
 
 
 @jit()
@@ -110,28 +110,35 @@ def out_views(out, n):
     )
 
 
-@entry(STATE_SIG)
-def state_kernel(q, v_prev, z, a_prev, gain, ws, out):
-    """The task-independent part of the build: inputs checked (lengths, finite, ``gain``
-    finite and ``>= 0``), kinematics, ``z`` (into the workspace), ``x``, ``w`` and the box
-    (into ``out``); :data:`OK` or :data:`BAD_INPUT`. ``z`` and ``a_prev`` of length 0 mean
-    ``z = gain ∇w`` and ``a_prev = 0``."""
+@jit(inline=True)
+def build(q, v_prev, u, z, a_prev, damping, gain, ws, out, task):
+    """The build of the module doc. Inputs checked (lengths, finite, ``damping`` [m] and
+    ``gain`` finite and ``>= 0``), kinematics, ``z`` (into the workspace), ``x``, ``w`` and the
+    box (into ``out``); with ``task`` (``u`` (3,), the position task's velocity [m/s]) also the
+    progress ratio, the scaled QP and ``P``'s upper triangle for osqp. :data:`OK` or
+    :data:`BAD_INPUT`. ``z`` and ``a_prev`` of length 0 mean ``z = gain ∇w`` and ``a_prev = 0``.
+    """
     n = int(ws[0])
     dt = ws[1]
     use_jerk = ws[2] != 0.0
-    if not 0.0 <= gain < np.inf:
+    if not (0.0 <= damping < np.inf and 0.0 <= gain < np.inf):
         return BAD_INPUT
-    if q.shape[0] != n or v_prev.shape[0] != n:
+    if q.shape[0] != n or v_prev.shape[0] != n or (task and u.shape[0] != 3):
         return BAD_INPUT
     if (z.shape[0] != n and z.shape[0] != 0) or (a_prev.shape[0] != n and a_prev.shape[0] != 0):
         return BAD_INPUT
-    if not (_all_finite(q) and _all_finite(v_prev) and _all_finite(z) and _all_finite(a_prev)):
+    if not (_all_finite(q) and _all_finite(v_prev) and _all_finite(u)):
         return BAD_INPUT
-    params, kin, lim, zz, _P, _c, lo_s, hi_s, _px = workspace_views(ws)
+    if not (_all_finite(z) and _all_finite(a_prev)):
+        return BAD_INPUT
+    params, kin, lim, zz, P, c, lo_s, hi_s, px = workspace_views(ws)
     d, a, ca, sa, offset, modified, base, tool = unpack_params(params, n)
     x, J, grad, axes, points, basis = unpack_buffer(kin, n)
     _v, x_out, lo, hi, lo_src, hi_src, relaxed, _active, scal = out_views(out, n)
-    w = fk_jac_grad(q, d, a, ca, sa, offset, modified, base, tool, x, J, grad, axes, points, basis)
+    R = unpack_rotation(kin, n)
+    w = fk_jac_grad(
+        q, d, a, ca, sa, offset, modified, base, tool, x, J, grad, axes, points, basis, R
+    )
     for i in range(n):
         zz[i] = gain * grad[i] if z.shape[0] == 0 else z[i]
     x_out[0], x_out[1], x_out[2] = x[0], x[1], x[2]
@@ -140,32 +147,35 @@ def state_kernel(q, v_prev, z, a_prev, gain, ws, out):
         lo_s[i] = lo[i]
         hi_s[i] = hi[i]
     scal[0] = w
+    if task:
+        scal[1] = progress_ratio_kernel(J, u, q, lim[0], lim[1], lim[5])
+        none = ws[:0]
+        scal[2] = weighted_qp_kernel(J, u, zz, damping, none.reshape((0, 0)), none, 0.0, P, c)
+        k = 0
+        for j in range(n):
+            for i in range(j + 1):
+                px[k] = P[i, j]
+                k += 1
     return OK
+
+
+@jit()
+def state(q, v_prev, z, a_prev, gain, ws, out):
+    """:func:`build` without the task: kinematics, ``z``, ``x``, ``w`` and the box."""
+    return build(q, v_prev, ws[:0], z, a_prev, 0.0, gain, ws, out, False)
+
+
+@entry(STATE_SIG)
+def state_kernel(q, v_prev, z, a_prev, gain, ws, out):
+    """:func:`state`, compiled with an explicit signature (another argument type raises
+    ``TypeError``)."""
+    return build(q, v_prev, ws[:0], z, a_prev, 0.0, gain, ws, out, False)
 
 
 @entry(BUILD_SIG)
 def qp_build_kernel(q, v_prev, u, z, a_prev, damping, gain, ws, out):
-    """The build of the module doc: :func:`state_kernel`, then (``u`` (3,) the position
-    task's velocity [m/s], ``damping`` [m] finite and ``>= 0``) the progress ratio and the
-    scaled QP, and ``P``'s upper triangle for osqp; :data:`OK` or :data:`BAD_INPUT`."""
-    n = int(ws[0])
-    if not 0.0 <= damping < np.inf or u.shape[0] != 3 or not _all_finite(u):
-        return BAD_INPUT
-    code = state_kernel(q, v_prev, z, a_prev, gain, ws, out)
-    if code != OK:
-        return code
-    _params, kin, lim, zz, P, c, _lo, _hi, px = workspace_views(ws)
-    _x, J, _grad, _axes, _points, _basis = unpack_buffer(kin, n)
-    scal = out[7 * n + 3 : 7 * n + 6]
-    scal[1] = progress_ratio_kernel(J, u, q, lim[0], lim[1], lim[5])
-    none = ws[:0]
-    scal[2] = weighted_qp_kernel(J, u, zz, damping, none.reshape((0, 0)), none, 0.0, P, c)
-    k = 0
-    for j in range(n):
-        for i in range(j + 1):
-            px[k] = P[i, j]
-            k += 1
-    return OK
+    """:func:`build` of the position task (``u`` (3,) [m/s])."""
+    return build(q, v_prev, u, z, a_prev, damping, gain, ws, out, True)
 
 
 @entry(FINISH_SIG)
@@ -199,7 +209,10 @@ def dls_hot_kernel(q, v_prev, u, z, damping, gain, ws, out):
     x, J, grad, axes, points, basis = unpack_buffer(kin, n)
     v, x_out = out[0:n], out[n : n + 3]
     scal = out[7 * n + 3 : 7 * n + 6]
-    w = fk_jac_grad(q, d, a, ca, sa, offset, modified, base, tool, x, J, grad, axes, points, basis)
+    R = unpack_rotation(kin, n)
+    w = fk_jac_grad(
+        q, d, a, ca, sa, offset, modified, base, tool, x, J, grad, axes, points, basis, R
+    )
     for i in range(n):
         zz[i] = gain * grad[i] if z.shape[0] == 0 else z[i]
     dls_kernel(J, u, damping, zz, v)
