@@ -301,3 +301,28 @@ def test_batch_validation(kwargs, match):
     backend = args.pop("backend", "auto")
     with pytest.raises(InvalidInputError, match=match):
         batch_dls_step(paper_arm(), **args, backend=backend)
+
+
+def test_chain_kinematics_is_the_numpy_forward_kinematics(any_chain):
+    """``chain_kinematics`` (the kernels' forward pass) against ``DHChain``'s numpy 4x4 products:
+    tool pose, joint axes and points to 1e-13 · reach (same products, another order), and
+    ``x, J, w, ∇w`` equal to the compiled kinematics bit for bit (one source)."""
+    rng = np.random.default_rng(14)
+    chain = any_chain
+    params = _kernels.DHArrays.from_chain(chain).packed()
+    kin = _kernels.CompiledKinematics(chain)
+    atol = 1e-13 * reach(chain)
+    for _ in range(10):
+        q = random_q(chain, rng)
+        got = _kernels.chain_kinematics(params, q)
+        axes, points, T = chain._frames(q)
+        np.testing.assert_allclose(got.transform(), T, rtol=0, atol=atol)
+        np.testing.assert_allclose(got.axes, axes, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(got.points, points, rtol=0, atol=atol)
+        x, J, w, grad = kin.update(q)
+        np.testing.assert_array_equal(got.x, x)
+        np.testing.assert_array_equal(got.J, J)
+        np.testing.assert_array_equal(got.grad, grad)
+        assert got.w == w
+    with pytest.raises(InvalidInputError, match="q must be a finite vector"):
+        _kernels.chain_kinematics(params, np.full(chain.n, np.nan))
