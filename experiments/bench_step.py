@@ -661,6 +661,22 @@ def tables(result: dict[str, Any]) -> str:
                 f"| {arm} | batched closed form, N = {BATCH_N:,}, {label} | "
                 f"{_fmt(b['per_arm_us'])} | – | µs/arm | {b['calls']} | |"
             )
+    labels = {
+        "step": "`QPController.step`, whole",
+        "python_call": "Python: `step` → hot step → kernel call, `np.empty`, result object",
+        "build": "kernel: dispatch + checks + FK/J/∇w + box + QP assembly + ratio",
+        "kinematics": "of which FK + J + ∇w (`CompiledKinematics.update`, with its dispatch)",
+        "daqp_update_and_solve": "kernel: daqp `update_ldp` + `solve` + finish",
+        "daqp_c_solve": "of which daqp's own `solve_time` (its profiling timer)",
+    }
+    arms = [a for a, p in result["procedures"].items() if p.get("profile")]
+    if arms:
+        title = "Where the plain daqp QP step's time goes [µs, medians, parts timed alone]"
+        lines += ["", title, ""]
+        lines += ["| part | " + " | ".join(arms) + " |", "| --- |" + " ---: |" * len(arms)]
+        for key, label in labels.items():
+            row = [_fmt(result["procedures"][a]["profile"][key]) for a in arms]
+            lines.append(f"| {label} | " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -727,12 +743,14 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
         qp = result["steps"].get(f"{key.split('/', 1)[0]}/qp daqp fast")
         s["ratio_to_qp"] = s["median_us"] / qp["median_us"] if qp else None
     result["procedures"] = {}
+    calls = 500 if quick else 5000  # profiled steps per arm
     for name in ARMS:
         robot = BUILTIN[name]()
         result["procedures"][name] = {
             "static": time_static(robot, 5 if quick else 200),
             "motion": time_motion(robot, 1 if quick else 3),
             "batch": time_batch(robot, 3 if quick else 30, rng),
+            "profile": profile_hot_step(robot, closed_loop_states(robot, calls, rng), calls),
         }
     result["machine"]["load_average_end"] = (
         list(os.getloadavg()) if hasattr(os, "getloadavg") else None
