@@ -1,7 +1,7 @@
 r"""The hot step of the general QP forms: any task rows, a task weight, user rows, task scaling.
 
 :meth:`GeneralStep.step` runs the compiled state (kinematics, ``z``, the joint box:
-:func:`qpik.compiled.step_kernels.state_kernel`), the compiled QP assembly and progress ratio
+:func:`qpik.compiled.step_kernels.state`), the compiled QP assembly and progress ratio
 (:mod:`qpik.compiled.qp_kernels`) for
 
 * the position task (``u`` (3,), ``J`` the position Jacobian) or the pose task (``u`` (6,),
