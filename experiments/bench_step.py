@@ -202,6 +202,7 @@ def qpik_cases(robot: DHChain, states: States) -> list[Case]:
 
 FEED_FORWARD = np.array([0.05, 0.0, 0.02])  # u_s of the task-scaling case [m/s]
 USER_ROWS = 4  # rows G v <= h of the user-rows case
+POSE_TURN = 0.02  # orientation offset of the pose targets, per axis [rad]
 
 
 def general_block(step: Callable[..., Any], states: States, kwargs: dict[str, Any]) -> Block:
@@ -241,11 +242,61 @@ def general_form_cases(robot: DHChain, states: States, rng: np.random.Generator)
             fast = general_block(hot.step_general, states, kw)
             cases.append(Case(f"qp daqp {label}, compiled", arm, fast))
     else:
-        angular = rng.normal(size=(states.Q.shape[0], 3)) * 0.05  # [rad/s]
-        pose = States(states.Q, states.V, np.hstack([states.U, angular]), states.X, 0.0)
+        rotations, U6 = pose_targets(robot, states, rng)
+        pose = States(states.Q, states.V, U6, states.X, 0.0)
         block = general_block(hot.step_general, pose, {})
         cases.append(Case("qp daqp pose task (6 rows), compiled", arm, block))
+        try:
+            peer = mink_pose_block(robot, states, rotations)
+            cases.append(Case("mink FrameTask pose daqp", arm, peer))
+        except MissingDependencyError:
+            pass
     return cases
+
+
+def pose_targets(
+    robot: DHChain, states: States, rng: np.random.Generator
+) -> tuple[list[np.ndarray], np.ndarray]:
+    """Pose targets of the pose-task cases: the state's position target and the tool's current
+    orientation turned by a seeded rotation (rotation vector ~ :data:`POSE_TURN` rad per axis);
+    and ``u = K [x* − x; rotvec(R* Rᵀ)]`` (S, 6) [m/s, rad/s], the pose error of DESIGN §10."""
+    from scipy.spatial.transform import Rotation
+
+    rotations, U6 = [], np.empty((states.Q.shape[0], 6))
+    for i, q in enumerate(states.Q):
+        T = robot.transform(q)
+        target = T[:3, :3] @ Rotation.from_rotvec(rng.normal(size=3) * POSE_TURN).as_matrix()
+        rotations.append(target)
+        turn = Rotation.from_matrix(target @ T[:3, :3].T).as_rotvec()
+        U6[i] = GAIN * np.concatenate([states.X[i] - T[:3, 3], turn])
+    return rotations, U6
+
+
+def mink_pose_block(robot: DHChain, states: States, rotations: list[np.ndarray]) -> Block:
+    """mink's step on the pose task: ``FrameTask`` with position and orientation cost 1, the
+    targets of :func:`pose_targets`, the limits of :func:`mink_setup`."""
+    mink, configuration, _task, limits = mink_setup(robot)
+    task = mink.FrameTask("ee", "site", position_cost=1.0, orientation_cost=1.0, gain=GAIN * DT)
+    Q, _V, _U = states.rows()
+    targets = [
+        mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(r), x)
+        for r, x in zip(rotations, states.X, strict=True)
+    ]
+    solve, update, set_target = mink.solve_ik, configuration.update, task.set_target
+    tasks = [task]
+    pc = time.perf_counter
+
+    def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            q, target = Q[i], targets[i]
+            t0 = pc()
+            update(q)
+            set_target(target)
+            solve(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
+            out[pos] = pc() - t0
+            pos += 1
+
+    return run
 
 
 # ---------------------------------------------------------------------------- mink

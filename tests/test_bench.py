@@ -106,3 +106,38 @@ def test_peers_solve_the_same_position_task(peer: str) -> None:
     # (2.4e-4 m / 0.025 m ≈ 1e-2 at most; measured ~1e-3). Their 1e-12 damping adds ~1e-9.
     np.testing.assert_allclose(robot.jacobian(q) @ v, u, rtol=1e-2, atol=1e-12)
     assert np.all(np.abs(v) <= robot.limits.v_max)
+
+
+def test_mink_and_the_compiled_pose_step_solve_the_same_pose_task() -> None:
+    """Inside the limits and slow, mink's ``FrameTask`` (position and orientation) and qpik's
+    6-row pose step both achieve the commanded twist ``u = K [x* − x; rotvec(R* Rᵀ)]``: the
+    peer's SE(3) log differs from this error at second order (relative ~ ‖e‖ = 1e-4 here),
+    qpik's damping λ = 1e-6 m adds ~λ²/σ_min² ≈ 1e-8; tolerance 1e-2 of ‖u‖."""
+    pytest.importorskip("mink")
+    from scipy.spatial.transform import Rotation
+
+    from experiments import bench_step as b
+    from qpik import ControllerConfig, QPController
+
+    robot = BUILTIN["panda"]()
+    q = b.home(robot)
+    T = robot.transform(q)
+    target_x = T[:3, 3] + np.array([1e-4, -1e-4, 5e-5])  # [m]
+    target_r = T[:3, :3] @ Rotation.from_rotvec([1e-4, 5e-5, -1e-4]).as_matrix()
+    turn = Rotation.from_matrix(target_r @ T[:3, :3].T).as_rotvec()
+    u6 = b.GAIN * np.concatenate([target_x - T[:3, 3], turn])
+    axes, _points, _T = robot._frames(q)
+    J6 = np.vstack([robot.jacobian(q), axes.T])  # world frame, numpy forward kinematics
+    ctrl = QPController(robot, ControllerConfig(nullspace_gain=0.0))
+    if ctrl._hot is None:
+        pytest.skip("no compiled hot path (numba not installed)")
+    ours = ctrl._hot.step_general(q, np.zeros(robot.n), u6, damping=1e-6)
+    mink, configuration, _task, limits = b.mink_setup(robot)
+    task = mink.FrameTask("ee", "site", position_cost=1.0, orientation_cost=1.0, gain=b.GAIN * b.DT)
+    configuration.update(q)
+    task.set_target(
+        mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target_r), target_x)
+    )
+    theirs = mink.solve_ik(configuration, [task], b.DT, "daqp", damping=1e-12, limits=limits)
+    for v in (ours.v, theirs):
+        assert np.linalg.norm(J6 @ v - u6) <= 1e-2 * np.linalg.norm(u6)
