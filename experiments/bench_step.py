@@ -247,8 +247,9 @@ def general_form_cases(robot: DHChain, states: States, rng: np.random.Generator)
         block = general_block(hot.step_general, pose, {})
         cases.append(Case("qp daqp pose task (6 rows), compiled", arm, block))
         try:
-            peer = mink_pose_block(robot, states, rotations)
-            cases.append(Case("mink FrameTask pose daqp", arm, peer))
+            info: dict[str, Any] = {}
+            peer = mink_pose_block(robot, states, rotations, info)
+            cases.append(Case("mink FrameTask pose daqp", arm, peer, info))
         except MissingDependencyError:
             pass
     return cases
@@ -272,10 +273,16 @@ def pose_targets(
     return rotations, U6
 
 
-def mink_pose_block(robot: DHChain, states: States, rotations: list[np.ndarray]) -> Block:
+def mink_pose_block(
+    robot: DHChain, states: States, rotations: list[np.ndarray], info: dict[str, Any]
+) -> Block:
     """mink's step on the pose task: ``FrameTask`` with position and orientation cost 1, the
-    targets of :func:`pose_targets`, the limits of :func:`mink_setup`."""
+    targets of :func:`pose_targets`, the limits of :func:`mink_setup`. A step whose QP daqp
+    does not solve (mink raises ``NoSolutionFound``) is timed all the same and counted in
+    ``info["failed_steps"]``."""
     mink, configuration, _task, limits = mink_setup(robot)
+    failed = mink.exceptions.NoSolutionFound
+    info["failed_steps"] = 0
     task = mink.FrameTask("ee", "site", position_cost=1.0, orientation_cost=1.0, gain=GAIN * DT)
     Q, _V, _U = states.rows()
     targets = [
@@ -290,9 +297,12 @@ def mink_pose_block(robot: DHChain, states: States, rotations: list[np.ndarray])
         for i in range(start, stop):
             q, target = Q[i], targets[i]
             t0 = pc()
-            update(q)
-            set_target(target)
-            solve(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
+            try:
+                update(q)
+                set_target(target)
+                solve(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
+            except failed:
+                info["failed_steps"] += 1
             out[pos] = pc() - t0
             pos += 1
 
