@@ -5,8 +5,8 @@ kinematics (pivoted Gram–Schmidt ∇w, error ~ε·cond(J) instead of the trace
 so values differ by rounding amplified by the QP's conditioning: with λ ≥ 1e-3 m and
 ‖J‖ ≤ 1 m, cond(P) ≤ 1e6 and |v| ≤ ~10 rad/s, i.e. ≲ 1e6 · 1e-16 · 10 = 1e-9 rad/s for the
 direct solvers (daqp, closed form); 1e-6 rad/s is DESIGN §4's accuracy for the iterative ones
-(proxqp, osqp). The joint box uses the numpy version's operations in the same order: equal to
-within one rounding of its inputs (4 ε relative).
+(proxqp, osqp). The joint box is one source (qpik.compiled.box) run compiled on scalars and
+by qpik.bounds on numpy vectors: equal bit for bit.
 """
 
 from __future__ import annotations
@@ -31,7 +31,6 @@ pytestmark = pytest.mark.skipif(
 )
 
 DIRECT_TOL = 1e-9  # [rad/s] daqp and the closed form (module doc)
-JERK_TOL = 1e-13  # relative: 10× the stopping tolerance of the jerk bound's iteration
 ITERATIVE_TOL = 1e-6  # [rad/s] proxqp, osqp (DESIGN §4)
 FAST = [s for s in hotpath.FAST_SOLVERS if s in qpik.available_solvers()]
 
@@ -66,13 +65,9 @@ def _states(robot, rng, count):  # type: ignore[no-untyped-def]
 
 
 def _assert_same_box(a, b) -> None:  # type: ignore[no-untyped-def]
-    scale = float((np.maximum(np.abs(b.lo), np.abs(b.hi)) + 1.0).max())
-    # 4 ε: one rounding of the inputs; JERK_TOL: the jerk-aware position bound comes from an
-    # Illinois iteration stopped at 1e-14·max(1, |v|), per joint in the kernel and for all
-    # joints together in numpy (measured: ≤ 6e-15 rad/s over 60,000 random near-limit states)
-    tol = 4 * np.finfo(float).eps * scale + JERK_TOL * scale
-    np.testing.assert_allclose(a.lo, b.lo, rtol=0, atol=tol)
-    np.testing.assert_allclose(a.hi, b.hi, rtol=0, atol=tol)
+    """One source run two ways (compiled per joint, numpy on vectors): bit for bit."""
+    np.testing.assert_array_equal(a.lo, b.lo)
+    np.testing.assert_array_equal(a.hi, b.hi)
     np.testing.assert_array_equal(a.lo_source, b.lo_source)
     np.testing.assert_array_equal(a.hi_source, b.hi_source)
     np.testing.assert_array_equal(a.jerk_relaxed, b.jerk_relaxed)
