@@ -3,7 +3,8 @@ r"""Whether a controller gets the compiled hot path, and which one.
 :class:`~qpik.controller.QPController` and :class:`~qpik.controller.DLSController` ask
 :func:`qp_hot_path` / :func:`dls_hot_path` for the compiled step of their configuration when the
 kernels are available (the ``qpik[fast]`` extra): a :class:`~qpik.robots.DHChain`, and for the
-QP the weighted priority and a solver fast path (``daqp``, ``proxqp``, ``osqp``). Everything
+QP a solver fast path (``daqp``, ``proxqp``, ``osqp``; the strict priority: ``daqp``, through
+``step_general`` only). Everything
 else goes through the general (numpy) path, which is also what runs without numba. The two run
 the same formulas (:mod:`qpik.compiled`: the box, the QP, the progress ratio and the status are
 each written once), the hot path only removes overhead; the tests compare them over random
@@ -80,8 +81,10 @@ def qp_hot_path(controller: Any) -> QPHotPath | None:
     """The hot path for ``controller`` (a QPController) if its configuration is the common one
     (module doc), else ``None``."""
     cfg = controller.config
-    if not _usable(controller) or cfg.priority != "weighted" or not cfg.fast_path:
+    if not _usable(controller) or not cfg.fast_path:
         return None
+    if cfg.priority == "strict" and not isinstance(controller.solver, DaqpSolver):
+        return None  # the strict form is compiled with daqp only
     general = controller.solver
     n = controller.n
     make: Callable[[QPHotPath], Any]

@@ -179,7 +179,7 @@ def test_inputs_the_kernels_do_not_take_go_through_the_general_path(monkeypatch)
 @pytest.mark.parametrize(
     "cfg",
     [
-        {"priority": "strict"},
+        {"priority": "strict", "solver": "osqp"},
         {"fast_path": False},
         {"solver": "quadprog"},
     ],
@@ -188,6 +188,14 @@ def test_other_configurations_have_no_hot_path(cfg: dict) -> None:
     if cfg.get("solver", "daqp") not in qpik.available_solvers():
         pytest.skip("solver not installed")
     assert QPController(qpik.robots.paper_arm(), ControllerConfig(**cfg))._hot is None
+
+
+def test_the_strict_form_is_only_in_step_general() -> None:
+    """``step`` (the weighted form's fused step) declines a strict controller's step."""
+    ctrl = QPController(qpik.robots.paper_arm(), ControllerConfig(priority="strict"))
+    q, v0, u = np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01])
+    assert ctrl._hot is not None and ctrl._hot.step(q, v0, u, None, None, None, None) is None
+    assert not isinstance(ctrl.step(q, v0, u), hotpath.HotStepResult)
 
 
 def test_rows_weights_and_task_scaling_in_step_take_the_general_path() -> None:
@@ -475,3 +483,31 @@ def test_general_forms_reject_what_the_general_path_must_judge() -> None:
     assert hot.step_general(q, v0, np.zeros(4)) is None  # neither a position nor a pose task
     assert hot.step_general(q, v0, u, u_scalable=np.full(3, np.nan)) is None
     assert isinstance(hot.step_general(q, v0, u, u_scalable=np.zeros(3)), hotpath.HotStepResult)
+
+
+@pytest.mark.parametrize("arm", ["paper_arm", "panda"])
+def test_strict_form_equals_the_general_path(arm: str, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The two-stage strict cascade (task, then ‖v − z‖² at the task's velocity) through
+    ``step_general`` against the general path's, plain, with user rows and with ``W``: the same
+    QPs solved by daqp, so to 1e-9 rad/s."""
+    robot = BUILTIN[arm]()
+    n = robot.n
+    cfg = ControllerConfig(nullspace_gain=50.0, priority="strict")
+    hot, general = _pair(QPController, robot, cfg, monkeypatch)
+    if hot._hot.backend != "daqp-direct":
+        pytest.skip("no direct daqp binding for this daqp release")
+    rng = np.random.default_rng(23)
+    compared = 0
+    for k, (q, v_prev, u, a_prev) in enumerate(_states(robot, rng, 36)):
+        G = rng.normal(size=(2, n))
+        kwargs = [{}, {"G": G, "h": np.abs(G) @ np.full(n, 0.02)}, {"W": np.diag([1.0, 2.0, 0.5])}]
+        kw = kwargs[k % 3]
+        r_hot = hot._hot.step_general(q, v_prev, u, a_prev=a_prev, **kw)
+        r_gen = general.step(q, v_prev, u, a_prev=a_prev, **kw)
+        if r_gen.status is StepStatus.FALLBACK:
+            continue
+        assert isinstance(r_hot, hotpath.HotStepResult)
+        compared += 1
+        np.testing.assert_allclose(r_hot.v, r_gen.v, rtol=0, atol=DIRECT_TOL)
+        assert r_hot.status is r_gen.status
+    assert compared >= 24

@@ -79,6 +79,8 @@ class GeneralStep:
         self.n = n
         self.eps = max(float(cfg.strict_regularization), 1e-7)
         self.scale_weight = float(cfg.scale_weight)
+        self.strict = cfg.priority == "strict"
+        self.regularization = float(cfg.strict_regularization)
         self._solvers = {
             key: make_solver(cfg.solver, cfg.solver_options, fast=True) for key in ("v", "s")
         }
@@ -97,9 +99,9 @@ class GeneralStep:
     def reset(self) -> None:
         for solver in self._solvers.values():
             solver.reset()
-        for _gws, first, scaled, _views in self._spaces.values():
-            first.reset()
-            scaled.reset()
+        for _gws, *solvers, _views in self._spaces.values():
+            for solver in solvers:
+                solver.reset()
 
     def _space(self, m: int, p: int) -> tuple[Any, ...]:
         """The fused kernel's buffer and daqp workspaces for ``m`` task rows, ``p`` user rows."""
@@ -108,11 +110,15 @@ class GeneralStep:
             n = self.n
             gws = np.zeros(general_size.py_func(n, m, p))
             gws[:7] = n, m, p, 0.0, 0.0, self.eps, self.scale_weight
-            *_, qp1, qp2 = general_views.py_func(gws)
+            gws[8], gws[9] = (1.0 if self.strict else 0.0), self.regularization
+            views = general_views.py_func(gws)
+            qp1, qp2, qp3 = views[6], views[7], views[8]
             solvers = []
             for P, c, A, lo, hi, x, lam in (qp1, qp2):
                 solvers.append(DaqpDirect(self._settings, P, c, lo, hi, x, lam, A if p else None))
-            space = self._spaces[(m, p)] = (gws, solvers[0], solvers[1], general_views.py_func(gws))
+            P, c, A, lo, hi, x, lam = qp3
+            solvers.append(DaqpDirect(self._settings, P, c, lo, hi, x, lam, A))
+            space = self._spaces[(m, p)] = (gws, *solvers, views)
         return space
 
     def _fused_step(self, q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m):  # type: ignore[no-untyped-def]
@@ -120,7 +126,7 @@ class GeneralStep:
         t0 = time.perf_counter()
         hot = self.hot
         p = 0 if Gm is None else Gm.shape[0]
-        gws, first, scaled, views = self._space(m, p)
+        gws, first, scaled, second, views = self._space(m, p)
         u_sv, W, G, h, *_ = views
         gws[3] = 0.0 if Wm is _NO_W else 1.0
         if Wm is not _NO_W:
@@ -136,12 +142,13 @@ class GeneralStep:
             code = self._fused(
                 q, v_prev, u, EMPTY if z is None else z, EMPTY if a_prev is None else a_prev,
                 float(lam), float(k), hot.ws, out, gws, first.handles, scaled.handles,
+                second.handles,
             )  # fmt: skip
         except TypeError:  # an argument the compiled signature does not take
             return None
         if code < 0:
             if code <= SOLVER_FAILED:
-                (first if code == SOLVER_FAILED else scaled).reset()
+                (first, scaled, second)[min(SOLVER_FAILED - code, 2)].reset()
             return None
         res = object.__new__(HotStepResult)
         d = res.__dict__
@@ -233,6 +240,8 @@ class GeneralStep:
             hm = None if Gm is None else _vector(h, Gm.shape[0])
             if hm is None:
                 return None
+        if self.strict and (self._fused is None or u_s is not None):
+            return None  # the strict form is compiled with daqp's C routines, without scaling
         if self._fused is not None:
             return self._fused_step(q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m)
         if not _finite(u, u_s, Gm, hm):

@@ -32,7 +32,7 @@ from .step_kernels import BAD_INPUT, OK, state, workspace_views
 
 #: daqp's "no bound" [same unit as the row]
 DAQP_INF = 1e30
-HEADER = 8  # [n, m, p, has_W, has_u_s, ε, scale_weight, s]
+HEADER = 10  # [n, m, p, has_W, has_u_s, ε, scale_weight, s, strict, strict regularisation]
 
 
 @jit()
@@ -42,7 +42,9 @@ def general_size(n, m, p):
     task = m + m * m + p * n + p + m * n + m
     qp1 = n * n + n + p * n + 2 * (n + p) + n + (n + p)
     qp2 = n1 * n1 + n1 + p * n1 + 2 * (n1 + p) + n1 + (n1 + p)
-    return HEADER + task + qp1 + qp2
+    r = m + p  # the strict form's stage 2: rows J (two-sided), then G
+    qp3 = n * n + n + r * n + 2 * (n + r) + n + (n + r)
+    return HEADER + task + qp1 + qp2 + qp3 + n
 
 
 @jit()
@@ -80,7 +82,23 @@ def general_views(gws):
         lam = gws[o : o + nv + p]
         o += nv + p
         qps.append((P, c, A, lo, hi, x, lam))
-    return u_s, W, G, h, J, u_all, qps[0], qps[1]
+    r = m + p
+    P3 = gws[o : o + n * n].reshape((n, n))
+    o += n * n
+    c3 = gws[o : o + n]
+    o += n
+    A3 = gws[o : o + r * n].reshape((r, n))
+    o += r * n
+    lo3 = gws[o : o + n + r]
+    o += n + r
+    hi3 = gws[o : o + n + r]
+    o += n + r
+    x3 = gws[o : o + n]
+    o += n
+    lam3 = gws[o : o + n + r]
+    o += n + r
+    zeros = gws[o : o + n]
+    return u_s, W, G, h, J, u_all, qps[0], qps[1], (P3, c3, A3, lo3, hi3, x3, lam3), zeros
 
 
 @jit()
@@ -100,7 +118,7 @@ def _daqp_solve(handles):  # type: ignore[no-untyped-def]
     return handles.view(np.int32)[2 * 8 + 8] >= 1
 
 
-def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2):  # type: ignore[no-untyped-def]
+def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2, h3):  # type: ignore[no-untyped-def]
     """The module doc's step; a status index, :data:`BAD_INPUT` or :data:`SOLVER_FAILED`
     (``1`` or ``2`` subtracted further: ``-2`` the first QP, ``-3`` the scaled one). The scale
     ``s`` is written to ``gws[7]``."""
@@ -108,7 +126,8 @@ def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2):
     use_w, use_s, eps, weight = gws[3] != 0.0, gws[4] != 0.0, gws[5], gws[6]
     if not 0.0 <= damping < np.inf or u.shape[0] != m:
         return BAD_INPUT
-    u_s, W, G, h, J, u_all, qp1, qp2 = general_views(gws)
+    u_s, W, G, h, J, u_all, qp1, qp2, qp3, zeros = general_views(gws)
+    strict = gws[8] != 0.0
     if not (_finite(u) and _finite(u_s) and _finite(h)):
         return BAD_INPUT
     for a in range(m):
@@ -134,7 +153,10 @@ def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2):
     active, scal = out[6 * n + 3 : 7 * n + 3], out[7 * n + 3 : 7 * n + 6]
     scal[1] = progress_ratio_kernel(J, u_all, q, lim[0], lim[1], lim[5])
     P1, c1, A1, lo1, hi1, x1, _l1 = qp1
-    scal[2] = weighted_qp_kernel(J, u_all, zz, damping, Wk, u_s[:0], 0.0, P1, c1)
+    if strict:  # stage 1: the task alone, ½‖Jv − u‖²_W + ½ε²‖v‖² (qpik.qp.strict_stage1_qp)
+        scal[2] = weighted_qp_kernel(J, u_all, zeros, gws[9], Wk, u_s[:0], 0.0, P1, c1)
+    else:
+        scal[2] = weighted_qp_kernel(J, u_all, zz, damping, Wk, u_s[:0], 0.0, P1, c1)
     for i in range(n):
         lo1[i], hi1[i] = lo[i], hi[i]
     for r in range(p):
@@ -145,10 +167,34 @@ def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2):
         return SOLVER_FAILED
     x = x1
     s = 1.0
+    if strict:  # stage 2: min ½‖v − z‖² keeping |J v − J v1| ≤ δ (qpik.qp.strict_stage2_qp)
+        P3, c3, A3, lo3, hi3, x3, _l3 = qp3
+        nu = 0.0
+        for a in range(m):
+            nu += u_all[a] * u_all[a]
+        tol = 1e-9 + 1e-9 * np.sqrt(nu)
+        for i in range(n):
+            for j in range(n):
+                P3[i, j] = 1.0 if i == j else 0.0
+            c3[i] = -zz[i]
+            lo3[i], hi3[i] = lo[i], hi[i]
+        for a in range(m):
+            jv = 0.0
+            for j in range(n):
+                A3[a, j] = J[a, j]
+                jv += J[a, j] * x1[j]
+            lo3[n + a], hi3[n + a] = jv - tol, jv + tol
+        for r in range(p):
+            for j in range(n):
+                A3[m + r, j] = G[r, j]
+            lo3[n + m + r], hi3[n + m + r] = -DAQP_INF, h[r]
+        if not _daqp_solve(h3):
+            return SOLVER_FAILED - 2
+        x = x3
     bound = False
     for i in range(n):
         bound = bound or x1[i] <= lo[i] + ACTIVE_TOL or x1[i] >= hi[i] - ACTIVE_TOL
-    if use_s and bound:
+    if use_s and bound and not strict:
         P2, c2, A2, lo2, hi2, x2, _l2 = qp2
         weighted_qp_kernel(J, u, zz, eps, Wk, u_s, weight, P2, c2)
         for i in range(n):
@@ -173,7 +219,7 @@ def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2):
 _A = "float64[::1]"
 GENERAL_SIG = (
     f"int64({_A}, {_A}, {_A}, {_A}, {_A}, float64, float64, {_A}, {_A}, {_A}, "
-    "int64[::1], int64[::1])"
+    "int64[::1], int64[::1], int64[::1])"
 )
 
 

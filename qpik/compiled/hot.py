@@ -143,6 +143,8 @@ class QPHotPath(_HotBase):
         self._handles = self.solver.handles if self._direct else None
         self._fused = daqp_direct.qp_daqp_kernel
         self._general: Any = None
+        #: the strict priority: only :meth:`step_general` answers (the two-stage cascade)
+        self.strict = controller.config.priority == "strict"
 
     @property
     def backend(self) -> str:
@@ -201,7 +203,7 @@ class QPHotPath(_HotBase):
         """
         t0 = time.perf_counter()
         ctrl = self.controller
-        if ctrl.solver is not self.general_solver or ctrl.limits is not self.limits:
+        if self.strict or ctrl.solver is not self.general_solver or ctrl.limits is not self.limits:
             return None
         out = np.empty(self.out_size)
         n = self.n
