@@ -200,6 +200,141 @@ def qpik_cases(robot: DHChain, states: States) -> list[Case]:
     return cases
 
 
+FEED_FORWARD = np.array([0.05, 0.0, 0.02])  # u_s of the task-scaling case [m/s]
+USER_ROWS = 4  # rows G v <= h of the user-rows case
+POSE_TURN = 0.02  # orientation offset of the pose targets, per axis [rad]
+POSTURE_GAIN = 1.0  # K_p of the posture level z = K_p (q_ref − q) [1/s]
+
+
+def general_block(step: Callable[..., Any], states: States, kwargs: dict[str, Any]) -> Block:
+    """Time ``step(q, v_prev, u, **kwargs)`` over the states."""
+    Q, V, U = states.rows()
+    pc = time.perf_counter
+
+    def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            q, v, u = Q[i], V[i], U[i]
+            t0 = pc()
+            step(q, v, u, **kwargs)
+            out[pos] = pc() - t0
+            pos += 1
+
+    return run
+
+
+def posture_block(step: Callable[..., Any], states: States, Z: np.ndarray) -> Block:
+    """Time ``step(q, v_prev, u, z)`` with the per-state secondary velocity ``Z[i]``."""
+    Q, V, U = states.rows()
+    zs = list(np.ascontiguousarray(Z))
+    pc = time.perf_counter
+
+    def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            q, v, u, z = Q[i], V[i], U[i], zs[i]
+            t0 = pc()
+            step(q, v, u, z)
+            out[pos] = pc() - t0
+            pos += 1
+
+    return run
+
+
+def general_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -> list[Case]:
+    """Task scaling (the cold start's step) and 4 user rows, each on the general path
+    (``QPController.step``) and compiled (``step_general`` of the hot path); on the Panda the
+    6-row pose task (compiled, :func:`pose_targets`), mink's ``FrameTask`` on the same targets,
+    and the strict two levels pose > posture (the controller's strict priority with the posture
+    velocity ``z = K_p (q_ref − q)`` as its second level, compiled)."""
+    ctrl = QPController(robot, _config("daqp"))
+    hot = ctrl._hot
+    if hot is None:
+        return []
+    arm, n = robot.name, robot.n
+    cases = []
+    if robot.name == "paper_arm":
+        scaled = {"u_scalable": FEED_FORWARD, "damping": DAMPING, "nullspace_gain": 10.0}
+        G = rng.normal(size=(USER_ROWS, n))
+        rows = {"G": G, "h": np.abs(G) @ (0.3 * robot.limits.v_max)}
+        general = QPController(robot, _config("daqp"))
+        for label, kw in (("task scaling", scaled), (f"{USER_ROWS} user rows", rows)):
+            slow = general_block(general.step, states, kw)
+            cases.append(Case(f"qp daqp {label}, general path", arm, slow))
+            fast = general_block(hot.step_general, states, kw)
+            cases.append(Case(f"qp daqp {label}, compiled", arm, fast))
+    else:
+        rotations, U6 = pose_targets(robot, states, rng)
+        pose = States(states.Q, states.V, U6, states.X, 0.0)
+        block = general_block(hot.step_general, pose, {})
+        cases.append(Case("qp daqp pose task (6 rows), compiled", arm, block))
+        strict = QPController(robot, _config("daqp").model_copy(update={"priority": "strict"}))
+        if strict._hot is not None:
+            posture = POSTURE_GAIN * (home(robot) - states.Q)  # z = K_p (q_ref − q) [rad/s]
+            block = posture_block(strict._hot.step_general, pose, posture)
+            cases.append(Case("qp daqp pose > posture, strict, compiled", arm, block))
+        try:
+            info: dict[str, Any] = {}
+            peer = mink_pose_block(robot, states, rotations, info)
+            cases.append(Case("mink FrameTask pose daqp", arm, peer, info))
+        except MissingDependencyError:
+            pass
+    return cases
+
+
+def pose_targets(
+    robot: DHChain, states: States, rng: np.random.Generator
+) -> tuple[list[np.ndarray], np.ndarray]:
+    """Pose targets of the pose-task cases: the state's position target and the tool's current
+    orientation turned by a seeded rotation (rotation vector ~ :data:`POSE_TURN` rad per axis);
+    and ``u = K [x* − x; rotvec(R* Rᵀ)]`` (S, 6) [m/s, rad/s], the pose error of
+    docs/design.md §10."""
+    from scipy.spatial.transform import Rotation
+
+    rotations, U6 = [], np.empty((states.Q.shape[0], 6))
+    for i, q in enumerate(states.Q):
+        T = robot.transform(q)
+        target = T[:3, :3] @ Rotation.from_rotvec(rng.normal(size=3) * POSE_TURN).as_matrix()
+        rotations.append(target)
+        turn = Rotation.from_matrix(target @ T[:3, :3].T).as_rotvec()
+        U6[i] = GAIN * np.concatenate([states.X[i] - T[:3, 3], turn])
+    return rotations, U6
+
+
+def mink_pose_block(
+    robot: DHChain, states: States, rotations: list[np.ndarray], info: dict[str, Any]
+) -> Block:
+    """mink's step on the pose task: ``FrameTask`` with position and orientation cost 1, the
+    targets of :func:`pose_targets`, the limits of :func:`mink_setup`. A step whose QP daqp
+    does not solve (mink raises ``NoSolutionFound``) is timed all the same and counted in
+    ``info["failed_steps"]``."""
+    mink, configuration, _task, limits = mink_setup(robot)
+    failed = mink.exceptions.NoSolutionFound
+    info["failed_steps"] = 0
+    task = mink.FrameTask("ee", "site", position_cost=1.0, orientation_cost=1.0, gain=GAIN * DT)
+    Q, _V, _U = states.rows()
+    targets = [
+        mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(r), x)
+        for r, x in zip(rotations, states.X, strict=True)
+    ]
+    solve, update, set_target = mink.solve_ik, configuration.update, task.set_target
+    tasks = [task]
+    pc = time.perf_counter
+
+    def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            q, target = Q[i], targets[i]
+            t0 = pc()
+            try:
+                update(q)
+                set_target(target)
+                solve(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
+            except failed:
+                info["failed_steps"] += 1
+            out[pos] = pc() - t0
+            pos += 1
+
+    return run
+
+
 # ---------------------------------------------------------------------------- mink
 def target_rotations(robot: DHChain, states: States) -> list[np.ndarray]:
     """The end effector's own orientation at each state: the peers' ``FrameTask`` error is the
@@ -479,17 +614,18 @@ def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, fl
     ``step``: the real ``QPController.step``.
     """
     from qpik import _kernels
+    from qpik.compiled import daqp_direct, step_kernels
 
     ctrl = QPController(robot, _config("daqp"))
     hot = ctrl._hot
     if hot is None or hot.backend != "daqp-direct":
         return {}
     Q, V, U = states.rows()
-    E = hotpath._EMPTY
+    E = step_kernels.EMPTY
     out = np.empty(hot.out_size)
     kin = _kernels.CompiledKinematics(robot)
     lam, k, ws, handles = DAMPING, NULLSPACE_GAIN, hot.ws, hot._handles
-    build, fused = hotpath.qp_build_kernel, hotpath.qp_daqp_kernel
+    build, fused = step_kernels.qp_build_kernel, daqp_direct.qp_daqp_kernel
     solve_time = handles.view(np.float64)[8 + 6 :]  # DAQPResult.solve_time [s]
     m = min(calls, len(Q))
     parts: dict[str, Callable[[int], Any]] = {
@@ -577,16 +713,17 @@ def tables(result: dict[str, Any]) -> str:
     """The markdown report: per-step latency (µs, ratio to ``dls``), procedures, batch."""
     lines = [
         "Per-step latency [µs] (median, p99, p99.9 over the timed steps; × dls = median / the "
-        "closed-form step's median, same arm, same run)",
+        "closed-form step's median, × qp = median / the plain daqp QP step's median, same arm, "
+        "same run)",
         "",
-        "| arm | case | median | p99 | p99.9 | × dls | p99 / median | steps |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| arm | case | median | p99 | p99.9 | × dls | × qp | p99 / median | steps |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for key, s in result["steps"].items():
         arm, case = key.split("/", 1)
         lines.append(
             f"| {arm} | {case} | {_fmt(s['median_us'])} | {_fmt(s['p99_us'])} | "
-            f"{_fmt(s['p999_us'])} | {_fmt(s['ratio_to_dls'])} | "
+            f"{_fmt(s['p999_us'])} | {_fmt(s['ratio_to_dls'])} | {_fmt(s['ratio_to_qp'])} | "
             f"{_fmt(s['p99_us'] / s['median_us'])} | {s['n']} |"
         )
     lines += [
@@ -611,6 +748,22 @@ def tables(result: dict[str, Any]) -> str:
                 f"| {arm} | batched closed form, N = {BATCH_N:,}, {label} | "
                 f"{_fmt(b['per_arm_us'])} | – | µs/arm | {b['calls']} | |"
             )
+    labels = {
+        "step": "`QPController.step`, whole",
+        "python_call": "Python: `step` → hot step → kernel call, `np.empty`, result object",
+        "build": "kernel: dispatch + checks + FK/J/∇w + box + QP assembly + ratio",
+        "kinematics": "of which FK + J + ∇w (`CompiledKinematics.update`, with its dispatch)",
+        "daqp_update_and_solve": "kernel: daqp `update_ldp` + `solve` + finish",
+        "daqp_c_solve": "of which daqp's own `solve_time` (its profiling timer)",
+    }
+    arms = [a for a, p in result["procedures"].items() if p.get("profile")]
+    if arms:
+        title = "Where the plain daqp QP step's time goes [µs, medians, parts timed alone]"
+        lines += ["", title, ""]
+        lines += ["| part | " + " | ".join(arms) + " |", "| --- |" + " ---: |" * len(arms)]
+        for key, label in labels.items():
+            row = [_fmt(result["procedures"][a]["profile"][key]) for a in arms]
+            lines.append(f"| {label} | " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -658,7 +811,7 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
         robot = BUILTIN[name]()
         n_states = max(steps, 2 * block) if quick else max(steps, HOLD * 4)
         states = closed_loop_states(robot, min(n_states, 20_000), rng)
-        arm_cases = qpik_cases(robot, states)
+        arm_cases = qpik_cases(robot, states) + general_form_cases(robot, states, rng)
         peers, notes = peer_cases(robot, states)
         result["notes"] += notes
         cases += arm_cases + peers
@@ -674,13 +827,17 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
     for key, s in result["steps"].items():
         ref = result["steps"].get(f"{key.split('/', 1)[0]}/dls")
         s["ratio_to_dls"] = s["median_us"] / ref["median_us"] if ref else None
+        qp = result["steps"].get(f"{key.split('/', 1)[0]}/qp daqp fast")
+        s["ratio_to_qp"] = s["median_us"] / qp["median_us"] if qp else None
     result["procedures"] = {}
+    calls = 500 if quick else 5000  # profiled steps per arm
     for name in ARMS:
         robot = BUILTIN[name]()
         result["procedures"][name] = {
             "static": time_static(robot, 5 if quick else 200),
             "motion": time_motion(robot, 1 if quick else 3),
             "batch": time_batch(robot, 3 if quick else 30, rng),
+            "profile": profile_hot_step(robot, closed_loop_states(robot, calls, rng), calls),
         }
     result["machine"]["load_average_end"] = (
         list(os.getloadavg()) if hasattr(os, "getloadavg") else None

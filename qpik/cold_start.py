@@ -1,4 +1,4 @@
-r"""Cold start: from an arbitrary pose ``q_home`` to the trajectory's start (DESIGN.md §6).
+r"""Cold start: from an arbitrary pose ``q_home`` to the trajectory's start (docs/design.md §6).
 
 Two modes.
 

@@ -1,4 +1,4 @@
-"""Cold start: the paper's static procedure and the bounded motion (DESIGN.md §6).
+"""Cold start: the paper's static procedure and the bounded motion (docs/design.md §6).
 
 The motion requirements are checked on the default paper scenario (|q̇| <= 1 rad/s,
 |q̈| <= 10 rad/s², dt = 1 ms, motion mode) without and with sensor noise.

@@ -210,7 +210,9 @@ def test_fast_path_workspace_recovers_after_a_failure(
             assert res.status is StepStatus.FALLBACK and "corrupted" in res.message
         else:
             assert res.status is good.status, (k, res.status, res.message)
-            if k > 20:  # rebuilt from scratch; agrees to DESIGN §4's 1e-6 rad/s solver accuracy
+            if (
+                k > 20
+            ):  # rebuilt from scratch; agrees to docs/design.md §4's 1e-6 rad/s solver accuracy
                 worst = max(worst, float(np.max(np.abs(res.v - good.v))))
         v = good.v
         q = q + v * DT

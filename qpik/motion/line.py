@@ -1,4 +1,4 @@
-r"""The straight-line path of a cold start and its path-velocity timing (DESIGN.md §6, §11).
+r"""The straight-line path of a cold start and its path-velocity timing (docs/design.md §6, §11).
 
 * Path: the straight segment ``x(q_home) → x_start`` with a *path-velocity profile*
   (:func:`plan_transition`, :class:`LinePath`). The joint path ``q(s)`` comes from a

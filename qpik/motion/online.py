@@ -1,4 +1,4 @@
-r"""The bounded cold start and the handover as an online controller (DESIGN.md §6, §12).
+r"""The bounded cold start and the handover as an online controller (docs/design.md §6, §12).
 
 :class:`ColdStart` is called once per control cycle from the user's own loop, with the current
 state, like a trajectory generator's ``update()``: it owns no plant, no loop and no log. Each

@@ -1,4 +1,4 @@
-r"""What the online motion controller needs of a task and of a plan (DESIGN.md §11, §12).
+r"""What the online motion controller needs of a task and of a plan (docs/design.md §11, §12).
 
 Two small interfaces keep :class:`~qpik.motion.online.ColdStart` independent of the task kind
 and of the timing method:
@@ -17,7 +17,7 @@ and of the timing method:
   scalable ``u_s``, both (3,)).
 
 A pose task plugs into the same seam with ``measure(q) = (p, R)`` (a (4, 4) transform),
-``error = [p* − p; rotvec(R* Rᵀ)]`` (DESIGN.md §10), a planner moving ``p`` on the line and
+``error = [p* − p; rotvec(R* Rᵀ)]`` (docs/design.md §10), a planner moving ``p`` on the line and
 ``R`` by slerp on one time law, and a ``solve`` that passes the 6-vector commands to a pose task
 of the QP. The QP's ``step`` takes position commands only (``u`` of shape (3,)), so only the
 position reference is provided here.
