@@ -170,13 +170,16 @@ class QPController(ControllerBase):
             hot is not None
             and (self.config.damping if damping is None else damping) > 0.0
             and tasks is None
-            and G is None
-            and h is None
-            and u_scalable is None
-            and W is None
             and not limits
         ):
-            res = hot.step(q, v_prev, u, z, a_prev, damping, nullspace_gain)
+            # the compiled step (qpik.compiled); None where the general path must decide
+            if G is None and h is None and u_scalable is None and W is None:
+                res = hot.step(q, v_prev, u, z, a_prev, damping, nullspace_gain)
+            else:
+                res = hot.step_general(
+                    q, v_prev, u, z, a_prev=a_prev, G=G, h=h, W=W, u_scalable=u_scalable,
+                    damping=damping, nullspace_gain=nullspace_gain,
+                )  # fmt: skip
             if res is not None:
                 return res
         if tasks is not None:

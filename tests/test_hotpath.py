@@ -198,16 +198,20 @@ def test_the_strict_form_is_only_in_step_general() -> None:
     assert not isinstance(ctrl.step(q, v0, u), hotpath.HotStepResult)
 
 
-def test_rows_weights_and_task_scaling_in_step_take_the_general_path() -> None:
+def test_rows_weights_and_task_scaling_in_step_take_the_compiled_path(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """``step`` sends user rows, a weight and task scaling to ``step_general``: the same command
+    as the general path (daqp solves the same QP: 1e-9 rad/s)."""
     robot = qpik.robots.paper_arm()
-    ctrl = QPController(robot, ControllerConfig())
+    ctrl, general = _pair(QPController, robot, ControllerConfig(), monkeypatch)
     q, v0, u = np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01])
     for kwargs in [
         {"G": np.ones((1, 5)), "h": np.ones(1)},
         {"W": np.eye(3)},
         {"u_scalable": np.array([0.01, 0.0, 0.0])},
     ]:
-        assert not isinstance(ctrl.step(q, v0, u, **kwargs), hotpath.HotStepResult)
+        res = ctrl.step(q, v0, u, **kwargs)
+        assert isinstance(res, hotpath.HotStepResult)
+        np.testing.assert_allclose(res.v, general.step(q, v0, u, **kwargs).v, atol=DIRECT_TOL)
     assert isinstance(ctrl.step(q, v0, u), hotpath.HotStepResult)
 
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..solvers import DaqpSolver, OsqpSolver, ProxqpSolver
+from ..solvers import DaqpSolver, OsqpSolver, ProxqpSolver, polish
 
 
 class DaqpModel:
@@ -46,6 +46,7 @@ class Proxqp:
 
     def __init__(self, general: ProxqpSolver, n: int) -> None:
         self._proxqp = general._proxqp
+        self._general = general
         self.options = dict(general.options)
         self.n = n
         self._qp: Any = None
@@ -57,16 +58,17 @@ class Proxqp:
     def solve(self, P: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Any:
         if self._qp is None:
             qp = self._proxqp.dense.QP(self.n, 0, 0, True)
-            qp.settings.eps_abs = self.options.get("eps_abs", 1e-14)
-            qp.settings.eps_rel = self.options.get("eps_rel", 0.0)
-            qp.settings.verbose = False
-            qp.settings.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            self._general.configure(qp.settings)
             qp.init(P, c, None, None, None, None, None, lo, hi)
             self._qp = qp
         else:
             self._qp.update(H=P, g=c, l_box=lo, u_box=hi)
         self._qp.solve()
         results = self._qp.results
+        # polished onto its exact active set, as the general path's answers (qpik.solvers)
+        pol = polish((P, c, lo, hi), results.x, y_box=results.z)
+        if pol.success:
+            return pol.x
         return results.x if results.info.status == self._solved else None
 
 
@@ -103,6 +105,10 @@ class Osqp:
             self._solver.update_data_vec(q=c, l=lo, u=hi)
         self._solver.update_data_mat(P_x=self._px, P_i=None, A_x=None, A_i=None)
         self._solver.solve()
+        sol = self._solver.solution
+        pol = polish((P, c, lo, hi), sol.x, y_box=sol.y)  # as the general path (qpik.solvers)
+        if pol.success:
+            return pol.x
         info = self._solver.info
         status = str(info.status).lower()
         if "solved" not in status or "inaccurate" in status:
