@@ -36,7 +36,11 @@ def main() -> None:
     ellipse = Ellipse([0.070, 0.030, 0.060], [0.020, 0.010], [1, 0, 0], [0, 1, 0], period=5.0)
     x_start = ellipse.position(0.0)  # [m]
     x_home = data.site_xpos[ee].copy()
-    controller = qpik.QPController(arm, qpik.ControllerConfig(dt=DT, scale_weight=0.01))
+    # the servos lag the command by ~5 ms: the move is planned time-optimally at the limits,
+    # and a lower jerk limit (50 rad/s³, not the arm's 1000) keeps the lagging arm within 0.1 mm
+    # of the straight line (a user who wants a margin lowers the limits)
+    config = qpik.ControllerConfig(dt=DT, scale_weight=0.01, limits={"j_max": 50.0})
+    controller = qpik.QPController(arm, config)
     motion = ColdStart(controller, x_start, trajectory=ellipse, gain=50.0)
 
     q_cmd, v, a = q_home.copy(), np.zeros(arm.n), np.zeros(arm.n)

@@ -1,15 +1,23 @@
-"""Planned duration of the straight-line cold start: time-optimal timing vs toppra vs today's.
+"""The straight-line cold start against toppra: planned durations, and the executed move.
 
 For each home pose the joint path ``q(s)`` of the line ``x(q_home) → x_start`` is the one the
-cold start plans (:func:`qpik.cold_start.plan_transition`: limit-aware IK continuation at 129
-points, cubic spline). On that same path, under the same joint limits, three planned durations:
+cold start plans (:func:`qpik.motion.line.line_joint_path`: limit-aware IK continuation at 129
+points, cubic spline). On that same path, under the same joint limits:
 
 * ``time_optimal`` — :func:`qpik.motion.timing.time_optimal` (full velocity and acceleration
-  limits; ``_jerk``: also the jerk limit, switching points smoothed);
+  limits; ``_jerk``: also the jerk limit, switching points smoothed), planned duration;
 * ``toppra`` — ``toppra.algorithm.TOPPRA`` with ``JointVelocityConstraint`` and
-  ``JointAccelerationConstraint`` on the same grid (1000 intervals), rest to rest;
-* ``plan_transition`` — the slowness-weighted minimum-jerk timing with the configured
-  ``speed_fraction`` (0.8), :attr:`~qpik.cold_start.TransitionPlan.duration`.
+  ``JointAccelerationConstraint`` on the same grid (1000 intervals), rest to rest: the
+  independent reference;
+* ``sync`` — the *executed* move: :class:`qpik.motion.ColdStart` (its default planner and
+  limits, ``dt`` = 1 ms, the QP with task scaling) driven from rest by a hand-written loop
+  ``q ← q + v dt`` with the model's ``x(q)`` as the measurement, no noise; the synchronisation
+  time is the first time after which ``‖x_start − x(q)‖ < 0.1 mm`` holds (checked over
+  :data:`HOLD` s of tracking after the handover). Also measured on that run: the largest
+  distance of ``x(q)`` from the segment up to the handover (line deviation), the samples over
+  the position, velocity, acceleration and jerk limits (finite differences of the commands from
+  rest, this script's own check: tolerance 1e-9 of the limit), the velocity change across the
+  handover over ``a_max dt``, and the median wall time of one ``step`` during the move.
 
 Cases: the paper arm's default move (``q_home`` = 0.5 rad on every joint to (70, 30, 60) mm)
 and 20 homes uniform in ``[−π/2, π/2]⁵`` (seed :data:`SEED`); the Panda from its "ready" pose
@@ -17,11 +25,11 @@ and 20 homes uniform in its joint range shrunk by 0.2 rad, to (0.45, 0.10, 0.45)
 line is infeasible within the position limits (the cold start then moves in joint space) are
 counted and left out of the ratios. Reported: the ratios to toppra (median and max), the
 largest planned joint velocity, acceleration and jerk over the limits on 20 001 samples of
-each plan (chain rule through ``q(s)``, jerk by finite differences of ``q̈``), and the median
-(and smallest) wall time of one plan. Planned durations only: the executed closed-loop
-duration is the controller's.
+each plan (chain rule through ``q(s)``, jerk by finite differences of ``q̈``), the median (and
+smallest) wall time of one plan, and the executed figures above.
 
-``python -m experiments.timing_vs_toppra --out DIR [--quick]`` (quick: 3 homes per arm).
+``python -m experiments.timing_vs_toppra --out DIR [--quick]`` (quick: the default move and one
+random home per arm, planned; the executed move on the paper arm's default move only).
 """
 
 from __future__ import annotations
@@ -33,16 +41,27 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from qpik.cold_start import plan_transition
+from qpik.config import ControllerConfig
+from qpik.controller import QPController
+from qpik.motion import ColdStart, MotionPhase
+from qpik.motion.line import line_joint_path
 from qpik.motion.timing import PathTiming, time_optimal
 from qpik.robots import DHChain, panda, paper_arm
-from qpik.sim.scenario import ColdStartConfig
+from qpik.trajectory import segment_distance
 
 from .common import exit_main, markdown_table, save_figure
 from .panda_limits import MC_MARGIN, READY, WORKSPACE_TRAJECTORY
 
 SEED = 12
-N_HOMES, N_HOMES_QUICK = 20, 3
+N_HOMES, N_HOMES_QUICK = 20, 1
+DT = 1e-3  # control period of the executed move [s]
+HOLD = 0.1  # tracking after the handover over which the synchronisation is checked [s]
+SYNC_TOLERANCE = 1e-4  # [m], the paper's ε
+LIMIT_RTOL = 1e-9  # a sample over its limit by more than this share of it counts [1]
+SCALE_WEIGHT = 0.01  # μ of the QP's task scaling during the move (the cold start's default)
+#: null-space gain k of the move [rad/s per m³/rad]: w is ~3e-4 m³ on the paper arm, ~0.05 m³
+#: on the Panda, so the same joint-speed share of ∇w needs a ~100x smaller gain there
+NULLSPACE_GAIN = {"paper_arm": 300.0, "panda": 1.0}
 GRID = 1000  # grid intervals of time_optimal and toppra
 REPEATS = 5  # plans per case for the median wall time
 DENSE = 20001  # samples of the independent limit check
@@ -107,20 +126,68 @@ def _ours(spline: CubicSpline, robot: DHChain, jerk: bool) -> tuple[PathTiming, 
     return plan, float(np.median(walls)), float(np.min(walls))
 
 
-def one_case(robot: DHChain, q_home: np.ndarray, x_start: np.ndarray) -> dict[str, Any]:
-    """Durations and wall times of one home (module doc)."""
-    speed_fraction = ColdStartConfig().speed_fraction
-    current = plan_transition(robot, q_home, x_start, speed_fraction=speed_fraction)
+def limit_violations(q: np.ndarray, v: np.ndarray, lim: Any, dt: float) -> dict[str, int]:
+    """Samples over each joint limit of an executed motion: positions ``q`` (N+1, n) [rad],
+    commands ``v`` (N, n) [rad/s] from rest; acceleration and jerk by backward differences."""
+    a = np.diff(np.vstack([np.zeros((1, v.shape[1])), v]), axis=0) / dt
+    j = np.diff(np.vstack([np.zeros((1, v.shape[1])), a]), axis=0) / dt
+    over = 1.0 + LIMIT_RTOL
+    counts = {
+        "position": int(np.sum((q < lim.q_min - 1e-9) | (q > lim.q_max + 1e-9))),
+        "velocity": int(np.sum(np.abs(v) > lim.v_max * over)),
+        "acceleration": int(np.sum(np.abs(a) > lim.a_max * over)),
+    }
+    if lim.j_max is not None:
+        counts["jerk"] = int(np.sum(np.abs(j) > lim.j_max * over))
+    return counts
+
+
+def executed(robot: DHChain, q_home: np.ndarray, x_start: np.ndarray) -> dict[str, Any]:
+    """The executed move of :class:`~qpik.motion.ColdStart` from rest (module doc)."""
+    ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=SCALE_WEIGHT))
+    motion = ColdStart(ctrl, x_start, nullspace_gain=NULLSPACE_GAIN[robot.name], q=q_home)
+    q, v, a = q_home.copy(), np.zeros(robot.n), np.zeros(robot.n)
+    qs, vs, walls, handover = [q.copy()], [], [], None
+    while handover is None or len(vs) < handover + round(HOLD / DT):
+        out = motion.step(q, v, a_prev=a)
+        if handover is None and out.phase is not MotionPhase.COLD_START:
+            handover = len(vs)
+        if handover is None:
+            walls.append(out.solve_time)
+        a, v = (out.v - v) / DT, out.v
+        q = q + v * DT
+        qs.append(q.copy())
+        vs.append(v.copy())
+    q_arr, v_arr = np.array(qs), np.array(vs)
+    x = np.array([robot.position(qk) for qk in q_arr])
+    far = np.flatnonzero(np.linalg.norm(x - x_start, axis=1) >= SYNC_TOLERANCE)
+    sync = (int(far[-1]) + 1) * DT if far.size else 0.0
+    jump = np.abs(v_arr[handover] - v_arr[handover - 1]) / (robot.limits.a_max * DT)
+    return {
+        "status": motion.status.value,
+        "planned_s": motion.duration,
+        "handover_s": handover * DT,
+        "sync_s": sync if far.size == 0 or far[-1] + 1 < x.shape[0] else float("nan"),
+        "line_deviation_m": float(segment_distance(x[: handover + 1], x[0], x_start).max()),
+        "violations": limit_violations(q_arr, v_arr, robot.limits, DT),
+        "handover_dv_ratio": float(np.max(jump)),
+        "step_median_s": float(np.median(walls)),
+    }
+
+
+def one_case(
+    robot: DHChain, q_home: np.ndarray, x_start: np.ndarray, *, execute: bool = True
+) -> dict[str, Any]:
+    """Durations and wall times of one home, and its executed move if ``execute``."""
+    line = line_joint_path(robot, q_home, x_start)
     row: dict[str, Any] = {
         "q_home": q_home.tolist(),
-        "length_m": current.length,
-        "feasible": current.feasible,
-        "plan_transition_s": current.duration,
+        "length_m": line.length,
+        "feasible": line.feasible,
     }
-    if not current.feasible:
+    if not line.feasible:
         return row
-    s = np.linspace(0.0, current.length, current.q_path.shape[0])
-    spline = CubicSpline(s, current.q_path)
+    spline = line.spline()
     plain, wall, wall_min = _ours(spline, robot, jerk=False)
     smooth, wall_jerk, wall_jerk_min = _ours(spline, robot, jerk=True)
     reference, grid, sd_ref, wall_ref, peaks_ref = _toppra(spline, robot)
@@ -130,7 +197,6 @@ def one_case(robot: DHChain, q_home: np.ndarray, x_start: np.ndarray) -> dict[st
         toppra_s=reference,
         ratio=plain.duration / reference,
         ratio_jerk=smooth.duration / reference,
-        ratio_plan_transition=current.duration / reference,
         smoothing_s=smooth.smoothing,
         dense_peaks=dense_peaks(plain, spline, robot)[:2],
         dense_peaks_toppra=peaks_ref,
@@ -141,7 +207,10 @@ def one_case(robot: DHChain, q_home: np.ndarray, x_start: np.ndarray) -> dict[st
         wall_jerk_min_s=wall_jerk_min,
         wall_toppra_s=wall_ref,
     )
-    row["_curves"] = (spline, plain, smooth, current, grid, sd_ref)
+    if execute:
+        row["executed"] = run = executed(robot, q_home, x_start)
+        row["ratio_sync"] = run["sync_s"] / reference
+    row["_curves"] = (spline, plain, smooth, grid, sd_ref)
     return row
 
 
@@ -154,10 +223,11 @@ def _homes(robot: DHChain, count: int, rng: np.random.Generator) -> list[np.ndar
 
 
 def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Median and max of each ratio over the feasible rows, and the median wall times [s]."""
+    """Median and max of each ratio over the feasible rows, the median wall times [s], and the
+    executed figures of the rows that ran (worst line deviation, handover jump, violations)."""
     ok = [r for r in rows if r["feasible"] and np.isfinite(r["toppra_s"])]
     out: dict[str, Any] = {"cases": len(rows), "feasible": len(ok)}
-    for key in ("ratio", "ratio_jerk", "ratio_plan_transition"):
+    for key in ("ratio", "ratio_jerk"):
         vals = np.array([r[key] for r in ok])
         out[key] = {"median": float(np.median(vals)), "max": float(np.max(vals))}
     for key in ("wall_s", "wall_jerk_s", "wall_min_s", "wall_jerk_min_s", "wall_toppra_s"):
@@ -165,6 +235,19 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out["dense_peaks"] = np.max([r["dense_peaks"] for r in ok], axis=0).tolist()
     for key in ("dense_peaks_jerk", "dense_peaks_toppra"):
         out[key] = np.max([r[key] for r in ok], axis=0).tolist()
+    ran = [r for r in ok if "executed" in r]
+    if ran:
+        runs = [r["executed"] for r in ran]
+        sync = np.array([r["ratio_sync"] for r in ran])
+        out["executed"] = {
+            "cases": len(ran),
+            "converged": sum(x["status"] == "converged" for x in runs),
+            "ratio_sync": {"median": float(np.nanmedian(sync)), "max": float(np.nanmax(sync))},
+            "line_deviation_max_m": max(x["line_deviation_m"] for x in runs),
+            "handover_dv_ratio_max": max(x["handover_dv_ratio"] for x in runs),
+            "violations": {k: sum(x["violations"][k] for x in runs) for k in runs[0]["violations"]},
+            "step_median_s": float(np.median([x["step_median_s"] for x in runs])),
+        }
     return out
 
 
@@ -172,7 +255,7 @@ def _figure(row: dict[str, Any], rows: dict[str, list[dict[str, Any]]], out: Pat
     """Phase plane of the default move and the ratios of every case."""
     import matplotlib.pyplot as plt
 
-    _, plain, smooth, current, grid, sd_ref = row["_curves"]
+    _, plain, smooth, grid, sd_ref = row["_curves"]
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
     mm = 1e3
     ax.plot(plain.s_grid * mm, plain.sdot_limit * mm, "k:", label="velocity limit curve")
@@ -181,36 +264,39 @@ def _figure(row: dict[str, Any], rows: dict[str, list[dict[str, Any]]], out: Pat
     t = np.linspace(0.0, smooth.duration, 2001)
     s, sd, _ = smooth.sample(t)
     ax.plot(s * mm, sd * mm, "--", label=f"time_optimal + jerk {smooth.duration:.3f} s")
-    arc = np.array([current.segment.arc(float(ti)) for ti in np.linspace(0, current.duration, 801)])
-    ax.plot(arc[:, 0] * mm, arc[:, 1] * mm, label=f"plan_transition {current.duration:.3f} s")
     top = 1.3 * float(np.nanmax(sd_ref)) * mm
     ax.set(xlabel="s [mm]", ylabel="ṡ [mm/s]", ylim=(0, top), title="paper arm, default move")
     ax.legend(fontsize=7)
+    keys = ("ratio", "ratio_jerk", "ratio_sync")
     for k, (name, group) in enumerate(rows.items()):
         ok = [r for r in group if r["feasible"]]
-        for j, key in enumerate(("ratio", "ratio_jerk", "ratio_plan_transition")):
-            x = 3 * k + j + np.zeros(len(ok))
-            bx.plot(x, [r[key] for r in ok], "o", ms=3, color=f"C{j}", label=None if k else key)
+        for j, key in enumerate(keys):
+            vals = [r[key] for r in ok if key in r]
+            x = 3 * k + j + np.zeros(len(vals))
+            bx.plot(x, vals, "o", ms=3, color=f"C{j}", label=None if k else key)
         bx.text(3 * k + 1, 0.05, name, ha="center")
     bx.axhline(1.0, color="k", lw=0.5)
     bx.axhline(1.1, color="k", lw=0.5, ls="--")
-    bx.set(ylabel="planned duration / toppra", xticks=[], ylim=(0, None))
+    bx.set(ylabel="duration / toppra (sync: executed)", xticks=[], ylim=(0, None))
     bx.legend(fontsize=7)
     return save_figure(fig, out, "timing_vs_toppra")
 
 
+def _ratio(r: dict[str, float], digits: int = 3) -> str:
+    return f"{r['median']:.{digits}f} / {r['max']:.{digits}f}"
+
+
 def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
-    """One line per arm: ratios to toppra (median / max) and median wall time per plan."""
+    """Two tables, one line per arm: the planned durations (ratios to toppra, median / max;
+    peaks; wall time per plan), and the executed moves."""
     body = []
     for name, s in summary.items():
-        cells = [f"{s[k]['median']:.3f} / {s[k]['max']:.3f}" for k in ("ratio", "ratio_jerk")]
-        p = s["ratio_plan_transition"]
         body.append(
             [
                 name,
                 f"{s['feasible']} / {s['cases']}",
-                *cells,
-                f"{p['median']:.2f} / {p['max']:.2f}",
+                _ratio(s["ratio"]),
+                _ratio(s["ratio_jerk"]),
                 " / ".join(f"{x:.4f}" for x in s["dense_peaks"]),
                 " / ".join(f"{x:.4f}" for x in s["dense_peaks_jerk"]),
                 " / ".join(f"{x:.4f}" for x in s["dense_peaks_toppra"]),
@@ -224,7 +310,6 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
         "feasible lines",
         "time_optimal / toppra (median / max)",
         "with jerk / toppra",
-        "plan_transition / toppra",
         "peak v / a (dense)",
         "with jerk: peak v / a / j (dense)",
         "toppra: peak v / a (dense)",
@@ -232,7 +317,33 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
         "with jerk [ms]",
         "toppra wall [ms]",
     ]
-    return markdown_table(header, body)
+    planned = markdown_table(header, body)
+    body = []
+    for name, s in summary.items():
+        e = s.get("executed")
+        if e is None:
+            continue
+        body.append(
+            [
+                name,
+                f"{e['converged']} / {e['cases']}",
+                _ratio(e["ratio_sync"]),
+                f"{e['line_deviation_max_m'] * 1e3:.5f}",
+                " / ".join(str(v) for v in e["violations"].values()),
+                f"{e['handover_dv_ratio_max']:.3f}",
+                f"{e['step_median_s'] * 1e6:.0f}",
+            ]
+        )
+    header = [
+        "arm (executed)",
+        "converged",
+        "sync time / toppra (median / max)",
+        "max line deviation [mm]",
+        "samples over q / v / a / j",
+        "max handover |Δv| / (a_max dt)",
+        "step [µs] (median)",
+    ]
+    return planned + "\n\n" + markdown_table(header, body)
 
 
 def run(out_dir: str | Path, quick: bool = False, **_: Any) -> dict[str, Any]:
@@ -246,7 +357,11 @@ def run(out_dir: str | Path, quick: bool = False, **_: Any) -> dict[str, Any]:
     rows: dict[str, list[dict[str, Any]]] = {}
     for name, (robot, x_start) in arms.items():
         rng = np.random.default_rng(SEED)
-        rows[name] = [one_case(robot, q, x_start) for q in _homes(robot, count, rng)]
+        homes = _homes(robot, count, rng)
+        rows[name] = [
+            one_case(robot, q, x_start, execute=not quick or (name == "paper_arm" and k == 0))
+            for k, q in enumerate(homes)
+        ]
     summary = {name: summarise(group) for name, group in rows.items()}
     figure = _figure(rows["paper_arm"][0], rows, out)
     default = {k: v for k, v in rows["paper_arm"][0].items() if k != "_curves"}
@@ -255,10 +370,13 @@ def run(out_dir: str | Path, quick: bool = False, **_: Any) -> dict[str, Any]:
             r.pop("_curves", None)
     markdown = table_markdown(summary)
     (out / "timing_vs_toppra.md").write_text(markdown + "\n")
+    run_ = default["executed"]
     lines = [
         f"default move: time_optimal {default['time_optimal_s']:.4f} s (jerk "
-        f"{default['time_optimal_jerk_s']:.4f} s), toppra {default['toppra_s']:.4f} s, "
-        f"plan_transition {default['plan_transition_s']:.4f} s",
+        f"{default['time_optimal_jerk_s']:.4f} s), toppra {default['toppra_s']:.4f} s; executed "
+        f"(ColdStart): sync {run_['sync_s']:.3f} s = {default['ratio_sync']:.3f} x toppra, "
+        f"line deviation {run_['line_deviation_m'] * 1e3:.5f} mm, handover |Δv| "
+        f"{run_['handover_dv_ratio']:.3f} a_max dt",
         *markdown.splitlines(),
     ]
     return {

@@ -13,8 +13,8 @@ from conftest import joint_limit_violations, short_scenario
 import qpik
 from qpik.cold_start import (
     ColdStartStatus,
+    line_joint_path,
     nullspace_envelope,
-    plan_transition,
     static_cold_start,
 )
 from qpik.errors import InvalidInputError
@@ -68,24 +68,62 @@ def test_cold_start_rejects_bad_input() -> None:
 
 # ------------------------------------------------------------------------------- motion mode
 def test_plan_is_timed_from_the_bounds() -> None:
-    plan = plan_transition(ROBOT, Q_HOME, X_START, speed_fraction=0.8)
-    assert plan.length == pytest.approx(np.linalg.norm(X_START - ROBOT.position(Q_HOME)))
-    assert plan.ik_residual < 1e-6 and plan.feasible and plan.reason == ""
-    # the planned joint path (finite differences over the time grid) stays within η of v_max
-    # (1 % for the spline/grid discretisation), and within the position limits
-    ts = np.linspace(0.0, plan.duration, 2001)
-    s = np.array([plan.segment.arc(float(t))[0] for t in ts])
-    from scipy.interpolate import CubicSpline
+    from qpik.motion import time_optimal_line
 
-    q = CubicSpline(np.linspace(0.0, plan.length, plan.q_path.shape[0]), plan.q_path)(s)
-    assert np.max(np.abs(np.diff(q, axis=0)) / np.diff(ts)[:, None]) <= 0.8 * 1.01
-    assert np.all(np.abs(plan.q_path) <= np.pi)
-    # the path-velocity profile is never slower than the one-speed timing of the slowest point
-    assert plan.duration <= plan.uniform_duration
-    slower = plan_transition(ROBOT, Q_HOME, X_START, speed_fraction=0.4)
+    lim = ROBOT.limits
+    plan = time_optimal_line(
+        ROBOT, Q_HOME, X_START, limits=lim, speed_fraction=1.0, min_duration=1e-3
+    )
+    assert plan.facts["segment_length"] == pytest.approx(
+        np.linalg.norm(X_START - ROBOT.position(Q_HOME))
+    )
+    assert plan.facts["planning_ik_residual"] < 1e-6 and plan.feasible and plan.reason == ""
+    # the planned joint path (finite differences over the time grid) stays within v_max and
+    # a_max (1 % for the spline/grid discretisation), and within the position limits
+    assert plan.joint_reference is not None
+    ts = np.linspace(0.0, plan.duration, 2001)
+    q = np.array([plan.joint_reference(float(t))[0] for t in ts])
+    qd = np.diff(q, axis=0) / np.diff(ts)[:, None]
+    assert np.max(np.abs(qd)) <= 1.01
+    assert np.max(np.abs(np.diff(qd, axis=0)) / np.diff(ts)[1:, None]) <= 10.0 * 1.01
+    assert np.all(np.abs(q) <= np.pi)
+    # the reference starts at the home position, ends at the start, and moves along the line
+    x = np.array([plan.timing.sample(float(t)).position for t in ts])
+    np.testing.assert_allclose(x[0], ROBOT.position(Q_HOME), atol=1e-12)
+    np.testing.assert_allclose(x[-1], X_START, atol=1e-9)
+    assert segment_distance(x, ROBOT.position(Q_HOME), X_START).max() < 1e-12
+    # time-optimal: never slower than one speed (the slowest point's) over the whole segment;
+    # a smaller share of the limits takes longer
+    assert plan.duration <= plan.facts["uniform_timing_duration"]
+    slower = time_optimal_line(
+        ROBOT, Q_HOME, X_START, limits=lim, speed_fraction=0.5, min_duration=1e-3
+    )
     assert slower.duration > plan.duration
     assert nullspace_envelope(0.0, True) == 0.0 and nullspace_envelope(1.0, True) == 0.0
     assert nullspace_envelope(0.5, True) == 1.0 and nullspace_envelope(1.0, False) == 1.0
+
+
+def test_a_zero_length_move_is_already_there() -> None:
+    """The arm already at the start: a plan at rest for one period, and the move converges at
+    once, without a command."""
+    from qpik.config import ControllerConfig
+    from qpik.controller import QPController
+    from qpik.motion import ColdStart, MotionPhase, MotionStatus, time_optimal_line
+
+    x0 = ROBOT.position(Q_HOME)
+    plan = time_optimal_line(
+        ROBOT, Q_HOME, x0, limits=ROBOT.limits, speed_fraction=1.0, min_duration=1e-3
+    )
+    assert plan.feasible and plan.duration == 1e-3 and plan.joint_reference is None
+    np.testing.assert_array_equal(plan.timing.sample(0.5).position, x0)
+    motion = ColdStart(QPController(ROBOT, ControllerConfig(scale_weight=0.01)), x0, q=Q_HOME)
+    q, v = Q_HOME.copy(), np.zeros(5)
+    for _ in range(3):
+        out = motion.step(q, v)
+        v = out.v
+        q = q + v * 1e-3
+    assert motion.status is MotionStatus.CONVERGED and out.phase is MotionPhase.HANDOVER
+    assert np.linalg.norm(ROBOT.position(q) - x0) < 1e-9
 
 
 @pytest.mark.parametrize("which", ["default_log_noiseless", "default_log"])
@@ -113,15 +151,20 @@ def test_motion_without_noise_stays_on_the_segment_and_converges(default_log_noi
     assert m.sync_time is not None and m.sync_time <= log.handover_time + 0.5
     assert m.tracking_max_true < EPS  # converged to < 0.1 mm and stays there
     assert log.info["w_after"] > log.info["w_before"]  # the null-space term raised w
-    assert m.total_over_limits == 0  # jerk too (j_max = 1000 rad/s³), not only the bounds
+    # the box bounds position, velocity and acceleration (use_jerk is off in the default
+    # scenario: the jerk bound is checked on a loop with it, test_online_cold_start.py)
+    report = check_limits(log, ROBOT)
+    assert all(c == 0 for k, c in report.counts.items() if not k.startswith("jerk")), report.counts
 
 
 def test_motion_with_noise_converges(default_log) -> None:  # type: ignore[no-untyped-def]
     m = compute_metrics(default_log, ROBOT)
     assert m.sync_time is not None
     assert m.tracking_max_true < EPS
-    # the noise reaches the path only through the filtered estimate: still well inside 0.1 mm
-    assert m.max_path_deviation < EPS
+    # the 5 ms actuator lag at the full acceleration takes the arm ~0.1 mm off the line near its
+    # end without noise (the deviation scales with the lag); the noise reaches the path only
+    # through the filtered estimate and adds a small share of it
+    assert m.max_path_deviation < 1.5 * EPS
 
 
 def test_saturated_motion_slows_down_on_the_line() -> None:
@@ -129,11 +172,11 @@ def test_saturated_motion_slows_down_on_the_line() -> None:
     variable slows the path (s < 1) and the end effector stays on the segment."""
     from qpik.config import ControllerConfig
     from qpik.controller import QPController
-    from qpik.motion import ColdStart, MotionPhase, MotionStatus, plan_line_path
+    from qpik.motion import ColdStart, MotionPhase, MotionStatus, time_optimal_line
 
     def fast_plan(robot, q, x, *, limits, speed_fraction, min_duration):  # type: ignore[no-untyped-def]
         del limits, speed_fraction  # plan for the arm's own limits, at 100 %
-        return plan_line_path(
+        return time_optimal_line(
             robot, q, x, limits=ROBOT.limits, speed_fraction=1.0, min_duration=min_duration
         )
 
@@ -199,8 +242,8 @@ MC_HOMES = np.random.default_rng(7).uniform(-np.pi / 2, np.pi / 2, (8, 5))
 
 def test_home_near_the_base_axis_holds_the_line() -> None:
     """MC home 3: the line passes 8 mm from the base axis, so a one-speed timing needs
-    36 s (> 10 s cap). The path-velocity profile slows down only there (~9 s), and the move
-    converges on the line within every joint bound (noise-free, no lag: 0.1 mm)."""
+    36 s (> 10 s cap). The time-optimal timing slows down only there, and the move converges on
+    the line within every joint bound (noise-free, no lag: 0.1 mm)."""
     r = qpik.cold_start(ROBOT, MC_HOMES[3], X_START, mode="motion")
     assert r.status is ColdStartStatus.CONVERGED
     assert r.info["uniform_timing_duration"] > 3 * r.info["segment_duration"]
@@ -216,7 +259,7 @@ def test_infeasible_line_reports_its_status_and_falls_back_to_a_joint_move() -> 
     """MC home 4: the limit-aware continuation of the line cannot stay inside ±π (its IK point
     at s/L ≈ 0.84 is unreachable from the branch): LINE_INFEASIBLE with the reason, then the
     documented joint-space fallback ends at the start, inside every joint bound."""
-    plan = plan_transition(ROBOT, MC_HOMES[4], X_START, speed_fraction=0.8)
+    plan = line_joint_path(ROBOT, MC_HOMES[4], X_START)
     assert not plan.feasible and "not reachable within the position limits" in plan.reason
     r = qpik.cold_start(ROBOT, MC_HOMES[4], X_START, mode="motion")
     assert r.status is ColdStartStatus.LINE_INFEASIBLE and not r.converged

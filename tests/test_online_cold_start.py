@@ -11,11 +11,15 @@ import dataclasses
 
 import numpy as np
 import pytest
+import toppra
+import toppra.algorithm
+import toppra.constraint
 from conftest import joint_limit_violations
 
 import qpik
 from qpik import ControllerConfig, InvalidInputError, QPController
 from qpik.motion import ColdStart, MotionPhase, MotionStatus
+from qpik.motion.line import line_joint_path
 from qpik.sim.scenario import ColdStartConfig
 from qpik.trajectory import Ellipse, segment_distance
 
@@ -75,6 +79,39 @@ def test_paper_arm_default_move_with_the_jerk_bound() -> None:
     qs, vs, outs, h = run(motion, q0, steps_after=50)
     check_move(robot, q0, x_start, motion, qs, vs, outs, h, jerk=True)
     assert [o.phase for o in outs[h : h + 2]] == [MotionPhase.HANDOVER] * 2
+
+
+def toppra_duration(robot, q0, x_start) -> float:  # type: ignore[no-untyped-def]
+    """toppra's rest-to-rest duration [s] of the line's joint path under ``|q̇| ≤ v_max``,
+    ``|q̈| ≤ a_max``: the independent time-optimal reference (same IK points, same spline)."""
+    toppra.setup_logging("ERROR")
+    spline = line_joint_path(robot, q0, x_start).spline()
+    lim = robot.limits
+    constraints = [
+        toppra.constraint.JointVelocityConstraint(lim.v_max),
+        toppra.constraint.JointAccelerationConstraint(lim.a_max),
+    ]
+    path = toppra.SplineInterpolator(spline.x, spline(spline.x))
+    grid = np.linspace(0.0, spline.x[-1], 1001)
+    algo = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid)
+    return float(algo.compute_trajectory(0.0, 0.0).duration)
+
+
+@pytest.mark.parametrize("use_jerk", [False, True])
+def test_default_move_synchronises_within_1_1_of_toppra(use_jerk: bool) -> None:
+    """The executed move, not the plan: the end effector is within 0.1 mm of the start for good
+    at most 1.1x toppra's duration of the same joint path and limits, on the line to 0.01 mm,
+    with no sample over a limit (the jerk's too when the box bounds it)."""
+    robot = qpik.robots.paper_arm()
+    q0, x_start = np.full(5, 0.5), np.array([0.070, 0.030, 0.060])
+    reference = toppra_duration(robot, q0, x_start)
+    ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01, use_jerk=use_jerk))
+    motion = ColdStart(ctrl, x_start, q=q0)
+    qs, vs, outs, h = run(motion, q0, steps_after=100)
+    check_move(robot, q0, x_start, motion, qs, vs, outs, h, jerk=use_jerk)
+    err = np.linalg.norm(np.array([robot.position(q) for q in qs]) - x_start, axis=1)
+    sync = (np.flatnonzero(err >= 1e-4)[-1] + 1) * DT  # first time it stays within 0.1 mm
+    assert sync <= 1.1 * reference
 
 
 def random_moves(robot, rng: np.random.Generator, count: int, spread: float):  # type: ignore[no-untyped-def]
@@ -261,12 +298,13 @@ def test_the_mujoco_example_runs_headless_and_reports_a_bounded_move() -> None:
 
     assert "status: converged" in out
     planned = number("planned duration")
-    # the servo lags the command by its ~5 ms time constant; the move still synchronises
-    # before the handover and within 0.1 mm of the line (the paper's ε) on the physics plant
+    # the servo lags the command by its ~5 ms time constant; with the example's lower jerk
+    # limit the move still synchronises before the handover and within 0.1 mm of the line (the
+    # paper's ε) on the physics plant
     assert number("sync time") <= number("handover") <= planned + NO_STALL
     assert number("line deviation") < 0.1  # [mm]
-    # the plan uses 80 % of v_max = 1 rad/s; the servo's transient may overshoot a little,
-    # never the limit
+    # the plan uses the full v_max = 1 rad/s; the servo follows the bounded command, its
+    # first-order transient never overshoots it
     assert number("peak joint speed") <= 1.0
 
 

@@ -266,13 +266,14 @@ def test_bad_input_names_the_field(kwargs: dict, field: str) -> None:
 
 def test_benchmark_default_move_row() -> None:
     """The benchmark's row of the default move: both planners on the cold start's own joint
-    path; today's timing (speed fraction 0.8, minimum-jerk shape) takes about twice as long."""
+    path, and the executed move of the cold start within 1.1x toppra's duration."""
     from experiments.timing_vs_toppra import one_case, summarise, table_markdown
 
     row = one_case(ROBOT, Q_HOME, X_START)
     assert row["feasible"] and row["ratio"] == pytest.approx(1.0, abs=DURATION_RTOL)
     assert 1.0 <= row["ratio_jerk"] <= 1.05
-    assert row["ratio_plan_transition"] > 1.5
+    assert row["ratio_sync"] <= 1.1 and row["executed"]["status"] == "converged"
+    assert not any(row["executed"]["violations"].values())
     assert max(row["dense_peaks"]) <= 1.0 + LIMIT_RTOL
     assert max(row["dense_peaks_jerk"][:2]) <= 1.0 + LIMIT_RTOL
     assert row["dense_peaks_jerk"][2] <= 1.0 + JERK_RTOL

@@ -2,7 +2,8 @@
 
 Runs, in order, with a progress bar over the experiments: ``paper_figures`` (Figs. 3-9),
 ``damping_table`` (Table 3), ``qp_vs_closed_form``, ``monte_carlo``, ``mujoco_plant`` and
-``panda_limits`` (when present) and ``claims``; then writes into ``--out`` (default
+``panda_limits`` (when present), ``timing_vs_toppra`` (the cold start's line timing and its
+executed move against toppra) and ``claims``; then writes into ``--out`` (default
 ``results/``) the figures, ``results.json`` (keys in ``docs/results.md``), ``claims.md`` and
 ``report.md``. An experiment whose module or optional dependency is missing is *skipped* with
 a note in ``report.md`` and ``results.json``; one that raises is recorded as *failed* and the
@@ -33,6 +34,7 @@ EXPERIMENTS = (
     "monte_carlo",
     "mujoco_plant",
     "panda_limits",
+    "timing_vs_toppra",
     "claims",
 )
 #: results of these are stored at the top level of results.json (their keys are spread)

@@ -1,18 +1,11 @@
-r"""The straight-line path of a cold start and its path-velocity timing (DESIGN.md §6, §11).
+r"""The straight-line joint path of a cold start, and its joint-space fallback (DESIGN.md §6).
 
-* Path: the straight segment ``x(q_home) → x_start`` with a *path-velocity profile*
-  (:func:`plan_transition`, :class:`LinePath`). The joint path ``q(s)`` comes from a
-  limit-aware IK continuation (:func:`limit_aware_ik`, joint clamping ``LINE_MARGIN`` inside the
-  position limits) at ``points`` + 1 points, each seeded with the previous one, and a cubic
-  spline through them. The slowness ``w(s) = max_i |q_i'(s)| / (η v_max,i)`` [s/m] (``η`` =
-  ``speed_fraction``) is the inverse of the Cartesian speed the joint velocity limits allow at
-  ``s``; smoothed from above, its normalised integral ``φ(s)`` follows a minimum-jerk shape in
-  time, so the speed ``ṡ ∝ 1/w(s)`` drops only where the arm is slow (near the base axis, a
-  folded elbow) instead of timing the whole segment from its slowest point (the one-speed
-  timing, ``TransitionPlan.uniform_duration``). ``T`` is the shortest uniform time scaling for
-  which the planned joint velocity, acceleration and jerk (chain rule through ``q(s)``,
-  including the curvature terms) stay within ``η`` of the limits.
-* Feasibility: the line is *infeasible* (``TransitionPlan.feasible``, ``reason``) when a point
+* Path: the straight segment ``x(q_home) → x_start``. Its joint path ``q(s)``
+  (:func:`line_joint_path`, :class:`JointLinePath`) comes from a limit-aware IK continuation
+  (:func:`limit_aware_ik`, joint clamping ``LINE_MARGIN`` inside the position limits) at
+  ``points`` + 1 points, each seeded with the previous one, and a cubic spline through them.
+  Its timing is the time-optimal one (:mod:`qpik.motion.planner`, ``docs/design.md`` §11).
+* Feasibility: the line is *infeasible* (``JointLinePath.feasible``, ``reason``) when a point
   of the continuation cannot be reached inside the position limits (residual >
   ``PLAN_RESIDUAL``), or the joint path jumps by more than ``MAX_POINT_STEP`` between
   neighbouring points (a singularity on the line). The paper arm's workspace is a ball, so
@@ -34,9 +27,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..dls import _dls
-from ..trajectory import TrajectorySample, minimum_jerk, minimum_jerk_duration
+from ..trajectory import minimum_jerk, minimum_jerk_duration
 
 if TYPE_CHECKING:  # pragma: no cover
+    from scipy.interpolate import CubicSpline
+
     from ..robots import DHChain
 
 ENVELOPE_SHARE = 0.2  # share of the segment over which the null-space gain ramps in and out
@@ -156,126 +151,76 @@ def in_limit_ik(
     return best[1], best[0]
 
 
-class LinePath:
-    """The straight segment ``p0 → p1`` with a path-velocity profile (:func:`plan_transition`).
-
-    The arc length ``s(t)`` follows ``φ(s(t)) = σ(t/T)``, ``σ`` the minimum-jerk shape and
-    ``φ(s) = ∫₀ˢ w / ∫₀ᴸ w`` the normalised *slowness* integral, ``w(s)`` [s/m] the smoothed
-    inverse of the Cartesian speed the joint velocity limits allow at ``s``. The speed
-    ``ṡ = Φ σ̇ / (T w(s))`` (``Φ = ∫₀ᴸ w``) is therefore low only where the arm is slow
-    (near a singularity), not along the whole segment.
-    """
-
-    def __init__(
-        self, p0: np.ndarray, p1: np.ndarray, duration: float, s: np.ndarray, w: np.ndarray
-    ) -> None:
-        self.p0 = np.asarray(p0, dtype=float)
-        self.p1 = np.asarray(p1, dtype=float)
-        self.duration = float(duration)
-        length = float(np.linalg.norm(self.p1 - self.p0))
-        self.direction = (self.p1 - self.p0) / length if length > 0 else np.zeros(3)
-        self._s = s
-        self._w = w
-        cum = np.concatenate(([0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(s))))
-        self.slowness_integral = float(cum[-1])  #: Φ [s]
-        self._phi = cum / cum[-1] if cum[-1] > 0 else np.linspace(0.0, 1.0, s.size)
-
-    def arc(self, t: float) -> tuple[float, float]:
-        """``(s, ṡ)`` [m], [m/s] at time ``t`` [s] (at rest outside ``[0, T]``)."""
-        T = self.duration
-        sig, dsig, _ = minimum_jerk(t / T)
-        s = float(np.interp(sig, self._phi, self._s))
-        w = float(np.interp(s, self._s, self._w))
-        return s, self.slowness_integral * dsig / (T * w) if dsig > 0 else 0.0
-
-    def sample(self, t: float) -> TrajectorySample:
-        """Position [m] and velocity [m/s] at ``t`` [s] (acceleration by a central difference)."""
-        s, v = self.arc(t)
-        h = 1e-4 * self.duration
-        a = (self.arc(t + h)[1] - self.arc(t - h)[1]) / (2 * h)
-        d = self.direction
-        return TrajectorySample(self.p0 + s * d, v * d, a * d)
-
-
 @dataclass(frozen=True)
-class TransitionPlan:
-    """Timing of the straight transition, from the joint bounds (see :func:`plan_transition`).
+class JointLinePath:
+    """The joint path ``q(s)`` of the straight segment ``p0 → p1`` (:func:`line_joint_path`).
 
-    ``duration`` [s]; the peak Cartesian ``speed`` [m/s], ``acceleration`` [m/s²] and ``jerk``
-    [m/s³] of the planned profile; the segment ``length`` [m]; the largest limit-aware IK
-    residual of the planning points ``ik_residual`` [m]. ``feasible`` is False when the line
-    cannot be held within the position limits (``reason`` says why: a point the limit-aware
-    continuation cannot reach, or a branch jump at a singularity on the line). ``q_path``
-    holds the planned joint path (points + 1, n) [rad]; ``slowest`` is the share ``s/L`` of the
-    slowest point and ``slowest_joint`` the joint limiting it; ``uniform_duration`` is what
-    a one-speed timing (the slowest point's speed for the whole segment) would need [s].
+    Attributes
+    ----------
+    p0, p1 : (3,) arrays
+        Ends of the segment [m].
+    length : float
+        ``L = ‖p1 − p0‖`` [m].
+    q_path : (points + 1, n) array
+        The limit-aware IK continuation at ``s_k = k L / points`` [rad] (one row when ``L = 0``).
+    ik_residual : float
+        Largest IK residual of the points [m].
+    feasible : bool
+        False when the line cannot be held within the position limits.
+    reason : str
+        Why not ("" when feasible).
     """
 
-    segment: LinePath
-    duration: float
-    speed: float
-    acceleration: float
-    jerk: float
+    p0: np.ndarray
+    p1: np.ndarray
     length: float
+    q_path: np.ndarray
     ik_residual: float
     feasible: bool = True
     reason: str = ""
-    q_path: np.ndarray | None = None
-    slowest: float = 0.0
-    slowest_joint: int = -1
-    uniform_duration: float = 0.0
+
+    @property
+    def direction(self) -> np.ndarray:
+        """``d = (p1 − p0) / L`` (3,) [1] (zero when ``L = 0``)."""
+        if self.length == 0.0:
+            return np.zeros(3)
+        return (self.p1 - self.p0) / self.length
+
+    def spline(self) -> CubicSpline:
+        """``q(s)``, ``s ∈ [0, L]`` [m] → [rad]: the cubic spline through :attr:`q_path`."""
+        from scipy.interpolate import CubicSpline
+
+        return CubicSpline(np.linspace(0.0, self.length, self.q_path.shape[0]), self.q_path)
 
 
-def _smooth_upper(w: np.ndarray, width: int) -> np.ndarray:
-    """A smooth upper bound of ``w``: a running maximum over ``±width`` samples, then two
-    running means over ``±width/2`` (each mean of the dilated sequence stays ``≥ w``)."""
-    from scipy.ndimage import maximum_filter1d, uniform_filter1d
-
-    if width < 1:
-        return w
-    out = maximum_filter1d(w, 2 * width + 1, mode="nearest")
-    half = max(1, width // 2)
-    out = uniform_filter1d(out, 2 * half + 1, mode="nearest")
-    return uniform_filter1d(out, 2 * half + 1, mode="nearest")
-
-
-def plan_transition(
+def line_joint_path(
     robot: DHChain,
     q_home: np.ndarray,
-    x_start: np.ndarray,
+    x_target: np.ndarray,
     *,
     limits: Any = None,
-    damping: float = 1e-3,
-    speed_fraction: float = 0.5,
     points: int = 128,
-    min_duration: float = 1e-3,
-) -> TransitionPlan:
-    """Time-parameterise the segment ``x(q_home) → x_start`` from the joint bounds (module doc).
+) -> JointLinePath:
+    """The joint path of the segment ``x(q_home) → x_target`` (module doc).
 
-    ``damping`` is unused by the path-velocity profile (kept for callers of the one-speed
-    timing); the joint tangent comes from the planned joint path itself.
+    :func:`limit_aware_ik` at ``points`` + 1 equally spaced points of the line, each seeded with
+    the previous one, ``LINE_MARGIN`` inside the position limits; feasibility as in the module
+    doc. A segment shorter than 1e-12 m has ``L = 0`` and the one point ``q_home``.
     """
-    from scipy.interpolate import CubicSpline
-
-    del damping
     lim = robot.limits if limits is None else limits
     q0 = np.asarray(q_home, dtype=float)
-    x_home = robot.position(q0)
-    x_s = np.asarray(x_start, dtype=float)
-    delta = x_s - x_home
+    x_home = np.asarray(robot.position(q0), dtype=float)
+    x_t = np.asarray(x_target, dtype=float)
+    delta = x_t - x_home
     length = float(np.linalg.norm(delta))
     if length < 1e-12:
-        s = np.array([0.0, 1.0])
-        path = LinePath(x_home, x_s, min_duration, s, np.ones(2))
-        return TransitionPlan(path, min_duration, 0.0, 0.0, 0.0, 0.0, 0.0, q_path=q0[None])
-    # 1. the joint path: limit-aware IK at every point, each seeded with the previous one
-    s_pts = np.linspace(0.0, length, points + 1)
+        return JointLinePath(x_home, x_t, 0.0, q0[None].copy(), 0.0)
     d = delta / length
     q = q0.copy()
     qs = [q0.copy()]
     residual = 0.0
     reason = ""
-    for k, sk in enumerate(s_pts[1:], start=1):
+    for k, sk in enumerate(np.linspace(0.0, length, points + 1)[1:], start=1):
         q_next, err, _ = limit_aware_ik(
             robot, x_home + sk * d, q, limits=lim, max_iterations=50, margin=LINE_MARGIN
         )
@@ -293,53 +238,7 @@ def plan_transition(
             )
         q = q_next
         qs.append(q.copy())
-    q_path = np.array(qs)
-    # 2. slowness w(s) = max_i |q_i'(s)| / (η v_i) on a dense grid, smoothed from above
-    eta = speed_fraction
-    spline = CubicSpline(s_pts, q_path, axis=0)
-    s_dense = np.linspace(0.0, length, 16 * points + 1)
-    ratio = np.abs(spline(s_dense, 1)) / (eta * lim.v_max)
-    w_raw = np.max(ratio, axis=1)
-    k_slow = int(np.argmax(w_raw))
-    w = np.maximum(_smooth_upper(w_raw, len(s_dense) // 100), 1e-9)
-    unit = LinePath(x_home, x_s, 1.0, s_dense, w)
-    # 3. joint velocity, acceleration, jerk of the unit-duration profile (chain rule), then
-    #    the shortest uniform time scaling T that keeps them within η of the limits
-    t = np.linspace(0.0, 1.0, 4001)
-    arc = np.array([unit.arc(float(ti)) for ti in t])
-    sv, sd = arc[:, 0], arc[:, 1]
-    sdd = np.gradient(sd, t)
-    sddd = np.gradient(sdd, t)
-    d1, d2, d3 = spline(sv, 1), spline(sv, 2), spline(sv, 3)
-    qd = d1 * sd[:, None]
-    qdd = d2 * sd[:, None] ** 2 + d1 * sdd[:, None]
-    qddd = d3 * sd[:, None] ** 3 + 3 * d2 * (sd * sdd)[:, None] + d1 * sddd[:, None]
-    duration = max(
-        float(np.max(np.max(np.abs(qd), axis=0) / (eta * lim.v_max))),
-        float(np.max(np.sqrt(np.max(np.abs(qdd), axis=0) / (eta * lim.a_max)))),
-        min_duration,
-    )
-    if lim.j_max is not None:
-        duration = max(
-            duration, float(np.max(np.cbrt(np.max(np.abs(qddd), axis=0) / (eta * lim.j_max))))
-        )
-    path = LinePath(x_home, x_s, duration, s_dense, w)
-    uniform = 15.0 / 8.0 * length * float(np.max(w_raw))  # velocity term of the one-speed timing
-    return TransitionPlan(
-        path,
-        duration,
-        float(np.max(sd)) / duration,
-        float(np.max(np.abs(sdd))) / duration**2,
-        float(np.max(np.abs(sddd))) / duration**3,
-        length,
-        residual,
-        feasible=not reason,
-        reason=reason,
-        q_path=q_path,
-        slowest=float(s_dense[k_slow] / length),
-        slowest_joint=int(np.argmax(ratio[k_slow])),
-        uniform_duration=uniform,
-    )
+    return JointLinePath(x_home, x_t, length, np.array(qs), residual, not reason, reason)
 
 
 def smoothstep(u: float) -> float:

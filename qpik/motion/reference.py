@@ -1,4 +1,4 @@
-r"""What the online motion controller needs of a task and of a plan (DESIGN.md §11, §12).
+r"""What the online motion controller needs of a task and of a plan (docs/design.md §11, §12).
 
 Two small interfaces keep :class:`~qpik.motion.online.ColdStart` independent of the task kind
 and of the timing method:
@@ -7,10 +7,9 @@ and of the timing method:
   reference ``x_d(τ)`` and its path velocity ``ẋ_d(τ)`` for ``τ ∈ [0, T]`` (at rest outside);
 * a **planner** (:data:`LinePlanner`): from the current joint position and the target, a
   :class:`PlannedPath` (the timed path, whether the line can be held, why not, the planned
-  joint path's last point). :func:`plan_line_path` wraps :func:`~qpik.motion.line.plan_transition`
-  (IK continuation along the line, path-velocity profile); a time-optimal planner with the same
-  signature replaces it as the default in one line (``DEFAULT_PLANNER`` of
-  :mod:`qpik.motion.online`);
+  joint path's last point). The default (``DEFAULT_PLANNER`` of :mod:`qpik.motion.online`) is
+  :func:`~qpik.motion.planner.time_optimal_line`: IK continuation along the line, time-optimal
+  timing along its joint path;
 * a **task reference** (:class:`TaskReference`; :class:`PositionReference`): how the task
   value is measured from the model (``x = x(q)``), how an error is formed (``e = x_d − x``,
   :math:`\|e\|` against the tolerance) and how a command is passed to the QP (``u`` and the
@@ -32,7 +31,6 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from ..trajectory import TrajectorySample
-from .line import plan_transition
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..controller import StepResult
@@ -92,68 +90,6 @@ class PlannedPath:
 
 #: ``planner(robot, q, x_target, *, limits, speed_fraction, min_duration) -> PlannedPath``
 LinePlanner = Callable[..., PlannedPath]
-
-
-def plan_line_path(
-    robot: Any,
-    q: np.ndarray,
-    x_target: np.ndarray,
-    *,
-    limits: Any,
-    speed_fraction: float,
-    min_duration: float,
-) -> PlannedPath:
-    """The straight line ``x(q) → x_target`` timed by :func:`~qpik.motion.line.plan_transition`.
-
-    Parameters
-    ----------
-    robot : robot
-        Any object of the robot interface (``position``, ``position_and_jacobian``, ...).
-    q : (n,) array
-        Joint position the line starts from [rad].
-    x_target : (3,) array
-        End of the line [m].
-    limits : JointLimits
-        The limits the timing respects (the controller's).
-    speed_fraction : float
-        ``η``: share of the limits planned [1].
-    min_duration : float
-        Lower bound of ``T`` [s] (one control period).
-    """
-    plan = plan_transition(
-        robot,
-        q,
-        x_target,
-        limits=limits,
-        speed_fraction=speed_fraction,
-        min_duration=min_duration,
-    )
-    from scipy.interpolate import CubicSpline
-
-    q_end = np.asarray(q, dtype=float) if plan.q_path is None else plan.q_path[-1]
-    joint_reference = None
-    if plan.q_path is not None and plan.q_path.shape[0] > 1 and plan.length > 0.0:
-        spline = CubicSpline(np.linspace(0.0, plan.length, plan.q_path.shape[0]), plan.q_path)
-        segment = plan.segment
-
-        def joint_reference(tau: float) -> tuple[np.ndarray, np.ndarray]:
-            s, ds = segment.arc(tau)
-            return spline(s), spline(s, 1) * ds
-
-    facts = {
-        "segment_duration": plan.duration,
-        "cartesian_speed_limit": plan.speed,
-        "cartesian_accel_limit": plan.acceleration,
-        "cartesian_jerk_limit": plan.jerk,
-        "segment_length": plan.length,
-        "planning_ik_residual": plan.ik_residual,
-        "uniform_timing_duration": plan.uniform_duration,
-        "slowest_point": plan.slowest,
-        "slowest_joint": plan.slowest_joint,
-    }
-    return PlannedPath(
-        plan.segment, plan.feasible, plan.reason, q_end.copy(), facts, joint_reference
-    )
 
 
 class TaskReference(Protocol):

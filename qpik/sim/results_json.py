@@ -97,6 +97,23 @@ RESULTS_KEYS: dict[str, str] = {
     "monte_carlo.runs": "Every (pose, method) run: q_home, distance, peaks, deviations, counts.",
     "monte_carlo.markdown": "Summary table as markdown.",
     "monte_carlo.figures": "monte_carlo.png.",
+    "timing_vs_toppra": "Output of experiments.timing_vs_toppra: the straight-line cold start "
+    "against toppra on the same joint path and limits (paper arm and Panda, the default move "
+    "and 20 seeded random homes; `--quick`: one random home, the default move executed only).",
+    "timing_vs_toppra.default_move": "The paper arm's default move: planned durations "
+    "(`time_optimal_s`, `time_optimal_jerk_s`, `toppra_s` [s]) and their ratios, dense peak "
+    "ratios to the limits, wall times per plan [s], and `executed`: the ColdStart move driven by "
+    "a hand-written loop (status, `planned_s`, `handover_s`, `sync_s` [s], `line_deviation_m`, "
+    "`violations` per quantity, `handover_dv_ratio` = max |Δv| / (a_max dt), `step_median_s`); "
+    "`ratio_sync` = sync_s / toppra_s.",
+    "timing_vs_toppra.summary": "Text lines: the default move and the markdown tables.",
+    "timing_vs_toppra.per_arm": "Per arm: feasible lines, `ratio` and `ratio_jerk` (planned / "
+    "toppra, median and max), dense peaks, median wall times [s], and `executed` (cases, "
+    "converged, `ratio_sync` median and max, `line_deviation_max_m`, `handover_dv_ratio_max`, "
+    "summed `violations`, `step_median_s`).",
+    "timing_vs_toppra.cases": "Per arm, every home: the fields of `default_move`.",
+    "timing_vs_toppra.markdown": "The planned and the executed tables as markdown.",
+    "timing_vs_toppra.figures": "timing_vs_toppra.png (phase plane of the default move, ratios).",
     "claims_inputs": "Numbers the claims experiment computed itself.",
     "claims_inputs.fk": "FK of q_home (Table 1, 0.5 rad on 5 joints and the 4-entry reading), "
     "the paper's point, its distance from the base, the reach.",

@@ -125,7 +125,7 @@ class ColdStartConfig(StrictModel):
     static_nullspace_gain: float = Field(0.05, ge=0.0)  # k per iteration [rad / (m³/rad)]
     damping: float = Field(1e-3, ge=0.0)  # λ during the motion [m]
     nullspace_gain: float = Field(300.0, ge=0.0)  # k during the motion [rad/s / (m³/rad)]
-    speed_fraction: float = Field(0.8, gt=0.0, le=1.0)  # η, share of the joint limits planned
+    speed_fraction: float = Field(1.0, gt=0.0, le=1.0)  # η, share of the joint limits planned
     scale_weight: float = Field(0.01, gt=0.0)  # μ of the QP's task scaling [1]
     time_cap: float = Field(10.0, gt=0.0)  # hard cap on the motion [s]
     handover: Literal["smooth", "linear"] = "smooth"

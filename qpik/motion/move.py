@@ -1,0 +1,146 @@
+r"""The plan of one move and its clocks (``docs/design.md`` §6, §12).
+
+:class:`LineMove` holds what :class:`~qpik.motion.online.ColdStart` planned from the state it
+started the move in: the planner's :class:`~qpik.motion.reference.PlannedPath`, the path clock
+``τ ∈ [0, T]`` and the count of commands issued.
+
+Time cap: the move issues at most ``⌈cap / dt⌉`` commands, ``cap = min(time_cap, 3 T + 1 s)``
+(the joint-space fallback: ``cap = time_cap``), so its duration is at most ``time_cap + dt``;
+then tracking takes over from wherever the arm is (``MotionStatus.TIME_CAPPED``).
+
+Infeasible line (the planner's ``feasible`` is False): a rest-to-rest minimum-jerk joint-space
+move to an in-limit IK solution of ``x_start`` (:func:`~qpik.motion.line.plan_joint_move`),
+``v = q̇_d + K (q_d − q)`` clipped into the box (``MotionStatus.LINE_INFEASIBLE``); the end
+effector leaves the line.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .line import LINE_MARGIN, JointMove, in_limit_ik, plan_joint_move
+from .reference import LinePlanner, PlannedPath
+from .step import MotionStatus
+
+#: the move is cut at ``min(time_cap, CAP_FACTOR T + CAP_SLACK)`` [1], [s]
+CAP_FACTOR, CAP_SLACK = 3.0, 1.0
+
+
+@dataclass
+class LineMove:
+    """One planned move: its plan, the fallback if the line is infeasible, and its clocks.
+
+    Attributes
+    ----------
+    plan : PlannedPath
+    q_home : (n,) array
+        Joint position the move was planned from [rad].
+    dt : float
+        Control period [s].
+    time_cap : float
+        The controller's cap on the move [s].
+    fallback : JointMove or None
+        The joint-space move that runs when the line is infeasible.
+    cap_steps : int
+        Most commands the move issues (module doc).
+    tau : float
+        Path clock ``τ`` [s].
+    steps : int
+        Commands issued so far.
+    """
+
+    plan: PlannedPath
+    q_home: np.ndarray
+    dt: float
+    time_cap: float
+    fallback: JointMove | None
+    cap_steps: int
+    tau: float = 0.0
+    steps: int = 0
+    _samples: dict[float, np.ndarray] = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def plan_from(
+        cls,
+        planner: LinePlanner,
+        robot: Any,
+        q: np.ndarray,
+        target: np.ndarray,
+        *,
+        limits: Any,
+        speed_fraction: float,
+        dt: float,
+        time_cap: float,
+    ) -> LineMove:
+        """Plan the move ``x(q) → target`` (the fallback too when the line is infeasible)."""
+        plan = planner(
+            robot, q, target, limits=limits, speed_fraction=speed_fraction, min_duration=dt
+        )
+        fallback = None
+        if plan.feasible:
+            cap = min(time_cap, CAP_FACTOR * plan.duration + CAP_SLACK)
+        else:
+            q1, _ = in_limit_ik(
+                robot, target, q, limits=limits, seeds=[plan.q_end], margin=LINE_MARGIN
+            )
+            fallback = plan_joint_move(
+                q, q1, limits, speed_fraction=speed_fraction, min_duration=dt
+            )
+            cap = min(time_cap, fallback.duration)
+        steps = max(1, math.ceil(cap / dt - 1e-9))
+        return cls(plan, q.copy(), dt, time_cap, fallback, steps)
+
+    @property
+    def duration(self) -> float:
+        """Planned duration [s] (the joint move's when it runs)."""
+        return self.fallback.duration if self.fallback is not None else self.plan.duration
+
+    @property
+    def progress(self) -> float:
+        """``τ / T`` [1] (the joint move: elapsed over its duration)."""
+        tau = self.steps * self.dt if self.fallback is not None else self.tau
+        return min(tau / self.duration, 1.0)
+
+    @property
+    def capped(self) -> bool:
+        """True once the move issued its :attr:`cap_steps` commands."""
+        return self.steps >= self.cap_steps
+
+    def end_status(self) -> MotionStatus:
+        """The status of a move that ran out of commands (module doc)."""
+        if self.fallback is not None and self.fallback.duration <= self.time_cap:
+            return MotionStatus.LINE_INFEASIBLE
+        return MotionStatus.TIME_CAPPED
+
+    def sample(self, tau: float) -> np.ndarray:
+        """``x_d(τ)`` [m] of the plan (the last two samples are kept: a step at full clock
+        rate asks for the previous step's ``τ + dt`` again)."""
+        cache = self._samples
+        if tau in cache:
+            return cache[tau]
+        x = np.asarray(self.plan.timing.sample(tau).position, dtype=float)
+        self._samples = {k: cache[k] for k in list(cache)[-1:]} | {tau: x}
+        return x
+
+    def advance(self, clock: float) -> None:
+        """One command issued; ``τ ← min(τ + clock dt, T)`` (``clock`` [1])."""
+        self.tau = min(self.tau + clock * self.dt, self.plan.duration)
+        self.steps += 1
+
+    def info(self) -> dict[str, Any]:
+        """Planning facts of the move (for reports)."""
+        plan = self.plan
+        T = plan.duration
+        return {
+            **plan.facts,
+            "segment_duration": T,
+            "path_progress": self.tau / T if T > 0 else 1.0,
+            "planned_duration_exceeds_cap": T > self.time_cap,
+            "line_feasible": plan.feasible,
+            "line_infeasible_reason": plan.reason,
+            "fallback": "joint_space_min_jerk" if self.fallback is not None else "",
+        }
