@@ -35,6 +35,7 @@ import numpy as np
 from ._validation import check_scalar, check_vector
 from .dls import _dls
 from .errors import InvalidInputError
+from .motion import ColdStart, MotionPhase, MotionStatus
 from .motion.line import (
     LINE_MARGIN,
     MAX_POINT_STEP,
@@ -46,7 +47,6 @@ from .motion.line import (
     nullspace_envelope,
     smoothstep,
 )
-from .motion.online import ColdStart, MotionPhase, MotionStatus
 
 if TYPE_CHECKING:  # pragma: no cover
     from .config import ControllerConfig

@@ -4,6 +4,16 @@ r"""The plan of one move and its clocks (``docs/design.md`` §6, §12).
 started the move in: the planner's :class:`~qpik.motion.reference.PlannedPath`, the path clock
 ``τ ∈ [0, T]`` and the count of commands issued.
 
+No stall: the clock (:meth:`LineMove.clock`) follows the scale ``s̃ = s`` only while the
+feed-forward matters, ``‖ẋ_d‖ > v_free = 0.1 K ε`` [m/s] (and always on a step whose QP failed,
+whose substitute applies no feed-forward). Below it, pure feedback follows the reference within
+``‖ẋ_d‖ / K ≤ 0.1 ε`` (the lag of a first-order loop tracking a ramp), so the clock runs at
+``s̃ = 1`` whatever the scale: a scale that collapses where the reference barely moves (the
+QP's penalty ``μ‖u_s‖²(1 − s)²`` vanishes with ``u_s``, so ``s`` is free there, ~1e-6 on 7-joint
+arms near the end of the move) cannot hold the clock. Once ``τ = T`` the feed-forward is off
+(``u_s = 0``) and the feedback closes the remaining error; the move ends
+``MotionStatus.CONVERGED`` on the first cycle with ``τ = T`` and ``‖x_start − x̂‖ < ε``.
+
 Time cap: the move issues at most ``⌈cap / dt⌉`` commands, ``cap = min(time_cap, 3 T + 1 s)``
 (the joint-space fallback: ``cap = time_cap``), so its duration is at most ``time_cap + dt``;
 then tracking takes over from wherever the arm is (``MotionStatus.TIME_CAPPED``).
@@ -26,6 +36,8 @@ from .line import LINE_MARGIN, JointMove, in_limit_ik, plan_joint_move
 from .reference import LinePlanner, PlannedPath
 from .step import MotionStatus
 
+#: the clock ignores the scale below a feed-forward of ``FREE_CLOCK_SHARE K ε`` [1]
+FREE_CLOCK_SHARE = 0.1
 #: the move is cut at ``min(time_cap, CAP_FACTOR T + CAP_SLACK)`` [1], [s]
 CAP_FACTOR, CAP_SLACK = 3.0, 1.0
 
@@ -125,6 +137,14 @@ class LineMove:
         x = np.asarray(self.plan.timing.sample(tau).position, dtype=float)
         self._samples = {k: cache[k] for k in list(cache)[-1:]} | {tau: x}
         return x
+
+    @staticmethod
+    def clock(scale: float, feed_forward: float, gain_tolerance: float, fell_back: bool) -> float:
+        """``s̃`` [1]: the QP's ``scale`` while the feed-forward ``‖ẋ_d‖`` [m/s] exceeds
+        ``FREE_CLOCK_SHARE K ε`` (``gain_tolerance`` = ``K ε`` [m/s]) or the QP fell back, else 1
+        (module doc)."""
+        free = feed_forward <= FREE_CLOCK_SHARE * gain_tolerance and not fell_back
+        return 1.0 if free else scale
 
     def advance(self, clock: float) -> None:
         """One command issued; ``τ ← min(τ + clock dt, T)`` (``clock`` [1])."""

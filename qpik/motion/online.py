@@ -17,17 +17,7 @@ cycle of the move (phase :attr:`MotionPhase.COLD_START`):
 The second-order drift is ``d = (x(q + v_prev dt) − x(q) − J v_prev dt) / dt``; the null space
 follows the planned joint path, ``z = f (q̇_p + K_p (q_p − q)) + k ρ ∇w``.
 
-No stall: the clock follows the scale ``s̃ = s`` only while the feed-forward matters
-(and always on a step whose QP failed, whose substitute applies no feed-forward),
-``‖ẋ_d‖ > v_free = 0.1 K ε`` [m/s]. Below it, pure feedback follows the reference within
-``‖ẋ_d‖ / K ≤ 0.1 ε`` (the lag of a first-order loop tracking a ramp), so the clock runs at
-``s̃ = 1`` whatever the scale: a scale that collapses where the reference barely moves (the
-QP's penalty ``μ‖u_s‖²(1 − s)²`` vanishes with ``u_s``, so ``s`` is free there, ~1e-6 on 7-joint
-arms near the end of the move) cannot hold the clock. Once ``τ = T`` the feed-forward is off
-(``u_s = 0``) and the feedback closes the remaining error; the move ends
-:attr:`MotionStatus.CONVERGED` on the first cycle with ``τ = T`` and ``‖x_start − x̂‖ < ε``.
-
-Time cap and infeasible line: :mod:`qpik.motion.move`.
+No stall (the path clock's rule), time cap and infeasible line: :mod:`qpik.motion.move`.
 
 Handover (phase :attr:`MotionPhase.HANDOVER`, then :attr:`MotionPhase.TRACKING`): tracking
 starts in the cycle the move ends (:mod:`qpik.motion.handover`). :meth:`ColdStart.retarget`
@@ -69,8 +59,6 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: the planner of the straight move (the one place to swap the timing method)
 DEFAULT_PLANNER: LinePlanner = time_optimal_line
-#: the clock ignores the scale below a feed-forward of ``FREE_CLOCK_SHARE K ε`` [1]
-FREE_CLOCK_SHARE = 0.1
 
 
 def _vector(name: str, value: object, n: int) -> np.ndarray:
@@ -79,11 +67,6 @@ def _vector(name: str, value: object, n: int) -> np.ndarray:
     if arr.shape == (n,) and math.isfinite(float(np.add.reduce(arr))):
         return arr
     return check_vector(name, value, n)  # raises with the field, the value and the shape
-
-
-def _fell_back(res: StepResult) -> bool:
-    """True when the QP failed and the closed-form substitute (no feed-forward) was used."""
-    return res.status is StepStatus.FALLBACK
 
 
 class ColdStart:
@@ -447,9 +430,9 @@ class ColdStart:
             z=z,
         )
         scale = float(res.scale) if scaled else 1.0
-        free = ff_norm <= FREE_CLOCK_SHARE * self.gain * self.tolerance and not _fell_back(res)
         out = self._result(res.v, x_d, x_hat, scale=scale, step=res)
-        line.advance(1.0 if free else scale)
+        fell_back = res.status is StepStatus.FALLBACK  # the substitute applies no feed-forward
+        line.advance(line.clock(scale, ff_norm, self.gain * self.tolerance, fell_back))
         return out
 
     def _joint_move(
