@@ -271,6 +271,19 @@ def readme_section(results: Mapping[str, Any]) -> str:
         "see [docs/cluster.md](docs/cluster.md).",
         "",
     ]
+    timing = results.get("timing_vs_toppra")
+    if isinstance(timing, Mapping) and "markdown" in timing:
+        lines += [
+            "### The cold start's timing against toppra",
+            "",
+            "The straight-line move's joint path timed by qpik (planned) and executed by "
+            "`qpik.motion.ColdStart` from a hand-written loop, against toppra's time-optimal "
+            "duration of the same path under the same limits (`experiments/timing_vs_toppra.py`;"
+            " the default move and seeded random homes, median / max):",
+            "",
+            str(timing["markdown"]),
+            "",
+        ]
     if "claims" in results:
         s = results.get("claims_summary", {})
         lines += [
