@@ -237,7 +237,7 @@ def test_plain_python_passes_give_the_compiled_plan(monkeypatch: pytest.MonkeyPa
     """The backward and forward passes are one source, compiled (numba) or plain Python."""
     spline, length, v, a, _ = random_path(np.random.default_rng(7))
     compiled = time_optimal(spline, length, v, a, grid=100)
-    for name in ("_controllable", "_forward"):
+    for name in ("controllable", "forward"):
         monkeypatch.setattr(timing, name, getattr(timing, name).py_func)
     plain = time_optimal(spline, length, v, a, grid=100)
     np.testing.assert_allclose(plain.sdot_grid, compiled.sdot_grid, rtol=1e-12, atol=1e-15)
