@@ -17,7 +17,10 @@ points, cubic spline). On that same path, under the same joint limits:
   distance of ``x(q)`` from the segment up to the handover (line deviation), the samples over
   the position, velocity, acceleration and jerk limits (finite differences of the commands from
   rest, this script's own check: tolerance 1e-9 of the limit), the velocity change across the
-  handover over ``a_max dt``, and the median wall time of one ``step`` during the move.
+  handover over ``a_max dt``, and the median wall time of one ``step`` during the move. Run
+  twice: with the controller's default box (``executed``: velocity and acceleration bounded,
+  ``use_jerk`` off, so the jerk count is the plan's and the feedback's, not a bound of the box)
+  and with the jerk bound on (``executed_jerk``: every counted limit is the box's).
 
 Cases: the paper arm's default move (``q_home`` = 0.5 rad on every joint to (70, 30, 60) mm)
 and 20 homes uniform in ``[−π/2, π/2]⁵`` (seed :data:`SEED`); the Panda from its "ready" pose
@@ -62,6 +65,8 @@ SCALE_WEIGHT = 0.01  # μ of the QP's task scaling during the move (the cold sta
 #: null-space gain k of the move [rad/s per m³/rad]: w is ~3e-4 m³ on the paper arm, ~0.05 m³
 #: on the Panda, so the same joint-speed share of ∇w needs a ~100x smaller gain there
 NULLSPACE_GAIN = {"paper_arm": 300.0, "panda": 1.0}
+#: the executed runs: result key -> ``ControllerConfig.use_jerk``
+RUNS = {"executed": False, "executed_jerk": True}
 GRID = 1000  # grid intervals of time_optimal and toppra
 REPEATS = 5  # plans per case for the median wall time
 DENSE = 20001  # samples of the independent limit check
@@ -142,9 +147,12 @@ def limit_violations(q: np.ndarray, v: np.ndarray, lim: Any, dt: float) -> dict[
     return counts
 
 
-def executed(robot: DHChain, q_home: np.ndarray, x_start: np.ndarray) -> dict[str, Any]:
+def executed(
+    robot: DHChain, q_home: np.ndarray, x_start: np.ndarray, *, use_jerk: bool = False
+) -> dict[str, Any]:
     """The executed move of :class:`~qpik.motion.ColdStart` from rest (module doc)."""
-    ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=SCALE_WEIGHT))
+    cfg = ControllerConfig(dt=DT, scale_weight=SCALE_WEIGHT, use_jerk=use_jerk)
+    ctrl = QPController(robot, cfg)
     motion = ColdStart(ctrl, x_start, nullspace_gain=NULLSPACE_GAIN[robot.name], q=q_home)
     q, v, a = q_home.copy(), np.zeros(robot.n), np.zeros(robot.n)
     qs, vs, walls, handover = [q.copy()], [], [], None
@@ -208,8 +216,9 @@ def one_case(
         wall_toppra_s=wall_ref,
     )
     if execute:
-        row["executed"] = run = executed(robot, q_home, x_start)
-        row["ratio_sync"] = run["sync_s"] / reference
+        for key, use_jerk in RUNS.items():
+            row[key] = run = executed(robot, q_home, x_start, use_jerk=use_jerk)
+            row[f"ratio_sync{key.removeprefix('executed')}"] = run["sync_s"] / reference
     row["_curves"] = (spline, plain, smooth, grid, sd_ref)
     return row
 
@@ -235,11 +244,13 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out["dense_peaks"] = np.max([r["dense_peaks"] for r in ok], axis=0).tolist()
     for key in ("dense_peaks_jerk", "dense_peaks_toppra"):
         out[key] = np.max([r[key] for r in ok], axis=0).tolist()
-    ran = [r for r in ok if "executed" in r]
-    if ran:
-        runs = [r["executed"] for r in ran]
-        sync = np.array([r["ratio_sync"] for r in ran])
-        out["executed"] = {
+    for key in RUNS:
+        ran = [r for r in ok if key in r]
+        if not ran:
+            continue
+        runs = [r[key] for r in ran]
+        sync = np.array([r[f"ratio_sync{key.removeprefix('executed')}"] for r in ran])
+        out[key] = {
             "cases": len(ran),
             "converged": sum(x["status"] == "converged" for x in runs),
             "ratio_sync": {"median": float(np.nanmedian(sync)), "max": float(np.nanmax(sync))},
@@ -319,13 +330,13 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
     ]
     planned = markdown_table(header, body)
     body = []
-    for name, s in summary.items():
-        e = s.get("executed")
+    for (name, s), key in ((item, key) for item in summary.items() for key in RUNS):
+        e = s.get(key)
         if e is None:
             continue
         body.append(
             [
-                name,
+                f"{name}, use_jerk {'on' if RUNS[key] else 'off'}",
                 f"{e['converged']} / {e['cases']}",
                 _ratio(e["ratio_sync"]),
                 f"{e['line_deviation_max_m'] * 1e3:.5f}",
@@ -335,7 +346,7 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
             ]
         )
     header = [
-        "arm (executed)",
+        "arm, box (executed)",
         "converged",
         "sync time / toppra (median / max)",
         "max line deviation [mm]",

@@ -104,13 +104,14 @@ RESULTS_KEYS: dict[str, str] = {
     "(`time_optimal_s`, `time_optimal_jerk_s`, `toppra_s` [s]) and their ratios, dense peak "
     "ratios to the limits, wall times per plan [s], and `executed`: the ColdStart move driven by "
     "a hand-written loop (status, `planned_s`, `handover_s`, `sync_s` [s], `line_deviation_m`, "
-    "`violations` per quantity, `handover_dv_ratio` = max |Δv| / (a_max dt), `step_median_s`); "
-    "`ratio_sync` = sync_s / toppra_s.",
+    "`violations` per quantity, `handover_dv_ratio` = max |Δv| / (a_max dt), `step_median_s`; "
+    "the controller's default box, `use_jerk` off), `executed_jerk` (the same with the jerk "
+    "bound on); `ratio_sync`, `ratio_sync_jerk` = their sync_s / toppra_s.",
     "timing_vs_toppra.summary": "Text lines: the default move and the markdown tables.",
     "timing_vs_toppra.per_arm": "Per arm: feasible lines, `ratio` and `ratio_jerk` (planned / "
-    "toppra, median and max), dense peaks, median wall times [s], and `executed` (cases, "
-    "converged, `ratio_sync` median and max, `line_deviation_max_m`, `handover_dv_ratio_max`, "
-    "summed `violations`, `step_median_s`).",
+    "toppra, median and max), dense peaks, median wall times [s], and `executed`, "
+    "`executed_jerk` (cases, converged, `ratio_sync` median and max, `line_deviation_max_m`, "
+    "`handover_dv_ratio_max`, summed `violations`, `step_median_s`).",
     "timing_vs_toppra.cases": "Per arm, every home: the fields of `default_move`.",
     "timing_vs_toppra.markdown": "The planned and the executed tables as markdown.",
     "timing_vs_toppra.figures": "timing_vs_toppra.png (phase plane of the default move, ratios).",
