@@ -151,10 +151,7 @@ def test_motion_without_noise_stays_on_the_segment_and_converges(default_log_noi
     assert m.sync_time is not None and m.sync_time <= log.handover_time + 0.5
     assert m.tracking_max_true < EPS  # converged to < 0.1 mm and stays there
     assert log.info["w_after"] > log.info["w_before"]  # the null-space term raised w
-    # the box bounds position, velocity and acceleration (use_jerk is off in the default
-    # scenario: the jerk bound is checked on a loop with it, test_online_cold_start.py)
-    report = check_limits(log, ROBOT)
-    assert all(c == 0 for k, c in report.counts.items() if not k.startswith("jerk")), report.counts
+    assert m.total_over_limits == 0  # jerk too (j_max = 1000 rad/s³, use_jerk), not only v, a
 
 
 def test_motion_with_noise_converges(default_log) -> None:  # type: ignore[no-untyped-def]

@@ -91,7 +91,8 @@ class ColdStart:
     nullspace_gain : float
         ``k`` during the move [rad/s per m³/rad].
     speed_fraction : float
-        ``η``: share of the joint limits the plan uses [1], in ``(0, 1]``.
+        ``η``: share of the joint limits the plan uses [1], in ``(0, 1]`` (1: the full limits,
+        which the box guarantees; for a margin, lower the limits or ``η``).
     time_cap : float
         Hard cap on the move [s].
     handover : {"smooth", "linear"}

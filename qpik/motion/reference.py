@@ -1,6 +1,6 @@
 r"""What the online motion controller needs of a task and of a plan (docs/design.md §11, §12).
 
-Two small interfaces keep :class:`~qpik.motion.online.ColdStart` independent of the task kind
+Three small interfaces keep :class:`~qpik.motion.online.ColdStart` independent of the task kind
 and of the timing method:
 
 * a **timed path** (:class:`PathTiming`): ``duration`` ``T`` [s] and ``sample(τ)`` giving the
