@@ -35,19 +35,18 @@ import numpy as np
 from ._validation import check_scalar, check_vector
 from .dls import _dls
 from .errors import InvalidInputError
+from .motion import ColdStart, MotionPhase, MotionStatus
 from .motion.line import (
     LINE_MARGIN,
     MAX_POINT_STEP,
     PLAN_RESIDUAL,
-    LinePath,
-    TransitionPlan,
+    JointLinePath,
     in_limit_ik,
     limit_aware_ik,
+    line_joint_path,
     nullspace_envelope,
-    plan_transition,
     smoothstep,
 )
-from .motion.online import ColdStart, MotionPhase, MotionStatus
 
 if TYPE_CHECKING:  # pragma: no cover
     from .config import ControllerConfig
@@ -60,14 +59,13 @@ __all__ = [
     "PLAN_RESIDUAL",
     "ColdStartResult",
     "ColdStartStatus",
-    "LinePath",
-    "TransitionPlan",
+    "JointLinePath",
     "cold_start",
     "in_limit_ik",
     "limit_aware_ik",
+    "line_joint_path",
     "motion_result",
     "nullspace_envelope",
-    "plan_transition",
     "smoothstep",
     "static_cold_start",
 ]
