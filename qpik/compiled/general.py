@@ -30,7 +30,6 @@ from ..solvers import QP, make_solver
 from ..step import StepStatus
 from .daqp_direct import DaqpDirect
 from .general_kernels import general_size, general_step_kernel, general_views
-from .hot import HotStepResult
 from .qp_kernels import (
     ACTIVE_TOL,
     BOX_VIOLATION_TOL,
@@ -41,6 +40,7 @@ from .qp_kernels import (
     progress_ratio_kernel,
     weighted_qp_kernel,
 )
+from .results import HotStepResult
 from .step_kernels import EMPTY, OK, out_views, state_kernel, workspace_views
 
 _NO_W = np.zeros((0, 0))

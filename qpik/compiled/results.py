@@ -1,0 +1,77 @@
+"""The result objects of the hot steps: one buffer per step, fields built on first access."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from ..bounds import JointBox
+from ..step import StepResult, StepStatus
+
+_STATUSES = (StepStatus.OPTIMAL, StepStatus.BOUND_LIMITED, StepStatus.UNREACHABLE)
+
+
+class HotStepResult(StepResult):
+    """A :class:`~qpik.controller.StepResult` from the hot path.
+
+    ``v`` is a view of the step's buffer (layout of :func:`out_views`); ``x``, ``w``, ``box``
+    and ``active`` are built from that buffer on first access and then kept, so that a step
+    allocates one array. ``scale`` is 1, ``message`` empty; fields that a later version of
+    :class:`StepResult` adds with a default read as that default.
+    """
+
+    scale = 1.0
+    _bounded = True  # the QP's box (False: the closed form's unbounded box)
+
+    def __getattr__(self, name: str) -> Any:
+        d = self.__dict__
+        v = d.get("v")
+        out = None if v is None else v.base
+        if out is None:  # not a lazily built instance (e.g. ``dataclasses.replace``)
+            raise AttributeError(name)
+        n = v.shape[0]
+        if name == "x":
+            value = out[n : n + 3]
+        elif name == "w":
+            value = float(out[7 * n + 3])
+        elif name == "box":
+            if self._bounded:
+                value = JointBox(
+                    out[n + 3 : 2 * n + 3],
+                    out[2 * n + 3 : 3 * n + 3],
+                    out[3 * n + 3 : 4 * n + 3].astype(np.int8),
+                    out[4 * n + 3 : 5 * n + 3].astype(np.int8),
+                    out[5 * n + 3 : 6 * n + 3] != 0.0,
+                )
+            else:
+                value = JointBox.unbounded(n)
+        elif name == "active":
+            value = out[6 * n + 3 : 7 * n + 3] != 0.0 if self._bounded else np.zeros(n, bool)
+        else:
+            field = type(self).__dataclass_fields__.get(name)  # type: ignore[attr-defined]
+            if field is None or field.default is field.default_factory:  # no default: a bug
+                raise AttributeError(name)
+            value = field.default
+        d[name] = value
+        return value
+
+
+class _DLSStepResult(HotStepResult):
+    _bounded = False
+
+
+_new = object.__new__
+_UNREACHABLE = StepStatus.UNREACHABLE
+
+
+def _result(cls: type, out: np.ndarray, n: int, code: int, t0: float) -> HotStepResult:
+    res = _new(cls)
+    d = res.__dict__
+    d["v"] = out[:n]
+    d["status"] = status = _STATUSES[code]
+    if status is _UNREACHABLE:
+        d["unreachable"] = True
+    d["solve_time"] = time.perf_counter() - t0
+    return res
