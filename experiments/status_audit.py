@@ -31,12 +31,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from qpik.report import markdown_table
 
 from experiments.common import exit_main, parallel, write_json
 from qpik import ControllerConfig, QPController, StepStatus, available_solvers, dls_step
 from qpik.controller import ACTIVE_TOL
 from qpik.robots import BUILTIN
+from qpik.sim.report import markdown_table
 
 POS_TOL = 1e-9  # [rad]
 VEL_TOL = 1e-9  # [rad/s]
