@@ -33,7 +33,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .._validation import _short, check_scalar, check_vector
+from .._validation import check_scalar, check_vector, short_repr
 from ..errors import InvalidInputError
 
 
@@ -82,9 +82,9 @@ def check_weight(name: str, weight: object, m: int | None) -> np.ndarray:
     try:
         arr = np.asarray(weight, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be numeric, got {_short(weight)}") from exc
+        raise InvalidInputError(f"{name} must be numeric, got {short_repr(weight)}") from exc
     if not np.all(np.isfinite(arr)):
-        raise InvalidInputError(f"{name} must be finite, got {_short(arr)}")
+        raise InvalidInputError(f"{name} must be finite, got {short_repr(arr)}")
     if arr.ndim == 0:
         arr = np.full(1 if m is None else m, float(arr))
     if arr.ndim == 1:
@@ -93,7 +93,7 @@ def check_weight(name: str, weight: object, m: int | None) -> np.ndarray:
                 f"{name} must be a scalar or have shape ({m},), got {arr.shape}"
             )
         if np.any(arr < 0.0):
-            raise InvalidInputError(f"{name} must be >= 0, got {_short(arr)}")
+            raise InvalidInputError(f"{name} must be >= 0, got {short_repr(arr)}")
         return arr
     if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or (m is not None and arr.shape[0] != m):
         want = "(m, m)" if m is None else f"({m}, {m})"
@@ -130,7 +130,7 @@ def check_rows(label: str, rows: object, n: int) -> TaskRows:
     if jac.ndim != 2 or jac.shape[1] != n or jac.shape[0] == 0:
         raise InvalidInputError(f"{label}: jacobian must have shape (m, {n}), got {jac.shape}")
     if not np.all(np.isfinite(jac)):
-        raise InvalidInputError(f"{label}: jacobian must be finite, got {_short(jac)}")
+        raise InvalidInputError(f"{label}: jacobian must be finite, got {short_repr(jac)}")
     m = jac.shape[0]
     u = check_vector(f"{label}: velocity", rows.velocity, m)
     w = check_weight(f"{label}: weight", rows.weight, m)

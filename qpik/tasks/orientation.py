@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .._validation import _short
+from .._validation import short_repr
 from ..errors import InvalidInputError
 from .base import Task, TaskRows, check_gain, check_optional_vector, check_weight
 
@@ -46,9 +46,11 @@ def check_rotation(name: str, target: object) -> np.ndarray:
     try:
         r = np.asarray(target, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be a (3, 3) rotation, got {_short(target)}") from exc
+        raise InvalidInputError(
+            f"{name} must be a (3, 3) rotation, got {short_repr(target)}"
+        ) from exc
     if r.shape != (3, 3) or not np.all(np.isfinite(r)):
-        raise InvalidInputError(f"{name} must be a finite (3, 3) rotation, got {_short(r)}")
+        raise InvalidInputError(f"{name} must be a finite (3, 3) rotation, got {short_repr(r)}")
     off = float(np.abs(r.T @ r - np.eye(3)).max())
     det = float(np.linalg.det(r))
     if off > ROTATION_TOL or abs(det - 1.0) > ROTATION_TOL:

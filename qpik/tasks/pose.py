@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import block_diag
 
-from .._validation import _short
+from .._validation import short_repr
 from ..errors import InvalidInputError
 from .base import Task, TaskRows, check_gain, check_optional_vector, check_weight
 from .orientation import check_rotation, rotation_error
@@ -30,9 +30,11 @@ def check_pose(name: str, target: object) -> np.ndarray:
     try:
         t = np.asarray(target, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be a (4, 4) transform, got {_short(target)}") from exc
+        raise InvalidInputError(
+            f"{name} must be a (4, 4) transform, got {short_repr(target)}"
+        ) from exc
     if t.shape != (4, 4) or not np.all(np.isfinite(t)):
-        raise InvalidInputError(f"{name} must be a finite (4, 4) transform, got {_short(t)}")
+        raise InvalidInputError(f"{name} must be a finite (4, 4) transform, got {short_repr(t)}")
     if not np.array_equal(t[3], [0.0, 0.0, 0.0, 1.0]):
         raise InvalidInputError(f"{name} must have last row [0, 0, 0, 1], got {t[3]}")
     out = np.eye(4)
