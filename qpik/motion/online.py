@@ -253,6 +253,14 @@ class ColdStart:
             q = q + v * 1e-3
     """
 
+    def __new__(cls, controller: Any, start: object, **options: Any) -> ColdStart:
+        """A (4, 4) ``start`` makes a :class:`~qpik.motion.pose_motion.PoseColdStart`."""
+        if cls is ColdStart and np.shape(start) == (4, 4):
+            from .pose_motion import PoseColdStart
+
+            return super().__new__(PoseColdStart)
+        return super().__new__(cls)
+
     def __init__(
         self,
         controller: Any,
@@ -278,11 +286,6 @@ class ColdStart:
         self.dt = float(controller.config.dt)
         self.limits = controller.limits
         self.task: TaskReference = PositionReference(self.robot)
-        if np.shape(start) == (4, 4):
-            raise InvalidInputError(
-                "start: a (4, 4) pose needs a pose task, and QPController.step takes position "
-                "commands only (u of shape (3,)); pass the (3,) position of the start"
-            )
         target = check_vector("start", start, self.task.dim)
         if trajectory is not None and not callable(getattr(trajectory, "sample", None)):
             raise InvalidInputError(

@@ -1,0 +1,313 @@
+r"""The online cold start of a pose: :class:`PoseColdStart` (``docs/design.md`` §10, §12).
+
+``ColdStart(controller, start)`` with a (4, 4) ``start`` is a :class:`PoseColdStart`: the same
+phases, clock, stall rule, time cap, handover, ``retarget`` and ``stop`` as the position cold
+start (:mod:`qpik.motion.online`), with the pose in place of the point:
+
+* the plan is the pose line of :func:`~qpik.motion.pose_line.plan_pose_line` (the position on
+  the segment, the orientation by slerp, one time-optimal law ``σ(t)``);
+* each cycle of the move commands ``u = K e(X_d(τ), X̂) − d`` (6,), ``e`` the pose error of
+  :func:`~qpik.tasks.pose.pose_error`, ``d`` the pose drift of a step
+  (:meth:`~qpik.motion.pose.PoseReference.drift`), and the scalable twist
+  ``u_s = e(X_d(τ + dt), X_d(τ)) / dt`` (the reference's chord over the step) through a
+  :class:`~qpik.tasks.PoseTask` (:meth:`~qpik.motion.pose.PoseReference.solve`);
+* the clock ignores the scale while ``‖u_s,p‖ ≤ 0.1 K ε`` and ``‖u_s,ω‖ ≤ 0.1 K ε_R``;
+* the move converges when the path is done, ``‖p* − p̂‖ < ε`` [m] and
+  ``‖rotvec(R* R̂ᵀ)‖ < ε_R`` [rad];
+* an infeasible line runs the joint-space fallback to an in-limit IK solution of the pose;
+* tracking commands ``u = ẋ_r + K e(X_r, X̂)`` on the trajectory's pose and twist (a
+  :class:`~qpik.motion.pose.PoseTrajectory`; None holds ``start``,
+  :class:`~qpik.motion.pose.PoseHold`), its clock ramped in from rest.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validation import check_scalar
+from ..errors import InvalidInputError
+from ..tasks.pose import check_pose
+from ..trajectory import ramp_clock
+from .line import LINE_MARGIN, nullspace_envelope, plan_joint_move
+from .online import (
+    CAP_FACTOR,
+    CAP_SLACK,
+    FREE_CLOCK_SHARE,
+    ColdStart,
+    CommandKind,
+    MotionPhase,
+    MotionStatus,
+    MotionStep,
+    _fell_back,
+    _vector,
+)
+from .pose import PoseHold, PoseReference, PoseTrajectory, pose_sample
+from .pose_line import in_limit_pose_ik, plan_pose_line
+from .reference import LinePlanner
+
+
+@dataclass(frozen=True)
+class PoseMotionStep(MotionStep):
+    """A :class:`~qpik.motion.online.MotionStep` of a pose move.
+
+    ``reference`` and ``target`` are (4, 4) poses, ``error`` is the position error ``‖p* − p̂‖``
+    [m] and ``orientation_error`` the angle ``‖rotvec(R* R̂ᵀ)‖`` [rad].
+    """
+
+    orientation_error: float = 0.0
+
+
+def _check_trajectory(trajectory: object) -> None:
+    if trajectory is not None and not callable(getattr(trajectory, "sample", None)):
+        raise InvalidInputError(
+            f"trajectory must have a sample(t) method, got {type(trajectory).__name__}"
+        )
+
+
+class PoseColdStart(ColdStart):
+    """Online cold start, handover and tracking of a pose (module doc).
+
+    Parameters
+    ----------
+    controller : QPController
+        As for :class:`~qpik.motion.online.ColdStart`.
+    start : (4, 4) array
+        The target pose ``X_start`` (a rigid transform, world frame, [m]).
+    trajectory : PoseTrajectory, optional
+        The pose reference to track after the handover (``position``, ``velocity``,
+        ``orientation``, ``angular_velocity``); None holds ``start``.
+    orientation_tolerance : float
+        ``ε_R`` [rad] (``tolerance`` is ``ε`` [m] of the position).
+    **options
+        The other keywords of :class:`~qpik.motion.online.ColdStart` (``gain``, ``tolerance``,
+        ``damping``, ``nullspace_gain``, ``speed_fraction``, ``time_cap``, ``handover``,
+        ``blend_time``, ``ramp_time``, ``posture_gain``, ``q``, ``planner``). The default
+        planner is :func:`~qpik.motion.pose_line.plan_pose_line`.
+    """
+
+    def __init__(
+        self,
+        controller: Any,
+        start: object,
+        *,
+        trajectory: PoseTrajectory | None = None,
+        orientation_tolerance: float = 1e-3,
+        q: object | None = None,
+        planner: LinePlanner | None = None,
+        **options: Any,
+    ) -> None:
+        pose = check_pose("start", start)
+        _check_trajectory(trajectory)
+        eps_r = check_scalar("orientation_tolerance", orientation_tolerance, low=0.0, low_open=True)
+        q0 = None if q is None else controller.robot.check_q(q, "q")
+        chosen = plan_pose_line if planner is None else planner
+        super().__init__(controller, pose[:3, 3], planner=chosen, **options)
+        self.task = PoseReference(self.robot)
+        self.orientation_tolerance = eps_r
+        self._trajectory = trajectory
+        self._start(pose)
+        if q0 is not None:
+            self._plan_from(q0)
+
+    # ----------------------------------------------------------------- state
+    def _start(self, target: np.ndarray) -> None:
+        super()._start(target)
+        if target.shape == (4, 4):
+            self._hold = PoseHold(target)  # type: ignore[assignment]
+
+    def _within(self, target: np.ndarray, x_hat: np.ndarray) -> bool:
+        e_p, e_r = PoseReference.norms(self.task.error(target, x_hat))
+        return e_p < self.tolerance and e_r < self.orientation_tolerance
+
+    # --------------------------------------------------------------- commands
+    def retarget(self, new_start: object, *, trajectory: PoseTrajectory | None = None) -> None:
+        """Move to the pose ``new_start`` (4, 4) from the current, possibly moving state
+        (as :meth:`ColdStart.retarget <qpik.motion.online.ColdStart.retarget>`)."""
+        target = check_pose("new_start", new_start)
+        _check_trajectory(trajectory)
+        if trajectory is not None:
+            self._trajectory = trajectory
+        self._start(target)
+
+    def step(
+        self,
+        q: object,
+        v_prev: object,
+        x_measured: object | None = None,
+        a_prev: object | None = None,
+    ) -> MotionStep:
+        """One control cycle; ``x_measured`` is the (4, 4) pose estimate (default ``X(q)``)."""
+        self._t0 = time.perf_counter()
+        n = self._n
+        q = _vector("q", q, n)
+        v_prev = _vector("v_prev", v_prev, n)
+        a_prev = None if a_prev is None else _vector("a_prev", a_prev, n)
+        if x_measured is None:
+            x_hat = self.task.measure(q)
+        else:
+            x_hat = check_pose("x_measured", x_measured)
+        out: MotionStep | None
+        if self._phase is MotionPhase.STOPPING:
+            out = self._brake(q, v_prev, a_prev, x_hat, stopping=True)
+        elif self._phase is MotionPhase.COLD_START:
+            out = self._move(q, v_prev, a_prev, x_hat)
+        else:
+            out = None
+        if out is None:
+            out = self._track(q, v_prev, a_prev, x_hat)
+        return out
+
+    # -------------------------------------------------------------- internals
+    def _result(
+        self,
+        v: np.ndarray,
+        reference: np.ndarray,
+        x_hat: np.ndarray,
+        *,
+        target: np.ndarray | None = None,
+        scale: float = 1.0,
+        kind: CommandKind = CommandKind.QP,
+        step: Any = None,
+    ) -> PoseMotionStep:
+        target = self.target if target is None else target
+        T = self.duration
+        e_p, e_r = PoseReference.norms(self.task.error(target, x_hat))
+        return PoseMotionStep(
+            v=v,
+            phase=self._phase,
+            status=self._status,
+            progress=self.progress,
+            duration=0.0 if T is None else T,
+            scale=scale,
+            reference=reference,
+            target=target,
+            error=e_p,
+            kind=kind,
+            step=step,
+            solve_time=time.perf_counter() - self._t0,
+            orientation_error=e_r,
+        )
+
+    def _plan_from(self, q: np.ndarray) -> None:
+        self._q_home = q.copy()
+        plan = self.planner(
+            self.robot,
+            q,
+            self.target,
+            limits=self.limits,
+            speed_fraction=self.speed_fraction,
+            min_duration=self.dt,
+        )
+        self._plan = plan
+        if plan.feasible:
+            cap = min(self.time_cap, CAP_FACTOR * plan.duration + CAP_SLACK)
+        else:
+            q1, _ = in_limit_pose_ik(
+                self.robot, self.target, q, limits=self.limits, seeds=[plan.q_end],
+                margin=LINE_MARGIN,
+            )  # fmt: skip
+            self._fallback = plan_joint_move(
+                q, q1, self.limits, speed_fraction=self.speed_fraction, min_duration=self.dt
+            )
+            cap = min(self.time_cap, self._fallback.duration)
+        self._cap_steps = max(1, math.ceil(cap / self.dt - 1e-9))
+
+    def _sample(self, tau: float) -> np.ndarray:
+        """``X_d(τ)`` (4, 4) of the plan (the last two samples kept, as for a position)."""
+        cache = self._samples
+        if tau in cache:
+            return cache[tau]
+        assert self._plan is not None
+        x = pose_sample(self._plan.timing.sample(tau))[0]
+        self._samples = {k: cache[k] for k in list(cache)[-1:]} | {tau: x}
+        return x
+
+    def _move(
+        self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, x_hat: np.ndarray
+    ) -> MotionStep | None:
+        """A cycle of the move, or None when it ends now (tracking takes this cycle)."""
+        if self._plan is None:
+            box = self.controller.box(q, v_prev, a_prev)
+            if np.any(box.lo > 0.0) or np.any(box.hi < 0.0):
+                return self._brake(q, v_prev, a_prev, x_hat, stopping=False)
+            self._plan_from(q)
+        if self._steps >= self._cap_steps:
+            if self._fallback is not None and self._fallback.duration <= self.time_cap:
+                self._status = MotionStatus.LINE_INFEASIBLE
+            else:
+                self._status = MotionStatus.TIME_CAPPED
+            return self._end_move()
+        if self._fallback is not None:
+            return self._joint_move(q, v_prev, a_prev, x_hat)
+        plan = self._plan
+        assert plan is not None
+        T = plan.duration
+        if self._tau >= T and self._within(self.target, x_hat):
+            self._status = MotionStatus.CONVERGED
+            return self._end_move()
+        x_d = self._sample(self._tau)
+        k = self.nullspace_gain * nullspace_envelope(self._tau / T, self.handover == "smooth")
+        grad = self.robot.manipulability_gradient(q) if k > 0.0 else None
+        u = self.gain * self.task.error(x_d, x_hat) - self.task.drift(q, v_prev, self.dt)
+        ff = self.task.chord(x_d, self._sample(min(self._tau + self.dt, T)), self.dt)
+        ff_p, ff_r = PoseReference.norms(ff)
+        scaled = self._tau < T and max(ff_p, ff_r) > 1e-12
+        res = self.task.solve(
+            self.controller,
+            q,
+            v_prev,
+            u,
+            u_scalable=ff if scaled else None,
+            a_prev=a_prev,
+            damping=self.damping,
+            nullspace_gain=k,
+            z=self._secondary(q, k, grad),
+            reference=x_d,
+        )
+        scale = float(res.scale) if scaled else 1.0
+        slow = self.gain * FREE_CLOCK_SHARE
+        free = (
+            ff_p <= slow * self.tolerance
+            and ff_r <= slow * self.orientation_tolerance
+            and not _fell_back(res)
+        )
+        out = self._result(res.v, x_d, x_hat, scale=scale, step=res)
+        self._tau = min(self._tau + (1.0 if free else scale) * self.dt, T)
+        self._steps += 1
+        return out
+
+    def _tracking_reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(X_r, ẋ_r)``: pose (4, 4) and twist (6,) of the trajectory on the ramped clock."""
+        traj = self._trajectory if self._trajectory is not None else self._hold
+        sig, dsig, _ = ramp_clock(t, self.ramp_time)
+        x, twist = pose_sample(traj.sample(sig))
+        return x, twist * dsig
+
+    def _track(
+        self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, x_hat: np.ndarray
+    ) -> MotionStep:
+        t = self._t_track
+        x_r, v_r = self._tracking_reference(t)
+        u = v_r + self.gain * self.task.error(x_r, x_hat)
+        lam, k = self._blend(t)
+        res = self.task.solve(
+            self.controller,
+            q,
+            v_prev,
+            u,
+            u_scalable=None,
+            a_prev=a_prev,
+            damping=lam,
+            nullspace_gain=k,
+            reference=x_r,
+        )
+        ramping = t < max(self.blend_time, self.ramp_time)
+        self._phase = MotionPhase.HANDOVER if ramping else MotionPhase.TRACKING
+        out = self._result(res.v, x_r, x_hat, target=x_r, scale=float(res.scale), step=res)
+        self._t_track = t + self.dt
+        return out
