@@ -90,6 +90,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(format_table(results))
         for m in results:
+            if "final_orientation_error" in m.info:  # a pose scenario (qpik.sim.pose_run)
+                print(
+                    f"final orientation error ({m.method}): "
+                    f"{m.info['final_orientation_error']:.3g} rad (max while holding "
+                    f"{m.info['max_orientation_error_tracking']:.3g} rad)"
+                )
             for note in m.notes:
                 print(f"note ({m.method}): {note}")
     return 0

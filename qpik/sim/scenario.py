@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BeforeValidator, Field, field_validator
+from pydantic import BeforeValidator, Field, field_validator, model_validator
 
 from ..config import ControllerConfig, StrictModel, as_tuple, load_toml, validate_model
 from ..errors import ConfigError, LimitsError, QPIKError
@@ -54,9 +54,12 @@ class TrajectoryConfig(StrictModel):
     ``major_axis``/``minor_axis``, ``period`` [s], start ``phase`` [rad].
     ``kind = "segment"``: a straight minimum-jerk line from ``start`` to ``end`` in
     ``segment_duration`` [s], then at rest.
+    ``kind = "pose_hold"``: the tip's pose, held at rest: position ``start`` [m] and orientation
+    ``rotvec`` [rad] (a rotation vector, world frame; required for this kind only). The
+    ``qpik`` method moves to it by the pose cold start (:mod:`qpik.sim.pose_run`).
     """
 
-    kind: Literal["ellipse", "segment"] = "ellipse"
+    kind: Literal["ellipse", "segment", "pose_hold"] = "ellipse"
     start: Vec3 = (0.070, 0.030, 0.060)  # [m]
     semi_axes: Vec2 = (0.020, 0.010)  # [m]
     major_axis: Vec3 = (1.0, 0.0, 0.0)  # [1]
@@ -65,6 +68,32 @@ class TrajectoryConfig(StrictModel):
     phase: float = 0.0  # [rad]
     end: Vec3 | None = None  # [m]
     segment_duration: float = Field(2.0, gt=0.0)  # [s]
+    rotvec: Vec3 | None = None  # [rad], kind = "pose_hold"
+
+    @model_validator(mode="after")
+    def _pose_fields(self) -> TrajectoryConfig:
+        if self.kind == "pose_hold" and self.rotvec is None:
+            raise ValueError("trajectory.rotvec is required when trajectory.kind = 'pose_hold'")
+        if self.kind != "pose_hold" and self.rotvec is not None:
+            raise ValueError(
+                f"trajectory.rotvec is used only with trajectory.kind = 'pose_hold', got "
+                f"kind = {self.kind!r}"
+            )
+        return self
+
+    @property
+    def is_pose(self) -> bool:
+        """True for a pose scenario (``kind = "pose_hold"``)."""
+        return self.kind == "pose_hold"
+
+    def pose(self) -> np.ndarray:
+        """The held pose ``[R(rotvec) start; 0 1]`` (4, 4) of a ``pose_hold`` trajectory."""
+        from scipy.spatial.transform import Rotation
+
+        out = np.eye(4)
+        out[:3, :3] = Rotation.from_rotvec(np.asarray(self.rotvec, dtype=float)).as_matrix()
+        out[:3, 3] = self.start
+        return out
 
     def build(self) -> Trajectory:
         """The trajectory object (errors re-raised as ConfigError naming ``trajectory``)."""
@@ -78,6 +107,8 @@ class TrajectoryConfig(StrictModel):
                     self.period,
                     self.phase,
                 )
+            if self.kind == "pose_hold":  # the position part, at rest
+                return Segment(self.start, self.start, self.segment_duration)
             if self.end is None:
                 raise ConfigError("trajectory.end is required when trajectory.kind = 'segment'")
             return Segment(self.start, self.end, self.segment_duration)

@@ -364,6 +364,10 @@ def run_qpik(setup: Setup, progress: Any = None) -> SimLog:
     from ..controller import QPController
 
     sc = setup.scenario
+    if sc.trajectory.is_pose:
+        from .pose_run import run_qpik_pose
+
+        return run_qpik_pose(setup, progress)
     cs = sc.cold_start
     loop = setup.new_loop(progress)
     steps = setup.steps(sc.tracking.duration)
@@ -473,6 +477,12 @@ def simulate(
     ConfigError
         Unknown method or invalid scenario (checked before anything runs).
     """
-    run = find_method(scenario.method if method is None else method, methods)
+    name = scenario.method if method is None else method
+    run = find_method(name, methods)
+    if scenario.trajectory.is_pose and run is not run_qpik:
+        raise ConfigError(
+            f"method={name!r} runs position scenarios only; a pose scenario "
+            "(trajectory.kind = 'pose_hold') runs with method = 'qpik'"
+        )
     setup = Setup.from_scenario(scenario)
     return run(setup, progress)
