@@ -48,17 +48,18 @@ def pose_moves(robot, rng: np.random.Generator):  # type: ignore[no-untyped-def]
             yield q0, x1
 
 
-def run(motion: ColdStart, q0: np.ndarray, steps_after: int = 0, events=None):  # type: ignore[no-untyped-def]
-    """Drive ``motion`` from rest at ``q0``; ``events[k]`` is called before cycle ``k``."""
+def run(motion: ColdStart, q0: np.ndarray, steps_after: int = 0, events=None, stop_after=None):  # type: ignore[no-untyped-def]
+    """Drive ``motion`` from rest at ``q0``; ``events[k]`` is called before cycle ``k``; the loop
+    ends ``steps_after`` cycles after the handover, or after ``stop_after`` cycles."""
     q, v, a = q0.copy(), np.zeros(q0.size), np.zeros(q0.size)
     qs, vs, outs = [q.copy()], [], []
     handover = None
     k = 0
-    while handover is None or k < handover + steps_after:
+    while (handover is None or k < handover + steps_after) and k != stop_after:
         if events and k in events:
             events[k](motion)
         out = motion.step(q, v, a_prev=a)
-        if handover is None and out.phase is not MotionPhase.COLD_START:
+        if handover is None and out.phase in (MotionPhase.HANDOVER, MotionPhase.TRACKING):
             handover = k
         assert np.all(np.isfinite(out.v)) and (out.step is None or out.step.box.contains(out.v))
         a, v = (out.v - v) / DT, out.v
@@ -200,3 +201,75 @@ def test_bad_pose_options_are_rejected_with_the_field() -> None:
         ColdStart(ctrl, good, trajectory=object())  # type: ignore[arg-type]
     with pytest.raises(InvalidInputError, match="q"):
         ColdStart(ctrl, good, q=np.zeros(6))
+
+
+class TurningPose:
+    """A pose trajectory: the tip at ``pose`` turning about world z at ``rate`` [rad/s] about
+    its own position (``R(t) = R_z(rate t) R_0``, ``ω = rate e_z``, ``ṗ = 0``)."""
+
+    def __init__(self, pose: np.ndarray, rate: float) -> None:
+        self.pose, self.rate = pose, rate
+
+    def sample(self, t: float):  # type: ignore[no-untyped-def]
+        from qpik.motion import PoseSample
+
+        turn = Rotation.from_rotvec([0.0, 0.0, self.rate * t]).as_matrix()
+        return PoseSample(
+            self.pose[:3, 3], np.zeros(3), turn @ self.pose[:3, :3], np.array([0, 0, self.rate])
+        )
+
+
+def test_tracking_a_pose_trajectory_after_the_handover() -> None:
+    robot = qpik.robots.panda()
+    q0, target = next(pose_moves(robot, np.random.default_rng(2)))
+    traj = TurningPose(target, 0.5)  # [rad/s]
+    ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01))
+    motion = ColdStart(ctrl, target, trajectory=traj, ramp_time=0.2, q=q0)
+    qs, vs, outs, h = run(motion, q0, steps_after=400)
+    assert outs[h].status is MotionStatus.CONVERGED
+    phases = [o.phase for o in outs[h:]]
+    assert phases.index(MotionPhase.TRACKING) == 200  # the 0.2 s ramp, at 1 ms
+    # the commanded arm follows the ramped reference: within 0.1 mm and 1e-3 rad
+    for k in range(h, len(outs)):
+        x, ref = robot.pose(qs[k]), outs[k].reference
+        assert np.linalg.norm(x[:3, 3] - ref[:3, 3]) <= POSITION_TOL
+        assert angle(ref[:3, :3] @ x[:3, :3].T) <= ANGLE_TOL
+    # it did turn: 0.5 rad/s for the last 0.2 s plus the ramp's 0.1 s equivalent
+    assert angle(robot.pose(qs[-1])[:3, :3] @ target[:3, :3].T) == pytest.approx(0.15, abs=2e-3)
+    counts = joint_limit_violations(qs, vs, robot.limits, DT)
+    counts.pop("jerk")
+    assert all(c == 0 for c in counts.values()), counts
+
+
+def test_a_pose_retarget_mid_move_stays_bounded_and_converges_and_stop_brakes() -> None:
+    robot = qpik.robots.panda()
+    moves = pose_moves(robot, np.random.default_rng(2))
+    q0, target = next(moves)
+    x0 = robot.pose(q0)
+    new = x0.copy()  # back towards the home pose, 5 cm higher
+    new[2, 3] += 0.05
+    ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01))
+    motion = ColdStart(ctrl, target, q=q0)
+    at = int(0.5 * motion.duration / DT)
+    qs, vs, outs, h = run(motion, q0, events={at: lambda m: m.retarget(new)})
+    counts = joint_limit_violations(qs, vs, robot.limits, DT)
+    counts.pop("jerk")
+    assert all(c == 0 for c in counts.values()), counts
+    assert np.max(np.abs(vs[at - 1])) > 0.1  # it was moving when retargeted
+    assert outs[h].status is MotionStatus.CONVERGED
+    final = robot.pose(qs[h])
+    assert np.linalg.norm(final[:3, 3] - new[:3, 3]) <= POSITION_TOL
+    assert angle(new[:3, :3] @ final[:3, :3].T) <= ANGLE_TOL
+    # the new line starts where the arm came to rest
+    assert motion.q_home is not None
+    k0 = next(k for k in range(at, h) if np.allclose(qs[k], motion.q_home, atol=0.0))
+    p = np.array([robot.position(q) for q in qs[k0 : h + 1]])
+    assert segment_distance(p, robot.position(motion.q_home), new[:3, 3]).max() <= LINE_TOL
+    # stop: from a fresh move, brake to rest inside the bounds
+    motion = ColdStart(ctrl, target, q=q0)
+    qs, vs, outs, _ = run(motion, q0, events={at: lambda m: m.stop()}, stop_after=at + 300)
+    assert outs[-1].phase is MotionPhase.STOPPING and outs[-1].status is MotionStatus.STOPPED
+    assert not np.any(vs[-1])
+    counts = joint_limit_violations(qs, vs, robot.limits, DT)
+    counts.pop("jerk")
+    assert all(c == 0 for c in counts.values()), counts
