@@ -273,3 +273,37 @@ def test_a_pose_retarget_mid_move_stays_bounded_and_converges_and_stop_brakes() 
     counts = joint_limit_violations(qs, vs, robot.limits, DT)
     counts.pop("jerk")
     assert all(c == 0 for c in counts.values()), counts
+
+
+def test_the_pose_drift_is_the_second_order_term_of_a_step() -> None:
+    """``d(dt) = (e(X(q + v dt), X(q)) − J v dt)/dt ≈ c dt``: halving ``dt`` halves it (to
+    first order; the ratio's error is O(dt) ≈ 1e-3 here), and it vanishes at rest."""
+    from qpik.motion import PoseReference
+
+    robot = qpik.robots.example_arm7()
+    rng = np.random.default_rng(4)
+    ref = PoseReference(robot)
+    for _ in range(3):
+        q = rng.uniform(-1.0, 1.0, 7)
+        v = rng.uniform(-1.0, 1.0, 7)  # [rad/s]
+        d1, d2 = ref.drift(q, v, 2e-3), ref.drift(q, v, 1e-3)
+        assert np.linalg.norm(d1) > 1e-6  # a curved map: the drift is not zero
+        assert np.allclose(d1, 2.0 * d2, rtol=0.0, atol=5e-3 * np.linalg.norm(d1))
+        assert not np.any(ref.drift(q, np.zeros(7), 1e-3))
+
+
+def test_pose_ik_reaches_a_reachable_pose_inside_the_margin() -> None:
+    from qpik.motion.pose_line import pose_ik
+
+    robot = qpik.robots.panda()
+    rng = np.random.default_rng(8)
+    lim = robot.limits
+    for _ in range(3):
+        q0 = rng.uniform(lim.q_min + 0.3, lim.q_max - 0.3)
+        target = robot.pose(q0 + rng.uniform(-0.2, 0.2, 7))
+        q, e_p, e_r, _ = pose_ik(robot, target, q0, margin=0.05)
+        assert e_p <= 1e-9 and e_r <= 1e-9  # [m], [rad]
+        assert np.all(q >= lim.q_min + 0.05 - 1e-12) and np.all(q <= lim.q_max - 0.05 + 1e-12)
+        x = robot.pose(q)
+        assert np.linalg.norm(x[:3, 3] - target[:3, 3]) <= 1e-9
+        assert angle(target[:3, :3] @ x[:3, :3].T) <= 1e-9
