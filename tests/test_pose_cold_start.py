@@ -100,16 +100,19 @@ def check_pose_move(robot, q0, target, motion, qs, vs, outs, h) -> None:  # type
     assert outs[0].duration == pytest.approx(motion.duration)
 
 
-@pytest.mark.parametrize(("arm", "seed"), [("example_arm7", 1), ("panda", 2)])
+@pytest.mark.parametrize(
+    ("arm", "seed", "priority"),
+    [("example_arm7", 1, "weighted"), ("panda", 2, "weighted"), ("example_arm7", 1, "strict")],
+)
 def test_a_pose_move_converges_on_the_line_and_the_slerp_within_every_bound(
-    arm: str, seed: int
+    arm: str, seed: int, priority: str
 ) -> None:
     robot = qpik.robots.example_arm7() if arm == "example_arm7" else qpik.robots.panda()
     moves = pose_moves(robot, np.random.default_rng(seed))
     next(moves)  # the first move of seed 1 is a slow one on the URDF arm (1.6 s)
     q0, target = next(moves)
-    ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01, use_jerk=True))
-    motion = ColdStart(ctrl, target, nullspace_gain=1.0, q=q0)
+    cfg = ControllerConfig(dt=DT, scale_weight=0.01, use_jerk=True, priority=priority)
+    motion = ColdStart(QPController(robot, cfg), target, nullspace_gain=1.0, q=q0)
     assert isinstance(motion, PoseColdStart)
     assert motion.plan is not None and motion.plan.feasible
     qs, vs, outs, h = run(motion, q0, steps_after=30)
