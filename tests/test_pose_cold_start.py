@@ -27,6 +27,7 @@ POSITION_TOL = 1e-4  # [m]: final position error
 #: rotation's progress behind the position's (the two share one time law; both follow the
 #: reference within the feedback's lag of a few µm over ~0.1 m, i.e. ~1e-4 of the move)
 GEODESIC_TOL = 1e-3
+NO_STALL = 0.1  # [s]: 5/K at K = 50 1/s, five time constants of the feedback
 
 
 def angle(r: np.ndarray) -> float:
@@ -98,6 +99,9 @@ def check_pose_move(robot, q0, target, motion, qs, vs, outs, h) -> None:  # type
     assert np.all(np.abs(vs[h] - vs[h - 1]) <= robot.limits.a_max * DT * (1 + 1e-9))
     assert h * DT <= motion.time_cap + DT
     assert outs[0].duration == pytest.approx(motion.duration)
+    # no stall: the move ends shortly after the path clock reached T
+    done = next(k for k, o in enumerate(outs) if o.progress >= 1.0)
+    assert (h - done) * DT <= NO_STALL
 
 
 @pytest.mark.parametrize(
@@ -310,3 +314,40 @@ def test_pose_ik_reaches_a_reachable_pose_inside_the_margin() -> None:
         x = robot.pose(q)
         assert np.linalg.norm(x[:3, 3] - target[:3, 3]) <= 1e-9
         assert angle(target[:3, :3] @ x[:3, :3].T) <= 1e-9
+
+
+class CollapsingScale:
+    """A controller whose task scale collapses to 1e-6 wherever the pose task's scalable twist
+    is small: below ``0.1 K ε`` = 5e-4 m/s and ``0.1 K ε_R`` = 5e-3 rad/s (K = 50 1/s), where
+    feedback alone follows the reference within a tenth of the tolerances."""
+
+    def __init__(self, inner: QPController) -> None:
+        self.inner = inner
+        self.robot, self.config, self.limits = inner.robot, inner.config, inner.limits
+        self.box = inner.box
+
+    def step(self, *args, tasks=None, **kw):  # type: ignore[no-untyped-def]
+        import dataclasses
+
+        from qpik.tasks import PoseTask
+
+        res = self.inner.step(*args, tasks=tasks, **kw)
+        flat = [t for level in tasks for t in (level if isinstance(level, list) else [level])]
+        us = next(t.scalable for t in flat if isinstance(t, PoseTask))
+        if us is not None and np.linalg.norm(us[:3]) < 5e-4 and np.linalg.norm(us[3:]) < 5e-3:
+            return dataclasses.replace(res, scale=1e-6)
+        return res
+
+
+def test_a_collapsing_scale_near_the_end_does_not_hold_the_pose_clock() -> None:
+    robot = qpik.robots.panda()
+    q0, target = next(pose_moves(robot, np.random.default_rng(2)))
+    inner = QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01))
+    motion = ColdStart(CollapsingScale(inner), target, q=q0)
+    qs, vs, outs, h = run(motion, q0)
+    assert any(o.scale == 1e-6 for o in outs[:h])  # the stub did collapse the scale
+    counts = joint_limit_violations(qs, vs, robot.limits, DT)
+    counts.pop("jerk")
+    assert all(c == 0 for c in counts.values()), counts
+    assert outs[h].status is MotionStatus.CONVERGED
+    assert h * DT <= motion.duration + NO_STALL
