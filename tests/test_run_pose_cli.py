@@ -17,11 +17,11 @@ from qpik.sim.scenario import load_scenario
 POSE_CONFIG = Path(str(resources.files("qpik") / "data" / "urdf_pose.toml"))
 
 
-def short(tmp_path: Path, extra: str = "") -> Path:
-    """The shipped pose scenario with a 0.1 s hold (and ``extra`` TOML lines at the top)."""
+def short(tmp_path: Path) -> Path:
+    """The shipped pose scenario with a 0.1 s hold."""
     text = POSE_CONFIG.read_text().replace("duration = 0.5 ", "duration = 0.1 ")
     p = tmp_path / "pose.toml"
-    p.write_text(extra + text)
+    p.write_text(text)
     return p
 
 
@@ -54,17 +54,20 @@ def test_qpik_run_moves_the_urdf_arm_to_the_pose_and_reports_the_orientation(
 
 
 @pytest.mark.parametrize(
-    ("extra", "where", "match"),
+    ("old", "new", "match"),
     [
-        ("", "rotvec = [-0.276, 1.600, -0.397]", "trajectory.rotvec is required"),
-        ("", 'kind = "pose_hold"', "trajectory.rotvec is used only"),
+        ("rotvec = [-0.276, 1.600, -0.397]", "", "trajectory.rotvec is required"),
+        ('kind = "pose_hold"', "", "trajectory.rotvec is used only"),
+        ("rotvec = [-0.276, 1.600, -0.397]", "rotvec = [0.1, 0.2]", "trajectory.rotvec"),
+        ('mode = "motion"', 'mode = "static"', "cold_start.mode='static'"),
     ],
 )
 def test_a_bad_pose_table_exits_2_with_one_line_naming_the_field(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: str, where: str, match: str
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], old: str, new: str, match: str
 ) -> None:
-    p = short(tmp_path, extra)
-    p.write_text(p.read_text().replace(where, ""))
+    p = short(tmp_path)
+    assert old in p.read_text()
+    p.write_text(p.read_text().replace(old, new))
     assert main(["run", "--config", str(p), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("qpik run: error:") and match in err and err.count("\n") == 1
