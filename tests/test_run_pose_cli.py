@@ -20,6 +20,7 @@ POSE_CONFIG = Path(str(resources.files("qpik") / "data" / "urdf_pose.toml"))
 def short(tmp_path: Path) -> Path:
     """The shipped pose scenario with a 0.1 s hold."""
     text = POSE_CONFIG.read_text().replace("duration = 0.5 ", "duration = 0.1 ")
+    assert "duration = 0.1 " in text
     p = tmp_path / "pose.toml"
     p.write_text(text)
     return p
