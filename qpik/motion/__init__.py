@@ -2,6 +2,9 @@
 
 from .online import DEFAULT_PLANNER, ColdStart
 from .planner import LineTiming, time_optimal_line
+from .pose import PoseHold, PoseReference, PoseSample, PoseTrajectory
+from .pose_line import plan_pose_line
+from .pose_motion import PoseColdStart, PoseMotionStep
 from .reference import PathTiming, PlannedPath, PositionReference
 from .step import CommandKind, MotionPhase, MotionStatus, MotionStep
 
@@ -15,6 +18,13 @@ __all__ = [
     "MotionStep",
     "PathTiming",
     "PlannedPath",
+    "PoseColdStart",
+    "PoseHold",
+    "PoseMotionStep",
+    "PoseReference",
+    "PoseSample",
+    "PoseTrajectory",
     "PositionReference",
+    "plan_pose_line",
     "time_optimal_line",
 ]
