@@ -96,15 +96,27 @@ class LineMove:
         if plan.feasible:
             cap = min(time_cap, CAP_FACTOR * plan.duration + CAP_SLACK)
         else:
-            q1, _ = in_limit_ik(
-                robot, target, q, limits=limits, seeds=[plan.q_end], margin=LINE_MARGIN
-            )
+            q1 = cls.fallback_joints(robot, target, q, limits=limits, seed=plan.q_end)
             fallback = plan_joint_move(
                 q, q1, limits, speed_fraction=speed_fraction, min_duration=dt
             )
             cap = min(time_cap, fallback.duration)
         steps = max(1, math.ceil(cap / dt - 1e-9))
         return cls(plan, q.copy(), dt, time_cap, fallback, steps)
+
+    @staticmethod
+    def fallback_joints(
+        robot: Any, target: np.ndarray, q: np.ndarray, *, limits: Any, seed: np.ndarray
+    ) -> np.ndarray:
+        """The fallback's goal: an IK solution of ``target`` inside the position limits
+        (``LINE_MARGIN`` inside; :func:`~qpik.motion.line.in_limit_ik` from ``q`` and ``seed``)
+        [rad]."""
+        q1, _ = in_limit_ik(robot, target, q, limits=limits, seeds=[seed], margin=LINE_MARGIN)
+        return q1
+
+    def reference(self, tau: float) -> np.ndarray:
+        """``x_d(τ)`` [m]: the position of the plan's sample."""
+        return np.asarray(self.plan.timing.sample(tau).position, dtype=float)
 
     @property
     def duration(self) -> float:
@@ -129,12 +141,12 @@ class LineMove:
         return MotionStatus.TIME_CAPPED
 
     def sample(self, tau: float) -> np.ndarray:
-        """``x_d(τ)`` [m] of the plan (the last two samples are kept: a step at full clock
-        rate asks for the previous step's ``τ + dt`` again)."""
+        """:meth:`reference` at ``τ``, the last two samples kept (a step at full clock rate
+        asks for the previous step's ``τ + dt`` again)."""
         cache = self._samples
         if tau in cache:
             return cache[tau]
-        x = np.asarray(self.plan.timing.sample(tau).position, dtype=float)
+        x = self.reference(tau)
         self._samples = {k: cache[k] for k in list(cache)[-1:]} | {tau: x}
         return x
 

@@ -123,6 +123,9 @@ class ColdStart:
             q = q + v * 1e-3
     """
 
+    #: the plan and clocks of one move (a pose move samples poses)
+    move_type: type[LineMove] = LineMove
+
     def __new__(cls, controller: Any, start: object, **options: Any) -> ColdStart:
         """A (4, 4) ``start`` makes a :class:`~qpik.motion.pose_motion.PoseColdStart`."""
         if cls is ColdStart and np.shape(start) == (4, 4):
@@ -314,10 +317,7 @@ class ColdStart:
         q = _vector("q", q, n)
         v_prev = _vector("v_prev", v_prev, n)
         a_prev = None if a_prev is None else _vector("a_prev", a_prev, n)
-        if x_measured is None:
-            x_hat = self.task.measure(q)
-        else:
-            x_hat = _vector("x_measured", x_measured, self.task.dim)
+        x_hat = self._measured(q, x_measured)
         if self._phase is MotionPhase.STOPPING:
             out = self._brake(q, v_prev, a_prev, x_hat, stopping=True)
         elif self._phase is MotionPhase.COLD_START:
@@ -329,6 +329,12 @@ class ColdStart:
         return out
 
     # -------------------------------------------------------------- internals
+    def _measured(self, q: np.ndarray, x_measured: object | None) -> np.ndarray:
+        """``x̂``: ``x_measured`` checked, or the model's ``x(q)`` when None."""
+        if x_measured is None:
+            return self.task.measure(q)
+        return _vector("x_measured", x_measured, self.task.dim)
+
     def _result(
         self,
         v: np.ndarray,
@@ -375,7 +381,7 @@ class ColdStart:
         return self._result(v, x_hat, x_hat, target=target, kind=CommandKind.BRAKE)
 
     def _plan_from(self, q: np.ndarray) -> None:
-        self._line = LineMove.plan_from(
+        self._line = self.move_type.plan_from(
             self.planner,
             self.robot,
             q,

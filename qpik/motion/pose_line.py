@@ -23,6 +23,9 @@ reference twist is ``[Δp\,σ̇; θ a\,σ̇]``.
   larger than ``PLAN_RESIDUAL`` [m] (or ``PLAN_ROTATION_RESIDUAL`` [rad]) or the joint path
   jumps by more than ``MAX_POINT_STEP`` between neighbours; the online controller then runs
   the joint-space fallback to an in-limit IK solution of the pose (:func:`in_limit_pose_ik`).
+
+:class:`PoseLineMove` is the :class:`~qpik.motion.move.LineMove` of a pose: the same clocks,
+time cap and fallback, sampling ``X_d(τ)`` (4, 4) and aiming the fallback at the pose.
 """
 
 from __future__ import annotations
@@ -38,7 +41,8 @@ from scipy.spatial.transform import Rotation
 from ..dls import _dls
 from ..tasks.pose import pose_error
 from .line import LINE_MARGIN, MAX_POINT_STEP, PLAN_RESIDUAL
-from .pose import PoseSample, pose_of
+from .move import LineMove
+from .pose import PoseSample, pose_of, pose_sample
 from .reference import PlannedPath
 from .timing import PathTiming, time_optimal
 
@@ -251,3 +255,20 @@ def plan_pose_line(
         timing_status=None if timing is None else timing.status.value,
     )
     return PlannedPath(line, not reason, reason, q_path[-1].copy(), facts, joint_reference)
+
+
+class PoseLineMove(LineMove):
+    """A :class:`~qpik.motion.move.LineMove` of a pose (module doc)."""
+
+    @staticmethod
+    def fallback_joints(
+        robot: Any, target: np.ndarray, q: np.ndarray, *, limits: Any, seed: np.ndarray
+    ) -> np.ndarray:
+        """An IK solution of the pose ``target`` (4, 4) inside the position limits
+        (``LINE_MARGIN`` inside; :func:`in_limit_pose_ik` from ``q`` and ``seed``) [rad]."""
+        q1, _ = in_limit_pose_ik(robot, target, q, limits=limits, seeds=[seed], margin=LINE_MARGIN)
+        return q1
+
+    def reference(self, tau: float) -> np.ndarray:
+        """``X_d(τ)`` (4, 4): the pose of the plan's sample."""
+        return pose_sample(self.plan.timing.sample(tau))[0]

@@ -22,7 +22,6 @@ start (:mod:`qpik.motion.online`), with the pose in place of the point:
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -30,25 +29,18 @@ from typing import Any
 import numpy as np
 
 from .._validation import check_scalar
+from ..controller import StepStatus
 from ..errors import InvalidInputError
 from ..tasks.pose import check_pose
 from ..trajectory import ramp_clock
-from .line import LINE_MARGIN, nullspace_envelope, plan_joint_move
-from .online import (
-    CAP_FACTOR,
-    CAP_SLACK,
-    FREE_CLOCK_SHARE,
-    ColdStart,
-    CommandKind,
-    MotionPhase,
-    MotionStatus,
-    MotionStep,
-    _fell_back,
-    _vector,
-)
+from .commands import posture_term
+from .line import nullspace_envelope
+from .move import LineMove
+from .online import ColdStart
 from .pose import PoseHold, PoseReference, PoseTrajectory, pose_sample
-from .pose_line import in_limit_pose_ik, plan_pose_line
+from .pose_line import PoseLineMove, plan_pose_line
 from .reference import LinePlanner
+from .step import CommandKind, MotionPhase, MotionStatus, MotionStep
 
 
 @dataclass(frozen=True)
@@ -89,6 +81,8 @@ class PoseColdStart(ColdStart):
         ``blend_time``, ``ramp_time``, ``posture_gain``, ``q``, ``planner``). The default
         planner is :func:`~qpik.motion.pose_line.plan_pose_line`.
     """
+
+    move_type: type[LineMove] = PoseLineMove
 
     def __init__(
         self,
@@ -134,35 +128,13 @@ class PoseColdStart(ColdStart):
             self._trajectory = trajectory
         self._start(target)
 
-    def step(
-        self,
-        q: object,
-        v_prev: object,
-        x_measured: object | None = None,
-        a_prev: object | None = None,
-    ) -> MotionStep:
-        """One control cycle; ``x_measured`` is the (4, 4) pose estimate (default ``X(q)``)."""
-        self._t0 = time.perf_counter()
-        n = self._n
-        q = _vector("q", q, n)
-        v_prev = _vector("v_prev", v_prev, n)
-        a_prev = None if a_prev is None else _vector("a_prev", a_prev, n)
-        if x_measured is None:
-            x_hat = self.task.measure(q)
-        else:
-            x_hat = check_pose("x_measured", x_measured)
-        out: MotionStep | None
-        if self._phase is MotionPhase.STOPPING:
-            out = self._brake(q, v_prev, a_prev, x_hat, stopping=True)
-        elif self._phase is MotionPhase.COLD_START:
-            out = self._move(q, v_prev, a_prev, x_hat)
-        else:
-            out = None
-        if out is None:
-            out = self._track(q, v_prev, a_prev, x_hat)
-        return out
-
     # -------------------------------------------------------------- internals
+    def _measured(self, q: np.ndarray, x_measured: object | None) -> np.ndarray:
+        """``X̂`` (4, 4): ``x_measured`` checked, or the model's ``X(q)`` when None."""
+        if x_measured is None:
+            return self.task.measure(q)
+        return check_pose("x_measured", x_measured)
+
     def _result(
         self,
         v: np.ndarray,
@@ -193,70 +165,36 @@ class PoseColdStart(ColdStart):
             orientation_error=e_r,
         )
 
-    def _plan_from(self, q: np.ndarray) -> None:
-        self._q_home = q.copy()
-        plan = self.planner(
-            self.robot,
-            q,
-            self.target,
-            limits=self.limits,
-            speed_fraction=self.speed_fraction,
-            min_duration=self.dt,
-        )
-        self._plan = plan
-        if plan.feasible:
-            cap = min(self.time_cap, CAP_FACTOR * plan.duration + CAP_SLACK)
-        else:
-            q1, _ = in_limit_pose_ik(
-                self.robot, self.target, q, limits=self.limits, seeds=[plan.q_end],
-                margin=LINE_MARGIN,
-            )  # fmt: skip
-            self._fallback = plan_joint_move(
-                q, q1, self.limits, speed_fraction=self.speed_fraction, min_duration=self.dt
-            )
-            cap = min(self.time_cap, self._fallback.duration)
-        self._cap_steps = max(1, math.ceil(cap / self.dt - 1e-9))
-
-    def _sample(self, tau: float) -> np.ndarray:
-        """``X_d(τ)`` (4, 4) of the plan (the last two samples kept, as for a position)."""
-        cache = self._samples
-        if tau in cache:
-            return cache[tau]
-        assert self._plan is not None
-        x = pose_sample(self._plan.timing.sample(tau))[0]
-        self._samples = {k: cache[k] for k in list(cache)[-1:]} | {tau: x}
-        return x
-
     def _move(
         self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, x_hat: np.ndarray
     ) -> MotionStep | None:
         """A cycle of the move, or None when it ends now (tracking takes this cycle)."""
-        if self._plan is None:
+        if self._line is None:
             box = self.controller.box(q, v_prev, a_prev)
             if np.any(box.lo > 0.0) or np.any(box.hi < 0.0):
                 return self._brake(q, v_prev, a_prev, x_hat, stopping=False)
             self._plan_from(q)
-        if self._steps >= self._cap_steps:
-            if self._fallback is not None and self._fallback.duration <= self.time_cap:
-                self._status = MotionStatus.LINE_INFEASIBLE
-            else:
-                self._status = MotionStatus.TIME_CAPPED
+        line = self._line
+        assert line is not None
+        if line.capped:
+            self._status = line.end_status()
             return self._end_move()
-        if self._fallback is not None:
-            return self._joint_move(q, v_prev, a_prev, x_hat)
-        plan = self._plan
-        assert plan is not None
-        T = plan.duration
-        if self._tau >= T and self._within(self.target, x_hat):
+        if line.fallback is not None:
+            return self._joint_move(line, q, v_prev, a_prev, x_hat)
+        tau, T = line.tau, line.plan.duration
+        if tau >= T and self._within(self.target, x_hat):
             self._status = MotionStatus.CONVERGED
             return self._end_move()
-        x_d = self._sample(self._tau)
-        k = self.nullspace_gain * nullspace_envelope(self._tau / T, self.handover == "smooth")
+        x_d = line.sample(tau)
+        k = self.nullspace_gain * nullspace_envelope(tau / T, self.handover == "smooth")
         grad = self.robot.manipulability_gradient(q) if k > 0.0 else None
         u = self.gain * self.task.error(x_d, x_hat) - self.task.drift(q, v_prev, self.dt)
-        ff = self.task.chord(x_d, self._sample(min(self._tau + self.dt, T)), self.dt)
+        ff = self.task.chord(x_d, line.sample(min(tau + self.dt, T)), self.dt)
         ff_p, ff_r = PoseReference.norms(ff)
-        scaled = self._tau < T and max(ff_p, ff_r) > 1e-12
+        scaled = tau < T and max(ff_p, ff_r) > 1e-12
+        z = posture_term(
+            line.plan.joint_reference, tau, T, q, posture_gain=self.posture_gain, k=k, grad=grad
+        )
         res = self.task.solve(
             self.controller,
             q,
@@ -266,19 +204,16 @@ class PoseColdStart(ColdStart):
             a_prev=a_prev,
             damping=self.damping,
             nullspace_gain=k,
-            z=self._secondary(q, k, grad),
+            z=z,
             reference=x_d,
         )
         scale = float(res.scale) if scaled else 1.0
-        slow = self.gain * FREE_CLOCK_SHARE
-        free = (
-            ff_p <= slow * self.tolerance
-            and ff_r <= slow * self.orientation_tolerance
-            and not _fell_back(res)
-        )
         out = self._result(res.v, x_d, x_hat, scale=scale, step=res)
-        self._tau = min(self._tau + (1.0 if free else scale) * self.dt, T)
-        self._steps += 1
+        fell_back = res.status is StepStatus.FALLBACK  # the substitute applies no feed-forward
+        # the clock's rule on both parts: free iff ‖u_s,p‖ / ε and ‖u_s,ω‖ / ε_R are both at
+        # most FREE_CLOCK_SHARE K (``feed_forward`` [1/s] against ``K ε`` with ε = 1)
+        ratio = max(ff_p / self.tolerance, ff_r / self.orientation_tolerance)
+        line.advance(line.clock(scale, ratio, self.gain, fell_back))
         return out
 
     def _tracking_reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
