@@ -36,7 +36,7 @@ N_MOVES, N_MOVES_QUICK = 6, 2
 DT = 1e-3  # [s]
 AFTER = 50  # cycles run after the handover
 POSITION_EPS, ANGLE_EPS = 1e-4, 1e-3  # [m], [rad]
-SPEED_FRACTIONS = (0.8, 1.0)  # η: ColdStart's default, and the full limits [1]
+SPEED_FRACTIONS = (0.8, 1.0)  # η: a 20 % margin, and the full limits (ColdStart's default) [1]
 
 
 def angle(r: np.ndarray) -> np.ndarray:

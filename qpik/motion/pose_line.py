@@ -236,9 +236,8 @@ def plan_pose_line(
         qs.append(q_next)
     q_path = np.array(qs)
     spline = CubicSpline(sig, q_path, axis=0)
-    jerk = None if limits.j_max is None else limits.j_max
     timing = time_optimal(
-        spline, 1.0, limits.v_max, limits.a_max, j_max=jerk, margin=speed_fraction
+        spline, 1.0, limits.v_max, limits.a_max, j_max=limits.j_max, margin=speed_fraction
     )
     if timing.duration < min_duration:
         timing = None

@@ -2,10 +2,12 @@ r"""The online cold start of a pose: :class:`PoseColdStart` (``docs/design.md`` 
 
 ``ColdStart(controller, start)`` with a (4, 4) ``start`` is a :class:`PoseColdStart`: the same
 phases, clock, stall rule, time cap, handover, ``retarget`` and ``stop`` as the position cold
-start (:mod:`qpik.motion.online`), with the pose in place of the point:
+start (:mod:`qpik.motion.online`, :mod:`qpik.motion.move`), with the pose in place of the
+point:
 
 * the plan is the pose line of :func:`~qpik.motion.pose_line.plan_pose_line` (the position on
-  the segment, the orientation by slerp, one time-optimal law ``σ(t)``);
+  the segment, the orientation by slerp, one time-optimal law ``σ(t)``), held with its clocks
+  by a :class:`~qpik.motion.pose_line.PoseLineMove` (:attr:`PoseColdStart.move_type`);
 * each cycle of the move commands ``u = K e(X_d(τ), X̂) − d`` (6,), ``e`` the pose error of
   :func:`~qpik.tasks.pose.pose_error`, ``d`` the pose drift of a step
   (:meth:`~qpik.motion.pose.PoseReference.drift`), and the scalable twist
@@ -14,7 +16,8 @@ start (:mod:`qpik.motion.online`), with the pose in place of the point:
 * the clock ignores the scale while ``‖u_s,p‖ ≤ 0.1 K ε`` and ``‖u_s,ω‖ ≤ 0.1 K ε_R``;
 * the move converges when the path is done, ``‖p* − p̂‖ < ε`` [m] and
   ``‖rotvec(R* R̂ᵀ)‖ < ε_R`` [rad];
-* an infeasible line runs the joint-space fallback to an in-limit IK solution of the pose;
+* an infeasible line runs the joint-space fallback to an in-limit IK solution of the pose
+  (:meth:`~qpik.motion.pose_line.PoseLineMove.fallback_joints`);
 * tracking commands ``u = ẋ_r + K e(X_r, X̂)`` on the trajectory's pose and twist (a
   :class:`~qpik.motion.pose.PoseTrajectory`; None holds ``start``,
   :class:`~qpik.motion.pose.PoseHold`), its clock ramped in from rest.
@@ -45,7 +48,7 @@ from .step import CommandKind, MotionPhase, MotionStatus, MotionStep
 
 @dataclass(frozen=True)
 class PoseMotionStep(MotionStep):
-    """A :class:`~qpik.motion.online.MotionStep` of a pose move.
+    """A :class:`~qpik.motion.step.MotionStep` of a pose move.
 
     ``reference`` and ``target`` are (4, 4) poses, ``error`` is the position error ``‖p* − p̂‖``
     [m] and ``orientation_error`` the angle ``‖rotvec(R* R̂ᵀ)‖`` [rad].

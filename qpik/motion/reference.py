@@ -18,8 +18,8 @@ and of the timing method:
 A pose task plugs into the same seam with ``measure(q) = (p, R)`` (a (4, 4) transform),
 ``error = [p* − p; rotvec(R* Rᵀ)]`` (docs/design.md §10), a planner moving ``p`` on the line and
 ``R`` by slerp on one time law, and a ``solve`` that passes the 6-vector commands to a pose task
-of the QP. The QP's ``step`` takes position commands only (``u`` of shape (3,)), so only the
-position reference is provided here.
+of the QP: :class:`~qpik.motion.pose.PoseReference` and
+:func:`~qpik.motion.pose_line.plan_pose_line` (:class:`~qpik.motion.pose_motion.PoseColdStart`).
 """
 
 from __future__ import annotations
