@@ -171,6 +171,34 @@ def test_an_unreachable_pose_takes_the_capped_joint_space_fallback() -> None:
     assert all(c == 0 for c in counts.values()), counts
 
 
+def test_the_fallback_of_an_infeasible_pose_line_ends_at_the_pose() -> None:
+    """A reachable pose whose line the planner declares infeasible: the joint-space fallback
+    aims at an IK solution of the whole pose, so the arm arrives at its position and its
+    orientation (a position-only IK goal would leave the orientation free)."""
+    import dataclasses
+
+    from qpik.motion.pose_line import PoseLineMove
+
+    robot = qpik.robots.example_arm7()
+    q0, target = next(pose_moves(robot, np.random.default_rng(3)))
+
+    def infeasible(*args, **kw):  # type: ignore[no-untyped-def]
+        return dataclasses.replace(plan_pose_line(*args, **kw), feasible=False, reason="test")
+
+    ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01))
+    motion = ColdStart(ctrl, target, q=q0, planner=infeasible)
+    assert motion.move_type is PoseLineMove and not motion.plan.feasible
+    qs, vs, outs, h = run(motion, q0)
+    assert outs[h].status is MotionStatus.LINE_INFEASIBLE
+    assert all(o.kind.value == "joint_move" for o in outs[:h])
+    final = robot.pose(qs[h])
+    assert np.linalg.norm(final[:3, 3] - target[:3, 3]) <= POSITION_TOL
+    assert angle(target[:3, :3] @ final[:3, :3].T) <= ANGLE_TOL
+    counts = joint_limit_violations(qs, vs, robot.limits, DT)
+    counts.pop("jerk")  # the controller has no jerk bound here
+    assert all(c == 0 for c in counts.values()), counts
+
+
 def _not_rigid() -> list[np.ndarray]:
     scaled = np.diag([1.1, 1.0, 1.0, 1.0])
     bottom = np.eye(4)
