@@ -61,6 +61,7 @@ __all__ = [
     "ColdStartStatus",
     "JointLinePath",
     "cold_start",
+    "cold_start_info",
     "in_limit_ik",
     "limit_aware_ik",
     "line_joint_path",
@@ -307,3 +308,16 @@ def run_motion(motion: ColdStart, q_home: np.ndarray, *, compute_start: float) -
         q_history=np.array(qs),
         v_history=np.array(vs).reshape(-1, n),
     )
+
+
+def cold_start_info(result: ColdStartResult) -> dict[str, Any]:
+    """The facts of a cold start for :attr:`SimLog.info`."""
+    return {
+        "cold_start_mode": result.mode,
+        "cold_start_status": result.status.value,
+        "cold_start_iterations": result.iterations,
+        "cold_start_final_error": result.final_error,
+        "w_before": result.w_before,
+        "w_after": result.w_after,
+        **result.info,
+    }

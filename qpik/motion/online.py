@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -126,12 +126,14 @@ class ColdStart:
     #: the plan and clocks of one move (a pose move samples poses)
     move_type: type[LineMove] = LineMove
 
+    #: the class a ``start`` of a given shape makes (a (4, 4) pose: ``PoseColdStart``, which
+    #: registers itself here when :mod:`qpik.motion` is imported)
+    variants: ClassVar[dict[tuple[int, ...], type[ColdStart]]] = {}
+
     def __new__(cls, controller: Any, start: object, **options: Any) -> ColdStart:
         """A (4, 4) ``start`` makes a :class:`~qpik.motion.pose_motion.PoseColdStart`."""
-        if cls is ColdStart and np.shape(start) == (4, 4):
-            from .pose_motion import PoseColdStart
-
-            return super().__new__(PoseColdStart)
+        if cls is ColdStart:
+            return super().__new__(ColdStart.variants.get(np.shape(start), cls))
         return super().__new__(cls)
 
     def __init__(

@@ -249,3 +249,6 @@ class PoseColdStart(ColdStart):
         out = self._result(res.v, x_r, x_hat, target=x_r, scale=float(res.scale), step=res)
         self._t_track = t + self.dt
         return out
+
+
+ColdStart.variants[(4, 4)] = PoseColdStart

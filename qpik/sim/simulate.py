@@ -26,7 +26,13 @@ from typing import Any
 
 import numpy as np
 
-from ..cold_start import ColdStartResult, motion_result, smoothstep, static_cold_start
+from ..cold_start import (
+    ColdStartResult,
+    cold_start_info,
+    motion_result,
+    smoothstep,
+    static_cold_start,
+)
 from ..config import ControllerConfig
 from ..errors import ConfigError
 from ..motion import ColdStart, MotionPhase, MotionStep
@@ -431,19 +437,6 @@ def run_qpik(setup: Setup, progress: Any = None) -> SimLog:
         info=cold_start_info(result),
         notes=("static cold start: q_cmd jumps from q_home to q* in one step (teleport)",),
     )
-
-
-def cold_start_info(result: ColdStartResult) -> dict[str, Any]:
-    """The facts of a cold start for :attr:`SimLog.info`."""
-    return {
-        "cold_start_mode": result.mode,
-        "cold_start_status": result.status.value,
-        "cold_start_iterations": result.iterations,
-        "cold_start_final_error": result.final_error,
-        "w_before": result.w_before,
-        "w_after": result.w_after,
-        **result.info,
-    }
 
 
 #: A method: ``run(setup: Setup, progress) -> SimLog``.
