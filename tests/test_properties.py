@@ -362,8 +362,14 @@ def test_closed_loop_from_a_viable_state_never_leaves_the_limits(data) -> None: 
         a_new = (res.v - v) / dt
         if jerk_exact:
             assert not res.box.jerk_relaxed.any(), (k, res.box.jerk_relaxed)
-            # |Δa| ≤ j_max dt up to the rounding of v_prev + (a ± j dt) dt, divided by dt
-            slack = 1e-9 * lim.j_max * dt + 8 * EPS * np.maximum(1.0, np.abs(v)) / dt
+            # |Δa| ≤ j_max dt up to the rounding of v_prev + (a ± j dt) dt, divided by dt, and,
+            # for a joint held at a position limit (v = (q_lim − q)/dt), the rounding of q
+            # divided by dt twice
+            slack = (
+                1e-9 * lim.j_max * dt
+                + 8 * EPS * np.maximum(1.0, np.abs(v)) / dt
+                + 8 * EPS * np.maximum(1.0, np.abs(q)) / dt**2
+            )
             assert np.all(np.abs(a_new - a) <= lim.j_max * dt + slack), (k, a_new - a)
             CASES["jerk_steps"] += 1
         v, a = res.v, a_new
