@@ -43,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._kernels import DHArrays, chain_kinematics
 from .._validation import as_real_array, check_vector, short_repr
 from ..errors import InvalidInputError
 from .limits import JointLimits
@@ -181,6 +182,7 @@ class DHChain:
         tab = np.array([[r.d, r.a, r.alpha, r.offset] for r in self.rows])
         self._d, self._a, self._alpha, self._offset = tab.T.copy()
         self._cos_alpha, self._sin_alpha = np.cos(self._alpha), np.sin(self._alpha)
+        self._params = DHArrays.from_chain(self).packed()
 
     # ------------------------------------------------------------------ basics
     @property
@@ -253,22 +255,8 @@ class DHChain:
 
     def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint axes ``z`` (n, 3), points on them ``p`` (n, 3), end-effector pose (4, 4)."""
-        n = self.n
-        links = self._links(q + self._offset)
-        z = np.empty((n, 3))
-        p = np.empty((n, 3))
-        t = self.base
-        standard = self.convention == "standard"
-        for i in range(n):
-            if standard:  # joint i turns about z of frame i-1
-                z[i] = t[:3, 2]
-                p[i] = t[:3, 3]
-                t = t @ links[i]
-            else:  # joint i turns about z of frame i
-                t = t @ links[i]
-                z[i] = t[:3, 2]
-                p[i] = t[:3, 3]
-        return z, p, t @ self.tool
+        k = chain_kinematics(self._params, q)
+        return k.axes, k.points, k.transform()
 
     def transform(self, q: object) -> np.ndarray:
         """End-effector pose ``T(q)`` (4, 4) in the base frame."""
@@ -292,10 +280,8 @@ class DHChain:
         return self._frames(self.check_q(q))[2][:3, 3].copy()
 
     def _jac(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        z, p, t = self._frames(q)
-        pe = t[:3, 3]
-        jac = cross(z, pe - p).T  # (3, n)
-        return jac, z, pe
+        k = chain_kinematics(self._params, q)
+        return k.J, k.axes, k.x
 
     def jacobian(self, q: object) -> np.ndarray:
         """Position Jacobian ``J(q) = ∂x/∂q`` (3, n) [m/rad]."""
@@ -316,22 +302,17 @@ class DHChain:
 
     def manipulability(self, q: object) -> float:
         """Yoshikawa manipulability ``w = sqrt(det(J Jᵀ))`` [m³]."""
-        jac = self.jacobian(q)
-        return float(np.sqrt(max(np.linalg.det(jac @ jac.T), 0.0)))
+        return chain_kinematics(self._params, self.check_q(q)).w
 
     def manipulability_gradient(self, q: object) -> np.ndarray:
-        """Analytic gradient ``∇w(q)`` (n,) [m³/rad] from the kinematic Hessian.
-
-        Uses the singular-value form (see module docstring), finite at singularities.
-        """
-        jac, z, _ = self._jac(self.check_q(q))
-        return manipulability_gradient_from(jac, _hessian(jac, z))
+        """Analytic gradient ``∇w(q)`` (n,) [m³/rad] (``qpik._kernels``, finite at
+        singularities)."""
+        return chain_kinematics(self._params, self.check_q(q)).grad
 
     def kinematics(self, q: object) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
         """``(x, J, w, ∇w)`` from one forward pass: what a controller step needs."""
-        jac, z, pe = self._jac(self.check_q(q))
-        w, grad = _w_and_grad(jac, _hessian(jac, z))
-        return pe.copy(), jac, w, grad
+        k = chain_kinematics(self._params, self.check_q(q))
+        return k.x, k.J, k.w, k.grad
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
