@@ -408,11 +408,12 @@ def build_claims(results: dict[str, Any], own: dict[str, Any]) -> list[Claim]:
             f"{tm['dls_controller_step_median_s'] * 1e6:.0f} µs per DLSController step, "
             f"{step * 1e6:.0f} µs via the public kinematics() + dls_step(); "
             f"{fmt(methods['paper']['step_time_median'], scale=1e6)} µs per DLS step in the "
-            f"loop; {fmt(methods['qpik']['step_time_median'], scale=1e6)} µs per QP step",
+            f"loop; {fmt(methods['qpik']['step_time_median'], scale=1e6)} µs per qpik control "
+            "cycle (the online cold-start/tracking controller, its QP included)",
             "median wall time of one step (kinematics, ∇w, solve), Python + numpy",
             Verdict.NOT_CHECKABLE,
-            f"Platform-dependent; here a closed-form step allows {1 / step:.0f} Hz and a QP step "
-            f"{1 / methods['qpik']['step_time_median']:.0f} Hz, so the paper's feasibility "
+            f"Platform-dependent; here a closed-form step allows {1 / step:.0f} Hz and a qpik "
+            f"cycle {1 / methods['qpik']['step_time_median']:.0f} Hz, so the paper's feasibility "
             "argument (> 300 Hz) holds here too.",
         )
     )
