@@ -203,7 +203,6 @@ def qpik_cases(robot: DHChain, states: States) -> list[Case]:
 FEED_FORWARD = np.array([0.05, 0.0, 0.02])  # u_s of the task-scaling case [m/s]
 USER_ROWS = 4  # rows G v <= h of the user-rows case
 POSE_TURN = 0.02  # orientation offset of the pose targets, per axis [rad]
-POSTURE_GAIN = 1.0  # K_p of the posture level z = K_p (q_ref − q) [1/s]
 
 
 def general_block(step: Callable[..., Any], states: States, kwargs: dict[str, Any]) -> Block:
@@ -222,29 +221,11 @@ def general_block(step: Callable[..., Any], states: States, kwargs: dict[str, An
     return run
 
 
-def posture_block(step: Callable[..., Any], states: States, Z: np.ndarray) -> Block:
-    """Time ``step(q, v_prev, u, z)`` with the per-state secondary velocity ``Z[i]``."""
-    Q, V, U = states.rows()
-    zs = list(np.ascontiguousarray(Z))
-    pc = time.perf_counter
-
-    def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
-        for i in range(start, stop):
-            q, v, u, z = Q[i], V[i], U[i], zs[i]
-            t0 = pc()
-            step(q, v, u, z)
-            out[pos] = pc() - t0
-            pos += 1
-
-    return run
-
-
 def general_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -> list[Case]:
     """Task scaling (the cold start's step) and 4 user rows, each on the general path
     (``QPController.step``) and compiled (``step_general`` of the hot path); on the Panda the
-    6-row pose task (compiled, :func:`pose_targets`), mink's ``FrameTask`` on the same targets,
-    and the strict two levels pose > posture (the controller's strict priority with the posture
-    velocity ``z = K_p (q_ref − q)`` as its second level, compiled)."""
+    6-row pose task (compiled, :func:`pose_targets`) and mink's ``FrameTask`` on the same targets.
+    Strict levels run the general cascade of :mod:`qpik.hierarchy`, which is not compiled."""
     ctrl = QPController(robot, _config("daqp"))
     hot = ctrl._hot
     if hot is None:
@@ -266,11 +247,6 @@ def general_form_cases(robot: DHChain, states: States, rng: np.random.Generator)
         pose = States(states.Q, states.V, U6, states.X, 0.0)
         block = general_block(hot.step_general, pose, {})
         cases.append(Case("qp daqp pose task (6 rows), compiled", arm, block))
-        strict = QPController(robot, _config("daqp").model_copy(update={"priority": "strict"}))
-        if strict._hot is not None:
-            posture = POSTURE_GAIN * (home(robot) - states.Q)  # z = K_p (q_ref − q) [rad/s]
-            block = posture_block(strict._hot.step_general, pose, posture)
-            cases.append(Case("qp daqp pose > posture, strict, compiled", arm, block))
         try:
             info: dict[str, Any] = {}
             peer = mink_pose_block(robot, states, rotations, info)
