@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from qpik import hotpath
-from qpik._kernels import CompiledKinematics
+from qpik.compiled.kinematics import CompiledKinematics
 from qpik.config import ControllerConfig
 from qpik.controller import DLSController, QPController
 from qpik.errors import InvalidInputError, MissingDependencyError
@@ -589,7 +589,6 @@ def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, fl
     ``daqp_c_solve``: daqp's own ``solve_time`` of ``daqp_solve`` (its profiling timer);
     ``step``: the real ``QPController.step``.
     """
-    from qpik import _kernels
     from qpik.compiled import daqp_direct, step_kernels
 
     ctrl = QPController(robot, _config("daqp"))
@@ -599,7 +598,7 @@ def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, fl
     Q, V, U = states.rows()
     E = step_kernels.EMPTY
     out = np.empty(hot.out_size)
-    kin = _kernels.CompiledKinematics(robot)
+    kin = CompiledKinematics(robot)
     lam, k, ws, handles = DAMPING, NULLSPACE_GAIN, hot.ws, hot._handles
     build, fused = step_kernels.qp_build_kernel, daqp_direct.qp_daqp_kernel
     solve_time = handles.view(np.float64)[8 + 6 :]  # DAQPResult.solve_time [s]

@@ -25,6 +25,8 @@ import numpy as np
 
 from . import _kernels
 from ._validation import check_matrix, check_scalar
+from .compiled import batch_kernels
+from .compiled.kinematics import DHArrays
 from .errors import InvalidInputError, MissingDependencyError
 from .robots.chain import DHChain
 
@@ -50,7 +52,7 @@ def _resolve(backend: str) -> str:
 
 
 # ----------------------------------------------------------------------------- numpy backend
-def _numpy_frames(dh: _kernels.DHArrays, Q: np.ndarray) -> tuple[np.ndarray, ...]:
+def _numpy_frames(dh: DHArrays, Q: np.ndarray) -> tuple[np.ndarray, ...]:
     """Batch-last forward pass: ``x`` (3, N), ``J`` (3, n, N), joint axes (n, 3, N)."""
     plain = _kernels.plain_kernels()
     n, N = Q.shape[1], Q.shape[0]
@@ -61,13 +63,13 @@ def _numpy_frames(dh: _kernels.DHArrays, Q: np.ndarray) -> tuple[np.ndarray, ...
     return x, J, axes
 
 
-def _numpy_kinematics(dh: _kernels.DHArrays, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _numpy_kinematics(dh: DHArrays, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     x, J, _ = _numpy_frames(dh, Q)
     return np.ascontiguousarray(x.T), np.ascontiguousarray(np.moveaxis(J, 2, 0))
 
 
 def _numpy_dls(
-    dh: _kernels.DHArrays, Q: np.ndarray, U: np.ndarray, damping: float, Z: np.ndarray | None
+    dh: DHArrays, Q: np.ndarray, U: np.ndarray, damping: float, Z: np.ndarray | None
 ) -> np.ndarray:
     _, J, _ = _numpy_frames(dh, Q)
     z = np.zeros((dh.n, 1)) if Z is None else np.ascontiguousarray(Z.T)
@@ -84,19 +86,19 @@ def _numba_buffers(N: int, n: int) -> tuple[np.ndarray, ...]:
     return X, J, np.empty((N, n, 3)), np.empty((N, n, 3)), np.empty((N, 3, 3))
 
 
-def _numba_kinematics(dh: _kernels.DHArrays, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _numba_kinematics(dh: DHArrays, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     X, J, axes, points, R = _numba_buffers(*Q.shape)
-    _kernels.batch_kinematics_kernel(np.ascontiguousarray(Q), *dh.args, X, J, axes, points, R)
+    batch_kernels.batch_kinematics_kernel(np.ascontiguousarray(Q), *dh.args, X, J, axes, points, R)
     return X, J
 
 
 def _numba_dls(
-    dh: _kernels.DHArrays, Q: np.ndarray, U: np.ndarray, damping: float, Z: np.ndarray | None
+    dh: DHArrays, Q: np.ndarray, U: np.ndarray, damping: float, Z: np.ndarray | None
 ) -> np.ndarray:
     N, n = Q.shape
     Z = np.zeros((N, n)) if Z is None else np.ascontiguousarray(Z)
     V = np.empty((N, n))
-    _kernels.batch_dls_kernel(
+    batch_kernels.batch_dls_kernel(
         np.ascontiguousarray(Q),
         *dh.args,
         np.ascontiguousarray(U),
@@ -140,7 +142,7 @@ def batch_kinematics(
         For ``backend="numba"`` without numba (the ``qpik[fast]`` extra).
     """
     Q = check_matrix("Q", Q, (None, chain.n))
-    return _KINEMATICS[_resolve(backend)](_kernels.DHArrays.from_chain(chain), Q)
+    return _KINEMATICS[_resolve(backend)](DHArrays.from_chain(chain), Q)
 
 
 def batch_dls_step(
@@ -184,4 +186,4 @@ def batch_dls_step(
     damping = check_scalar("damping", damping, low=0.0, low_open=True)
     if Z is not None:
         Z = check_matrix("Z", Z, Q.shape)
-    return _DLS[_resolve(backend)](_kernels.DHArrays.from_chain(chain), Q, U, damping, Z)
+    return _DLS[_resolve(backend)](DHArrays.from_chain(chain), Q, U, damping, Z)

@@ -1,4 +1,5 @@
-"""Compiled kernels (qpik._kernels) and the batched step (qpik.batch) against references.
+"""Compiled kernels (qpik._kernels, qpik.compiled.kinematics) and the batched step (qpik.batch)
+against references.
 
 References: ``DHChain.kinematics`` (numpy, SVD/trace form) for ``x, J, w, ∇w``; the normal
 equations of docs/design.md §4, ``(JᵀJ + λ²I) v = Jᵀu + λ²z``, solved by ``np.linalg.solve``
@@ -14,8 +15,10 @@ import numpy as np
 import pytest
 from conftest import BUILTIN_ARMS, central_difference, offset_chain, random_q, reach
 
+import qpik
 from qpik import _kernels, batch
 from qpik.batch import available_backends, batch_dls_step, batch_kinematics
+from qpik.compiled import kinematics
 from qpik.errors import InvalidInputError, MissingDependencyError
 from qpik.robots import BUILTIN, CONVENTIONS, DHChain, JointLimits, paper_arm
 
@@ -61,7 +64,7 @@ def test_compiled_matches_numpy_kinematics(any_chain):
     """
     rng = np.random.default_rng(8)
     chain = any_chain
-    kin = _kernels.CompiledKinematics(chain)
+    kin = kinematics.CompiledKinematics(chain)
     atol = 1e-13 * reach(chain)  # [m]
     for _ in range(N_STATES):
         q = random_q(chain, rng)
@@ -81,7 +84,7 @@ def test_gradient_matches_finite_differences(builtin_arm):
     of ``max|∇w|`` leaves room for the larger third derivatives of near-singular draws.
     """
     rng = np.random.default_rng(9)
-    kin = _kernels.CompiledKinematics(builtin_arm)
+    kin = kinematics.CompiledKinematics(builtin_arm)
     for _ in range(10):
         q = random_q(builtin_arm, rng, margin=1e-3)
         grad = kin.update(q)[3].copy()
@@ -96,7 +99,7 @@ def test_near_singular_agrees_with_numpy():
     form); tolerance 1e-7.
     """
     chain = paper_arm()
-    kin = _kernels.CompiledKinematics(chain)
+    kin = kinematics.CompiledKinematics(chain)
     rng = np.random.default_rng(10)
     for _ in range(10):
         q = 1e-6 * rng.normal(size=chain.n)
@@ -114,7 +117,7 @@ def test_stretched_pose_gives_an_ascent_subgradient():
     rad; second-order terms are ~h relative, so the factor 1 - 1e-3 is a wide margin.
     """
     chain = paper_arm()
-    kin = _kernels.CompiledKinematics(chain)
+    kin = kinematics.CompiledKinematics(chain)
     q0 = np.zeros(chain.n)
     x, J, w, grad = (np.copy(v) for v in kin.update(q0))
     x_ref, J_ref, _, _ = chain.kinematics(q0)
@@ -131,7 +134,7 @@ def test_stretched_pose_gives_an_ascent_subgradient():
 def test_fewer_than_three_joints_gives_zero_manipulability():
     """n = 2: J Jᵀ (3x3) is singular everywhere, so w = 0 and ∇w = 0 exactly (as numpy)."""
     chain = planar_2r()
-    kin = _kernels.CompiledKinematics(chain)
+    kin = kinematics.CompiledKinematics(chain)
     _, _, w, grad = kin.update(np.array([0.3, -0.7]))
     assert w == 0.0
     np.testing.assert_array_equal(grad, 0.0)
@@ -140,7 +143,7 @@ def test_fewer_than_three_joints_gives_zero_manipulability():
 
 def test_update_returns_views_and_validates():
     chain = paper_arm()
-    kin = _kernels.CompiledKinematics(chain)
+    kin = kinematics.CompiledKinematics(chain)
     x, J, _, grad = kin.update(np.full(5, 0.5))
     assert x is kin.x and J is kin.J and grad is kin.grad
     J_first = J.copy()
@@ -190,8 +193,8 @@ def test_plain_python_kernels_are_identical(builtin_arm):
     """
     rng = np.random.default_rng(11)
     chain = builtin_arm
-    kin = _kernels.CompiledKinematics(chain)
-    plain = _kernels.plain_kernels()
+    kin = kinematics.CompiledKinematics(chain)
+    plain = kinematics.plain_kernels()
     n = chain.n
     for _ in range(5):
         q = random_q(chain, rng)
@@ -222,10 +225,20 @@ def test_module_imports_and_works_without_numba(monkeypatch):
     spec.loader.exec_module(module)
     assert module.HAVE_NUMBA is False
     assert module.fk_jac_grad.py_func is module.fk_jac_grad
+    # the packed layer, loaded over the plain kernels (its `from .. import _kernels`)
+    monkeypatch.setattr(qpik, "_kernels", module)
+    monkeypatch.setitem(sys.modules, "qpik._kernels", module)
+    kin_spec = importlib.util.spec_from_file_location(
+        "qpik.compiled.kinematics_nonumba", kinematics.__file__
+    )
+    kin_module = importlib.util.module_from_spec(kin_spec)
+    monkeypatch.setitem(sys.modules, kin_spec.name, kin_module)
+    kin_spec.loader.exec_module(kin_module)
+    assert kin_module.HAVE_NUMBA is False
     chain = paper_arm()
     q = np.full(chain.n, 0.4)
-    got = module.CompiledKinematics(chain).update(q)
-    want = _kernels.CompiledKinematics(chain).update(q)
+    got = kin_module.CompiledKinematics(chain).update(q)
+    want = kinematics.CompiledKinematics(chain).update(q)
     for g, w in zip(got, want, strict=True):
         np.testing.assert_array_equal(g, w)
     monkeypatch.setattr(batch, "_kernels", module)
@@ -310,12 +323,12 @@ def test_chain_kinematics_is_the_numpy_forward_kinematics(any_chain):
     ``x, J, w, ∇w`` equal to the compiled kinematics bit for bit (one source)."""
     rng = np.random.default_rng(14)
     chain = any_chain
-    params = _kernels.DHArrays.from_chain(chain).packed()
-    kin = _kernels.CompiledKinematics(chain)
+    params = kinematics.DHArrays.from_chain(chain).packed()
+    kin = kinematics.CompiledKinematics(chain)
     atol = 1e-13 * reach(chain)
     for _ in range(10):
         q = random_q(chain, rng)
-        got = _kernels.chain_kinematics(params, q)
+        got = kinematics.chain_kinematics(params, q)
         axes, points, T = chain._frames(q)
         np.testing.assert_allclose(got.transform(), T, rtol=0, atol=atol)
         np.testing.assert_allclose(got.axes, axes, rtol=0, atol=1e-13)
@@ -326,4 +339,4 @@ def test_chain_kinematics_is_the_numpy_forward_kinematics(any_chain):
         np.testing.assert_array_equal(got.grad, grad)
         assert got.w == w
     with pytest.raises(InvalidInputError, match="q must be a finite vector"):
-        _kernels.chain_kinematics(params, np.full(chain.n, np.nan))
+        kinematics.chain_kinematics(params, np.full(chain.n, np.nan))

@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from .. import _kernels
 from . import daqp_direct
 from .adapters import DaqpModel, Osqp, Proxqp
 from .daqp_direct import DaqpDirect
+from .kinematics import DHArrays
 from .qp_kernels import PRESSED_TOL
 from .results import _STATUSES, _UNREACHABLE, HotStepResult, _DLSStepResult, _new, _result
 from .step_kernels import (
@@ -51,7 +51,7 @@ class _HotBase:
         use_jerk = bool(getattr(cfg, "use_jerk", False)) and limits.j_max is not None
         ws[2] = 1.0 if use_jerk else 0.0
         params, _kin, lim, *_ = workspace_views.py_func(ws)
-        params[:] = _kernels.DHArrays.from_chain(robot).packed()
+        params[:] = DHArrays.from_chain(robot).packed()
         lim[0], lim[1], lim[2], lim[3] = limits.q_min, limits.q_max, limits.v_max, limits.a_max
         lim[4] = limits.j_max if limits.j_max is not None else np.inf
         lim[5] = np.minimum(limits.a_max * cfg.dt * cfg.dt, PRESSED_TOL)

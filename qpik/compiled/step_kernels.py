@@ -19,10 +19,11 @@ from types import SimpleNamespace
 import numpy as np
 
 from .. import _kernels
-from .._kernels import dls_kernel, fk_jac_grad, unpack_buffer, unpack_params, unpack_rotation
-from . import box, qp_kernels
+from .._kernels import dls_kernel, fk_jac_grad
+from . import box, kinematics, qp_kernels
 from .box import joint_box_kernel
 from .jit import entry, jit, plain_namespace
+from .kinematics import unpack_buffer, unpack_params, unpack_rotation
 from .qp_kernels import (
     SOLVER_FAILED,
     STATUS_OPTIMAL,
@@ -227,6 +228,6 @@ def dls_hot_kernel(q, v_prev, u, z, damping, gain, ws, out):
 @functools.cache
 def plain_kernels() -> SimpleNamespace:
     """Every kernel of the hot step (this module, :mod:`qpik.compiled.box`,
-    :mod:`qpik.compiled.qp_kernels`, :mod:`qpik._kernels`) as plain Python, all the way down,
-    for the tests that compare the two runs of one source."""
-    return plain_namespace([_kernels, box, qp_kernels, sys.modules[__name__]])
+    :mod:`qpik.compiled.qp_kernels`, :mod:`qpik.compiled.kinematics`, :mod:`qpik._kernels`) as
+    plain Python, all the way down, for the tests that compare the two runs of one source."""
+    return plain_namespace([_kernels, kinematics, box, qp_kernels, sys.modules[__name__]])

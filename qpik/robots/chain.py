@@ -43,8 +43,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._kernels import DHArrays, chain_kinematics
 from .._validation import as_real_array, check_vector, short_repr
+from ..compiled.kinematics import DHArrays, chain_kinematics
 from ..errors import InvalidInputError
 from .limits import JointLimits
 
@@ -305,7 +305,7 @@ class DHChain:
         return chain_kinematics(self._params, self.check_q(q)).w
 
     def manipulability_gradient(self, q: object) -> np.ndarray:
-        """Analytic gradient ``∇w(q)`` (n,) [m³/rad] (``qpik._kernels``, finite at
+        """Analytic gradient ``∇w(q)`` (n,) [m³/rad] (``qpik.compiled.kinematics``, finite at
         singularities)."""
         return chain_kinematics(self._params, self.check_q(q)).grad
 
