@@ -70,7 +70,6 @@ Interface for a controller (called at every replan)
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -81,6 +80,7 @@ import numpy as np
 
 from .._validation import check_scalar, check_vector
 from ..errors import InvalidInputError
+from .acceleration_profile import AccelerationProfile, smoothed
 from .phase_plane import TINY_SLOPE, PhasePlaneGrid, controllable, forward, phase_plane_grid
 
 #: at most this many widenings of the jerk smoothing
@@ -103,95 +103,8 @@ class TimingStatus(Enum):
     START_CLAMPED = "start_clamped"
 
 
-@dataclass(frozen=True)
-class _Profile:
-    """Piecewise-constant ``s̈`` in time: knots ``t, s, ṡ, ∫s`` and ``s̈`` per interval.
-
-    Before ``t = 0`` the path moves at ``ṡ_0`` (``s̈ = 0``); after the last knot it rests at
-    ``s_N``. ``P(t) = ∫_0^t s`` is kept for the moving average of the jerk smoothing.
-    """
-
-    t: np.ndarray
-    s: np.ndarray
-    v: np.ndarray
-    u: np.ndarray
-    p: np.ndarray
-    lists: tuple[list[float], ...] = field(init=False, repr=False)  # the same, for :meth:`at`
-
-    def __post_init__(self) -> None:
-        arrays = (self.t, self.s, self.v, self.u, self.p)
-        object.__setattr__(self, "lists", tuple(x.tolist() for x in arrays))
-
-    @classmethod
-    def from_grid(cls, s: np.ndarray, x: np.ndarray, u: np.ndarray) -> _Profile:
-        v = np.sqrt(x)
-        with np.errstate(divide="ignore"):
-            dt = 2.0 * np.diff(s) / (v[:-1] + v[1:])
-        if not np.all(np.isfinite(dt)):
-            raise InvalidInputError(
-                "path: the timing stalls (zero speed inside the path); the limits leave no "
-                "motion along it"
-            )
-        t = np.concatenate([[0.0], np.cumsum(dt)])
-        dp = s[:-1] * dt + v[:-1] * dt**2 / 2.0 + u * dt**3 / 6.0
-        return cls(t, s, v, u, np.concatenate([[0.0], np.cumsum(dp)]))
-
-    @property
-    def duration(self) -> float:
-        return float(self.t[-1])
-
-    def at(self, t: float) -> tuple[float, float, float, float]:
-        """:meth:`evaluate` at one time, in plain floats (the per-cycle path)."""
-        knots, ss, vs, us, ps = self.lists
-        if t < 0.0:
-            return ss[0] + vs[0] * t, vs[0], 0.0, t * (ss[0] + vs[0] * t / 2.0)
-        if t > knots[-1]:
-            return ss[-1], 0.0, 0.0, ps[-1] + ss[-1] * (t - knots[-1])
-        i = min(bisect.bisect_right(knots, t) - 1, len(us) - 1)
-        tau, si, vi, ui = t - knots[i], ss[i], vs[i], us[i]
-        s = si + tau * (vi + tau * ui / 2.0)
-        return s, vi + tau * ui, ui, ps[i] + tau * (si + tau * (vi / 2.0 + tau * ui / 6.0))
-
-    def smoothed_at(self, t: float, width: float) -> tuple[float, float, float, float]:
-        """:func:`_smoothed` at one time, in plain floats."""
-        now = self.at(t)
-        if width == 0.0:
-            return now[0], max(now[1], 0.0), now[2], 0.0
-        ago = self.at(t - width)
-        s = min(max((now[3] - ago[3]) / width, 0.0), self.lists[1][-1])
-        v = max((now[0] - ago[0]) / width, 0.0)
-        return s, v, (now[1] - ago[1]) / width, (now[2] - ago[2]) / width
-
-    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
-        """``(s, ṡ, s̈, P)`` at the times ``t`` (any shape) [m, m/s, m/s², m·s]."""
-        i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.u.shape[0] - 1)
-        tau = t - self.t[i]
-        si, vi, ui = self.s[i], self.v[i], self.u[i]
-        s = si + tau * (vi + tau * ui / 2.0)
-        v = vi + tau * ui
-        a = ui + 0.0 * tau
-        p = self.p[i] + tau * (si + tau * (vi / 2.0 + tau * ui / 6.0))
-        before, after = t < 0.0, t > self.t[-1]
-        s0, v0, s_end, tail = self.s[0], self.v[0], self.s[-1], t - self.t[-1]
-        s = np.where(before, s0 + v0 * t, np.where(after, s_end, s))
-        v = np.where(before, v0, np.where(after, 0.0, v))
-        a = np.where(before | after, 0.0, a)
-        p = np.where(before, t * (s0 + v0 * t / 2.0), np.where(after, self.p[-1] + s_end * tail, p))
-        return s, v, a, p
-
-
 def _is_scalar(t: object) -> bool:
     return isinstance(t, (int, float)) or np.ndim(t) == 0
-
-
-def _smoothed(prof: _Profile, width: float, t: np.ndarray) -> tuple[np.ndarray, ...]:
-    """``(s, ṡ, s̈, s⃛)`` of ``prof`` averaged over ``[t − width, t]`` (module doc), any shape."""
-    if width == 0.0:
-        s, v, a, _ = prof.evaluate(t)
-        return s, np.maximum(v, 0.0), a, np.zeros_like(s)  # ṡ ≥ 0 also after rounding
-    now, ago = prof.evaluate(t), prof.evaluate(t - width)
-    s, v, a, j = ((now[k] - ago[k]) / width for k in (3, 0, 1, 2))
-    return np.clip(s, 0.0, prof.s[-1]), np.maximum(v, 0.0), a, j
 
 
 @dataclass(frozen=True)
@@ -231,7 +144,7 @@ class PathTiming:
     sdot_grid: np.ndarray
     sdot_limit: np.ndarray
     t_grid: np.ndarray
-    _profile: _Profile = field(repr=False)
+    _profile: AccelerationProfile = field(repr=False)
     _s_table: np.ndarray = field(repr=False)
     _v_table: np.ndarray = field(repr=False)
 
@@ -241,7 +154,7 @@ class PathTiming:
             tr = min(max(float(t), 0.0), self.duration) / self.time_scale  # type: ignore[arg-type]
             return self._profile.smoothed_at(tr, self.smoothing)
         tr = np.clip(np.asarray(t, dtype=float), 0.0, self.duration) / self.time_scale
-        return _smoothed(self._profile, self.smoothing, tr)
+        return smoothed(self._profile, self.smoothing, tr)
 
     def _scaled(self, t: object) -> tuple[np.ndarray, ...]:
         s, v, a, j = self._raw(t)
@@ -316,7 +229,7 @@ def _derivatives(f: PathDerivative, s: np.ndarray, nu: int, n: int | None) -> np
 
 def _solve(
     f: PathDerivative, s0: float, length: float, grid: int, v: np.ndarray, a: np.ndarray, x0: float
-) -> tuple[_Profile, PhasePlaneGrid, bool]:
+) -> tuple[AccelerationProfile, PhasePlaneGrid, bool]:
     """The bang-bang plan on ``[s0, L]`` from ``ṡ² = x0``: ``(profile, grid, clamped)``."""
     s = np.linspace(s0, length, grid + 1)
     mid = 0.5 * (s[:-1] + s[1:])
@@ -333,15 +246,19 @@ def _solve(
     delta = np.diff(s)
     hi = controllable(alpha, beta, x_cap, delta)
     x, u = forward(alpha, beta, hi, delta, min(x0, hi[0]))
-    return _Profile.from_grid(s, x, u), pg, x0 > hi[0] * (1.0 + 1e-12)
+    return AccelerationProfile.from_grid(s, x, u), pg, x0 > hi[0] * (1.0 + 1e-12)
 
 
 def _peaks(
-    f: PathDerivative, prof: _Profile, width: float, t: np.ndarray, limits: list[np.ndarray]
+    f: PathDerivative,
+    prof: AccelerationProfile,
+    width: float,
+    t: np.ndarray,
+    limits: list[np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Largest ``|q̇|/v``, ``|q̈|/a``, ``|q⃛|/j`` over the joints and the profile times ``t``
     (chain rule) of ``prof`` smoothed by ``width`` [s]; also ``s`` and ``ṡ`` at ``t``."""
-    s, v, a, j = _smoothed(prof, width, t)
+    s, v, a, j = smoothed(prof, width, t)
     d1, d2 = _derivatives(f, s, 1, None), _derivatives(f, s, 2, None)
     out = [
         np.max(np.abs(d1 * v[:, None]) / limits[0]),
@@ -355,7 +272,7 @@ def _peaks(
     return np.array(out), s, v
 
 
-def _check_times(prof: _Profile, smoothing: float) -> np.ndarray:
+def _check_times(prof: AccelerationProfile, smoothing: float) -> np.ndarray:
     """Profile times at which the limits are checked (module doc): the breakpoints of ``s̈`` and
     three equally spaced times between each two (with smoothing: the midpoint)."""
     if smoothing == 0.0:
@@ -367,7 +284,7 @@ def _check_times(prof: _Profile, smoothing: float) -> np.ndarray:
 
 
 def _assemble(
-    prof: _Profile,
+    prof: AccelerationProfile,
     pg: PhasePlaneGrid,
     length: float,
     status: TimingStatus,
@@ -394,7 +311,7 @@ def _assemble(
     )
 
 
-def _first_width(prof: _Profile, d1: np.ndarray, j_max: np.ndarray) -> float:
+def _first_width(prof: AccelerationProfile, d1: np.ndarray, j_max: np.ndarray) -> float:
     """``max |q_j'(s_i) Δs̈_i| / j_j`` over the jumps of ``s̈`` at the knots (rest outside)."""
     jumps = np.diff(np.concatenate([[0.0], prof.u, [0.0]]))
     return float(np.max(np.abs(d1 * jumps[:, None]) / j_max))
@@ -462,18 +379,18 @@ def time_optimal(
     if width == 0.0:
         return plan
     t = np.linspace(0.0, prof.duration + width, 4 * grid + 1)
-    s_table, v_table, _, _ = _smoothed(prof, width, t)
+    s_table, v_table, _, _ = smoothed(prof, width, t)
     return PathTiming(**{**plan.__dict__, "_s_table": s_table, "_v_table": v_table / scale})
 
 
 def _smooth(
     f: PathDerivative,
-    prof: _Profile,
+    prof: AccelerationProfile,
     pg: PhasePlaneGrid,
     length: float,
     grid: int,
     limits: list[np.ndarray],
-) -> tuple[_Profile, PhasePlaneGrid, float, tuple[np.ndarray, ...], bool]:
+) -> tuple[AccelerationProfile, PhasePlaneGrid, float, tuple[np.ndarray, ...], bool]:
     """The jerk smoothing (module doc): ``(profile, grid, w, peaks, clamped)``."""
     v0, bang_duration, clamped = float(prof.v[0]), prof.duration, False
     width = _first_width(prof, _derivatives(f, prof.s, 1, None), limits[2])
