@@ -21,6 +21,7 @@ from enum import Enum
 import numpy as np
 
 from .bounds import JointBox
+from .compiled.qp_kernels import progress_ratio
 from .robots.limits import JointLimits
 
 #: a solution component is "at a bound" within this distance [rad/s]
@@ -149,20 +150,10 @@ def task_progress_ratio(
     slow final approaches. ``ρ = 1`` for ``u = 0``; ``ρ = 0`` when
     ``J = 0``. ``ρ`` is the cosine-like measure of the best first-order descent of
     ``‖u − J v‖`` over the free joints; ``ρ → 0`` at a stationary point of the task error.
+    Computed by :func:`qpik.compiled.qp_kernels.progress_ratio`.
     """
-    nu = float(np.linalg.norm(u))
-    if nu == 0.0:
-        return 1.0
-    nj = float(np.linalg.norm(jac))
-    if nj == 0.0:
-        return 0.0
-    g = jac.T @ u
-    quantum = np.minimum(limits.a_max * dt * dt, PRESSED_TOL)
-    pressed = ((g > 0.0) & (q >= limits.q_max - quantum)) | (
-        (g < 0.0) & (q <= limits.q_min + quantum)
-    )
-    g = np.where(pressed, 0.0, g)
-    return float(np.linalg.norm(g)) / (nj * nu)
+    margin = np.minimum(limits.a_max * dt * dt, PRESSED_TOL)
+    return progress_ratio(jac, u, q, limits.q_min, limits.q_max, margin)
 
 
 def step_status(fallback: bool, unreachable: bool, active: np.ndarray, scale: float) -> StepStatus:

@@ -382,7 +382,8 @@ def test_the_qp_assembly_is_one_source(m: int) -> None:
 
 
 def test_the_progress_ratio_is_one_source() -> None:
-    """Compiled and plain bit for bit; against ``task_progress_ratio`` (numpy norms) to 1e-12."""
+    """Compiled and plain bit for bit; ``task_progress_ratio`` is the kernel; against numpy norms
+    to 1e-12 (sums in another order)."""
     plain = qp_kernels.plain_run()
     rng = np.random.default_rng(7)
     robot = qpik.robots.panda()
@@ -393,7 +394,13 @@ def test_the_progress_ratio_is_one_source() -> None:
         args = (np.ascontiguousarray(J), u, q, packed[0], packed[1], packed[5])
         got = qp_kernels.progress_ratio_kernel(*args)
         assert got == plain.progress_ratio_kernel(*args)
-        assert got == pytest.approx(task_progress_ratio(J, u, q, lim, dt), rel=1e-12, abs=1e-15)
+        assert got == task_progress_ratio(J, u, q, lim, dt)
+        # numpy reference: ρ = ‖P Jᵀu‖ / (‖J‖_F ‖u‖), P zeroing the joints pressed outward
+        g = J.T @ u
+        margin = np.minimum(lim.a_max * dt * dt, qp_kernels.PRESSED_TOL)
+        pressed = ((g > 0.0) & (q >= lim.q_max - margin)) | ((g < 0.0) & (q <= lim.q_min + margin))
+        want = np.linalg.norm(np.where(pressed, 0.0, g)) / (np.linalg.norm(J) * np.linalg.norm(u))
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-15)
 
 
 def test_the_step_tolerances_are_those_of_the_controller() -> None:
