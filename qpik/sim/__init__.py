@@ -3,7 +3,8 @@
 * :mod:`qpik.sim.plant`, :mod:`qpik.sim.plants` — what the commands drive (kinematic lag,
   MuJoCo);
 * :mod:`qpik.sim.estimator` — the end-effector estimate from noisy measurements;
-* :mod:`qpik.sim.simulate` — the closed loop and the methods that run in it;
+* :mod:`qpik.sim.loop` — the closed loop (plant, estimator, log at one state);
+* :mod:`qpik.sim.simulate` — the methods that run in it and :func:`~qpik.sim.simulate.simulate`;
 * :mod:`qpik.sim.log` — one log format for every method;
 * :mod:`qpik.sim.scenario` — the scenario TOML, validated into typed tables;
 * :mod:`qpik.sim.metrics` — the metrics of a log and the limit checker;

@@ -5,7 +5,7 @@ The online pose cold start (:class:`~qpik.motion.pose_motion.PoseColdStart`, bui
 pose, then holds it for ``tracking.duration``. Each step:
 
 1. the position estimate ``p̂`` comes from the scenario's sensor and estimator
-   (:meth:`~qpik.sim.simulate.ClosedLoop.observe`); the orientation is the model's at the plant's
+   (:meth:`~qpik.sim.loop.ClosedLoop.observe`); the orientation is the model's at the plant's
    actual joint position, ``R̂ = R(q_a)`` (an ideal orientation sensor: the plant has no
    orientation noise model);
 2. ``motion.step(q_cmd, v_prev, X̂ = [R̂ p̂; 0 1], a_prev)``; its command is applied.
