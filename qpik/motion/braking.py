@@ -4,7 +4,8 @@ r"""Braking inside the joint box (``docs/design.md`` §12).
 first (``v = β v_prev``, the smallest ``β ∈ [0, 1]`` inside the box: the joint-space direction
 is kept, so the end effector stays on its current path), then plan from where the arm is as
 soon as the box holds rest. :meth:`~qpik.motion.online.ColdStart.stop` brakes the same way to
-rest.
+rest. :class:`BrakingPhase`, a base of :class:`~qpik.motion.online.ColdStart`, runs such a
+cycle.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
+from .step import CommandKind, MotionStatus, MotionStep
 
 
 def brake_command(v_prev: np.ndarray, box: Any) -> np.ndarray:
@@ -32,3 +35,35 @@ def brake_command(v_prev: np.ndarray, box: Any) -> np.ndarray:
     if beta_lo > beta_hi:
         return box.clip(np.zeros_like(v_prev))
     return box.clip(beta_lo * v_prev)
+
+
+class BrakingPhase:
+    """The braking cycles of an online cold start (module doc).
+
+    The subclass (:class:`~qpik.motion.online.ColdStart`) sets the attributes below and
+    provides ``_result``.
+    """
+
+    controller: Any
+    target: np.ndarray
+    _status: MotionStatus
+
+    def _result(self, *args: Any, **kwargs: Any) -> MotionStep:
+        """The cycle's :class:`~qpik.motion.step.MotionStep` (the subclass's)."""
+        raise NotImplementedError  # pragma: no cover
+
+    def _brake(
+        self,
+        q: np.ndarray,
+        v_prev: np.ndarray,
+        a_prev: np.ndarray | None,
+        x_hat: np.ndarray,
+        *,
+        stopping: bool,
+    ) -> MotionStep:
+        box = self.controller.box(q, v_prev, a_prev)
+        v = brake_command(v_prev, box)
+        if stopping and not np.any(v) and not np.any(v_prev):
+            self._status = MotionStatus.STOPPED
+        target = x_hat if stopping else self.target
+        return self._result(v, x_hat, x_hat, target=target, kind=CommandKind.BRAKE)

@@ -20,10 +20,10 @@ follows the planned joint path, ``z = f (q̇_p + K_p (q_p − q)) + k ρ ∇w``.
 No stall (the path clock's rule), time cap and infeasible line: :mod:`qpik.motion.move`.
 
 Handover (phase :attr:`MotionPhase.HANDOVER`, then :attr:`MotionPhase.TRACKING`): tracking
-starts in the cycle the move ends (:mod:`qpik.motion.handover`). :meth:`ColdStart.retarget`
-and a first call from a moving state brake inside the box first, then plan from rest;
-:meth:`ColdStart.stop` brakes to rest (phase :attr:`MotionPhase.STOPPING`,
-:mod:`qpik.motion.braking`).
+starts in the cycle the move ends (:mod:`qpik.motion.tracking`, :mod:`qpik.motion.handover`).
+:meth:`ColdStart.retarget` and a first call from a moving state brake inside the box first,
+then plan from rest; :meth:`ColdStart.stop` brakes to rest (phase
+:attr:`MotionPhase.STOPPING`, :mod:`qpik.motion.braking`).
 """
 
 from __future__ import annotations
@@ -37,9 +37,9 @@ import numpy as np
 from .._validation import check_scalar, check_vector
 from ..controller import StepStatus
 from ..errors import InvalidInputError
-from .braking import brake_command
+from .braking import BrakingPhase
 from .commands import joint_move_command, posture_term, step_drift
-from .handover import HANDOVERS, blended_gains, ramped_reference
+from .handover import HANDOVERS
 from .line import nullspace_envelope
 from .move import LineMove
 from .planner import time_optimal_line
@@ -52,6 +52,7 @@ from .reference import (
     TaskTrajectory,
 )
 from .step import CommandKind, MotionPhase, MotionStatus, MotionStep
+from .tracking import TrackingPhase, check_trajectory
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..controller import StepResult
@@ -69,8 +70,11 @@ def _vector(name: str, value: object, n: int) -> np.ndarray:
     return check_vector(name, value, n)  # raises with the field, the value and the shape
 
 
-class ColdStart:
+class ColdStart(BrakingPhase, TrackingPhase):
     """Online cold start, handover and tracking (module doc).
+
+    The braking and the tracking cycles come from :class:`~qpik.motion.braking.BrakingPhase`
+    and :class:`~qpik.motion.tracking.TrackingPhase`.
 
     Parameters
     ----------
@@ -162,10 +166,7 @@ class ColdStart:
         self.limits = controller.limits
         self.task: TaskReference = PositionReference(self.robot)
         target = check_vector("start", start, self.task.dim)
-        if trajectory is not None and not callable(getattr(trajectory, "sample", None)):
-            raise InvalidInputError(
-                f"trajectory must have a sample(t) method, got {type(trajectory).__name__}"
-            )
+        check_trajectory(trajectory)
         self.gain = check_scalar("gain", gain, low=0.0)
         self.tolerance = check_scalar("tolerance", tolerance, low=0.0, low_open=True)
         self.damping = check_scalar("damping", damping, low=0.0)
@@ -277,11 +278,8 @@ class ColdStart:
         (default: keep it; without one, hold ``new_start``).
         """
         target = check_vector("new_start", new_start, self.task.dim)
+        check_trajectory(trajectory)
         if trajectory is not None:
-            if not callable(getattr(trajectory, "sample", None)):
-                raise InvalidInputError(
-                    f"trajectory must have a sample(t) method, got {type(trajectory).__name__}"
-                )
             self._trajectory = trajectory
         self._start(target)
 
@@ -366,22 +364,6 @@ class ColdStart:
             solve_time=time.perf_counter() - self._t0,
         )
 
-    def _brake(
-        self,
-        q: np.ndarray,
-        v_prev: np.ndarray,
-        a_prev: np.ndarray | None,
-        x_hat: np.ndarray,
-        *,
-        stopping: bool,
-    ) -> MotionStep:
-        box = self.controller.box(q, v_prev, a_prev)
-        v = brake_command(v_prev, box)
-        if stopping and not np.any(v) and not np.any(v_prev):
-            self._status = MotionStatus.STOPPED
-        target = x_hat if stopping else self.target
-        return self._result(v, x_hat, x_hat, target=target, kind=CommandKind.BRAKE)
-
     def _plan_from(self, q: np.ndarray) -> None:
         self._line = self.move_type.plan_from(
             self.planner,
@@ -460,35 +442,4 @@ class ColdStart:
         v = self.controller.box(q, v_prev, a_prev).clip(v)
         out = self._result(v, self.task.measure(q_next), x_hat, kind=CommandKind.JOINT_MOVE)
         line.advance(0.0)
-        return out
-
-    def _end_move(self) -> None:
-        self._phase = MotionPhase.HANDOVER
-        self._t_track = 0.0
-        return None
-
-    def _blend(self, t: float) -> tuple[float | None, float | None]:
-        """``(λ, k)`` at ``t`` [s] after the handover (None: the controller's own)."""
-        cfg = self.controller.config
-        return blended_gains(
-            t,
-            blend_time=self.blend_time,
-            handover=self.handover,
-            start=(self.damping, self.nullspace_gain),
-            end=(cfg.damping, cfg.nullspace_gain),
-        )
-
-    def _track(
-        self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, x_hat: np.ndarray
-    ) -> MotionStep:
-        t = self._t_track
-        traj = self._trajectory if self._trajectory is not None else self._hold
-        x_r, v_r = ramped_reference(traj, t, self.ramp_time)
-        u = v_r + self.gain * self.task.error(x_r, x_hat)
-        lam, k = self._blend(t)
-        res = self.controller.step(q, v_prev, u, a_prev=a_prev, damping=lam, nullspace_gain=k)
-        ramping = t < max(self.blend_time, self.ramp_time)
-        self._phase = MotionPhase.HANDOVER if ramping else MotionPhase.TRACKING
-        out = self._result(res.v, x_r, x_hat, target=x_r, scale=float(res.scale), step=res)
-        self._t_track = t + self.dt
         return out

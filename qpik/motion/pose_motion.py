@@ -33,7 +33,6 @@ import numpy as np
 
 from .._validation import check_scalar
 from ..controller import StepStatus
-from ..errors import InvalidInputError
 from ..tasks.pose import check_pose
 from ..trajectory import ramp_clock
 from .commands import posture_term
@@ -44,6 +43,7 @@ from .pose import PoseHold, PoseReference, PoseTrajectory, pose_sample
 from .pose_line import PoseLineMove, plan_pose_line
 from .reference import LinePlanner
 from .step import CommandKind, MotionPhase, MotionStatus, MotionStep
+from .tracking import check_trajectory
 
 
 @dataclass(frozen=True)
@@ -55,13 +55,6 @@ class PoseMotionStep(MotionStep):
     """
 
     orientation_error: float = 0.0
-
-
-def _check_trajectory(trajectory: object) -> None:
-    if trajectory is not None and not callable(getattr(trajectory, "sample", None)):
-        raise InvalidInputError(
-            f"trajectory must have a sample(t) method, got {type(trajectory).__name__}"
-        )
 
 
 class PoseColdStart(ColdStart):
@@ -99,7 +92,7 @@ class PoseColdStart(ColdStart):
         **options: Any,
     ) -> None:
         pose = check_pose("start", start)
-        _check_trajectory(trajectory)
+        check_trajectory(trajectory)
         eps_r = check_scalar("orientation_tolerance", orientation_tolerance, low=0.0, low_open=True)
         q0 = None if q is None else controller.robot.check_q(q, "q")
         chosen = plan_pose_line if planner is None else planner
@@ -126,7 +119,7 @@ class PoseColdStart(ColdStart):
         """Move to the pose ``new_start`` (4, 4) from the current, possibly moving state
         (as :meth:`ColdStart.retarget <qpik.motion.online.ColdStart.retarget>`)."""
         target = check_pose("new_start", new_start)
-        _check_trajectory(trajectory)
+        check_trajectory(trajectory)
         if trajectory is not None:
             self._trajectory = trajectory
         self._start(target)
