@@ -236,7 +236,7 @@ def general_form_cases(robot: DHChain, states: States, rng: np.random.Generator)
         scaled = {"u_scalable": FEED_FORWARD, "damping": DAMPING, "nullspace_gain": 10.0}
         G = rng.normal(size=(USER_ROWS, n))
         rows = {"G": G, "h": np.abs(G) @ (0.3 * robot.limits.v_max)}
-        general = QPController(robot, _config("daqp"))
+        general = with_hot_path(False, lambda: QPController(robot, _config("daqp")))
         for label, kw in (("task scaling", scaled), (f"{USER_ROWS} user rows", rows)):
             slow = general_block(general.step, states, kw)
             cases.append(Case(f"qp daqp {label}, general path", arm, slow))
