@@ -13,16 +13,13 @@ import sys
 import time
 from dataclasses import dataclass
 from types import SimpleNamespace
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
 from .. import _kernels
 from .._kernels import HAVE_NUMBA, _jit, fk_jac_grad
 from .jit import plain_namespace
-
-if TYPE_CHECKING:
-    from ..robots.chain import DHChain
 
 
 # Packed form: one parameter vector and one buffer instead of fourteen arrays, because numba's
@@ -119,7 +116,7 @@ class DHArrays:
     tool: np.ndarray
 
     @classmethod
-    def from_chain(cls, chain: DHChain) -> DHArrays:
+    def from_chain(cls, chain: Any) -> DHArrays:  # a DHChain (which imports this module)
         """The arrays of ``chain`` (copies: later changes to the chain do not leak in)."""
         d, a, alpha, offset = np.array([[r.d, r.a, r.alpha, r.offset] for r in chain.rows]).T
         return cls(
@@ -236,7 +233,7 @@ class CompiledKinematics:
     >>> x, J, w, grad = kin.update(np.full(5, 0.5))
     """
 
-    def __init__(self, chain: DHChain) -> None:
+    def __init__(self, chain: Any) -> None:  # a DHChain
         self.chain = chain
         self.dh = DHArrays.from_chain(chain)
         self.n = n = chain.n
