@@ -23,6 +23,11 @@ weighted form with ``J → A``, ``u → b``, ``W = I``. A lower level keeps the 
 for ``y`` in :math:`v = \bar v + N y`, ``N`` the directions they leave free (:func:`keep_levels`,
 :func:`level_qp`).
 
+Assembly: ``P`` and ``c`` of every form here (a level, a lower stage in ``y``, task scaling)
+come from one kernel, :func:`qpik.compiled.qp_kernels.weighted_qp_kernel` (run plain or
+compiled through :func:`~qpik.compiled.qp_kernels.weighted_qp_matrices`), the same code the
+compiled hot path runs.
+
 Scaling: the objective is divided by :math:`\kappa = \|J\|_F^2 + \lambda^2` [m²], which leaves the
 minimiser unchanged and brings the curvature to :math:`O(1)` (the paper arm's raw curvature in the
 redundant directions is :math:`\lambda^2 \approx 10^{-4}\,\text{m}^2`).
@@ -36,19 +41,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .bounds import JointBox
+from .compiled.qp_kernels import weighted_qp_matrices
 from .solvers import QP
 from .tasks.base import TaskRows, weight_sqrt
 
 #: a row of ``N`` (or ``G N``) below this is fixed by the upper levels [1]: ``‖y‖ ≤ 2``-ish
 #: rad/s moves it by ``< 1e-9`` rad/s, far inside the box tolerance
 FIXED_ROW_TOL = 1e-10
-
-
-def objective_scale(J: np.ndarray, damping: float) -> float:
-    """Normalisation ``κ = ‖J‖_F² + λ²`` [m²] of the objective (1 when both vanish: ``J = 0``,
-    ``λ = 0``, e.g. a chain of zero-length links, where the objective is identically 0)."""
-    kappa = float(np.sum(J * J) + damping * damping)
-    return kappa if kappa > 0.0 else 1.0
 
 
 def weighted_qp(
@@ -65,28 +64,16 @@ def weighted_qp(
     scale_weight: float = 1e-5,
 ) -> QP:
     """The weighted-form QP (scaled): variables ``v`` (n,), plus ``s`` if ``u_scalable`` is set."""
-    n = J.shape[1]
-    jw = J.T if W is None else J.T @ W
-    lam2 = damping * damping
-    kappa = objective_scale(J, damping)
-    p = jw @ J
-    p[np.diag_indices(n)] += lam2
-    c = -(jw @ u) - lam2 * z
+    p, c = weighted_qp_matrices(
+        J, u, z, damping, W=W, u_scalable=u_scalable, scale_weight=scale_weight
+    )
     lb, ub = box.lo, box.hi
     if u_scalable is not None:
-        wus = u_scalable if W is None else W @ u_scalable
-        mu = scale_weight * float(u_scalable @ u_scalable)
-        p_aug = np.empty((n + 1, n + 1))
-        p_aug[:n, :n] = p
-        p_aug[:n, n] = p_aug[n, :n] = -(jw @ u_scalable)
-        p_aug[n, n] = float(u_scalable @ wus) + mu
-        c = np.append(c, float(u @ wus) - mu)
-        p = p_aug
         lb = np.append(lb, 0.0)
         ub = np.append(ub, 1.0)
         if G is not None:
             G = np.hstack([G, np.zeros((G.shape[0], 1))])
-    return QP(p / kappa, c / kappa, lb, ub, G, h)
+    return QP(p, c, lb, ub, G, h)
 
 
 @dataclass(frozen=True)
@@ -234,12 +221,7 @@ def level_qp(
     vbar, basis = keep.center, keep.N
     a = rows.A @ basis
     r = rows.b - rows.A @ vbar
-    aw = a.T if rows.W is None else a.T @ rows.W
-    lam2 = regularization * regularization
-    kappa = objective_scale(a, regularization)
-    p = aw @ a
-    p[np.diag_indices(basis.shape[1])] += lam2
-    c = -(aw @ r) - lam2 * (basis.T @ (z - vbar))
+    p, c = weighted_qp_matrices(a, r, basis.T @ (z - vbar), regularization, W=rows.W)
     g_rows, hi_rows, lo_rows = [basis], [box.hi - vbar], [box.lo - vbar]
     if G is not None and h is not None:
         gv = G @ vbar
@@ -254,8 +236,8 @@ def level_qp(
     reach = 2.0 * float(np.linalg.norm(np.minimum(box.hi - box.lo, 1e150))) + 1.0
     width = np.minimum(keep.half_width, reach)
     return QP(
-        p / kappa,
-        c / kappa,
+        p,
+        c,
         -width,
         width,
         g_all[live] / norm[live, None],

@@ -76,3 +76,56 @@ def test_polish_takes_plain_arrays_and_keeps_the_point_when_it_cannot_certify() 
     pol = polish(bad, x)
     assert not pol.success and pol.message
     np.testing.assert_array_equal(pol.x, x)
+
+
+def _degenerate_vertex_qp() -> tuple[QP, np.ndarray]:
+    """A strict stage-2 QP met in a closed loop (the paper arm, the previous stage pressed into a
+    vertex of the box; entries as the cascade built them, 1e-16 rounding included).
+
+    Rows 1–4 are ``g_i·(y1, y2) ≤ 0`` with normals at about 86.5°, 224.7°, 352° and 101°, which
+    positively span the plane, so they force ``y1 = y2 = 0``; row 0 is ``-0.02 ≤ y0 ≤ 0`` and
+    the slab is ``|y0| ≤ 1.02e-6``. With ``P = I`` and ``c0 > 0`` the optimum is ``y0`` at its
+    slab's lower end: ``y* = (-1.0190871107091107e-06, 0, 0)``. Nine constraints meet there in
+    three variables.
+    """
+    G = np.array([
+        [1.0, 1.3591460073482079e-16, 7.1534000386747781e-17],
+        [-7.0643546762317296e-16, 6.1717049265175523e-02, 9.9809368589827274e-01],
+        [2.1315173935610925e-16, -7.1127125152044357e-01, -7.0291763867507395e-01],
+        [-3.0819417920511958e-17, 9.9017065499138979e-01, -1.3986448439086341e-01],
+        [7.3597674380059128e-17, -1.9369686687048818e-01, 9.8106142711073718e-01],
+    ])  # fmt: skip
+    h_lo = np.array([
+        -0.02000000000000002, -0.0785313904209904, -0.0291359116212621, -0.02310615955416985,
+        -0.0236569345374512,
+    ])  # fmt: skip
+    slab, reach = 1.0190871107091107e-06, 1.0894427190999916
+    c = np.array([0.35994197477265677, 0.12346932583337665, 0.511136211692974])
+    lb, ub = np.array([-slab, -reach, -reach]), np.array([slab, reach, reach])
+    return QP(np.eye(3), c, lb, ub, G, np.zeros(5), h_lo), np.array([-slab, 0.0, 0.0])
+
+
+def test_polish_never_certifies_a_point_off_its_constraints_at_a_degenerate_vertex() -> None:
+    """More active constraints than variables (an inconsistent working set can give a finite LU
+    answer): the polish either certifies the true optimum or keeps the solver's point, and never
+    returns a point outside the constraints."""
+    qp, x_star = _degenerate_vertex_qp()
+    G, h_lo, h_hi = qp.rows()
+    for start in (x_star, x_star + np.array([0.0, 1e-9, -1e-9]), np.zeros(3)):
+        out = polish(qp, start)
+        if out.success:  # a certified point is feasible, and here the optimum
+            assert np.all(G @ out.x <= h_hi + 1e-12) and np.all(G @ out.x >= h_lo - 1e-12)
+            np.testing.assert_allclose(out.x, x_star, atol=1e-12)
+        else:  # else the input point is kept
+            np.testing.assert_array_equal(out.x, start)
+
+
+@pytest.mark.parametrize("name", ["daqp", "proxqp", "osqp", "quadprog", "clarabel", "piqp"])
+def test_every_solver_meets_the_degenerate_vertex_inside_its_constraints(name: str) -> None:
+    qp, x_star = _degenerate_vertex_qp()
+    out = make_solver(name, fast=True).solve(qp)
+    assert out.found, out.message
+    G, h_lo, h_hi = qp.rows()
+    # the solvers' own accuracy (osqp, proxqp: 1e-5-ish absolute when left unpolished)
+    assert np.all(G @ out.x <= h_hi + 1e-5) and np.all(G @ out.x >= h_lo - 1e-5)
+    np.testing.assert_allclose(out.x, x_star, atol=1e-5)

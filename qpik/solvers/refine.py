@@ -45,6 +45,9 @@ FEASIBILITY_TOL = 1e-11
 #: a multiplier of the wrong sign up to this, times the gradient scale ``max |P||x| + |c|``,
 #: counts as zero (rounding of the KKT solve)
 DUAL_TOL = 1e-13
+#: a working-set equality, or any constraint at the polished point, may be off by this, times
+#: ``max(1, |G||x|, |h|)`` (the rounding of a KKT solve; an inconsistent set is far off)
+WORKING_SET_TOL = 1e-9
 #: initial guess: a constraint within this distance, times ``max(1, |bound|)``, is active
 GUESS_TOL = 1e-6
 _FREE, _LOWER, _UPPER, _FIXED = 0, -1, 1, 2
@@ -176,6 +179,10 @@ def _active_set_method(
         if blocked and _violation(qp, G, h_lo, h_hi, xk, box, rows) > FEASIBILITY_TOL:
             return _failed(x, box, rows, it, "a violated constraint is dependent")
         xk = np.clip(xk, qp.lb, qp.ub)
+        if _violation(qp, G, h_lo, h_hi, xk, np.zeros_like(box), np.zeros_like(rows)) > (
+            WORKING_SET_TOL
+        ):  # the certificate: every constraint, in the working set or not, holds at xk
+            return _failed(x, box, rows, it, "the KKT point violates a working-set constraint")
         return Polished(xk, True, _active_set(box, rows), yb, yr, it)
     return _failed(x, box, rows, limit, f"no KKT point within {limit} solves")
 
@@ -243,6 +250,12 @@ def _eqp(
     if sol is None:
         return None
     x[free] = sol[:nf]
+    # an inconsistent working set (a constraint dependent on others with another value) can
+    # give a finite LU answer far off its own equalities: refuse it
+    gx = g_act @ x
+    scale = np.maximum(1.0, np.maximum(np.abs(g_act) @ np.abs(x), np.abs(h_act)))
+    if m and not np.all(np.abs(gx - h_act) <= WORKING_SET_TOL * scale):
+        return None
     y_rows = np.zeros(G.shape[0])
     y_rows[act] = sol[nf:]
     grad = P @ x + c + G.T @ y_rows
