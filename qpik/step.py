@@ -21,17 +21,30 @@ from enum import Enum
 import numpy as np
 
 from .bounds import JointBox
-from .compiled.qp_kernels import progress_ratio
+from .compiled.qp_kernels import (  # the tolerances and the status rule live with the kernels
+    ACTIVE_TOL,
+    BOX_VIOLATION_TOL,
+    PRESSED_TOL,
+    STATUS_BOUND_LIMITED,
+    STATUS_UNREACHABLE,
+    UNREACHABLE_RATIO,
+    progress_ratio,
+    status_code,
+)
 from .robots.limits import JointLimits
 
-#: a solution component is "at a bound" within this distance [rad/s]
-ACTIVE_TOL = 1e-9
-#: a solver point farther than this outside the box counts as a solver failure [rad/s]
-BOX_VIOLATION_TOL = 1e-6
-#: a step is "unreachable" when ``task_progress_ratio`` is below this [1] (see module doc)
-UNREACHABLE_RATIO = 1e-2
-#: largest distance to a position limit at which a joint counts as pressed against it [rad]
-PRESSED_TOL = 1e-6
+__all__ = [
+    "ACTIVE_TOL",
+    "BOX_VIOLATION_TOL",
+    "PRESSED_TOL",
+    "UNREACHABLE_RATIO",
+    "LevelReport",
+    "StepResult",
+    "StepStatus",
+    "scale_into_box",
+    "step_status",
+    "task_progress_ratio",
+]
 
 
 class StepStatus(Enum):
@@ -157,11 +170,11 @@ def task_progress_ratio(
 
 
 def step_status(fallback: bool, unreachable: bool, active: np.ndarray, scale: float) -> StepStatus:
-    """The status of a solved step, by precedence FALLBACK > UNREACHABLE > BOUND_LIMITED."""
+    """The status of a solved step, by precedence FALLBACK > UNREACHABLE > BOUND_LIMITED
+    (:func:`qpik.compiled.qp_kernels.status_code`, the rule the compiled path runs)."""
     if fallback:
         return StepStatus.FALLBACK
-    if unreachable:
+    code = status_code(bool(unreachable), bool(active.any()), float(scale))
+    if code == STATUS_UNREACHABLE:
         return StepStatus.UNREACHABLE
-    if active.any() or scale < 1.0 - 1e-9:
-        return StepStatus.BOUND_LIMITED
-    return StepStatus.OPTIMAL
+    return StepStatus.BOUND_LIMITED if code == STATUS_BOUND_LIMITED else StepStatus.OPTIMAL

@@ -171,9 +171,19 @@ def finish_kernel(xs, lo, hi, v, active, ratio):
         act = vi <= lo[i] + ACTIVE_TOL or vi >= hi[i] - ACTIVE_TOL
         active[i] = 1.0 if act else 0.0
         any_active = any_active or act
-    if ratio < UNREACHABLE_RATIO:
+    return status_code(ratio < UNREACHABLE_RATIO, any_active, 1.0)
+
+
+@jit()
+def status_code(unreachable, any_active, scale):
+    """The status of a solved step (no fallback): UNREACHABLE if the task is not achievable
+    to first order, else BOUND_LIMITED if a joint is at a bound or the task is scaled
+    (``scale < 1 − 1e-9``), else OPTIMAL."""
+    if unreachable:
         return STATUS_UNREACHABLE
-    return STATUS_BOUND_LIMITED if any_active else STATUS_OPTIMAL
+    if any_active or scale < 1.0 - 1e-9:
+        return STATUS_BOUND_LIMITED
+    return STATUS_OPTIMAL
 
 
 @functools.cache

@@ -35,13 +35,11 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from .._validation import check_scalar, check_vector
-from ..controller import StepStatus
 from ..errors import InvalidInputError
 from .braking import BrakingPhase
-from .commands import joint_move_command, posture_term, step_drift
 from .handover import HANDOVERS
-from .line import nullspace_envelope
 from .move import LineMove
+from .move_phase import MovePhase
 from .planner import time_optimal_line
 from .reference import (
     HoldReference,
@@ -70,7 +68,7 @@ def _vector(name: str, value: object, n: int) -> np.ndarray:
     return check_vector(name, value, n)  # raises with the field, the value and the shape
 
 
-class ColdStart(BrakingPhase, TrackingPhase):
+class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     """Online cold start, handover and tracking (module doc).
 
     The braking and the tracking cycles come from :class:`~qpik.motion.braking.BrakingPhase`
@@ -363,83 +361,3 @@ class ColdStart(BrakingPhase, TrackingPhase):
             step=step,
             solve_time=time.perf_counter() - self._t0,
         )
-
-    def _plan_from(self, q: np.ndarray) -> None:
-        self._line = self.move_type.plan_from(
-            self.planner,
-            self.robot,
-            q,
-            self.target,
-            limits=self.limits,
-            speed_fraction=self.speed_fraction,
-            dt=self.dt,
-            time_cap=self.time_cap,
-        )
-
-    def _move(
-        self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, x_hat: np.ndarray
-    ) -> MotionStep | None:
-        """A cycle of the move, or None when it ends now (tracking takes this cycle)."""
-        if self._line is None:
-            box = self.controller.box(q, v_prev, a_prev)
-            if np.any(box.lo > 0.0) or np.any(box.hi < 0.0):
-                return self._brake(q, v_prev, a_prev, x_hat, stopping=False)
-            self._plan_from(q)
-        line = self._line
-        assert line is not None
-        if line.capped:
-            self._status = line.end_status()
-            return self._end_move()
-        if line.fallback is not None:
-            return self._joint_move(line, q, v_prev, a_prev, x_hat)
-        tau, T = line.tau, line.plan.duration
-        err = self.task.error(self.target, x_hat)
-        if tau >= T and float(np.linalg.norm(err)) < self.tolerance:
-            self._status = MotionStatus.CONVERGED
-            return self._end_move()
-        x_d = line.sample(tau)
-        k = self.nullspace_gain * nullspace_envelope(tau / T, self.handover == "smooth")
-        if k > 0.0:
-            x_m, jac, _, grad = self.robot.kinematics(q)
-        else:
-            (x_m, jac), grad = self.robot.position_and_jacobian(q), None
-        drift = step_drift(self.task.measure, q, v_prev, x_m, jac, self.dt)
-        u = self.gain * self.task.error(x_d, x_hat) - drift
-        # the reference's chord over this step, not ẋ_d(τ): no O(ẍ_d dt / K) lead on the path
-        ff = (line.sample(min(tau + self.dt, T)) - x_d) / self.dt
-        ff_norm = float(np.linalg.norm(ff))
-        scaled = tau < T and ff_norm > 1e-12
-        z = posture_term(
-            line.plan.joint_reference, tau, T, q, posture_gain=self.posture_gain, k=k, grad=grad
-        )
-        res = self.task.solve(
-            self.controller,
-            q,
-            v_prev,
-            u,
-            u_scalable=ff if scaled else None,
-            a_prev=a_prev,
-            damping=self.damping,
-            nullspace_gain=k,
-            z=z,
-        )
-        scale = float(res.scale) if scaled else 1.0
-        out = self._result(res.v, x_d, x_hat, scale=scale, step=res)
-        fell_back = res.status is StepStatus.FALLBACK  # the substitute applies no feed-forward
-        line.advance(line.clock(scale, ff_norm, self.gain * self.tolerance, fell_back))
-        return out
-
-    def _joint_move(
-        self,
-        line: LineMove,
-        q: np.ndarray,
-        v_prev: np.ndarray,
-        a_prev: np.ndarray | None,
-        x_hat: np.ndarray,
-    ) -> MotionStep:
-        assert line.fallback is not None
-        v, q_next = joint_move_command(line.fallback, line.steps * self.dt, q, self.dt, self.gain)
-        v = self.controller.box(q, v_prev, a_prev).clip(v)
-        out = self._result(v, self.task.measure(q_next), x_hat, kind=CommandKind.JOINT_MOVE)
-        line.advance(0.0)
-        return out

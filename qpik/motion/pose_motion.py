@@ -32,17 +32,14 @@ from typing import Any
 import numpy as np
 
 from .._validation import check_scalar
-from ..controller import StepStatus
 from ..tasks.pose import check_pose
 from ..trajectory import ramp_clock
-from .commands import posture_term
-from .line import nullspace_envelope
 from .move import LineMove
 from .online import ColdStart
 from .pose import PoseHold, PoseReference, PoseTrajectory, pose_sample
 from .pose_line import PoseLineMove, plan_pose_line
 from .reference import LinePlanner
-from .step import CommandKind, MotionPhase, MotionStatus, MotionStep
+from .step import CommandKind, MotionPhase, MotionStep
 from .tracking import check_trajectory
 
 
@@ -161,56 +158,29 @@ class PoseColdStart(ColdStart):
             orientation_error=e_r,
         )
 
-    def _move(
-        self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, x_hat: np.ndarray
-    ) -> MotionStep | None:
-        """A cycle of the move, or None when it ends now (tracking takes this cycle)."""
-        if self._line is None:
-            box = self.controller.box(q, v_prev, a_prev)
-            if np.any(box.lo > 0.0) or np.any(box.hi < 0.0):
-                return self._brake(q, v_prev, a_prev, x_hat, stopping=False)
-            self._plan_from(q)
-        line = self._line
-        assert line is not None
-        if line.capped:
-            self._status = line.end_status()
-            return self._end_move()
-        if line.fallback is not None:
-            return self._joint_move(line, q, v_prev, a_prev, x_hat)
-        tau, T = line.tau, line.plan.duration
-        if tau >= T and self._within(self.target, x_hat):
-            self._status = MotionStatus.CONVERGED
-            return self._end_move()
-        x_d = line.sample(tau)
-        k = self.nullspace_gain * nullspace_envelope(tau / T, self.handover == "smooth")
+    def _move_terms(
+        self,
+        q: np.ndarray,
+        v_prev: np.ndarray,
+        x_hat: np.ndarray,
+        x_d: np.ndarray,
+        x_next: np.ndarray,
+        k: float,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``(u, u_s, ∇w)``: the pose feedback less the drift, the chord twist, ``∇w``."""
         grad = self.robot.manipulability_gradient(q) if k > 0.0 else None
         u = self.gain * self.task.error(x_d, x_hat) - self.task.drift(q, v_prev, self.dt)
-        ff = self.task.chord(x_d, line.sample(min(tau + self.dt, T)), self.dt)
+        return u, self.task.chord(x_d, x_next, self.dt), grad
+
+    def _feed_forward_size(self, ff: np.ndarray) -> tuple[float, float, float]:
+        """The clock's rule on both parts: free iff ``‖u_s,p‖ / ε`` and ``‖u_s,ω‖ / ε_R`` are
+        both at most ``FREE_CLOCK_SHARE K`` (the ratio [1/s] against ``K ε`` with ``ε = 1``)."""
         ff_p, ff_r = PoseReference.norms(ff)
-        scaled = tau < T and max(ff_p, ff_r) > 1e-12
-        z = posture_term(
-            line.plan.joint_reference, tau, T, q, posture_gain=self.posture_gain, k=k, grad=grad
-        )
-        res = self.task.solve(
-            self.controller,
-            q,
-            v_prev,
-            u,
-            u_scalable=ff if scaled else None,
-            a_prev=a_prev,
-            damping=self.damping,
-            nullspace_gain=k,
-            z=z,
-            reference=x_d,
-        )
-        scale = float(res.scale) if scaled else 1.0
-        out = self._result(res.v, x_d, x_hat, scale=scale, step=res)
-        fell_back = res.status is StepStatus.FALLBACK  # the substitute applies no feed-forward
-        # the clock's rule on both parts: free iff ‖u_s,p‖ / ε and ‖u_s,ω‖ / ε_R are both at
-        # most FREE_CLOCK_SHARE K (``feed_forward`` [1/s] against ``K ε`` with ε = 1)
         ratio = max(ff_p / self.tolerance, ff_r / self.orientation_tolerance)
-        line.advance(line.clock(scale, ratio, self.gain, fell_back))
-        return out
+        return max(ff_p, ff_r), ratio, self.gain
+
+    def _solve_extra(self, x_d: np.ndarray) -> dict[str, Any]:
+        return {"reference": x_d}
 
     def _tracking_reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """``(X_r, ẋ_r)``: pose (4, 4) and twist (6,) of the trajectory on the ramped clock."""

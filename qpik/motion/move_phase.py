@@ -1,0 +1,132 @@
+r"""The move phase of :class:`~qpik.motion.online.ColdStart`: one cycle along the planned line.
+
+:class:`MovePhase`, a base of :class:`~qpik.motion.online.ColdStart` (and through it of
+:class:`~qpik.motion.pose_motion.PoseColdStart`), runs steps 2–4 of the move cycle
+(:mod:`qpik.motion.online`): sample the plan at the path clock, solve the QP with the feedback,
+the scalable chord feed-forward and the null-space term, advance the clock by the QP's scale.
+What differs between a position and a pose move is behind four hooks: :meth:`_within`,
+:meth:`_move_terms`, :meth:`_feed_forward_size` and :meth:`_solve_extra`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..controller import StepStatus
+from .commands import joint_move_command, posture_term, step_drift
+from .line import nullspace_envelope
+from .move import LineMove
+from .step import CommandKind, MotionStatus, MotionStep
+
+
+class MovePhase:
+    """The cycles of the move (module doc); the state lives on the :class:`ColdStart`."""
+
+    def _plan_from(self, q: np.ndarray) -> None:
+        self._line = self.move_type.plan_from(
+            self.planner,
+            self.robot,
+            q,
+            self.target,
+            limits=self.limits,
+            speed_fraction=self.speed_fraction,
+            dt=self.dt,
+            time_cap=self.time_cap,
+        )
+
+    def _move(
+        self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, x_hat: np.ndarray
+    ) -> MotionStep | None:
+        """A cycle of the move, or None when it ends now (tracking takes this cycle)."""
+        if self._line is None:
+            box = self.controller.box(q, v_prev, a_prev)
+            if np.any(box.lo > 0.0) or np.any(box.hi < 0.0):
+                return self._brake(q, v_prev, a_prev, x_hat, stopping=False)
+            self._plan_from(q)
+        line = self._line
+        assert line is not None
+        if line.capped:
+            self._status = line.end_status()
+            return self._end_move()
+        if line.fallback is not None:
+            return self._joint_move(line, q, v_prev, a_prev, x_hat)
+        tau, T = line.tau, line.plan.duration
+        if tau >= T and self._within(self.target, x_hat):
+            self._status = MotionStatus.CONVERGED
+            return self._end_move()
+        x_d = line.sample(tau)
+        k = self.nullspace_gain * nullspace_envelope(tau / T, self.handover == "smooth")
+        # the reference's chord over this step, not ẋ_d(τ): no O(ẍ_d dt / K) lead on the path
+        u, ff, grad = self._move_terms(q, v_prev, x_hat, x_d, line.sample(min(tau + self.dt, T)), k)
+        size, ratio, threshold = self._feed_forward_size(ff)
+        scaled = tau < T and size > 1e-12
+        z = posture_term(
+            line.plan.joint_reference, tau, T, q, posture_gain=self.posture_gain, k=k, grad=grad
+        )
+        res = self.task.solve(
+            self.controller,
+            q,
+            v_prev,
+            u,
+            u_scalable=ff if scaled else None,
+            a_prev=a_prev,
+            damping=self.damping,
+            nullspace_gain=k,
+            z=z,
+            **self._solve_extra(x_d),
+        )
+        scale = float(res.scale) if scaled else 1.0
+        out = self._result(res.v, x_d, x_hat, scale=scale, step=res)
+        fell_back = res.status is StepStatus.FALLBACK  # the substitute applies no feed-forward
+        line.advance(line.clock(scale, ratio, threshold, fell_back))
+        return out
+
+    def _within(self, target: np.ndarray, x_hat: np.ndarray) -> bool:
+        """Whether ``x̂`` is within the tolerance of ``target``."""
+        return float(np.linalg.norm(self.task.error(target, x_hat))) < self.tolerance
+
+    def _move_terms(
+        self,
+        q: np.ndarray,
+        v_prev: np.ndarray,
+        x_hat: np.ndarray,
+        x_d: np.ndarray,
+        x_next: np.ndarray,
+        k: float,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``(u, u_s, ∇w)`` of a move cycle: the feedback toward ``x_d`` less the measurement
+        drift, the chord feed-forward ``(x_next − x_d)/dt``, and ``∇w`` when ``k > 0``."""
+        if k > 0.0:
+            x_m, jac, _, grad = self.robot.kinematics(q)
+        else:
+            (x_m, jac), grad = self.robot.position_and_jacobian(q), None
+        drift = step_drift(self.task.measure, q, v_prev, x_m, jac, self.dt)
+        u = self.gain * self.task.error(x_d, x_hat) - drift
+        return u, (x_next - x_d) / self.dt, grad
+
+    def _feed_forward_size(self, ff: np.ndarray) -> tuple[float, float, float]:
+        """``(size, clock ratio, clock threshold)`` of the feed-forward for the clock's rule
+        (:meth:`~qpik.motion.move.LineMove.clock`): ``‖u_s‖`` [m/s] against ``K ε``."""
+        size = float(np.linalg.norm(ff))
+        return size, size, self.gain * self.tolerance
+
+    def _solve_extra(self, x_d: np.ndarray) -> dict[str, Any]:
+        """Extra keywords of the move's ``task.solve`` (none for the position task)."""
+        return {}
+
+    def _joint_move(
+        self,
+        line: LineMove,
+        q: np.ndarray,
+        v_prev: np.ndarray,
+        a_prev: np.ndarray | None,
+        x_hat: np.ndarray,
+    ) -> MotionStep:
+        assert line.fallback is not None
+        v, q_next = joint_move_command(line.fallback, line.steps * self.dt, q, self.dt, self.gain)
+        v = self.controller.box(q, v_prev, a_prev).clip(v)
+        out = self._result(v, self.task.measure(q_next), x_hat, kind=CommandKind.JOINT_MOVE)
+        line.advance(0.0)
+        return out
