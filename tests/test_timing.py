@@ -278,3 +278,26 @@ def test_benchmark_default_move_row() -> None:
     assert max(row["dense_peaks_jerk"][:2]) <= 1.0 + LIMIT_RTOL
     assert row["dense_peaks_jerk"][2] <= 1.0 + JERK_RTOL
     assert "paper_arm" in table_markdown({"paper_arm": summarise([row])})
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_spline_evaluator_is_the_spline_bit_for_bit(seed: int) -> None:
+    """The per-cycle joint reference evaluates the planned spline without scipy's call: the
+    same value and slope, bit for bit, inside, at the knots, and extrapolated either side."""
+    from qpik.motion.planner import spline_at, spline_evaluator
+
+    plain = getattr(spline_at, "py_func", spline_at)  # the same source, uncompiled
+
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        m = int(rng.integers(2, 30))
+        x = np.sort(rng.uniform(0.0, 0.3, m)) + np.arange(m) * 1e-3
+        spline = CubicSpline(x, rng.normal(size=(m, 7)))
+        at = spline_evaluator(spline)
+        for s in np.concatenate([rng.uniform(x[0] - 0.05, x[-1] + 0.05, 40), x]):
+            q, dq = at(float(s))
+            np.testing.assert_array_equal(q, spline(s))
+            np.testing.assert_array_equal(dq, spline(s, 1))
+            knots, coef = spline.x, np.ascontiguousarray(np.moveaxis(spline.c, 1, 0))
+            for got, want in zip(plain(knots, coef, float(s)), (q, dq), strict=True):
+                np.testing.assert_array_equal(got, want)

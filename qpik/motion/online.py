@@ -225,6 +225,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         self._t_track = 0.0
         self._phase = MotionPhase.COLD_START
         self._status = MotionStatus.WORKING
+        self._cycle_kinematics: tuple[np.ndarray, Any] | None = None
 
     @property
     def phase(self) -> MotionPhase:
@@ -328,8 +329,17 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
 
     # -------------------------------------------------------------- internals
     def _measured(self, q: np.ndarray, x_measured: object | None) -> np.ndarray:
-        """``x̂``: ``x_measured`` checked, or the model's ``x(q)`` when None."""
+        """``x̂``: ``x_measured`` checked, or the model's ``x(q)`` when None.
+
+        During the move the model's pass ``(x, J, w, ∇w)`` at ``q`` is kept for the cycle's
+        command (:meth:`_move_terms`): one forward pass a cycle instead of two.
+        """
+        self._cycle_kinematics = None
         if x_measured is None:
+            if self._phase is MotionPhase.COLD_START:
+                kin = self.robot.kinematics(q)
+                self._cycle_kinematics = (q, kin)
+                return np.array(kin[0], dtype=float)
             return self.task.measure(q)
         return _vector("x_measured", x_measured, self.task.dim)
 

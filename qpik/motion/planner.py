@@ -23,11 +23,13 @@ plan rests at ``p_0`` for one control period.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..compiled.jit import jit
 from ..trajectory import TrajectorySample
 from .line import JointLinePath, line_joint_path
 from .reference import PlannedPath
@@ -82,12 +84,51 @@ class LineTiming:
         return TrajectorySample(self.p0 + s * d, ds * d, dds * d)
 
 
+@jit()
+def spline_at(knots, coef, s):
+    """Value and slope (n,) of the cubic with breakpoints ``knots`` (N+1,) and coefficients
+    ``coef`` (N, 4, n) (highest power first) at ``s`` (:func:`spline_evaluator`)."""
+    last = knots.shape[0] - 2
+    i = np.searchsorted(knots, s, side="right") - 1
+    i = min(max(i, 0), last)
+    d = s - knots[i]
+    d2 = d * d
+    n = coef.shape[2]
+    q, dq = np.empty(n), np.empty(n)
+    for j in range(n):
+        c0, c1, c2, c3 = coef[i, 0, j], coef[i, 1, j], coef[i, 2, j], coef[i, 3, j]
+        q[j] = ((c3 + c2 * d) + c1 * d2) + c0 * (d2 * d)
+        dq[j] = (c2 + c1 * d * 2.0) + c0 * d2 * 3.0
+    return q, dq
+
+
+def spline_evaluator(spline: CubicSpline) -> Callable[[float], tuple[np.ndarray, np.ndarray]]:
+    r"""``s ↦ (q(s), q'(s))`` of a cubic ``spline`` at one point, as ``spline(s)`` and
+    ``spline(s, 1)`` give them, bit for bit, without their per-call overhead (≈ 10 µs each).
+
+    On the interval ``i`` holding ``s`` (the first below ``x_0``, the last above ``x_N``:
+    extrapolation), with ``d = s − x_i`` and coefficients ``c_0 … c_3`` (highest first):
+    :math:`q = c_3 + c_2 d + c_1 d^2 + c_0 d^3`, :math:`q' = c_2 + 2 c_1 d + 3 c_0 d^2`,
+    summed in the order of scipy's ``PPoly`` evaluation (:func:`spline_at`, compiled with the
+    ``fast`` extra).
+    """
+    knots = np.ascontiguousarray(spline.x, dtype=float)
+    coef = np.ascontiguousarray(np.moveaxis(spline.c, 1, 0), dtype=float)  # (segments, 4, n)
+
+    def evaluate(s: float) -> tuple[np.ndarray, np.ndarray]:
+        return spline_at(knots, coef, float(s))  # type: ignore[no-any-return]
+
+    return evaluate
+
+
 def _joint_reference(line: LineTiming, spline: CubicSpline) -> Any:
     """``τ ↦ (q(s(τ)), q'(s(τ)) ṡ(τ))`` [rad], [rad/s]."""
+    at = spline_evaluator(spline)
 
     def joint_reference(tau: float) -> tuple[np.ndarray, np.ndarray]:
         s, ds, _ = line.arc(tau)
-        return spline(s), spline(s, 1) * ds
+        q, dq = at(s)
+        return q, dq * ds
 
     return joint_reference
 
