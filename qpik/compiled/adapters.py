@@ -3,6 +3,10 @@
 ``daqp.Model`` (when :class:`~qpik.compiled.daqp_direct.DaqpDirect` is not available), a
 persistent ``proxqp.dense.QP`` and a set-up ``osqp.OSQP``, each with the general solver's
 settings (:mod:`qpik.solvers`). ``solve(P, c, lo, hi)`` returns the solution or ``None``.
+
+proxqp's and osqp's points are polished onto their exact active set, as the general path's
+answers are (:func:`qpik.solvers.polish`), by the compiled kernel itself
+(:func:`~qpik.compiled.polish_kernels.box_polish_kernel`) on the kernels' buffers.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..solvers import DaqpSolver, OsqpSolver, ProxqpSolver, polish
+from .polish_kernels import POLISHED, box_polish_kernel
 
 
 class DaqpModel:
@@ -41,6 +46,27 @@ class DaqpModel:
         return x if exitflag >= 1 else None
 
 
+class BoxPolish:
+    """The polish of a box-only QP's point into a buffer (compiled; :func:`qpik.solvers.polish`
+    if the kernel does not compile here)."""
+
+    def __init__(self, n: int) -> None:
+        self.x = np.empty(n)
+        self._kernel = box_polish_kernel()
+
+    def __call__(
+        self, P: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: Any, y: Any
+    ) -> np.ndarray | None:
+        """The polished point of ``min ½ xᵀPx + cᵀx, lo ≤ x ≤ hi`` from the solver's ``x``
+        and multipliers ``y`` (n,) (not used if of another length), or ``None`` if the polish
+        cannot certify it. The point lives in :attr:`x` until the next call."""
+        if self._kernel is None:
+            pol = polish((P, c, lo, hi), x, y_box=y)
+            return pol.x if pol.success else None
+        code = self._kernel(P, c, lo, hi, x, y, self.x)
+        return self.x if code == POLISHED else None
+
+
 class Proxqp:
     """A persistent ``proxqp.dense.QP`` with box constraints, as :class:`ProxqpSolver`."""
 
@@ -51,6 +77,7 @@ class Proxqp:
         self.n = n
         self._qp: Any = None
         self._solved = general._proxqp.QPSolverOutput.PROXQP_SOLVED
+        self._polish = BoxPolish(n)
 
     def reset(self) -> None:
         self._qp = None
@@ -65,10 +92,9 @@ class Proxqp:
             self._qp.update(H=P, g=c, l_box=lo, u_box=hi)
         self._qp.solve()
         results = self._qp.results
-        # polished onto its exact active set, as the general path's answers (qpik.solvers)
-        pol = polish((P, c, lo, hi), results.x, y_box=results.z)
-        if pol.success:
-            return pol.x
+        polished = self._polish(P, c, lo, hi, results.x, results.z)
+        if polished is not None:
+            return polished
         return results.x if results.info.status == self._solved else None
 
 
@@ -83,6 +109,7 @@ class Osqp:
         self.n = n
         self._px = px
         self._solver: Any = None
+        self._polish = BoxPolish(n)
 
     def reset(self) -> None:
         self._solver = None
@@ -106,9 +133,9 @@ class Osqp:
         self._solver.update_data_mat(P_x=self._px, P_i=None, A_x=None, A_i=None)
         self._solver.solve()
         sol = self._solver.solution
-        pol = polish((P, c, lo, hi), sol.x, y_box=sol.y)  # as the general path (qpik.solvers)
-        if pol.success:
-            return pol.x
+        polished = self._polish(P, c, lo, hi, sol.x, sol.y)
+        if polished is not None:
+            return polished
         info = self._solver.info
         status = str(info.status).lower()
         if "solved" not in status or "inaccurate" in status:
