@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from qpik.compiled import polish_kernels
+from qpik.compiled.adapters import BoxPolish
 from qpik.solvers import QP, make_solver, polish
 
 
@@ -129,3 +131,124 @@ def test_every_solver_meets_the_degenerate_vertex_inside_its_constraints(name: s
     # the solvers' own accuracy (osqp, proxqp: 1e-5-ish absolute when left unpolished)
     assert np.all(G @ out.x <= h_hi + 1e-5) and np.all(G @ out.x >= h_lo - 1e-5)
     np.testing.assert_allclose(out.x, x_star, atol=1e-5)
+
+
+# --------------------------------------------------------------- one source, run two ways
+def _kernel_outputs(run, qp: QP, x: np.ndarray, y_box: np.ndarray, y_rows: np.ndarray):  # type: ignore[no-untyped-def]
+    """Everything :func:`polish_kernel` returns, from the kernels ``run`` (compiled or plain)."""
+    G, h_lo, h_hi = qp.rows()
+    n, p = qp.n, G.shape[0]
+    x_out, y_out = np.empty(n), np.empty(n + p)
+    state, info = np.empty(n + p, dtype=np.int8), np.zeros(1, dtype=np.int64)
+    code = run.polish_kernel(
+        qp.P, qp.c, qp.lb, qp.ub, np.ascontiguousarray(G), h_lo, h_hi, x, y_box, y_rows,
+        2 * (n + p) + 2, x_out, y_out, state, info,
+    )  # fmt: skip
+    return code, x_out, y_out, state, info
+
+
+# (variables, rows): the box alone, rows of the strict stage 2, and as many rows as the
+# variables allow, where the working sets grow dependent and the least-squares solve runs
+SHAPES = [(7, 0), (7, 3), (5, 4), (3, 2)]
+
+
+def test_compiled_and_plain_polish_agree_bit_for_bit() -> None:
+    """The polish is one source run compiled and as plain Python. Both runs perform the same
+    IEEE-754 operations in the same order (``+ − × ÷``, ``sqrt``, ``abs``, comparisons, each
+    correctly rounded; numba compiles without fast-math, so it neither reassociates nor fuses),
+    so every output is equal bit for bit: point, multipliers, working set, outcome, count."""
+    if not polish_kernels.HAVE_NUMBA:
+        pytest.skip("numba is not installed: only the plain run exists")
+    plain = polish_kernels.plain_run()
+    daqp = make_solver("daqp")
+    rng = np.random.default_rng(14)
+    compared = 0
+    for n, rows in SHAPES:
+        for k in range(6):
+            qp = _random_qp(rng, n, rows, cond=10.0 ** (2 + k % 9))
+            ref = daqp.solve(qp)
+            assert ref.x is not None
+            y_box, y_rows = ref.y_box, ref.y_rows
+            assert y_box is not None and y_rows is not None
+            for x, duals in (
+                (ref.x + rng.normal(size=n) * 1e-7, (y_box, y_rows)),  # a solver's accuracy
+                (np.zeros(n), (np.zeros(0), np.zeros(0))),  # far off, no multipliers
+            ):
+                a = _kernel_outputs(polish_kernels, qp, x, *duals)
+                b = _kernel_outputs(plain, qp, x, *duals)
+                assert a[0] == b[0]
+                for got, want in zip(a[1:], b[1:], strict=True):
+                    np.testing.assert_array_equal(got, want)
+                compared += 1
+    assert compared == 2 * 6 * len(SHAPES)
+
+
+def test_the_least_squares_fallback_is_the_minimum_norm_solution() -> None:
+    """A singular KKT system (two equal rows, a zero column): the Jacobi SVD's solution is the
+    pseudo-inverse's (numpy's SVD, an independent computation) to 1e-13, in both runs."""
+    rng = np.random.default_rng(3)
+    K = rng.normal(size=(5, 5))
+    K[3] = K[1]  # rank 4 ...
+    K[:, 4] = 0.0  # ... then 3, with the zero column's entry of the solution 0 at min norm
+    r = K @ rng.normal(size=5)  # consistent right-hand side
+    want = np.linalg.pinv(K) @ r
+    for run in (polish_kernels, polish_kernels.plain_run()):
+        U, V, w, s = np.empty((5, 5)), np.empty((5, 5)), np.empty(5), np.empty(5)
+        run.lstsq_min_norm(K, r, 5, U, V, w, s)
+        np.testing.assert_allclose(s, want, rtol=0.0, atol=1e-13 * np.abs(want).max())
+        np.testing.assert_allclose(K @ s, r, rtol=0.0, atol=1e-13 * np.abs(r).max())
+
+
+@pytest.mark.parametrize(("n", "rows"), SHAPES)
+def test_the_polish_meets_the_kkt_conditions_from_rough_starts(n: int, rows: int) -> None:
+    """From a solver's accuracy (with its multipliers, and without) and from its own point:
+    the KKT conditions hold to 1e-13 relative (the KKT solve's rounding, ~ε·cond of the
+    reduced system, relative to the gradient scale; measured ≤ 3e-14), the active bounds
+    exactly, and the point is daqp's to 1e-8 (its accuracy, :data:`POLISHED_ACCURACY`)."""
+    rng = np.random.default_rng(100 + 10 * n + rows)
+    daqp = make_solver("daqp")
+    for k in range(15):
+        qp = _random_qp(rng, n, rows, cond=10.0 ** (2 + k % 9))
+        ref = daqp.solve(qp)
+        assert ref.x is not None
+        for start, duals in (
+            (ref.x + rng.normal(size=n) * 1e-7, {"y_box": ref.y_box, "y_rows": ref.y_rows}),
+            (ref.x + rng.normal(size=n) * 1e-7, {}),
+            (ref.x, {}),
+        ):
+            pol = polish(qp, start, **duals)
+            assert pol.success, (k, pol.message)
+            assert _kkt_error(qp, pol.x, pol.y_box, pol.y_rows) <= 1e-13
+            np.testing.assert_allclose(pol.x, ref.x, rtol=0.0, atol=1e-8)
+            at = pol.active
+            np.testing.assert_array_equal(pol.x[at.lower], qp.lb[at.lower])
+            np.testing.assert_array_equal(pol.x[at.upper], qp.ub[at.upper])
+
+
+def test_the_adapters_polish_is_the_same_kernel_on_their_buffers() -> None:
+    """The compiled osqp/proxqp adapters' polish (the box-only kernel, explicit signature, on
+    the workspace buffers) gives bit for bit :func:`polish`'s point, or None where it fails."""
+    rng = np.random.default_rng(7)
+    polish_box = BoxPolish(7)
+    for k in range(20):
+        qp = _random_qp(rng, 7, 0, cond=10.0 ** (2 + k % 9))
+        x = np.clip(rng.uniform(qp.lb, qp.ub) * 0.1 + (k % 2) * qp.ub, qp.lb, qp.ub)
+        y = rng.normal(size=7) * (k % 3 == 0)  # rough multipliers, or zeros
+        want = polish((qp.P, qp.c, qp.lb, qp.ub), x, y_box=y)
+        got = polish_box(qp.P, qp.c, qp.lb, qp.ub, x, y)
+        if want.success:
+            assert got is not None
+            np.testing.assert_array_equal(got, want.x)
+        else:
+            assert got is None
+
+
+def test_a_one_sided_row_of_the_wrong_sign_is_freed_in_the_first_attempt() -> None:
+    """``min ½|x|²`` with ``x₀ ≤ 0.5`` from a start on the row: the guess puts the row in the
+    working set, its multiplier ``−0.5`` has the wrong sign, and freeing it gives ``x = 0``:
+    two KKT solves (its other side, ``−inf``, is not a side to move to)."""
+    qp = QP(np.eye(2), np.zeros(2), -np.ones(2), np.ones(2), np.array([[1.0, 0.0]]), np.ones(1) / 2)
+    pol = polish(qp, np.array([0.5, 0.0]))
+    assert pol.success and pol.iterations == 2
+    np.testing.assert_array_equal(pol.x, [0.0, 0.0])
+    assert not pol.active.any()

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from .jit import COMPILE_ERRORS, entry, jit, plain_namespace
+from .jit import COMPILE_ERRORS, HAVE_NUMBA, entry, jit, plain_namespace
 
 #: a constraint outside the active set may be violated by this, times ``max(1, |bound|)``
 FEASIBILITY_TOL = 1e-11
@@ -560,6 +560,4 @@ def plain_run() -> SimpleNamespace:
 
 def kernels() -> Any:
     """The kernels that run here: this module if compiled, else :func:`plain_run`."""
-    from .jit import HAVE_NUMBA
-
     return sys.modules[__name__] if HAVE_NUMBA else plain_run()
