@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import sys
+import warnings
 from types import SimpleNamespace
 from typing import Any
 
@@ -558,6 +559,22 @@ def plain_run() -> SimpleNamespace:
     return plain_namespace([sys.modules[__name__]])
 
 
-def kernels() -> Any:
-    """The kernels that run here: this module if compiled, else :func:`plain_run`."""
-    return sys.modules[__name__] if HAVE_NUMBA else plain_run()
+@functools.cache
+def polish_runner() -> Any:
+    """:func:`polish_kernel` as it runs here: compiled if numba is installed and compiles it
+    (tried once, on a one-variable QP, with the argument types :func:`qpik.solvers.polish`
+    passes), else its plain run (with a ``RuntimeWarning`` if compiling failed)."""
+    if HAVE_NUMBA:
+        one, none = np.ones(1), np.zeros(0)
+        out = (np.empty(1), np.empty(1), np.empty(1, dtype=np.int8), np.zeros(1, dtype=np.int64))
+        try:
+            P, G = np.ones((1, 1)), np.zeros((0, 1))
+            polish_kernel(P, one, -one, one, G, none, none, one, none, none, 4, *out)
+            return polish_kernel
+        except Exception as exc:  # an untested numba/LLVM: the same source, uncompiled
+            warnings.warn(
+                f"the polish runs as plain Python: {type(exc).__name__}: {exc}",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+    return plain_run().polish_kernel

@@ -134,36 +134,38 @@ def polish(
     Polished
     """
     qp = as_qp(problem)
-    G, h_lo, h_hi = (np.ascontiguousarray(a, dtype=float) for a in qp.rows())
+    G, h_lo, h_hi = qp.rows()
     n, p = qp.n, G.shape[0]
     limit = 2 * (n + p) + 2 if max_iter is None else int(max_iter)
-    x = np.ascontiguousarray(x, dtype=float)
+    x = np.asarray(x, dtype=float)
     x_out, y_out = np.empty(n), np.empty(n + p)
     state, info = np.empty(n + p, dtype=np.int8), np.zeros(1, dtype=np.int64)
-    code = _pk.kernels().polish_kernel(
-        *(np.ascontiguousarray(a, dtype=float) for a in (qp.P, qp.c, qp.lb, qp.ub)),
-        G, h_lo, h_hi, x, _duals(y_box, n), _duals(y_rows, p), limit,
-        x_out, y_out, state, info,
+    code = _pk.polish_runner()(
+        *map(_arg, (qp.P, qp.c, qp.lb, qp.ub, G, h_lo, h_hi, x)),
+        _duals(y_box, n), _duals(y_rows, p), limit, x_out, y_out, state, info,
     )  # fmt: skip
-    active = _active_set(state[:n], state[n:])
+    active = _active_set(state, n)
     if code != POLISHED:
         why = MESSAGES[code].format(limit=limit)
         return Polished(x, False, active, np.zeros(n), np.zeros(p), int(info[0]), why)
     return Polished(x_out, True, active, y_out[:n], y_out[n:], int(info[0]))
 
 
+def _arg(a: np.ndarray) -> np.ndarray:
+    """``a`` as the kernel takes it: C-contiguous, writeable float64 (one compiled version)."""
+    a = np.ascontiguousarray(a, dtype=float)
+    return a if a.flags.writeable else a.copy()
+
+
 def _duals(y: np.ndarray | None, size: int) -> np.ndarray:
     """``y`` as a float vector if it has ``size`` entries, else the empty vector (not used)."""
     if y is None or np.shape(y) != (size,):
         return _NONE
-    return np.ascontiguousarray(y, dtype=float)
+    return _arg(y)
 
 
-def _active_set(box: np.ndarray, rows: np.ndarray) -> ActiveSet:
-    fixed_box, fixed_rows = box == FIXED, rows == FIXED
-    return ActiveSet(
-        (box == LOWER) | fixed_box,
-        (box == UPPER) | fixed_box,
-        (rows == LOWER) | fixed_rows,
-        (rows == UPPER) | fixed_rows,
-    )
+def _active_set(state: np.ndarray, n: int) -> ActiveSet:
+    """The :class:`ActiveSet` of the kernel's working set (bounds ``[:n]``, rows ``[n:]``)."""
+    fixed = state == FIXED
+    lower, upper = (state == LOWER) | fixed, (state == UPPER) | fixed
+    return ActiveSet(lower[:n], upper[:n], lower[n:], upper[n:])
