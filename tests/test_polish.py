@@ -7,6 +7,7 @@ import pytest
 
 from qpik.compiled import polish_kernels
 from qpik.compiled.adapters import BoxPolish
+from qpik.compiled.jit import plain_namespace
 from qpik.solvers import QP, make_solver, polish
 
 
@@ -159,7 +160,14 @@ def test_compiled_and_plain_polish_agree_bit_for_bit() -> None:
     so every output is equal bit for bit: point, multipliers, working set, outcome, count."""
     if not polish_kernels.HAVE_NUMBA:
         pytest.skip("numba is not installed: only the plain run exists")
-    plain = polish_kernels.plain_run()
+    least_squares = polish_kernels.plain_run().lstsq_min_norm
+    solves = []
+
+    def counted(*args):  # type: ignore[no-untyped-def]
+        solves.append(args[2])
+        return least_squares(*args)
+
+    plain = plain_namespace([polish_kernels], {"lstsq_min_norm": counted})
     daqp = make_solver("daqp")
     rng = np.random.default_rng(14)
     compared = 0
@@ -181,6 +189,7 @@ def test_compiled_and_plain_polish_agree_bit_for_bit() -> None:
                     np.testing.assert_array_equal(got, want)
                 compared += 1
     assert compared == 2 * 6 * len(SHAPES)
+    assert len(solves) >= 10  # the singular systems' fallback ran (36 here) and was compared
 
 
 def test_the_least_squares_fallback_is_the_minimum_norm_solution() -> None:
