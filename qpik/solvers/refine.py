@@ -17,8 +17,9 @@ conditions of the full QP: primal feasibility of every constraint not in :math:`
 and the signs of the multipliers of those in it (stationarity
 ``P x + c + Gᵀ y_rows + y_box = 0`` holds by construction). A wrong guess is corrected one
 constraint at a time, as a primal–dual active-set method would (add the most violated
-constraint, else drop the multiplier of the most wrong sign; a constraint dependent on the
-working set with another value is skipped). A working set seen twice, or too many changes,
+constraint, else free the one whose multiplier has the most wrong sign, or move it to its other
+side when both sides are finite and closer than :data:`GUESS_TOL`; a constraint dependent on
+the working set with another value is skipped). A working set seen twice, or too many changes,
 ends an attempt; the polish then restarts from a tighter guess (bounds hit to 1e-9) and from
 the empty working set, and if those fail too, the solver's own point is kept.
 
@@ -32,7 +33,7 @@ Tolerances (relative, see :data:`FEASIBILITY_TOL` and :data:`DUAL_TOL`) are roun
 a multiplier of magnitude below ``DUAL_TOL`` times the gradient scale counts as zero.
 
 The method is written once, in :mod:`qpik.compiled.polish_kernels`: compiled when numba is
-installed (the ``qpik[fast]`` extra), plain Python otherwise, the same source either way.
+installed (the ``qpik[fast]`` extra), plain Python otherwise; the two runs give the same bits.
 """
 
 from __future__ import annotations
