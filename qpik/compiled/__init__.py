@@ -8,6 +8,8 @@
 * :mod:`~qpik.compiled.step_kernels` — the hot step's workspace, build and closed form;
 * :mod:`~qpik.compiled.daqp_direct` — daqp's C routines called from the kernels;
 * :mod:`~qpik.compiled.adapters` — daqp.Model, proxqp and osqp on the kernels' buffers;
+* :mod:`~qpik.compiled.polish_kernels` — the active-set polish of a solver's point (one source
+  for :func:`qpik.solvers.polish` and the osqp/proxqp hot path);
 * :mod:`~qpik.compiled.hot` — the hot step classes and their result object.
 
 Forward kinematics, the Jacobian and ``∇w`` of DH chains are in :mod:`qpik._kernels`.
