@@ -16,6 +16,9 @@ kernels of :mod:`qpik._kernels`:
   every scalar operation becomes one numpy operation over the ``N`` arms (forward pass, cross
   products and the closed-form ``L D Lᵀ`` solve of the 3x3 systems).
 
+:func:`batch_pose_dls_step` is the same step for the 6-row pose task (``U`` (N, 6), ``J`` the
+world-frame ``[J_v; J_ω]``), its kernel written once in :mod:`qpik.compiled.batch_kernels`.
+
 ``backend="auto"`` picks ``"numba"`` when it is installed.
 """
 
@@ -110,8 +113,39 @@ def _numba_dls(
     return V
 
 
+def _numba_pose_dls(
+    dh: DHArrays, Q: np.ndarray, U: np.ndarray, damping: float, Z: np.ndarray | None
+) -> np.ndarray:
+    N, n = Q.shape
+    Z = np.zeros((N, n)) if Z is None else np.ascontiguousarray(Z)
+    V = np.empty((N, n))
+    buffers = (np.empty((N, 3)), np.empty((N, 3, 3)), np.empty((N, 6, n)))
+    workspaces = (np.empty((N, n, 3)), np.empty((N, n, 3)), np.empty((N, 6, 6)), np.empty((N, 6)))
+    batch_kernels.batch_pose_dls_kernel(
+        np.ascontiguousarray(Q), *dh.args, np.ascontiguousarray(U), damping, Z, V, *buffers,
+        *workspaces,
+    )  # fmt: skip
+    return V
+
+
+def _numpy_pose_dls(
+    dh: DHArrays, Q: np.ndarray, U: np.ndarray, damping: float, Z: np.ndarray | None
+) -> np.ndarray:
+    N, n = Q.shape
+    z = np.zeros((n, N)) if Z is None else np.ascontiguousarray(Z.T)
+    V = np.empty((n, N))
+    buffers = (np.empty((3, N)), np.empty((3, 3, N)), np.empty((6, n, N)))
+    workspaces = (np.empty((n, 3, N)), np.empty((n, 3, N)), np.empty((6, 6, N)), np.empty((6, N)))
+    batch_kernels.plain_batch_kernels().pose_dls(
+        np.ascontiguousarray(Q.T), *dh.args, np.ascontiguousarray(U.T), damping, z, V, *buffers,
+        *workspaces,
+    )  # fmt: skip
+    return np.ascontiguousarray(V.T)
+
+
 _KINEMATICS = {"numpy": _numpy_kinematics, "numba": _numba_kinematics}
 _DLS = {"numpy": _numpy_dls, "numba": _numba_dls}
+_POSE_DLS = {"numpy": _numpy_pose_dls, "numba": _numba_pose_dls}
 
 
 # ----------------------------------------------------------------------------- public API
@@ -187,3 +221,56 @@ def batch_dls_step(
     if Z is not None:
         Z = check_matrix("Z", Z, Q.shape)
     return _DLS[_resolve(backend)](DHArrays.from_chain(chain), Q, U, damping, Z)
+
+
+def batch_pose_dls_step(
+    chain: DHChain,
+    Q: object,
+    U: object,
+    damping: float,
+    Z: object | None = None,
+    *,
+    backend: str = "auto",
+) -> np.ndarray:
+    r"""Closed-form DLS step of the 6-row pose task for ``N`` arms at once.
+
+    .. math::
+
+        V_i = Z_i + J^T (J J^T + \lambda^2 I_6)^{-1} (U_i - J Z_i), \qquad
+        J = \begin{bmatrix} J_v(Q_i) \\ J_\omega(Q_i) \end{bmatrix},
+
+    :func:`qpik.dls.dls_step` on the world-frame pose Jacobian (``J_v`` the position Jacobian at
+    the tool point, ``J_ω`` the joint axes: :meth:`DHChain.pose_jacobian`), docs/design.md §3–4.
+    The 6x6 system is solved by Cholesky (:func:`qpik.compiled.batch_kernels.dls_rows_kernel`).
+
+    Parameters
+    ----------
+    chain : DHChain
+    Q : (N, n) array
+        Joint configurations [rad].
+    U : (N, 6) array
+        Twist commands ``[v; ω]`` [m/s; rad/s], world frame.
+    damping : float
+        λ [m], ``> 0`` (one λ for the linear and the angular rows, as in ``dls_step``).
+    Z : (N, n) array, optional
+        Secondary joint velocities [rad/s] (default 0).
+    backend : {"auto", "numpy", "numba"}
+
+    Returns
+    -------
+    V : (N, n) array
+        Joint velocities [rad/s].
+
+    Raises
+    ------
+    InvalidInputError
+        On a wrong shape, a non-finite entry, ``damping <= 0`` or an unknown backend.
+    MissingDependencyError
+        For ``backend="numba"`` without numba (the ``qpik[fast]`` extra).
+    """
+    Q = check_matrix("Q", Q, (None, chain.n))
+    U = check_matrix("U", U, (Q.shape[0], 6))
+    damping = check_scalar("damping", damping, low=0.0, low_open=True)
+    if Z is not None:
+        Z = check_matrix("Z", Z, Q.shape)
+    return _POSE_DLS[_resolve(backend)](DHArrays.from_chain(chain), Q, U, damping, Z)
