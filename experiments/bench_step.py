@@ -33,7 +33,8 @@ What is timed (``time.perf_counter`` around each call, after a warm-up; GC off w
   executed bounded transition on a noise-free kinematic plant) as compute time per simulated
   second;
 * **batched closed form**: :func:`qpik.batch.batch_dls_step` for ``N`` = :data:`BATCH_N` arms,
-  per arm, for each backend (numba on every core and on one, numpy).
+  per arm, for each backend (numba on every core and on one, numpy); on the Panda also the
+  6-row pose closed form :func:`qpik.batch.batch_pose_dls_step`.
 
 Ratios divide medians of the same run; the machine is shared, so compare ratios, not absolute
 numbers across runs. The timer's own floor (an empty timed call) is reported.
@@ -540,13 +541,31 @@ def time_motion(robot: DHChain, runs: int) -> dict[str, Any]:
 
 
 def time_batch(robot: DHChain, reps: int, rng: np.random.Generator) -> dict[str, Any]:
-    """:func:`qpik.batch.batch_dls_step` per arm at N = :data:`BATCH_N` [µs], per backend."""
-    from qpik.batch import available_backends, batch_dls_step
+    """:func:`qpik.batch.batch_dls_step` per arm at N = :data:`BATCH_N` [µs], per backend; on
+    the Panda also :func:`qpik.batch.batch_pose_dls_step` (the 6-row pose closed form, twists
+    ``U`` (N, 6)), keys ``"pose, <backend>"``."""
+    from qpik.batch import batch_dls_step, batch_pose_dls_step
 
     lim = robot.limits
     Q = rng.uniform(np.maximum(lim.q_min, -np.pi), np.minimum(lim.q_max, np.pi), (BATCH_N, robot.n))
     U = rng.normal(scale=0.05, size=(BATCH_N, 3))  # [m/s]
     Z = rng.normal(scale=0.1, size=(BATCH_N, robot.n))  # [rad/s]
+    out = {
+        label: {**b, "form": "closed form"}
+        for label, b in _time_batch_call(batch_dls_step, (robot, Q, U, DAMPING, Z), reps).items()
+    }
+    if robot.name == "panda":
+        U6 = np.hstack([U, rng.normal(scale=0.1, size=(BATCH_N, 3))])  # [m/s; rad/s]
+        timed = _time_batch_call(batch_pose_dls_step, (robot, Q, U6, DAMPING, Z), reps)
+        out.update({f"pose, {k}": {**b, "form": "pose closed form"} for k, b in timed.items()})
+    return out
+
+
+def _time_batch_call(fn: Callable[..., Any], args: tuple, reps: int) -> dict[str, Any]:
+    """Median of ``fn(*args, backend=...)`` per arm [µs], for numba on every thread and on one,
+    and numpy (a fifth of the calls)."""
+    from qpik.batch import available_backends
+
     out: dict[str, Any] = {}
     variants: list[tuple[str, str, int | None]] = [("numpy", "numpy", None)]
     if "numba" in available_backends():
@@ -556,18 +575,18 @@ def time_batch(robot: DHChain, reps: int, rng: np.random.Generator) -> dict[str,
         variants = [
             ("numba", f"numba, {threads} threads", threads),
             ("numba", "numba, 1 thread", 1),
+            ("numpy", "numpy", None),
         ]
-        variants.append(("numpy", "numpy", None))
     for backend, label, nthreads in variants:
         if nthreads is not None:
             import numba
 
             numba.set_num_threads(nthreads)
-        batch_dls_step(robot, Q, U, DAMPING, Z, backend=backend)  # warm-up
+        fn(*args, backend=backend)  # warm-up
         t = np.empty(reps if backend == "numba" else max(2, reps // 5))
         for i in range(t.size):
             t0 = time.perf_counter()
-            batch_dls_step(robot, Q, U, DAMPING, Z, backend=backend)
+            fn(*args, backend=backend)
             t[i] = time.perf_counter() - t0
         out[label] = {"per_arm_us": float(np.median(t) / BATCH_N * 1e6), "calls": int(t.size)}
     if "numba" in available_backends():
@@ -720,7 +739,7 @@ def tables(result: dict[str, Any]) -> str:
         )
         for label, b in p["batch"].items():
             lines.append(
-                f"| {arm} | batched closed form, N = {BATCH_N:,}, {label} | "
+                f"| {arm} | batched {b['form']}, N = {BATCH_N:,}, {label.removeprefix('pose, ')} | "
                 f"{_fmt(b['per_arm_us'])} | – | µs/arm | {b['calls']} | |"
             )
     labels = {
