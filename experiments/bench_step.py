@@ -23,6 +23,13 @@ What is timed (``time.perf_counter`` around each call, after a warm-up; GC off w
   - ``pink``: the same with pink on a Pinocchio model of the same chain (Pinocchio's MJCF
     loader on that MJCF, frame ``ee``, ``velocityLimit = v_max``), ``ConfigurationLimit`` and
     ``VelocityLimit``, daqp.
+  - ``mink FrameTask + PostureTask``, ``pink FrameTask + PostureTask`` (Panda): the pose
+    targets of the pose-task case (:func:`pose_targets`) with position and orientation cost 1,
+    and a ``PostureTask`` toward the start configuration, gain ``K_p dt`` (the posture velocity
+    ``z = K_p (q_ref − q)``, ``K_p`` = :data:`POSTURE_GAIN`) and cost :data:`POSTURE_COST`, the
+    weighted counterpart of qpik's strict pose > posture (:func:`mink_pose_posture`); both
+    with ``ConfigurationLimit`` (gain :data:`LIMIT_GAIN`) and ``VelocityLimit``, daqp, whole
+    step timed (update, errors, Jacobians, QP).
 
   The state sequence is a closed loop of the daqp controller toward random targets (a jump
   every :data:`HOLD` steps, ``0.2`` of the reach), so that bounds are active on a share of the
@@ -43,6 +50,7 @@ numbers across runs. The timer's own floor (an empty timed call) is reported.
 from __future__ import annotations
 
 import argparse
+import copy
 import gc
 import json
 import os
@@ -422,14 +430,148 @@ def pink_block(robot: DHChain, states: States) -> Block:
     return run
 
 
-def peer_cases(robot: DHChain, states: States) -> tuple[list[Case], list[str]]:
-    """The mink and pink cases (skipped, with a note, when not installed)."""
+# ---------------------------------------------------------------------------- pose + posture
+POSTURE_GAIN = 1.0  # K_p of the posture velocity z = K_p (q_ref − q) [1/s]
+POSTURE_COST = 1e-3  # the peers' PostureTask cost [cost]/[rad], against 1 [cost]/[m], [cost]/[rad]
+LIMIT_GAIN = 0.95  # the peers' ConfigurationLimit gain (mink's default; pink's is 0.5) [1]
+
+
+@dataclass(frozen=True)
+class PeerPoseStep:
+    """A peer's ``FrameTask`` (position and orientation cost 1) + ``PostureTask`` step.
+
+    ``target(R, x)`` builds the peer's SE(3) target from a rotation (3, 3) and a position (3,)
+    [m] (outside the timed part); ``step(q, target)`` is its whole step at ``q`` (n,) [rad]
+    (configuration update, frame target, errors, Jacobians, QP with daqp) and returns
+    ``v`` (n,) [rad/s]; it raises ``failure`` when daqp finds no solution.
+    """
+
+    target: Callable[[np.ndarray, np.ndarray], Any]
+    step: Callable[[np.ndarray, Any], np.ndarray]
+    failure: type[Exception]
+
+
+def mink_pose_posture(robot: DHChain, q_ref: np.ndarray) -> PeerPoseStep:
+    """mink's pose + posture step on the MJCF of :func:`mink_setup`.
+
+    Its QP (``Δq = v dt``): ``min ‖J Δq + K dt e‖² + c_p² ‖Δq − K_p dt (q_ref − q)‖² + 1e-12 ‖Δq‖²``
+    under ``ConfigurationLimit`` (gain :data:`LIMIT_GAIN`) and ``VelocityLimit``; ``e`` is the
+    SE(3) log of the pose error, ``K`` = :data:`GAIN`, ``K_p`` = :data:`POSTURE_GAIN`,
+    ``c_p`` = :data:`POSTURE_COST`: the posture is a weighted cost, ``c_p² = 1e-6`` of the
+    pose's, which makes the pose task nearly strict (the pose residual the posture causes is
+    ~``c_p² / σ²`` of the posture velocity, ``σ`` a singular value of ``J``).
+    """
+    mink, configuration, _task, _limits = mink_setup(robot)
+    from qpik.robots.mjcf import joint_names
+
+    model = configuration.model
+    frame = mink.FrameTask("ee", "site", position_cost=1.0, orientation_cost=1.0, gain=GAIN * DT)
+    posture = mink.PostureTask(model, cost=POSTURE_COST, gain=POSTURE_GAIN * DT)
+    posture.set_target(q_ref)
+    velocities = {
+        nm: float(v) for nm, v in zip(joint_names(robot), robot.limits.v_max, strict=True)
+    }
+    limits = [
+        mink.ConfigurationLimit(model, gain=LIMIT_GAIN),
+        mink.VelocityLimit(model, velocities),
+    ]
+    tasks, solve, update, set_target = (
+        [frame, posture],
+        mink.solve_ik,
+        configuration.update,
+        frame.set_target,
+    )
+
+    def step(q: np.ndarray, target: Any) -> np.ndarray:
+        update(q)
+        set_target(target)
+        return solve(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
+
+    def target(R: np.ndarray, x: np.ndarray) -> Any:
+        return mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(R), x)
+
+    return PeerPoseStep(target, step, mink.exceptions.NoSolutionFound)
+
+
+def pink_pose_posture(robot: DHChain, q_ref: np.ndarray) -> PeerPoseStep:
+    """pink's pose + posture step on the Pinocchio model of :func:`pink_model`: the QP of
+    :func:`mink_pose_posture` (same costs, gains, limits and damping)."""
+    pink, configuration, _task, _limits = pink_setup(robot, q_ref)
+    import pinocchio as pin
+    from pink.exceptions import NoSolutionFound
+    from pink.limits import ConfigurationLimit, VelocityLimit
+    from pink.tasks import FrameTask, PostureTask
+
+    model = configuration.model
+    frame = FrameTask("ee", position_cost=1.0, orientation_cost=1.0, gain=GAIN * DT)
+    posture = PostureTask(cost=POSTURE_COST, gain=POSTURE_GAIN * DT)
+    posture.set_target(q_ref)
+    limits = [ConfigurationLimit(model, config_limit_gain=LIMIT_GAIN), VelocityLimit(model)]
+    tasks, solve, update, set_target = (
+        [frame, posture],
+        pink.solve_ik,
+        configuration.update,
+        frame.set_target,
+    )
+
+    def step(q: np.ndarray, target: Any) -> np.ndarray:
+        update(q)
+        set_target(target)
+        return solve(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
+
+    return PeerPoseStep(pin.SE3, step, NoSolutionFound)
+
+
+def peer_pose_block(
+    peer: PeerPoseStep, states: States, rotations: list[np.ndarray], info: dict[str, Any]
+) -> Block:
+    """Time ``peer.step`` on the pose targets ``(rotations[i], states.X[i])`` of
+    :func:`pose_targets`; a step without a solution is timed all the same and counted in
+    ``info["failed_steps"]``."""
+    Q, _V, _U = states.rows()
+    targets = [peer.target(r, x) for r, x in zip(rotations, states.X, strict=True)]
+    step, failed = peer.step, peer.failure
+    info["failed_steps"] = 0
+    pc = time.perf_counter
+
+    def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            q, target = Q[i], targets[i]
+            t0 = pc()
+            try:
+                step(q, target)
+            except failed:
+                info["failed_steps"] += 1
+            out[pos] = pc() - t0
+            pos += 1
+
+    return run
+
+
+def peer_cases(
+    robot: DHChain, states: States, rotations: list[np.ndarray] | None = None
+) -> tuple[list[Case], list[str]]:
+    """The mink and pink cases (skipped, with a note, when not installed); given the pose
+    targets' ``rotations`` (:func:`pose_targets`), also their ``FrameTask`` + ``PostureTask``
+    cases (:func:`mink_pose_posture`, :func:`pink_pose_posture`), posture target ``states.Q[0]``
+    (the start configuration)."""
     cases, notes = [], []
     for name, make in (("mink", mink_block), ("pink", pink_block)):
         try:
             cases.append(Case(f"{name} solve_ik daqp", robot.name, make(robot, states)))
         except MissingDependencyError as exc:
             notes.append(f"{name} skipped: {exc}")
+    if rotations is None:
+        return cases, notes
+    for name, pose_posture in (("mink", mink_pose_posture), ("pink", pink_pose_posture)):
+        try:
+            peer = pose_posture(robot, states.Q[0])
+        except MissingDependencyError as exc:
+            notes.append(f"{name} FrameTask + PostureTask skipped: {exc}")
+            continue
+        info: dict[str, Any] = {"posture_cost": POSTURE_COST, "posture_gain_per_s": POSTURE_GAIN}
+        block = peer_pose_block(peer, states, rotations, info)
+        cases.append(Case(f"{name} FrameTask + PostureTask daqp", robot.name, block, info))
     return cases, notes
 
 
@@ -805,8 +947,10 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
         robot = BUILTIN[name]()
         n_states = max(steps, 2 * block) if quick else max(steps, HOLD * 4)
         states = closed_loop_states(robot, min(n_states, 20_000), rng)
+        pose_rng = copy.deepcopy(rng)  # the Panda's general-form cases draw pose_targets first
         arm_cases = qpik_cases(robot, states) + general_form_cases(robot, states, rng)
-        peers, notes = peer_cases(robot, states)
+        rotations = pose_targets(robot, states, pose_rng)[0] if name == "panda" else None
+        peers, notes = peer_cases(robot, states, rotations)
         result["notes"] += notes
         cases += arm_cases + peers
         result["arms"][name] = {

@@ -141,3 +141,63 @@ def test_mink_and_the_compiled_pose_step_solve_the_same_pose_task() -> None:
     theirs = mink.solve_ik(configuration, [task], b.DT, "daqp", damping=1e-12, limits=limits)
     for v in (ours.v, theirs):
         assert np.linalg.norm(J6 @ v - u6) <= 1e-2 * np.linalg.norm(u6)
+
+
+def _pose_posture_peers(robot, q_ref):  # type: ignore[no-untyped-def]
+    pytest.importorskip("mink")
+    pytest.importorskip("pink")
+    from experiments import bench_step as b
+
+    return b.mink_pose_posture(robot, q_ref), b.pink_pose_posture(robot, q_ref)
+
+
+def test_mink_and_pink_agree_on_the_pose_posture_step() -> None:
+    """mink and pink, given the same ``FrameTask`` + ``PostureTask`` QP (same costs, gains,
+    limits, damping, on models that match ours to 1e-12), return the same velocity. Their
+    inputs agree to rounding; the QP's Hessian ``H = JᵀJ + c_p² I`` has ``κ(H) ≈ σ₁²/c_p² ≈ 4e6``
+    (the posture cost alone fixes the null-space component), so the answers may differ by
+    ~ε κ(H) relative: tolerance ``10 ε κ(H)`` (≈ 9e-9). States: closed-loop benchmark states
+    (the velocity or position limit active on most) and slow ones inside the limits."""
+    from experiments import bench_step as b
+
+    robot = BUILTIN["panda"]()
+    rng = np.random.default_rng(31)
+    states = b.closed_loop_states(robot, 600, rng)
+    rotations, _U6 = b.pose_targets(robot, states, rng)
+    mink_peer, pink_peer = _pose_posture_peers(robot, states.Q[0])
+    eps = np.finfo(float).eps
+    for i in range(0, 600, 40):
+        q = states.Q[i]
+        J6 = robot.pose_jacobian(q)
+        kappa = np.linalg.cond(J6.T @ J6 + b.POSTURE_COST**2 * np.eye(robot.n))
+        v_mink = mink_peer.step(q, mink_peer.target(rotations[i], states.X[i]))
+        v_pink = pink_peer.step(q, pink_peer.target(rotations[i], states.X[i]))
+        assert np.linalg.norm(v_mink - v_pink) <= 10 * eps * kappa * np.linalg.norm(v_mink)
+
+
+def test_pose_posture_peers_achieve_the_commanded_twist() -> None:
+    """Inside the limits and slow, both peers' steps give ``J v = u`` to first order, ``u`` the
+    commanded twist ``K [x* − x; rotvec(R* Rᵀ)]`` (world frame, as qpik's pose case). Their SE(3)
+    log differs from this error at second order (relative ~‖e‖ = 1e-3 here); the posture cost
+    regularises the pose rows by ``(c_p/σ₆)² ≈ 6e-4`` (σ₆ ≈ 0.04 the smallest singular value of
+    ``J`` at home) and pulls by ``c_p² ‖z‖ / σ₆²``: tolerance 1e-2 of ‖u‖."""
+    from scipy.spatial.transform import Rotation
+
+    from experiments import bench_step as b
+
+    robot = BUILTIN["panda"]()
+    q_ref = b.home(robot)
+    peers = _pose_posture_peers(robot, q_ref)
+    rng = np.random.default_rng(32)
+    for _ in range(3):
+        q = q_ref + rng.normal(scale=1e-3, size=robot.n)  # [rad]: z = K_p (q_ref − q) small
+        T = robot.transform(q)
+        target_x = T[:3, 3] + rng.normal(scale=1e-3, size=3)  # [m]
+        target_r = T[:3, :3] @ Rotation.from_rotvec(rng.normal(scale=1e-3, size=3)).as_matrix()
+        turn = Rotation.from_matrix(target_r @ T[:3, :3].T).as_rotvec()
+        u6 = b.GAIN * np.concatenate([target_x - T[:3, 3], turn])  # [m/s; rad/s]
+        J6 = robot.pose_jacobian(q)
+        for peer in peers:
+            v = peer.step(q, peer.target(target_r, target_x))
+            assert np.all(np.abs(v) < robot.limits.v_max)  # no limit shapes this step
+            assert np.linalg.norm(J6 @ v - u6) <= 1e-2 * np.linalg.norm(u6)
