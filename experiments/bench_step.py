@@ -34,7 +34,17 @@ What is timed (``time.perf_counter`` around each call, after a warm-up; GC off w
   The state sequence is a closed loop of the daqp controller toward random targets (a jump
   every :data:`HOLD` steps, ``0.2`` of the reach), so that bounds are active on a share of the
   steps (reported). Cases are **interleaved**: each round takes the next block of states and
-  runs every case on it, in a shuffled order; the statistics pool the rounds.
+  runs every case on it, in a shuffled order; the statistics pool the rounds. In each round a
+  case first steps once on the state before its block, timed apart (``first call``): the cases
+  before it have evicted its code and data from the caches, and this cold step costs 3–8× the
+  median (the closed form: ~20 µs against 3 µs). Pooled with the timed steps it would be one
+  step in :data:`BLOCK`, exactly the 1 % that sets p99. The p99 columns therefore measure the
+  steady loop (the controller stepping every period); the first-call column measures a step
+  whose caches other code evicted. ``python -m experiments.latency_tail`` measures the tail's
+  sources: pinning the process to one CPU (``os.sched_setaffinity``) does not change it, the
+  per-step allocations (``np.empty`` and the result object, ~0.6 µs) show p99 / median ≈ 1.6,
+  and a compiled no-allocation workload of the closed form's length shows 1.4–1.7 (the
+  machine's floor).
 * **procedures**: the static cold start (the paper's iterations, whole procedure, from the
   scenario's ``q_home`` to the trajectory start), and the motion cold start (planning +
   executed bounded transition on a noise-free kinematic plant) as compute time per simulated
@@ -598,27 +608,40 @@ def timer_floor(calls: int = 20_000) -> float:
     return float(np.median(t) * 1e6)
 
 
+FIRST = "first call"
+"""Key of each case's first-call times in :func:`interleave`'s result (``"<key>/first call"``)."""
+
+
 def interleave(
     cases: list[Case], n_states: int, steps: int, block: int, rng: np.random.Generator
 ) -> dict[str, np.ndarray]:
-    """Run every case on the same blocks of states, a shuffled case order in each round."""
+    """Run every case on the same blocks of states, a shuffled case order in each round.
+
+    In each round a case first steps once on the state before its block, timed apart (key
+    ``"<arm>/<case>/first call"``, one per round): the other cases (and the collection between
+    rounds) have just evicted its code and data from the caches, so this step measures a cold
+    call, not the steady loop. Its timed steps (``"<arm>/<case>"``) follow."""
     times = {id(c): np.empty(steps) for c in cases}
+    rounds = -(-steps // block)
+    first = {id(c): np.empty(rounds) for c in cases}
     for c in cases:  # warm-up: compile, load caches, set solvers up
         c.run(0, min(block, n_states), np.empty(block), 0)
-    rounds = -(-steps // block)
     gc.collect()
     gc.disable()
     try:
         for r in range(rounds):
             start = (r * block) % (n_states - block + 1)
             count = min(block, steps - r * block)
+            before = max(start - 1, 0)
             for i in rng.permutation(len(cases)):
                 c = cases[i]
+                c.run(before, before + 1, first[id(c)], r)
                 c.run(start, start + count, times[id(c)], r * block)
             gc.collect()
     finally:
         gc.enable()
-    return {f"{c.arm}/{c.name}": times[id(c)] for c in cases}
+    out = {f"{c.arm}/{c.name}": times[id(c)] for c in cases}
+    return out | {f"{c.arm}/{c.name}/{FIRST}": first[id(c)] for c in cases}
 
 
 # ============================================================================ procedures
@@ -850,17 +873,19 @@ def tables(result: dict[str, Any]) -> str:
     lines = [
         "Per-step latency [µs] (median, p99, p99.9 over the timed steps; × dls = median / the "
         "closed-form step's median, × qp = median / the plain daqp QP step's median, same arm, "
-        "same run)",
+        "same run; first call = median of each block's first step, just after the other cases "
+        "ran, timed apart)",
         "",
-        "| arm | case | median | p99 | p99.9 | × dls | × qp | p99 / median | steps |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| arm | case | median | p99 | p99.9 | × dls | × qp | p99 / median | first call | steps |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for key, s in result["steps"].items():
         arm, case = key.split("/", 1)
         lines.append(
             f"| {arm} | {case} | {_fmt(s['median_us'])} | {_fmt(s['p99_us'])} | "
             f"{_fmt(s['p999_us'])} | {_fmt(s['ratio_to_dls'])} | {_fmt(s['ratio_to_qp'])} | "
-            f"{_fmt(s['p99_us'] / s['median_us'])} | {s['n']} |"
+            f"{_fmt(s['p99_us'] / s['median_us'])} | {_fmt(s.get('first_call_median_us'))} | "
+            f"{s['n']} |"
         )
     lines += [
         "",
@@ -961,7 +986,9 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
         }
         lengths.append(states.Q.shape[0])
     times = interleave(cases, min(lengths), steps, block, rng)
-    result["steps"] = {key: stats(t) for key, t in times.items()}
+    result["steps"] = {key: stats(t) for key, t in times.items() if not key.endswith(FIRST)}
+    for key, s in result["steps"].items():
+        s["first_call_median_us"] = float(np.median(times[f"{key}/{FIRST}"]) * 1e6)
     for key, s in result["steps"].items():
         ref = result["steps"].get(f"{key.split('/', 1)[0]}/dls")
         s["ratio_to_dls"] = s["median_us"] / ref["median_us"] if ref else None
