@@ -988,7 +988,10 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
     times = interleave(cases, min(lengths), steps, block, rng)
     result["steps"] = {key: stats(t) for key, t in times.items() if not key.endswith(FIRST)}
     for key, s in result["steps"].items():
-        s["first_call_median_us"] = float(np.median(times[f"{key}/{FIRST}"]) * 1e6)
+        first = times[f"{key}/{FIRST}"]
+        s["first_call_median_us"] = float(np.median(first) * 1e6)
+        pooled = np.concatenate([times[key], first])  # the first calls among the steps
+        s["p99_with_first_calls_us"] = float(np.percentile(pooled, 99) * 1e6)
     for key, s in result["steps"].items():
         ref = result["steps"].get(f"{key.split('/', 1)[0]}/dls")
         s["ratio_to_dls"] = s["median_us"] / ref["median_us"] if ref else None

@@ -7,9 +7,10 @@ workloads in a shuffled order per round, GC off while timing), each call timed a
 ``time.perf_counter``:
 
 * ``timer``: an empty timed call (the timer's floor and its own tail);
-* ``machine floor``: a compiled kernel of fixed work and no allocation (a fixed number of
-  multiply-adds on a preallocated (n,) buffer), its length calibrated to :data:`FLOOR_US`,
-  about the closed-form step's: whatever tail it shows is the machine's, not the code's;
+* ``machine floor, <t> µs``: a compiled kernel of fixed work and no allocation (a fixed number
+  of multiply-adds on a preallocated (n,) buffer), its length calibrated to each of
+  :data:`FLOOR_US` (about the closed-form and the QP step's): whatever tail it shows is the
+  machine's, not the code's;
 * ``allocation``: ``np.empty(n)`` and a small frozen dataclass, what every step allocates;
 * ``closed form, preallocated``: :meth:`CompiledKinematics.update` and
   :meth:`CompiledKinematics.dls` into a preallocated ``v``: the closed form's compiled work with
@@ -52,7 +53,7 @@ from qpik.robots import BUILTIN
 NAME = "latency_tail"
 SEED = 14
 ARM = "paper_arm"
-FLOOR_US = 3.0  # target median of the fixed compiled workload [µs] (the closed form: ~3 µs)
+FLOOR_US = (3.0, 5.0)  # medians of the fixed compiled workloads [µs] (closed form, QP step)
 FULL_STEPS = 20_000  # timed calls per workload and affinity
 QUICK_STEPS = 600
 BLOCK = 100  # consecutive calls per workload and round
@@ -114,7 +115,10 @@ def workloads(rng: np.random.Generator) -> dict[str, Workload]:
     slow = QPController(robot, ControllerConfig(**settings, fast_path=False))
     kin, v_out, z = CompiledKinematics(robot), np.empty(n), np.zeros(n)
     buf = np.full(n, 0.5)
-    reps = calibrate(FLOOR_US, buf)
+    floors: dict[str, Workload] = {}
+    for us in FLOOR_US:
+        reps = calibrate(us, buf)
+        floors[f"machine floor, {us:g} µs"] = (lambda i, r=reps: fixed_work(r, buf), None)
     empty = np.empty
 
     def closed_form(i: int) -> Any:
@@ -132,7 +136,7 @@ def workloads(rng: np.random.Generator) -> dict[str, Workload]:
 
     return {
         "timer": (lambda i: None, None),
-        "machine floor": (lambda i: fixed_work(reps, buf), None),
+        **floors,
         "allocation": (lambda i: _Result(empty(n), 0, 1.0), None),
         "closed form, preallocated": (closed_form, None),
         "dls step": (dls_step, None),
