@@ -36,15 +36,15 @@ What is timed (``time.perf_counter`` around each call, after a warm-up; GC off w
   steps (reported). Cases are **interleaved**: each round takes the next block of states and
   runs every case on it, in a shuffled order; the statistics pool the rounds. In each round a
   case first steps once on the state before its block, timed apart (``first call``): the cases
-  before it have evicted its code and data from the caches, and this cold step costs 3–8× the
-  median (the closed form: ~20 µs against 3 µs). Pooled with the timed steps it would be one
-  step in :data:`BLOCK`, exactly the 1 % that sets p99. The p99 columns therefore measure the
-  steady loop (the controller stepping every period); the first-call column measures a step
-  whose caches other code evicted. ``python -m experiments.latency_tail`` measures the tail's
-  sources: pinning the process to one CPU (``os.sched_setaffinity``) does not change it, the
-  per-step allocations (``np.empty`` and the result object, ~0.6 µs) show p99 / median ≈ 1.6,
-  and a compiled no-allocation workload of the closed form's length shows 1.4–1.7 (the
-  machine's floor).
+  before it have evicted its code and data from the caches, and this cold step costs several
+  times the median. Pooled with the timed steps it would be one step in :data:`BLOCK`, exactly
+  the 1 % that sets p99 (the JSON keeps that pooled p99 too). The p99 columns therefore
+  measure the steady loop (the controller stepping every period), the ``first call`` column a
+  step whose caches other code evicted. ``python -m experiments.latency_tail`` measures the
+  tail's sources: pinning the process to one CPU (``os.sched_setaffinity``) does not change
+  it, the per-step allocations (``np.empty`` and the result object, ~0.6 µs) have
+  p99 / median 1.5–1.8, and a compiled workload of fixed length (3 and 5 µs) and no
+  allocation has 1.2–1.6 (the machine's floor).
 * **procedures**: the static cold start (the paper's iterations, whole procedure, from the
   scenario's ``q_home`` to the trajectory start), and the motion cold start (planning +
   executed bounded transition on a noise-free kinematic plant) as compute time per simulated
