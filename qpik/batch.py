@@ -84,7 +84,7 @@ def _numpy_dls(
 # ----------------------------------------------------------------------------- numba backend
 def _numba_buffers(N: int, n: int) -> tuple[np.ndarray, ...]:
     """``X`` (N, 3), ``J`` (N, 3, n), the joint axes and points workspaces (N, n, 3) and the
-    tool orientations (N, 3, 3)."""
+    tool orientations (N, 3, 3): one per arm (kinematics) or per chunk of arms (DLS step)."""
     X, J = np.empty((N, 3)), np.empty((N, 3, n))
     return X, J, np.empty((N, n, 3)), np.empty((N, n, 3)), np.empty((N, 3, 3))
 
@@ -108,7 +108,7 @@ def _numba_dls(
         damping,
         Z,
         V,
-        *_numba_buffers(N, n),
+        *_numba_buffers(batch_kernels.chunk_count(N), n),  # one workspace per chunk of arms
     )
     return V
 
@@ -119,8 +119,9 @@ def _numba_pose_dls(
     N, n = Q.shape
     Z = np.zeros((N, n)) if Z is None else np.ascontiguousarray(Z)
     V = np.empty((N, n))
-    buffers = (np.empty((N, 3)), np.empty((N, 3, 3)), np.empty((N, 6, n)))
-    workspaces = (np.empty((N, n, 3)), np.empty((N, n, 3)), np.empty((N, 6, 6)), np.empty((N, 6)))
+    C = batch_kernels.chunk_count(N)  # one workspace per chunk of arms
+    buffers = (np.empty((C, 3)), np.empty((C, 3, 3)), np.empty((C, 6, n)))
+    workspaces = (np.empty((C, n, 3)), np.empty((C, n, 3)), np.empty((C, 6, 6)), np.empty((C, 6)))
     batch_kernels.batch_pose_dls_kernel(
         np.ascontiguousarray(Q), *dh.args, np.ascontiguousarray(U), damping, Z, V, *buffers,
         *workspaces,

@@ -56,16 +56,28 @@ def batch_dls_kernel(
     R,
 ):
     """Per-arm kinematics and :func:`dls_kernel` over ``Q`` (N, n), ``U`` (N, 3), ``Z`` (N, n)
-    into ``V`` (N, n), in parallel; ``X, J, axes, points, R`` as in
-    :func:`batch_kinematics_kernel`.
+    into ``V`` (N, n), in parallel.
+
+    The arms are split into ``C = X.shape[0]`` contiguous chunks (:func:`chunk_count`), one
+    ``prange`` iteration each, with its own workspaces ``X`` (C, 3), ``J`` (C, 3, n),
+    ``axes, points`` (C, n, 3), ``R`` (C, 3, 3), reused arm after arm (no per-arm buffers).
     """
-    for i in prange(Q.shape[0]):
-        chain_frames(
-            Q[i], d, a, cos_alpha, sin_alpha, offset, modified, base, tool, axes[i], points[i],
-            X[i], R[i],
-        )  # fmt: skip
-        jacobian(axes[i], points[i], X[i], J[i])
-        dls_kernel(J[i], U[i], damping, Z[i], V[i])
+    N, C = Q.shape[0], X.shape[0]
+    for c in prange(C):
+        x, Jc, ax, pt, Rc = X[c], J[c], axes[c], points[c], R[c]
+        for i in range(c * N // C, (c + 1) * N // C):
+            chain_frames(
+                Q[i], d, a, cos_alpha, sin_alpha, offset, modified, base, tool, ax, pt, x, Rc
+            )
+            jacobian(ax, pt, x, Jc)
+            dls_kernel(Jc, U[i], damping, Z[i], V[i])
+
+
+def chunk_count(N: int) -> int:
+    """Chunks (and workspaces) of the batched steps for ``N`` arms: 4 per numba thread, so
+    that the threads share the work evenly, and at most ``N``."""
+    threads = _kernels.numba.get_num_threads() if _kernels.HAVE_NUMBA else 1
+    return max(1, min(N, 4 * threads))
 
 
 # --------------------------------------------------------------------------- pose (6 rows)
@@ -151,13 +163,16 @@ def pose_dls(q, d, a, cos_alpha, sin_alpha, offset, modified, base, tool, u, dam
 def batch_pose_dls_kernel(Q, d, a, cos_alpha, sin_alpha, offset, modified, base, tool, U,
                           damping, Z, V, X, R, J, axes, points, M, r):  # fmt: skip
     """:func:`pose_dls` over ``Q`` (N, n), ``U`` (N, 6), ``Z`` (N, n) into ``V`` (N, n), in
-    parallel; per-arm buffers ``X`` (N, 3), ``R`` (N, 3, 3), ``J`` (N, 6, n), ``axes, points``
-    (N, n, 3), ``M`` (N, 6, 6), ``r`` (N, 6)."""
-    for i in prange(Q.shape[0]):
-        pose_dls(
-            Q[i], d, a, cos_alpha, sin_alpha, offset, modified, base, tool, U[i], damping, Z[i],
-            V[i], X[i], R[i], J[i], axes[i], points[i], M[i], r[i],
-        )  # fmt: skip
+    parallel, in ``C = X.shape[0]`` chunks as :func:`batch_dls_kernel`, with workspaces
+    ``X`` (C, 3), ``R`` (C, 3, 3), ``J`` (C, 6, n), ``axes, points`` (C, n, 3), ``M`` (C, 6, 6),
+    ``r`` (C, 6)."""
+    N, C = Q.shape[0], X.shape[0]
+    for c in prange(C):
+        for i in range(c * N // C, (c + 1) * N // C):
+            pose_dls(
+                Q[i], d, a, cos_alpha, sin_alpha, offset, modified, base, tool, U[i], damping,
+                Z[i], V[i], X[c], R[c], J[c], axes[c], points[c], M[c], r[c],
+            )  # fmt: skip
 
 
 @functools.cache
