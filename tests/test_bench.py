@@ -14,13 +14,28 @@ from qpik.robots import BUILTIN
 ARMS = ("paper_arm", "panda")
 
 
-def test_bench_quick_runs_and_writes_its_files(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_bench_quick_runs_and_writes_its_files(tmp_path, capsys, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from experiments import bench_step
+
+    drawn = []  # every pose_targets call: the qpik pose case's, then the peers'
+    original = bench_step.pose_targets
+
+    def recorded(*args):  # type: ignore[no-untyped-def]
+        drawn.append(original(*args))
+        return drawn[-1]
+
+    monkeypatch.setattr(bench_step, "pose_targets", recorded)
     assert main(["bench", "--quick", "--out", str(tmp_path)]) == 0
     data = json.loads((tmp_path / "bench_step.json").read_text())
     table = (tmp_path / "bench_step.md").read_text()
     assert {"machine", "steps", "procedures", "settings"} <= set(data)
     assert "paper_arm/dls" in data["steps"] and "panda/qp daqp fast" in data["steps"]
     assert "| arm | case | median |" in table and table in capsys.readouterr().out
+    assert data["steps"]["paper_arm/dls"]["first_call_median_us"] > 0
+    assert {"pose, numpy"} <= set(data["procedures"]["panda"]["batch"])
+    # the peers' pose + posture cases run on the pose targets of qpik's pose case
+    assert len(drawn) == 2
+    np.testing.assert_array_equal(np.array(drawn[0][0]), np.array(drawn[1][0]))
 
 
 def test_bench_rejects_a_bad_step_count(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
