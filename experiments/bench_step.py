@@ -485,17 +485,12 @@ def mink_pose_posture(robot: DHChain, q_ref: np.ndarray) -> PeerPoseStep:
         mink.ConfigurationLimit(model, gain=LIMIT_GAIN),
         mink.VelocityLimit(model, velocities),
     ]
-    tasks, solve, update, set_target = (
-        [frame, posture],
-        mink.solve_ik,
-        configuration.update,
-        frame.set_target,
-    )
+    tasks = [frame, posture]
 
     def step(q: np.ndarray, target: Any) -> np.ndarray:
-        update(q)
-        set_target(target)
-        return solve(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
+        configuration.update(q)
+        frame.set_target(target)
+        return mink.solve_ik(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
 
     def target(R: np.ndarray, x: np.ndarray) -> Any:
         return mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(R), x)
@@ -517,17 +512,12 @@ def pink_pose_posture(robot: DHChain, q_ref: np.ndarray) -> PeerPoseStep:
     posture = PostureTask(cost=POSTURE_COST, gain=POSTURE_GAIN * DT)
     posture.set_target(q_ref)
     limits = [ConfigurationLimit(model, config_limit_gain=LIMIT_GAIN), VelocityLimit(model)]
-    tasks, solve, update, set_target = (
-        [frame, posture],
-        pink.solve_ik,
-        configuration.update,
-        frame.set_target,
-    )
+    tasks = [frame, posture]
 
     def step(q: np.ndarray, target: Any) -> np.ndarray:
-        update(q)
-        set_target(target)
-        return solve(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
+        configuration.update(q)
+        frame.set_target(target)
+        return pink.solve_ik(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
 
     return PeerPoseStep(pin.SE3, step, NoSolutionFound)
 
