@@ -146,28 +146,35 @@ def workloads(rng: np.random.Generator) -> dict[str, Workload]:
     }
 
 
-def affinities() -> dict[str, set[int]]:
-    """``"any"`` (every allowed CPU) and ``"cpu k"`` for each allowed CPU."""
+def affinities() -> dict[str, set[int] | None]:
+    """``"any"`` (every allowed CPU) and ``"cpu k"`` for each allowed CPU; only ``"any"``
+    (``None``: left alone) where the OS has no ``sched_setaffinity`` (not Linux)."""
+    if not hasattr(os, "sched_setaffinity"):
+        return {"any": None}
     allowed = os.sched_getaffinity(0)
     return {"any": set(allowed), **{f"cpu {c}": {c} for c in sorted(allowed)}}
 
 
 def measure(
-    calls: dict[str, Workload], masks: dict[str, set[int]], steps: int, rng: np.random.Generator
+    calls: dict[str, Workload],
+    masks: dict[str, set[int] | None],
+    steps: int,
+    rng: np.random.Generator,
 ) -> dict[tuple[str, str], np.ndarray]:
     """Per-call times [s] of every workload under every affinity (module doc)."""
     keys = [(w, a) for a in masks for w in calls]
     times = {k: np.empty(steps) for k in keys}
     pc = time.perf_counter
     rounds = -(-steps // BLOCK)
-    saved = os.sched_getaffinity(0)
+    saved = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     gc.collect()
     gc.disable()
     try:
         for r in range(rounds):
             count = min(BLOCK, steps - r * BLOCK)
             for a in rng.permutation(list(masks)):
-                os.sched_setaffinity(0, masks[a])
+                if masks[a] is not None:
+                    os.sched_setaffinity(0, masks[a])
                 for w in rng.permutation(list(calls)):
                     (fn, before), out, pos = calls[w], times[(w, a)], r * BLOCK
                     fn(0)  # after a migration and the other workloads: one untimed call
@@ -180,7 +187,8 @@ def measure(
             gc.collect()
     finally:
         gc.enable()
-        os.sched_setaffinity(0, saved)
+        if saved is not None:
+            os.sched_setaffinity(0, saved)
     return times
 
 

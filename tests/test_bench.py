@@ -216,3 +216,14 @@ def test_pose_posture_peers_achieve_the_commanded_twist() -> None:
             v = peer.step(q, peer.target(target_r, target_x))
             assert np.all(np.abs(v) < robot.limits.v_max)  # no limit shapes this step
             assert np.linalg.norm(J6 @ v - u6) <= 1e-2 * np.linalg.norm(u6)
+
+
+def test_latency_tail_quick_runs_and_writes_its_files(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The tail study runs headless (no timing asserts): every workload under every affinity."""
+    from experiments import latency_tail
+
+    res = latency_tail.run(tmp_path, steps=40)
+    assert (tmp_path / "latency_tail.json").exists() and (tmp_path / "latency_tail.md").exists()
+    # 9 workloads under each affinity: any CPU, then each CPU alone (Linux)
+    assert len(res["rows"]) == len(latency_tail.affinities()) * 9
+    assert all(s["median_us"] > 0 for s in res["rows"].values())
