@@ -23,17 +23,35 @@ What is timed (``time.perf_counter`` around each call, after a warm-up; GC off w
   - ``pink``: the same with pink on a Pinocchio model of the same chain (Pinocchio's MJCF
     loader on that MJCF, frame ``ee``, ``velocityLimit = v_max``), ``ConfigurationLimit`` and
     ``VelocityLimit``, daqp.
+  - ``mink FrameTask + PostureTask``, ``pink FrameTask + PostureTask`` (Panda): the pose
+    targets of the pose-task case (:func:`pose_targets`) with position and orientation cost 1,
+    and a ``PostureTask`` toward the start configuration, gain ``K_p dt`` (the posture velocity
+    ``z = K_p (q_ref − q)``, ``K_p`` = :data:`POSTURE_GAIN`) and cost :data:`POSTURE_COST`, the
+    weighted counterpart of qpik's strict pose > posture (:func:`mink_pose_posture`); both
+    with ``ConfigurationLimit`` (gain :data:`LIMIT_GAIN`) and ``VelocityLimit``, daqp, whole
+    step timed (update, errors, Jacobians, QP).
 
   The state sequence is a closed loop of the daqp controller toward random targets (a jump
   every :data:`HOLD` steps, ``0.2`` of the reach), so that bounds are active on a share of the
   steps (reported). Cases are **interleaved**: each round takes the next block of states and
-  runs every case on it, in a shuffled order; the statistics pool the rounds.
+  runs every case on it, in a shuffled order; the statistics pool the rounds. In each round a
+  case first steps once on the state before its block, timed apart (``first call``): the cases
+  before it have evicted its code and data from the caches, and this cold step costs several
+  times the median. Pooled with the timed steps it would be one step in :data:`BLOCK`, exactly
+  the 1 % that sets p99 (the JSON keeps that pooled p99 too). The p99 columns therefore
+  measure the steady loop (the controller stepping every period), the ``first call`` column a
+  step whose caches other code evicted. ``python -m experiments.latency_tail`` measures the
+  tail's sources: pinning the process to one CPU (``os.sched_setaffinity``) does not change
+  it, the per-step allocations (``np.empty`` and the result object, ~0.6 µs) have
+  p99 / median 1.5–1.8, and a compiled workload of fixed length (3 and 5 µs) and no
+  allocation has 1.2–1.6 (the machine's floor).
 * **procedures**: the static cold start (the paper's iterations, whole procedure, from the
   scenario's ``q_home`` to the trajectory start), and the motion cold start (planning +
   executed bounded transition on a noise-free kinematic plant) as compute time per simulated
   second;
 * **batched closed form**: :func:`qpik.batch.batch_dls_step` for ``N`` = :data:`BATCH_N` arms,
-  per arm, for each backend (numba on every core and on one, numpy).
+  per arm, for each backend (numba on every core and on one, numpy); on the Panda also the
+  6-row pose closed form :func:`qpik.batch.batch_pose_dls_step`.
 
 Ratios divide medians of the same run; the machine is shared, so compare ratios, not absolute
 numbers across runs. The timer's own floor (an empty timed call) is reported.
@@ -42,6 +60,7 @@ numbers across runs. The timer's own floor (an empty timed call) is reported.
 from __future__ import annotations
 
 import argparse
+import copy
 import gc
 import json
 import os
@@ -421,14 +440,138 @@ def pink_block(robot: DHChain, states: States) -> Block:
     return run
 
 
-def peer_cases(robot: DHChain, states: States) -> tuple[list[Case], list[str]]:
-    """The mink and pink cases (skipped, with a note, when not installed)."""
+# ---------------------------------------------------------------------------- pose + posture
+POSTURE_GAIN = 1.0  # K_p of the posture velocity z = K_p (q_ref − q) [1/s]
+POSTURE_COST = 1e-3  # the peers' PostureTask cost [cost]/[rad], against 1 [cost]/[m], [cost]/[rad]
+LIMIT_GAIN = 0.95  # the peers' ConfigurationLimit gain (mink's default; pink's is 0.5) [1]
+
+
+@dataclass(frozen=True)
+class PeerPoseStep:
+    """A peer's ``FrameTask`` (position and orientation cost 1) + ``PostureTask`` step.
+
+    ``target(R, x)`` builds the peer's SE(3) target from a rotation (3, 3) and a position (3,)
+    [m] (outside the timed part); ``step(q, target)`` is its whole step at ``q`` (n,) [rad]
+    (configuration update, frame target, errors, Jacobians, QP with daqp) and returns
+    ``v`` (n,) [rad/s]; it raises ``failure`` when daqp finds no solution.
+    """
+
+    target: Callable[[np.ndarray, np.ndarray], Any]
+    step: Callable[[np.ndarray, Any], np.ndarray]
+    failure: type[Exception]
+
+
+def mink_pose_posture(robot: DHChain, q_ref: np.ndarray) -> PeerPoseStep:
+    """mink's pose + posture step on the MJCF of :func:`mink_setup`.
+
+    Its QP (``Δq = v dt``): ``min ‖J Δq + K dt e‖² + c_p² ‖Δq − K_p dt (q_ref − q)‖² + 1e-12 ‖Δq‖²``
+    under ``ConfigurationLimit`` (gain :data:`LIMIT_GAIN`) and ``VelocityLimit``; ``e`` is the
+    SE(3) log of the pose error, ``K`` = :data:`GAIN`, ``K_p`` = :data:`POSTURE_GAIN`,
+    ``c_p`` = :data:`POSTURE_COST`: the posture is a weighted cost, ``c_p² = 1e-6`` of the
+    pose's, which makes the pose task nearly strict (the pose residual the posture causes is
+    ~``c_p² / σ²`` of the posture velocity, ``σ`` a singular value of ``J``).
+    """
+    mink, configuration, _task, _limits = mink_setup(robot)
+    from qpik.robots.mjcf import joint_names
+
+    model = configuration.model
+    frame = mink.FrameTask("ee", "site", position_cost=1.0, orientation_cost=1.0, gain=GAIN * DT)
+    posture = mink.PostureTask(model, cost=POSTURE_COST, gain=POSTURE_GAIN * DT)
+    posture.set_target(q_ref)
+    velocities = {
+        nm: float(v) for nm, v in zip(joint_names(robot), robot.limits.v_max, strict=True)
+    }
+    limits = [
+        mink.ConfigurationLimit(model, gain=LIMIT_GAIN),
+        mink.VelocityLimit(model, velocities),
+    ]
+    tasks = [frame, posture]
+
+    def step(q: np.ndarray, target: Any) -> np.ndarray:
+        configuration.update(q)
+        frame.set_target(target)
+        return mink.solve_ik(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
+
+    def target(R: np.ndarray, x: np.ndarray) -> Any:
+        return mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(R), x)
+
+    return PeerPoseStep(target, step, mink.exceptions.NoSolutionFound)
+
+
+def pink_pose_posture(robot: DHChain, q_ref: np.ndarray) -> PeerPoseStep:
+    """pink's pose + posture step on the Pinocchio model of :func:`pink_model`: the QP of
+    :func:`mink_pose_posture` (same costs, gains, limits and damping)."""
+    pink, configuration, _task, _limits = pink_setup(robot, q_ref)
+    import pinocchio as pin
+    from pink.exceptions import NoSolutionFound
+    from pink.limits import ConfigurationLimit, VelocityLimit
+    from pink.tasks import FrameTask, PostureTask
+
+    model = configuration.model
+    frame = FrameTask("ee", position_cost=1.0, orientation_cost=1.0, gain=GAIN * DT)
+    posture = PostureTask(cost=POSTURE_COST, gain=POSTURE_GAIN * DT)
+    posture.set_target(q_ref)
+    limits = [ConfigurationLimit(model, config_limit_gain=LIMIT_GAIN), VelocityLimit(model)]
+    tasks = [frame, posture]
+
+    def step(q: np.ndarray, target: Any) -> np.ndarray:
+        configuration.update(q)
+        frame.set_target(target)
+        return pink.solve_ik(configuration, tasks, DT, "daqp", damping=1e-12, limits=limits)
+
+    return PeerPoseStep(pin.SE3, step, NoSolutionFound)
+
+
+def peer_pose_block(
+    peer: PeerPoseStep, states: States, rotations: list[np.ndarray], info: dict[str, Any]
+) -> Block:
+    """Time ``peer.step`` on the pose targets ``(rotations[i], states.X[i])`` of
+    :func:`pose_targets`; a step without a solution is timed all the same and counted in
+    ``info["failed_steps"]``."""
+    Q, _V, _U = states.rows()
+    targets = [peer.target(r, x) for r, x in zip(rotations, states.X, strict=True)]
+    step, failed = peer.step, peer.failure
+    info["failed_steps"] = 0
+    pc = time.perf_counter
+
+    def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            q, target = Q[i], targets[i]
+            t0 = pc()
+            try:
+                step(q, target)
+            except failed:
+                info["failed_steps"] += 1
+            out[pos] = pc() - t0
+            pos += 1
+
+    return run
+
+
+def peer_cases(
+    robot: DHChain, states: States, rotations: list[np.ndarray] | None = None
+) -> tuple[list[Case], list[str]]:
+    """The mink and pink cases (skipped, with a note, when not installed); given the pose
+    targets' ``rotations`` (:func:`pose_targets`), also their ``FrameTask`` + ``PostureTask``
+    cases (:func:`mink_pose_posture`, :func:`pink_pose_posture`), posture target ``states.Q[0]``
+    (the start configuration)."""
     cases, notes = [], []
     for name, make in (("mink", mink_block), ("pink", pink_block)):
         try:
             cases.append(Case(f"{name} solve_ik daqp", robot.name, make(robot, states)))
         except MissingDependencyError as exc:
             notes.append(f"{name} skipped: {exc}")
+    if rotations is None:
+        return cases, notes
+    for name, pose_posture in (("mink", mink_pose_posture), ("pink", pink_pose_posture)):
+        try:
+            peer = pose_posture(robot, states.Q[0])
+        except MissingDependencyError as exc:
+            notes.append(f"{name} FrameTask + PostureTask skipped: {exc}")
+            continue
+        info: dict[str, Any] = {"posture_cost": POSTURE_COST, "posture_gain_per_s": POSTURE_GAIN}
+        block = peer_pose_block(peer, states, rotations, info)
+        cases.append(Case(f"{name} FrameTask + PostureTask daqp", robot.name, block, info))
     return cases, notes
 
 
@@ -455,27 +598,40 @@ def timer_floor(calls: int = 20_000) -> float:
     return float(np.median(t) * 1e6)
 
 
+FIRST = "first call"
+"""Key of each case's first-call times in :func:`interleave`'s result (``"<key>/first call"``)."""
+
+
 def interleave(
     cases: list[Case], n_states: int, steps: int, block: int, rng: np.random.Generator
 ) -> dict[str, np.ndarray]:
-    """Run every case on the same blocks of states, a shuffled case order in each round."""
+    """Run every case on the same blocks of states, a shuffled case order in each round.
+
+    In each round a case first steps once on the state before its block, timed apart (key
+    ``"<arm>/<case>/first call"``, one per round): the other cases (and the collection between
+    rounds) have just evicted its code and data from the caches, so this step measures a cold
+    call, not the steady loop. Its timed steps (``"<arm>/<case>"``) follow."""
     times = {id(c): np.empty(steps) for c in cases}
+    rounds = -(-steps // block)
+    first = {id(c): np.empty(rounds) for c in cases}
     for c in cases:  # warm-up: compile, load caches, set solvers up
         c.run(0, min(block, n_states), np.empty(block), 0)
-    rounds = -(-steps // block)
     gc.collect()
     gc.disable()
     try:
         for r in range(rounds):
             start = (r * block) % (n_states - block + 1)
             count = min(block, steps - r * block)
+            before = max(start - 1, 0)
             for i in rng.permutation(len(cases)):
                 c = cases[i]
+                c.run(before, before + 1, first[id(c)], r)
                 c.run(start, start + count, times[id(c)], r * block)
             gc.collect()
     finally:
         gc.enable()
-    return {f"{c.arm}/{c.name}": times[id(c)] for c in cases}
+    out = {f"{c.arm}/{c.name}": times[id(c)] for c in cases}
+    return out | {f"{c.arm}/{c.name}/{FIRST}": first[id(c)] for c in cases}
 
 
 # ============================================================================ procedures
@@ -540,13 +696,31 @@ def time_motion(robot: DHChain, runs: int) -> dict[str, Any]:
 
 
 def time_batch(robot: DHChain, reps: int, rng: np.random.Generator) -> dict[str, Any]:
-    """:func:`qpik.batch.batch_dls_step` per arm at N = :data:`BATCH_N` [µs], per backend."""
-    from qpik.batch import available_backends, batch_dls_step
+    """:func:`qpik.batch.batch_dls_step` per arm at N = :data:`BATCH_N` [µs], per backend; on
+    the Panda also :func:`qpik.batch.batch_pose_dls_step` (the 6-row pose closed form, twists
+    ``U`` (N, 6)), keys ``"pose, <backend>"``."""
+    from qpik.batch import batch_dls_step, batch_pose_dls_step
 
     lim = robot.limits
     Q = rng.uniform(np.maximum(lim.q_min, -np.pi), np.minimum(lim.q_max, np.pi), (BATCH_N, robot.n))
     U = rng.normal(scale=0.05, size=(BATCH_N, 3))  # [m/s]
     Z = rng.normal(scale=0.1, size=(BATCH_N, robot.n))  # [rad/s]
+    out = {
+        label: {**b, "form": "closed form"}
+        for label, b in _time_batch_call(batch_dls_step, (robot, Q, U, DAMPING, Z), reps).items()
+    }
+    if robot.name == "panda":
+        U6 = np.hstack([U, rng.normal(scale=0.1, size=(BATCH_N, 3))])  # [m/s; rad/s]
+        timed = _time_batch_call(batch_pose_dls_step, (robot, Q, U6, DAMPING, Z), reps)
+        out.update({f"pose, {k}": {**b, "form": "pose closed form"} for k, b in timed.items()})
+    return out
+
+
+def _time_batch_call(fn: Callable[..., Any], args: tuple, reps: int) -> dict[str, Any]:
+    """Median of ``fn(*args, backend=...)`` per arm [µs], for numba on every thread and on one,
+    and numpy (a fifth of the calls)."""
+    from qpik.batch import available_backends
+
     out: dict[str, Any] = {}
     variants: list[tuple[str, str, int | None]] = [("numpy", "numpy", None)]
     if "numba" in available_backends():
@@ -556,18 +730,18 @@ def time_batch(robot: DHChain, reps: int, rng: np.random.Generator) -> dict[str,
         variants = [
             ("numba", f"numba, {threads} threads", threads),
             ("numba", "numba, 1 thread", 1),
+            ("numpy", "numpy", None),
         ]
-        variants.append(("numpy", "numpy", None))
     for backend, label, nthreads in variants:
         if nthreads is not None:
             import numba
 
             numba.set_num_threads(nthreads)
-        batch_dls_step(robot, Q, U, DAMPING, Z, backend=backend)  # warm-up
+        fn(*args, backend=backend)  # warm-up
         t = np.empty(reps if backend == "numba" else max(2, reps // 5))
         for i in range(t.size):
             t0 = time.perf_counter()
-            batch_dls_step(robot, Q, U, DAMPING, Z, backend=backend)
+            fn(*args, backend=backend)
             t[i] = time.perf_counter() - t0
         out[label] = {"per_arm_us": float(np.median(t) / BATCH_N * 1e6), "calls": int(t.size)}
     if "numba" in available_backends():
@@ -689,17 +863,19 @@ def tables(result: dict[str, Any]) -> str:
     lines = [
         "Per-step latency [µs] (median, p99, p99.9 over the timed steps; × dls = median / the "
         "closed-form step's median, × qp = median / the plain daqp QP step's median, same arm, "
-        "same run)",
+        "same run; first call = median of each block's first step, just after the other cases "
+        "ran, timed apart)",
         "",
-        "| arm | case | median | p99 | p99.9 | × dls | × qp | p99 / median | steps |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| arm | case | median | p99 | p99.9 | × dls | × qp | p99 / median | first call | steps |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for key, s in result["steps"].items():
         arm, case = key.split("/", 1)
         lines.append(
             f"| {arm} | {case} | {_fmt(s['median_us'])} | {_fmt(s['p99_us'])} | "
             f"{_fmt(s['p999_us'])} | {_fmt(s['ratio_to_dls'])} | {_fmt(s['ratio_to_qp'])} | "
-            f"{_fmt(s['p99_us'] / s['median_us'])} | {s['n']} |"
+            f"{_fmt(s['p99_us'] / s['median_us'])} | {_fmt(s.get('first_call_median_us'))} | "
+            f"{s['n']} |"
         )
     lines += [
         "",
@@ -720,7 +896,7 @@ def tables(result: dict[str, Any]) -> str:
         )
         for label, b in p["batch"].items():
             lines.append(
-                f"| {arm} | batched closed form, N = {BATCH_N:,}, {label} | "
+                f"| {arm} | batched {b['form']}, N = {BATCH_N:,}, {label.removeprefix('pose, ')} | "
                 f"{_fmt(b['per_arm_us'])} | – | µs/arm | {b['calls']} | |"
             )
     labels = {
@@ -786,8 +962,10 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
         robot = BUILTIN[name]()
         n_states = max(steps, 2 * block) if quick else max(steps, HOLD * 4)
         states = closed_loop_states(robot, min(n_states, 20_000), rng)
+        pose_rng = copy.deepcopy(rng)  # the Panda's general-form cases draw pose_targets first
         arm_cases = qpik_cases(robot, states) + general_form_cases(robot, states, rng)
-        peers, notes = peer_cases(robot, states)
+        rotations = pose_targets(robot, states, pose_rng)[0] if name == "panda" else None
+        peers, notes = peer_cases(robot, states, rotations)
         result["notes"] += notes
         cases += arm_cases + peers
         result["arms"][name] = {
@@ -798,7 +976,12 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
         }
         lengths.append(states.Q.shape[0])
     times = interleave(cases, min(lengths), steps, block, rng)
-    result["steps"] = {key: stats(t) for key, t in times.items()}
+    result["steps"] = {key: stats(t) for key, t in times.items() if not key.endswith(FIRST)}
+    for key, s in result["steps"].items():
+        first = times[f"{key}/{FIRST}"]
+        s["first_call_median_us"] = float(np.median(first) * 1e6)
+        pooled = np.concatenate([times[key], first])  # the first calls among the steps
+        s["p99_with_first_calls_us"] = float(np.percentile(pooled, 99) * 1e6)
     for key, s in result["steps"].items():
         ref = result["steps"].get(f"{key.split('/', 1)[0]}/dls")
         s["ratio_to_dls"] = s["median_us"] / ref["median_us"] if ref else None
