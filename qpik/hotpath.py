@@ -2,7 +2,8 @@ r"""Whether a controller gets the compiled hot path, and which one.
 
 :class:`~qpik.controller.QPController` and :class:`~qpik.controller.DLSController` ask
 :func:`qp_hot_path` / :func:`dls_hot_path` for the compiled step of their configuration when the
-kernels are available (the ``qpik[fast]`` extra): a :class:`~qpik.robots.DHChain`, and for the
+kernels are available (the ``qpik[fast]`` extra): a :class:`~qpik.robots.DHChain` or a
+:class:`~qpik.robots.TreeChain` (a URDF chain, :func:`~qpik.robots.from_urdf`), and for the
 QP a solver fast path (``daqp``, ``proxqp``, ``osqp``; the strict priority: ``daqp``, through
 ``step_general`` only). Everything
 else goes through the general (numpy) path, which is also what runs without numba. The two run
@@ -13,7 +14,9 @@ states, bounds active or not.
 The step itself (:mod:`qpik.compiled.hot`):
 
 1. **one kernel** fills preallocated buffers with ``x``, ``J``, ``w``, ``∇w``
-   (:func:`qpik._kernels.fk_jac_grad`), ``z = k ∇w``, the joint box
+   (:func:`qpik.compiled.kinematics.robot_kinematics`: the DH forward pass of
+   :func:`qpik._kernels.fk_jac_grad` or the tree's of :func:`qpik.robots._tree.pose_jacobian`,
+   then one ``∇w`` kernel for both), ``z = k ∇w``, the joint box
    (:func:`qpik.compiled.box.joint_box_kernel`), the progress ratio and the scaled QP
    (:mod:`qpik.compiled.qp_kernels`), after checking that every input is finite;
 2. **the solver** on those buffers: for ``daqp`` its C routines from the same kernel
@@ -45,10 +48,20 @@ from .compiled.daqp_direct import DaqpDirect
 from .compiled.hot import DLSHotPath, HotStepResult, QPHotPath
 from .compiled.jit import COMPILE_ERRORS
 from .compiled.jit import HAVE_NUMBA as HAVE_NUMBA
+from .compiled.kinematics import DHArrays, TreeArrays
 from .robots.chain import DHChain
+from .robots.tree import TreeChain
 from .solvers import DaqpSolver, OsqpSolver, ProxqpSolver
 
-__all__ = ["ENABLED", "FAST_SOLVERS", "HAVE_NUMBA", "HotStepResult", "dls_hot_path", "qp_hot_path"]
+__all__ = [
+    "ENABLED",
+    "FAST_SOLVERS",
+    "HAVE_NUMBA",
+    "HotStepResult",
+    "dls_hot_path",
+    "qp_hot_path",
+    "robot_arrays",
+]
 
 ENABLED: bool = os.environ.get("QPIK_HOTPATH", "1") != "0"
 """Set the environment variable ``QPIK_HOTPATH=0`` to run every step on the general path."""
@@ -57,10 +70,21 @@ FAST_SOLVERS = ("daqp", "proxqp", "osqp")
 """The solvers whose fast path the hot path takes over."""
 
 
+def robot_arrays(robot: object) -> DHArrays | TreeArrays | None:
+    """The packed kinematics of ``robot`` for the kernels: a :class:`~qpik.robots.DHChain`'s
+    DH table or a :class:`~qpik.robots.TreeChain`'s fixed transforms and axes; ``None`` for any
+    other robot (the general path runs its own kinematics)."""
+    if isinstance(robot, DHChain):
+        return DHArrays.from_chain(robot)
+    if isinstance(robot, TreeChain):
+        return TreeArrays.from_chain(robot)
+    return None
+
+
 def _usable(controller: Any) -> bool:
     if COMPILE_ERRORS and not _warned:
         _warn_compile_errors()
-    return HAVE_NUMBA and ENABLED and not COMPILE_ERRORS and isinstance(controller.robot, DHChain)
+    return HAVE_NUMBA and ENABLED and not COMPILE_ERRORS
 
 
 _warned = False
@@ -81,7 +105,8 @@ def qp_hot_path(controller: Any) -> QPHotPath | None:
     """The hot path for ``controller`` (a QPController) if its configuration is the common one
     (module doc), else ``None``."""
     cfg = controller.config
-    if not _usable(controller) or not cfg.fast_path:
+    arrays = robot_arrays(controller.robot)
+    if not _usable(controller) or not cfg.fast_path or arrays is None:
         return None
     if cfg.priority == "strict" and not isinstance(controller.solver, DaqpSolver):
         return None  # the strict form is compiled with daqp only
@@ -108,12 +133,16 @@ def qp_hot_path(controller: Any) -> QPHotPath | None:
 
     else:
         return None
-    return QPHotPath(controller, make)
+    return QPHotPath(controller, make, arrays)
 
 
 def dls_hot_path(controller: Any) -> DLSHotPath | None:
-    """The hot path for ``controller`` (a DLSController) on a DHChain, else ``None``."""
-    return DLSHotPath(controller) if _usable(controller) else None
+    """The hot path for ``controller`` (a DLSController) on a DHChain or a TreeChain, else
+    ``None``."""
+    arrays = robot_arrays(controller.robot)
+    if not _usable(controller) or arrays is None:
+        return None
+    return DLSHotPath(controller, arrays)
 
 
 def direct_verified() -> bool:

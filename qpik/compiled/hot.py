@@ -20,7 +20,7 @@ import numpy as np
 from . import daqp_direct
 from .adapters import DaqpModel, Osqp, Proxqp
 from .daqp_direct import DaqpDirect
-from .kinematics import DHArrays
+from .kinematics import DHArrays, TreeArrays
 from .qp_kernels import PRESSED_TOL
 from .results import _STATUSES, _UNREACHABLE, HotStepResult, _DLSStepResult, _new, _result
 from .step_kernels import (
@@ -34,10 +34,13 @@ from .step_kernels import (
     workspace_views,
 )
 
-
 # =========================================================================== the hot paths
+RobotArrays = DHArrays | TreeArrays
+"""The packed robot of a hot path: a DH chain or a serial chain of a kinematic tree."""
+
+
 class _HotBase:
-    def __init__(self, controller: Any) -> None:
+    def __init__(self, controller: Any, arrays: RobotArrays | None = None) -> None:
         robot, cfg, limits = controller.robot, controller.config, controller.limits
         n = robot.n
         self.controller = controller
@@ -50,8 +53,11 @@ class _HotBase:
         ws[0], ws[1] = n, cfg.dt
         use_jerk = bool(getattr(cfg, "use_jerk", False)) and limits.j_max is not None
         ws[2] = 1.0 if use_jerk else 0.0
+        arrays = DHArrays.from_chain(robot) if arrays is None else arrays
+        ws[3] = arrays.kind
         params, _kin, lim, *_ = workspace_views.py_func(ws)
-        params[:] = DHArrays.from_chain(robot).packed()
+        packed = arrays.packed()
+        params[: packed.shape[0]] = packed
         lim[0], lim[1], lim[2], lim[3] = limits.q_min, limits.q_max, limits.v_max, limits.a_max
         lim[4] = limits.j_max if limits.j_max is not None else np.inf
         lim[5] = np.minimum(limits.a_max * cfg.dt * cfg.dt, PRESSED_TOL)
@@ -65,8 +71,13 @@ class QPHotPath(_HotBase):
     to run the step instead.
     """
 
-    def __init__(self, controller: Any, make_solver: Callable[[QPHotPath], Any]) -> None:
-        super().__init__(controller)
+    def __init__(
+        self,
+        controller: Any,
+        make_solver: Callable[[QPHotPath], Any],
+        arrays: RobotArrays | None = None,
+    ) -> None:
+        super().__init__(controller, arrays)
         self.general_solver = controller.solver
         _, _, _, _, self._P, self._c, self._lo, self._hi, self._px = workspace_views.py_func(
             self.ws

@@ -1,9 +1,21 @@
-"""DH chain kinematics on packed arrays: the layouts, :func:`chain_kinematics` and
-:class:`CompiledKinematics`.
+r"""Robot kinematics on packed arrays: the layouts, :func:`robot_kinematics`,
+:func:`chain_kinematics` and :class:`CompiledKinematics`.
 
-The kernels of :mod:`qpik._kernels` take fourteen arrays; here a chain is one parameter vector
-(:meth:`DHArrays.packed`, :func:`unpack_params`) and the results one buffer
-(:func:`unpack_buffer`), compiled with numba or run as plain Python (:data:`HAVE_NUMBA`).
+The kernels of :mod:`qpik._kernels` take fourteen arrays; here a robot is one parameter vector
+and the results one buffer (:func:`unpack_buffer`), compiled with numba or run as plain Python
+(:data:`HAVE_NUMBA`). Two kinds of robot share the buffer:
+
+* :data:`KIND_DH`, a DH chain (:meth:`DHArrays.packed`, :func:`unpack_params`): the forward pass
+  of :func:`qpik._kernels.fk_jac_grad`;
+* :data:`KIND_TREE`, a serial chain of a kinematic tree (a URDF chain,
+  :meth:`TreeArrays.packed`, :func:`unpack_tree`): the forward pass of
+  :func:`qpik.robots._tree.pose_jacobian`, whose world Jacobian ``[J_v; J_ω]`` is split into
+  the buffer's ``J = J_v`` and ``axes = J_ωᵀ``.
+
+In both, ``axes`` holds the angular Jacobian columns :math:`J_{\omega,j}` (the joint axis
+:math:`z_j` of a revolute joint, 0 for a prismatic one), so the positional Hessian of either is
+:math:`H_{ij} = J_{\omega,\min(i,j)} \times J_{v,\max(i,j)}` and one
+:func:`qpik._kernels.manipulability_gradient` gives ``w`` and ``∇w`` of both.
 """
 
 from __future__ import annotations
@@ -18,8 +30,15 @@ from typing import Any
 import numpy as np
 
 from .. import _kernels
-from .._kernels import HAVE_NUMBA, _jit, fk_jac_grad
+from .._kernels import HAVE_NUMBA, _jit, fk_jac_grad, manipulability_gradient
+from ..robots import _tree
+from ..robots._tree import pose_jacobian
 from .jit import plain_namespace
+
+KIND_DH = 0
+"""The kinematics kind of a DH chain (:func:`unpack_params`)."""
+KIND_TREE = 1
+"""The kinematics kind of a serial chain of a kinematic tree (:func:`unpack_tree`)."""
 
 
 # Packed form: one parameter vector and one buffer instead of fourteen arrays, because numba's
@@ -66,6 +85,95 @@ def unpack_rotation(buf, n):
 
 
 @_jit()
+def dh_params_size(n):
+    """Length of a DH chain's parameter vector (:func:`unpack_params`): ``5 n + 33``."""
+    return 5 * n + 33
+
+
+@_jit()
+def tree_params_size(n):
+    """Length of a tree chain's parameter vector (:func:`unpack_tree`): ``26 n + 32``."""
+    return 16 * (n + 1) + 4 * n + 6 * n + 16
+
+
+@_jit()
+def unpack_tree(params, n):
+    """Views ``(fixed, axis, prismatic, J6, T)`` of a tree chain's ``params``.
+
+    Layout (length :func:`tree_params_size`): the fixed transforms ``M_0 .. M_n``
+    (n + 1, 4, 4) row-major, the unit joint axes (n, 3), ``prismatic`` (n,) as 1.0 or 0.0
+    (:meth:`TreeArrays.packed`); then the forward pass's own buffers, the world Jacobian
+    ``J6`` (6, n) and the tip pose ``T`` (4, 4), written by every call of :func:`tree_kinematics`.
+    """
+    o = 16 * (n + 1)
+    fixed = params[0:o].reshape((n + 1, 4, 4))
+    axis = params[o : o + 3 * n].reshape((n, 3))
+    o += 3 * n
+    prismatic = params[o : o + n]
+    o += n
+    J6 = params[o : o + 6 * n].reshape((6, n))
+    o += 6 * n
+    return fixed, axis, prismatic, J6, params[o : o + 16].reshape((4, 4))
+
+
+@_jit()
+def tree_fk_jac_grad(q, params, x_out, J_out, grad_out, axes, points, basis, R_out):
+    """The outputs of :func:`fk_jac_grad` for a tree chain: ``x_out`` (3,) [m],
+    ``J_out = J_v`` (3, n), ``axes = J_ωᵀ`` (n, 3), ``grad_out = ∇w`` (n,), ``R_out`` (3, 3);
+    returns ``w``.
+
+    :func:`qpik.robots._tree.pose_jacobian` on the model of ``params`` (:func:`unpack_tree`; its
+    ``points`` workspace: the joint origins [m]), then :func:`qpik._kernels.manipulability_gradient`
+    on ``J_v`` and the angular columns (module doc), ``basis`` (3, n) its workspace.
+    Unchecked (:func:`tree_kinematics` checks).
+    """
+    n = q.shape[0]
+    fixed, axis, prismatic, J6, T = unpack_tree(params, n)
+    pose_jacobian(q, fixed, axis, prismatic, T, J6, points)
+    for j in range(n):
+        for r in range(3):
+            J_out[r, j] = J6[r, j]
+            axes[j, r] = J6[3 + r, j]
+    for r in range(3):
+        x_out[r] = T[r, 3]
+        for c in range(3):
+            R_out[r, c] = T[r, c]
+    return manipulability_gradient(J_out, axes, basis, grad_out)
+
+
+@_jit()
+def tree_kinematics(q, params, buf):
+    """:func:`tree_fk_jac_grad` on the packed layouts of :func:`unpack_tree` and
+    :func:`unpack_buffer`; returns ``w``, or ``nan`` (buffer untouched) if ``q`` has a
+    non-finite entry or the lengths do not match ``n = len(q)``."""
+    n = q.shape[0]
+    if params.shape[0] != tree_params_size(n) or buf.shape[0] != buffer_size(n):
+        return np.nan
+    for i in range(n):
+        if not np.isfinite(q[i]):
+            return np.nan
+    x, J, grad, axes, points, basis = unpack_buffer(buf, n)
+    R = unpack_rotation(buf, n)
+    return tree_fk_jac_grad(q, params, x, J, grad, axes, points, basis, R)
+
+
+@_jit(inline=True)
+def robot_kinematics(q, params, kind, x_out, J_out, grad_out, axes, points, basis, R_out):
+    """:func:`fk_jac_grad` of a DH chain (``kind`` :data:`KIND_DH`) or
+    :func:`tree_fk_jac_grad` (:data:`KIND_TREE`) into the views of :func:`unpack_buffer` and
+    :func:`unpack_rotation`; returns ``w``. ``params`` may be longer than the kind's layout (the
+    hot path's slot fits either); the inputs are not checked (the hot path has).
+    """
+    if kind == KIND_TREE:
+        return tree_fk_jac_grad(q, params, x_out, J_out, grad_out, axes, points, basis, R_out)
+    d, a, ca, sa, offset, modified, base, tool = unpack_params(params, q.shape[0])
+    return fk_jac_grad(
+        q, d, a, ca, sa, offset, modified, base, tool, x_out, J_out, grad_out, axes, points,
+        basis, R_out,
+    )  # fmt: skip
+
+
+@_jit()
 def buffer_size(n):
     """Length of the kinematics buffer of :func:`unpack_buffer`: ``12 + 13 n``."""
     return 12 + 13 * n
@@ -77,7 +185,7 @@ def fk_jac_grad_packed(q, params, buf):
     :func:`unpack_buffer`; ``nan`` also if their lengths do not match ``n = len(q)``.
     """
     n = q.shape[0]
-    if params.shape[0] != 5 * n + 33 or buf.shape[0] != buffer_size(n):
+    if params.shape[0] != dh_params_size(n) or buf.shape[0] != buffer_size(n):
         return np.nan
     d, a, ca, sa, offset, modified, base, tool = unpack_params(params, n)
     x, J, grad, axes, points, basis = unpack_buffer(buf, n)
@@ -89,9 +197,9 @@ def fk_jac_grad_packed(q, params, buf):
 
 @functools.cache
 def plain_kernels() -> SimpleNamespace:
-    """Every kernel of this module and of :mod:`qpik._kernels` as plain Python, all the way
-    down (:func:`qpik.compiled.jit.plain_namespace`)."""
-    return plain_namespace([_kernels, sys.modules[__name__]])
+    """Every kernel of this module, of :mod:`qpik._kernels` and of :mod:`qpik.robots._tree` as
+    plain Python, all the way down (:func:`qpik.compiled.jit.plain_namespace`)."""
+    return plain_namespace([_tree, _kernels, sys.modules[__name__]])
 
 
 # --------------------------------------------------------------------------- python side
@@ -114,6 +222,8 @@ class DHArrays:
     modified: bool
     base: np.ndarray
     tool: np.ndarray
+
+    kind = KIND_DH
 
     @classmethod
     def from_chain(cls, chain: Any) -> DHArrays:  # a DHChain (which imports this module)
@@ -152,10 +262,43 @@ class DHArrays:
         )
 
     def packed(self) -> np.ndarray:
-        """The parameter vector of :func:`unpack_params` (5 n + 33,)."""
+        """The parameter vector of :func:`unpack_params` (:func:`dh_params_size`,)."""
         flag = np.array([1.0 if self.modified else 0.0])
         parts = (self.d, self.a, self.cos_alpha, self.sin_alpha, self.offset)
         return np.concatenate([*parts, self.base.ravel(), self.tool.ravel(), flag])
+
+
+@dataclass(frozen=True)
+class TreeArrays:
+    """A serial chain of a kinematic tree as the flat float64 arrays the kernels take.
+
+    ``fixed`` (n + 1, 4, 4) the fixed transforms ``M_0 .. M_n`` [m]; ``axis`` (n, 3) the unit
+    joint axes in their joint frames; ``prismatic`` (n,) bools (model of
+    :mod:`qpik.robots._tree`).
+    """
+
+    fixed: np.ndarray
+    axis: np.ndarray
+    prismatic: np.ndarray
+
+    kind = KIND_TREE
+
+    @classmethod
+    def from_chain(cls, chain: Any) -> TreeArrays:  # a TreeChain (which imports this module)
+        """The arrays of ``chain`` (its properties return copies)."""
+        return cls(chain.fixed, chain.axis, chain.prismatic)
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.prismatic.shape[0]
+
+    def packed(self) -> np.ndarray:
+        """The parameter vector of :func:`unpack_tree` (:func:`tree_params_size`,): the model,
+        then zeros for the forward pass's buffers."""
+        scratch = np.zeros(6 * self.n + 16)
+        parts = (self.fixed.ravel(), self.axis.ravel(), self.prismatic.astype(float), scratch)
+        return np.concatenate(parts)
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,8 @@
 """The hot step's kernels: the persistent workspace, the build and the closed-form step.
 
 :func:`qp_build_kernel` checks the inputs (lengths, finite values, ``λ, k >= 0``), then runs
-the kinematics (:func:`qpik._kernels.fk_jac_grad`), ``z = k ∇w``, the joint box
+the kinematics of the workspace's kind (:func:`qpik.compiled.kinematics.robot_kinematics`: a
+DH chain or a URDF tree chain), ``z = k ∇w``, the joint box
 (:func:`qpik.compiled.box.joint_box_kernel`), the progress ratio and the scaled QP
 (:mod:`qpik.compiled.qp_kernels`) on one persistent buffer ``ws`` (:func:`workspace_views`),
 and writes the step's result buffer ``out`` (:func:`out_views`). :func:`qp_finish_kernel`
@@ -19,11 +20,18 @@ from types import SimpleNamespace
 import numpy as np
 
 from .. import _kernels
-from .._kernels import dls_kernel, fk_jac_grad
+from .._kernels import dls_kernel
+from ..robots import _tree
 from . import box, kinematics, qp_kernels
 from .box import joint_box_kernel
 from .jit import entry, jit, plain_namespace
-from .kinematics import unpack_buffer, unpack_params, unpack_rotation
+from .kinematics import (
+    dh_params_size,
+    robot_kinematics,
+    tree_params_size,
+    unpack_buffer,
+    unpack_rotation,
+)
 from .qp_kernels import (
     SOLVER_FAILED,
     STATUS_OPTIMAL,
@@ -34,6 +42,7 @@ from .qp_kernels import (
     weighted_qp_kernel,
 )
 
+HEADER = 4  # [n, dt, use_jerk, kind] (workspace_size_kernel)
 OK = 0
 BAD_INPUT = -1  # a non-finite input: the general path raises the error naming it
 EMPTY = np.zeros(0)
@@ -57,9 +66,10 @@ def _all_finite(x):
 def workspace_views(ws):
     """Views of the persistent buffer ``ws`` (layout of :func:`workspace_size_kernel`)."""
     n = int(ws[0])
-    o = 3
-    params = ws[o : o + 5 * n + 33]
-    o += 5 * n + 33
+    o = HEADER
+    size = params_size(n)
+    params = ws[o : o + size]
+    o += size
     kin = ws[o : o + 12 + 13 * n]
     o += 12 + 13 * n
     lim = ws[o : o + 6 * n].reshape((6, n))
@@ -87,11 +97,22 @@ def workspace_solution(ws):
 
 
 @jit()
+def params_size(n):
+    """Length of the workspace's robot parameters: the larger of a DH chain's
+    (:func:`~qpik.compiled.kinematics.dh_params_size`) and a tree chain's
+    (:func:`~qpik.compiled.kinematics.tree_params_size`) layout."""
+    return max(dh_params_size(n), tree_params_size(n))
+
+
+@jit()
 def workspace_size_kernel(n):
-    """Length of the persistent buffer: header ``[n, dt, use_jerk]``, chain parameters, the
-    kinematics buffer, limits (6, n), ``z``, ``P`` (n, n), ``c``, ``lo``, ``hi``, the upper
-    triangle of ``P`` column by column ``px`` (osqp's CSC values), ``xs``, ``lam``."""
-    return 3 + (5 * n + 33) + (12 + 13 * n) + 6 * n + n + n * n + 5 * n + n * (n + 1) // 2
+    """Length of the persistent buffer: header ``[n, dt, use_jerk, kind]`` (``kind``: the
+    kinematics kind, :data:`~qpik.compiled.kinematics.KIND_DH` or
+    :data:`~qpik.compiled.kinematics.KIND_TREE`), the robot's parameters
+    (:func:`params_size`), the kinematics buffer, limits (6, n), ``z``, ``P`` (n, n), ``c``,
+    ``lo``, ``hi``, the upper triangle of ``P`` column by column ``px`` (osqp's CSC values),
+    ``xs``, ``lam``."""
+    return HEADER + params_size(n) + (12 + 13 * n) + 6 * n + n + n * n + 5 * n + n * (n + 1) // 2
 
 
 @jit()
@@ -133,13 +154,10 @@ def build(q, v_prev, u, z, a_prev, damping, gain, ws, out, task):
     if not (_all_finite(z) and _all_finite(a_prev)):
         return BAD_INPUT
     params, kin, lim, zz, P, c, lo_s, hi_s, px = workspace_views(ws)
-    d, a, ca, sa, offset, modified, base, tool = unpack_params(params, n)
     x, J, grad, axes, points, basis = unpack_buffer(kin, n)
     _v, x_out, lo, hi, lo_src, hi_src, relaxed, _active, scal = out_views(out, n)
     R = unpack_rotation(kin, n)
-    w = fk_jac_grad(
-        q, d, a, ca, sa, offset, modified, base, tool, x, J, grad, axes, points, basis, R
-    )
+    w = robot_kinematics(q, params, ws[3], x, J, grad, axes, points, basis, R)
     for i in range(n):
         zz[i] = gain * grad[i] if z.shape[0] == 0 else z[i]
     x_out[0], x_out[1], x_out[2] = x[0], x[1], x[2]
@@ -206,14 +224,11 @@ def dls_hot_kernel(q, v_prev, u, z, damping, gain, ws, out):
     if not (_all_finite(q) and _all_finite(v_prev) and _all_finite(u) and _all_finite(z)):
         return BAD_INPUT
     params, kin, lim, zz, _P, _c, _lo, _hi, _px = workspace_views(ws)
-    d, a, ca, sa, offset, modified, base, tool = unpack_params(params, n)
     x, J, grad, axes, points, basis = unpack_buffer(kin, n)
     v, x_out = out[0:n], out[n : n + 3]
     scal = out[7 * n + 3 : 7 * n + 6]
     R = unpack_rotation(kin, n)
-    w = fk_jac_grad(
-        q, d, a, ca, sa, offset, modified, base, tool, x, J, grad, axes, points, basis, R
-    )
+    w = robot_kinematics(q, params, ws[3], x, J, grad, axes, points, basis, R)
     for i in range(n):
         zz[i] = gain * grad[i] if z.shape[0] == 0 else z[i]
     dls_kernel(J, u, damping, zz, v)
@@ -228,6 +243,8 @@ def dls_hot_kernel(q, v_prev, u, z, damping, gain, ws, out):
 @functools.cache
 def plain_kernels() -> SimpleNamespace:
     """Every kernel of the hot step (this module, :mod:`qpik.compiled.box`,
-    :mod:`qpik.compiled.qp_kernels`, :mod:`qpik.compiled.kinematics`, :mod:`qpik._kernels`) as
-    plain Python, all the way down, for the tests that compare the two runs of one source."""
-    return plain_namespace([_kernels, kinematics, box, qp_kernels, sys.modules[__name__]])
+    :mod:`qpik.compiled.qp_kernels`, :mod:`qpik.compiled.kinematics`, :mod:`qpik._kernels`,
+    :mod:`qpik.robots._tree`) as plain Python, all the way down, for the tests that compare
+    the two runs of one source."""
+    modules = [_tree, _kernels, kinematics, box, qp_kernels, sys.modules[__name__]]
+    return plain_namespace(modules)

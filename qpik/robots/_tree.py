@@ -68,6 +68,8 @@ from typing import TypeVar
 
 import numpy as np
 
+from .._kernels import _cross, _dot  # the 3-vector products, shared with the DH kernels
+
 try:
     import numba
 except ImportError:  # the optional extra qpik[fast]
@@ -108,18 +110,6 @@ def compiled_kernels() -> SimpleNamespace:
 
 
 # --------------------------------------------------------------------------- 3-vector helpers
-@_jit()
-def _cross(a, b):
-    """``a × b``."""
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-@_jit()
-def _dot(a, b):
-    """``a · b``."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
 @_jit()
 def _combine(c0, c1, c2, x, y, z):
     """``x c0 + y c1 + z c2``: the world vector of local coordinates ``(x, y, z)``."""
@@ -162,7 +152,7 @@ def pose_jacobian(q, fixed, axis, prismatic, T_out, J_out, points):
     q : (n,) joint positions [rad] or [m] (prismatic)
     fixed : (n + 1, 4, 4) fixed transforms ``M_0 .. M_n``
     axis : (n, 3) unit joint axes, each in its joint frame
-    prismatic : (n,) bool, ``True`` for a prismatic joint
+    prismatic : (n,) bool (or 1.0 / 0.0), true for a prismatic joint
     T_out, J_out : outputs; ``J_out`` rows ``[J_v; J_ω]`` (module docstring)
     points : (n, 3) workspace, joint origins in the world frame after the call [m]
     """
