@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -187,3 +188,13 @@ def joint_limit_violations(
     if limits.j_max is not None:
         counts["jerk"] = int(np.sum(np.abs(jerk) > limits.j_max * (1 + rel)))
     return counts
+
+
+def panda_urdf() -> Path:
+    """The Panda URDF shipped in the example-robot-data package (``panda_description``)."""
+    from importlib import metadata
+
+    files = metadata.files("example-robot-data") or []
+    found = [f for f in files if str(f).endswith("panda_description/urdf/panda.urdf")]
+    assert found, "example-robot-data ships panda_description/urdf/panda.urdf"
+    return Path(str(found[0].locate()))
