@@ -478,6 +478,71 @@ def interleave(
     return {f"{c.arm}/{c.name}": times[id(c)] for c in cases}
 
 
+# ============================================================================ the URDF model
+PANDA_URDF_TIP = "panda_hand"  # the flange turned by -45° about its axis
+
+
+def panda_from_urdf(panda: DHChain) -> Any:
+    """The Panda from example-robot-data's URDF (``panda_description/urdf/panda.urdf``), tip
+    :data:`PANDA_URDF_TIP`, with the acceleration and jerk limits of the DH ``panda`` (URDF has
+    none): a :class:`~qpik.robots.TreeChain` with the DH Panda's tip positions, Jacobians and
+    position and velocity limits.
+
+    Raises
+    ------
+    MissingDependencyError
+        If example-robot-data or yourdfpy (``qpik[urdf]``) is not installed.
+    """
+    from importlib import metadata
+
+    from qpik.robots import from_urdf
+
+    try:
+        files = metadata.files("example-robot-data") or []
+    except metadata.PackageNotFoundError:
+        files = []
+    found = [f for f in files if str(f).endswith("panda_description/urdf/panda.urdf")]
+    if not found:
+        raise MissingDependencyError(
+            "the Panda URDF comes with example-robot-data: `pip install example-robot-data`"
+        )
+    lim = panda.limits
+    return from_urdf(Path(str(found[0].locate())), PANDA_URDF_TIP, a_max=lim.a_max, j_max=lim.j_max)
+
+
+def urdf_cases(
+    robot: DHChain, states: States, rng: np.random.Generator, notes: list[str]
+) -> list[Case]:
+    """On the Panda, the same arm from its URDF (:func:`panda_from_urdf`, arm ``panda_urdf``),
+    on the DH Panda's states (the same positions, so the same closed loop): ``dls``,
+    ``qp daqp fast`` (position), the same on the numpy path, and the 6-row pose task through
+    the compiled ``step_general`` (targets of :func:`pose_targets`). Empty for another arm; a
+    note when the URDF cannot be loaded."""
+    if robot.name != "panda":
+        return []
+    try:
+        urdf = panda_from_urdf(robot)
+    except MissingDependencyError as exc:
+        notes.append(f"panda_urdf skipped: {exc}")
+        return []
+    arm = "panda_urdf"
+    dls = DLSController(urdf, _config("daqp"))
+    ctrl = QPController(urdf, _config("daqp"))
+    general = with_hot_path(False, lambda: QPController(urdf, _config("daqp")))
+    backend = ctrl._hot.backend if ctrl._hot is not None else "general"
+    cases = [
+        Case("dls", arm, controller_block(dls, states), {"hot": dls._hot is not None}),
+        Case("qp daqp fast", arm, controller_block(ctrl, states), {"path": backend}),
+        Case("qp daqp fast, numpy path", arm, controller_block(general, states), {"path": "numpy"}),
+    ]
+    if ctrl._hot is not None:
+        _rotations, U6 = pose_targets(urdf, states, rng)
+        pose = States(states.Q, states.V, U6, states.X, 0.0)
+        block = general_block(ctrl._hot.step_general, pose, {})
+        cases.append(Case("qp daqp pose task (6 rows), compiled", arm, block, {"path": backend}))
+    return cases
+
+
 # ============================================================================ procedures
 def cold_start_inputs(robot: DHChain) -> tuple[np.ndarray, np.ndarray]:
     """``(q_home, x_start)``: the scenario's for the paper arm; for another arm ``home(robot)``
@@ -790,6 +855,7 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
         peers, notes = peer_cases(robot, states)
         result["notes"] += notes
         cases += arm_cases + peers
+        cases += urdf_cases(robot, states, rng, result["notes"])
         result["arms"][name] = {
             "n": robot.n,
             "states": int(states.Q.shape[0]),
