@@ -68,7 +68,8 @@ class QPHotPath(_HotBase):
     """The fused step of :class:`~qpik.controller.QPController` (module doc).
 
     Built by :func:`qp_hot_path`; :meth:`step` returns ``None`` whenever the general path has
-    to run the step instead.
+    to run the step instead. ``arrays`` is the robot's packed kinematics
+    (:func:`qpik.hotpath.robot_arrays`; default: ``controller.robot`` read as a DH chain).
     """
 
     def __init__(
@@ -187,7 +188,8 @@ class QPHotPath(_HotBase):
 
 
 class DLSHotPath(_HotBase):
-    """The closed-form step of :class:`~qpik.controller.DLSController` in one kernel."""
+    """The closed-form step of :class:`~qpik.controller.DLSController` in one kernel
+    (``arrays`` as :class:`QPHotPath`)."""
 
     def step(
         self,

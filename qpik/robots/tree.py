@@ -5,7 +5,11 @@ r"""A serial chain of revolute, continuous and prismatic joints given by fixed t
 compute the pose, the world Jacobian and the positional Hessian, compiled with numba when it is
 installed (the ``qpik[fast]`` extra) and as plain Python otherwise. The manipulability and its
 gradient use the same function as the DH chains
-(:func:`qpik.robots.manipulability_gradient_from`).
+(:func:`qpik.robots.manipulability_gradient_from`). The controllers' compiled hot path
+(:mod:`qpik.hotpath`) runs the same forward pass in its state kernel
+(:func:`qpik.compiled.kinematics.tree_kinematics`), with ``∇w`` from the Hessian of
+:mod:`qpik.robots._tree` contracted as for a DH chain
+(:func:`qpik._kernels.manipulability_gradient`).
 
 Units
 -----
