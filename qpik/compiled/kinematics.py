@@ -25,7 +25,7 @@ import sys
 import time
 from dataclasses import dataclass
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -145,7 +145,8 @@ def tree_fk_jac_grad(q, params, x_out, J_out, grad_out, axes, points, basis, R_o
 def tree_kinematics(q, params, buf):
     """:func:`tree_fk_jac_grad` on the packed layouts of :func:`unpack_tree` and
     :func:`unpack_buffer`; returns ``w``, or ``nan`` (buffer untouched) if ``q`` has a
-    non-finite entry or the lengths do not match ``n = len(q)``."""
+    non-finite entry or the lengths do not match ``n = len(q)``. Writes the forward pass's
+    buffers at the end of ``params``: one ``params`` per thread."""
     n = q.shape[0]
     if params.shape[0] != tree_params_size(n) or buf.shape[0] != buffer_size(n):
         return np.nan
@@ -223,7 +224,7 @@ class DHArrays:
     base: np.ndarray
     tool: np.ndarray
 
-    kind = KIND_DH
+    kind: ClassVar[int] = KIND_DH
 
     @classmethod
     def from_chain(cls, chain: Any) -> DHArrays:  # a DHChain (which imports this module)
@@ -281,10 +282,10 @@ class TreeArrays:
     axis: np.ndarray
     prismatic: np.ndarray
 
-    kind = KIND_TREE
+    kind: ClassVar[int] = KIND_TREE
 
     @classmethod
-    def from_chain(cls, chain: Any) -> TreeArrays:  # a TreeChain (which imports this module)
+    def from_chain(cls, chain: Any) -> TreeArrays:  # a TreeChain
         """The arrays of ``chain`` (its properties return copies)."""
         return cls(chain.fixed, chain.axis, chain.prismatic)
 
