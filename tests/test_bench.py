@@ -34,7 +34,7 @@ def test_bench_quick_runs_and_writes_its_files(tmp_path, capsys, monkeypatch) ->
     assert data["steps"]["paper_arm/dls"]["first_call_median_us"] > 0
     assert {"pose, numpy"} <= set(data["procedures"]["panda"]["batch"])
     # the peers' pose + posture cases run on the pose targets of qpik's pose case
-    assert len(drawn) == 2
+    assert len(drawn) == 3  # qpik's pose case, the peers' (same draw), the URDF Panda's
     np.testing.assert_array_equal(np.array(drawn[0][0]), np.array(drawn[1][0]))
 
 
