@@ -61,25 +61,16 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import nnls
 
 from .bounds import JointBox
+from .compiled import strict_kernels
+from .compiled.strict_kernels import KKT_TOL as KKT_TOL
+from .compiled.strict_kernels import LOWER_REGULARIZATION, SLAB_WIDTH, TASK_TOL
 from .errors import InvalidInputError
 from .qp import LevelRows, keep_levels, level_qp, stack_level
 from .solvers import QP
 from .step import ACTIVE_TOL, BOX_VIOLATION_TOL, LevelReport
 from .tasks.base import check_rows, weight_sqrt
-
-#: ``τ`` [row units]: how much a stage may move the levels above along a weak direction
-TASK_TOL = 1e-8
-#: narrowest slab ``|V_j^T (v − v̄)| ≤ τ/σ_j`` [rad/s] kept as a slab; narrower ones are fixed
-SLAB_WIDTH = 1e-6
-#: ``ε`` [row units] of the stages below the first, at least (module doc)
-LOWER_REGULARIZATION = 1e-4
-#: a stage row is active at ``y = 0`` when its bound is within this of 0 [rad/s]
-ACTIVE_ROW_TOL = 1e-12
-#: relative KKT residual [1] below which ``y = 0`` solves a stage (scaled objective, O(1))
-KKT_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -264,29 +255,34 @@ def center_is_optimal(qp: QP) -> bool:
 
     The KKT conditions at ``y = 0`` with the rows active there (``h_i = 0``: upper, ``h_lo,i
     = 0``: lower): :math:`c = -\sum_{U} \mu_i g_i + \sum_{L} \nu_i g_i`, ``μ, ν ≥ 0``,
-    checked by non-negative least squares to :data:`KKT_TOL`. Sufficient for this convex QP.
+    checked by non-negative least squares to :data:`KKT_TOL`
+    (:func:`~qpik.compiled.strict_kernels.center_is_optimal_kernel`, Lawson–Hanson).
+    Sufficient for this convex QP.
     A solution pressed into a vertex of the box by the levels above (more active rows than free
     directions) is such a point, and the one where active-set and interior-point solvers
     meet a degenerate vertex; this answers it exactly without them.
     """
     if qp.G is None or qp.h is None:
         return False
-    lo = qp.row_lower()
-    upper, lower = np.abs(qp.h) <= ACTIVE_ROW_TOL, np.abs(lo) <= ACTIVE_ROW_TOL
-    if not (upper.any() or lower.any()):
-        return False
-    normals = np.vstack([-qp.G[upper], qp.G[lower]]).T
-    _w, residual = nnls(normals, qp.c)
-    return bool(residual <= KKT_TOL * (1.0 + float(np.linalg.norm(qp.c))))
+    return bool(
+        strict_kernels.kernels().center_is_optimal_kernel(
+            _vec(qp.G), _vec(qp.h), _vec(qp.row_lower()), _vec(qp.c)
+        )
+    )
 
 
 def _snap(v: np.ndarray, box: JointBox) -> np.ndarray:
     """``v`` clipped into the box, and put exactly on the edges it is within ``ACTIVE_TOL``
-    of: the next stage's rows ``v_lo − v̄ ≤ N y`` then have exact zeros for the active
-    joints, instead of rounding noise that inexact solvers read as a tiny infeasibility."""
-    v = box.clip(v)
-    v = np.where(v <= box.lo + ACTIVE_TOL, box.lo, v)
-    return np.where(v >= box.hi - ACTIVE_TOL, box.hi, v)
+    of (:func:`~qpik.compiled.strict_kernels.snap_kernel`): the next stage's rows
+    ``v_lo − v̄ ≤ N y`` then have exact zeros for the active joints, instead of rounding noise
+    that inexact solvers read as a tiny infeasibility."""
+    out = np.empty(v.shape[0])
+    strict_kernels.kernels().snap_kernel(_vec(v), _vec(box.lo), _vec(box.hi), out)
+    return out
+
+
+def _vec(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=float)
 
 
 def level_reports(

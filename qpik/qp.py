@@ -41,13 +41,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .bounds import JointBox
+from .compiled import strict_kernels
 from .compiled.qp_kernels import weighted_qp_matrices
+from .compiled.strict_kernels import FIXED_ROW_TOL as FIXED_ROW_TOL
 from .solvers import QP
 from .tasks.base import TaskRows, weight_sqrt
-
-#: a row of ``N`` (or ``G N``) below this is fixed by the upper levels [1]: ``‖y‖ ≤ 2``-ish
-#: rad/s moves it by ``< 1e-9`` rad/s, far inside the box tolerance
-FIXED_ROW_TOL = 1e-10
 
 
 def weighted_qp(
@@ -148,8 +146,10 @@ class Subspace:
         return self.N.shape[1] == 0
 
     def lift(self, y: np.ndarray) -> np.ndarray:
-        """``v̄ + N y`` (n,) [rad/s]."""
-        return self.center + self.N @ y
+        """``v̄ + N y`` (n,) [rad/s] (:func:`~qpik.compiled.strict_kernels.lift_kernel`)."""
+        v = np.empty(self.center.shape[0])
+        strict_kernels.kernels().lift_kernel(_vec(self.center), _vec(self.N), _vec(y), v)
+        return v
 
 
 def keep_levels(
@@ -173,19 +173,16 @@ def keep_levels(
     * fixed otherwise, :math:`A v = A \bar v` exactly along it (eliminated from the stage).
 
     Each upper level moves by at most :math:`\sqrt{d}\,\tau`, and the stages stay well-posed
-    when the upper levels lose rank.
+    when the upper levels lose rank. The rule is
+    :func:`qpik.compiled.strict_kernels.keep_kernel`.
     """
-    a = np.vstack(blocks)
+    a = np.ascontiguousarray(np.vstack(blocks), dtype=float)
     n = a.shape[1]
-    _u, sig, vt = np.linalg.svd(a, full_matrices=True)
-    sig_full = np.zeros(n)
-    sig_full[: sig.shape[0]] = sig[:n]
-    span = np.abs(vt) @ np.minimum(box.hi - box.lo, 1e300)
-    width = np.full(n, np.inf)
-    np.divide(task_tol, sig_full, out=width, where=sig_full > 0.0)
-    width = np.where(width >= span, np.inf, width)
-    keep = width >= min_width
-    return Subspace(center, vt[keep].T, width[keep])
+    N, width = np.empty((n, n)), np.empty(n)
+    d = strict_kernels.kernels().keep_kernel(
+        a, _vec(box.lo), _vec(box.hi), float(task_tol), float(min_width), N, width
+    )
+    return Subspace(np.asarray(center, dtype=float), N[:, :d], width[:d])
 
 
 def level_qp(
@@ -211,6 +208,8 @@ def level_qp(
     :math:`G N y \le h - G \bar v`; ``y = 0`` is feasible. Rows ``y`` cannot move
     (entries ``≤`` :data:`FIXED_ROW_TOL`) are dropped. Its box is ``|y| ≤ keep.half_width``,
     capped at :math:`2\|v_{hi} - v_{lo}\| + 1`, which cannot bind (``‖y‖ = ‖v − v̄‖``).
+    ``A N`` and the rows in ``y`` are :func:`~qpik.compiled.strict_kernels.project_kernel` and
+    :func:`~qpik.compiled.strict_kernels.stage_rows_kernel`.
     """
     if keep is None:
         qp = weighted_qp(
@@ -218,29 +217,25 @@ def level_qp(
             u_scalable=rows.scalable if scalable else None, scale_weight=scale_weight,
         )  # fmt: skip
         return qp if h_lo is None else replace(qp, h_lo=h_lo)
-    vbar, basis = keep.center, keep.N
-    a = rows.A @ basis
-    r = rows.b - rows.A @ vbar
-    p, c = weighted_qp_matrices(a, r, basis.T @ (z - vbar), regularization, W=rows.W)
-    g_rows, hi_rows, lo_rows = [basis], [box.hi - vbar], [box.lo - vbar]
-    if G is not None and h is not None:
-        gv = G @ vbar
-        g_rows.append(G @ basis)
-        hi_rows.append(h - gv)
-        lo_rows.append(np.full(G.shape[0], -np.inf) if h_lo is None else h_lo - gv)
-    g_all = np.vstack(g_rows)
-    # A row that y cannot move (a joint, or G row, the upper levels fix) is met at y = 0 and
-    # dropped: left in, its ~1e-16 coefficients break the solvers' row equilibration.
-    norm = np.linalg.norm(g_all, axis=1)
-    live = norm > FIXED_ROW_TOL  # the others scaled to unit norm
-    reach = 2.0 * float(np.linalg.norm(np.minimum(box.hi - box.lo, 1e150))) + 1.0
-    width = np.minimum(keep.half_width, reach)
-    return QP(
-        p,
-        c,
-        -width,
-        width,
-        g_all[live] / norm[live, None],
-        np.concatenate(hi_rows)[live] / norm[live],
-        np.concatenate(lo_rows)[live] / norm[live],
-    )
+    k = strict_kernels.kernels()
+    vbar, basis = _vec(keep.center), np.ascontiguousarray(keep.N, dtype=float)
+    n, d = basis.shape
+    A = np.ascontiguousarray(rows.A, dtype=float)
+    a, r, zy = np.empty((A.shape[0], d)), np.empty(A.shape[0]), np.empty(d)
+    k.project_kernel(A, _vec(rows.b), basis, vbar, _vec(z), a, r, zy)
+    p, c = weighted_qp_matrices(a, r, zy, regularization, W=rows.W)
+    g = np.zeros((0, n)) if G is None or h is None else np.ascontiguousarray(G, dtype=float)
+    hu = np.zeros(0) if G is None or h is None else _vec(h)
+    hl = np.zeros(0) if h_lo is None or G is None else _vec(h_lo)
+    size = n + g.shape[0]
+    g_rows, hi_rows, lo_rows = np.empty((size, d)), np.empty(size), np.empty(size)
+    y_lo, y_hi = np.empty(d), np.empty(d)
+    live = k.stage_rows_kernel(
+        basis, d, _vec(keep.half_width), vbar, _vec(box.lo), _vec(box.hi), g, hu, hl,
+        g_rows, hi_rows, lo_rows, y_lo, y_hi,
+    )  # fmt: skip
+    return QP(p, c, y_lo, y_hi, g_rows[:live], hi_rows[:live], lo_rows[:live])
+
+
+def _vec(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=float)
