@@ -172,8 +172,9 @@ class QPController(ControllerBase):
             and tasks is None
             and not limits
         ):
-            # the compiled step (qpik.compiled); None where the general path must decide
-            if G is None and h is None and u_scalable is None and W is None:
+            # the compiled step (qpik.compiled); None where the general path must decide. The
+            # strict cascade is in step_general only.
+            if G is None and h is None and u_scalable is None and W is None and not hot.strict:
                 res = hot.step(q, v_prev, u, z, a_prev, damping, nullspace_gain)
             else:
                 res = hot.step_general(

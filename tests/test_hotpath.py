@@ -191,11 +191,13 @@ def test_other_configurations_have_no_hot_path(cfg: dict) -> None:
 
 
 def test_the_strict_form_is_only_in_step_general() -> None:
-    """``step`` (the weighted form's fused step) declines a strict controller's step."""
+    """``step`` (the weighted form's fused step) declines a strict controller's step; the
+    controller sends it to ``step_general`` (the compiled cascade)."""
     ctrl = QPController(qpik.robots.paper_arm(), ControllerConfig(priority="strict"))
     q, v0, u = np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01])
     assert ctrl._hot is not None and ctrl._hot.step(q, v0, u, None, None, None, None) is None
-    assert not isinstance(ctrl.step(q, v0, u), hotpath.HotStepResult)
+    if ctrl._hot.backend == "daqp-direct":
+        assert isinstance(ctrl.step(q, v0, u), hotpath.HotStepResult)
 
 
 def test_rows_weights_and_task_scaling_in_step_take_the_compiled_path(monkeypatch) -> None:  # type: ignore[no-untyped-def]
@@ -496,9 +498,15 @@ def test_general_forms_reject_what_the_general_path_must_judge() -> None:
     assert isinstance(hot.step_general(q, v0, u, u_scalable=np.zeros(3)), hotpath.HotStepResult)
 
 
-def test_strict_form_is_left_to_the_general_path(monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    """The strict cascade (qpik.hierarchy) runs on the general path: ``step_general`` declines."""
+def test_strict_form_in_step_general_equals_the_general_path(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The strict cascade (qpik.hierarchy) compiled in ``step_general`` (daqp's C routines):
+    the general path's command (daqp on both: 1e-9 rad/s); tests/test_strict_compiled.py
+    compares them along closed loops."""
     robot = BUILTIN["paper_arm"]()
-    hot, _ = _pair(QPController, robot, ControllerConfig(priority="strict"), monkeypatch)
-    q, v_prev = np.full(robot.n, 0.3), np.zeros(robot.n)
-    assert hot._hot.step_general(q, v_prev, np.array([0.01, 0.0, 0.0])) is None
+    hot, general = _pair(QPController, robot, ControllerConfig(priority="strict"), monkeypatch)
+    if hot._hot.backend != "daqp-direct":
+        pytest.skip("no direct daqp binding for this daqp release")
+    q, v_prev, u = np.full(robot.n, 0.3), np.zeros(robot.n), np.array([0.01, 0.0, 0.0])
+    res = hot._hot.step_general(q, v_prev, u)
+    assert isinstance(res, hotpath.HotStepResult)
+    np.testing.assert_allclose(res.v, general.step(q, v_prev, u).v, rtol=0, atol=DIRECT_TOL)

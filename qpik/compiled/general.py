@@ -10,13 +10,17 @@ r"""The hot step of the general QP forms: any task rows, a task weight, user row
 * an optional task weight ``W`` (m, m), user rows ``G v ≤ h`` and task scaling ``u_s`` (m,),
 
 then the QP. With daqp's C routines bound (:mod:`qpik.compiled.daqp_direct`) all of it is one
-kernel (:mod:`qpik.compiled.general_kernels`, two daqp workspaces per shape: the ``n``-variable
-QP and the scaled ``n + 1``); otherwise the QPs go to the controller's solver kind through
-:mod:`qpik.solvers` (its own two workspaces). Task scaling is the rule of
+kernel (:mod:`qpik.compiled.general_kernels`, daqp workspaces per shape: the ``n``-variable
+QP, the scaled ``n + 1`` and, with the strict priority, the ``z`` stage); otherwise the QPs go
+to the controller's solver kind through :mod:`qpik.solvers` (its own two workspaces; the
+strict form is left to the general path there). Task scaling is the rule of
 :meth:`qpik.controller.QPController.step`: first ``u + u_s`` (``s = 1``); if that leaves a
 joint at a bound, the scaled QP with the nearly undamped task (``ε`` =
-``max(strict_regularization, 1e-7)``) sets ``s ∈ [0, 1]``. The step returns ``None`` whenever
-the general path must decide (an input it cannot take, a solver failure).
+``max(strict_regularization, 1e-7)``) sets ``s ∈ [0, 1]``. With ``priority="strict"`` the step
+is :meth:`qpik.hierarchy.Cascade.strict` of the ``u`` form: the task (``J``, ``u``, ``W``,
+``u_s``) as stage 1, then ``min ½‖v − z‖²`` keeping it. The step returns ``None`` whenever
+the general path must decide (an input it cannot take, a solver failure in any stage: the
+general path then runs the whole step and reports its fallback).
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import numpy as np
 
 from ..solvers import QP, make_solver
 from ..step import StepStatus
+from ..tasks.base import weight_sqrt
 from .daqp_direct import DaqpDirect
 from .general_kernels import general_size, general_step_kernel, general_views
 from .qp_kernels import (
@@ -92,6 +97,7 @@ class GeneralStep:
         self._P, self._c = np.empty((n, n)), np.empty(n)
         self._Ps, self._cs = np.empty((n + 1, n + 1)), np.empty(n + 1)
         self._W_ok: tuple[int, np.ndarray] | None = None
+        self._W_half = _NO_W
         self._settings = getattr(hot.general_solver, "settings", {})
         self._fused = general_step_kernel() if hot.backend == "daqp-direct" else None
         self._spaces: dict[tuple[int, int], tuple[Any, ...]] = {}
@@ -116,8 +122,11 @@ class GeneralStep:
             solvers = []
             for P, c, A, lo, hi, x, lam in (qp1, qp2):
                 solvers.append(DaqpDirect(self._settings, P, c, lo, hi, x, lam, A if p else None))
-            P, c, A, lo, hi, x, lam = qp3
-            solvers.append(DaqpDirect(self._settings, P, c, lo, hi, x, lam, A))
+            if self.strict:
+                P, c, A, lo, hi, x, lam = qp3
+                solvers.append(DaqpDirect(self._settings, P, c, lo, hi, x, lam, A))
+            else:  # the z stage's workspace is never solved: stand-in handles
+                solvers.append(solvers[0])
             space = self._spaces[(m, p)] = (gws, *solvers, views)
         return space
 
@@ -131,6 +140,8 @@ class GeneralStep:
         gws[3] = 0.0 if Wm is _NO_W else 1.0
         if Wm is not _NO_W:
             W[...] = Wm
+            if self.strict:
+                views[9][3][...] = self._W_half
         gws[4] = 0.0 if u_s is None else 1.0
         if u_s is not None:
             u_sv[...] = u_s
@@ -155,6 +166,8 @@ class GeneralStep:
         d["v"] = out[: self.n]
         d["status"] = status = _STATUSES[code]
         d["scale"] = float(gws[7])
+        if self.strict:
+            d["levels_solved"] = 1
         if status is StepStatus.UNREACHABLE:
             d["unreachable"] = True
         d["solve_time"] = time.perf_counter() - t0
@@ -178,6 +191,7 @@ class GeneralStep:
         if not np.allclose(Wm, Wm.T) or np.min(np.linalg.eigvalsh(Wm)) < -1e-12:
             return None  # the general path raises the error
         self._W_ok = (id(W), Wm.copy())
+        self._W_half = weight_sqrt(Wm)  # the rows the strict z stage keeps: W^{1/2} J
         return Wm
 
     def _solve(self, key: str, qp: QP) -> np.ndarray | None:
@@ -240,14 +254,10 @@ class GeneralStep:
             hm = None if Gm is None else _vector(h, Gm.shape[0])
             if hm is None:
                 return None
-        if self.strict:
-            # qpik.hierarchy's cascade (upper levels kept in their null space) is not compiled:
-            # strict steps take the general path
-            return None
         if self._fused is not None:
             return self._fused_step(q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m)
-        if not _finite(u, u_s, Gm, hm):
-            return None
+        if self.strict or not _finite(u, u_s, Gm, hm):
+            return None  # the strict cascade is compiled with daqp's C routines only
         out = np.empty(hot.out_size)
         try:
             code = state_kernel(

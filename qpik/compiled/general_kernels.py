@@ -1,4 +1,5 @@
-r"""The general QP forms in one kernel with daqp: task rows, weight, user rows, task scaling.
+r"""The general QP forms in one kernel with daqp: task rows, weight, user rows, task scaling,
+strict priority.
 
 :func:`general_step_kernel` is the whole step of :mod:`qpik.compiled.general` when daqp's C
 routines are bound (:mod:`qpik.compiled.daqp_direct`): the state
@@ -6,8 +7,12 @@ routines are bound (:mod:`qpik.compiled.daqp_direct`): the state
 6-row task the joint axes as the angular rows), the QP of :func:`~qpik.compiled.qp_kernels.
 weighted_qp_kernel` with the user rows ``G v ≤ h`` as daqp's general constraints, daqp, and with
 task scaling the second, scaled QP on its own daqp workspace, then
-:func:`~qpik.compiled.qp_kernels.finish_kernel`. Its buffer ``gws`` is laid out by
-:func:`general_views` for one ``(n, m, p)``.
+:func:`~qpik.compiled.qp_kernels.finish_kernel`. With the strict priority the task is stage 1
+(regularised by ``strict_regularization``, ``z = 0``) and the ``z`` stage of
+:meth:`qpik.hierarchy.Cascade.strict` follows on a third daqp workspace, from the kernels of
+:mod:`qpik.compiled.strict_kernels` (the ones the general cascade calls); the stage's ``d ≤ n``
+variables and live rows are padded to ``n`` variables and ``n + p`` rows that cannot bind.
+Its buffer ``gws`` is laid out by :func:`general_views` for one ``(n, m, p)``.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from . import daqp_direct
 from .jit import COMPILE_ERRORS, entry, jit
 from .qp_kernels import (
     ACTIVE_TOL,
+    BOX_VIOLATION_TOL,
     SOLVER_FAILED,
     STATUS_BOUND_LIMITED,
     STATUS_OPTIMAL,
@@ -29,10 +35,24 @@ from .qp_kernels import (
     weighted_qp_kernel,
 )
 from .step_kernels import BAD_INPUT, OK, state, workspace_views
+from .strict_kernels import (
+    SLAB_WIDTH,
+    TASK_TOL,
+    center_is_optimal_kernel,
+    in_box_kernel,
+    keep_kernel,
+    lift_kernel,
+    project_kernel,
+    snap_kernel,
+    stage_rows_kernel,
+)
 
 #: daqp's "no bound" [same unit as the row]
 DAQP_INF = 1e30
-HEADER = 10  # [n, m, p, has_W, has_u_s, ε, scale_weight, s, strict, strict regularisation]
+#: [n, m, p, has_W, has_u_s, ε, scale_weight, s, strict, strict regularisation, stage-2 outcome]
+HEADER = 11
+#: how the strict step's ``z`` stage ended (``gws[10]``): solved, centre optimal, no freedom
+STAGE_SOLVED, STAGE_CENTER, STAGE_PINNED = 0.0, 1.0, 2.0
 
 
 @jit()
@@ -42,15 +62,18 @@ def general_size(n, m, p):
     task = m + m * m + p * n + p + m * n + m
     qp1 = n * n + n + p * n + 2 * (n + p) + n + (n + p)
     qp2 = n1 * n1 + n1 + p * n1 + 2 * (n1 + p) + n1 + (n1 + p)
-    r = m + p  # the strict form's stage 2: rows J (two-sided), then G
+    r = n + p  # the strict form's z stage: the rows N y (box), then G N y
     qp3 = n * n + n + r * n + 2 * (n + r) + n + (n + r)
-    return HEADER + task + qp1 + qp2 + qp3 + n
+    cascade = n * n + n + m * n + m * m + 3 * n
+    return HEADER + task + qp1 + qp2 + qp3 + cascade + n
 
 
 @jit()
 def general_views(gws):
-    """Views of ``gws``: ``(u_s, W, G, h, J, u_all)`` of the task, then the two QPs
-    ``(P, c, A, lo, hi, x, lam)`` (``n`` variables, and ``n + 1`` with the scale ``s``)."""
+    """Views of ``gws``: ``(u_s, W, G, h, J, u_all)`` of the task; the QPs
+    ``(P, c, A, lo, hi, x, lam)`` with ``n`` variables, with ``n + 1`` (the scale ``s``) and the
+    strict form's ``z`` stage (``n`` variables ``y``, ``n + p`` rows); the cascade's
+    ``(N, width, kept, W_half, v_bar, v_k, z_y)``; ``n`` zeros."""
     n, m, p = int(gws[0]), int(gws[1]), int(gws[2])
     o = HEADER
     u_s = gws[o : o + m]
@@ -66,39 +89,39 @@ def general_views(gws):
     u_all = gws[o : o + m]
     o += m
     qps = []
-    for nv in (n, n + 1):
+    for nv, rows in ((n, p), (n + 1, p), (n, n + p)):
         P = gws[o : o + nv * nv].reshape((nv, nv))
         o += nv * nv
         c = gws[o : o + nv]
         o += nv
-        A = gws[o : o + p * nv].reshape((p, nv))
-        o += p * nv
-        lo = gws[o : o + nv + p]
-        o += nv + p
-        hi = gws[o : o + nv + p]
-        o += nv + p
+        A = gws[o : o + rows * nv].reshape((rows, nv))
+        o += rows * nv
+        lo = gws[o : o + nv + rows]
+        o += nv + rows
+        hi = gws[o : o + nv + rows]
+        o += nv + rows
         x = gws[o : o + nv]
         o += nv
-        lam = gws[o : o + nv + p]
-        o += nv + p
+        lam = gws[o : o + nv + rows]
+        o += nv + rows
         qps.append((P, c, A, lo, hi, x, lam))
-    r = m + p
-    P3 = gws[o : o + n * n].reshape((n, n))
+    N = gws[o : o + n * n].reshape((n, n))
     o += n * n
-    c3 = gws[o : o + n]
+    width = gws[o : o + n]
     o += n
-    A3 = gws[o : o + r * n].reshape((r, n))
-    o += r * n
-    lo3 = gws[o : o + n + r]
-    o += n + r
-    hi3 = gws[o : o + n + r]
-    o += n + r
-    x3 = gws[o : o + n]
+    kept = gws[o : o + m * n].reshape((m, n))
+    o += m * n
+    W_half = gws[o : o + m * m].reshape((m, m))
+    o += m * m
+    v_bar = gws[o : o + n]
     o += n
-    lam3 = gws[o : o + n + r]
-    o += n + r
+    v_k = gws[o : o + n]
+    o += n
+    z_y = gws[o : o + n]
+    o += n
     zeros = gws[o : o + n]
-    return u_s, W, G, h, J, u_all, qps[0], qps[1], (P3, c3, A3, lo3, hi3, x3, lam3), zeros
+    cascade = (N, width, kept, W_half, v_bar, v_k, z_y)
+    return u_s, W, G, h, J, u_all, qps[0], qps[1], qps[2], cascade, zeros
 
 
 @jit()
@@ -118,15 +141,73 @@ def _daqp_solve(handles):  # type: ignore[no-untyped-def]
     return handles.view(np.int32)[2 * 8 + 8] >= 1
 
 
+@jit()
+def _bounded(x, lo, hi):
+    """Whether a joint of ``x`` is within ``ACTIVE_TOL`` of a box edge."""
+    for i in range(lo.shape[0]):
+        if x[i] <= lo[i] + ACTIVE_TOL or x[i] >= hi[i] - ACTIVE_TOL:
+            return True
+    return False
+
+
+@jit()
+def _z_stage(gws, lo, hi, G, h, zz, h3):  # type: ignore[no-untyped-def]
+    r"""The strict form's ``z`` stage (:meth:`qpik.hierarchy.Cascade.strict`): keep the task's
+    rows (``W^{1/2} J``) at the snapped stage-1 solution ``v̄`` and solve
+    :math:`\min \tfrac12\|v - z\|^2` over :math:`v = \bar v + N y` (:mod:`.strict_kernels`),
+    unless no direction is free or ``y = 0`` is optimal. Leaves the step's velocity in
+    ``v_bar`` (True) or returns False if daqp fails or its point leaves the box."""
+    n, m = int(gws[0]), int(gws[1])
+    _u_s, _W, _G, _h, J, _u_all, _qp1, _qp2, qp3, cascade, _zeros = general_views(gws)
+    N, width, kept, W_half, v_bar, v_k, z_y = cascade
+    P3, c3, A3, lo3, hi3, x3, _l3 = qp3
+    if gws[3] != 0.0:
+        for a in range(m):
+            for j in range(n):
+                t = 0.0
+                for b in range(m):
+                    t += W_half[a, b] * J[b, j]
+                kept[a, j] = t
+    else:
+        for a in range(m):
+            for j in range(n):
+                kept[a, j] = J[a, j]
+    d = keep_kernel(kept, lo, hi, TASK_TOL, SLAB_WIDTH, N, width)
+    if d == 0:
+        gws[10] = STAGE_PINNED
+        return True
+    none = kept[:0]
+    project_kernel(none, zz[:0], N, v_bar, zz, none, zz[:0], z_y)
+    weighted_qp_kernel(none, zz[:0], z_y, 1.0, W_half[:0, :0], zz[:0], 0.0, P3, c3)
+    rows_hi, rows_lo = hi3[n:], lo3[n:]
+    live = stage_rows_kernel(
+        N, d, width, v_bar, lo, hi, G, h, zz[:0], A3, rows_hi, rows_lo, lo3[:n], hi3[:n]
+    )
+    if center_is_optimal_kernel(A3[:live, :d], rows_hi[:live], rows_lo[:live], c3[:d]):
+        gws[10] = STAGE_CENTER
+        return True
+    for i in range(rows_hi.shape[0]):
+        rows_hi[i] = min(rows_hi[i], DAQP_INF)
+        rows_lo[i] = max(rows_lo[i], -DAQP_INF)
+    if not _daqp_solve(h3):
+        return False
+    lift_kernel(v_bar, N, x3, v_k)
+    if not in_box_kernel(v_k, lo, hi, BOX_VIOLATION_TOL):
+        return False
+    snap_kernel(v_k, lo, hi, v_bar)
+    gws[10] = STAGE_SOLVED
+    return True
+
+
 def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2, h3):  # type: ignore[no-untyped-def]
     """The module doc's step; a status index, :data:`BAD_INPUT` or :data:`SOLVER_FAILED`
-    (``1`` or ``2`` subtracted further: ``-2`` the first QP, ``-3`` the scaled one). The scale
-    ``s`` is written to ``gws[7]``."""
+    (``1`` or ``2`` subtracted further: ``-3`` the scaled QP, ``-4`` the strict ``z`` stage).
+    The scale ``s`` is written to ``gws[7]``."""
     n, m, p = int(gws[0]), int(gws[1]), int(gws[2])
     use_w, use_s, eps, weight = gws[3] != 0.0, gws[4] != 0.0, gws[5], gws[6]
     if not 0.0 <= damping < np.inf or u.shape[0] != m:
         return BAD_INPUT
-    u_s, W, G, h, J, u_all, qp1, qp2, qp3, zeros = general_views(gws)
+    u_s, W, G, h, J, u_all, qp1, qp2, _qp3, cascade, zeros = general_views(gws)
     strict = gws[8] != 0.0
     if not (_finite(u) and _finite(u_s) and _finite(h)):
         return BAD_INPUT
@@ -152,11 +233,12 @@ def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2, 
     v, lo, hi = out[0:n], out[n + 3 : 2 * n + 3], out[2 * n + 3 : 3 * n + 3]
     active, scal = out[6 * n + 3 : 7 * n + 3], out[7 * n + 3 : 7 * n + 6]
     scal[1] = progress_ratio_kernel(J, u_all, q, lim[0], lim[1], lim[5])
+    # the weighted level, or the strict form's stage 1 (the task alone, regularised by ε and
+    # z = 0: qpik.hierarchy.Cascade.first)
+    z1 = zeros if strict else zz
+    lam1 = gws[9] if strict else damping
     P1, c1, A1, lo1, hi1, x1, _l1 = qp1
-    if strict:  # stage 1: the task alone, ½‖Jv − u‖²_W + ½ε²‖v‖² (qpik.qp.strict_stage1_qp)
-        scal[2] = weighted_qp_kernel(J, u_all, zeros, gws[9], Wk, u_s[:0], 0.0, P1, c1)
-    else:
-        scal[2] = weighted_qp_kernel(J, u_all, zz, damping, Wk, u_s[:0], 0.0, P1, c1)
+    scal[2] = weighted_qp_kernel(J, u_all, z1, lam1, Wk, u_s[:0], 0.0, P1, c1)
     for i in range(n):
         lo1[i], hi1[i] = lo[i], hi[i]
     for r in range(p):
@@ -167,36 +249,9 @@ def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2, 
         return SOLVER_FAILED
     x = x1
     s = 1.0
-    if strict:  # stage 2: min ½‖v − z‖² keeping |J v − J v1| ≤ δ (qpik.qp.strict_stage2_qp)
-        P3, c3, A3, lo3, hi3, x3, _l3 = qp3
-        nu = 0.0
-        for a in range(m):
-            nu += u_all[a] * u_all[a]
-        tol = 1e-9 + 1e-9 * np.sqrt(nu)
-        for i in range(n):
-            for j in range(n):
-                P3[i, j] = 1.0 if i == j else 0.0
-            c3[i] = -zz[i]
-            lo3[i], hi3[i] = lo[i], hi[i]
-        for a in range(m):
-            jv = 0.0
-            for j in range(n):
-                A3[a, j] = J[a, j]
-                jv += J[a, j] * x1[j]
-            lo3[n + a], hi3[n + a] = jv - tol, jv + tol
-        for r in range(p):
-            for j in range(n):
-                A3[m + r, j] = G[r, j]
-            lo3[n + m + r], hi3[n + m + r] = -DAQP_INF, h[r]
-        if not _daqp_solve(h3):
-            return SOLVER_FAILED - 2
-        x = x3
-    bound = False
-    for i in range(n):
-        bound = bound or x1[i] <= lo[i] + ACTIVE_TOL or x1[i] >= hi[i] - ACTIVE_TOL
-    if use_s and bound and not strict:
+    if use_s and _bounded(x1, lo, hi):
         P2, c2, A2, lo2, hi2, x2, _l2 = qp2
-        weighted_qp_kernel(J, u, zz, eps, Wk, u_s, weight, P2, c2)
+        weighted_qp_kernel(J, u, z1, eps, Wk, u_s, weight, P2, c2)
         for i in range(n):
             lo2[i], hi2[i] = lo[i], hi[i]
         lo2[n], hi2[n] = 0.0, 1.0
@@ -210,6 +265,12 @@ def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2, 
         x = x2[:n]
         s = min(max(x2[n], 0.0), 1.0)
     gws[7] = s
+    if strict:
+        v_bar = cascade[4]
+        snap_kernel(x, lo, hi, v_bar)
+        if not _z_stage(gws, lo, hi, G, h, zz, h3):
+            return SOLVER_FAILED - 2
+        x = v_bar
     code = finish_kernel(x, lo, hi, v, active, scal[1])
     if code == STATUS_OPTIMAL and s < 1.0 - 1e-9:
         return STATUS_BOUND_LIMITED

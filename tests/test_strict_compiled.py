@@ -1,0 +1,194 @@
+"""The compiled strict cascade (qpik.compiled.general_kernels) against the general one
+(qpik.hierarchy), and the Lawson–Hanson kernel against scipy.
+
+Tolerances. Both paths build every stage with the same kernels (qpik.compiled.strict_kernels,
+qpik.compiled.qp_kernels); they differ by the kinematics' rounding (compiled against numpy,
+~1e-16 relative), by the padding of the compiled ``z`` stage to fixed sizes, and by the
+general path's polish of daqp's point. daqp is a direct active-set method: on the same active
+set both solve the same linear systems, so with the stages' conditioning (cond(P) ≤ 1e6 in
+stage 1, ``P = I`` in the ``z`` stage) the commands agree to 1e6 · 1e-16 · 10 rad/s = 1e-9
+rad/s. The level above moves by at most ``√d · TASK_TOL`` (``qpik.qp.keep_levels``: ≤ 3e-8
+m/s here) plus the snap to the box edges (``ACTIVE_TOL`` = 1e-9 rad/s per joint), far inside
+1e-6.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from scipy.optimize import nnls
+
+import qpik
+from qpik import ControllerConfig, QPController, hotpath
+from qpik.compiled import strict_kernels
+from qpik.step import StepStatus
+from qpik.tasks.base import TaskRows
+
+pytestmark = pytest.mark.skipif(
+    not hotpath.HAVE_NUMBA, reason="the compiled strict step needs numba (qpik[fast])"
+)
+
+DIRECT_TOL = 1e-9  # [rad/s] daqp on both paths (module doc)
+UPPER_TOL = 1e-6  # [task units] the level above, moved by the z stage (module doc)
+HOLD = 100  # steps a target is held
+STEPS = 300
+DT = 1e-2  # [s] (at 1 ms the acceleration box is so narrow that stage 1 nearly always
+# presses v̄ into a vertex: the z stage would only ever take its centre check)
+
+
+def _pair(robot, cfg, monkeypatch):  # type: ignore[no-untyped-def]
+    """The same controller with the compiled path, and forced onto the general path."""
+    hot = QPController(robot, cfg)
+    with monkeypatch.context() as m:
+        m.setattr(hotpath, "ENABLED", False)
+        general = QPController(robot, cfg)
+    assert hot._hot is not None and general._hot is None
+    return hot, general
+
+
+@pytest.mark.parametrize("run", ["compiled", "plain"])
+def test_nnls_kernel_matches_scipy(run: str) -> None:
+    """Random problems, over- and under-determined: the same residual as scipy's NNLS (to
+    1e-10 relative: both are exact active-set methods), ``x ≥ 0``, and the same ``x`` where
+    the solution is unique (full column rank)."""
+    kernels = strict_kernels if run == "compiled" else strict_kernels.plain_run()
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        m, k = int(rng.integers(1, 9)), int(rng.integers(1, 9))
+        A = rng.normal(size=(m, k))
+        b = rng.normal(size=m)
+        if rng.random() < 0.3:  # a consistent one, some entries at the bound
+            b = A @ np.where(rng.random(k) < 0.5, 0.0, rng.uniform(0.1, 1.0, k))
+        x = np.empty(k)
+        res = kernels.nnls_kernel(A, b, x)
+        x_ref, res_ref = nnls(A, b)
+        assert np.all(x >= 0.0)
+        assert res == pytest.approx(np.linalg.norm(A @ x - b), abs=1e-12)
+        assert res == pytest.approx(res_ref, rel=1e-10, abs=1e-12)
+        if m >= k and np.linalg.matrix_rank(A) == k:
+            np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-9)
+
+
+def _targets(x0: np.ndarray, count: int, rng: np.random.Generator, jump: float):  # type: ignore[no-untyped-def]
+    """Position targets, each held for ``HOLD`` steps, ``jump`` [m] around ``x0``."""
+    target = x0
+    for k in range(count):
+        if k % HOLD == 0:
+            target = x0 + rng.normal(size=3) * jump
+        yield target
+
+
+def test_strict_position_compiled_equals_general(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The paper arm's strict ``u`` form along a closed loop (gain 5 /s toward jumping
+    targets, bounds active on most steps), with the gradient ``z`` and, with ``z`` a posture
+    term, a weight, user rows and task scaling in turn: the command, status and scale of the
+    general cascade, to 1e-9 (and the general path's own answer where its stage 1 fails:
+    infeasible user rows); the task rows are the same whatever ``z`` the lower stage follows
+    (to 1e-6), while the command does change with it."""
+    robot = qpik.robots.paper_arm()
+    cfg = ControllerConfig(priority="strict", nullspace_gain=1.0, dt=DT)
+    hot, general = _pair(robot, cfg, monkeypatch)
+    n = robot.n
+    rng = np.random.default_rng(11)
+    q_ref = np.full(n, 0.4)
+    q, v = q_ref.copy(), np.zeros(n)
+    G = rng.normal(size=(2, n))
+    forms = [
+        {},  # z = k ∇w (k = 1)
+        {"W": np.diag([2.0, 1.0, 0.5])},
+        {"G": G, "h": np.abs(G) @ (0.5 * robot.limits.v_max)},
+        {"u_scalable": np.array([0.05, 0.0, 0.02])},
+    ]
+    active, scaled, moved, fallbacks = 0, 0, 0, 0
+    for k, target in enumerate(_targets(robot.position(q), STEPS, rng, 0.01)):
+        u = 5.0 * (target - robot.position(q))
+        kw = forms[k % len(forms)]
+        z = None if not kw else 1.0 * (q_ref - q)  # K_p = 1 /s
+        r_gen = general.step(q, v, u, z, **kw)
+        r_hot = hot.step(q, v, u, z, **kw)
+        if r_gen.status is StepStatus.FALLBACK:  # the general path decided, the same way
+            assert not isinstance(r_hot, hotpath.HotStepResult)
+            assert r_hot.status is StepStatus.FALLBACK and r_hot.message == r_gen.message
+            np.testing.assert_array_equal(r_hot.v, r_gen.v)
+            fallbacks += 1
+            v = r_gen.v
+            q = q + v * DT
+            continue
+        assert isinstance(r_hot, hotpath.HotStepResult)
+        np.testing.assert_allclose(r_hot.v, r_gen.v, rtol=0, atol=DIRECT_TOL)
+        assert r_hot.status is r_gen.status
+        assert r_hot.scale == pytest.approx(r_gen.scale, abs=1e-7)
+        assert r_hot.levels_solved == r_gen.levels_solved
+        assert r_hot.box.contains(r_hot.v)
+        J = robot.jacobian(q)
+        other = hot.step(q, v, u, rng.normal(size=n), **kw)  # another lower stage
+        np.testing.assert_allclose(J @ other.v, J @ r_hot.v, rtol=0, atol=UPPER_TOL)
+        moved += float(np.max(np.abs(other.v - r_hot.v))) > 1e-3
+        active += bool(r_gen.active.any())
+        scaled += r_gen.scale < 1.0
+        v = r_gen.v
+        q = q + v * DT
+    assert fallbacks <= STEPS // 20  # infeasible user rows: stage 1 fails on both paths
+    assert active >= STEPS // 3 and scaled >= 3 and moved >= 30
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """A task with given rows ``J``, ``u`` (the ``u`` form's task as a tasks-form level)."""
+
+    J: np.ndarray
+    u: np.ndarray
+
+    def compute(self, robot: object, q: np.ndarray) -> TaskRows:
+        return TaskRows(self.J, self.u, np.ones(self.u.shape[0]))
+
+
+@dataclass(frozen=True)
+class _Z:
+    """A null-space term with the given ``z`` [rad/s]."""
+
+    z: np.ndarray
+    nullspace = True
+
+    def compute(self, robot: object, q: np.ndarray) -> TaskRows:
+        n = self.z.shape[0]
+        return TaskRows(np.eye(n), self.z, np.ones(n))
+
+
+def test_strict_pose_compiled_equals_general(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The Panda's 6-row pose task (``J = [J_v; J_ω]``) > posture ``z = K_p (q_ref − q)``:
+    ``step_general`` against the general cascade of the same rows (tasks form), to 1e-9, on a
+    closed loop with bounds active; and the pose rows are the same whatever ``z`` the lower
+    stage follows (to 1e-6), while the command does change with it."""
+    robot = qpik.robots.panda()
+    cfg = ControllerConfig(priority="strict", dt=DT)
+    hot, general = _pair(robot, cfg, monkeypatch)
+    n = robot.n
+    rng = np.random.default_rng(12)
+    lim = robot.limits
+    q_ref = np.clip(np.full(n, 0.4), lim.q_min + 0.1, lim.q_max - 0.1)
+    q, v = q_ref.copy(), np.zeros(n)
+    omega = np.zeros(3)
+    active, moved = 0, 0
+    for k, target in enumerate(_targets(robot.position(q), STEPS, rng, 0.1)):
+        if k % HOLD == 0:
+            omega = rng.normal(size=3) * 0.1  # [rad/s]
+        u6 = np.concatenate([5.0 * (target - robot.position(q)), omega])
+        z = 1.0 * (q_ref - q)  # K_p = 1 /s
+        r_hot = hot._hot.step_general(q, v, u6, z)
+        J6 = robot.pose_jacobian(q)
+        r_gen = general.step(q, v, tasks=[[_Rows(J6, u6), _Z(z)]])
+        assert r_gen.status is not StepStatus.FALLBACK
+        assert isinstance(r_hot, hotpath.HotStepResult)
+        np.testing.assert_allclose(r_hot.v, r_gen.v, rtol=0, atol=DIRECT_TOL)
+        assert r_hot.status is r_gen.status
+        assert r_hot.box.contains(r_hot.v)
+        other = hot._hot.step_general(q, v, u6, rng.normal(size=n))  # another lower stage
+        np.testing.assert_allclose(J6 @ other.v, J6 @ r_hot.v, rtol=0, atol=UPPER_TOL)
+        moved += float(np.max(np.abs(other.v - r_hot.v))) > 1e-3
+        active += bool(r_gen.active.any())
+        v = r_gen.v
+        q = q + v * DT
+    assert active >= STEPS // 2 and moved >= 15
