@@ -224,8 +224,8 @@ def general_block(step: Callable[..., Any], states: States, kwargs: dict[str, An
 def general_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -> list[Case]:
     """Task scaling (the cold start's step) and 4 user rows, each on the general path
     (``QPController.step``) and compiled (``step_general`` of the hot path); on the Panda the
-    6-row pose task (compiled, :func:`pose_targets`) and mink's ``FrameTask`` on the same targets.
-    Strict levels run the general cascade of :mod:`qpik.hierarchy`, which is not compiled."""
+    6-row pose task (compiled, :func:`pose_targets`), the strict pose > posture step
+    (:func:`strict_pose_cases`) and mink's ``FrameTask`` on the same targets."""
     ctrl = QPController(robot, _config("daqp"))
     hot = ctrl._hot
     if hot is None:
@@ -247,6 +247,7 @@ def general_form_cases(robot: DHChain, states: States, rng: np.random.Generator)
         pose = States(states.Q, states.V, U6, states.X, 0.0)
         block = general_block(hot.step_general, pose, {})
         cases.append(Case("qp daqp pose task (6 rows), compiled", arm, block))
+        cases += strict_pose_cases(robot, pose)
         try:
             info: dict[str, Any] = {}
             peer = mink_pose_block(robot, states, rotations, info)
@@ -254,6 +255,67 @@ def general_form_cases(robot: DHChain, states: States, rng: np.random.Generator)
         except MissingDependencyError:
             pass
     return cases
+
+
+def strict_pose_cases(robot: DHChain, pose: States) -> list[Case]:
+    """``pose > posture, strict``: the pose task of :func:`pose_targets` (``pose.U`` (S, 6)) as
+    stage 1 and the posture velocity ``z = K_p (q_ref − q)`` (``K_p = 1 /s``, ``q_ref`` =
+    :func:`home`, the start configuration) as the ``z`` stage of a strict controller: compiled
+    (``step_general``, ``z`` computed outside the timed step like ``u``), and on the general path
+    (hot path off; the same rows as a tasks-form level, ``J = [J_v; J_ω]`` evaluated in the
+    step, and a null-space term)."""
+    from qpik.tasks import TaskRows
+
+    k_p = 1.0  # [1/s]
+    q_ref = home(robot)
+    cfg = ControllerConfig(
+        solver="daqp", damping=DAMPING, nullspace_gain=NULLSPACE_GAIN, dt=DT, priority="strict"
+    )
+    hot = QPController(robot, cfg)._hot
+    if hot is None:
+        return []
+    general = with_hot_path(False, lambda: QPController(robot, cfg))
+    Q, V, U = pose.rows()
+    Z = [k_p * (q_ref - q) for q in Q]
+    pc = time.perf_counter
+
+    class PoseRows:  # the pose task's rows at q, with the command of the state
+        def __init__(self, u: np.ndarray) -> None:
+            self.u = u
+
+        def compute(self, robot: DHChain, q: np.ndarray) -> TaskRows:
+            return TaskRows(robot.pose_jacobian(q), self.u, np.ones(6))
+
+    class Posture:  # z = K_p (q_ref − q), a null-space term
+        nullspace = True
+
+        def compute(self, robot: DHChain, q: np.ndarray) -> TaskRows:
+            return TaskRows(np.eye(robot.n), k_p * (q_ref - q), np.ones(robot.n))
+
+    posture = Posture()
+    step, slow = hot.step_general, general.step
+
+    def compiled(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            q, v, u, z = Q[i], V[i], U[i], Z[i]
+            t0 = pc()
+            step(q, v, u, z)
+            out[pos] = pc() - t0
+            pos += 1
+
+    def general_path(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            q, v, tasks = Q[i], V[i], [[PoseRows(U[i]), posture]]
+            t0 = pc()
+            slow(q, v, tasks=tasks)
+            out[pos] = pc() - t0
+            pos += 1
+
+    name = "qp daqp pose > posture, strict"
+    return [
+        Case(f"{name}, compiled", robot.name, compiled, {"path": hot.backend}),
+        Case(f"{name}, general path", robot.name, general_path, {"path": "numpy"}),
+    ]
 
 
 def pose_targets(

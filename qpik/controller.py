@@ -94,6 +94,7 @@ class QPController(ControllerBase):
         self.solver: QPSolver = self._make_solver()
         self._stage2: QPSolver | None = self._make_solver() if cfg.priority == "strict" else None
         self._lower: list[QPSolver] = []  # stages 3, 4, ...
+        self._hot_stage2 = self._stage2  # the stage-2 solver the compiled strict step stands in for
         from .hotpath import qp_hot_path  # the fused step, when it applies (qpik.hotpath)
 
         self._hot = qp_hot_path(self)
@@ -171,6 +172,7 @@ class QPController(ControllerBase):
             and (self.config.damping if damping is None else damping) > 0.0
             and tasks is None
             and not limits
+            and self._stage2 is self._hot_stage2
         ):
             # the compiled step (qpik.compiled); None where the general path must decide. The
             # strict cascade is in step_general only.

@@ -51,39 +51,91 @@ _EPS = float(np.finfo(float).eps)
 
 
 @jit()
+def right_singular_kernel(a, V, sig):
+    r"""The right singular vectors and values of ``a`` (k, n), by one-sided Jacobi (Hestenes).
+
+    Plane rotations of the columns of :math:`B = a V` (``V`` (n, n) starting at ``I``) make
+    every pair orthogonal, :math:`|b_p^T b_q| \le 10^{-15}\|b_p\|\|b_q\|` (a column below
+    :math:`10^{-15}\|a\|_F`, rounding, is left as it is); then
+    :math:`a = U \Sigma V^T` with :math:`\sigma_j = \|b_j\|` (unsorted, ``sig`` (n,)) and
+    ``V`` orthogonal, its columns past the rank spanning the null space. For the rotation of
+    ``(p, q)``: :math:`\zeta = (\|b_q\|^2 - \|b_p\|^2)/(2 b_p^T b_q)`,
+    :math:`t = \operatorname{sign}\zeta/(|\zeta| + \sqrt{1 + \zeta^2})`,
+    :math:`c = 1/\sqrt{1 + t^2}`, :math:`s = c t`. At most 60 sweeps (a few suffice).
+    """
+    k, n = a.shape
+    b = np.empty((k, n))
+    fro2 = 0.0
+    for i in range(k):
+        for j in range(n):
+            b[i, j] = a[i, j]
+            fro2 += a[i, j] * a[i, j]
+    tiny = 1e-30 * fro2  # a column below 1e-15 ‖a‖_F is rounding: left unrotated
+    for i in range(n):
+        for j in range(n):
+            V[i, j] = 1.0 if i == j else 0.0
+    for _sweep in range(60):
+        rotated = False
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                alpha, beta, gamma = 0.0, 0.0, 0.0
+                for i in range(k):
+                    alpha += b[i, p] * b[i, p]
+                    beta += b[i, q] * b[i, q]
+                    gamma += b[i, p] * b[i, q]
+                if alpha <= tiny or beta <= tiny or not abs(gamma) > 1e-15 * np.sqrt(alpha * beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = 1.0 / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+                if zeta < 0.0:
+                    t = -t
+                c = 1.0 / np.sqrt(1.0 + t * t)
+                s = c * t
+                for i in range(k):
+                    bp, bq = b[i, p], b[i, q]
+                    b[i, p], b[i, q] = c * bp - s * bq, s * bp + c * bq
+                for i in range(n):
+                    vp, vq = V[i, p], V[i, q]
+                    V[i, p], V[i, q] = c * vp - s * vq, s * vp + c * vq
+        if not rotated:
+            break
+    for j in range(n):
+        s2 = 0.0
+        for i in range(k):
+            s2 += b[i, j] * b[i, j]
+        sig[j] = np.sqrt(s2)
+
+
+@jit()
 def keep_kernel(a, lo, hi, task_tol, min_width, N, width):
     r"""The directions the stacked upper rows ``a`` (k, n) leave through the box ``[lo, hi]``.
 
-    With :math:`a = U \Sigma V^T` (full ``V``, :math:`\sigma_j = 0` beyond the rank) and
+    With :math:`a = U \Sigma V^T` (:func:`right_singular_kernel`: full ``V``,
+    :math:`\sigma_j \approx 0` past the rank) and
     :math:`s_j = |V_j|^T \min(v_{hi} - v_{lo}, 10^{300})`, direction ``j`` has the half-width
     :math:`w_j = \tau/\sigma_j` (``task_tol`` τ), :math:`w_j = \infty` when
     :math:`\tau/\sigma_j \ge s_j` or :math:`\sigma_j = 0`; it is kept when
     :math:`w_j \ge` ``min_width`` [rad/s]. Writes the kept ``V_j`` as the first ``d`` columns
     of ``N`` (n, ≥ d) (zeros after) and their ``w_j`` to ``width[:d]``; returns ``d``.
     """
-    k, n = a.shape
+    n = a.shape[1]
+    V = np.empty((n, n))
+    sig = np.empty(n)
+    right_singular_kernel(a, V, sig)
     d = 0
-    if k == 0:  # no rows above: every direction free
-        for j in range(n):
+    for j in range(n):
+        span = 0.0
+        for i in range(n):
+            span += abs(V[i, j]) * min(hi[i] - lo[i], 1e300)
+        w = task_tol / sig[j] if sig[j] > 0.0 else np.inf
+        if w >= span:
+            w = np.inf
+        if w >= min_width:
             for i in range(n):
-                N[i, j] = 1.0 if i == j else 0.0
-            width[j] = np.inf
-        d = n
-    else:
-        _u, sig, vt = np.linalg.svd(a)
-        for j in range(n):
-            s_j = sig[j] if j < sig.shape[0] else 0.0
-            span = 0.0
-            for i in range(n):
-                span += abs(vt[j, i]) * min(hi[i] - lo[i], 1e300)
-            w = task_tol / s_j if s_j > 0.0 else np.inf
-            if w >= span:
-                w = np.inf
-            if w >= min_width:
-                for i in range(n):
-                    N[i, d] = vt[j, i]
-                width[d] = w
-                d += 1
+                N[i, d] = V[i, j]
+            width[d] = w
+            d += 1
     for j in range(d, N.shape[1]):
         for i in range(n):
             N[i, j] = 0.0
