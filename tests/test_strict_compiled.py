@@ -22,7 +22,9 @@ from scipy.optimize import nnls
 
 import qpik
 from qpik import ControllerConfig, QPController, hotpath
+from qpik.bounds import JointBox
 from qpik.compiled import strict_kernels
+from qpik.qp import keep_levels
 from qpik.step import StepStatus
 from qpik.tasks.base import TaskRows
 
@@ -69,6 +71,40 @@ def test_nnls_kernel_matches_scipy(run: str) -> None:
         assert res == pytest.approx(res_ref, rel=1e-10, abs=1e-12)
         if m >= k and np.linalg.matrix_rank(A) == k:
             np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("run", ["compiled", "plain"])
+def test_right_singular_kernel_matches_numpy_svd(run: str) -> None:
+    """One-sided Jacobi against LAPACK's SVD on random matrices, rank-deficient ones (up to a
+    1e-12 perturbation) included: the singular values to 1e-13 relative to ``σ_max``, ``V``
+    orthogonal and ``a V`` of orthogonal columns of norms ``σ`` (both to 1e-13: a few
+    rotations' rounding); and :func:`qpik.qp.keep_levels` keeps exactly the null space of a
+    full-rank task in a wide box (``d = n − k``, ``a N = 0``)."""
+    kernels = strict_kernels if run == "compiled" else strict_kernels.plain_run()
+    rng = np.random.default_rng(4)
+    for _ in range(100):
+        k, n = int(rng.integers(1, 10)), int(rng.integers(2, 8))
+        a = rng.normal(size=(k, n))
+        if rng.random() < 0.5:
+            r = int(rng.integers(1, min(k, n) + 1))
+            a = rng.normal(size=(k, r)) @ rng.normal(size=(r, n))
+            a[0] += rng.normal(size=n) * 10.0 ** rng.uniform(-12, -3)
+        V, sig = np.empty((n, n)), np.empty(n)
+        kernels.right_singular_kernel(a, V, sig)
+        ref = np.zeros(n)
+        s = np.linalg.svd(a, compute_uv=False)[:n]
+        ref[: s.shape[0]] = s
+        np.testing.assert_allclose(np.sort(sig)[::-1], ref, rtol=0, atol=1e-13 * ref[0])
+        np.testing.assert_allclose(V.T @ V, np.eye(n), rtol=0, atol=1e-13)
+        B = a @ V
+        np.testing.assert_allclose(B.T @ B, np.diag(sig**2), rtol=0, atol=1e-13 * ref[0] ** 2)
+    wide = JointBox.unbounded(7)
+    box = JointBox(-np.ones(7), np.ones(7), wide.lo_source, wide.hi_source, wide.jerk_relaxed)
+    a = rng.normal(size=(3, 7))
+    keep = keep_levels([a], np.zeros(7), box, task_tol=1e-8, min_width=1e-6)
+    assert keep.N.shape == (7, 4) and np.all(keep.half_width == np.inf)
+    np.testing.assert_allclose(a @ keep.N, 0.0, atol=1e-13)
+    np.testing.assert_allclose(keep.N.T @ keep.N, np.eye(4), atol=1e-13)
 
 
 def _targets(x0: np.ndarray, count: int, rng: np.random.Generator, jump: float):  # type: ignore[no-untyped-def]
