@@ -51,38 +51,32 @@ _EPS = float(np.finfo(float).eps)
 
 
 @jit()
-def right_singular_kernel(a, V, sig):
-    r"""The right singular vectors and values of ``a`` (k, n), by one-sided Jacobi (Hestenes).
-
-    Plane rotations of the columns of :math:`B = a V` (``V`` (n, n) starting at ``I``) make
-    every pair orthogonal, :math:`|b_p^T b_q| \le 10^{-15}\|b_p\|\|b_q\|` (a column below
-    :math:`10^{-15}\|a\|_F`, rounding, is left as it is); then
-    :math:`a = U \Sigma V^T` with :math:`\sigma_j = \|b_j\|` (unsorted, ``sig`` (n,)) and
-    ``V`` orthogonal, its columns past the rank spanning the null space. For the rotation of
-    ``(p, q)``: :math:`\zeta = (\|b_q\|^2 - \|b_p\|^2)/(2 b_p^T b_q)`,
+def _jacobi_sweeps(b, vecs, along_rows):
+    r"""One-sided Jacobi (Hestenes): plane rotations of the rows (``along_rows``) or columns of
+    ``b`` until every pair is orthogonal, :math:`|b_p^T b_q| \le 10^{-15}\|b_p\|\|b_q\|`,
+    applied to the columns of ``vecs`` too (``vecs`` of 0 columns: none). A vector below
+    :math:`10^{-15}\|b\|_F` (rounding) is left as it is. For the pair ``(p, q)``:
+    :math:`\zeta = (\|b_q\|^2 - \|b_p\|^2)/(2 b_p^T b_q)`,
     :math:`t = \operatorname{sign}\zeta/(|\zeta| + \sqrt{1 + \zeta^2})`,
-    :math:`c = 1/\sqrt{1 + t^2}`, :math:`s = c t`. At most 60 sweeps (a few suffice).
-    """
-    k, n = a.shape
-    b = np.empty((k, n))
+    :math:`c = 1/\sqrt{1 + t^2}`, :math:`s = c t`. At most 60 sweeps (a few suffice)."""
+    rows, cols = b.shape
+    count, length = (rows, cols) if along_rows else (cols, rows)
     fro2 = 0.0
-    for i in range(k):
-        for j in range(n):
-            b[i, j] = a[i, j]
-            fro2 += a[i, j] * a[i, j]
-    tiny = 1e-30 * fro2  # a column below 1e-15 ‖a‖_F is rounding: left unrotated
-    for i in range(n):
-        for j in range(n):
-            V[i, j] = 1.0 if i == j else 0.0
+    for i in range(rows):
+        for j in range(cols):
+            fro2 += b[i, j] * b[i, j]
+    tiny = 1e-30 * fro2
     for _sweep in range(60):
         rotated = False
-        for p in range(n - 1):
-            for q in range(p + 1, n):
+        for p in range(count - 1):
+            for q in range(p + 1, count):
                 alpha, beta, gamma = 0.0, 0.0, 0.0
-                for i in range(k):
-                    alpha += b[i, p] * b[i, p]
-                    beta += b[i, q] * b[i, q]
-                    gamma += b[i, p] * b[i, q]
+                for i in range(length):
+                    bp = b[p, i] if along_rows else b[i, p]
+                    bq = b[q, i] if along_rows else b[i, q]
+                    alpha += bp * bp
+                    beta += bq * bq
+                    gamma += bp * bq
                 if alpha <= tiny or beta <= tiny or not abs(gamma) > 1e-15 * np.sqrt(alpha * beta):
                     continue
                 rotated = True
@@ -92,19 +86,87 @@ def right_singular_kernel(a, V, sig):
                     t = -t
                 c = 1.0 / np.sqrt(1.0 + t * t)
                 s = c * t
-                for i in range(k):
-                    bp, bq = b[i, p], b[i, q]
-                    b[i, p], b[i, q] = c * bp - s * bq, s * bp + c * bq
-                for i in range(n):
-                    vp, vq = V[i, p], V[i, q]
-                    V[i, p], V[i, q] = c * vp - s * vq, s * vp + c * vq
+                for i in range(length):
+                    if along_rows:
+                        bp, bq = b[p, i], b[q, i]
+                        b[p, i], b[q, i] = c * bp - s * bq, s * bp + c * bq
+                    else:
+                        bp, bq = b[i, p], b[i, q]
+                        b[i, p], b[i, q] = c * bp - s * bq, s * bp + c * bq
+                for i in range(vecs.shape[0] if vecs.shape[1] > 0 else 0):
+                    vp, vq = vecs[i, p], vecs[i, q]
+                    vecs[i, p], vecs[i, q] = c * vp - s * vq, s * vp + c * vq
         if not rotated:
             break
-    for j in range(n):
+    return tiny
+
+
+@jit()
+def right_singular_kernel(a, V, sig):
+    r"""The right singular vectors and values of ``a`` (k, n): :math:`a = U \Sigma V^T`, ``V``
+    (n, n) orthogonal, ``sig`` (n,) the :math:`\sigma_j` (unsorted), 0 past the rank.
+
+    :func:`_jacobi_sweeps` on the columns of :math:`B = a V` (``V`` from ``I``) when
+    ``k ≥ n``: :math:`\sigma_j = \|b_j\|`. With fewer rows, on the rows of ``a`` instead
+    (:math:`U^T a = \Sigma V^T`, shorter vectors, no ``V`` to rotate): the rows of norm above
+    :math:`10^{-15}\|a\|_F`, normalised, are the ``V_j`` with :math:`\sigma_j` their norms,
+    and the null space is completed by pivoted Gram–Schmidt (twice) on the unit vectors,
+    :math:`\sigma_j = 0`.
+    """
+    k, n = a.shape
+    b = np.empty((k, n))
+    for i in range(k):
+        for j in range(n):
+            b[i, j] = a[i, j]
+    if k >= n:
+        for i in range(n):
+            for j in range(n):
+                V[i, j] = 1.0 if i == j else 0.0
+        _jacobi_sweeps(b, V, False)
+        for j in range(n):
+            s2 = 0.0
+            for i in range(k):
+                s2 += b[i, j] * b[i, j]
+            sig[j] = np.sqrt(s2)
+        return
+    tiny = _jacobi_sweeps(b, V[:, :0], True)
+    d = 0
+    for p in range(k):
         s2 = 0.0
-        for i in range(k):
-            s2 += b[i, j] * b[i, j]
-        sig[j] = np.sqrt(s2)
+        for i in range(n):
+            s2 += b[p, i] * b[p, i]
+        if s2 > tiny:
+            s = np.sqrt(s2)
+            for i in range(n):
+                V[i, d] = b[p, i] / s
+            sig[d] = s
+            d += 1
+    r = np.empty(n)
+    while d < n:  # the unit vector farthest from the span so far, orthogonalised twice
+        best, pick = -1.0, 0
+        for e in range(n):
+            rest = 1.0
+            for j in range(d):
+                rest -= V[e, j] * V[e, j]
+            if rest > best:
+                best, pick = rest, e
+        for i in range(n):
+            r[i] = 1.0 if i == pick else 0.0
+        for _twice in range(2):
+            for j in range(d):
+                t = 0.0
+                for i in range(n):
+                    t += V[i, j] * r[i]
+                for i in range(n):
+                    r[i] -= t * V[i, j]
+        s2 = 0.0
+        for i in range(n):
+            s2 += r[i] * r[i]
+        s = np.sqrt(s2)
+        for i in range(n):
+            V[i, d] = r[i] / s
+        sig[d] = 0.0
+        d += 1
 
 
 @jit()
