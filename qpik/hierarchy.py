@@ -52,6 +52,11 @@ satisfies its KKT conditions (:func:`center_is_optimal`: the levels above presse
 a vertex of the box, where solvers meet a degenerate active set). If stage 1 fails
 the controller uses its closed-form fallback; if a later stage fails, the last solved stage's
 solution is kept (status FALLBACK, the message names the stage).
+
+The formulas of a lower stage (the keep rule, its rows, the centre check, lift and snap) are the
+kernels of :mod:`qpik.compiled.strict_kernels`; the compiled strict step of the ``u`` form
+(:mod:`qpik.compiled.general_kernels`) runs the same kernels, and this cascade is its reference
+and fallback.
 """
 
 from __future__ import annotations
