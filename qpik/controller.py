@@ -172,7 +172,7 @@ class QPController(ControllerBase):
             and (self.config.damping if damping is None else damping) > 0.0
             and tasks is None
             and not limits
-            and self._stage2 is self._hot_stage2
+            and (not hot.strict or self._stage2 is self._hot_stage2)
         ):
             # the compiled step (qpik.compiled); None where the general path must decide. The
             # strict cascade is in step_general only.
