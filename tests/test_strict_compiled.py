@@ -24,7 +24,8 @@ import qpik
 from qpik import ControllerConfig, QPController, hotpath
 from qpik.bounds import JointBox
 from qpik.compiled import strict_kernels
-from qpik.qp import keep_levels
+from qpik.hierarchy import center_is_optimal
+from qpik.qp import LevelRows, Subspace, keep_levels, level_qp
 from qpik.step import StepStatus
 from qpik.tasks.base import TaskRows
 
@@ -105,6 +106,35 @@ def test_right_singular_kernel_matches_numpy_svd(run: str) -> None:
     assert keep.N.shape == (7, 4) and np.all(keep.half_width == np.inf)
     np.testing.assert_allclose(a @ keep.N, 0.0, atol=1e-13)
     np.testing.assert_allclose(keep.N.T @ keep.N, np.eye(4), atol=1e-13)
+
+
+def test_center_check_agrees_with_solving_the_stage() -> None:
+    """:func:`qpik.hierarchy.center_is_optimal` on ``z`` stages (``P = I``, so ``y* = 0``
+    exactly when the KKT conditions hold at 0) whose centre ``v̄`` sits on box edges: it says
+    "optimal" exactly when daqp's solution of the stage is ``y* = 0`` (to 1e-8 rad/s; the
+    stages drawn here have ``‖y*‖`` either 0 or ≥ 1e-3), both outcomes occurring."""
+    rng = np.random.default_rng(7)
+    solver = qpik.solvers.make_solver("daqp")
+    n, outcomes = 5, {True: 0, False: 0}
+    flags = np.zeros(n, dtype=np.int8)
+    for _ in range(200):
+        lo, hi = -rng.uniform(0.1, 1.0, n), rng.uniform(0.1, 1.0, n)
+        center = rng.uniform(lo, hi)
+        at = rng.random(n) < 0.6
+        center = np.where(at, np.where(rng.random(n) < 0.5, lo, hi), center)
+        box = JointBox(lo, hi, flags, flags, np.zeros(n, dtype=bool))
+        N = np.linalg.qr(rng.normal(size=(n, 2)))[0]
+        keep = Subspace(center, N, np.full(2, np.inf))
+        rows = LevelRows(np.zeros((0, n)), np.zeros(0))
+        qp = level_qp(rows, rng.normal(size=n), 1.0, box, keep=keep)
+        y = solver.solve(qp).x
+        optimal = center_is_optimal(qp)
+        outcomes[optimal] += 1
+        if optimal:
+            assert np.linalg.norm(y) <= 1e-8
+        else:
+            assert np.linalg.norm(y) >= 1e-3
+    assert min(outcomes.values()) >= 20
 
 
 def _targets(x0: np.ndarray, count: int, rng: np.random.Generator, jump: float):  # type: ignore[no-untyped-def]
