@@ -3,6 +3,8 @@
 * :mod:`~qpik.compiled.jit` — compiling, and the plain scalar and array runs of one source;
 * :mod:`~qpik.compiled.box` — the joint box: braking, jerk stop, precedence;
 * :mod:`~qpik.compiled.qp_kernels` — the weighted QP, the progress ratio, the status;
+* :mod:`~qpik.compiled.strict_kernels` — the strict cascade's lower stages: keep rule, rows,
+  centre check (Lawson–Hanson), lift and snap;
 * :mod:`~qpik.compiled.kinematics` — DH kinematics on packed arrays, ``CompiledKinematics``;
 * :mod:`~qpik.compiled.batch_kernels` — the parallel kernels of :mod:`qpik.batch`;
 * :mod:`~qpik.compiled.step_kernels` — the hot step's workspace, build and closed form;
