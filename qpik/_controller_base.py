@@ -55,10 +55,10 @@ class ControllerBase:
         nullspace_gain: float | None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, float, float]:
         if u is None:
-            raise InvalidInputError("step needs a task velocity u (3,) or tasks=[...]")
+            raise InvalidInputError("step needs a task velocity u (3,) or (6,), or tasks=[...]")
         q = check_vector("q", q, self.n)
         v_prev = check_vector("v_prev", v_prev, self.n)
-        u = check_vector("u", u, 3)
+        u = check_vector("u", u, 6 if np.shape(u) == (6,) else 3)  # type: ignore[arg-type]
         z = None if z is None else check_vector("z", z, self.n)
         lam = self._damping(damping)
         k = (
@@ -67,6 +67,16 @@ class ControllerBase:
             else check_scalar("nullspace_gain", nullspace_gain, low=0)
         )
         return q, v_prev, u, z, lam, k
+
+    def _task_kinematics(
+        self, q: np.ndarray, m: int
+    ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+        """``(x, J, w, ∇w)`` of the ``u`` form's task: ``J`` the position Jacobian (3, n) for
+        ``m = 3``, the world-frame pose Jacobian ``[J_v; J_ω]`` (6, n) for ``m = 6``."""
+        x, jac, w, grad = self.robot.kinematics(q)
+        if m == 6:
+            jac = np.asarray(self.robot.pose_jacobian(q), dtype=float)
+        return x, jac, w, grad
 
     def _task_inputs(
         self, q: object, v_prev: object, tasks: object, given: dict[str, object]

@@ -7,9 +7,11 @@ Both controllers take a step in one of two forms:
   says how each level is solved and where ``λ`` and ``z`` enter); ``limits`` add rows
   ``G v ≤ h`` (:mod:`qpik.limits`) under the joint box.
 * **u** — ``step(q, v_prev, u, z=None)``: one position task with the given task velocity
-  ``u`` (3,) [m/s] (for example ``ẋ_d + K (x_d − x̂)``) plus the null-space term ``z`` (n,)
-  [rad/s] (``None`` means ``z = k ∇w(q)`` with ``k = config.nullspace_gain``); it is the tasks
-  form with one :class:`~qpik.tasks.PositionTask` and a
+  ``u`` (3,) [m/s] (for example ``ẋ_d + K (x_d − x̂)``), or one pose task with the twist
+  ``u`` (6,) [m/s, rad/s] (linear first, world frame, on the Jacobian ``[J_v; J_ω]`` of
+  ``robot.pose_jacobian``), plus the null-space term ``z`` (n,) [rad/s] (``None`` means
+  ``z = k ∇w(q)`` with ``k = config.nullspace_gain``); it is the tasks form with one
+  :class:`~qpik.tasks.PositionTask` (or pose task) and a
   :class:`~qpik.tasks.ManipulabilityTask`, strict when ``config.priority == "strict"``.
 
 ``q`` is the joint position the command integrates from [rad] (the commanded position of a
@@ -138,8 +140,8 @@ class QPController(ControllerBase):
         ----------
         q, v_prev : (n,) arrays
             See the module docstring.
-        u, z : (3,) and (n,) arrays
-            The ``u`` form (module docstring).
+        u, z : (3,) or (6,), and (n,) arrays
+            The ``u`` form (module docstring): a position task, or a pose task's twist.
         tasks : list of tasks, or list of lists of tasks
             The tasks form: one weighted level, or strict levels (:mod:`qpik.hierarchy`).
         limits : sequence of limits
@@ -149,9 +151,10 @@ class QPController(ControllerBase):
             Previous acceleration [rad/s²] for the jerk bound (``config.use_jerk``).
         G, h : (p, n) and (p,) arrays, optional
             ``u`` form: extra rows ``G v <= h`` (e.g. a corridor around a line).
-        u_scalable : (3,) array, optional
-            ``u`` form: feed-forward task velocity [m/s] multiplied by ``s ∈ [0, 1]``.
-        W : (3, 3) array, optional
+        u_scalable : (m,) array, optional
+            ``u`` form: feed-forward task velocity [m/s] multiplied by ``s ∈ [0, 1]`` (``m``
+            the size of ``u``).
+        W : (m, m) array, optional
             ``u`` form: symmetric positive semi-definite task weight.
         damping : float, optional
             Per-step override of ``λ`` [m] (e.g. the paper's handover interpolation).
@@ -219,14 +222,15 @@ class QPController(ControllerBase):
         if G is not None:
             G = check_matrix("G", G, (None, n))
             h = check_vector("h", h, G.shape[0])
-        u_s = None if u_scalable is None else check_vector("u_scalable", u_scalable, 3)
+        m = u.shape[0]
+        u_s = None if u_scalable is None else check_vector("u_scalable", u_scalable, m)
         if W is not None:
-            W = check_matrix("W", W, (3, 3))
+            W = check_matrix("W", W, (m, m))
             if not np.allclose(W, W.T) or np.min(np.linalg.eigvalsh(W)) < -1e-12:
                 raise InvalidInputError("W must be symmetric positive semi-definite")
         g_rows, h_rows, lo_rows = self._limit_rows(limits, q, G, h)
 
-        x, jac, w, grad = self.robot.kinematics(q)
+        x, jac, w, grad = self._task_kinematics(q, m)
         if z is None:
             z = k * grad
         box = self.box(q, v_prev, a_prev)

@@ -54,7 +54,7 @@ class DLSController(ControllerBase):
                 return res
         t0 = time.perf_counter()
         q, v_prev, u, z, lam, k = self._inputs(q, v_prev, u, z, damping, nullspace_gain)
-        x, jac, w, grad = self.robot.kinematics(q)
+        x, jac, w, grad = self._task_kinematics(q, u.shape[0])
         if z is None:
             z = k * grad
         v = _dls(jac, u, lam, z)
