@@ -5,18 +5,52 @@ persistent ``proxqp.dense.QP`` and a set-up ``osqp.OSQP``, each with the general
 settings (:mod:`qpik.solvers`). ``solve(P, c, lo, hi)`` returns the solution or ``None``.
 
 proxqp's and osqp's points are polished onto their exact active set, as the general path's
-answers are (:func:`qpik.solvers.polish`), by the compiled kernel itself
-(:func:`~qpik.compiled.polish_kernels.box_polish_kernel`) on the kernels' buffers.
+answers are (:func:`qpik.solvers.polish`), by the compiled kernel itself on the kernels'
+buffers (:func:`box_polish_kernel`, which runs
+:func:`~qpik.compiled.polish_kernels.polish_kernel`).
 """
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
 
 from ..solvers import DaqpSolver, OsqpSolver, ProxqpSolver, polish
-from .polish_kernels import POLISHED, box_polish_kernel
+from .jit import COMPILE_ERRORS, entry, jit
+from .polish_kernels import POLISHED, polish_kernel
+
+
+@jit()
+def _box_polish(P, c, lb, ub, x, y_box, x_out):
+    n = x.shape[0]
+    none = np.empty(0)
+    y_out = np.empty(n)
+    state = np.empty(n, dtype=np.int8)
+    info = np.empty(1, dtype=np.int64)
+    G = np.empty((0, n))
+    return polish_kernel(
+        P, c, lb, ub, G, none, none, x, y_box, none, 2 * n + 2, x_out, y_out, state, info
+    )
+
+
+_A = "float64[::1]"
+BOX_POLISH_SIG = f"int64(float64[:, ::1], {_A}, {_A}, {_A}, {_A}, {_A}, {_A})"
+
+
+@functools.cache
+def box_polish_kernel() -> Any:
+    """``box_polish(P, c, lb, ub, x, y_box, x_out)``: :func:`polish_kernel` of the box-only QP
+    (``P`` (n, n), the rest (n,), default limit ``2 n + 2``), compiled with an explicit
+    signature (another argument type raises ``TypeError``); writes the polished point (or
+    ``x``) to ``x_out`` and returns the outcome code. ``None`` if it does not compile here."""
+    before = len(COMPILE_ERRORS)
+    kernel = entry(BOX_POLISH_SIG)(_box_polish.py_func)
+    if len(COMPILE_ERRORS) > before:  # not fatal: the adapters polish through qpik.solvers
+        del COMPILE_ERRORS[before:]
+        return None
+    return kernel
 
 
 class DaqpModel:

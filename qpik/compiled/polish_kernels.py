@@ -28,7 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from .jit import COMPILE_ERRORS, HAVE_NUMBA, entry, jit, plain_namespace
+from . import linalg
+from .jit import HAVE_NUMBA, jit, plain_namespace
+from .linalg import lstsq_min_norm, lu_solve
 
 #: a constraint outside the active set may be violated by this, times ``max(1, |bound|)``
 FEASIBILITY_TOL = 1e-11
@@ -44,8 +46,6 @@ GUESS_TOL = 1e-6
 LSQ_RESIDUAL_TOL = 1e-10
 #: the restarts: guess tolerance of each attempt (the first also uses the multipliers)
 ATTEMPT_TOLS = (GUESS_TOL, 1e-9, -1.0)
-_EPS = float(np.finfo(float).eps)
-_JACOBI_SWEEPS = 60
 
 # the place of a constraint in the working set
 FREE, LOWER, UPPER, FIXED = 0, -1, 1, 2
@@ -193,102 +193,6 @@ def drop_wrong_sign(P, c, x, y, lo, hi, state):
     )
     state[pick] = -state[pick] if narrow else FREE
     return True
-
-
-# --------------------------------------------------------------------------- linear algebra
-@jit()
-def lu_solve(A, b, k):
-    """Overwrite ``b[:k]`` with ``A[:k, :k]⁻¹ b[:k]`` (LU with partial pivoting, ``A``
-    overwritten); False if a pivot is exactly zero or the answer is not finite."""
-    for j in range(k):
-        piv, big = j, abs(A[j, j])
-        for r in range(j + 1, k):
-            if abs(A[r, j]) > big:
-                piv, big = r, abs(A[r, j])
-        if not big > 0.0:
-            return False
-        if piv != j:
-            for col in range(k):
-                A[j, col], A[piv, col] = A[piv, col], A[j, col]
-            b[j], b[piv] = b[piv], b[j]
-        d = A[j, j]
-        for r in range(j + 1, k):
-            f = A[r, j] / d
-            if f != 0.0:
-                for col in range(j + 1, k):
-                    A[r, col] -= f * A[j, col]
-                b[r] -= f * b[j]
-    for j in range(k - 1, -1, -1):
-        s = b[j]
-        for col in range(j + 1, k):
-            s -= A[j, col] * b[col]
-        b[j] = s / A[j, j]
-        if not np.isfinite(b[j]):
-            return False
-    return True
-
-
-@jit()
-def lstsq_min_norm(K, r, k, U, V, w, s):
-    r"""``s[:k]``: the minimum-norm least-squares solution of ``K[:k, :k] s = r[:k]``.
-
-    One-sided Jacobi: plane rotations ``V`` make the columns of ``U = K V`` orthogonal, so
-    :math:`K = \sum_j u_j \sigma_j v_j^T` with :math:`\sigma_j = \|U_{:j}\|`, and
-    :math:`s = \sum_{\sigma_j > k\varepsilon\sigma_{max}} v_j (U_{:j}^T r)/\sigma_j^2`.
-    ``U``, ``V`` (≥k, ≥k) and ``w`` (≥k,) are scratch.
-    """
-    for i in range(k):
-        for j in range(k):
-            U[i, j] = K[i, j]
-            V[i, j] = 1.0 if i == j else 0.0
-    for _sweep in range(_JACOBI_SWEEPS):
-        rotated = False
-        for i in range(k - 1):
-            for j in range(i + 1, k):
-                al, be, ga = 0.0, 0.0, 0.0
-                for t in range(k):
-                    al += U[t, i] * U[t, i]
-                    be += U[t, j] * U[t, j]
-                    ga += U[t, i] * U[t, j]
-                if not abs(ga) > _EPS * np.sqrt(al) * np.sqrt(be):
-                    continue
-                rotated = True
-                zeta = (be - al) / (2.0 * ga)
-                if abs(zeta) > 1e100:
-                    tan = 0.5 / zeta
-                else:
-                    sign = 1.0 if zeta >= 0.0 else -1.0
-                    tan = sign / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
-                cs = 1.0 / np.sqrt(1.0 + tan * tan)
-                sn = cs * tan
-                for t in range(k):
-                    ui, uj = U[t, i], U[t, j]
-                    U[t, i], U[t, j] = cs * ui - sn * uj, sn * ui + cs * uj
-                    vi, vj = V[t, i], V[t, j]
-                    V[t, i], V[t, j] = cs * vi - sn * vj, sn * vi + cs * vj
-        if not rotated:
-            break
-    smax = 0.0
-    for j in range(k):
-        ss = 0.0
-        for t in range(k):
-            ss += U[t, j] * U[t, j]
-        w[j] = ss  # σ_j²
-        smax = max(smax, np.sqrt(ss))
-    cut = k * _EPS * smax
-    for j in range(k):
-        if np.sqrt(w[j]) > cut:
-            d = 0.0
-            for t in range(k):
-                d += U[t, j] * r[t]
-            w[j] = d / w[j]
-        else:
-            w[j] = 0.0
-    for i in range(k):
-        acc = 0.0
-        for j in range(k):
-            acc += V[i, j] * w[j]
-        s[i] = acc
 
 
 @jit()
@@ -522,41 +426,10 @@ def polish_kernel(
     return first
 
 
-@jit()
-def _box_polish(P, c, lb, ub, x, y_box, x_out):
-    n = x.shape[0]
-    none = np.empty(0)
-    y_out = np.empty(n)
-    state = np.empty(n, dtype=np.int8)
-    info = np.empty(1, dtype=np.int64)
-    G = np.empty((0, n))
-    return polish_kernel(
-        P, c, lb, ub, G, none, none, x, y_box, none, 2 * n + 2, x_out, y_out, state, info
-    )
-
-
-_A = "float64[::1]"
-BOX_POLISH_SIG = f"int64(float64[:, ::1], {_A}, {_A}, {_A}, {_A}, {_A}, {_A})"
-
-
-@functools.cache
-def box_polish_kernel() -> Any:
-    """``box_polish(P, c, lb, ub, x, y_box, x_out)``: :func:`polish_kernel` of the box-only QP
-    (``P`` (n, n), the rest (n,), default limit ``2 n + 2``), compiled with an explicit
-    signature (another argument type raises ``TypeError``); writes the polished point (or
-    ``x``) to ``x_out`` and returns the outcome code. ``None`` if it does not compile here."""
-    before = len(COMPILE_ERRORS)
-    kernel = entry(BOX_POLISH_SIG)(_box_polish.py_func)
-    if len(COMPILE_ERRORS) > before:  # not fatal: the adapters polish through qpik.solvers
-        del COMPILE_ERRORS[before:]
-        return None
-    return kernel
-
-
 @functools.cache
 def plain_run() -> SimpleNamespace:
     """This module's kernels as plain Python (the compiled run, uncompiled)."""
-    return plain_namespace([sys.modules[__name__]])
+    return plain_namespace([sys.modules[__name__], linalg])
 
 
 @functools.cache
