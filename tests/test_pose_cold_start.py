@@ -139,6 +139,7 @@ def test_the_pose_line_is_scipy_slerp_on_one_clock() -> None:
         sigma = np.dot(ref.position - x0[:3, 3], target[:3, 3] - x0[:3, 3]) / np.sum(
             (target[:3, 3] - x0[:3, 3]) ** 2
         )
+        sigma = min(sigma, 1.0)  # 1 ± a rounding at t = T; Slerp takes [0, 1]
         want = slerp([sigma]).as_matrix()[0]
         assert angle(ref.orientation @ want.T) <= 1e-9
     end = plan.timing.sample(T)

@@ -117,28 +117,40 @@ def unpack_tree(params, n):
 
 
 @_jit()
-def tree_fk_jac_grad(q, params, x_out, J_out, grad_out, axes, points, basis, R_out):
-    """The outputs of :func:`fk_jac_grad` for a tree chain: ``x_out`` (3,) [m],
-    ``J_out = J_v`` (3, n), ``axes = J_ωᵀ`` (n, 3), ``grad_out = ∇w`` (n,), ``R_out`` (3, 3);
-    returns ``w``.
-
-    :func:`qpik.robots._tree.pose_jacobian` on the model of ``params`` (:func:`unpack_tree`; its
-    ``points`` workspace: the joint origins [m]), then :func:`qpik._kernels.manipulability_gradient`
-    on ``J_v`` and the angular columns (module doc), ``basis`` (3, n) its workspace.
-    Unchecked (:func:`tree_kinematics` checks).
+def tree_pass(q, fixed, axis, prismatic, T, J6, J_out, grad_out, axes, points, basis):
+    """The tree chain's forward pass: :func:`qpik.robots._tree.pose_jacobian` into the tip pose
+    ``T`` (4, 4) and the world Jacobian ``J6`` (6, n), its rows split into ``J_out = J_v``
+    (3, n) and ``axes = J_ωᵀ`` (n, 3), then :func:`qpik._kernels.manipulability_gradient` into
+    ``grad_out = ∇w`` (n,); returns ``w``. ``points`` (n, 3) and ``basis`` (3, n) are
+    workspaces (the joint origins [m] after the call). Unchecked.
     """
     n = q.shape[0]
-    fixed, axis, prismatic, J6, T = unpack_tree(params, n)
     pose_jacobian(q, fixed, axis, prismatic, T, J6, points)
     for j in range(n):
         for r in range(3):
             J_out[r, j] = J6[r, j]
             axes[j, r] = J6[3 + r, j]
+    return manipulability_gradient(J_out, axes, basis, grad_out)
+
+
+@_jit()
+def tree_fk_jac_grad(q, params, x_out, J_out, grad_out, axes, points, basis, R_out):
+    """The outputs of :func:`fk_jac_grad` for a tree chain: ``x_out`` (3,) [m],
+    ``J_out = J_v`` (3, n), ``axes = J_ωᵀ`` (n, 3), ``grad_out = ∇w`` (n,), ``R_out`` (3, 3);
+    returns ``w``.
+
+    :func:`tree_pass` on the model of ``params`` (:func:`unpack_tree`), with the pose and the
+    world Jacobian in the forward pass's buffers at the end of ``params``.
+    Unchecked (:func:`tree_kinematics` checks).
+    """
+    n = q.shape[0]
+    fixed, axis, prismatic, J6, T = unpack_tree(params, n)
+    w = tree_pass(q, fixed, axis, prismatic, T, J6, J_out, grad_out, axes, points, basis)
     for r in range(3):
         x_out[r] = T[r, 3]
         for c in range(3):
             R_out[r, c] = T[r, c]
-    return manipulability_gradient(J_out, axes, basis, grad_out)
+    return w
 
 
 @_jit()
@@ -194,6 +206,64 @@ def fk_jac_grad_packed(q, params, buf):
     return fk_jac_grad(
         q, d, a, ca, sa, offset, modified, base, tool, x, J, grad, axes, points, basis, R
     )
+
+
+@_jit()
+def tip_size(n):
+    """Length of the tip buffer of :func:`tip_kinematics_packed`: ``28 + 20 n``."""
+    return 16 + 7 * n + buffer_size(n)
+
+
+@_jit()
+def unpack_tip(out, n):
+    """Views ``(T, J6, grad)`` of a tip buffer (:func:`tip_size`): the tip pose (4, 4), the
+    world Jacobian ``[J_v; J_ω]`` (6, n) and ``∇w`` (n,); the kinematics buffer of
+    :func:`unpack_buffer` follows them (a workspace)."""
+    return (
+        out[0:16].reshape((4, 4)),
+        out[16 : 16 + 6 * n].reshape((6, n)),
+        out[16 + 6 * n : 16 + 7 * n],
+    )
+
+
+@_jit()
+def tip_kinematics_packed(q, params, kind, out):
+    """The tip pose, the world Jacobian and ``∇w`` of a DH chain (``kind`` :data:`KIND_DH`,
+    :func:`fk_jac_grad`) or a tree chain (:data:`KIND_TREE`, :func:`tree_pass`) in one forward
+    pass, into ``out`` (:func:`unpack_tip`); returns ``w``.
+
+    ``nan`` (``out`` partly written) if ``q`` has a non-finite entry or a length that does not
+    match ``params`` and ``out``. ``params`` is only read, so one chain's ``params`` may serve
+    any number of threads, each with its own ``out``.
+    """
+    n = q.shape[0]
+    size = tree_params_size(n) if kind == KIND_TREE else dh_params_size(n)
+    if params.shape[0] != size or out.shape[0] != tip_size(n):
+        return np.nan
+    for i in range(n):
+        if not np.isfinite(q[i]):
+            return np.nan
+    T, J6, grad = unpack_tip(out, n)
+    ws = out[16 + 7 * n :]
+    x, J, _, axes, points, basis = unpack_buffer(ws, n)
+    if kind == KIND_TREE:
+        fixed, axis, prismatic, _, _ = unpack_tree(params, n)
+        return tree_pass(q, fixed, axis, prismatic, T, J6, J, grad, axes, points, basis)
+    d, a, ca, sa, offset, modified, base, tool = unpack_params(params, n)
+    R = unpack_rotation(ws, n)
+    w = fk_jac_grad(
+        q, d, a, ca, sa, offset, modified, base, tool, x, J, grad, axes, points, basis, R
+    )
+    for r in range(3):
+        for c in range(3):
+            T[r, c] = R[r, c]
+        T[r, 3] = x[r]
+        T[3, r] = 0.0
+        for j in range(n):
+            J6[r, j] = J[r, j]
+            J6[3 + r, j] = axes[j, r]
+    T[3, 3] = 1.0
+    return w
 
 
 @functools.cache

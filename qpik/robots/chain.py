@@ -34,6 +34,11 @@ for :math:`i \ge j` because only :math:`p_e` moves). The manipulability
 the second form (singular values :math:`\sigma_k` of :math:`J` with singular vectors
 :math:`u_k, v_k`) staying finite at singular configurations, where it gives the one-sided
 derivative that points away from the singularity.
+
+One compiled forward pass (:func:`qpik.compiled.kinematics.tip_kinematics_packed`) gives the
+pose, the world Jacobian ``[J_v; J_ω]`` (:math:`J_{\omega,j} = z_j`), ``w`` and ``∇w``
+(:func:`qpik._kernels.manipulability_gradient`, finite at singularities); every method derives
+from it (:mod:`qpik.robots.tip`).
 """
 
 from __future__ import annotations
@@ -43,10 +48,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._kernels import HAVE_NUMBA
 from .._validation import as_real_array, check_vector, short_repr
-from ..compiled.kinematics import DHArrays, chain_kinematics
+from ..compiled.kinematics import KIND_DH, DHArrays, chain_kinematics
 from ..errors import InvalidInputError
+from . import _tree
 from .limits import JointLimits
+from .tip import CachedKinematics, TipCache
 
 CONVENTIONS = ("standard", "modified")
 MAX_LENGTH = 100.0  # [m], largest |d|, |a| of a DH row and largest base/tool translation
@@ -133,7 +141,7 @@ def _check_row(i: int, row: DHRow | Sequence[float]) -> DHRow:
     return DHRow(*map(float, arr))
 
 
-class DHChain:
+class DHChain(CachedKinematics):
     """A serial chain of revolute joints from a DH table.
 
     Parameters
@@ -183,6 +191,9 @@ class DHChain:
         self._d, self._a, self._alpha, self._offset = tab.T.copy()
         self._cos_alpha, self._sin_alpha = np.cos(self._alpha), np.sin(self._alpha)
         self._params = DHArrays.from_chain(self).packed()
+        self._tip = TipCache(self._params, KIND_DH, HAVE_NUMBA, self.check_q)
+        kernels = _tree.compiled_kernels() if HAVE_NUMBA else _tree.plain_kernels()
+        self._hessian_kernel = kernels.position_hessian
 
     # ------------------------------------------------------------------ basics
     @property
@@ -259,60 +270,18 @@ class DHChain:
         return k.axes, k.points, k.transform()
 
     def transform(self, q: object) -> np.ndarray:
-        """End-effector pose ``T(q)`` (4, 4) in the base frame."""
-        return self._frames(self.check_q(q))[2]
-
-    def pose(self, q: object) -> np.ndarray:
-        """World pose of the tip ``base @ T_1 … T_n @ tool`` (4, 4) [m]."""
-        return self._frames(self.check_q(q))[2]
-
-    def pose_jacobian(self, q: object) -> np.ndarray:
-        r"""World-frame Jacobian of the tip ``[J_v; J_ω]`` (6, n) [m/rad; rad/rad].
-
-        Linear rows first, at the tip point, axes of the world frame (pinocchio's
-        LOCAL_WORLD_ALIGNED): :math:`J_{v,j} = z_j \times (p_e - p_j)`, :math:`J_{\omega,j} = z_j`.
-        """
-        jac, z, _ = self._jac(self.check_q(q))
-        return np.vstack([jac, z.T])
-
-    def position(self, q: object) -> np.ndarray:
-        """End-effector position ``x(q)`` (3,) [m]."""
-        return self._frames(self.check_q(q))[2][:3, 3].copy()
-
-    def _jac(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        k = chain_kinematics(self._params, q)
-        return k.J, k.axes, k.x
-
-    def jacobian(self, q: object) -> np.ndarray:
-        """Position Jacobian ``J(q) = ∂x/∂q`` (3, n) [m/rad]."""
-        return self._jac(self.check_q(q))[0]
-
-    def position_and_jacobian(self, q: object) -> tuple[np.ndarray, np.ndarray]:
-        """``(x(q), J(q))`` from one forward pass."""
-        jac, _, pe = self._jac(self.check_q(q))
-        return pe.copy(), jac
+        """End-effector pose ``T(q)`` (4, 4) in the base frame: the same as :meth:`pose`."""
+        return self.pose(q)
 
     def hessian(self, q: object) -> np.ndarray:
         r"""Kinematic Hessian ``H`` (n, 3, n) with ``H[i] = ∂J/∂q_i`` [m/rad²].
 
-        :math:`H[i][:, j] = z_{\min(i,j)} \times J_{\max(i,j)}`.
+        :math:`H[i][:, j] = z_{\min(i,j)} \times J_{\max(i,j)}`
+        (:func:`qpik.robots._tree.position_hessian` on the world Jacobian ``[J; z^T]``).
         """
-        jac, z, _ = self._jac(self.check_q(q))
-        return _hessian(jac, z)
-
-    def manipulability(self, q: object) -> float:
-        """Yoshikawa manipulability ``w = sqrt(det(J Jᵀ))`` [m³]."""
-        return chain_kinematics(self._params, self.check_q(q)).w
-
-    def manipulability_gradient(self, q: object) -> np.ndarray:
-        """Analytic gradient ``∇w(q)`` (n,) [m³/rad] (``qpik.compiled.kinematics``, finite at
-        singularities)."""
-        return chain_kinematics(self._params, self.check_q(q)).grad
-
-    def kinematics(self, q: object) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
-        """``(x, J, w, ∇w)`` from one forward pass: what a controller step needs."""
-        k = chain_kinematics(self._params, self.check_q(q))
-        return k.x, k.J, k.w, k.grad
+        out = np.empty((self.n, 3, self.n))
+        self._hessian_kernel(np.array(self._tip(q).jacobian), out)
+        return out
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -324,15 +293,6 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     out[..., 1] = a2 * b0 - a0 * b2
     out[..., 2] = a0 * b1 - a1 * b0
     return out
-
-
-def _hessian(jac: np.ndarray, z: np.ndarray) -> np.ndarray:
-    n = jac.shape[1]
-    idx = np.arange(n)
-    lo = np.minimum.outer(idx, idx)
-    hi = np.maximum.outer(idx, idx)
-    # h[i, j] = z[min(i, j)] x J[:, max(i, j)]  -> (n, n, 3), then (n, 3, n)
-    return cross(z[lo], jac.T[hi]).transpose(0, 2, 1)
 
 
 def _w_and_grad(jac: np.ndarray, hess: np.ndarray) -> tuple[float, np.ndarray]:

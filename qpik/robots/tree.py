@@ -3,13 +3,13 @@ r"""A serial chain of revolute, continuous and prismatic joints given by fixed t
 :class:`TreeChain` is the robot a URDF chain becomes (:func:`qpik.robots.from_urdf`): the model
 :math:`T(q) = M_0 X_1(q_1) M_1 \cdots X_n(q_n) M_n` of :mod:`qpik.robots._tree`, whose kernels
 compute the pose, the world Jacobian and the positional Hessian, compiled with numba when it is
-installed (the ``qpik[fast]`` extra) and as plain Python otherwise. The manipulability and its
-gradient use the same function as the DH chains
-(:func:`qpik.robots.manipulability_gradient_from`). The controllers' compiled hot path
+installed (the ``qpik[fast]`` extra) and as plain Python otherwise. One forward pass gives the
+pose, the world Jacobian, the manipulability and its gradient
+(:func:`qpik.compiled.kinematics.tip_kinematics_packed`: :func:`qpik.compiled.kinematics.tree_pass`
+then :func:`qpik._kernels.manipulability_gradient`, the DH chains' ``∇w``), and every method
+derives from it (:mod:`qpik.robots.tip`). The controllers' compiled hot path
 (:mod:`qpik.hotpath`) runs the same forward pass in its state kernel
-(:func:`qpik.compiled.kinematics.tree_kinematics`), with ``∇w`` from the Hessian of
-:mod:`qpik.robots._tree` contracted as for a DH chain
-(:func:`qpik._kernels.manipulability_gradient`).
+(:func:`qpik.compiled.kinematics.tree_kinematics`).
 
 Units
 -----
@@ -28,10 +28,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from .._validation import check_vector
+from ..compiled.kinematics import KIND_TREE, TreeArrays
 from ..errors import InvalidInputError, MissingDependencyError
 from . import _tree
-from .chain import manipulability_gradient_from
 from .limits import JointLimits
+from .tip import CachedKinematics, TipCache
 
 _RIGID_TOL = 1e-9  # tolerance of the orthonormality check of a fixed rotation [-]
 
@@ -64,7 +65,7 @@ def _check_axis(axis: object, n: int) -> np.ndarray:
     return np.ascontiguousarray(arr / norm[:, None])
 
 
-class TreeChain:
+class TreeChain(CachedKinematics):
     r"""Kinematics of a serial chain :math:`T(q) = M_0 X_1(q_1) M_1 \cdots X_n(q_n) M_n`.
 
     Parameters
@@ -128,6 +129,8 @@ class TreeChain:
         self.name = str(name)
         self.compiled = _tree.HAVE_NUMBA if compiled is None else bool(compiled)
         self._k = _tree.compiled_kernels() if self.compiled else _tree.plain_kernels()
+        params = TreeArrays(self._fixed, self._axis, self._prismatic).packed()
+        self._tip = TipCache(params, KIND_TREE, self.compiled, self.check_q)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -177,72 +180,17 @@ class TreeChain:
         return check_vector(name, q, self.n)
 
     # ------------------------------------------------------------- kinematics
-    def _forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pose, jac = np.empty((4, 4)), np.empty((6, self.n))
-        points = np.empty((self.n, 3))
-        q = np.ascontiguousarray(q)
-        self._k.pose_jacobian(q, self._fixed, self._axis, self._prismatic, pose, jac, points)
-        return pose, jac
-
-    def _hess(self, jac: np.ndarray) -> np.ndarray:
-        out = np.empty((self.n, 3, self.n))
-        self._k.position_hessian(jac, out)
-        return out
-
-    def pose(self, q: object) -> np.ndarray:
-        """World pose of the tip ``T(q)`` (4, 4) (translation [m])."""
-        return self._forward(self.check_q(q))[0]
-
-    def pose_jacobian(self, q: object) -> np.ndarray:
-        """World Jacobian ``[J_v; J_ω]`` (6, n) at the tip origin (LOCAL_WORLD_ALIGNED).
-
-        Rows 0–2: linear velocity of the tip [m/s per joint unit]; rows 3–5: angular velocity
-        [rad/s per joint unit]; both in world axes.
-        """
-        return self._forward(self.check_q(q))[1]
-
-    def pose_and_jacobian(self, q: object) -> tuple[np.ndarray, np.ndarray]:
-        """``(T(q), [J_v; J_ω])`` from one forward pass."""
-        return self._forward(self.check_q(q))
-
     def transform(self, q: object) -> np.ndarray:
         """Tip pose ``T(q)`` (4, 4): the same as :meth:`pose`."""
         return self.pose(q)
-
-    def position(self, q: object) -> np.ndarray:
-        """Tip position ``x(q)`` (3,) [m]."""
-        return self._forward(self.check_q(q))[0][:3, 3].copy()
-
-    def jacobian(self, q: object) -> np.ndarray:
-        """Position Jacobian ``J(q) = ∂x/∂q`` (3, n) [m/rad or m/m]."""
-        return self._forward(self.check_q(q))[1][:3].copy()
-
-    def position_and_jacobian(self, q: object) -> tuple[np.ndarray, np.ndarray]:
-        """``(x(q), J(q))`` from one forward pass."""
-        pose, jac = self._forward(self.check_q(q))
-        return pose[:3, 3].copy(), jac[:3].copy()
 
     def hessian(self, q: object) -> np.ndarray:
         r"""Positional kinematic Hessian ``H`` (n, 3, n), ``H[i] = ∂J/∂q_i``:
         :math:`H[i][:, j] = J_{\omega,\min(i,j)} \times J_{v,\max(i,j)}`
         (:mod:`qpik.robots._tree`)."""
-        return self._hess(self._forward(self.check_q(q))[1])
-
-    def manipulability(self, q: object) -> float:
-        """Yoshikawa manipulability ``w = sqrt(det(J Jᵀ))`` [m³ for revolute joints; see the
-        module docstring with prismatic joints]."""
-        return _w(self.jacobian(q))
-
-    def manipulability_gradient(self, q: object) -> np.ndarray:
-        """Analytic ``∇w(q)`` (n,) from the kinematic Hessian (finite at singularities)."""
-        jac6 = self._forward(self.check_q(q))[1]
-        return manipulability_gradient_from(jac6[:3], self._hess(jac6))
-
-    def kinematics(self, q: object) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
-        """``(x, J, w, ∇w)`` from one forward pass: what a controller step needs."""
-        pose, jac6 = self._forward(self.check_q(q))
-        jac = jac6[:3].copy()
-        return pose[:3, 3].copy(), jac, _w(jac), manipulability_gradient_from(jac, self._hess(jac6))
+        out = np.empty((self.n, 3, self.n))
+        self._k.position_hessian(np.array(self._tip(q).jacobian), out)
+        return out
 
     # ------------------------------------------------------------- scenario support
     @property
@@ -260,10 +208,3 @@ class TreeChain:
         lim = self.limits
         travel = np.maximum(np.abs(lim.q_min), np.abs(lim.q_max))[self._prismatic]
         return links + float(travel.sum())
-
-
-def _w(jac: np.ndarray) -> float:
-    """``sqrt(det(J Jᵀ))``, and 0 when ``J`` has fewer columns than rows."""
-    if jac.shape[1] < jac.shape[0]:
-        return 0.0
-    return float(np.sqrt(max(np.linalg.det(jac @ jac.T), 0.0)))

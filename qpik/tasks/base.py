@@ -27,6 +27,8 @@ the ``z`` of the damping term ``½λ²‖v − z‖²`` (one weighted level, the
 
 from __future__ import annotations
 
+import functools
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -35,6 +37,11 @@ import numpy as np
 
 from .._validation import check_scalar, check_vector, short_repr
 from ..errors import InvalidInputError
+
+_F64 = np.dtype(np.float64)
+_CACHE_SIZE = 64  # distinct weights (or sizes) whose checks and roots are kept
+_CACHED_WEIGHT = 1024  # largest number of entries of a weight whose check and root are kept
+_add = np.add.reduce  # _add(x, None): the sum of every entry of x
 
 
 @dataclass(frozen=True)
@@ -113,15 +120,99 @@ def check_optional_vector(name: str, x: object, size: int) -> np.ndarray | None:
 
 def weight_sqrt(weight: np.ndarray) -> np.ndarray:
     """``W^{1/2}``: elementwise for a diagonal ``(m,)`` weight, the symmetric square root
-    ``Q diag(√max(λ, 0)) Qᵀ`` of an ``(m, m)`` one."""
+    ``Q diag(√max(λ, 0)) Qᵀ`` of an ``(m, m)`` one.
+
+    The root of a float64 weight of at most 1024 entries is kept, keyed on its shape and values
+    (a task's constant weight is rooted once); the result is read-only then.
+    """
+    if not _is_f64(weight) or weight.size > _CACHED_WEIGHT:
+        return _weight_sqrt(np.asarray(weight, dtype=float))
+    return _cached_sqrt(weight.shape, weight.tobytes())
+
+
+def _weight_sqrt(weight: np.ndarray) -> np.ndarray:
     if weight.ndim == 1:
         return np.sqrt(weight)
     lam, vec = np.linalg.eigh(weight)
     return (vec * np.sqrt(np.maximum(lam, 0.0))) @ vec.T
 
 
+@functools.lru_cache(maxsize=_CACHE_SIZE)
+def _cached_sqrt(shape: tuple[int, ...], data: bytes) -> np.ndarray:
+    return _frozen(_weight_sqrt(np.frombuffer(data).reshape(shape)))
+
+
+@functools.lru_cache(maxsize=_CACHE_SIZE)
+def _valid_weight(shape: tuple[int, ...], data: bytes) -> bool:
+    """Whether a float64 weight of ``shape`` and these values passes :func:`check_weight`."""
+    try:
+        check_weight("weight", np.frombuffer(data).reshape(shape), shape[0])
+    except InvalidInputError:
+        return False
+    return True
+
+
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    arr.flags.writeable = False
+    return arr
+
+
+@functools.lru_cache(maxsize=_CACHE_SIZE)
+def identity(n: int) -> np.ndarray:
+    """``I_n`` (n, n), read-only (shared by the tasks' rows)."""
+    return _frozen(np.eye(n))
+
+
+@functools.lru_cache(maxsize=_CACHE_SIZE)
+def filled(n: int, value: float) -> np.ndarray:
+    """``(n,)`` of ``value``, read-only (shared by the tasks' rows)."""
+    return _frozen(np.full(n, value))
+
+
+def zeros(n: int) -> np.ndarray:
+    """``(n,)`` zeros, read-only (shared by the tasks' rows)."""
+    return filled(n, 0.0)
+
+
+def ones(n: int) -> np.ndarray:
+    """``(n,)`` ones, read-only (shared by the tasks' rows)."""
+    return filled(n, 1.0)
+
+
+def _is_f64(x: object) -> bool:
+    return x.__class__ is np.ndarray and x.dtype is _F64  # type: ignore[union-attr]
+
+
+def _clean(rows: TaskRows, n: int) -> bool:
+    """Whether ``rows`` already is what :func:`check_rows` returns: float64 arrays of the right
+    shapes, a weight that passes :func:`check_weight`, finite values (one sum of them all: a
+    NaN or an infinity makes it non-finite). ``False`` sends the rows to the full check."""
+    jac, u, w, us = rows.jacobian, rows.velocity, rows.weight, rows.scalable
+    if not (_is_f64(jac) and jac.ndim == 2 and jac.shape[1] == n and jac.shape[0] > 0):
+        return False
+    m = jac.shape[0]
+    if not (_is_f64(u) and u.shape == (m,) and _is_f64(w) and w.ndim in (1, 2)):
+        return False
+    if w.shape[0] != m or w.size > _CACHED_WEIGHT or not _valid_weight(w.shape, w.tobytes()):
+        return False
+    total = _add(jac, None) + _add(u, None)
+    if us is not None:
+        if not (_is_f64(us) and us.shape == (m,)):
+            return False
+        total += _add(us, None)
+    return math.isfinite(total)
+
+
 def check_rows(label: str, rows: object, n: int) -> TaskRows:
-    """Validate what a task's ``compute`` returned (shapes against ``n``, finite values)."""
+    """Validate what a task's ``compute`` returned (shapes against ``n``, finite values).
+
+    Rows that already are float64 arrays of the right shapes with finite values and a valid
+    weight (:func:`_clean`) are returned as they are; any other rows go through the full
+    conversion and checks, which raise :class:`~qpik.errors.InvalidInputError` naming ``label``
+    and the field.
+    """
+    if rows.__class__ is TaskRows and _clean(rows, n):  # type: ignore[arg-type]
+        return rows  # type: ignore[return-value]
     if not isinstance(rows, TaskRows):
         raise InvalidInputError(
             f"{label}.compute must return a qpik.tasks.TaskRows, got {type(rows).__name__}"

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import Task, TaskRows, check_weight
+from .base import Task, TaskRows, check_weight, filled, identity, zeros
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,5 +39,7 @@ class DampingTask(Task):
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = 0``."""
         n = q.shape[0]
-        w = self.weight if self.weight.shape[0] == n else np.broadcast_to(self.weight, (n,))
-        return TaskRows(np.eye(n), np.zeros(n), w)
+        w = self.weight
+        if w.ndim == 1 and w.shape[0] == 1 and n != 1:  # a scalar weight
+            w = filled(n, float(w[0]))
+        return TaskRows(identity(n), zeros(n), w)

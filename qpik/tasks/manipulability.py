@@ -5,12 +5,13 @@ r"""Manipulability term: the paper's null-space motion ``z = k ∇w`` as a task.
     z = k\,\nabla w(q), \qquad w = \sqrt{\det(J_v J_v^T)}
 
 (``J_v`` the position Jacobian, ``∇w`` analytic from the kinematic Hessian,
-``robot.kinematics(q)``). It is a null-space term (``nullspace = True``): its rows would be
-``J = I, u = z``, and instead of being stacked it sets the ``z`` of the damping term. With one
-weighted level that is ``½λ²‖v − z‖²``: with a position task the step is the closed form
-``J_λ u + (I − J_λ J) z`` of the paper ("Cold-Start ..."). With strict levels it is the final
-stage ``min ½‖v − z‖²`` keeping every level: the projection of ``z`` onto what the levels
-leave free. It belongs to the last level (:mod:`qpik.hierarchy`).
+``robot.tip_kinematics(q)``, or ``robot.kinematics(q)`` for a robot without it). It is a
+null-space term (``nullspace = True``): its rows would be ``J = I, u = z``, and instead of
+being stacked it sets the ``z`` of the damping term. With one weighted level that is
+``½λ²‖v − z‖²``: with a position task the step is the closed form ``J_λ u + (I − J_λ J) z`` of
+the paper ("Cold-Start ..."). With strict levels it is the final stage ``min ½‖v − z‖²``
+keeping every level: the projection of ``z`` onto what the levels leave free. It belongs to
+the last level (:mod:`qpik.hierarchy`).
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .base import Task, TaskRows, check_gain
+from ..robots.tip import manipulability_gradient
+from .base import Task, TaskRows, check_gain, identity, ones
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,4 +44,4 @@ class ManipulabilityTask(Task):
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = k ∇w``."""
         n = q.shape[0]
-        return TaskRows(np.eye(n), self.gain * robot.kinematics(q)[3], np.ones(n))
+        return TaskRows(identity(n), self.gain * manipulability_gradient(robot, q), ones(n))

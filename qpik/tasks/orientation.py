@@ -25,9 +25,13 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .._validation import short_repr
+from .._kernels import _jit
+from .._validation import as_real_array, short_repr
 from ..errors import InvalidInputError
+from ..robots.tip import pose_and_jacobian, tip_pose
 from .base import Task, TaskRows, check_gain, check_optional_vector, check_weight
+
+_F64 = np.dtype(np.float64)
 
 #: largest ``‖RᵀR − I‖`` (and ``|det R − 1|``) accepted for a target rotation [1]
 ROTATION_TOL = 1e-6
@@ -61,9 +65,79 @@ def check_rotation(name: str, target: object) -> np.ndarray:
     return Rotation.from_matrix(r).as_matrix()
 
 
+@_jit()
+def rotation_error_kernel(target, rotation, out, o):
+    r"""``out[o:o+3] = rotvec(R* Rᵀ)`` [rad] of ``target = R*`` and ``rotation = R`` (3, 3).
+
+    The quaternion of :math:`M = R^* R^T` by the largest of :math:`M_{00}, M_{11}, M_{22},
+    \mathrm{tr} M` (Shepperd; scipy's ``Rotation.from_matrix`` of an orthonormal matrix),
+    made canonical (:math:`w \ge 0`: the shorter rotation), then
+    :math:`\theta = 2\,\mathrm{atan2}(\|v\|, w)` and ``rotvec = θ v / sin(θ/2)`` (the
+    series ``2 + θ²/12 + 7θ⁴/2880`` of ``θ / sin(θ/2)`` for ``θ ≤ 1e-3``), as scipy's
+    ``as_rotvec``. ``M`` is not re-orthonormalised: both inputs are rotations.
+    """
+    m = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            m[r, c] = (
+                target[r, 0] * rotation[c, 0]
+                + target[r, 1] * rotation[c, 1]
+                + target[r, 2] * rotation[c, 2]
+            )
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    choice, best = 0, m[0, 0]
+    if m[1, 1] > best:
+        choice, best = 1, m[1, 1]
+    if m[2, 2] > best:
+        choice, best = 2, m[2, 2]
+    if trace > best:
+        choice = 3
+    if choice == 3:
+        x, y, z, w = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1], 1.0 + trace
+    else:
+        i = choice
+        j = (i + 1) % 3
+        k = (j + 1) % 3
+        quat = np.empty(3)
+        quat[i] = 1.0 - trace + 2.0 * m[i, i]
+        quat[j] = m[j, i] + m[i, j]
+        quat[k] = m[k, i] + m[i, k]
+        x, y, z, w = quat[0], quat[1], quat[2], m[k, j] - m[j, k]
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    sign = 1.0 / norm
+    if w < 0.0 or (w == 0.0 and (x < 0.0 or (x == 0.0 and (y < 0.0 or (y == 0.0 and z < 0.0))))):
+        sign = -sign
+    x, y, z, w = x * sign, y * sign, z * sign, w * sign
+    angle = 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), w)
+    if angle <= 1e-3:
+        a2 = angle * angle
+        scale = 2.0 + a2 / 12.0 + 7.0 * a2 * a2 / 2880.0
+    else:
+        scale = angle / np.sin(0.5 * angle)
+    out[o] = scale * x
+    out[o + 1] = scale * y
+    out[o + 2] = scale * z
+
+
 def rotation_error(target: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """``rotvec(R* Rᵀ)`` (3,) [rad], world frame, the shorter rotation (module doc)."""
-    return Rotation.from_matrix(target @ rotation.T).as_rotvec()
+    """``rotvec(R* Rᵀ)`` (3,) [rad] of ``rotation`` (3, 3) against ``target`` (3, 3), world
+    frame, the shorter rotation (module doc, :func:`rotation_error_kernel`)."""
+    out = np.empty(3)
+    target = as_matrix("target", target, (3, 3))
+    rotation_error_kernel(target, as_matrix("rotation", rotation, (3, 3)), out, 0)
+    return out
+
+
+def as_matrix(name: str, r: object, shape: tuple[int, int]) -> np.ndarray:
+    """``r`` as a C-contiguous float64 array of ``shape`` for the kernels, or
+    :class:`~qpik.errors.InvalidInputError` naming ``name``."""
+    if r.__class__ is np.ndarray and r.dtype is _F64 and r.shape == shape:  # type: ignore[union-attr]
+        if r.flags.c_contiguous:  # type: ignore[union-attr]
+            return r  # type: ignore[return-value]
+    arr = np.ascontiguousarray(as_real_array(name, r, f"a {shape} matrix"))
+    if arr.shape != shape:
+        raise InvalidInputError(f"{name} must have shape {shape}, got shape {arr.shape}")
+    return arr
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,13 +174,17 @@ class OrientationTask(Task):
 
     def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
         """``rotvec(R* R(q)ᵀ)`` (3,) [rad]."""
-        return rotation_error(self.target, robot.pose(q)[:3, :3])
+        return self._error(tip_pose(robot, q))
+
+    def _error(self, pose: object) -> np.ndarray:
+        out = np.empty(3)
+        rotation_error_kernel(self.target, as_matrix("robot.pose(q)", pose, (4, 4)), out, 0)
+        return out
 
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = J_ω`` (3, n), ``u = ω* + K e``."""
-        pose = robot.pose(q)
-        u = self.gain * rotation_error(self.target, pose[:3, :3])
+        pose, jac = pose_and_jacobian(robot, q)
+        u = self.gain * self._error(pose)
         if self.feedforward is not None:
-            u = u + self.feedforward
-        jac = robot.pose_jacobian(q)[3:]
-        return TaskRows(jac, u, self.weight, self.scalable)
+            u += self.feedforward
+        return TaskRows(jac[3:], u, self.weight, self.scalable)

@@ -19,10 +19,12 @@ from typing import Any
 import numpy as np
 from scipy.linalg import block_diag
 
+from .._kernels import _jit
 from .._validation import short_repr
 from ..errors import InvalidInputError
+from ..robots.tip import pose_and_jacobian, tip_pose
 from .base import Task, TaskRows, check_gain, check_optional_vector, check_weight
-from .orientation import check_rotation, rotation_error
+from .orientation import as_matrix, check_rotation, rotation_error_kernel
 
 
 def check_pose(name: str, target: object) -> np.ndarray:
@@ -86,26 +88,38 @@ class PoseTask(Task):
             set_(self, name, check_weight(f"PoseTask.{name}", getattr(self, name), 3))
         for name in ("feedforward", "scalable"):
             set_(self, name, check_optional_vector(f"PoseTask.{name}", getattr(self, name), 6))
+        set_(self, "_weight", _block_weight(self.position_weight, self.orientation_weight))
 
     @property
     def weight(self) -> np.ndarray:
         """The (6,) or (6, 6) weight, position block first."""
-        return _block_weight(self.position_weight, self.orientation_weight)
+        return self._weight
 
     def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
         """``[p* − p; rotvec(R* Rᵀ)]`` (6,) [m, rad]."""
-        return pose_error(self.target, robot.pose(q))
+        return pose_error(self.target, tip_pose(robot, q))
 
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = [J_v; J_ω]`` (6, n), ``u = ẋ* + K e``."""
-        u = self.gain * pose_error(self.target, robot.pose(q))
+        pose, jac = pose_and_jacobian(robot, q)
+        u = pose_error(self.target, pose)
+        u *= self.gain
         if self.feedforward is not None:
-            u = u + self.feedforward
-        return TaskRows(robot.pose_jacobian(q), u, self.weight, self.scalable)
+            u += self.feedforward
+        return TaskRows(jac, u, self._weight, self.scalable)
+
+
+@_jit()
+def pose_error_kernel(target, pose, out):
+    """``out = [p* − p; rotvec(R* Rᵀ)]`` (6,) [m, rad] of ``pose`` (4, 4) against ``target``
+    (4, 4) (:func:`~qpik.tasks.orientation.rotation_error_kernel` for the angular part)."""
+    for r in range(3):
+        out[r] = target[r, 3] - pose[r, 3]
+    rotation_error_kernel(target, pose, out, 3)
 
 
 def pose_error(target: np.ndarray, pose: np.ndarray) -> np.ndarray:
     """``[p* − p; rotvec(R* Rᵀ)]`` (6,) of ``pose`` (4, 4) against ``target`` (4, 4)."""
-    return np.concatenate(
-        [target[:3, 3] - pose[:3, 3], rotation_error(target[:3, :3], pose[:3, :3])]
-    )
+    out = np.empty(6)
+    pose_error_kernel(as_matrix("target", target, (4, 4)), as_matrix("pose", pose, (4, 4)), out)
+    return out

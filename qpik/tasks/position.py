@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .._validation import check_vector
+from ..robots.tip import position_and_jacobian
 from .base import Task, TaskRows, check_gain, check_optional_vector, check_weight
 
 
@@ -58,7 +59,8 @@ class PositionTask(Task):
 
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = J_v`` (3, n), ``u = ṗ* + K (p* − p)``."""
-        u = self.gain * (self.target - robot.position(q))
+        x, jac = position_and_jacobian(robot, q)
+        u = self.gain * (self.target - x)
         if self.feedforward is not None:
-            u = u + self.feedforward
-        return TaskRows(robot.jacobian(q), u, self.weight, self.scalable)
+            u += self.feedforward
+        return TaskRows(jac, u, self.weight, self.scalable)

@@ -17,7 +17,7 @@ import numpy as np
 
 from .._validation import check_vector
 from ..errors import InvalidInputError
-from .base import Task, TaskRows, check_gain, check_weight
+from .base import Task, TaskRows, check_gain, check_weight, identity
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,9 +42,8 @@ class PostureTask(Task):
         target = check_vector("PostureTask.target", self.target)
         object.__setattr__(self, "target", target)
         object.__setattr__(self, "gain", check_gain("PostureTask.gain", self.gain))
-        w = np.asarray(self.weight, dtype=float)
-        m = None if w.ndim == 0 else target.shape[0]
-        object.__setattr__(self, "weight", check_weight("PostureTask.weight", self.weight, m))
+        weight = check_weight("PostureTask.weight", self.weight, target.shape[0])
+        object.__setattr__(self, "weight", weight)
 
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = K (q* − q)``."""
@@ -54,5 +53,4 @@ class PostureTask(Task):
                 f"PostureTask.target must have shape ({n},) for this {n}-joint robot, got "
                 f"{self.target.shape}"
             )
-        w = self.weight if self.weight.shape[0] == n else np.broadcast_to(self.weight, (n,))
-        return TaskRows(np.eye(n), self.gain * (self.target - q), w)
+        return TaskRows(identity(n), self.gain * (self.target - q), self.weight)
