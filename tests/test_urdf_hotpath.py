@@ -23,7 +23,7 @@ import qpik
 from qpik import ControllerConfig, DLSController, QPController, StepStatus, hotpath
 from qpik.compiled import kinematics, step_kernels
 from qpik.limits import LinearLimit
-from qpik.robots import example_arm7, from_urdf, from_urdf_string
+from qpik.robots import example_arm7, from_urdf, from_urdf_string, manipulability_gradient_from
 from qpik.tasks import ManipulabilityTask, PoseTask
 from qpik.tasks.pose import pose_error
 
@@ -137,8 +137,9 @@ def states_of(name: str) -> tuple:
 def test_compiled_tree_kinematics_are_the_robots(name: str) -> None:
     """The hot path's kinematics (:func:`qpik.compiled.kinematics.tree_kinematics`): compiled
     and plain Python bit for bit; ``x``, ``R``, ``J_v`` and ``J_ω`` bit for bit the robot's
-    (the same pose_jacobian kernel); ``w`` and ``∇w`` equal to the robot's analytic trace/SVD
-    form to 1e-12 relative (two roundings of ~n² products, κ of a few hundred: ~1e-13)."""
+    (the same pose_jacobian kernel); ``w`` and ``∇w`` equal to the numpy ``sqrt(det(J Jᵀ))`` and
+    trace/SVD form (:func:`qpik.robots.manipulability_gradient_from`) to 1e-12 relative (two
+    roundings of ~n² products, κ of a few hundred: ~1e-13)."""
     robot = robot_named(name)
     n = robot.n
     params = kinematics.TreeArrays.from_chain(robot).packed()
@@ -158,8 +159,8 @@ def test_compiled_tree_kinematics_are_the_robots(name: str) -> None:
         np.testing.assert_array_equal(R, T[:3, :3])
         np.testing.assert_array_equal(J, J6[:3])
         np.testing.assert_array_equal(axes, J6[3:].T)
-        assert w == pytest.approx(robot.manipulability(q), rel=1e-12)
-        want = robot.manipulability_gradient(q)
+        assert w == pytest.approx(np.sqrt(np.linalg.det(J @ J.T)), rel=1e-12)
+        want = manipulability_gradient_from(J6[:3], robot.hessian(q))  # the numpy trace form
         np.testing.assert_allclose(grad, want, rtol=0, atol=1e-12 * np.abs(want).max())
     assert np.isnan(kinematics.tree_kinematics(np.full(n, np.nan), params, buf))
     assert np.isnan(kinematics.tree_kinematics(np.zeros(n + 1), params, buf))
