@@ -14,9 +14,9 @@ For the Panda DH chain (``qpik.robots.panda()``), the Panda URDF of example-robo
   ``kinematics``, ``manipulability_gradient`` and, where the robot has it, ``tip_kinematics``).
 
 Every sample is one call at a new configuration (``CONFIGS`` seeded draws in the position
-limits, cycled), timed with ``time.perf_counter_ns``; the table gives the median and the 90th
-percentile over ``--reps`` samples [µs]. The first calls (numba compilation or cache load) are
-not timed.
+limits, cycled), timed with ``time.perf_counter_ns``, the cases of a robot taking turns sample
+by sample; the table gives the median and the 90th percentile over ``--reps`` samples [µs].
+The first calls (numba compilation or cache load) are not timed.
 
     python -m experiments.task_eval_timing [--reps 20000]
 """
@@ -81,18 +81,27 @@ def levels(robot: Any, rng: np.random.Generator) -> dict[str, list[Any]]:
     }
 
 
-def median_p90(fn: Callable[[np.ndarray], object], qs: np.ndarray, reps: int) -> tuple[float, ...]:
-    """Median and 90th percentile [µs] of ``fn(q)`` over ``reps`` samples, ``q`` cycling."""
-    for q in qs[:8]:
-        fn(q)  # compile / load the kernels, warm the caches
+def interleaved(
+    cases: dict[str, Callable[[np.ndarray], object]], qs: np.ndarray, reps: int
+) -> dict[str, tuple[float, float]]:
+    """Median and 90th percentile [µs] of each case over ``reps`` samples, the cases taking
+    turns sample by sample (a change of the machine's load reaches them all alike), every call
+    at the next ``q`` of ``qs`` (cycled), so no call finds the previous one's pass cached."""
+    fns = list(cases.values())
+    for fn in fns:
+        for q in qs[:8]:
+            fn(q)  # compile / load the kernels, warm the caches
     clock = time.perf_counter_ns
-    samples = np.empty(reps)
+    samples = np.empty((len(fns), reps))
     for i in range(reps):
-        q = qs[i % qs.shape[0]]
-        t0 = clock()
-        fn(q)
-        samples[i] = clock() - t0
-    return float(np.median(samples)) / 1e3, float(np.percentile(samples, 90)) / 1e3
+        for k, fn in enumerate(fns):
+            q = qs[(i * len(fns) + k) % qs.shape[0]]  # a new q for every call
+            t0 = clock()
+            fn(q)
+            samples[k, i] = clock() - t0
+    med = np.median(samples, axis=1) / 1e3
+    p90 = np.percentile(samples, 90, axis=1) / 1e3
+    return {name: (float(med[k]), float(p90[k])) for k, name in enumerate(cases)}
 
 
 def _evaluate(parsed: Any, robot: Any) -> Callable[[np.ndarray], object]:
@@ -116,15 +125,17 @@ def measure(reps: int) -> list[tuple[str, str, float, float]]:
         rng = np.random.default_rng(SEED)
         qs = rng.uniform(robot.limits.q_min, robot.limits.q_max, size=(CONFIGS, robot.n))
         individual = IndividualCalls(robot)
+        cases: dict[str, Callable[[np.ndarray], object]] = {}
         for name, tasks in levels(robot, rng).items():
             parsed = parse_levels(tasks)
             for who, r in (("", robot), (" [individual calls]", individual)):
-                rows.append((label, f"step {name}{who}", *median_p90(_step(parsed, r), qs, reps)))
-                timed = median_p90(_evaluate(parsed, r), qs, reps)
-                rows.append((label, f"evaluate_levels {name}{who}", *timed))
+                cases[f"step {name}{who}"] = _step(parsed, r)
+                cases[f"evaluate_levels {name}{who}"] = _evaluate(parsed, r)
         for method in METHODS:
             if hasattr(robot, method):
-                rows.append((label, method, *median_p90(getattr(robot, method), qs, reps)))
+                cases[method] = getattr(robot, method)
+        for case, (med, p90) in interleaved(cases, qs, reps).items():
+            rows.append((label, case, med, p90))
     return rows
 
 

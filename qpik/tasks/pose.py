@@ -102,7 +102,8 @@ class PoseTask(Task):
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = [J_v; J_ω]`` (6, n), ``u = ẋ* + K e``."""
         pose, jac = pose_and_jacobian(robot, q)
-        u = pose_error(self.target, pose)
+        u = np.empty(6)
+        pose_error_kernel(self.target, as_matrix("robot.pose(q)", pose, (4, 4)), u)
         u *= self.gain
         if self.feedforward is not None:
             u += self.feedforward
