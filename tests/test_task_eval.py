@@ -433,3 +433,33 @@ def test_rotation_error_is_scipys_rotation_vector() -> None:
     np.testing.assert_array_equal(rotation_error(np.eye(3), np.eye(3)), np.zeros(3))
     with pytest.raises(InvalidInputError, match=r"rotation must have shape \(3, 3\)"):
         rotation_error(np.eye(3), np.eye(4))
+
+
+def test_a_bad_user_robot_gets_the_clear_error() -> None:
+    """The built-in tasks trust only the compiled pass (CheckedRows); a user robot's arrays
+    are checked in full, naming the task and the field."""
+    chain = panda()
+    q = random_q(chain, np.random.default_rng(51))
+    wide, nan = UserRobot(chain), UserRobot(chain)
+    wide.pose_jacobian = lambda q: np.zeros((6, 8))  # type: ignore[method-assign]
+    nan.jacobian = lambda q: np.full((3, 7), np.nan)  # type: ignore[method-assign]
+    pose_level = parse_levels([PoseTask(chain.pose(q), 1.0)])
+    with pytest.raises(InvalidInputError, match=r"tasks\[0\] \(PoseTask\): jacobian must have"):
+        evaluate_levels(pose_level, wide, q)
+    position_level = parse_levels([PositionTask(chain.position(q), 1.0)])
+    with pytest.raises(InvalidInputError, match=r"\(PositionTask\): jacobian must be finite"):
+        evaluate_levels(position_level, nan, q)
+    assert type(PoseTask(chain.pose(q)).compute(chain, q)) is not TaskRows  # CheckedRows
+    assert type(PoseTask(chain.pose(q)).compute(wide, q)) is TaskRows
+
+
+def test_task_constants_are_the_tasks_own() -> None:
+    weight, target = np.array([1.0, 2.0, 3.0]), np.array([0.3, 0.1, 0.5])
+    task = PositionTask(target, 1.0, weight=weight)
+    weight[0], target[0] = -1.0, np.nan  # the caller's arrays change later
+    np.testing.assert_array_equal(task.weight, [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(task.target, [0.3, 0.1, 0.5])
+    with pytest.raises(ValueError, match="read-only"):
+        task.weight[0] = -1.0
+    rows = task.compute(panda(), np.zeros(7))
+    assert check_rows("t", rows, 7) is rows

@@ -202,6 +202,12 @@ def _tip_of(robot: Any) -> Callable[[object], TipKinematics] | None:
     return getattr(robot, "tip_kinematics", None)
 
 
+def is_compiled_pass(robot: Any) -> bool:
+    """Whether ``robot``'s ``tip_kinematics`` is :class:`CachedKinematics`'s own (the compiled
+    pass, whose arrays have the robot's shapes and finite values), not a user's."""
+    return getattr(type(robot), "tip_kinematics", None) is CachedKinematics.tip_kinematics
+
+
 def tip_pose(robot: Any, q: np.ndarray) -> np.ndarray:
     """The tip pose (4, 4): from ``robot.tip_kinematics(q)`` if the robot has it, else
     ``robot.pose(q)``."""

@@ -66,6 +66,12 @@ class TaskRows:
     scalable: np.ndarray | None = None
 
 
+class CheckedRows(TaskRows):
+    """Rows a built-in task guarantees: float64 arrays of matching shapes with finite values,
+    computed from a robot's ``tip_kinematics`` (:mod:`qpik.robots.tip`) and the task's own
+    read-only constants. :func:`check_rows` checks only their width and their weight."""
+
+
 class Task(ABC):
     """Base class of the tasks: ``compute(robot, q)`` gives the task's :class:`TaskRows`."""
 
@@ -116,6 +122,12 @@ def check_weight(name: str, weight: object, m: int | None) -> np.ndarray:
 def check_optional_vector(name: str, x: object, size: int) -> np.ndarray | None:
     """``None`` or a finite ``(size,)`` vector."""
     return None if x is None else check_vector(name, x, size)
+
+
+def constant(x: np.ndarray | None) -> np.ndarray | None:
+    """A read-only copy of a task's checked parameter (``None`` stays ``None``): the task owns
+    it, and a caller's later change to its own array does not reach the task."""
+    return None if x is None else _frozen(np.array(x, dtype=float))
 
 
 def weight_sqrt(weight: np.ndarray) -> np.ndarray:
@@ -183,6 +195,17 @@ def _is_f64(x: object) -> bool:
     return x.__class__ is np.ndarray and x.dtype is _F64  # type: ignore[union-attr]
 
 
+def _checked_fits(rows: CheckedRows, n: int) -> bool:
+    """Whether a built-in task's rows have width ``n`` and a valid weight of their height."""
+    jac, w = rows.jacobian, rows.weight
+    return jac.shape[1] == n and w.shape[0] == jac.shape[0] and _known_weight(w)
+
+
+def _known_weight(w: np.ndarray) -> bool:
+    """Whether the float64 weight ``w`` (1-D or 2-D) passes :func:`check_weight` (kept)."""
+    return w.size <= _CACHED_WEIGHT and _valid_weight(w.shape, w.tobytes())
+
+
 def _clean(rows: TaskRows, n: int) -> bool:
     """Whether ``rows`` already is what :func:`check_rows` returns: float64 arrays of the right
     shapes, a weight that passes :func:`check_weight`, finite values (one sum of them all: a
@@ -193,7 +216,7 @@ def _clean(rows: TaskRows, n: int) -> bool:
     m = jac.shape[0]
     if not (_is_f64(u) and u.shape == (m,) and _is_f64(w) and w.ndim in (1, 2)):
         return False
-    if w.shape[0] != m or w.size > _CACHED_WEIGHT or not _valid_weight(w.shape, w.tobytes()):
+    if w.shape[0] != m or not _known_weight(w):
         return False
     total = _add(jac, None) + _add(u, None)
     if us is not None:
@@ -207,11 +230,14 @@ def check_rows(label: str, rows: object, n: int) -> TaskRows:
     """Validate what a task's ``compute`` returned (shapes against ``n``, finite values).
 
     Rows that already are float64 arrays of the right shapes with finite values and a valid
-    weight (:func:`_clean`) are returned as they are; any other rows go through the full
-    conversion and checks, which raise :class:`~qpik.errors.InvalidInputError` naming ``label``
-    and the field.
+    weight (:func:`_clean`), or a built-in task's :class:`CheckedRows` of width ``n`` and a
+    valid weight, are returned as they are; any other rows go through the full conversion and
+    checks, which raise :class:`~qpik.errors.InvalidInputError` naming ``label`` and the field.
     """
-    if rows.__class__ is TaskRows and _clean(rows, n):  # type: ignore[arg-type]
+    cls = rows.__class__
+    if cls is CheckedRows and _checked_fits(rows, n):  # type: ignore[arg-type]
+        return rows  # type: ignore[return-value]
+    if cls is TaskRows and _clean(rows, n):  # type: ignore[arg-type]
         return rows  # type: ignore[return-value]
     if not isinstance(rows, TaskRows):
         raise InvalidInputError(

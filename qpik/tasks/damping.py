@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import Task, TaskRows, check_weight, filled, identity, zeros
+from .base import CheckedRows, Task, TaskRows, check_weight, constant, filled, identity, zeros
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,7 +34,8 @@ class DampingTask(Task):
     def __post_init__(self) -> None:
         w = np.asarray(self.weight, dtype=float)
         m = None if w.ndim == 0 else w.shape[0]
-        object.__setattr__(self, "weight", check_weight("DampingTask.weight", self.weight, m))
+        weight = constant(check_weight("DampingTask.weight", self.weight, m))
+        object.__setattr__(self, "weight", weight)
 
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = 0``."""
@@ -42,4 +43,4 @@ class DampingTask(Task):
         w = self.weight
         if w.ndim == 1 and w.shape[0] == 1 and n != 1:  # a scalar weight
             w = filled(n, float(w[0]))
-        return TaskRows(identity(n), zeros(n), w)
+        return CheckedRows(identity(n), zeros(n), w)

@@ -21,8 +21,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..robots.tip import manipulability_gradient
-from .base import Task, TaskRows, check_gain, identity, ones
+from ..robots.tip import is_compiled_pass, manipulability_gradient
+from .base import CheckedRows, Task, TaskRows, check_gain, identity, ones
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,4 +44,5 @@ class ManipulabilityTask(Task):
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = k ∇w``."""
         n = q.shape[0]
-        return TaskRows(identity(n), self.gain * manipulability_gradient(robot, q), ones(n))
+        rows = CheckedRows if is_compiled_pass(robot) else TaskRows
+        return rows(identity(n), self.gain * manipulability_gradient(robot, q), ones(n))

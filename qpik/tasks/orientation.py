@@ -28,8 +28,16 @@ from scipy.spatial.transform import Rotation
 from .._kernels import _jit
 from .._validation import as_real_array, short_repr
 from ..errors import InvalidInputError
-from ..robots.tip import pose_and_jacobian, tip_pose
-from .base import Task, TaskRows, check_gain, check_optional_vector, check_weight
+from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
+from .base import (
+    CheckedRows,
+    Task,
+    TaskRows,
+    check_gain,
+    check_optional_vector,
+    check_weight,
+    constant,
+)
 
 _F64 = np.dtype(np.float64)
 
@@ -165,12 +173,13 @@ class OrientationTask(Task):
     scalable: Any = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "target", check_rotation("OrientationTask.target", self.target))
-        object.__setattr__(self, "gain", check_gain("OrientationTask.gain", self.gain))
-        object.__setattr__(self, "weight", check_weight("OrientationTask.weight", self.weight, 3))
+        set_ = object.__setattr__
+        set_(self, "target", constant(check_rotation("OrientationTask.target", self.target)))
+        set_(self, "gain", check_gain("OrientationTask.gain", self.gain))
+        set_(self, "weight", constant(check_weight("OrientationTask.weight", self.weight, 3)))
         for name in ("feedforward", "scalable"):
             value = check_optional_vector(f"OrientationTask.{name}", getattr(self, name), 3)
-            object.__setattr__(self, name, value)
+            set_(self, name, constant(value))
 
     def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
         """``rotvec(R* R(q)ᵀ)`` (3,) [rad]."""
@@ -187,4 +196,5 @@ class OrientationTask(Task):
         u = self.gain * self._error(pose)
         if self.feedforward is not None:
             u += self.feedforward
-        return TaskRows(jac[3:], u, self.weight, self.scalable)
+        rows = CheckedRows if is_compiled_pass(robot) else TaskRows
+        return rows(jac[3:], u, self.weight, self.scalable)

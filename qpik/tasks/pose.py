@@ -22,8 +22,16 @@ from scipy.linalg import block_diag
 from .._kernels import _jit
 from .._validation import short_repr
 from ..errors import InvalidInputError
-from ..robots.tip import pose_and_jacobian, tip_pose
-from .base import Task, TaskRows, check_gain, check_optional_vector, check_weight
+from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
+from .base import (
+    CheckedRows,
+    Task,
+    TaskRows,
+    check_gain,
+    check_optional_vector,
+    check_weight,
+    constant,
+)
 from .orientation import as_matrix, check_rotation, rotation_error_kernel
 
 
@@ -82,13 +90,15 @@ class PoseTask(Task):
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "target", check_pose("PoseTask.target", self.target))
+        set_(self, "target", constant(check_pose("PoseTask.target", self.target)))
         set_(self, "gain", check_gain("PoseTask.gain", self.gain))
         for name in ("position_weight", "orientation_weight"):
-            set_(self, name, check_weight(f"PoseTask.{name}", getattr(self, name), 3))
+            set_(self, name, constant(check_weight(f"PoseTask.{name}", getattr(self, name), 3)))
         for name in ("feedforward", "scalable"):
-            set_(self, name, check_optional_vector(f"PoseTask.{name}", getattr(self, name), 6))
-        set_(self, "_weight", _block_weight(self.position_weight, self.orientation_weight))
+            value = check_optional_vector(f"PoseTask.{name}", getattr(self, name), 6)
+            set_(self, name, constant(value))
+        weight = _block_weight(self.position_weight, self.orientation_weight)
+        set_(self, "_weight", constant(weight))
 
     @property
     def weight(self) -> np.ndarray:
@@ -107,7 +117,8 @@ class PoseTask(Task):
         u *= self.gain
         if self.feedforward is not None:
             u += self.feedforward
-        return TaskRows(jac, u, self._weight, self.scalable)
+        rows = CheckedRows if is_compiled_pass(robot) else TaskRows
+        return rows(jac, u, self._weight, self.scalable)
 
 
 @_jit()

@@ -17,8 +17,16 @@ from typing import Any
 import numpy as np
 
 from .._validation import check_vector
-from ..robots.tip import position_and_jacobian
-from .base import Task, TaskRows, check_gain, check_optional_vector, check_weight
+from ..robots.tip import is_compiled_pass, position_and_jacobian
+from .base import (
+    CheckedRows,
+    Task,
+    TaskRows,
+    check_gain,
+    check_optional_vector,
+    check_weight,
+    constant,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,12 +54,13 @@ class PositionTask(Task):
     scalable: Any = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "target", check_vector("PositionTask.target", self.target, 3))
-        object.__setattr__(self, "gain", check_gain("PositionTask.gain", self.gain))
-        object.__setattr__(self, "weight", check_weight("PositionTask.weight", self.weight, 3))
+        set_ = object.__setattr__
+        set_(self, "target", constant(check_vector("PositionTask.target", self.target, 3)))
+        set_(self, "gain", check_gain("PositionTask.gain", self.gain))
+        set_(self, "weight", constant(check_weight("PositionTask.weight", self.weight, 3)))
         for name in ("feedforward", "scalable"):
             value = check_optional_vector(f"PositionTask.{name}", getattr(self, name), 3)
-            object.__setattr__(self, name, value)
+            set_(self, name, constant(value))
 
     def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
         """``p* − p(q)`` (3,) [m]."""
@@ -63,4 +72,5 @@ class PositionTask(Task):
         u = self.gain * (self.target - x)
         if self.feedforward is not None:
             u += self.feedforward
-        return TaskRows(jac, u, self.weight, self.scalable)
+        rows = CheckedRows if is_compiled_pass(robot) else TaskRows
+        return rows(jac, u, self.weight, self.scalable)

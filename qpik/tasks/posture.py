@@ -17,7 +17,7 @@ import numpy as np
 
 from .._validation import check_vector
 from ..errors import InvalidInputError
-from .base import Task, TaskRows, check_gain, check_weight, identity
+from .base import Task, TaskRows, check_gain, check_weight, constant, identity
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,10 +40,10 @@ class PostureTask(Task):
 
     def __post_init__(self) -> None:
         target = check_vector("PostureTask.target", self.target)
-        object.__setattr__(self, "target", target)
+        object.__setattr__(self, "target", constant(target))
         object.__setattr__(self, "gain", check_gain("PostureTask.gain", self.gain))
         weight = check_weight("PostureTask.weight", self.weight, target.shape[0])
-        object.__setattr__(self, "weight", weight)
+        object.__setattr__(self, "weight", constant(weight))
 
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = K (q* − q)``."""
