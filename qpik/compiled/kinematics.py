@@ -16,6 +16,10 @@ In both, ``axes`` holds the angular Jacobian columns :math:`J_{\omega,j}` (the j
 :math:`z_j` of a revolute joint, 0 for a prismatic one), so the positional Hessian of either is
 :math:`H_{ij} = J_{\omega,\min(i,j)} \times J_{v,\max(i,j)}` and one
 :func:`qpik._kernels.manipulability_gradient` gives ``w`` and ``∇w`` of both.
+
+:func:`tip_kinematics_packed` runs either kind's forward pass into a tip buffer
+(:func:`unpack_tip`: the tip pose, the world Jacobian ``[J_v; J_ω]``, ``∇w``) for the robots'
+Python methods (:mod:`qpik.robots.tip`), reading ``params`` only.
 """
 
 from __future__ import annotations

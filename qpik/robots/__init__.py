@@ -4,6 +4,7 @@ from .chain import CONVENTIONS, DHChain, DHRow, manipulability_gradient_from
 from .library import BUILTIN, from_table, panda, paper_arm, ur5
 from .limits import JointLimits
 from .protocol import Robot
+from .tip import TipKinematics
 from .tree import TreeChain
 from .urdf import (
     UrdfError,
@@ -21,6 +22,7 @@ __all__ = [
     "DHRow",
     "JointLimits",
     "Robot",
+    "TipKinematics",
     "TreeChain",
     "UrdfError",
     "UrdfRobot",

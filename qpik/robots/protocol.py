@@ -19,6 +19,13 @@ Conventions
 * ``kinematics(q)`` returns ``(x, J, w, ∇w)`` from one forward pass.
 * Every method validates ``q`` (``check_q``) and raises
   :class:`~qpik.errors.InvalidInputError` for a wrong shape or a non-finite entry.
+
+Optional
+--------
+``tip_kinematics(q) -> TipKinematics`` (:mod:`qpik.robots.tip`): the pose, the pose Jacobian,
+``w`` and ``∇w`` from one forward pass, shared by every task of a step. The DH and URDF chains
+have it (compiled, cached on the values of ``q``); a robot without it (not part of
+:class:`Robot`) gets the same rows from its individual methods.
 """
 
 from __future__ import annotations
