@@ -463,3 +463,12 @@ def test_task_constants_are_the_tasks_own() -> None:
         task.weight[0] = -1.0
     rows = task.compute(panda(), np.zeros(7))
     assert check_rows("t", rows, 7) is rows
+
+
+def test_posture_rows_of_a_bad_q_are_checked_in_full() -> None:
+    posture = PostureTask(np.zeros(3), 1.0)
+    level = parse_levels([posture])
+    (rows,), _ = evaluate_levels(level, None, np.array([0.1, 0.2, 0.3]))
+    np.testing.assert_array_equal(rows.b, [-0.1, -0.2, -0.3])
+    with pytest.raises(InvalidInputError, match=r"\(PostureTask\): velocity must be finite"):
+        evaluate_levels(level, None, np.array([0.1, np.nan, 0.3]))

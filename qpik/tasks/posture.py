@@ -10,6 +10,7 @@ only uses the freedom the pose leaves.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from .._validation import check_vector
 from ..errors import InvalidInputError
-from .base import Task, TaskRows, check_gain, check_weight, constant, identity
+from .base import CheckedRows, Task, TaskRows, check_gain, check_weight, constant, identity
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,4 +54,6 @@ class PostureTask(Task):
                 f"PostureTask.target must have shape ({n},) for this {n}-joint robot, got "
                 f"{self.target.shape}"
             )
-        return TaskRows(identity(n), self.gain * (self.target - q), self.weight)
+        u = self.gain * (self.target - q)
+        clean = u.dtype == np.float64 and u.shape == (n,) and math.isfinite(np.add.reduce(u))
+        return (CheckedRows if clean else TaskRows)(identity(n), u, self.weight)
