@@ -472,3 +472,14 @@ def test_posture_rows_of_a_bad_q_are_checked_in_full() -> None:
     np.testing.assert_array_equal(rows.b, [-0.1, -0.2, -0.3])
     with pytest.raises(InvalidInputError, match=r"\(PostureTask\): velocity must be finite"):
         evaluate_levels(level, None, np.array([0.1, np.nan, 0.3]))
+
+
+def test_a_pickled_robot_keeps_its_pass_and_drops_the_cache() -> None:
+    import pickle
+
+    for robot in (panda(), example_arm7()):
+        q = random_q(robot, np.random.default_rng(52))
+        kin = robot.tip_kinematics(q)
+        copy = pickle.loads(pickle.dumps(robot))
+        assert copy._tip._last is None
+        np.testing.assert_array_equal(copy.tip_kinematics(q).jacobian, kin.jacobian)

@@ -105,10 +105,18 @@ class TipCache:
     ) -> None:
         self._params = np.ascontiguousarray(params, dtype=float)
         self._kind = int(kind)
+        self._compiled = bool(compiled)
         plain = _kin.plain_kernels()
         self._kernel = _kin.tip_kinematics_packed if compiled else plain.tip_kinematics_packed
         self._check_q = check_q
         self._last: tuple[bytes, TipKinematics] | None = None
+
+    def __getstate__(self) -> tuple:
+        """Pickled without the kernel (found again on load) and without the cached pass."""
+        return self._params, self._kind, self._compiled, self._check_q
+
+    def __setstate__(self, state: tuple) -> None:
+        self.__init__(*state)  # type: ignore[misc]
 
     def __call__(self, q: object) -> TipKinematics:
         """:class:`TipKinematics` at ``q`` (n,) [rad or m]."""
