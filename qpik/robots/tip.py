@@ -106,8 +106,10 @@ class TipCache:
         self._params = np.ascontiguousarray(params, dtype=float)
         self._kind = int(kind)
         self._compiled = bool(compiled)
-        plain = _kin.plain_kernels()
-        self._kernel = _kin.tip_kinematics_packed if compiled else plain.tip_kinematics_packed
+        if compiled:
+            self._kernel = _kin.tip_kinematics_packed
+        else:
+            self._kernel = _kin.plain_kernels().tip_kinematics_packed
         self._check_q = check_q
         self._last: tuple[bytes, TipKinematics] | None = None
 
