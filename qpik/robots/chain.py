@@ -315,5 +315,8 @@ def _w_and_grad(jac: np.ndarray, hess: np.ndarray) -> tuple[float, np.ndarray]:
 
 
 def manipulability_gradient_from(jac: np.ndarray, hess: np.ndarray) -> np.ndarray:
-    """``∇w`` (n,) from a Jacobian (m, n) and kinematic Hessian (n, m, n)."""
+    """``∇w`` (n,) from a Jacobian (m, n) and kinematic Hessian (n, m, n), in numpy (the module
+    docstring's trace and singular-value forms): for a Hessian of any joint order
+    (:class:`~qpik.robots.mujoco.MujocoRobot`), and the tests' reference of the compiled
+    kernel the chains run."""
     return _w_and_grad(jac, hess)[1]

@@ -22,8 +22,9 @@ descendant moves only the site (:math:`\partial J_a / \partial q_b = z_a \times 
 meaning "ancestor", so the user may list the joints in any order. No finite differences: the
 tests check :math:`H` against finite differences of ``mj_jacSite`` and
 :math:`\sum_i H_i \dot q_i` against MuJoCo's own ``mj_jacDot``. The manipulability
-:math:`w = \sqrt{\det(J J^T)}` and its gradient use the same function as the DH chains
-(:func:`qpik.robots.manipulability_gradient_from`).
+:math:`w = \sqrt{\det(J J^T)}` and its gradient use the numpy trace/SVD form of the DH chains'
+module docstring (:func:`qpik.robots.manipulability_gradient_from`), which takes this Hessian
+in any joint order.
 
 The chain and its limits: :mod:`qpik.robots.mujoco_chain`; the model source:
 :mod:`qpik.robots.mjcf_source`.
