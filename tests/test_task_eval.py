@@ -483,3 +483,16 @@ def test_a_pickled_robot_keeps_its_pass_and_drops_the_cache() -> None:
         copy = pickle.loads(pickle.dumps(robot))
         assert copy._tip._last is None
         np.testing.assert_array_equal(copy.tip_kinematics(q).jacobian, kin.jacobian)
+
+
+def test_threads_sharing_a_robot_get_their_own_q() -> None:
+    """One entry, replaced whole: a thread never reads another ``q``'s pass."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    robot, reference = example_arm7(), example_arm7()
+    qs = [random_q(robot, np.random.default_rng(60 + k)) for k in range(64)]
+    want = [reference.pose_jacobian(q) for q in qs]
+    with ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(lambda q: robot.tip_kinematics(q).jacobian, qs * 4))
+    for k, jac in enumerate(got):
+        np.testing.assert_array_equal(jac, want[k % 64])
