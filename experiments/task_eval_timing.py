@@ -11,7 +11,9 @@ For the Panda DH chain (``qpik.robots.panda()``), the Panda URDF of example-robo
   (:class:`IndividualCalls`, one copy of the robot per method so no call reuses another's
   pass): the evaluation without a shared forward pass;
 * each robot method alone (``pose``, ``pose_jacobian``, ``position``, ``jacobian``,
-  ``kinematics``, ``manipulability_gradient`` and, where the robot has it, ``tip_kinematics``).
+  ``kinematics``, ``manipulability_gradient`` and, where the robot has it, ``tip_kinematics``);
+* the construction of a :class:`~qpik.tasks.PoseTask` (its checks of the target), which a
+  caller with a new target every cycle pays every step.
 
 Every sample is one call at a new configuration (``CONFIGS`` seeded draws in the position
 limits, cycled), timed with ``time.perf_counter_ns``, the cases of a robot taking turns sample
@@ -134,6 +136,8 @@ def measure(reps: int) -> list[tuple[str, str, float, float]]:
         for method in METHODS:
             if hasattr(robot, method):
                 cases[method] = getattr(robot, method)
+        target = robot.pose(qs[0])
+        cases["PoseTask construction"] = lambda q, t=target: PoseTask(t, 0.0, feedforward=q[:6])
         for case, (med, p90) in interleaved(cases, qs, reps).items():
             rows.append((label, case, med, p90))
     return rows

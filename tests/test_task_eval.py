@@ -496,3 +496,18 @@ def test_threads_sharing_a_robot_get_their_own_q() -> None:
         got = list(pool.map(lambda q: robot.tip_kinematics(q).jacobian, qs * 4))
     for k, jac in enumerate(got):
         np.testing.assert_array_equal(jac, want[k % 64])
+
+
+def test_check_rotation_reorthonormalises_as_scipy() -> None:
+    """A target near a rotation (off by up to 1e-13, and by 1e-8: scipy's SVD projection)
+    against scipy's ``from_matrix(r).as_matrix()``: the same quaternion formulas in another
+    order, 1e-15; the result orthonormal to 1e-15."""
+    from qpik.tasks.orientation import check_rotation
+
+    rng = np.random.default_rng(53)
+    for k, r in enumerate(Rotation.random(100, random_state=rng).as_matrix()):
+        noisy = r + rng.normal(size=(3, 3)) * (1e-13 if k % 2 else 1e-8)
+        got = check_rotation("target", noisy)
+        want = Rotation.from_matrix(noisy).as_matrix()
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got @ got.T, np.eye(3), rtol=0, atol=1e-15)

@@ -43,6 +43,8 @@ _F64 = np.dtype(np.float64)
 
 #: largest ``‖RᵀR − I‖`` (and ``|det R − 1|``) accepted for a target rotation [1]
 ROTATION_TOL = 1e-6
+#: largest ``‖RᵀR − I‖`` re-orthonormalised through the quaternion alone (scipy's own test) [1]
+ORTHONORMAL_TOL = 1e-12
 
 
 def check_rotation(name: str, target: object) -> np.ndarray:
@@ -70,16 +72,55 @@ def check_rotation(name: str, target: object) -> np.ndarray:
             f"{name} must be a rotation (RᵀR = I within {ROTATION_TOL}, det +1), got "
             f"max|RᵀR − I| = {off:.3g}, det = {det:.6g}:\n{r}"
         )
-    return Rotation.from_matrix(r).as_matrix()
+    if off > ORTHONORMAL_TOL:  # scipy projects it onto the rotations (SVD) first
+        return Rotation.from_matrix(r).as_matrix()
+    out = np.empty((3, 3))
+    orthonormalize_kernel(np.ascontiguousarray(r), out)
+    return out
+
+
+@_jit()
+def quaternion_kernel(m):
+    r"""The unit quaternion ``(x, y, z, w)``, ``w ≥ 0`` (the shorter rotation), of the rotation
+    matrix ``m`` (its upper-left 3x3 block).
+
+    Shepperd's choice: by the largest of :math:`m_{00}, m_{11}, m_{22}, \mathrm{tr}\,m`, the
+    quaternion component it gives best, the others from the sums and differences of ``m``'s
+    off-diagonal pairs (scipy's ``Rotation.from_matrix`` of an orthonormal matrix); then
+    normalised, and negated if ``w < 0`` (at ``w = 0``: the first non-zero of ``x, y, z``
+    made positive).
+    """
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    choice, best = 0, m[0, 0]
+    if m[1, 1] > best:
+        choice, best = 1, m[1, 1]
+    if m[2, 2] > best:
+        choice, best = 2, m[2, 2]
+    if trace > best:
+        choice = 3
+    if choice == 0:
+        x, y, z = 1.0 - trace + 2.0 * m[0, 0], m[1, 0] + m[0, 1], m[2, 0] + m[0, 2]
+        w = m[2, 1] - m[1, 2]
+    elif choice == 1:
+        x, y, z = m[1, 0] + m[0, 1], 1.0 - trace + 2.0 * m[1, 1], m[2, 1] + m[1, 2]
+        w = m[0, 2] - m[2, 0]
+    elif choice == 2:
+        x, y, z = m[2, 0] + m[0, 2], m[2, 1] + m[1, 2], 1.0 - trace + 2.0 * m[2, 2]
+        w = m[1, 0] - m[0, 1]
+    else:
+        x, y, z, w = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1], 1.0 + trace
+    sign = 1.0 / np.sqrt(x * x + y * y + z * z + w * w)
+    if w < 0.0 or (w == 0.0 and (x < 0.0 or (x == 0.0 and (y < 0.0 or (y == 0.0 and z < 0.0))))):
+        sign = -sign
+    return x * sign, y * sign, z * sign, w * sign
 
 
 @_jit()
 def rotation_error_kernel(target, rotation, out, o):
-    r"""``out[o:o+3] = rotvec(R* Rᵀ)`` [rad] of ``target = R*`` and ``rotation = R`` (3, 3).
+    r"""``out[o:o+3] = rotvec(R* Rᵀ)`` [rad] of ``target = R*`` and ``rotation = R`` (their
+    upper-left 3x3 blocks).
 
-    The quaternion of :math:`M = R^* R^T` by the largest of :math:`M_{00}, M_{11}, M_{22},
-    \mathrm{tr} M` (Shepperd; scipy's ``Rotation.from_matrix`` of an orthonormal matrix),
-    made canonical (:math:`w \ge 0`: the shorter rotation), then
+    The quaternion of :math:`M = R^* R^T` (:func:`quaternion_kernel`), then
     :math:`\theta = 2\,\mathrm{atan2}(\|v\|, w)` and ``rotvec = θ v / sin(θ/2)`` (the
     series ``2 + θ²/12 + 7θ⁴/2880`` of ``θ / sin(θ/2)`` for ``θ ≤ 1e-3``), as scipy's
     ``as_rotvec``. ``M`` is not re-orthonormalised: both inputs are rotations.
@@ -92,30 +133,7 @@ def rotation_error_kernel(target, rotation, out, o):
                 + target[r, 1] * rotation[c, 1]
                 + target[r, 2] * rotation[c, 2]
             )
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    choice, best = 0, m[0, 0]
-    if m[1, 1] > best:
-        choice, best = 1, m[1, 1]
-    if m[2, 2] > best:
-        choice, best = 2, m[2, 2]
-    if trace > best:
-        choice = 3
-    if choice == 3:
-        x, y, z, w = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1], 1.0 + trace
-    else:
-        i = choice
-        j = (i + 1) % 3
-        k = (j + 1) % 3
-        quat = np.empty(3)
-        quat[i] = 1.0 - trace + 2.0 * m[i, i]
-        quat[j] = m[j, i] + m[i, j]
-        quat[k] = m[k, i] + m[i, k]
-        x, y, z, w = quat[0], quat[1], quat[2], m[k, j] - m[j, k]
-    norm = np.sqrt(x * x + y * y + z * z + w * w)
-    sign = 1.0 / norm
-    if w < 0.0 or (w == 0.0 and (x < 0.0 or (x == 0.0 and (y < 0.0 or (y == 0.0 and z < 0.0))))):
-        sign = -sign
-    x, y, z, w = x * sign, y * sign, z * sign, w * sign
+    x, y, z, w = quaternion_kernel(m)
     angle = 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), w)
     if angle <= 1e-3:
         a2 = angle * angle
@@ -125,6 +143,18 @@ def rotation_error_kernel(target, rotation, out, o):
     out[o] = scale * x
     out[o + 1] = scale * y
     out[o + 2] = scale * z
+
+
+@_jit()
+def orthonormalize_kernel(r, out):
+    """``out`` (3, 3): the rotation of the unit quaternion of ``r`` (:func:`quaternion_kernel`),
+    scipy's ``as_matrix`` formula: ``r`` re-orthonormalised to rounding."""
+    x, y, z, w = quaternion_kernel(r)
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    out[0, 0], out[0, 1], out[0, 2] = x2 - y2 - z2 + w2, 2.0 * (xy - zw), 2.0 * (xz + yw)
+    out[1, 0], out[1, 1], out[1, 2] = 2.0 * (xy + zw), -x2 + y2 - z2 + w2, 2.0 * (yz - xw)
+    out[2, 0], out[2, 1], out[2, 2] = 2.0 * (xz - yw), 2.0 * (yz + xw), -x2 - y2 + z2 + w2
 
 
 def rotation_error(target: np.ndarray, rotation: np.ndarray) -> np.ndarray:
