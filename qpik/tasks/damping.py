@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import Task, TaskRows, check_weight
+from .base import CheckedRows, Task, TaskRows, check_weight, constant, filled, identity, zeros
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,10 +34,13 @@ class DampingTask(Task):
     def __post_init__(self) -> None:
         w = np.asarray(self.weight, dtype=float)
         m = None if w.ndim == 0 else w.shape[0]
-        object.__setattr__(self, "weight", check_weight("DampingTask.weight", self.weight, m))
+        weight = constant(check_weight("DampingTask.weight", self.weight, m))
+        object.__setattr__(self, "weight", weight)
 
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = 0``."""
         n = q.shape[0]
-        w = self.weight if self.weight.shape[0] == n else np.broadcast_to(self.weight, (n,))
-        return TaskRows(np.eye(n), np.zeros(n), w)
+        w = self.weight
+        if w.ndim == 1 and w.shape[0] == 1 and n != 1:  # a scalar weight
+            w = filled(n, float(w[0]))
+        return CheckedRows(identity(n), zeros(n), w)

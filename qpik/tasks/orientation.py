@@ -25,12 +25,26 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .._validation import short_repr
+from .._kernels import _jit
+from .._validation import as_real_array, short_repr
 from ..errors import InvalidInputError
-from .base import Task, TaskRows, check_gain, check_optional_vector, check_weight
+from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
+from .base import (
+    CheckedRows,
+    Task,
+    TaskRows,
+    check_gain,
+    check_optional_vector,
+    check_weight,
+    constant,
+)
+
+_F64 = np.dtype(np.float64)
 
 #: largest ``‖RᵀR − I‖`` (and ``|det R − 1|``) accepted for a target rotation [1]
 ROTATION_TOL = 1e-6
+#: largest ``‖RᵀR − I‖`` re-orthonormalised through the quaternion alone (scipy's own test) [1]
+ORTHONORMAL_TOL = 1e-12
 
 
 def check_rotation(name: str, target: object) -> np.ndarray:
@@ -58,12 +72,110 @@ def check_rotation(name: str, target: object) -> np.ndarray:
             f"{name} must be a rotation (RᵀR = I within {ROTATION_TOL}, det +1), got "
             f"max|RᵀR − I| = {off:.3g}, det = {det:.6g}:\n{r}"
         )
-    return Rotation.from_matrix(r).as_matrix()
+    if off > ORTHONORMAL_TOL:  # scipy projects it onto the rotations (SVD) first
+        return Rotation.from_matrix(r).as_matrix()
+    out = np.empty((3, 3))
+    orthonormalize_kernel(np.ascontiguousarray(r), out)
+    return out
+
+
+@_jit()
+def quaternion_kernel(m):
+    r"""The unit quaternion ``(x, y, z, w)``, ``w ≥ 0`` (the shorter rotation), of the rotation
+    matrix ``m`` (its upper-left 3x3 block).
+
+    Shepperd's choice: by the largest of :math:`m_{00}, m_{11}, m_{22}, \mathrm{tr}\,m`, the
+    quaternion component it gives best, the others from the sums and differences of ``m``'s
+    off-diagonal pairs (scipy's ``Rotation.from_matrix`` of an orthonormal matrix); then
+    normalised, and negated if ``w < 0`` (at ``w = 0``: the first non-zero of ``x, y, z``
+    made positive).
+    """
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    choice, best = 0, m[0, 0]
+    if m[1, 1] > best:
+        choice, best = 1, m[1, 1]
+    if m[2, 2] > best:
+        choice, best = 2, m[2, 2]
+    if trace > best:
+        choice = 3
+    if choice == 0:
+        x, y, z = 1.0 - trace + 2.0 * m[0, 0], m[1, 0] + m[0, 1], m[2, 0] + m[0, 2]
+        w = m[2, 1] - m[1, 2]
+    elif choice == 1:
+        x, y, z = m[1, 0] + m[0, 1], 1.0 - trace + 2.0 * m[1, 1], m[2, 1] + m[1, 2]
+        w = m[0, 2] - m[2, 0]
+    elif choice == 2:
+        x, y, z = m[2, 0] + m[0, 2], m[2, 1] + m[1, 2], 1.0 - trace + 2.0 * m[2, 2]
+        w = m[1, 0] - m[0, 1]
+    else:
+        x, y, z, w = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1], 1.0 + trace
+    sign = 1.0 / np.sqrt(x * x + y * y + z * z + w * w)
+    if w < 0.0 or (w == 0.0 and (x < 0.0 or (x == 0.0 and (y < 0.0 or (y == 0.0 and z < 0.0))))):
+        sign = -sign
+    return x * sign, y * sign, z * sign, w * sign
+
+
+@_jit()
+def rotation_error_kernel(target, rotation, out, o):
+    r"""``out[o:o+3] = rotvec(R* Rᵀ)`` [rad] of ``target = R*`` and ``rotation = R`` (their
+    upper-left 3x3 blocks).
+
+    The quaternion of :math:`M = R^* R^T` (:func:`quaternion_kernel`), then
+    :math:`\theta = 2\,\mathrm{atan2}(\|v\|, w)` and ``rotvec = θ v / sin(θ/2)`` (the
+    series ``2 + θ²/12 + 7θ⁴/2880`` of ``θ / sin(θ/2)`` for ``θ ≤ 1e-3``), as scipy's
+    ``as_rotvec``. ``M`` is not re-orthonormalised: both inputs are rotations.
+    """
+    m = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            m[r, c] = (
+                target[r, 0] * rotation[c, 0]
+                + target[r, 1] * rotation[c, 1]
+                + target[r, 2] * rotation[c, 2]
+            )
+    x, y, z, w = quaternion_kernel(m)
+    angle = 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), w)
+    if angle <= 1e-3:
+        a2 = angle * angle
+        scale = 2.0 + a2 / 12.0 + 7.0 * a2 * a2 / 2880.0
+    else:
+        scale = angle / np.sin(0.5 * angle)
+    out[o] = scale * x
+    out[o + 1] = scale * y
+    out[o + 2] = scale * z
+
+
+@_jit()
+def orthonormalize_kernel(r, out):
+    """``out`` (3, 3): the rotation of the unit quaternion of ``r`` (:func:`quaternion_kernel`),
+    scipy's ``as_matrix`` formula: ``r`` re-orthonormalised to rounding."""
+    x, y, z, w = quaternion_kernel(r)
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    out[0, 0], out[0, 1], out[0, 2] = x2 - y2 - z2 + w2, 2.0 * (xy - zw), 2.0 * (xz + yw)
+    out[1, 0], out[1, 1], out[1, 2] = 2.0 * (xy + zw), -x2 + y2 - z2 + w2, 2.0 * (yz - xw)
+    out[2, 0], out[2, 1], out[2, 2] = 2.0 * (xz - yw), 2.0 * (yz + xw), -x2 - y2 + z2 + w2
 
 
 def rotation_error(target: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """``rotvec(R* Rᵀ)`` (3,) [rad], world frame, the shorter rotation (module doc)."""
-    return Rotation.from_matrix(target @ rotation.T).as_rotvec()
+    """``rotvec(R* Rᵀ)`` (3,) [rad] of ``rotation`` (3, 3) against ``target`` (3, 3), world
+    frame, the shorter rotation (module doc, :func:`rotation_error_kernel`)."""
+    out = np.empty(3)
+    target = as_matrix("target", target, (3, 3))
+    rotation_error_kernel(target, as_matrix("rotation", rotation, (3, 3)), out, 0)
+    return out
+
+
+def as_matrix(name: str, r: object, shape: tuple[int, int]) -> np.ndarray:
+    """``r`` as a C-contiguous float64 array of ``shape`` for the kernels, or
+    :class:`~qpik.errors.InvalidInputError` naming ``name``."""
+    if r.__class__ is np.ndarray and r.dtype is _F64 and r.shape == shape:  # type: ignore[union-attr]
+        if r.flags.c_contiguous:  # type: ignore[union-attr]
+            return r  # type: ignore[return-value]
+    arr = np.ascontiguousarray(as_real_array(name, r, f"a {shape} matrix"))
+    if arr.shape != shape:
+        raise InvalidInputError(f"{name} must have shape {shape}, got shape {arr.shape}")
+    return arr
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,22 +203,28 @@ class OrientationTask(Task):
     scalable: Any = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "target", check_rotation("OrientationTask.target", self.target))
-        object.__setattr__(self, "gain", check_gain("OrientationTask.gain", self.gain))
-        object.__setattr__(self, "weight", check_weight("OrientationTask.weight", self.weight, 3))
+        set_ = object.__setattr__
+        set_(self, "target", constant(check_rotation("OrientationTask.target", self.target)))
+        set_(self, "gain", check_gain("OrientationTask.gain", self.gain))
+        set_(self, "weight", constant(check_weight("OrientationTask.weight", self.weight, 3)))
         for name in ("feedforward", "scalable"):
             value = check_optional_vector(f"OrientationTask.{name}", getattr(self, name), 3)
-            object.__setattr__(self, name, value)
+            set_(self, name, constant(value))
 
     def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
         """``rotvec(R* R(q)ᵀ)`` (3,) [rad]."""
-        return rotation_error(self.target, robot.pose(q)[:3, :3])
+        return self._error(tip_pose(robot, q))
+
+    def _error(self, pose: object) -> np.ndarray:
+        out = np.empty(3)
+        rotation_error_kernel(self.target, as_matrix("robot.pose(q)", pose, (4, 4)), out, 0)
+        return out
 
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = J_ω`` (3, n), ``u = ω* + K e``."""
-        pose = robot.pose(q)
-        u = self.gain * rotation_error(self.target, pose[:3, :3])
+        pose, jac = pose_and_jacobian(robot, q)
+        u = self.gain * self._error(pose)
         if self.feedforward is not None:
-            u = u + self.feedforward
-        jac = robot.pose_jacobian(q)[3:]
-        return TaskRows(jac, u, self.weight, self.scalable)
+            u += self.feedforward
+        rows = CheckedRows if is_compiled_pass(robot) else TaskRows
+        return rows(jac[3:], u, self.weight, self.scalable)

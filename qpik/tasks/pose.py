@@ -19,10 +19,20 @@ from typing import Any
 import numpy as np
 from scipy.linalg import block_diag
 
+from .._kernels import _jit
 from .._validation import short_repr
 from ..errors import InvalidInputError
-from .base import Task, TaskRows, check_gain, check_optional_vector, check_weight
-from .orientation import check_rotation, rotation_error
+from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
+from .base import (
+    CheckedRows,
+    Task,
+    TaskRows,
+    check_gain,
+    check_optional_vector,
+    check_weight,
+    constant,
+)
+from .orientation import as_matrix, check_rotation, rotation_error_kernel
 
 
 def check_pose(name: str, target: object) -> np.ndarray:
@@ -80,32 +90,48 @@ class PoseTask(Task):
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "target", check_pose("PoseTask.target", self.target))
+        set_(self, "target", constant(check_pose("PoseTask.target", self.target)))
         set_(self, "gain", check_gain("PoseTask.gain", self.gain))
         for name in ("position_weight", "orientation_weight"):
-            set_(self, name, check_weight(f"PoseTask.{name}", getattr(self, name), 3))
+            set_(self, name, constant(check_weight(f"PoseTask.{name}", getattr(self, name), 3)))
         for name in ("feedforward", "scalable"):
-            set_(self, name, check_optional_vector(f"PoseTask.{name}", getattr(self, name), 6))
+            value = check_optional_vector(f"PoseTask.{name}", getattr(self, name), 6)
+            set_(self, name, constant(value))
+        weight = _block_weight(self.position_weight, self.orientation_weight)
+        set_(self, "_weight", constant(weight))
 
     @property
     def weight(self) -> np.ndarray:
         """The (6,) or (6, 6) weight, position block first."""
-        return _block_weight(self.position_weight, self.orientation_weight)
+        return self._weight
 
     def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
         """``[p* − p; rotvec(R* Rᵀ)]`` (6,) [m, rad]."""
-        return pose_error(self.target, robot.pose(q))
+        return pose_error(self.target, tip_pose(robot, q))
 
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = [J_v; J_ω]`` (6, n), ``u = ẋ* + K e``."""
-        u = self.gain * pose_error(self.target, robot.pose(q))
+        pose, jac = pose_and_jacobian(robot, q)
+        u = np.empty(6)
+        pose_error_kernel(self.target, as_matrix("robot.pose(q)", pose, (4, 4)), u)
+        u *= self.gain
         if self.feedforward is not None:
-            u = u + self.feedforward
-        return TaskRows(robot.pose_jacobian(q), u, self.weight, self.scalable)
+            u += self.feedforward
+        rows = CheckedRows if is_compiled_pass(robot) else TaskRows
+        return rows(jac, u, self._weight, self.scalable)
+
+
+@_jit()
+def pose_error_kernel(target, pose, out):
+    """``out = [p* − p; rotvec(R* Rᵀ)]`` (6,) [m, rad] of ``pose`` (4, 4) against ``target``
+    (4, 4) (:func:`~qpik.tasks.orientation.rotation_error_kernel` for the angular part)."""
+    for r in range(3):
+        out[r] = target[r, 3] - pose[r, 3]
+    rotation_error_kernel(target, pose, out, 3)
 
 
 def pose_error(target: np.ndarray, pose: np.ndarray) -> np.ndarray:
     """``[p* − p; rotvec(R* Rᵀ)]`` (6,) of ``pose`` (4, 4) against ``target`` (4, 4)."""
-    return np.concatenate(
-        [target[:3, 3] - pose[:3, 3], rotation_error(target[:3, :3], pose[:3, :3])]
-    )
+    out = np.empty(6)
+    pose_error_kernel(as_matrix("target", target, (4, 4)), as_matrix("pose", pose, (4, 4)), out)
+    return out

@@ -10,6 +10,7 @@ only uses the freedom the pose leaves.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from .._validation import check_vector
 from ..errors import InvalidInputError
-from .base import Task, TaskRows, check_gain, check_weight
+from .base import CheckedRows, Task, TaskRows, check_gain, check_weight, constant, identity
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,11 +41,10 @@ class PostureTask(Task):
 
     def __post_init__(self) -> None:
         target = check_vector("PostureTask.target", self.target)
-        object.__setattr__(self, "target", target)
+        object.__setattr__(self, "target", constant(target))
         object.__setattr__(self, "gain", check_gain("PostureTask.gain", self.gain))
-        w = np.asarray(self.weight, dtype=float)
-        m = None if w.ndim == 0 else target.shape[0]
-        object.__setattr__(self, "weight", check_weight("PostureTask.weight", self.weight, m))
+        weight = check_weight("PostureTask.weight", self.weight, target.shape[0])
+        object.__setattr__(self, "weight", constant(weight))
 
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = K (q* − q)``."""
@@ -54,5 +54,6 @@ class PostureTask(Task):
                 f"PostureTask.target must have shape ({n},) for this {n}-joint robot, got "
                 f"{self.target.shape}"
             )
-        w = self.weight if self.weight.shape[0] == n else np.broadcast_to(self.weight, (n,))
-        return TaskRows(np.eye(n), self.gain * (self.target - q), w)
+        u = self.gain * (self.target - q)
+        clean = u.dtype == np.float64 and u.shape == (n,) and math.isfinite(np.add.reduce(u))
+        return (CheckedRows if clean else TaskRows)(identity(n), u, self.weight)
