@@ -361,8 +361,11 @@ class CollapsingScale:
         from qpik.tasks import PoseTask
 
         res = self.inner.step(*args, tasks=tasks, **kw)
-        flat = [t for level in tasks for t in (level if isinstance(level, list) else [level])]
-        us = next(t.scalable for t in flat if isinstance(t, PoseTask))
+        if tasks is None:  # the u form with the 6-row twist
+            us = kw.get("u_scalable")
+        else:
+            flat = [t for level in tasks for t in (level if isinstance(level, list) else [level])]
+            us = next(t.scalable for t in flat if isinstance(t, PoseTask))
         if us is not None and np.linalg.norm(us[:3]) < 5e-4 and np.linalg.norm(us[3:]) < 5e-3:
             return dataclasses.replace(res, scale=1e-6)
         return res

@@ -219,13 +219,22 @@ class PoseReference:
     ) -> StepResult:
         """One QP step with a :class:`~qpik.tasks.PoseTask` of velocity ``u`` (6,).
 
-        The task's gain is 0 and ``u`` its feed-forward (the feedback is in ``u``), ``u_s`` its
-        scalable twist; ``reference`` (4, 4) is the task's target (default ``X(q)``, unused
-        at gain 0). The null-space term is ``z`` (n,) [rad/s] when given, else ``k ∇w`` with
-        ``k = nullspace_gain`` (None: the controller's), as in the controller's ``u`` form.
-        ``controller.config.priority == "strict"`` puts the pose task in a strict level and
-        ``z`` in the last stage.
+        With unit weights this is the controller's ``u`` form with the twist ``u`` (6,) and
+        ``u_scalable``; otherwise a PoseTask whose gain is 0 and ``u`` its feed-forward (the
+        feedback is in ``u``), ``u_s`` its scalable twist, ``reference`` (4, 4) its target
+        (default ``X(q)``, unused at gain 0). The null-space term is ``z`` (n,) [rad/s] when
+        given, else ``k ∇w`` with ``k = nullspace_gain`` (None: the controller's), as in the
+        controller's ``u`` form. ``controller.config.priority == "strict"`` puts the pose task
+        in a strict level and ``z`` in the last stage.
         """
+        if self.position_weight == 1.0 and self.orientation_weight == 1.0:
+            # the controller's u form with the 6-row twist: the same QP as the tasks form
+            # (one PoseTask of unit weights, the null-space term), without building task
+            # objects each cycle, and compiled where the controller's hot path takes it
+            return controller.step(  # type: ignore[no-any-return]
+                q, v_prev, u, z, a_prev=a_prev, u_scalable=u_scalable, damping=damping,
+                nullspace_gain=nullspace_gain,
+            )  # fmt: skip
         target = self.measure(q) if reference is None else reference
         pose = PoseTask(
             target,
