@@ -45,7 +45,15 @@ from .errors import InvalidInputError
 from .hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
 from .qp import LevelRows
 from .robots.chain import DHChain
-from .solvers import QP, QPSolver, make_solver
+from .solvers import (
+    QP,
+    DaqpSolver,
+    OsqpSolver,
+    ProxqpSolver,
+    QPSolver,
+    QpsolversSolver,
+    make_solver,
+)
 from .step import (
     ACTIVE_TOL,
     BOX_VIOLATION_TOL,
@@ -74,6 +82,20 @@ __all__ = [
 ]
 
 
+_BUILT_IN = (DaqpSolver, OsqpSolver, ProxqpSolver, QpsolversSolver)
+
+
+def _levels_path(controller: QPController) -> Any:
+    """The compiled cascade of the tasks form (:mod:`qpik.compiled.levels`) when the compiled
+    path is on (:data:`qpik.hotpath.ENABLED`) and compiles here, else ``None``."""
+    from . import hotpath
+    from .compiled.levels import LevelsStep
+
+    if not hotpath.ENABLED:
+        return None
+    return LevelsStep.for_controller(controller, run_solver)
+
+
 class QPController(ControllerBase):
     """Damped task-priority QP under the never-empty joint box (``docs/design.md`` §4–§5, §10).
 
@@ -100,6 +122,7 @@ class QPController(ControllerBase):
         from .hotpath import qp_hot_path  # the fused step, when it applies (qpik.hotpath)
 
         self._hot = qp_hot_path(self)
+        self._levels = _levels_path(self)  # the tasks form's compiled cascade (qpik.compiled)
 
     def _make_solver(self) -> QPSolver:
         cfg = self.config
@@ -112,6 +135,8 @@ class QPController(ControllerBase):
                 solver.reset()
         if self._hot is not None:
             self._hot.reset()
+        if self._levels is not None:
+            self._levels.reset()
 
     def box(self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None = None) -> JointBox:
         """The joint box this controller would use at ``(q, v_prev)``."""
@@ -264,13 +289,21 @@ class QPController(ControllerBase):
         g_rows, h_rows, lo_rows = self._limit_rows(limits, q, None, None)
         x, _jac, w, _grad = self.robot.kinematics(q)
         box = self.box(q, v_prev, a_prev)
-        cascade = self._cascade(box, g_rows, h_rows, lo_rows)
-        if parsed.strict or (lam == 0.0 and levels):  # λ = 0: see ControllerConfig
-            out = cascade.strict(levels if parsed.strict else levels[:1], zsum)
-        else:
-            rows = levels[0] if levels else LevelRows(np.zeros((0, n)), np.zeros(0))
-            levels = [rows] if levels else []
-            out = cascade.weighted(rows, np.zeros(n) if zsum is None else zsum, lam)
+        strict = parsed.strict or (lam == 0.0 and bool(levels))  # λ = 0: see ControllerConfig
+        if strict and not parsed.strict:
+            levels = levels[:1]
+        out = None
+        if self._levels is not None and levels and self._own_solvers():
+            z_level = zsum if strict or zsum is not None else np.zeros(n)
+            out = self._levels.solve(levels, z_level, box, g_rows, h_rows, lo_rows, lam, strict)
+        if out is None:
+            cascade = self._cascade(box, g_rows, h_rows, lo_rows)
+            if strict:
+                out = cascade.strict(levels, zsum)
+            else:
+                rows = levels[0] if levels else LevelRows(np.zeros((0, n)), np.zeros(0))
+                levels = [rows] if levels else []
+                out = cascade.weighted(rows, np.zeros(n) if zsum is None else zsum, lam)
         first = levels[0] if levels else LevelRows(np.zeros((0, n)), np.zeros(0))
         z_fb = np.zeros(n) if zsum is None else zsum
         scalable = first.scalable is not None
@@ -280,6 +313,14 @@ class QPController(ControllerBase):
         )  # fmt: skip
 
     # ----------------------------------------------------------------- internals
+    def _own_solvers(self) -> bool:
+        """Whether the stage solvers are the ones this controller made (a replaced solver
+        keeps the tasks form on the general cascade, which reports its failures)."""
+        levels = self._levels
+        if levels is None or self.solver is not levels.solver:
+            return False
+        return all(s is None or type(s) in _BUILT_IN for s in (self._stage2, *self._lower))
+
     def _cascade(
         self,
         box: JointBox,

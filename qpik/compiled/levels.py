@@ -1,0 +1,258 @@
+r"""The tasks form's cascade compiled: :class:`LevelsStep` runs the weighted level or the strict
+levels of one step in :mod:`qpik.compiled.levels_kernels`.
+
+The controller evaluates the tasks (:func:`qpik.hierarchy.evaluate_levels`), the limit rows and
+the joint box as on the general path, then hands the stacked level rows, ``z``, the rows and
+the box to :meth:`LevelsStep.solve`, which returns the :class:`~qpik.hierarchy.CascadeResult`
+of :meth:`qpik.hierarchy.Cascade.weighted` / :meth:`~qpik.hierarchy.Cascade.strict`:
+
+* with daqp's C routines bound (:mod:`qpik.compiled.daqp_direct`, the controller's daqp
+  settings), the whole cascade is one kernel call (:func:`~qpik.compiled.levels_kernels.
+  levels_daqp`) on a buffer and daqp workspaces cached per shape (level rows, limit rows,
+  number of stages, scalable part);
+* with any other solver, the kernel assembles each stage's QP
+  (:func:`~qpik.compiled.levels_kernels.levels_advance`) and the solver of
+  :mod:`qpik.solvers` (one instance per stage, made as the controller makes its own) solves
+  it from Python: the QP of :func:`qpik.qp.level_qp`, without the numpy assembly.
+
+It returns ``None`` (the general cascade then runs the step) whenever a solver fails or returns
+an unusable point, for a step without rows, and for inputs the compiled signature does not take;
+the controller keeps the general cascade for a replaced solver.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..bounds import JointBox
+from ..hierarchy import CascadeResult
+from ..qp import LevelRows
+from ..solvers import QP, DaqpSolver, QPSolver, make_solver
+from .daqp_direct import DaqpDirect, direct_verified
+from .jit import COMPILE_ERRORS, HAVE_NUMBA
+from .levels_kernels import (
+    DIMS,
+    DONE,
+    FAILED_QP,
+    K_,
+    M0_,
+    M_,
+    N_,
+    P_,
+    PHASE,
+    QP_INDEX,
+    ROWS,
+    SCALE,
+    SOLVE,
+    SOLVED,
+    STAGES,
+    START,
+    levels_advance,
+    levels_daqp,
+    levels_size,
+    qp_views,
+    scratch_views,
+)
+
+#: ``run(solver, qp) -> (x or None, message)``
+Runner = Callable[[QPSolver, QP], "tuple[np.ndarray | None, str]"]
+_EMPTY = np.zeros(0)
+_NO_W = np.zeros((0, 0))
+_F64 = np.dtype(np.float64)
+
+
+def _c(x: np.ndarray) -> np.ndarray:
+    """``x`` as a C-contiguous float64 array (no copy when it is one)."""
+    if x.dtype is _F64 and x.flags.c_contiguous:
+        return x
+    return np.ascontiguousarray(x, dtype=float)
+
+
+class _Space:
+    """The buffer of one shape and, on the daqp route, one daqp workspace per QP block."""
+
+    def __init__(self, n: int, p: int, stages: int, m: int, m0: int, daqp: Any) -> None:
+        ws = np.zeros(levels_size.py_func(n, p, stages, m, m0))
+        ws[N_], ws[P_], ws[STAGES], ws[M_], ws[M0_] = n, p, stages, m, m0
+        self.ws = ws
+        self.directs: list[DaqpDirect] = []
+        self.handles = np.zeros((0, 16), dtype=np.int64)
+        if daqp is None:
+            return
+        for index in range(2 + stages):
+            P, c, A, lo, hi, x, lam = qp_views.py_func(ws, index)
+            self.directs.append(DaqpDirect(daqp, P, c, lo, hi, x, lam, A if A.shape[0] else None))
+        handles = np.zeros((len(self.directs), 16), dtype=np.int64)
+        for i, direct in enumerate(self.directs):  # DAQPResult inside this array's rows
+            handles[i] = direct.handles
+            handles[i, 2] = handles[i].ctypes.data + 8 * 8
+        self.handles = handles
+
+    def reset(self, index: int | None = None) -> None:
+        for i, direct in enumerate(self.directs):
+            if index is None or i == index:
+                direct.reset()
+
+
+class LevelsStep:
+    """The compiled cascade of one :class:`~qpik.controller.QPController` (module doc).
+
+    Attributes
+    ----------
+    backend : str
+        ``"daqp-direct"`` or the name of the solver the stages go to.
+    answered : int
+        Steps this path answered (the others went to the general cascade).
+    """
+
+    def __init__(self, controller: Any, run: Runner, advance: Any, daqp_kernel: Any) -> None:
+        cfg = controller.config
+        self._run = run
+        self.solver = controller.solver  # the solver this path stands in for
+        self._advance = advance
+        self._daqp = daqp_kernel
+        self._settings = dict(self.solver.settings) if daqp_kernel is not None else None
+        self._make = lambda: make_solver(cfg.solver, cfg.solver_options, fast=cfg.fast_path)
+        self._solvers: dict[int, QPSolver] = {}
+        self._spaces: dict[tuple[Any, ...], _Space] = {}
+        self._params = np.array([0.0, float(cfg.strict_regularization), float(cfg.scale_weight), 0])
+        self.backend = "daqp-direct" if daqp_kernel is not None else self.solver.name
+        self.answered = 0
+
+    @classmethod
+    def for_controller(cls, controller: Any, run: Runner) -> LevelsStep | None:
+        """The path for ``controller`` when the kernels compile here (numba), else ``None``;
+        ``run(solver, qp) -> (x or None, message)`` solves a stage on the route without daqp's
+        C routines (the controller's guarded solve)."""
+        if not HAVE_NUMBA or COMPILE_ERRORS:
+            return None
+        advance = levels_advance()
+        if advance is None:
+            return None
+        solver = controller.solver
+        daqp = None
+        if (
+            isinstance(solver, DaqpSolver)
+            and set(solver.settings) <= set(DaqpDirect.SETTINGS_NAMES)
+            and direct_verified()
+        ):
+            daqp = levels_daqp()
+        return cls(controller, run, advance, daqp)
+
+    def reset(self) -> None:
+        """Forget the workspaces and warm starts."""
+        for space in self._spaces.values():
+            space.reset()
+        for solver in self._solvers.values():
+            solver.reset()
+
+    def _space(self, key: tuple[Any, ...], n: int, p: int, stages: int, m: int, m0: int) -> _Space:
+        space = self._spaces.get(key)
+        if space is None:
+            space = self._spaces[key] = _Space(n, p, stages, m, m0, self._settings)
+        return space
+
+    def solve(
+        self,
+        levels: Sequence[LevelRows],
+        z: np.ndarray | None,
+        box: JointBox,
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        h_lo: np.ndarray | None,
+        damping: float,
+        strict: bool,
+    ) -> CascadeResult | None:
+        """:meth:`~qpik.hierarchy.Cascade.strict` (``strict``) or
+        :meth:`~qpik.hierarchy.Cascade.weighted` (one level, ``z`` (n,), ``damping`` λ [m]) of
+        these inputs, or ``None`` (module doc)."""
+        if not levels or (not strict and len(levels) != 1):
+            return None
+        n = box.lo.shape[0]
+        first = levels[0]
+        A = _c(first.A) if len(levels) == 1 else _c(np.vstack([r.A for r in levels]))
+        b = _c(first.b) if len(levels) == 1 else _c(np.concatenate([r.b for r in levels]))
+        sizes = tuple(r.A.shape[0] for r in levels)
+        weighted = [r.W is not None for r in levels]
+        if any(weighted):
+            kept = _c(np.vstack([r.kept for r in levels]))
+            W = np.zeros((A.shape[0], A.shape[0]))
+            o = 0
+            for r, m in zip(levels, sizes, strict=True):
+                if r.W is not None:
+                    W[o : o + m, o : o + m] = r.W
+                o += m
+        else:
+            kept, W = A, _NO_W
+        offsets = np.zeros(len(levels) + 1, dtype=np.int64)
+        np.cumsum(sizes, out=offsets[1:])
+        wflags = np.array(weighted, dtype=np.int64)
+        u_s = _EMPTY if first.scalable is None else _c(first.scalable)
+        zz = _EMPTY if z is None else _c(z)
+        p = 0 if G is None or h is None else G.shape[0]
+        g = np.zeros((0, n)) if p == 0 else _c(G)  # type: ignore[arg-type]
+        hu = _EMPTY if p == 0 else _c(h)  # type: ignore[arg-type]
+        hl = _EMPTY if p == 0 or h_lo is None else _c(h_lo)
+        stages = len(levels) - 1 + (z is not None) if strict else 0
+        key = (sizes, p, stages, u_s.shape[0])
+        space = self._space(key, n, p, stages, A.shape[0], sizes[0])
+        ws = space.ws
+        ws[K_], ws[PHASE] = len(levels), START
+        params = self._params
+        params[0], params[3] = float(damping), 1.0 if strict else 0.0
+        lo, hi = _c(box.lo), _c(box.hi)
+        args = (A, b, kept, W, offsets, wflags, u_s, zz, g, hu, hl, lo, hi, params, ws)
+        try:
+            if self._daqp is not None:
+                code = self._daqp(*args, space.handles)
+            else:
+                code = self._python_route(args, G, h, h_lo)
+        except TypeError:  # an argument the compiled signature does not take
+            return None
+        if code != DONE:
+            if code is not None and self._daqp is not None:
+                space.reset(int(ws[FAILED_QP]))
+            return None
+        self.answered += 1
+        v = scratch_views.py_func(ws)[2].copy()
+        solved = int(ws[SOLVED])
+        return CascadeResult(v, float(ws[SCALE]), "", False, solved)
+
+    def _python_route(
+        self,
+        args: tuple[Any, ...],
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        h_lo: np.ndarray | None,
+    ) -> int | None:
+        """The stages assembled by the kernel, each solved by a :mod:`qpik.solvers` solver
+        (its QP is :func:`qpik.qp.level_qp`'s); ``None`` when one fails."""
+        ws = args[-1]
+        advance = self._advance
+        while True:
+            code = advance(*args)
+            if code != SOLVE:
+                return int(code)
+            index, d, live = int(ws[QP_INDEX]), int(ws[DIMS]), int(ws[ROWS])
+            P, c, A, lo, hi, x, _lam = qp_views.py_func(ws, index)
+            n = int(ws[N_])
+            if index == 0:
+                qp = QP(P, c, lo[:n], hi[:n], G, h, h_lo)
+            elif index == 1:
+                rows = None if G is None else A
+                qp = QP(P, c, lo[: n + 1], hi[: n + 1], rows, h, h_lo)
+            else:
+                qp = QP(
+                    np.ascontiguousarray(P[:d, :d]), c[:d], lo[:d], hi[:d],
+                    np.ascontiguousarray(A[:live, :d]), hi[n : n + live], lo[n : n + live],
+                )  # fmt: skip
+            solver = self._solvers.get(index)
+            if solver is None:
+                solver = self._solvers[index] = self._make()
+            sol, _message = self._run(solver, qp)
+            if sol is None:
+                return None
+            x[: sol.shape[0]] = sol
