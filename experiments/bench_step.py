@@ -337,6 +337,63 @@ def strict_pose_cases(robot: DHChain, pose: States) -> list[Case]:
     ]
 
 
+def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -> list[Case]:
+    """The tasks form on the Panda (``QPController.step(q, v_prev, tasks=...)``, the tasks
+    evaluated in the step): a ``PoseTask`` (gain :data:`GAIN`) on the targets of
+    :func:`pose_targets` (drawn from a copy of ``rng``, so the draw is the pose case's and
+    ``rng`` is left as it was) and a ``PostureTask`` toward the start configuration (gain
+    :data:`POSTURE_GAIN`):
+
+    * ``strict``: ``[[PoseTask], [PostureTask]]``, compiled (:mod:`qpik.compiled.levels`) and on
+      the general path (the compiled path off);
+    * ``posture cost 1e-3``: one weighted level ``[PoseTask, PostureTask]`` with the posture
+      weight :data:`POSTURE_COST` ² and ``λ`` = 1e-6 m, the QP of the peers'
+      ``FrameTask`` + ``PostureTask`` (:func:`mink_pose_posture`), compiled.
+
+    Empty for another arm or without the compiled path."""
+    from qpik.tasks import PoseTask, PostureTask
+
+    if robot.name != "panda":
+        return []
+    rotations, _U6 = pose_targets(robot, states, copy.deepcopy(rng))
+    compiled = QPController(robot, _config("daqp"))
+    if compiled._levels is None:
+        return []
+    general = with_hot_path(False, lambda: QPController(robot, _config("daqp")))
+    Q, V, _U = states.rows()
+    targets = []
+    for r, x in zip(rotations, states.X, strict=True):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = r, x
+        targets.append(T)
+    posture = PostureTask(states.Q[0], gain=POSTURE_GAIN)
+    weighted = PostureTask(states.Q[0], gain=POSTURE_GAIN, weight=POSTURE_COST**2)
+    pc = time.perf_counter
+
+    def block(step: Callable[..., Any], levels: bool, kw: dict[str, Any]) -> Block:
+        def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+            for i in range(start, stop):
+                q, v, T = Q[i], V[i], targets[i]
+                t0 = pc()
+                pose = PoseTask(T, gain=GAIN)
+                step(q, v, tasks=[[pose], [posture]] if levels else [pose, weighted], **kw)
+                out[pos] = pc() - t0
+                pos += 1
+
+        return run
+
+    name, arm = "qp daqp tasks PoseTask + PostureTask", robot.name
+    path, numpy = {"path": compiled._levels.backend}, {"path": "numpy"}
+    return [
+        Case(f"{name}, strict, compiled", arm, block(compiled.step, True, {}), path),
+        Case(f"{name}, strict, general path", arm, block(general.step, True, {}), numpy),
+        Case(
+            f"{name} (posture cost {POSTURE_COST:g}), compiled", arm,
+            block(compiled.step, False, {"damping": 1e-6}), path,
+        ),
+    ]  # fmt: skip
+
+
 def pose_targets(
     robot: DHChain, states: States, rng: np.random.Generator
 ) -> tuple[list[np.ndarray], np.ndarray]:
@@ -1091,6 +1148,7 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
         states = closed_loop_states(robot, min(n_states, 20_000), rng)
         pose_rng = copy.deepcopy(rng)  # the Panda's general-form cases draw pose_targets first
         arm_cases = qpik_cases(robot, states) + general_form_cases(robot, states, rng)
+        arm_cases += tasks_form_cases(robot, states, pose_rng)
         rotations = pose_targets(robot, states, pose_rng)[0] if name == "panda" else None
         peers, notes = peer_cases(robot, states, rotations)
         result["notes"] += notes

@@ -288,12 +288,17 @@ class QPController(ControllerBase):
         levels, zsum = evaluate_levels(parsed, self.robot, q)
         g_rows, h_rows, lo_rows = self._limit_rows(limits, q, None, None)
         x, _jac, w, _grad = self.robot.kinematics(q)
-        box = self.box(q, v_prev, a_prev)
+        fast = self._levels is not None and self._own_solvers()
+        if fast:  # the same box, compiled
+            cfg = self.config
+            box = self._levels.box(q, v_prev, a_prev, self.limits, cfg.dt, cfg.use_jerk)
+        else:
+            box = self.box(q, v_prev, a_prev)
         strict = parsed.strict or (lam == 0.0 and bool(levels))  # λ = 0: see ControllerConfig
         if strict and not parsed.strict:
             levels = levels[:1]
         out = None
-        if self._levels is not None and levels and self._own_solvers():
+        if fast and levels:
             z_level = zsum if strict or zsum is not None else np.zeros(n)
             out = self._levels.solve(levels, z_level, box, g_rows, h_rows, lo_rows, lam, strict)
         if out is None:

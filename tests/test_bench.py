@@ -33,9 +33,12 @@ def test_bench_quick_runs_and_writes_its_files(tmp_path, capsys, monkeypatch) ->
     assert "| arm | case | median |" in table and table in capsys.readouterr().out
     assert data["steps"]["paper_arm/dls"]["first_call_median_us"] > 0
     assert {"pose, numpy"} <= set(data["procedures"]["panda"]["batch"])
-    # the peers' pose + posture cases run on the pose targets of qpik's pose case
-    assert len(drawn) == 3  # qpik's pose case, the peers' (same draw), the URDF Panda's
-    np.testing.assert_array_equal(np.array(drawn[0][0]), np.array(drawn[1][0]))
+    # the tasks-form cases and the peers' pose + posture cases run on the pose targets of
+    # qpik's pose case
+    assert len(drawn) == 4  # qpik's pose case, the tasks form's and the peers' (same draw), URDF
+    for k in (1, 2):
+        np.testing.assert_array_equal(np.array(drawn[0][0]), np.array(drawn[k][0]))
+    assert any("tasks PoseTask + PostureTask, strict, compiled" in key for key in data["steps"])
 
 
 def test_bench_rejects_a_bad_step_count(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]

@@ -87,6 +87,8 @@ def _same(got: Any, ref: Any, tol: float) -> None:
         np.testing.assert_allclose(a.achieved, b.achieved, rtol=0, atol=10 * tol)
         np.testing.assert_allclose(a.commanded, b.commanded, rtol=0, atol=10 * tol)
     assert got.box.contains(got.v) and np.all(np.isfinite(got.v))
+    for name in ("lo", "hi", "lo_source", "hi_source", "jerk_relaxed"):  # one box formula
+        np.testing.assert_array_equal(getattr(got.box, name), getattr(ref.box, name))
 
 
 def _closed_loop(
@@ -126,7 +128,7 @@ def test_weighted_position_and_manipulability_paper_arm(monkeypatch) -> None:  #
     """One weighted level, ``PositionTask`` + ``ManipulabilityTask`` (the ``z`` of the damping
     term) on the paper arm, toward jumping targets (gain 5 /s: the box binds)."""
     robot = qpik.robots.paper_arm()
-    cfg = ControllerConfig(dt=DT, damping=0.01)
+    cfg = ControllerConfig(dt=DT, damping=0.01, use_jerk=True)  # the jerk-aware box too
     compiled, general = _pair(robot, cfg, monkeypatch)
     rng = np.random.default_rng(21)
     x0 = robot.position(_home(robot))

@@ -31,6 +31,7 @@ from ..bounds import JointBox
 from ..hierarchy import CascadeResult
 from ..qp import LevelRows
 from ..solvers import QP, DaqpSolver, QPSolver, make_solver
+from .box import joint_box_kernel
 from .daqp_direct import DaqpDirect, direct_verified
 from .jit import COMPILE_ERRORS, HAVE_NUMBA
 from .levels_kernels import (
@@ -61,6 +62,7 @@ from .levels_kernels import (
 Runner = Callable[[QPSolver, QP], "tuple[np.ndarray | None, str]"]
 _EMPTY = np.zeros(0)
 _NO_W = np.zeros((0, 0))
+_NO_G: dict[int, np.ndarray] = {}  # (0, n) rows by n
 _F64 = np.dtype(np.float64)
 
 
@@ -72,12 +74,22 @@ def _c(x: np.ndarray) -> np.ndarray:
 
 
 class _Space:
-    """The buffer of one shape and, on the daqp route, one daqp workspace per QP block."""
+    """The buffer of one shape (level sizes, weighted levels, limit rows, stages, scalable
+    part) and, on the daqp route, one daqp workspace per QP block."""
 
-    def __init__(self, n: int, p: int, stages: int, m: int, m0: int, daqp: Any) -> None:
+    def __init__(
+        self, n: int, sizes: tuple[int, ...], weighted: tuple[bool, ...], p: int, stages: int,
+        daqp: Any,
+    ) -> None:  # fmt: skip
+        m, m0 = sum(sizes), sizes[0]
         ws = np.zeros(levels_size.py_func(n, p, stages, m, m0))
         ws[N_], ws[P_], ws[STAGES], ws[M_], ws[M0_] = n, p, stages, m, m0
+        ws[K_] = len(sizes)
         self.ws = ws
+        self.v_bar = scratch_views.py_func(ws)[2]
+        self.offsets = np.zeros(len(sizes) + 1, dtype=np.int64)
+        np.cumsum(sizes, out=self.offsets[1:])
+        self.wflags = np.array(weighted, dtype=np.int64)
         self.directs: list[DaqpDirect] = []
         self.handles = np.zeros((0, 16), dtype=np.int64)
         if daqp is None:
@@ -121,6 +133,7 @@ class LevelsStep:
         self._params = np.array([0.0, float(cfg.strict_regularization), float(cfg.scale_weight), 0])
         self.backend = "daqp-direct" if daqp_kernel is not None else self.solver.name
         self.answered = 0
+        self._limits: tuple[Any, bool, np.ndarray] | None = None
 
     @classmethod
     def for_controller(cls, controller: Any, run: Runner) -> LevelsStep | None:
@@ -142,18 +155,41 @@ class LevelsStep:
             daqp = levels_daqp()
         return cls(controller, run, advance, daqp)
 
+    def box(
+        self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, limits: Any,
+        dt: float, use_jerk: bool,
+    ) -> JointBox:  # fmt: skip
+        """:func:`qpik.bounds.joint_box` of these inputs, joint by joint in the compiled
+        :func:`~qpik.compiled.box.joint_box_kernel` (the same formulas)."""
+        jerk = bool(use_jerk) and limits.j_max is not None
+        if self._limits is None or self._limits[0] is not limits or self._limits[1] != jerk:
+            n = limits.q_min.shape[0]
+            j_max = limits.j_max if jerk else np.full(n, np.inf)
+            lim = np.zeros((6, n))
+            lim[0], lim[1], lim[2], lim[3], lim[4] = (
+                limits.q_min,
+                limits.q_max,
+                limits.v_max,
+                limits.a_max,
+                j_max,
+            )
+            self._limits = (limits, jerk, lim)
+        lim = self._limits[2]
+        n = lim.shape[1]
+        lo, hi, lo_src, hi_src, relaxed = (np.empty(n) for _ in range(5))
+        a0 = _EMPTY if a_prev is None else _c(a_prev)
+        q, v_prev, dt = _c(q), _c(v_prev), float(dt)
+        joint_box_kernel(q, v_prev, a0, dt, jerk, lim, lo, hi, lo_src, hi_src, relaxed)
+        return JointBox(
+            lo, hi, lo_src.astype(np.int8), hi_src.astype(np.int8), relaxed.astype(bool)
+        )
+
     def reset(self) -> None:
         """Forget the workspaces and warm starts."""
         for space in self._spaces.values():
             space.reset()
         for solver in self._solvers.values():
             solver.reset()
-
-    def _space(self, key: tuple[Any, ...], n: int, p: int, stages: int, m: int, m0: int) -> _Space:
-        space = self._spaces.get(key)
-        if space is None:
-            space = self._spaces[key] = _Space(n, p, stages, m, m0, self._settings)
-        return space
 
     def solve(
         self,
@@ -173,38 +209,38 @@ class LevelsStep:
             return None
         n = box.lo.shape[0]
         first = levels[0]
-        A = _c(first.A) if len(levels) == 1 else _c(np.vstack([r.A for r in levels]))
-        b = _c(first.b) if len(levels) == 1 else _c(np.concatenate([r.b for r in levels]))
+        single = len(levels) == 1
+        A = _c(first.A) if single else _c(np.concatenate([r.A for r in levels]))
+        b = _c(first.b) if single else _c(np.concatenate([r.b for r in levels]))
         sizes = tuple(r.A.shape[0] for r in levels)
-        weighted = [r.W is not None for r in levels]
-        if any(weighted):
-            kept = _c(np.vstack([r.kept for r in levels]))
-            W = np.zeros((A.shape[0], A.shape[0]))
-            o = 0
-            for r, m in zip(levels, sizes, strict=True):
-                if r.W is not None:
-                    W[o : o + m, o : o + m] = r.W
-                o += m
-        else:
-            kept, W = A, _NO_W
-        offsets = np.zeros(len(levels) + 1, dtype=np.int64)
-        np.cumsum(sizes, out=offsets[1:])
-        wflags = np.array(weighted, dtype=np.int64)
+        weighted = tuple(r.W is not None for r in levels)
         u_s = _EMPTY if first.scalable is None else _c(first.scalable)
-        zz = _EMPTY if z is None else _c(z)
         p = 0 if G is None or h is None else G.shape[0]
-        g = np.zeros((0, n)) if p == 0 else _c(G)  # type: ignore[arg-type]
+        stages = len(levels) - 1 + (z is not None) if strict else 0
+        key = (sizes, weighted, p, stages, u_s.shape[0])
+        space = self._spaces.get(key)
+        if space is None:
+            space = self._spaces[key] = _Space(n, sizes, weighted, p, stages, self._settings)
+        kept, W = A, _NO_W
+        if any(weighted):
+            kept = _c(np.concatenate([r.kept for r in levels]))
+            W = np.zeros((A.shape[0], A.shape[0]))
+            for k, r in enumerate(levels):
+                if r.W is not None:
+                    o, e = space.offsets[k], space.offsets[k + 1]
+                    W[o:e, o:e] = r.W
+        zz = _EMPTY if z is None else _c(z)
+        g = _NO_G.get(n) if p == 0 else _c(G)  # type: ignore[arg-type]
+        if g is None:
+            g = _NO_G[n] = np.zeros((0, n))
         hu = _EMPTY if p == 0 else _c(h)  # type: ignore[arg-type]
         hl = _EMPTY if p == 0 or h_lo is None else _c(h_lo)
-        stages = len(levels) - 1 + (z is not None) if strict else 0
-        key = (sizes, p, stages, u_s.shape[0])
-        space = self._space(key, n, p, stages, A.shape[0], sizes[0])
         ws = space.ws
-        ws[K_], ws[PHASE] = len(levels), START
+        ws[PHASE] = START
         params = self._params
         params[0], params[3] = float(damping), 1.0 if strict else 0.0
         lo, hi = _c(box.lo), _c(box.hi)
-        args = (A, b, kept, W, offsets, wflags, u_s, zz, g, hu, hl, lo, hi, params, ws)
+        args = (A, b, kept, W, space.offsets, space.wflags, u_s, zz, g, hu, hl, lo, hi, params, ws)
         try:
             if self._daqp is not None:
                 code = self._daqp(*args, space.handles)
@@ -217,9 +253,7 @@ class LevelsStep:
                 space.reset(int(ws[FAILED_QP]))
             return None
         self.answered += 1
-        v = scratch_views.py_func(ws)[2].copy()
-        solved = int(ws[SOLVED])
-        return CascadeResult(v, float(ws[SCALE]), "", False, solved)
+        return CascadeResult(space.v_bar.copy(), float(ws[SCALE]), "", False, int(ws[SOLVED]))
 
     def _python_route(
         self,
