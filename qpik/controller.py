@@ -260,11 +260,13 @@ class QPController(ControllerBase):
             z = k * grad
         box = self.box(q, v_prev, a_prev)
         rows = LevelRows(jac, u, u_s, W)
-        cascade = self._cascade(box, g_rows, h_rows, lo_rows)
-        if self.config.priority == "strict" or lam == 0.0:  # λ = 0: see ControllerConfig
-            out = cascade.strict([rows], z)
-        else:
-            out = cascade.weighted(rows, z, lam)
+        strict = self.config.priority == "strict" or lam == 0.0  # λ = 0: see ControllerConfig
+        out = None
+        if strict and self._own_solvers():  # the stages assembled compiled (qpik.compiled.levels)
+            out = self._levels.solve([rows], z, box, g_rows, h_rows, lo_rows, lam, True)
+        if out is None:
+            cascade = self._cascade(box, g_rows, h_rows, lo_rows)
+            out = cascade.strict([rows], z) if strict else cascade.weighted(rows, z, lam)
         u_first = u if u_s is None else u + u_s
         return self._finish(out, box, jac, u, u_first, lam, z, q, x, w, t0, [], u_s is not None)
 

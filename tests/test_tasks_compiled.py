@@ -102,16 +102,27 @@ def _closed_loop(
 ) -> dict[str, int]:
     """Step both controllers on the general path's closed loop and compare every step;
     ``check(q, v_prev, target)`` runs after each. Every step the general path solves without a
-    fallback is answered by the compiled cascade (counted)."""
+    fallback is answered by the compiled cascade (counted). proxqp: a lower stage that it
+    fails on one path may solve on the other (:class:`qpik.solvers.ProxqpSolver`: whether it
+    fails depends on the warm start), so a step either path falls back on is counted, not
+    compared."""
     robot = general.robot
     q, v = _home(robot), np.zeros(robot.n)
-    counts = {"active": 0, "fallback": 0, "scaled": 0, "compiled": 0}
+    counts = {"active": 0, "fallback": 0, "scaled": 0, "compiled": 0, "either fell back": 0}
+    flaky = general.config.solver == "proxqp"
     for target in targets:
         tasks = make(q, target)
         ref = general.step(q, v, tasks=tasks, limits=limits)
         before = compiled._levels.answered
         got = compiled.step(q, v, tasks=tasks, limits=limits)
         counts["compiled"] += compiled._levels.answered - before
+        fell = StepStatus.FALLBACK in (got.status, ref.status)
+        if flaky and fell and got.status is not ref.status:
+            counts["either fell back"] += 1
+            counts["fallback"] += ref.status is StepStatus.FALLBACK
+            v = ref.v
+            q = q + v * DT
+            continue
         _same(got, ref, tol)
         if check is not None:
             check(q, v, target)
@@ -120,7 +131,8 @@ def _closed_loop(
         counts["scaled"] += ref.scale < 1.0
         v = ref.v
         q = q + v * DT
-    assert counts["compiled"] == STEPS - counts["fallback"]
+    assert counts["either fell back"] <= STEPS // 50
+    assert counts["compiled"] >= STEPS - counts["fallback"] - counts["either fell back"]
     return counts
 
 
@@ -275,3 +287,39 @@ def test_failures_and_replaced_solvers_go_to_the_general_cascade(monkeypatch) ->
         assert ctrl._levels.answered == 0, attr
         assert replaced.calls >= 3 or attr == "_stage2"  # stage 2 may need no solve
         _same(res, general.step(q, v, tasks=tasks), 0.0)
+
+
+@pytest.mark.parametrize("solver", OTHER_SOLVERS)
+def test_strict_u_form_with_another_solver(solver: str, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The ``u`` form's strict step (the task, then ``z``) with another solver, through the
+    compiled stage assembly: with the gradient ``z``, a task weight and task scaling in turn
+    (user rows: the tasks-form test above), on the paper arm's closed loop; the general path's
+    command to the polish's accuracy, every step answered but those it falls back on."""
+    robot = qpik.robots.paper_arm()
+    n = robot.n
+    cfg = ControllerConfig(priority="strict", nullspace_gain=1.0, dt=DT, solver=solver)
+    compiled, general = _pair(robot, cfg, monkeypatch)
+    rng = np.random.default_rng(25)
+    forms = [{}, {"W": np.diag([2.0, 1.0, 0.5])}, {"u_scalable": np.array([0.05, 0.0, 0.02])}]
+    q, v = _home(robot), np.zeros(n)
+    x0 = robot.position(q)
+    solved, active, fallbacks, disagree = 0, 0, 0, 0
+    for k in range(STEPS):
+        if k % HOLD == 0:
+            target = x0 + rng.normal(size=3) * 0.01
+        u = GAIN * (target - robot.position(q))
+        kw = forms[k % len(forms)]
+        ref = general.step(q, v, u, **kw)
+        before = compiled._levels.answered
+        got = compiled.step(q, v, u, **kw)
+        solved += compiled._levels.answered - before
+        if solver == "proxqp" and StepStatus.FALLBACK in (got.status, ref.status):
+            disagree += got.status is not ref.status  # see _closed_loop
+        else:
+            _same(got, ref, POLISHED_ACCURACY)
+        fallbacks += ref.status is StepStatus.FALLBACK
+        active += bool(ref.active.any())
+        v = ref.v
+        q = q + v * DT
+    assert solved >= STEPS - fallbacks - disagree and disagree <= STEPS // 50
+    assert active >= STEPS // 3
