@@ -5,11 +5,12 @@ Tolerances. Both paths build every QP with the same kernels (qpik.compiled.qp_ke
 qpik.compiled.strict_kernels) from the same task rows, box and limit rows, so they differ only
 in how a QP is solved:
 
-* daqp's C routines (compiled) against ``daqp.Model`` plus the polish (general): on the same
-  active set both solve the same linear systems, so with cond(P) ≤ 1e6 (stage 1,
-  ``ε = 1e-6`` against rows of norm ~1) the commands agree to 1e6 · 1e-16 · 10 rad/s = 1e-9
-  rad/s (:data:`DIRECT_TOL`), the lower stages' padding to ``n`` variables adding no rounding
-  (decoupled directions, ``y_j = 0``);
+* daqp's C routines (compiled) against ``daqp.Model`` (general), each point then polished by
+  the same kernel on the same QP (the lower stages' padding to ``n`` variables is left out of
+  the polish): the polished point is the KKT point of the active set both find, so the
+  commands agree to the rounding of the KKT solves, with cond(P) ≤ 1e6 (stage 1,
+  ``ε = 1e-6`` against rows of norm ~1) 1e6 · 1e-16 · 10 rad/s = 1e-9 rad/s
+  (:data:`DIRECT_TOL`);
 * another solver (proxqp, osqp): the compiled path hands it the QP of ``qpik.qp.level_qp``
   itself, so both paths polish answers of the same QP onto the same active set; a warm start
   that differs can move the solver's own point within its tolerance but not the polished one

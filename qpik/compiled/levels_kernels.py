@@ -42,6 +42,7 @@ import numpy as np
 from . import daqp_direct
 from .general_kernels import DAQP_INF, _daqp_solve
 from .jit import COMPILE_ERRORS, entry, jit
+from .polish_kernels import POLISHED, polish_kernel
 from .qp_kernels import ACTIVE_TOL, BOX_VIOLATION_TOL, weighted_qp_kernel
 from .strict_kernels import (
     LOWER_REGULARIZATION,
@@ -300,6 +301,28 @@ def _levels_daqp(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, par
         if not _daqp_solve(handles[index]):
             ws[FAILED_QP] = index
             return FAILED
+        _polish(ws, index)
+
+
+@jit()
+def _polish(ws, index):
+    """daqp's point of QP block ``index`` polished as :func:`qpik.solvers.finish` polishes it
+    on the general path (:func:`~qpik.compiled.polish_kernels.polish_kernel` on the block's
+    leading ``ws[DIMS]`` variables and ``ws[ROWS]`` rows, with daqp's multipliers); kept as
+    it is when the polish does not succeed."""
+    P, c, A, lob, hib, x, lam = qp_views(ws, index)
+    nv, rows, full = int(ws[DIMS]), int(ws[ROWS]), x.shape[0]
+    total = nv + rows
+    x_out, y_out = np.empty(nv), np.empty(total)
+    state, info = np.empty(total, dtype=np.int8), np.zeros(1, dtype=np.int64)
+    code = polish_kernel(
+        P[:nv, :nv], c[:nv], lob[:nv], hib[:nv], A[:rows, :nv], lob[full : full + rows],
+        hib[full : full + rows], x[:nv], lam[:nv], lam[full : full + rows], 2 * total + 2,
+        x_out, y_out, state, info,
+    )  # fmt: skip
+    if code == POLISHED:
+        for i in range(nv):
+            x[i] = x_out[i]
 
 
 levels_advance_inline = jit()(_advance)
