@@ -54,9 +54,13 @@ the controller uses its closed-form fallback; if a later stage fails, the last s
 solution is kept (status FALLBACK, the message names the stage).
 
 The formulas of a lower stage (the keep rule, its rows, the centre check, lift and snap) are the
-kernels of :mod:`qpik.compiled.strict_kernels`; the compiled strict step of the ``u`` form
-(:mod:`qpik.compiled.general_kernels`) runs the same kernels, and this cascade is its reference
-and fallback.
+kernels of :mod:`qpik.compiled.strict_kernels`. The compiled strict step of the ``u`` form
+(:mod:`qpik.compiled.general_kernels`) and the compiled cascade of the tasks form, any number of
+levels, weighted or strict (:mod:`qpik.compiled.levels_kernels`, driven by
+:class:`qpik.compiled.levels.LevelsStep`; every stage with daqp's C routines, or assembled there
+and solved by another solver), run the same kernels in the order of :meth:`Cascade.strict`;
+this cascade is their reference and, whenever they cannot decide (a solver failure), their
+fallback.
 """
 
 from __future__ import annotations

@@ -13,7 +13,8 @@ A lower stage solves in ``v = v̄ + N y`` (:class:`qpik.qp.Subspace`):
 * :func:`lift_kernel` and :func:`snap_kernel`: ``v̄ + N y``, and the solution put exactly on
   the box edges it is within ``ACTIVE_TOL`` of.
 
-The compiled strict step (:mod:`qpik.compiled.general_kernels`) runs them compiled on its
+The compiled strict steps (:mod:`qpik.compiled.general_kernels`: the ``u`` form's task, then
+``z``; :mod:`qpik.compiled.levels_kernels`: any number of levels) run them compiled on their
 buffers; :mod:`qpik.qp` and :mod:`qpik.hierarchy` call the same kernels on numpy arrays
 (compiled when numba is installed, plain Python otherwise: :func:`kernels`). A kernel given
 buffers wider than the stage (``N`` of ``n`` columns when ``d < n`` directions are kept) pads
