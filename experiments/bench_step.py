@@ -350,7 +350,9 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
       weight :data:`POSTURE_COST` ² and ``λ`` = 1e-6 m, the QP of the peers'
       ``FrameTask`` + ``PostureTask`` (:func:`mink_pose_posture`), compiled.
 
-    Empty for another arm or without the compiled path."""
+    The ``PoseTask`` of each state is made outside the timed step, as the peers' SE(3)
+    targets are; the step evaluates the tasks (errors, Jacobians), the box, the cascade and the
+    result. Empty for another arm or without the compiled path."""
     from qpik.tasks import PoseTask, PostureTask
 
     if robot.name != "panda":
@@ -361,11 +363,11 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
         return []
     general = with_hot_path(False, lambda: QPController(robot, _config("daqp")))
     Q, V, _U = states.rows()
-    targets = []
+    poses = []  # built outside the timed step, as the peers' SE(3) targets are
     for r, x in zip(rotations, states.X, strict=True):
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = r, x
-        targets.append(T)
+        poses.append(PoseTask(T, gain=GAIN))
     posture = PostureTask(states.Q[0], gain=POSTURE_GAIN)
     weighted = PostureTask(states.Q[0], gain=POSTURE_GAIN, weight=POSTURE_COST**2)
     pc = time.perf_counter
@@ -373,9 +375,8 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
     def block(step: Callable[..., Any], levels: bool, kw: dict[str, Any]) -> Block:
         def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
             for i in range(start, stop):
-                q, v, T = Q[i], V[i], targets[i]
+                q, v, pose = Q[i], V[i], poses[i]
                 t0 = pc()
-                pose = PoseTask(T, gain=GAIN)
                 step(q, v, tasks=[[pose], [posture]] if levels else [pose, weighted], **kw)
                 out[pos] = pc() - t0
                 pos += 1

@@ -230,3 +230,41 @@ def test_latency_tail_quick_runs_and_writes_its_files(tmp_path) -> None:  # type
     # 9 workloads under each affinity: any CPU, then each CPU alone (Linux)
     assert len(res["rows"]) == len(latency_tail.affinities()) * 9
     assert all(s["median_us"] > 0 for s in res["rows"].values())
+
+
+def test_tasks_form_weighted_step_is_the_peers_pose_posture_step() -> None:
+    """The bench's weighted tasks-form case (``PoseTask`` + ``PostureTask`` of weight
+    ``c_p²``, ``λ`` = 1e-6 m) is the peers' ``FrameTask`` + ``PostureTask`` QP: their objective
+    divided by ``dt²`` is ``‖J v − K e‖² + c_p² ‖v − K_p (q_ref − q)‖² + 1e-12 ‖v‖²`` (mink's
+    damping in ``Δq = v dt``), qpik's twice ``½‖J v − u‖² + ½ c_p² ‖…‖² + ½ λ² ‖v − z‖²``
+    (``z = 0``). Inside the limits (slow states near the posture target) the commands differ
+    only by the error's definition, the SE(3) log against ``[p* − p; rotvec(R* Rᵀ)]``:
+    relative ~``‖e‖`` = 1e-3 here, tolerance 1e-2 of ``‖v‖``."""
+    pytest.importorskip("mink")
+    from scipy.spatial.transform import Rotation
+
+    from experiments import bench_step as b
+    from qpik import ControllerConfig, QPController
+    from qpik.tasks import PoseTask, PostureTask
+
+    robot = BUILTIN["panda"]()
+    q_ref = b.home(robot)
+    peer = b.mink_pose_posture(robot, q_ref)
+    # from rest, so no acceleration bound (the peers have none)
+    ctrl = QPController(robot, ControllerConfig(dt=b.DT, limits={"a_max": 1e9}))
+    posture = PostureTask(q_ref, gain=b.POSTURE_GAIN, weight=b.POSTURE_COST**2)
+    rng = np.random.default_rng(33)
+    for _ in range(3):
+        q = q_ref + rng.normal(scale=1e-3, size=robot.n)  # [rad]
+        T = robot.transform(q)
+        target = np.eye(4)
+        target[:3, 3] = T[:3, 3] + rng.normal(scale=1e-3, size=3)  # [m]
+        target[:3, :3] = (
+            T[:3, :3] @ Rotation.from_rotvec(rng.normal(scale=1e-3, size=3)).as_matrix()
+        )
+        ours = ctrl.step(
+            q, np.zeros(robot.n), tasks=[PoseTask(target, gain=b.GAIN), posture], damping=1e-6
+        )
+        theirs = peer.step(q, peer.target(target[:3, :3], target[:3, 3]))
+        assert not ours.active.any() and np.all(np.abs(theirs) < robot.limits.v_max)
+        assert np.linalg.norm(ours.v - theirs) <= 1e-2 * np.linalg.norm(theirs)
