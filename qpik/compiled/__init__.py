@@ -5,6 +5,9 @@
 * :mod:`~qpik.compiled.qp_kernels` — the weighted QP, the progress ratio, the status;
 * :mod:`~qpik.compiled.strict_kernels` — the strict cascade's lower stages: keep rule, rows,
   centre check (Lawson–Hanson), lift and snap;
+* :mod:`~qpik.compiled.levels_kernels` — the cascade of any number of levels, weighted or
+  strict, stage by stage or in one kernel with daqp; :mod:`~qpik.compiled.levels` — its driver
+  for the tasks form (:class:`~qpik.compiled.levels.LevelsStep`);
 * :mod:`~qpik.compiled.kinematics` — DH kinematics on packed arrays, ``CompiledKinematics``;
 * :mod:`~qpik.compiled.batch_kernels` — the parallel kernels of :mod:`qpik.batch`;
 * :mod:`~qpik.compiled.step_kernels` — the hot step's workspace, build and closed form;
