@@ -31,6 +31,7 @@ from ..bounds import JointBox
 from ..hierarchy import CascadeResult
 from ..qp import LevelRows
 from ..solvers import QP, DaqpSolver, QPSolver, make_solver
+from . import daqp_direct
 from .box import joint_box_kernel
 from .daqp_direct import DaqpDirect, direct_verified
 from .jit import COMPILE_ERRORS, HAVE_NUMBA
@@ -120,40 +121,49 @@ class LevelsStep:
         Steps this path answered (the others went to the general cascade).
     """
 
-    def __init__(self, controller: Any, run: Runner, advance: Any, daqp_kernel: Any) -> None:
+    def __init__(self, controller: Any, run: Runner, direct: bool) -> None:
         cfg = controller.config
         self._run = run
         self.solver = controller.solver  # the solver this path stands in for
-        self._advance = advance
-        self._daqp = daqp_kernel
-        self._settings = dict(self.solver.settings) if daqp_kernel is not None else None
+        self._direct = direct
+        self._advance: Any = None
+        self._daqp: Any = None
+        self._compiled = False
+        self._settings = dict(self.solver.settings) if direct else None
         self._make = lambda: make_solver(cfg.solver, cfg.solver_options, fast=cfg.fast_path)
         self._solvers: dict[int, QPSolver] = {}
         self._spaces: dict[tuple[Any, ...], _Space] = {}
         self._params = np.array([0.0, float(cfg.strict_regularization), float(cfg.scale_weight), 0])
-        self.backend = "daqp-direct" if daqp_kernel is not None else self.solver.name
+        self.backend = "daqp-direct" if direct else self.solver.name
         self.answered = 0
         self._limits: tuple[Any, bool, np.ndarray] | None = None
 
     @classmethod
     def for_controller(cls, controller: Any, run: Runner) -> LevelsStep | None:
-        """The path for ``controller`` when the kernels compile here (numba), else ``None``;
-        ``run(solver, qp) -> (x or None, message)`` solves a stage on the route without daqp's
-        C routines (the controller's guarded solve)."""
+        """The path for ``controller`` when the kernels run compiled here (numba), else
+        ``None``; ``run(solver, qp) -> (x or None, message)`` solves a stage on the route
+        without daqp's C routines (the controller's guarded solve). The kernels are compiled on
+        the first step that needs them."""
         if not HAVE_NUMBA or COMPILE_ERRORS:
             return None
-        advance = levels_advance()
-        if advance is None:
-            return None
         solver = controller.solver
-        daqp = None
-        if (
+        direct = (
             isinstance(solver, DaqpSolver)
             and set(solver.settings) <= set(DaqpDirect.SETTINGS_NAMES)
+            and daqp_direct.qp_daqp_kernel is not None
             and direct_verified()
-        ):
-            daqp = levels_daqp()
-        return cls(controller, run, advance, daqp)
+        )
+        return cls(controller, run, direct)
+
+    def _kernels(self) -> bool:
+        """Compile the kernels on first use; whether the stage kernel is there."""
+        if not self._compiled:
+            self._compiled = True
+            self._advance = levels_advance()
+            self._daqp = levels_daqp() if self._direct else None
+            if self._daqp is None:  # the stages go to the solver from Python
+                self._settings, self.backend = None, self.solver.name
+        return self._advance is not None
 
     def box(
         self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, limits: Any,
@@ -205,7 +215,7 @@ class LevelsStep:
         """:meth:`~qpik.hierarchy.Cascade.strict` (``strict``) or
         :meth:`~qpik.hierarchy.Cascade.weighted` (one level, ``z`` (n,), ``damping`` λ [m]) of
         these inputs, or ``None`` (module doc)."""
-        if not levels or (not strict and len(levels) != 1):
+        if not levels or (not strict and len(levels) != 1) or not self._kernels():
             return None
         n = box.lo.shape[0]
         first = levels[0]
