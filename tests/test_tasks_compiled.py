@@ -137,21 +137,30 @@ def _closed_loop(
     return counts
 
 
-def test_weighted_position_and_manipulability_paper_arm(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("form", ["plain", "limit and scalable"])
+def test_weighted_position_and_manipulability_paper_arm(form: str, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     """One weighted level, ``PositionTask`` + ``ManipulabilityTask`` (the ``z`` of the damping
-    term) on the paper arm, toward jumping targets (gain 5 /s: the box binds)."""
+    term) on the paper arm, toward jumping targets (gain 5 /s: the box binds); and with a
+    scalable feed-forward and a two-row ``LinearLimit`` (the scaled QP with rows)."""
     robot = qpik.robots.paper_arm()
+    n = robot.n
     cfg = ControllerConfig(dt=DT, damping=0.01, use_jerk=True)  # the jerk-aware box too
     compiled, general = _pair(robot, cfg, monkeypatch)
     rng = np.random.default_rng(21)
     x0 = robot.position(_home(robot))
     targets = [x0 + rng.normal(size=3) * 0.03 for k in range(STEPS // HOLD) for _ in range(HOLD)]
+    G = rng.normal(size=(2, n))
+    extra = form != "plain"
+    limits = (LinearLimit(G, np.abs(G) @ (0.1 * robot.limits.v_max)),) if extra else ()
+    scalable = np.array([0.05, 0.0, 0.02]) if extra else None  # [m/s]
 
     def make(q: np.ndarray, target: np.ndarray) -> list[Any]:
-        return [PositionTask(target, gain=GAIN), ManipulabilityTask(gain=1.0)]
+        return [PositionTask(target, gain=GAIN, scalable=scalable), ManipulabilityTask(gain=1.0)]
 
-    counts = _closed_loop(compiled, general, make, targets, DIRECT_TOL)
+    counts = _closed_loop(compiled, general, make, targets, DIRECT_TOL, limits)
     assert counts["active"] >= STEPS // 3
+    if extra:
+        assert counts["scaled"] >= 5
 
 
 @pytest.mark.parametrize("arm", ["panda", "example_arm7"])
