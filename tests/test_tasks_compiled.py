@@ -33,7 +33,7 @@ from scipy.spatial.transform import Rotation
 
 import qpik
 from qpik import ControllerConfig, QPController, StepStatus, hotpath
-from qpik.limits import LinearLimit
+from qpik.limits import Limit, LimitRows, LinearLimit
 from qpik.solvers import POLISHED_ACCURACY
 from qpik.tasks import DampingTask, ManipulabilityTask, PoseTask, PositionTask, PostureTask
 
@@ -180,13 +180,24 @@ def test_weighted_pose_and_posture(arm: str, monkeypatch) -> None:  # type: igno
     assert counts["active"] >= STEPS // 3
 
 
+class _Slab(Limit):
+    """Two-sided rows ``−w ≤ g v ≤ w`` (``LimitRows.h_lo``)."""
+
+    def __init__(self, g: np.ndarray, width: float) -> None:
+        self.g, self.width = g, width
+
+    def compute(self, robot: Any, q: np.ndarray, dt: float) -> LimitRows:
+        w = np.full(self.g.shape[0], self.width)
+        return LimitRows(self.g, w, -w)
+
+
 FEED_FORWARD = np.array([0.2, -0.1, 0.1, 0.0, 0.2, 0.0])  # [m/s, rad/s]
 
 
 @pytest.mark.parametrize("form", ["2 levels", "3 levels", "limit", "scalable"])
 def test_strict_levels(form: str, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     """Strict pose > posture (> damping) on the Panda: with two and three levels, a
-    ``LinearLimit`` (two rows, active on some steps) and a scalable
+    ``LinearLimit`` (two rows, active on some steps) and a two-sided row and a scalable
     feed-forward twist (the box scales it). Each level above is the same to
     :data:`UPPER_TOL` whatever the levels below (the compiled step of the truncated tasks)."""
     robot = qpik.robots.panda()
@@ -196,9 +207,12 @@ def test_strict_levels(form: str, monkeypatch) -> None:  # type: ignore[no-untyp
     rng = np.random.default_rng(23)
     q_ref = _home(robot)
     G = rng.normal(size=(2, n))
-    limits = (LinearLimit(G, np.abs(G) @ (0.02 * robot.limits.v_max)),) if form == "limit" else ()
+    slab = _Slab(rng.normal(size=(1, n)), 0.2)
+    limits = (
+        (LinearLimit(G, np.abs(G) @ (0.02 * robot.limits.v_max)), slab) if form == "limit" else ()
+    )
     scalable = FEED_FORWARD if form == "scalable" else None
-    seen = {"moved": 0, "row active": 0}
+    seen = {"moved": 0, "row active": 0, "slab active": 0}
 
     def make(q: np.ndarray, target: np.ndarray) -> list[list[Any]]:
         levels = [[PoseTask(target, gain=GAIN, scalable=scalable)], [PostureTask(q_ref)]]
@@ -218,12 +232,13 @@ def test_strict_levels(form: str, monkeypatch) -> None:  # type: ignore[no-untyp
         seen["moved"] += float(np.max(np.abs(res[1].v - res[0].v))) > 1e-3
         if limits:
             seen["row active"] += float(np.max(G @ res[-1].v - limits[0].h)) > -1e-9
+            seen["slab active"] += float(np.max(np.abs(slab.g @ res[-1].v))) > 0.2 - 1e-9
 
     targets = _pose_targets(robot, rng, 0.1)
     counts = _closed_loop(compiled, general, make, targets, DIRECT_TOL, limits, check)
     assert counts["active"] >= STEPS // 3 and seen["moved"] >= 3
     if form == "limit":
-        assert seen["row active"] >= 10
+        assert seen["row active"] >= 10 and seen["slab active"] >= 3
     if form == "scalable":
         assert counts["scaled"] >= 5
 
