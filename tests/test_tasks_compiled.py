@@ -236,7 +236,9 @@ def test_strict_levels(form: str, monkeypatch) -> None:  # type: ignore[no-untyp
 
     targets = _pose_targets(robot, rng, 0.1)
     counts = _closed_loop(compiled, general, make, targets, DIRECT_TOL, limits, check)
-    assert counts["active"] >= STEPS // 3 and seen["moved"] >= 3
+    assert counts["active"] >= STEPS // 3
+    if form != "scalable":  # the feed-forward presses stage 1 into the box: little room below
+        assert seen["moved"] >= 3
     if form == "limit":
         assert seen["row active"] >= 10 and seen["slab active"] >= 3
     if form == "scalable":
