@@ -321,8 +321,9 @@ class QPController(ControllerBase):
 
     # ----------------------------------------------------------------- internals
     def _own_solvers(self) -> bool:
-        """Whether the stage solvers are the ones this controller made (a replaced solver
-        keeps the tasks form on the general cascade, which reports its failures)."""
+        """Whether the compiled cascade may run the step: the stage solvers are the ones this
+        controller made (with a replaced one the general cascade runs, and reports its
+        failures)."""
         levels = self._levels
         if levels is None or self.solver is not levels.solver:
             return False
