@@ -352,7 +352,11 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
 
     The ``PoseTask`` of each state is made outside the timed step, as the peers' SE(3)
     targets are; the step evaluates the tasks (errors, Jacobians), the box, the cascade and the
-    result. Empty for another arm or without the compiled path."""
+    result. Two more cases time the strict step's largest parts alone, on the same states: the
+    tasks' rows (:func:`qpik.hierarchy.evaluate_levels`) and the compiled cascade
+    (:meth:`qpik.compiled.levels.LevelsStep.solve`, rows and box evaluated beforehand). Empty
+    for another arm or without the compiled path."""
+    from qpik.hierarchy import evaluate_levels, parse_levels
     from qpik.tasks import PoseTask, PostureTask
 
     if robot.name != "panda":
@@ -383,6 +387,28 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
 
         return run
 
+    # where the strict compiled step's time goes: its two largest parts on their own
+    parsed = [parse_levels([[pose], [posture]]) for pose in poses]
+    rows = [evaluate_levels(p, robot, q) for p, q in zip(parsed, Q, strict=True)]
+    boxes = [compiled.box(q, v) for q, v in zip(Q, V, strict=True)]
+    cascade = compiled._levels.solve
+
+    def tasks_only(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            levels, q = parsed[i], Q[i]
+            t0 = pc()
+            evaluate_levels(levels, robot, q)
+            out[pos] = pc() - t0
+            pos += 1
+
+    def cascade_only(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            (levels, _z), box = rows[i], boxes[i]
+            t0 = pc()
+            cascade(levels, None, box, None, None, None, DAMPING, True)
+            out[pos] = pc() - t0
+            pos += 1
+
     name, arm = "qp daqp tasks PoseTask + PostureTask", robot.name
     path, numpy = {"path": compiled._levels.backend}, {"path": "numpy"}
     return [
@@ -392,6 +418,8 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
             f"{name} (posture cost {POSTURE_COST:g}), compiled", arm,
             block(compiled.step, False, {"damping": 1e-6}), path,
         ),
+        Case(f"{name}, strict: the tasks' rows (evaluate_levels)", arm, tasks_only),
+        Case(f"{name}, strict: the compiled cascade (LevelsStep.solve)", arm, cascade_only, path),
     ]  # fmt: skip
 
 
