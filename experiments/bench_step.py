@@ -346,6 +346,8 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
 
     * ``strict``: ``[[PoseTask], [PostureTask]]``, compiled (:mod:`qpik.compiled.levels`) and on
       the general path (the compiled path off);
+    * the same strict step with proxqp and with osqp, compiled (the stages assembled by the
+      kernel, solved from Python) and on the general path;
     * ``posture cost 1e-3``: one weighted level ``[PoseTask, PostureTask]`` with the posture
       weight :data:`POSTURE_COST` ² and ``λ`` = 1e-6 m, the QP of the peers'
       ``FrameTask`` + ``PostureTask`` (:func:`mink_pose_posture`), compiled.
@@ -411,7 +413,7 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
 
     name, arm = "qp daqp tasks PoseTask + PostureTask", robot.name
     path, numpy = {"path": compiled._levels.backend}, {"path": "numpy"}
-    return [
+    cases = [
         Case(f"{name}, strict, compiled", arm, block(compiled.step, True, {}), path),
         Case(f"{name}, strict, general path", arm, block(general.step, True, {}), numpy),
         Case(
@@ -421,6 +423,15 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
         Case(f"{name}, strict: the tasks' rows (evaluate_levels)", arm, tasks_only),
         Case(f"{name}, strict: the compiled cascade (LevelsStep.solve)", arm, cascade_only, path),
     ]  # fmt: skip
+    for solver in ("proxqp", "osqp"):
+        if solver not in available_solvers():
+            continue
+        other = QPController(robot, _config(solver))
+        slow = with_hot_path(False, lambda s=solver: QPController(robot, _config(s)))
+        label = f"qp {solver} tasks PoseTask + PostureTask, strict"
+        cases.append(Case(f"{label}, compiled", arm, block(other.step, True, {}), {"path": solver}))
+        cases.append(Case(f"{label}, general path", arm, block(slow.step, True, {}), numpy))
+    return cases
 
 
 def pose_targets(
