@@ -350,3 +350,27 @@ def test_strict_u_form_with_another_solver(solver: str, monkeypatch) -> None:  #
         q = q + v * DT
     assert solved >= STEPS - fallbacks - disagree and disagree <= STEPS // 50
     assert active >= STEPS // 3
+
+
+def test_many_shapes_keep_a_bounded_cache(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A step per number of limit rows, 1 to ``MAX_SHAPES + 4``: each a new shape (buffer and
+    daqp workspaces), the oldest dropped past ``MAX_SHAPES``; every step still the general
+    path's, and the shapes seen first solve again after being dropped."""
+    from qpik.compiled.levels import MAX_SHAPES
+
+    robot = qpik.robots.panda()
+    n = robot.n
+    compiled, general = _pair(robot, ControllerConfig(dt=DT, priority="strict"), monkeypatch)
+    rng = np.random.default_rng(26)
+    q, v = _home(robot), np.zeros(n)
+    target = robot.pose(q)
+    target[:3, 3] += 0.02  # [m]
+    tasks = [[PoseTask(target, gain=GAIN)], [PostureTask(q + 0.1)], [DampingTask()]]
+    G = rng.normal(size=(MAX_SHAPES + 4, n))
+    h = np.abs(G) @ (0.05 * robot.limits.v_max)
+    for p in [*range(1, MAX_SHAPES + 5), 1, 2]:
+        limits = (LinearLimit(G[:p], h[:p]),)
+        got = compiled.step(q, v, tasks=tasks, limits=limits)
+        _same(got, general.step(q, v, tasks=tasks, limits=limits), DIRECT_TOL)
+        assert len(compiled._levels._spaces) <= MAX_SHAPES
+    assert compiled._levels.answered == MAX_SHAPES + 6

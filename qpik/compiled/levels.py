@@ -61,6 +61,8 @@ from .levels_kernels import (
 
 #: ``run(solver, qp) -> (x or None, message)``
 Runner = Callable[[QPSolver, QP], "tuple[np.ndarray | None, str]"]
+#: shapes (level sizes, limit rows, stages, ...) whose buffers and workspaces are kept
+MAX_SHAPES = 16
 _EMPTY = np.zeros(0)
 _NO_W = np.zeros((0, 0))
 _NO_G: dict[int, np.ndarray] = {}  # (0, n) rows by n
@@ -230,6 +232,8 @@ class LevelsStep:
         key = (sizes, weighted, p, stages, u_s.shape[0])
         space = self._spaces.get(key)
         if space is None:
+            if len(self._spaces) >= MAX_SHAPES:  # the oldest shape goes (its workspaces freed)
+                del self._spaces[next(iter(self._spaces))]
             space = self._spaces[key] = _Space(n, sizes, weighted, p, stages, self._settings)
         kept, W = A, _NO_W
         if any(weighted):
