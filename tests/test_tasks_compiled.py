@@ -374,3 +374,19 @@ def test_many_shapes_keep_a_bounded_cache(monkeypatch) -> None:  # type: ignore[
         _same(got, general.step(q, v, tasks=tasks, limits=limits), DIRECT_TOL)
         assert len(compiled._levels._spaces) <= MAX_SHAPES
     assert compiled._levels.answered == MAX_SHAPES + 6
+
+
+def test_strict_position_then_the_z_stage(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Strict ``[[PositionTask], [ManipulabilityTask]]`` on the paper arm: one level with rows,
+    then the final ``z`` stage (``min ½‖v − z‖²`` keeping it), with daqp's C routines."""
+    robot = qpik.robots.paper_arm()
+    compiled, general = _pair(robot, ControllerConfig(dt=DT), monkeypatch)
+    rng = np.random.default_rng(27)
+    x0 = robot.position(_home(robot))
+    targets = [x0 + rng.normal(size=3) * 0.01 for k in range(STEPS // HOLD) for _ in range(HOLD)]
+
+    def make(q: np.ndarray, target: np.ndarray) -> list[list[Any]]:
+        return [[PositionTask(target, gain=GAIN)], [ManipulabilityTask(gain=1.0)]]
+
+    counts = _closed_loop(compiled, general, make, targets, DIRECT_TOL)
+    assert counts["active"] >= STEPS // 3
