@@ -1,13 +1,14 @@
 r"""The cascade of :class:`qpik.hierarchy.Cascade` for any number of levels, in one kernel.
 
-:func:`levels_advance` runs :meth:`~qpik.hierarchy.Cascade.weighted` and
-:meth:`~qpik.hierarchy.Cascade.strict` on a buffer ``ws`` (:func:`levels_size`) as a sequence
-of QPs: each call assembles the next QP into its block of ``ws`` and returns
-:data:`SOLVE` (the block's index in ``ws[QP_INDEX]``, its variables and rows in
-``ws[DIMS]``, ``ws[ROWS]``), reads the solution the caller wrote into that block's ``x`` on the
-next call, and ends with :data:`DONE` (the command in :func:`scratch_views`' ``v_bar``, the scale
-``s`` in ``ws[SCALE]``) or :data:`FAILED` (the block whose point was unusable in
-``ws[FAILED_QP]``). The steps, in the order of :mod:`qpik.hierarchy`:
+:func:`advance_kernel` (the entry called from Python: :func:`levels_advance`) runs
+:meth:`~qpik.hierarchy.Cascade.weighted` and :meth:`~qpik.hierarchy.Cascade.strict` on a
+buffer ``ws`` (:func:`levels_size`) as a sequence of QPs: each call assembles the next QP into
+its block of ``ws`` and returns :data:`SOLVE` (the block's index in ``ws[QP_INDEX]``, its
+variables and rows in ``ws[DIMS]``, ``ws[ROWS]``), reads the solution the caller wrote into
+that block's ``x`` on the next call, and ends with :data:`DONE` (the command in
+:func:`scratch_views`' ``v_bar``, the scale ``s`` in ``ws[SCALE]``) or :data:`FAILED` (the
+block whose point was unusable in ``ws[FAILED_QP]``). The steps, in the order of
+:mod:`qpik.hierarchy`:
 
 1. stage 1, or the weighted level: :func:`~qpik.compiled.qp_kernels.weighted_qp_kernel` on the
    first level's rows (``b + b_s`` with a scalable part), the box and the limit rows
@@ -232,7 +233,8 @@ def _lower(k, A, b, kept, W, offsets, wflags, z, G, h, h_lo, lo, hi, params, ws)
     return d
 
 
-def _advance(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws):  # type: ignore[no-untyped-def]
+@jit()
+def advance_kernel(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws):
     """The module doc's step: :data:`SOLVE`, :data:`DONE` or :data:`FAILED`."""
     n, stages, levels = int(ws[N_]), int(ws[STAGES]), int(ws[K_])
     strict = params[3] != 0.0
@@ -288,7 +290,7 @@ def _levels_daqp(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, par
     """:func:`levels_advance` with daqp on workspace ``handles[i]`` for QP block ``i`` (its
     bounds capped at daqp's ``±1e30``); a block daqp does not solve is :data:`FAILED`."""
     while True:
-        code = levels_advance_inline(
+        code = advance_kernel(
             A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws
         )
         if code != SOLVE:
@@ -325,7 +327,10 @@ def _polish(ws, index):
             x[i] = x_out[i]
 
 
-levels_advance_inline = jit()(_advance)
+def _advance(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws):  # type: ignore[no-untyped-def]
+    """:func:`advance_kernel`, the entry called from Python."""
+    return advance_kernel(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws)
+
 
 _M = "float64[:, ::1]"
 _V = "float64[::1]"
