@@ -337,6 +337,103 @@ def strict_pose_cases(robot: DHChain, pose: States) -> list[Case]:
     ]
 
 
+def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -> list[Case]:
+    """The tasks form on the Panda (``QPController.step(q, v_prev, tasks=...)``, the tasks
+    evaluated in the step): a ``PoseTask`` (gain :data:`GAIN`) on the targets of
+    :func:`pose_targets` (drawn from a copy of ``rng``, so the draw is the pose case's and
+    ``rng`` is left as it was) and a ``PostureTask`` toward the start configuration (gain
+    :data:`POSTURE_GAIN`):
+
+    * ``strict``: ``[[PoseTask], [PostureTask]]``, compiled (:mod:`qpik.compiled.levels`) and on
+      the general path (the compiled path off);
+    * the same strict step with proxqp and with osqp, compiled (the stages assembled by the
+      kernel, solved from Python) and on the general path;
+    * ``posture cost 1e-3``: one weighted level ``[PoseTask, PostureTask]`` with the posture
+      weight :data:`POSTURE_COST` ² and ``λ`` = 1e-6 m, the QP of the peers'
+      ``FrameTask`` + ``PostureTask`` (:func:`mink_pose_posture`), compiled.
+
+    The ``PoseTask`` of each state is made outside the timed step, as the peers' SE(3)
+    targets are; the step evaluates the tasks (errors, Jacobians), the box, the cascade and the
+    result. Two more cases time the strict step's largest parts alone, on the same states: the
+    tasks' rows (:func:`qpik.hierarchy.evaluate_levels`) and the compiled cascade
+    (:meth:`qpik.compiled.levels.LevelsStep.solve`, rows and box evaluated beforehand). Empty
+    for another arm or without the compiled path."""
+    from qpik.hierarchy import evaluate_levels, parse_levels
+    from qpik.tasks import PoseTask, PostureTask
+
+    if robot.name != "panda":
+        return []
+    rotations, _U6 = pose_targets(robot, states, copy.deepcopy(rng))
+    compiled = QPController(robot, _config("daqp"))
+    if compiled._levels is None:
+        return []
+    general = with_hot_path(False, lambda: QPController(robot, _config("daqp")))
+    Q, V, _U = states.rows()
+    poses = []  # built outside the timed step, as the peers' SE(3) targets are
+    for r, x in zip(rotations, states.X, strict=True):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = r, x
+        poses.append(PoseTask(T, gain=GAIN))
+    posture = PostureTask(states.Q[0], gain=POSTURE_GAIN)
+    weighted = PostureTask(states.Q[0], gain=POSTURE_GAIN, weight=POSTURE_COST**2)
+    pc = time.perf_counter
+
+    def block(step: Callable[..., Any], levels: bool, kw: dict[str, Any]) -> Block:
+        def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+            for i in range(start, stop):
+                q, v, pose = Q[i], V[i], poses[i]
+                t0 = pc()
+                step(q, v, tasks=[[pose], [posture]] if levels else [pose, weighted], **kw)
+                out[pos] = pc() - t0
+                pos += 1
+
+        return run
+
+    # where the strict compiled step's time goes: its two largest parts on their own
+    parsed = [parse_levels([[pose], [posture]]) for pose in poses]
+    rows = [evaluate_levels(p, robot, q) for p, q in zip(parsed, Q, strict=True)]
+    boxes = [compiled.box(q, v) for q, v in zip(Q, V, strict=True)]
+    cascade = compiled._levels.solve
+
+    def tasks_only(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            levels, q = parsed[i], Q[i]
+            t0 = pc()
+            evaluate_levels(levels, robot, q)
+            out[pos] = pc() - t0
+            pos += 1
+
+    def cascade_only(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            (levels, _z), box = rows[i], boxes[i]
+            t0 = pc()
+            cascade(levels, None, box, None, None, None, DAMPING, True)
+            out[pos] = pc() - t0
+            pos += 1
+
+    name, arm = "qp daqp tasks PoseTask + PostureTask", robot.name
+    path, numpy = {"path": compiled._levels.backend}, {"path": "numpy"}
+    cases = [
+        Case(f"{name}, strict, compiled", arm, block(compiled.step, True, {}), path),
+        Case(f"{name}, strict, general path", arm, block(general.step, True, {}), numpy),
+        Case(
+            f"{name} (posture cost {POSTURE_COST:g}), compiled", arm,
+            block(compiled.step, False, {"damping": 1e-6}), path,
+        ),
+        Case(f"{name}, strict: the tasks' rows (evaluate_levels)", arm, tasks_only),
+        Case(f"{name}, strict: the compiled cascade (LevelsStep.solve)", arm, cascade_only, path),
+    ]  # fmt: skip
+    for solver in ("proxqp", "osqp"):
+        if solver not in available_solvers():
+            continue
+        other = QPController(robot, _config(solver))
+        slow = with_hot_path(False, lambda s=solver: QPController(robot, _config(s)))
+        label = f"qp {solver} tasks PoseTask + PostureTask, strict"
+        cases.append(Case(f"{label}, compiled", arm, block(other.step, True, {}), {"path": solver}))
+        cases.append(Case(f"{label}, general path", arm, block(slow.step, True, {}), numpy))
+    return cases
+
+
 def pose_targets(
     robot: DHChain, states: States, rng: np.random.Generator
 ) -> tuple[list[np.ndarray], np.ndarray]:
@@ -1091,6 +1188,7 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
         states = closed_loop_states(robot, min(n_states, 20_000), rng)
         pose_rng = copy.deepcopy(rng)  # the Panda's general-form cases draw pose_targets first
         arm_cases = qpik_cases(robot, states) + general_form_cases(robot, states, rng)
+        arm_cases += tasks_form_cases(robot, states, pose_rng)
         rotations = pose_targets(robot, states, pose_rng)[0] if name == "panda" else None
         peers, notes = peer_cases(robot, states, rotations)
         result["notes"] += notes

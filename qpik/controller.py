@@ -45,7 +45,15 @@ from .errors import InvalidInputError
 from .hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
 from .qp import LevelRows
 from .robots.chain import DHChain
-from .solvers import QP, QPSolver, make_solver
+from .solvers import (
+    QP,
+    DaqpSolver,
+    OsqpSolver,
+    ProxqpSolver,
+    QPSolver,
+    QpsolversSolver,
+    make_solver,
+)
 from .step import (
     ACTIVE_TOL,
     BOX_VIOLATION_TOL,
@@ -74,6 +82,20 @@ __all__ = [
 ]
 
 
+_BUILT_IN = (DaqpSolver, OsqpSolver, ProxqpSolver, QpsolversSolver)
+
+
+def _levels_path(controller: QPController) -> Any:
+    """The compiled cascade of the tasks form (:mod:`qpik.compiled.levels`) when the compiled
+    path is on (:data:`qpik.hotpath.ENABLED`) and compiles here, else ``None``."""
+    from . import hotpath
+    from .compiled.levels import LevelsStep
+
+    if not hotpath.ENABLED:
+        return None
+    return LevelsStep.for_controller(controller, run_solver)
+
+
 class QPController(ControllerBase):
     """Damped task-priority QP under the never-empty joint box (``docs/design.md`` §4–§5, §10).
 
@@ -100,6 +122,7 @@ class QPController(ControllerBase):
         from .hotpath import qp_hot_path  # the fused step, when it applies (qpik.hotpath)
 
         self._hot = qp_hot_path(self)
+        self._levels = _levels_path(self)  # the tasks form's compiled cascade (qpik.compiled)
 
     def _make_solver(self) -> QPSolver:
         cfg = self.config
@@ -112,6 +135,8 @@ class QPController(ControllerBase):
                 solver.reset()
         if self._hot is not None:
             self._hot.reset()
+        if self._levels is not None:
+            self._levels.reset()
 
     def box(self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None = None) -> JointBox:
         """The joint box this controller would use at ``(q, v_prev)``."""
@@ -235,11 +260,13 @@ class QPController(ControllerBase):
             z = k * grad
         box = self.box(q, v_prev, a_prev)
         rows = LevelRows(jac, u, u_s, W)
-        cascade = self._cascade(box, g_rows, h_rows, lo_rows)
-        if self.config.priority == "strict" or lam == 0.0:  # λ = 0: see ControllerConfig
-            out = cascade.strict([rows], z)
-        else:
-            out = cascade.weighted(rows, z, lam)
+        strict = self.config.priority == "strict" or lam == 0.0  # λ = 0: see ControllerConfig
+        out = None
+        if strict and self._own_solvers():  # the stages assembled compiled (qpik.compiled.levels)
+            out = self._levels.solve([rows], z, box, g_rows, h_rows, lo_rows, lam, True)
+        if out is None:
+            cascade = self._cascade(box, g_rows, h_rows, lo_rows)
+            out = cascade.strict([rows], z) if strict else cascade.weighted(rows, z, lam)
         u_first = u if u_s is None else u + u_s
         return self._finish(out, box, jac, u, u_first, lam, z, q, x, w, t0, [], u_s is not None)
 
@@ -263,14 +290,27 @@ class QPController(ControllerBase):
         levels, zsum = evaluate_levels(parsed, self.robot, q)
         g_rows, h_rows, lo_rows = self._limit_rows(limits, q, None, None)
         x, _jac, w, _grad = self.robot.kinematics(q)
-        box = self.box(q, v_prev, a_prev)
-        cascade = self._cascade(box, g_rows, h_rows, lo_rows)
-        if parsed.strict or (lam == 0.0 and levels):  # λ = 0: see ControllerConfig
-            out = cascade.strict(levels if parsed.strict else levels[:1], zsum)
+        fast = self._levels is not None and self._own_solvers()
+        if fast:  # the same box, compiled
+            cfg = self.config
+            box = self._levels.box(q, v_prev, a_prev, self.limits, cfg.dt, cfg.use_jerk)
         else:
-            rows = levels[0] if levels else LevelRows(np.zeros((0, n)), np.zeros(0))
-            levels = [rows] if levels else []
-            out = cascade.weighted(rows, np.zeros(n) if zsum is None else zsum, lam)
+            box = self.box(q, v_prev, a_prev)
+        strict = parsed.strict or (lam == 0.0 and bool(levels))  # λ = 0: see ControllerConfig
+        if strict and not parsed.strict:
+            levels = levels[:1]
+        out = None
+        if fast and levels:
+            z_level = zsum if strict or zsum is not None else np.zeros(n)
+            out = self._levels.solve(levels, z_level, box, g_rows, h_rows, lo_rows, lam, strict)
+        if out is None:
+            cascade = self._cascade(box, g_rows, h_rows, lo_rows)
+            if strict:
+                out = cascade.strict(levels, zsum)
+            else:
+                rows = levels[0] if levels else LevelRows(np.zeros((0, n)), np.zeros(0))
+                levels = [rows] if levels else []
+                out = cascade.weighted(rows, np.zeros(n) if zsum is None else zsum, lam)
         first = levels[0] if levels else LevelRows(np.zeros((0, n)), np.zeros(0))
         z_fb = np.zeros(n) if zsum is None else zsum
         scalable = first.scalable is not None
@@ -280,6 +320,15 @@ class QPController(ControllerBase):
         )  # fmt: skip
 
     # ----------------------------------------------------------------- internals
+    def _own_solvers(self) -> bool:
+        """Whether the compiled cascade may run the step: the stage solvers are the ones this
+        controller made (with a replaced one the general cascade runs, and reports its
+        failures)."""
+        levels = self._levels
+        if levels is None or self.solver is not levels.solver:
+            return False
+        return all(s is None or type(s) in _BUILT_IN for s in (self._stage2, *self._lower))
+
     def _cascade(
         self,
         box: JointBox,
