@@ -117,6 +117,8 @@ def stack_level(rows: Sequence[TaskRows]) -> LevelRows:
             cmds.append(s @ r.velocity)
             if any_scalable:
                 scal.append(np.zeros(s.shape[0]) if r.scalable is None else s @ r.scalable)
+    if len(rows) == 1:  # one task: its rows as they are (vstack would copy them again)
+        return LevelRows(blocks[0], cmds[0], scal[0] if any_scalable else None)
     return LevelRows(
         np.vstack(blocks), np.concatenate(cmds), np.concatenate(scal) if any_scalable else None
     )
