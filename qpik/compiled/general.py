@@ -26,15 +26,23 @@ general path then runs the whole step and reports its fallback).
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..solvers import QP, make_solver
-from ..step import StepStatus
 from ..tasks.base import weight_sqrt
 from .daqp_direct import DaqpDirect
-from .general_kernels import general_size, general_step_kernel, general_views
+from .general_kernels import (
+    NEW_WEIGHT,
+    STAGE_CENTER,
+    STAGE_PINNED,
+    STAGE_SOLVED,
+    general_size,
+    general_step_kernel,
+    general_views,
+)
 from .qp_kernels import (
     ACTIVE_TOL,
     BOX_VIOLATION_TOL,
@@ -45,33 +53,76 @@ from .qp_kernels import (
     progress_ratio_kernel,
     weighted_qp_kernel,
 )
-from .results import HotStepResult
+from .results import _STATUSES, _UNREACHABLE, HotStepResult, _new
 from .step_kernels import EMPTY, OK, out_views, state_kernel, workspace_views
 
 _NO_W = np.zeros((0, 0))
-_STATUSES = (StepStatus.OPTIMAL, StepStatus.BOUND_LIMITED, StepStatus.UNREACHABLE)
-_F64 = np.dtype(np.float64)
+_ROWS = {(3,): 3, (6,): 6}  # u's shape: the position task, the pose task
+_ndarray = np.ndarray
+_pc = time.perf_counter
+_Z_STAGES = {STAGE_SOLVED: "solved", STAGE_CENTER: "centre", STAGE_PINNED: "pinned"}
+
+
+@dataclass(frozen=True)
+class GeneralStages:
+    """What the last compiled general-form step solved: whether the scaled QP of task scaling
+    ran (the first QP left a joint at a bound), and how the strict form's ``z`` stage ended
+    (``"solved"`` by daqp, ``"centre"``: its centre ``y = 0`` checked optimal, ``"pinned"``:
+    no free direction; ``None``: no ``z`` stage)."""
+
+    scaled_qp: bool
+    z_stage: str | None
 
 
 def _vector(x: object, size: int) -> np.ndarray | None:
     """``x`` if it is a float64 vector of ``size`` entries (else ``None``); the kernels check
     that it is finite."""
-    if x.__class__ is not np.ndarray or x.dtype is not _F64 or x.shape != (size,):  # type: ignore[attr-defined]
+    if x.__class__ is not np.ndarray or x.dtype != np.float64 or x.shape != (size,):  # type: ignore[attr-defined]
         return None
     return x  # type: ignore[return-value]
 
 
-def _matrix(x: object, rows: int | None, cols: int) -> np.ndarray | None:
-    """``x`` if it is a float64 matrix of ``cols`` columns (and ``rows`` rows), else ``None``."""
-    if not isinstance(x, np.ndarray) or x.dtype != _F64 or x.ndim != 2 or x.shape[1] != cols:
-        return None
-    if rows is not None and x.shape[0] != rows:
-        return None
-    return x
-
-
 def _finite(*arrays: np.ndarray | None) -> bool:
     return all(a is None or bool(np.all(np.isfinite(a))) for a in arrays)
+
+
+def _psd(W: np.ndarray) -> bool:
+    """Whether ``W`` is symmetric positive semi-definite (to the general path's tolerances)."""
+    return bool(np.allclose(W, W.T)) and float(np.min(np.linalg.eigvalsh(W))) >= -1e-12
+
+
+def _handle_rows(solvers: list[DaqpDirect]) -> np.ndarray:
+    """The ``handles`` of the three daqp workspaces as the rows of one (3, 16) array, each with
+    its ``DAQPResult`` in its own row (word 2 is the result's address,
+    :class:`~qpik.compiled.daqp_direct.DaqpDirect`): one kernel argument for the three."""
+    rows = np.zeros((3, 16), dtype=np.int64)
+    for i, solver in enumerate(solvers):
+        rows[i] = solver.handles
+        rows[i, 2] = rows[i].ctypes.data + 8 * 8
+    return rows
+
+
+class _Space:
+    """The fused kernel's buffer ``gws`` for one ``(m, p)``, its daqp workspaces (the
+    ``n``-variable QP, the scaled one, the strict ``z`` stage) and their handles."""
+
+    __slots__ = ("gws", "handles", "solvers", "views")
+
+    def __init__(self, gws: np.ndarray, solvers: list[DaqpDirect]) -> None:
+        self.gws = gws
+        self.solvers = solvers
+        self.handles = _handle_rows(solvers)
+        self.views = general_views.py_func(gws)
+
+    def store_weight(self, W: np.ndarray) -> bool:
+        """Check ``W`` (symmetric positive semi-definite) and keep it with ``W^{1/2}`` (the
+        rows the strict ``z`` stage keeps: ``W^{1/2} J``); False if it is not."""
+        if not _psd(W):
+            return False
+        self.views[0][...] = W
+        self.views[6][3][...] = weight_sqrt(W)
+        self.gws[3] = 1.0
+        return True
 
 
 class GeneralStep:
@@ -96,82 +147,45 @@ class GeneralStep:
         self._J6 = np.empty((6, n))
         self._P, self._c = np.empty((n, n)), np.empty(n)
         self._Ps, self._cs = np.empty((n + 1, n + 1)), np.empty(n + 1)
-        self._W_ok: tuple[int, np.ndarray] | None = None
-        self._W_half = _NO_W
+        self._no_G = np.zeros((0, n))
         self._settings = getattr(hot.general_solver, "settings", {})
         self._fused = general_step_kernel() if hot.backend == "daqp-direct" else None
-        self._spaces: dict[tuple[int, int], tuple[Any, ...]] = {}
+        self._spaces: dict[tuple[int, int], _Space] = {}
+        self._last: _Space | None = None
+        self._scaled_ran = False
 
     def reset(self) -> None:
         for solver in self._solvers.values():
             solver.reset()
-        for _gws, *solvers, _views in self._spaces.values():
-            for solver in solvers:
+        for space in self._spaces.values():
+            for solver in space.solvers:
                 solver.reset()
 
-    def _space(self, m: int, p: int) -> tuple[Any, ...]:
-        """The fused kernel's buffer and daqp workspaces for ``m`` task rows, ``p`` user rows."""
-        space = self._spaces.get((m, p))
+    def last_stages(self) -> GeneralStages:
+        """What the last step that returned a result solved (:class:`GeneralStages`)."""
+        space = self._last
         if space is None:
-            n = self.n
-            gws = np.zeros(general_size.py_func(n, m, p))
-            gws[:7] = n, m, p, 0.0, 0.0, self.eps, self.scale_weight
-            gws[8], gws[9] = (1.0 if self.strict else 0.0), self.regularization
-            views = general_views.py_func(gws)
-            qp1, qp2, qp3 = views[6], views[7], views[8]
-            solvers = []
-            for P, c, A, lo, hi, x, lam in (qp1, qp2):
-                solvers.append(DaqpDirect(self._settings, P, c, lo, hi, x, lam, A if p else None))
-            if self.strict:
-                P, c, A, lo, hi, x, lam = qp3
-                solvers.append(DaqpDirect(self._settings, P, c, lo, hi, x, lam, A))
-            else:  # the z stage's workspace is never solved: stand-in handles
-                solvers.append(solvers[0])
-            space = self._spaces[(m, p)] = (gws, *solvers, views)
-        return space
+            return GeneralStages(self._scaled_ran, None)
+        gws = space.gws
+        return GeneralStages(bool(gws[4] != 0.0), _Z_STAGES.get(float(gws[10])))
 
-    def _fused_step(self, q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m):  # type: ignore[no-untyped-def]
-        """The step in :func:`~qpik.compiled.general_kernels.general_step_kernel`."""
-        t0 = time.perf_counter()
-        hot = self.hot
-        p = 0 if Gm is None else Gm.shape[0]
-        gws, first, scaled, second, views = self._space(m, p)
-        u_sv, W, G, h, *_ = views
-        gws[3] = 0.0 if Wm is _NO_W else 1.0
-        if Wm is not _NO_W:
-            W[...] = Wm
-            if self.strict:
-                views[9][3][...] = self._W_half
-        gws[4] = 0.0 if u_s is None else 1.0
-        if u_s is not None:
-            u_sv[...] = u_s
-        if p:
-            G[...] = Gm
-            h[...] = hm
-        out = np.empty(hot.out_size)
-        try:
-            code = self._fused(
-                q, v_prev, u, EMPTY if z is None else z, EMPTY if a_prev is None else a_prev,
-                float(lam), float(k), hot.ws, out, gws, first.handles, scaled.handles,
-                second.handles,
-            )  # fmt: skip
-        except TypeError:  # an argument the compiled signature does not take
-            return None
-        if code < 0:
-            if code <= SOLVER_FAILED:
-                (first, scaled, second)[min(SOLVER_FAILED - code, 2)].reset()
-            return None
-        res = object.__new__(HotStepResult)
-        d = res.__dict__
-        d["v"] = out[: self.n]
-        d["status"] = status = _STATUSES[code]
-        d["scale"] = float(gws[7])
+    def _space(self, m: int, p: int) -> _Space:
+        """The fused kernel's buffer and daqp workspaces for ``m`` task rows, ``p`` user rows."""
+        n = self.n
+        gws = np.zeros(general_size.py_func(n, m, p))
+        gws[:7] = n, m, p, 0.0, 0.0, self.eps, self.scale_weight
+        gws[8], gws[9] = (1.0 if self.strict else 0.0), self.regularization
+        views = general_views.py_func(gws)
+        solvers = []
+        for P, c, A, lo, hi, x, lam in (views[3], views[4]):
+            solvers.append(DaqpDirect(self._settings, P, c, lo, hi, x, lam, A if p else None))
         if self.strict:
-            d["levels_solved"] = 1
-        if status is StepStatus.UNREACHABLE:
-            d["unreachable"] = True
-        d["solve_time"] = time.perf_counter() - t0
-        return res
+            P, c, A, lo, hi, x, lam = views[5]
+            solvers.append(DaqpDirect(self._settings, P, c, lo, hi, x, lam, A))
+        else:  # the z stage's workspace is never solved: stand-in handles
+            solvers.append(solvers[0])
+        space = self._spaces[(m, p)] = _Space(gws, solvers)
+        return space
 
     def jacobian(self, rows: int) -> np.ndarray:
         """The task Jacobian of the last state: position (3, n) or pose (6, n) [m/rad, 1]."""
@@ -182,17 +196,103 @@ class GeneralStep:
         J6[3:] = self._axes.T
         return J6
 
-    def _weight(self, W: object, m: int) -> np.ndarray | None:
-        Wm = _matrix(W, m, m)
-        if Wm is None:
+    def step(
+        self,
+        q: object,
+        v_prev: object,
+        u: object,
+        z: object = None,
+        *,
+        a_prev: object = None,
+        G: object = None,
+        h: object = None,
+        W: object = None,
+        u_scalable: object = None,
+        damping: float | None = None,
+        nullspace_gain: float | None = None,
+    ) -> Any:
+        """One step, or ``None`` (then the general path runs it). ``u`` (3,) is the position
+        task, ``u`` (6,) the pose task (module doc); the rest as
+        :meth:`qpik.controller.QPController.step`.
+
+        What the kernel's signature checks (float64, contiguous, the dimensions) and what it
+        checks itself (lengths, finite values, ``λ, k ≥ 0``) is not checked here; a weight
+        ``W`` is checked (symmetric positive semi-definite) when it differs from the last one
+        that passed.
+        """
+        t0 = _pc()
+        hot = self.hot
+        ctrl = hot.controller
+        if ctrl.solver is not hot.general_solver or ctrl.limits is not hot.limits:
             return None
-        if self._W_ok is not None and self._W_ok[0] == id(W) and np.array_equal(self._W_ok[1], Wm):
-            return Wm
-        if not np.allclose(Wm, Wm.T) or np.min(np.linalg.eigvalsh(Wm)) < -1e-12:
-            return None  # the general path raises the error
-        self._W_ok = (id(W), Wm.copy())
-        self._W_half = weight_sqrt(Wm)  # the rows the strict z stage keeps: W^{1/2} J
-        return Wm
+        m = _ROWS.get(u.shape) if u.__class__ is _ndarray else None  # type: ignore[attr-defined]
+        if m is None:
+            return None
+        if u_scalable is None:
+            u_s = EMPTY
+        elif u_scalable.__class__ is _ndarray and u_scalable.shape == u.shape:  # type: ignore[attr-defined]
+            u_s = u_scalable
+        else:
+            return None
+        if W is None:
+            Wm = _NO_W
+        elif isinstance(W, _ndarray) and W.shape == (m, m):
+            Wm = W
+        else:
+            return None
+        if G is None:
+            if h is not None:
+                return None
+            Gm, hm = self._no_G, EMPTY
+        elif h.__class__ is _ndarray and isinstance(G, _ndarray) and G.ndim == 2:
+            Gm, hm = G, h
+        else:
+            return None
+        lam = hot.damping if damping is None else damping
+        k = hot.gain if nullspace_gain is None else nullspace_gain
+        if self._fused is None:
+            return self._python_step(q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m, t0)
+        space = self._spaces.get((m, Gm.shape[0])) or self._space(m, Gm.shape[0])
+        out = np.empty(hot.out_size)
+        args = (
+            q, v_prev, u, EMPTY if z is None else z, EMPTY if a_prev is None else a_prev,
+            u_s, Wm, Gm, hm, lam, k, hot.ws, out, space.gws, space.handles,
+        )  # fmt: skip
+        try:
+            code = self._fused(*args)
+        except TypeError:  # e.g. a strided G: read it contiguous; anything else is not taken
+            code = self._call_converted(args)
+        if code < 0:
+            if code == NEW_WEIGHT:
+                if not space.store_weight(Wm):
+                    return None  # the general path raises the error
+                code = self._fused(*args)
+            if code < 0:
+                if code <= SOLVER_FAILED:
+                    space.solvers[min(SOLVER_FAILED - code, 2)].reset()
+                return None
+        self._last = space
+        res = _new(HotStepResult)
+        d = res.__dict__
+        d["v"] = out[: self.n]
+        d["status"] = status = _STATUSES[code]
+        d["scale"] = float(space.gws[7])
+        if status is _UNREACHABLE:
+            d["unreachable"] = True
+        d["solve_time"] = _pc() - t0
+        return res
+
+    def _call_converted(self, args: tuple[Any, ...]) -> int:
+        """The kernel on ``args`` with ``u_s``, ``W``, ``G``, ``h`` made contiguous and ``λ``,
+        ``k`` made floats; :data:`~qpik.compiled.step_kernels.BAD_INPUT` if it still does not
+        take them."""
+        a = list(args)
+        try:
+            a[5:9] = [np.ascontiguousarray(x) for x in a[5:9]]
+            a[9:11] = float(a[9]), float(a[10])
+            return int(self._fused(*a))
+        except (TypeError, ValueError):
+            return -1
 
     def _solve(self, key: str, qp: QP) -> np.ndarray | None:
         solver = self._solvers[key]
@@ -213,56 +313,27 @@ class GeneralStep:
             return None
         return x
 
-    def step(
-        self,
-        q: object,
-        v_prev: object,
-        u: object,
-        z: object = None,
-        *,
-        a_prev: object = None,
-        G: object = None,
-        h: object = None,
-        W: object = None,
-        u_scalable: object = None,
-        damping: float | None = None,
-        nullspace_gain: float | None = None,
-    ) -> Any:
-        """One step, or ``None`` (then the general path runs it). ``u`` (3,) is the position
-        task, ``u`` (6,) the pose task (module doc); the rest as
-        :meth:`qpik.controller.QPController.step`."""
-        t0 = time.perf_counter()
-        hot, n = self.hot, self.n
-        ctrl = hot.controller
-        if ctrl.solver is not hot.general_solver or ctrl.limits is not hot.limits:
-            return None
-        m = u.shape[0] if isinstance(u, np.ndarray) and u.ndim == 1 else 0
-        if m not in (3, 6):
-            return None
-        u = _vector(u, m)
-        lam = hot.damping if damping is None else damping
-        k = hot.gain if nullspace_gain is None else nullspace_gain
-        if u is None or not (0.0 <= lam < np.inf and 0.0 <= k < np.inf):
-            return None
-        u_s = None if u_scalable is None else _vector(u_scalable, m)
-        Wm = _NO_W if W is None else self._weight(W, m)
-        if (u_scalable is not None and u_s is None) or Wm is None or ((G is None) != (h is None)):
-            return None
-        Gm = hm = None
-        if G is not None:
-            Gm = _matrix(G, None, n)
-            hm = None if Gm is None else _vector(h, Gm.shape[0])
-            if hm is None:
-                return None
-        if self._fused is not None:
-            return self._fused_step(q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m)
-        if self.strict or not _finite(u, u_s, Gm, hm):
+    def _python_step(self, q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m, t0):  # type: ignore[no-untyped-def]
+        """The step with the QPs through :mod:`qpik.solvers` (daqp's C routines not bound)."""
+        n = self.n
+        if self.strict or not (0.0 <= lam < np.inf and 0.0 <= k < np.inf):
             return None  # the strict cascade is compiled with daqp's C routines only
-        out = np.empty(hot.out_size)
+        scaled, rows = u_s is not EMPTY, Gm is not self._no_G
+        u, u_s = _vector(u, m), (_vector(u_s, m) if scaled else None)
+        Gm, hm = (Gm, _vector(hm, Gm.shape[0])) if rows else (None, None)
+        if u is None or (scaled and u_s is None) or (rows and hm is None):
+            return None
+        if Gm is not None and (Gm.dtype != np.float64 or Gm.shape[1] != n):
+            return None
+        if Wm is not _NO_W and (Wm.dtype != np.float64 or not _finite(Wm) or not _psd(Wm)):
+            return None
+        if not _finite(u, u_s, Gm, hm):
+            return None
+        out = np.empty(self.hot.out_size)
         try:
             code = state_kernel(
                 q, v_prev, EMPTY if z is None else z, EMPTY if a_prev is None else a_prev,
-                float(k), hot.ws, out,
+                float(k), self.hot.ws, out,
             )  # fmt: skip
         except TypeError:  # an argument the compiled signature does not take
             return None
@@ -280,6 +351,7 @@ class GeneralStep:
         if x is None:
             return None
         s = 1.0
+        self._scaled_ran = False
         if u_s is not None and np.any((x <= lo + ACTIVE_TOL) | (x >= hi - ACTIVE_TOL)):
             Ps, cs = self._Ps, self._cs
             weighted_qp_kernel(J, u, self._z, self.eps, Wm, u_s, self.scale_weight, Ps, cs)
@@ -289,17 +361,18 @@ class GeneralStep:
             if xs is None:
                 return None
             x, s = np.ascontiguousarray(xs[:n]), min(max(float(xs[n]), 0.0), 1.0)
+            self._scaled_ran = True
         code = finish_kernel(x, lo, hi, v, active, ratio)
         if code < 0:
             return None
         if code == STATUS_OPTIMAL and s < 1.0 - 1e-9:
             code = STATUS_BOUND_LIMITED
-        res = object.__new__(HotStepResult)
+        res = _new(HotStepResult)
         d = res.__dict__
         d["v"] = v
         d["status"] = status = _STATUSES[code]
         d["scale"] = s
-        if status is StepStatus.UNREACHABLE:
+        if status is _UNREACHABLE:
             d["unreachable"] = True
-        d["solve_time"] = time.perf_counter() - t0
+        d["solve_time"] = _pc() - t0
         return res

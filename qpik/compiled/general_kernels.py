@@ -12,7 +12,12 @@ task scaling the second, scaled QP on its own daqp workspace, then
 :meth:`qpik.hierarchy.Cascade.strict` follows on a third daqp workspace, from the kernels of
 :mod:`qpik.compiled.strict_kernels` (the ones the general cascade calls); the stage's ``d ≤ n``
 variables and live rows are padded to ``n`` variables and ``n + p`` rows that cannot bind.
-Its buffer ``gws`` is laid out by :func:`general_views` for one ``(n, m, p)``.
+The optional inputs ``u_s``, ``W``, ``G``, ``h`` are arguments, read in place (an absent one
+has length 0); the buffer ``gws`` (:func:`general_views`, one per ``(n, m, p)``) keeps the QPs,
+the cascade and the last weight ``W`` that passed the symmetric positive semi-definite check: a
+weight that differs from it in any entry returns :data:`NEW_WEIGHT` before anything is computed,
+and the caller checks it, stores it (:func:`general_views`' ``W`` and ``W_half``) and calls
+again.
 """
 
 from __future__ import annotations
@@ -49,17 +54,21 @@ from .strict_kernels import (
 
 #: daqp's "no bound" [same unit as the row]
 DAQP_INF = 1e30
-#: [n, m, p, has_W, has_u_s, ε, scale_weight, s, strict, strict regularisation, stage-2 outcome]
+#: [n, m, p, W checked, scaled QP solved, ε, scale_weight, s, strict, strict regularisation,
+#: z-stage outcome]
 HEADER = 11
-#: how the strict step's ``z`` stage ended (``gws[10]``): solved, centre optimal, no freedom
-STAGE_SOLVED, STAGE_CENTER, STAGE_PINNED = 0.0, 1.0, 2.0
+#: the step's ``W`` is not the checked one in ``gws`` (module doc): check it, store it, call again
+NEW_WEIGHT = -8
+#: how the strict step's ``z`` stage ended (``gws[10]``): solved, centre optimal, no freedom;
+#: not run (a weighted step, or a failed stage)
+STAGE_SOLVED, STAGE_CENTER, STAGE_PINNED, STAGE_NONE = 0.0, 1.0, 2.0, -1.0
 
 
 @jit()
 def general_size(n, m, p):
     """Length of ``gws`` for ``n`` joints, ``m`` task rows and ``p`` user rows."""
     n1 = n + 1
-    task = m + m * m + p * n + p + m * n + m
+    task = m * m + m * n + m
     qp1 = n * n + n + p * n + 2 * (n + p) + n + (n + p)
     qp2 = n1 * n1 + n1 + p * n1 + 2 * (n1 + p) + n1 + (n1 + p)
     r = n + p  # the strict form's z stage: the rows N y (box), then G N y
@@ -70,20 +79,14 @@ def general_size(n, m, p):
 
 @jit()
 def general_views(gws):
-    """Views of ``gws``: ``(u_s, W, G, h, J, u_all)`` of the task; the QPs
+    """Views of ``gws``: ``(W, J, u_all)`` of the task (``W`` the checked weight); the QPs
     ``(P, c, A, lo, hi, x, lam)`` with ``n`` variables, with ``n + 1`` (the scale ``s``) and the
     strict form's ``z`` stage (``n`` variables ``y``, ``n + p`` rows); the cascade's
     ``(N, width, kept, W_half, v_bar, v_k, z_y)``; ``n`` zeros."""
     n, m, p = int(gws[0]), int(gws[1]), int(gws[2])
     o = HEADER
-    u_s = gws[o : o + m]
-    o += m
     W = gws[o : o + m * m].reshape((m, m))
     o += m * m
-    G = gws[o : o + p * n].reshape((p, n))
-    o += p * n
-    h = gws[o : o + p]
-    o += p
     J = gws[o : o + m * n].reshape((m, n))
     o += m * n
     u_all = gws[o : o + m]
@@ -121,7 +124,7 @@ def general_views(gws):
     o += n
     zeros = gws[o : o + n]
     cascade = (N, width, kept, W_half, v_bar, v_k, z_y)
-    return u_s, W, G, h, J, u_all, qps[0], qps[1], qps[2], cascade, zeros
+    return W, J, u_all, qps[0], qps[1], qps[2], cascade, zeros
 
 
 @jit()
@@ -151,17 +154,17 @@ def _bounded(x, lo, hi):
 
 
 @jit()
-def _z_stage(gws, lo, hi, G, h, zz, h3):  # type: ignore[no-untyped-def]
+def _z_stage(gws, use_w, lo, hi, G, h, zz, h3):  # type: ignore[no-untyped-def]
     r"""The strict form's ``z`` stage (:meth:`qpik.hierarchy.Cascade.strict`): keep the task's
     rows (``W^{1/2} J``) at the snapped stage-1 solution ``v̄`` and solve
     :math:`\min \tfrac12\|v - z\|^2` over :math:`v = \bar v + N y` (:mod:`.strict_kernels`),
     unless no direction is free or ``y = 0`` is optimal. Leaves the step's velocity in
     ``v_bar`` (True) or returns False if daqp fails or its point leaves the box."""
     n, m = int(gws[0]), int(gws[1])
-    _u_s, _W, _G, _h, J, _u_all, _qp1, _qp2, qp3, cascade, _zeros = general_views(gws)
+    _W, J, _u_all, _qp1, _qp2, qp3, cascade, _zeros = general_views(gws)
     N, width, kept, W_half, v_bar, v_k, z_y = cascade
     P3, c3, A3, lo3, hi3, x3, _l3 = qp3
-    if gws[3] != 0.0:
+    if use_w:
         for a in range(m):
             for j in range(n):
                 t = 0.0
@@ -199,29 +202,42 @@ def _z_stage(gws, lo, hi, G, h, zz, h3):  # type: ignore[no-untyped-def]
     return True
 
 
-def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2, h3):  # type: ignore[no-untyped-def]
-    """The module doc's step; a status index, :data:`BAD_INPUT` or :data:`SOLVER_FAILED`
-    (``1`` or ``2`` subtracted further: ``-3`` the scaled QP, ``-4`` the strict ``z`` stage).
-    The scale ``s`` is written to ``gws[7]``."""
+def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out, gws, handles):  # type: ignore[no-untyped-def]
+    """The module doc's step; a status index, :data:`BAD_INPUT`, :data:`NEW_WEIGHT` or
+    :data:`SOLVER_FAILED` (``1`` or ``2`` subtracted further: ``-3`` the scaled QP, ``-4`` the
+    strict ``z`` stage). ``u_s`` (m,) or (0,), ``W`` (m, m) or (0, 0), ``G`` (p, n), ``h`` (p,);
+    ``handles`` (3, 16): the daqp workspaces of the three QPs. The scale ``s`` is written to
+    ``gws[7]``."""
     n, m, p = int(gws[0]), int(gws[1]), int(gws[2])
-    use_w, use_s, eps, weight = gws[3] != 0.0, gws[4] != 0.0, gws[5], gws[6]
+    use_w, use_s, eps, weight = W.shape[0] != 0, u_s.shape[0] != 0, gws[5], gws[6]
     if not 0.0 <= damping < np.inf or u.shape[0] != m:
         return BAD_INPUT
-    u_s, W, G, h, J, u_all, qp1, qp2, _qp3, cascade, zeros = general_views(gws)
+    if (use_s and u_s.shape[0] != m) or (use_w and (W.shape[0] != m or W.shape[1] != m)):
+        return BAD_INPUT
+    if G.shape[0] != p or G.shape[1] != n or h.shape[0] != p:
+        return BAD_INPUT
+    Wc, J, u_all, qp1, qp2, _qp3, cascade, zeros = general_views(gws)
     strict = gws[8] != 0.0
     if not (_finite(u) and _finite(u_s) and _finite(h)):
         return BAD_INPUT
-    for a in range(m):
+    for a in range(W.shape[0]):
         if not _finite(W[a]):
             return BAD_INPUT
     for r in range(p):
         if not _finite(G[r]):
             return BAD_INPUT
+    if use_w:
+        if gws[3] == 0.0:
+            return NEW_WEIGHT
+        for a in range(m):
+            for b in range(m):
+                if W[a, b] != Wc[a, b]:
+                    return NEW_WEIGHT
+    gws[4], gws[10] = 0.0, STAGE_NONE
     code = state(q, v_prev, z, a_prev, gain, ws, out)
     if code != OK:
         return code
     _params, kin, lim, zz, _P, _c, _lo, _hi, _px = workspace_views(ws)
-    Wk = W if use_w else W[:0, :0]
     for j in range(n):
         for a in range(3):
             J[a, j] = kin[3 + a * n + j]
@@ -238,20 +254,20 @@ def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2, 
     z1 = zeros if strict else zz
     lam1 = gws[9] if strict else damping
     P1, c1, A1, lo1, hi1, x1, _l1 = qp1
-    scal[2] = weighted_qp_kernel(J, u_all, z1, lam1, Wk, u_s[:0], 0.0, P1, c1)
+    scal[2] = weighted_qp_kernel(J, u_all, z1, lam1, W, u_s[:0], 0.0, P1, c1)
     for i in range(n):
         lo1[i], hi1[i] = lo[i], hi[i]
     for r in range(p):
         for j in range(n):
             A1[r, j] = G[r, j]
         lo1[n + r], hi1[n + r] = -DAQP_INF, h[r]
-    if not _daqp_solve(h1):
+    if not _daqp_solve(handles[0]):
         return SOLVER_FAILED
     x = x1
     s = 1.0
     if use_s and _bounded(x1, lo, hi):
         P2, c2, A2, lo2, hi2, x2, _l2 = qp2
-        weighted_qp_kernel(J, u, z1, eps, Wk, u_s, weight, P2, c2)
+        weighted_qp_kernel(J, u, z1, eps, W, u_s, weight, P2, c2)
         for i in range(n):
             lo2[i], hi2[i] = lo[i], hi[i]
         lo2[n], hi2[n] = 0.0, 1.0
@@ -260,15 +276,16 @@ def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2, 
                 A2[r, j] = G[r, j]
             A2[r, n] = 0.0
             lo2[n + 1 + r], hi2[n + 1 + r] = -DAQP_INF, h[r]
-        if not _daqp_solve(h2):
+        if not _daqp_solve(handles[1]):
             return SOLVER_FAILED - 1
+        gws[4] = 1.0
         x = x2[:n]
         s = min(max(x2[n], 0.0), 1.0)
     gws[7] = s
     if strict:
         v_bar = cascade[4]
         snap_kernel(x, lo, hi, v_bar)
-        if not _z_stage(gws, lo, hi, G, h, zz, h3):
+        if not _z_stage(gws, use_w, lo, hi, G, h, zz, handles[2]):
             return SOLVER_FAILED - 2
         x = v_bar
     code = finish_kernel(x, lo, hi, v, active, scal[1])
@@ -278,9 +295,10 @@ def _general_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, h1, h2, 
 
 
 _A = "float64[::1]"
+_M = "float64[:, ::1]"
 GENERAL_SIG = (
-    f"int64({_A}, {_A}, {_A}, {_A}, {_A}, float64, float64, {_A}, {_A}, {_A}, "
-    "int64[::1], int64[::1], int64[::1])"
+    f"int64({_A}, {_A}, {_A}, {_A}, {_A}, {_A}, {_M}, {_M}, {_A}, float64, float64, {_A}, {_A}, "
+    f"{_A}, int64[:, ::1])"
 )
 
 

@@ -121,15 +121,28 @@ class QPHotPath(_HotBase):
     ) -> HotStepResult | None:
         """The general QP forms (:mod:`qpik.compiled.general`): ``u`` (3,) position or (6,)
         pose task, optional ``W`` (m, m), ``G`` (p, n) / ``h`` (p,), ``u_scalable`` (m,);
-        ``None`` when the general path has to run the step."""
+        ``None`` when the general path has to run the step.
+
+        The first call sets the general step up; this name is then bound to its
+        :meth:`~qpik.compiled.general.GeneralStep.step` (no call in between)."""
+        general = self._general_step()
+        return general.step(
+            q, v_prev, u, z, a_prev=a_prev, G=G, h=h, W=W, u_scalable=u_scalable,
+            damping=damping, nullspace_gain=nullspace_gain,
+        )  # fmt: skip
+
+    def _general_step(self) -> Any:
         if self._general is None:
             from .general import GeneralStep
 
             self._general = GeneralStep(self)
-        return self._general.step(
-            q, v_prev, u, z, a_prev=a_prev, G=G, h=h, W=W, u_scalable=u_scalable,
-            damping=damping, nullspace_gain=nullspace_gain,
-        )  # fmt: skip
+            self.step_general = self._general.step  # type: ignore[method-assign]
+        return self._general
+
+    def general_stages(self) -> Any:
+        """What the last general-form step solved
+        (:class:`~qpik.compiled.general.GeneralStages`: the scaled QP, the ``z`` stage)."""
+        return self._general_step().last_stages()
 
     def step(
         self,

@@ -18,11 +18,13 @@ class HotStepResult(StepResult):
 
     ``v`` is a view of the step's buffer (layout of :func:`out_views`); ``x``, ``w``, ``box``
     and ``active`` are built from that buffer on first access and then kept, so that a step
-    allocates one array. ``scale`` is 1, ``message`` empty; fields that a later version of
-    :class:`StepResult` adds with a default read as that default.
+    allocates one array. ``scale`` is 1 (the general forms set it), ``message`` empty,
+    ``levels_solved`` 1 (the one level of the ``u`` form, as on the general path); fields that a
+    later version of :class:`StepResult` adds with a default read as that default.
     """
 
     scale = 1.0
+    levels_solved = 1
     _bounded = True  # the QP's box (False: the closed form's unbounded box)
 
     def __getattr__(self, name: str) -> Any:
@@ -60,6 +62,7 @@ class HotStepResult(StepResult):
 
 class _DLSStepResult(HotStepResult):
     _bounded = False
+    levels_solved = 0  # the closed form solves no QP level (DLSController's general path)
 
 
 _new = object.__new__
