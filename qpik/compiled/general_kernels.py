@@ -64,50 +64,71 @@ NEW_WEIGHT = -8
 STAGE_SOLVED, STAGE_CENTER, STAGE_PINNED, STAGE_NONE = 0.0, 1.0, 2.0, -1.0
 
 
+@jit(inline=True)
+def _qp_size(nv, rows):
+    """Length of one QP's block: ``P`` (nv, nv), ``c``, ``A`` (rows, nv), ``lo``, ``hi``, ``x``,
+    ``lam``."""
+    return nv * nv + nv + rows * nv + 2 * (nv + rows) + nv + (nv + rows)
+
+
+@jit(inline=True)
+def _offsets(n, m, p):
+    """Where in ``gws`` the blocks start: the three QPs, the cascade, the ``n`` zeros (the
+    task's ``W, J, u_all`` start at :data:`HEADER`)."""
+    qp1 = HEADER + m * m + m * n + m
+    qp2 = qp1 + _qp_size(n, p)
+    qp3 = qp2 + _qp_size(n + 1, p)  # the scaled QP: the scale s as variable n + 1
+    cascade = qp3 + _qp_size(n, n + p)  # the z stage: the rows N y (box), then G N y
+    zeros = cascade + n * n + n + m * n + m * m + 3 * n
+    return qp1, qp2, qp3, cascade, zeros
+
+
 @jit()
 def general_size(n, m, p):
     """Length of ``gws`` for ``n`` joints, ``m`` task rows and ``p`` user rows."""
-    n1 = n + 1
-    task = m * m + m * n + m
-    qp1 = n * n + n + p * n + 2 * (n + p) + n + (n + p)
-    qp2 = n1 * n1 + n1 + p * n1 + 2 * (n1 + p) + n1 + (n1 + p)
-    r = n + p  # the strict form's z stage: the rows N y (box), then G N y
-    qp3 = n * n + n + r * n + 2 * (n + r) + n + (n + r)
-    cascade = n * n + n + m * n + m * m + 3 * n
-    return HEADER + task + qp1 + qp2 + qp3 + cascade + n
+    return _offsets(n, m, p)[4] + n
 
 
-@jit()
-def general_views(gws):
-    """Views of ``gws``: ``(W, J, u_all)`` of the task (``W`` the checked weight); the QPs
-    ``(P, c, A, lo, hi, x, lam)`` with ``n`` variables, with ``n + 1`` (the scale ``s``) and the
-    strict form's ``z`` stage (``n`` variables ``y``, ``n + p`` rows); the cascade's
-    ``(N, width, kept, W_half, v_bar, v_k, z_y)``; ``n`` zeros."""
-    n, m, p = int(gws[0]), int(gws[1]), int(gws[2])
+@jit(inline=True)
+def _task_views(gws, n, m):
+    """``(W, J, u_all)``: the checked weight (m, m), the task Jacobian (m, n), ``u + u_s``."""
     o = HEADER
     W = gws[o : o + m * m].reshape((m, m))
     o += m * m
     J = gws[o : o + m * n].reshape((m, n))
     o += m * n
-    u_all = gws[o : o + m]
-    o += m
-    qps = []
-    for nv, rows in ((n, p), (n + 1, p), (n, n + p)):
-        P = gws[o : o + nv * nv].reshape((nv, nv))
-        o += nv * nv
-        c = gws[o : o + nv]
-        o += nv
-        A = gws[o : o + rows * nv].reshape((rows, nv))
-        o += rows * nv
-        lo = gws[o : o + nv + rows]
-        o += nv + rows
-        hi = gws[o : o + nv + rows]
-        o += nv + rows
-        x = gws[o : o + nv]
-        o += nv
-        lam = gws[o : o + nv + rows]
-        o += nv + rows
-        qps.append((P, c, A, lo, hi, x, lam))
+    return W, J, gws[o : o + m]
+
+
+@jit(inline=True)
+def _qp_views(gws, o, nv, rows):
+    """The views ``(P, c, A, lo, hi, x, lam)`` of a QP with ``nv`` variables and ``rows`` rows
+    at offset ``o`` of ``gws``."""
+    P = gws[o : o + nv * nv].reshape((nv, nv))
+    o += nv * nv
+    c = gws[o : o + nv]
+    o += nv
+    A = gws[o : o + rows * nv].reshape((rows, nv))
+    o += rows * nv
+    lo = gws[o : o + nv + rows]
+    o += nv + rows
+    hi = gws[o : o + nv + rows]
+    o += nv + rows
+    x = gws[o : o + nv]
+    o += nv
+    return P, c, A, lo, hi, x, gws[o : o + nv + rows]
+
+
+@jit(inline=True)
+def _v_bar(gws, o, n, m):
+    """The cascade's ``v̄`` (n,): the snapped solution of the stage above."""
+    o += n * n + n + m * n + m * m
+    return gws[o : o + n]
+
+
+@jit(inline=True)
+def _cascade_views(gws, o, n, m):
+    """The strict cascade's ``(N, width, kept, W_half, v_bar, v_k, z_y)`` at offset ``o``."""
     N = gws[o : o + n * n].reshape((n, n))
     o += n * n
     width = gws[o : o + n]
@@ -116,15 +137,25 @@ def general_views(gws):
     o += m * n
     W_half = gws[o : o + m * m].reshape((m, m))
     o += m * m
-    v_bar = gws[o : o + n]
-    o += n
-    v_k = gws[o : o + n]
-    o += n
-    z_y = gws[o : o + n]
-    o += n
-    zeros = gws[o : o + n]
-    cascade = (N, width, kept, W_half, v_bar, v_k, z_y)
-    return W, J, u_all, qps[0], qps[1], qps[2], cascade, zeros
+    v_bar, v_k, z_y = gws[o : o + n], gws[o + n : o + 2 * n], gws[o + 2 * n : o + 3 * n]
+    return N, width, kept, W_half, v_bar, v_k, z_y
+
+
+@jit()
+def general_views(gws):
+    """Views of ``gws``: ``(W, J, u_all)`` of the task (``W`` the checked weight); the QPs
+    ``(P, c, A, lo, hi, x, lam)`` with ``n`` variables, with ``n + 1`` (the scale ``s``) and the
+    strict form's ``z`` stage (``n`` variables ``y``, ``n + p`` rows); the cascade's
+    ``(N, width, kept, W_half, v_bar, v_k, z_y)``; ``n`` zeros. (The kernels take only the views
+    they use: each costs its slice.)"""
+    n, m, p = int(gws[0]), int(gws[1]), int(gws[2])
+    o1, o2, o3, oc, oz = _offsets(n, m, p)
+    W, J, u_all = _task_views(gws, n, m)
+    qp1 = _qp_views(gws, o1, n, p)
+    qp2 = _qp_views(gws, o2, n + 1, p)
+    qp3 = _qp_views(gws, o3, n, n + p)
+    cascade = _cascade_views(gws, oc, n, m)
+    return W, J, u_all, qp1, qp2, qp3, cascade, gws[oz : oz + n]
 
 
 @jit()
@@ -160,10 +191,11 @@ def _z_stage(gws, use_w, lo, hi, G, h, zz, h3):  # type: ignore[no-untyped-def]
     :math:`\min \tfrac12\|v - z\|^2` over :math:`v = \bar v + N y` (:mod:`.strict_kernels`),
     unless no direction is free or ``y = 0`` is optimal. Leaves the step's velocity in
     ``v_bar`` (True) or returns False if daqp fails or its point leaves the box."""
-    n, m = int(gws[0]), int(gws[1])
-    _W, J, _u_all, _qp1, _qp2, qp3, cascade, _zeros = general_views(gws)
-    N, width, kept, W_half, v_bar, v_k, z_y = cascade
-    P3, c3, A3, lo3, hi3, x3, _l3 = qp3
+    n, m, p = int(gws[0]), int(gws[1]), int(gws[2])
+    _o1, _o2, o3, oc, _oz = _offsets(n, m, p)
+    J = gws[HEADER + m * m : HEADER + m * m + m * n].reshape((m, n))
+    N, width, kept, W_half, v_bar, v_k, z_y = _cascade_views(gws, oc, n, m)
+    P3, c3, A3, lo3, hi3, x3, _l3 = _qp_views(gws, o3, n, n + p)
     if use_w:
         for a in range(m):
             for j in range(n):
@@ -216,7 +248,8 @@ def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out,
         return BAD_INPUT
     if G.shape[0] != p or G.shape[1] != n or h.shape[0] != p:
         return BAD_INPUT
-    Wc, J, u_all, qp1, qp2, _qp3, cascade, zeros = general_views(gws)
+    o1, o2, _o3, oc, oz = _offsets(n, m, p)
+    Wc, J, u_all = _task_views(gws, n, m)
     strict = gws[8] != 0.0
     if not (_finite(u) and _finite(u_s) and _finite(h)):
         return BAD_INPUT
@@ -251,9 +284,9 @@ def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out,
     scal[1] = progress_ratio_kernel(J, u_all, q, lim[0], lim[1], lim[5])
     # the weighted level, or the strict form's stage 1 (the task alone, regularised by ε and
     # z = 0: qpik.hierarchy.Cascade.first)
-    z1 = zeros if strict else zz
+    z1 = gws[oz : oz + n] if strict else zz  # stage 1 of the strict form: z = 0
     lam1 = gws[9] if strict else damping
-    P1, c1, A1, lo1, hi1, x1, _l1 = qp1
+    P1, c1, A1, lo1, hi1, x1, _l1 = _qp_views(gws, o1, n, p)
     scal[2] = weighted_qp_kernel(J, u_all, z1, lam1, W, u_s[:0], 0.0, P1, c1)
     for i in range(n):
         lo1[i], hi1[i] = lo[i], hi[i]
@@ -266,7 +299,7 @@ def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out,
     x = x1
     s = 1.0
     if use_s and _bounded(x1, lo, hi):
-        P2, c2, A2, lo2, hi2, x2, _l2 = qp2
+        P2, c2, A2, lo2, hi2, x2, _l2 = _qp_views(gws, o2, n + 1, p)
         weighted_qp_kernel(J, u, z1, eps, W, u_s, weight, P2, c2)
         for i in range(n):
             lo2[i], hi2[i] = lo[i], hi[i]
@@ -283,7 +316,7 @@ def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out,
         s = min(max(x2[n], 0.0), 1.0)
     gws[7] = s
     if strict:
-        v_bar = cascade[4]
+        v_bar = _v_bar(gws, oc, n, m)
         snap_kernel(x, lo, hi, v_bar)
         if not _z_stage(gws, use_w, lo, hi, G, h, zz, handles[2]):
             return SOLVER_FAILED - 2
