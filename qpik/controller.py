@@ -74,6 +74,10 @@ __all__ = [
 ]
 
 
+_INF = float("inf")
+_POSITION = (3,)  # the shape of a position task's u; a (6,) twist is the pose task
+
+
 class QPController(ControllerBase):
     """Damped task-priority QP under the never-empty joint box (``docs/design.md`` §4–§5, §10).
 
@@ -165,21 +169,32 @@ class QPController(ControllerBase):
         -------
         StepResult
         """
-        if damping is not None:  # per-step overrides are validated on every path
+        # per-step overrides are validated on every path (a float in [0, ∞) is already valid)
+        if damping is not None and not (damping.__class__ is float and 0.0 <= damping < _INF):
             damping = self._damping(damping)
-        if nullspace_gain is not None:
+        if nullspace_gain is not None and not (
+            nullspace_gain.__class__ is float and 0.0 <= nullspace_gain < _INF
+        ):
             nullspace_gain = check_scalar("nullspace_gain", nullspace_gain, low=0.0)
         hot = self._hot
         if (
             hot is not None
-            and (self.config.damping if damping is None else damping) > 0.0
             and tasks is None
             and not limits
+            and (hot.damping if damping is None else damping) > 0.0
             and (not hot.strict or self._stage2 is self._hot_stage2)
         ):
-            # the compiled step (qpik.compiled); None where the general path must decide. The
-            # strict cascade is in step_general only.
-            if G is None and h is None and u_scalable is None and W is None and not hot.strict:
+            # the compiled step (qpik.compiled); None where the general path must decide. A
+            # pose task's twist, rows, a weight, task scaling and the strict cascade are in
+            # step_general.
+            if (
+                G is None
+                and h is None
+                and u_scalable is None
+                and W is None
+                and not hot.strict
+                and (u.__class__ is not np.ndarray or u.shape == _POSITION)  # type: ignore[union-attr]
+            ):
                 res = hot.step(q, v_prev, u, z, a_prev, damping, nullspace_gain)
             else:
                 res = hot.step_general(

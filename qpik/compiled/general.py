@@ -54,7 +54,7 @@ from .qp_kernels import (
     weighted_qp_kernel,
 )
 from .results import _STATUSES, _UNREACHABLE, HotStepResult, _new
-from .step_kernels import EMPTY, OK, out_views, state_kernel, workspace_views
+from .step_kernels import BAD_INPUT, EMPTY, OK, out_views, state_kernel, workspace_views
 
 _NO_W = np.zeros((0, 0))
 _ROWS = {(3,): 3, (6,): 6}  # u's shape: the position task, the pose task
@@ -254,19 +254,24 @@ class GeneralStep:
             return self._python_step(q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m, t0)
         space = self._spaces.get((m, Gm.shape[0])) or self._space(m, Gm.shape[0])
         out = np.empty(hot.out_size)
-        args = (
-            q, v_prev, u, EMPTY if z is None else z, EMPTY if a_prev is None else a_prev,
-            u_s, Wm, Gm, hm, lam, k, hot.ws, out, space.gws, space.handles,
-        )  # fmt: skip
+        z = EMPTY if z is None else z
+        a_prev = EMPTY if a_prev is None else a_prev
+        gws, handles = space.gws, space.handles
         try:
-            code = self._fused(*args)
+            code = self._fused(
+                q, v_prev, u, z, a_prev, u_s, Wm, Gm, hm, lam, k, hot.ws, out, gws, handles
+            )
         except TypeError:  # e.g. a strided G: read it contiguous; anything else is not taken
-            code = self._call_converted(args)
+            code = self._call_converted(
+                (q, v_prev, u, z, a_prev, u_s, Wm, Gm, hm, lam, k, hot.ws, out, gws, handles)
+            )
         if code < 0:
             if code == NEW_WEIGHT:
                 if not space.store_weight(Wm):
                     return None  # the general path raises the error
-                code = self._fused(*args)
+                code = self._call_converted(
+                    (q, v_prev, u, z, a_prev, u_s, Wm, Gm, hm, lam, k, hot.ws, out, gws, handles)
+                )
             if code < 0:
                 if code <= SOLVER_FAILED:
                     space.solvers[min(SOLVER_FAILED - code, 2)].reset()
@@ -276,23 +281,23 @@ class GeneralStep:
         d = res.__dict__
         d["v"] = out[: self.n]
         d["status"] = status = _STATUSES[code]
-        d["scale"] = float(space.gws[7])
+        d["scale"] = float(gws[7])
         if status is _UNREACHABLE:
             d["unreachable"] = True
         d["solve_time"] = _pc() - t0
         return res
 
     def _call_converted(self, args: tuple[Any, ...]) -> int:
-        """The kernel on ``args`` with ``u_s``, ``W``, ``G``, ``h`` made contiguous and ``λ``,
-        ``k`` made floats; :data:`~qpik.compiled.step_kernels.BAD_INPUT` if it still does not
-        take them."""
+        """The kernel on ``args`` with the arrays ``u_s``, ``W``, ``G``, ``h`` made contiguous
+        and ``λ``, ``k`` made floats; :data:`~qpik.compiled.step_kernels.BAD_INPUT` if it
+        still does not take them."""
         a = list(args)
         try:
-            a[5:9] = [np.ascontiguousarray(x) for x in a[5:9]]
+            a[5:9] = [np.ascontiguousarray(x) if isinstance(x, _ndarray) else x for x in a[5:9]]
             a[9:11] = float(a[9]), float(a[10])
             return int(self._fused(*a))
         except (TypeError, ValueError):
-            return -1
+            return BAD_INPUT
 
     def _solve(self, key: str, qp: QP) -> np.ndarray | None:
         solver = self._solvers[key]

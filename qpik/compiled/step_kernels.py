@@ -62,7 +62,7 @@ def _all_finite(x):
     return True
 
 
-@jit()
+@jit(inline=True)
 def workspace_views(ws):
     """Views of the persistent buffer ``ws`` (layout of :func:`workspace_size_kernel`)."""
     n = int(ws[0])
@@ -115,7 +115,7 @@ def workspace_size_kernel(n):
     return HEADER + params_size(n) + (12 + 13 * n) + 6 * n + n + n * n + 5 * n + n * (n + 1) // 2
 
 
-@jit()
+@jit(inline=True)
 def out_views(out, n):
     """Views of a step's result buffer ``out`` (length ``7 n + 6``): ``v, x, lo, hi, lo_src,
     hi_src, relaxed, active`` and the scalars ``[w, ratio, κ]``."""
