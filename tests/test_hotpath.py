@@ -510,3 +510,79 @@ def test_strict_form_in_step_general_equals_the_general_path(monkeypatch) -> Non
     res = hot._hot.step_general(q, v_prev, u)
     assert isinstance(res, hotpath.HotStepResult)
     np.testing.assert_allclose(res.v, general.step(q, v_prev, u).v, rtol=0, atol=DIRECT_TOL)
+
+
+def test_levels_solved_is_the_general_paths() -> None:
+    """The ``u`` form is one level: a solved QP step reports ``levels_solved = 1`` on both
+    paths, weighted or strict, every form; the closed form solves no QP level (0)."""
+    robot = BUILTIN["paper_arm"]()
+    q, v0, u = np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01])
+    forms = [{}, {"u_scalable": np.array([0.02, 0.0, 0.0])}, {"W": np.eye(3)}]
+    forms.append({"G": np.ones((1, 5)), "h": np.ones(1)})
+    for priority in ("weighted", "strict"):
+        cfg = ControllerConfig(priority=priority)
+        ctrl = QPController(robot, cfg)
+        with pytest.MonkeyPatch.context() as m:
+            m.setattr(hotpath, "ENABLED", False)
+            general = QPController(robot, cfg)
+        for kwargs in forms:
+            r_hot, r_gen = ctrl.step(q, v0, u, **kwargs), general.step(q, v0, u, **kwargs)
+            assert r_gen.levels_solved == 1 and r_gen.status is not StepStatus.FALLBACK
+            if ctrl._hot.backend == "daqp-direct" or priority == "weighted":
+                assert isinstance(r_hot, hotpath.HotStepResult), (priority, kwargs)
+            assert r_hot.levels_solved == 1, (priority, kwargs)
+    dls = DLSController(robot, ControllerConfig())
+    assert isinstance(dls.step(q, v0, u), hotpath.HotStepResult)
+    assert dls.step(q, v0, u).levels_solved == 0
+
+
+def test_a_twist_through_step_takes_the_compiled_path(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """``step(q, v_prev, u)`` with a (6,) twist runs the compiled pose step, the general path's
+    command to 1e-9 rad/s (module doc)."""
+    robot = qpik.robots.panda()
+    ctrl, general = _pair(QPController, robot, ControllerConfig(), monkeypatch)
+    rng = np.random.default_rng(23)
+    for q, v_prev, _u, _a in _states(robot, rng, 8):
+        u6 = rng.normal(size=6) * 0.2  # [m/s, rad/s]
+        res = ctrl.step(q, v_prev, u6)
+        assert isinstance(res, hotpath.HotStepResult)
+        np.testing.assert_allclose(res.v, general.step(q, v_prev, u6).v, rtol=0, atol=DIRECT_TOL)
+
+
+def test_a_weight_changed_in_place_is_checked_again(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The compiled step keeps the last weight that passed its check; the same array with
+    other entries is checked again (not PSD: the general path raises) and then used (the
+    general path's command to 1e-9 rad/s, module doc, and not the old weight's)."""
+    robot = qpik.robots.paper_arm()
+    ctrl, general = _pair(QPController, robot, ControllerConfig(dt=0.01), monkeypatch)
+    q, v0, u = np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01])
+    W = np.eye(3)
+    first = ctrl.step(q, v0, u, W=W)
+    assert isinstance(first, hotpath.HotStepResult)
+    W[0, 0] = -1.0
+    assert ctrl._hot.step_general(q, v0, u, W=W) is None
+    with pytest.raises(qpik.errors.InvalidInputError, match="W must be symmetric"):
+        ctrl.step(q, v0, u, W=W)
+    W[0, 0] = 2.0  # PSD again
+    res = ctrl.step(q, v0, u, W=W)
+    assert isinstance(res, hotpath.HotStepResult)
+    np.testing.assert_allclose(res.v, general.step(q, v0, u, W=W).v, rtol=0, atol=DIRECT_TOL)
+    assert np.max(np.abs(res.v - first.v)) > 1e-3  # [rad/s] the new weight moved the command
+
+
+def test_strided_rows_are_read_as_their_contiguous_copy() -> None:
+    """A strided ``G`` (a column slice) and ``u_scalable`` give the step of their contiguous
+    copies, bit for bit (the same kernel on the same values, from the same cold start)."""
+    robot = qpik.robots.paper_arm()
+    ctrl, other = QPController(robot, ControllerConfig()), QPController(robot, ControllerConfig())
+    q, v0, u = np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01])
+    wide = np.ones((2, 10))
+    wide[1] = -1.0
+    G, h = wide[:, ::2], np.full(2, 0.01)
+    u_s = np.array([0.02, 0.0, 0.0, 0.0, 0.01, 0.0])[::2]
+    assert not G.flags.c_contiguous and not u_s.flags.c_contiguous
+    res = ctrl.step(q, v0, u, G=G, h=h, u_scalable=u_s)
+    ref = other.step(q, v0, u, G=G.copy(), h=h, u_scalable=u_s.copy())
+    assert isinstance(res, hotpath.HotStepResult) and isinstance(ref, hotpath.HotStepResult)
+    np.testing.assert_array_equal(res.v, ref.v)
+    assert res.scale == ref.scale
