@@ -221,52 +221,141 @@ def qpik_cases(robot: DHChain, states: States) -> list[Case]:
 
 FEED_FORWARD = np.array([0.05, 0.0, 0.02])  # u_s of the task-scaling case [m/s]
 USER_ROWS = 4  # rows G v <= h of the user-rows case
+ROW_MARGIN = 0.25  # the rows' margin at the box centre, share of the box's half-width [1]
 POSE_TURN = 0.02  # orientation offset of the pose targets, per axis [rad]
+ROW_ACTIVE_TOL = 1e-9  # a row is active when h − G v <= this [rad/s, the rows' unit]
 
 
-def general_block(step: Callable[..., Any], states: States, kwargs: dict[str, Any]) -> Block:
-    """Time ``step(q, v_prev, u, **kwargs)`` over the states."""
+def general_block(
+    step: Callable[..., Any],
+    states: States,
+    kwargs: dict[str, Any],
+    per_state: list[dict[str, Any]] | None = None,
+) -> Block:
+    """Time ``step(q, v_prev, u, **kwargs)`` over the states; ``per_state[i]`` (computed
+    beforehand, outside the timed step) adds state ``i``'s own arguments."""
     Q, V, U = states.rows()
+    calls = [kwargs] * len(Q) if per_state is None else [kwargs | kw for kw in per_state]
     pc = time.perf_counter
 
     def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
         for i in range(start, stop):
-            q, v, u = Q[i], V[i], U[i]
+            q, v, u, kw = Q[i], V[i], U[i], calls[i]
             t0 = pc()
-            step(q, v, u, **kwargs)
+            step(q, v, u, **kw)
             out[pos] = pc() - t0
             pos += 1
 
     return run
 
 
+def feasible_rows(
+    robot: DHChain, states: States, G: np.ndarray, margin: float
+) -> list[dict[str, Any]]:
+    """Per state, ``h = G c + |G| r`` with ``c`` the centre of the state's joint box and ``r``
+    its half-width times ``margin``: ``v = c`` satisfies every row (with slack ``|G| r > 0``),
+    so the rows and the box always share a point, and with ``margin < 1`` the rows cut the
+    box, so they bind on a share of the states (:func:`audit_steps` counts it)."""
+    ctrl = QPController(robot, _config("daqp"))
+    rows = []
+    for q, v in zip(states.Q, states.V, strict=True):
+        box = ctrl.box(q, v)
+        c, r = 0.5 * (box.lo + box.hi), margin * 0.5 * (box.hi - box.lo)
+        rows.append({"G": G, "h": G @ c + np.abs(G) @ r})
+    return rows
+
+
+def audit_steps(
+    ctrl: QPController,
+    states: States,
+    kwargs: dict[str, Any],
+    per_state: list[dict[str, Any]] | None = None,
+    z: list[np.ndarray] | None = None,
+) -> dict[str, Any]:
+    """What a timed case's steps do, on a controller of the same configuration over the same
+    states, untimed: how many the compiled step answered (``compiled``) and how many it left
+    to the general path (``general_path``: the hot path returned ``None``), the statuses
+    (``fallback``, ``bound_limited``), and of the compiled ones how many ran task scaling's
+    scaled QP (``scaled_qp``) and how the strict ``z`` stage ended (``z_stage_solved`` by
+    daqp, ``z_stage_centre``: the centre check, ``z_stage_pinned``: no free direction);
+    with rows ``G, h`` the steps with a row active (``row_active``: ``h − G v`` <=
+    :data:`ROW_ACTIVE_TOL`)."""
+    from qpik.hotpath import HotStepResult
+    from qpik.step import StepStatus
+
+    counts = dict.fromkeys(
+        ("steps", "compiled", "general_path", "fallback", "bound_limited", "scaled_qp"), 0
+    )
+    stages: dict[str, int] = {}
+    rows_active = 0
+    Q, V, U = states.rows()
+    hot = ctrl._hot
+    for i, (q, v, u) in enumerate(zip(Q, V, U, strict=True)):
+        kw = kwargs if per_state is None else kwargs | per_state[i]
+        res = ctrl.step(q, v, u, None if z is None else z[i], **kw)
+        counts["steps"] += 1
+        counts["fallback"] += res.status is StepStatus.FALLBACK
+        counts["bound_limited"] += res.status is StepStatus.BOUND_LIMITED
+        if "G" in kw:
+            rows_active += bool(np.any(kw["h"] - kw["G"] @ res.v <= ROW_ACTIVE_TOL))
+        if not isinstance(res, HotStepResult):
+            counts["general_path"] += 1
+            continue
+        counts["compiled"] += 1
+        done = hot.general_stages() if hot is not None else None
+        if done is not None:
+            counts["scaled_qp"] += done.scaled_qp
+            if done.z_stage is not None:
+                stages[done.z_stage] = stages.get(done.z_stage, 0) + 1
+    out: dict[str, Any] = dict(counts)
+    out.update({f"z_stage_{k}": c for k, c in sorted(stages.items())})
+    if any("G" in kw for kw in ([kwargs] if per_state is None else per_state)):
+        out["row_active"] = rows_active
+    return out
+
+
 def general_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -> list[Case]:
-    """Task scaling (the cold start's step) and 4 user rows, each on the general path
-    (``QPController.step``) and compiled (``step_general`` of the hot path); on the Panda the
-    6-row pose task (compiled, :func:`pose_targets`), the strict pose > posture step
-    (:func:`strict_pose_cases`) and mink's ``FrameTask`` on the same targets."""
+    """Task scaling (the cold start's step) and 4 user rows, each on the general path (hot
+    path off) and compiled, both through ``QPController.step`` (the entry a control loop and
+    the cold start call, as for ``qp daqp fast``); on the Panda the 6-row pose task (compiled,
+    :func:`pose_targets`), the strict pose > posture step (:func:`strict_pose_cases`) and
+    mink's ``FrameTask`` on the same targets. The rows are ``G`` (seeded, 4 × n) with the
+    per-state ``h`` of :func:`feasible_rows` (margin :data:`ROW_MARGIN`). Each compiled
+    case's ``info`` holds :func:`audit_steps` of its steps (``audit``)."""
     ctrl = QPController(robot, _config("daqp"))
     hot = ctrl._hot
     if hot is None:
         return []
     arm, n = robot.name, robot.n
     cases = []
+    entry = {"path": hot.backend, "entry": "QPController.step"}
     if robot.name == "paper_arm":
         scaled = {"u_scalable": FEED_FORWARD, "damping": DAMPING, "nullspace_gain": 10.0}
         G = rng.normal(size=(USER_ROWS, n))
-        rows = {"G": G, "h": np.abs(G) @ (0.3 * robot.limits.v_max)}
+        rows = feasible_rows(robot, states, G, ROW_MARGIN)
         general = with_hot_path(False, lambda: QPController(robot, _config("daqp")))
-        for label, kw in (("task scaling", scaled), (f"{USER_ROWS} user rows", rows)):
-            slow = general_block(general.step, states, kw)
-            cases.append(Case(f"qp daqp {label}, general path", arm, slow))
-            fast = general_block(hot.step_general, states, kw)
-            cases.append(Case(f"qp daqp {label}, compiled", arm, fast))
+        for label, kw, per_state in (
+            ("task scaling", scaled, None),
+            (f"{USER_ROWS} user rows", {}, rows),
+        ):
+            slow = general_block(general.step, states, kw, per_state)
+            cases.append(Case(f"qp daqp {label}, general path", arm, slow, {"path": "numpy"}))
+            fast = general_block(ctrl.step, states, kw, per_state)
+            audit = audit_steps(QPController(robot, _config("daqp")), states, kw, per_state)
+            cases.append(Case(f"qp daqp {label}, compiled", arm, fast, {**entry, "audit": audit}))
     else:
         rotations, U6 = pose_targets(robot, states, rng)
         pose = States(states.Q, states.V, U6, states.X, 0.0)
-        block = general_block(hot.step_general, pose, {})
-        cases.append(Case("qp daqp pose task (6 rows), compiled", arm, block))
-        cases += strict_pose_cases(robot, pose)
+        block = general_block(ctrl.step, pose, {})
+        audit = audit_steps(QPController(robot, _config("daqp")), pose, {})
+        cases.append(
+            Case("qp daqp pose task (6 rows), compiled", arm, block, {**entry, "audit": audit})
+        )
+        strict = strict_pose_cases(robot, pose)
+        for case in strict:
+            if case.name.endswith(", compiled"):
+                case.info["audit"] = audit_strict_pose(robot, pose)
+        cases += strict
         try:
             info: dict[str, Any] = {}
             peer = mink_pose_block(robot, states, rotations, info)
@@ -274,6 +363,18 @@ def general_form_cases(robot: DHChain, states: States, rng: np.random.Generator)
         except MissingDependencyError:
             pass
     return cases
+
+
+def audit_strict_pose(robot: DHChain, pose: States) -> dict[str, Any]:
+    """:func:`audit_steps` of the strict pose > posture step of :func:`strict_pose_cases`
+    (the same controller configuration and posture velocity ``z = K_p (q_ref − q)``,
+    ``K_p`` = :data:`POSTURE_GAIN`)."""
+    cfg = ControllerConfig(
+        solver="daqp", damping=DAMPING, nullspace_gain=NULLSPACE_GAIN, dt=DT, priority="strict"
+    )
+    q_ref = home(robot)
+    Z = [POSTURE_GAIN * (q_ref - q) for q in pose.Q]
+    return audit_steps(QPController(robot, cfg), pose, {}, z=Z)
 
 
 def strict_pose_cases(robot: DHChain, pose: States) -> list[Case]:
@@ -879,6 +980,17 @@ def _time_batch_call(fn: Callable[..., Any], args: tuple, reps: int) -> dict[str
 
 
 # ============================================================================ profile
+def _median_us(fn: Callable[[int], Any], m: int) -> float:
+    """Median [µs] of ``fn(i)`` timed alone, ``i = 0 .. m - 1``."""
+    pc = time.perf_counter
+    t = np.empty(m)
+    for i in range(m):
+        t0 = pc()
+        fn(i)
+        t[i] = pc() - t0
+    return float(np.median(t) * 1e6)
+
+
 def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, float]:
     """Where the hot daqp step's time goes [µs, medians], by timing its parts separately on the
     same states (the parts run inside one compiled kernel in the real step):
@@ -888,13 +1000,15 @@ def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, fl
     ``fk_jac_grad`` (FK + J + ∇w) through a 3-argument kernel; ``build``: the whole build
     kernel (checks, kinematics, box, QP, ratio); ``daqp_kernel``: build + daqp + finish;
     ``daqp_c_solve``: daqp's own ``solve_time`` of ``daqp_solve`` (its profiling timer);
-    ``step``: the real ``QPController.step``.
+    ``step``: the real ``QPController.step``; ``dls_step`` and ``dls_kernel``: the closed
+    form's step and its kernel alone. The ``general_*`` keys: :func:`profile_general_step`.
     """
     from qpik.compiled import daqp_direct, step_kernels
 
     ctrl = QPController(robot, _config("daqp"))
     hot = ctrl._hot
-    if hot is None or hot.backend != "daqp-direct":
+    dls = DLSController(robot, _config("daqp"))
+    if hot is None or hot.backend != "daqp-direct" or dls._hot is None:
         return {}
     Q, V, U = states.rows()
     E = step_kernels.EMPTY
@@ -902,6 +1016,7 @@ def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, fl
     kin = CompiledKinematics(robot)
     lam, k, ws, handles = DAMPING, NULLSPACE_GAIN, hot.ws, hot._handles
     build, fused = step_kernels.qp_build_kernel, daqp_direct.qp_daqp_kernel
+    dls_kernel, dls_ws = step_kernels.dls_hot_kernel, dls._hot.ws
     solve_time = handles.view(np.float64)[8 + 6 :]  # DAQPResult.solve_time [s]
     m = min(calls, len(Q))
     parts: dict[str, Callable[[int], Any]] = {
@@ -909,16 +1024,10 @@ def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, fl
         "daqp_kernel": lambda i: fused(Q[i], V[i], U[i], E, E, lam, k, ws, out, handles),
         "build": lambda i: build(Q[i], V[i], U[i], E, E, lam, k, ws, out),
         "kinematics": lambda i: kin.update(Q[i]),
+        "dls_step": lambda i: dls.step(Q[i], V[i], U[i]),
+        "dls_kernel": lambda i: dls_kernel(Q[i], V[i], U[i], E, lam, k, dls_ws, out),
     }
-    res: dict[str, float] = {}
-    pc = time.perf_counter
-    for name, fn in parts.items():
-        t = np.empty(m)
-        for i in range(m):
-            t0 = pc()
-            fn(i)
-            t[i] = pc() - t0
-        res[name] = float(np.median(t) * 1e6)
+    res = {name: _median_us(fn, m) for name, fn in parts.items()}
     c_times = np.empty(m)
     for i in range(m):
         fused(Q[i], V[i], U[i], E, E, lam, k, ws, out, handles)
@@ -926,6 +1035,47 @@ def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, fl
     res["daqp_c_solve"] = float(np.median(c_times) * 1e6)
     res["python_call"] = res["step"] - res["daqp_kernel"]
     res["daqp_update_and_solve"] = res["daqp_kernel"] - res["build"]
+    res["dls_python_call"] = res["dls_step"] - res["dls_kernel"]
+    return res | profile_general_step(robot, states, calls)
+
+
+def profile_general_step(robot: DHChain, states: States, calls: int) -> dict[str, float]:
+    """The general-form step's parts [µs, medians]: on the paper arm the task-scaling step of
+    :func:`general_form_cases`, on another arm the pose task (``u`` with the angular velocity
+    ``K`` · :data:`POSE_TURN` about each axis): ``general_step``: ``QPController.step``;
+    ``general_hot_step``: the hot path's ``step_general`` (no controller dispatch);
+    ``general_kernel``: the fused kernel alone; ``general_python_call``: ``general_step`` −
+    ``general_kernel`` (the controller's dispatch, the argument checks, the buffer lookup,
+    ``np.empty``, the kernel's argument dispatch, the result object)."""
+    from qpik.compiled import step_kernels
+
+    ctrl = QPController(robot, _config("daqp"))
+    hot = ctrl._hot
+    if hot is None or hot.backend != "daqp-direct":
+        return {}
+    Q, V, U = states.rows()
+    E, no_W = step_kernels.EMPTY, np.zeros((0, 0))
+    if robot.name == "paper_arm":
+        kw: dict[str, Any] = {"u_scalable": FEED_FORWARD, "nullspace_gain": 10.0}
+        u_s, k = FEED_FORWARD, 10.0
+    else:
+        U = [np.concatenate([u, np.full(3, GAIN * POSE_TURN)]) for u in U]
+        kw, u_s, k = {}, E, NULLSPACE_GAIN
+    hot.step_general(Q[0], V[0], U[0], **kw)  # sets the general step up
+    general = hot._general
+    gws, handles = general.buffers(U[0].shape[0], 0)
+    kernel, no_G, ws = general.kernel, np.zeros((0, robot.n)), hot.ws
+    out = np.empty(hot.out_size)
+    m = min(calls, len(Q))
+    parts: dict[str, Callable[[int], Any]] = {
+        "general_step": lambda i: ctrl.step(Q[i], V[i], U[i], **kw),
+        "general_hot_step": lambda i: hot.step_general(Q[i], V[i], U[i], **kw),
+        "general_kernel": lambda i: kernel(
+            Q[i], V[i], U[i], E, E, u_s, no_W, no_G, E, DAMPING, k, ws, out, gws, handles
+        ),
+    }
+    res = {name: _median_us(fn, m) for name, fn in parts.items()}
+    res["general_python_call"] = res["general_step"] - res["general_kernel"]
     return res
 
 

@@ -161,6 +161,18 @@ class GeneralStep:
             for solver in space.solvers:
                 solver.reset()
 
+    @property
+    def kernel(self) -> Any:
+        """The fused kernel (:func:`~qpik.compiled.general_kernels.general_step_kernel`), or
+        ``None`` when the QPs go through :mod:`qpik.solvers`."""
+        return self._fused
+
+    def buffers(self, m: int, p: int) -> tuple[np.ndarray, np.ndarray]:
+        """The fused kernel's ``gws`` and daqp ``handles`` for ``m`` task rows and ``p`` user
+        rows (set up on first use), e.g. to time the kernel alone."""
+        space = self._spaces.get((m, p)) or self._space(m, p)
+        return space.gws, space.handles
+
     def last_stages(self) -> GeneralStages:
         """What the last step that returned a result solved (:class:`GeneralStages`)."""
         space = self._last
