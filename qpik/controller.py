@@ -198,9 +198,8 @@ class QPController(ControllerBase):
                 res = hot.step(q, v_prev, u, z, a_prev, damping, nullspace_gain)
             else:
                 res = hot.step_general(
-                    q, v_prev, u, z, a_prev=a_prev, G=G, h=h, W=W, u_scalable=u_scalable,
-                    damping=damping, nullspace_gain=nullspace_gain,
-                )  # fmt: skip
+                    q, v_prev, u, z, a_prev, G, h, W, u_scalable, damping, nullspace_gain
+                )  # the parameters in step_general's order
             if res is not None:
                 return res
         if tasks is not None:

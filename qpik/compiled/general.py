@@ -214,7 +214,6 @@ class GeneralStep:
         v_prev: object,
         u: object,
         z: object = None,
-        *,
         a_prev: object = None,
         G: object = None,
         h: object = None,

@@ -110,7 +110,6 @@ class QPHotPath(_HotBase):
         v_prev: object,
         u: object,
         z: object = None,
-        *,
         a_prev: object = None,
         G: object = None,
         h: object = None,
@@ -124,12 +123,10 @@ class QPHotPath(_HotBase):
         ``None`` when the general path has to run the step.
 
         The first call sets the general step up; this name is then bound to its
-        :meth:`~qpik.compiled.general.GeneralStep.step` (no call in between)."""
+        :meth:`~qpik.compiled.general.GeneralStep.step` (no call in between). The parameters
+        may be given by position, in this order (the controller does: no keyword matching)."""
         general = self._general_step()
-        return general.step(
-            q, v_prev, u, z, a_prev=a_prev, G=G, h=h, W=W, u_scalable=u_scalable,
-            damping=damping, nullspace_gain=nullspace_gain,
-        )  # fmt: skip
+        return general.step(q, v_prev, u, z, a_prev, G, h, W, u_scalable, damping, nullspace_gain)
 
     def _general_step(self) -> Any:
         if self._general is None:
