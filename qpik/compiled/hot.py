@@ -34,6 +34,9 @@ from .step_kernels import (
     workspace_views,
 )
 
+_pc = time.perf_counter
+_empty = np.empty
+
 # =========================================================================== the hot paths
 RobotArrays = DHArrays | TreeArrays
 """The packed robot of a hot path: a DH chain or a serial chain of a kinematic tree."""
@@ -156,31 +159,21 @@ class QPHotPath(_HotBase):
         The arguments are checked by the kernels' signatures (C-contiguous float64 vectors,
         anything else raises ``TypeError`` there) and by the kernels (lengths, finite values).
         """
-        t0 = time.perf_counter()
+        t0 = _pc()
         ctrl = self.controller
         if self.strict or ctrl.solver is not self.general_solver or ctrl.limits is not self.limits:
             return None
-        out = np.empty(self.out_size)
-        n = self.n
+        out = _empty(self.out_size)
         z = EMPTY if z is None else z
         a_prev = EMPTY if a_prev is None else a_prev
         lam = self.damping if damping is None else damping
         k = self.gain if nullspace_gain is None else nullspace_gain
+        handles = self._handles
         try:
-            if self._handles is not None:
-                code = self._fused(q, v_prev, u, z, a_prev, lam, k, self.ws, out, self._handles)
+            if handles is not None:
+                code = self._fused(q, v_prev, u, z, a_prev, lam, k, self.ws, out, handles)
             else:
-                code = qp_build_kernel(q, v_prev, u, z, a_prev, lam, k, self.ws, out)
-                if code == OK:
-                    try:
-                        xs = self.solver.solve(self._P, self._c, self._lo, self._hi)
-                    except Exception:  # a solver fault: the general path decides (fallback)
-                        xs = None
-                    code = (
-                        SOLVER_FAILED
-                        if xs is None
-                        else qp_finish_kernel(np.ascontiguousarray(xs, dtype=float), True, out, n)
-                    )
+                code = self._build_and_solve(q, v_prev, u, z, a_prev, lam, k, out)
         except TypeError:  # an argument the compiled signature does not take (list, read-only...)
             return None
         if code < 0:
@@ -189,12 +182,26 @@ class QPHotPath(_HotBase):
             return None
         res = _new(HotStepResult)  # _result inlined: this is the hot path
         d = res.__dict__
-        d["v"] = out[:n]
+        d["v"] = out[: self.n]
         d["status"] = status = _STATUSES[code]
         if status is _UNREACHABLE:
             d["unreachable"] = True
-        d["solve_time"] = time.perf_counter() - t0
+        d["solve_time"] = _pc() - t0
         return res
+
+    def _build_and_solve(self, q, v_prev, u, z, a_prev, lam, k, out):  # type: ignore[no-untyped-def]
+        """The step with a solver adapter (:mod:`qpik.compiled.adapters`) between the build
+        and the finish kernels: a status index or a negative code."""
+        code = qp_build_kernel(q, v_prev, u, z, a_prev, lam, k, self.ws, out)
+        if code != OK:
+            return code
+        try:
+            xs = self.solver.solve(self._P, self._c, self._lo, self._hi)
+        except Exception:  # a solver fault: the general path decides (fallback)
+            return SOLVER_FAILED
+        if xs is None:
+            return SOLVER_FAILED
+        return qp_finish_kernel(np.ascontiguousarray(xs, dtype=float), True, out, self.n)
 
 
 class DLSHotPath(_HotBase):
