@@ -980,20 +980,25 @@ def _time_batch_call(fn: Callable[..., Any], args: tuple, reps: int) -> dict[str
 
 
 # ============================================================================ profile
-def _median_us(fn: Callable[[int], Any], m: int) -> float:
-    """Median [µs] of ``fn(i)`` timed alone, ``i = 0 .. m - 1``."""
+def _interleaved_medians(parts: dict[str, Callable[[int], Any]], m: int) -> dict[str, float]:
+    """Median [µs] of each ``parts[name](i)`` timed alone over ``i = 0 .. m - 1``, the parts
+    taking turns on blocks of :data:`BLOCK` states (as :func:`interleave`), so that what else
+    runs on the machine meets every part alike."""
     pc = time.perf_counter
-    t = np.empty(m)
-    for i in range(m):
-        t0 = pc()
-        fn(i)
-        t[i] = pc() - t0
-    return float(np.median(t) * 1e6)
+    times = {name: np.empty(m) for name in parts}
+    for start in range(0, m, BLOCK):
+        for name, fn in parts.items():
+            t = times[name]
+            for i in range(start, min(start + BLOCK, m)):
+                t0 = pc()
+                fn(i)
+                t[i] = pc() - t0
+    return {name: float(np.median(t) * 1e6) for name, t in times.items()}
 
 
 def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, float]:
     """Where the hot daqp step's time goes [µs, medians], by timing its parts separately on the
-    same states (the parts run inside one compiled kernel in the real step):
+    same states, interleaved (the parts run inside one compiled kernel in the real step):
 
     ``python_call``: ``QPController.step`` → ``QPHotPath.step`` → an empty kernel of the same
     signature, i.e. the Python calls, argument dispatch and result object; ``kinematics``:
@@ -1027,7 +1032,7 @@ def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, fl
         "dls_step": lambda i: dls.step(Q[i], V[i], U[i]),
         "dls_kernel": lambda i: dls_kernel(Q[i], V[i], U[i], E, lam, k, dls_ws, out),
     }
-    res = {name: _median_us(fn, m) for name, fn in parts.items()}
+    res = _interleaved_medians(parts, m)
     c_times = np.empty(m)
     for i in range(m):
         fused(Q[i], V[i], U[i], E, E, lam, k, ws, out, handles)
@@ -1074,7 +1079,7 @@ def profile_general_step(robot: DHChain, states: States, calls: int) -> dict[str
             Q[i], V[i], U[i], E, E, u_s, no_W, no_G, E, DAMPING, k, ws, out, gws, handles
         ),
     }
-    res = {name: _median_us(fn, m) for name, fn in parts.items()}
+    res = _interleaved_medians(parts, m)
     res["general_python_call"] = res["general_step"] - res["general_kernel"]
     return res
 

@@ -227,3 +227,26 @@ def test_latency_tail_quick_runs_and_writes_its_files(tmp_path) -> None:  # type
     # 9 workloads under each affinity: any CPU, then each CPU alone (Linux)
     assert len(res["rows"]) == len(latency_tail.affinities()) * 9
     assert all(s["median_us"] > 0 for s in res["rows"].values())
+
+
+def test_the_user_rows_case_is_feasible_and_binds() -> None:
+    """The bench's user rows share a point with every state's joint box (its centre, with
+    slack), so no step is left to the general path or falls back; and they bind on a share of
+    the states (the case times the rows, not a box-only QP)."""
+    from experiments import bench_step
+
+    robot = BUILTIN["paper_arm"]()
+    rng = np.random.default_rng(5)
+    states = bench_step.closed_loop_states(robot, 300, rng)
+    G = rng.normal(size=(bench_step.USER_ROWS, robot.n))
+    rows = bench_step.feasible_rows(robot, states, G, bench_step.ROW_MARGIN)
+    ctrl = bench_step.QPController(robot, bench_step._config("daqp"))
+    for q, v, kw in zip(states.Q, states.V, rows, strict=True):
+        box = ctrl.box(q, v)
+        centre = 0.5 * (box.lo + box.hi)
+        assert np.all(kw["G"] @ centre < kw["h"])  # the centre is strictly inside the rows
+    audit = bench_step.audit_steps(ctrl, states, {}, rows)
+    assert audit["steps"] == 300 and audit["fallback"] == 0
+    if ctrl._hot is not None:
+        assert audit["compiled"] == 300 and audit["general_path"] == 0
+    assert audit["row_active"] >= 30  # [steps] the rows bind on at least a tenth of them

@@ -174,7 +174,8 @@ class GeneralStep:
         return space.gws, space.handles
 
     def last_stages(self) -> GeneralStages:
-        """What the last step that returned a result solved (:class:`GeneralStages`)."""
+        """What the last step solved (:class:`GeneralStages`; read it after a step that
+        returned a result: a step that returned ``None`` may have stopped anywhere)."""
         space = self._last
         if space is None:
             return GeneralStages(self._scaled_ran, None)
