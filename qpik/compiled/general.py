@@ -42,6 +42,7 @@ from .general_kernels import (
     general_size,
     general_step_kernel,
     general_views,
+    task_step_kernel,
 )
 from .qp_kernels import (
     ACTIVE_TOL,
@@ -150,6 +151,7 @@ class GeneralStep:
         self._no_G = np.zeros((0, n))
         self._settings = getattr(hot.general_solver, "settings", {})
         self._fused = general_step_kernel() if hot.backend == "daqp-direct" else None
+        self._task = task_step_kernel() if self._fused is not None else None
         self._spaces: dict[tuple[int, int], _Space] = {}
         self._last: _Space | None = None
         self._scaled_ran = False
@@ -270,9 +272,12 @@ class GeneralStep:
         a_prev = EMPTY if a_prev is None else a_prev
         gws, handles = space.gws, space.handles
         try:
-            code = self._fused(
-                q, v_prev, u, z, a_prev, u_s, Wm, Gm, hm, lam, k, hot.ws, out, gws, handles
-            )
+            if u_s is EMPTY and Wm is _NO_W and hm is EMPTY and self._task is not None:
+                code = self._task(q, v_prev, u, z, a_prev, lam, k, hot.ws, out, gws, handles)
+            else:
+                code = self._fused(
+                    q, v_prev, u, z, a_prev, u_s, Wm, Gm, hm, lam, k, hot.ws, out, gws, handles
+                )
         except TypeError:  # e.g. a strided G: read it contiguous; anything else is not taken
             code = self._call_converted(
                 (q, v_prev, u, z, a_prev, u_s, Wm, Gm, hm, lam, k, hot.ws, out, gws, handles)

@@ -327,22 +327,48 @@ def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out,
     return code
 
 
+_general_core = jit(inline=True)(_general_step)
+
+
+def _task_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, handles):  # type: ignore[no-untyped-def]
+    """:func:`_general_step` without ``u_s``, ``W``, ``G``, ``h`` (the task alone: the pose
+    task, a strict cascade), so that the call does not pass four empty arrays."""
+    none = ws[:0]
+    n = int(ws[0])
+    return _general_core(
+        q, v_prev, u, z, a_prev, none, none.reshape((0, 0)), none.reshape((0, n)), none,
+        damping, gain, ws, out, gws, handles,
+    )  # fmt: skip
+
+
 _A = "float64[::1]"
 _M = "float64[:, ::1]"
 GENERAL_SIG = (
     f"int64({_A}, {_A}, {_A}, {_A}, {_A}, {_A}, {_M}, {_M}, {_A}, float64, float64, {_A}, {_A}, "
     f"{_A}, int64[:, ::1])"
 )
+TASK_SIG = f"int64({_A}, {_A}, {_A}, {_A}, {_A}, float64, float64, {_A}, {_A}, {_A}, int64[:, ::1])"
+
+
+def _compile(signature: str, fn: Any) -> Any:
+    """``fn`` compiled with ``signature`` when daqp's C routines are bound; else ``None``."""
+    if daqp_direct.qp_daqp_kernel is None:
+        return None
+    before = len(COMPILE_ERRORS)
+    kernel = entry(signature)(fn)
+    if len(COMPILE_ERRORS) > before:  # not fatal: the Python route of qpik.compiled.general
+        del COMPILE_ERRORS[before:]
+        return None
+    return kernel
 
 
 @functools.cache
 def general_step_kernel() -> Any:
     """:func:`_general_step` compiled, when daqp's C routines are bound; else ``None``."""
-    if daqp_direct.qp_daqp_kernel is None:
-        return None
-    before = len(COMPILE_ERRORS)
-    kernel = entry(GENERAL_SIG)(_general_step)
-    if len(COMPILE_ERRORS) > before:  # not fatal: the Python route of qpik.compiled.general
-        del COMPILE_ERRORS[before:]
-        return None
-    return kernel
+    return _compile(GENERAL_SIG, _general_step)
+
+
+@functools.cache
+def task_step_kernel() -> Any:
+    """:func:`_task_step` compiled, when daqp's C routines are bound; else ``None``."""
+    return _compile(TASK_SIG, _task_step)
