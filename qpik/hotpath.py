@@ -5,9 +5,11 @@ r"""Whether a controller gets the compiled hot path, and which one.
 kernels are available (the ``qpik[fast]`` extra): a :class:`~qpik.robots.DHChain` or a
 :class:`~qpik.robots.TreeChain` (a URDF chain, :func:`~qpik.robots.from_urdf`), and for the
 QP a solver fast path (``daqp``, ``proxqp``, ``osqp``; the strict priority: ``daqp``, through
-``step_general`` only). Everything
-else goes through the general (numpy) path, which is also what runs without numba. The two run
-the same formulas (:mod:`qpik.compiled`: the box, the QP, the progress ratio and the status are
+``step_general`` only). The position task ``u`` (3,) runs :meth:`QPHotPath.step`; a pose
+task's twist ``u`` (6,), user rows, a task weight, task scaling and the strict priority run
+:meth:`QPHotPath.step_general` (:mod:`qpik.compiled.general`). Everything else goes
+through the general (numpy) path, which is also what runs without numba. The two run the same
+formulas (:mod:`qpik.compiled`: the box, the QP, the progress ratio and the status are
 each written once), the hot path only removes overhead; the tests compare them over random
 states, bounds active or not.
 
