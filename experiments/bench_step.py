@@ -53,8 +53,9 @@ What is timed (``time.perf_counter`` around each call, after a warm-up; GC off w
   per arm, for each backend (numba on every core and on one, numpy); on the Panda also the
   6-row pose closed form :func:`qpik.batch.batch_pose_dls_step`.
 
-Ratios divide medians of the same run; the machine is shared, so compare ratios, not absolute
-numbers across runs. The timer's own floor (an empty timed call) is reported.
+Ratios divide medians of the same run, same arm: they compare code, and are the figures to
+compare across runs and machines; absolute times depend on the machine (reported in the JSON).
+The timer's own floor (an empty timed call) is reported.
 """
 
 from __future__ import annotations
@@ -380,61 +381,37 @@ def audit_strict_pose(robot: DHChain, pose: States) -> dict[str, Any]:
 def strict_pose_cases(robot: DHChain, pose: States) -> list[Case]:
     """``pose > posture, strict``: the pose task of :func:`pose_targets` (``pose.U`` (S, 6)) as
     stage 1 and the posture velocity ``z = K_p (q_ref − q)`` (``K_p = 1 /s``, ``q_ref`` =
-    :func:`home`, the start configuration) as the ``z`` stage of a strict controller: compiled
-    (``step_general``, ``z`` computed outside the timed step like ``u``), and on the general path
-    (hot path off; the same rows as a tasks-form level, ``J = [J_v; J_ω]`` evaluated in the
-    step, and a null-space term)."""
-    from qpik.tasks import TaskRows
-
+    :func:`home`, the start configuration) as the ``z`` stage of a strict controller,
+    ``QPController.step(q, v_prev, u, z)`` (``z`` computed outside the timed step like ``u``):
+    compiled, and on the general path (hot path off)."""
     k_p = 1.0  # [1/s]
     q_ref = home(robot)
     cfg = ControllerConfig(
         solver="daqp", damping=DAMPING, nullspace_gain=NULLSPACE_GAIN, dt=DT, priority="strict"
     )
-    hot = QPController(robot, cfg)._hot
-    if hot is None:
+    ctrl = QPController(robot, cfg)
+    if ctrl._hot is None:
         return []
     general = with_hot_path(False, lambda: QPController(robot, cfg))
     Q, V, U = pose.rows()
     Z = [k_p * (q_ref - q) for q in Q]
     pc = time.perf_counter
 
-    class PoseRows:  # the pose task's rows at q, with the command of the state
-        def __init__(self, u: np.ndarray) -> None:
-            self.u = u
+    def block(step: Callable[..., Any]) -> Block:
+        def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+            for i in range(start, stop):
+                q, v, u, z = Q[i], V[i], U[i], Z[i]
+                t0 = pc()
+                step(q, v, u, z)
+                out[pos] = pc() - t0
+                pos += 1
 
-        def compute(self, robot: DHChain, q: np.ndarray) -> TaskRows:
-            return TaskRows(robot.pose_jacobian(q), self.u, np.ones(6))
-
-    class Posture:  # z = K_p (q_ref − q), a null-space term
-        nullspace = True
-
-        def compute(self, robot: DHChain, q: np.ndarray) -> TaskRows:
-            return TaskRows(np.eye(robot.n), k_p * (q_ref - q), np.ones(robot.n))
-
-    posture = Posture()
-    step, slow = hot.step_general, general.step
-
-    def compiled(start: int, stop: int, out: np.ndarray, pos: int) -> None:
-        for i in range(start, stop):
-            q, v, u, z = Q[i], V[i], U[i], Z[i]
-            t0 = pc()
-            step(q, v, u, z)
-            out[pos] = pc() - t0
-            pos += 1
-
-    def general_path(start: int, stop: int, out: np.ndarray, pos: int) -> None:
-        for i in range(start, stop):
-            q, v, tasks = Q[i], V[i], [[PoseRows(U[i]), posture]]
-            t0 = pc()
-            slow(q, v, tasks=tasks)
-            out[pos] = pc() - t0
-            pos += 1
+        return run
 
     name = "qp daqp pose > posture, strict"
     return [
-        Case(f"{name}, compiled", robot.name, compiled, {"path": hot.backend}),
-        Case(f"{name}, general path", robot.name, general_path, {"path": "numpy"}),
+        Case(f"{name}, compiled", robot.name, block(ctrl.step), {"path": ctrl._hot.backend}),
+        Case(f"{name}, general path", robot.name, block(general.step), {"path": "numpy"}),
     ]
 
 
@@ -932,8 +909,8 @@ def urdf_cases(
     """On the Panda, the same arm from its URDF (:func:`panda_from_urdf`, arm ``panda_urdf``),
     on the DH Panda's states (the same positions, so the same closed loop): ``dls``,
     ``qp daqp fast`` (position), the same on the numpy path, and the 6-row pose task through
-    the compiled ``step_general`` (targets of :func:`pose_targets`). Empty for another arm; a
-    note when the URDF cannot be loaded."""
+    ``QPController.step`` with the 6-row twist, compiled (targets of :func:`pose_targets`).
+    Empty for another arm; a note when the URDF cannot be loaded."""
     if robot.name != "panda":
         return []
     try:
@@ -954,7 +931,7 @@ def urdf_cases(
     if ctrl._hot is not None:
         _rotations, U6 = pose_targets(urdf, states, rng)
         pose = States(states.Q, states.V, U6, states.X, 0.0)
-        block = general_block(ctrl._hot.step_general, pose, {})
+        block = general_block(ctrl.step, pose, {})
         cases.append(Case("qp daqp pose task (6 rows), compiled", arm, block, {"path": backend}))
     return cases
 
