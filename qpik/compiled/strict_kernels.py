@@ -30,7 +30,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from . import linalg
 from .jit import HAVE_NUMBA, jit, plain_namespace
+from .linalg import jacobi_sweeps
 from .qp_kernels import ACTIVE_TOL
 
 #: ``τ`` [row units]: how much a stage may move the levels above along a weak direction
@@ -52,63 +54,12 @@ _EPS = float(np.finfo(float).eps)
 
 
 @jit()
-def _jacobi_sweeps(b, vecs, along_rows):
-    r"""One-sided Jacobi (Hestenes): plane rotations of the rows (``along_rows``) or columns of
-    ``b`` until every pair is orthogonal, :math:`|b_p^T b_q| \le 10^{-15}\|b_p\|\|b_q\|`,
-    applied to the columns of ``vecs`` too (``vecs`` of 0 columns: none). A vector below
-    :math:`10^{-15}\|b\|_F` (rounding) is left as it is. For the pair ``(p, q)``:
-    :math:`\zeta = (\|b_q\|^2 - \|b_p\|^2)/(2 b_p^T b_q)`,
-    :math:`t = \operatorname{sign}\zeta/(|\zeta| + \sqrt{1 + \zeta^2})`,
-    :math:`c = 1/\sqrt{1 + t^2}`, :math:`s = c t`. At most 60 sweeps (a few suffice)."""
-    rows, cols = b.shape
-    count, length = (rows, cols) if along_rows else (cols, rows)
-    fro2 = 0.0
-    for i in range(rows):
-        for j in range(cols):
-            fro2 += b[i, j] * b[i, j]
-    tiny = 1e-30 * fro2
-    for _sweep in range(60):
-        rotated = False
-        for p in range(count - 1):
-            for q in range(p + 1, count):
-                alpha, beta, gamma = 0.0, 0.0, 0.0
-                for i in range(length):
-                    bp = b[p, i] if along_rows else b[i, p]
-                    bq = b[q, i] if along_rows else b[i, q]
-                    alpha += bp * bp
-                    beta += bq * bq
-                    gamma += bp * bq
-                if alpha <= tiny or beta <= tiny or not abs(gamma) > 1e-15 * np.sqrt(alpha * beta):
-                    continue
-                rotated = True
-                zeta = (beta - alpha) / (2.0 * gamma)
-                t = 1.0 / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
-                if zeta < 0.0:
-                    t = -t
-                c = 1.0 / np.sqrt(1.0 + t * t)
-                s = c * t
-                for i in range(length):
-                    if along_rows:
-                        bp, bq = b[p, i], b[q, i]
-                        b[p, i], b[q, i] = c * bp - s * bq, s * bp + c * bq
-                    else:
-                        bp, bq = b[i, p], b[i, q]
-                        b[i, p], b[i, q] = c * bp - s * bq, s * bp + c * bq
-                for i in range(vecs.shape[0] if vecs.shape[1] > 0 else 0):
-                    vp, vq = vecs[i, p], vecs[i, q]
-                    vecs[i, p], vecs[i, q] = c * vp - s * vq, s * vp + c * vq
-        if not rotated:
-            break
-    return tiny
-
-
-@jit()
 def right_singular_kernel(a, V, sig):
     r"""The right singular vectors and values of ``a`` (k, n): :math:`a = U \Sigma V^T`, ``V``
     (n, n) orthogonal, ``sig`` (n,) the :math:`\sigma_j` (unsorted), 0 past the rank.
 
-    :func:`_jacobi_sweeps` on the columns of :math:`B = a V` (``V`` from ``I``) when
-    ``k ≥ n``: :math:`\sigma_j = \|b_j\|`. With fewer rows, on the rows of ``a`` instead
+    :func:`~qpik.compiled.linalg.jacobi_sweeps` on the columns of :math:`B = a V` (``V`` from
+    ``I``) when ``k ≥ n``: :math:`\sigma_j = \|b_j\|`. With fewer rows, on the rows of ``a`` instead
     (:math:`U^T a = \Sigma V^T`, shorter vectors, no ``V`` to rotate): the rows of norm above
     :math:`10^{-15}\|a\|_F`, normalised, are the ``V_j`` with :math:`\sigma_j` their norms,
     and the null space is completed by pivoted Gram–Schmidt (twice) on the unit vectors,
@@ -123,14 +74,14 @@ def right_singular_kernel(a, V, sig):
         for i in range(n):
             for j in range(n):
                 V[i, j] = 1.0 if i == j else 0.0
-        _jacobi_sweeps(b, V, False)
+        jacobi_sweeps(b, V, False)
         for j in range(n):
             s2 = 0.0
             for i in range(k):
                 s2 += b[i, j] * b[i, j]
             sig[j] = np.sqrt(s2)
         return
-    tiny = _jacobi_sweeps(b, V[:, :0], True)
+    tiny = jacobi_sweeps(b, V[:, :0], True)
     d = 0
     for p in range(k):
         s2 = 0.0
@@ -454,7 +405,7 @@ def in_box_kernel(v, lo, hi, tol):
 @functools.cache
 def plain_run() -> SimpleNamespace:
     """This module's kernels as plain Python (the compiled run, uncompiled)."""
-    return plain_namespace([sys.modules[__name__]])
+    return plain_namespace([sys.modules[__name__], linalg])
 
 
 def kernels() -> SimpleNamespace:
