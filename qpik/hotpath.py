@@ -17,7 +17,7 @@ The step itself (:mod:`qpik.compiled.hot`):
 
 1. **one kernel** fills preallocated buffers with ``x``, ``J``, ``w``, ``∇w``
    (:func:`qpik.compiled.kinematics.robot_kinematics`: the DH forward pass of
-   :func:`qpik._kernels.fk_jac_grad` or the tree's of :func:`qpik.robots._tree.pose_jacobian`,
+   :func:`qpik._kernels.fk_jac_grad` or the tree's of :func:`qpik._tree.pose_jacobian`,
    then one ``∇w`` kernel for both), ``z = k ∇w``, the joint box
    (:func:`qpik.compiled.box.joint_box_kernel`), the progress ratio and the scaled QP
    (:mod:`qpik.compiled.qp_kernels`), after checking that every input is finite;

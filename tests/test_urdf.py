@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from conftest import central_difference
 
+from qpik import _tree
 from qpik.errors import ConfigError, LimitsError, MissingDependencyError
 from qpik.robots import (
     UrdfError,
     UrdfRobot,
-    _tree,
     example_arm7,
     from_table,
     from_urdf,

@@ -3,7 +3,7 @@
 Robots: the 7-DOF example arm, the Panda from example-robot-data's URDF (tip ``panda_hand``)
 and a small chain with a prismatic joint (its angular Jacobian column is 0, not its axis).
 
-Tolerances. The hot path runs the tree's forward pass (qpik.robots._tree, the robot's own
+Tolerances. The hot path runs the tree's forward pass (qpik._tree, the robot's own
 kernel) and ∇w by pivoted Gram–Schmidt (error ~ε·cond(J)), the general path ∇w by the trace
 form (~ε·cond(J)²), and both form the same QP in another order: as in tests/test_hotpath.py,
 with λ ≥ 1e-3 m and ‖J‖ ≲ 1 m, cond(P) ≤ 1e6 and |v| ≲ 10 rad/s, so the direct solvers (daqp,

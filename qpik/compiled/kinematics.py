@@ -9,7 +9,7 @@ and the results one buffer (:func:`unpack_buffer`), compiled with numba or run a
   of :func:`qpik._kernels.fk_jac_grad`;
 * :data:`KIND_TREE`, a serial chain of a kinematic tree (a URDF chain,
   :meth:`TreeArrays.packed`, :func:`unpack_tree`): the forward pass of
-  :func:`qpik.robots._tree.pose_jacobian`, whose world Jacobian ``[J_v; J_ω]`` is split into
+  :func:`qpik._tree.pose_jacobian`, whose world Jacobian ``[J_v; J_ω]`` is split into
   the buffer's ``J = J_v`` and ``axes = J_ωᵀ``.
 
 In both, ``axes`` holds the angular Jacobian columns :math:`J_{\omega,j}` (the joint axis
@@ -33,10 +33,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .. import _kernels
+from .. import _kernels, _tree
 from .._kernels import HAVE_NUMBA, _jit, fk_jac_grad, manipulability_gradient
-from ..robots import _tree
-from ..robots._tree import pose_jacobian
+from .._tree import pose_jacobian
 from .jit import plain_namespace
 
 KIND_DH = 0
@@ -122,7 +121,7 @@ def unpack_tree(params, n):
 
 @_jit()
 def tree_pass(q, fixed, axis, prismatic, T, J6, J_out, grad_out, axes, points, basis):
-    """The tree chain's forward pass: :func:`qpik.robots._tree.pose_jacobian` into the tip pose
+    """The tree chain's forward pass: :func:`qpik._tree.pose_jacobian` into the tip pose
     ``T`` (4, 4) and the world Jacobian ``J6`` (6, n), its rows split into ``J_out = J_v``
     (3, n) and ``axes = J_ωᵀ`` (n, 3), then :func:`qpik._kernels.manipulability_gradient` into
     ``grad_out = ∇w`` (n,); returns ``w``. ``points`` (n, 3) and ``basis`` (3, n) are
@@ -272,7 +271,7 @@ def tip_kinematics_packed(q, params, kind, out):
 
 @functools.cache
 def plain_kernels() -> SimpleNamespace:
-    """Every kernel of this module, of :mod:`qpik._kernels` and of :mod:`qpik.robots._tree` as
+    """Every kernel of this module, of :mod:`qpik._kernels` and of :mod:`qpik._tree` as
     plain Python, all the way down (:func:`qpik.compiled.jit.plain_namespace`)."""
     return plain_namespace([_tree, _kernels, sys.modules[__name__]])
 
@@ -349,7 +348,7 @@ class TreeArrays:
 
     ``fixed`` (n + 1, 4, 4) the fixed transforms ``M_0 .. M_n`` [m]; ``axis`` (n, 3) the unit
     joint axes in their joint frames; ``prismatic`` (n,) bools (model of
-    :mod:`qpik.robots._tree`).
+    :mod:`qpik._tree`).
     """
 
     fixed: np.ndarray

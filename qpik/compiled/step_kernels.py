@@ -19,9 +19,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .. import _kernels
+from .. import _kernels, _tree
 from .._kernels import dls_kernel
-from ..robots import _tree
 from . import box, kinematics, qp_kernels
 from .box import joint_box_kernel
 from .jit import entry, jit, plain_namespace
@@ -244,7 +243,7 @@ def dls_hot_kernel(q, v_prev, u, z, damping, gain, ws, out):
 def plain_kernels() -> SimpleNamespace:
     """Every kernel of the hot step (this module, :mod:`qpik.compiled.box`,
     :mod:`qpik.compiled.qp_kernels`, :mod:`qpik.compiled.kinematics`, :mod:`qpik._kernels`,
-    :mod:`qpik.robots._tree`) as plain Python, all the way down, for the tests that compare
+    :mod:`qpik._tree`) as plain Python, all the way down, for the tests that compare
     the two runs of one source."""
     modules = [_tree, _kernels, kinematics, box, qp_kernels, sys.modules[__name__]]
     return plain_namespace(modules)

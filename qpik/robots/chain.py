@@ -48,11 +48,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import _tree
 from .._kernels import HAVE_NUMBA
 from .._validation import as_real_array, check_vector, short_repr
 from ..compiled.kinematics import KIND_DH, DHArrays, chain_kinematics
 from ..errors import InvalidInputError
-from . import _tree
 from .limits import JointLimits
 from .tip import CachedKinematics, TipCache
 
@@ -277,7 +277,7 @@ class DHChain(CachedKinematics):
         r"""Kinematic Hessian ``H`` (n, 3, n) with ``H[i] = ∂J/∂q_i`` [m/rad²].
 
         :math:`H[i][:, j] = z_{\min(i,j)} \times J_{\max(i,j)}`
-        (:func:`qpik.robots._tree.position_hessian` on the world Jacobian ``[J; z^T]``).
+        (:func:`qpik._tree.position_hessian` on the world Jacobian ``[J; z^T]``).
         """
         out = np.empty((self.n, 3, self.n))
         self._hessian_kernel(np.array(self._tip(q).jacobian), out)

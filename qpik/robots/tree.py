@@ -1,7 +1,7 @@
 r"""A serial chain of revolute, continuous and prismatic joints given by fixed transforms and axes.
 
 :class:`TreeChain` is the robot a URDF chain becomes (:func:`qpik.robots.from_urdf`): the model
-:math:`T(q) = M_0 X_1(q_1) M_1 \cdots X_n(q_n) M_n` of :mod:`qpik.robots._tree`, whose kernels
+:math:`T(q) = M_0 X_1(q_1) M_1 \cdots X_n(q_n) M_n` of :mod:`qpik._tree`, whose kernels
 compute the pose, the world Jacobian and the positional Hessian, compiled with numba when it is
 installed (the ``qpik[fast]`` extra) and as plain Python otherwise. One forward pass gives the
 pose, the world Jacobian, the manipulability and its gradient
@@ -27,10 +27,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .. import _tree
 from .._validation import check_vector
 from ..compiled.kinematics import KIND_TREE, TreeArrays
 from ..errors import InvalidInputError, MissingDependencyError
-from . import _tree
 from .limits import JointLimits
 from .tip import CachedKinematics, TipCache
 
@@ -187,7 +187,7 @@ class TreeChain(CachedKinematics):
     def hessian(self, q: object) -> np.ndarray:
         r"""Positional kinematic Hessian ``H`` (n, 3, n), ``H[i] = ∂J/∂q_i``:
         :math:`H[i][:, j] = J_{\omega,\min(i,j)} \times J_{v,\max(i,j)}`
-        (:mod:`qpik.robots._tree`)."""
+        (:mod:`qpik._tree`)."""
         out = np.empty((self.n, 3, self.n))
         self._k.position_hessian(np.array(self._tip(q).jacobian), out)
         return out

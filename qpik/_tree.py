@@ -68,7 +68,7 @@ from typing import TypeVar
 
 import numpy as np
 
-from .._kernels import _cross, _dot  # the 3-vector products, shared with the DH kernels
+from ._kernels import _cross, _dot  # the 3-vector products, shared with the DH kernels
 
 try:
     import numba
