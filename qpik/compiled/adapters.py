@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..solvers import DaqpSolver, OsqpSolver, ProxqpSolver, polish
+from ..solvers.backends import fresh_proximal
 from .jit import COMPILE_ERRORS, entry, jit
 from .polish_kernels import POLISHED, polish_kernel
 
@@ -123,7 +124,7 @@ class Proxqp:
             qp.init(P, c, None, None, None, None, None, lo, hi)
             self._qp = qp
         else:
-            self._qp.update(H=P, g=c, l_box=lo, u_box=hi)
+            self._qp.update(H=P, g=c, l_box=lo, u_box=hi, **fresh_proximal(self._qp.settings))
         self._qp.solve()
         results = self._qp.results
         polished = self._polish(P, c, lo, hi, results.x, results.z)

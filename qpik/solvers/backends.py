@@ -243,7 +243,10 @@ class ProxqpSolver:
             self._qp = solver
             self._shape = (n, p)
         else:
-            self._qp.update(qp.P, qp.c, None, None, c_mat, l_vec, u_vec, qp.lb, qp.ub)
+            self._qp.update(
+                qp.P, qp.c, None, None, c_mat, l_vec, u_vec, qp.lb, qp.ub,
+                **fresh_proximal(self._qp.settings),
+            )  # fmt: skip
         self._qp.solve()
         results = self._qp.results
         status = results.info.status
@@ -254,6 +257,19 @@ class ProxqpSolver:
             self.reset()
             return rescue(qp, x, y_box, z[:p], f"proxqp status {status}")
         return finish(qp, x, y_box, z[:p])
+
+
+def fresh_proximal(settings: Any) -> dict[str, float]:
+    """proxqp's proximal parameters ``ρ``, ``μ_eq``, ``μ_in`` at their defaults, for an
+    ``update`` before a warm-started solve. Left out, proxqp carries the last solve's values
+    over, and after a hard step they can stay small for thousands of iterations a solve (a run
+    of ~500 consecutive steps at ~6 ms each among 10,000 closed-loop states of the paper arm,
+    instead of ~30 µs); the warm start from the previous point is kept."""
+    return {
+        "rho": settings.default_rho,
+        "mu_eq": settings.default_mu_eq,
+        "mu_in": settings.default_mu_in,
+    }
 
 
 class OsqpSolver:
