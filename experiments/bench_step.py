@@ -974,12 +974,14 @@ def time_static(robot: DHChain, runs: int) -> dict[str, Any]:
 
 
 def time_motion(robot: DHChain, runs: int) -> dict[str, Any]:
-    """The motion cold start: compute time per simulated second [ms/s]."""
+    """The motion cold start: compute time per simulated second [ms/s], after one untimed run
+    (which compiles the planner's kernels, or loads them from numba's cache)."""
     from qpik.cold_start import cold_start
     from qpik.sim.scenario import load_scenario
 
     opts = load_scenario().cold_start
     q_home, x_start = cold_start_inputs(robot)
+    cold_start(robot, q_home, x_start, mode="motion", options=opts)  # warm-up
     per_second, durations = [], []
     for _ in range(runs):
         t0 = time.perf_counter()
