@@ -216,12 +216,7 @@ def batch_dls_step(
     MissingDependencyError
         For ``backend="numba"`` without numba (the ``qpik[fast]`` extra).
     """
-    Q = check_matrix("Q", Q, (None, chain.n))
-    U = check_matrix("U", U, (Q.shape[0], 3))
-    damping = check_scalar("damping", damping, low=0.0, low_open=True)
-    if Z is not None:
-        Z = check_matrix("Z", Z, Q.shape)
-    return _DLS[_resolve(backend)](DHArrays.from_chain(chain), Q, U, damping, Z)
+    return _DLS[_resolve(backend)](*_checked(chain, Q, U, damping, Z, 3))
 
 
 def batch_pose_dls_step(
@@ -269,9 +264,17 @@ def batch_pose_dls_step(
     MissingDependencyError
         For ``backend="numba"`` without numba (the ``qpik[fast]`` extra).
     """
+    return _POSE_DLS[_resolve(backend)](*_checked(chain, Q, U, damping, Z, 6))
+
+
+def _checked(
+    chain: DHChain, Q: object, U: object, damping: object, Z: object, m: int
+) -> tuple[DHArrays, np.ndarray, np.ndarray, float, np.ndarray | None]:
+    """The batched closed forms' arguments checked (``U`` of ``m`` columns), and the chain's
+    packed arrays."""
     Q = check_matrix("Q", Q, (None, chain.n))
-    U = check_matrix("U", U, (Q.shape[0], 6))
+    U = check_matrix("U", U, (Q.shape[0], m))
     damping = check_scalar("damping", damping, low=0.0, low_open=True)
     if Z is not None:
         Z = check_matrix("Z", Z, Q.shape)
-    return _POSE_DLS[_resolve(backend)](DHArrays.from_chain(chain), Q, U, damping, Z)
+    return DHArrays.from_chain(chain), Q, U, damping, Z

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from . import daqp_direct
-from .general_kernels import DAQP_INF, _daqp_solve
+from .general_kernels import DAQP_INF, _daqp_solve, _qp_views
 from .jit import COMPILE_ERRORS, entry, jit
 from .polish_kernels import POLISHED, polish_kernel
 from .qp_kernels import ACTIVE_TOL, BOX_VIOLATION_TOL, weighted_qp_kernel
@@ -100,20 +100,7 @@ def qp_views(ws, index):
     if index >= 2:
         o += _block_size(n + 1, p) + (index - 2) * _block_size(n, n + p)
         nv, rows = n, n + p
-    P = ws[o : o + nv * nv].reshape((nv, nv))
-    o += nv * nv
-    c = ws[o : o + nv]
-    o += nv
-    A = ws[o : o + rows * nv].reshape((rows, nv))
-    o += rows * nv
-    lo = ws[o : o + nv + rows]
-    o += nv + rows
-    hi = ws[o : o + nv + rows]
-    o += nv + rows
-    x = ws[o : o + nv]
-    o += nv
-    lam = ws[o : o + nv + rows]
-    return P, c, A, lo, hi, x, lam
+    return _qp_views(ws, o, nv, rows)
 
 
 @jit()
