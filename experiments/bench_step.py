@@ -77,7 +77,7 @@ from typing import Any
 import numpy as np
 
 from qpik import hotpath
-from qpik.compiled.kinematics import CompiledKinematics
+from qpik.compiled.chain_arrays import CompiledKinematics
 from qpik.config import ControllerConfig
 from qpik.controller import DLSController, QPController
 from qpik.errors import InvalidInputError, MissingDependencyError

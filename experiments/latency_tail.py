@@ -43,8 +43,8 @@ from typing import Any
 
 import numpy as np
 
+from qpik.compiled.chain_arrays import CompiledKinematics
 from qpik.compiled.jit import jit
-from qpik.compiled.kinematics import CompiledKinematics
 from qpik.config import ControllerConfig
 from qpik.controller import DLSController, QPController
 from qpik.errors import InvalidInputError

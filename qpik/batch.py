@@ -29,7 +29,7 @@ import numpy as np
 from . import _kernels
 from ._validation import check_matrix, check_scalar
 from .compiled import batch_kernels
-from .compiled.kinematics import DHArrays
+from .compiled.chain_arrays import DHArrays
 from .errors import InvalidInputError, MissingDependencyError
 from .robots.chain import DHChain
 

@@ -46,11 +46,11 @@ from typing import Any
 
 from .compiled import daqp_direct
 from .compiled.adapters import DaqpModel, Osqp, Proxqp
+from .compiled.chain_arrays import DHArrays, TreeArrays
 from .compiled.daqp_direct import DaqpDirect
 from .compiled.hot import DLSHotPath, HotStepResult, QPHotPath
 from .compiled.jit import COMPILE_ERRORS
 from .compiled.jit import HAVE_NUMBA as HAVE_NUMBA
-from .compiled.kinematics import DHArrays, TreeArrays
 from .robots.chain import DHChain
 from .robots.tree import TreeChain
 from .solvers import DaqpSolver, OsqpSolver, ProxqpSolver

@@ -18,7 +18,7 @@ from conftest import BUILTIN_ARMS, central_difference, offset_chain, random_q, r
 import qpik
 from qpik import _kernels, batch
 from qpik.batch import available_backends, batch_dls_step, batch_kinematics
-from qpik.compiled import kinematics
+from qpik.compiled import chain_arrays, kinematics
 from qpik.errors import InvalidInputError, MissingDependencyError
 from qpik.robots import BUILTIN, CONVENTIONS, DHChain, JointLimits, paper_arm
 
@@ -64,7 +64,7 @@ def test_compiled_matches_numpy_kinematics(any_chain):
     """
     rng = np.random.default_rng(8)
     chain = any_chain
-    kin = kinematics.CompiledKinematics(chain)
+    kin = chain_arrays.CompiledKinematics(chain)
     atol = 1e-13 * reach(chain)  # [m]
     for _ in range(N_STATES):
         q = random_q(chain, rng)
@@ -84,7 +84,7 @@ def test_gradient_matches_finite_differences(builtin_arm):
     of ``max|∇w|`` leaves room for the larger third derivatives of near-singular draws.
     """
     rng = np.random.default_rng(9)
-    kin = kinematics.CompiledKinematics(builtin_arm)
+    kin = chain_arrays.CompiledKinematics(builtin_arm)
     for _ in range(10):
         q = random_q(builtin_arm, rng, margin=1e-3)
         grad = kin.update(q)[3].copy()
@@ -99,7 +99,7 @@ def test_near_singular_agrees_with_numpy():
     form); tolerance 1e-7.
     """
     chain = paper_arm()
-    kin = kinematics.CompiledKinematics(chain)
+    kin = chain_arrays.CompiledKinematics(chain)
     rng = np.random.default_rng(10)
     for _ in range(10):
         q = 1e-6 * rng.normal(size=chain.n)
@@ -117,7 +117,7 @@ def test_stretched_pose_gives_an_ascent_subgradient():
     rad; second-order terms are ~h relative, so the factor 1 - 1e-3 is a wide margin.
     """
     chain = paper_arm()
-    kin = kinematics.CompiledKinematics(chain)
+    kin = chain_arrays.CompiledKinematics(chain)
     q0 = np.zeros(chain.n)
     x, J, w, grad = (np.copy(v) for v in kin.update(q0))
     x_ref, J_ref, _, _ = chain.kinematics(q0)
@@ -134,7 +134,7 @@ def test_stretched_pose_gives_an_ascent_subgradient():
 def test_fewer_than_three_joints_gives_zero_manipulability():
     """n = 2: J Jᵀ (3x3) is singular everywhere, so w = 0 and ∇w = 0 exactly (as numpy)."""
     chain = planar_2r()
-    kin = kinematics.CompiledKinematics(chain)
+    kin = chain_arrays.CompiledKinematics(chain)
     _, _, w, grad = kin.update(np.array([0.3, -0.7]))
     assert w == 0.0
     np.testing.assert_array_equal(grad, 0.0)
@@ -143,7 +143,7 @@ def test_fewer_than_three_joints_gives_zero_manipulability():
 
 def test_update_returns_views_and_validates():
     chain = paper_arm()
-    kin = kinematics.CompiledKinematics(chain)
+    kin = chain_arrays.CompiledKinematics(chain)
     x, J, _, grad = kin.update(np.full(5, 0.5))
     assert x is kin.x and J is kin.J and grad is kin.grad
     J_first = J.copy()
@@ -193,7 +193,7 @@ def test_plain_python_kernels_are_identical(builtin_arm):
     """
     rng = np.random.default_rng(11)
     chain = builtin_arm
-    kin = kinematics.CompiledKinematics(chain)
+    kin = chain_arrays.CompiledKinematics(chain)
     plain = kinematics.plain_kernels()
     n = chain.n
     for _ in range(5):
@@ -234,11 +234,19 @@ def test_module_imports_and_works_without_numba(monkeypatch):
     kin_module = importlib.util.module_from_spec(kin_spec)
     monkeypatch.setitem(sys.modules, kin_spec.name, kin_module)
     kin_spec.loader.exec_module(kin_module)
-    assert kin_module.HAVE_NUMBA is False
+    # its Python side over those kernels (its `from .kinematics import`)
+    monkeypatch.setitem(sys.modules, "qpik.compiled.kinematics", kin_module)
+    arr_spec = importlib.util.spec_from_file_location(
+        "qpik.compiled.chain_arrays_nonumba", chain_arrays.__file__
+    )
+    arr_module = importlib.util.module_from_spec(arr_spec)
+    monkeypatch.setitem(sys.modules, arr_spec.name, arr_module)
+    arr_spec.loader.exec_module(arr_module)
+    assert arr_module.HAVE_NUMBA is False
     chain = paper_arm()
     q = np.full(chain.n, 0.4)
-    got = kin_module.CompiledKinematics(chain).update(q)
-    want = kinematics.CompiledKinematics(chain).update(q)
+    got = arr_module.CompiledKinematics(chain).update(q)
+    want = chain_arrays.CompiledKinematics(chain).update(q)
     for g, w in zip(got, want, strict=True):
         np.testing.assert_array_equal(g, w)
     monkeypatch.setattr(batch, "_kernels", module)
@@ -323,12 +331,12 @@ def test_chain_kinematics_is_the_numpy_forward_kinematics(any_chain):
     ``x, J, w, ∇w`` equal to the compiled kinematics bit for bit (one source)."""
     rng = np.random.default_rng(14)
     chain = any_chain
-    params = kinematics.DHArrays.from_chain(chain).packed()
-    kin = kinematics.CompiledKinematics(chain)
+    params = chain_arrays.DHArrays.from_chain(chain).packed()
+    kin = chain_arrays.CompiledKinematics(chain)
     atol = 1e-13 * reach(chain)
     for _ in range(10):
         q = random_q(chain, rng)
-        got = kinematics.chain_kinematics(params, q)
+        got = chain_arrays.chain_kinematics(params, q)
         axes, points, T = chain._frames(q)
         np.testing.assert_allclose(got.transform(), T, rtol=0, atol=atol)
         np.testing.assert_allclose(got.axes, axes, rtol=0, atol=1e-13)
@@ -339,4 +347,4 @@ def test_chain_kinematics_is_the_numpy_forward_kinematics(any_chain):
         np.testing.assert_array_equal(got.grad, grad)
         assert got.w == w
     with pytest.raises(InvalidInputError, match="q must be a finite vector"):
-        kinematics.chain_kinematics(params, np.full(chain.n, np.nan))
+        chain_arrays.chain_kinematics(params, np.full(chain.n, np.nan))

@@ -19,7 +19,7 @@ from conftest import panda_urdf, random_q
 from scipy.spatial.transform import Rotation
 
 from qpik import ControllerConfig, InvalidInputError, QPController
-from qpik.compiled import kinematics
+from qpik.compiled import chain_arrays, kinematics
 from qpik.hierarchy import evaluate_levels, parse_levels
 from qpik.robots import (
     DHChain,
@@ -123,7 +123,7 @@ def test_tip_kinematics_is_the_hot_paths_forward_pass_bit_for_bit(robot) -> None
     rng = np.random.default_rng(41)
     n = robot.n
     dh = isinstance(robot, DHChain)
-    arrays = kinematics.DHArrays if dh else kinematics.TreeArrays
+    arrays = chain_arrays.DHArrays if dh else chain_arrays.TreeArrays
     params = arrays.from_chain(robot).packed()
     plain = kinematics.plain_kernels()
     for _ in range(5):

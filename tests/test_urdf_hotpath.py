@@ -21,7 +21,7 @@ from conftest import central_difference, panda_urdf, random_q
 
 import qpik
 from qpik import ControllerConfig, DLSController, QPController, StepStatus, hotpath
-from qpik.compiled import kinematics, step_kernels
+from qpik.compiled import chain_arrays, kinematics, step_kernels
 from qpik.limits import LinearLimit
 from qpik.robots import example_arm7, from_urdf, from_urdf_string, manipulability_gradient_from
 from qpik.tasks import ManipulabilityTask, PoseTask
@@ -142,7 +142,7 @@ def test_compiled_tree_kinematics_are_the_robots(name: str) -> None:
     roundings of ~n² products, κ of a few hundred: ~1e-13)."""
     robot = robot_named(name)
     n = robot.n
-    params = kinematics.TreeArrays.from_chain(robot).packed()
+    params = chain_arrays.TreeArrays.from_chain(robot).packed()
     plain = kinematics.plain_kernels()
     rng = np.random.default_rng(30 + ROBOTS.index(name))
     for _ in range(10):
@@ -171,7 +171,7 @@ def test_compiled_tree_gradient_matches_central_differences() -> None:
     ~h²|w'''| + ε|w|/h ≈ 1e-11 for these sub-metre chains; 1e-8 m³/rad catches a wrong term),
     on the chain with a prismatic joint, whose Hessian terms have ``J_ω = 0``."""
     robot = robot_named("prismatic")
-    params = kinematics.TreeArrays.from_chain(robot).packed()
+    params = chain_arrays.TreeArrays.from_chain(robot).packed()
     buf = np.zeros(kinematics.buffer_size.py_func(robot.n))
     rng = np.random.default_rng(33)
     for _ in range(5):
@@ -192,7 +192,7 @@ def test_panda_kinematics_match_pinocchio() -> None:
     data = model.createData()
     fid = model.getFrameId("panda_hand")
     idx = [model.joints[model.getJointId(j)].idx_q for j in robot.joint_names]
-    params = kinematics.TreeArrays.from_chain(robot).packed()
+    params = chain_arrays.TreeArrays.from_chain(robot).packed()
     buf = np.zeros(kinematics.buffer_size.py_func(robot.n))
     rng = np.random.default_rng(34)
     for _ in range(10):

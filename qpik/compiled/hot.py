@@ -19,8 +19,8 @@ import numpy as np
 
 from . import daqp_direct
 from .adapters import DaqpModel, Osqp, Proxqp
+from .chain_arrays import DHArrays, TreeArrays
 from .daqp_direct import DaqpDirect
-from .kinematics import DHArrays, TreeArrays
 from .qp_kernels import PRESSED_TOL
 from .results import _STATUSES, _UNREACHABLE, HotStepResult, _DLSStepResult, _new, _result
 from .step_kernels import (

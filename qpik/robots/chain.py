@@ -51,7 +51,8 @@ import numpy as np
 from .. import _tree
 from .._kernels import HAVE_NUMBA
 from .._validation import as_real_array, check_vector, short_repr
-from ..compiled.kinematics import KIND_DH, DHArrays, chain_kinematics
+from ..compiled.chain_arrays import DHArrays, chain_kinematics
+from ..compiled.kinematics import KIND_DH
 from ..errors import InvalidInputError
 from .limits import JointLimits
 from .tip import CachedKinematics, TipCache

@@ -90,8 +90,8 @@ class TipCache:
     Parameters
     ----------
     params : (p,) array
-        The robot's packed parameters (:meth:`~qpik.compiled.kinematics.DHArrays.packed` or
-        :meth:`~qpik.compiled.kinematics.TreeArrays.packed`), only read.
+        The robot's packed parameters (:meth:`~qpik.compiled.chain_arrays.DHArrays.packed` or
+        :meth:`~qpik.compiled.chain_arrays.TreeArrays.packed`), only read.
     kind : int
         :data:`~qpik.compiled.kinematics.KIND_DH` or :data:`~qpik.compiled.kinematics.KIND_TREE`.
     compiled : bool

@@ -29,7 +29,8 @@ import numpy as np
 
 from .. import _tree
 from .._validation import check_vector
-from ..compiled.kinematics import KIND_TREE, TreeArrays
+from ..compiled.chain_arrays import TreeArrays
+from ..compiled.kinematics import KIND_TREE
 from ..errors import InvalidInputError, MissingDependencyError
 from .limits import JointLimits
 from .tip import CachedKinematics, TipCache
