@@ -98,7 +98,7 @@ class MovePhase:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """``(u, u_s, ∇w)`` of a move cycle: the feedback toward ``x_d`` less the measurement
         drift, the chord feed-forward ``(x_next − x_d)/dt``, and ``∇w`` when ``k > 0``."""
-        kept = getattr(self, "_cycle_kinematics", None)  # this cycle's pass (_measured)
+        kept = self._cycle_kinematics  # this cycle's pass (_measured)
         if kept is not None and kept[0] is q:
             x_m, jac, _, grad = kept[1]
             grad = grad if k > 0.0 else None

@@ -131,6 +131,8 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     #: the class a ``start`` of a given shape makes (a (4, 4) pose: ``PoseColdStart``, which
     #: registers itself here when :mod:`qpik.motion` is imported)
     variants: ClassVar[dict[tuple[int, ...], type[ColdStart]]] = {}
+    #: the result type of a cycle
+    step_type: ClassVar[type[MotionStep]] = MotionStep
 
     def __new__(cls, controller: Any, start: object, **options: Any) -> ColdStart:
         """A (4, 4) ``start`` makes a :class:`~qpik.motion.pose_motion.PoseColdStart`."""
@@ -356,8 +358,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     ) -> MotionStep:
         target = self.target if target is None else target
         T = self.duration
-        e = self.task.error(target, x_hat)
-        return MotionStep(
+        return self.step_type(
             v=v,
             phase=self._phase,
             status=self._status,
@@ -366,8 +367,13 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
             scale=scale,
             reference=reference,
             target=target,
-            error=math.sqrt(float(e @ e)),
             kind=kind,
             step=step,
+            **self._errors(target, x_hat),
             solve_time=time.perf_counter() - self._t0,
         )
+
+    def _errors(self, target: np.ndarray, x_hat: np.ndarray) -> dict[str, float]:
+        """The cycle's error fields of its :attr:`step_type`: ``‖target − x̂‖`` [m]."""
+        e = self.task.error(target, x_hat)
+        return {"error": math.sqrt(float(e @ e))}

@@ -25,7 +25,6 @@ point:
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,7 +38,7 @@ from .online import ColdStart
 from .pose import PoseHold, PoseReference, PoseTrajectory, pose_sample
 from .pose_line import PoseLineMove, plan_pose_line
 from .reference import LinePlanner
-from .step import CommandKind, MotionPhase, MotionStep
+from .step import MotionPhase, MotionStep
 from .tracking import check_trajectory
 
 
@@ -75,6 +74,7 @@ class PoseColdStart(ColdStart):
         planner is :func:`~qpik.motion.pose_line.plan_pose_line`.
     """
 
+    step_type = PoseMotionStep
     move_type: type[LineMove] = PoseLineMove
 
     def __init__(
@@ -128,35 +128,10 @@ class PoseColdStart(ColdStart):
             return self.task.measure(q)
         return check_pose("x_measured", x_measured)
 
-    def _result(
-        self,
-        v: np.ndarray,
-        reference: np.ndarray,
-        x_hat: np.ndarray,
-        *,
-        target: np.ndarray | None = None,
-        scale: float = 1.0,
-        kind: CommandKind = CommandKind.QP,
-        step: Any = None,
-    ) -> PoseMotionStep:
-        target = self.target if target is None else target
-        T = self.duration
+    def _errors(self, target: np.ndarray, x_hat: np.ndarray) -> dict[str, float]:
+        """Position [m] and orientation [rad] errors of ``x̂`` against ``target``."""
         e_p, e_r = PoseReference.norms(self.task.error(target, x_hat))
-        return PoseMotionStep(
-            v=v,
-            phase=self._phase,
-            status=self._status,
-            progress=self.progress,
-            duration=0.0 if T is None else T,
-            scale=scale,
-            reference=reference,
-            target=target,
-            error=e_p,
-            kind=kind,
-            step=step,
-            solve_time=time.perf_counter() - self._t0,
-            orientation_error=e_r,
-        )
+        return {"error": e_p, "orientation_error": e_r}
 
     def _move_terms(
         self,
