@@ -17,6 +17,8 @@ import numpy as np
 
 from .errors import InvalidInputError
 
+_F64 = np.dtype(np.float64)
+_isfinite = np.isfinite
 #: dtype kinds accepted as real numbers: signed/unsigned integers and floats
 _REAL_KINDS = frozenset("iuf")
 _KIND_NAMES = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes"}
@@ -70,7 +72,14 @@ def as_real_array(name: str, x: object, what: str = "a numeric array") -> np.nda
 def check_vector(
     name: str, x: object, size: int | None = None, *, finite: bool = True
 ) -> np.ndarray:
-    """Return ``x`` as a 1-D float array of length ``size``, or raise naming ``name``."""
+    """Return ``x`` as a 1-D float array of length ``size``, or raise naming ``name``.
+
+    A float64 array of the right shape is returned as is after one finiteness test (the
+    per-cycle cost of a control loop's inputs: no copy, no conversion).
+    """
+    if x.__class__ is np.ndarray and x.dtype is _F64 and x.ndim == 1:  # type: ignore[union-attr]
+        if (size is None or x.shape[0] == size) and (not finite or _isfinite(x).all()):  # type: ignore[union-attr]
+            return x  # type: ignore[return-value]
     arr = as_real_array(name, x)
     if arr.ndim != 1 or (size is not None and arr.shape[0] != size):
         want = f"shape ({size},)" if size is not None else "a 1-D array"

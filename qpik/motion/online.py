@@ -60,14 +60,6 @@ if TYPE_CHECKING:  # pragma: no cover
 DEFAULT_PLANNER: LinePlanner = time_optimal_line
 
 
-def _vector(name: str, value: object, n: int) -> np.ndarray:
-    """``value`` as a finite (n,) float array (the per-cycle fast path of ``check_vector``)."""
-    arr = np.asarray(value, dtype=float)
-    if arr.shape == (n,) and math.isfinite(float(np.add.reduce(arr))):
-        return arr
-    return check_vector(name, value, n)  # raises with the field, the value and the shape
-
-
 class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     """Online cold start, handover and tracking (module doc).
 
@@ -315,9 +307,9 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         """
         self._t0 = time.perf_counter()
         n = self._n
-        q = _vector("q", q, n)
-        v_prev = _vector("v_prev", v_prev, n)
-        a_prev = None if a_prev is None else _vector("a_prev", a_prev, n)
+        q = check_vector("q", q, n)
+        v_prev = check_vector("v_prev", v_prev, n)
+        a_prev = None if a_prev is None else check_vector("a_prev", a_prev, n)
         x_hat = self._measured(q, x_measured)
         if self._phase is MotionPhase.STOPPING:
             out = self._brake(q, v_prev, a_prev, x_hat, stopping=True)
@@ -343,7 +335,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
                 self._cycle_kinematics = (q, kin)
                 return np.array(kin[0], dtype=float)
             return self.task.measure(q)
-        return _vector("x_measured", x_measured, self.task.dim)
+        return check_vector("x_measured", x_measured, self.task.dim)
 
     def _result(
         self,

@@ -27,6 +27,7 @@ the ``z`` of the damping term ``½λ²‖v − z‖²`` (one weighted level, the
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from abc import ABC, abstractmethod
@@ -35,7 +36,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .._validation import check_scalar, check_vector, short_repr
+from .._validation import as_real_array, check_scalar, check_vector, short_repr
 from ..errors import InvalidInputError
 
 _F64 = np.dtype(np.float64)
@@ -92,10 +93,7 @@ def check_weight(name: str, weight: object, m: int | None) -> np.ndarray:
     """A task weight: a scalar (broadcast to ``(m,)``), ``(m,)`` entries ``>= 0``, or an
     ``(m, m)`` symmetric positive semi-definite matrix. ``m`` None: any size (a scalar then
     stays a ``(1,)`` array, broadcast later)."""
-    try:
-        arr = np.asarray(weight, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be numeric, got {short_repr(weight)}") from exc
+    arr = as_real_array(name, weight, "a number or a numeric array")
     if not np.all(np.isfinite(arr)):
         raise InvalidInputError(f"{name} must be finite, got {short_repr(arr)}")
     if arr.ndim == 0:
@@ -125,9 +123,57 @@ def check_optional_vector(name: str, x: object, size: int) -> np.ndarray | None:
 
 
 def constant(x: np.ndarray | None) -> np.ndarray | None:
-    """A read-only copy of a task's checked parameter (``None`` stays ``None``): the task owns
-    it, and a caller's later change to its own array does not reach the task."""
-    return None if x is None else _frozen(np.array(x, dtype=float))
+    """A read-only view of the task's own copy of a checked parameter (``None`` stays
+    ``None``): a caller's later change to its own array does not reach the task, and the task's
+    setters write new values into the copy in place (:func:`overwrite`), which the view shows.
+    """
+    if x is None:
+        return None
+    return _frozen(np.array(x, dtype=float).view())
+
+
+def overwrite(task: object, field: str, value: np.ndarray) -> None:
+    """Set ``task.field`` to the checked ``value``: written into the task's copy behind the
+    field's read-only view (:func:`constant`), no allocation; a field without such a copy (a
+    task unpickled or deep-copied) gets a new :func:`constant`."""
+    current = getattr(task, field)
+    base = None if current is None else current.base
+    if base.__class__ is np.ndarray and base.flags.writeable and base.shape == value.shape:  # type: ignore[union-attr]
+        base[...] = value  # type: ignore[index]
+    else:
+        object.__setattr__(task, field, constant(value))
+
+
+class Targeted:
+    """``with_target``: a task's value-semantics twin of its ``set_target`` (a new task)."""
+
+    def with_target(self, target: object) -> Any:
+        """A new task equal to this one but for ``target`` (checked as by the constructor);
+        this task is unchanged. A loop that moves the target every cycle calls ``set_target``
+        on one task instead (no new task, no allocation)."""
+        return dataclasses.replace(self, target=target)  # type: ignore[type-var]
+
+
+class Driven(Targeted):
+    """The feed-forward setters of a task with ``feedforward`` and ``scalable`` fields of
+    :attr:`_FF_SIZE` entries (the position, orientation and pose tasks)."""
+
+    _FF_SIZE: ClassVar[int]
+
+    def set_feedforward(self, feedforward: object | None) -> None:
+        """Replace the feed-forward ``feedforward`` (checked: finite, real, the task's size;
+        ``None`` removes it), in place from the next ``compute`` on."""
+        self._set_optional("feedforward", feedforward)
+
+    def set_scalable(self, scalable: object | None) -> None:
+        """Replace the scalable feed-forward ``scalable`` (as :meth:`set_feedforward`)."""
+        self._set_optional("scalable", scalable)
+
+    def _set_optional(self, field: str, value: object | None) -> None:
+        if value is None:
+            object.__setattr__(self, field, None)
+            return
+        overwrite(self, field, check_vector(f"{type(self).__name__}.{field}", value, self._FF_SIZE))
 
 
 def weight_sqrt(weight: np.ndarray) -> np.ndarray:

@@ -20,7 +20,7 @@ measure-zero start.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -31,12 +31,14 @@ from ..errors import InvalidInputError
 from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
 from .base import (
     CheckedRows,
+    Driven,
     Task,
     TaskRows,
     check_gain,
     check_optional_vector,
     check_weight,
     constant,
+    overwrite,
 )
 
 _F64 = np.dtype(np.float64)
@@ -57,12 +59,7 @@ def check_rotation(name: str, target: object) -> np.ndarray:
         if not target.single:
             raise InvalidInputError(f"{name} must be a single rotation, got {len(target)}")
         return target.as_matrix()
-    try:
-        r = np.asarray(target, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(
-            f"{name} must be a (3, 3) rotation, got {short_repr(target)}"
-        ) from exc
+    r = as_real_array(name, target, "a (3, 3) rotation")
     if r.shape != (3, 3) or not np.all(np.isfinite(r)):
         raise InvalidInputError(f"{name} must be a finite (3, 3) rotation, got {short_repr(r)}")
     off = float(np.abs(r.T @ r - np.eye(3)).max())
@@ -77,6 +74,40 @@ def check_rotation(name: str, target: object) -> np.ndarray:
     out = np.empty((3, 3))
     orthonormalize_kernel(np.ascontiguousarray(r), out)
     return out
+
+
+def set_rotation(name: str, target: object, out: np.ndarray) -> None:
+    """Write the rotation ``target`` (3, 3), checked as by :func:`check_rotation`, into the
+    upper-left block of ``out`` (3, 3) or (4, 4): a C-contiguous float64 matrix within
+    :data:`ORTHONORMAL_TOL` of a rotation in one kernel call, no allocation; any other input
+    through :func:`check_rotation` (which raises, naming ``name``)."""
+    t = target
+    if not (t.__class__ is np.ndarray and t.dtype is _F64 and t.shape == (3, 3)  # type: ignore[union-attr]
+            and t.flags.c_contiguous and rotation_kernel(t, out)):  # type: ignore[union-attr]  # fmt: skip
+        out[:3, :3] = check_rotation(name, target)
+
+
+@_jit()
+def rotation_kernel(r, out):
+    """``out[:3, :3]`` = :func:`orthonormalize_kernel` of ``r[:3, :3]`` and ``True`` if that
+    block is finite, within :data:`ORTHONORMAL_TOL` of orthonormal and of determinant within
+    :data:`ROTATION_TOL` of 1; else ``False`` and ``out`` unchanged."""
+    off = 0.0
+    for i in range(3):
+        for j in range(3):
+            if not np.isfinite(r[i, j]):
+                return False
+            d = r[0, i] * r[0, j] + r[1, i] * r[1, j] + r[2, i] * r[2, j]
+            off = max(off, abs(d - 1.0) if i == j else abs(d))
+    det = (
+        r[0, 0] * (r[1, 1] * r[2, 2] - r[1, 2] * r[2, 1])
+        - r[0, 1] * (r[1, 0] * r[2, 2] - r[1, 2] * r[2, 0])
+        + r[0, 2] * (r[1, 0] * r[2, 1] - r[1, 1] * r[2, 0])
+    )
+    if not (off <= ORTHONORMAL_TOL and abs(det - 1.0) <= ROTATION_TOL):
+        return False
+    orthonormalize_kernel(r, out)
+    return True
 
 
 @_jit()
@@ -179,8 +210,12 @@ def as_matrix(name: str, r: object, shape: tuple[int, int]) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class OrientationTask(Task):
+class OrientationTask(Driven, Task):
     """Drive the tip's world rotation to ``target`` (module doc).
+
+    :meth:`set_target`, :meth:`set_feedforward` and :meth:`set_scalable` change the task in
+    place (one task for a whole run, as :class:`~qpik.tasks.PositionTask`); :meth:`with_target`
+    makes a new one.
 
     Parameters
     ----------
@@ -201,6 +236,7 @@ class OrientationTask(Task):
     weight: Any = 1.0
     feedforward: Any = None
     scalable: Any = None
+    _FF_SIZE: ClassVar[int] = 3
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -210,6 +246,15 @@ class OrientationTask(Task):
         for name in ("feedforward", "scalable"):
             value = check_optional_vector(f"OrientationTask.{name}", getattr(self, name), 3)
             set_(self, name, constant(value))
+
+    def set_target(self, target: object) -> None:
+        """Turn the target to ``R*`` (3, 3) (a rotation, checked as by the constructor), in
+        place."""
+        buf = self.target.base
+        if buf.__class__ is np.ndarray and buf.flags.writeable:
+            set_rotation("OrientationTask.target", target, buf)
+        else:
+            overwrite(self, "target", check_rotation("OrientationTask.target", target))
 
     def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
         """``rotvec(R* R(q)ᵀ)`` (3,) [rad]."""

@@ -14,35 +14,32 @@ The rotation error is the shorter rotation; near π see :mod:`qpik.tasks.orienta
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.linalg import block_diag
 
 from .._kernels import _jit
-from .._validation import short_repr
+from .._validation import as_real_array, short_repr
 from ..errors import InvalidInputError
 from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
 from .base import (
     CheckedRows,
+    Driven,
     Task,
     TaskRows,
     check_gain,
     check_optional_vector,
     check_weight,
     constant,
+    overwrite,
 )
-from .orientation import as_matrix, check_rotation, rotation_error_kernel
+from .orientation import as_matrix, check_rotation, rotation_error_kernel, rotation_kernel
 
 
 def check_pose(name: str, target: object) -> np.ndarray:
     """A rigid transform (4, 4): last row ``0 0 0 1``, rotation block a proper rotation."""
-    try:
-        t = np.asarray(target, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(
-            f"{name} must be a (4, 4) transform, got {short_repr(target)}"
-        ) from exc
+    t = as_real_array(name, target, "a (4, 4) transform")
     if t.shape != (4, 4) or not np.all(np.isfinite(t)):
         raise InvalidInputError(f"{name} must be a finite (4, 4) transform, got {short_repr(t)}")
     if not np.array_equal(t[3], [0.0, 0.0, 0.0, 1.0]):
@@ -53,6 +50,24 @@ def check_pose(name: str, target: object) -> np.ndarray:
     return out
 
 
+@_jit()
+def pose_kernel(t, out):
+    """``out`` = the transform ``t`` (4, 4) with its rotation re-orthonormalised
+    (:func:`~qpik.tasks.orientation.rotation_kernel`) and ``True`` if ``t`` is finite, its last
+    row ``0 0 0 1`` and its rotation block within ``ORTHONORMAL_TOL`` of a rotation; else
+    ``False`` and ``out`` unchanged."""
+    for r in range(3):
+        if not np.isfinite(t[r, 3]):
+            return False
+    if t[3, 0] != 0.0 or t[3, 1] != 0.0 or t[3, 2] != 0.0 or t[3, 3] != 1.0:
+        return False
+    if not rotation_kernel(t, out):
+        return False
+    for r in range(3):
+        out[r, 3] = t[r, 3]
+    return True
+
+
 def _block_weight(position: np.ndarray, orientation: np.ndarray) -> np.ndarray:
     if position.ndim == 1 and orientation.ndim == 1:
         return np.concatenate([position, orientation])
@@ -61,8 +76,13 @@ def _block_weight(position: np.ndarray, orientation: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class PoseTask(Task):
+class PoseTask(Driven, Task):
     """Drive the tip pose to ``target`` (module doc).
+
+    One task can serve a whole run: :meth:`set_target`, :meth:`set_feedforward` and
+    :meth:`set_scalable` change it in place for the next ``compute`` (checked as by the
+    constructor, no allocation); :meth:`with_target` makes a new task instead. The fields are
+    read-only views of the task's own arrays (they show the values set later).
 
     Parameters
     ----------
@@ -87,6 +107,7 @@ class PoseTask(Task):
     orientation_weight: Any = 1.0
     feedforward: Any = None
     scalable: Any = None
+    _FF_SIZE: ClassVar[int] = 6
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -104,6 +125,22 @@ class PoseTask(Task):
     def weight(self) -> np.ndarray:
         """The (6,) or (6, 6) weight, position block first."""
         return self._weight
+
+    def set_target(self, target: object) -> None:
+        """Move the target to ``[R* p*; 0 1]`` (4, 4) [m] (checked as by the constructor: a
+        rigid transform, rotation re-orthonormalised), in place. A C-contiguous float64 target
+        is checked and written in one kernel call."""
+        t, buf = target, self.target.base
+        fast = (
+            t.__class__ is np.ndarray
+            and t.dtype == np.float64  # type: ignore[union-attr]
+            and t.shape == (4, 4)  # type: ignore[union-attr]
+            and t.flags.c_contiguous  # type: ignore[union-attr]
+            and buf.__class__ is np.ndarray
+            and buf.flags.writeable
+        )
+        if not (fast and pose_kernel(t, buf)):
+            overwrite(self, "target", check_pose("PoseTask.target", target))
 
     def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
         """``[p* − p; rotvec(R* Rᵀ)]`` (6,) [m, rad]."""

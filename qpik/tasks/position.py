@@ -12,7 +12,7 @@ of :meth:`qpik.controller.QPController.step`'s ``u`` form.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -20,18 +20,25 @@ from .._validation import check_vector
 from ..robots.tip import is_compiled_pass, position_and_jacobian
 from .base import (
     CheckedRows,
+    Driven,
     Task,
     TaskRows,
     check_gain,
     check_optional_vector,
     check_weight,
     constant,
+    overwrite,
 )
 
 
 @dataclass(frozen=True, eq=False)
-class PositionTask(Task):
+class PositionTask(Driven, Task):
     """Drive the tip position to ``target`` (module doc).
+
+    One task can serve a whole run: :meth:`set_target`, :meth:`set_feedforward` and
+    :meth:`set_scalable` change it in place for the next ``compute`` (checked as by the
+    constructor); :meth:`with_target` makes a new task instead. The fields are read-only views
+    of the task's own arrays (they show the values set later: copy one to keep it).
 
     Parameters
     ----------
@@ -52,6 +59,7 @@ class PositionTask(Task):
     weight: Any = 1.0
     feedforward: Any = None
     scalable: Any = None
+    _FF_SIZE: ClassVar[int] = 3
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -61,6 +69,10 @@ class PositionTask(Task):
         for name in ("feedforward", "scalable"):
             value = check_optional_vector(f"PositionTask.{name}", getattr(self, name), 3)
             set_(self, name, constant(value))
+
+    def set_target(self, target: object) -> None:
+        """Move the target to ``p*`` (3,) [m] (finite real numbers), in place."""
+        overwrite(self, "target", check_vector("PositionTask.target", target, 3))
 
     def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
         """``p* − p(q)`` (3,) [m]."""

@@ -18,12 +18,25 @@ import numpy as np
 
 from .._validation import check_vector
 from ..errors import InvalidInputError
-from .base import CheckedRows, Task, TaskRows, check_gain, check_weight, constant, identity
+from .base import (
+    CheckedRows,
+    Targeted,
+    Task,
+    TaskRows,
+    check_gain,
+    check_weight,
+    constant,
+    identity,
+    overwrite,
+)
 
 
 @dataclass(frozen=True, eq=False)
-class PostureTask(Task):
+class PostureTask(Targeted, Task):
     """Drive the joints to ``target`` (module doc).
+
+    :meth:`set_target` moves the reference in place (one task for a whole run);
+    :meth:`with_target` makes a new task. ``target`` is a read-only view of the task's array.
 
     Parameters
     ----------
@@ -45,6 +58,12 @@ class PostureTask(Task):
         object.__setattr__(self, "gain", check_gain("PostureTask.gain", self.gain))
         weight = check_weight("PostureTask.weight", self.weight, target.shape[0])
         object.__setattr__(self, "weight", constant(weight))
+
+    def set_target(self, target: object) -> None:
+        """Move the reference to ``q*`` (n,) [rad] (finite real numbers, the same ``n``), in
+        place."""
+        n = self.target.shape[0]
+        overwrite(self, "target", check_vector("PostureTask.target", target, n))
 
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = K (q* − q)``."""
