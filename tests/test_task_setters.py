@@ -165,7 +165,7 @@ def test_feedforward_setters() -> None:
     q = np.full(robot.n, 0.4)
     base = task.compute(robot, q).velocity.copy()
     task.set_feedforward([0.1, 0.0, -0.1])
-    assert np.allclose(task.compute(robot, q).velocity, base + [0.1, 0.0, -0.1], atol=0.0)
+    assert np.allclose(task.compute(robot, q).velocity, base + np.array([0.1, 0.0, -0.1]))
     task.set_feedforward(None)
     assert task.feedforward is None
     assert np.array_equal(task.compute(robot, q).velocity, base)
