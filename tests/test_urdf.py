@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import sys
 import xml.etree.ElementTree as ET
 from importlib import metadata
 from pathlib import Path
@@ -261,7 +260,7 @@ def test_with_limits_keeps_the_chain() -> None:
         (
             {"j4": ("revolute", "l3b", "l4", "0 0 0", "0 0 0", "1 0 0", None)},
             {},
-            r"joint 'j4' \(revolute\) of URDF <string> has no <limit velocity=...>",
+            r"joint 'j4' \(revolute\) of URDF <string>, line 1 has no <limit velocity=...>",
         ),
         (
             {"j4": ("revolute", "l3b", "l4", "0 0 0", "0 0 0", "1 0 0", 'velocity="0" lower="0"')},
@@ -291,12 +290,12 @@ def test_with_limits_keeps_the_chain() -> None:
         (
             {"spin": ("continuous", "l2", "l3", "0 0 0", "0 0 0", "0 0 1", None)},
             {},
-            r"joint 'spin' \(continuous\) of URDF <string> has no <limit velocity=...>",
+            r"joint 'spin' \(continuous\) of URDF <string>, line 1 has no <limit velocity=...>",
         ),
         (
             {"j4": ("revolute", "l3b", "l4", "0 0 0", "0 0 0", "0 0 0", LIM)},
             {},
-            r"joint 'j4' of URDF <string>: <axis xyz> must be a non-zero 3-vector",
+            r"joint 'j4' of URDF <string>, line 1: <axis xyz> must be a non-zero 3-vector",
         ),
     ],
 )
@@ -322,18 +321,12 @@ def test_mimic_and_non_tree_and_file_errors(tmp_path: Path) -> None:
         from_urdf("qpik:nope.urdf", "tool", a_max=1.0)
     bad = tmp_path / "bad.urdf"
     bad.write_text('<robot name="x"><joint name="j" type="fixed"></joint></robot>')
-    with pytest.raises(UrdfError, match=r"could not parse URDF .*bad.urdf"):
+    with pytest.raises(UrdfError, match=r"joint 'j' of URDF .*bad.urdf, line 1 has no <parent"):
         from_urdf(bad, "tcp", a_max=1.0)
     with pytest.raises(LimitsError, match=r"a_max must be finite and > 0"):
         example_arm7(a_max=-1.0)
     with pytest.raises(LimitsError, match=r"a_max must be a scalar or have shape \(7,\)"):
         example_arm7(a_max=[1.0, 2.0])
-
-
-def test_missing_yourdfpy_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setitem(sys.modules, "yourdfpy", None)  # import yourdfpy -> ImportError
-    with pytest.raises(MissingDependencyError, match=r"pip install 'qpik\[urdf\]'"):
-        example_arm7()
 
 
 def test_compiled_without_numba_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -23,15 +23,17 @@ m³ for a chain of revolute joints only; with prismatic joints, the columns mix 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 
 from .. import _tree
-from .._validation import check_vector
+from .._validation import as_real_array, check_vector, short_repr
 from ..compiled.chain_arrays import TreeArrays
 from ..compiled.kinematics import KIND_TREE
 from ..errors import InvalidInputError, MissingDependencyError
+from .chain import MAX_LENGTH
 from .limits import JointLimits
 from .tip import CachedKinematics, TipCache
 
@@ -39,31 +41,60 @@ _RIGID_TOL = 1e-9  # tolerance of the orthonormality check of a fixed rotation [
 
 
 def _check_fixed(fixed: object, n: int) -> np.ndarray:
-    arr = np.array(fixed, dtype=float)
-    if arr.shape != (n + 1, 4, 4) or not np.all(np.isfinite(arr)):
+    """``M_0 .. M_n`` (n + 1, 4, 4): rigid transforms with translations within
+    :data:`~qpik.robots.chain.MAX_LENGTH` per axis (checked all at once: linear in ``n``)."""
+    arr = np.array(as_real_array("fixed", fixed, "an (n + 1, 4, 4) array of transforms"))
+    if arr.shape != (n + 1, 4, 4):
+        raise InvalidInputError(f"fixed must have shape ({n + 1}, 4, 4), got shape {arr.shape}")
+    bad = np.flatnonzero(~np.isfinite(arr).reshape(n + 1, 16).all(axis=1))
+    if bad.size:
+        i = int(bad[0])
         raise InvalidInputError(
-            f"fixed must be finite with shape ({n + 1}, 4, 4), got shape {arr.shape}"
+            f"fixed[{i}] (the transform before joint {i + 1}) must be finite, got "
+            f"{short_repr(arr[i])}"
         )
-    for i, m in enumerate(arr):
-        r = m[:3, :3]
-        rigid = np.allclose(r @ r.T, np.eye(3), atol=_RIGID_TOL) and np.linalg.det(r) > 0.0
-        if not rigid or not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0]):
-            raise InvalidInputError(
-                f"fixed[{i}] must be a rigid transform (orthonormal rotation, det +1, last row "
-                f"0 0 0 1), got {m.tolist()}"
-            )
+    r = arr[:, :3, :3]
+    eye, last = np.eye(3), np.array([0.0, 0.0, 0.0, 1.0])
+    # np.allclose(R Rᵀ, I, atol=_RIGID_TOL) and np.allclose(last row, 0 0 0 1), all at once
+    off = np.abs(np.einsum("kij,klj->kil", r, r) - eye) > _RIGID_TOL + 1e-5 * eye
+    row = np.abs(arr[:, 3] - last) > 1e-8 + 1e-5 * last
+    bad = np.flatnonzero(off.any(axis=(1, 2)) | (np.linalg.det(r) <= 0.0) | row.any(axis=1))
+    if bad.size:
+        i = int(bad[0])
+        raise InvalidInputError(
+            f"fixed[{i}] must be a rigid transform (orthonormal rotation, det +1, last row "
+            f"0 0 0 1), got {short_repr(arr[i])}"
+        )
+    far = np.flatnonzero(np.abs(arr[:, :3, 3]).max(axis=1) > MAX_LENGTH)
+    if far.size:
+        i = int(far[0])
+        raise InvalidInputError(
+            f"fixed[{i}] translation must be within {MAX_LENGTH:g} m on each axis, got "
+            f"{short_repr(arr[i, :3, 3])} m"
+        )
     return np.ascontiguousarray(arr)
 
 
+def unit_axis(axis: np.ndarray) -> np.ndarray | None:
+    """``axis`` (3,) scaled to unit length, or ``None`` if it is zero or not finite. Scaled by
+    its largest entry first, so that a tiny non-zero axis (``0 1e-300 0``) is a direction."""
+    peak = float(np.abs(axis).max()) if axis.shape == (3,) else 0.0
+    if not (math.isfinite(peak) and peak > 0.0):
+        return None
+    scaled = axis / peak
+    return scaled / math.sqrt(float(scaled @ scaled))
+
+
 def _check_axis(axis: object, n: int) -> np.ndarray:
-    arr = np.array(axis, dtype=float)
+    arr = np.array(as_real_array("axis", axis, "an (n, 3) array"))
     if arr.shape != (n, 3) or not np.all(np.isfinite(arr)):
         raise InvalidInputError(f"axis must be finite with shape ({n}, 3), got shape {arr.shape}")
-    norm = np.linalg.norm(arr, axis=1)
-    bad = np.flatnonzero(norm == 0.0)
+    peak = np.abs(arr).max(axis=1)
+    bad = np.flatnonzero(peak == 0.0)
     if bad.size:
         raise InvalidInputError(f"axis[{int(bad[0])}] must be non-zero, got {arr[bad[0]]}")
-    return np.ascontiguousarray(arr / norm[:, None])
+    scaled = arr / peak[:, None]
+    return np.ascontiguousarray(scaled / np.linalg.norm(scaled, axis=1)[:, None])
 
 
 class TreeChain(CachedKinematics):

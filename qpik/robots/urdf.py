@@ -1,23 +1,25 @@
 r"""Robots from URDF: the serial chain from a base link to a tip link of a kinematic tree.
 
-:func:`from_urdf` parses the file with `yourdfpy <https://github.com/clemense/yourdfpy>`_ (the
-``qpik[urdf]`` extra; geometry and meshes are not loaded) and walks the tree from the ``tip`` link
-up to the ``base`` link (default: the root). On that path:
+:func:`from_urdf` reads the file strictly (:mod:`qpik.robots.urdf_xml`: well-formed UTF-8 XML
+only, every value checked where it is read, one-line errors naming the file, the line and the
+element; geometry and meshes are not read) and walks the tree from the ``tip`` link up to the
+``base`` link (default: the root). On that path:
 
 * every ``<joint>`` contributes its ``<origin>`` (``xyz`` [m], ``rpy`` [rad], i.e.
-  :math:`R = R_z(y) R_y(p) R_x(r)`), which yourdfpy turns into a 4×4 transform;
+  :math:`R = R_z(y) R_y(p) R_x(r)`), a 4×4 transform;
 * ``fixed`` joints are folded into the transforms around them, so a flange or a rotated tool
   frame after the last moving joint is part of :math:`M_n`, and the tip is the ``tip`` link's
   own frame;
-* ``revolute`` and ``continuous`` joints turn about their ``<axis>`` (any unit vector, default
-  ``1 0 0``), ``prismatic`` joints slide along it; ``floating`` and ``planar`` joints, and
-  ``<mimic>`` joints, are rejected, naming the joint.
+* ``revolute`` and ``continuous`` joints turn about their ``<axis>`` (any non-zero vector,
+  default ``1 0 0``), ``prismatic`` joints slide along it; ``floating`` and ``planar`` joints,
+  and ``<mimic>`` joints, are rejected, naming the joint.
 
 The result is a :class:`UrdfRobot`, a :class:`~qpik.robots.tree.TreeChain` (kinematics, units and
 the meaning of the manipulability with prismatic joints are documented there). Joint limits:
 ``lower``/``upper`` and ``velocity`` of each joint's ``<limit>`` (``±inf`` position limits for a
 continuous joint; ``effort`` and ``<safety_controller>`` are not used). URDF has no acceleration
-or jerk limits, so ``a_max`` and the optional ``j_max`` are arguments.
+or jerk limits, so ``a_max`` and the optional ``j_max`` are arguments. Loading takes time
+linear in the size of the file.
 
 MuJoCo's URDF compiler is not used: it fuses bodies joined by fixed joints, and the tool frame
 with them.
@@ -25,18 +27,17 @@ with them.
 
 from __future__ import annotations
 
-import io
 import math
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError, InvalidInputError, MissingDependencyError, QPIKError
+from ..errors import ConfigError, MissingDependencyError, QPIKError
 from .limits import JointLimits
-from .tree import TreeChain
+from .tree import TreeChain, unit_axis
+from .urdf_xml import Joint, Model, UrdfError, read_urdf
 
 #: prefix of a path that names a file shipped in ``qpik/data`` (``"qpik:example_arm7.urdf"``)
 PACKAGE_PREFIX = "qpik:"
@@ -45,10 +46,6 @@ MOVING = ("revolute", "continuous", "prismatic")
 EXAMPLE_ARM7 = "qpik:example_arm7.urdf"
 EXAMPLE_ARM7_TIP = "tool"
 _SHOWN = 24  # link names listed at most in an error message
-
-
-class UrdfError(InvalidInputError):
-    """A URDF cannot be turned into a robot: a link, joint or limit is missing or unsupported."""
 
 
 class UrdfRobot(TreeChain):
@@ -100,109 +97,93 @@ class UrdfRobot(TreeChain):
         )
 
 
-# ------------------------------------------------------------------------------ parsing
-def _import_yourdfpy() -> Any:
-    try:
-        import yourdfpy
-    except ImportError as exc:
-        raise MissingDependencyError(
-            "yourdfpy is required to read URDF files but is not installed; install it with "
-            "`pip install 'qpik[urdf]'`"
-        ) from exc
-    return yourdfpy
-
-
-def _parse(source: str | io.BytesIO, label: str) -> Any:
-    """The ``yourdfpy.Robot`` of a file path or an XML byte stream (no geometry loaded)."""
-    yourdfpy = _import_yourdfpy()
-    try:
-        urdf = yourdfpy.URDF.load(
-            source, build_scene_graph=False, load_meshes=False, load_collision_meshes=False
-        )
-    except Exception as exc:  # yourdfpy/lxml raise ValueError, AttributeError, XMLSyntaxError
-        detail = " ".join(str(exc).split())  # one line
-        raise UrdfError(f"could not parse URDF {label}: {type(exc).__name__}: {detail}") from exc
-    if urdf.robot is None:
-        raise UrdfError(f"could not parse URDF {label}: no <robot> element")
-    return urdf.robot
-
-
-def _listing(names: Sequence[str]) -> str:
-    shown = sorted(names)[:_SHOWN]
+# ------------------------------------------------------------------------------ the chain
+def _listing(names: Sequence[str], sort: bool = True) -> str:
+    shown = (sorted(names) if sort else list(names))[:_SHOWN]
     more = f" (+{len(names) - _SHOWN} more)" if len(names) > _SHOWN else ""
     return f"{shown}{more}"
 
 
-def _path(robot: Any, tip: str, base: str | None, label: str) -> tuple[list[Any], str]:
-    """The joints from ``base`` (default: the root above ``tip``) down to ``tip``, in order."""
-    links = [link.name for link in robot.links]
+def _path(robot: Model, tip: str, base: str | None, label: str) -> tuple[list[Joint], str]:
+    """The joints from ``base`` (default: the root above ``tip``) down to ``tip``, in order
+    (dictionaries and sets: linear in the number of links)."""
+    links = set(robot.links)
     for role, link in (("tip", tip), ("base", base)):
         if link is not None and link not in links:
             raise UrdfError(
-                f"{role}={link!r} is not a link of URDF {label}; its links: {_listing(links)}"
+                f"{role}={link!r} is not a link of URDF {label}; its links: {_listing(robot.links)}"
             )
-    parent_joint: dict[str, Any] = {}
+    parent_joint: dict[str, Joint] = {}
     for joint in robot.joints:
         if joint.child in parent_joint:
             raise UrdfError(
                 f"link {joint.child!r} of URDF {label} is the child of two joints "
-                f"({parent_joint[joint.child].name!r}, {joint.name!r}): not a tree"
+                f"({parent_joint[joint.child].name!r}, {joint.name!r}, line {joint.line}): "
+                "not a tree"
             )
         parent_joint[joint.child] = joint
-    path, link, above = [], tip, [tip]
+    path, link, above, seen = [], tip, [tip], {tip}
     while link != base and link in parent_joint:
         joint = parent_joint[link]
         path.append(joint)
         link = joint.parent
-        if link in above:
+        if link in seen:
             raise UrdfError(f"the joints above link {tip!r} of URDF {label} form a cycle")
         above.append(link)
+        seen.add(link)
     if base is not None and link != base:
         raise UrdfError(
             f"tip={tip!r} is not reachable from base={base!r} in URDF {label}: the links from "
-            f"the tip up to the root are {above}"
+            f"the tip up to the root are {_listing(above, sort=False)}"
         )
     return path[::-1], link
 
 
-def _joint_limits(joint: Any, label: str) -> tuple[float, float, float]:
-    """``(lower, upper, velocity)`` of a moving joint from its ``<limit>``, or a UrdfError."""
-    unit = "m" if joint.type == "prismatic" else "rad"
-    where = f"joint {joint.name!r} ({joint.type}) of URDF {label}"
+def _limit_problem(joint: Joint, unit: str) -> str | None:
+    """What is wrong with a moving joint's ``<limit>`` (``None``: nothing)."""
     lim = joint.limit
     if lim is None or lim.velocity is None:
-        raise UrdfError(
-            f"{where} has no <limit velocity=...>: the velocity limit [{unit}/s] must be given"
-        )
+        return f" has no <limit velocity=...>: the velocity limit [{unit}/s] must be given"
     if not (math.isfinite(lim.velocity) and lim.velocity > 0.0):
-        raise UrdfError(
-            f"{where}: <limit velocity> must be finite and > 0 [{unit}/s], got {lim.velocity!r}"
-        )
+        return f": <limit velocity> must be finite and > 0 [{unit}/s], got {lim.velocity!r}"
     if joint.type == "continuous":
-        return -math.inf, math.inf, float(lim.velocity)
+        return None
     if lim.lower is None or lim.upper is None:
-        raise UrdfError(f"{where} has no <limit lower=... upper=...> [{unit}]")
+        return f" has no <limit lower=... upper=...> [{unit}]"
     if not (lim.lower <= lim.upper) or math.isnan(lim.lower + lim.upper):
-        raise UrdfError(
-            f"{where}: <limit lower> must be <= upper [{unit}], got lower={lim.lower!r}, "
+        return (
+            f": <limit lower> must be <= upper [{unit}], got lower={lim.lower!r}, "
             f"upper={lim.upper!r}"
         )
-    return float(lim.lower), float(lim.upper), float(lim.velocity)
+    return None
 
 
-def _axis(joint: Any, label: str) -> np.ndarray:
-    axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
-    norm = float(np.linalg.norm(axis)) if axis.shape == (3,) else 0.0
-    if not (math.isfinite(norm) and norm > 0.0):
-        raise UrdfError(
-            f"joint {joint.name!r} of URDF {label}: <axis xyz> must be a non-zero 3-vector, got "
-            f"{joint.axis!r}"
-        )
-    return axis / norm
+def _joint_limits(joint: Joint, label: str) -> tuple[float, float, float]:
+    """``(lower, upper, velocity)`` of a moving joint from its ``<limit>``, or a UrdfError."""
+    unit = "m" if joint.type == "prismatic" else "rad"
+    problem = _limit_problem(joint, unit)
+    if problem is not None:  # the line is looked up only for the message
+        where = f"joint {joint.name!r} ({joint.type}) of URDF {label}, line {joint.line}"
+        raise UrdfError(where + problem)
+    lim = joint.limit
+    assert lim is not None and lim.velocity is not None
+    if joint.type == "continuous":
+        return -math.inf, math.inf, float(lim.velocity)
+    return float(lim.lower), float(lim.upper), float(lim.velocity)  # type: ignore[arg-type]
+
+
+def _zero_axis(joints: list[Joint], axes: np.ndarray, label: str) -> None:
+    """Raise naming the first joint whose axis is zero (:func:`~qpik.robots.tree.unit_axis`)."""
+    for joint, axis in zip(joints, axes, strict=True):
+        if unit_axis(axis) is None:
+            raise UrdfError(
+                f"joint {joint.name!r} of URDF {label}, line {joint.line}: <axis xyz> must be "
+                f"a non-zero 3-vector, got {' '.join(f'{v:g}' for v in axis)}"
+            )
 
 
 def _build(
-    robot: Any,
+    robot: Model,
     tip: str,
     *,
     a_max: object,
@@ -215,42 +196,45 @@ def _build(
         if value is not None and not isinstance(value, str):
             raise UrdfError(f"{name} must be a link name (str), got {value!r}")
     path, base_link = _path(robot, tip, base, label)
-    fixed, axes, prismatic, names, bounds = [], [], [], [], []
-    acc = np.eye(4)
+    fixed, moving, bounds = [], [], []
+    acc = None  # the transforms since the last moving joint (None: identity)
     for joint in path:
-        acc = acc @ (np.eye(4) if joint.origin is None else np.asarray(joint.origin, float))
+        acc = joint.origin if acc is None else acc @ joint.origin
         if joint.type == "fixed":
             continue
         if joint.type not in MOVING:
             raise UrdfError(
-                f"joint {joint.name!r} of URDF {label} has type {joint.type!r}; a chain may "
-                f"have {list(MOVING)} and fixed joints"
+                f"joint {joint.name!r} of URDF {label} has type {joint.type!r} (line "
+                f"{joint.line}); a chain may have {list(MOVING)} and fixed joints"
             )
         if joint.mimic is not None:
             raise UrdfError(
-                f"joint {joint.name!r} of URDF {label} mimics joint {joint.mimic.joint!r}; "
-                "coupled (mimic) joints are not supported"
+                f"joint {joint.name!r} of URDF {label} mimics joint {joint.mimic!r} (line "
+                f"{joint.line}); coupled (mimic) joints are not supported"
             )
         bounds.append(_joint_limits(joint, label))
-        axes.append(_axis(joint, label))
-        prismatic.append(joint.type == "prismatic")
-        names.append(joint.name)
+        moving.append(joint)
         fixed.append(acc)
-        acc = np.eye(4)
-    fixed.append(acc)
-    if not names:
+        acc = None
+    fixed.append(np.eye(4) if acc is None else acc)
+    if not moving:
         raise UrdfError(
             f"no moving joint between base={base_link!r} and tip={tip!r} in URDF {label}"
         )
+    axes = np.array([joint.axis for joint in moving])
+    if not np.abs(axes).max(axis=1).all():
+        _zero_axis(moving, axes, label)
+    names = [joint.name for joint in moving]
+    prismatic = [joint.type == "prismatic" for joint in moving]
     lo, hi, vel = (np.array(col) for col in zip(*bounds, strict=True))
     limits = JointLimits.create(len(names), lo, hi, vel, a_max, j_max)
     return UrdfRobot(
         np.array(fixed),
-        np.array(axes),
+        axes,
         np.array(prismatic, dtype=bool),
         limits,
         joint_names=names,
-        name=robot.name or "urdf_robot",
+        name=robot.name,
         base_link=base_link,
         tip_link=tip,
         source=label,
@@ -271,8 +255,9 @@ def resolve_urdf(path: str | Path) -> Path:
         return data / name
     p = Path(text).expanduser()
     if not p.is_file():
+        what = "a directory, not a file" if p.is_dir() else "no such file"
         raise UrdfError(
-            f"urdf={text!r}: no such file (resolved to {p.resolve()}; relative paths are taken "
+            f"urdf={text!r}: {what} (resolved to {p.resolve()}; relative paths are taken "
             "from the working directory, and 'qpik:NAME' names a file shipped with qpik)"
         )
     return p.resolve()
@@ -312,11 +297,13 @@ def from_urdf(
         Naming the link, the joint or the limit that is missing or unsupported.
     LimitsError
         For invalid ``a_max`` / ``j_max``.
-    MissingDependencyError
-        If yourdfpy (the ``qpik[urdf]`` extra) is not installed.
     """
     resolved = resolve_urdf(path)
-    robot = _parse(str(resolved), str(resolved))
+    try:
+        data = resolved.read_bytes()
+    except OSError as exc:
+        raise UrdfError(f"urdf={str(path)!r}: cannot be read ({exc.strerror})") from None
+    robot = read_urdf(data, str(resolved))
     return _build(
         robot, tip, a_max=a_max, j_max=j_max, base=base, label=str(resolved), compiled=compiled
     )
@@ -332,7 +319,9 @@ def from_urdf_string(
     compiled: bool | None = None,
 ) -> UrdfRobot:
     """:func:`from_urdf` for a URDF document held in a string."""
-    robot = _parse(io.BytesIO(str(xml).encode()), "<string>")
+    if not isinstance(xml, str):
+        raise UrdfError(f"xml must be a URDF document (str), got {type(xml).__name__}")
+    robot = read_urdf(xml.encode(), "<string>")
     return _build(
         robot, tip, a_max=a_max, j_max=j_max, base=base, label="<string>", compiled=compiled
     )
