@@ -135,9 +135,29 @@ def first_command(rows: LevelRows) -> np.ndarray:
     return rows.b if rows.scalable is None else rows.b + rows.scalable
 
 
+def _not_finite(qp: QP) -> str:
+    """What of ``qp`` is not finite (``""``: all of it is; the rows' bounds may be infinite).
+    A solver handed NaN or an overflowed entry may never return, so it is not handed one."""
+    for name, arr in (("P", qp.P), ("c", qp.c), ("lb", qp.lb), ("ub", qp.ub), ("G", qp.G)):
+        if arr is not None and not np.isfinite(arr).all():
+            return name
+    for name, arr in (("h", qp.h), ("h_lo", qp.h_lo)):
+        if arr is not None and np.isnan(arr).any():
+            return name
+    return ""
+
+
 def run_solver(solver: QPSolver, qp: QP) -> tuple[np.ndarray | None, str]:
-    """``solver`` on ``qp``: ``(x, "")``, or ``(None, message)`` when it raises, reports
-    failure, or returns a non-finite, mis-shaped or out-of-box point (reset after a fault)."""
+    """``solver`` on ``qp``: ``(x, "")``, or ``(None, message)`` when the QP is not finite
+    (rows or weights so large that ``P = AᵀWA`` overflows: the solver is not called), or the
+    solver raises, reports failure, or returns a non-finite, mis-shaped or out-of-box point
+    (reset after a fault)."""
+    bad = _not_finite(qp)
+    if bad:
+        return None, (
+            f"the QP is not finite ({bad} overflows or holds NaN: task rows or weights too "
+            f"large, beyond ~1e150); {solver.name} was not called"
+        )
     try:
         out = solver.solve(qp)
     except Exception as exc:

@@ -130,3 +130,25 @@ def check_scalar(
         lb = "(" if low_open else "["
         raise InvalidInputError(f"{name} must be finite and in {lb}{low}, {high}], got {val!r}")
     return val
+
+
+def frozen_copy(x: object) -> np.ndarray:
+    """A read-only view of a private float copy of ``x``: its owner (a task, a limit) keeps it
+    as a field, a caller's later change to its own array does not reach it, and the owner's
+    setters write new values into the copy in place (:func:`overwrite`), which the view shows."""
+    view = np.array(x, dtype=float).view()
+    view.flags.writeable = False
+    return view
+
+
+def overwrite(owner: object, field: str, value: np.ndarray) -> None:
+    """Set ``owner.field`` to the checked ``value``: written into the copy behind the field's
+    read-only view (:func:`frozen_copy`) when the shapes match, no allocation; otherwise (another
+    shape, ``None`` before, an unpickled or deep-copied owner) a new :func:`frozen_copy`. Works
+    on frozen dataclasses."""
+    current = getattr(owner, field)
+    base = None if current is None else current.base
+    if base.__class__ is np.ndarray and base.flags.writeable and base.shape == value.shape:  # type: ignore[union-attr]
+        base[...] = value  # type: ignore[index]
+    else:
+        object.__setattr__(owner, field, frozen_copy(value))

@@ -49,19 +49,32 @@ def dls_step(
     return _dls(J, u, lam, z)
 
 
+#: ``max |J|`` outside ``[1/RESCALE, RESCALE]`` is scaled to 1 first (no overflow of ``J Jᵀ``)
+RESCALE = 1e100
+
+
 def _dls(J: np.ndarray, u: np.ndarray, lam: float, z: np.ndarray) -> np.ndarray:
     """Unchecked :func:`dls_step`: ``z + J_λ (u − J z)`` (the same formula, one solve).
 
     ``J Jᵀ + λ² I`` (m × m, any task dimension ``m``) is singular only for ``λ = 0`` at a
     singular configuration; there the minimum-norm solution of the m × m system is used,
     which gives the undamped pseudo-inverse step ``z + J⁺ (u − J z)`` (the ``λ → 0`` limit),
-    never an exception. If even that is not finite (``J`` subnormal), the step is ``z``: the
-    command never contains NaN or inf.
+    never an exception. Rows of extreme size (``max |J|`` beyond :data:`RESCALE` or below its
+    inverse, e.g. a user task's ``1e200 J``) are scaled first: ``J/s``, ``u/s``, ``λ/s`` give
+    the same step, without overflow. If the step is still not finite, the step is ``z``: the
+    command never contains NaN or inf, and no LAPACK routine is handed a non-finite matrix.
     """
-    a = J @ J.T
-    a[np.diag_indices_from(a)] += lam * lam
-    r = u - J @ z
     with np.errstate(all="ignore"):
+        peak = float(np.abs(J).max()) if J.size else 0.0
+        if not np.isfinite(peak) or peak == 0.0:
+            return z.copy()  # J = 0: the step is z (J_λ = 0)
+        if peak > RESCALE or peak < 1.0 / RESCALE:
+            J, u, lam = J / peak, u / peak, lam / peak
+        a = J @ J.T
+        a[np.diag_indices_from(a)] += lam * lam
+        r = u - J @ z
+        if not (np.isfinite(a).all() and np.isfinite(r).all()):
+            return z.copy()
         try:
             y = np.linalg.solve(a, r)
         except np.linalg.LinAlgError:

@@ -17,9 +17,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import qpik
+from qpik import ControllerConfig, QPController, StepStatus, dls_step
+from qpik.controller import scale_into_box
 from qpik.errors import InvalidInputError
+from qpik.limits import LinearLimit
 from qpik.robots import TreeChain, UrdfError, from_urdf, from_urdf_string
 from qpik.robots.limits import JointLimits
+from qpik.tasks import (
+    DampingTask,
+    OrientationTask,
+    PoseTask,
+    PositionTask,
+    PostureTask,
+    TaskRows,
+)
+from qpik.trajectory import TrajectorySample
 
 LIM = '<limit lower="-2" upper="2" velocity="1"/>'
 
@@ -193,3 +206,229 @@ def test_a_long_chain_loads_the_right_arm(tmp_path: Path) -> None:
     got = robot.position(np.full(n, alpha))
     # 10,000 rotations composed in double precision: ~n ε relative
     assert np.allclose(got, expected, rtol=0.0, atol=n * 1e-16 * n * length)
+
+
+# --------------------------------------------------------------- extreme but finite values
+SOLVERS = ["daqp", "proxqp", "osqp"]
+
+
+class HugeRows:
+    """A user's task whose rows are finite but enormous: ``s J`` and ``s u``."""
+
+    def __init__(self, scale: float) -> None:
+        self.scale = scale
+
+    def compute(self, robot: object, q: np.ndarray) -> TaskRows:
+        jac = robot.jacobian(q)  # type: ignore[attr-defined]
+        return TaskRows(jac * self.scale, np.full(3, 0.01 * self.scale), np.ones(3))
+
+
+def test_dls_step_of_huge_rows_equals_the_scaled_problem() -> None:
+    """``J_λ u`` is unchanged by ``(J, u, λ) → (sJ, su, sλ)``: the 1e200 rows give the step of
+    the rows divided by 1e200 (there ``J Jᵀ`` overflows and LAPACK was handed inf)."""
+    robot = qpik.robots.paper_arm()
+    jac = robot.jacobian(np.full(robot.n, 0.5))
+    u = np.array([0.01, -0.02, 0.005])
+    ref = dls_step(jac, u, 0.05)
+    got = dls_step(1e200 * jac, 1e200 * u, 0.05e200)
+    assert np.allclose(got, ref, rtol=1e-12, atol=0.0)
+    tiny = dls_step(1e-200 * jac, 1e-200 * u, 0.05e-200)
+    assert np.allclose(tiny, ref, rtol=1e-12, atol=0.0)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("strict", [False, True], ids=["weighted", "strict"])
+@pytest.mark.parametrize("scale", [1e200, 1e160])
+def test_huge_user_rows_give_a_finite_command_in_the_box(
+    solver: str, strict: bool, scale: float
+) -> None:
+    """Rows whose QP overflows (``AᵀWA`` beyond 1e308) are not handed to any solver (proxqp
+    never returned on them): the step is the closed-form fallback scaled into the box, says
+    so, and is finite."""
+    robot = qpik.robots.paper_arm()
+    ctrl = QPController(robot, ControllerConfig(solver=solver, dt=1e-3))
+    q, v = np.full(robot.n, 0.5), np.zeros(robot.n)
+    tasks: list = [HugeRows(scale)]
+    if strict:
+        tasks = [tasks, [PostureTask(q)]]
+    with np.errstate(over="ignore", invalid="ignore"):
+        res = ctrl.step(q, v, tasks=tasks)
+    assert res.status is StepStatus.FALLBACK
+    assert "the QP is not finite" in res.message
+    assert np.all(np.isfinite(res.v))
+    assert np.all(res.v >= res.box.lo) and np.all(res.v <= res.box.hi)
+    # the fallback is the closed form of the rows scaled into the box: the same as the rows
+    # divided by the scale give (the closed form is scale-free)
+    ref = dls_step(robot.jacobian(q), np.full(3, 0.01), ctrl.config.damping / scale)
+    assert np.allclose(res.v, scale_into_box(ref, res.box), rtol=1e-9, atol=1e-15)
+
+
+# ------------------------------------------------------------------ one input check
+BAD_VECTORS = {
+    "complex": lambda x: np.asarray(x) + 0j,
+    "bool": lambda x: np.ones(np.shape(x), dtype=bool),
+    "string": lambda x: np.asarray(x).astype(str),
+}
+
+
+@pytest.fixture(scope="module")
+def cold_start() -> tuple[object, object]:
+    robot = qpik.robots.paper_arm()
+    ctrl = QPController(robot, ControllerConfig(dt=1e-3))
+    return robot, qpik.motion.ColdStart(ctrl, np.array([0.070, 0.030, 0.060]))
+
+
+@pytest.mark.parametrize("kind", sorted(BAD_VECTORS))
+@pytest.mark.parametrize("field", ["q", "v_prev", "x_measured", "a_prev"])
+def test_cold_start_step_rejects_non_real_inputs(
+    kind: str, field: str, cold_start: tuple[object, object]
+) -> None:
+    _robot, move = cold_start
+    args = {"q": np.full(5, 0.5), "v_prev": np.zeros(5), "x_measured": None, "a_prev": None}
+    good = {
+        "q": args["q"],
+        "v_prev": args["v_prev"],
+        "x_measured": np.zeros(3),
+        "a_prev": args["v_prev"],
+    }
+    args[field] = BAD_VECTORS[kind](good[field])
+    with pytest.raises(InvalidInputError, match=rf"^{field} must be"):
+        move.step(**args)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("kind", sorted(BAD_VECTORS))
+def test_pose_cold_start_rejects_a_non_real_measured_pose(kind: str) -> None:
+    robot = qpik.robots.example_arm7()
+    ctrl = QPController(robot, ControllerConfig(dt=1e-3))
+    q = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
+    move = qpik.motion.PoseColdStart(ctrl, robot.pose(q))
+    with pytest.raises(InvalidInputError, match=r"^x_measured must be"):
+        move.step(q, np.zeros(7), x_measured=BAD_VECTORS[kind](robot.pose(q)))
+
+
+@pytest.mark.parametrize("kind", sorted(BAD_VECTORS))
+@pytest.mark.parametrize(
+    ("make", "field"),
+    [
+        (lambda bad: PoseTask(bad(np.eye(4))), "PoseTask.target"),
+        (lambda bad: OrientationTask(bad(np.eye(3))), "OrientationTask.target"),
+        (lambda bad: PositionTask(bad(np.zeros(3))), "PositionTask.target"),
+        (lambda bad: PostureTask(bad(np.zeros(4))), "PostureTask.target"),
+        (lambda bad: PositionTask(np.zeros(3), weight=bad(np.ones(3))), "PositionTask.weight"),
+        (lambda bad: PoseTask(np.eye(4), feedforward=bad(np.ones(6))), "PoseTask.feedforward"),
+        (lambda bad: DampingTask(bad(np.ones(4))), "DampingTask.weight"),
+        (lambda bad: LinearLimit(bad(np.eye(2)), [1.0, 1.0]), "LinearLimit.G"),
+    ],
+)
+def test_task_and_limit_constructors_reject_non_real_values(
+    make: object, field: str, kind: str
+) -> None:
+    with pytest.raises(InvalidInputError, match=rf"^{field} must be"):
+        make(BAD_VECTORS[kind])  # type: ignore[operator]
+
+
+# ------------------------------------------------------------------------ messages
+def test_an_infeasible_linear_limit_is_named_as_such() -> None:
+    robot = qpik.robots.paper_arm()
+    q, v = np.full(5, 0.5), np.zeros(5)
+    for solver in SOLVERS:
+        ctrl = QPController(robot, ControllerConfig(solver=solver, dt=1e-3))
+        g = np.eye(5)[:1]
+        res = ctrl.step(
+            q, v, tasks=[PositionTask([0.1, 0.1, 0.1])], limits=[LinearLimit(g, [-10.0])]
+        )
+        assert res.status is StepStatus.FALLBACK
+        assert res.message.startswith("the user rows are infeasible with the box: row 0 needs")
+        assert np.all(res.v >= res.box.lo) and np.all(res.v <= res.box.hi)
+        # two rows each feasible alone, not together: v0 <= -0.001 and -v0 <= -0.001
+        both = LinearLimit(np.vstack([g, -g]), [-1e-3, -1e-3])
+        res = ctrl.step(q, v, tasks=[PositionTask([0.1, 0.1, 0.1])], limits=[both])
+        assert res.status is StepStatus.FALLBACK
+        assert "no joint velocity in the box meets all 2 rows together" in res.message
+
+
+class NanAfter:
+    """A trajectory whose samples turn NaN after ``t > 0.01`` s of path time."""
+
+    def sample(self, t: float) -> object:
+        p = np.array([0.07, 0.03, 0.06]) * (np.nan if t > 0.01 else 1.0)
+        return TrajectorySample(p, np.zeros(3), np.zeros(3))
+
+
+def test_a_trajectory_returning_nan_is_named_with_its_time() -> None:
+    robot = qpik.robots.paper_arm()
+    ctrl = QPController(robot, ControllerConfig(dt=1e-3))
+    move = qpik.motion.ColdStart(ctrl, np.array([0.070, 0.030, 0.060]), trajectory=NanAfter())
+    q, v = np.full(5, 0.5), np.zeros(5)
+    with pytest.raises(
+        InvalidInputError,
+        match=r"^trajectory NanAfter\.sample\(0\.01\d*\) at t = [\d.]+ s "
+        r"returned a non-finite reference: position \[nan, nan, nan\]",
+    ):
+        for _ in range(20_000):
+            step = move.step(q, v)
+            v, q = step.v, q + step.v * 1e-3
+
+
+# ------------------------------------------------------------------------ LinearLimit
+def test_linear_limit_keeps_read_only_copies() -> None:
+    g, h = np.eye(3)[:2].copy(), np.array([0.5, 0.5])
+    limit = LinearLimit(g, h)
+    g[0, 0], h[0] = 9.0, np.inf  # the caller's arrays change; the limit's do not
+    assert limit.G[0, 0] == 1.0 and limit.h[0] == 0.5
+    with pytest.raises(ValueError, match="read-only"):
+        limit.h[1] = np.inf
+    rows = limit.compute(None, np.zeros(3), 1e-3)
+    assert np.array_equal(rows.G, np.eye(3)[:2]) and np.array_equal(rows.h, [0.5, 0.5])
+
+
+def test_linear_limit_set_is_checked_like_the_constructor() -> None:
+    limit = LinearLimit(np.eye(3)[:2], [0.5, 0.5])
+    with pytest.raises(InvalidInputError, match=r"^LinearLimit\.h must be finite"):
+        limit.set(np.eye(3)[:2], [np.inf, 0.5])
+    with pytest.raises(InvalidInputError, match=r"^LinearLimit\.h must have shape \(2,\)"):
+        limit.set(np.eye(3)[:2], [0.5])
+    with pytest.raises(InvalidInputError, match=r"^LinearLimit\.G must be"):
+        limit.set(np.eye(3)[:2] + 0j, [0.5, 0.5])
+    assert np.array_equal(limit.h, [0.5, 0.5])  # nothing changed
+    limit.set(2 * np.eye(3)[:1], [0.25])  # another number of rows
+    assert limit.G.shape == (1, 3) and limit.h.tolist() == [0.25]
+
+
+def test_linear_limit_rows_moving_every_cycle() -> None:
+    """A bound ``-v_0 ≤ c_k`` moved every cycle with ``set`` gives the steps of a new limit
+    each cycle (bitwise), and it binds (the free step has ``v_0 ≈ -0.67`` rad/s)."""
+    robot = qpik.robots.paper_arm(v_max=1e3, a_max=1e9)
+    q = np.array([0.3, 0.6, -0.4, 0.5, 0.2])
+    task = [PositionTask(robot.position(q) + np.array([0.05, 0.0, -0.05]), 5.0)]
+    a = QPController(robot, ControllerConfig(solver="daqp"))
+    b = QPController(robot, ControllerConfig(solver="daqp"))
+    free = a.step(q, np.zeros(5), tasks=task)
+    assert free.v[0] < -0.3
+    row = -np.eye(5)[:1]
+    moving = LinearLimit(row, [0.0])
+    for k in range(20):
+        cap = 0.01 * (k + 1)
+        moving.set(row, [cap])
+        ra = a.step(q, np.zeros(5), tasks=task, limits=[moving])
+        rb = b.step(q, np.zeros(5), tasks=task, limits=[LinearLimit(row, [cap])])
+        assert np.array_equal(ra.v, rb.v)
+        assert ra.v[0] == pytest.approx(-cap, abs=1e-9)  # the bound binds
+
+
+def test_a_user_limit_with_read_only_rows_works() -> None:
+    """daqp's wrapper needs writeable arrays: read-only rows are copied for it, not a fault."""
+
+    class ReadOnly(qpik.limits.Limit):
+        def compute(self, robot: object, q: np.ndarray, dt: float) -> qpik.limits.LimitRows:
+            g, h = np.eye(5)[:1], np.array([0.01])
+            g.flags.writeable = h.flags.writeable = False
+            return qpik.limits.LimitRows(g, h)
+
+    robot = qpik.robots.paper_arm(v_max=1e3, a_max=1e9)
+    q = np.array([0.3, 0.6, -0.4, 0.5, 0.2])
+    ctrl = QPController(robot, ControllerConfig(solver="daqp"))
+    res = ctrl.step(
+        q, np.zeros(5), tasks=[PositionTask(robot.position(q) + 0.05, 5.0)], limits=[ReadOnly()]
+    )
+    assert res.status is not StepStatus.FALLBACK and res.v[0] <= 0.01 + 1e-9

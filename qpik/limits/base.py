@@ -61,3 +61,45 @@ def check_limit_rows(label: str, rows: object, n: int) -> LimitRows:
         if np.any(np.isnan(lo)) or np.any(lo == np.inf) or np.any(lo > h):
             raise InvalidInputError(f"{label}: h_lo must satisfy -inf <= h_lo <= h, got {lo}")
     return LimitRows(g, h, lo)
+
+
+def infeasibility(
+    G: np.ndarray, h: np.ndarray, h_lo: np.ndarray | None, lo: np.ndarray, hi: np.ndarray
+) -> str:
+    """Why no ``v`` in the box ``[lo, hi]`` meets ``h_lo ≤ G v ≤ h`` (``""``: some ``v`` does).
+
+    A row the box alone rules out is named (its least and largest ``G_i v`` over the box are
+    ``Σ_j min/max(G_ij lo_j, G_ij hi_j)``); otherwise the rows together are checked by a
+    feasibility linear program (:func:`scipy.optimize.linprog`, HiGHS). Called when a solver
+    reports a step infeasible, to say so in the step's message.
+    """
+    low_end = np.minimum(G * lo, G * hi).sum(axis=1)  # min over the box of each G_i v
+    high_end = np.maximum(G * lo, G * hi).sum(axis=1)
+    tol = 1e-9 * np.maximum(1.0, np.abs(h))
+    for i in np.flatnonzero(low_end > h + tol):
+        return (
+            f"the user rows are infeasible with the box: row {int(i)} needs G[{int(i)}] v <= "
+            f"{h[i]:.6g}, but its least value in the joint box is {low_end[i]:.6g}"
+        )
+    lows = np.full(h.shape, -np.inf) if h_lo is None else h_lo
+    for i in np.flatnonzero(high_end < lows - 1e-9 * np.maximum(1.0, np.abs(lows))):
+        return (
+            f"the user rows are infeasible with the box: row {int(i)} needs G[{int(i)}] v >= "
+            f"{lows[i]:.6g}, but its largest value in the joint box is {high_end[i]:.6g}"
+        )
+    from scipy.optimize import linprog  # only on a failed step
+
+    upper = np.isfinite(h)
+    lower = np.isfinite(lows)
+    a_ub = np.vstack([G[upper], -G[lower]])
+    b_ub = np.concatenate([h[upper], -lows[lower]])
+    res = linprog(
+        np.zeros(G.shape[1]), A_ub=a_ub, b_ub=b_ub, bounds=list(zip(lo, hi, strict=True)),
+        method="highs",
+    )  # fmt: skip
+    if res.status == 2:
+        return (
+            f"the user rows are infeasible with the box: no joint velocity in the box meets all "
+            f"{G.shape[0]} rows together (each alone can be met)"
+        )
+    return ""

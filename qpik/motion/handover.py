@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import as_real_array, short_repr
+from ..errors import InvalidInputError
 from ..trajectory import ramp_clock
 from .line import smoothstep
 
@@ -30,7 +32,25 @@ def ramped_reference(trajectory: Any, t: float, ramp_time: float) -> tuple[np.nd
     """
     sig, dsig, _ = ramp_clock(t, ramp_time)
     ref = trajectory.sample(sig)
-    return np.asarray(ref.position, dtype=float), np.asarray(ref.velocity, dtype=float) * dsig
+    x, xdot = checked_reference(trajectory, t, sig, ref.position, ref.velocity)
+    return x, xdot * dsig
+
+
+def checked_reference(
+    trajectory: Any, t: float, sig: float, position: object, velocity: object
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(position, velocity)`` of ``trajectory.sample(sig)`` as float arrays, or
+    :class:`~qpik.errors.InvalidInputError` naming the trajectory, the tracking time ``t``
+    [s] and the path time ``sig`` [s] when they are not real and finite."""
+    name = f"trajectory {type(trajectory).__name__}.sample({sig:.6g}) at t = {t:.6g} s"
+    x = as_real_array(f"{name}: position", position)
+    xdot = as_real_array(f"{name}: velocity", velocity)
+    if not (np.isfinite(x).all() and np.isfinite(xdot).all()):
+        raise InvalidInputError(
+            f"{name} returned a non-finite reference: position {short_repr(x)}, velocity "
+            f"{short_repr(xdot)}"
+        )
+    return x, xdot
 
 
 def blended_gains(

@@ -33,6 +33,7 @@ import numpy as np
 from .._validation import check_scalar
 from ..tasks.pose import check_pose
 from ..trajectory import ramp_clock
+from .handover import checked_reference
 from .move import LineMove
 from .online import ColdStart
 from .pose import PoseHold, PoseReference, PoseTrajectory, pose_sample
@@ -161,7 +162,7 @@ class PoseColdStart(ColdStart):
         """``(X_r, ẋ_r)``: pose (4, 4) and twist (6,) of the trajectory on the ramped clock."""
         traj = self._trajectory if self._trajectory is not None else self._hold
         sig, dsig, _ = ramp_clock(t, self.ramp_time)
-        x, twist = pose_sample(traj.sample(sig))
+        x, twist = checked_reference(traj, t, sig, *pose_sample(traj.sample(sig)))
         return x, twist * dsig
 
     def _track(

@@ -163,7 +163,7 @@ class DaqpSolver:
     def solve(self, qp: QP) -> QPOutcome:
         n, p = qp.n, qp.n_ineq
         if p:
-            a = qp.G
+            a = qp.G if qp.G.flags.writeable else qp.G.copy()  # type: ignore[union-attr]  # daqp needs writeable
             bu = np.concatenate([qp.ub, qp.h])  # type: ignore[list-item]
             bl = np.concatenate([qp.lb, np.maximum(qp.row_lower(), -1e30)])
         else:

@@ -36,7 +36,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .._validation import as_real_array, check_scalar, check_vector, short_repr
+from .._validation import (
+    as_real_array,
+    check_scalar,
+    check_vector,
+    frozen_copy,
+    overwrite,
+    short_repr,
+)
 from ..errors import InvalidInputError
 
 _F64 = np.dtype(np.float64)
@@ -123,25 +130,10 @@ def check_optional_vector(name: str, x: object, size: int) -> np.ndarray | None:
 
 
 def constant(x: np.ndarray | None) -> np.ndarray | None:
-    """A read-only view of the task's own copy of a checked parameter (``None`` stays
-    ``None``): a caller's later change to its own array does not reach the task, and the task's
-    setters write new values into the copy in place (:func:`overwrite`), which the view shows.
-    """
-    if x is None:
-        return None
-    return _frozen(np.array(x, dtype=float).view())
-
-
-def overwrite(task: object, field: str, value: np.ndarray) -> None:
-    """Set ``task.field`` to the checked ``value``: written into the task's copy behind the
-    field's read-only view (:func:`constant`), no allocation; a field without such a copy (a
-    task unpickled or deep-copied) gets a new :func:`constant`."""
-    current = getattr(task, field)
-    base = None if current is None else current.base
-    if base.__class__ is np.ndarray and base.flags.writeable and base.shape == value.shape:  # type: ignore[union-attr]
-        base[...] = value  # type: ignore[index]
-    else:
-        object.__setattr__(task, field, constant(value))
+    """The task's read-only copy of a checked parameter (``None`` stays ``None``;
+    :func:`~qpik._validation.frozen_copy`): the task's setters write new values into it in
+    place (:func:`~qpik._validation.overwrite`)."""
+    return None if x is None else frozen_copy(x)
 
 
 class Targeted:

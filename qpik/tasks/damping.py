@@ -32,8 +32,11 @@ class DampingTask(Task):
     weight: Any = 1.0
 
     def __post_init__(self) -> None:
-        w = np.asarray(self.weight, dtype=float)
-        m = None if w.ndim == 0 else w.shape[0]
+        try:
+            shape = np.shape(self.weight)  # no conversion before the check
+        except ValueError:  # ragged: check_weight says so
+            shape = ()
+        m = shape[0] if shape else None
         weight = constant(check_weight("DampingTask.weight", self.weight, m))
         object.__setattr__(self, "weight", weight)
 
