@@ -36,6 +36,7 @@ import numpy as np
 
 from .._validation import check_scalar, check_vector
 from ..errors import InvalidInputError
+from ..tasks.base import check_point
 from .braking import BrakingPhase
 from .handover import HANDOVERS
 from .move import LineMove
@@ -157,7 +158,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         self.dt = float(controller.config.dt)
         self.limits = controller.limits
         self.task: TaskReference = PositionReference(self.robot)
-        target = check_vector("start", start, self.task.dim)
+        target = check_point("start", start)
         check_trajectory(trajectory)
         self.gain = check_scalar("gain", gain, low=0.0)
         self.tolerance = check_scalar("tolerance", tolerance, low=0.0, low_open=True)
@@ -270,7 +271,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         new line is planned from there. ``trajectory`` replaces the one to track after it
         (default: keep it; without one, hold ``new_start``).
         """
-        target = check_vector("new_start", new_start, self.task.dim)
+        target = check_point("new_start", new_start)
         check_trajectory(trajectory)
         if trajectory is not None:
             self._trajectory = trajectory

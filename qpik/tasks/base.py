@@ -45,6 +45,7 @@ from .._validation import (
     short_repr,
 )
 from ..errors import InvalidInputError
+from ..robots.chain import MAX_LENGTH
 
 _F64 = np.dtype(np.float64)
 _CACHE_SIZE = 64  # distinct weights (or sizes) whose checks and roots are kept
@@ -122,6 +123,17 @@ def check_weight(name: str, weight: object, m: int | None) -> np.ndarray:
     if float(np.linalg.eigvalsh(arr).min()) < -sym_tol:
         raise InvalidInputError(f"{name} must be positive semi-definite, got\n{arr}")
     return arr
+
+
+def check_point(name: str, x: object) -> np.ndarray:
+    """A point (3,) [m]: finite real numbers within :data:`~qpik.robots.chain.MAX_LENGTH` (100 m)
+    per axis, the physical bound of the robots' lengths."""
+    p = check_vector(name, x, 3)
+    if not np.abs(p).max() <= MAX_LENGTH:
+        raise InvalidInputError(
+            f"{name} must be within {MAX_LENGTH:g} m on each axis, got {short_repr(p)} m"
+        )
+    return p
 
 
 def check_optional_vector(name: str, x: object, size: int) -> np.ndarray | None:

@@ -22,6 +22,7 @@ from scipy.linalg import block_diag
 from .._kernels import _jit
 from .._validation import as_real_array, short_repr
 from ..errors import InvalidInputError
+from ..robots.chain import MAX_LENGTH
 from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
 from .base import (
     CheckedRows,
@@ -30,6 +31,7 @@ from .base import (
     TaskRows,
     check_gain,
     check_optional_vector,
+    check_point,
     check_weight,
     constant,
     overwrite,
@@ -38,12 +40,14 @@ from .orientation import as_matrix, check_rotation, rotation_error_kernel, rotat
 
 
 def check_pose(name: str, target: object) -> np.ndarray:
-    """A rigid transform (4, 4): last row ``0 0 0 1``, rotation block a proper rotation."""
+    """A rigid transform (4, 4): last row ``0 0 0 1``, rotation block a proper rotation,
+    translation within 100 m per axis (:func:`~qpik.tasks.base.check_point`)."""
     t = as_real_array(name, target, "a (4, 4) transform")
     if t.shape != (4, 4) or not np.all(np.isfinite(t)):
         raise InvalidInputError(f"{name} must be a finite (4, 4) transform, got {short_repr(t)}")
     if not np.array_equal(t[3], [0.0, 0.0, 0.0, 1.0]):
         raise InvalidInputError(f"{name} must have last row [0, 0, 0, 1], got {t[3]}")
+    check_point(f"{name}[:3, 3]", t[:3, 3])
     out = np.eye(4)
     out[:3, :3] = check_rotation(f"{name}[:3, :3]", t[:3, :3])
     out[:3, 3] = t[:3, 3]
@@ -54,10 +58,11 @@ def check_pose(name: str, target: object) -> np.ndarray:
 def pose_kernel(t, out):
     """``out`` = the transform ``t`` (4, 4) with its rotation re-orthonormalised
     (:func:`~qpik.tasks.orientation.rotation_kernel`) and ``True`` if ``t`` is finite, its last
-    row ``0 0 0 1`` and its rotation block within ``ORTHONORMAL_TOL`` of a rotation; else
+    row ``0 0 0 1``, its translation within ``MAX_LENGTH`` and its rotation block within
+    ``ORTHONORMAL_TOL`` of a rotation; else
     ``False`` and ``out`` unchanged."""
     for r in range(3):
-        if not np.isfinite(t[r, 3]):
+        if not abs(t[r, 3]) <= MAX_LENGTH:  # NaN too
             return False
     if t[3, 0] != 0.0 or t[3, 1] != 0.0 or t[3, 2] != 0.0 or t[3, 3] != 1.0:
         return False

@@ -16,7 +16,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .._validation import check_vector
 from ..robots.tip import is_compiled_pass, position_and_jacobian
 from .base import (
     CheckedRows,
@@ -25,6 +24,7 @@ from .base import (
     TaskRows,
     check_gain,
     check_optional_vector,
+    check_point,
     check_weight,
     constant,
     overwrite,
@@ -63,7 +63,7 @@ class PositionTask(Driven, Task):
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "target", constant(check_vector("PositionTask.target", self.target, 3)))
+        set_(self, "target", constant(check_point("PositionTask.target", self.target)))
         set_(self, "gain", check_gain("PositionTask.gain", self.gain))
         set_(self, "weight", constant(check_weight("PositionTask.weight", self.weight, 3)))
         for name in ("feedforward", "scalable"):
@@ -71,8 +71,8 @@ class PositionTask(Driven, Task):
             set_(self, name, constant(value))
 
     def set_target(self, target: object) -> None:
-        """Move the target to ``p*`` (3,) [m] (finite real numbers), in place."""
-        overwrite(self, "target", check_vector("PositionTask.target", target, 3))
+        """Move the target to ``p*`` (3,) [m] (finite real numbers within 100 m), in place."""
+        overwrite(self, "target", check_point("PositionTask.target", target))
 
     def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
         """``p* − p(q)`` (3,) [m]."""
