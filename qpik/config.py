@@ -8,9 +8,11 @@ Types are strict (:class:`StrictModel`): no bool or string is taken for a number
 from __future__ import annotations
 
 import stat
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal, TypeVar
 
 import numpy as np
 import tomllib
@@ -23,6 +25,7 @@ from pydantic import (
     model_validator,
 )
 
+from ._resources import resolve_shipped
 from ._validation import short_repr
 from .errors import ConfigError, LimitsError
 from .robots.limits import JointLimits, limit_array, valid_range
@@ -32,6 +35,7 @@ from .robots.limits import JointLimits, limit_array, valid_range
 DT_RANGE = (1e-5, 1.0)
 
 LimitValue = float | list[float]
+M = TypeVar("M", bound="StrictModel")
 
 
 def _plain(value: Any) -> Any:
@@ -45,8 +49,33 @@ def _plain(value: Any) -> Any:
     return value
 
 
+#: whether a :func:`config_errors` block is active (pydantic calls the constructor of each
+#: nested table inside the validation of the outer one, which reports the error once)
+_VALIDATING: ContextVar[bool] = ContextVar("qpik_config_validating", default=False)
+
+
+@contextmanager
+def config_errors(model: type[BaseModel], where: str) -> Iterator[None]:
+    """Turn pydantic's ``ValidationError`` raised inside into one :class:`ConfigError` line
+    naming ``where.field``, the value and what is valid."""
+    if _VALIDATING.get():  # inside an outer validation (a nested table): that one reports
+        yield
+        return
+    token = _VALIDATING.set(True)
+    try:
+        yield
+    except ValidationError as exc:
+        raise ConfigError(_format_errors(model, exc, where)) from None
+    finally:
+        _VALIDATING.reset(token)
+
+
 class StrictModel(BaseModel):
     """Base of every configuration table: strict types, unknown keys rejected, frozen.
+
+    Every way of making one (the constructor, ``model_validate``, ``model_validate_json``,
+    :func:`validate_model`, a class's ``from_dict`` / ``from_toml``) raises the same one-line
+    :class:`~qpik.errors.ConfigError` on invalid input, never pydantic's ``ValidationError``.
 
     Strict means no coercion: a bool is not a number (``dt = true`` is an error, not 1 s), a
     string is not a number or a flag (``"0.001"``, ``use_jerk = "off"``), a float is not an
@@ -56,6 +85,38 @@ class StrictModel(BaseModel):
     """
 
     model_config = ConfigDict(strict=True, extra="forbid", frozen=True, allow_inf_nan=False)
+
+    #: the table the model is read from: the prefix of the field names in its error messages
+    #: (``controller.dt=1000: ...``)
+    table: ClassVar[str] = "config"
+
+    def __init__(self, /, **data: Any) -> None:
+        """Validate keyword arguments; failures are one :class:`ConfigError` (class doc)."""
+        with config_errors(type(self), type(self).table):
+            super().__init__(**data)
+
+    @classmethod
+    def model_validate(cls: type[M], obj: Any, **options: Any) -> M:
+        """pydantic's ``model_validate``, raising :class:`ConfigError` (one line) on failure."""
+        return cls.validate_table(obj, cls.table, **options)
+
+    @classmethod
+    def model_validate_json(cls: type[M], json_data: Any, **options: Any) -> M:
+        """pydantic's ``model_validate_json``, raising :class:`ConfigError` on failure."""
+        with config_errors(cls, cls.table):
+            return super().model_validate_json(json_data, **options)  # type: ignore[misc]
+
+    @classmethod
+    def model_validate_strings(cls: type[M], obj: Any, **options: Any) -> M:
+        """pydantic's ``model_validate_strings``, raising :class:`ConfigError` on failure."""
+        with config_errors(cls, cls.table):
+            return super().model_validate_strings(obj, **options)  # type: ignore[misc]
+
+    @classmethod
+    def validate_table(cls: type[M], obj: Any, where: str, **options: Any) -> M:
+        """Validate ``obj``; a failure is one :class:`ConfigError` naming ``where.field``."""
+        with config_errors(cls, where):
+            return super().model_validate(obj, **options)  # type: ignore[misc]
 
     @model_validator(mode="before")
     @classmethod
@@ -79,6 +140,7 @@ class LimitsOverride(StrictModel):
     """
 
     model_config = ConfigDict(allow_inf_nan=True)  # q_min = -inf, q_max = +inf: continuous
+    table: ClassVar[str] = "limits"
 
     q_min: LimitValue | None = None
     q_max: LimitValue | None = None
@@ -155,6 +217,8 @@ class ControllerConfig(StrictModel):
         Extra keyword arguments for the solver (override qpik's accuracy settings).
     """
 
+    table: ClassVar[str] = "controller"
+
     damping: float = Field(0.01, ge=0.0, le=1e3, json_schema_extra={"unit": "m"})
     nullspace_gain: float = Field(0.0, ge=0.0, le=1e6)  # [rad/s / (m³/rad)]
     solver: str = "daqp"
@@ -184,15 +248,17 @@ class ControllerConfig(StrictModel):
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file (UTF-8, as TOML requires).
+    """Read a TOML file (UTF-8, as TOML requires); ``"qpik:NAME"`` names a shipped scenario
+    (:mod:`qpik._resources`, e.g. ``"qpik:urdf_pose.toml"``).
 
     Raises
     ------
     ConfigError
         One line: the file does not exist, is not a regular file (a directory, a device such
-        as ``/dev/null``, ...), cannot be read, is not UTF-8, or is malformed (with the line).
+        as ``/dev/null``, ...), cannot be read, is not UTF-8, or is malformed (with the line);
+        ``qpik:NAME`` names no shipped file (the message lists the shipped ones).
     """
-    p = Path(path)
+    p = resolve_shipped(path, field="config", suffix=".toml", error=ConfigError)
     try:
         mode = p.stat().st_mode
     except FileNotFoundError:
@@ -234,6 +300,8 @@ def validate_model(model: type[BaseModel], data: Any, where: str) -> Any:
     """``model.model_validate(data)`` with errors turned into one readable :class:`ConfigError`."""
     if not isinstance(data, Mapping):
         raise ConfigError(f"{where} must be a table, got {type(data).__name__}")
+    if issubclass(model, StrictModel):
+        return model.validate_table(dict(data), where)
     try:
         return model.model_validate(dict(data))
     except ValidationError as exc:

@@ -6,17 +6,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING
 
+from .._resources import PACKAGE_PREFIX, resolve_shipped
 from ..errors import InvalidInputError, MissingDependencyError
 
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco
 
-PACKAGE_PREFIX = "qpik:"
 #: MuJoCo version that has ``MjSpec`` (model editing), needed by the MuJoCo plant
 MIN_MUJOCO = "3.2"
 
@@ -92,14 +91,7 @@ def resolve_path(path: str | Path) -> Path:
     """An existing MJCF path: absolute, relative to the working directory, or ``qpik:NAME``."""
     text = str(path)
     if text.startswith(PACKAGE_PREFIX):
-        name = text[len(PACKAGE_PREFIX) :]
-        found = Path(str(resources.files("qpik") / "data" / name))
-        shipped = sorted(p.name for p in Path(str(resources.files("qpik") / "data")).glob("*.xml"))
-        if not found.is_file():
-            raise InvalidInputError(
-                f"mjcf={text!r}: qpik ships no file {name!r}; shipped MJCF files: {shipped}"
-            )
-        return found
+        return resolve_shipped(text, field="mjcf", suffix=".xml", error=InvalidInputError)
     p = Path(text).expanduser()
     if not p.is_file():
         raise InvalidInputError(

@@ -28,18 +28,16 @@ from __future__ import annotations
 import io
 import math
 from collections.abc import Mapping, Sequence
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .._resources import PACKAGE_PREFIX, resolve_shipped
 from ..errors import ConfigError, InvalidInputError, MissingDependencyError, QPIKError
 from .limits import JointLimits
 from .tree import TreeChain
 
-#: prefix of a path that names a file shipped in ``qpik/data`` (``"qpik:example_arm7.urdf"``)
-PACKAGE_PREFIX = "qpik:"
 #: joint types a chain may contain, and whether they move
 MOVING = ("revolute", "continuous", "prismatic")
 EXAMPLE_ARM7 = "qpik:example_arm7.urdf"
@@ -263,12 +261,7 @@ def resolve_urdf(path: str | Path) -> Path:
     """An existing URDF path: absolute, relative to the working directory, or ``qpik:NAME``."""
     text = str(path)
     if text.startswith(PACKAGE_PREFIX):
-        name = text[len(PACKAGE_PREFIX) :]
-        data = Path(str(resources.files("qpik") / "data"))
-        if not (data / name).is_file():
-            shipped = sorted(p.name for p in data.glob("*.urdf"))
-            raise UrdfError(f"urdf={text!r}: qpik ships no file {name!r}; shipped URDF: {shipped}")
-        return data / name
+        return resolve_shipped(text, field="urdf", suffix=".urdf", error=UrdfError)
     p = Path(text).expanduser()
     if not p.is_file():
         raise UrdfError(

@@ -25,7 +25,7 @@ import math
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BeforeValidator, Field, field_validator, model_validator
@@ -58,6 +58,8 @@ class TrajectoryConfig(StrictModel):
     ``rotvec`` [rad] (a rotation vector, world frame; required for this kind only). The
     ``qpik`` method moves to it by the pose cold start (:mod:`qpik.sim.pose_run`).
     """
+
+    table: ClassVar[str] = "trajectory"
 
     kind: Literal["ellipse", "segment", "pose_hold"] = "ellipse"
     start: Vec3 = (0.070, 0.030, 0.060)  # [m]
@@ -125,6 +127,8 @@ class TrajectoryConfig(StrictModel):
 class PlantConfig(StrictModel):
     """The simulated arm (docs/design.md §7) and the feedback estimator."""
 
+    table: ClassVar[str] = "plant"
+
     kind: Literal["kinematic", "mujoco"] = "kinematic"
     lag: float = Field(0.005, ge=0.0)  # T_d [s]
     noise_std: float = Field(0.0005, ge=0.0)  # σ per axis [m]
@@ -140,6 +144,8 @@ class PlantConfig(StrictModel):
 class TrackingConfig(StrictModel):
     """Tracking phase: ``u = ẋ_d + K (x_d − x̂)`` on the time-warped trajectory."""
 
+    table: ClassVar[str] = "tracking"
+
     duration: float = Field(3.0, gt=0.0)  # [s] of tracking after the handover
     gain: float = Field(50.0, ge=0.0)  # K [1/s]
     ramp_time: float = Field(0.5, ge=0.0)  # [s] ramp-in of the trajectory clock
@@ -147,6 +153,8 @@ class TrackingConfig(StrictModel):
 
 class ColdStartConfig(StrictModel):
     """Cold start (docs/design.md §6). See :mod:`qpik.cold_start` for the meaning of each field."""
+
+    table: ClassVar[str] = "cold_start"
 
     mode: Literal["motion", "static"] = "motion"
     q_home: Vector | None = None  # [rad]; None: 0.5 rad on every joint
@@ -166,12 +174,16 @@ class ColdStartConfig(StrictModel):
 class MetricsConfig(StrictModel):
     """Parameters of the metrics (docs/design.md §8)."""
 
+    table: ClassVar[str] = "metrics"
+
     sync_tolerance: float = Field(1e-4, gt=0.0, le=1.0)  # [m]
     window_skip: float = Field(0.5, ge=0.0)  # [s] after the handover
 
 
 class Scenario(StrictModel):
     """A whole run: method, robot, controller, trajectory, plant, cold start, seed."""
+
+    table: ClassVar[str] = "scenario"
 
     method: str = "qpik"
     seed: int = Field(0, ge=0)
