@@ -14,8 +14,13 @@ import sys
 from collections.abc import Sequence
 
 from . import __version__
+from .commands.checkout import require_checkout
 from .commands.registry import COMMANDS
 from .errors import QPIKError
+
+#: subcommands that run the repository's ``experiments/``, found in the source checkout
+#: (:mod:`qpik.commands.checkout`; the wheel installs the library only)
+CHECKOUT_COMMANDS = ("bench", "reproduce")
 
 
 def _load_commands() -> None:
@@ -45,6 +50,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
+        if args.command in CHECKOUT_COMMANDS:
+            require_checkout(args.command)
         return COMMANDS[args.command][2](args)
     except QPIKError as exc:
         return _fail(args.command, str(exc))

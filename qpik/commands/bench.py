@@ -9,15 +9,21 @@ from __future__ import annotations
 
 import argparse
 
-from ..errors import MissingDependencyError
+from .checkout import require_checkout
 from .registry import command
 
 QUICK_STEPS = 200  # keep equal to experiments.bench_step.QUICK_STEPS
 FULL_STEPS = 10_000
+DEFAULT_OUT = "results/bench"
 
 
 def _add(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="results/bench", metavar="DIR", help="output folder")
+    parser.add_argument(
+        "--out",
+        default=DEFAULT_OUT,
+        metavar="DIR",
+        help=f"output folder of bench_step.json and bench_step.md (default: {DEFAULT_OUT})",
+    )
     parser.add_argument(
         "--quick", action="store_true", help=f"{QUICK_STEPS} steps per case, short procedures (CI)"
     )
@@ -32,14 +38,9 @@ def _add(parser: argparse.ArgumentParser) -> None:
 
 @command("bench", "per-step latency benchmark against mink and pink (JSON + markdown table)")(_add)
 def run(args: argparse.Namespace) -> int:
-    try:
-        from experiments.bench_step import run as bench
-    except ModuleNotFoundError as exc:
-        if exc.name != "experiments" and exc.name != "experiments.bench_step":
-            raise
-        raise MissingDependencyError(
-            "qpik bench needs the experiments package of a source checkout (experiments/)"
-        ) from exc
+    require_checkout("bench")  # experiments/ of the source checkout, not of the wheel
+    from experiments.bench_step import run as bench
+
     res = bench(args.out, args.quick, args.steps)
     print(res["table"])
     print(f"qpik bench: {res['wall_time_s']:.1f} s; wrote {', '.join(res['files'])}")

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from .._resources import PACKAGE_PREFIX, shipped
 from ..errors import ConfigError, QPIKError
 from ..sim.metrics import compute_metrics, format_table
 from ..sim.scenario import Scenario, default_scenario_path, load_scenario
@@ -15,18 +16,20 @@ from .registry import command
 
 
 def _add(parser: argparse.ArgumentParser) -> None:
+    default = PACKAGE_PREFIX + default_scenario_path().name
     parser.add_argument(
         "--config",
         metavar="FILE",
-        help=f"scenario TOML file (default: the packaged {default_scenario_path().name})",
+        help="scenario TOML file: a path, or qpik:NAME for one shipped with qpik ("
+        + ", ".join(PACKAGE_PREFIX + n for n in shipped(".toml"))
+        + f"; default: {default})",
     )
     parser.add_argument(
         "--method",
         action="append",
         metavar="NAME",
-        help="method to run instead of the config's (repeatable; 'all' runs every method: "
-        + ", ".join(available_methods())
-        + ")",
+        help="method to run instead of the config's (repeatable; default: the config's method "
+        "key); 'all' runs every method: " + ", ".join(available_methods()),
     )
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

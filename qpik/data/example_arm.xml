@@ -10,7 +10,7 @@
   joint, not on the path to the end-effector site) has its own position servo and is not
   controlled by qpik.
 
-  Use it with `qpik run --config qpik/data/example_arm.toml` (robot.mjcf = "qpik:example_arm.xml").
+  Use it with `qpik run --config qpik:example_arm.toml` (robot.mjcf = "qpik:example_arm.xml").
 -->
 <mujoco model="qpik_example_arm">
   <compiler angle="radian" autolimits="true"/>
