@@ -21,6 +21,8 @@ from .errors import (
     LimitsError,
     MissingDependencyError,
     QPIKError,
+    QPIKWarning,
+    SlowPathWarning,
     SolverError,
     SolverNotFoundError,
 )
@@ -56,6 +58,8 @@ __all__ = [
     "MissingDependencyError",
     "QPController",
     "QPIKError",
+    "QPIKWarning",
+    "SlowPathWarning",
     "SolverError",
     "SolverNotFoundError",
     "StepResult",

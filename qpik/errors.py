@@ -1,6 +1,7 @@
-"""Exception hierarchy.
+"""Exception and warning hierarchy.
 
-Every error raised on purpose by qpik derives from :class:`QPIKError`. Expected outcomes that are
+Every error raised on purpose by qpik derives from :class:`QPIKError`, every warning it issues
+on purpose from :class:`QPIKWarning`. Expected outcomes that are
 not bugs (a bound-limited step, a solver fallback, an unreachable target) are reported through
 status enums on result objects instead, never through exceptions.
 """
@@ -48,3 +49,13 @@ class SimulationDivergedError(QPIKError, RuntimeError):
         self.joint = joint
         self.time = time
         self.detail = detail
+
+
+class QPIKWarning(UserWarning):
+    """Root of qpik's warnings (filter them with ``warnings.simplefilter(..., QPIKWarning)``)."""
+
+
+class SlowPathWarning(QPIKWarning):
+    """qpik takes a slower route than the one it is built for; the message names the route
+    taken, why, and how to get the fast one back (for example a daqp release whose C layout the
+    direct binding does not mirror)."""

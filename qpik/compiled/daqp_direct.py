@@ -6,9 +6,11 @@ workspace whose ``DAQPProblem`` points at the hot path's buffers, and the fused 
 (:data:`qp_daqp_kernel`) calls ``daqp_update_ldp`` and ``daqp_solve`` on it with the Model's
 update mask and warm start (the working set carries over). That binds daqp's C structs, so it
 is enabled only for the daqp releases whose headers are mirrored here
-(:data:`DAQP_ABI_VERSIONS`, from their ``csrc/include``), after a once-per-process bitwise
-self-check against ``daqp.Model`` (:func:`direct_verified`). The symbols are registered with
-LLVM under private names (``llvmlite.binding.add_symbol``); nothing is loaded globally.
+(:data:`DAQP_SUPPORTED`, from their ``csrc/include``), after a once-per-process bitwise
+self-check against ``daqp.Model`` (:func:`direct_verified`). Any other release, or a failed
+self-check, issues :class:`~qpik.errors.SlowPathWarning` once and uses ``daqp.Model``. The
+symbols are registered with LLVM under private names (``llvmlite.binding.add_symbol``); nothing
+is loaded globally.
 """
 
 from __future__ import annotations
@@ -16,10 +18,13 @@ from __future__ import annotations
 import ctypes
 import functools
 import importlib.metadata
+import re
+import warnings
 from typing import Any
 
 import numpy as np
 
+from ..errors import SlowPathWarning
 from ..solvers import ACCURATE_OPTIONS
 from .jit import COMPILE_ERRORS, HAVE_NUMBA, entry
 from .step_kernels import (
@@ -33,8 +38,14 @@ from .step_kernels import (
     workspace_views,
 )
 
-DAQP_ABI_VERSIONS = ("0.11.0",)
-"""daqp releases whose C structs :class:`DaqpDirect` mirrors (from their ``csrc/include``)."""
+DAQP_SUPPORTED = ("0.11.0", "0.11.1")
+"""The daqp releases whose C structs :class:`DaqpDirect` mirrors (from their ``csrc/include``):
+from the first (included) to the second (excluded), by release number (``0.11.0.post1`` is
+0.11.0). ``pyproject.toml`` allows the 0.11 series; outside this range the direct path is off
+and :class:`~qpik.errors.SlowPathWarning` says so once."""
+
+#: the route daqp's solves take when the direct binding is off
+SLOW_PATH = "daqp.Model, daqp's Python wrapper (a few µs more per QP solve)"
 
 DAQP_SIG = BUILD_SIG[:-1] + ", int64[::1])"
 
@@ -142,10 +153,45 @@ _DAQP_FUNCTIONS = (
 )
 
 
+def daqp_version() -> str:
+    """The installed daqp's version (its distribution metadata)."""
+    return importlib.metadata.version("daqp")
+
+
+def release(version: str) -> tuple[int, int, int]:
+    """The release number of a version string, three parts: ``"0.11"`` -> ``(0, 11, 0)``,
+    ``"0.11.0.post1"`` -> ``(0, 11, 0)``; ``(-1, -1, -1)`` when it does not start with one."""
+    match = re.match(r"\d+(?:\.\d+)*", version.strip())
+    if match is None:
+        return (-1, -1, -1)
+    parts = [int(x) for x in match.group().split(".")][:3]
+    major, minor, micro = parts + [0] * (3 - len(parts))
+    return (major, minor, micro)
+
+
+def direct_supported(version: str) -> bool:
+    """Whether daqp ``version`` lies in :data:`DAQP_SUPPORTED` (lowest included, highest not)."""
+    low, high = (release(v) for v in DAQP_SUPPORTED)
+    return low <= release(version) < high
+
+
+@functools.cache
+def warn_slow_path(reason: str) -> None:
+    """Issue :class:`~qpik.errors.SlowPathWarning` once per ``reason`` per process, naming
+    :data:`SLOW_PATH` (``warn_slow_path.cache_clear()`` re-arms it)."""
+    warnings.warn(
+        f"{reason}: the daqp QP solves take the slower path through {SLOW_PATH} instead of the "
+        f"direct binding; install daqp=={DAQP_SUPPORTED[0]} for the direct path",
+        SlowPathWarning,
+        stacklevel=3,
+    )
+
+
 @functools.cache
 def daqp_library() -> Any:
     """``ctypes`` handle on daqp's extension module if its C layout is the one mirrored here
-    (:data:`DAQP_ABI_VERSIONS`) and numba can call into it, else ``None``.
+    (:data:`DAQP_SUPPORTED`; outside it :func:`warn_slow_path`) and numba can call into it, else
+    ``None``. Cached: ``daqp_library.cache_clear()`` checks again.
 
     The kernels call ``daqp_update_ldp`` and ``daqp_solve`` through the LLVM symbols
     ``qpik_daqp_update_ldp`` / ``qpik_daqp_solve``, registered here (nothing is made global).
@@ -155,10 +201,14 @@ def daqp_library() -> Any:
     try:
         import daqp
 
-        version = importlib.metadata.version("daqp")
+        version = daqp_version()
     except (ImportError, importlib.metadata.PackageNotFoundError):
         return None
-    if version not in DAQP_ABI_VERSIONS:
+    if not direct_supported(version):
+        warn_slow_path(
+            f"daqp {version} is outside the releases whose C layout qpik's direct daqp binding "
+            f"mirrors (>= {DAQP_SUPPORTED[0]}, < {DAQP_SUPPORTED[1]})"
+        )
         return None
     try:
         lib = ctypes.CDLL(daqp.__file__)
@@ -378,6 +428,9 @@ def direct_verified() -> bool:
         P[...], c[...], lo[...], hi[...] = Pk, ck, lok, hik
         h = direct.handles
         if lib.daqp_update_ldp(int(h[3]), int(h[0]), int(h[1])) < 0:
+            warn_slow_path(
+                f"the direct daqp binding failed its self-check on daqp {daqp_version()}"
+            )
             return False
         lib.daqp_solve(int(h[2]), int(h[0]))
         flag = int(h.view(np.int32)[24])
@@ -391,6 +444,9 @@ def direct_verified() -> bool:
             model.update(H=Pk, f=ck, bupper=hik, blower=lok)
         x_ref, _f, flag_ref, _i = model.solve()
         if flag != flag_ref or not np.allclose(xs, x_ref, rtol=0.0, atol=1e-12):
+            warn_slow_path(
+                f"the direct daqp binding disagrees with daqp.Model on daqp {daqp_version()}"
+            )
             return False
     direct.close()
     return True
