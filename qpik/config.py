@@ -104,19 +104,19 @@ class StrictModel(BaseModel):
     def model_validate_json(cls: type[M], json_data: Any, **options: Any) -> M:
         """pydantic's ``model_validate_json``, raising :class:`ConfigError` on failure."""
         with config_errors(cls, cls.table):
-            return super().model_validate_json(json_data, **options)  # type: ignore[misc]
+            return super().model_validate_json(json_data, **options)
 
     @classmethod
     def model_validate_strings(cls: type[M], obj: Any, **options: Any) -> M:
         """pydantic's ``model_validate_strings``, raising :class:`ConfigError` on failure."""
         with config_errors(cls, cls.table):
-            return super().model_validate_strings(obj, **options)  # type: ignore[misc]
+            return super().model_validate_strings(obj, **options)
 
     @classmethod
     def validate_table(cls: type[M], obj: Any, where: str, **options: Any) -> M:
         """Validate ``obj``; a failure is one :class:`ConfigError` naming ``where.field``."""
         with config_errors(cls, where):
-            return super().model_validate(obj, **options)  # type: ignore[misc]
+            return super().model_validate(obj, **options)
 
     @model_validator(mode="before")
     @classmethod

@@ -131,3 +131,10 @@ def test_without_a_checkout_reproduce_and_bench_fail_in_one_line(
         assert f"qpik {command}: error: qpik {command} runs the experiments/" in err
         assert str(tmp_path) in err and "pip install -e ." in err
         assert not (tmp_path / "out").exists()  # failed before writing anything
+
+
+def test_numba_is_a_core_dependency_and_fast_an_empty_alias() -> None:
+    names = [re.split(r"[<>=!~;\[ ]", d, maxsplit=1)[0] for d in PROJECT["dependencies"]]
+    assert "numba" in names
+    extras = PROJECT["optional-dependencies"]
+    assert extras["fast"] == [] and "fast" in extras["all"][0]
