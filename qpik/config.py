@@ -25,7 +25,7 @@ from pydantic import (
     model_validator,
 )
 
-from ._resources import resolve_shipped
+from ._resources import resolve_shipped, shipped
 from ._validation import short_repr
 from .errors import ConfigError, LimitsError
 from .robots.limits import JointLimits, limit_array, valid_range
@@ -238,7 +238,8 @@ class ControllerConfig(StrictModel):
 
     @classmethod
     def from_toml(cls, path: str | Path, *, table: str | None = None) -> ControllerConfig:
-        """Load from a TOML file (optionally from one ``[table]`` of it)."""
+        """Load from a TOML file (optionally from one ``[table]`` of it); ``"qpik:NAME"`` names
+        a shipped scenario (:func:`load_toml`)."""
         data = load_toml(path)
         if table is not None:
             if table not in data:
@@ -262,7 +263,8 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     try:
         mode = p.stat().st_mode
     except FileNotFoundError:
-        raise ConfigError(f"config file {str(p)!r} does not exist") from None
+        hint = f" (qpik ships a {p.name}: give qpik:{p.name})" if p.name in shipped(".toml") else ""
+        raise ConfigError(f"config file {str(p)!r} does not exist{hint}") from None
     except OSError as exc:
         raise ConfigError(f"config file {str(p)!r} cannot be read: {exc.strerror}") from None
     if not stat.S_ISREG(mode):

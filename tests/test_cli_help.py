@@ -144,3 +144,17 @@ def test_run_json_names_the_config_as_given(
     short.write_text(text.replace("duration = 3.0", "duration = 0.05"))
     assert main(["run", "--config", str(short), "--json", "--quiet"]) == 0
     assert json.loads(capsys.readouterr().out)["config"] == str(short)
+
+
+def test_a_missing_file_named_like_a_shipped_one_points_to_qpik_name(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "--config", "urdf_pose.toml", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        "qpik run: error: config file 'urdf_pose.toml' does not exist (qpik ships a "
+        "urdf_pose.toml: give qpik:urdf_pose.toml)\n"
+    )
+    assert main(["run", "--config", "other.toml", "--quiet"]) == 2
+    assert capsys.readouterr().err.endswith("config file 'other.toml' does not exist\n")

@@ -23,13 +23,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BeforeValidator, Field, field_validator, model_validator
 
+from .._resources import data_dir
 from ..config import ControllerConfig, StrictModel, as_tuple, load_toml, validate_model
 from ..errors import ConfigError, LimitsError, QPIKError
 from ..robots import DHChain, from_table
@@ -296,7 +296,7 @@ def chain_reach(robot: DHChain) -> float:
 
 def default_scenario_path() -> Path:
     """Path of the packaged default scenario, ``qpik/data/default.toml``."""
-    return Path(str(resources.files("qpik") / "data" / "default.toml"))
+    return data_dir() / "default.toml"
 
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
