@@ -4,7 +4,10 @@ and the source checkout that ``qpik reproduce`` / ``qpik bench`` need."""
 from __future__ import annotations
 
 import ast
+import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -138,3 +141,13 @@ def test_numba_is_a_core_dependency_and_fast_an_empty_alias() -> None:
     assert "numba" in names
     extras = PROJECT["optional-dependencies"]
     assert extras["fast"] == [] and "fast" in extras["all"][0]
+
+
+def test_import_qpik_loads_no_mujoco() -> None:
+    """MuJoCo (an extra) loads only when a MuJoCo robot or plant is used."""
+    code = "import json, sys, qpik; print(json.dumps(sorted(sys.modules)))"
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    loaded = {m.split(".")[0] for m in json.loads(out.stdout)}
+    assert "qpik" in loaded and "mujoco" not in loaded
