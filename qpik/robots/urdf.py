@@ -359,7 +359,9 @@ ROBOT_KEYS = ("urdf", "tip", "base", "a_max", "j_max", "name")
 
 
 def urdf_robot_from_table(spec: Mapping[str, object]) -> UrdfRobot:
-    """A :class:`UrdfRobot` from a ``[robot]`` table with a ``urdf`` key::
+    """A :class:`UrdfRobot` from a ``[robot]`` table with a ``urdf`` key.
+
+    The table, with every key it takes::
 
         [robot]
         urdf = "qpik:example_arm7.urdf"   # or a path (absolute, or from the working directory)

@@ -203,9 +203,11 @@ class Scenario(StrictModel):
         return cls.from_dict(load_toml(path), where=str(Path(path).name))
 
     def replace(self, **tables: Any) -> Scenario:
-        """A validated copy with some fields or tables updated (tables are merged)::
+        """A validated copy with some fields or tables updated (tables are merged).
 
-        scenario.replace(method="lm", tracking={"duration": 0.5}, plant={"noise_std": 0.0})
+        For example::
+
+            scenario.replace(method="lm", tracking={"duration": 0.5}, plant={"noise_std": 0.0})
         """
         data = self.model_dump()
         for key, value in tables.items():

@@ -1,0 +1,48 @@
+"""Sphinx configuration of the qpik documentation (API reference from the numpydoc docstrings).
+
+Build: ``sphinx-build -W --keep-going -b html docs docs/_build/html`` (offline, warnings are
+errors).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # document this checkout's qpik, whatever is installed
+
+import qpik  # noqa: E402
+
+project = "qpik"
+author = "qpik contributors"
+copyright = "qpik contributors"  # noqa: A001
+version = release = qpik.__version__
+
+extensions = [
+    "myst_parser",
+    "numpydoc",
+    "sphinx.ext.autodoc",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+]
+
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+root_doc = "index"
+exclude_patterns = ["_build"]
+
+# Markdown guides: `#`-anchors of headings resolve within a page and across pages.
+myst_heading_anchors = 3
+
+# API: members in source order, signatures with their annotations (the numpydoc text carries
+# the shapes and units); no class member tables (numpydoc's autosummary tables would need
+# stub pages for every attribute).
+autodoc_member_order = "bysource"
+autodoc_typehints = "signature"
+autodoc_default_options = {"members": True, "show-inheritance": True}
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+
+html_theme = "furo"
+html_title = f"qpik {release}"
+html_static_path: list[str] = []
