@@ -16,7 +16,7 @@ import qpik  # noqa: E402
 
 project = "qpik"
 author = "qpik contributors"
-copyright = "qpik contributors"  # noqa: A001
+copyright = "qpik contributors"
 version = release = qpik.__version__
 
 extensions = [
