@@ -58,7 +58,7 @@ class ControllerBase:
             raise InvalidInputError("step needs a task velocity u (3,) or (6,), or tasks=[...]")
         q = check_vector("q", q, self.n)
         v_prev = check_vector("v_prev", v_prev, self.n)
-        u = check_vector("u", u, 6 if np.shape(u) == (6,) else 3)  # type: ignore[arg-type]
+        u = check_vector("u", u, 6 if np.shape(u) == (6,) else 3)
         z = None if z is None else check_vector("z", z, self.n)
         lam = self._damping(damping)
         k = (

@@ -73,14 +73,15 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from types import FunctionType, SimpleNamespace
-from typing import TypeVar
+from types import FunctionType, ModuleType, SimpleNamespace
+from typing import Any
 
 import numpy as np
 
+numba: ModuleType | None  # None without the optional extra qpik[fast]
 try:
     import numba
-except ImportError:  # the optional extra qpik[fast]
+except ImportError:
     numba = None
 
 HAVE_NUMBA: bool = numba is not None
@@ -89,16 +90,17 @@ HAVE_NUMBA: bool = numba is not None
 RANK_TOL = 1e-12
 """``R_kk / R_11`` at or below which ``J`` is treated as rank deficient (dimensionless)."""
 
-_F = TypeVar("_F", bound=Callable[..., object])
+#: a compiled kernel (a numba dispatcher) or its plain fallback; both have ``.py_func``
+Kernel = Any
 
 
-def _plain(fn: _F) -> _F:
+def _plain(fn: Kernel) -> Kernel:
     """Fallback for ``njit``: the function itself, with ``.py_func`` like a numba dispatcher."""
-    fn.py_func = fn  # type: ignore[attr-defined]
+    fn.py_func = fn
     return fn
 
 
-def _jit(*, parallel: bool = False, inline: bool = False) -> Callable[[_F], _F]:
+def _jit(*, parallel: bool = False, inline: bool = False) -> Callable[[Callable[..., Any]], Kernel]:
     """``numba.njit(cache=True)`` (plain Python without numba); ``inline`` inlines the function
     into its callers at numba's IR level (small helpers taking arrays, called in loops)."""
     if numba is None:

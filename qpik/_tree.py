@@ -63,31 +63,33 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from types import FunctionType, SimpleNamespace
-from typing import TypeVar
+from types import FunctionType, ModuleType, SimpleNamespace
+from typing import Any
 
 import numpy as np
 
 from ._kernels import _cross, _dot  # the 3-vector products, shared with the DH kernels
 
+numba: ModuleType | None  # None without the optional extra qpik[fast]
 try:
     import numba
-except ImportError:  # the optional extra qpik[fast]
+except ImportError:
     numba = None
 
 HAVE_NUMBA: bool = numba is not None
 """Whether the kernels are compiled (numba importable) or run as plain Python."""
 
-_F = TypeVar("_F", bound=Callable[..., object])
+#: a compiled kernel (a numba dispatcher) or its plain fallback; both have ``.py_func``
+Kernel = Any
 
 
-def _plain(fn: _F) -> _F:
+def _plain(fn: Kernel) -> Kernel:
     """Fallback for ``njit``: the function itself, with ``.py_func`` like a numba dispatcher."""
-    fn.py_func = fn  # type: ignore[attr-defined]
+    fn.py_func = fn
     return fn
 
 
-def _jit() -> Callable[[_F], _F]:
+def _jit() -> Callable[[Callable[..., Any]], Kernel]:
     if numba is None:
         return _plain
     return numba.njit(cache=True, error_model="numpy")

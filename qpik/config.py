@@ -155,15 +155,17 @@ class ControllerConfig(StrictModel):
         Extra keyword arguments for the solver (override qpik's accuracy settings).
     """
 
-    damping: float = Field(0.01, ge=0.0, le=1e3, json_schema_extra={"unit": "m"})
-    nullspace_gain: float = Field(0.0, ge=0.0, le=1e6)  # [rad/s / (m³/rad)]
+    damping: float = Field(default=0.01, ge=0.0, le=1e3, json_schema_extra={"unit": "m"})
+    nullspace_gain: float = Field(default=0.0, ge=0.0, le=1e6)  # [rad/s / (m³/rad)]
     solver: str = "daqp"
     priority: Literal["weighted", "strict"] = "weighted"
-    dt: float = Field(1e-3, ge=DT_RANGE[0], le=DT_RANGE[1], json_schema_extra={"unit": "s"})
+    dt: float = Field(default=1e-3, ge=DT_RANGE[0], le=DT_RANGE[1], json_schema_extra={"unit": "s"})
     use_jerk: bool = False
     fast_path: bool = True
-    strict_regularization: float = Field(1e-5, ge=0.0, le=1e3, json_schema_extra={"unit": "m"})
-    scale_weight: float = Field(1e-5, gt=0.0, le=1e3)  # [1]
+    strict_regularization: float = Field(
+        default=1e-5, ge=0.0, le=1e3, json_schema_extra={"unit": "m"}
+    )
+    scale_weight: float = Field(default=1e-5, gt=0.0, le=1e3)  # [1]
     limits: LimitsOverride | None = None
     solver_options: dict[str, Any] = Field(default_factory=dict)
 
@@ -294,8 +296,8 @@ def _format_errors(model: type[BaseModel], exc: ValidationError, where: str) -> 
             sub: Any = model
             for key in err["loc"][:-1]:
                 sub = _sub_model(sub, key)
-            valid = sorted(sub.model_fields) if sub is not None else []
-            parts.append(f"{loc}: unknown key; valid keys are {valid}")
+            keys = sorted(sub.model_fields) if sub is not None else []
+            parts.append(f"{loc}: unknown key; valid keys are {keys}")
             continue
         msg = _TYPE_MESSAGES.get(err["type"], err["msg"].removeprefix("Value error, "))
         valid = _field_range(model, err["loc"]) if err["loc"] else ""

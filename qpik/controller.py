@@ -218,7 +218,7 @@ class QPController(ControllerBase):
                 and u_scalable is None
                 and W is None
                 and not hot.strict
-                and (u.__class__ is not np.ndarray or u.shape == _POSITION)  # type: ignore[union-attr]
+                and (u.__class__ is not np.ndarray or u.shape == _POSITION)
             ):
                 res = hot.step(q, v_prev, u, z, a_prev, damping, nullspace_gain)
             else:

@@ -32,7 +32,7 @@ def _add(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def _progress(name: str, quiet: bool):  # type: ignore[no-untyped-def]
+def _progress(name: str, quiet: bool):
     from .progress import progress_bar
 
     return progress_bar(

@@ -217,7 +217,7 @@ def plain_run() -> SimpleNamespace:
     return plain_namespace([sys.modules[__name__]])
 
 
-def _jerk_position_bound_each(v_prev, lo, hi, room, a_max, j_max, dt):  # type: ignore[no-untyped-def]
+def _jerk_position_bound_each(v_prev, lo, hi, room, a_max, j_max, dt):
     """:func:`jerk_position_bound` joint by joint on vectors (it iterates per joint)."""
     scalar = plain_run().jerk_position_bound
     vectors = np.broadcast_arrays(v_prev, lo, hi, room, a_max, j_max)

@@ -78,9 +78,9 @@ class GeneralStages:
 def _vector(x: object, size: int) -> np.ndarray | None:
     """``x`` if it is a float64 vector of ``size`` entries (else ``None``); the kernels check
     that it is finite."""
-    if x.__class__ is not np.ndarray or x.dtype != np.float64 or x.shape != (size,):  # type: ignore[attr-defined]
+    if x.__class__ is not np.ndarray or x.dtype != np.float64 or x.shape != (size,):
         return None
-    return x  # type: ignore[return-value]
+    return x
 
 
 def _finite(*arrays: np.ndarray | None) -> bool:
@@ -239,7 +239,7 @@ class GeneralStep:
         ctrl = hot.controller
         if ctrl.solver is not hot.general_solver or ctrl.limits is not hot.limits:
             return None
-        m = _ROWS.get(u.shape) if u.__class__ is _ndarray else None  # type: ignore[attr-defined]
+        m = _ROWS.get(u.shape) if u.__class__ is _ndarray else None
         if m is None:
             return None
         if u_scalable is None:
@@ -335,7 +335,7 @@ class GeneralStep:
             return None
         return x
 
-    def _python_step(self, q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m, t0):  # type: ignore[no-untyped-def]
+    def _python_step(self, q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m, t0):
         """The step with the QPs through :mod:`qpik.solvers` (daqp's C routines not bound)."""
         n = self.n
         if self.strict or not (0.0 <= lam < np.inf and 0.0 <= k < np.inf):

@@ -167,7 +167,7 @@ def _finite(x):
 
 
 @jit()
-def _daqp_solve(handles):  # type: ignore[no-untyped-def]
+def _daqp_solve(handles):
     """daqp's ``update_ldp`` + ``solve`` on the workspace of ``handles``; True if solved."""
     if daqp_direct._c_update_ldp(np.int32(handles[3]), handles[0], handles[1]) < 0:
         return False
@@ -185,7 +185,7 @@ def _bounded(x, lo, hi):
 
 
 @jit()
-def _z_stage(gws, use_w, lo, hi, G, h, zz, h3):  # type: ignore[no-untyped-def]
+def _z_stage(gws, use_w, lo, hi, G, h, zz, h3):
     r"""The strict form's ``z`` stage (:meth:`qpik.hierarchy.Cascade.strict`): keep the task's
     rows (``W^{1/2} J``) at the snapped stage-1 solution ``v̄`` and solve
     :math:`\min \tfrac12\|v - z\|^2` over :math:`v = \bar v + N y` (:mod:`.strict_kernels`),
@@ -234,7 +234,7 @@ def _z_stage(gws, use_w, lo, hi, G, h, zz, h3):  # type: ignore[no-untyped-def]
     return True
 
 
-def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out, gws, handles):  # type: ignore[no-untyped-def]
+def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out, gws, handles):
     """The module doc's step; a status index, :data:`BAD_INPUT`, :data:`NEW_WEIGHT` or
     :data:`SOLVER_FAILED` (``1`` or ``2`` subtracted further: ``-3`` the scaled QP, ``-4`` the
     strict ``z`` stage). ``u_s`` (m,) or (0,), ``W`` (m, m) or (0, 0), ``G`` (p, n), ``h`` (p,);
@@ -330,7 +330,7 @@ def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out,
 _general_core = jit(inline=True)(_general_step)
 
 
-def _task_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, handles):  # type: ignore[no-untyped-def]
+def _task_step(q, v_prev, u, z, a_prev, damping, gain, ws, out, gws, handles):
     """:func:`_general_step` without ``u_s``, ``W``, ``G``, ``h`` (the task alone: the pose
     task, a strict cascade), so that the call does not pass four empty arrays."""
     none = ws[:0]

@@ -189,7 +189,7 @@ class QPHotPath(_HotBase):
         d["solve_time"] = _pc() - t0
         return res
 
-    def _build_and_solve(self, q, v_prev, u, z, a_prev, lam, k, out):  # type: ignore[no-untyped-def]
+    def _build_and_solve(self, q, v_prev, u, z, a_prev, lam, k, out):
         """The step with a solver adapter (:mod:`qpik.compiled.adapters`) between the build
         and the finish kernels: a status index or a negative code."""
         code = qp_build_kernel(q, v_prev, u, z, a_prev, lam, k, self.ws, out)

@@ -273,7 +273,7 @@ def advance_kernel(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, p
     return DONE
 
 
-def _levels_daqp(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws, handles):  # type: ignore[no-untyped-def]
+def _levels_daqp(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws, handles):
     """:func:`levels_advance` with daqp on workspace ``handles[i]`` for QP block ``i`` (its
     bounds capped at daqp's ``±1e30``); a block daqp does not solve is :data:`FAILED`."""
     while True:
@@ -314,7 +314,7 @@ def _polish(ws, index):
             x[i] = x_out[i]
 
 
-def _advance(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws):  # type: ignore[no-untyped-def]
+def _advance(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws):
     """:func:`advance_kernel`, the entry called from Python."""
     return advance_kernel(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws)
 

@@ -52,7 +52,7 @@ class HotStepResult(StepResult):
         elif name == "active":
             value = out[6 * n + 3 : 7 * n + 3] != 0.0 if self._bounded else np.zeros(n, bool)
         else:
-            field = type(self).__dataclass_fields__.get(name)  # type: ignore[attr-defined]
+            field = type(self).__dataclass_fields__.get(name)
             if field is None or field.default is field.default_factory:  # no default: a bug
                 raise AttributeError(name)
             value = field.default

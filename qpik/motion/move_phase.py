@@ -10,7 +10,8 @@ What differs between a position and a pose move is behind four hooks: :meth:`_wi
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,9 +21,45 @@ from .line import nullspace_envelope
 from .move import LineMove
 from .step import CommandKind, MotionStatus, MotionStep
 
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.limits import JointLimits
+    from ..robots.protocol import Robot
+    from .reference import LinePlanner, TaskReference
+
 
 class MovePhase:
-    """The cycles of the move (module doc); the state lives on the :class:`ColdStart`."""
+    """The cycles of the move (module doc); the state lives on the :class:`ColdStart`.
+
+    The subclass sets the attributes below and provides ``_result``, ``_brake`` and
+    ``_end_move``.
+    """
+
+    controller: Any
+    robot: Robot
+    limits: JointLimits
+    task: TaskReference
+    planner: LinePlanner
+    move_type: type[LineMove]
+    target: np.ndarray
+    dt: float
+    gain: float
+    tolerance: float
+    damping: float
+    nullspace_gain: float
+    speed_fraction: float
+    time_cap: float
+    handover: str
+    posture_gain: float
+    _line: LineMove | None
+    _status: MotionStatus
+    _cycle_kinematics: tuple[np.ndarray, Any] | None
+    # methods of the other bases (annotations only: a stub here would shadow them in the MRO)
+    _brake: Callable[..., MotionStep]  # BrakingPhase
+    _end_move: Callable[[], MotionStep | None]  # TrackingPhase
+
+    def _result(self, *args: Any, **kwargs: Any) -> MotionStep:
+        """The cycle's :class:`~qpik.motion.step.MotionStep` (the subclass's)."""
+        raise NotImplementedError  # pragma: no cover
 
     def _plan_from(self, q: np.ndarray) -> None:
         self._line = self.move_type.plan_from(

@@ -319,6 +319,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         v_prev = _vector("v_prev", v_prev, n)
         a_prev = None if a_prev is None else _vector("a_prev", a_prev, n)
         x_hat = self._measured(q, x_measured)
+        out: MotionStep | None
         if self._phase is MotionPhase.STOPPING:
             out = self._brake(q, v_prev, a_prev, x_hat, stopping=True)
         elif self._phase is MotionPhase.COLD_START:

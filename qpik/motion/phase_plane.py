@@ -31,13 +31,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
+numba: ModuleType | None  # None without the optional extra qpik[fast]
 try:
     import numba
-except ImportError:  # the optional extra qpik[fast]
+except ImportError:
     numba = None
 
 #: joint path slope below which a joint is treated as not moving along the path [rad/m]
@@ -48,7 +50,7 @@ def _jit(fn: Callable[..., Any]) -> Callable[..., Any]:
     """``numba.njit`` when numba is installed; else the function itself (plain Python). Both
     have ``.py_func``, the plain source."""
     if numba is None:
-        fn.py_func = fn  # type: ignore[attr-defined]
+        fn.py_func = fn
         return fn
     return numba.njit(cache=True, error_model="numpy")(fn)
 
@@ -110,7 +112,7 @@ def phase_plane_grid(
 
 
 @_jit
-def controllable(alpha, beta, x_cap, delta):  # type: ignore[no-untyped-def]
+def controllable(alpha, beta, x_cap, delta):
     """Backward pass: ``h_i``, the top of the controllable set ``K_i = [0, h_i]`` (module doc)."""
     n_int, m = alpha.shape
     hi = np.empty(n_int + 1)
@@ -133,7 +135,7 @@ def controllable(alpha, beta, x_cap, delta):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def forward(alpha, beta, hi, delta, x0):  # type: ignore[no-untyped-def]
+def forward(alpha, beta, hi, delta, x0):
     """Forward pass: the greedy ``x_i = ṡ_i²`` and ``u_i = s̈`` inside the controllable sets."""
     n_int, m = alpha.shape
     x = np.empty(n_int + 1)

@@ -75,7 +75,7 @@ class LineTiming:
         """``(s, ṡ, s̈)`` [m, m/s, m/s²] at ``τ`` [s] (clipped to ``[0, T]``)."""
         if self.timing is None:
             return 0.0, 0.0, 0.0
-        return self.timing.sample(float(tau))  # type: ignore[no-any-return]
+        return self.timing.sample(float(tau))
 
     def sample(self, tau: float) -> TrajectorySample:
         """``(x_d, ẋ_d, ẍ_d)`` at ``τ`` [s]: (3,) [m], [m/s], [m/s²]."""
@@ -116,7 +116,7 @@ def spline_evaluator(spline: CubicSpline) -> Callable[[float], tuple[np.ndarray,
     coef = np.ascontiguousarray(np.moveaxis(spline.c, 1, 0), dtype=float)  # (segments, 4, n)
 
     def evaluate(s: float) -> tuple[np.ndarray, np.ndarray]:
-        return spline_at(knots, coef, float(s))  # type: ignore[no-any-return]
+        return spline_at(knots, coef, float(s))
 
     return evaluate
 

@@ -143,7 +143,7 @@ class PoseHold:
 class JointVelocityTerm(Task):
     """A given null-space velocity ``z`` (n,) [rad/s] as a task (``J = I``, ``u = z``)."""
 
-    nullspace = True  # type: ignore[misc]
+    nullspace = True
     z: np.ndarray
 
     def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
@@ -231,7 +231,7 @@ class PoseReference:
             # the controller's u form with the 6-row twist: the same QP as the tasks form
             # (one PoseTask of unit weights, the null-space term), without building task
             # objects each cycle, and compiled where the controller's hot path takes it
-            return controller.step(  # type: ignore[no-any-return]
+            return controller.step(
                 q, v_prev, u, z, a_prev=a_prev, u_scalable=u_scalable, damping=damping,
                 nullspace_gain=nullspace_gain,
             )  # fmt: skip

@@ -76,6 +76,7 @@ class PoseColdStart(ColdStart):
 
     step_type = PoseMotionStep
     move_type: type[LineMove] = PoseLineMove
+    task: PoseReference
 
     def __init__(
         self,

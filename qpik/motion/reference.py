@@ -109,7 +109,17 @@ class TaskReference(Protocol):
         """``e`` (dim,) from ``x`` to ``target``."""
 
     def solve(
-        self, controller: Any, q: np.ndarray, v_prev: np.ndarray, u: np.ndarray, **kw: Any
+        self,
+        controller: Any,
+        q: np.ndarray,
+        v_prev: np.ndarray,
+        u: np.ndarray,
+        *,
+        u_scalable: np.ndarray | None,
+        a_prev: np.ndarray | None,
+        damping: float | None,
+        nullspace_gain: float | None,
+        z: np.ndarray | None = None,
     ) -> StepResult:
         """One QP step (``u_scalable``, ``a_prev``, ``damping``, ``nullspace_gain``, ``z``)."""
 

@@ -74,9 +74,10 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validation import check_scalar, check_vector
 from ..errors import InvalidInputError
@@ -103,7 +104,7 @@ class TimingStatus(Enum):
     START_CLAMPED = "start_clamped"
 
 
-def _is_scalar(t: object) -> bool:
+def _is_scalar(t: ArrayLike) -> bool:
     return isinstance(t, (int, float)) or np.ndim(t) == 0
 
 
@@ -148,20 +149,20 @@ class PathTiming:
     _s_table: np.ndarray = field(repr=False)
     _v_table: np.ndarray = field(repr=False)
 
-    def _raw(self, t: object) -> tuple[Any, ...]:
+    def _raw(self, t: ArrayLike) -> tuple[Any, ...]:
         """``(s, ṡ, s̈, s⃛)`` at plan times ``t`` in the unscaled time of the profile."""
         if _is_scalar(t):
-            tr = min(max(float(t), 0.0), self.duration) / self.time_scale  # type: ignore[arg-type]
+            tr = min(max(float(cast(float, t)), 0.0), self.duration) / self.time_scale
             return self._profile.smoothed_at(tr, self.smoothing)
         tr = np.clip(np.asarray(t, dtype=float), 0.0, self.duration) / self.time_scale
         return smoothed(self._profile, self.smoothing, tr)
 
-    def _scaled(self, t: object) -> tuple[np.ndarray, ...]:
+    def _scaled(self, t: ArrayLike) -> tuple[np.ndarray, ...]:
         s, v, a, j = self._raw(t)
         k = self.time_scale
         return s, v / k, a / k**2, j / k**3
 
-    def sample(self, t: object) -> tuple[Any, Any, Any]:
+    def sample(self, t: ArrayLike) -> tuple[Any, Any, Any]:
         """``(s, ṡ, s̈)`` [m, m/s, m/s²] at time ``t`` [s], clipped to ``[0, T]``.
 
         ``t`` a float (floats returned) or an array (arrays of its shape).
@@ -171,12 +172,12 @@ class PathTiming:
             return float(s), float(v), float(a)
         return s, v, a
 
-    def sdddot(self, t: object) -> Any:
+    def sdddot(self, t: ArrayLike) -> Any:
         """``s⃛`` [m/s³] at ``t`` [s] (0 without smoothing, where ``s̈`` is piecewise constant)."""
         j = self._scaled(t)[3]
         return float(j) if _is_scalar(t) else j
 
-    def sdot(self, s: object) -> Any:
+    def sdot(self, s: ArrayLike) -> Any:
         """``ṡ`` [m/s] when the plan passes ``s`` [m] (clipped to ``[0, L]``).
 
         Exact on the bang-bang plan (``ṡ² = ṡ_i² + 2 s̈_i (s − s_i)``); interpolated from
@@ -214,7 +215,7 @@ def _path_function(path: object, length: float) -> PathDerivative:
         raise InvalidInputError(
             f"path must be a callable path(s, nu) or a tuple of callables, got {type(path)!r}"
         )
-    return lambda s, nu: np.asarray(path(s, nu), dtype=float)  # type: ignore[operator]
+    return lambda s, nu: np.asarray(path(s, nu), dtype=float)
 
 
 def _derivatives(f: PathDerivative, s: np.ndarray, nu: int, n: int | None) -> np.ndarray:
@@ -275,6 +276,7 @@ def _peaks(
 def _check_times(prof: AccelerationProfile, smoothing: float) -> np.ndarray:
     """Profile times at which the limits are checked (module doc): the breakpoints of ``s̈`` and
     three equally spaced times between each two (with smoothing: the midpoint)."""
+    shares: tuple[float, ...]
     if smoothing == 0.0:
         b, shares = prof.t, (0.25, 0.5, 0.75)
     else:
@@ -362,7 +364,7 @@ def time_optimal(
     if j_max is not None:
         limits.append(eta * _positive("j_max", j_max, n))
     grid = int(grid)
-    prof, pg, clamped = _solve(f, 0.0, length, grid, *limits[:2], ds0**2)
+    prof, pg, clamped = _solve(f, 0.0, length, grid, limits[0], limits[1], ds0**2)
     width = 0.0
     if j_max is None:
         peaks = _peaks(f, prof, 0.0, _check_times(prof, 0.0), limits)
@@ -390,7 +392,9 @@ def _smooth(
     length: float,
     grid: int,
     limits: list[np.ndarray],
-) -> tuple[AccelerationProfile, PhasePlaneGrid, float, tuple[np.ndarray, ...], bool]:
+) -> tuple[
+    AccelerationProfile, PhasePlaneGrid, float, tuple[np.ndarray, np.ndarray, np.ndarray], bool
+]:
     """The jerk smoothing (module doc): ``(profile, grid, w, peaks, clamped)``."""
     v0, bang_duration, clamped = float(prof.v[0]), prof.duration, False
     width = _first_width(prof, _derivatives(f, prof.s, 1, None), limits[2])
@@ -399,7 +403,7 @@ def _smooth(
         if v0 > 0.0:  # a moving start: solve on [δ, L], δ = ṡ0 w/2 ≤ L/2 (module doc)
             cap = min(cap, length / v0)
             width = min(width, cap)
-            prof, pg, again = _solve(f, v0 * width / 2, length, grid, *limits[:2], v0**2)
+            prof, pg, again = _solve(f, v0 * width / 2, length, grid, limits[0], limits[1], v0**2)
             clamped = clamped or again
         width = min(width, cap)
         peaks = _peaks(f, prof, width, _check_times(prof, width), limits)

@@ -58,7 +58,8 @@ class TrackingPhase:
         """The cycle's :class:`~qpik.motion.step.MotionStep` (the subclass's)."""
         raise NotImplementedError  # pragma: no cover
 
-    def _end_move(self) -> None:
+    def _end_move(self) -> MotionStep | None:
+        """Hand over: tracking takes this cycle (None: no step of the move's own)."""
         self._phase = MotionPhase.HANDOVER
         self._t_track = 0.0
         return None

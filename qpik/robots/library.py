@@ -158,7 +158,7 @@ def from_table(spec: Mapping[str, object]) -> DHChain:
         missing = {"q_min", "q_max", "v_max", "a_max"} - set(limits_spec)
         if missing:
             raise ConfigError(f"robot.limits is missing {sorted(missing)} (required with robot.dh)")
-        limits = JointLimits.create(n, **limits_spec)  # type: ignore[arg-type]
+        limits = JointLimits.create(n, **limits_spec)
         tool = np.eye(4)
         tool[2, 3] = _tool_z(spec.get("tool_z", 0.0))
         return DHChain(rows, limits, convention=str(convention), tool=tool, name=str(name))

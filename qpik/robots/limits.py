@@ -178,7 +178,7 @@ class JointLimits:
             "j_max": self.j_max,
         }
         fields.update({k: v for k, v in kwargs.items() if v is not None})
-        return JointLimits.create(self.n, **fields)  # type: ignore[arg-type]
+        return JointLimits.create(self.n, **fields)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, JointLimits):

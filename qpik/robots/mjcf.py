@@ -45,6 +45,7 @@ from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from .._validation import check_scalar, check_vector
@@ -160,7 +161,7 @@ def joint_names(chain: DHChain) -> tuple[str, ...]:
     return tuple(f"joint{i + 1}" for i in range(chain.n))
 
 
-def _check_gain(name: str, value: object, n: int) -> np.ndarray:
+def _check_gain(name: str, value: ArrayLike, n: int) -> np.ndarray:
     """A gain as an ``(n,)`` array, finite and > 0; a scalar applies to every joint."""
     if np.ndim(value) == 0:
         value = [check_scalar(name, value)] * n
@@ -275,16 +276,17 @@ def _build_bodies(chain: DHChain, world: ET.Element, radius: float, density: flo
     parent = world
     names = joint_names(chain)
     for i in range(chain.n):
-        body = ET.SubElement(parent, "body", name=f"link{i + 1}", **_pose_attrs(fixed[i]))
+        body = ET.SubElement(parent, "body", {"name": f"link{i + 1}", **_pose_attrs(fixed[i])})
         joint = {"name": names[i], "type": "hinge", "axis": "0 0 1", "pos": "0 0 0"}
         lo, hi = float(chain.limits.q_min[i]), float(chain.limits.q_max[i])
         if math.isfinite(lo) and math.isfinite(hi):
             joint["range"] = _fmt([lo, hi])
-        ET.SubElement(body, "joint", **joint)
+        ET.SubElement(body, "joint", joint)
         geom = _link_geom(f"link{i + 1}_geom", fixed[i + 1][:3, 3], radius, density, tiny)
-        ET.SubElement(body, "geom", **geom)
+        ET.SubElement(body, "geom", geom)
         parent = body
-    ET.SubElement(parent, "site", name=EE_SITE, size=_fmt([0.2 * radius]), **_pose_attrs(fixed[-1]))
+    site = {"name": EE_SITE, "size": _fmt([0.2 * radius]), **_pose_attrs(fixed[-1])}
+    ET.SubElement(parent, "site", site)
 
 
 def _build_actuators(
@@ -295,7 +297,7 @@ def _build_actuators(
         attrs = {"name": f"actuator{i + 1}", "joint": joint, "kv": _fmt([kv[i]])}
         if kind == "position":
             attrs["kp"] = _fmt([kp[i]])
-        ET.SubElement(act, kind, **attrs)
+        ET.SubElement(act, kind, attrs)
 
 
 def load_model(chain: DHChain, **kwargs: object) -> mujoco.MjModel:

@@ -122,15 +122,15 @@ class TipCache:
 
     def __call__(self, q: object) -> TipKinematics:
         """:class:`TipKinematics` at ``q`` (n,) [rad or m]."""
-        if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.strides != (8,):  # type: ignore[union-attr]
+        if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.strides != (8,):
             q = np.array(self._check_q(q), dtype=float)
-        elif not q.flags.writeable:  # type: ignore[union-attr]
-            q = q.copy()  # type: ignore[union-attr]
-        key = q.tobytes()  # type: ignore[union-attr]
+        elif not q.flags.writeable:
+            q = q.copy()
+        key = q.tobytes()
         last = self._last
         if last is not None and last[0] == key:
             return last[1]
-        n = q.shape[0]  # type: ignore[union-attr]
+        n = q.shape[0]
         out = np.empty(28 + 20 * n)  # tip_size(n)
         w = self._kernel(q, self._params, self._kind, out)
         if w != w:  # nan: a wrong length or a non-finite entry

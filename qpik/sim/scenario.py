@@ -64,10 +64,10 @@ class TrajectoryConfig(StrictModel):
     semi_axes: Vec2 = (0.020, 0.010)  # [m]
     major_axis: Vec3 = (1.0, 0.0, 0.0)  # [1]
     minor_axis: Vec3 = (0.0, 1.0, 0.0)  # [1]
-    period: float = Field(5.0, gt=0.0)  # [s]
+    period: float = Field(default=5.0, gt=0.0)  # [s]
     phase: float = 0.0  # [rad]
     end: Vec3 | None = None  # [m]
-    segment_duration: float = Field(2.0, gt=0.0)  # [s]
+    segment_duration: float = Field(default=2.0, gt=0.0)  # [s]
     rotvec: Vec3 | None = None  # [rad], kind = "pose_hold"
 
     @model_validator(mode="after")
@@ -126,13 +126,13 @@ class PlantConfig(StrictModel):
     """The simulated arm (docs/design.md §7) and the feedback estimator."""
 
     kind: Literal["kinematic", "mujoco"] = "kinematic"
-    lag: float = Field(0.005, ge=0.0)  # T_d [s]
-    noise_std: float = Field(0.0005, ge=0.0)  # σ per axis [m]
+    lag: float = Field(default=0.005, ge=0.0)  # T_d [s]
+    noise_std: float = Field(default=0.0005, ge=0.0)  # σ per axis [m]
     estimator: Literal["fusion", "measurement"] = "fusion"
-    estimator_time_constant: float = Field(0.5, gt=0.0)  # τ_b [s]
+    estimator_time_constant: float = Field(default=0.5, gt=0.0)  # τ_b [s]
     # kind = "mujoco" (qpik.sim.plants.MujocoPlant); lag is then also the servo time constant
     actuator: Literal["velocity", "position"] = "velocity"  # servo kind
-    substeps: int = Field(4, ge=1)  # physics steps per control period [1]
+    substeps: int = Field(default=4, ge=1)  # physics steps per control period [1]
     gravity: bool = True
     gravity_compensation: bool = True  # MuJoCo gravcomp on every body
 
@@ -140,9 +140,9 @@ class PlantConfig(StrictModel):
 class TrackingConfig(StrictModel):
     """Tracking phase: ``u = ẋ_d + K (x_d − x̂)`` on the time-warped trajectory."""
 
-    duration: float = Field(3.0, gt=0.0)  # [s] of tracking after the handover
-    gain: float = Field(50.0, ge=0.0)  # K [1/s]
-    ramp_time: float = Field(0.5, ge=0.0)  # [s] ramp-in of the trajectory clock
+    duration: float = Field(default=3.0, gt=0.0)  # [s] of tracking after the handover
+    gain: float = Field(default=50.0, ge=0.0)  # K [1/s]
+    ramp_time: float = Field(default=0.5, ge=0.0)  # [s] ramp-in of the trajectory clock
 
 
 class ColdStartConfig(StrictModel):
@@ -150,31 +150,33 @@ class ColdStartConfig(StrictModel):
 
     mode: Literal["motion", "static"] = "motion"
     q_home: Vector | None = None  # [rad]; None: 0.5 rad on every joint
-    tolerance: float = Field(1e-4, gt=0.0)  # ε [m]
-    max_iterations: int = Field(20, ge=1)  # static mode hard cap
-    static_damping: float = Field(0.01, ge=0.0)  # λ of the static iterations [m]
-    static_nullspace_gain: float = Field(0.05, ge=0.0)  # k per iteration [rad / (m³/rad)]
-    damping: float = Field(1e-3, ge=0.0)  # λ during the motion [m]
-    nullspace_gain: float = Field(300.0, ge=0.0)  # k during the motion [rad/s / (m³/rad)]
-    speed_fraction: float = Field(1.0, gt=0.0, le=1.0)  # η, share of the joint limits planned
-    scale_weight: float = Field(0.01, gt=0.0)  # μ of the QP's task scaling [1]
-    time_cap: float = Field(10.0, gt=0.0)  # hard cap on the motion [s]
+    tolerance: float = Field(default=1e-4, gt=0.0)  # ε [m]
+    max_iterations: int = Field(default=20, ge=1)  # static mode hard cap
+    static_damping: float = Field(default=0.01, ge=0.0)  # λ of the static iterations [m]
+    static_nullspace_gain: float = Field(default=0.05, ge=0.0)  # k per iteration [rad / (m³/rad)]
+    damping: float = Field(default=1e-3, ge=0.0)  # λ during the motion [m]
+    nullspace_gain: float = Field(default=300.0, ge=0.0)  # k during the motion [rad/s / (m³/rad)]
+    speed_fraction: float = Field(
+        default=1.0, gt=0.0, le=1.0
+    )  # η, share of the joint limits planned
+    scale_weight: float = Field(default=0.01, gt=0.0)  # μ of the QP's task scaling [1]
+    time_cap: float = Field(default=10.0, gt=0.0)  # hard cap on the motion [s]
     handover: Literal["smooth", "linear"] = "smooth"
-    blend_time: float = Field(0.05, ge=0.0)  # [s] of the λ, k interpolation at the handover
+    blend_time: float = Field(default=0.05, ge=0.0)  # [s] of the λ, k interpolation at the handover
 
 
 class MetricsConfig(StrictModel):
     """Parameters of the metrics (docs/design.md §8)."""
 
-    sync_tolerance: float = Field(1e-4, gt=0.0, le=1.0)  # [m]
-    window_skip: float = Field(0.5, ge=0.0)  # [s] after the handover
+    sync_tolerance: float = Field(default=1e-4, gt=0.0, le=1.0)  # [m]
+    window_skip: float = Field(default=0.5, ge=0.0)  # [s] after the handover
 
 
 class Scenario(StrictModel):
     """A whole run: method, robot, controller, trajectory, plant, cold start, seed."""
 
     method: str = "qpik"
-    seed: int = Field(0, ge=0)
+    seed: int = Field(default=0, ge=0)
     robot: dict[str, Any] = Field(default_factory=lambda: {"name": "paper_arm"})
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
     trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig)

@@ -115,7 +115,7 @@ def make_solver(name: str, options: dict[str, Any] | None = None, *, fast: bool 
 
     def build(opts: dict[str, Any]) -> QPSolver:
         if use_fast:
-            return _FAST[name](opts)  # type: ignore[no-any-return]
+            return _FAST[name](opts)
         return QpsolversSolver(name, opts)
 
     return build(check_options(name, options, use_fast, build))

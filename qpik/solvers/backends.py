@@ -164,7 +164,7 @@ class DaqpSolver:
         n, p = qp.n, qp.n_ineq
         if p:
             a = qp.G
-            bu = np.concatenate([qp.ub, qp.h])  # type: ignore[list-item]
+            bu = np.concatenate([qp.ub, qp.h])
             bl = np.concatenate([qp.lb, np.maximum(qp.row_lower(), -1e30)])
         else:
             a = np.zeros((0, n))
@@ -298,7 +298,7 @@ class OsqpSolver:
         # A = [I; G] column by column: the diagonal entry of I, then the p entries of G
         ax = np.column_stack([np.ones(n), qp.G.T]).ravel() if p else np.ones(n)  # type: ignore[union-attr]
         lo = np.concatenate([qp.lb, qp.row_lower()]) if p else qp.lb
-        hi = np.concatenate([qp.ub, qp.h]) if p else qp.ub  # type: ignore[list-item]
+        hi = np.concatenate([qp.ub, qp.h]) if p else qp.ub
         if self._shape != (n, p):
             # Fixed patterns, so that updates never change the sparsity: P's full upper triangle,
             # and only the diagonal of I in A (with I's zeros stored explicitly, osqp ended about

@@ -28,7 +28,7 @@ class QP:
         """``(G, h)`` with two-sided rows split into ``G x ≤ h`` and ``-G x ≤ -h_lo``."""
         if self.G is None or self.h_lo is None:
             return self.G, self.h
-        return np.vstack([self.G, -self.G]), np.concatenate([self.h, -self.h_lo])  # type: ignore[list-item]
+        return np.vstack([self.G, -self.G]), np.concatenate([self.h, -self.h_lo])
 
     def row_lower(self) -> np.ndarray:
         """Lower bounds of the rows (``-inf`` where one-sided)."""

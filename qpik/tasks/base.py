@@ -192,7 +192,7 @@ def ones(n: int) -> np.ndarray:
 
 
 def _is_f64(x: object) -> bool:
-    return x.__class__ is np.ndarray and x.dtype is _F64  # type: ignore[union-attr]
+    return x.__class__ is np.ndarray and x.dtype is _F64
 
 
 def _checked_fits(rows: CheckedRows, n: int) -> bool:

@@ -169,9 +169,9 @@ def rotation_error(target: np.ndarray, rotation: np.ndarray) -> np.ndarray:
 def as_matrix(name: str, r: object, shape: tuple[int, int]) -> np.ndarray:
     """``r`` as a C-contiguous float64 array of ``shape`` for the kernels, or
     :class:`~qpik.errors.InvalidInputError` naming ``name``."""
-    if r.__class__ is np.ndarray and r.dtype is _F64 and r.shape == shape:  # type: ignore[union-attr]
-        if r.flags.c_contiguous:  # type: ignore[union-attr]
-            return r  # type: ignore[return-value]
+    if r.__class__ is np.ndarray and r.dtype is _F64 and r.shape == shape:
+        if r.flags.c_contiguous:
+            return r
     arr = np.ascontiguousarray(as_real_array(name, r, f"a {shape} matrix"))
     if arr.shape != shape:
         raise InvalidInputError(f"{name} must have shape {shape}, got shape {arr.shape}")

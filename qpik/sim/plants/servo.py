@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..._validation import check_scalar, check_vector
 from ...errors import InvalidInputError
@@ -172,7 +173,7 @@ def advance(
         mj.mj_step(model, data)
 
 
-def check_gains(name: str, value: object, default: np.ndarray) -> np.ndarray:
+def check_gains(name: str, value: ArrayLike | None, default: np.ndarray) -> np.ndarray:
     """Servo gains (n,) > 0 from a scalar or per-joint ``value``; ``None`` gives ``default``."""
     if value is None:
         return default
