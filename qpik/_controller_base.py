@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -18,6 +18,9 @@ from .robots.chain import DHChain
 from .robots.limits import JointLimits
 from .solvers import QP, QPSolver
 from .step import BOX_VIOLATION_TOL, UNREACHABLE_RATIO, task_progress_ratio
+
+#: ``np.shape`` of any input (the type checker's view: it takes objects of every type)
+_shape: Callable[[Any], tuple[int, ...]] = np.shape
 
 
 class ControllerBase:
@@ -58,7 +61,7 @@ class ControllerBase:
             raise InvalidInputError("step needs a task velocity u (3,) or (6,), or tasks=[...]")
         q = check_vector("q", q, self.n)
         v_prev = check_vector("v_prev", v_prev, self.n)
-        u = check_vector("u", u, 6 if np.shape(u) == (6,) else 3)
+        u = check_vector("u", u, 6 if _shape(u) == (6,) else 3)
         z = None if z is None else check_vector("z", z, self.n)
         lam = self._damping(damping)
         k = (
@@ -104,6 +107,9 @@ class ControllerBase:
             raise InvalidInputError(
                 f"limits must be a sequence of limits, got {type(limits).__name__}"
             )
+        gs: list[np.ndarray]
+        hs: list[Any]  # h is given with G
+        los: list[np.ndarray | None]
         gs, hs, los = ([G], [h], [None]) if G is not None else ([], [], [])
         for i, limit in enumerate(limits):
             if not callable(getattr(limit, "compute", None)):

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -267,7 +267,7 @@ class QPController(ControllerBase):
             W = check_matrix("W", W, (m, m))
             if not np.allclose(W, W.T) or np.min(np.linalg.eigvalsh(W)) < -1e-12:
                 raise InvalidInputError("W must be symmetric positive semi-definite")
-        g_rows, h_rows, lo_rows = self._limit_rows(limits, q, G, h)
+        g_rows, h_rows, lo_rows = self._limit_rows(limits, q, G, cast("np.ndarray | None", h))
 
         x, jac, w, grad = self._task_kinematics(q, m)
         if z is None:

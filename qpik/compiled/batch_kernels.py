@@ -76,7 +76,7 @@ def batch_dls_kernel(
 def chunk_count(N: int) -> int:
     """Chunks (and workspaces) of the batched steps for ``N`` arms: 4 per numba thread, so
     that the threads share the work evenly, and at most ``N``."""
-    threads = _kernels.numba.get_num_threads() if _kernels.HAVE_NUMBA else 1
+    threads = _kernels.numba.get_num_threads() if _kernels.numba is not None else 1
     return max(1, min(N, 4 * threads))
 
 

@@ -181,6 +181,8 @@ def daqp_library() -> Any:
     return lib
 
 
+_c_update_ldp: Any  # numba ExternalFunctions (None without numba), called from kernels only
+_c_solve: Any
 if HAVE_NUMBA:
     from numba import types as _nbt
 

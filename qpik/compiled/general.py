@@ -150,7 +150,7 @@ class GeneralStep:
         self._Ps, self._cs = np.empty((n + 1, n + 1)), np.empty(n + 1)
         self._no_G = np.zeros((0, n))
         self._settings = getattr(hot.general_solver, "settings", {})
-        self._fused = general_step_kernel() if hot.backend == "daqp-direct" else None
+        self._fused: Any = general_step_kernel() if hot.backend == "daqp-direct" else None
         self._task = task_step_kernel() if self._fused is not None else None
         self._spaces: dict[tuple[int, int], _Space] = {}
         self._last: _Space | None = None
@@ -160,8 +160,8 @@ class GeneralStep:
         for solver in self._solvers.values():
             solver.reset()
         for space in self._spaces.values():
-            for solver in space.solvers:
-                solver.reset()
+            for daqp in space.solvers:
+                daqp.reset()
 
     @property
     def kernel(self) -> Any:

@@ -29,7 +29,7 @@ class HotStepResult(StepResult):
 
     def __getattr__(self, name: str) -> Any:
         d = self.__dict__
-        v = d.get("v")
+        v: Any = d.get("v")
         out = None if v is None else v.base
         if out is None:  # not a lazily built instance (e.g. ``dataclasses.replace``)
             raise AttributeError(name)
@@ -70,7 +70,7 @@ _UNREACHABLE = StepStatus.UNREACHABLE
 
 
 def _result(cls: type, out: np.ndarray, n: int, code: int, t0: float) -> HotStepResult:
-    res = _new(cls)
+    res: HotStepResult = _new(cls)
     d = res.__dict__
     d["v"] = out[:n]
     d["status"] = status = _STATUSES[code]

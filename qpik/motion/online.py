@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -58,6 +59,9 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: the planner of the straight move (the one place to swap the timing method)
 DEFAULT_PLANNER: LinePlanner = time_optimal_line
+
+#: ``np.shape`` of any input (the type checker's view: it takes objects of every type)
+_shape: Callable[[Any], tuple[int, ...]] = np.shape
 
 
 def _vector(name: str, value: object, n: int) -> np.ndarray:
@@ -137,7 +141,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     def __new__(cls, controller: Any, start: object, **options: Any) -> ColdStart:
         """A (4, 4) ``start`` makes a :class:`~qpik.motion.pose_motion.PoseColdStart`."""
         if cls is ColdStart:
-            return super().__new__(ColdStart.variants.get(np.shape(start), cls))
+            return super().__new__(ColdStart.variants.get(_shape(start), cls))
         return super().__new__(cls)
 
     def __init__(

@@ -29,7 +29,6 @@ grid points is ``2Δ_i / (ṡ_i + ṡ_{i+1})``. It converges to the same duratio
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
@@ -46,7 +45,7 @@ except ImportError:
 TINY_SLOPE = 1e-12
 
 
-def _jit(fn: Callable[..., Any]) -> Callable[..., Any]:
+def _jit(fn: Any) -> Any:
     """``numba.njit`` when numba is installed; else the function itself (plain Python). Both
     have ``.py_func``, the plain source."""
     if numba is None:

@@ -236,11 +236,10 @@ def plan_pose_line(
         qs.append(q_next)
     q_path = np.array(qs)
     spline = CubicSpline(sig, q_path, axis=0)
-    timing = time_optimal(
+    planned = time_optimal(
         spline, 1.0, limits.v_max, limits.a_max, j_max=limits.j_max, margin=speed_fraction
     )
-    if timing.duration < min_duration:
-        timing = None
+    timing = None if planned.duration < min_duration else planned
     line = PoseLine(x0, delta, rotvec, timing, min_duration)
 
     def joint_reference(tau: float) -> tuple[np.ndarray, np.ndarray]:

@@ -43,8 +43,9 @@ class PathTiming(Protocol):
     def duration(self) -> float:
         """``T`` [s]."""
 
-    def sample(self, t: float) -> TrajectorySample:
-        """The reference at path time ``t`` [s]."""
+    def sample(self, t: float) -> Any:
+        """The reference at path time ``t`` [s]: a :class:`~qpik.trajectory.TrajectorySample`
+        (a pose path's :class:`~qpik.motion.pose.PoseSample`)."""
 
 
 class TaskTrajectory(Protocol):

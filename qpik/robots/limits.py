@@ -170,7 +170,7 @@ class JointLimits:
 
     def with_overrides(self, **kwargs: object) -> JointLimits:
         """Return new, validated limits with some fields replaced (``None`` values are ignored)."""
-        fields = {
+        fields: dict[str, object] = {
             "q_min": self.q_min,
             "q_max": self.q_max,
             "v_max": self.v_max,

@@ -76,6 +76,7 @@ class ClosedLoop:
         ``x(q_cmd)`` of the commanded position.
         """
         if self._obs is None:
+            x_hat: np.ndarray | None
             x_meas = np.asarray(self.plant.measure(self.rng), dtype=float)
             if np.all(np.isfinite(x_meas)):
                 x_hat = self.estimator.correct(x_meas)

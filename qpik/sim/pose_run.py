@@ -25,7 +25,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError
-from ..motion import ColdStart, MotionPhase
+from ..motion import ColdStart, MotionPhase, PoseColdStart
 from ..motion.pose import pose_of
 from .log import Phase, SimLog
 
@@ -56,6 +56,7 @@ def run_qpik_pose(setup: Any, progress: Any = None) -> SimLog:
     motion = ColdStart.from_config(
         QPController(robot, cfg), target, cs, gain=setup.gain, ramp_time=sc.tracking.ramp_time
     )
+    assert isinstance(motion, PoseColdStart)  # a (4, 4) start makes a pose cold start
     loop = setup.new_loop(progress)
     steps = setup.steps(sc.tracking.duration)
     t_wall = time.perf_counter()

@@ -18,6 +18,7 @@ solve, when the solver is made (:func:`make_solver`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from ..errors import SolverNotFoundError
@@ -89,7 +90,12 @@ def _check_name(name: str) -> None:
         )
 
 
-_FAST = {"daqp": DaqpSolver, "proxqp": ProxqpSolver, "osqp": OsqpSolver}
+#: the solvers with a persistent, warm-started workspace, built from their options
+_FAST: dict[str, Callable[[dict[str, Any]], QPSolver]] = {
+    "daqp": DaqpSolver,
+    "proxqp": ProxqpSolver,
+    "osqp": OsqpSolver,
+}
 
 
 def make_solver(name: str, options: dict[str, Any] | None = None, *, fast: bool = True) -> QPSolver:

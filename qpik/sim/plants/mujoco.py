@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..._validation import check_scalar, check_vector
 from ...errors import InvalidInputError
@@ -157,8 +158,8 @@ class MujocoPlant(ServoMargins):
         site: str,
         gravity: bool,
         compensate: bool,
-        kv: object,
-        kp: object,
+        kv: ArrayLike | None,
+        kp: ArrayLike | None,
     ) -> tuple[mujoco.MjModel, Chain, Servo]:
         spec = src.spec()
         spec.option.timestep = self.dt / self.substeps
