@@ -14,8 +14,8 @@ from .hierarchy import Levels, parse_levels
 from .limits.base import check_limit_rows
 from .limits.joint_box import JointBoxLimit
 from .qp import LevelRows
-from .robots.chain import DHChain
 from .robots.limits import JointLimits
+from .robots.protocol import Robot
 from .solvers import QP, QPSolver
 from .step import BOX_VIOLATION_TOL, UNREACHABLE_RATIO, task_progress_ratio
 
@@ -26,7 +26,7 @@ _shape: Callable[[Any], tuple[int, ...]] = np.shape
 class ControllerBase:
     """Configuration, effective limits and input checks of a controller."""
 
-    def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
+    def __init__(self, robot: Robot, config: ControllerConfig | None = None) -> None:
         if config is None:
             config = ControllerConfig()
         if not isinstance(config, ControllerConfig):

@@ -50,7 +50,7 @@ from .motion.line import (
 
 if TYPE_CHECKING:  # pragma: no cover
     from .config import ControllerConfig
-    from .robots import DHChain
+    from .robots import Robot
     from .sim.scenario import ColdStartConfig
 
 __all__ = [
@@ -139,7 +139,7 @@ class ColdStartResult:
 
 # ------------------------------------------------------------------------- static mode
 def static_cold_start(
-    robot: DHChain,
+    robot: Robot,
     q_home: object,
     x_start: object,
     *,
@@ -152,7 +152,8 @@ def static_cold_start(
 
     Parameters
     ----------
-    robot : DHChain
+    robot : Robot
+        Any :class:`~qpik.robots.Robot`.
     q_home : (n,) array
         Start configuration [rad].
     x_start : (3,) array
@@ -237,7 +238,7 @@ def motion_result(
 
 # ----------------------------------------------------------------------- entry point
 def cold_start(
-    robot: DHChain,
+    robot: Robot,
     q_home: object,
     x_start: object,
     *,

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -44,7 +44,7 @@ from .dls_controller import DLSController
 from .errors import InvalidInputError
 from .hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
 from .qp import LevelRows
-from .robots.chain import DHChain
+from .robots.protocol import Robot
 from .solvers import (
     QP,
     DaqpSolver,
@@ -82,6 +82,10 @@ __all__ = [
 ]
 
 
+if TYPE_CHECKING:  # pragma: no cover
+    from .limits.base import LimitLike
+    from .tasks.base import TaskLevels
+
 _BUILT_IN = (DaqpSolver, OsqpSolver, ProxqpSolver, QpsolversSolver)
 
 
@@ -105,9 +109,10 @@ class QPController(ControllerBase):
 
     Parameters
     ----------
-    robot : DHChain
-        The arm (any object with ``n``, ``limits``, ``kinematics(q)``; the tasks use
-        ``pose``, ``pose_jacobian``, ``position``, ``jacobian``).
+    robot : Robot
+        The arm: any :class:`~qpik.robots.Robot` (a DH chain, a URDF arm, a MuJoCo model; the
+        controller uses ``n``, ``limits``, ``kinematics(q)``, the tasks ``pose``,
+        ``pose_jacobian``, ``position``, ``jacobian``).
     config : ControllerConfig
         Damping [m], null-space gain, solver name, priority (of the ``u`` form), ``dt`` [s],
         limit overrides...
@@ -116,7 +121,7 @@ class QPController(ControllerBase):
     uses ``solver``, the next ones are made on first use.
     """
 
-    def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
+    def __init__(self, robot: Robot, config: ControllerConfig | None = None) -> None:
         super().__init__(robot, config)
         cfg = self.config
         self.solver: QPSolver = self._make_solver()
@@ -153,8 +158,8 @@ class QPController(ControllerBase):
         u: object | None = None,
         z: object | None = None,
         *,
-        tasks: object | None = None,
-        limits: Sequence[Any] = (),
+        tasks: TaskLevels | None = None,
+        limits: Sequence[LimitLike] = (),
         a_prev: object | None = None,
         G: object | None = None,
         h: object | None = None,

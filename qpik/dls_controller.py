@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -13,8 +14,11 @@ from .dls import _dls
 from .errors import InvalidInputError
 from .hierarchy import evaluate_levels, level_reports
 from .qp import LevelRows
-from .robots.chain import DHChain
+from .robots.protocol import Robot
 from .step import LevelReport, StepResult, StepStatus
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .tasks.base import TaskLevels
 
 
 class DLSController(ControllerBase):
@@ -24,7 +28,7 @@ class DLSController(ControllerBase):
     rows ``W^{1/2} J`` and ``W^{1/2} u``, ``z`` its null-space terms.
     """
 
-    def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
+    def __init__(self, robot: Robot, config: ControllerConfig | None = None) -> None:
         super().__init__(robot, config)
         from .hotpath import dls_hot_path  # the compiled step, when it applies (qpik.hotpath)
 
@@ -40,7 +44,7 @@ class DLSController(ControllerBase):
         u: object | None = None,
         z: object | None = None,
         *,
-        tasks: object | None = None,
+        tasks: TaskLevels | None = None,
         damping: float | None = None,
         nullspace_gain: float | None = None,
         **_ignored: object,  # the QP controller's box and row keywords: no bounds here

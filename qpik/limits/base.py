@@ -10,12 +10,15 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from .._validation import check_matrix, check_vector
 from ..errors import InvalidInputError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 @dataclass(frozen=True)
@@ -38,8 +41,16 @@ class Limit(ABC):
     """Base class of the row constraints."""
 
     @abstractmethod
-    def compute(self, robot: Any, q: np.ndarray, dt: float) -> LimitRows:
+    def compute(self, robot: Robot, q: np.ndarray, dt: float) -> LimitRows:
         """The rows at configuration ``q`` (n,) [rad] for a step of ``dt`` [s]."""
+
+
+class LimitLike(Protocol):
+    """What ``step(limits=[...])`` takes: a :class:`Limit`, or any object with ``compute``."""
+
+    def compute(self, robot: Robot, q: np.ndarray, dt: float) -> LimitRows:
+        """The rows at configuration ``q`` (n,) [rad] for a step of ``dt`` [s]."""
+        ...
 
 
 def check_limit_rows(label: str, rows: object, n: int) -> LimitRows:

@@ -10,11 +10,14 @@ cycle.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .step import CommandKind, MotionStatus, MotionStep
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..controller import QPController
 
 
 def brake_command(v_prev: np.ndarray, box: Any) -> np.ndarray:
@@ -44,7 +47,7 @@ class BrakingPhase:
     provides ``_result``.
     """
 
-    controller: Any
+    controller: QPController
     target: np.ndarray
     _status: MotionStatus
 

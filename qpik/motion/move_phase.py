@@ -22,6 +22,7 @@ from .move import LineMove
 from .step import CommandKind, MotionStatus, MotionStep
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ..controller import QPController
     from ..robots.limits import JointLimits
     from ..robots.protocol import Robot
     from .reference import LinePlanner, TaskReference
@@ -34,7 +35,7 @@ class MovePhase:
     ``_end_move``.
     """
 
-    controller: Any
+    controller: QPController
     robot: Robot
     limits: JointLimits
     task: TaskReference

@@ -54,7 +54,7 @@ from .step import CommandKind, MotionPhase, MotionStatus, MotionStep
 from .tracking import TrackingPhase, check_trajectory
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..controller import StepResult
+    from ..controller import QPController, StepResult
     from ..sim.scenario import ColdStartConfig
 
 #: the planner of the straight move (the one place to swap the timing method)
@@ -138,7 +138,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     #: the result type of a cycle
     step_type: ClassVar[type[MotionStep]] = MotionStep
 
-    def __new__(cls, controller: Any, start: object, **options: Any) -> ColdStart:
+    def __new__(cls, controller: QPController, start: object, **options: Any) -> ColdStart:
         """A (4, 4) ``start`` makes a :class:`~qpik.motion.pose_motion.PoseColdStart`."""
         if cls is ColdStart:
             return super().__new__(ColdStart.variants.get(_shape(start), cls))
@@ -146,7 +146,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
 
     def __init__(
         self,
-        controller: Any,
+        controller: QPController,
         start: object,
         *,
         trajectory: TaskTrajectory | None = None,
@@ -196,7 +196,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     @classmethod
     def from_config(
         cls,
-        controller: Any,
+        controller: QPController,
         start: object,
         options: ColdStartConfig,
         *,

@@ -26,7 +26,7 @@ point:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +40,9 @@ from .pose_line import PoseLineMove, plan_pose_line
 from .reference import LinePlanner
 from .step import MotionPhase, MotionStep
 from .tracking import check_trajectory
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..controller import QPController
 
 
 @dataclass(frozen=True)
@@ -80,7 +83,7 @@ class PoseColdStart(ColdStart):
 
     def __init__(
         self,
-        controller: Any,
+        controller: QPController,
         start: object,
         *,
         trajectory: PoseTrajectory | None = None,

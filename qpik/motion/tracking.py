@@ -21,6 +21,7 @@ from .handover import blended_gains, ramped_reference
 from .step import MotionPhase, MotionStep
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ..controller import QPController
     from .reference import HoldReference, TaskReference, TaskTrajectory
 
 
@@ -40,7 +41,7 @@ class TrackingPhase:
     provides ``_result``; :meth:`_end_move` hands over, :meth:`_track` runs one cycle.
     """
 
-    controller: Any
+    controller: QPController
     task: TaskReference
     dt: float
     gain: float

@@ -30,13 +30,17 @@ from __future__ import annotations
 import functools
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar, Protocol
 
 import numpy as np
 
 from .._validation import check_scalar, check_vector, short_repr
 from ..errors import InvalidInputError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 _F64 = np.dtype(np.float64)
 _CACHE_SIZE = 64  # distinct weights (or sizes) whose checks and roots are kept
@@ -79,7 +83,7 @@ class Task(ABC):
     nullspace: ClassVar[bool] = False
 
     @abstractmethod
-    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+    def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """The task's rows at configuration ``q`` (n,) [rad] of ``robot``."""
 
 
@@ -253,3 +257,18 @@ def check_rows(label: str, rows: object, n: int) -> TaskRows:
     w = check_weight(f"{label}: weight", rows.weight, m)
     us = check_optional_vector(f"{label}: scalable", rows.scalable, m)
     return TaskRows(jac, u, w, us)
+
+
+class TaskLike(Protocol):
+    """What ``step(tasks=...)`` takes: a :class:`Task`, or any object with ``compute``."""
+
+    def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
+        """The task's rows at configuration ``q`` (n,) [rad] of ``robot``."""
+        ...
+
+
+#: ``step(tasks=...)``: one weighted level (a flat list of tasks) or strict levels (a list of
+#: lists of tasks, the first highest). ``Sequence[object]`` too: mypy types a list of lists of
+#: different task classes (``[[PoseTask(...)], [PostureTask(...)]]``) as ``list[object]``; the
+#: step checks every entry when it runs.
+TaskLevels = Sequence[TaskLike] | Sequence[Sequence[TaskLike]] | Sequence[object]

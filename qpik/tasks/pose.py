@@ -13,8 +13,8 @@ The rotation error is the shorter rotation; near π see :mod:`qpik.tasks.orienta
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.linalg import block_diag
@@ -99,6 +99,9 @@ class PoseTask(Task):
             set_(self, name, constant(value))
         weight = _block_weight(self.position_weight, self.orientation_weight)
         set_(self, "_weight", constant(weight))
+
+    if TYPE_CHECKING:  # set by __post_init__, not a dataclass field at run time
+        _weight: np.ndarray = field(init=False, repr=False)
 
     @property
     def weight(self) -> np.ndarray:

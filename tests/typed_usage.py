@@ -1,0 +1,98 @@
+"""The README's examples as a typed user program: ``mypy`` (``[tool.mypy]`` files) checks it.
+
+Not a test module (pytest collects ``test_*.py`` only): it shows that a user's correct code
+type-checks against qpik's annotations (a URDF arm where a robot is expected, a config made
+with keywords, tasks, limits, results, the online cold start). It also runs:
+``python tests/typed_usage.py`` takes a few seconds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+import qpik
+from qpik.limits import JointBoxLimit, LinearLimit
+from qpik.motion import ColdStart, MotionPhase, MotionStep
+from qpik.robots import Robot, UrdfRobot
+from qpik.tasks import DampingTask, ManipulabilityTask, PoseTask, PositionTask, PostureTask
+
+DT = 1e-3  # [s]
+
+
+def urdf_pose_and_posture(steps: int) -> np.ndarray:
+    """README "Library example": a URDF arm, a pose task above a posture task."""
+    robot: UrdfRobot = qpik.robots.example_arm7()
+    config = qpik.ControllerConfig.from_dict({"solver": "daqp", "dt": DT})
+    ctrl = qpik.QPController(robot, config)  # a URDF arm is a Robot
+    q, v = np.full(7, 0.3), np.zeros(7)  # [rad], [rad/s]
+    target = robot.pose(q)  # (4, 4)
+    target[:3, 3] += [0.05, -0.05, 0.02]
+    target[:3, :3] = Rotation.from_rotvec([0.0, 0.0, 0.3]).as_matrix() @ target[:3, :3]
+    levels = [[PoseTask(target, gain=10.0)], [PostureTask(q.copy(), gain=1.0)]]
+    for _ in range(steps):
+        res: qpik.StepResult = ctrl.step(q, v, tasks=levels)
+        v, q = res.v, q + res.v * DT
+    assert res.status in set(qpik.StepStatus)
+    assert res.levels is None or all(isinstance(r, qpik.LevelReport) for r in res.levels)
+    return q
+
+
+def keyword_config_and_u_form(steps: int) -> float:
+    """``ControllerConfig(dt=...)``, the paper's ``u`` form, a user constraint row."""
+    robot: Robot = qpik.robots.paper_arm()
+    ctrl = qpik.QPController(robot, qpik.ControllerConfig(dt=DT, damping=0.01, solver="daqp"))
+    dls = qpik.DLSController(robot, qpik.ControllerConfig(dt=DT))
+    q, v = np.full(robot.n, 0.5), np.zeros(robot.n)
+    G, h = np.eye(robot.n)[:1], np.array([0.5])  # v_0 <= 0.5 rad/s
+    u = np.array([0.01, 0.0, 0.0])  # [m/s]
+    for _ in range(steps):
+        res = ctrl.step(q, v, u, None, limits=[LinearLimit(G, h)])
+        box: qpik.JointBox = res.box
+        assert np.all(box.lo <= res.v + 1e-9) and np.all(res.v <= box.hi + 1e-9)
+        v, q = res.v, q + res.v * DT
+    v_dls: np.ndarray = dls.step(q, v, u).v
+    return float(np.linalg.norm(v_dls))
+
+
+def other_tasks(steps: int) -> np.ndarray:
+    """The mink/pink table: position, damping, manipulability tasks; the joint box limit."""
+    robot = qpik.robots.example_arm7()
+    ctrl = qpik.QPController(robot)
+    q, v = np.full(7, 0.3), np.zeros(7)
+    x0 = robot.position(q)
+    box: JointBoxLimit = ctrl.joint_box_limit  # always applied, as box bounds (not a row limit)
+    assert box.dt == DT
+    tasks = [
+        PositionTask(x0 + 0.01, gain=5.0),
+        DampingTask(weight=1e-3),
+        ManipulabilityTask(gain=0.1),
+    ]
+    for _ in range(steps):
+        v = ctrl.step(q, v, tasks=tasks).v
+        q = q + v * DT
+    return q
+
+
+def cold_start_loop(steps: int) -> MotionPhase:
+    """README "The cold start in your own control loop"."""
+    robot = qpik.robots.paper_arm()
+    ctrl = qpik.QPController(robot, qpik.ControllerConfig.from_dict({"dt": DT}))
+    move = ColdStart(ctrl, np.array([0.070, 0.030, 0.060]))  # [m]
+    q, v = np.full(5, 0.5), np.zeros(5)
+    for _ in range(steps):
+        step: MotionStep = move.step(q, v)
+        v, q = step.v, q + step.v * DT
+    return move.phase
+
+
+def main() -> None:
+    """Run every example briefly."""
+    print("URDF pose + posture, final q:", urdf_pose_and_posture(200))
+    print("u form, closed-form speed [rad/s]:", keyword_config_and_u_form(50))
+    print("other tasks, final q:", other_tasks(50))
+    print("cold start phase after 0.3 s:", cold_start_loop(300).value)
+
+
+if __name__ == "__main__":
+    main()
