@@ -107,6 +107,9 @@ _POSITION = (3,)  # the shape of a position task's u; a (6,) twist is the pose t
 class QPController(ControllerBase):
     """Damped task-priority QP under the never-empty joint box (``docs/design.md`` §4–§5, §10).
 
+    Each stage of a strict step has its own solver instance (workspace and warm start): stage 1
+    uses ``solver``, the next ones are made on first use.
+
     Parameters
     ----------
     robot : Robot
@@ -116,9 +119,6 @@ class QPController(ControllerBase):
     config : ControllerConfig
         Damping [m], null-space gain, solver name, priority (of the ``u`` form), ``dt`` [s],
         limit overrides...
-
-    Each stage of a strict step has its own solver instance (workspace and warm start): stage 1
-    uses ``solver``, the next ones are made on first use.
     """
 
     def __init__(self, robot: Robot, config: ControllerConfig | None = None) -> None:
