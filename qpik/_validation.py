@@ -77,9 +77,9 @@ def check_vector(
     A float64 array of the right shape is returned as is after one finiteness test (the
     per-cycle cost of a control loop's inputs: no copy, no conversion).
     """
-    if x.__class__ is np.ndarray and x.dtype is _F64 and x.ndim == 1:  # type: ignore[union-attr]
-        if (size is None or x.shape[0] == size) and (not finite or _isfinite(x).all()):  # type: ignore[union-attr]
-            return x  # type: ignore[return-value]
+    if x.__class__ is np.ndarray and x.dtype is _F64 and x.ndim == 1:
+        if (size is None or x.shape[0] == size) and (not finite or _isfinite(x).all()):
+            return x
     arr = as_real_array(name, x)
     if arr.ndim != 1 or (size is not None and arr.shape[0] != size):
         want = f"shape ({size},)" if size is not None else "a 1-D array"

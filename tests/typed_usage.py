@@ -9,7 +9,6 @@ with keywords, tasks, limits, results, the online cold start). It also runs:
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 import qpik
 from qpik.limits import JointBoxLimit, LinearLimit
@@ -21,19 +20,25 @@ DT = 1e-3  # [s]
 
 
 def urdf_pose_and_posture(steps: int) -> np.ndarray:
-    """README "Library example": a URDF arm, a pose task above a posture task."""
+    """README "Library example": a URDF arm, a moving pose target above a posture task."""
     robot: UrdfRobot = qpik.robots.example_arm7()
     config = qpik.ControllerConfig.from_dict({"solver": "daqp", "dt": DT})
     ctrl = qpik.QPController(robot, config)  # a URDF arm is a Robot
-    q, v = np.full(7, 0.3), np.zeros(7)  # [rad], [rad/s]
+    q, v = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0]), np.zeros(7)  # [rad], [rad/s]
     target = robot.pose(q)  # (4, 4)
-    target[:3, 3] += [0.05, -0.05, 0.02]
-    target[:3, :3] = Rotation.from_rotvec([0.0, 0.0, 0.3]).as_matrix() @ target[:3, :3]
-    levels = [[PoseTask(target, gain=10.0)], [PostureTask(q.copy(), gain=1.0)]]
-    for _ in range(steps):
+    center, r, w = target[:3, 3].copy(), 0.05, np.pi  # [m], [m], [rad/s]
+    pose, posture = PoseTask(target, gain=10.0), PostureTask(q, gain=1.0)
+    levels = [[pose], [posture]]
+    for k in range(steps):
+        c, s = np.cos(w * k * DT), np.sin(w * k * DT)
+        target[:3, 3] = center + r * np.array([c - 1.0, s, 0.0])
+        pose.set_target(target)
+        pose.set_feedforward([-r * w * s, r * w * c, 0.0, 0.0, 0.0, 0.0])  # [m/s, rad/s]
         res: qpik.StepResult = ctrl.step(q, v, tasks=levels)
         v, q = res.v, q + res.v * DT
-    assert res.status in set(qpik.StepStatus)
+    turned: PoseTask = pose.with_target(robot.pose(q))  # a new task, typed as its class
+    posture.set_target(q)
+    assert turned is not pose and res.status in set(qpik.StepStatus)
     assert res.levels is None or all(isinstance(r, qpik.LevelReport) for r in res.levels)
     return q
 

@@ -33,7 +33,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -41,6 +41,8 @@ from .._validation import as_real_array, check_scalar, check_vector, short_repr
 from ..errors import InvalidInputError
 
 if TYPE_CHECKING:  # pragma: no cover
+    from typing import Self
+
     from ..robots.protocol import Robot
 
 _F64 = np.dtype(np.float64)
@@ -142,8 +144,8 @@ def overwrite(task: object, field: str, value: np.ndarray) -> None:
     task unpickled or deep-copied) gets a new :func:`constant`."""
     current = getattr(task, field)
     base = None if current is None else current.base
-    if base.__class__ is np.ndarray and base.flags.writeable and base.shape == value.shape:  # type: ignore[union-attr]
-        base[...] = value  # type: ignore[index]
+    if base.__class__ is np.ndarray and base.flags.writeable and base.shape == value.shape:
+        base[...] = value
     else:
         object.__setattr__(task, field, constant(value))
 
@@ -151,11 +153,12 @@ def overwrite(task: object, field: str, value: np.ndarray) -> None:
 class Targeted:
     """``with_target``: a task's value-semantics twin of its ``set_target`` (a new task)."""
 
-    def with_target(self, target: object) -> Any:
+    def with_target(self, target: object) -> Self:
         """A new task equal to this one but for ``target`` (checked as by the constructor);
         this task is unchanged. A loop that moves the target every cycle calls ``set_target``
         on one task instead (no new task, no allocation)."""
-        return dataclasses.replace(self, target=target)  # type: ignore[type-var]
+        task: Any = self  # a dataclass (every task is one): dataclasses.replace takes it
+        return dataclasses.replace(task, target=target)
 
 
 class Driven(Targeted):

@@ -82,8 +82,8 @@ def set_rotation(name: str, target: object, out: np.ndarray) -> None:
     :data:`ORTHONORMAL_TOL` of a rotation in one kernel call, no allocation; any other input
     through :func:`check_rotation` (which raises, naming ``name``)."""
     t = target
-    if not (t.__class__ is np.ndarray and t.dtype is _F64 and t.shape == (3, 3)  # type: ignore[union-attr]
-            and t.flags.c_contiguous and rotation_kernel(t, out)):  # type: ignore[union-attr]  # fmt: skip
+    if not (t.__class__ is np.ndarray and t.dtype is _F64 and t.shape == (3, 3)
+            and t.flags.c_contiguous and rotation_kernel(t, out)):  # fmt: skip
         out[:3, :3] = check_rotation(name, target)
 
 

@@ -136,9 +136,9 @@ class PoseTask(Driven, Task):
         t, buf = target, self.target.base
         fast = (
             t.__class__ is np.ndarray
-            and t.dtype == np.float64  # type: ignore[union-attr]
-            and t.shape == (4, 4)  # type: ignore[union-attr]
-            and t.flags.c_contiguous  # type: ignore[union-attr]
+            and t.dtype == np.float64
+            and t.shape == (4, 4)
+            and t.flags.c_contiguous
             and buf.__class__ is np.ndarray
             and buf.flags.writeable
         )
