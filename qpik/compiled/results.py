@@ -29,7 +29,7 @@ class HotStepResult(StepResult):
 
     def __getattr__(self, name: str) -> Any:
         d = self.__dict__
-        v = d.get("v")
+        v: Any = d.get("v")
         out = None if v is None else v.base
         if out is None:  # not a lazily built instance (e.g. ``dataclasses.replace``)
             raise AttributeError(name)
@@ -52,7 +52,7 @@ class HotStepResult(StepResult):
         elif name == "active":
             value = out[6 * n + 3 : 7 * n + 3] != 0.0 if self._bounded else np.zeros(n, bool)
         else:
-            field = type(self).__dataclass_fields__.get(name)  # type: ignore[attr-defined]
+            field = type(self).__dataclass_fields__.get(name)
             if field is None or field.default is field.default_factory:  # no default: a bug
                 raise AttributeError(name)
             value = field.default
@@ -70,7 +70,7 @@ _UNREACHABLE = StepStatus.UNREACHABLE
 
 
 def _result(cls: type, out: np.ndarray, n: int, code: int, t0: float) -> HotStepResult:
-    res = _new(cls)
+    res: HotStepResult = _new(cls)
     d = res.__dict__
     d["v"] = out[:n]
     d["status"] = status = _STATUSES[code]
