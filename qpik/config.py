@@ -12,7 +12,7 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from contextvars import ContextVar
 from pathlib import Path
-from typing import Any, ClassVar, Literal, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, TypeVar
 
 import numpy as np
 import tomllib
@@ -90,10 +90,12 @@ class StrictModel(BaseModel):
     #: (``controller.dt=1000: ...``)
     table: ClassVar[str] = "config"
 
-    def __init__(self, /, **data: Any) -> None:
-        """Validate keyword arguments; failures are one :class:`ConfigError` (class doc)."""
-        with config_errors(type(self), type(self).table):
-            super().__init__(**data)
+    if not TYPE_CHECKING:  # type checkers keep pydantic's field-typed constructor signature
+
+        def __init__(self, /, **data: Any) -> None:
+            """Validate keyword arguments; failures are one :class:`ConfigError` (class doc)."""
+            with config_errors(type(self), type(self).table):
+                super().__init__(**data)
 
     @classmethod
     def model_validate(cls: type[M], obj: Any, **options: Any) -> M:
