@@ -274,6 +274,20 @@ class DHChain(CachedKinematics):
         """End-effector pose ``T(q)`` (4, 4) in the base frame: the same as :meth:`pose`."""
         return self.pose(q)
 
+    def link_frames(self, q: object) -> np.ndarray:
+        """World transforms along the chain at ``q`` (n + 2, 4, 4) [m]: ``base``, then
+        ``base T_1 ... T_i`` for ``i = 1..n`` (the DH frames of the convention), then the tip
+        ``base T_1 ... T_n tool`` (= :meth:`pose`). Their origins are the points a drawing of
+        the arm joins by its links (standard: frame ``i`` is on joint ``i + 1``'s axis;
+        modified: on joint ``i``'s)."""
+        q = self.check_q(q)
+        out = np.empty((self.n + 2, 4, 4))
+        out[0] = self.base
+        for i, link in enumerate(self._links(q + self._offset)):
+            out[i + 1] = out[i] @ link
+        out[-1] = out[-2] @ self.tool
+        return out
+
     def hessian(self, q: object) -> np.ndarray:
         r"""Kinematic Hessian ``H`` (n, 3, n) with ``H[i] = ∂J/∂q_i`` [m/rad²].
 

@@ -206,6 +206,23 @@ class MujocoRobot:
         self._mj.mj_jacSite(self.model, self._data, jacp, jacr, self.chain.site)
         return np.vstack([jacp[:, self.chain.dof], jacr[:, self.chain.dof]])
 
+    def link_frames(self, q: object) -> np.ndarray:
+        """World transforms along the chain at ``q`` (n + 2, 4, 4) [m]: the body the first
+        controlled joint's body hangs from, each controlled joint (from the world to the site:
+        the origin at its anchor ``xanchor``, the axes of its body ``xmat``), and the site
+        (= :meth:`pose`)."""
+        self._forward(self.check_q(q))
+        d, model = self._data, self.model
+        order = self.chain.jnt[np.argsort(self.chain.rank)]
+        out = np.tile(np.eye(4), (self.n + 2, 1, 1))
+        parent = int(model.body_parentid[int(model.jnt_bodyid[order[0]])])
+        out[0, :3, :3], out[0, :3, 3] = d.xmat[parent].reshape(3, 3), d.xpos[parent]
+        for i, j in enumerate(order):
+            out[i + 1, :3, :3] = d.xmat[int(model.jnt_bodyid[j])].reshape(3, 3)
+            out[i + 1, :3, 3] = d.xanchor[j]
+        out[-1] = self.pose(q)
+        return out
+
     def axes(self, q: object) -> np.ndarray:
         """World axes ``z_j`` (n, 3) [1] of the controlled joints (MuJoCo's ``xaxis``)."""
         self._forward(self.check_q(q))
