@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from ..errors import ConfigError, QPIKError
 from ..sim.metrics import compute_metrics, format_table
@@ -30,6 +31,12 @@ def _add(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--animate",
+        metavar="FILE.gif",
+        help="also write an animated GIF of the arm moving (needs qpik[plots]; with several "
+        "methods, one FILE_<method>.gif each; default: none)",
+    )
 
 
 def _progress(name: str, quiet: bool):  # type: ignore[no-untyped-def]
@@ -64,6 +71,22 @@ def _check_solver_options(scenario: Scenario, robot: object) -> None:
         ) from None
 
 
+def _animation_paths(path: str | None, names: list[str]) -> dict[str, Path]:
+    """``--animate FILE.gif``: the GIF of each method (``FILE.gif`` for one method,
+    ``FILE_<method>.gif`` for several), checked before anything runs."""
+    if path is None:
+        return {}
+    from .._optional import require
+    from ..viz.animate import check_gif_path
+
+    gif = check_gif_path(path)
+    require("matplotlib", "plots", "qpik run --animate")
+    require("PIL", "plots", "qpik run --animate")
+    if len(names) == 1:
+        return {names[0]: gif}
+    return {name: gif.with_name(f"{gif.stem}_{name}{gif.suffix}") for name in names}
+
+
 @command("run", "run a scenario (cold start + tracking) and print its metrics")(_add)
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.config)
@@ -72,11 +95,16 @@ def run(args: argparse.Namespace) -> int:
         names = ["qpik"] + [m for m in available_methods() if m != "qpik"]
     robot = scenario.build_robot()
     _check_solver_options(scenario, robot)
+    gifs = _animation_paths(args.animate, names)
     methods = method_registry()
     results = []
     for name in names:
         with _progress(name, args.quiet) as bar:
             log = simulate(scenario, name, methods=methods, progress=bar)
+        if gifs:
+            from ..viz.animate import animate_log
+
+            animate_log(log, robot, gifs[name])
         results.append(
             compute_metrics(
                 log,
@@ -91,6 +119,8 @@ def run(args: argparse.Namespace) -> int:
             "units": "SI (rad, rad/s, rad/s², rad/s³, m, m³, s)",
             "results": [m.to_dict() for m in results],
         }
+        if gifs:
+            out["animations"] = {name: str(gif) for name, gif in gifs.items()}
         print(json.dumps(out, indent=2))
     else:
         print(format_table(results))
@@ -103,4 +133,6 @@ def run(args: argparse.Namespace) -> int:
                 )
             for note in m.notes:
                 print(f"note ({m.method}): {note}")
+        for name, gif in gifs.items():
+            print(f"animation ({name}): {gif}")
     return 0

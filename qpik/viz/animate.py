@@ -43,6 +43,17 @@ def frame_indices(n_samples: int, dt: float, fps: float, max_frames: int) -> np.
     return np.unique(k)
 
 
+def check_gif_path(path: str | Path) -> Path:
+    """``path`` as a :class:`~pathlib.Path` if it ends in ``.gif`` and its folder exists, else
+    :class:`~qpik.errors.InvalidInputError` naming it."""
+    path = Path(path)
+    if path.suffix.lower() != ".gif":
+        raise InvalidInputError(f"animation file must end in .gif, got {str(path)!r}")
+    if not path.parent.is_dir():
+        raise InvalidInputError(f"animation folder {str(path.parent)!r} does not exist")
+    return path
+
+
 def arm_points(robot: Any, q: np.ndarray) -> np.ndarray:
     """Points (k, 3) [m] a drawing of the arm joins at ``q`` (n,): the link frames' origins,
     or only the tip for a robot without ``link_frames``."""
@@ -103,11 +114,7 @@ def animate_log(
     MissingDependencyError
         Without matplotlib or pillow (``pip install 'qpik[plots]'``).
     """
-    path = Path(path)
-    if path.suffix.lower() != ".gif":
-        raise InvalidInputError(f"animation file must end in .gif, got {str(path)!r}")
-    if not path.parent.is_dir():
-        raise InvalidInputError(f"animation folder {str(path.parent)!r} does not exist")
+    path = check_gif_path(path)
     if not (math.isfinite(fps) and fps > 0.0):
         raise InvalidInputError(f"fps={fps!r} must be a finite number > 0 frames/s")
     if int(max_frames) < 2:
