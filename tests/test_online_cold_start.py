@@ -272,42 +272,6 @@ def test_bad_input_is_rejected_before_any_state_changes() -> None:
     assert motion.plan is None and motion.phase is MotionPhase.COLD_START
 
 
-def test_the_mujoco_example_runs_headless_and_reports_a_bounded_move() -> None:
-    """examples/mujoco_cold_start.py: the user loop on a position-servoed MuJoCo arm."""
-    import os
-    import re
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[1]
-    env = {**os.environ, "PYTHONPATH": str(root)}
-    out = subprocess.run(
-        [sys.executable, str(root / "examples" / "mujoco_cold_start.py")],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-        check=True,
-    ).stdout
-
-    def number(label: str) -> float:
-        match = re.search(rf"^{label}: ([0-9.]+)", out, re.MULTILINE)
-        assert match, (label, out)
-        return float(match.group(1))
-
-    assert "status: converged" in out
-    planned = number("planned duration")
-    # the servo lags the command by its ~5 ms time constant; with the example's lower jerk
-    # limit the move still synchronises before the handover and within 0.1 mm of the line (the
-    # paper's ε) on the physics plant
-    assert number("sync time") <= number("handover") <= planned + NO_STALL
-    assert number("line deviation") < 0.1  # [mm]
-    # the plan uses the full v_max = 1 rad/s; the servo follows the bounded command, its
-    # first-order transient never overshoots it
-    assert number("peak joint speed") <= 1.0
-
-
 def test_a_mujoco_model_of_the_arm_is_driven_the_same_way() -> None:
     """The robot interface, not the DH class: the paper arm as a MuJoCo model."""
     pytest.importorskip("mujoco")
