@@ -58,8 +58,8 @@ def test_the_gif_shows_the_arm_moving_to_the_target(run: tuple, tmp_path: Path) 
     log, robot = run
     path = animate_log(log, robot, tmp_path / "run.gif", fps=20.0, max_frames=30, dpi=80)
     frames = _frames(path)
-    # the log has N + 1 = 925 + 200 + 1 samples at 1 ms; 20 frames/s is every 50th sample
-    # (19 frames plus the last sample), within the cap of 30
+    # the log has N + 1 samples at 1 ms (the ~0.72 s move, 0.2 s of tracking); 20 frames/s is
+    # every 50th sample, plus the last one, within the cap of 30
     n = log.q_act.shape[0]
     assert len(frames) == len(range(0, n, 50)) + (1 if (n - 1) % 50 else 0)
     assert frames[0].shape == (5 * 80, 6 * 80, 3)  # (height, width) = size x dpi [px]
@@ -70,6 +70,7 @@ def test_the_gif_shows_the_arm_moving_to_the_target(run: tuple, tmp_path: Path) 
     assert moved > 0.3 * arms[0].sum()  # the arm is elsewhere at the end
     # consecutive frames of the cold start differ too: the motion is continuous, not a jump
     cold = [i for i, k in enumerate(frame_indices(n, log.dt, 20.0, 30)) if k < log.handover_index]
+    assert len(cold) > 10
     assert all(np.logical_xor(arms[i], arms[i + 1]).any() for i in cold[:-1])
 
 
