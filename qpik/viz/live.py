@@ -64,8 +64,8 @@ class LiveView:
         self.robot = robot
         q0 = robot.check_q(q0)
         pts = arm_points(robot, q0)
-        reach = float(robot.reach()) if hasattr(robot, "reach") else 1.0
-        self.size = max(reach, float(np.ptp(pts, axis=0).max()), 1e-3)  # [m]
+        # the links' summed lengths: the arm's reach (rigid links between revolute joints)
+        self.size = max(float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()), 1e-3)  # [m]
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         centre = robot.base[:3, 3] if hasattr(robot, "base") else np.zeros(3)
         camera = self.server.initial_camera
