@@ -17,7 +17,8 @@ The static iterations of the paper's cold start (Figs. 6-7, paper versions) are 
 (:func:`qpik.cold_start.static_cold_start`) under several readings of its null-space gain
 ``k = 0.05``, see :func:`static_readings`.
 
-Output: ``fig3_paper.png`` ... ``fig9_paper.png`` and ``fig3_all.png`` ... ``fig9_all.png``.
+Output: ``fig3_paper.png`` ... ``fig9_paper.png`` and ``fig3_all.png`` ... ``fig9_all.png``, and
+``motion_qpik.gif``: the arm moving in the ``qpik`` run (:func:`qpik.viz.animate_log`).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from qpik.sim.log import Phase, SimLog
 from qpik.sim.metrics import transition_slice
 from qpik.sim.scenario import Scenario
 from qpik.trajectory import segment_distance
+from qpik.viz.animate import animate_log
 
 from .common import (
     ALL_METHODS,
@@ -53,6 +55,7 @@ from .common import (
 QUICK_SKIP = ("paper_motion", "lm_loop")
 L3 = PAPER_REACH**3  # [m³], the normalising volume of the w / L³ reading
 FLOOR = 1e-6  # lower clip of log-scale plots (values below are drawn at the floor)
+ANIMATION = "motion_qpik.gif"  # the qpik run drawn moving
 
 
 def figure_scenario(quick: bool) -> Scenario:
@@ -421,6 +424,9 @@ def run(
             (fig9, (sub, which, out, a_max)),
         ]
     figures = parallel(tasks, jobs, backend)
+    animation = None
+    if "qpik" in logs:  # the arm moving (qpik.viz.animate_log), linked from report.md
+        animation = animate_log(logs["qpik"], robot, out / ANIMATION, max_frames=80).name
     metrics = {name: metrics_dict(log, sc) for name, log in logs.items()}
     return {
         "scenario": {
@@ -441,6 +447,7 @@ def run(
         "skipped": skipped,
         "wall_time_per_method_s": {n: r.wall_time for n, r in runs.items()},
         "figures": figures,
+        "animation": animation,
     }
 
 

@@ -228,3 +228,13 @@ def test_failing_experiment_is_recorded(tmp_path: Path, monkeypatch: pytest.Monk
 def test_undocumented_key_is_reported() -> None:
     assert results_json.undocumented_keys({"meta": {"quick": True}, "surprise": 1}) == ["surprise"]
     assert results_json.undocumented_keys({"methods": {"any_name": {"x": 1}}}) == []
+
+
+def test_report_shows_the_arm_moving(reproduced: tuple[Path, dict[str, Any]]) -> None:
+    from PIL import Image
+
+    out, res = reproduced
+    name = res["paper_figures"]["animation"]
+    assert f"]({name})" in (out / "report.md").read_text()
+    with Image.open(out / name) as gif:
+        assert gif.format == "GIF" and gif.n_frames >= 10

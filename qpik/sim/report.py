@@ -208,6 +208,8 @@ def report_markdown(results: Mapping[str, Any]) -> str:
         lines += _figure_block(
             [f for f in figs if f.endswith("_all.png")], "with qpik and baselines"
         )
+        if pf.get("animation"):
+            lines += _figure_block([pf["animation"]], "the arm moving (qpik)")
     dt = results.get("damping_table")
     if dt:
         lines += ["## Table 3 (damping λ)", "", dt["markdown"], ""]

@@ -64,6 +64,8 @@ RESULTS_KEYS: dict[str, str] = {
     "dependency).",
     "paper_figures.wall_time_per_method_s": "Wall time of each simulated method [s].",
     "paper_figures.figures": "fig3_paper.png ... fig9_all.png.",
+    "paper_figures.animation": "motion_qpik.gif: the arm moving in the qpik run (GIF, "
+    "qpik.viz.animate_log), or null when that run is missing.",
     "damping_table": "Output of experiments.damping_table (Table 3).",
     "damping_table.lambdas": "λ values of Table 3 (unit per reading).",
     "damping_table.readings": "The λ unit readings: `mm` (λ·1e-3 m) and `m` (λ m).",

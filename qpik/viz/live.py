@@ -69,8 +69,8 @@ class LiveView:
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         centre = robot.base[:3, 3] if hasattr(robot, "base") else np.zeros(3)
         camera = self.server.initial_camera
-        camera.look_at = tuple(centre + np.array([0.0, 0.0, 0.35 * self.size]))
-        camera.position = tuple(centre + self.size * np.array([1.25, -1.25, 0.95]))
+        camera.look_at = tuple(centre + np.array([0.0, 0.0, 0.45 * self.size]))
+        camera.position = tuple(centre + self.size * np.array([1.4, -1.4, 1.05]))
         camera.up = (0.0, 0.0, 1.0)
         self.server.scene.set_up_direction("+z")
         self.server.gui.main_panel.minimize()  # the page shows the scene, not the controls
