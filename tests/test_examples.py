@@ -16,6 +16,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -122,6 +123,16 @@ def _live_view(out: Output, _: Path) -> None:
     assert out.number("final error") < TOLERANCE_MM
 
 
+def _urdf_pose_tracking(out: Output, _: Path) -> None:
+    # with the feed-forward the tool stays within one cycle's target motion (R W dt = 0.063 mm,
+    # SPIN dt = 2e-4 rad) of the moving pose; feedback alone would lag R W / K = 3.1 mm
+    radius, rate, spin, dt = 0.04, np.pi / 2, 0.2, 1e-3  # the example's m, rad/s, rad/s, s
+    assert out.number("max position error") < radius * rate * dt * 1e3  # [mm]
+    assert out.number("max orientation error") < spin * dt  # [rad]
+    assert out.number("peak speed / v_max") <= 1.0 + EPS
+    assert out["status"] in ("optimal", "bound_limited")
+
+
 CHECKS: dict[str, Callable[[Output, Path], None]] = {
     "animate_run": _animate_run,
     "batch_ik": _batch_ik,
@@ -132,9 +143,15 @@ CHECKS: dict[str, Callable[[Output, Path], None]] = {
     "mujoco_cold_start": _mujoco_cold_start,
     "strict_levels": _strict_levels,
     "toml_scenario": _toml_scenario,
+    "urdf_pose_tracking": _urdf_pose_tracking,
 }
 #: optional modules an example needs (the test skips, naming it, when it is missing)
-NEEDS = {"mujoco_cold_start": "mujoco", "animate_run": "matplotlib", "live_view": "viser"}
+NEEDS = {
+    "mujoco_cold_start": "mujoco",
+    "animate_run": "matplotlib",
+    "live_view": "viser",
+    "urdf_pose_tracking": "yourdfpy",
+}
 
 
 def _free_port() -> int:

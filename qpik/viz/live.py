@@ -50,7 +50,8 @@ class LiveView:
     host : str
         Address the server listens on (``"127.0.0.1"``: this machine only).
     port : int
-        TCP port of the page (1024-65535).
+        TCP port of the page (1024-65535); when it is busy, viser takes the next free one
+        (:attr:`url` has the port in use).
     """
 
     def __init__(
