@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
             )
         )
     if args.json:
-        out = {
+        out: dict[str, object] = {
             "config": str(args.config or default_scenario_path()),
             "units": "SI (rad, rad/s, rad/s², rad/s³, m, m³, s)",
             "results": [m.to_dict() for m in results],
