@@ -18,7 +18,7 @@ import qpik
 from qpik.tasks import PoseTask, PostureTask
 
 DT = 1e-3  # control period [s]
-DURATION = 2.0 if os.environ.get("QPIK_EXAMPLE_QUICK") else 6.0  # [s]
+DURATION = 1.5 if os.environ.get("QPIK_EXAMPLE_QUICK") else 6.0  # [s]
 R, W, SPIN = 0.04, np.pi / 2, 0.2  # circle radius [m], its rate [rad/s], turn rate [rad/s]
 
 

@@ -2,7 +2,7 @@
 
 The controller library (robots, limits, QP, solvers, controllers) is imported here; the
 simulator (:mod:`qpik.sim`: plants, estimator, closed loop, logs, scenario, metrics) only when
-one of its names is first used (``qpik.check_limits``).
+one of its names is first used (``qpik.check_limits``), and :mod:`qpik.viz` when ``qpik.viz`` is.
 """
 
 from __future__ import annotations
@@ -34,6 +34,10 @@ _SIM_EXPORTS = {"check_limits": "qpik.sim.metrics"}
 
 
 def __getattr__(name: str) -> Any:
+    if name == "viz":  # pictures of motion (qpik.viz.live, qpik.viz.animate_log), on first use
+        import importlib
+
+        return importlib.import_module("qpik.viz")
     if name in _SIM_EXPORTS:
         import importlib
 

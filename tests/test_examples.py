@@ -189,3 +189,14 @@ def test_example_runs_and_prints_a_result_that_holds(path: Path, tmp_path: Path)
     )
     assert run.returncode == 0, run.stderr[-3000:]
     CHECKS[path.stem](Output(run.stdout), tmp_path)
+
+
+def test_qpik_viz_loads_on_first_use() -> None:
+    code = (
+        "import sys, qpik\n"
+        "assert 'qpik.viz' not in sys.modules and 'matplotlib' not in sys.modules\n"
+        "assert callable(qpik.viz.live) and callable(qpik.viz.animate_log)\n"
+        "assert 'viser' not in sys.modules  # the extra is imported when a view starts\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=120)
