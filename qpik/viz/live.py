@@ -38,6 +38,14 @@ def _wxyz(rotation: np.ndarray) -> np.ndarray:
     return np.array([w, x, y, z])
 
 
+def _segments(points: np.ndarray) -> np.ndarray:
+    """Consecutive points (k, 3) as line segments (max(k − 1, 1), 2, 3) [m] (a lone tip: a
+    segment of zero length)."""
+    if len(points) < 2:
+        return np.stack([points[:1], points[:1]], axis=1)
+    return np.stack([points[:-1], points[1:]], axis=1)
+
+
 class LiveView:
     """A robot drawn in a viser scene, redrawn by :meth:`update` (module doc).
 
@@ -65,8 +73,10 @@ class LiveView:
         self.robot = robot
         q0 = robot.check_q(q0)
         pts = arm_points(robot, q0)
-        # the links' summed lengths: the arm's reach (rigid links between revolute joints)
-        self.size = max(float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()), 1e-3)  # [m]
+        # the links' summed lengths: the arm's reach (rigid links between revolute joints);
+        # 1 m for a robot drawn by its tip only
+        reach = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 1.0
+        self.size = max(reach, 1e-3)  # [m]
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         centre = robot.base[:3, 3] if hasattr(robot, "base") else np.zeros(3)
         camera = self.server.initial_camera
@@ -79,8 +89,16 @@ class LiveView:
             "/ground", 2.0 * self.size, 2.0 * self.size, cell_size=0.1 * self.size,
             section_size=0.5 * self.size, position=tuple(centre),
         )  # fmt: skip
+        scene, size = self.server.scene, self.size
+        self._links = scene.add_line_segments(
+            "/arm_links", _segments(pts), ARM_RGB, thickness=0.025 * size
+        )
+        self._joints = [
+            scene.add_icosphere(f"/arm_joint{i}", 0.03 * size, JOINT_RGB, position=tuple(p))
+            for i, p in enumerate(pts)
+        ]
+        self._tip = scene.add_frame("/arm_tip", axes_length=0.12 * size, axes_radius=0.008 * size)
         self._target: Any = None
-        self._joints: list[Any] = []
         self.update(q0)
 
     @property
@@ -98,26 +116,17 @@ class LiveView:
             t = np.asarray(target, dtype=float)
             t = check_vector("target", t[:3, 3] if t.shape == (4, 4) else t, 3)
         pts = arm_points(self.robot, q)
-        scene, s = self.server.scene, self.size
+        tip = self.robot.pose(q)
         with self.server.atomic():
-            if len(pts) > 1:
-                segments = np.stack([pts[:-1], pts[1:]], axis=1)
-                scene.add_line_segments("/arm_links", segments, ARM_RGB, thickness=0.025 * s)
-            for i, p in enumerate(pts):
-                if i < len(self._joints):
-                    self._joints[i].position = tuple(p)
-                else:
-                    self._joints.append(
-                        scene.add_icosphere(f"/arm_joint{i}", 0.03 * s, JOINT_RGB, position=p)
-                    )
-            tip = self.robot.pose(q)
-            scene.add_frame(
-                "/arm_tip", axes_length=0.12 * s, axes_radius=0.008 * s,
-                wxyz=_wxyz(tip[:3, :3]), position=tuple(tip[:3, 3]),
-            )  # fmt: skip
+            self._links.points = _segments(pts)
+            for joint, p in zip(self._joints, pts, strict=True):
+                joint.position = tuple(p)
+            self._tip.wxyz, self._tip.position = _wxyz(tip[:3, :3]), tuple(tip[:3, 3])
             if target is not None:
                 if self._target is None:
-                    self._target = scene.add_icosphere("/target", 0.035 * s, TARGET_RGB)
+                    self._target = self.server.scene.add_icosphere(
+                        "/target", 0.035 * self.size, TARGET_RGB
+                    )
                 self._target.position = tuple(t)
 
     def close(self) -> None:
