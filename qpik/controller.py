@@ -32,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -46,7 +46,7 @@ from .errors import InvalidInputError
 from .hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
 from .limits.base import infeasibility
 from .qp import LevelRows
-from .robots.chain import DHChain
+from .robots.protocol import Robot
 from .solvers import (
     QP,
     DaqpSolver,
@@ -83,6 +83,10 @@ __all__ = [
     "task_progress_ratio",
 ]
 
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .limits.base import LimitLike
+    from .tasks.base import TaskLevels
 
 _BUILT_IN = (DaqpSolver, OsqpSolver, ProxqpSolver, QpsolversSolver)
 
@@ -122,20 +126,21 @@ _POSITION = (3,)  # the shape of a position task's u; a (6,) twist is the pose t
 class QPController(ControllerBase):
     """Damped task-priority QP under the never-empty joint box (``docs/design.md`` §4–§5, §10).
 
+    Each stage of a strict step has its own solver instance (workspace and warm start): stage 1
+    uses ``solver``, the next ones are made on first use.
+
     Parameters
     ----------
-    robot : DHChain
-        The arm (any object with ``n``, ``limits``, ``kinematics(q)``; the tasks use
-        ``pose``, ``pose_jacobian``, ``position``, ``jacobian``).
+    robot : Robot
+        The arm: any :class:`~qpik.robots.Robot` (a DH chain, a URDF arm, a MuJoCo model; the
+        controller uses ``n``, ``limits``, ``kinematics(q)``, the tasks ``pose``,
+        ``pose_jacobian``, ``position``, ``jacobian``).
     config : ControllerConfig
         Damping [m], null-space gain, solver name, priority (of the ``u`` form), ``dt`` [s],
         limit overrides...
-
-    Each stage of a strict step has its own solver instance (workspace and warm start): stage 1
-    uses ``solver``, the next ones are made on first use.
     """
 
-    def __init__(self, robot: DHChain, config: ControllerConfig | None = None) -> None:
+    def __init__(self, robot: Robot, config: ControllerConfig | None = None) -> None:
         super().__init__(robot, config)
         cfg = self.config
         self.solver: QPSolver = self._make_solver()
@@ -172,8 +177,8 @@ class QPController(ControllerBase):
         u: object | None = None,
         z: object | None = None,
         *,
-        tasks: object | None = None,
-        limits: Sequence[Any] = (),
+        tasks: TaskLevels | None = None,
+        limits: Sequence[LimitLike] = (),
         a_prev: object | None = None,
         G: object | None = None,
         h: object | None = None,
@@ -237,7 +242,7 @@ class QPController(ControllerBase):
                 and u_scalable is None
                 and W is None
                 and not hot.strict
-                and (u.__class__ is not np.ndarray or u.shape == _POSITION)  # type: ignore[union-attr]
+                and (u.__class__ is not np.ndarray or u.shape == _POSITION)
             ):
                 res = hot.step(q, v_prev, u, z, a_prev, damping, nullspace_gain)
             else:
@@ -286,7 +291,7 @@ class QPController(ControllerBase):
             W = check_matrix("W", W, (m, m))
             if not np.allclose(W, W.T) or np.min(np.linalg.eigvalsh(W)) < -1e-12:
                 raise InvalidInputError("W must be symmetric positive semi-definite")
-        g_rows, h_rows, lo_rows = self._limit_rows(limits, q, G, h)
+        g_rows, h_rows, lo_rows = self._limit_rows(limits, q, G, cast("np.ndarray | None", h))
 
         x, jac, w, grad = self._task_kinematics(q, m)
         if z is None:

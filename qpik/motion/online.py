@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -54,11 +55,14 @@ from .step import CommandKind, MotionPhase, MotionStatus, MotionStep
 from .tracking import TrackingPhase, check_trajectory
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..controller import StepResult
+    from ..controller import QPController, StepResult
     from ..sim.scenario import ColdStartConfig
 
 #: the planner of the straight move (the one place to swap the timing method)
 DEFAULT_PLANNER: LinePlanner = time_optimal_line
+
+#: ``np.shape`` of any input (the type checker's view: it takes objects of every type)
+_shape: Callable[[Any], tuple[int, ...]] = np.shape
 
 
 class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
@@ -127,15 +131,15 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     #: the result type of a cycle
     step_type: ClassVar[type[MotionStep]] = MotionStep
 
-    def __new__(cls, controller: Any, start: object, **options: Any) -> ColdStart:
+    def __new__(cls, controller: QPController, start: object, **options: Any) -> ColdStart:
         """A (4, 4) ``start`` makes a :class:`~qpik.motion.pose_motion.PoseColdStart`."""
         if cls is ColdStart:
-            return super().__new__(ColdStart.variants.get(np.shape(start), cls))
+            return super().__new__(ColdStart.variants.get(_shape(start), cls))
         return super().__new__(cls)
 
     def __init__(
         self,
-        controller: Any,
+        controller: QPController,
         start: object,
         *,
         trajectory: TaskTrajectory | None = None,
@@ -185,7 +189,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     @classmethod
     def from_config(
         cls,
-        controller: Any,
+        controller: QPController,
         start: object,
         options: ColdStartConfig,
         *,
@@ -312,6 +316,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         v_prev = check_vector("v_prev", v_prev, n)
         a_prev = None if a_prev is None else check_vector("a_prev", a_prev, n)
         x_hat = self._measured(q, x_measured)
+        out: MotionStep | None
         if self._phase is MotionPhase.STOPPING:
             out = self._brake(q, v_prev, a_prev, x_hat, stopping=True)
         elif self._phase is MotionPhase.COLD_START:

@@ -170,7 +170,7 @@ class JointLimits:
 
     def with_overrides(self, **kwargs: object) -> JointLimits:
         """Return new, validated limits with some fields replaced (``None`` values are ignored)."""
-        fields = {
+        fields: dict[str, object] = {
             "q_min": self.q_min,
             "q_max": self.q_max,
             "v_max": self.v_max,
@@ -178,7 +178,7 @@ class JointLimits:
             "j_max": self.j_max,
         }
         fields.update({k: v for k, v in kwargs.items() if v is not None})
-        return JointLimits.create(self.n, **fields)  # type: ignore[arg-type]
+        return JointLimits.create(self.n, **fields)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, JointLimits):

@@ -29,18 +29,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
+from .._resources import PACKAGE_PREFIX, resolve_shipped
 from ..errors import ConfigError, MissingDependencyError, QPIKError
 from .limits import JointLimits
 from .tree import TreeChain, unit_axis
 from .urdf_xml import Joint, Model, UrdfError, read_urdf
 
-#: prefix of a path that names a file shipped in ``qpik/data`` (``"qpik:example_arm7.urdf"``)
-PACKAGE_PREFIX = "qpik:"
 #: joint types a chain may contain, and whether they move
 MOVING = ("revolute", "continuous", "prismatic")
 EXAMPLE_ARM7 = "qpik:example_arm7.urdf"
@@ -247,12 +245,7 @@ def resolve_urdf(path: str | Path) -> Path:
     """An existing URDF path: absolute, relative to the working directory, or ``qpik:NAME``."""
     text = str(path)
     if text.startswith(PACKAGE_PREFIX):
-        name = text[len(PACKAGE_PREFIX) :]
-        data = Path(str(resources.files("qpik") / "data"))
-        if not (data / name).is_file():
-            shipped = sorted(p.name for p in data.glob("*.urdf"))
-            raise UrdfError(f"urdf={text!r}: qpik ships no file {name!r}; shipped URDF: {shipped}")
-        return data / name
+        return resolve_shipped(text, field="urdf", suffix=".urdf", error=UrdfError)
     p = Path(text).expanduser()
     if not p.is_file():
         what = "a directory, not a file" if p.is_dir() else "no such file"
@@ -348,7 +341,9 @@ ROBOT_KEYS = ("urdf", "tip", "base", "a_max", "j_max", "name")
 
 
 def urdf_robot_from_table(spec: Mapping[str, object]) -> UrdfRobot:
-    """A :class:`UrdfRobot` from a ``[robot]`` table with a ``urdf`` key::
+    """A :class:`UrdfRobot` from a ``[robot]`` table with a ``urdf`` key.
+
+    The table, with every key it takes::
 
         [robot]
         urdf = "qpik:example_arm7.urdf"   # or a path (absolute, or from the working directory)

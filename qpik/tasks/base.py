@@ -31,8 +31,9 @@ import dataclasses
 import functools
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -46,6 +47,11 @@ from .._validation import (
 )
 from ..errors import InvalidInputError
 from ..robots.chain import MAX_LENGTH
+
+if TYPE_CHECKING:  # pragma: no cover
+    from typing import Self
+
+    from ..robots.protocol import Robot
 
 _F64 = np.dtype(np.float64)
 _CACHE_SIZE = 64  # distinct weights (or sizes) whose checks and roots are kept
@@ -88,7 +94,7 @@ class Task(ABC):
     nullspace: ClassVar[bool] = False
 
     @abstractmethod
-    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+    def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """The task's rows at configuration ``q`` (n,) [rad] of ``robot``."""
 
 
@@ -151,11 +157,12 @@ def constant(x: np.ndarray | None) -> np.ndarray | None:
 class Targeted:
     """``with_target``: a task's value-semantics twin of its ``set_target`` (a new task)."""
 
-    def with_target(self, target: object) -> Any:
+    def with_target(self, target: object) -> Self:
         """A new task equal to this one but for ``target`` (checked as by the constructor);
         this task is unchanged. A loop that moves the target every cycle calls ``set_target``
         on one task instead (no new task, no allocation)."""
-        return dataclasses.replace(self, target=target)  # type: ignore[type-var]
+        task: Any = self  # a dataclass (every task is one): dataclasses.replace takes it
+        return dataclasses.replace(task, target=target)
 
 
 class Driven(Targeted):
@@ -242,7 +249,7 @@ def ones(n: int) -> np.ndarray:
 
 
 def _is_f64(x: object) -> bool:
-    return x.__class__ is np.ndarray and x.dtype is _F64  # type: ignore[union-attr]
+    return x.__class__ is np.ndarray and x.dtype is _F64
 
 
 def _checked_fits(rows: CheckedRows, n: int) -> bool:
@@ -303,3 +310,18 @@ def check_rows(label: str, rows: object, n: int) -> TaskRows:
     w = check_weight(f"{label}: weight", rows.weight, m)
     us = check_optional_vector(f"{label}: scalable", rows.scalable, m)
     return TaskRows(jac, u, w, us)
+
+
+class TaskLike(Protocol):
+    """What ``step(tasks=...)`` takes: a :class:`Task`, or any object with ``compute``."""
+
+    def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
+        """The task's rows at configuration ``q`` (n,) [rad] of ``robot``."""
+        ...
+
+
+#: ``step(tasks=...)``: one weighted level (a flat list of tasks) or strict levels (a list of
+#: lists of tasks, the first highest). ``Sequence[object]`` too: mypy types a list of lists of
+#: different task classes (``[[PoseTask(...)], [PostureTask(...)]]``) as ``list[object]``; the
+#: step checks every entry when it runs.
+TaskLevels = Sequence[TaskLike] | Sequence[Sequence[TaskLike]] | Sequence[object]

@@ -13,8 +13,8 @@ The rotation error is the shorter rotation; near π see :mod:`qpik.tasks.orienta
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, ClassVar
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from scipy.linalg import block_diag
@@ -126,6 +126,9 @@ class PoseTask(Driven, Task):
         weight = _block_weight(self.position_weight, self.orientation_weight)
         set_(self, "_weight", constant(weight))
 
+    if TYPE_CHECKING:  # set by __post_init__, not a dataclass field at run time
+        _weight: np.ndarray = field(init=False, repr=False)
+
     @property
     def weight(self) -> np.ndarray:
         """The (6,) or (6, 6) weight, position block first."""
@@ -138,9 +141,9 @@ class PoseTask(Driven, Task):
         t, buf = target, self.target.base
         fast = (
             t.__class__ is np.ndarray
-            and t.dtype == np.float64  # type: ignore[union-attr]
-            and t.shape == (4, 4)  # type: ignore[union-attr]
-            and t.flags.c_contiguous  # type: ignore[union-attr]
+            and t.dtype == np.float64
+            and t.shape == (4, 4)
+            and t.flags.c_contiguous
             and buf.__class__ is np.ndarray
             and buf.flags.writeable
         )
