@@ -148,7 +148,7 @@ def overwrite(owner: object, field: str, value: np.ndarray) -> None:
     on frozen dataclasses."""
     current = getattr(owner, field)
     base = None if current is None else current.base
-    if base.__class__ is np.ndarray and base.flags.writeable and base.shape == value.shape:  # type: ignore[union-attr]
-        base[...] = value  # type: ignore[index]
+    if base.__class__ is np.ndarray and base.flags.writeable and base.shape == value.shape:
+        base[...] = value
     else:
         object.__setattr__(owner, field, frozen_copy(value))

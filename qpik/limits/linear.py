@@ -67,4 +67,4 @@ def _checked(G: object, h: object) -> tuple[np.ndarray, np.ndarray]:
 def _owned(view: np.ndarray) -> np.ndarray:
     """The writeable array behind a field's read-only view (the view itself if there is none)."""
     base = view.base
-    return base if base.__class__ is np.ndarray and base.shape == view.shape else view  # type: ignore[return-value]
+    return base if base.__class__ is np.ndarray and base.shape == view.shape else view
