@@ -41,6 +41,7 @@ from qpik.sim.metrics import compute_metrics
 from qpik.sim.report import markdown_table  # noqa: F401  (re-exported for the experiments)
 from qpik.sim.scenario import Scenario, load_scenario
 
+from .checkpoint import RunInterrupted, run_checkpointed
 from .cluster import CLUSTERS, REQUIREMENTS, run_on_cluster
 
 #: the paper's three methods (its Figs. 3-5): Cold-Start, direct LM, joint-space quintic
@@ -149,22 +150,62 @@ def parallel(
     tasks: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]],
     jobs: int = 1,
     backend: str = "loky",
+    checkpoint: str | Path | None = None,
 ) -> list[Any]:
     """``[f(*args) for f, args in tasks]`` through ``joblib.Parallel`` (module doc).
 
     ``jobs = 1`` or one task runs in this process (no worker start-up); ``jobs = -1`` uses every
     core. ``dask`` and ``ray`` always run the tasks on their cluster
-    (:func:`experiments.cluster.run_on_cluster`).
+    (:func:`experiments.cluster.run_on_cluster`). With ``checkpoint`` (a directory) each
+    finished task's result is saved as it lands and a rerun skips the saved tasks
+    (:mod:`experiments.checkpoint`); a failed task then raises
+    :class:`~experiments.checkpoint.RunInterrupted` saying how to resume.
     """
+    if checkpoint is None:
+        return _run_tasks(tasks, jobs, backend, None)
+    return run_checkpointed(
+        tasks, checkpoint, lambda pending, on_result: _run_tasks(pending, jobs, backend, on_result)
+    )
+
+
+def _indexed(i: int, f: Callable[..., Any], args: tuple[Any, ...]) -> tuple[int, Any]:
+    return i, f(*args)
+
+
+def _run_tasks(
+    tasks: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]],
+    jobs: int,
+    backend: str,
+    on_result: Callable[[int, Any], None] | None,
+) -> list[Any]:
+    """:func:`parallel` without the checkpoint; ``on_result(i, value)`` as each task lands."""
     if backend in CLUSTERS:
-        return run_on_cluster(backend, tasks, jobs)
+        return run_on_cluster(backend, tasks, jobs, *(() if on_result is None else (on_result,)))
     if jobs == 1 or len(tasks) <= 1 or backend == "sequential":
-        return [f(*args) for f, args in tasks]
+        out = []
+        for i, (f, args) in enumerate(tasks):
+            out.append(f(*args))
+            if on_result is not None:
+                on_result(i, out[-1])
+        return out
     from qpik._optional import require
 
     joblib = require("joblib", "experiments", "parallel experiments")
-    calls = [joblib.delayed(f)(*a) for f, a in tasks]
-    return list(joblib.Parallel(n_jobs=jobs, backend=backend)(calls))
+    if on_result is None:
+        calls = [joblib.delayed(f)(*a) for f, a in tasks]
+        return list(joblib.Parallel(n_jobs=jobs, backend=backend)(calls))
+    calls = [joblib.delayed(_indexed)(i, f, a) for i, (f, a) in enumerate(tasks)]
+    results: list[Any] = [None] * len(tasks)
+    runner = joblib.Parallel(n_jobs=jobs, backend=backend, return_as="generator_unordered")
+    for i, value in runner(calls):
+        results[i] = value
+        on_result(i, value)
+    return results
+
+
+def checkpoint_dir(out_dir: str | Path, name: str) -> Path:
+    """The results directory of experiment ``name``'s tasks: ``out_dir/checkpoints/name``."""
+    return Path(out_dir) / "checkpoints" / name
 
 
 # --------------------------------------------------------------------------- metrics
@@ -264,7 +305,11 @@ def main(run: Callable[..., dict[str, Any]], name: str, argv: Sequence[str] | No
     add_common_args(parser, default_out=f"results/{name}")
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
-    result = run(Path(args.out), args.quick, jobs=args.jobs, backend=args.backend)
+    try:
+        result = run(Path(args.out), args.quick, jobs=args.jobs, backend=args.backend)
+    except RunInterrupted as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return 1
     result.setdefault("wall_time_s", time.perf_counter() - t0)
     path = write_json(Path(args.out) / f"{name}.json", result)
     figs = result.get("figures", [])

@@ -29,8 +29,10 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
+from .checkpoint import RunInterrupted
 from .common import (
     add_common_args,
+    checkpoint_dir,
     default_scenario,
     fmt,
     markdown_table,
@@ -207,7 +209,7 @@ def run(
     rng = np.random.default_rng(seed)
     homes = rng.uniform(-HOME_RANGE, HOME_RANGE, (n, 5))
     tasks = [(one_run, (q.tolist(), m, tracking, time_cap)) for q in homes for m in methods]
-    runs = parallel(tasks, jobs, backend)
+    runs = parallel(tasks, jobs, backend, checkpoint=checkpoint_dir(out, "monte_carlo"))
     summary = summarise(runs)
     return {
         "n": n,
@@ -231,7 +233,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=SEED, help="seed of the home poses")
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
-    res = run(args.out, args.quick, jobs=args.jobs, backend=args.backend, n=args.n, seed=args.seed)
+    try:
+        res = run(
+            args.out, args.quick, jobs=args.jobs, backend=args.backend, n=args.n, seed=args.seed
+        )
+    except RunInterrupted as exc:
+        print(f"monte_carlo: {exc}", file=sys.stderr)
+        return 1
     write_json(Path(args.out) / "monte_carlo.json", res)
     print(f"monte_carlo: {time.perf_counter() - t0:.1f} s, N = {res['n']}")
     print(res["markdown"])

@@ -52,7 +52,7 @@ from qpik.motion.timing import PathTiming, time_optimal
 from qpik.robots import DHChain, panda, paper_arm
 from qpik.trajectory import segment_distance
 
-from .common import exit_main, markdown_table, save_figure
+from .common import checkpoint_dir, exit_main, markdown_table, parallel, save_figure
 from .panda_limits import MC_MARGIN, READY, WORKSPACE_TRAJECTORY
 
 SEED = 12
@@ -357,22 +357,34 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
     return planned + "\n\n" + markdown_table(header, body)
 
 
-def run(out_dir: str | Path, quick: bool = False, **_: Any) -> dict[str, Any]:
-    """Every case of both arms (module doc)."""
+#: the arms: name -> (robot factory, line end x_start [m])
+ARMS = {"paper_arm": (paper_arm, PAPER_START), "panda": (panda, WORKSPACE_TRAJECTORY["start"])}
+
+
+def arm_case(arm: str, q_home: list[float], execute: bool) -> dict[str, Any]:
+    """:func:`one_case` of arm ``arm`` (a key of :data:`ARMS`): one task of :func:`run`."""
+    make, x_start = ARMS[arm]
+    return one_case(make(), np.array(q_home), np.array(x_start), execute=execute)
+
+
+def run(
+    out_dir: str | Path, quick: bool = False, *, jobs: int = 1, backend: str = "loky", **_: Any
+) -> dict[str, Any]:
+    """Every case of both arms (module doc); one task per home, checkpointed under
+    ``out_dir/checkpoints/timing_vs_toppra`` (:func:`experiments.common.parallel`)."""
     out = Path(out_dir)
     count = N_HOMES_QUICK if quick else N_HOMES
-    arms = {
-        "paper_arm": (paper_arm(), np.array(PAPER_START)),
-        "panda": (panda(), np.array(WORKSPACE_TRAJECTORY["start"])),
-    }
-    rows: dict[str, list[dict[str, Any]]] = {}
-    for name, (robot, x_start) in arms.items():
+    tasks, names = [], []
+    for name, (make, _x) in ARMS.items():
         rng = np.random.default_rng(SEED)
-        homes = _homes(robot, count, rng)
-        rows[name] = [
-            one_case(robot, q, x_start, execute=not quick or (name == "paper_arm" and k == 0))
-            for k, q in enumerate(homes)
-        ]
+        for k, q in enumerate(_homes(make(), count, rng)):
+            execute = not quick or (name == "paper_arm" and k == 0)
+            tasks.append((arm_case, (name, q.tolist(), execute)))
+            names.append(name)
+    done = parallel(tasks, jobs, backend, checkpoint=checkpoint_dir(out, "timing_vs_toppra"))
+    rows: dict[str, list[dict[str, Any]]] = {name: [] for name in ARMS}
+    for name, row in zip(names, done, strict=True):
+        rows[name].append(row)
     summary = {name: summarise(group) for name, group in rows.items()}
     figure = _figure(rows["paper_arm"][0], rows, out)
     default = {k: v for k, v in rows["paper_arm"][0].items() if k != "_curves"}

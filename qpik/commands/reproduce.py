@@ -90,7 +90,11 @@ def _relative_figures(result: dict[str, Any], out: Path) -> list[str]:
 
 
 def _failed(entry: dict[str, Any], name: str, exc: Exception, t0: float) -> dict[str, Any]:
-    print(f"qpik reproduce: experiment {name} failed:\n{traceback.format_exc()}", file=sys.stderr)
+    from experiments.checkpoint import RunInterrupted
+
+    # an interrupted checkpointed run says in one line what was saved and how to resume
+    detail = str(exc) if isinstance(exc, RunInterrupted) else traceback.format_exc()
+    print(f"qpik reproduce: experiment {name} failed:\n{detail}", file=sys.stderr)
     entry.update(
         status="failed", note=f"{type(exc).__name__}: {exc}", wall_time_s=time.perf_counter() - t0
     )
