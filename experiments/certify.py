@@ -1,0 +1,452 @@
+r"""Certification campaign: a seeded fuzzer of closed-loop episodes, each step judged independently.
+
+Each **episode** is one closed loop ``q ← q + v dt`` of :class:`qpik.QPController` for
+``steps`` steps, drawn from ``np.random.SeedSequence([seed, index])``:
+
+* **arm** — the paper arm (5-joint DH), the 7-DOF example URDF arm, and from the
+  ``example-robot-data`` package the Panda URDF (tip ``panda_hand``) and the UR5 URDF with ±2π
+  joints (``ur5_robot.urdf``) and with ±π joints (``ur5_joint_limited_robot.urdf``, tip
+  ``tool0``); ``a_max`` and ``j_max`` of the URDF arms are :data:`URDF_LIMITS` (URDF has none);
+* **solver** — every installed one (:func:`qpik.available_solvers`); arms × solvers × forms are
+  cycled in a seeded order: each block of that many episodes has every combination once;
+* **form** — ``u``: ``step(q, v_prev, u, z)`` with ``u = ẋ_d + K (x_d − x)``, ``z = k ∇w``;
+  ``weighted``: the same as tasks (:class:`~qpik.tasks.PositionTask` with the feed-forward and
+  :class:`~qpik.tasks.ManipulabilityTask`, one weighted level); ``strict``: three strict levels
+  (a :class:`~qpik.tasks.PoseTask` on arms of six joints or more, else a position task; a
+  :class:`~qpik.tasks.PostureTask` to the range's middle; the manipulability term);
+* ``dt`` 1, 4 or 10 ms; the jerk bound on or off; damping ``λ`` from :data:`DAMPINGS`;
+* **start** — ``inside`` (at rest, inside the range), ``at_limit`` (at rest, some joints exactly
+  at a limit), ``near_limit`` (some joints within 1 mrad of a limit moving toward it at up to
+  ``v_max``), ``outside`` (some joints up to 0.2 rad outside, any velocity up to 1.2 ``v_max``),
+  ``singular`` (at rest at ``q = 0`` clipped into the range: stretched for these arms);
+* **targets** — segments of random length, each a point moving sinusoidally about a centre
+  that is reachable (``x(q)`` of a random ``q``) or, one time in five, beyond reach;
+* **faults** — one episode in :data:`FAULT_EVERY` replaces the solver by one that raises, returns
+  NaN or a point outside the box on :data:`FAULT_RATE` of the steps (the general path then runs
+  every step).
+
+Every step is judged by :func:`experiments.certify_check.judge` (its module doc): violations,
+mislabelled statuses, fallbacks. Episodes are the tasks of :func:`experiments.common.parallel`
+(``--backend loky|dask|ray``), checkpointed one by one under ``OUT/checkpoints/certify``.
+
+``python -m experiments.certify --out DIR [--episodes N] [--steps S] [--backend B] [--jobs J]
+[--docs docs/guarantees.md]`` writes ``certify.json``, ``certify.md`` and, with ``--docs``, the
+generated section of that file (between :data:`BEGIN` and :data:`END`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import itertools
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qpik import ControllerConfig, QPController, StepStatus, available_solvers
+from qpik.robots import example_arm7, from_urdf, paper_arm
+from qpik.tasks import ManipulabilityTask, PoseTask, PositionTask, PostureTask
+
+from .certify_check import CODES, judge
+from .checkpoint import RunInterrupted
+from .common import BACKENDS, checkpoint_dir, markdown_table, parallel, write_json
+
+ARMS = ("paper_arm", "arm7", "panda", "ur5", "ur5_limited")
+FORMS = ("u", "weighted", "strict")
+DTS = (1e-3, 4e-3, 1e-2)  # [s]
+STARTS = ("inside", "at_limit", "near_limit", "outside", "singular")
+DAMPINGS = (1e-4, 1e-3, 1e-2, 1e-1)  # [m]
+GAIN = 10.0  # [1/s] task feedback K
+NULLSPACE_GAIN = 0.5  # [rad/s per m³/rad]
+FAULT_EVERY = 6  # one episode in this many has a faulty solver
+FAULT_RATE = 0.05  # share of a faulty episode's steps whose solve fails
+EPISODES, STEPS, SEED = 240, 1000, 22
+QUICK_EPISODES, QUICK_STEPS = 10, 40
+#: ``a_max`` [rad/s²] and ``j_max`` [rad/s³] of the URDF arms (the Panda's are published)
+URDF_LIMITS = {
+    "panda": ([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0], [7500, 3750, 5000, 6250, 7500, 1e4, 1e4]),
+    "ur5": (10.0, 5000.0),
+}
+URDF_FILES = {
+    "panda": ("panda_description/urdf/panda.urdf", "panda_hand"),
+    "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
+    "ur5_limited": ("ur_description/urdf/ur5_joint_limited_robot.urdf", "tool0"),
+}
+BEGIN, END = "<!-- certify:begin -->", "<!-- certify:end -->"
+
+
+@functools.cache
+def arm(name: str) -> Any:
+    """The robot ``name`` (:data:`ARMS`), built once per process."""
+    if name == "paper_arm":
+        return paper_arm()
+    if name == "arm7":
+        return example_arm7()
+    from importlib import metadata
+
+    rel, tip = URDF_FILES[name]
+    files = metadata.files("example-robot-data") or []
+    path = next(str(f.locate()) for f in files if str(f).endswith(rel))
+    a_max, j_max = URDF_LIMITS["panda" if name == "panda" else "ur5"]
+    return from_urdf(path, tip, a_max=a_max, j_max=j_max)
+
+
+@functools.cache
+def reach(name: str) -> float:
+    """Largest ``‖x(q)‖`` [m] over 256 seeded poses of arm ``name``: the targets' length scale."""
+    robot = arm(name)
+    lo, hi = _range(robot)
+    qs = np.random.default_rng(0).uniform(lo, hi, (256, robot.n))
+    return float(max(np.linalg.norm(robot.position(q)) for q in qs))
+
+
+def _range(robot: Any) -> tuple[np.ndarray, np.ndarray]:
+    lim = robot.limits
+    return np.maximum(lim.q_min, -2 * np.pi), np.minimum(lim.q_max, 2 * np.pi)
+
+
+def plan(episodes: int, steps: int, seed: int, solvers: tuple[str, ...]) -> list[dict[str, Any]]:
+    """The episodes' specifications (module doc): arms × solvers × forms cycled, the rest drawn."""
+    combos = list(itertools.product(ARMS, solvers, FORMS))
+    order = np.random.default_rng(np.random.SeedSequence([seed, len(combos)])).permutation
+    combos = [combos[j] for j in order(len(combos))]  # any len(combos) in a row: every one
+    out = []
+    for i in range(episodes):
+        rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
+        arm_name, solver, form = combos[i % len(combos)]
+        out.append(
+            {
+                "index": i,
+                "arm": arm_name,
+                "solver": solver,
+                "form": form,
+                "dt": float(rng.choice(DTS)),
+                "jerk": bool(rng.integers(2)),
+                "start": str(rng.choice(STARTS)),
+                "damping": float(rng.choice(DAMPINGS)),
+                "fault": i % FAULT_EVERY == FAULT_EVERY - 1,
+                "steps": steps,
+                "seed": int(rng.integers(2**63)),
+            }
+        )
+    return out
+
+
+def start_state(robot: Any, kind: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``(q, v_prev)`` of a start ``kind`` (module doc)."""
+    lim, n = robot.limits, robot.n
+    lo, hi = _range(robot)
+    q = rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
+    v = np.zeros(n)
+    pick = rng.random(n) < 0.5
+    pick[rng.integers(n)] = True
+    upper = rng.random(n) < 0.5
+    edge = np.where(upper, hi, lo)
+    sign = np.where(upper, 1.0, -1.0)
+    if kind == "at_limit":
+        q = np.where(pick, edge, q)
+    elif kind == "near_limit":
+        q = np.where(pick, edge - sign * rng.uniform(0, 1e-3, n), q)
+        v = np.where(pick, sign * rng.uniform(0, 1, n) * lim.v_max, 0.0)
+    elif kind == "outside":
+        q = np.where(pick, edge + sign * rng.uniform(0, 0.2, n), q)
+        v = rng.uniform(-1.2, 1.2, n) * lim.v_max
+    elif kind == "singular":
+        q = np.clip(np.zeros(n), lo, hi)
+    return q, v
+
+
+class FaultySolver:
+    """A solver that fails on the steps it is armed for: raises, returns NaN or a point 1 rad/s
+    outside the box (``kind`` cycles); ``fired`` says whether the last armed step failed."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner, self.name = inner, f"{inner.name} (fault injected)"
+        self.armed, self.fired, self.count = False, False, 0
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def solve(self, qp: Any) -> Any:
+        if not self.armed:
+            return self.inner.solve(qp)
+        self.armed, self.fired = False, True
+        self.count += 1
+        if self.count % 3 == 0:
+            raise RuntimeError("injected fault")
+        out = self.inner.solve(qp)
+        x = np.full(qp.n, np.nan) if self.count % 3 == 1 else np.asarray(qp.ub, float) + 1.0
+        return dataclasses.replace(out, x=x, found=True)
+
+
+class Target:
+    """Segments of moving targets (module doc); ``at(k)`` gives ``(x_d, ẋ_d, R_d)`` at step k."""
+
+    def __init__(self, robot: Any, name: str, steps: int, dt: float, rng: np.random.Generator):
+        self.robot, self.scale, self.steps, self.dt, self.rng = robot, reach(name), steps, dt, rng
+        self.end = -1
+
+    def _segment(self, k: int) -> None:
+        rng, robot = self.rng, self.robot
+        self.end = k + int(rng.integers(max(self.steps // 8, 1), max(self.steps // 2, 2)))
+        lo, hi = _range(robot)
+        pose = robot.pose(rng.uniform(lo, hi))
+        self.rot = pose[:3, :3]
+        if rng.random() < 0.2:  # beyond reach
+            d = rng.normal(size=3)
+            self.center = 1.3 * self.scale * d / np.linalg.norm(d)
+        else:
+            self.center = pose[:3, 3]
+        self.amp = rng.uniform(0, 0.1, 3) * self.scale
+        self.omega = rng.uniform(0, np.pi)
+        self.phase = rng.uniform(0, 2 * np.pi, 3)
+
+    def at(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if k >= self.end:
+            self._segment(k)
+        arg = self.omega * k * self.dt + self.phase
+        x = self.center + self.amp * np.sin(arg)
+        return x, self.amp * self.omega * np.cos(arg), self.rot
+
+
+def episode(spec: dict[str, Any]) -> dict[str, Any]:
+    """Run and judge one episode (module doc); its spec and its counts."""
+    t0 = time.perf_counter()
+    robot = arm(spec["arm"])
+    lim, n, dt, steps, form = robot.limits, robot.n, spec["dt"], spec["steps"], spec["form"]
+    rng = np.random.default_rng(spec["seed"])
+    use_jerk = spec["jerk"] and lim.j_max is not None
+    cfg = ControllerConfig(
+        solver=spec["solver"],
+        priority="strict" if form == "strict" else "weighted",
+        dt=dt,
+        use_jerk=use_jerk,
+        damping=spec["damping"],
+        nullspace_gain=NULLSPACE_GAIN,
+    )
+    ctrl = QPController(robot, cfg)
+    faulty = FaultySolver(ctrl.solver) if spec["fault"] else None
+    if faulty is not None:
+        ctrl.solver = faulty
+    q, v_prev = start_state(robot, spec["start"], rng)
+    a_prev = np.zeros(n)
+    viable = spec["start"] in ("inside", "at_limit", "singular")
+    lo, hi = _range(robot)
+    middle = 0.5 * (lo + hi)
+    target = Target(robot, spec["arm"], steps, dt, rng)
+    weighted = form != "strict"
+    rec: dict[str, Any] = {k: np.zeros((steps, n)) for k in ("q", "v_prev", "a_prev", "v")}
+    rec.update(status=np.zeros(steps, np.int8), relaxed=np.zeros((steps, n), bool))
+    rec.update(message=np.zeros(steps, bool), fault=np.zeros(steps, bool))
+    if weighted:
+        rec.update(J=np.zeros((steps, 3, n)), u=np.zeros((steps, 3)), z=np.zeros((steps, n)))
+    codes = {s: CODES[s.value] for s in StepStatus}
+    pose_first = n >= 6
+    for k in range(steps):
+        xd, xd_dot, rot = target.at(k)
+        rec["q"][k], rec["v_prev"][k], rec["a_prev"][k] = q, v_prev, a_prev
+        if faulty is not None:
+            faulty.armed, faulty.fired = bool(rng.random() < FAULT_RATE), False
+        jerk_arg = a_prev if use_jerk else None
+        if weighted:
+            x, jac, _w, grad = robot.kinematics(q)
+            u, z = xd_dot + GAIN * (xd - x), NULLSPACE_GAIN * grad
+            rec["J"][k], rec["u"][k], rec["z"][k] = jac, u, z
+            if form == "u":
+                res = ctrl.step(q, v_prev, u, z, a_prev=jerk_arg)
+            else:
+                tasks = [
+                    PositionTask(xd, gain=GAIN, feedforward=xd_dot),
+                    ManipulabilityTask(NULLSPACE_GAIN),
+                ]
+                res = ctrl.step(q, v_prev, tasks=tasks, a_prev=jerk_arg)
+        else:
+            goal = np.eye(4)
+            goal[:3, :3], goal[:3, 3] = rot, xd
+            first = (
+                PoseTask(goal, gain=GAIN, feedforward=np.r_[xd_dot, 0, 0, 0])
+                if pose_first
+                else PositionTask(xd, gain=GAIN, feedforward=xd_dot)
+            )
+            levels = [[first], [PostureTask(middle, gain=1.0)], [ManipulabilityTask(0.5)]]
+            res = ctrl.step(q, v_prev, tasks=levels, a_prev=jerk_arg)
+        v = res.v
+        rec["v"][k], rec["status"][k] = v, codes[res.status]
+        rec["relaxed"][k], rec["message"][k] = res.box.jerk_relaxed, bool(res.message)
+        if faulty is not None:
+            rec["fault"][k], faulty.armed = faulty.fired, False
+        a_prev = (v - v_prev) / dt
+        q, v_prev = q + v * dt, v
+    limits = {k: getattr(lim, k) for k in ("q_min", "q_max", "v_max", "a_max", "j_max")}
+    check = {"dt": dt, "jerk": use_jerk, "weighted": weighted, "viable": viable}
+    counts = judge(rec, limits, {**check, "damping": spec["damping"]})
+    return {**spec, **counts, "jerk": use_jerk, "wall_s": time.perf_counter() - t0}
+
+
+COUNTS = ("steps", "violations", "mislabelled", "fallback", "fallback_natural", "faults_injected")
+
+
+def totals(rows: list[dict[str, Any]], key: str) -> dict[str, dict[str, Any]]:
+    """Sums of :data:`COUNTS` (and the other counts) per value of ``key``, and the worst
+    OPTIMAL error."""
+    out: dict[str, dict[str, Any]] = {}
+    for value in sorted({str(r[key]) for r in rows}):
+        sel = [r for r in rows if str(r[key]) == value]
+        numeric = [k for k, v in sel[0].items() if isinstance(v, int) and not isinstance(v, bool)]
+        skip = ("index", "steps_spec", "seed")
+        tot = {k: sum(r[k] for r in sel) for k in numeric if k not in skip}
+        tot["episodes"] = len(sel)
+        tot["worst_optimal_error"] = max(r["worst_optimal_error"] for r in sel)
+        out[value] = tot
+    return out
+
+
+def table(per: dict[str, dict[str, Any]], label: str) -> str:
+    """A markdown table of :func:`totals`."""
+    rows = [
+        [
+            name,
+            t["episodes"],
+            t["steps"],
+            t["violations"],
+            t["mislabelled"],
+            f"{100 * t['fallback_natural'] / max(t['steps'], 1):.3f} %",
+            f"{t['faults_injected']} / {t['fallback'] - t['fallback_natural']}",
+            t["optimal"],
+            t["bound_limited"],
+            t["unreachable"],
+            t["jerk_relaxed"],
+            f"{t['worst_optimal_error']:.1e}",
+        ]
+        for name, t in per.items()
+    ]
+    header = [label, "episodes", "steps", "violations", "mislabelled", "fallback rate",
+              "faults injected / caught", "OPTIMAL", "BOUND_LIMITED", "UNREACHABLE",
+              "jerk relaxed", "worst OPTIMAL − closed form [rad/s]"]  # fmt: skip
+    return markdown_table(header, rows)
+
+
+def run(
+    out_dir: str | Path,
+    quick: bool = False,
+    *,
+    jobs: int = 1,
+    backend: str = "loky",
+    episodes: int | None = None,
+    steps: int | None = None,
+    seed: int = SEED,
+    **_: Any,
+) -> dict[str, Any]:
+    """The campaign (module doc); returns its totals, tables and speed."""
+    out = Path(out_dir)
+    episodes = (QUICK_EPISODES if quick else EPISODES) if episodes is None else episodes
+    steps = (QUICK_STEPS if quick else STEPS) if steps is None else steps
+    specs = plan(episodes, steps, seed, tuple(available_solvers()))
+    t0 = time.perf_counter()
+    rows = parallel(
+        [(episode, (s,)) for s in specs], jobs, backend, checkpoint=checkpoint_dir(out, "certify")
+    )
+    wall = time.perf_counter() - t0
+    per_solver, per_form, per_arm = (totals(rows, k) for k in ("solver", "form", "arm"))
+    total = sum(r["steps"] for r in rows)
+    markdown = "\n\n".join(
+        [table(per_solver, "solver"), table(per_form, "form"), table(per_arm, "arm")]
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "certify.md").write_text(markdown + "\n")
+    write_json(out / "certify_episodes.json", rows)
+    grand = {k: sum(r[k] for r in rows) for k in COUNTS}
+    return {
+        "episodes": episodes,
+        "steps_per_episode": steps,
+        "seed": seed,
+        "backend": backend,
+        "jobs": jobs,
+        "wall_time_s": wall,
+        "steps_per_s": total / wall if wall > 0 else None,
+        "totals": grand,
+        "per_solver": per_solver,
+        "per_form": per_form,
+        "per_arm": per_arm,
+        "markdown": markdown,
+        "summary": [
+            f"{episodes} episodes, {total} steps checked in {wall:.0f} s ({total / wall:.0f} "
+            f"steps/s): {grand['violations']} violations, {grand['mislabelled']} mislabelled "
+            f"statuses, {grand['fallback_natural']} fallbacks without an injected fault",
+        ],
+    }
+
+
+def docs_section(result: dict[str, Any], command: str) -> str:
+    """The generated section of ``docs/guarantees.md``."""
+    t = result["totals"]
+    return "\n".join(
+        [
+            BEGIN,
+            f"Generated by `{command}` ({result['backend']}, {result['jobs']} workers): "
+            f"{result['episodes']} episodes of {result['steps_per_episode']} steps, "
+            f"{t['steps']:,} checked steps in {result['wall_time_s']:.0f} s "
+            f"({result['steps_per_s']:.0f} steps/s); {t['violations']} violations, "
+            f"{t['mislabelled']} mislabelled statuses, {t['faults_injected']} injected solver "
+            f"faults (every one reported as FALLBACK unless counted as mislabelled).",
+            "",
+            result["markdown"],
+            END,
+        ]
+    )
+
+
+def write_docs(path: Path, section: str) -> None:
+    """Replace the text between :data:`BEGIN` and :data:`END` in ``path`` (appended if absent)."""
+    text = path.read_text()
+    if BEGIN in text and END in text:
+        head, rest = text.split(BEGIN, 1)
+        text = head + section + rest.split(END, 1)[1]
+    else:
+        text = text.rstrip("\n") + "\n\n" + section + "\n"
+    path.write_text(text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line (module doc)."""
+    parser = argparse.ArgumentParser(prog="python -m experiments.certify", description=__doc__)
+    parser.add_argument(
+        "--out", default="results/certify", help="output folder (default %(default)s)"
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help=f"{QUICK_EPISODES} episodes of {QUICK_STEPS} steps"
+    )
+    parser.add_argument("--episodes", type=int, default=None, help=f"episodes (default {EPISODES})")
+    parser.add_argument(
+        "--steps", type=int, default=None, help=f"steps per episode (default {STEPS})"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=SEED, help="campaign seed (default %(default)s)"
+    )
+    parser.add_argument("--jobs", type=int, default=1, help="workers (-1: every core; default 1)")
+    parser.add_argument("--backend", default="loky", choices=BACKENDS, help="default %(default)s")
+    parser.add_argument("--docs", type=Path, default=None, help="write the generated section here")
+    args = parser.parse_args(argv)  # fmt: skip
+    try:
+        res = run(args.out, args.quick, jobs=args.jobs, backend=args.backend,
+                  episodes=args.episodes, steps=args.steps, seed=args.seed)  # fmt: skip
+    except RunInterrupted as exc:
+        print(f"certify: {exc}", file=sys.stderr)
+        return 1
+    write_json(Path(args.out) / "certify.json", res)
+    print(res["summary"][0])
+    print(res["markdown"])
+    if args.docs is not None:
+        words = ["python -m experiments.certify", *map(shlex.quote, argv or sys.argv[1:])]
+        write_docs(args.docs, docs_section(res, " ".join(words)))
+    bad = res["totals"]["violations"] + res["totals"]["mislabelled"]
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,164 @@
+"""The certification campaign: its checker catches what it must, and a quick campaign passes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from experiments import certify
+from experiments import certify_check as cc
+from qpik import joint_box
+from qpik.robots import paper_arm
+
+DT = 4e-3  # [s]
+
+
+def _stop_distance(v: float, a: float, dt: float) -> float:
+    """The sampled stop simulated step by step: one step at v, then v - a dt, ... while > 0."""
+    total, speed = 0.0, v
+    while speed > 0:
+        total += speed * dt
+        speed -= a * dt
+    return total
+
+
+@pytest.mark.parametrize("v", [0.0, 0.3, 1.0, 2.345, 7.0])
+def test_braking_distance_is_the_simulated_stop(v: float) -> None:
+    a = 12.5
+    got = cc.braking_distance(np.array([v]), np.array([a]), DT)[0]
+    assert got == pytest.approx(_stop_distance(v, a, DT), rel=1e-12, abs=1e-15)
+
+
+def test_braking_speed_inverts_the_simulated_stop() -> None:
+    a = np.full(5, 7.0)
+    room = np.array([0.0, 1e-5, 0.01, 0.3, np.inf])
+    v = cc.braking_speed(room, a, DT)
+    assert v[-1] == np.inf
+    for k in range(4):  # the largest speed that stops within the room: a bit more does not
+        assert _stop_distance(v[k], 7.0, DT) <= room[k] + 1e-15
+        assert _stop_distance(v[k] * (1 + 1e-9) + 1e-12, 7.0, DT) > room[k]
+
+
+def test_the_checkers_box_is_the_controllers_without_jerk() -> None:
+    """Two implementations of docs/design.md §5 (bisection here, the closed-form inverse there)
+    agree on random states inside, at and outside the limits, slow and too fast."""
+    robot = paper_arm()
+    lim = robot.limits
+    rng = np.random.default_rng(3)
+    span = lim.q_max - lim.q_min
+    q = rng.uniform(lim.q_min - 0.1 * span, lim.q_max + 0.1 * span, (400, robot.n))
+    q[::7] = np.where(rng.random(robot.n) < 0.5, lim.q_min, lim.q_max)
+    vp = rng.uniform(-1.3, 1.3, (400, robot.n)) * lim.v_max
+    limits = {k: getattr(lim, k) for k in ("q_min", "q_max", "v_max", "a_max")}
+    lo, hi = cc.box(q, vp, limits, DT)
+    for k in range(400):
+        b = joint_box(q[k], vp[k], DT, lim)
+        np.testing.assert_allclose(lo[k], b.lo, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(hi[k], b.hi, rtol=1e-12, atol=1e-12)
+
+
+def _record(n: int = 2, steps: int = 4) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """A hand-made episode on 2 joints far from their position limits at rest: the box is
+    ``±a_max dt = ±0.04`` rad/s; J = I, u = 0.01, z = 0: the closed form is u/(1 + λ²)."""
+    lam = 0.1
+    lim = {
+        "q_min": np.full(n, -1.0),
+        "q_max": np.full(n, 1.0),
+        "v_max": np.full(n, 1.0),
+        "a_max": np.full(n, 10.0),
+        "j_max": np.full(n, 1e4),
+    }
+    cf = 0.01 / (1 + lam**2)
+    rec = {
+        "q": np.zeros((steps, n)),
+        "v_prev": np.zeros((steps, n)),
+        "a_prev": np.zeros((steps, n)),
+        "v": np.full((steps, n), cf),
+        "status": np.zeros(steps, np.int8),
+        "message": np.zeros(steps, bool),
+        "fault": np.zeros(steps, bool),
+        "relaxed": np.zeros((steps, n), bool),
+        "J": np.tile(np.eye(n), (steps, 1, 1)),
+        "u": np.full((steps, n), 0.01),
+        "z": np.zeros((steps, n)),
+    }
+    spec = {"dt": DT, "jerk": False, "weighted": True, "viable": True, "damping": lam}
+    return rec, lim, spec
+
+
+def test_a_correct_episode_passes() -> None:
+    rec, lim, spec = _record()
+    counts = cc.judge(rec, lim, spec)
+    assert counts["violations"] == 0 and counts["mislabelled"] == 0
+    assert counts["optimal"] == 4 and counts["worst_optimal_error"] < 1e-15
+
+
+@pytest.mark.parametrize(
+    ("change", "violations", "mislabelled"),
+    [
+        ({"v": (0, 0, np.nan)}, 1, 1),  # non-finite command (and not the closed form)
+        ({"v": (1, 1, 0.04 + 1e-8)}, 1, 1),  # outside the box (and then at no edge: OPTIMAL?)
+        ({"v": (2, 0, 0.02)}, 0, 1),  # OPTIMAL, 0.01 rad/s from the closed form
+        ({"status": (3, cc.CODES["bound_limited"])}, 0, 1),  # nothing active, cf inside
+        ({"status": (0, cc.CODES["fallback"])}, 0, 1),  # FALLBACK without a message
+        ({"fault": (1, True)}, 0, 1),  # an injected fault reported OPTIMAL
+    ],
+)
+def test_the_checker_catches_each_defect(
+    change: dict[str, tuple[Any, ...]], violations: int, mislabelled: int
+) -> None:
+    rec, lim, spec = _record()
+    for key, (*index, value) in change.items():
+        rec[key][tuple(index)] = value
+    counts = cc.judge(rec, lim, spec)
+    assert (counts["violations"], counts["mislabelled"]) == (violations, mislabelled)
+
+
+def test_a_fallback_must_be_the_closed_form_scaled_into_the_box() -> None:
+    rec, lim, spec = _record()
+    rec["u"][:] = [0.1, 0.05]  # the closed form (0.099, 0.0495) leaves the 0.04 box
+    cf = np.array([0.1, 0.05]) / (1 + 0.1**2)
+    rec["status"][:] = cc.CODES["fallback"]
+    rec["message"][:] = True
+    rec["v"][:] = cf * 0.04 / cf[0]  # scaled uniformly about c = 0 until joint 0 meets 0.04
+    assert cc.judge(rec, lim, spec)["mislabelled"] == 0
+    rec["v"][2] = np.clip(cf, -0.04, 0.04)  # clipped, not scaled: not the fallback
+    assert cc.judge(rec, lim, spec)["mislabelled"] == 1
+
+
+def test_jerk_and_positions_are_checked() -> None:
+    rec, lim, spec = _record()
+    spec = {**spec, "jerk": True}
+    rec["v"][1] = 0.04  # Δa = 0.04 / dt / dt ≈ 2500 rad/s³ ... within 1e4
+    assert cc.judge(rec, lim, spec)["jerk_over"] == 0
+    lim["j_max"] = np.full(2, 100.0)
+    assert cc.judge(rec, lim, spec)["jerk_over"] == 4  # every step's Δa exceeds 100 rad/s³
+    rec["relaxed"][:] = True  # flagged by the box: counted apart
+    counts = cc.judge(rec, lim, spec)
+    assert counts["jerk_over"] == 0 and counts["jerk_relaxed"] == 4
+    rec, lim, spec = _record()
+    rec["q"][3] = 1.0 - 1e-5  # at the limit with v > 0: the next position is over it
+    counts = cc.judge(rec, lim, spec)
+    assert counts["position_over"] == 1 and counts["violations"] == 1
+
+
+def test_quick_campaign(tmp_path: Path) -> None:
+    """Ten short episodes over every arm, form and faults: each step judged, none bad."""
+    result = certify.run(tmp_path, True, episodes=10, steps=30)
+    t = result["totals"]
+    assert t["steps"] == 300
+    assert t["violations"] == 0 and t["mislabelled"] == 0
+    assert t["faults_injected"] >= 1
+    assert set(result["per_form"]) == set(certify.FORMS)
+    assert (tmp_path / "certify.md").exists()
+    assert len(list((tmp_path / "checkpoints" / "certify").glob("*.pkl"))) == 10
+    docs = tmp_path / "guarantees.md"
+    docs.write_text("# Title\n\nkept\n")
+    certify.write_docs(docs, certify.docs_section(result, "python -m experiments.certify"))
+    certify.write_docs(docs, certify.docs_section(result, "python -m experiments.certify --x"))
+    text = docs.read_text()
+    assert text.startswith("# Title\n\nkept\n") and text.count(certify.BEGIN) == 1
+    assert "`python -m experiments.certify --x`" in text and "300 checked steps" in text
