@@ -54,7 +54,7 @@ from qpik.tasks import ManipulabilityTask, PoseTask, PositionTask, PostureTask
 
 from .certify_check import CODES, judge
 from .checkpoint import RunInterrupted
-from .common import BACKENDS, checkpoint_dir, markdown_table, parallel, write_json
+from .common import BACKENDS, checkpoint_dir, markdown_table, parallel, progress, write_json
 
 ARMS = ("paper_arm", "arm7", "panda", "ur5", "ur5_limited")
 FORMS = ("u", "weighted", "strict")
@@ -431,13 +431,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=1, help="workers (-1: every core; default 1)")
     parser.add_argument("--backend", default="loky", choices=BACKENDS, help="default %(default)s")
     parser.add_argument("--docs", type=Path, default=None, help="write the generated section here")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     args = parser.parse_args(argv)  # fmt: skip
-    try:
-        res = run(args.out, args.quick, jobs=args.jobs, backend=args.backend,
-                  episodes=args.episodes, steps=args.steps, seed=args.seed)  # fmt: skip
-    except RunInterrupted as exc:
-        print(f"certify: {exc}", file=sys.stderr)
-        return 1
+    with progress("certify", args.quiet) as lines:
+        lines.start("certify")
+        try:
+            res = run(args.out, args.quick, jobs=args.jobs, backend=args.backend,
+                      episodes=args.episodes, steps=args.steps, seed=args.seed)  # fmt: skip
+        except RunInterrupted as exc:
+            lines.end("certify", "failed")
+            print(f"certify: {exc}", file=sys.stderr)
+            return 1
+        lines.end("certify")
     write_json(Path(args.out) / "certify.json", res)
     print(res["summary"][0])
     print(res["markdown"])
@@ -448,5 +453,7 @@ def main(argv: list[str] | None = None) -> int:
     return 1 if bad else 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # the imported module's main: its tasks pickle by reference
+    from experiments.certify import main as _main
+
+    sys.exit(_main())

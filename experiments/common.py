@@ -162,10 +162,33 @@ def parallel(
     :class:`~experiments.checkpoint.RunInterrupted` saying how to resume.
     """
     if checkpoint is None:
-        return _run_tasks(tasks, jobs, backend, None)
-    return run_checkpointed(
-        tasks, checkpoint, lambda pending, on_result: _run_tasks(pending, jobs, backend, on_result)
-    )
+        return _run_tasks(tasks, jobs, backend, _counter(0, len(tasks)))
+
+    def runner(pending: Sequence[Any], on_result: Callable[[int, Any], None]) -> None:
+        count = _counter(len(tasks) - len(pending), len(tasks))
+
+        def both(i: int, value: Any) -> None:
+            on_result(i, value)
+            count(i, value)
+
+        _run_tasks(pending, jobs, backend, both)
+
+    return run_checkpointed(tasks, checkpoint, runner)
+
+
+def _counter(done: int, total: int) -> Callable[[int, Any], None]:
+    """An ``on_result`` reporting ``done/total`` tasks to the active progress
+    (:func:`qpik.commands.progress.tasks`)."""
+    from qpik.commands import progress
+
+    state = [done]
+    progress.tasks(done, total)
+
+    def count(i: int, value: Any) -> None:
+        state[0] += 1
+        progress.tasks(state[0], total)
+
+    return count
 
 
 def _indexed(i: int, f: Callable[..., Any], args: tuple[Any, ...]) -> tuple[int, Any]:
@@ -297,6 +320,20 @@ def add_common_args(parser: argparse.ArgumentParser, default_out: str = "results
         choices=BACKENDS,
         help="parallel backend (default loky; dask, ray: docs/cluster.md)",
     )
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress on stderr (default: a bar on a terminal, else start/end lines and a "
+        "heartbeat line every 30 s)",
+    )
+
+
+def progress(name: str, quiet: bool) -> Any:
+    """The :class:`qpik.commands.progress.Progress` of one experiment run from its command line
+    (its tasks as the bar's postfix or in the heartbeat lines)."""
+    from qpik.commands.progress import Progress
+
+    return Progress(f"experiments.{name}", 1, quiet=quiet)
 
 
 def main(run: Callable[..., dict[str, Any]], name: str, argv: Sequence[str] | None = None) -> int:
@@ -305,11 +342,15 @@ def main(run: Callable[..., dict[str, Any]], name: str, argv: Sequence[str] | No
     add_common_args(parser, default_out=f"results/{name}")
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
-    try:
-        result = run(Path(args.out), args.quick, jobs=args.jobs, backend=args.backend)
-    except RunInterrupted as exc:
-        print(f"{name}: {exc}", file=sys.stderr)
-        return 1
+    with progress(name, args.quiet) as lines:
+        lines.start(name)
+        try:
+            result = run(Path(args.out), args.quick, jobs=args.jobs, backend=args.backend)
+        except RunInterrupted as exc:
+            lines.end(name, "failed")
+            print(f"{name}: {exc}", file=sys.stderr)
+            return 1
+        lines.end(name)
     result.setdefault("wall_time_s", time.perf_counter() - t0)
     path = write_json(Path(args.out) / f"{name}.json", result)
     figs = result.get("figures", [])
@@ -320,5 +361,10 @@ def main(run: Callable[..., dict[str, Any]], name: str, argv: Sequence[str] | No
 
 
 def exit_main(run: Callable[..., dict[str, Any]], name: str) -> None:
-    """``sys.exit(main(run, name))`` for ``if __name__ == "__main__"``."""
-    sys.exit(main(run, name))
+    """``sys.exit(main(run, name))`` for ``if __name__ == "__main__"``.
+
+    ``run`` is taken from the imported ``experiments.NAME``, not from ``__main__``, so that its
+    tasks are pickled by reference (and keep their checkpoint keys) however it is started.
+    """
+    module = importlib.import_module(f"experiments.{name}")
+    sys.exit(main(getattr(module, run.__name__), name))

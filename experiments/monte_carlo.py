@@ -38,6 +38,7 @@ from .common import (
     markdown_table,
     metrics_dict,
     parallel,
+    progress,
     save_figure,
     simulate_one,
     style,
@@ -233,18 +234,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=SEED, help="seed of the home poses")
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
-    try:
-        res = run(
-            args.out, args.quick, jobs=args.jobs, backend=args.backend, n=args.n, seed=args.seed
-        )
-    except RunInterrupted as exc:
-        print(f"monte_carlo: {exc}", file=sys.stderr)
-        return 1
+    with progress("monte_carlo", args.quiet) as lines:
+        lines.start("monte_carlo")
+        try:
+            res = run(
+                args.out, args.quick, jobs=args.jobs, backend=args.backend, n=args.n, seed=args.seed
+            )
+        except RunInterrupted as exc:
+            lines.end("monte_carlo", "failed")
+            print(f"monte_carlo: {exc}", file=sys.stderr)
+            return 1
+        lines.end("monte_carlo")
     write_json(Path(args.out) / "monte_carlo.json", res)
     print(f"monte_carlo: {time.perf_counter() - t0:.1f} s, N = {res['n']}")
     print(res["markdown"])
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # the imported module's main: its tasks pickle by reference
+    from experiments.monte_carlo import main as _main
+
+    sys.exit(_main())

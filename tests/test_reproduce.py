@@ -64,7 +64,23 @@ def reproduced(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str
     cmd = [sys.executable, "-m", "qpik.cli", "reproduce", "--quick", "--out", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    (out / "stderr.txt").write_text(proc.stderr)  # not a terminal: the progress lines
     return out, json.loads((out / "results.json").read_text())
+
+
+def test_progress_lines_without_a_terminal(reproduced: tuple[Path, dict[str, Any]]) -> None:
+    """stderr is a pipe: one line as each experiment starts and one as it ends, with its time."""
+    out, res = reproduced
+    lines = (out / "stderr.txt").read_text().splitlines()
+    names = list(res["experiments"])
+    assert names == list(rp.EXPERIMENTS)
+    for k, name in enumerate(names, start=1):
+        status = res["experiments"][name]["status"]
+        start = f"qpik reproduce: {name} started ({k}/{len(names)})"
+        end = [x for x in lines if x.startswith(f"qpik reproduce: {name} {status} in ")]
+        assert start in lines and len(end) == 1, (name, lines)
+        assert lines.index(start) < lines.index(end[0])
+        assert f"({k}/{len(names)}, " in end[0]
 
 
 def test_every_experiment_ran_or_says_why(reproduced: tuple[Path, dict[str, Any]]) -> None:

@@ -1,6 +1,7 @@
 """``qpik reproduce``: every experiment of ``experiments/`` on the default scenario.
 
-Runs, in order, with a progress bar over the experiments: ``paper_figures`` (Figs. 3-9),
+Runs, in order (with progress on stderr: a bar on a terminal, else a line per experiment and a
+heartbeat, :class:`~qpik.commands.progress.Progress`): ``paper_figures`` (Figs. 3-9),
 ``damping_table`` (Table 3), ``qp_vs_closed_form``, ``monte_carlo``, ``mujoco_plant`` and
 ``panda_limits`` (when present), ``timing_vs_toppra`` (the cold start's line timing and its
 executed move against toppra) and ``claims``; then writes into ``--out`` (default
@@ -22,8 +23,9 @@ import sys
 import time
 import traceback
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
+from .progress import HEARTBEAT, Progress
 from .registry import command
 
 #: experiment modules in run order; ``claims`` last (it reads the others' results)
@@ -42,29 +44,45 @@ SPREAD = ("claims",)
 
 
 def _add(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="results", metavar="DIR", help="output folder (results/)")
-    parser.add_argument("--quick", action="store_true", help="short runs (CI): under 60 s")
+    parser.add_argument(
+        "--out",
+        default="results",
+        metavar="DIR",
+        help="output folder (default: results); a rerun into the same folder with the same "
+        "code resumes the experiments' checkpointed tasks (DIR/checkpoints)",
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="short runs (CI), under 60 s (default: full runs)"
+    )
     parser.add_argument(
         "--jobs",
         type=int,
         default=os.cpu_count() or 1,
         metavar="N",
-        help="parallel workers (default: every core; 1 = in this process)",
+        help="parallel workers (default: every core, here %(default)s; 1 = in this process)",
     )
     parser.add_argument(
         "--backend",
         default="loky",
         metavar="NAME",
-        help="parallel backend: loky (default), threading, multiprocessing, sequential, dask, ray",
+        help="parallel backend: loky, threading, multiprocessing, sequential, dask, ray "
+        "(default: loky)",
     )
     parser.add_argument(
         "--only",
         action="append",
         metavar="NAME",
         choices=EXPERIMENTS,
-        help="run only this experiment (repeatable; claims needs paper_figures, damping_table)",
+        help="run only this experiment, one of: "
+        + ", ".join(EXPERIMENTS)
+        + " (repeatable; default: all of them; claims needs paper_figures and damping_table)",
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress output (default: on stderr, a bar on a terminal, else one line as "
+        f"each experiment starts and ends and a heartbeat line every {HEARTBEAT:.0f} s)",
+    )
 
 
 def _call(mod: Any, out: Path, quick: bool, **kw: Any) -> dict[str, Any]:
@@ -140,11 +158,17 @@ def reproduce(
     backend: str = "loky",
     only: list[str] | None = None,
     quiet: bool = True,
+    stream: TextIO | None = None,
 ) -> dict[str, Any]:
-    """Run the experiments and write every output file; returns the results dict."""
+    """Run the experiments and write every output file; returns the results dict.
+
+    Progress (:class:`~qpik.commands.progress.Progress`) goes to ``stream`` (default stderr)
+    unless ``quiet``: a bar on a terminal, else a line as each experiment starts and ends and a
+    heartbeat line while one runs.
+    """
     from .._optional import require
 
-    tqdm = require("tqdm", "experiments", "qpik reproduce").tqdm
+    require("tqdm", "experiments", "qpik reproduce")
     require("joblib", "experiments", "qpik reproduce")
     require("matplotlib", "plots", "qpik reproduce")
     from experiments.common import check_backend
@@ -173,22 +197,22 @@ def reproduce(
         },
         "experiments": {},
     }
-    bar = tqdm(names, desc="qpik reproduce", unit="exp", disable=quiet, leave=True)
-    for name in bar:
-        bar.set_postfix_str(name)
-        entry, result = run_experiment(name, out, quick, results, jobs, backend)
-        results["experiments"][name] = entry
-        if result is None:
-            continue
-        if name in SPREAD:
-            result.pop("figures", None)
-            results.update(result)
-        else:
-            results[name] = result
-        if name == "paper_figures":
-            results["methods"] = result["methods"]
-            results["headline"] = report.headline(result["methods"])
-    bar.close()
+    with Progress("qpik reproduce", len(names), quiet=quiet, stream=stream) as progress:
+        for name in names:
+            progress.start(name)
+            entry, result = run_experiment(name, out, quick, results, jobs, backend)
+            progress.end(name, entry["status"])
+            results["experiments"][name] = entry
+            if result is None:
+                continue
+            if name in SPREAD:
+                result.pop("figures", None)
+                results.update(result)
+            else:
+                results[name] = result
+            if name == "paper_figures":
+                results["methods"] = result["methods"]
+                results["headline"] = report.headline(result["methods"])
     results["meta"]["wall_time_s"] = time.perf_counter() - t0
     results_json.write_results(out / "results.json", results)
     claims = list(results.get("claims", {}).values())
@@ -225,7 +249,7 @@ def _claims_meta(results: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     from ..sim import report
 
-    quiet = args.quiet or not sys.stderr.isatty()
+    quiet = args.quiet
     res = reproduce(
         args.out,
         quick=args.quick,

@@ -11,6 +11,7 @@ from ..sim.metrics import compute_metrics, format_table
 from ..sim.scenario import Scenario, default_scenario_path, load_scenario
 from ..sim.simulate import simulate
 from .methods import available_methods, method_registry
+from .progress import HEARTBEAT, Progress
 from .registry import command
 
 
@@ -29,7 +30,12 @@ def _add(parser: argparse.ArgumentParser) -> None:
         + ")",
     )
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress output (default: on stderr, a step bar on a terminal, else one line "
+        f"as each method starts and ends and a heartbeat line every {HEARTBEAT:.0f} s)",
+    )
 
 
 def _progress(name: str, quiet: bool):  # type: ignore[no-untyped-def]
@@ -74,17 +80,21 @@ def run(args: argparse.Namespace) -> int:
     _check_solver_options(scenario, robot)
     methods = method_registry()
     results = []
-    for name in names:
-        with _progress(name, args.quiet) as bar:
-            log = simulate(scenario, name, methods=methods, progress=bar)
-        results.append(
-            compute_metrics(
-                log,
-                robot,
-                sync_tolerance=scenario.metrics.sync_tolerance,
-                window_skip=scenario.metrics.window_skip,
+    # on a terminal each method draws its step bar; elsewhere a line per method and heartbeats
+    with Progress("qpik run", len(names), quiet=args.quiet, bar=False) as lines:
+        for name in names:
+            lines.start(name)
+            with _progress(name, args.quiet) as bar:
+                log = simulate(scenario, name, methods=methods, progress=bar)
+            lines.end(name)
+            results.append(
+                compute_metrics(
+                    log,
+                    robot,
+                    sync_tolerance=scenario.metrics.sync_tolerance,
+                    window_skip=scenario.metrics.window_skip,
+                )
             )
-        )
     if args.json:
         out = {
             "config": str(args.config or default_scenario_path()),
