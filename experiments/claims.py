@@ -265,13 +265,24 @@ def build_claims(results: dict[str, Any], own: dict[str, Any]) -> list[Claim]:
         )
     )
     dev_q = methods["quintic"]["max_path_deviation"] * 1e3
-    mc = results.get("monte_carlo", {}).get("summary", {}).get("quintic", {})
+    pooled = results.get("monte_carlo", {}).get("summary", {})
+    mc = pooled.get("quintic", {})
     mc_txt = ""
     if mc.get("line_deviation"):
         mc_txt = (
             f"; over {mc['runs']} random homes median "
             f"{fmt(mc['line_deviation']['median'], scale=1e3)}, max "
             f"{fmt(mc['line_deviation']['max'], scale=1e3)} mm"
+            f" ({mc.get('fallback_runs', 0)} with a fallback)"
+        )
+    ours = pooled.get("qpik", {})
+    if ours.get("line_moves"):
+        line, took = ours["line_moves"]["line_deviation"], ours.get("with_fallback")
+        mc_txt += (
+            f"; qpik over the same homes: max {fmt(line['max'], scale=1e3)} mm on its "
+            f"{ours['line_moves']['runs']} line moves, {ours['fallback_runs']} homes took the "
+            "joint-space fallback (infeasible line)"
+            + (f", max {fmt(took['line_deviation']['max'], scale=1e3)} mm" if took else "")
         )
     add(
         Claim(

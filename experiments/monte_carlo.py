@@ -10,7 +10,14 @@ with every method on the default scenario (same trajectory, noise, lag, limits),
   commanded acceleration [rad/s²] and max deviation from the straight line during the
   transition [mm];
 * bound violations: share of runs with any commanded velocity / acceleration / position sample
-  over its limit, and the mean count of such samples.
+  over its limit, and the mean count of such samples;
+* fallbacks: the runs that took one (:func:`fallbacks`: the cold start's joint-space move when
+  the line is infeasible, or a step whose QP fell back), counted, and every statistic above
+  again apart over the line moves and over the runs with a fallback (the table and the figure
+  show them apart).
+
+Each finished task is saved as it lands under ``OUT/checkpoints/monte_carlo``; a rerun with the
+same ``--out`` resumes (:mod:`experiments.checkpoint`).
 
 Every (pose, method) pair is one task, so the experiment runs unchanged on a cluster:
 ``--backend dask`` (with ``DASK_SCHEDULER_ADDRESS`` set to the scheduler, or a local cluster) or
@@ -82,8 +89,21 @@ def one_run(
         "over_position": o.get("position_commanded", 0) + o.get("position_actual", 0),
         "handover_time": m["handover_time"],
         "tracking_rms": m["tracking_rms_true"],
+        "fallback": fallbacks(r.log),
         "wall_time": time.perf_counter() - t0,
     }
+
+
+def fallbacks(log: Any) -> list[str]:
+    """The fallbacks a run took: ``joint_space`` (the line was infeasible, the cold start moved
+    in joint space) and ``solver`` (some step's status is ``fallback``); empty for a line move
+    with every QP solved."""
+    out = []
+    if log.info.get("fallback"):
+        out.append("joint_space")
+    if np.any(np.asarray(log.status) == "fallback"):
+        out.append("solver")
+    return out
 
 
 def _dist(x: list[float]) -> dict[str, float | None]:
@@ -98,56 +118,85 @@ def _dist(x: list[float]) -> dict[str, float | None]:
 
 
 def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per-method success rate, distributions and violation statistics."""
+    """Per method: success rate, distributions and violation statistics over every run, the
+    number of runs that took a fallback (:func:`fallbacks`), and the same statistics apart over
+    the line moves (``line_moves``) and over the runs with a fallback (``with_fallback``)."""
     out: dict[str, Any] = {}
     for method in dict.fromkeys(r["method"] for r in runs):
         rs = [r for r in runs if r["method"] == method and "skipped" not in r]
         if not rs:
             out[method] = {"skipped": next(r["skipped"] for r in runs if r["method"] == method)}
             continue
-        va = [r["over_velocity"] + r["over_acceleration"] == 0 for r in rs]
-        sync = [r["synchronised"] for r in rs]
+        took = [r for r in rs if r.get("fallback")]
+        line = [r for r in rs if not r.get("fallback")]
         out[method] = {
-            "runs": len(rs),
-            "success_rate": float(np.mean([s and v for s, v in zip(sync, va, strict=True)])),
-            "sync_rate": float(np.mean(sync)),
-            "within_va_limits_rate": float(np.mean(va)),
-            "peak_speed": _dist([r["peak_speed"] for r in rs]),
-            "peak_accel": _dist([r["peak_accel"] for r in rs]),
-            "line_deviation": _dist([r["line_deviation"] for r in rs]),
-            "runs_over_velocity": float(np.mean([r["over_velocity"] > 0 for r in rs])),
-            "runs_over_acceleration": float(np.mean([r["over_acceleration"] > 0 for r in rs])),
-            "runs_over_position": float(np.mean([r["over_position"] > 0 for r in rs])),
-            "mean_over_velocity_samples": float(np.mean([r["over_velocity"] for r in rs])),
-            "mean_over_acceleration_samples": float(np.mean([r["over_acceleration"] for r in rs])),
+            **_stats(rs),
+            "fallback_runs": len(took),
+            "fallback_kinds": {
+                k: sum(k in r["fallback"] for r in took) for k in ("joint_space", "solver")
+            },
+            "line_moves": _stats(line) if line else None,
+            "with_fallback": _stats(took) if took else None,
         }
     return out
 
 
+def _stats(rs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Success rate, distributions and violation statistics of the runs ``rs``."""
+    va = [r["over_velocity"] + r["over_acceleration"] == 0 for r in rs]
+    sync = [r["synchronised"] for r in rs]
+    return {
+        "runs": len(rs),
+        "success_rate": float(np.mean([s and v for s, v in zip(sync, va, strict=True)])),
+        "sync_rate": float(np.mean(sync)),
+        "within_va_limits_rate": float(np.mean(va)),
+        "peak_speed": _dist([r["peak_speed"] for r in rs]),
+        "peak_accel": _dist([r["peak_accel"] for r in rs]),
+        "line_deviation": _dist([r["line_deviation"] for r in rs]),
+        "runs_over_velocity": float(np.mean([r["over_velocity"] > 0 for r in rs])),
+        "runs_over_acceleration": float(np.mean([r["over_acceleration"] > 0 for r in rs])),
+        "runs_over_position": float(np.mean([r["over_position"] > 0 for r in rs])),
+        "mean_over_velocity_samples": float(np.mean([r["over_velocity"] for r in rs])),
+        "mean_over_acceleration_samples": float(np.mean([r["over_acceleration"] for r in rs])),
+    }
+
+
+def _row(name: str, s: dict[str, Any], fallback: str) -> list[str]:
+    return [
+        name,
+        f"{s['success_rate']:.0%} ({s['runs']} runs)",
+        fallback,
+        f"{s['sync_rate']:.0%}",
+        f"{fmt(s['peak_speed']['median'])} / {fmt(s['peak_speed']['max'])}",
+        f"{fmt(s['peak_accel']['median'])} / {fmt(s['peak_accel']['max'])}",
+        f"{fmt(s['line_deviation']['median'], scale=1e3)} / "
+        f"{fmt(s['line_deviation']['max'], scale=1e3)}",
+        f"{s['runs_over_velocity']:.0%} / {s['runs_over_acceleration']:.0%}",
+        f"{s['runs_over_position']:.0%}",
+    ]
+
+
 def table_markdown(summary: dict[str, Any]) -> str:
-    """One row per method."""
+    """One row per method over its line moves (the runs without a fallback), and, for a method
+    some of whose runs took a fallback, a row of those runs apart."""
     rows = []
     for m, s in summary.items():
         if "skipped" in s:
-            rows.append([m, s["skipped"]] + ["-"] * 6)
+            rows.append([m, s["skipped"]] + ["-"] * 7)
             continue
-        rows.append(
-            [
-                m,
-                f"{s['success_rate']:.0%} ({s['runs']} runs)",
-                f"{s['sync_rate']:.0%}",
-                f"{fmt(s['peak_speed']['median'])} / {fmt(s['peak_speed']['max'])}",
-                f"{fmt(s['peak_accel']['median'])} / {fmt(s['peak_accel']['max'])}",
-                f"{fmt(s['line_deviation']['median'], scale=1e3)} / "
-                f"{fmt(s['line_deviation']['max'], scale=1e3)}",
-                f"{s['runs_over_velocity']:.0%} / {s['runs_over_acceleration']:.0%}",
-                f"{s['runs_over_position']:.0%}",
-            ]
-        )
+        kinds = ", ".join(f"{v} {k.replace('_', '-')}" for k, v in s["fallback_kinds"].items() if v)
+        took = f"{s['fallback_runs']} of {s['runs']}" + (f" ({kinds})" if kinds else "")
+        if s["line_moves"] is not None:
+            rows.append(
+                _row(f"{m} (line moves)" if s["fallback_runs"] else m, s["line_moves"], took)
+            )
+        if s["with_fallback"] is not None:
+            rows.append(_row(f"{m}, runs with a fallback", s["with_fallback"], took))
     return markdown_table(
         [
             "method",
             "success",
+            "runs with a fallback",
             "synchronised",
             "peak |q̇| median / max [rad/s]",
             "peak |q̈| median / max [rad/s²]",
@@ -160,27 +209,36 @@ def table_markdown(summary: dict[str, Any]) -> str:
 
 
 def _figure(runs: list[dict[str, Any]], summary: dict[str, Any], out: Path) -> str:
-    methods = [m for m in summary if "skipped" not in summary[m]]
+    """Box plots per method: its line moves, and apart its runs with a fallback (if any)."""
+    groups: list[tuple[str, str, list[dict[str, Any]]]] = []  # (label, method, runs)
+    for m, s in summary.items():
+        if "skipped" in s:
+            continue
+        rs = [r for r in runs if r["method"] == m and "skipped" not in r]
+        line = [r for r in rs if not r.get("fallback")]
+        took = [r for r in rs if r.get("fallback")]
+        if line:
+            groups.append((f"{m} ({len(line)})" if took else m, m, line))
+        if took:
+            groups.append((f"{m}, fallback ({len(took)})", m, took))
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
     for ax, key, scale, label in (
         (axes[0], "peak_speed", 1.0, "peak |q̇| commanded [rad/s]"),
         (axes[1], "peak_accel", 1.0, "peak |q̈| commanded [rad/s²]"),
         (axes[2], "line_deviation", 1e3, "max deviation from the line [mm]"),
     ):
-        data = [
-            [max(r[key] * scale, 1e-6) for r in runs if r["method"] == m and "skipped" not in r]
-            for m in methods
-        ]
+        data = [[max(r[key] * scale, 1e-6) for r in rs] for _, _, rs in groups]
         parts = ax.boxplot(data, orientation="horizontal", whis=(0, 100))
-        for patch, m in zip(parts["boxes"], methods, strict=True):
+        for patch, (_, m, _) in zip(parts["boxes"], groups, strict=True):
             patch.set_color(style(m)["color"])
-        ax.set_yticks(range(1, len(methods) + 1), methods, fontsize=8)
+        ax.set_yticks(range(1, len(groups) + 1), [g[0] for g in groups], fontsize=8)
         ax.set_xscale("log")
         ax.set_xlabel(label + " (log)")
         ax.grid(True, axis="x", alpha=0.3)
-    n = summary[methods[0]]["runs"] if methods else 0
+    n = max((s["runs"] for s in summary.values() if "skipped" not in s), default=0)
     fig.suptitle(
-        f"Monte Carlo over {n} random home poses q_home ~ U(±π/2)⁵ (whiskers: min-max)",
+        f"Monte Carlo over {n} random home poses q_home ~ U(±π/2)⁵ (whiskers: min-max; "
+        "runs with a fallback apart, their count in brackets)",
         fontsize=10,
     )
     fig.tight_layout()

@@ -26,13 +26,16 @@ Cases: the paper arm's default move (``q_home`` = 0.5 rad on every joint to (70,
 and 20 homes uniform in ``[−π/2, π/2]⁵`` (seed :data:`SEED`); the Panda from its "ready" pose
 and 20 homes uniform in its joint range shrunk by 0.2 rad, to (0.45, 0.10, 0.45) m. Homes whose
 line is infeasible within the position limits (the cold start then moves in joint space) are
-counted and left out of the ratios. Reported: the ratios to toppra (median and max), the
+counted and left out of the ratios; their executed moves (the joint-space fallback) are
+reported apart, as are the steps whose QP fell back (``solver_fallback_steps``). Reported:
+the ratios to toppra (median and max), the
 largest planned joint velocity, acceleration and jerk over the limits on 20 001 samples of
 each plan (chain rule through ``q(s)``, jerk by finite differences of ``q̈``), the median (and
 smallest) wall time of one plan, and the executed figures above.
 
-``python -m experiments.timing_vs_toppra --out DIR [--quick]`` (quick: the default move and one
-random home per arm, planned; the executed move on the paper arm's default move only).
+``python -m experiments.timing_vs_toppra --out DIR [--quick] [--jobs N] [--backend B]`` (quick:
+the default move and one random home per arm, planned; the executed move on the paper arm's
+default move only). One task per home, checkpointed (a rerun with the same ``--out`` resumes).
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from qpik.config import ControllerConfig
-from qpik.controller import QPController
+from qpik.controller import QPController, StepStatus
 from qpik.motion import ColdStart, MotionPhase
 from qpik.motion.line import line_joint_path
 from qpik.motion.timing import PathTiming, time_optimal
@@ -155,9 +158,10 @@ def executed(
     ctrl = QPController(robot, cfg)
     motion = ColdStart(ctrl, x_start, nullspace_gain=NULLSPACE_GAIN[robot.name], q=q_home)
     q, v, a = q_home.copy(), np.zeros(robot.n), np.zeros(robot.n)
-    qs, vs, walls, handover = [q.copy()], [], [], None
+    qs, vs, walls, handover, solver_fallbacks = [q.copy()], [], [], None, 0
     while handover is None or len(vs) < handover + round(HOLD / DT):
         out = motion.step(q, v, a_prev=a)
+        solver_fallbacks += out.step is not None and out.step.status is StepStatus.FALLBACK
         if handover is None and out.phase is not MotionPhase.COLD_START:
             handover = len(vs)
         if handover is None:
@@ -180,6 +184,8 @@ def executed(
         "violations": limit_violations(q_arr, v_arr, robot.limits, DT),
         "handover_dv_ratio": float(np.max(jump)),
         "step_median_s": float(np.median(walls)),
+        "fallback": motion.info().get("fallback", ""),
+        "solver_fallback_steps": int(solver_fallbacks),
     }
 
 
@@ -193,7 +199,10 @@ def one_case(
         "length_m": line.length,
         "feasible": line.feasible,
     }
-    if not line.feasible:
+    if not line.feasible:  # the cold start's joint-space fallback: executed, reported apart
+        if execute:
+            for key, use_jerk in RUNS.items():
+                row[key] = executed(robot, q_home, x_start, use_jerk=use_jerk)
         return row
     spline = line.spline()
     plain, wall, wall_min = _ours(spline, robot, jerk=False)
@@ -246,20 +255,31 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         out[key] = np.max([r[key] for r in ok], axis=0).tolist()
     for key in RUNS:
         ran = [r for r in ok if key in r]
-        if not ran:
-            continue
-        runs = [r[key] for r in ran]
-        sync = np.array([r[f"ratio_sync{key.removeprefix('executed')}"] for r in ran])
-        out[key] = {
-            "cases": len(ran),
-            "converged": sum(x["status"] == "converged" for x in runs),
-            "ratio_sync": {"median": float(np.nanmedian(sync)), "max": float(np.nanmax(sync))},
-            "line_deviation_max_m": max(x["line_deviation_m"] for x in runs),
-            "handover_dv_ratio_max": max(x["handover_dv_ratio"] for x in runs),
-            "violations": {k: sum(x["violations"][k] for x in runs) for k in runs[0]["violations"]},
-            "step_median_s": float(np.median([x["step_median_s"] for x in runs])),
-        }
+        if ran:
+            sync = np.array([r[f"ratio_sync{key.removeprefix('executed')}"] for r in ran])
+            out[key] = _executed_summary([r[key] for r in ran])
+            out[key]["ratio_sync"] = {
+                "median": float(np.nanmedian(sync)),
+                "max": float(np.nanmax(sync)),
+            }
+        apart = [r[key] for r in rows if not r["feasible"] and key in r]
+        if apart:  # the joint-space fallback's moves: no toppra reference (no line path)
+            out[f"{key}_fallback"] = _executed_summary(apart)
     return out
+
+
+def _executed_summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Cases, converged, worst line deviation and handover jump, summed violations and solver
+    fallback steps, median step time of executed moves."""
+    return {
+        "cases": len(runs),
+        "converged": sum(x["status"] == "converged" for x in runs),
+        "line_deviation_max_m": max(x["line_deviation_m"] for x in runs),
+        "handover_dv_ratio_max": max(x["handover_dv_ratio"] for x in runs),
+        "violations": {k: sum(x["violations"][k] for x in runs) for k in runs[0]["violations"]},
+        "solver_fallback_steps": sum(x["solver_fallback_steps"] for x in runs),
+        "step_median_s": float(np.median([x["step_median_s"] for x in runs])),
+    }
 
 
 def _figure(row: dict[str, Any], rows: dict[str, list[dict[str, Any]]], out: Path) -> str:
@@ -318,7 +338,7 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
         )
     header = [
         "arm",
-        "feasible lines",
+        "feasible lines (the rest: joint-space fallback)",
         "time_optimal / toppra (median / max)",
         "with jerk / toppra",
         "peak v / a (dense)",
@@ -331,27 +351,30 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
     planned = markdown_table(header, body)
     body = []
     for (name, s), key in ((item, key) for item in summary.items() for key in RUNS):
-        e = s.get(key)
-        if e is None:
-            continue
-        body.append(
-            [
-                f"{name}, use_jerk {'on' if RUNS[key] else 'off'}",
-                f"{e['converged']} / {e['cases']}",
-                _ratio(e["ratio_sync"]),
-                f"{e['line_deviation_max_m'] * 1e3:.5f}",
-                " / ".join(str(v) for v in e["violations"].values()),
-                f"{e['handover_dv_ratio_max']:.3f}",
-                f"{e['step_median_s'] * 1e6:.0f}",
-            ]
-        )
+        for part, what in ((key, "line moves"), (f"{key}_fallback", "joint-space fallback")):
+            e = s.get(part)
+            if e is None:
+                continue
+            body.append(
+                [
+                    f"{name}, use_jerk {'on' if RUNS[key] else 'off'}, {what}",
+                    f"{e['converged']} / {e['cases']}",
+                    _ratio(e["ratio_sync"]) if "ratio_sync" in e else "- (no line path)",
+                    f"{e['line_deviation_max_m'] * 1e3:.5f}",
+                    " / ".join(str(v) for v in e["violations"].values()),
+                    f"{e['handover_dv_ratio_max']:.3f}",
+                    str(e["solver_fallback_steps"]),
+                    f"{e['step_median_s'] * 1e6:.0f}",
+                ]
+            )
     header = [
-        "arm, box (executed)",
+        "arm, box (executed), moves",
         "converged",
         "sync time / toppra (median / max)",
         "max line deviation [mm]",
         "samples over q / v / a / j",
         "max handover |Δv| / (a_max dt)",
+        "solver fallback steps",
         "step [µs] (median)",
     ]
     return planned + "\n\n" + markdown_table(header, body)

@@ -228,6 +228,8 @@ def report_markdown(results: Mapping[str, Any]) -> str:
         lines += [
             f"## Monte Carlo ({mc['n']} random home poses, seed {mc['seed']})",
             "",
+            fallback_note(mc.get("summary", {})),
+            "",
             mc["markdown"],
             "",
         ]
@@ -240,6 +242,22 @@ def report_markdown(results: Mapping[str, Any]) -> str:
                 lines += [d["markdown"], ""]
             lines += [f"![{f}]({f})" for f in d.get("figures", [])] + [""]
     return "\n".join(lines)
+
+
+def fallback_note(summary: Mapping[str, Any]) -> str:
+    """One sentence: how many runs of each method took a fallback (a pooled table's count)."""
+    parts = [
+        f"{m} {s['fallback_runs']} of {s['runs']}"
+        for m, s in summary.items()
+        if isinstance(s, Mapping) and "fallback_runs" in s
+    ]
+    if not parts:
+        return ""
+    return (
+        "Runs that took a fallback (the cold start's joint-space move when the line is "
+        "infeasible, or a step whose QP fell back): " + ", ".join(parts) + ". Their figures are "
+        "in rows of their own; the other rows are the line moves."
+    )
 
 
 def readme_section(results: Mapping[str, Any]) -> str:

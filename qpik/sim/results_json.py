@@ -93,9 +93,14 @@ RESULTS_KEYS: dict[str, str] = {
     "monte_carlo.time_cap_s": "Hard cap of the motion cold start [s].",
     "monte_carlo.methods": "Methods run.",
     "monte_carlo.summary": "Per method: success rate, sync rate, distributions (median, p90, "
-    "max) of peak speed/acceleration/line deviation, violation shares.",
-    "monte_carlo.runs": "Every (pose, method) run: q_home, distance, peaks, deviations, counts.",
-    "monte_carlo.markdown": "Summary table as markdown.",
+    "max) of peak speed/acceleration/line deviation, violation shares, over every run; "
+    "`fallback_runs` (runs that took a fallback: the joint-space move of an infeasible line, or "
+    "a step whose QP fell back), `fallback_kinds` (`joint_space`, `solver`: runs of each), and "
+    "the same statistics apart over `line_moves` and `with_fallback` (null when none).",
+    "monte_carlo.runs": "Every (pose, method) run: q_home, distance, peaks, deviations, counts, "
+    "`fallback` (the fallbacks it took: `joint_space`, `solver`).",
+    "monte_carlo.markdown": "Summary table as markdown: one row per method over its line moves, "
+    "a row apart for its runs with a fallback.",
     "monte_carlo.figures": "monte_carlo.png.",
     "timing_vs_toppra": "Output of experiments.timing_vs_toppra: the straight-line cold start "
     "against toppra on the same joint path and limits (paper arm and Panda, the default move "
@@ -104,15 +109,20 @@ RESULTS_KEYS: dict[str, str] = {
     "(`time_optimal_s`, `time_optimal_jerk_s`, `toppra_s` [s]) and their ratios, dense peak "
     "ratios to the limits, wall times per plan [s], and `executed`: the ColdStart move driven by "
     "a hand-written loop (status, `planned_s`, `handover_s`, `sync_s` [s], `line_deviation_m`, "
-    "`violations` per quantity, `handover_dv_ratio` = max |Δv| / (a_max dt), `step_median_s`; "
+    "`violations` per quantity, `handover_dv_ratio` = max |Δv| / (a_max dt), `step_median_s`, "
+    "`fallback` (`joint_space_min_jerk` for an infeasible line, else empty), "
+    "`solver_fallback_steps`; "
     "the controller's default box, `use_jerk` off), `executed_jerk` (the same with the jerk "
     "bound on); `ratio_sync`, `ratio_sync_jerk` = their sync_s / toppra_s.",
     "timing_vs_toppra.summary": "Text lines: the default move and the markdown tables.",
     "timing_vs_toppra.per_arm": "Per arm: feasible lines, `ratio` and `ratio_jerk` (planned / "
     "toppra, median and max), dense peaks, median wall times [s], and `executed`, "
     "`executed_jerk` (cases, converged, `ratio_sync` median and max, `line_deviation_max_m`, "
-    "`handover_dv_ratio_max`, summed `violations`, `step_median_s`).",
-    "timing_vs_toppra.cases": "Per arm, every home: the fields of `default_move`.",
+    "`handover_dv_ratio_max`, summed `violations`, `solver_fallback_steps`, `step_median_s`) "
+    "over the feasible lines, and `executed_fallback`, `executed_jerk_fallback`: the same "
+    "(without `ratio_sync`) over the homes whose line is infeasible (the joint-space fallback).",
+    "timing_vs_toppra.cases": "Per arm, every home: the fields of `default_move` (an infeasible "
+    "line: `feasible` false, and its executed moves when executed).",
     "timing_vs_toppra.markdown": "The planned and the executed tables as markdown.",
     "timing_vs_toppra.figures": "timing_vs_toppra.png (phase plane of the default move, ratios).",
     "claims_inputs": "Numbers the claims experiment computed itself.",
