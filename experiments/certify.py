@@ -31,7 +31,7 @@ mislabelled statuses, fallbacks. Episodes are the tasks of :func:`experiments.co
 
 ``python -m experiments.certify --out DIR [--episodes N] [--steps S] [--backend B] [--jobs J]
 [--docs docs/guarantees.md]`` writes ``certify.json``, ``certify.md`` and, with ``--docs``, the
-generated section of that file (between :data:`BEGIN` and :data:`END`).
+generated section of that file (:mod:`experiments.certify_report`).
 """
 
 from __future__ import annotations
@@ -49,12 +49,14 @@ from typing import Any
 import numpy as np
 
 from qpik import ControllerConfig, QPController, StepStatus, available_solvers
+from qpik.errors import ConfigError
 from qpik.robots import example_arm7, from_urdf, paper_arm
 from qpik.tasks import ManipulabilityTask, PoseTask, PositionTask, PostureTask
 
 from .certify_check import CODES, judge
+from .certify_report import COUNTS, docs_section, table, totals, write_docs
 from .checkpoint import RunInterrupted
-from .common import BACKENDS, checkpoint_dir, markdown_table, parallel, progress, write_json
+from .common import BACKENDS, checkpoint_dir, parallel, progress, write_json
 
 ARMS = ("paper_arm", "arm7", "panda", "ur5", "ur5_limited")
 FORMS = ("u", "weighted", "strict")
@@ -77,7 +79,6 @@ URDF_FILES = {
     "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
     "ur5_limited": ("ur_description/urdf/ur5_joint_limited_robot.urdf", "tool0"),
 }
-BEGIN, END = "<!-- certify:begin -->", "<!-- certify:end -->"
 
 
 @functools.cache
@@ -288,49 +289,6 @@ def episode(spec: dict[str, Any]) -> dict[str, Any]:
     return {**spec, **counts, "jerk": use_jerk, "wall_s": time.perf_counter() - t0}
 
 
-COUNTS = ("steps", "violations", "mislabelled", "fallback", "fallback_natural", "faults_injected")
-
-
-def totals(rows: list[dict[str, Any]], key: str) -> dict[str, dict[str, Any]]:
-    """Sums of :data:`COUNTS` (and the other counts) per value of ``key``, and the worst
-    OPTIMAL error."""
-    out: dict[str, dict[str, Any]] = {}
-    for value in sorted({str(r[key]) for r in rows}):
-        sel = [r for r in rows if str(r[key]) == value]
-        numeric = [k for k, v in sel[0].items() if isinstance(v, int) and not isinstance(v, bool)]
-        skip = ("index", "steps_spec", "seed")
-        tot = {k: sum(r[k] for r in sel) for k in numeric if k not in skip}
-        tot["episodes"] = len(sel)
-        tot["worst_optimal_error"] = max(r["worst_optimal_error"] for r in sel)
-        out[value] = tot
-    return out
-
-
-def table(per: dict[str, dict[str, Any]], label: str) -> str:
-    """A markdown table of :func:`totals`."""
-    rows = [
-        [
-            name,
-            t["episodes"],
-            t["steps"],
-            t["violations"],
-            t["mislabelled"],
-            f"{100 * t['fallback_natural'] / max(t['steps'], 1):.3f} %",
-            f"{t['faults_injected']} / {t['fallback'] - t['fallback_natural']}",
-            t["optimal"],
-            t["bound_limited"],
-            t["unreachable"],
-            t["jerk_relaxed"],
-            f"{t['worst_optimal_error']:.1e}",
-        ]
-        for name, t in per.items()
-    ]
-    header = [label, "episodes", "steps", "violations", "mislabelled", "fallback rate",
-              "faults injected / caught", "OPTIMAL", "BOUND_LIMITED", "UNREACHABLE",
-              "jerk relaxed", "worst OPTIMAL − closed form [rad/s]"]  # fmt: skip
-    return markdown_table(header, rows)
-
-
 def run(
     out_dir: str | Path,
     quick: bool = False,
@@ -340,13 +298,23 @@ def run(
     episodes: int | None = None,
     steps: int | None = None,
     seed: int = SEED,
+    solvers: tuple[str, ...] | None = None,
     **_: Any,
 ) -> dict[str, Any]:
-    """The campaign (module doc); returns its totals, tables and speed."""
+    """The campaign (module doc); returns its totals, tables and speed. ``solvers`` [every
+    installed one] restricts the solvers."""
     out = Path(out_dir)
     episodes = (QUICK_EPISODES if quick else EPISODES) if episodes is None else episodes
     steps = (QUICK_STEPS if quick else STEPS) if steps is None else steps
-    specs = plan(episodes, steps, seed, tuple(available_solvers()))
+    installed = tuple(available_solvers())
+    solvers = installed if solvers is None else tuple(solvers)
+    unknown = [s for s in solvers if s not in installed]
+    if unknown or not solvers or episodes < 1 or steps < 1:
+        raise ConfigError(
+            f"solvers={list(solvers)!r} must be installed ones {list(installed)}, "
+            f"episodes={episodes} and steps={steps} at least 1"
+        )
+    specs = plan(episodes, steps, seed, solvers)
     t0 = time.perf_counter()
     rows = parallel(
         [(episode, (s,)) for s in specs], jobs, backend, checkpoint=checkpoint_dir(out, "certify")
@@ -367,6 +335,7 @@ def run(
         "seed": seed,
         "backend": backend,
         "jobs": jobs,
+        "solvers": list(solvers),
         "wall_time_s": wall,
         "steps_per_s": total / wall if wall > 0 else None,
         "totals": grand,
@@ -380,36 +349,6 @@ def run(
             f"statuses, {grand['fallback_natural']} fallbacks without an injected fault",
         ],
     }
-
-
-def docs_section(result: dict[str, Any], command: str) -> str:
-    """The generated section of ``docs/guarantees.md``."""
-    t = result["totals"]
-    return "\n".join(
-        [
-            BEGIN,
-            f"Generated by `{command}` ({result['backend']}, {result['jobs']} workers): "
-            f"{result['episodes']} episodes of {result['steps_per_episode']} steps, "
-            f"{t['steps']:,} checked steps in {result['wall_time_s']:.0f} s "
-            f"({result['steps_per_s']:.0f} steps/s); {t['violations']} violations, "
-            f"{t['mislabelled']} mislabelled statuses, {t['faults_injected']} injected solver "
-            f"faults (every one reported as FALLBACK unless counted as mislabelled).",
-            "",
-            result["markdown"],
-            END,
-        ]
-    )
-
-
-def write_docs(path: Path, section: str) -> None:
-    """Replace the text between :data:`BEGIN` and :data:`END` in ``path`` (appended if absent)."""
-    text = path.read_text()
-    if BEGIN in text and END in text:
-        head, rest = text.split(BEGIN, 1)
-        text = head + section + rest.split(END, 1)[1]
-    else:
-        text = text.rstrip("\n") + "\n\n" + section + "\n"
-    path.write_text(text)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -430,6 +369,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--jobs", type=int, default=1, help="workers (-1: every core; default 1)")
     parser.add_argument("--backend", default="loky", choices=BACKENDS, help="default %(default)s")
+    parser.add_argument(
+        "--solvers", default=None, help="comma-separated (default: every installed)"
+    )
     parser.add_argument("--docs", type=Path, default=None, help="write the generated section here")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     args = parser.parse_args(argv)  # fmt: skip
@@ -437,11 +379,12 @@ def main(argv: list[str] | None = None) -> int:
         lines.start("certify")
         try:
             res = run(args.out, args.quick, jobs=args.jobs, backend=args.backend,
-                      episodes=args.episodes, steps=args.steps, seed=args.seed)  # fmt: skip
-        except RunInterrupted as exc:
+                      episodes=args.episodes, steps=args.steps, seed=args.seed,
+                      solvers=args.solvers and tuple(args.solvers.split(",")))  # fmt: skip
+        except (RunInterrupted, ConfigError) as exc:
             lines.end("certify", "failed")
             print(f"certify: {exc}", file=sys.stderr)
-            return 1
+            return 2 if isinstance(exc, ConfigError) else 1
         lines.end("certify")
     write_json(Path(args.out) / "certify.json", res)
     print(res["summary"][0])

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from experiments import certify
+from experiments import certify, certify_report
 from experiments import certify_check as cc
 from qpik import joint_box
 from qpik.robots import paper_arm
@@ -157,8 +157,8 @@ def test_quick_campaign(tmp_path: Path) -> None:
     assert len(list((tmp_path / "checkpoints" / "certify").glob("*.pkl"))) == 10
     docs = tmp_path / "guarantees.md"
     docs.write_text("# Title\n\nkept\n")
-    certify.write_docs(docs, certify.docs_section(result, "python -m experiments.certify"))
-    certify.write_docs(docs, certify.docs_section(result, "python -m experiments.certify --x"))
+    certify_report.write_docs(docs, certify_report.docs_section(result, "python -m experiments.certify"))
+    certify_report.write_docs(docs, certify_report.docs_section(result, "python -m experiments.certify --x"))
     text = docs.read_text()
-    assert text.startswith("# Title\n\nkept\n") and text.count(certify.BEGIN) == 1
+    assert text.startswith("# Title\n\nkept\n") and text.count(certify_report.BEGIN) == 1
     assert "`python -m experiments.certify --x`" in text and "300 checked steps" in text
