@@ -157,8 +157,12 @@ def test_quick_campaign(tmp_path: Path) -> None:
     assert len(list((tmp_path / "checkpoints" / "certify").glob("*.pkl"))) == 10
     docs = tmp_path / "guarantees.md"
     docs.write_text("# Title\n\nkept\n")
-    certify_report.write_docs(docs, certify_report.docs_section(result, "python -m experiments.certify"))
-    certify_report.write_docs(docs, certify_report.docs_section(result, "python -m experiments.certify --x"))
+    certify_report.write_docs(
+        docs, certify_report.docs_section(result, "python -m experiments.certify")
+    )
+    certify_report.write_docs(
+        docs, certify_report.docs_section(result, "python -m experiments.certify --x")
+    )
     text = docs.read_text()
     assert text.startswith("# Title\n\nkept\n") and text.count(certify_report.BEGIN) == 1
     assert "`python -m experiments.certify --x`" in text and "300 checked steps" in text
