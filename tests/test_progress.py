@@ -5,22 +5,11 @@ from __future__ import annotations
 import io
 import re
 import time
-from pathlib import Path
 
 import pytest
 
-from qpik.cli import main
 from qpik.commands import progress
 from qpik.commands.progress import Progress
-
-SHORT = """
-method = "qpik"
-seed = 3
-[tracking]
-duration = 0.1
-[cold_start]
-time_cap = 0.3
-"""
 
 
 class Terminal(io.StringIO):
@@ -83,19 +72,3 @@ def test_a_terminal_gets_a_bar_and_no_lines() -> None:
         p.start("first")
         p.end("first")
     assert term.getvalue() == ""
-
-
-def test_qpik_run_writes_a_line_per_method_without_a_terminal(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    config = tmp_path / "scenario.toml"
-    config.write_text(SHORT)
-    assert main(["run", "--config", str(config), "--method", "qpik", "--method", "paper"]) == 0
-    err = [x for x in capsys.readouterr().err.splitlines() if x.startswith("qpik run: ")]
-    assert len(err) == 4
-    assert err[0] == "qpik run: qpik started (1/2)"
-    assert err[1].startswith("qpik run: qpik done in ")
-    assert err[2] == "qpik run: paper started (2/2)"
-    assert err[3].startswith("qpik run: paper done in ")
-    assert main(["run", "--config", str(config), "--quiet"]) == 0
-    assert capsys.readouterr().err == ""

@@ -77,3 +77,18 @@ def test_user_errors_exit_2_with_one_line(
 def test_missing_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", "--config", str(tmp_path / "nope.toml")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_qpik_run_writes_a_line_per_method_without_a_terminal(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = write(tmp_path, SHORT)
+    assert main(["run", "--config", str(config), "--method", "qpik", "--method", "paper"]) == 0
+    err = [x for x in capsys.readouterr().err.splitlines() if x.startswith("qpik run: ")]
+    assert len(err) == 4
+    assert err[0] == "qpik run: qpik started (1/2)"
+    assert err[1].startswith("qpik run: qpik done in ")
+    assert err[2] == "qpik run: paper started (2/2)"
+    assert err[3].startswith("qpik run: paper done in ")
+    assert main(["run", "--config", str(config), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
