@@ -279,10 +279,10 @@ def build_claims(results: dict[str, Any], own: dict[str, Any]) -> list[Claim]:
     if ours.get("line_moves"):
         line, took = ours["line_moves"]["line_deviation"], ours.get("with_fallback")
         mc_txt += (
-            f"; qpik over the same homes: max {fmt(line['max'], scale=1e3)} mm on its "
-            f"{ours['line_moves']['runs']} line moves, {ours['fallback_runs']} homes took the "
-            "joint-space fallback (infeasible line)"
-            + (f", max {fmt(took['line_deviation']['max'], scale=1e3)} mm" if took else "")
+            f"; qpik over the {ours['runs']} random homes of the Monte Carlo: max "
+            f"{fmt(line['max'], scale=1e3)} mm on its {ours['line_moves']['runs']} line moves, "
+            f"{ours['fallback_runs']} took a fallback (the joint-space move of an infeasible "
+            "line)" + (f", max {fmt(took['line_deviation']['max'], scale=1e3)} mm" if took else "")
         )
     add(
         Claim(
