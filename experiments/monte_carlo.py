@@ -218,7 +218,7 @@ def _figure(runs: list[dict[str, Any]], summary: dict[str, Any], out: Path) -> s
         line = [r for r in rs if not r.get("fallback")]
         took = [r for r in rs if r.get("fallback")]
         if line:
-            groups.append((f"{m} ({len(line)})" if took else m, m, line))
+            groups.append((f"{m}, line moves ({len(line)})" if took else m, m, line))
         if took:
             groups.append((f"{m}, fallback ({len(took)})", m, took))
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
