@@ -184,5 +184,6 @@ def judge(rec: dict[str, Any], lim: dict[str, np.ndarray], spec: dict[str, Any])
         "fallback": int(np.sum(fallback)),
         "fallback_natural": int(np.sum(fallback & ~rec["fault"])),
         "faults_injected": int(np.sum(rec["fault"])),
+        "optimal_compared": int(np.sum(optimal)) if spec["weighted"] else 0,
         "worst_optimal_error": worst,
     }

@@ -42,13 +42,15 @@ def table(per: dict[str, dict[str, Any]], label: str) -> str:
             t["bound_limited"],
             t["unreachable"],
             t["jerk_relaxed"],
-            f"{t['worst_optimal_error']:.1e}",
+            f"{t['optimal_compared']}: {t['worst_optimal_error']:.1e}"
+            if t["optimal_compared"]
+            else "-",
         ]
         for name, t in per.items()
     ]
     header = [label, "episodes", "steps", "violations", "mislabelled", "fallback rate",
               "faults injected / caught", "OPTIMAL", "BOUND_LIMITED", "UNREACHABLE",
-              "jerk relaxed", "worst OPTIMAL − closed form [rad/s]"]  # fmt: skip
+              "jerk relaxed", "OPTIMAL compared: worst − closed form [rad/s]"]  # fmt: skip
     return markdown_table(header, rows)
 
 
