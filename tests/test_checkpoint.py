@@ -4,6 +4,7 @@ resumed run (on the same or another backend) gives the uninterrupted run's resul
 from __future__ import annotations
 
 import os
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -135,3 +136,26 @@ def test_monte_carlo_resumed_on_dask_equals_the_uninterrupted_loky_run(tmp_path:
         for a, b in zip(resumed["runs"], whole["runs"], strict=True)
     ]
     assert sum(same) == 2  # the two loaded runs; the two recomputed ones were timed anew
+
+
+def test_dask_keeps_the_finished_tasks_when_a_worker_dies(tmp_path: Path) -> None:
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    tasks, _calls, fail = _tasks(tmp_path, 4)
+    store = tmp_path / "store"
+    fail.write_text("exit 1")  # task 1 kills its worker process; the nanny restarts it
+    with (
+        dask.config.set({"distributed.scheduler.allowed-failures": 0}),
+        LocalCluster(n_workers=1, threads_per_worker=1) as cluster,
+        Client(cluster),
+    ):
+        with pytest.raises(RunInterrupted, match="KilledWorker") as info:
+            parallel(tasks, 1, "dask", checkpoint=store)
+        # the worker's death also fails the tasks the scheduler had queued on it
+        counts = re.match(r"(\d) of 4 tasks not finished \((\d) saved", str(info.value))
+        assert counts is not None and int(counts[1]) + int(counts[2]) == 4
+        saved = {p.stem for p in store.glob("*.pkl")}
+        assert len(saved) == int(counts[2]) >= 1 and task_key(*tasks[1]) not in saved
+        fail.unlink()
+        assert parallel(tasks, 1, "dask", checkpoint=store) == [0, 1, 4, 9]
