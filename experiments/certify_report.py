@@ -23,6 +23,7 @@ def totals(rows: list[dict[str, Any]], key: str) -> dict[str, dict[str, Any]]:
         tot = {k: sum(r[k] for r in sel) for k in numeric if k not in skip}
         tot["episodes"] = len(sel)
         tot["worst_optimal_error"] = max(r["worst_optimal_error"] for r in sel)
+        tot["wall_s"] = sum(r["wall_s"] for r in sel)  # in the workers, summed
         out[value] = tot
     return out
 
@@ -45,12 +46,15 @@ def table(per: dict[str, dict[str, Any]], label: str) -> str:
             f"{t['optimal_compared']}: {t['worst_optimal_error']:.1e}"
             if t["optimal_compared"]
             else "-",
+            f"{t['steps'] / t['wall_s']:.0f}" if t["wall_s"] > 0 else "-",
         ]
         for name, t in per.items()
     ]
-    header = [label, "episodes", "steps", "violations", "mislabelled", "fallback rate",
-              "faults injected / caught", "OPTIMAL", "BOUND_LIMITED", "UNREACHABLE",
-              "jerk relaxed", "OPTIMAL compared: worst − closed form [rad/s]"]  # fmt: skip
+    header = [label, "episodes", "steps", "violations", "mislabelled",
+              "fallback rate (no fault injected)", "faults injected / caught", "OPTIMAL",
+              "BOUND_LIMITED", "UNREACHABLE", "jerk relaxed",
+              "OPTIMAL compared: worst − closed form [rad/s]",
+              "steps/s per worker"]  # fmt: skip
     return markdown_table(header, rows)
 
 
