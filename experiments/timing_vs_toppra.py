@@ -269,11 +269,12 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _executed_summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """Cases, converged, worst line deviation and handover jump, summed violations and solver
-    fallback steps, median step time of executed moves."""
+    """Cases, converged, synchronised (to 0.1 mm by the end), worst line deviation and handover
+    jump, summed violations and solver fallback steps, median step time of executed moves."""
     return {
         "cases": len(runs),
         "converged": sum(x["status"] == "converged" for x in runs),
+        "synchronised": sum(bool(np.isfinite(x["sync_s"])) for x in runs),
         "line_deviation_max_m": max(x["line_deviation_m"] for x in runs),
         "handover_dv_ratio_max": max(x["handover_dv_ratio"] for x in runs),
         "violations": {k: sum(x["violations"][k] for x in runs) for k in runs[0]["violations"]},
@@ -358,7 +359,9 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
             body.append(
                 [
                     f"{name}, use_jerk {'on' if RUNS[key] else 'off'}, {what}",
-                    f"{e['converged']} / {e['cases']}",
+                    f"{e['converged']} / {e['cases']}"
+                    if "ratio_sync" in e  # a fallback's status is line_infeasible
+                    else f"{e['synchronised']} / {e['cases']} synchronised",
                     _ratio(e["ratio_sync"]) if "ratio_sync" in e else "- (no line path)",
                     f"{e['line_deviation_max_m'] * 1e3:.5f}",
                     " / ".join(str(v) for v in e["violations"].values()),

@@ -73,5 +73,6 @@ def test_timing_reports_the_fallback_moves_apart() -> None:
     assert summary["executed_fallback"]["line_deviation_max_m"] == dev
     assert summary["executed"]["line_deviation_max_m"] < dev
     table = timing_vs_toppra.table_markdown({"paper_arm": summary})
-    assert "| paper_arm, use_jerk off, joint-space fallback | " in table
+    synced = int(np.isfinite(fallback["executed"]["sync_s"]))
+    assert f"| paper_arm, use_jerk off, joint-space fallback | {synced} / 1 synchronised |" in table
     assert "| paper_arm, use_jerk off, line moves | " in table

@@ -118,7 +118,8 @@ RESULTS_KEYS: dict[str, str] = {
     "timing_vs_toppra.per_arm": "Per arm: feasible lines, `ratio` and `ratio_jerk` (planned / "
     "toppra, median and max), dense peaks, median wall times [s], and `executed`, "
     "`executed_jerk` (cases, converged, `ratio_sync` median and max, `line_deviation_max_m`, "
-    "`handover_dv_ratio_max`, summed `violations`, `solver_fallback_steps`, `step_median_s`) "
+    "`handover_dv_ratio_max`, summed `violations`, `solver_fallback_steps`, `step_median_s`, "
+    "`synchronised`: runs within 0.1 mm at the end) "
     "over the feasible lines, and `executed_fallback`, `executed_jerk_fallback`: the same "
     "(without `ratio_sync`) over the homes whose line is infeasible (the joint-space fallback).",
     "timing_vs_toppra.cases": "Per arm, every home: the fields of `default_move` (an infeasible "
