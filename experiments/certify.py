@@ -26,7 +26,8 @@ Each **episode** is one closed loop ``q ← q + v dt`` of :class:`qpik.QPControl
   every step).
 
 Every step is judged by :func:`experiments.certify_check.judge` (its module doc): violations,
-mislabelled statuses, fallbacks. Episodes are the tasks of :func:`experiments.common.parallel`
+mislabelled statuses, fallbacks. A step that raises is a violation too (``raised``, the error in
+``error``), and ends its episode. Episodes are the tasks of :func:`experiments.common.parallel`
 (``--backend loky|dask|ray``), checkpointed one by one under ``OUT/checkpoints/certify``.
 
 ``python -m experiments.certify --out DIR [--episodes N] [--steps S] [--backend B] [--jobs J]
@@ -247,7 +248,7 @@ def episode(spec: dict[str, Any]) -> dict[str, Any]:
     if weighted:
         rec.update(J=np.zeros((steps, 3, n)), u=np.zeros((steps, 3)), z=np.zeros((steps, n)))
     codes = {s: CODES[s.value] for s in StepStatus}
-    pose_first = n >= 6
+    error = ""
     for k in range(steps):
         xd, xd_dot, rot = target.at(k)
         rec["q"][k], rec["v_prev"][k], rec["a_prev"][k] = q, v_prev, a_prev
@@ -258,24 +259,16 @@ def episode(spec: dict[str, Any]) -> dict[str, Any]:
             x, jac, _w, grad = robot.kinematics(q)
             u, z = xd_dot + GAIN * (xd - x), NULLSPACE_GAIN * grad
             rec["J"][k], rec["u"][k], rec["z"][k] = jac, u, z
+        try:
             if form == "u":
                 res = ctrl.step(q, v_prev, u, z, a_prev=jerk_arg)
             else:
-                tasks = [
-                    PositionTask(xd, gain=GAIN, feedforward=xd_dot),
-                    ManipulabilityTask(NULLSPACE_GAIN),
-                ]
-                res = ctrl.step(q, v_prev, tasks=tasks, a_prev=jerk_arg)
-        else:
-            goal = np.eye(4)
-            goal[:3, :3], goal[:3, 3] = rot, xd
-            first = (
-                PoseTask(goal, gain=GAIN, feedforward=np.r_[xd_dot, 0, 0, 0])
-                if pose_first
-                else PositionTask(xd, gain=GAIN, feedforward=xd_dot)
-            )
-            levels = [[first], [PostureTask(middle, gain=1.0)], [ManipulabilityTask(0.5)]]
-            res = ctrl.step(q, v_prev, tasks=levels, a_prev=jerk_arg)
+                res = ctrl.step(q, v_prev, tasks=_tasks(form, xd, xd_dot, rot, middle, n),
+                                a_prev=jerk_arg)  # fmt: skip
+        except Exception as exc:  # never for valid input: a violation, the episode ends here
+            error = f"step {k}: {type(exc).__name__}: {exc}"
+            rec = {key: value[:k] for key, value in rec.items()}
+            break
         v = res.v
         rec["v"][k], rec["status"][k] = v, codes[res.status]
         rec["relaxed"][k], rec["message"][k] = res.box.jerk_relaxed, bool(res.message)
@@ -286,7 +279,28 @@ def episode(spec: dict[str, Any]) -> dict[str, Any]:
     limits = {k: getattr(lim, k) for k in ("q_min", "q_max", "v_max", "a_max", "j_max")}
     check = {"dt": dt, "jerk": use_jerk, "weighted": weighted, "viable": viable}
     counts = judge(rec, limits, {**check, "damping": spec["damping"]})
-    return {**spec, **counts, "jerk": use_jerk, "wall_s": time.perf_counter() - t0}
+    if error:  # the step that raised is a checked step with a violation
+        counts["steps"] += 1
+        counts["violations"] += 1
+    counts["raised"] = int(bool(error))
+    return {**spec, **counts, "error": error, "jerk": use_jerk,
+            "wall_s": time.perf_counter() - t0}  # fmt: skip
+
+
+def _tasks(
+    form: str, xd: np.ndarray, xd_dot: np.ndarray, rot: np.ndarray, middle: np.ndarray, n: int
+) -> list[Any]:
+    """The tasks of a ``weighted`` step (one level) or a ``strict`` one (three levels; a pose
+    task first on arms of six joints or more), module doc."""
+    position = PositionTask(xd, gain=GAIN, feedforward=xd_dot)
+    if form == "weighted":
+        return [position, ManipulabilityTask(NULLSPACE_GAIN)]
+    first = position
+    if n >= 6:
+        goal = np.eye(4)
+        goal[:3, :3], goal[:3, 3] = rot, xd
+        first = PoseTask(goal, gain=GAIN, feedforward=np.r_[xd_dot, 0.0, 0.0, 0.0])
+    return [[first], [PostureTask(middle, gain=1.0)], [ManipulabilityTask(NULLSPACE_GAIN)]]
 
 
 def run(
@@ -345,7 +359,8 @@ def run(
         "markdown": markdown,
         "summary": [
             f"{episodes} episodes, {total} steps checked in {wall:.0f} s ({total / wall:.0f} "
-            f"steps/s): {grand['violations']} violations, {grand['mislabelled']} mislabelled "
+            f"steps/s): {grand['violations']} violations ({grand['raised']} steps raised), "
+            f"{grand['mislabelled']} mislabelled "
             f"statuses, {grand['fallback_natural']} fallbacks without an injected fault",
         ],
     }

@@ -9,7 +9,15 @@ from .common import markdown_table
 
 BEGIN, END = "<!-- certify:begin -->", "<!-- certify:end -->"
 
-COUNTS = ("steps", "violations", "mislabelled", "fallback", "fallback_natural", "faults_injected")
+COUNTS = (
+    "steps",
+    "violations",
+    "raised",
+    "mislabelled",
+    "fallback",
+    "fallback_natural",
+    "faults_injected",
+)
 
 
 def totals(rows: list[dict[str, Any]], key: str) -> dict[str, dict[str, Any]]:
@@ -68,7 +76,8 @@ def docs_section(result: dict[str, Any], command: str) -> str:
             f"{', '.join(result['solvers'])}): "
             f"{result['episodes']} episodes of {result['steps_per_episode']} steps, "
             f"{t['steps']:,} checked steps in {result['wall_time_s']:.0f} s "
-            f"({result['steps_per_s']:.0f} steps/s); {t['violations']} violations, "
+            f"({result['steps_per_s']:.0f} steps/s); {t['violations']} violations "
+            f"({t['raised']} steps raised), "
             f"{t['mislabelled']} mislabelled statuses, {t['faults_injected']} injected solver "
             f"faults (every one reported as FALLBACK unless counted as mislabelled).",
             "",

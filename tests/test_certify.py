@@ -166,3 +166,20 @@ def test_quick_campaign(tmp_path: Path) -> None:
     text = docs.read_text()
     assert text.startswith("# Title\n\nkept\n") and text.count(certify_report.BEGIN) == 1
     assert "`python -m experiments.certify --x`" in text and "300 checked steps" in text
+
+
+def test_a_step_that_raises_is_a_violation_and_ends_the_episode(monkeypatch: Any) -> None:
+    class Raising(certify.QPController):
+        calls = 0
+
+        def step(self, *args: Any, **kwargs: Any) -> Any:
+            Raising.calls += 1
+            if Raising.calls == 4:
+                raise np.linalg.LinAlgError("SVD did not converge")
+            return super().step(*args, **kwargs)
+
+    monkeypatch.setattr(certify, "QPController", Raising)
+    spec = certify.plan(1, 10, 0, ("daqp",))[0]
+    row = certify.episode(spec)
+    assert row["raised"] == 1 and row["steps"] == 4 and row["violations"] >= 1
+    assert row["error"] == "step 3: LinAlgError: SVD did not converge"
