@@ -43,8 +43,9 @@ class PathTiming(Protocol):
     def duration(self) -> float:
         """``T`` [s]."""
 
-    def sample(self, t: float) -> TrajectorySample:
-        """The reference at path time ``t`` [s]."""
+    def sample(self, t: float) -> Any:
+        """The reference at path time ``t`` [s]: a :class:`~qpik.trajectory.TrajectorySample`
+        (a pose path's :class:`~qpik.motion.pose.PoseSample`)."""
 
 
 class TaskTrajectory(Protocol):
@@ -109,7 +110,17 @@ class TaskReference(Protocol):
         """``e`` (dim,) from ``x`` to ``target``."""
 
     def solve(
-        self, controller: Any, q: np.ndarray, v_prev: np.ndarray, u: np.ndarray, **kw: Any
+        self,
+        controller: Any,
+        q: np.ndarray,
+        v_prev: np.ndarray,
+        u: np.ndarray,
+        *,
+        u_scalable: np.ndarray | None,
+        a_prev: np.ndarray | None,
+        damping: float | None,
+        nullspace_gain: float | None,
+        z: np.ndarray | None = None,
     ) -> StepResult:
         """One QP step (``u_scalable``, ``a_prev``, ``damping``, ``nullspace_gain``, ``z``)."""
 

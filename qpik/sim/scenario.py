@@ -23,13 +23,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BeforeValidator, Field, field_validator, model_validator
 
+from .._resources import data_dir
 from ..config import ControllerConfig, StrictModel, as_tuple, load_toml, validate_model
 from ..errors import ConfigError, LimitsError, QPIKError
 from ..robots import DHChain, from_table
@@ -59,15 +59,17 @@ class TrajectoryConfig(StrictModel):
     ``qpik`` method moves to it by the pose cold start (:mod:`qpik.sim.pose_run`).
     """
 
+    table: ClassVar[str] = "trajectory"
+
     kind: Literal["ellipse", "segment", "pose_hold"] = "ellipse"
     start: Vec3 = (0.070, 0.030, 0.060)  # [m]
     semi_axes: Vec2 = (0.020, 0.010)  # [m]
     major_axis: Vec3 = (1.0, 0.0, 0.0)  # [1]
     minor_axis: Vec3 = (0.0, 1.0, 0.0)  # [1]
-    period: float = Field(5.0, gt=0.0)  # [s]
+    period: float = Field(default=5.0, gt=0.0)  # [s]
     phase: float = 0.0  # [rad]
     end: Vec3 | None = None  # [m]
-    segment_duration: float = Field(2.0, gt=0.0)  # [s]
+    segment_duration: float = Field(default=2.0, gt=0.0)  # [s]
     rotvec: Vec3 | None = None  # [rad], kind = "pose_hold"
 
     @model_validator(mode="after")
@@ -125,14 +127,16 @@ class TrajectoryConfig(StrictModel):
 class PlantConfig(StrictModel):
     """The simulated arm (docs/design.md §7) and the feedback estimator."""
 
+    table: ClassVar[str] = "plant"
+
     kind: Literal["kinematic", "mujoco"] = "kinematic"
-    lag: float = Field(0.005, ge=0.0)  # T_d [s]
-    noise_std: float = Field(0.0005, ge=0.0)  # σ per axis [m]
+    lag: float = Field(default=0.005, ge=0.0)  # T_d [s]
+    noise_std: float = Field(default=0.0005, ge=0.0)  # σ per axis [m]
     estimator: Literal["fusion", "measurement"] = "fusion"
-    estimator_time_constant: float = Field(0.5, gt=0.0)  # τ_b [s]
+    estimator_time_constant: float = Field(default=0.5, gt=0.0)  # τ_b [s]
     # kind = "mujoco" (qpik.sim.plants.MujocoPlant); lag is then also the servo time constant
     actuator: Literal["velocity", "position"] = "velocity"  # servo kind
-    substeps: int = Field(4, ge=1)  # physics steps per control period [1]
+    substeps: int = Field(default=4, ge=1)  # physics steps per control period [1]
     gravity: bool = True
     gravity_compensation: bool = True  # MuJoCo gravcomp on every body
 
@@ -140,41 +144,51 @@ class PlantConfig(StrictModel):
 class TrackingConfig(StrictModel):
     """Tracking phase: ``u = ẋ_d + K (x_d − x̂)`` on the time-warped trajectory."""
 
-    duration: float = Field(3.0, gt=0.0)  # [s] of tracking after the handover
-    gain: float = Field(50.0, ge=0.0)  # K [1/s]
-    ramp_time: float = Field(0.5, ge=0.0)  # [s] ramp-in of the trajectory clock
+    table: ClassVar[str] = "tracking"
+
+    duration: float = Field(default=3.0, gt=0.0)  # [s] of tracking after the handover
+    gain: float = Field(default=50.0, ge=0.0)  # K [1/s]
+    ramp_time: float = Field(default=0.5, ge=0.0)  # [s] ramp-in of the trajectory clock
 
 
 class ColdStartConfig(StrictModel):
     """Cold start (docs/design.md §6). See :mod:`qpik.cold_start` for the meaning of each field."""
 
+    table: ClassVar[str] = "cold_start"
+
     mode: Literal["motion", "static"] = "motion"
     q_home: Vector | None = None  # [rad]; None: 0.5 rad on every joint
-    tolerance: float = Field(1e-4, gt=0.0)  # ε [m]
-    max_iterations: int = Field(20, ge=1)  # static mode hard cap
-    static_damping: float = Field(0.01, ge=0.0)  # λ of the static iterations [m]
-    static_nullspace_gain: float = Field(0.05, ge=0.0)  # k per iteration [rad / (m³/rad)]
-    damping: float = Field(1e-3, ge=0.0)  # λ during the motion [m]
-    nullspace_gain: float = Field(300.0, ge=0.0)  # k during the motion [rad/s / (m³/rad)]
-    speed_fraction: float = Field(1.0, gt=0.0, le=1.0)  # η, share of the joint limits planned
-    scale_weight: float = Field(0.01, gt=0.0)  # μ of the QP's task scaling [1]
-    time_cap: float = Field(10.0, gt=0.0)  # hard cap on the motion [s]
+    tolerance: float = Field(default=1e-4, gt=0.0)  # ε [m]
+    max_iterations: int = Field(default=20, ge=1)  # static mode hard cap
+    static_damping: float = Field(default=0.01, ge=0.0)  # λ of the static iterations [m]
+    static_nullspace_gain: float = Field(default=0.05, ge=0.0)  # k per iteration [rad / (m³/rad)]
+    damping: float = Field(default=1e-3, ge=0.0)  # λ during the motion [m]
+    nullspace_gain: float = Field(default=300.0, ge=0.0)  # k during the motion [rad/s / (m³/rad)]
+    speed_fraction: float = Field(
+        default=1.0, gt=0.0, le=1.0
+    )  # η, share of the joint limits planned
+    scale_weight: float = Field(default=0.01, gt=0.0)  # μ of the QP's task scaling [1]
+    time_cap: float = Field(default=10.0, gt=0.0)  # hard cap on the motion [s]
     handover: Literal["smooth", "linear"] = "smooth"
-    blend_time: float = Field(0.05, ge=0.0)  # [s] of the λ, k interpolation at the handover
+    blend_time: float = Field(default=0.05, ge=0.0)  # [s] of the λ, k interpolation at the handover
 
 
 class MetricsConfig(StrictModel):
     """Parameters of the metrics (docs/design.md §8)."""
 
-    sync_tolerance: float = Field(1e-4, gt=0.0, le=1.0)  # [m]
-    window_skip: float = Field(0.5, ge=0.0)  # [s] after the handover
+    table: ClassVar[str] = "metrics"
+
+    sync_tolerance: float = Field(default=1e-4, gt=0.0, le=1.0)  # [m]
+    window_skip: float = Field(default=0.5, ge=0.0)  # [s] after the handover
 
 
 class Scenario(StrictModel):
     """A whole run: method, robot, controller, trajectory, plant, cold start, seed."""
 
+    table: ClassVar[str] = "scenario"
+
     method: str = "qpik"
-    seed: int = Field(0, ge=0)
+    seed: int = Field(default=0, ge=0)
     robot: dict[str, Any] = Field(default_factory=lambda: {"name": "paper_arm"})
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
     trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig)
@@ -203,9 +217,11 @@ class Scenario(StrictModel):
         return cls.from_dict(load_toml(path), where=str(Path(path).name))
 
     def replace(self, **tables: Any) -> Scenario:
-        """A validated copy with some fields or tables updated (tables are merged)::
+        """A validated copy with some fields or tables updated (tables are merged).
 
-        scenario.replace(method="lm", tracking={"duration": 0.5}, plant={"noise_std": 0.0})
+        For example::
+
+            scenario.replace(method="lm", tracking={"duration": 0.5}, plant={"noise_std": 0.0})
         """
         data = self.model_dump()
         for key, value in tables.items():
@@ -284,7 +300,7 @@ def chain_reach(robot: DHChain) -> float:
 
 def default_scenario_path() -> Path:
     """Path of the packaged default scenario, ``qpik/data/default.toml``."""
-    return Path(str(resources.files("qpik") / "data" / "default.toml"))
+    return data_dir() / "default.toml"
 
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
