@@ -13,7 +13,8 @@ Each **episode** is one closed loop ``q ← q + v dt`` of :class:`qpik.QPControl
   ``weighted``: the same as tasks (:class:`~qpik.tasks.PositionTask` with the feed-forward and
   :class:`~qpik.tasks.ManipulabilityTask`, one weighted level); ``strict``: three strict levels
   (a :class:`~qpik.tasks.PoseTask` on arms of six joints or more, else a position task; a
-  :class:`~qpik.tasks.PostureTask` to the range's middle; the manipulability term);
+  :class:`~qpik.tasks.PostureTask` to the range's middle; the manipulability term); the tasks
+  are made once per episode and their target moved by ``set_target``/``set_feedforward``;
 * ``dt`` 1, 4 or 10 ms; the jerk bound on or off; damping ``λ`` from :data:`DAMPINGS`;
 * **start** — ``inside`` (at rest, inside the range), ``at_limit`` (at rest, some joints exactly
   at a limit), ``near_limit`` (some joints within 1 mrad of a limit moving toward it at up to
@@ -248,7 +249,7 @@ def episode(spec: dict[str, Any]) -> dict[str, Any]:
     if weighted:
         rec.update(J=np.zeros((steps, 3, n)), u=np.zeros((steps, 3)), z=np.zeros((steps, n)))
     codes = {s: CODES[s.value] for s in StepStatus}
-    error = ""
+    error, tasks, first = "", None, None
     for k in range(steps):
         xd, xd_dot, rot = target.at(k)
         rec["q"][k], rec["v_prev"][k], rec["a_prev"][k] = q, v_prev, a_prev
@@ -263,8 +264,10 @@ def episode(spec: dict[str, Any]) -> dict[str, Any]:
             if form == "u":
                 res = ctrl.step(q, v_prev, u, z, a_prev=jerk_arg)
             else:
-                res = ctrl.step(q, v_prev, tasks=_tasks(form, xd, xd_dot, rot, middle, n),
-                                a_prev=jerk_arg)  # fmt: skip
+                if tasks is None:
+                    tasks, first = _tasks(form, xd, xd_dot, rot, middle, n)
+                _move(first, xd, xd_dot, rot)
+                res = ctrl.step(q, v_prev, tasks=tasks, a_prev=jerk_arg)
         except Exception as exc:  # never for valid input: a violation, the episode ends here
             error = f"step {k}: {type(exc).__name__}: {exc}"
             rec = {key: value[:k] for key, value in rec.items()}
@@ -289,18 +292,35 @@ def episode(spec: dict[str, Any]) -> dict[str, Any]:
 
 def _tasks(
     form: str, xd: np.ndarray, xd_dot: np.ndarray, rot: np.ndarray, middle: np.ndarray, n: int
-) -> list[Any]:
+) -> tuple[list[Any], Any]:
     """The tasks of a ``weighted`` step (one level) or a ``strict`` one (three levels; a pose
-    task first on arms of six joints or more), module doc."""
+    task first on arms of six joints or more), module doc, and the first task (the one whose
+    target moves: made once per episode, moved by its setters)."""
     position = PositionTask(xd, gain=GAIN, feedforward=xd_dot)
     if form == "weighted":
-        return [position, ManipulabilityTask(NULLSPACE_GAIN)]
-    first = position
+        return [position, ManipulabilityTask(NULLSPACE_GAIN)], position
+    first: Any = position
     if n >= 6:
-        goal = np.eye(4)
-        goal[:3, :3], goal[:3, 3] = rot, xd
-        first = PoseTask(goal, gain=GAIN, feedforward=np.r_[xd_dot, 0.0, 0.0, 0.0])
-    return [[first], [PostureTask(middle, gain=1.0)], [ManipulabilityTask(NULLSPACE_GAIN)]]
+        first = PoseTask(_pose(rot, xd), gain=GAIN, feedforward=np.r_[xd_dot, 0.0, 0.0, 0.0])
+    levels = [[first], [PostureTask(middle, gain=1.0)], [ManipulabilityTask(NULLSPACE_GAIN)]]
+    return levels, first
+
+
+def _pose(rot: np.ndarray, x: np.ndarray) -> np.ndarray:
+    goal = np.eye(4)
+    goal[:3, :3], goal[:3, 3] = rot, x
+    return goal
+
+
+def _move(task: Any, xd: np.ndarray, xd_dot: np.ndarray, rot: np.ndarray) -> None:
+    """Move the first task's target and feed-forward to this step's (``set_target``,
+    ``set_feedforward``: the persistent-task loop)."""
+    if isinstance(task, PoseTask):
+        task.set_target(_pose(rot, xd))
+        task.set_feedforward(np.r_[xd_dot, 0.0, 0.0, 0.0])
+    else:
+        task.set_target(xd)
+        task.set_feedforward(xd_dot)
 
 
 def run(
