@@ -13,6 +13,7 @@ from ..sim.metrics import compute_metrics, format_table
 from ..sim.scenario import Scenario, default_scenario_path, load_scenario
 from ..sim.simulate import simulate
 from .methods import available_methods, method_registry
+from .progress import HEARTBEAT, Progress
 from .registry import command
 
 
@@ -33,7 +34,12 @@ def _add(parser: argparse.ArgumentParser) -> None:
         "key); 'all' runs every method: " + ", ".join(available_methods()),
     )
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress output (default: on stderr, a step bar on a terminal, else one line "
+        f"as each method starts and ends and a heartbeat line every {HEARTBEAT:.0f} s)",
+    )
     parser.add_argument(
         "--animate",
         metavar="FILE.gif",
@@ -101,21 +107,25 @@ def run(args: argparse.Namespace) -> int:
     gifs = _animation_paths(args.animate, names)
     methods = method_registry()
     results = []
-    for name in names:
-        with _progress(name, args.quiet) as bar:
-            log = simulate(scenario, name, methods=methods, progress=bar)
-        if gifs:
-            from ..viz.animate import animate_log
+    # on a terminal each method draws its step bar; elsewhere a line per method and heartbeats
+    with Progress("qpik run", len(names), quiet=args.quiet, bar=False) as lines:
+        for name in names:
+            lines.start(name)
+            with _progress(name, args.quiet) as bar:
+                log = simulate(scenario, name, methods=methods, progress=bar)
+            if gifs:
+                from ..viz.animate import animate_log
 
-            animate_log(log, robot, gifs[name])
-        results.append(
-            compute_metrics(
-                log,
-                robot,
-                sync_tolerance=scenario.metrics.sync_tolerance,
-                window_skip=scenario.metrics.window_skip,
+                animate_log(log, robot, gifs[name])
+            lines.end(name)
+            results.append(
+                compute_metrics(
+                    log,
+                    robot,
+                    sync_tolerance=scenario.metrics.sync_tolerance,
+                    window_skip=scenario.metrics.window_skip,
+                )
             )
-        )
     if args.json:
         out: dict[str, object] = {
             "config": str(args.config or default_scenario_path()),
