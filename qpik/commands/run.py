@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import TYPE_CHECKING
 
 from ..errors import ConfigError, QPIKError
 from ..sim.metrics import compute_metrics, format_table
@@ -12,6 +13,9 @@ from ..sim.scenario import Scenario, default_scenario_path, load_scenario
 from ..sim.simulate import simulate
 from .methods import available_methods, method_registry
 from .registry import command
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 def _add(parser: argparse.ArgumentParser) -> None:
@@ -40,7 +44,7 @@ def _progress(name: str, quiet: bool):
     )
 
 
-def _check_solver_options(scenario: Scenario, robot: object) -> None:
+def _check_solver_options(scenario: Scenario, robot: Robot) -> None:
     """Build the controller once so that ``controller.solver_options`` the solver rejects fail
     here, as one :class:`ConfigError`, before any step runs."""
     from ..controller import QPController
@@ -49,7 +53,7 @@ def _check_solver_options(scenario: Scenario, robot: object) -> None:
     if not options:
         return
     try:
-        QPController(robot, scenario.controller)  # type: ignore[arg-type]
+        QPController(robot, scenario.controller)
     except ConfigError as exc:
         message = str(exc)
         if message.startswith("solver_options"):  # name the table it came from

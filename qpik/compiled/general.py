@@ -215,13 +215,13 @@ class GeneralStep:
         self,
         q: object,
         v_prev: object,
-        u: object,
+        u: Any,
         z: object = None,
         a_prev: object = None,
         G: object = None,
         h: object = None,
         W: object = None,
-        u_scalable: object = None,
+        u_scalable: Any = None,
         damping: float | None = None,
         nullspace_gain: float | None = None,
     ) -> Any:
@@ -244,7 +244,7 @@ class GeneralStep:
             return None
         if u_scalable is None:
             u_s = EMPTY
-        elif u_scalable.__class__ is _ndarray and u_scalable.shape == u.shape:  # type: ignore[attr-defined]
+        elif u_scalable.__class__ is _ndarray and u_scalable.shape == u.shape:
             u_s = u_scalable
         else:
             return None

@@ -136,7 +136,8 @@ class QPHotPath(_HotBase):
             from .general import GeneralStep
 
             self._general = GeneralStep(self)
-            self.step_general = self._general.step  # type: ignore[method-assign]
+            # the bound method as an instance attribute from now on (one call less per step)
+            self.__dict__["step_general"] = self._general.step
         return self._general
 
     def general_stages(self) -> Any:

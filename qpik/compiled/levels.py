@@ -244,10 +244,10 @@ class LevelsStep:
                     o, e = space.offsets[k], space.offsets[k + 1]
                     W[o:e, o:e] = r.W
         zz = _EMPTY if z is None else _c(z)
-        g = _NO_G.get(n) if p == 0 else _c(G)  # type: ignore[arg-type]
+        g = _NO_G.get(n) if p == 0 or G is None else _c(G)  # p > 0: G and h are given
         if g is None:
             g = _NO_G[n] = np.zeros((0, n))
-        hu = _EMPTY if p == 0 else _c(h)  # type: ignore[arg-type]
+        hu = _EMPTY if p == 0 or h is None else _c(h)
         hl = _EMPTY if p == 0 or h_lo is None else _c(h_lo)
         ws = space.ws
         ws[PHASE] = START

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import functools
 import sys
-from types import SimpleNamespace
+from types import ModuleType, SimpleNamespace
 
 import numpy as np
 
@@ -192,8 +192,8 @@ def plain_run() -> SimpleNamespace:
     return plain_namespace([sys.modules[__name__]])
 
 
-def _kernels() -> SimpleNamespace:
-    return sys.modules[__name__] if HAVE_NUMBA else plain_run()  # type: ignore[return-value]
+def _kernels() -> ModuleType | SimpleNamespace:
+    return sys.modules[__name__] if HAVE_NUMBA else plain_run()
 
 
 _NO_W = np.zeros((0, 0))

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import functools
 import sys
-from types import SimpleNamespace
+from types import ModuleType, SimpleNamespace
 
 import numpy as np
 
@@ -408,7 +408,7 @@ def plain_run() -> SimpleNamespace:
     return plain_namespace([sys.modules[__name__], linalg])
 
 
-def kernels() -> SimpleNamespace:
+def kernels() -> ModuleType | SimpleNamespace:
     """The kernels :mod:`qpik.qp` and :mod:`qpik.hierarchy` call: compiled when numba is
     installed, else :func:`plain_run`."""
-    return sys.modules[__name__] if HAVE_NUMBA else plain_run()  # type: ignore[return-value]
+    return sys.modules[__name__] if HAVE_NUMBA else plain_run()

@@ -109,7 +109,7 @@ class PoseColdStart(ColdStart):
     def _start(self, target: np.ndarray) -> None:
         super()._start(target)
         if target.shape == (4, 4):
-            self._hold = PoseHold(target)  # type: ignore[assignment]
+            self._hold = PoseHold(target)
 
     def _within(self, target: np.ndarray, x_hat: np.ndarray) -> bool:
         e_p, e_r = PoseReference.norms(self.task.error(target, x_hat))

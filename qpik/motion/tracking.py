@@ -22,7 +22,7 @@ from .step import MotionPhase, MotionStep
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..controller import QPController
-    from .reference import HoldReference, TaskReference, TaskTrajectory
+    from .reference import TaskReference, TaskTrajectory
 
 
 def check_trajectory(trajectory: object) -> None:
@@ -53,7 +53,7 @@ class TrackingPhase:
     _phase: MotionPhase
     _t_track: float
     _trajectory: TaskTrajectory | None
-    _hold: HoldReference
+    _hold: TaskTrajectory  # what tracking holds without a trajectory (a position or a pose)
 
     def _result(self, *args: Any, **kwargs: Any) -> MotionStep:
         """The cycle's :class:`~qpik.motion.step.MotionStep` (the subclass's)."""

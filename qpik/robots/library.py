@@ -23,7 +23,7 @@ from .._validation import check_scalar, short_repr
 from ..errors import ConfigError, InvalidInputError, QPIKError
 from .chain import CONVENTIONS, MAX_LENGTH, DHChain, DHRow
 from .limits import JointLimits
-from .urdf import urdf_robot_from_table
+from .urdf import UrdfRobot, urdf_robot_from_table
 
 PAPER_LINKS_M = (0.045, 0.035, 0.030, 0.025)  # L1..L4 [m], Table 1 of the paper
 
@@ -88,7 +88,7 @@ _ROBOT_KEYS = {"name", "convention", "dh", "limits", "tool_z"}
 _LIMIT_KEYS = {"q_min", "q_max", "v_max", "a_max", "j_max"}
 
 
-def from_table(spec: Mapping[str, object]) -> DHChain:
+def from_table(spec: Mapping[str, object]) -> DHChain | UrdfRobot:
     """Build a chain from a config table.
 
     ``spec`` is either ``{"name": "<builtin>"}`` (optionally with ``limits`` overrides) or a full
@@ -114,7 +114,7 @@ def from_table(spec: Mapping[str, object]) -> DHChain:
     if not isinstance(spec, Mapping):
         raise ConfigError(f"robot must be a table, got {type(spec).__name__}")
     if "urdf" in spec:  # a URDF chain (qpik.robots.urdf)
-        return urdf_robot_from_table(spec)  # type: ignore[return-value]
+        return urdf_robot_from_table(spec)
     unknown = set(spec) - _ROBOT_KEYS
     if unknown:
         raise ConfigError(

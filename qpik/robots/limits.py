@@ -21,6 +21,7 @@ general controller path and the compiled one alike) sees the limits it was built
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -193,4 +194,5 @@ class JointLimits:
             for f in ("q_min", "q_max", "v_max", "a_max")
         )
 
-    __hash__ = None  # type: ignore[assignment]
+    if not TYPE_CHECKING:  # unhashable (mutable arrays); mypy reads no None for __hash__
+        __hash__ = None

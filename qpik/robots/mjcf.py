@@ -42,7 +42,7 @@ import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from types import ModuleType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -300,7 +300,7 @@ def _build_actuators(
         ET.SubElement(act, kind, attrs)
 
 
-def load_model(chain: DHChain, **kwargs: object) -> mujoco.MjModel:
+def load_model(chain: DHChain, **kwargs: Any) -> mujoco.MjModel:
     """Compile :func:`to_mjcf` ``(chain, **kwargs)`` into a ``mujoco.MjModel``.
 
     Raises
@@ -309,4 +309,4 @@ def load_model(chain: DHChain, **kwargs: object) -> mujoco.MjModel:
         If ``mujoco`` (the ``qpik[mujoco]`` extra) is not installed.
     """
     mujoco = _import_mujoco()
-    return mujoco.MjModel.from_xml_string(to_mjcf(chain, **kwargs))  # type: ignore[arg-type]
+    return mujoco.MjModel.from_xml_string(to_mjcf(chain, **kwargs))

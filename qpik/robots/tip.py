@@ -118,7 +118,7 @@ class TipCache:
         return self._params, self._kind, self._compiled, self._check_q
 
     def __setstate__(self, state: tuple) -> None:
-        self.__init__(*state)  # type: ignore[misc]
+        type(self).__init__(self, *state)
 
     def __call__(self, q: object) -> TipKinematics:
         """:class:`TipKinematics` at ``q`` (n,) [rad or m]."""
@@ -158,7 +158,8 @@ class CachedKinematics:
         super().__init_subclass__(**kwargs)
         own = vars(cls)
         if "tip_kinematics" not in own and any(name in own for name in DERIVED):
-            cls.tip_kinematics = None  # type: ignore[assignment,method-assign]
+            # hand-written pose methods: no shared pass (a method set to None, hence setattr)
+            setattr(cls, "tip_kinematics", None)  # noqa: B010
 
     def tip_kinematics(self, q: object) -> TipKinematics:
         """Tip pose, world Jacobian, ``w`` and ``∇w`` at ``q`` (n,) from one forward pass

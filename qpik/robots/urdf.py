@@ -30,7 +30,7 @@ import math
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -394,7 +394,7 @@ def urdf_robot_from_table(spec: Mapping[str, object]) -> UrdfRobot:
             str(spec["tip"]),
             a_max=spec["a_max"],
             j_max=spec.get("j_max"),
-            base=spec.get("base"),  # type: ignore[arg-type]
+            base=cast("str | None", spec.get("base")),  # checked above
         )
     except MissingDependencyError:
         raise

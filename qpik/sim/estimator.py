@@ -30,13 +30,16 @@ and ``without_measurement()`` for a sample whose measurement is missing, i.e. no
 from __future__ import annotations
 
 import math
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from .._validation import check_scalar, check_vector
 from ..errors import InvalidInputError
 from .plant import lag_coefficients
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 class Estimator(Protocol):
@@ -91,9 +94,9 @@ class FusionEstimator:
         Bias time constant ``τ_b`` [s], ``> 0``.
     """
 
-    def __init__(self, robot: object, dt: float, lag: float, time_constant: float = 0.5):
+    def __init__(self, robot: Robot, dt: float, lag: float, time_constant: float = 0.5):
         self.robot = robot
-        self.n = int(robot.n)  # type: ignore[attr-defined]
+        self.n = int(robot.n)
         self.dt = check_scalar("dt", dt, low=0.0, low_open=True)
         self.lag = check_scalar("lag", lag, low=0.0)
         self.time_constant = check_scalar("time_constant", time_constant, low=0.0, low_open=True)
@@ -117,7 +120,7 @@ class FusionEstimator:
 
     def prediction(self) -> np.ndarray:
         """``x_pred = x(q̂_a)`` (3,) [m]."""
-        return self.robot.position(self._q_act)  # type: ignore[attr-defined]
+        return self.robot.position(self._q_act)
 
     def without_measurement(self) -> np.ndarray:
         """``x̂ = x_pred + b`` with the bias kept: the model predicts through a missing sample."""
@@ -135,7 +138,7 @@ ESTIMATORS = ("fusion", "measurement")
 
 
 def make_estimator(
-    kind: str, robot: object, dt: float, lag: float, time_constant: float = 0.5
+    kind: str, robot: Robot, dt: float, lag: float, time_constant: float = 0.5
 ) -> Estimator:
     """Build an estimator by name: ``"fusion"`` or ``"measurement"``."""
     if kind == "measurement":

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ..robots import DHChain
+from ..robots import DHChain, Robot
 from .estimator import Estimator
 from .log import LogRecorder, Phase, SimLog
 from .plant import Plant
@@ -23,7 +23,7 @@ class ClosedLoop:
 
     Parameters
     ----------
-    robot : DHChain
+    robot : Robot
     plant : Plant
     estimator : Estimator
     rng : np.random.Generator or None
@@ -36,7 +36,7 @@ class ClosedLoop:
 
     def __init__(
         self,
-        robot: DHChain,
+        robot: Robot,
         plant: Plant,
         estimator: Estimator,
         rng: np.random.Generator | None,
@@ -162,7 +162,7 @@ class ClosedLoop:
         )
 
 
-def manipulabilities(robot: DHChain, Q: np.ndarray) -> np.ndarray:
+def manipulabilities(robot: Robot, Q: np.ndarray) -> np.ndarray:
     """``w(q) = sqrt(det(J Jᵀ))`` [m³] of every row of ``Q`` (N, n), vectorised."""
     if isinstance(robot, DHChain) and robot.n >= 3:
         from ..batch import batch_kinematics

@@ -37,12 +37,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..trajectory import segment_distance
 from .log import Phase, SimLog
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 QUANTITIES = ("position", "velocity", "acceleration", "jerk")
 SOURCES = ("commanded", "actual")
@@ -142,7 +145,7 @@ def _resolution(order: int, qscale: float, dt: float) -> float:
     return float(8.0 * np.finfo(float).eps * qscale * (2.0**order) / dt**order)
 
 
-def check_limits(log: SimLog, robot: object) -> LimitReport:
+def check_limits(log: SimLog, robot: Robot) -> LimitReport:
     """Report every sample of ``log`` over a joint limit of ``robot`` (commanded and actual).
 
     Parameters
@@ -155,7 +158,7 @@ def check_limits(log: SimLog, robot: object) -> LimitReport:
     -------
     LimitReport
     """
-    lim = robot.limits  # type: ignore[attr-defined]
+    lim = robot.limits
     series = kinematic_series(log)
     qscale = max(1.0, float(np.max(np.abs(log.q_cmd))), float(np.max(np.abs(log.q_act))))
     violations: list[LimitViolation] = []
@@ -305,7 +308,7 @@ def _rms_max(err: np.ndarray) -> tuple[float, float]:
 
 def compute_metrics(
     log: SimLog,
-    robot: object,
+    robot: Robot,
     *,
     sync_tolerance: float = SYNC_TOLERANCE,
     window_skip: float = 0.5,
@@ -400,12 +403,12 @@ TABLE_ROWS = (
 )
 
 
-def _fmt(value: object, scale: float) -> str:
+def _fmt(value: float | None, scale: float) -> str:
     if value is None:
         return "never"
     if isinstance(value, int) and not isinstance(value, bool):
         return str(value)
-    v = float(value) * scale  # type: ignore[arg-type]
+    v = float(value) * scale
     if not math.isfinite(v):
         return "-"
     return f"{v:.4g}"

@@ -38,12 +38,15 @@ Sensor: :math:`x_{meas} = x(q_a) + \mathcal N(0, \sigma^2 I_3)` from the caller'
 from __future__ import annotations
 
 import math
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from .._validation import check_scalar, check_vector
 from ..errors import InvalidInputError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 @runtime_checkable
@@ -97,9 +100,9 @@ class KinematicPlant:
         Sensor noise ``σ`` per axis [m], ``>= 0`` (paper: 0.5 mm).
     """
 
-    def __init__(self, robot: object, dt: float = 1e-3, lag: float = 5e-3, noise_std: float = 5e-4):
+    def __init__(self, robot: Robot, dt: float = 1e-3, lag: float = 5e-3, noise_std: float = 5e-4):
         self.robot = robot
-        self.n = int(robot.n)  # type: ignore[attr-defined]
+        self.n = int(robot.n)
         self.dt = check_scalar("dt", dt, low=0.0, low_open=True)
         self.lag = check_scalar("lag", lag, low=0.0)
         self.noise_std = check_scalar("noise_std", noise_std, low=0.0)
@@ -139,7 +142,7 @@ class KinematicPlant:
 
     def ee_position(self) -> np.ndarray:
         if self._x_act is None:
-            self._x_act = self.robot.position(self._q_act)  # type: ignore[attr-defined]
+            self._x_act = self.robot.position(self._q_act)
         return self._x_act.copy()
 
     def measure(self, rng: np.random.Generator | None) -> np.ndarray:

@@ -25,7 +25,7 @@ import math
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BeforeValidator, Field, field_validator, model_validator
@@ -34,6 +34,13 @@ from ..config import ControllerConfig, StrictModel, as_tuple, load_toml, validat
 from ..errors import ConfigError, LimitsError, QPIKError
 from ..robots import DHChain, from_table
 from ..trajectory import Ellipse, Segment, Trajectory
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.mujoco import MujocoRobot
+    from ..robots.urdf import UrdfRobot
+
+    #: the robots a ``[robot]`` table builds (DH, URDF, MJCF)
+    ScenarioRobot = DHChain | UrdfRobot | MujocoRobot
 
 Vec3 = Annotated[tuple[float, float, float], BeforeValidator(as_tuple)]
 Vec2 = Annotated[tuple[float, float], BeforeValidator(as_tuple)]
@@ -220,15 +227,15 @@ class Scenario(StrictModel):
         return Scenario.from_dict(data)
 
     # --------------------------------------------------------------- building
-    def build_robot(self) -> DHChain:
+    def build_robot(self) -> ScenarioRobot:
         """The arm, from the ``[robot]`` table (``ConfigError`` naming ``robot``)."""
         if "mjcf" in self.robot:  # a user's MuJoCo model (qpik.robots.mujoco.robot_from_table)
             from ..robots.mujoco import robot_from_table
 
-            return robot_from_table(self.robot)  # type: ignore[return-value]
+            return robot_from_table(self.robot)
         return from_table(self.robot)
 
-    def home(self, robot: DHChain) -> np.ndarray:
+    def home(self, robot: ScenarioRobot) -> np.ndarray:
         """``q_home`` [rad]: the configured one, or 0.5 rad on every joint (the paper)."""
         if self.cold_start.q_home is None:
             return np.full(robot.n, 0.5)
@@ -277,7 +284,7 @@ class Scenario(StrictModel):
             )
 
 
-def chain_reach(robot: DHChain) -> float:
+def chain_reach(robot: ScenarioRobot) -> float:
     """Upper bound of the distance from the base to the end effector [m]: the sum of the link
     translations ``Σ sqrt(a_i² + d_i²)`` plus the tool offset."""
     if not isinstance(robot, DHChain):  # e.g. qpik.robots.mujoco.MujocoRobot

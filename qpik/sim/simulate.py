@@ -24,7 +24,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,7 +38,6 @@ from ..cold_start import (
 from ..config import ControllerConfig
 from ..errors import ConfigError
 from ..motion import ColdStart, MotionPhase, MotionStep
-from ..robots import DHChain
 from ..trajectory import TimeWarp, Trajectory
 from .estimator import make_estimator
 from .log import Phase, SimLog
@@ -47,13 +46,16 @@ from .loop import manipulabilities as manipulabilities  # re-exported
 from .plants import make_plant
 from .scenario import ColdStartConfig, Scenario
 
+if TYPE_CHECKING:  # pragma: no cover
+    from .scenario import ScenarioRobot
+
 
 @dataclass(frozen=True)
 class Setup:
     """Everything a method needs, built once from a validated :class:`Scenario`."""
 
     scenario: Scenario
-    robot: DHChain
+    robot: ScenarioRobot
     controller: ControllerConfig
     trajectory: Trajectory
     q_home: np.ndarray

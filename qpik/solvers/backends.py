@@ -296,7 +296,8 @@ class OsqpSolver:
         sp = self._sparse
         n, p = qp.n, qp.n_ineq
         # A = [I; G] column by column: the diagonal entry of I, then the p entries of G
-        ax = np.column_stack([np.ones(n), qp.G.T]).ravel() if p else np.ones(n)  # type: ignore[union-attr]
+        G = qp.G if p else None  # p > 0: G holds the p rows
+        ax = np.column_stack([np.ones(n), G.T]).ravel() if G is not None else np.ones(n)
         lo = np.concatenate([qp.lb, qp.row_lower()]) if p else qp.lb
         hi = np.concatenate([qp.ub, qp.h]) if p else qp.ub
         if self._shape != (n, p):

@@ -107,8 +107,12 @@ def _check_type(name: str, key: str, value: object, default: object) -> None:
     elif isinstance(default, int):
         ok, kind = isinstance(value, int) and not isinstance(value, bool), "an integer"
     elif isinstance(default, float):
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        ok, kind = ok and not math.isnan(float(value)), "a number"  # type: ignore[arg-type]
+        ok = (
+            isinstance(value, (int, float))
+            and not isinstance(value, bool)
+            and not math.isnan(value)
+        )
+        kind = "a number"
     elif isinstance(default, str):
         ok, kind = isinstance(value, str), "a string"
     else:

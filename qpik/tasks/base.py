@@ -279,7 +279,7 @@ def _clean(rows: TaskRows, n: int) -> bool:
     return math.isfinite(total)
 
 
-def check_rows(label: str, rows: object, n: int) -> TaskRows:
+def check_rows(label: str, rows: Any, n: int) -> TaskRows:
     """Validate what a task's ``compute`` returned (shapes against ``n``, finite values).
 
     Rows that already are float64 arrays of the right shapes with finite values and a valid
@@ -288,10 +288,10 @@ def check_rows(label: str, rows: object, n: int) -> TaskRows:
     checks, which raise :class:`~qpik.errors.InvalidInputError` naming ``label`` and the field.
     """
     cls = rows.__class__
-    if cls is CheckedRows and _checked_fits(rows, n):  # type: ignore[arg-type]
-        return rows  # type: ignore[return-value]
-    if cls is TaskRows and _clean(rows, n):  # type: ignore[arg-type]
-        return rows  # type: ignore[return-value]
+    if cls is CheckedRows and _checked_fits(rows, n):
+        return rows
+    if cls is TaskRows and _clean(rows, n):
+        return rows
     if not isinstance(rows, TaskRows):
         raise InvalidInputError(
             f"{label}.compute must return a qpik.tasks.TaskRows, got {type(rows).__name__}"
