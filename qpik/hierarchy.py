@@ -67,7 +67,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -80,6 +80,9 @@ from .qp import LevelRows, keep_levels, level_qp, stack_level
 from .solvers import QP
 from .step import ACTIVE_TOL, BOX_VIOLATION_TOL, LevelReport
 from .tasks.base import check_rows, weight_sqrt
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .robots.protocol import Robot
 
 
 @dataclass(frozen=True)
@@ -134,7 +137,7 @@ def parse_levels(tasks: object) -> Levels:
 
 
 def evaluate_levels(
-    parsed: Levels, robot: Any, q: np.ndarray
+    parsed: Levels, robot: Robot, q: np.ndarray
 ) -> tuple[list[LevelRows], np.ndarray | None]:
     """Every task's rows at ``q``, checked and stacked per level; ``z`` (n,) or None.
 

@@ -7,13 +7,16 @@ Fixed rows, e.g. a corridor around a line: with a unit normal ``n̂`` and the ti
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._validation import check_matrix, check_vector
 from ..errors import InvalidInputError
 from .base import Limit, LimitRows
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 @dataclass(frozen=True, eq=False)
@@ -36,7 +39,7 @@ class LinearLimit(Limit):
         object.__setattr__(self, "G", g)
         object.__setattr__(self, "h", check_vector("LinearLimit.h", self.h, g.shape[0]))
 
-    def compute(self, robot: Any, q: np.ndarray, dt: float) -> LimitRows:
+    def compute(self, robot: Robot, q: np.ndarray, dt: float) -> LimitRows:
         """The fixed rows (their width must be the robot's ``n``)."""
         if self.G.shape[1] != q.shape[0]:
             raise InvalidInputError(

@@ -32,7 +32,7 @@ from ..trajectory import minimum_jerk, minimum_jerk_duration
 if TYPE_CHECKING:  # pragma: no cover
     from scipy.interpolate import CubicSpline
 
-    from ..robots import DHChain
+    from ..robots import Robot
 
 ENVELOPE_SHARE = 0.2  # share of the segment over which the null-space gain ramps in and out
 #: planning keeps the joint path this far inside the position limits [rad] (the QP's box then
@@ -46,7 +46,7 @@ PLAN_RESIDUAL = 1e-6
 
 
 def limit_aware_ik(
-    robot: DHChain,
+    robot: Robot,
     x_target: object,
     q0: object,
     *,
@@ -104,7 +104,7 @@ def limit_aware_ik(
 
 
 def in_limit_ik(
-    robot: DHChain,
+    robot: Robot,
     x_target: object,
     q_ref: np.ndarray,
     *,
@@ -194,7 +194,7 @@ class JointLinePath:
 
 
 def line_joint_path(
-    robot: DHChain,
+    robot: Robot,
     q_home: np.ndarray,
     x_target: np.ndarray,
     *,

@@ -28,13 +28,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .line import LINE_MARGIN, JointMove, in_limit_ik, plan_joint_move
 from .reference import LinePlanner, PlannedPath
 from .step import MotionStatus
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 #: the clock ignores the scale below a feed-forward of ``FREE_CLOCK_SHARE K ε`` [1]
 FREE_CLOCK_SHARE = 0.1
@@ -79,7 +82,7 @@ class LineMove:
     def plan_from(
         cls,
         planner: LinePlanner,
-        robot: Any,
+        robot: Robot,
         q: np.ndarray,
         target: np.ndarray,
         *,
@@ -106,7 +109,7 @@ class LineMove:
 
     @staticmethod
     def fallback_joints(
-        robot: Any, target: np.ndarray, q: np.ndarray, *, limits: Any, seed: np.ndarray
+        robot: Robot, target: np.ndarray, q: np.ndarray, *, limits: Any, seed: np.ndarray
     ) -> np.ndarray:
         """The fallback's goal: an IK solution of ``target`` inside the position limits
         (``LINE_MARGIN`` inside; :func:`~qpik.motion.line.in_limit_ik` from ``q`` and ``seed``)

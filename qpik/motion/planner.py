@@ -38,6 +38,7 @@ from .timing import time_optimal
 if TYPE_CHECKING:  # pragma: no cover
     from scipy.interpolate import CubicSpline
 
+    from ..robots.protocol import Robot
     from .timing import PathTiming
 
 #: grid intervals of the time-optimal timing (its duration converges as ``O(1/N)``: 1000 is
@@ -159,7 +160,7 @@ def _facts(
 
 
 def time_optimal_line(
-    robot: Any,
+    robot: Robot,
     q: np.ndarray,
     x_target: np.ndarray,
     *,

@@ -33,7 +33,8 @@ from ..tasks.orientation import check_rotation
 from ..tasks.pose import check_pose, pose_error
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..controller import StepResult
+    from ..controller import QPController, StepResult
+    from ..robots.protocol import Robot
 
 __all__ = [
     "PoseHold",
@@ -146,7 +147,7 @@ class JointVelocityTerm(Task):
     nullspace = True
     z: np.ndarray
 
-    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+    def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = z``."""
         n = q.shape[0]
         return TaskRows(np.eye(n), self.z, np.ones(n))
@@ -166,7 +167,7 @@ class PoseReference:
     dim = 6
 
     def __init__(
-        self, robot: Any, *, position_weight: float = 1.0, orientation_weight: float = 1.0
+        self, robot: Robot, *, position_weight: float = 1.0, orientation_weight: float = 1.0
     ) -> None:
         self.robot = robot
         self.position_weight = position_weight
@@ -205,7 +206,7 @@ class PoseReference:
 
     def solve(
         self,
-        controller: Any,
+        controller: QPController,
         q: np.ndarray,
         v_prev: np.ndarray,
         u: np.ndarray,

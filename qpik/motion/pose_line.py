@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -46,6 +46,9 @@ from .pose import PoseSample, pose_of, pose_sample
 from .reference import PlannedPath
 from .timing import PathTiming, time_optimal
 
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
+
 #: a planning point whose orientation residual exceeds this is off the reachable set [rad]
 PLAN_ROTATION_RESIDUAL = 1e-6
 #: IK points along the pose line [1]
@@ -53,7 +56,7 @@ POSE_POINTS = 64
 
 
 def pose_ik(
-    robot: Any,
+    robot: Robot,
     target: np.ndarray,
     q0: object,
     *,
@@ -101,7 +104,7 @@ def pose_ik(
 
 
 def in_limit_pose_ik(
-    robot: Any,
+    robot: Robot,
     target: np.ndarray,
     q_ref: np.ndarray,
     *,
@@ -177,7 +180,7 @@ class PoseLine:
 
 
 def plan_pose_line(
-    robot: Any,
+    robot: Robot,
     q: np.ndarray,
     x_target: np.ndarray,
     *,
@@ -260,7 +263,7 @@ class PoseLineMove(LineMove):
 
     @staticmethod
     def fallback_joints(
-        robot: Any, target: np.ndarray, q: np.ndarray, *, limits: Any, seed: np.ndarray
+        robot: Robot, target: np.ndarray, q: np.ndarray, *, limits: Any, seed: np.ndarray
     ) -> np.ndarray:
         """An IK solution of the pose ``target`` (4, 4) inside the position limits
         (``LINE_MARGIN`` inside; :func:`in_limit_pose_ik` from ``q`` and ``seed``) [rad]."""

@@ -33,7 +33,8 @@ import numpy as np
 from ..trajectory import TrajectorySample
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..controller import StepResult
+    from ..controller import QPController, StepResult
+    from ..robots.protocol import Robot
 
 
 class PathTiming(Protocol):
@@ -111,7 +112,7 @@ class TaskReference(Protocol):
 
     def solve(
         self,
-        controller: Any,
+        controller: QPController,
         q: np.ndarray,
         v_prev: np.ndarray,
         u: np.ndarray,
@@ -148,7 +149,7 @@ class PositionReference:
 
     dim = 3
 
-    def __init__(self, robot: Any) -> None:
+    def __init__(self, robot: Robot) -> None:
         self.robot = robot
 
     def measure(self, q: np.ndarray) -> np.ndarray:
@@ -161,7 +162,7 @@ class PositionReference:
 
     def solve(
         self,
-        controller: Any,
+        controller: QPController,
         q: np.ndarray,
         v_prev: np.ndarray,
         u: np.ndarray,

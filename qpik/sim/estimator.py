@@ -84,7 +84,7 @@ class FusionEstimator:
 
     Parameters
     ----------
-    robot : DHChain-like
+    robot : Robot
         Needs ``n`` and ``position(q)``.
     dt : float
         Control period [s].

@@ -151,7 +151,7 @@ def check_limits(log: SimLog, robot: Robot) -> LimitReport:
     Parameters
     ----------
     log : SimLog
-    robot : DHChain-like
+    robot : Robot
         Its ``limits`` (``q_min, q_max, v_max, a_max`` and optional ``j_max``) are checked.
 
     Returns
@@ -318,7 +318,7 @@ def compute_metrics(
     Parameters
     ----------
     log : SimLog
-    robot : DHChain-like
+    robot : Robot
         Its joint limits define the over-limit counts.
     sync_tolerance : float
         Threshold of the synchronisation time [m].

@@ -90,7 +90,7 @@ class KinematicPlant:
 
     Parameters
     ----------
-    robot : DHChain-like
+    robot : Robot
         Needs ``n`` and ``position(q)``.
     dt : float
         Control period [s], ``> 0``.

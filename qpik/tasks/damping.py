@@ -12,11 +12,14 @@ above, the one of least weighted norm. Inside a strict level it damps that level
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .base import CheckedRows, Task, TaskRows, check_weight, constant, filled, identity, zeros
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,7 +40,7 @@ class DampingTask(Task):
         weight = constant(check_weight("DampingTask.weight", self.weight, m))
         object.__setattr__(self, "weight", weight)
 
-    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+    def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = 0``."""
         n = q.shape[0]
         w = self.weight

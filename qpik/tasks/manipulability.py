@@ -17,12 +17,15 @@ the last level (:mod:`qpik.hierarchy`).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from ..robots.tip import is_compiled_pass, manipulability_gradient
 from .base import CheckedRows, Task, TaskRows, check_gain, identity, ones
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,7 +44,7 @@ class ManipulabilityTask(Task):
     def __post_init__(self) -> None:
         object.__setattr__(self, "gain", check_gain("ManipulabilityTask.gain", self.gain))
 
-    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+    def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = k ∇w``."""
         n = q.shape[0]
         rows = CheckedRows if is_compiled_pass(robot) else TaskRows

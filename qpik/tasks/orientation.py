@@ -20,7 +20,7 @@ measure-zero start.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -40,6 +40,9 @@ from .base import (
     constant,
     overwrite,
 )
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 _F64 = np.dtype(np.float64)
 
@@ -256,7 +259,7 @@ class OrientationTask(Driven, Task):
         else:
             overwrite(self, "target", check_rotation("OrientationTask.target", target))
 
-    def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
+    def error(self, robot: Robot, q: np.ndarray) -> np.ndarray:
         """``rotvec(R* R(q)ᵀ)`` (3,) [rad]."""
         return self._error(tip_pose(robot, q))
 
@@ -265,7 +268,7 @@ class OrientationTask(Driven, Task):
         rotation_error_kernel(self.target, as_matrix("robot.pose(q)", pose, (4, 4)), out, 0)
         return out
 
-    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+    def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """``J = J_ω`` (3, n), ``u = ω* + K e``."""
         pose, jac = pose_and_jacobian(robot, q)
         u = self.gain * self._error(pose)

@@ -36,6 +36,9 @@ from .base import (
 )
 from .orientation import as_matrix, check_rotation, rotation_error_kernel, rotation_kernel
 
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
+
 
 def check_pose(name: str, target: object) -> np.ndarray:
     """A rigid transform (4, 4): last row ``0 0 0 1``, rotation block a proper rotation."""
@@ -145,11 +148,11 @@ class PoseTask(Driven, Task):
         if not (fast and pose_kernel(t, buf)):
             overwrite(self, "target", check_pose("PoseTask.target", target))
 
-    def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
+    def error(self, robot: Robot, q: np.ndarray) -> np.ndarray:
         """``[p* − p; rotvec(R* Rᵀ)]`` (6,) [m, rad]."""
         return pose_error(self.target, tip_pose(robot, q))
 
-    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+    def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """``J = [J_v; J_ω]`` (6, n), ``u = ẋ* + K e``."""
         pose, jac = pose_and_jacobian(robot, q)
         u = np.empty(6)

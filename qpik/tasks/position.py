@@ -12,7 +12,7 @@ of :meth:`qpik.controller.QPController.step`'s ``u`` form.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -29,6 +29,9 @@ from .base import (
     constant,
     overwrite,
 )
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,11 +77,11 @@ class PositionTask(Driven, Task):
         """Move the target to ``p*`` (3,) [m] (finite real numbers), in place."""
         overwrite(self, "target", check_vector("PositionTask.target", target, 3))
 
-    def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
+    def error(self, robot: Robot, q: np.ndarray) -> np.ndarray:
         """``p* − p(q)`` (3,) [m]."""
         return self.target - robot.position(q)
 
-    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+    def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """``J = J_v`` (3, n), ``u = ṗ* + K (p* − p)``."""
         x, jac = position_and_jacobian(robot, q)
         u = self.gain * (self.target - x)

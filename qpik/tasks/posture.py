@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,6 +29,9 @@ from .base import (
     identity,
     overwrite,
 )
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,7 +68,7 @@ class PostureTask(Targeted, Task):
         n = self.target.shape[0]
         overwrite(self, "target", check_vector("PostureTask.target", target, n))
 
-    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+    def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = K (q* − q)``."""
         n = q.shape[0]
         if self.target.shape[0] != n:
