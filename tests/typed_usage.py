@@ -14,6 +14,7 @@ import qpik
 from qpik.limits import JointBoxLimit, LinearLimit
 from qpik.motion import ColdStart, MotionPhase, MotionStep
 from qpik.robots import Robot, UrdfRobot
+from qpik.sim.scenario import default_scenario_path
 from qpik.tasks import DampingTask, ManipulabilityTask, PoseTask, PositionTask, PostureTask
 
 DT = 1e-3  # [s]
@@ -41,6 +42,13 @@ def urdf_pose_and_posture(steps: int) -> np.ndarray:
     assert turned is not pose and res.status in set(qpik.StepStatus)
     assert res.levels is None or all(isinstance(r, qpik.LevelReport) for r in res.levels)
     return q
+
+
+def shipped_files() -> tuple[UrdfRobot, qpik.ControllerConfig]:
+    """``from_urdf`` and ``ControllerConfig.from_toml`` on files shipped with qpik (``qpik:``)."""
+    robot = qpik.robots.from_urdf("qpik:example_arm7.urdf", tip="tool", a_max=10.0)
+    config = qpik.ControllerConfig.from_toml(default_scenario_path(), table="controller")
+    return robot, config
 
 
 def keyword_config_and_u_form(steps: int) -> float:
@@ -94,6 +102,8 @@ def cold_start_loop(steps: int) -> MotionPhase:
 def main() -> None:
     """Run every example briefly."""
     print("URDF pose + posture, final q:", urdf_pose_and_posture(200))
+    robot, config = shipped_files()
+    print("shipped URDF arm and default controller:", robot.name, robot.n, config.dt)
     print("u form, closed-form speed [rad/s]:", keyword_config_and_u_form(50))
     print("other tasks, final q:", other_tasks(50))
     print("cold start phase after 0.3 s:", cold_start_loop(300).value)
