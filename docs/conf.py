@@ -46,3 +46,22 @@ numpydoc_class_members_toctree = False
 html_theme = "furo"
 html_title = f"qpik {release}"
 html_static_path: list[str] = []
+
+# Parameter types in the numpydoc sections link to the documented classes (``robot : Robot``);
+# words that are not types (``(n,) array``, ``optional``) stay text.
+numpydoc_xref_param_type = True
+numpydoc_xref_aliases = {
+    "Robot": "qpik.robots.Robot",
+    "QPController": "qpik.QPController",
+    "ControllerConfig": "qpik.ControllerConfig",
+    "JointLimits": "qpik.robots.JointLimits",
+    "StepResult": "qpik.StepResult",
+    "TaskRows": "qpik.tasks.TaskRows",
+    "LimitRows": "qpik.limits.LimitRows",
+}
+# numpydoc's default targets for words like ``bool`` or ``sequence`` are labels and glossary
+# terms of the Python and numpy docs, which an offline build cannot reach: they stay text.
+for _word in ("bool", "boolean", "iterable", "sequence", "generator", "array-like", "array_like"):
+    numpydoc_xref_aliases[_word] = _word
+numpydoc_xref_aliases["scalar"] = "float"
+numpydoc_xref_ignore = "all"  # only the aliases above become links
