@@ -12,6 +12,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # document this checkout's qpik, whatever is installed
 
+from numpydoc.xref import DEFAULT_LINKS  # noqa: E402
+
 import qpik  # noqa: E402
 
 project = "qpik"
@@ -59,9 +61,76 @@ numpydoc_xref_aliases = {
     "TaskRows": "qpik.tasks.TaskRows",
     "LimitRows": "qpik.limits.LimitRows",
 }
-# numpydoc's default targets for words like ``bool`` or ``sequence`` are labels and glossary
-# terms of the Python and numpy docs, which an offline build cannot reach: they stay text.
-for _word in ("bool", "boolean", "iterable", "sequence", "generator", "array-like", "array_like"):
-    numpydoc_xref_aliases[_word] = _word
-numpydoc_xref_aliases["scalar"] = "float"
+# numpydoc's default targets for words like ``float`` or ``sequence`` are in the Python and numpy
+# docs, which an offline build cannot reach: those words stay as written.
+numpydoc_xref_aliases.update({word: word for word in DEFAULT_LINKS})
 numpydoc_xref_ignore = "all"  # only the aliases above become links
+
+
+def _init_signature(app, what, name, obj, options, signature, return_annotation):
+    """Class signatures as a user calls them: a qpik class whose ``__new__`` only picks the
+    subclass (``ColdStart``: a (4, 4) start makes a ``PoseColdStart``) with the keywords of its
+    ``__init__``, not ``(**options)``; an enum or a protocol with none (not called)."""
+    import enum
+    import inspect
+    from typing import Protocol
+
+    from sphinx.util.inspect import stringify_signature
+
+    if what != "class":
+        return None
+    if issubclass(obj, enum.Enum) or Protocol in getattr(obj, "__mro__", ()):
+        return "", return_annotation
+    if hasattr(obj, "model_fields"):  # a pydantic config table: its fields, without validators
+        return _fields_signature(obj), return_annotation
+    own_new = any("__new__" in vars(c) for c in obj.__mro__ if c.__module__.startswith("qpik"))
+    if not own_new:
+        return None
+    sig = inspect.signature(obj.__init__)
+    sig = sig.replace(parameters=list(sig.parameters.values())[1:])  # without self
+    return stringify_signature(sig, show_return_annotation=False), return_annotation
+
+
+class _Factory:
+    """The default of a field made by a factory (shown as ``...``)."""
+
+    def __repr__(self) -> str:
+        return "..."
+
+
+def _without_metadata(annotation):
+    """``annotation`` without ``Annotated[...]`` validators (also inside ``X | None``)."""
+    import functools
+    import operator
+    import types
+    import typing
+
+    origin = typing.get_origin(annotation)
+    if origin is typing.Annotated:
+        return _without_metadata(typing.get_args(annotation)[0])
+    if origin in (typing.Union, types.UnionType):
+        return functools.reduce(operator.or_, map(_without_metadata, typing.get_args(annotation)))
+    return annotation
+
+
+def _fields_signature(model):
+    """``(*, field: type = default, ...)`` of a pydantic model, in field order."""
+    import inspect
+
+    from pydantic_core import PydanticUndefined
+    from sphinx.util.inspect import stringify_signature
+
+    params = [
+        inspect.Parameter(
+            name,
+            inspect.Parameter.KEYWORD_ONLY,
+            annotation=_without_metadata(field.annotation),
+            default=_Factory() if field.default is PydanticUndefined else field.default,
+        )
+        for name, field in model.model_fields.items()
+    ]
+    return stringify_signature(inspect.Signature(params), show_return_annotation=False)
+
+
+def setup(app):
+    app.connect("autodoc-process-signature", _init_signature)
