@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .._resources import PACKAGE_PREFIX, shipped
 from ..errors import ConfigError, QPIKError
@@ -15,6 +16,9 @@ from ..sim.simulate import simulate
 from .methods import available_methods, method_registry
 from .progress import HEARTBEAT, Progress
 from .registry import command
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 def _add(parser: argparse.ArgumentParser) -> None:
@@ -56,7 +60,7 @@ def _progress(name: str, quiet: bool):
     )
 
 
-def _check_solver_options(scenario: Scenario, robot: object) -> None:
+def _check_solver_options(scenario: Scenario, robot: Robot) -> None:
     """Build the controller once so that ``controller.solver_options`` the solver rejects fail
     here, as one :class:`ConfigError`, before any step runs."""
     from ..controller import QPController
@@ -65,7 +69,7 @@ def _check_solver_options(scenario: Scenario, robot: object) -> None:
     if not options:
         return
     try:
-        QPController(robot, scenario.controller)  # type: ignore[arg-type]
+        QPController(robot, scenario.controller)
     except ConfigError as exc:
         message = str(exc)
         if message.startswith("solver_options"):  # name the table it came from
