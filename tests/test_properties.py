@@ -240,12 +240,12 @@ def test_every_step_is_finite_inside_a_nonempty_box_and_matches_the_closed_form(
     if centre != "no" and state_kind != "outside":
         # Scale the command and start the box around the closed-form step (weighted, or the
         # strict form's λ → 0 limit), so that often no bound is active: v is affine in (u, z).
-        if centre == "weighted":
-            ref = dls_step(J, u, max(lam, 1e-3), z)
-        else:
-            pinv = np.linalg.pinv(J)
-            ref = pinv @ u + (np.eye(chain.n) - pinv @ J) @ z
         with np.errstate(all="ignore"):  # pinv of a subnormal J may overflow: then skip
+            if centre == "weighted":
+                ref = dls_step(J, u, max(lam, 1e-3), z)
+            else:
+                pinv = np.linalg.pinv(J)
+                ref = pinv @ u + (np.eye(chain.n) - pinv @ J) @ z
             big = float(np.max(np.abs(ref) / chain.limits.v_max))
         if np.isfinite(big):
             alpha = min(1.0, 0.5 / big) if big > 0 else 1.0
