@@ -54,6 +54,7 @@ from .._validation import as_real_array, check_vector, short_repr
 from ..compiled.chain_arrays import DHArrays, chain_kinematics
 from ..compiled.kinematics import KIND_DH
 from ..errors import InvalidInputError
+from .frames import FramesMixin, LinkFrames, dh_frames
 from .limits import JointLimits
 from .tip import CachedKinematics, TipCache
 
@@ -142,7 +143,7 @@ def _check_row(i: int, row: DHRow | Sequence[float]) -> DHRow:
     return DHRow(*map(float, arr))
 
 
-class DHChain(CachedKinematics):
+class DHChain(CachedKinematics, FramesMixin):
     """A serial chain of revolute joints from a DH table.
 
     Parameters
@@ -269,6 +270,13 @@ class DHChain(CachedKinematics):
         """Joint axes ``z`` (n, 3), points on them ``p`` (n, 3), end-effector pose (4, 4)."""
         k = chain_kinematics(self._params, q)
         return k.axes, k.points, k.transform()
+
+    def link_frames(self, q: object) -> LinkFrames:
+        """The bodies' world frames, joint axes and points at ``q`` (:mod:`qpik.robots.frames`:
+        body ``i`` is DH frame ``i``)."""
+        q = self.check_q(q)
+        links = self._links(q + self._offset)
+        return dh_frames(links, self.base, self.convention == "modified")
 
     def transform(self, q: object) -> np.ndarray:
         """End-effector pose ``T(q)`` (4, 4) in the base frame: the same as :meth:`pose`."""

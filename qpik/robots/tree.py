@@ -32,6 +32,7 @@ from .._validation import check_vector
 from ..compiled.chain_arrays import TreeArrays
 from ..compiled.kinematics import KIND_TREE
 from ..errors import InvalidInputError, MissingDependencyError
+from .frames import FramesMixin, LinkFrames, tree_frames
 from .limits import JointLimits
 from .tip import CachedKinematics, TipCache
 
@@ -66,7 +67,7 @@ def _check_axis(axis: object, n: int) -> np.ndarray:
     return np.ascontiguousarray(arr / norm[:, None])
 
 
-class TreeChain(CachedKinematics):
+class TreeChain(CachedKinematics, FramesMixin):
     r"""Kinematics of a serial chain :math:`T(q) = M_0 X_1(q_1) M_1 \cdots X_n(q_n) M_n`.
 
     Parameters
@@ -181,6 +182,12 @@ class TreeChain(CachedKinematics):
         return check_vector(name, q, self.n)
 
     # ------------------------------------------------------------- kinematics
+    def link_frames(self, q: object) -> LinkFrames:
+        """The bodies' world frames, joint axes and points at ``q`` (:mod:`qpik.robots.frames`:
+        body ``i`` is the child link of moving joint ``i``)."""
+        q = self.check_q(q)
+        return tree_frames(q, self._fixed, self._axis, self._prismatic)
+
     def transform(self, q: object) -> np.ndarray:
         """Tip pose ``T(q)`` (4, 4): the same as :meth:`pose`."""
         return self.pose(q)
