@@ -97,14 +97,16 @@ class ControllerBase:
 
     def _limit_rows(
         self, limits: Sequence[Any], q: np.ndarray, G: np.ndarray | None, h: np.ndarray | None
-    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
         """``G``/``h`` of the ``u`` form and every limit's rows, stacked (``h_lo`` None if
-        every row is one-sided)."""
+        every row is one-sided), and which rows are relaxable (a limit with ``relaxable =
+        True``, :mod:`qpik.limits.relax`; None when none is)."""
         if isinstance(limits, (str, bytes)) or not isinstance(limits, Sequence):
             raise InvalidInputError(
                 f"limits must be a sequence of limits, got {type(limits).__name__}"
             )
         gs, hs, los = ([G], [h], [None]) if G is not None else ([], [], [])
+        soft = [np.zeros(G.shape[0], dtype=bool)] if G is not None else []
         for i, limit in enumerate(limits):
             if not callable(getattr(limit, "compute", None)):
                 raise InvalidInputError(
@@ -116,10 +118,13 @@ class ControllerBase:
             gs.append(rows.G)
             hs.append(rows.h)
             los.append(rows.h_lo)
+            soft.append(np.full(rows.G.shape[0], bool(getattr(limit, "relaxable", False))))
         if not gs:
-            return None, None, None
+            return None, None, None, None
+        mask = np.concatenate(soft)
+        mask = mask if mask.any() else None
         if len(gs) == 1 and los[0] is None:
-            return gs[0], hs[0], None
+            return gs[0], hs[0], None, mask
         lo = None
         if any(x is not None for x in los):
             parts = [
@@ -127,7 +132,7 @@ class ControllerBase:
                 for g, x in zip(gs, los, strict=True)
             ]
             lo = np.concatenate(parts)
-        return np.vstack(gs), np.concatenate(hs), lo
+        return np.vstack(gs), np.concatenate(hs), lo, mask
 
 
 def first_command(rows: LevelRows) -> np.ndarray:

@@ -43,6 +43,7 @@ from .dls import _dls
 from .dls_controller import DLSController
 from .errors import InvalidInputError
 from .hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
+from .limits.relax import Relaxed, relax_rows
 from .qp import LevelRows
 from .robots.chain import DHChain
 from .solvers import (
@@ -127,6 +128,7 @@ class QPController(ControllerBase):
 
         self._hot = qp_hot_path(self)
         self._levels = _levels_path(self)  # the tasks form's compiled cascade (qpik.compiled)
+        self._phase1: QPSolver | None = None  # the relaxation's solver (qpik.limits.relax)
 
     def _make_solver(self) -> QPSolver:
         cfg = self.config
@@ -267,12 +269,14 @@ class QPController(ControllerBase):
             W = check_matrix("W", W, (m, m))
             if not np.allclose(W, W.T) or np.min(np.linalg.eigvalsh(W)) < -1e-12:
                 raise InvalidInputError("W must be symmetric positive semi-definite")
-        g_rows, h_rows, lo_rows = self._limit_rows(limits, q, G, h)
+        g_rows, h_rows, lo_rows, soft = self._limit_rows(limits, q, G, h)
 
         x, jac, w, grad = self._task_kinematics(q, m)
         if z is None:
             z = k * grad
         box = self.box(q, v_prev, a_prev)
+        relaxed = self._relax(g_rows, h_rows, lo_rows, soft, box)
+        h_rows = h_rows if relaxed is None else relaxed.h
         rows = LevelRows(jac, u, u_s, W)
         strict = self.config.priority == "strict" or lam == 0.0  # λ = 0: see ControllerConfig
         out = None
@@ -282,7 +286,9 @@ class QPController(ControllerBase):
             cascade = self._cascade(box, g_rows, h_rows, lo_rows)
             out = cascade.strict([rows], z) if strict else cascade.weighted(rows, z, lam)
         u_first = u if u_s is None else u + u_s
-        return self._finish(out, box, jac, u, u_first, lam, z, q, x, w, t0, [], u_s is not None)
+        return self._finish(
+            out, box, jac, u, u_first, lam, z, q, x, w, t0, [], u_s is not None, relaxed
+        )
 
     def _step_tasks(
         self,
@@ -302,7 +308,7 @@ class QPController(ControllerBase):
         a_prev = None if a_prev is None else check_vector("a_prev", a_prev, n)
         lam = self._damping(damping)
         levels, zsum = evaluate_levels(parsed, self.robot, q)
-        g_rows, h_rows, lo_rows = self._limit_rows(limits, q, None, None)
+        g_rows, h_rows, lo_rows, soft = self._limit_rows(limits, q, None, None)
         x, _jac, w, _grad = self.robot.kinematics(q)
         fast = self._levels is not None and self._own_solvers()
         if fast:  # the same box, compiled
@@ -310,6 +316,8 @@ class QPController(ControllerBase):
             box = self._levels.box(q, v_prev, a_prev, self.limits, cfg.dt, cfg.use_jerk)
         else:
             box = self.box(q, v_prev, a_prev)
+        relaxed = self._relax(g_rows, h_rows, lo_rows, soft, box)
+        h_rows = h_rows if relaxed is None else relaxed.h
         strict = parsed.strict or (lam == 0.0 and bool(levels))  # λ = 0: see ControllerConfig
         if strict and not parsed.strict:
             levels = levels[:1]
@@ -330,10 +338,26 @@ class QPController(ControllerBase):
         scalable = first.scalable is not None
         return self._finish(
             out, box, first.A, first.b, first_command(first), lam, z_fb, q, x, w, t0, levels,
-            scalable,
+            scalable, relaxed,
         )  # fmt: skip
 
     # ----------------------------------------------------------------- internals
+    def _relax(
+        self,
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        h_lo: np.ndarray | None,
+        soft: np.ndarray | None,
+        box: JointBox,
+    ) -> Relaxed | None:
+        """The relaxable rows met with the least violation the box allows
+        (:mod:`qpik.limits.relax`); None without relaxable rows."""
+        if soft is None or G is None or h is None:
+            return None
+        if self._phase1 is None:
+            self._phase1 = make_solver("daqp")
+        return relax_rows(G, h, h_lo, soft, box, self._phase1)
+
     def _own_solvers(self) -> bool:
         """Whether the compiled cascade may run the step: the stage solvers are the ones this
         controller made (with a replaced one the general cascade runs, and reports its
@@ -391,10 +415,16 @@ class QPController(ControllerBase):
         t0: float,
         levels: Sequence[LevelRows],
         scalable: bool,
+        relaxed: Relaxed | None = None,
     ) -> StepResult:
         """Clip, fall back if no stage was solved, choose the status, report the levels."""
         scale, fallback, message = out.scale, out.fallback, out.message
-        if out.v is None:
+        if out.v is None and relaxed is not None:
+            # with relaxable rows the fallback is the point that meets them inside the box
+            v = relaxed.v_safe
+            scale = 0.0 if scalable else 1.0
+            fallback = True
+        elif out.v is None:
             # The feed-forward u_s is not applied by the fallback: report s = 0 so that a path
             # clock driven by s (motion cold start) waits while the feedback holds the arm.
             v = scale_into_box(_dls(jac, u, lam, z), box)
@@ -404,9 +434,16 @@ class QPController(ControllerBase):
             v = box.clip(out.v)
         unreachable = self._unreachable(jac, u_first, q)
         active = (v <= box.lo + ACTIVE_TOL) | (v >= box.hi - ACTIVE_TOL)
+        status = step_status(fallback, unreachable, active, scale)
+        amount = 0.0
+        if relaxed is not None and relaxed.count:
+            amount = relaxed.amount
+            message = f"{relaxed.message}; {message}" if message else relaxed.message
+            if not fallback:
+                status = StepStatus.RELAXED
         return StepResult(
             v=v,
-            status=step_status(fallback, unreachable, active, scale),
+            status=status,
             box=box,
             active=active,
             scale=scale,
@@ -417,4 +454,5 @@ class QPController(ControllerBase):
             unreachable=unreachable,
             levels=level_reports(levels, v, scale),
             levels_solved=out.solved,
+            relaxation=amount,
         )

@@ -59,6 +59,10 @@ class StepStatus(Enum):
     #: solved (no fallback), but the task command is not achievable from here to first order
     #: within the position limits (module doc); takes precedence over BOUND_LIMITED/OPTIMAL
     UNREACHABLE = "unreachable"
+    #: solved, with relaxable rows (collision rows, :mod:`qpik.limits.relax`) relaxed by the
+    #: smallest violation the joint box allows (``relaxation`` says how much); takes
+    #: precedence over UNREACHABLE/BOUND_LIMITED/OPTIMAL, FALLBACK over it
+    RELAXED = "relaxed"
 
 
 @dataclass(frozen=True)
@@ -112,6 +116,9 @@ class StepResult:
     levels_solved : int
         Number of levels whose stage was solved (or left no freedom to solve) before a solver
         failure; ``len(levels)`` when none failed, 0 when the closed-form fallback was used.
+    relaxation : float
+        The largest relaxation of a relaxable row [row units, m/s for collision rows]; 0
+        when none was relaxed (status ``RELAXED``).
     """
 
     v: np.ndarray
@@ -126,6 +133,7 @@ class StepResult:
     unreachable: bool = False
     levels: tuple[LevelReport, ...] = ()
     levels_solved: int = 0
+    relaxation: float = 0.0
 
 
 def scale_into_box(v: np.ndarray, box: JointBox) -> np.ndarray:

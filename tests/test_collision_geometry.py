@@ -10,7 +10,8 @@ from conftest import panda_urdf
 from qpik.collision.geometry import RobotGeometry
 from qpik.collision.mesh import bounding_capsule
 from qpik.collision.shapes import Box, Capsule, GeometryError, Sphere, make_shape
-from qpik.collision.urdf import urdf_geometry, urdf_links
+from qpik.collision.urdf import urdf_geometry
+from qpik.collision.urdf_links import urdf_links
 from qpik.robots import from_urdf, panda
 
 pin = pytest.importorskip("pinocchio")

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..robots.frames import LinkFrames
-from .shapes import PLANE, GeometryError, Shape, check_pose
+from .shapes import PLANE, Capsule, GeometryError, Shape, Sphere, check_pose, segment_pose
 
 Attachment = Shape | tuple[Shape, object]
 
@@ -59,7 +59,7 @@ def robot_links(robot: Any) -> dict[str, tuple[int, np.ndarray]]:
         "",
         "<string>",
     ):
-        from .urdf import urdf_links
+        from .urdf_links import urdf_links
 
         return urdf_links(robot)
     return dh_links(robot.n)
@@ -139,6 +139,40 @@ class RobotGeometry:
                 pose = check_pose(f"link {name!r} shape {j}", pose)
                 out.append(Collider(name, int(body), shape, offset @ pose))
         return cls(robot, out, table)
+
+    @classmethod
+    def capsule_chain(
+        cls, robot: Any, radius: float | Sequence[float], *, tip: bool = True
+    ) -> RobotGeometry:
+        """One capsule per moving body ``i = 1 .. n``, from a point of joint ``i``'s axis to
+        one of joint ``i + 1``'s (at ``q = 0``; to the tip for body ``n`` when ``tip``), of
+        ``radius`` [m] (one value, or ``n`` values): a quick model of a chain without
+        collision geometry.
+        Bodies whose segment is shorter than the radius get a sphere."""
+        n = robot.n
+        radii = np.broadcast_to(np.asarray(radius, dtype=float), (n,))
+        frames = robot.link_frames(np.zeros(n))
+        ends = [*frames.points[1:], robot.pose(np.zeros(n))[:3, 3]]
+        table = robot_links(robot)
+        names = {
+            body: name
+            for name, (body, off) in reversed(table.items())
+            if np.allclose(off, np.eye(4))
+        }
+        shapes: dict[str | int, Any] = {}
+        for i in range(1, n + 1):
+            if i == n and not tip:
+                break
+            pose = frames.poses[i]
+            a, b = frames.points[i - 1], ends[i - 1]  # joints i and i + 1: both fixed on body i
+            inv = np.linalg.inv(pose)
+            la, lb = (inv @ np.append(a, 1.0))[:3], (inv @ np.append(b, 1.0))[:3]
+            seg, length = segment_pose(la, lb)
+            shape = Capsule(radii[i - 1], length) if length > radii[i - 1] else Sphere(radii[i - 1])
+            if length <= radii[i - 1]:
+                seg = np.eye(4)
+            shapes[names[i]] = (shape, seg)
+        return cls.from_links(robot, shapes, table)
 
     def link_names(self) -> list[str]:
         """The names of the links that carry a shape, in collider order (unique)."""

@@ -1,11 +1,13 @@
 """Limits: constraints on one step's joint velocity, one class per file.
 
 :class:`JointBoxLimit` is the never-empty joint box every step obeys (box bounds);
-:class:`LinearLimit` and a user's own :class:`Limit` add rows ``G v ≤ h``.
+:class:`LinearLimit` and a user's own :class:`Limit` add rows ``G v ≤ h``;
+:class:`CollisionLimit` adds collision-avoidance rows, relaxable (:mod:`qpik.limits.relax`).
 """
 
 from .base import Limit, LimitRows
+from .collision import CollisionLimit
 from .joint_box import JointBoxLimit
 from .linear import LinearLimit
 
-__all__ = ["JointBoxLimit", "Limit", "LimitRows", "LinearLimit"]
+__all__ = ["CollisionLimit", "JointBoxLimit", "Limit", "LimitRows", "LinearLimit"]

@@ -1,0 +1,249 @@
+r"""Collision avoidance rows: one velocity-damper row per shape pair within ``d_influence``.
+
+For a pair (robot shape ``a``, robot shape or obstacle ``b``) at signed distance ``d`` with unit
+normal ``n`` from ``a`` to ``b`` and witness points ``p_a``, ``p_b``
+(:func:`qpik.collision.distance.distance`), the distance changes at
+
+.. math:: \dot d = n^T (J_b(p_b) - J_a(p_a))\, v + n^T \dot p_{\text{obs}}(p_b)
+
+(``J_x(p)`` the Jacobian of the point ``p`` fixed on the body of ``x``; 0 for an obstacle; the
+last term only for an obstacle, its velocity at the witness point). The row is the
+**discrete-step damper** (``docs/design.md`` §13): over one step of ``dt`` the gap to the
+margin, ``g = d − d_min``, may shrink by at most the fraction ``ξ = min(1, k dt)``,
+
+.. math:: d + \dot d\, dt - d_{\min} \ge (1 - \xi)(d - d_{\min})
+   \iff -n^T(J_b - J_a)\, v \le \frac{\xi}{dt}(d - d_{\min}) + n^T \dot p_{\text{obs}},
+
+``k`` [1/s] the damper ``gain``: the gap decays at most like ``e^{−k t}``, whatever ``dt``, so the
+margin is never crossed to first order. The approach speed is also capped by the exact sampled
+braking of the joint box (``docs/design.md`` §5) in the gap, ``D⁻¹(g)`` at ``a_brake``: the
+speed from which a deceleration of ``a_brake`` per step stops within ``g``. So the right-hand
+side is ``min(ξ g/dt, D⁻¹(g)) + nᵀṗ_obs``: a pair entering ``d_influence`` fast is slowed at a
+bounded deceleration instead of at once. Inside the margin (``g < 0``) the row asks the pair to
+separate at ``k |g|``.
+
+Pairs: given by name, or all robot shape pairs on bodies that are not adjacent (same body or
+parent–child) and not in contact at the zero configuration or in at least 95 % of random ones
+(:func:`self_pairs`, the rule of MoveIt's collision-matrix generator), plus every robot shape
+with every obstacle. The rows are *relaxable*: the controller meets them with the smallest
+violation the joint box allows, never the box (:mod:`qpik.limits.relax`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validation import check_scalar
+from ..bounds import braking_velocity
+from ..collision.distance import Contact, distance
+from ..collision.geometry import RobotGeometry
+from ..collision.obstacles import Obstacle
+from ..collision.shapes import GeometryError
+from .base import Limit, LimitRows
+
+ALWAYS = 0.95  # a pair in contact in at least this fraction of random samples is left out
+
+
+@dataclass(frozen=True)
+class PairState:
+    """One pair at one ``q``: names, the :class:`~qpik.collision.distance.Contact`."""
+
+    a: str
+    b: str
+    contact: Contact
+
+
+def self_pairs(
+    geometry: RobotGeometry, rng: np.random.Generator, samples: int = 200
+) -> list[tuple[int, int]]:
+    """Collider index pairs ``(i, j)``, ``i < j``, worth checking (module doc): not on one
+    body or adjacent bodies, not in contact at ``q = 0`` (clipped into the position limits) or
+    in ``≥ 95 %`` of ``samples`` uniform random configurations drawn with ``rng``."""
+    if not isinstance(rng, np.random.Generator):
+        raise GeometryError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    cols = geometry.colliders
+    cand = [
+        (i, j)
+        for i in range(len(cols))
+        for j in range(i + 1, len(cols))
+        if abs(cols[i].body - cols[j].body) > 1
+    ]
+    if not cand:
+        return []
+    lim = geometry.robot.limits
+    lo = np.where(np.isfinite(lim.q_min), lim.q_min, -np.pi)
+    hi = np.where(np.isfinite(lim.q_max), lim.q_max, np.pi)
+    qs = [np.clip(np.zeros(lim.n), lo, hi)] + [rng.uniform(lo, hi) for _ in range(samples)]
+    hits = np.zeros((len(qs), len(cand)), dtype=bool)
+    for k, q in enumerate(qs):
+        poses = geometry.place(q).poses
+        for m, (i, j) in enumerate(cand):
+            hits[k, m] = distance(cols[i].shape, poses[i], cols[j].shape, poses[j]).d < 0.0
+    keep = ~hits[0] & (hits[1:].mean(axis=0) < ALWAYS)
+    return [p for p, ok in zip(cand, keep, strict=True) if ok]
+
+
+class CollisionLimit(Limit):
+    """Collision-avoidance rows (module doc).
+
+    Parameters
+    ----------
+    geometry : RobotGeometry
+        The robot's shapes.
+    obstacles : sequence of Obstacle
+        Environment obstacles (moved by the user between steps with ``Obstacle.move``).
+    pairs : sequence of (name, name), or None
+        Explicit pairs: a robot link name and a link or obstacle name (every shape of each).
+        ``None``: :func:`self_pairs` (if ``self_collision``) and every shape–obstacle pair.
+    d_min : float
+        Minimum distance [m], ``≥ 0``.
+    d_influence : float
+        Distance [m] ``> d_min`` under which a pair gives a row.
+    gain : float
+        Damper gain ``k`` [1/s] ``> 0``: the gap to ``d_min`` shrinks at most like ``e^{−k t}``.
+    a_brake : float
+        Braking deceleration [m/s²] ``> 0`` of the approach the rows plan with: the approach
+        speed never exceeds what stops within the gap at ``a_brake``.
+    self_collision : bool
+        With ``pairs=None``: include the robot's own pairs.
+    rng : numpy.random.Generator, optional
+        For :func:`self_pairs` (needed when it runs).
+    """
+
+    relaxable = True
+
+    def __init__(
+        self,
+        geometry: RobotGeometry,
+        obstacles: Sequence[Obstacle] = (),
+        *,
+        pairs: Sequence[tuple[str, str]] | None = None,
+        d_min: float = 0.01,
+        d_influence: float = 0.1,
+        gain: float = 20.0,
+        a_brake: float = 2.0,
+        self_collision: bool = True,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        if not isinstance(geometry, RobotGeometry):
+            raise GeometryError(
+                f"CollisionLimit.geometry must be a RobotGeometry, got {type(geometry).__name__}"
+            )
+        self.geometry = geometry
+        self.obstacles = tuple(obstacles)
+        for i, ob in enumerate(self.obstacles):
+            if not isinstance(ob, Obstacle):
+                raise GeometryError(f"obstacles[{i}] must be an Obstacle, got {type(ob).__name__}")
+        self.d_min = check_scalar("CollisionLimit.d_min", d_min, low=0.0)
+        self.d_influence = check_scalar("CollisionLimit.d_influence", d_influence, low=0.0)
+        if not self.d_influence > self.d_min:
+            raise GeometryError(
+                f"CollisionLimit.d_influence={d_influence!r} must be > d_min={d_min!r} [m]"
+            )
+        self.gain = check_scalar("CollisionLimit.gain", gain, low=0.0, low_open=True)
+        self.a_brake = check_scalar("CollisionLimit.a_brake", a_brake, low=0.0, low_open=True)
+        if pairs is None:
+            if self_collision:
+                if rng is None:
+                    raise GeometryError(
+                        "CollisionLimit(pairs=None, self_collision=True) needs rng (a "
+                        "numpy.random.Generator) to find the always-colliding pairs"
+                    )
+                self.self_pairs = self_pairs(geometry, rng)
+            else:
+                self.self_pairs = []
+            self.obstacle_pairs = [
+                (i, k) for i in range(len(geometry)) for k in range(len(self.obstacles))
+            ]
+        else:
+            self.self_pairs, self.obstacle_pairs = self._resolve(pairs)
+
+    def _resolve(self, pairs: Sequence[tuple[str, str]]) -> tuple[list, list]:
+        cols = self.geometry.colliders
+        by_link: dict[str, list[int]] = {}
+        for i, c in enumerate(cols):
+            by_link.setdefault(c.link, []).append(i)
+        obs = {o.name: k for k, o in enumerate(self.obstacles)}
+        valid = sorted(set(by_link) | set(obs))
+        self_p, obs_p = [], []
+        for m, pair in enumerate(pairs):
+            if not (isinstance(pair, (tuple, list)) and len(pair) == 2):
+                raise GeometryError(f"pairs[{m}] must be (name, name), got {pair!r}")
+            a, b = map(str, pair)
+            for name in (a, b):
+                if name not in by_link and name not in obs:
+                    raise GeometryError(
+                        f"pairs[{m}] names {name!r}, which is no link with a shape and no "
+                        f"obstacle; valid names: {valid}"
+                    )
+            if a in obs and b in obs:
+                raise GeometryError(f"pairs[{m}] = {pair!r} names two obstacles")
+            if a in obs:
+                a, b = b, a
+            if b in obs:
+                obs_p += [(i, obs[b]) for i in by_link[a]]
+            else:
+                self_p += [(i, j) for i in by_link[a] for j in by_link[b] if i != j]
+        return self_p, obs_p
+
+    # ------------------------------------------------------------------ evaluation
+    def pair_states(self, q: np.ndarray) -> list[PairState]:
+        """Every pair's contact at ``q`` (self pairs first, then obstacle pairs)."""
+        cols = self.geometry.colliders
+        poses = self.geometry.place(q).poses
+        out = []
+        for i, j in self.self_pairs:
+            c = distance(cols[i].shape, poses[i], cols[j].shape, poses[j])
+            out.append(PairState(cols[i].link, cols[j].link, c))
+        for i, k in self.obstacle_pairs:
+            ob = self.obstacles[k]
+            c = distance(cols[i].shape, poses[i], ob.shape, ob.pose)
+            out.append(PairState(cols[i].link, ob.name, c))
+        return out
+
+    def min_distance(self, q: np.ndarray) -> float:
+        """The smallest signed distance [m] over every pair at ``q`` (``inf`` with none)."""
+        states = self.pair_states(q)
+        return min((s.contact.d for s in states), default=float("inf"))
+
+    def approach_bound(self, d: float, dt: float) -> float:
+        """The largest approach speed ``−ḋ`` [m/s] allowed at distance ``d`` [m] (module doc):
+        ``min(ξ g/dt, D⁻¹(g))`` for ``g = d − d_min ≥ 0``, ``ξ g/dt`` (a separation) below."""
+        gap = d - self.d_min
+        xi = min(1.0, self.gain * dt)
+        if gap < 0.0:
+            return xi * gap / dt
+        brake = braking_velocity(np.array([gap]), np.array([self.a_brake]), dt)[0]
+        return float(min(xi * gap / dt, brake))
+
+    def compute(self, robot: Any, q: np.ndarray, dt: float) -> LimitRows:
+        """The rows ``G v ≤ h`` of the pairs within ``d_influence`` at ``q`` (module doc)."""
+        cols = self.geometry.colliders
+        placed = self.geometry.place(q)
+        poses, frames = placed.poses, placed.frames
+        rows, rhs = [], []
+
+        def add(c: Contact, extra: float, ja: np.ndarray, jb: np.ndarray | None) -> None:
+            g = -(c.n @ ja) if jb is None else c.n @ (jb - ja)
+            rows.append(-g)
+            rhs.append(self.approach_bound(c.d, dt) + extra)
+
+        for i, j in self.self_pairs:
+            c = distance(cols[i].shape, poses[i], cols[j].shape, poses[j])
+            if c.d <= self.d_influence:
+                ja = frames.point_jacobian(cols[i].body, c.pa)
+                add(c, 0.0, ja, frames.point_jacobian(cols[j].body, c.pb))
+        for i, k in self.obstacle_pairs:
+            ob = self.obstacles[k]
+            c = distance(cols[i].shape, poses[i], ob.shape, ob.pose)
+            if c.d <= self.d_influence:
+                extra = float(c.n @ ob.point_velocity(c.pb))
+                add(c, extra, frames.point_jacobian(cols[i].body, c.pa), None)
+        n = frames.n
+        if not rows:
+            return LimitRows(np.zeros((0, n)), np.zeros(0))
+        return LimitRows(np.array(rows), np.array(rhs))
