@@ -182,3 +182,17 @@ def segment_pose(a: object, b: object) -> tuple[np.ndarray, float]:
         x /= np.linalg.norm(x)
         t[:3, 0], t[:3, 1], t[:3, 2] = x, np.cross(z, x), z
     return t, length
+
+
+def shape_arrays(shapes: list[Shape]) -> dict[str, np.ndarray]:
+    """``kind`` (k,) int64, ``radius``, ``half`` (k,) [m] (half the core length) and ``ext``
+    (k, 3) [m] (a box's half extents) of ``shapes``: the kernels' view of them."""
+    k = len(shapes)
+    kind = np.array([s.kind for s in shapes], dtype=np.int64).reshape(k)
+    radius = np.array([getattr(s, "radius", 0.0) for s in shapes], dtype=float).reshape(k)
+    half = np.array([getattr(s, "half_length", 0.0) for s in shapes], dtype=float).reshape(k)
+    ext = np.zeros((k, 3))
+    for i, s in enumerate(shapes):
+        if s.kind == BOX:
+            ext[i] = s.half_extents  # type: ignore[union-attr]
+    return {"kind": kind, "radius": radius, "half": half, "ext": ext}

@@ -38,11 +38,12 @@ from typing import Any
 import numpy as np
 
 from .._validation import check_scalar
-from ..bounds import braking_velocity
 from ..collision.distance import Contact, distance
-from ..collision.geometry import RobotGeometry
+from ..collision.geometry import Placed, RobotGeometry
 from ..collision.obstacles import Obstacle
-from ..collision.shapes import GeometryError
+from ..collision.shapes import GeometryError, shape_arrays
+from ..compiled import collision_kernels as kernels
+from ..compiled.jit import HAVE_NUMBA
 from .base import Limit, LimitRows
 
 ALWAYS = 0.95  # a pair in contact in at least this fraction of random samples is left out
@@ -112,6 +113,9 @@ class CollisionLimit(Limit):
         With ``pairs=None``: include the robot's own pairs.
     rng : numpy.random.Generator, optional
         For :func:`self_pairs` (needed when it runs).
+    compiled : bool, optional
+        The rows of primitive pairs from the numba kernel (``True``), its plain Python run
+        (``False``, the same source), or numpy (``None``, the default when numba is missing).
     """
 
     relaxable = True
@@ -128,6 +132,7 @@ class CollisionLimit(Limit):
         a_brake: float = 2.0,
         self_collision: bool = True,
         rng: np.random.Generator | None = None,
+        compiled: bool | None = None,
     ) -> None:
         if not isinstance(geometry, RobotGeometry):
             raise GeometryError(
@@ -145,6 +150,12 @@ class CollisionLimit(Limit):
                 f"CollisionLimit.d_influence={d_influence!r} must be > d_min={d_min!r} [m]"
             )
         self.gain = check_scalar("CollisionLimit.gain", gain, low=0.0, low_open=True)
+        if compiled is None:
+            compiled = True if HAVE_NUMBA else None
+        self.compiled = None
+        if compiled is not None:
+            self.compiled = kernels.compiled_run() if compiled else kernels.plain_run()
+        self._packed: dict[str, np.ndarray] | None = None
         self.a_brake = check_scalar("CollisionLimit.a_brake", a_brake, low=0.0, low_open=True)
         if pairs is None:
             if self_collision:
@@ -212,18 +223,54 @@ class CollisionLimit(Limit):
 
     def approach_bound(self, d: float, dt: float) -> float:
         """The largest approach speed ``−ḋ`` [m/s] allowed at distance ``d`` [m] (module doc):
-        ``min(ξ g/dt, D⁻¹(g))`` for ``g = d − d_min ≥ 0``, ``ξ g/dt`` (a separation) below."""
-        gap = d - self.d_min
-        xi = min(1.0, self.gain * dt)
-        if gap < 0.0:
-            return xi * gap / dt
-        brake = braking_velocity(np.array([gap]), np.array([self.a_brake]), dt)[0]
-        return float(min(xi * gap / dt, brake))
+        ``min(ξ g/dt, D⁻¹(g))`` for ``g = d − d_min ≥ 0``, ``ξ g/dt`` (a separation) below
+        (:func:`qpik.compiled.collision_kernels.approach_bound`)."""
+        bound = kernels.plain_run().approach_bound
+        return float(bound(float(d), self.d_min, self.gain, self.a_brake, float(dt)))
+
+    def _arrays(self) -> dict[str, np.ndarray]:
+        """The colliders' and pairs' arrays for the kernel (built on first use)."""
+        if self._packed is None:
+            self._packed = {
+                "self": np.array(self.self_pairs, dtype=np.int64).reshape(-1, 2),
+                "obs": np.array(self.obstacle_pairs, dtype=np.int64).reshape(-1, 2),
+                **shape_arrays([c.shape for c in self.geometry.colliders]),
+                "body": np.array([c.body for c in self.geometry.colliders], dtype=np.int64),
+            }
+        return self._packed
 
     def compute(self, robot: Any, q: np.ndarray, dt: float) -> LimitRows:
-        """The rows ``G v ≤ h`` of the pairs within ``d_influence`` at ``q`` (module doc)."""
-        cols = self.geometry.colliders
+        """The rows ``G v ≤ h`` of the pairs within ``d_influence`` at ``q`` (module doc):
+        with the kernel of :mod:`qpik.compiled.collision_kernels` when every pair is a
+        primitive pair of it (``compiled``), else in numpy."""
         placed = self.geometry.place(q)
+        if self.compiled is not None:
+            rows = self._kernel_rows(placed, dt)
+            if rows is not None:
+                return rows
+        return self._numpy_rows(placed, dt)
+
+    def _kernel_rows(self, placed: Placed, dt: float) -> LimitRows | None:
+        a = self._arrays()
+        f = placed.frames
+        obs = shape_arrays([o.shape for o in self.obstacles])
+        m = len(self.obstacles)
+        obs_pose = np.array([o.pose for o in self.obstacles]).reshape(m, 4, 4)
+        obs_twist = np.array([o.twist for o in self.obstacles]).reshape(m, 6)
+        p = a["self"].shape[0] + a["obs"].shape[0]
+        G, h, dist = np.empty((p, f.n)), np.empty(p), np.empty(p)
+        rows = self.compiled.collision_rows(
+            placed.poses, f.axes, f.points, f.prismatic.astype(float), a["body"], a["kind"],
+            a["radius"], a["half"], a["ext"], a["self"], obs_pose, obs_twist, obs["kind"],
+            obs["radius"], obs["half"], obs["ext"], a["obs"], self.d_min, self.d_influence,
+            self.gain, self.a_brake, dt, G, h, dist,
+        )  # fmt: skip
+        if rows < 0:
+            return None
+        return LimitRows(G[:rows], h[:rows])
+
+    def _numpy_rows(self, placed: Placed, dt: float) -> LimitRows:
+        cols = self.geometry.colliders
         poses, frames = placed.poses, placed.frames
         rows, rhs = [], []
 

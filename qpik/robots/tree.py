@@ -30,9 +30,10 @@ import numpy as np
 from .. import _tree
 from .._validation import check_vector
 from ..compiled.chain_arrays import TreeArrays
+from ..compiled.frames_kernels import tree_frames_kernel
 from ..compiled.kinematics import KIND_TREE
 from ..errors import InvalidInputError, MissingDependencyError
-from .frames import FramesMixin, LinkFrames, tree_frames
+from .frames import FramesMixin, LinkFrames
 from .limits import JointLimits
 from .tip import CachedKinematics, TipCache
 
@@ -186,7 +187,11 @@ class TreeChain(CachedKinematics, FramesMixin):
         """The bodies' world frames, joint axes and points at ``q`` (:mod:`qpik.robots.frames`:
         body ``i`` is the child link of moving joint ``i``)."""
         q = self.check_q(q)
-        return tree_frames(q, self._fixed, self._axis, self._prismatic)
+        n = self.n
+        poses, axes, points = np.empty((n + 1, 4, 4)), np.empty((n, 3)), np.empty((n, 3))
+        kernel = tree_frames_kernel if self.compiled else tree_frames_kernel.py_func
+        kernel(q, self._fixed, self._axis, self._prismatic, poses, axes, points)
+        return LinkFrames(poses, axes, points, self._prismatic.copy())
 
     def transform(self, q: object) -> np.ndarray:
         """Tip pose ``T(q)`` (4, 4): the same as :meth:`pose`."""
