@@ -25,8 +25,9 @@ separate at ``k |g|``.
 Pairs: given by name, or all robot shape pairs on bodies that are not adjacent (same body or
 parent–child) and not in contact at the zero configuration or in at least 95 % of random ones
 (:func:`self_pairs`, the rule of MoveIt's collision-matrix generator), plus every robot shape
-with every obstacle. The rows are *relaxable*: the controller meets them with the smallest
-violation the joint box allows, never the box (:mod:`qpik.limits.relax`).
+that can move (not on the base) with every obstacle. The rows are *relaxable*: the controller
+meets them with the smallest violation the joint box allows, never the box
+(:mod:`qpik.limits.relax`).
 """
 
 from __future__ import annotations
@@ -167,8 +168,12 @@ class CollisionLimit(Limit):
                 self.self_pairs = self_pairs(geometry, rng)
             else:
                 self.self_pairs = []
+            # a shape on the base (body 0) cannot move: no row for it against an obstacle
             self.obstacle_pairs = [
-                (i, k) for i in range(len(geometry)) for k in range(len(self.obstacles))
+                (i, k)
+                for i, c in enumerate(geometry.colliders)
+                if c.body > 0
+                for k in range(len(self.obstacles))
             ]
         else:
             self.self_pairs, self.obstacle_pairs = self._resolve(pairs)

@@ -1,0 +1,299 @@
+"""Safety of the collision rows on seeded random scenes, qpik beside mink.
+
+    python -m experiments.collision_scenes [--scenes N] [--seconds S] [--seed K] [--no-mink]
+
+Each scene (``numpy.random.default_rng([seed, i])``) takes one arm, alternately the 7-DOF
+example arm (:func:`qpik.robots.example_arm7`, one 5 cm capsule per link,
+:meth:`~qpik.collision.geometry.RobotGeometry.capsule_chain`) and the Panda of
+example-robot-data (its URDF collision meshes as bounding capsules, the finger boxes left
+out), a table (a plane 5 cm below the lowest point the first moving link reaches) and 1–4
+spheres (radius 4–10 cm) or capsules (radius 3–6 cm, length 10–30 cm): the first on the line
+from the tip to the target (the target is "behind" it), the second 1 mm – ``d_influence``
+from a random link (the start is inside ``d_influence``), the others anywhere in reach; each
+moves, with probability 1/2, at a constant 5–20 cm/s in a random direction. Start and target
+configurations are uniform in 80 % of the joint ranges, with every pair at least ``d_min`` +
+1 mm apart at the start (so ``d_min`` is reachable from the start). ``d_min`` = 1 cm,
+``d_influence`` = 10 cm.
+
+Closed loop at 1 kHz for ``--seconds`` (2 s): the command integrates, ``q ← q + v dt``; the
+obstacles move between steps. qpik: :class:`~qpik.QPController` (daqp), strict levels
+``PoseTask`` (gain 5 /s) above ``PostureTask`` (toward the start), with
+:class:`~qpik.limits.CollisionLimit` (self pairs by :func:`~qpik.limits.collision.self_pairs`
+and every link–obstacle pair). mink 1.3: ``FrameTask`` + ``PostureTask`` (gain ``5 dt``),
+``ConfigurationLimit``, ``VelocityLimit`` and ``CollisionAvoidanceLimit`` on the same pairs
+(:mod:`experiments.collision_mjcf`). After every step the experiment's own checker (pinocchio
++ coal, :mod:`experiments.collision_check`) measures the smallest distance of those pairs.
+
+Printed per method: steps; steps more than 1 mm inside the margin (``d < d_min − 1 mm``) and
+the scenes with one; the deepest step into the margin; scenes ending in contact (``d < 0``);
+joint-box violations (qpik: outside the step's box by 1e-9) and NaN; relaxed (qpik) or
+infeasible (mink) steps; targets reached at the end (≤ 5 mm, ≤ 0.05 rad). Scenes with and
+without moving obstacles are counted apart.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from qpik import ControllerConfig, QPController
+from qpik.collision.geometry import RobotGeometry
+from qpik.collision.obstacles import Obstacle
+from qpik.collision.shapes import Capsule, Plane, Sphere, translation
+from qpik.collision.urdf import urdf_geometry
+from qpik.limits import CollisionLimit
+from qpik.robots import example_arm7, from_urdf
+from qpik.step import StepStatus
+from qpik.tasks import PoseTask, PostureTask
+from qpik.tasks.pose import pose_error
+
+DT = 1e-3
+D_MIN, D_INFLUENCE = 0.01, 0.1
+GAIN = 5.0  # [1/s] pose and posture task gain
+TOL_MM = 1.0  # a step more than this [mm] inside the margin counts
+REACHED = (5e-3, 0.05)  # [m], [rad]
+
+
+def panda_urdf() -> str:
+    """The Panda URDF of example-robot-data."""
+    from importlib import metadata
+
+    files = metadata.files("example-robot-data") or []
+    found = [f for f in files if str(f).endswith("panda_description/urdf/panda.urdf")]
+    return str(found[0].locate())
+
+
+@dataclass
+class Arm:
+    """A robot, its geometry and its URDF (for the checker)."""
+
+    robot: Any
+    geometry: RobotGeometry
+    urdf: str
+    table_z: float
+
+
+def arms() -> list[Arm]:
+    """The two arms of the experiment (module doc)."""
+    a7 = example_arm7()
+    panda = from_urdf(panda_urdf(), "panda_hand", a_max=10.0, j_max=1000.0)
+    full = urdf_geometry(panda)
+    caps = RobotGeometry(panda, [c for c in full.colliders if c.shape.kind != 3], full.links)
+    out = []
+    for robot, geom in ((a7, RobotGeometry.capsule_chain(a7, 0.05)), (panda, caps)):
+        low = np.inf
+        for c, pose in zip(geom.colliders, geom.place(np.zeros(robot.n)).poses, strict=True):
+            if c.body == 1:
+                low = min(low, pose[2, 3] - c.shape.half_length - c.shape.radius)
+        out.append(Arm(robot, geom, robot.source, float(min(0.0, low - 0.05))))
+    return out
+
+
+def _random_q(robot: Any, rng: np.random.Generator) -> np.ndarray:
+    lim = robot.limits
+    mid, half = 0.5 * (lim.q_min + lim.q_max), 0.4 * (lim.q_max - lim.q_min)
+    return rng.uniform(mid - half, mid + half)
+
+
+def _obstacle(rng: np.random.Generator, centre: np.ndarray, name: str) -> Obstacle:
+    if rng.random() < 0.5:
+        shape: Any = Sphere(rng.uniform(0.04, 0.1))
+        pose = translation(*centre)
+    else:
+        shape = Capsule(rng.uniform(0.03, 0.06), rng.uniform(0.1, 0.3))
+        pose = np.eye(4)
+        pose[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+        pose[:3, 3] = centre
+    velocity = None
+    if rng.random() < 0.5:
+        u = rng.normal(size=3)
+        velocity = rng.uniform(0.05, 0.2) * u / np.linalg.norm(u)
+    return Obstacle(shape, pose, velocity, name=name)
+
+
+@dataclass
+class Scene:
+    """One scene: arm, start, target, obstacles (their start poses), the limit."""
+
+    arm: Arm
+    q0: np.ndarray
+    target: np.ndarray
+    obstacles: list[Obstacle]
+    starts: list[np.ndarray]
+    moving: bool
+    limit: CollisionLimit = field(repr=False)
+
+
+def make_scene(arm: Arm, rng: np.random.Generator, self_pairs: list) -> Scene:
+    """A valid random scene (module doc): resampled until every pair starts ≥ d_min + 1 mm."""
+    robot = arm.robot
+    table = Obstacle(Plane(), translation(0.0, 0.0, arm.table_z), name="table")
+    for _ in range(1000):
+        q0, qt = _random_q(robot, rng), _random_q(robot, rng)
+        tip0, target = robot.pose(q0)[:3, 3], robot.pose(qt)
+        if min(tip0[2], target[2, 3]) < arm.table_z + 0.1:
+            continue
+        k = int(rng.integers(1, 5))
+        obs = [_obstacle(rng, tip0 + rng.uniform(0.3, 0.7) * (target[:3, 3] - tip0), "o0")]
+        if k > 1:  # within d_influence of a random link at the start
+            placed = arm.geometry.place(q0).poses
+            c = int(rng.integers(len(placed)))
+            u = rng.normal(size=3)
+            u /= np.linalg.norm(u)
+            probe = Sphere(0.06)
+            centre = placed[c][:3, 3] + u * (
+                arm.geometry.colliders[c].shape.radius + probe.radius + rng.uniform(0.012, 0.09)
+            )
+            ob = _obstacle(rng, centre, "o1")
+            obs.append(Obstacle(probe, translation(*centre), ob.twist[:3], name="o1"))
+        for m in range(2, k):
+            obs.append(_obstacle(rng, rng.uniform([-0.6, -0.6, 0.1], [0.6, 0.6, 0.9]), f"o{m}"))
+        limit = CollisionLimit(arm.geometry, [table, *obs], d_min=D_MIN, d_influence=D_INFLUENCE,
+                               pairs=None, self_collision=False)  # fmt: skip
+        limit.self_pairs = list(self_pairs)
+        if limit.min_distance(q0) >= D_MIN + 1e-3:
+            starts = [o.pose.copy() for o in limit.obstacles]
+            moving = any(np.any(o.twist) for o in limit.obstacles)
+            return Scene(arm, q0, target, list(limit.obstacles), starts, moving, limit)
+    raise RuntimeError("no valid scene in 1000 draws")
+
+
+def _place_obstacles(scene: Scene, t: float) -> None:
+    for ob, start in zip(scene.obstacles, scene.starts, strict=True):
+        pose = start.copy()
+        pose[:3, 3] += ob.twist[:3] * t
+        ob.move(pose, ob.twist.copy())
+
+
+@dataclass
+class Tally:
+    """One method's counts over the scenes."""
+
+    steps: int = 0
+    deep_steps: int = 0
+    deep_scenes: int = 0
+    deep_scenes_moving: int = 0
+    worst_mm: float = 0.0
+    contact_end: int = 0
+    box: int = 0
+    nan: int = 0
+    relaxed: int = 0
+    reached: int = 0
+    scenes: int = 0
+    seconds: float = 0.0
+
+
+def run_scene(scene: Scene, method: str, steps: int, checker: Any, tally: Tally) -> None:
+    """Closed loop of ``method`` ("qpik" or "mink") on ``scene``; counts into ``tally``."""
+    robot, lim = scene.arm.robot, scene.limit
+    q, v = scene.q0.copy(), np.zeros(robot.n)
+    _place_obstacles(scene, 0.0)
+    if method == "qpik":
+        ctl = QPController(robot, ControllerConfig(dt=DT))
+        tasks = [[PoseTask(scene.target, gain=GAIN)], [PostureTask(scene.q0, gain=GAIN)]]
+    else:
+        from .collision_mjcf import MinkLoop
+
+        loop = MinkLoop(robot, lim, scene.target, scene.q0, GAIN, DT)
+    deep, worst, d = 0, 0.0, np.inf
+    t0 = time.perf_counter()
+    for k in range(steps):
+        if method == "qpik":
+            res = ctl.step(q, v, tasks=tasks, limits=[lim])
+            v = res.v
+            tally.box += int(not res.box.contains(v, 1e-9))
+            tally.relaxed += int(res.status is StepStatus.RELAXED)
+        else:
+            v, ok = loop.step(q, DT)
+            tally.relaxed += int(not ok)
+        if not np.all(np.isfinite(v)):
+            tally.nan += 1
+            v = np.zeros_like(v)
+        q = q + v * DT
+        _place_obstacles(scene, (k + 1) * DT)
+        d = checker.min_distance(q)
+        inside = (D_MIN - d) * 1e3
+        worst = max(worst, inside)
+        deep += int(inside > TOL_MM)
+    tally.seconds += time.perf_counter() - t0
+    err = pose_error(scene.target, robot.pose(q))
+    tally.reached += int(
+        np.linalg.norm(err[:3]) <= REACHED[0] and np.linalg.norm(err[3:]) <= REACHED[1]
+    )
+    tally.steps += steps
+    tally.deep_steps += deep
+    tally.deep_scenes += int(deep > 0)
+    tally.deep_scenes_moving += int(deep > 0 and scene.moving)
+    tally.worst_mm = max(tally.worst_mm, worst)
+    tally.contact_end += int(d < 0.0)
+    tally.scenes += 1
+
+
+def run(scenes: int, seconds: float, seed: int, mink: bool) -> dict[str, Tally]:
+    """Every scene with every method (module doc)."""
+    from qpik.limits.collision import self_pairs
+
+    from .collision_check import Checker
+
+    pool = arms()
+    pairs = [self_pairs(a.geometry, np.random.default_rng([seed, 10_000 + k])) for k, a in
+             enumerate(pool)]  # fmt: skip
+    methods = ["qpik", "mink"] if mink else ["qpik"]
+    tallies = {m: Tally() for m in methods}
+    steps = round(seconds / DT)
+    moving = 0
+    for i in range(scenes):
+        arm_k = i % len(pool)
+        scene = make_scene(pool[arm_k], np.random.default_rng([seed, i]), pairs[arm_k])
+        moving += int(scene.moving)
+        checker = Checker(scene.arm.urdf, scene.limit)
+        for m in methods:
+            run_scene(scene, m, steps, checker, tallies[m])
+    tallies["_moving"] = moving  # type: ignore[assignment]
+    return tallies
+
+
+def table(tallies: dict[str, Any]) -> str:
+    """The safety table (module doc) as Markdown."""
+    methods = [m for m in tallies if not m.startswith("_")]
+    t0 = tallies[methods[0]]
+    rows = [
+        ("steps", lambda t: f"{t.steps}"),
+        (f"steps > {TOL_MM:g} mm inside d_min", lambda t: f"{t.deep_steps}"),
+        ("scenes with such a step (moving obstacles)",
+         lambda t: f"{t.deep_scenes} ({t.deep_scenes_moving})"),
+        ("deepest step into the margin [mm]", lambda t: f"{t.worst_mm:.2f}"),
+        ("scenes ending in contact (d < 0)", lambda t: f"{t.contact_end}"),
+        ("box violations / NaN", lambda t: f"{t.box} / {t.nan}"),
+        ("relaxed (qpik) / infeasible (mink) steps", lambda t: f"{t.relaxed}"),
+        ("targets reached (5 mm, 0.05 rad)", lambda t: f"{100 * t.reached / t.scenes:.1f} %"),
+        ("wall time [s]", lambda t: f"{t.seconds:.1f}"),
+    ]  # fmt: skip
+    head = f"{t0.scenes} scenes ({tallies['_moving']} with moving obstacles), {DT * 1e3:g} ms steps"
+    lines = [head, "", "| | " + " | ".join(methods) + " |", "| --- |" + " --- |" * len(methods)]
+    for label, fn in rows:
+        lines.append(f"| {label} | " + " | ".join(fn(tallies[m]) for m in methods) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line (module doc)."""
+    parser = argparse.ArgumentParser(prog="python -m experiments.collision_scenes",
+                                     description=__doc__.split("\n\n")[0])  # fmt: skip
+    parser.add_argument("--scenes", type=int, default=6, help="number of scenes (default 6)")
+    parser.add_argument("--seconds", type=float, default=2.0, help="closed loop per scene [s]")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-mink", action="store_true", help="qpik only")
+    args = parser.parse_args(argv)
+    tallies = run(args.scenes, args.seconds, args.seed, not args.no_mink)
+    print(table(tallies))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
