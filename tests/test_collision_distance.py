@@ -129,3 +129,55 @@ def test_row_is_the_distance_rate(make) -> None:
         assert np.all(err <= 1e-6 * (1 + np.abs(rate))), (err, rate)
         checked += len(states)
     assert checked >= 6 * 10
+
+
+@pytest.mark.parametrize("make", [panda, example_arm7])
+def test_kernel_rows_match_numpy(make) -> None:
+    """The compiled kernel, its plain Python run and the numpy path give the same rows."""
+    robot = make()
+    rng = np.random.default_rng(11)
+    geom = RobotGeometry.from_links(
+        robot,
+        {
+            2: Capsule(0.05, 0.2),
+            4: Sphere(0.07),
+            6: (Capsule(0.04, 0.1), _pose(rng)),
+            7: Sphere(0.06),
+        },
+    )
+    obstacles = [
+        Obstacle(Sphere(0.1), translation(0.4, 0.1, 0.5), [0.1, -0.05, 0.02, 0.0, 0.3, 0.0]),
+        Obstacle(Capsule(0.05, 0.4), _pose(rng), [0.0, 0.1, 0.0, 0.3, 0.0, 0.1], name="bar"),
+        Obstacle(Box((0.3, 0.2, 0.1)), _pose(rng), name="crate"),
+        Obstacle(Plane(), translation(0.0, 0.0, -0.2), name="floor"),
+    ]
+    runs = {}
+    for mode in (None, False, True):
+        lim = CollisionLimit(geom, obstacles, d_influence=10.0, self_collision=False, compiled=mode)
+        lim.self_pairs = [(0, 2), (0, 3), (1, 3)]
+        lim.obstacle_pairs = [
+            (i, k) for i in range(4) for k in range(4) if not (k == 2 and i in (0, 2))
+        ]  # the box only with spheres: the kernel's pairs
+        runs[mode] = [lim.compute(robot, rng.uniform(-1.5, 1.5, robot.n), 1e-3) for _ in range(5)]
+        rng = np.random.default_rng(11)  # the same q for every mode
+        _pose(rng), _pose(rng), _pose(rng)
+    for mode in (False, True):
+        for a, b in zip(runs[None], runs[mode], strict=True):
+            assert (
+                a.G.shape == b.G.shape == (len(lim.self_pairs) + len(lim.obstacle_pairs), robot.n)
+            )
+            np.testing.assert_allclose(b.G, a.G, atol=1e-12)
+            np.testing.assert_allclose(b.h, a.h, atol=1e-9)
+
+
+def test_tree_frames_kernel_matches_numpy() -> None:
+    from qpik.robots.frames import tree_frames
+
+    robot = example_arm7()
+    q = np.random.default_rng(2).uniform(-2, 2, robot.n)
+    ref = tree_frames(q, robot.fixed, robot.axis, robot.prismatic)
+    for compiled in (True, False):
+        got = robot.with_kernels(compiled).link_frames(q)
+        np.testing.assert_allclose(got.poses, ref.poses, atol=1e-14)
+        np.testing.assert_allclose(got.axes, ref.axes, atol=1e-14)
+        np.testing.assert_allclose(got.points, ref.points, atol=1e-14)
