@@ -164,6 +164,15 @@ def _add_point_row(G, row, sign, body, n0, n1, n2, p0, p1, p2, axes, points, pri
 
 
 @jit()
+def _reach(G, row, v_max):
+    """``Σ_j |G_row,j| v_max,j``: the largest ``G_row v`` inside the velocity limits."""
+    acc = 0.0
+    for j in range(G.shape[1]):
+        acc += abs(G[row, j]) * v_max[j]
+    return acc
+
+
+@jit()
 def approach_bound(d, d_min, gain, a_brake, dt):
     """``min(ξ g/dt, D⁻¹(g))`` for ``g = d − d_min ≥ 0``, ``ξ g/dt`` below; ``ξ = min(1, k dt)``
     (``D⁻¹`` the sampled braking inverse at ``a_brake``: :func:`qpik.compiled.box.braking_velocity`)
@@ -179,9 +188,10 @@ def approach_bound(d, d_min, gain, a_brake, dt):
 def collision_rows(
     poses, axes, points, prismatic, body, kind, radius, half, ext,
     pairs, obs_pose, obs_twist, obs_kind, obs_radius, obs_half, obs_ext, obs_pairs,
-    d_min, d_influence, gain, a_brake, dt, G, h, dist,
+    d_min, d_influence, gain, a_brake, dt, v_max, G, h, dist,
 ):  # fmt: skip
-    """Fill the rows of every pair within ``d_influence`` into ``G`` (p, n), ``h`` (p,) and
+    """Fill the rows of every pair within ``d_influence``, or beyond it whose bound a command
+    within the velocity limits ``v_max`` (n,) could reach, into ``G`` (p, n), ``h`` (p,) and
     their distances into ``dist`` (p,); return the number of rows, or −1 when a pair is not a
     primitive pair of this kernel (the caller then runs the numpy path).
 
@@ -198,15 +208,15 @@ def collision_rows(
                       poses[j], kind[j], radius[j], half[j], ext[j], out)  # fmt: skip
         if not ok:
             return -1
-        if out[0] <= d_influence:
-            for c in range(n):
-                G[rows, c] = 0.0
-            _add_point_row(G, rows, 1.0, body[i], out[1], out[2], out[3],
-                           out[4], out[5], out[6], axes, points, prismatic)  # fmt: skip
-            _add_point_row(G, rows, -1.0, body[j], out[1], out[2], out[3],
-                           out[7], out[8], out[9], axes, points, prismatic)  # fmt: skip
-            h[rows] = approach_bound(out[0], d_min, gain, a_brake, dt)
-            dist[rows] = out[0]
+        for c in range(n):
+            G[rows, c] = 0.0
+        _add_point_row(G, rows, 1.0, body[i], out[1], out[2], out[3],
+                       out[4], out[5], out[6], axes, points, prismatic)  # fmt: skip
+        _add_point_row(G, rows, -1.0, body[j], out[1], out[2], out[3],
+                       out[7], out[8], out[9], axes, points, prismatic)  # fmt: skip
+        h[rows] = approach_bound(out[0], d_min, gain, a_brake, dt)
+        dist[rows] = out[0]
+        if out[0] <= d_influence or h[rows] < _reach(G, rows, v_max):
             rows += 1
     for m in range(obs_pairs.shape[0]):
         i, k = obs_pairs[m, 0], obs_pairs[m, 1]
@@ -214,22 +224,22 @@ def collision_rows(
                       obs_radius[k], obs_half[k], obs_ext[k], out)  # fmt: skip
         if not ok:
             return -1
-        if out[0] <= d_influence:
-            for c in range(n):
-                G[rows, c] = 0.0
-            _add_point_row(G, rows, 1.0, body[i], out[1], out[2], out[3],
-                           out[4], out[5], out[6], axes, points, prismatic)  # fmt: skip
-            # the obstacle's velocity at its witness point: ṗ + ω × (p_b − origin)
-            w0, w1, w2 = obs_twist[k, 3], obs_twist[k, 4], obs_twist[k, 5]
-            r0 = out[7] - obs_pose[k, 0, 3]
-            r1 = out[8] - obs_pose[k, 1, 3]
-            r2 = out[9] - obs_pose[k, 2, 3]
-            u0 = obs_twist[k, 0] + w1 * r2 - w2 * r1
-            u1 = obs_twist[k, 1] + w2 * r0 - w0 * r2
-            u2 = obs_twist[k, 2] + w0 * r1 - w1 * r0
-            extra = out[1] * u0 + out[2] * u1 + out[3] * u2
-            h[rows] = approach_bound(out[0], d_min, gain, a_brake, dt) + extra
-            dist[rows] = out[0]
+        for c in range(n):
+            G[rows, c] = 0.0
+        _add_point_row(G, rows, 1.0, body[i], out[1], out[2], out[3],
+                       out[4], out[5], out[6], axes, points, prismatic)  # fmt: skip
+        # the obstacle's velocity at its witness point: ṗ + ω × (p_b − origin)
+        w0, w1, w2 = obs_twist[k, 3], obs_twist[k, 4], obs_twist[k, 5]
+        r0 = out[7] - obs_pose[k, 0, 3]
+        r1 = out[8] - obs_pose[k, 1, 3]
+        r2 = out[9] - obs_pose[k, 2, 3]
+        u0 = obs_twist[k, 0] + w1 * r2 - w2 * r1
+        u1 = obs_twist[k, 1] + w2 * r0 - w0 * r2
+        u2 = obs_twist[k, 2] + w0 * r1 - w1 * r0
+        extra = out[1] * u0 + out[2] * u1 + out[3] * u2
+        h[rows] = approach_bound(out[0], d_min, gain, a_brake, dt) + extra
+        dist[rows] = out[0]
+        if out[0] <= d_influence or h[rows] < _reach(G, rows, v_max):
             rows += 1
     return rows
 

@@ -1,4 +1,5 @@
-r"""Collision avoidance rows: one velocity-damper row per shape pair within ``d_influence``.
+r"""Collision avoidance rows: one velocity-damper row per shape pair within ``d_influence``
+(and per pair beyond it whose braking bound a command within the velocity limits could reach).
 
 For a pair (robot shape ``a``, robot shape or obstacle ``b``) at signed distance ``d`` with unit
 normal ``n`` from ``a`` to ``b`` and witness points ``p_a``, ``p_b``
@@ -18,8 +19,10 @@ margin, ``g = d − d_min``, may shrink by at most the fraction ``ξ = min(1, k 
 margin is never crossed to first order. The approach speed is also capped by the exact sampled
 braking of the joint box (``docs/design.md`` §5) in the gap, ``D⁻¹(g)`` at ``a_brake``: the
 speed from which a deceleration of ``a_brake`` per step stops within ``g``. So the right-hand
-side is ``min(ξ g/dt, D⁻¹(g)) + nᵀṗ_obs``: a pair entering ``d_influence`` fast is slowed at a
-bounded deceleration instead of at once. Inside the margin (``g < 0``) the row asks the pair to
+side is ``min(ξ g/dt, D⁻¹(g)) + nᵀṗ_obs``, and a pair farther than ``d_influence`` still gives
+its row when that bound is below ``Σ_j |G_j| v_max,j`` (a command inside the velocity limits
+could break it): a fast approach is braked at ``a_brake`` from as far as it takes, instead of
+at once when the pair enters ``d_influence``. Inside the margin (``g < 0``) the row asks the pair to
 separate at ``k |g|``.
 
 Pairs: given by name, or all robot shape pairs on bodies that are not adjacent (same body or
@@ -268,33 +271,38 @@ class CollisionLimit(Limit):
             placed.poses, f.axes, f.points, f.prismatic.astype(float), a["body"], a["kind"],
             a["radius"], a["half"], a["ext"], a["self"], obs_pose, obs_twist, obs["kind"],
             obs["radius"], obs["half"], obs["ext"], a["obs"], self.d_min, self.d_influence,
-            self.gain, self.a_brake, dt, G, h, dist,
+            self.gain, self.a_brake, dt, self._v_max(f.n), G, h, dist,
         )  # fmt: skip
         if rows < 0:
             return None
         return LimitRows(G[:rows], h[:rows])
 
+    def _v_max(self, n: int) -> np.ndarray:
+        v_max = np.asarray(self.geometry.robot.limits.v_max, dtype=float)
+        return v_max if v_max.shape == (n,) else np.full(n, np.inf)
+
     def _numpy_rows(self, placed: Placed, dt: float) -> LimitRows:
         cols = self.geometry.colliders
         poses, frames = placed.poses, placed.frames
+        v_max = self._v_max(frames.n)
         rows, rhs = [], []
 
         def add(c: Contact, extra: float, ja: np.ndarray, jb: np.ndarray | None) -> None:
-            g = -(c.n @ ja) if jb is None else c.n @ (jb - ja)
-            rows.append(-g)
-            rhs.append(self.approach_bound(c.d, dt) + extra)
+            row = c.n @ ja if jb is None else c.n @ (ja - jb)
+            bound = self.approach_bound(c.d, dt) + extra
+            if c.d <= self.d_influence or bound < np.abs(row) @ v_max:  # it could bind
+                rows.append(row)
+                rhs.append(bound)
 
         for i, j in self.self_pairs:
             c = distance(cols[i].shape, poses[i], cols[j].shape, poses[j])
-            if c.d <= self.d_influence:
-                ja = frames.point_jacobian(cols[i].body, c.pa)
-                add(c, 0.0, ja, frames.point_jacobian(cols[j].body, c.pb))
+            ja = frames.point_jacobian(cols[i].body, c.pa)
+            add(c, 0.0, ja, frames.point_jacobian(cols[j].body, c.pb))
         for i, k in self.obstacle_pairs:
             ob = self.obstacles[k]
             c = distance(cols[i].shape, poses[i], ob.shape, ob.pose)
-            if c.d <= self.d_influence:
-                extra = float(c.n @ ob.point_velocity(c.pb))
-                add(c, extra, frames.point_jacobian(cols[i].body, c.pa), None)
+            extra = float(c.n @ ob.point_velocity(c.pb))
+            add(c, extra, frames.point_jacobian(cols[i].body, c.pa), None)
         n = frames.n
         if not rows:
             return LimitRows(np.zeros((0, n)), np.zeros(0))
