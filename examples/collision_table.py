@@ -25,7 +25,7 @@ def main(seconds: float = 3.0) -> tuple[float, float]:
     target = arm.pose(q).copy()
     target[:3, 3] = [0.45, -0.35, 0.35]  # behind the pole, 0.3 m above the table
     table = Obstacle(Plane(), translation(0.0, 0.0, 0.05), name="table")
-    pole = Obstacle(Capsule(0.04, 0.8), translation(0.5, 0.0, 0.5), name="pole")
+    pole = Obstacle(Capsule(0.04, 0.8), translation(0.3, -0.1, 0.45), name="pole")
     limit = CollisionLimit(
         RobotGeometry.capsule_chain(arm, 0.05), [table, pole],
         d_min=0.01, d_influence=0.1, rng=np.random.default_rng(0),
