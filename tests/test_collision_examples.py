@@ -25,3 +25,17 @@ def test_two_arms_example() -> None:
     closest, errors = _load("two_arms").main(seconds=2.0)
     assert closest >= 0.01 - 1e-4
     assert max(errors) <= 5e-3
+
+
+def test_readme_collision_snippet_runs_and_reaches() -> None:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("### Collision avoidance") :]
+    code = section[section.index("```python\n") + 10 : section.index("\n```")]
+    assert len(code.splitlines()) <= 15
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    import numpy as np
+
+    arm, q, target, limit = scope["arm"], scope["q"], scope["target"], scope["limit"]
+    assert np.linalg.norm(arm.pose(q)[:3, 3] - target[:3, 3]) <= 1e-3
+    assert limit.min_distance(q) >= limit.d_min - 1e-4
