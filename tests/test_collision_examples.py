@@ -30,7 +30,8 @@ def test_two_arms_example() -> None:
 def test_readme_collision_snippet_runs_and_reaches() -> None:
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     section = text[text.index("### Collision avoidance") :]
-    code = section[section.index("```python\n") + 10 : section.index("\n```")]
+    start = section.index("```python\n") + 10
+    code = section[start : section.index("\n```", start)]
     assert len(code.splitlines()) <= 15
     scope: dict = {}
     exec(compile(code, "README.md", "exec"), scope)
