@@ -1328,6 +1328,10 @@ def run(out_dir: str | Path, quick: bool = False, steps: int | None = None, **_:
         result["notes"] += notes
         cases += arm_cases + peers
         cases += urdf_cases(robot, states, rng, result["notes"])
+        if rotations is not None:  # the Panda: pose + posture + 20 capsule pairs, and mink's
+            from .bench_collision import collision_cases
+
+            cases += collision_cases(robot, states, rotations, result["notes"])
         result["arms"][name] = {
             "n": robot.n,
             "states": int(states.Q.shape[0]),

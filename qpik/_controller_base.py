@@ -8,15 +8,17 @@ from typing import Any
 import numpy as np
 
 from ._validation import check_scalar, check_vector
+from .bounds import JointBox
 from .config import ControllerConfig
 from .errors import InvalidInputError
 from .hierarchy import Levels, parse_levels
 from .limits.base import check_limit_rows
 from .limits.joint_box import JointBoxLimit
+from .limits.relax import Relaxed, relax_rows
 from .qp import LevelRows
 from .robots.chain import DHChain
 from .robots.limits import JointLimits
-from .solvers import QP, QPSolver
+from .solvers import QP, QPSolver, make_solver
 from .step import BOX_VIOLATION_TOL, UNREACHABLE_RATIO, task_progress_ratio
 
 
@@ -36,6 +38,7 @@ class ControllerBase:
             config.limits.apply(robot.limits) if config.limits is not None else robot.limits
         )
         self.n = robot.n
+        self._phase1: QPSolver | None = None  # the relaxation's solver (qpik.limits.relax)
 
     @property
     def joint_box_limit(self) -> JointBoxLimit:
@@ -94,6 +97,22 @@ class ControllerBase:
     def _unreachable(self, jac: np.ndarray, u: np.ndarray, q: np.ndarray) -> bool:
         ratio = task_progress_ratio(jac, u, q, self.limits, self.config.dt)
         return ratio < UNREACHABLE_RATIO
+
+    def _relax(
+        self,
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        h_lo: np.ndarray | None,
+        soft: np.ndarray | None,
+        box: JointBox,
+    ) -> Relaxed | None:
+        """The relaxable rows met with the least violation the box allows
+        (:mod:`qpik.limits.relax`); None without relaxable rows."""
+        if soft is None or G is None or h is None:
+            return None
+        if self._phase1 is None:
+            self._phase1 = make_solver("daqp")  # the relaxation's own workspace
+        return relax_rows(G, h, h_lo, soft, box, self._phase1)
 
     def _limit_rows(
         self, limits: Sequence[Any], q: np.ndarray, G: np.ndarray | None, h: np.ndarray | None

@@ -43,7 +43,7 @@ from .dls import _dls
 from .dls_controller import DLSController
 from .errors import InvalidInputError
 from .hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
-from .limits.relax import Relaxed, relax_rows
+from .limits.relax import Relaxed
 from .qp import LevelRows
 from .robots.chain import DHChain
 from .solvers import (
@@ -128,7 +128,6 @@ class QPController(ControllerBase):
 
         self._hot = qp_hot_path(self)
         self._levels = _levels_path(self)  # the tasks form's compiled cascade (qpik.compiled)
-        self._phase1: QPSolver | None = None  # the relaxation's solver (qpik.limits.relax)
 
     def _make_solver(self) -> QPSolver:
         cfg = self.config
@@ -342,22 +341,6 @@ class QPController(ControllerBase):
         )  # fmt: skip
 
     # ----------------------------------------------------------------- internals
-    def _relax(
-        self,
-        G: np.ndarray | None,
-        h: np.ndarray | None,
-        h_lo: np.ndarray | None,
-        soft: np.ndarray | None,
-        box: JointBox,
-    ) -> Relaxed | None:
-        """The relaxable rows met with the least violation the box allows
-        (:mod:`qpik.limits.relax`); None without relaxable rows."""
-        if soft is None or G is None or h is None:
-            return None
-        if self._phase1 is None:
-            self._phase1 = make_solver("daqp")
-        return relax_rows(G, h, h_lo, soft, box, self._phase1)
-
     def _own_solvers(self) -> bool:
         """Whether the compiled cascade may run the step: the stage solvers are the ones this
         controller made (with a replaced one the general cascade runs, and reports its

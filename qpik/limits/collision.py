@@ -159,7 +159,7 @@ class CollisionLimit(Limit):
         self.compiled = None
         if compiled is not None:
             self.compiled = kernels.compiled_run() if compiled else kernels.plain_run()
-        self._packed: dict[str, np.ndarray] | None = None
+        self._packed: dict[str, Any] | None = None
         self.a_brake = check_scalar("CollisionLimit.a_brake", a_brake, low=0.0, low_open=True)
         if pairs is None:
             if self_collision:
@@ -236,14 +236,16 @@ class CollisionLimit(Limit):
         bound = kernels.plain_run().approach_bound
         return float(bound(float(d), self.d_min, self.gain, self.a_brake, float(dt)))
 
-    def _arrays(self) -> dict[str, np.ndarray]:
-        """The colliders' and pairs' arrays for the kernel (built on first use)."""
+    def _arrays(self) -> dict[str, Any]:
+        """The colliders', obstacles' shapes and pairs' arrays for the kernel (built on first
+        use; an obstacle's shape is fixed, its pose and twist are read every step)."""
         if self._packed is None:
             self._packed = {
                 "self": np.array(self.self_pairs, dtype=np.int64).reshape(-1, 2),
                 "obs": np.array(self.obstacle_pairs, dtype=np.int64).reshape(-1, 2),
                 **shape_arrays([c.shape for c in self.geometry.colliders]),
                 "body": np.array([c.body for c in self.geometry.colliders], dtype=np.int64),
+                "obstacles": shape_arrays([o.shape for o in self.obstacles]),  # type: ignore[dict-item]
             }
         return self._packed
 
@@ -261,7 +263,7 @@ class CollisionLimit(Limit):
     def _kernel_rows(self, placed: Placed, dt: float) -> LimitRows | None:
         a = self._arrays()
         f = placed.frames
-        obs = shape_arrays([o.shape for o in self.obstacles])
+        obs = a["obstacles"]
         m = len(self.obstacles)
         obs_pose = np.array([o.pose for o in self.obstacles]).reshape(m, 4, 4)
         obs_twist = np.array([o.twist for o in self.obstacles]).reshape(m, 6)
