@@ -164,6 +164,15 @@ def _add_point_row(G, row, sign, body, n0, n1, n2, p0, p1, p2, axes, points, pri
 
 
 @jit()
+def _start_row(G, row, body, out, axes, points, prismatic):
+    """``G[row] = nᵀ J_a(p_a)``: shape a's part of a pair's row (``out`` of :func:`_contact`)."""
+    for c in range(G.shape[1]):
+        G[row, c] = 0.0
+    _add_point_row(G, row, 1.0, body, out[1], out[2], out[3], out[4], out[5], out[6], axes,
+                   points, prismatic)  # fmt: skip
+
+
+@jit()
 def _reach(G, row, v_max):
     """``Σ_j |G_row,j| v_max,j``: the largest ``G_row v`` inside the velocity limits."""
     acc = 0.0
@@ -201,17 +210,13 @@ def collision_rows(
     (collider, obstacle)."""
     out = np.empty(10)
     rows = 0
-    n = axes.shape[0]
     for m in range(pairs.shape[0]):
         i, j = pairs[m, 0], pairs[m, 1]
         ok = _contact(poses[i], kind[i], radius[i], half[i], ext[i],
                       poses[j], kind[j], radius[j], half[j], ext[j], out)  # fmt: skip
         if not ok:
             return -1
-        for c in range(n):
-            G[rows, c] = 0.0
-        _add_point_row(G, rows, 1.0, body[i], out[1], out[2], out[3],
-                       out[4], out[5], out[6], axes, points, prismatic)  # fmt: skip
+        _start_row(G, rows, body[i], out, axes, points, prismatic)
         _add_point_row(G, rows, -1.0, body[j], out[1], out[2], out[3],
                        out[7], out[8], out[9], axes, points, prismatic)  # fmt: skip
         h[rows] = approach_bound(out[0], d_min, gain, a_brake, dt)
@@ -224,10 +229,7 @@ def collision_rows(
                       obs_radius[k], obs_half[k], obs_ext[k], out)  # fmt: skip
         if not ok:
             return -1
-        for c in range(n):
-            G[rows, c] = 0.0
-        _add_point_row(G, rows, 1.0, body[i], out[1], out[2], out[3],
-                       out[4], out[5], out[6], axes, points, prismatic)  # fmt: skip
+        _start_row(G, rows, body[i], out, axes, points, prismatic)
         # the obstacle's velocity at its witness point: ṗ + ω × (p_b − origin)
         w0, w1, w2 = obs_twist[k, 3], obs_twist[k, 4], obs_twist[k, 5]
         r0 = out[7] - obs_pose[k, 0, 3]
