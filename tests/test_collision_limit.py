@@ -122,3 +122,34 @@ def test_bad_parameters_and_pairs_are_named() -> None:
         CollisionLimit(geom, [ball, Obstacle(Plane(), name="t")], pairs=[("ball", "t")])
     with pytest.raises(GeometryError, match="plane is an obstacle"):
         RobotGeometry.from_links(robot, {3: Plane()})
+
+
+class _Broken:
+    """A solver that always raises (the step's QP fails)."""
+
+    name = "broken"
+
+    def reset(self) -> None:
+        pass
+
+    def solve(self, qp):  # type: ignore[no-untyped-def]
+        raise RuntimeError("broken on purpose")
+
+
+def test_solver_failure_falls_back_to_a_point_that_meets_the_rows() -> None:
+    """With collision rows the fallback is the phase-1 point (or the braking point), which
+    meets the rows, not the closed form, which ignores them."""
+    robot, geom = _arm()
+    tip = robot.pose(Q0)[:3, 3]
+    ball = Obstacle(Sphere(0.06), translation(*(tip + np.array([0.118, 0.0, 0.0]))), name="ball")
+    lim = CollisionLimit(geom, [ball], self_collision=False)
+    ctl = QPController(robot, ControllerConfig(dt=DT))
+    ctl.solver = _Broken()
+    v_prev = np.zeros(robot.n)  # d = 8 mm < d_min: the rows ask for more than the box gives
+    target = robot.pose(Q0).copy()
+    target[:3, 3] = ball.pose[:3, 3]  # the task pulls into the ball
+    res = ctl.step(Q0, v_prev, tasks=[PoseTask(target, gain=5.0)], limits=[lim])
+    assert res.status is StepStatus.FALLBACK and "broken" in res.message
+    assert res.box.contains(res.v, 0.0) and np.all(np.isfinite(res.v))
+    rows = lim.compute(robot, Q0, DT)
+    assert np.all(rows.G @ res.v <= rows.h + res.relaxation + 1e-6)
