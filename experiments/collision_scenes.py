@@ -10,7 +10,10 @@ out), a table (a plane 5 cm below the lowest point the first moving link reaches
 spheres (radius 4–10 cm) or capsules (radius 3–6 cm, length 10–30 cm): the first on the line
 from the tip to the target (the target is "behind" it), the second 1 mm – ``d_influence``
 from a random link (the start is inside ``d_influence``), the others anywhere in reach; each
-moves, with probability 1/2, at a constant 5–20 cm/s in a random direction. Start and target
+moves, with probability 1/2, at a constant 5–20 cm/s in a random direction whose path keeps
+``d_influence`` clear of the base and the first link (which only turns about its own axis: no
+motion of the arm gets them out of the way, so ``d_min`` would not be reachable; a direction is
+redrawn up to 20 times, then the obstacle stands still). Start and target
 configurations are uniform in 80 % of the joint ranges, with every pair at least ``d_min`` +
 1 mm apart at the start (so ``d_min`` is reachable from the start). ``d_min`` = 1 cm,
 ``d_influence`` = 10 cm.
@@ -129,7 +132,39 @@ class Scene:
     limit: CollisionLimit = field(repr=False)
 
 
-def make_scene(arm: Arm, rng: np.random.Generator, self_pairs: list) -> Scene:
+def _base_envelope(arm: Arm) -> tuple[float, float]:
+    """``(ρ, z)``: the largest distance from the base's vertical axis and the top [m] of the
+    shapes on bodies 0 and 1 (the base, and the first link, which only turns about that axis)."""
+    rho, top = 0.0, -np.inf
+    poses = arm.geometry.place(np.zeros(arm.robot.n)).poses
+    for c, pose in zip(arm.geometry.colliders, poses, strict=True):
+        if c.body <= 1:
+            h, r = c.shape.half_length, c.shape.radius
+            for end in (pose[:3, 3] - h * pose[:3, 2], pose[:3, 3] + h * pose[:3, 2]):
+                rho, top = max(rho, float(np.hypot(end[0], end[1])) + r), max(top, end[2] + r)
+    return rho, top
+
+
+def _clear_path(arm: Arm, ob: Obstacle, rng: np.random.Generator, seconds: float) -> None:
+    """Redraw a moving obstacle's velocity (up to 20 times, then hold it still) until its path
+    keeps ``d_influence`` clear of the base envelope (:func:`_base_envelope`): no motion of the
+    arm gets those links out of its way, so d_min would not be reachable."""
+    if not np.any(ob.twist):
+        return
+    rho, top = _base_envelope(arm)
+    extent = ob.shape.radius + ob.shape.half_length
+    start = ob.pose[:3, 3].copy()
+    for _ in range(20):
+        path = start + np.outer(np.linspace(0.0, seconds, 41), ob.twist[:3])
+        radial = np.hypot(path[:, 0], path[:, 1]) - extent
+        if np.all((radial >= rho + D_INFLUENCE) | (path[:, 2] - extent >= top + D_INFLUENCE)):
+            return
+        u = rng.normal(size=3)
+        ob.move(ob.pose, rng.uniform(0.05, 0.2) * u / np.linalg.norm(u))
+    ob.move(ob.pose, np.zeros(3))
+
+
+def make_scene(arm: Arm, rng: np.random.Generator, self_pairs: list, seconds: float = 2.0) -> Scene:
     """A valid random scene (module doc): resampled until every pair starts ≥ d_min + 1 mm."""
     robot = arm.robot
     table = Obstacle(Plane(), translation(0.0, 0.0, arm.table_z), name="table")
@@ -153,6 +188,8 @@ def make_scene(arm: Arm, rng: np.random.Generator, self_pairs: list) -> Scene:
             obs.append(Obstacle(probe, translation(*centre), ob.twist[:3], name="o1"))
         for m in range(2, k):
             obs.append(_obstacle(rng, rng.uniform([-0.6, -0.6, 0.1], [0.6, 0.6, 0.9]), f"o{m}"))
+        for ob in obs:
+            _clear_path(arm, ob, rng, seconds)
         limit = CollisionLimit(arm.geometry, [table, *obs], d_min=D_MIN, d_influence=D_INFLUENCE,
                                pairs=None, self_collision=False)  # fmt: skip
         limit.self_pairs = list(self_pairs)
@@ -249,7 +286,7 @@ def run(scenes: int, seconds: float, seed: int, mink: bool) -> dict[str, Tally]:
     moving = 0
     for i in range(scenes):
         arm_k = i % len(pool)
-        scene = make_scene(pool[arm_k], np.random.default_rng([seed, i]), pairs[arm_k])
+        scene = make_scene(pool[arm_k], np.random.default_rng([seed, i]), pairs[arm_k], seconds)
         moving += int(scene.moving)
         checker = Checker(scene.arm.urdf, scene.limit)
         for m in methods:

@@ -124,7 +124,11 @@ def test_row_is_the_distance_rate(make) -> None:
 
         rate = (at(1.0) - at(-1.0)) / (2 * h)
         # row i: -g v <= bound(d) + n·ṗ_obs  <=>  ḋ = g v + n·ṗ_obs
-        extra = rows.h - np.array([lim.approach_bound(s.contact.d, dt) for s in states])
+        a_eff = np.minimum(lim.a_brake, 0.5 * np.abs(rows.G) @ robot.limits.a_max)
+        bounds = [
+            lim.approach_bound(s.contact.d, dt, a) for s, a in zip(states, a_eff, strict=True)
+        ]
+        extra = rows.h - np.array(bounds)
         err = np.abs(-(rows.G @ v) + extra - rate)
         assert np.all(err <= 1e-6 * (1 + np.abs(rate))), (err, rate)
         checked += len(states)

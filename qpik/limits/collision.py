@@ -17,8 +17,9 @@ margin, ``g = d − d_min``, may shrink by at most the fraction ``ξ = min(1, k 
 
 ``k`` [1/s] the damper ``gain``: the gap decays at most like ``e^{−k t}``, whatever ``dt``, so the
 margin is never crossed to first order. The approach speed is also capped by the exact sampled
-braking of the joint box (``docs/design.md`` §5) in the gap, ``D⁻¹(g)`` at ``a_brake``: the
-speed from which a deceleration of ``a_brake`` per step stops within ``g``. So the right-hand
+braking of the joint box (``docs/design.md`` §5) in the gap, ``D⁻¹(g)`` at
+``min(a_brake, ½ Σ_j |G_j| a_max,j)``: the speed from which that deceleration stops within
+``g``, no more than half what the joint box can give the pair's distance. So the right-hand
 side is ``min(ξ g/dt, D⁻¹(g)) + nᵀṗ_obs``, and a pair farther than ``d_influence`` still gives
 its row when that bound is below ``Σ_j |G_j| v_max,j`` (a command inside the velocity limits
 could break it): a fast approach is braked at ``a_brake`` from as far as it takes, instead of
@@ -112,7 +113,8 @@ class CollisionLimit(Limit):
         Damper gain ``k`` [1/s] ``> 0``: the gap to ``d_min`` shrinks at most like ``e^{−k t}``.
     a_brake : float
         Braking deceleration [m/s²] ``> 0`` of the approach the rows plan with: the approach
-        speed never exceeds what stops within the gap at ``a_brake``.
+        speed never exceeds what stops within the gap at ``a_brake``, or at half the
+        deceleration the joint box can give that pair, ``Σ_j |G_j| a_max,j / 2``, if smaller.
     self_collision : bool
         With ``pairs=None``: include the robot's own pairs.
     rng : numpy.random.Generator, optional
@@ -229,12 +231,14 @@ class CollisionLimit(Limit):
         states = self.pair_states(q)
         return min((s.contact.d for s in states), default=float("inf"))
 
-    def approach_bound(self, d: float, dt: float) -> float:
+    def approach_bound(self, d: float, dt: float, a_brake: float | None = None) -> float:
         """The largest approach speed ``−ḋ`` [m/s] allowed at distance ``d`` [m] (module doc):
-        ``min(ξ g/dt, D⁻¹(g))`` for ``g = d − d_min ≥ 0``, ``ξ g/dt`` (a separation) below
+        ``min(ξ g/dt, D⁻¹(g))`` for ``g = d − d_min ≥ 0`` (``D⁻¹`` at ``a_brake``, default the
+        limit's), ``ξ g/dt`` (a separation) below
         (:func:`qpik.compiled.collision_kernels.approach_bound`)."""
         bound = kernels.plain_run().approach_bound
-        return float(bound(float(d), self.d_min, self.gain, self.a_brake, float(dt)))
+        a = self.a_brake if a_brake is None else float(a_brake)
+        return float(bound(float(d), self.d_min, self.gain, a, float(dt)))
 
     def _arrays(self) -> dict[str, Any]:
         """The colliders', obstacles' shapes and pairs' arrays for the kernel (built on first
@@ -273,7 +277,7 @@ class CollisionLimit(Limit):
             placed.poses, f.axes, f.points, f.prismatic.astype(float), a["body"], a["kind"],
             a["radius"], a["half"], a["ext"], a["self"], obs_pose, obs_twist, obs["kind"],
             obs["radius"], obs["half"], obs["ext"], a["obs"], self.d_min, self.d_influence,
-            self.gain, self.a_brake, dt, self._v_max(f.n), G, h, dist,
+            self.gain, self.a_brake, dt, self._v_max(f.n), self._a_max(f.n), G, h, dist,
         )  # fmt: skip
         if rows < 0:
             return None
@@ -283,15 +287,20 @@ class CollisionLimit(Limit):
         v_max = np.asarray(self.geometry.robot.limits.v_max, dtype=float)
         return v_max if v_max.shape == (n,) else np.full(n, np.inf)
 
+    def _a_max(self, n: int) -> np.ndarray:
+        a_max = np.asarray(self.geometry.robot.limits.a_max, dtype=float)
+        return a_max if a_max.shape == (n,) else np.full(n, np.inf)
+
     def _numpy_rows(self, placed: Placed, dt: float) -> LimitRows:
         cols = self.geometry.colliders
         poses, frames = placed.poses, placed.frames
-        v_max = self._v_max(frames.n)
+        v_max, a_max = self._v_max(frames.n), self._a_max(frames.n)
         rows, rhs = [], []
 
         def add(c: Contact, extra: float, ja: np.ndarray, jb: np.ndarray | None) -> None:
             row = c.n @ ja if jb is None else c.n @ (ja - jb)
-            bound = self.approach_bound(c.d, dt) + extra
+            a_eff = min(self.a_brake, kernels.BRAKE_SHARE * float(np.abs(row) @ a_max))
+            bound = self.approach_bound(c.d, dt, a_eff) + extra
             if c.d <= self.d_influence or bound < np.abs(row) @ v_max:  # it could bind
                 rows.append(row)
                 rhs.append(bound)
