@@ -27,7 +27,7 @@ from ..bounds import JointBox
 from ..solvers import QP, QPSolver
 
 REGULARIZATION = 1e-6  # δ: ties between least-violating points go to the braking point v_c
-MARGIN = 1e-9  # τ [row units]: room left over the phase-1 violation for the QP's rounding
+MARGIN = 1e-6  # τ [row units]: room left over the phase-1 violation for the QP's tolerances
 REPORT_TOL = 1e-6  # [row units]: a smaller slack is the regularisation's, not reported
 _S_MAX = 1e9  # upper bound of a slack (daqp takes finite bounds)
 
