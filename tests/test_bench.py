@@ -39,6 +39,9 @@ def test_bench_quick_runs_and_writes_its_files(tmp_path, capsys, monkeypatch) ->
     for k in (1, 2):
         np.testing.assert_array_equal(np.array(drawn[0][0]), np.array(drawn[k][0]))
     assert any("tasks PoseTask + PostureTask, strict, compiled" in key for key in data["steps"])
+    # the collision case beside mink's (experiments/bench_collision.py)
+    assert "panda_urdf/qp pose + posture + 20 capsule pairs" in data["steps"]
+    assert any("CollisionAvoidanceLimit (20 pairs)" in key for key in data["steps"])
 
 
 def test_bench_rejects_a_bad_step_count(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
