@@ -115,11 +115,17 @@ class ControllerBase:
         return relax_rows(G, h, h_lo, soft, box, self._phase1)
 
     def _limit_rows(
-        self, limits: Sequence[Any], q: np.ndarray, G: np.ndarray | None, h: np.ndarray | None
+        self,
+        limits: Sequence[Any],
+        q: np.ndarray,
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        v_prev: np.ndarray | None = None,
     ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
         """``G``/``h`` of the ``u`` form and every limit's rows, stacked (``h_lo`` None if
         every row is one-sided), and which rows are relaxable (a limit with ``relaxable =
-        True``, :mod:`qpik.limits.relax`; None when none is)."""
+        True``, :mod:`qpik.limits.relax`; None when none is). A limit with
+        ``compute_with_velocity(robot, q, v_prev, dt)`` is given the previous command."""
         if isinstance(limits, (str, bytes)) or not isinstance(limits, Sequence):
             raise InvalidInputError(
                 f"limits must be a sequence of limits, got {type(limits).__name__}"
@@ -133,7 +139,12 @@ class ControllerBase:
                     f"LimitRows), got {type(limit).__name__}"
                 )
             label = f"limits[{i}] ({type(limit).__name__})"
-            rows = check_limit_rows(label, limit.compute(self.robot, q, self.config.dt), self.n)
+            moving = getattr(limit, "compute_with_velocity", None)  # rows that read v_prev
+            if moving is not None and v_prev is not None:
+                out = moving(self.robot, q, v_prev, self.config.dt)
+            else:
+                out = limit.compute(self.robot, q, self.config.dt)
+            rows = check_limit_rows(label, out, self.n)
             gs.append(rows.G)
             hs.append(rows.h)
             los.append(rows.h_lo)

@@ -268,7 +268,7 @@ class QPController(ControllerBase):
             W = check_matrix("W", W, (m, m))
             if not np.allclose(W, W.T) or np.min(np.linalg.eigvalsh(W)) < -1e-12:
                 raise InvalidInputError("W must be symmetric positive semi-definite")
-        g_rows, h_rows, lo_rows, soft = self._limit_rows(limits, q, G, h)
+        g_rows, h_rows, lo_rows, soft = self._limit_rows(limits, q, G, h, v_prev)
 
         x, jac, w, grad = self._task_kinematics(q, m)
         if z is None:
@@ -307,7 +307,7 @@ class QPController(ControllerBase):
         a_prev = None if a_prev is None else check_vector("a_prev", a_prev, n)
         lam = self._damping(damping)
         levels, zsum = evaluate_levels(parsed, self.robot, q)
-        g_rows, h_rows, lo_rows, soft = self._limit_rows(limits, q, None, None)
+        g_rows, h_rows, lo_rows, soft = self._limit_rows(limits, q, None, None, v_prev)
         x, _jac, w, _grad = self.robot.kinematics(q)
         fast = self._levels is not None and self._own_solvers()
         if fast:  # the same box, compiled

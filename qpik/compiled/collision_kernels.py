@@ -201,13 +201,14 @@ def approach_bound(d, d_min, gain, a_brake, dt):
 def collision_rows(
     poses, axes, points, prismatic, body, kind, radius, half, ext,
     pairs, obs_pose, obs_twist, obs_kind, obs_radius, obs_half, obs_ext, obs_pairs,
-    d_min, d_influence, gain, a_brake, dt, v_max, a_max, G, h, dist,
+    d_min, d_influence, gain, a_brake, dt, v_max, a_max, a_cap, G, h, dist,
 ):  # fmt: skip
     """Fill the rows of every pair within ``d_influence``, or beyond it whose bound a command
     within the velocity limits ``v_max`` (n,) could reach, into ``G`` (p, n), ``h`` (p,) and
     their distances into ``dist`` (p,); return the number of rows, or −1 when a pair is not a
     primitive pair of this kernel (the caller then runs the numpy path). The braking bound
-    decelerates at ``min(a_brake, BRAKE_SHARE Σ_j |G_j| a_max,j)``, ``a_max`` (n,).
+    decelerates at ``min(a_brake, BRAKE_SHARE Σ_j |G_j| a_max,j, a_cap_m)``, ``a_max`` (n,),
+    ``a_cap`` (p1 + p2,) a cap per pair (self pairs first; ``inf`` for none).
 
     ``poses`` (k, 4, 4) the colliders' world poses, ``body`` (k,) their bodies, ``kind``,
     ``radius``, ``half`` (k,), ``ext`` (k, 3) their shapes; ``pairs`` (p1, 2) robot pairs;
@@ -215,7 +216,8 @@ def collision_rows(
     (collider, obstacle)."""
     out = np.empty(10)
     rows = 0
-    for m in range(pairs.shape[0]):
+    n_self = pairs.shape[0]
+    for m in range(n_self):
         i, j = pairs[m, 0], pairs[m, 1]
         ok = _contact(poses[i], kind[i], radius[i], half[i], ext[i],
                       poses[j], kind[j], radius[j], half[j], ext[j], out)  # fmt: skip
@@ -224,7 +226,7 @@ def collision_rows(
         _start_row(G, rows, body[i], out, axes, points, prismatic)
         _add_point_row(G, rows, -1.0, body[j], out[1], out[2], out[3],
                        out[7], out[8], out[9], axes, points, prismatic)  # fmt: skip
-        a_eff = min(a_brake, BRAKE_SHARE * _reach(G, rows, a_max))
+        a_eff = min(a_brake, BRAKE_SHARE * _reach(G, rows, a_max), a_cap[m])
         h[rows] = approach_bound(out[0], d_min, gain, a_eff, dt)
         dist[rows] = out[0]
         if out[0] <= d_influence or h[rows] < _reach(G, rows, v_max):
@@ -245,7 +247,7 @@ def collision_rows(
         u1 = obs_twist[k, 1] + w2 * r0 - w0 * r2
         u2 = obs_twist[k, 2] + w0 * r1 - w1 * r0
         extra = out[1] * u0 + out[2] * u1 + out[3] * u2
-        a_eff = min(a_brake, BRAKE_SHARE * _reach(G, rows, a_max))
+        a_eff = min(a_brake, BRAKE_SHARE * _reach(G, rows, a_max), a_cap[n_self + m])
         h[rows] = approach_bound(out[0], d_min, gain, a_eff, dt) + extra
         dist[rows] = out[0]
         if out[0] <= d_influence or h[rows] < _reach(G, rows, v_max):

@@ -23,8 +23,13 @@ braking of the joint box (``docs/design.md`` §5) in the gap, ``D⁻¹(g)`` at
 side is ``min(ξ g/dt, D⁻¹(g)) + nᵀṗ_obs``, and a pair farther than ``d_influence`` still gives
 its row when that bound is below ``Σ_j |G_j| v_max,j`` (a command inside the velocity limits
 could break it): a fast approach is braked at ``a_brake`` from as far as it takes, instead of
-at once when the pair enters ``d_influence``. Inside the margin (``g < 0``) the row asks the pair to
-separate at ``k |g|``.
+at once when the pair enters ``d_influence``. The row is first order in the step; the change of
+the row itself along a fast motion (``Ġ v``, centripetal terms) can accelerate the approach by
+several m/s². Given the previous command (:meth:`CollisionLimit.compute_with_velocity`, which
+the controller calls), each pair's braking deceleration is lowered by that drift, read from the
+rows at ``q + τ v_prev`` (``τ`` = 10 ms): ``a ← max(a − max(0, (G(q + τv) − G(q)) v/τ),
+0.05 m/s²)``, so a motion curving toward an obstacle starts braking earlier. Inside the
+margin (``g < 0``) the row asks the pair to separate at ``k |g|``.
 
 Pairs: given by name, or all robot shape pairs on bodies that are not adjacent (same body or
 parent–child) and not in contact at the zero configuration or in at least 95 % of random ones
@@ -52,6 +57,8 @@ from ..compiled.jit import HAVE_NUMBA
 from .base import Limit, LimitRows
 
 ALWAYS = 0.95  # a pair in contact in at least this fraction of random samples is left out
+DRIFT_HORIZON = 0.01  # [s] τ: how far ahead the drift of a pair's approach is read
+BRAKE_FLOOR = 0.05  # [m/s²]: the least braking deceleration a pair plans with
 
 
 @dataclass(frozen=True)
@@ -264,7 +271,10 @@ class CollisionLimit(Limit):
                 return rows
         return self._numpy_rows(placed, dt)
 
-    def _kernel_rows(self, placed: Placed, dt: float) -> LimitRows | None:
+    def _kernel_rows(
+        self, placed: Placed, dt: float, a_cap: np.ndarray | None = None, every: bool = False
+    ) -> LimitRows | None:
+        """The kernel's rows; ``every``: one row per pair, in pair order (no distance cut)."""
         a = self._arrays()
         f = placed.frames
         obs = a["obstacles"]
@@ -272,16 +282,37 @@ class CollisionLimit(Limit):
         obs_pose = np.array([o.pose for o in self.obstacles]).reshape(m, 4, 4)
         obs_twist = np.array([o.twist for o in self.obstacles]).reshape(m, 6)
         p = a["self"].shape[0] + a["obs"].shape[0]
+        cap = np.full(p, np.inf) if a_cap is None else a_cap
         G, h, dist = np.empty((p, f.n)), np.empty(p), np.empty(p)
         rows = self.compiled.collision_rows(
             placed.poses, f.axes, f.points, f.prismatic.astype(float), a["body"], a["kind"],
             a["radius"], a["half"], a["ext"], a["self"], obs_pose, obs_twist, obs["kind"],
-            obs["radius"], obs["half"], obs["ext"], a["obs"], self.d_min, self.d_influence,
-            self.gain, self.a_brake, dt, self._v_max(f.n), self._a_max(f.n), G, h, dist,
+            obs["radius"], obs["half"], obs["ext"], a["obs"], self.d_min,
+            np.inf if every else self.d_influence, self.gain, self.a_brake, dt,
+            self._v_max(f.n), self._a_max(f.n), cap, G, h, dist,
         )  # fmt: skip
         if rows < 0:
             return None
         return LimitRows(G[:rows], h[:rows])
+
+    def compute_with_velocity(
+        self, robot: Any, q: np.ndarray, v_prev: np.ndarray, dt: float
+    ) -> LimitRows:
+        """:meth:`compute`, with the braking deceleration of each pair lowered by the drift of
+        its approach along the current motion (module doc): ``(G(q + τ v) − G(q)) v / τ``,
+        ``τ =`` :data:`DRIFT_HORIZON`, ``v = v_prev`` (n,) [rad/s]; the kernel path only."""
+        placed = self.geometry.place(q)
+        if self.compiled is None or not np.any(v_prev):
+            return self.compute(robot, q, dt)
+        now = self._kernel_rows(placed, dt, every=True)
+        ahead = self._kernel_rows(self.geometry.place(q + DRIFT_HORIZON * v_prev), dt, every=True)
+        if now is None or ahead is None:
+            return self._numpy_rows(placed, dt)
+        drift = np.maximum((ahead.G - now.G) @ v_prev / DRIFT_HORIZON, 0.0)
+        share = kernels.BRAKE_SHARE * (np.abs(now.G) @ self._a_max(now.G.shape[1]))
+        cap = np.maximum(np.minimum(self.a_brake, share) - drift, BRAKE_FLOOR)
+        rows = self._kernel_rows(placed, dt, cap)
+        return rows if rows is not None else self._numpy_rows(placed, dt)
 
     def _v_max(self, n: int) -> np.ndarray:
         v_max = np.asarray(self.geometry.robot.limits.v_max, dtype=float)
