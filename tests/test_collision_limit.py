@@ -153,3 +153,20 @@ def test_solver_failure_falls_back_to_a_point_that_meets_the_rows() -> None:
     assert res.box.contains(res.v, 0.0) and np.all(np.isfinite(res.v))
     rows = lim.compute(robot, Q0, DT)
     assert np.all(rows.G @ res.v <= rows.h + res.relaxation + 1e-6)
+
+
+def test_drift_along_the_motion_only_lowers_the_bounds() -> None:
+    """Given the previous command, a pair whose approach accelerates along the motion brakes
+    earlier: its bound is at most the static one; at rest the rows are the static ones."""
+    robot, geom = _arm()
+    tip = robot.pose(Q0)[:3, 3]
+    ball = Obstacle(Sphere(0.06), translation(*(tip + np.array([0.25, 0.0, 0.0]))), name="ball")
+    lim = CollisionLimit(geom, [ball], d_influence=10.0, rng=np.random.default_rng(0))  # all
+    static = lim.compute(robot, Q0, DT)
+    at_rest = lim.compute_with_velocity(robot, Q0, np.zeros(robot.n), DT)
+    np.testing.assert_array_equal(at_rest.G, static.G)
+    np.testing.assert_array_equal(at_rest.h, static.h)
+    v = np.full(robot.n, 1.5)  # a fast swing
+    moving = lim.compute_with_velocity(robot, Q0, v, DT)
+    np.testing.assert_array_equal(moving.G, static.G)
+    assert np.all(moving.h <= static.h + 1e-12) and np.any(moving.h < static.h - 1e-6)
