@@ -24,7 +24,7 @@ def _arm_at(x: float, yaw: float) -> TreeChain:
     return TreeChain(fixed, arm.axis, arm.prismatic, arm.limits, name=f"arm_at_{x:g}")
 
 
-def main(seconds: float = 2.0) -> tuple[float, list[float]]:
+def main(seconds: float = 3.0) -> tuple[float, list[float]]:
     arms = [_arm_at(0.0, 0.0), _arm_at(0.8, np.pi)]
     geoms = [RobotGeometry.capsule_chain(a, 0.05) for a in arms]
     q = [np.array([0.0, 0.9, 0.0, -1.0, 0.0, 0.8, 0.0]) for _ in arms]

@@ -22,7 +22,7 @@ def test_collision_table_example() -> None:
 
 
 def test_two_arms_example() -> None:
-    closest, errors = _load("two_arms").main(seconds=2.0)
+    closest, errors = _load("two_arms").main(seconds=3.0)
     assert closest >= 0.01 - 1e-4
     assert max(errors) <= 5e-3
 
