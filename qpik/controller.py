@@ -45,6 +45,7 @@ from .dls_controller import DLSController
 from .errors import InvalidInputError
 from .hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
 from .limits.base import infeasibility
+from .limits.relax import Relaxed
 from .qp import LevelRows
 from .robots.protocol import Robot
 from .solvers import (
@@ -291,12 +292,16 @@ class QPController(ControllerBase):
             W = check_matrix("W", W, (m, m))
             if not np.allclose(W, W.T) or np.min(np.linalg.eigvalsh(W)) < -1e-12:
                 raise InvalidInputError("W must be symmetric positive semi-definite")
-        g_rows, h_rows, lo_rows = self._limit_rows(limits, q, G, cast("np.ndarray | None", h))
+        g_rows, h_rows, lo_rows, soft = self._limit_rows(
+            limits, q, G, cast("np.ndarray | None", h), v_prev
+        )
 
         x, jac, w, grad = self._task_kinematics(q, m)
         if z is None:
             z = k * grad
         box = self.box(q, v_prev, a_prev)
+        relaxed = self._relax(g_rows, h_rows, lo_rows, soft, box)
+        h_rows = h_rows if relaxed is None else relaxed.h
         rows = LevelRows(jac, u, u_s, W)
         strict = self.config.priority == "strict" or lam == 0.0  # λ = 0: see ControllerConfig
         out = None
@@ -307,7 +312,9 @@ class QPController(ControllerBase):
             out = cascade.strict([rows], z) if strict else cascade.weighted(rows, z, lam)
         out = _explained(out, box, g_rows, h_rows, lo_rows)
         u_first = u if u_s is None else u + u_s
-        return self._finish(out, box, jac, u, u_first, lam, z, q, x, w, t0, [], u_s is not None)
+        return self._finish(
+            out, box, jac, u, u_first, lam, z, q, x, w, t0, [], u_s is not None, relaxed
+        )
 
     def _step_tasks(
         self,
@@ -327,7 +334,7 @@ class QPController(ControllerBase):
         a_prev = None if a_prev is None else check_vector("a_prev", a_prev, n)
         lam = self._damping(damping)
         levels, zsum = evaluate_levels(parsed, self.robot, q)
-        g_rows, h_rows, lo_rows = self._limit_rows(limits, q, None, None)
+        g_rows, h_rows, lo_rows, soft = self._limit_rows(limits, q, None, None, v_prev)
         x, _jac, w, _grad = self.robot.kinematics(q)
         fast = self._levels is not None and self._own_solvers()
         if fast:  # the same box, compiled
@@ -335,6 +342,8 @@ class QPController(ControllerBase):
             box = self._levels.box(q, v_prev, a_prev, self.limits, cfg.dt, cfg.use_jerk)
         else:
             box = self.box(q, v_prev, a_prev)
+        relaxed = self._relax(g_rows, h_rows, lo_rows, soft, box)
+        h_rows = h_rows if relaxed is None else relaxed.h
         strict = parsed.strict or (lam == 0.0 and bool(levels))  # λ = 0: see ControllerConfig
         if strict and not parsed.strict:
             levels = levels[:1]
@@ -356,7 +365,7 @@ class QPController(ControllerBase):
         scalable = first.scalable is not None
         return self._finish(
             out, box, first.A, first.b, first_command(first), lam, z_fb, q, x, w, t0, levels,
-            scalable,
+            scalable, relaxed,
         )  # fmt: skip
 
     # ----------------------------------------------------------------- internals
@@ -417,10 +426,16 @@ class QPController(ControllerBase):
         t0: float,
         levels: Sequence[LevelRows],
         scalable: bool,
+        relaxed: Relaxed | None = None,
     ) -> StepResult:
         """Clip, fall back if no stage was solved, choose the status, report the levels."""
         scale, fallback, message = out.scale, out.fallback, out.message
-        if out.v is None:
+        if out.v is None and relaxed is not None:
+            # with relaxable rows the fallback is the point that meets them inside the box
+            v = relaxed.v_safe
+            scale = 0.0 if scalable else 1.0
+            fallback = True
+        elif out.v is None:
             # The feed-forward u_s is not applied by the fallback: report s = 0 so that a path
             # clock driven by s (motion cold start) waits while the feedback holds the arm.
             v = scale_into_box(_dls(jac, u, lam, z), box)
@@ -430,9 +445,16 @@ class QPController(ControllerBase):
             v = box.clip(out.v)
         unreachable = self._unreachable(jac, u_first, q)
         active = (v <= box.lo + ACTIVE_TOL) | (v >= box.hi - ACTIVE_TOL)
+        status = step_status(fallback, unreachable, active, scale)
+        amount = 0.0
+        if relaxed is not None and relaxed.count:
+            amount = relaxed.amount
+            message = f"{relaxed.message}; {message}" if message else relaxed.message
+            if not fallback:
+                status = StepStatus.RELAXED
         return StepResult(
             v=v,
-            status=step_status(fallback, unreachable, active, scale),
+            status=status,
             box=box,
             active=active,
             scale=scale,
@@ -443,4 +465,5 @@ class QPController(ControllerBase):
             unreachable=unreachable,
             levels=level_reports(levels, v, scale),
             levels_solved=out.solved,
+            relaxation=amount,
         )

@@ -1,0 +1,351 @@
+r"""Collision avoidance rows: one velocity-damper row per shape pair within ``d_influence``
+(and per pair beyond it whose braking bound a command within the velocity limits could reach).
+
+For a pair (robot shape ``a``, robot shape or obstacle ``b``) at signed distance ``d`` with unit
+normal ``n`` from ``a`` to ``b`` and witness points ``p_a``, ``p_b``
+(:func:`qpik.collision.distance.distance`), the distance changes at
+
+.. math:: \dot d = n^T (J_b(p_b) - J_a(p_a))\, v + n^T \dot p_{\text{obs}}(p_b)
+
+(``J_x(p)`` the Jacobian of the point ``p`` fixed on the body of ``x``; 0 for an obstacle; the
+last term only for an obstacle, its velocity at the witness point). The row is the
+**discrete-step damper** (``docs/design.md`` §13): over one step of ``dt`` the gap to the
+margin, ``g = d − d_min``, may shrink by at most the fraction ``ξ = min(1, k dt)``,
+
+.. math:: d + \dot d\, dt - d_{\min} \ge (1 - \xi)(d - d_{\min})
+   \iff -n^T(J_b - J_a)\, v \le \frac{\xi}{dt}(d - d_{\min}) + n^T \dot p_{\text{obs}},
+
+``k`` [1/s] the damper ``gain``: the gap decays at most like ``e^{−k t}``, whatever ``dt``, so the
+margin is never crossed to first order. The approach speed is also capped by the exact sampled
+braking of the joint box (``docs/design.md`` §5) in the gap, ``D⁻¹(g)`` at
+``min(a_brake, ½ Σ_j |G_j| a_max,j)``: the speed from which that deceleration stops within
+``g``, no more than half what the joint box can give the pair's distance. So the right-hand
+side is ``min(ξ g/dt, D⁻¹(g)) + nᵀṗ_obs``, and a pair farther than ``d_influence`` still gives
+its row when that bound is below ``Σ_j |G_j| v_max,j`` (a command inside the velocity limits
+could break it): a fast approach is braked at ``a_brake`` from as far as it takes, instead of
+at once when the pair enters ``d_influence``. The row is first order in the step; the change of
+the row itself along a fast motion (``Ġ v``, centripetal terms) can accelerate the approach by
+several m/s². Given the previous command (:meth:`CollisionLimit.compute_with_velocity`, which
+the controller calls), each pair's braking deceleration is lowered by that drift, read from the
+rows at ``q + τ v_prev`` (``τ`` = 10 ms): ``a ← max(a − max(0, (G(q + τv) − G(q)) v/τ),
+0.05 m/s²)``, so a motion curving toward an obstacle starts braking earlier. Inside the
+margin (``g < 0``) the row asks the pair to separate at ``k |g|``.
+
+Pairs: given by name, or all robot shape pairs on bodies that are not adjacent (same body or
+parent–child) and not in contact at the zero configuration or in at least 95 % of random ones
+(:func:`self_pairs`, the rule of MoveIt's collision-matrix generator), plus every robot shape
+that can move (not on the base) with every obstacle. The rows are *relaxable*: the controller
+meets them with the smallest violation the joint box allows, never the box
+(:mod:`qpik.limits.relax`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validation import check_scalar
+from ..collision.distance import Contact, distance
+from ..collision.geometry import Placed, RobotGeometry
+from ..collision.obstacles import Obstacle
+from ..collision.shapes import GeometryError, shape_arrays
+from ..compiled import collision_kernels as kernels
+from ..compiled.jit import HAVE_NUMBA
+from .base import Limit, LimitRows
+
+ALWAYS = 0.95  # a pair in contact in at least this fraction of random samples is left out
+DRIFT_HORIZON = 0.01  # [s] τ: how far ahead the drift of a pair's approach is read
+BRAKE_FLOOR = 0.05  # [m/s²]: the least braking deceleration a pair plans with
+
+
+@dataclass(frozen=True)
+class PairState:
+    """One pair at one ``q``: names, the :class:`~qpik.collision.distance.Contact`."""
+
+    a: str
+    b: str
+    contact: Contact
+
+
+def self_pairs(
+    geometry: RobotGeometry, rng: np.random.Generator, samples: int = 200
+) -> list[tuple[int, int]]:
+    """Collider index pairs ``(i, j)``, ``i < j``, worth checking (module doc): not on one
+    body or adjacent bodies, not in contact at ``q = 0`` (clipped into the position limits) or
+    in ``≥ 95 %`` of ``samples`` uniform random configurations drawn with ``rng``."""
+    if not isinstance(rng, np.random.Generator):
+        raise GeometryError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    cols = geometry.colliders
+    cand = [
+        (i, j)
+        for i in range(len(cols))
+        for j in range(i + 1, len(cols))
+        if abs(cols[i].body - cols[j].body) > 1
+    ]
+    if not cand:
+        return []
+    lim = geometry.robot.limits
+    lo = np.where(np.isfinite(lim.q_min), lim.q_min, -np.pi)
+    hi = np.where(np.isfinite(lim.q_max), lim.q_max, np.pi)
+    qs = [np.clip(np.zeros(lim.n), lo, hi)] + [rng.uniform(lo, hi) for _ in range(samples)]
+    hits = np.zeros((len(qs), len(cand)), dtype=bool)
+    for k, q in enumerate(qs):
+        poses = geometry.place(q).poses
+        for m, (i, j) in enumerate(cand):
+            hits[k, m] = distance(cols[i].shape, poses[i], cols[j].shape, poses[j]).d < 0.0
+    keep = ~hits[0] & (hits[1:].mean(axis=0) < ALWAYS)
+    return [p for p, ok in zip(cand, keep, strict=True) if ok]
+
+
+class CollisionLimit(Limit):
+    """Collision-avoidance rows (module doc).
+
+    Parameters
+    ----------
+    geometry : RobotGeometry
+        The robot's shapes.
+    obstacles : sequence of Obstacle
+        Environment obstacles (moved by the user between steps with ``Obstacle.move``).
+    pairs : sequence of (name, name), or None
+        Explicit pairs: a robot link name and a link or obstacle name (every shape of each).
+        ``None``: :func:`self_pairs` (if ``self_collision``) and every shape–obstacle pair.
+    d_min : float
+        Minimum distance [m], ``≥ 0``.
+    d_influence : float
+        Distance [m] ``> d_min`` under which a pair gives a row.
+    gain : float
+        Damper gain ``k`` [1/s] ``> 0``: the gap to ``d_min`` shrinks at most like ``e^{−k t}``.
+    a_brake : float
+        Braking deceleration [m/s²] ``> 0`` of the approach the rows plan with: the approach
+        speed never exceeds what stops within the gap at ``a_brake``, or at half the
+        deceleration the joint box can give that pair, ``Σ_j |G_j| a_max,j / 2``, if smaller.
+    self_collision : bool
+        With ``pairs=None``: include the robot's own pairs.
+    rng : numpy.random.Generator, optional
+        For :func:`self_pairs` (needed when it runs).
+    compiled : bool, optional
+        The rows of primitive pairs from the numba kernel (``True``), its plain Python run
+        (``False``, the same source), or numpy (``None``, the default when numba is missing).
+    """
+
+    relaxable = True
+
+    def __init__(
+        self,
+        geometry: RobotGeometry,
+        obstacles: Sequence[Obstacle] = (),
+        *,
+        pairs: Sequence[tuple[str, str]] | None = None,
+        d_min: float = 0.01,
+        d_influence: float = 0.1,
+        gain: float = 20.0,
+        a_brake: float = 2.0,
+        self_collision: bool = True,
+        rng: np.random.Generator | None = None,
+        compiled: bool | None = None,
+    ) -> None:
+        if not isinstance(geometry, RobotGeometry):
+            raise GeometryError(
+                f"CollisionLimit.geometry must be a RobotGeometry, got {type(geometry).__name__}"
+            )
+        self.geometry = geometry
+        self.obstacles = tuple(obstacles)
+        for i, ob in enumerate(self.obstacles):
+            if not isinstance(ob, Obstacle):
+                raise GeometryError(f"obstacles[{i}] must be an Obstacle, got {type(ob).__name__}")
+        self.d_min = check_scalar("CollisionLimit.d_min", d_min, low=0.0)
+        self.d_influence = check_scalar("CollisionLimit.d_influence", d_influence, low=0.0)
+        if not self.d_influence > self.d_min:
+            raise GeometryError(
+                f"CollisionLimit.d_influence={d_influence!r} must be > d_min={d_min!r} [m]"
+            )
+        self.gain = check_scalar("CollisionLimit.gain", gain, low=0.0, low_open=True)
+        if compiled is None:
+            compiled = True if HAVE_NUMBA else None
+        self.compiled = None
+        if compiled is not None:
+            self.compiled = kernels.compiled_run() if compiled else kernels.plain_run()
+        self._packed: dict[str, Any] | None = None
+        self.a_brake = check_scalar("CollisionLimit.a_brake", a_brake, low=0.0, low_open=True)
+        if pairs is None:
+            if self_collision:
+                if rng is None:
+                    raise GeometryError(
+                        "CollisionLimit(pairs=None, self_collision=True) needs rng (a "
+                        "numpy.random.Generator) to find the always-colliding pairs"
+                    )
+                self.self_pairs = self_pairs(geometry, rng)
+            else:
+                self.self_pairs = []
+            # a shape on the base (body 0) cannot move: no row for it against an obstacle
+            self.obstacle_pairs = [
+                (i, k)
+                for i, c in enumerate(geometry.colliders)
+                if c.body > 0
+                for k in range(len(self.obstacles))
+            ]
+        else:
+            self.self_pairs, self.obstacle_pairs = self._resolve(pairs)
+
+    def _resolve(self, pairs: Sequence[tuple[str, str]]) -> tuple[list, list]:
+        cols = self.geometry.colliders
+        by_link: dict[str, list[int]] = {}
+        for i, c in enumerate(cols):
+            by_link.setdefault(c.link, []).append(i)
+        obs = {o.name: k for k, o in enumerate(self.obstacles)}
+        valid = sorted(set(by_link) | set(obs))
+        self_p, obs_p = [], []
+        for m, pair in enumerate(pairs):
+            if not (isinstance(pair, (tuple, list)) and len(pair) == 2):
+                raise GeometryError(f"pairs[{m}] must be (name, name), got {pair!r}")
+            a, b = map(str, pair)
+            for name in (a, b):
+                if name not in by_link and name not in obs:
+                    raise GeometryError(
+                        f"pairs[{m}] names {name!r}, which is no link with a shape and no "
+                        f"obstacle; valid names: {valid}"
+                    )
+            if a in obs and b in obs:
+                raise GeometryError(f"pairs[{m}] = {pair!r} names two obstacles")
+            if a in obs:
+                a, b = b, a
+            if b in obs:
+                obs_p += [(i, obs[b]) for i in by_link[a]]
+            else:
+                self_p += [(i, j) for i in by_link[a] for j in by_link[b] if i != j]
+        return self_p, obs_p
+
+    # ------------------------------------------------------------------ evaluation
+    def pair_states(self, q: np.ndarray) -> list[PairState]:
+        """Every pair's contact at ``q`` (self pairs first, then obstacle pairs)."""
+        cols = self.geometry.colliders
+        poses = self.geometry.place(q).poses
+        out = []
+        for i, j in self.self_pairs:
+            c = distance(cols[i].shape, poses[i], cols[j].shape, poses[j])
+            out.append(PairState(cols[i].link, cols[j].link, c))
+        for i, k in self.obstacle_pairs:
+            ob = self.obstacles[k]
+            c = distance(cols[i].shape, poses[i], ob.shape, ob.pose)
+            out.append(PairState(cols[i].link, ob.name, c))
+        return out
+
+    def min_distance(self, q: np.ndarray) -> float:
+        """The smallest signed distance [m] over every pair at ``q`` (``inf`` with none)."""
+        states = self.pair_states(q)
+        return min((s.contact.d for s in states), default=float("inf"))
+
+    def approach_bound(self, d: float, dt: float, a_brake: float | None = None) -> float:
+        """The largest approach speed ``−ḋ`` [m/s] allowed at distance ``d`` [m] (module doc):
+        ``min(ξ g/dt, D⁻¹(g))`` for ``g = d − d_min ≥ 0`` (``D⁻¹`` at ``a_brake``, default the
+        limit's), ``ξ g/dt`` (a separation) below
+        (:func:`qpik.compiled.collision_kernels.approach_bound`)."""
+        bound = kernels.plain_run().approach_bound
+        a = self.a_brake if a_brake is None else float(a_brake)
+        return float(bound(float(d), self.d_min, self.gain, a, float(dt)))
+
+    def _arrays(self) -> dict[str, Any]:
+        """The colliders', obstacles' shapes and pairs' arrays for the kernel (built on first
+        use; an obstacle's shape is fixed, its pose and twist are read every step)."""
+        if self._packed is None:
+            self._packed = {
+                "self": np.array(self.self_pairs, dtype=np.int64).reshape(-1, 2),
+                "obs": np.array(self.obstacle_pairs, dtype=np.int64).reshape(-1, 2),
+                **shape_arrays([c.shape for c in self.geometry.colliders]),
+                "body": np.array([c.body for c in self.geometry.colliders], dtype=np.int64),
+                "obstacles": shape_arrays([o.shape for o in self.obstacles]),  # type: ignore[dict-item]
+            }
+        return self._packed
+
+    def compute(self, robot: Any, q: np.ndarray, dt: float) -> LimitRows:
+        """The rows ``G v ≤ h`` of the pairs within ``d_influence`` at ``q`` (module doc):
+        with the kernel of :mod:`qpik.compiled.collision_kernels` when every pair is a
+        primitive pair of it (``compiled``), else in numpy."""
+        placed = self.geometry.place(q)
+        if self.compiled is not None:
+            rows = self._kernel_rows(placed, dt)
+            if rows is not None:
+                return rows
+        return self._numpy_rows(placed, dt)
+
+    def _kernel_rows(
+        self, placed: Placed, dt: float, a_cap: np.ndarray | None = None, every: bool = False
+    ) -> LimitRows | None:
+        """The kernel's rows; ``every``: one row per pair, in pair order (no distance cut)."""
+        a = self._arrays()
+        f = placed.frames
+        obs = a["obstacles"]
+        m = len(self.obstacles)
+        obs_pose = np.array([o.pose for o in self.obstacles]).reshape(m, 4, 4)
+        obs_twist = np.array([o.twist for o in self.obstacles]).reshape(m, 6)
+        p = a["self"].shape[0] + a["obs"].shape[0]
+        cap = np.full(p, np.inf) if a_cap is None else a_cap
+        G, h, dist = np.empty((p, f.n)), np.empty(p), np.empty(p)
+        rows = self.compiled.collision_rows(
+            placed.poses, f.axes, f.points, f.prismatic.astype(float), a["body"], a["kind"],
+            a["radius"], a["half"], a["ext"], a["self"], obs_pose, obs_twist, obs["kind"],
+            obs["radius"], obs["half"], obs["ext"], a["obs"], self.d_min,
+            np.inf if every else self.d_influence, self.gain, self.a_brake, dt,
+            self._v_max(f.n), self._a_max(f.n), cap, G, h, dist,
+        )  # fmt: skip
+        if rows < 0:
+            return None
+        return LimitRows(G[:rows], h[:rows])
+
+    def compute_with_velocity(
+        self, robot: Any, q: np.ndarray, v_prev: np.ndarray, dt: float
+    ) -> LimitRows:
+        """:meth:`compute`, with the braking deceleration of each pair lowered by the drift of
+        its approach along the current motion (module doc): ``(G(q + τ v) − G(q)) v / τ``,
+        ``τ =`` :data:`DRIFT_HORIZON`, ``v = v_prev`` (n,) [rad/s]; the kernel path only."""
+        placed = self.geometry.place(q)
+        if self.compiled is None or not np.any(v_prev):
+            return self.compute(robot, q, dt)
+        now = self._kernel_rows(placed, dt, every=True)
+        ahead = self._kernel_rows(self.geometry.place(q + DRIFT_HORIZON * v_prev), dt, every=True)
+        if now is None or ahead is None:
+            return self._numpy_rows(placed, dt)
+        drift = np.maximum((ahead.G - now.G) @ v_prev / DRIFT_HORIZON, 0.0)
+        share = kernels.BRAKE_SHARE * (np.abs(now.G) @ self._a_max(now.G.shape[1]))
+        cap = np.maximum(np.minimum(self.a_brake, share) - drift, BRAKE_FLOOR)
+        rows = self._kernel_rows(placed, dt, cap)
+        return rows if rows is not None else self._numpy_rows(placed, dt)
+
+    def _v_max(self, n: int) -> np.ndarray:
+        v_max = np.asarray(self.geometry.robot.limits.v_max, dtype=float)
+        return v_max if v_max.shape == (n,) else np.full(n, np.inf)
+
+    def _a_max(self, n: int) -> np.ndarray:
+        a_max = np.asarray(self.geometry.robot.limits.a_max, dtype=float)
+        return a_max if a_max.shape == (n,) else np.full(n, np.inf)
+
+    def _numpy_rows(self, placed: Placed, dt: float) -> LimitRows:
+        cols = self.geometry.colliders
+        poses, frames = placed.poses, placed.frames
+        v_max, a_max = self._v_max(frames.n), self._a_max(frames.n)
+        rows, rhs = [], []
+
+        def add(c: Contact, extra: float, ja: np.ndarray, jb: np.ndarray | None) -> None:
+            row = c.n @ ja if jb is None else c.n @ (ja - jb)
+            a_eff = min(self.a_brake, kernels.BRAKE_SHARE * float(np.abs(row) @ a_max))
+            bound = self.approach_bound(c.d, dt, a_eff) + extra
+            if c.d <= self.d_influence or bound < np.abs(row) @ v_max:  # it could bind
+                rows.append(row)
+                rhs.append(bound)
+
+        for i, j in self.self_pairs:
+            c = distance(cols[i].shape, poses[i], cols[j].shape, poses[j])
+            ja = frames.point_jacobian(cols[i].body, c.pa)
+            add(c, 0.0, ja, frames.point_jacobian(cols[j].body, c.pb))
+        for i, k in self.obstacle_pairs:
+            ob = self.obstacles[k]
+            c = distance(cols[i].shape, poses[i], ob.shape, ob.pose)
+            extra = float(c.n @ ob.point_velocity(c.pb))
+            add(c, extra, frames.point_jacobian(cols[i].body, c.pa), None)
+        n = frames.n
+        if not rows:
+            return LimitRows(np.zeros((0, n)), np.zeros(0))
+        return LimitRows(np.array(rows), np.array(rhs))
