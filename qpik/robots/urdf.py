@@ -37,7 +37,7 @@ from .._resources import PACKAGE_PREFIX, resolve_shipped
 from ..errors import ConfigError, MissingDependencyError, QPIKError
 from .limits import JointLimits
 from .tree import TreeChain, unit_axis
-from .urdf_xml import Joint, Model, UrdfError, read_urdf
+from .urdf_xml import Joint, Model, UrdfError, paused_gc, read_urdf
 
 #: joint types a chain may contain, and whether they move
 MOVING = ("revolute", "continuous", "prismatic")
@@ -296,10 +296,11 @@ def from_urdf(
         data = resolved.read_bytes()
     except OSError as exc:
         raise UrdfError(f"urdf={str(path)!r}: cannot be read ({exc.strerror})") from None
-    robot = read_urdf(data, str(resolved))
-    return _build(
-        robot, tip, a_max=a_max, j_max=j_max, base=base, label=str(resolved), compiled=compiled
-    )
+    with paused_gc():
+        robot = read_urdf(data, str(resolved))
+        return _build(
+            robot, tip, a_max=a_max, j_max=j_max, base=base, label=str(resolved), compiled=compiled
+        )
 
 
 def from_urdf_string(
@@ -314,10 +315,11 @@ def from_urdf_string(
     """:func:`from_urdf` for a URDF document held in a string."""
     if not isinstance(xml, str):
         raise UrdfError(f"xml must be a URDF document (str), got {type(xml).__name__}")
-    robot = read_urdf(xml.encode(), "<string>")
-    return _build(
-        robot, tip, a_max=a_max, j_max=j_max, base=base, label="<string>", compiled=compiled
-    )
+    with paused_gc():
+        robot = read_urdf(xml.encode(), "<string>")
+        return _build(
+            robot, tip, a_max=a_max, j_max=j_max, base=base, label="<string>", compiled=compiled
+        )
 
 
 def example_arm7(

@@ -22,12 +22,14 @@ fixed-axis roll, pitch, yaw).
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 from xml.parsers import expat
 
 import numpy as np
@@ -46,8 +48,7 @@ class UrdfError(InvalidInputError):
     unsupported."""
 
 
-@dataclass(frozen=True)
-class Limit:
+class Limit(NamedTuple):
     """A joint's ``<limit>``: each attribute ``None`` when absent."""
 
     lower: float | None
@@ -55,9 +56,9 @@ class Limit:
     velocity: float | None
 
 
-@dataclass(frozen=True)
-class Joint:
-    """One ``<joint>`` as read (``origin`` (4, 4), ``axis`` (3,) as written, not normalised)."""
+class Joint(NamedTuple):
+    """One ``<joint>`` as read (``origin`` (4, 4), ``axis`` (3,) as written, not normalised;
+    ``index`` its position among the root's children; a tuple: made once per joint, fast)."""
 
     name: str
     type: str
@@ -68,7 +69,7 @@ class Joint:
     limit: Limit | None
     mimic: str | None
     index: int
-    lines: _Lines = field(repr=False, compare=False)
+    lines: _Lines
 
     @property
     def line(self) -> int:
@@ -298,9 +299,28 @@ def _joint(i: int, element: ET.Element, label: str, raw: _Raw) -> None:
     )
 
 
+@contextlib.contextmanager
+def paused_gc() -> Iterator[None]:
+    """Pause the cyclic garbage collector while a URDF is read and its chain built: the reader
+    makes only acyclic objects, and the collector's passes over the growing tree would make
+    the time grow faster than the file."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def read_urdf(data: bytes, label: str) -> Model:
     """The :class:`Model` of a URDF document (module doc), or a one-line :class:`UrdfError`
     naming ``label`` (the file), the line, the element and what is valid."""
+    with paused_gc():
+        return _read(data, label)
+
+
+def _read(data: bytes, label: str) -> Model:
     root = _tree(data, label)
     lines = _Lines(data, label)
     if root.tag != "robot":
