@@ -58,7 +58,7 @@ class Limit(NamedTuple):
 
 class Joint(NamedTuple):
     """One ``<joint>`` as read (``origin`` (4, 4), ``axis`` (3,) as written, not normalised;
-    ``index`` its position among the root's children; a tuple: made once per joint, fast)."""
+    ``position`` its place among the root's children; a tuple: made once per joint, fast)."""
 
     name: str
     type: str
@@ -68,13 +68,13 @@ class Joint(NamedTuple):
     axis: np.ndarray
     limit: Limit | None
     mimic: str | None
-    index: int
+    position: int
     lines: _Lines
 
     @property
     def line(self) -> int:
         """The line of the ``<joint>`` element in the file."""
-        return self.lines(self.index)
+        return self.lines(self.position)
 
 
 @dataclass(frozen=True)
