@@ -432,3 +432,29 @@ def test_a_user_limit_with_read_only_rows_works() -> None:
         q, np.zeros(5), tasks=[PositionTask(robot.position(q) + 0.05, 5.0)], limits=[ReadOnly()]
     )
     assert res.status is not StepStatus.FALLBACK and res.v[0] <= 0.01 + 1e-9
+
+
+@pytest.mark.parametrize(
+    "broken",
+    ['xyz=0 0 0.3 rpy="0 0 0"', 'xyz="0 0 nan"'],
+    ids=["unquoted attribute", "nan origin"],
+)
+def test_qpik_run_on_a_broken_urdf_is_one_line_exit_2(
+    broken: str, tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """The CLI's one-line error (before: the recovered parse ran a different arm, exit 0)."""
+    from qpik.cli import main
+
+    shipped = Path(qpik.__file__).parent / "data"
+    urdf = (shipped / "example_arm7.urdf").read_text(encoding="utf-8")
+    first = urdf.index('<origin xyz="', urdf.index("<joint "))  # the first joint's origin
+    end = urdf.index("/>", first)
+    (tmp_path / "arm.urdf").write_text(urdf[:first] + f"<origin {broken}" + urdf[end:])
+    config = (shipped / "urdf_pose.toml").read_text(encoding="utf-8")
+    config = config.replace('urdf = "qpik:example_arm7.urdf"', f'urdf = "{tmp_path / "arm.urdf"}"')
+    (tmp_path / "run.toml").write_text(config, encoding="utf-8")
+    rc = main(["run", "--config", str(tmp_path / "run.toml"), "--quiet"])
+    out, err = capfd.readouterr()
+    assert rc == 2
+    lines = [line for line in (out + err).splitlines() if line.strip()]
+    assert len(lines) == 1 and "arm.urdf, line" in lines[0], lines
