@@ -90,6 +90,14 @@ def test_a_well_formed_urdf_loads(tmp_path: Path) -> None:
             r"joint 'j2' of URDF .*, line 5: <origin xyz> must be within 100 m on each axis",
         ),
         (_urdf('rpy="0 0"'), r"joint 'j2' .*line 5: <origin rpy> must be three finite numbers"),
+        (  # 2 + 4 numbers: six in all, three per joint only on average
+            _urdf('xyz="0 0 0.3 0"').replace('<origin xyz="0 0 0.1"/>', '<origin xyz="0 0"/>'),
+            r"joint 'j1' .*line 4: <origin xyz> must be three finite numbers \[m\], got '0 0'",
+        ),
+        (
+            '<robot name="x"><!DOCTYPE robot></robot>',  # a DOCTYPE where none may be
+            r"line 1, column \d+: not well-formed XML",
+        ),
         (_urdf(axis="0 0 0"), r"joint 'j2' .*line 5: <axis xyz> must be a non-zero 3-vector"),
         (_urdf(axis="0 inf 0"), r"joint 'j2' .*line 5: <axis xyz> must be three finite numbers"),
         (
@@ -116,6 +124,8 @@ def test_a_well_formed_urdf_loads(tmp_path: Path) -> None:
         "nan origin",
         "1e200 origin",
         "two rpy values",
+        "counts that sum to three per joint",
+        "misplaced doctype",
         "zero axis",
         "infinite axis",
         "unknown joint type",

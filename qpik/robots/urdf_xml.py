@@ -149,7 +149,10 @@ def _tree(data: bytes, label: str) -> ET.Element:
             f"{declared.group(1).decode('ascii', 'replace')!r}; URDF files are read as UTF-8"
         )
     if b"<!DOCTYPE" in data:
-        _line_parse(data, label)  # raises on a DOCTYPE (not on the word in a comment)
+        try:
+            _line_parse(data, label)  # raises on a DOCTYPE (not on the word in a comment)
+        except expat.ExpatError:
+            pass  # malformed: the parse below says where
     try:
         return ET.fromstring(data)
     except ET.ParseError as exc:
@@ -168,10 +171,13 @@ def _triples(
     """``(m, 3)``: each of ``texts`` three finite numbers of magnitude ``<= bound``, converted
     all at once; the first that is not is named by ``where(its index)``."""
     m = len(texts)
-    try:
-        out = np.array(" ".join(texts).split(), dtype=float)
-    except ValueError:
-        out = np.zeros(0)
+    words = [text.split() for text in texts]
+    out = np.zeros(0)
+    if all(len(w) == 3 for w in words):  # three numbers each (not only three per joint on average)
+        try:
+            out = np.array([v for w in words for v in w], dtype=float)
+        except ValueError:
+            pass
     if out.shape == (3 * m,):
         out = out.reshape(m, 3)
         finite = np.isfinite(out).all(axis=1)
