@@ -172,15 +172,14 @@ def _triples(
     all at once; the first that is not is named by ``where(its index)``."""
     m = len(texts)
     words = [text.split() for text in texts]
-    out = np.zeros(0)
+    out: np.ndarray | None = None
     if all(len(w) == 3 for w in words):  # three numbers each (not only three per joint on average)
         try:
-            out = np.array([v for w in words for v in w], dtype=float)
+            out = np.array(words, dtype=float).reshape(m, 3)
         except ValueError:
-            pass
-    if out.shape == (3 * m,):
-        out = out.reshape(m, 3)
-        finite = np.isfinite(out).all(axis=1)
+            out = None
+    if out is not None:
+        finite: np.ndarray = np.isfinite(out).all(axis=1)
         good = finite & (np.abs(np.where(finite[:, None], out, 0.0)).max(axis=1) <= bound)
         if good.all():
             return out
