@@ -468,3 +468,29 @@ def test_qpik_run_on_a_broken_urdf_is_one_line_exit_2(
     assert rc == 2
     lines = [line for line in (out + err).splitlines() if line.strip()]
     assert len(lines) == 1 and "arm.urdf, line" in lines[0], lines
+
+
+@pytest.mark.parametrize("kind", ["position", "pose"])
+def test_a_cold_start_to_the_farthest_accepted_target_plans_and_stays_finite(kind: str) -> None:
+    """A start 100 m away on each axis (the largest accepted, far beyond the arm's reach): the
+    planner's IK (iteration caps) and the controller give finite commands inside the box."""
+    if kind == "pose":
+        robot = qpik.robots.example_arm7()
+        q = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
+        start = robot.pose(q)
+        start[:3, 3] = [100.0, -100.0, 100.0]
+        make = qpik.motion.PoseColdStart
+    else:
+        robot = qpik.robots.paper_arm()
+        q = np.full(5, 0.5)
+        start = np.array([100.0, 100.0, -100.0])
+        make = qpik.motion.ColdStart
+    move = make(QPController(robot, ControllerConfig(dt=1e-3)), start, q=q)
+    v = np.zeros(robot.n)
+    for _ in range(30):
+        step = move.step(q, v)
+        box = step.step.box if step.step is not None else None
+        assert np.all(np.isfinite(step.v))
+        if box is not None:
+            assert np.all(step.v >= box.lo) and np.all(step.v <= box.hi)
+        v, q = step.v, q + step.v * 1e-3
