@@ -41,6 +41,7 @@ from qpik.sim.metrics import compute_metrics
 from qpik.sim.report import markdown_table  # noqa: F401  (re-exported for the experiments)
 from qpik.sim.scenario import Scenario, load_scenario
 
+from .checkpoint import RunInterrupted, run_checkpointed
 from .cluster import CLUSTERS, REQUIREMENTS, run_on_cluster
 
 #: the paper's three methods (its Figs. 3-5): Cold-Start, direct LM, joint-space quintic
@@ -149,22 +150,85 @@ def parallel(
     tasks: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]],
     jobs: int = 1,
     backend: str = "loky",
+    checkpoint: str | Path | None = None,
 ) -> list[Any]:
     """``[f(*args) for f, args in tasks]`` through ``joblib.Parallel`` (module doc).
 
     ``jobs = 1`` or one task runs in this process (no worker start-up); ``jobs = -1`` uses every
     core. ``dask`` and ``ray`` always run the tasks on their cluster
-    (:func:`experiments.cluster.run_on_cluster`).
+    (:func:`experiments.cluster.run_on_cluster`). With ``checkpoint`` (a directory) each
+    finished task's result is saved as it lands and a rerun skips the saved tasks
+    (:mod:`experiments.checkpoint`); a failed task then raises
+    :class:`~experiments.checkpoint.RunInterrupted` saying how to resume.
     """
+    if checkpoint is None:
+        return _run_tasks(tasks, jobs, backend, _counter(0, len(tasks)))
+
+    def runner(pending: Sequence[Any], on_result: Callable[[int, Any], None]) -> None:
+        count = _counter(len(tasks) - len(pending), len(tasks))
+
+        def both(i: int, value: Any) -> None:
+            on_result(i, value)
+            count(i, value)
+
+        _run_tasks(pending, jobs, backend, both)
+
+    return run_checkpointed(tasks, checkpoint, runner)
+
+
+def _counter(done: int, total: int) -> Callable[[int, Any], None]:
+    """An ``on_result`` reporting ``done/total`` tasks to the active progress
+    (:func:`qpik.commands.progress.tasks`)."""
+    from qpik.commands import progress
+
+    state = [done]
+    progress.tasks(done, total)
+
+    def count(i: int, value: Any) -> None:
+        state[0] += 1
+        progress.tasks(state[0], total)
+
+    return count
+
+
+def _indexed(i: int, f: Callable[..., Any], args: tuple[Any, ...]) -> tuple[int, Any]:
+    return i, f(*args)
+
+
+def _run_tasks(
+    tasks: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]],
+    jobs: int,
+    backend: str,
+    on_result: Callable[[int, Any], None] | None,
+) -> list[Any]:
+    """:func:`parallel` without the checkpoint; ``on_result(i, value)`` as each task lands."""
     if backend in CLUSTERS:
-        return run_on_cluster(backend, tasks, jobs)
+        return run_on_cluster(backend, tasks, jobs, *(() if on_result is None else (on_result,)))
     if jobs == 1 or len(tasks) <= 1 or backend == "sequential":
-        return [f(*args) for f, args in tasks]
+        out = []
+        for i, (f, args) in enumerate(tasks):
+            out.append(f(*args))
+            if on_result is not None:
+                on_result(i, out[-1])
+        return out
     from qpik._optional import require
 
     joblib = require("joblib", "experiments", "parallel experiments")
-    calls = [joblib.delayed(f)(*a) for f, a in tasks]
-    return list(joblib.Parallel(n_jobs=jobs, backend=backend)(calls))
+    if on_result is None:
+        calls = [joblib.delayed(f)(*a) for f, a in tasks]
+        return list(joblib.Parallel(n_jobs=jobs, backend=backend)(calls))
+    calls = [joblib.delayed(_indexed)(i, f, a) for i, (f, a) in enumerate(tasks)]
+    results: list[Any] = [None] * len(tasks)
+    runner = joblib.Parallel(n_jobs=jobs, backend=backend, return_as="generator_unordered")
+    for i, value in runner(calls):
+        results[i] = value
+        on_result(i, value)
+    return results
+
+
+def checkpoint_dir(out_dir: str | Path, name: str) -> Path:
+    """The results directory of experiment ``name``'s tasks: ``out_dir/checkpoints/name``."""
+    return Path(out_dir) / "checkpoints" / name
 
 
 # --------------------------------------------------------------------------- metrics
@@ -256,6 +320,20 @@ def add_common_args(parser: argparse.ArgumentParser, default_out: str = "results
         choices=BACKENDS,
         help="parallel backend (default loky; dask, ray: docs/cluster.md)",
     )
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress on stderr (default: a bar on a terminal, else start/end lines and a "
+        "heartbeat line every 30 s)",
+    )
+
+
+def progress(name: str, quiet: bool) -> Any:
+    """The :class:`qpik.commands.progress.Progress` of one experiment run from its command line
+    (its tasks as the bar's postfix or in the heartbeat lines)."""
+    from qpik.commands.progress import Progress
+
+    return Progress(f"experiments.{name}", 1, quiet=quiet)
 
 
 def main(run: Callable[..., dict[str, Any]], name: str, argv: Sequence[str] | None = None) -> int:
@@ -264,7 +342,15 @@ def main(run: Callable[..., dict[str, Any]], name: str, argv: Sequence[str] | No
     add_common_args(parser, default_out=f"results/{name}")
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
-    result = run(Path(args.out), args.quick, jobs=args.jobs, backend=args.backend)
+    with progress(name, args.quiet) as lines:
+        lines.start(name)
+        try:
+            result = run(Path(args.out), args.quick, jobs=args.jobs, backend=args.backend)
+        except RunInterrupted as exc:
+            lines.end(name, "failed")
+            print(f"{name}: {exc}", file=sys.stderr)
+            return 1
+        lines.end(name)
     result.setdefault("wall_time_s", time.perf_counter() - t0)
     path = write_json(Path(args.out) / f"{name}.json", result)
     figs = result.get("figures", [])
@@ -275,5 +361,10 @@ def main(run: Callable[..., dict[str, Any]], name: str, argv: Sequence[str] | No
 
 
 def exit_main(run: Callable[..., dict[str, Any]], name: str) -> None:
-    """``sys.exit(main(run, name))`` for ``if __name__ == "__main__"``."""
-    sys.exit(main(run, name))
+    """``sys.exit(main(run, name))`` for ``if __name__ == "__main__"``.
+
+    ``run`` is taken from the imported ``experiments.NAME``, not from ``__main__``, so that its
+    tasks are pickled by reference (and keep their checkpoint keys) however it is started.
+    """
+    module = importlib.import_module(f"experiments.{name}")
+    sys.exit(main(getattr(module, run.__name__), name))

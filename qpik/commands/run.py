@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .._resources import PACKAGE_PREFIX, shipped
 from ..errors import ConfigError, QPIKError
@@ -13,7 +14,11 @@ from ..sim.metrics import compute_metrics, format_table
 from ..sim.scenario import Scenario, default_scenario_path, load_scenario
 from ..sim.simulate import simulate
 from .methods import available_methods, method_registry
+from .progress import HEARTBEAT, Progress
 from .registry import command
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 def _add(parser: argparse.ArgumentParser) -> None:
@@ -33,7 +38,12 @@ def _add(parser: argparse.ArgumentParser) -> None:
         "key); 'all' runs every method: " + ", ".join(available_methods()),
     )
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress output (default: on stderr, a step bar on a terminal, else one line "
+        f"as each method starts and ends and a heartbeat line every {HEARTBEAT:.0f} s)",
+    )
     parser.add_argument(
         "--animate",
         metavar="FILE.gif",
@@ -50,7 +60,7 @@ def _progress(name: str, quiet: bool):
     )
 
 
-def _check_solver_options(scenario: Scenario, robot: object) -> None:
+def _check_solver_options(scenario: Scenario, robot: Robot) -> None:
     """Build the controller once so that ``controller.solver_options`` the solver rejects fail
     here, as one :class:`ConfigError`, before any step runs."""
     from ..controller import QPController
@@ -59,7 +69,7 @@ def _check_solver_options(scenario: Scenario, robot: object) -> None:
     if not options:
         return
     try:
-        QPController(robot, scenario.controller)  # type: ignore[arg-type]
+        QPController(robot, scenario.controller)
     except ConfigError as exc:
         message = str(exc)
         if message.startswith("solver_options"):  # name the table it came from
@@ -101,21 +111,25 @@ def run(args: argparse.Namespace) -> int:
     gifs = _animation_paths(args.animate, names)
     methods = method_registry()
     results = []
-    for name in names:
-        with _progress(name, args.quiet) as bar:
-            log = simulate(scenario, name, methods=methods, progress=bar)
-        if gifs:
-            from ..viz.animate import animate_log
+    # on a terminal each method draws its step bar; elsewhere a line per method and heartbeats
+    with Progress("qpik run", len(names), quiet=args.quiet, bar=False) as lines:
+        for name in names:
+            lines.start(name)
+            with _progress(name, args.quiet) as bar:
+                log = simulate(scenario, name, methods=methods, progress=bar)
+            if gifs:
+                from ..viz.animate import animate_log
 
-            animate_log(log, robot, gifs[name])
-        results.append(
-            compute_metrics(
-                log,
-                robot,
-                sync_tolerance=scenario.metrics.sync_tolerance,
-                window_skip=scenario.metrics.window_skip,
+                animate_log(log, robot, gifs[name])
+            lines.end(name)
+            results.append(
+                compute_metrics(
+                    log,
+                    robot,
+                    sync_tolerance=scenario.metrics.sync_tolerance,
+                    window_skip=scenario.metrics.window_skip,
+                )
             )
-        )
     if args.json:
         out: dict[str, object] = {
             "config": str(args.config or default_scenario_path()),

@@ -7,13 +7,16 @@ Fixed rows, e.g. a corridor around a line: with a unit normal ``n̂`` and the ti
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._validation import check_matrix, check_vector, frozen_copy, overwrite
 from ..errors import InvalidInputError
 from .base import Limit, LimitRows
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,7 +51,7 @@ class LinearLimit(Limit):
         overwrite(self, "G", g)
         overwrite(self, "h", hv)
 
-    def compute(self, robot: Any, q: np.ndarray, dt: float) -> LimitRows:
+    def compute(self, robot: Robot, q: np.ndarray, dt: float) -> LimitRows:
         """The rows (their width must be the robot's ``n``): the limit's own arrays behind the
         read-only fields, handed to the solvers as they are (no copy; the controller does not
         write them)."""

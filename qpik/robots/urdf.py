@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -167,7 +168,8 @@ def _joint_limits(joint: Joint, label: str) -> tuple[float, float, float]:
     assert lim is not None and lim.velocity is not None
     if joint.type == "continuous":
         return -math.inf, math.inf, float(lim.velocity)
-    return float(lim.lower), float(lim.upper), float(lim.velocity)  # type: ignore[arg-type]
+    assert lim.lower is not None and lim.upper is not None  # checked by _limit_problem
+    return float(lim.lower), float(lim.upper), float(lim.velocity)
 
 
 def _zero_axis(joints: list[Joint], axes: np.ndarray, label: str) -> None:
@@ -378,7 +380,7 @@ def urdf_robot_from_table(spec: Mapping[str, object]) -> UrdfRobot:
             str(spec["tip"]),
             a_max=spec["a_max"],
             j_max=spec.get("j_max"),
-            base=spec.get("base"),  # type: ignore[arg-type]
+            base=cast("str | None", spec.get("base")),  # checked above
         )
     except MissingDependencyError:
         raise
