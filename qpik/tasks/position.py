@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from .._kernels import _jit
+from ..robots.chain import MAX_LENGTH
 from ..robots.tip import is_compiled_pass, position_and_jacobian
 from .base import (
     CheckedRows,
@@ -32,6 +34,8 @@ from .base import (
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..robots.protocol import Robot
+
+_F64 = np.dtype(np.float64)
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,8 +78,18 @@ class PositionTask(Driven, Task):
             set_(self, name, constant(value))
 
     def set_target(self, target: object) -> None:
-        """Move the target to ``p*`` (3,) [m] (finite real numbers within 100 m), in place."""
-        overwrite(self, "target", check_point("PositionTask.target", target))
+        """Move the target to ``p*`` (3,) [m] (finite real numbers within 100 m), in place; a
+        float64 (3,) target is checked and written in one kernel call."""
+        x, buf = target, self.target.base
+        fast = (
+            x.__class__ is np.ndarray
+            and x.dtype is _F64
+            and x.shape == (3,)
+            and buf.__class__ is np.ndarray
+            and buf.flags.writeable
+        )
+        if not (fast and point_kernel(x, buf)):
+            overwrite(self, "target", check_point("PositionTask.target", target))
 
     def error(self, robot: Robot, q: np.ndarray) -> np.ndarray:
         """``p* − p(q)`` (3,) [m]."""
@@ -89,3 +103,15 @@ class PositionTask(Driven, Task):
             u += self.feedforward
         rows = CheckedRows if is_compiled_pass(robot) else TaskRows
         return rows(jac, u, self.weight, self.scalable)
+
+
+@_jit()
+def point_kernel(x, out):
+    """``out = x`` (3,) and ``True`` if every entry is finite and within ``MAX_LENGTH`` [m];
+    else ``False`` and ``out`` unchanged (:func:`~qpik.tasks.base.check_point`'s test)."""
+    for i in range(3):
+        if not abs(x[i]) <= MAX_LENGTH:  # NaN too
+            return False
+    for i in range(3):
+        out[i] = x[i]
+    return True
