@@ -112,6 +112,10 @@ def test_set_target_equals_the_constructor() -> None:
         o = OrientationTask(np.eye(3))
         o.set_target(R)
         assert np.array_equal(o.target, OrientationTask(R).target)
+    p = PositionTask([0.0, 0.0, 0.0])
+    for x in (np.array([0.1, -0.2, 0.3]), [0.4, 0.5, -0.6], np.array([1, 2, 3])):
+        p.set_target(x)
+        assert np.array_equal(p.target, PositionTask(x).target)
     fortran = np.asfortranarray(T)
     task.set_target(fortran)
     assert np.array_equal(task.target, PoseTask(T).target)
@@ -144,6 +148,8 @@ def test_set_target_rejects_bad_poses_before_any_change(bad: Any) -> None:
     ("make", "bad"),
     [
         (lambda: PositionTask([0.0, 0.0, 0.0]), [1.0, np.inf, 0.0]),
+        (lambda: PositionTask([0.0, 0.0, 0.0]), np.array([np.nan, 0.0, 0.0])),
+        (lambda: PositionTask([0.0, 0.0, 0.0]), np.array([1e3, 0.0, 0.0])),  # beyond 100 m
         (lambda: PositionTask([0.0, 0.0, 0.0]), [1.0, 2.0]),
         (lambda: PositionTask([0.0, 0.0, 0.0]), np.array([1, 2, 3]) + 1j),
         (lambda: PostureTask(np.zeros(4)), np.zeros(5)),
