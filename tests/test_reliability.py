@@ -90,6 +90,14 @@ def test_a_well_formed_urdf_loads(tmp_path: Path) -> None:
             r"joint 'j2' of URDF .*, line 5: <origin xyz> must be within 100 m on each axis",
         ),
         (_urdf('rpy="0 0"'), r"joint 'j2' .*line 5: <origin rpy> must be three finite numbers"),
+        (  # 2 + 4 numbers: six in all, three per joint only on average
+            _urdf('xyz="0 0 0.3 0"').replace('<origin xyz="0 0 0.1"/>', '<origin xyz="0 0"/>'),
+            r"joint 'j1' .*line 4: <origin xyz> must be three finite numbers \[m\], got '0 0'",
+        ),
+        (
+            '<robot name="x"><!DOCTYPE robot></robot>',  # a DOCTYPE where none may be
+            r"line 1, column \d+: not well-formed XML",
+        ),
         (_urdf(axis="0 0 0"), r"joint 'j2' .*line 5: <axis xyz> must be a non-zero 3-vector"),
         (_urdf(axis="0 inf 0"), r"joint 'j2' .*line 5: <axis xyz> must be three finite numbers"),
         (
@@ -116,6 +124,8 @@ def test_a_well_formed_urdf_loads(tmp_path: Path) -> None:
         "nan origin",
         "1e200 origin",
         "two rpy values",
+        "counts that sum to three per joint",
+        "misplaced doctype",
         "zero axis",
         "infinite axis",
         "unknown joint type",
@@ -432,3 +442,55 @@ def test_a_user_limit_with_read_only_rows_works() -> None:
         q, np.zeros(5), tasks=[PositionTask(robot.position(q) + 0.05, 5.0)], limits=[ReadOnly()]
     )
     assert res.status is not StepStatus.FALLBACK and res.v[0] <= 0.01 + 1e-9
+
+
+@pytest.mark.parametrize(
+    "broken",
+    ['xyz=0 0 0.3 rpy="0 0 0"', 'xyz="0 0 nan"'],
+    ids=["unquoted attribute", "nan origin"],
+)
+def test_qpik_run_on_a_broken_urdf_is_one_line_exit_2(
+    broken: str, tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """The CLI's one-line error (before: the recovered parse ran a different arm, exit 0)."""
+    from qpik.cli import main
+
+    shipped = Path(qpik.__file__).parent / "data"
+    urdf = (shipped / "example_arm7.urdf").read_text(encoding="utf-8")
+    first = urdf.index('<origin xyz="', urdf.index("<joint "))  # the first joint's origin
+    end = urdf.index("/>", first)
+    (tmp_path / "arm.urdf").write_text(urdf[:first] + f"<origin {broken}" + urdf[end:])
+    config = (shipped / "urdf_pose.toml").read_text(encoding="utf-8")
+    config = config.replace('urdf = "qpik:example_arm7.urdf"', f'urdf = "{tmp_path / "arm.urdf"}"')
+    (tmp_path / "run.toml").write_text(config, encoding="utf-8")
+    rc = main(["run", "--config", str(tmp_path / "run.toml"), "--quiet"])
+    out, err = capfd.readouterr()
+    assert rc == 2
+    lines = [line for line in (out + err).splitlines() if line.strip()]
+    assert len(lines) == 1 and "arm.urdf, line" in lines[0], lines
+
+
+@pytest.mark.parametrize("kind", ["position", "pose"])
+def test_a_cold_start_to_the_farthest_accepted_target_plans_and_stays_finite(kind: str) -> None:
+    """A start 100 m away on each axis (the largest accepted, far beyond the arm's reach): the
+    planner's IK (iteration caps) and the controller give finite commands inside the box."""
+    if kind == "pose":
+        robot = qpik.robots.example_arm7()
+        q = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
+        start = robot.pose(q)
+        start[:3, 3] = [100.0, -100.0, 100.0]
+        make = qpik.motion.PoseColdStart
+    else:
+        robot = qpik.robots.paper_arm()
+        q = np.full(5, 0.5)
+        start = np.array([100.0, 100.0, -100.0])
+        make = qpik.motion.ColdStart
+    move = make(QPController(robot, ControllerConfig(dt=1e-3)), start, q=q)
+    v = np.zeros(robot.n)
+    for _ in range(30):
+        step = move.step(q, v)
+        box = step.step.box if step.step is not None else None
+        assert np.all(np.isfinite(step.v))
+        if box is not None:
+            assert np.all(step.v >= box.lo) and np.all(step.v <= box.hi)
+        v, q = step.v, q + step.v * 1e-3

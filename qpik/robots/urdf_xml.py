@@ -22,12 +22,14 @@ fixed-axis roll, pitch, yaw).
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 from xml.parsers import expat
 
 import numpy as np
@@ -46,8 +48,7 @@ class UrdfError(InvalidInputError):
     unsupported."""
 
 
-@dataclass(frozen=True)
-class Limit:
+class Limit(NamedTuple):
     """A joint's ``<limit>``: each attribute ``None`` when absent."""
 
     lower: float | None
@@ -55,9 +56,9 @@ class Limit:
     velocity: float | None
 
 
-@dataclass(frozen=True)
-class Joint:
-    """One ``<joint>`` as read (``origin`` (4, 4), ``axis`` (3,) as written, not normalised)."""
+class Joint(NamedTuple):
+    """One ``<joint>`` as read (``origin`` (4, 4), ``axis`` (3,) as written, not normalised;
+    ``position`` its place among the root's children; a tuple: made once per joint, fast)."""
 
     name: str
     type: str
@@ -67,13 +68,13 @@ class Joint:
     axis: np.ndarray
     limit: Limit | None
     mimic: str | None
-    index: int
-    lines: _Lines = field(repr=False, compare=False)
+    position: int
+    lines: _Lines
 
     @property
     def line(self) -> int:
         """The line of the ``<joint>`` element in the file."""
-        return self.lines(self.index)
+        return self.lines(self.position)
 
 
 @dataclass(frozen=True)
@@ -148,7 +149,10 @@ def _tree(data: bytes, label: str) -> ET.Element:
             f"{declared.group(1).decode('ascii', 'replace')!r}; URDF files are read as UTF-8"
         )
     if b"<!DOCTYPE" in data:
-        _line_parse(data, label)  # raises on a DOCTYPE (not on the word in a comment)
+        try:
+            _line_parse(data, label)  # raises on a DOCTYPE (not on the word in a comment)
+        except expat.ExpatError:
+            pass  # malformed: the parse below says where
     try:
         return ET.fromstring(data)
     except ET.ParseError as exc:
@@ -167,13 +171,15 @@ def _triples(
     """``(m, 3)``: each of ``texts`` three finite numbers of magnitude ``<= bound``, converted
     all at once; the first that is not is named by ``where(its index)``."""
     m = len(texts)
-    try:
-        out = np.array(" ".join(texts).split(), dtype=float)
-    except ValueError:
-        out = np.zeros(0)
-    if out.shape == (3 * m,):
-        out = out.reshape(m, 3)
-        finite = np.isfinite(out).all(axis=1)
+    words = [text.split() for text in texts]
+    out: np.ndarray | None = None
+    if all(len(w) == 3 for w in words):  # three numbers each (not only three per joint on average)
+        try:
+            out = np.array(words, dtype=float).reshape(m, 3)
+        except ValueError:
+            out = None
+    if out is not None:
+        finite: np.ndarray = np.isfinite(out).all(axis=1)
         good = finite & (np.abs(np.where(finite[:, None], out, 0.0)).max(axis=1) <= bound)
         if good.all():
             return out
@@ -298,9 +304,28 @@ def _joint(i: int, element: ET.Element, label: str, raw: _Raw) -> None:
     )
 
 
+@contextlib.contextmanager
+def paused_gc() -> Iterator[None]:
+    """Pause the cyclic garbage collector while a URDF is read and its chain built: the reader
+    makes only acyclic objects, and the collector's passes over the growing tree would make
+    the time grow faster than the file."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def read_urdf(data: bytes, label: str) -> Model:
     """The :class:`Model` of a URDF document (module doc), or a one-line :class:`UrdfError`
     naming ``label`` (the file), the line, the element and what is valid."""
+    with paused_gc():
+        return _read(data, label)
+
+
+def _read(data: bytes, label: str) -> Model:
     root = _tree(data, label)
     lines = _Lines(data, label)
     if root.tag != "robot":
