@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import importlib
 from types import ModuleType
+from typing import TYPE_CHECKING, TypeGuard
 
 from .errors import MissingDependencyError
+
+if TYPE_CHECKING:
+    from scipy.spatial.transform import Rotation
 
 
 def require(module: str, extra: str, purpose: str) -> ModuleType:
@@ -28,3 +32,12 @@ def require(module: str, extra: str, purpose: str) -> ModuleType:
             f"{purpose} needs {top}, which is not installed; install it with "
             f"`pip install 'qpik[{extra}]'`"
         ) from exc
+
+
+def is_scipy_rotation(obj: object) -> TypeGuard[Rotation]:
+    """Whether ``obj`` is a ``scipy.spatial.transform.Rotation``, without importing scipy's
+    spatial package (a ``Rotation`` can only exist once the user has imported it)."""
+    import sys
+
+    mod = sys.modules.get("scipy.spatial.transform")
+    return mod is not None and isinstance(obj, mod.Rotation)

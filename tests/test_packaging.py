@@ -143,11 +143,16 @@ def test_numba_is_a_core_dependency_and_fast_an_empty_alias() -> None:
     assert extras["fast"] == [] and "fast" in extras["all"][0]
 
 
-def test_import_qpik_loads_no_mujoco() -> None:
-    """MuJoCo (an extra) loads only when a MuJoCo robot or plant is used."""
+def test_import_qpik_loads_no_mujoco_nor_scipys_heavy_parts() -> None:
+    """MuJoCo (an extra) loads only when a MuJoCo robot or plant is used; scipy's rotations,
+    splines, optimisers and sparse matrices only when a function needs them (they are most of
+    what ``import qpik`` used to cost)."""
     code = "import json, sys, qpik; print(json.dumps(sorted(sys.modules)))"
     out = subprocess.run(
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
     )
-    loaded = {m.split(".")[0] for m in json.loads(out.stdout)}
+    modules = set(json.loads(out.stdout))
+    loaded = {m.split(".")[0] for m in modules}
     assert "qpik" in loaded and "mujoco" not in loaded
+    heavy = {"scipy.spatial", "scipy.interpolate", "scipy.optimize", "scipy.sparse"}
+    assert not heavy & modules, sorted(heavy & modules)

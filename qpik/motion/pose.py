@@ -24,8 +24,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from .._optional import is_scipy_rotation
 from ..errors import InvalidInputError
 from ..tasks import ManipulabilityTask, PoseTask
 from ..tasks.base import Task, TaskRows
@@ -112,7 +112,7 @@ def pose_sample(sample: Any) -> tuple[np.ndarray, np.ndarray]:
             f"angular_velocity; {type(sample).__name__} has no {', '.join(missing)}"
         )
     rot = sample.orientation
-    rot = rot.as_matrix() if isinstance(rot, Rotation) else np.asarray(rot, dtype=float)
+    rot = rot.as_matrix() if is_scipy_rotation(rot) else np.asarray(rot, dtype=float)
     twist = np.concatenate(
         [
             np.asarray(sample.velocity, dtype=float),

@@ -35,8 +35,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.spatial.transform import Rotation
 
 from ..dls import _dls
 from ..tasks.pose import pose_error
@@ -162,6 +160,8 @@ class PoseLine:
 
     def at(self, sigma: float) -> np.ndarray:
         """``X(σ)`` (4, 4)."""
+        from scipy.spatial.transform import Rotation
+
         rot = Rotation.from_rotvec(sigma * self.rotvec).as_matrix() @ self.start[:3, :3]
         return pose_of(rot, self.start[:3, 3] + sigma * self.delta)
 
@@ -211,6 +211,8 @@ def plan_pose_line(
     q0 = np.asarray(q, dtype=float)
     x0 = np.asarray(robot.pose(q0), dtype=float)
     delta = x_target[:3, 3] - x0[:3, 3]
+    from scipy.spatial.transform import Rotation
+
     rotvec = Rotation.from_matrix(x_target[:3, :3] @ x0[:3, :3].T).as_rotvec()
     length, angle = float(np.linalg.norm(delta)), float(np.linalg.norm(rotvec))
     facts: dict[str, Any] = {"segment_length": length, "rotation_angle": angle}
@@ -238,6 +240,8 @@ def plan_pose_line(
             )
         qs.append(q_next)
     q_path = np.array(qs)
+    from scipy.interpolate import CubicSpline
+
     spline = CubicSpline(sig, q_path, axis=0)
     planned = time_optimal(
         spline, 1.0, limits.v_max, limits.a_max, j_max=limits.j_max, margin=speed_fraction

@@ -46,7 +46,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.spatial.transform import Rotation
 
 from .._validation import check_scalar, check_vector
 from ..errors import InvalidInputError, MissingDependencyError
@@ -100,6 +99,8 @@ def fixed_transforms(chain: DHChain) -> list[np.ndarray]:
 def _quat_wxyz(r: np.ndarray) -> np.ndarray:
     """Unit quaternion ``(w, x, y, z)`` of a rotation matrix (MuJoCo's order; scipy's is
     ``(x, y, z, w)``)."""
+    from scipy.spatial.transform import Rotation
+
     return np.roll(Rotation.from_matrix(r).as_quat(), 1)
 
 

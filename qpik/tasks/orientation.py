@@ -23,9 +23,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .._kernels import _jit
+from .._optional import is_scipy_rotation
 from .._validation import as_real_array, short_repr
 from ..errors import InvalidInputError
 from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
@@ -58,7 +58,7 @@ def check_rotation(name: str, target: object) -> np.ndarray:
     Raises :class:`~qpik.errors.InvalidInputError` for a non-finite matrix, a wrong shape, or
     one farther than :data:`ROTATION_TOL` from a proper rotation (a reflection, a scaling).
     """
-    if isinstance(target, Rotation):
+    if is_scipy_rotation(target):
         if not target.single:
             raise InvalidInputError(f"{name} must be a single rotation, got {len(target)}")
         return target.as_matrix()
@@ -73,6 +73,8 @@ def check_rotation(name: str, target: object) -> np.ndarray:
             f"max|RᵀR − I| = {off:.3g}, det = {det:.6g}:\n{r}"
         )
     if off > ORTHONORMAL_TOL:  # scipy projects it onto the rotations (SVD) first
+        from scipy.spatial.transform import Rotation
+
         return Rotation.from_matrix(r).as_matrix()
     out = np.empty((3, 3))
     orthonormalize_kernel(np.ascontiguousarray(r), out)
