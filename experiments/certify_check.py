@@ -31,7 +31,8 @@ A status is **mislabelled** when
   the QP's optimum, with no bound active);
 * ``FALLBACK`` without a message, or, weighted, its command is not the fallback above (to
   :data:`FALLBACK_TOL`; a weighted level has no stage below that could fail);
-* not ``FALLBACK`` on a step whose solver was made to fail (an injected fault).
+* not ``FALLBACK`` on a step whose solver was made to fail (an injected fault);
+* ``RELAXED`` at all: the episodes have no relaxable (collision) rows.
 
 The edge and closed-form checks need the controller's exact box and are made on the steps
 without the jerk bound; with it, the closed-form check of ``OPTIMAL`` still applies.
@@ -55,7 +56,7 @@ EDGE_SLACK = 1e-10  # [rad/s], the rounding allowed between two computations of 
 OUTSIDE = 16.0 * float(np.finfo(float).eps)  # a joint is outside beyond this x max(1, |q|)
 
 #: status codes of the recorded steps
-CODES = {"optimal": 0, "bound_limited": 1, "unreachable": 2, "fallback": 3}
+CODES = {"optimal": 0, "bound_limited": 1, "unreachable": 2, "fallback": 3, "relaxed": 4}
 
 
 def braking_distance(v: np.ndarray, a: np.ndarray, dt: float) -> np.ndarray:
@@ -150,6 +151,7 @@ def judge(rec: dict[str, Any], lim: dict[str, np.ndarray], spec: dict[str, Any])
     bad |= jerk_bad | pos_bad
     optimal, bound, fallback = st == CODES["optimal"], st == CODES["bound_limited"], st == 3
     mis = (fallback & ~rec["message"]) | (rec["fault"] & ~fallback)
+    mis |= st == CODES["relaxed"]  # the episodes have no relaxable (collision) rows to relax
     worst = 0.0
     if not jerk:
         at_edge = (v <= lo + ACTIVE_TOL - EDGE_SLACK) | (v >= hi - ACTIVE_TOL + EDGE_SLACK)
