@@ -157,8 +157,8 @@ class ControllerBase:
             soft.append(np.full(rows.G.shape[0], bool(getattr(limit, "relaxable", False))))
         if not gs:
             return None, None, None, None
-        mask = np.concatenate(soft)
-        mask = mask if mask.any() else None
+        soft_rows = np.concatenate(soft)
+        mask = soft_rows if soft_rows.any() else None
         if len(gs) == 1 and los[0] is None:
             return gs[0], hs[0], None, mask
         lo = None

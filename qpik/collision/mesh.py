@@ -29,7 +29,7 @@ def load_vertices(filename: str, scale: Any, base_dir: str, where: str) -> np.nd
         import yourdfpy
 
         path = yourdfpy.filename_handler_magic(filename, dir=base_dir)
-        loaded = trimesh.load(path, force="mesh")
+        loaded: Any = trimesh.load(path, force="mesh")  # a Trimesh (force="mesh")
         vertices = np.asarray(loaded.vertices, dtype=float)
     except Exception as exc:
         raise GeometryError(f"{where}: could not read mesh {filename!r}: {exc}") from None

@@ -139,7 +139,7 @@ def make_shape(kind: str, **params: object) -> Shape:
     if kind not in table:
         raise GeometryError(f"unknown shape {kind!r}; valid shapes: {list(SHAPES)}")
     try:
-        return table[kind](**params)  # type: ignore[arg-type]
+        return table[kind](**params)
     except TypeError as exc:
         raise GeometryError(f"{kind}: {exc}") from None
 

@@ -165,7 +165,7 @@ class CollisionLimit(Limit):
         self.gain = check_scalar("CollisionLimit.gain", gain, low=0.0, low_open=True)
         if compiled is None:
             compiled = True if HAVE_NUMBA else None
-        self.compiled = None
+        self.compiled: Any = None  # the kernels' namespace (compiled or plain)
         if compiled is not None:
             self.compiled = kernels.compiled_run() if compiled else kernels.plain_run()
         self._packed: dict[str, Any] | None = None
@@ -256,7 +256,7 @@ class CollisionLimit(Limit):
                 "obs": np.array(self.obstacle_pairs, dtype=np.int64).reshape(-1, 2),
                 **shape_arrays([c.shape for c in self.geometry.colliders]),
                 "body": np.array([c.body for c in self.geometry.colliders], dtype=np.int64),
-                "obstacles": shape_arrays([o.shape for o in self.obstacles]),  # type: ignore[dict-item]
+                "obstacles": shape_arrays([o.shape for o in self.obstacles]),
             }
         return self._packed
 

@@ -24,6 +24,7 @@ The linear velocity of a point ``p`` (world coordinates) fixed on body ``b`` is
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -125,7 +126,10 @@ def tree_frames(
 class FramesMixin:
     """``link_poses`` and ``point_jacobian`` for a chain that defines ``body_frames(q)``."""
 
-    n: int
+    if TYPE_CHECKING:  # the chain's (a read-only property)
+
+        @property
+        def n(self) -> int: ...
 
     def body_frames(self, q: object) -> LinkFrames:  # pragma: no cover - overridden
         raise NotImplementedError
