@@ -33,15 +33,14 @@ def main(seconds: float = 3.0) -> tuple[float, float]:
     posture = q.copy()
     ctl = QPController(arm, ControllerConfig(dt=DT))
     v, closest = np.zeros(arm.n), np.inf
+    tasks = [[PoseTask(target, gain=4.0)], [PostureTask(posture)]]  # pose above posture
     for _ in range(round(seconds / DT)):
-        tasks = [[PoseTask(target, gain=4.0)], [PostureTask(posture)]]  # pose above posture
         v = ctl.step(q, v, tasks=tasks, limits=[limit]).v
         q = q + v * DT
         closest = min(closest, limit.min_distance(q))
     error = float(np.linalg.norm(arm.pose(q)[:3, 3] - target[:3, 3]))
-    print(
-        f"closest approach {closest * 1e3:.2f} mm (d_min 10 mm), final error {error * 1e3:.2f} mm"
-    )
+    print(f"closest approach: {closest * 1e3:.3f} mm (d_min 10 mm)")
+    print(f"final error: {error * 1e3:.3f} mm")
     return closest, error
 
 

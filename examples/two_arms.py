@@ -50,8 +50,8 @@ def main(seconds: float = 3.0) -> tuple[float, list[float]]:
     errors = [
         float(np.linalg.norm(a.position(qk) - t)) for a, qk, t in zip(arms, q, targets, strict=True)
     ]
-    print(f"closest approach (own links, other arm) {closest * 1e3:.1f} mm (d_min 10 mm); final "
-          f"errors {errors[0] * 1e3:.1f} mm, {errors[1] * 1e3:.1f} mm")  # fmt: skip
+    print(f"closest approach: {closest * 1e3:.3f} mm (own links, other arm; d_min 10 mm)")
+    print(f"worst final error: {max(errors) * 1e3:.3f} mm")
     return closest, errors
 
 

@@ -133,7 +133,23 @@ def _urdf_pose_tracking(out: Output, _: Path) -> None:
     assert out["status"] in ("optimal", "bound_limited")
 
 
+D_MIN_MM = 10.0  # the collision examples' d_min [mm], held to first order of a 1 ms step
+STEP_MM = 0.1  # [mm]
+
+
+def _collision_table(out: Output, _: Path) -> None:
+    assert out.number("closest approach") >= D_MIN_MM - STEP_MM
+    assert out.number("final error") <= 1.0  # [mm]: the target behind the pole is reached
+
+
+def _two_arms(out: Output, _: Path) -> None:
+    assert out.number("closest approach") >= D_MIN_MM - STEP_MM
+    assert out.number("worst final error") <= 5.0  # [mm]: both arms reach their targets
+
+
 CHECKS: dict[str, Callable[[Output, Path], None]] = {
+    "collision_table": _collision_table,
+    "two_arms": _two_arms,
     "animate_run": _animate_run,
     "batch_ik": _batch_ik,
     "cold_start_loop": _cold_start_loop,
