@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 import qpik
-from qpik.motion import ColdStart, MotionPhase
+from qpik.motion import ColdStart, CommandKind, MotionPhase
 from qpik.robots.mjcf import load_model
 from qpik.trajectory import Ellipse, segment_distance
 
@@ -41,21 +41,27 @@ def main() -> None:
     # of the straight line (a user who wants a margin lowers the limits)
     config = qpik.ControllerConfig(dt=DT, scale_weight=0.01, limits={"j_max": 50.0})
     controller = qpik.QPController(arm, config)
+    # built without q: the move is planned over the first cycles (a bounded piece of work per
+    # cycle, status "planning") while the arm holds; the times below count from the move's start
     motion = ColdStart(controller, x_start, trajectory=ellipse, gain=50.0)
 
     q_cmd, v, a = q_home.copy(), np.zeros(arm.n), np.zeros(arm.n)
     deviation, peak_speed, sync, handover, k = 0.0, 0.0, None, None, 0
     cycle_times: dict[bool, list[float]] = {True: [], False: []}  # [s], by "moving"
+    plan_cycles, plan_worst = 0, 0.0  # planning cycles, their longest step() [s]
     while handover is None or k < handover + round(TRACKING / DT):
         x_meas = data.site_xpos[ee].copy()  # measured end effector [m]
         out = motion.step(q_cmd, v, x_measured=x_meas, a_prev=a)
-        if handover is None:
+        if out.kind is CommandKind.HOLD:
+            plan_cycles, plan_worst = plan_cycles + 1, max(plan_worst, out.solve_time)
+        elif handover is None:
             deviation = max(deviation, float(segment_distance(x_meas[None], x_home, x_start)[0]))
             far = np.linalg.norm(x_start - x_meas) >= TOLERANCE
-            sync = None if far else (k * DT if sync is None else sync)
+            sync = None if far else ((k - plan_cycles) * DT if sync is None else sync)
             if out.phase is not MotionPhase.COLD_START:
                 handover = k
-        cycle_times[handover is None].append(out.solve_time)
+        if out.kind is not CommandKind.HOLD:
+            cycle_times[handover is None].append(out.solve_time)
         a, v = (out.v - v) / DT, out.v
         q_cmd = q_cmd + v * DT
         data.ctrl[:] = q_cmd  # position servos follow the integrated command
@@ -67,7 +73,8 @@ def main() -> None:
     assert handover is not None
     print(f"status: {motion.status.value}")
     print(f"planned duration: {motion.duration:.3f} s")
-    print(f"handover: {handover * DT:.3f} s")
+    print(f"planning: {plan_cycles} cycles, longest {plan_worst * 1e3:.3f} ms")
+    print(f"handover: {(handover - plan_cycles) * DT:.3f} s")
     print(f"sync time: {'none' if sync is None else f'{sync:.3f} s'}")
     print(f"line deviation: {deviation * 1e3:.4f} mm")
     print(f"peak joint speed: {peak_speed:.4f} rad/s")

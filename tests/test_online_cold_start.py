@@ -62,9 +62,12 @@ def check_move(robot, q0, x_start, motion, qs, vs, outs, h, *, jerk: bool) -> No
     assert np.linalg.norm(robot.position(qs[h]) - x_start) < motion.tolerance
     # handover: the velocity change across it stays within one step of a_max
     assert np.all(np.abs(vs[h] - vs[h - 1]) <= robot.limits.a_max * DT * (1 + 1e-9))
-    # duration known up front, and no overrun
-    assert outs[0].duration == pytest.approx(motion.duration)
-    assert h * DT <= motion.time_cap + DT
+    # duration known up front (from the move's first cycle: a plan over cycles holds before),
+    # and no overrun
+    planning = sum(o.kind.value == "hold" for o in outs[:h])
+    assert all(o.kind.value == "hold" for o in outs[:planning])
+    assert outs[planning].duration == pytest.approx(motion.duration)
+    assert (h - planning) * DT <= motion.time_cap + DT
     # no stall: the move ends shortly after the path clock reached T
     done = next(k for k, o in enumerate(outs) if o.progress >= 1.0)
     assert (h - done) * DT <= NO_STALL

@@ -28,6 +28,8 @@ import numpy as np
 
 from ..dls import _dls
 from ..trajectory import minimum_jerk, minimum_jerk_duration
+from .ik_step import clamped_dls_step
+from .planning import KINEMATICS, PlanSteps, drain
 
 if TYPE_CHECKING:  # pragma: no cover
     from scipy.interpolate import CubicSpline
@@ -46,6 +48,16 @@ PLAN_RESIDUAL = 1e-6
 
 
 def limit_aware_ik(
+    robot: DHChain, x_target: object, q0: object, **kw: Any
+) -> tuple[np.ndarray, float, int]:
+    r"""DLS IK of a position inside the joint position limits: ``(q, ‖e‖ [m], iterations)``.
+
+    :func:`limit_aware_ik_steps` run to its end in one call (``kw``: its keywords).
+    """
+    return drain(limit_aware_ik_steps(robot, x_target, q0, **kw))
+
+
+def limit_aware_ik_steps(
     robot: DHChain,
     x_target: object,
     q0: object,
@@ -56,8 +68,12 @@ def limit_aware_ik(
     tolerance: float = 1e-9,
     max_iterations: int = 100,
     margin: float = 0.0,
-) -> tuple[np.ndarray, float, int]:
-    r"""DLS IK of a position inside the joint position limits: ``(q, ‖e‖ [m], iterations)``.
+) -> PlanSteps[tuple[np.ndarray, float, int]]:
+    r"""DLS IK of a position inside the joint position limits, one iteration per resume.
+
+    A generator (:mod:`qpik.motion.planning`): it yields the work of its next iteration (one
+    forward pass, :data:`~qpik.motion.planning.KINEMATICS`) before doing it and returns
+    ``(q, ‖e‖ [m], iterations)``.
 
     The paper's iteration ``q ← q + J_λ e + (I − J_λ J) k ∇w`` with *joint clamping*: a joint
     whose update would leave the box ``[q_min + margin, q_max − margin]`` (widened to contain
@@ -76,6 +92,7 @@ def limit_aware_ik(
     err = math.inf
     it = 0
     while True:
+        yield KINEMATICS
         if nullspace_gain > 0.0:
             x, jac, _, grad = robot.kinematics(q)
             z = nullspace_gain * grad
@@ -86,24 +103,52 @@ def limit_aware_ik(
         err = float(np.linalg.norm(e))
         if err < tolerance or it >= max_iterations:
             break
-        free = np.ones(robot.n, dtype=bool)
-        dq = np.zeros(robot.n)
-        while free.any():
-            dq_free = _dls(jac[:, free], e - jac[:, ~free] @ dq[~free], damping, z[free])
-            trial = q.copy()
-            trial[free] += dq_free
-            out = free & ((trial < lo) | (trial > hi))
-            if not out.any():
-                dq[free] = dq_free
-                break
-            dq[out] = np.clip(trial[out], lo[out], hi[out]) - q[out]
-            free &= ~out
+        dq = np.empty(robot.n)
+        jac = np.ascontiguousarray(jac, dtype=float)
+        if not clamped_dls_step(q, jac, e, np.asarray(z, dtype=float), lo, hi, damping, dq):
+            dq = _clamped_step(q, jac, e, z, lo, hi, damping)
         q = np.clip(q + dq, lo, hi)
         it += 1
     return q, err, it
 
 
+def _clamped_step(
+    q: np.ndarray,
+    jac: np.ndarray,
+    e: np.ndarray,
+    z: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    damping: float,
+) -> np.ndarray:
+    """The clamped update of :func:`~qpik.motion.ik_step.clamped_dls_step` in plain Python,
+    with :func:`~qpik.dls._dls`'s answers for a singular or non-finite system."""
+    free = np.ones(q.shape[0], dtype=bool)
+    dq = np.zeros(q.shape[0])
+    while free.any():
+        dq_free = _dls(jac[:, free], e - jac[:, ~free] @ dq[~free], damping, z[free])
+        trial = q.copy()
+        trial[free] += dq_free
+        out = free & ((trial < lo) | (trial > hi))
+        if not out.any():
+            dq[free] = dq_free
+            break
+        dq[out] = np.clip(trial[out], lo[out], hi[out]) - q[out]
+        free &= ~out
+    return dq
+
+
 def in_limit_ik(
+    robot: DHChain, x_target: object, q_ref: np.ndarray, **kw: Any
+) -> tuple[np.ndarray, float]:
+    """An IK solution of ``x_target`` inside the position limits, near ``q_ref``: ``(q, ‖e‖)``.
+
+    :func:`in_limit_ik_steps` run to its end in one call (``kw``: its keywords).
+    """
+    return drain(in_limit_ik_steps(robot, x_target, q_ref, **kw))
+
+
+def in_limit_ik_steps(
     robot: DHChain,
     x_target: object,
     q_ref: np.ndarray,
@@ -114,8 +159,9 @@ def in_limit_ik(
     tolerance: float = 1e-4,
     max_iterations: int = 500,
     **kw: Any,
-) -> tuple[np.ndarray, float]:
-    """An IK solution of ``x_target`` inside the position limits, near ``q_ref``: ``(q, ‖e‖)``.
+) -> PlanSteps[tuple[np.ndarray, float]]:
+    """An IK solution of ``x_target`` inside the position limits, near ``q_ref``, in steps
+    (:mod:`qpik.motion.planning`): returns ``(q, ‖e‖)``.
 
     :func:`limit_aware_ik` (``kw``: its ``damping``, ``nullspace_gain``) from ``q_ref`` first;
     if that does not reach ``tolerance`` [m] (joint clamping can stall a local method), also
@@ -133,7 +179,7 @@ def in_limit_ik(
             flips.append(f)
     best: tuple[float, np.ndarray] = (math.inf, q_ref)
     for seed in [q_ref, *seeds, np.clip(np.zeros_like(q_ref), lim.q_min, lim.q_max), *flips]:
-        q, err, _ = limit_aware_ik(
+        q, err, _ = yield from limit_aware_ik_steps(
             robot,
             x_target,
             seed,
@@ -194,19 +240,34 @@ class JointLinePath:
 
 
 def line_joint_path(
+    robot: DHChain, q_home: np.ndarray, x_target: np.ndarray, **kw: Any
+) -> JointLinePath:
+    """The joint path of the segment ``x(q_home) → x_target`` (module doc).
+
+    :func:`line_joint_path_steps` run to its end in one call (``kw``: its keywords).
+    """
+    return drain(line_joint_path_steps(robot, q_home, x_target, **kw))
+
+
+def line_joint_path_steps(
     robot: DHChain,
     q_home: np.ndarray,
     x_target: np.ndarray,
     *,
     limits: Any = None,
     points: int = 128,
-) -> JointLinePath:
-    """The joint path of the segment ``x(q_home) → x_target`` (module doc).
+) -> PlanSteps[JointLinePath]:
+    """The joint path of the segment ``x(q_home) → x_target``, in steps
+    (:mod:`qpik.motion.planning`).
 
     :func:`limit_aware_ik` at ``points`` + 1 equally spaced points of the line, each seeded with
     the previous one, ``LINE_MARGIN`` inside the position limits; feasibility as in the module
-    doc. A segment shorter than 1e-12 m has ``L = 0`` and the one point ``q_home``.
+    doc. The continuation stops at the first point that fails (the line is infeasible from
+    there; ``q_path`` ends at that point), so an unreachable start is found after at most one
+    failed IK per point reached. A segment shorter than 1e-12 m has ``L = 0`` and the one point
+    ``q_home``.
     """
+    yield KINEMATICS
     lim = robot.limits if limits is None else limits
     q0 = np.asarray(q_home, dtype=float)
     x_home = np.asarray(robot.position(q0), dtype=float)
@@ -221,7 +282,7 @@ def line_joint_path(
     residual = 0.0
     reason = ""
     for k, sk in enumerate(np.linspace(0.0, length, points + 1)[1:], start=1):
-        q_next, err, _ = limit_aware_ik(
+        q_next, err, _ = yield from limit_aware_ik_steps(
             robot, x_home + sk * d, q, limits=lim, max_iterations=50, margin=LINE_MARGIN
         )
         residual = max(residual, err)
@@ -238,6 +299,8 @@ def line_joint_path(
             )
         q = q_next
         qs.append(q.copy())
+        if reason:
+            break
     return JointLinePath(x_home, x_t, length, np.array(qs), residual, not reason, reason)
 
 

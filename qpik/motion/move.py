@@ -27,12 +27,14 @@ effector leaves the line.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from .line import LINE_MARGIN, JointMove, in_limit_ik, plan_joint_move
+from .line import LINE_MARGIN, JointMove, in_limit_ik, in_limit_ik_steps, plan_joint_move
+from .planning import GRID_STAGE, PlanSteps, drain
 from .reference import LinePlanner, PlannedPath
 from .step import MotionStatus
 
@@ -77,6 +79,13 @@ class LineMove:
 
     @classmethod
     def plan_from(
+        cls, planner: LinePlanner, robot: Any, q: np.ndarray, target: np.ndarray, **kw: Any
+    ) -> LineMove:
+        """Plan the move ``x(q) → target`` in one call (:meth:`plan_steps` run to its end)."""
+        return drain(cls.plan_steps(planner, robot, q, target, **kw))
+
+    @classmethod
+    def plan_steps(
         cls,
         planner: LinePlanner,
         robot: Any,
@@ -87,22 +96,53 @@ class LineMove:
         speed_fraction: float,
         dt: float,
         time_cap: float,
-    ) -> LineMove:
-        """Plan the move ``x(q) → target`` (the fallback too when the line is infeasible)."""
-        plan = planner(
-            robot, q, target, limits=limits, speed_fraction=speed_fraction, min_duration=dt
-        )
+        found: Callable[[PlannedPath], None] | None = None,
+    ) -> PlanSteps[LineMove]:
+        """Plan the move ``x(q) → target`` (the fallback too when the line is infeasible) in
+        pieces of bounded work (:mod:`qpik.motion.planning`).
+
+        A planner with a ``steps`` attribute (the incremental form, as
+        :func:`~qpik.motion.planner.time_optimal_line`) is run piece by piece; any other planner
+        is one piece. ``found(plan)`` is called as soon as the line's plan is known, before the
+        fallback's IK (an infeasible line is reported from then on).
+        """
+        options = dict(limits=limits, speed_fraction=speed_fraction, min_duration=dt)
+        steps = getattr(planner, "steps", None)
+        if steps is not None:
+            plan = yield from steps(robot, q, target, **options)
+        else:
+            yield GRID_STAGE
+            plan = planner(robot, q, target, **options)
+        if found is not None:
+            found(plan)
         fallback = None
         if plan.feasible:
             cap = min(time_cap, CAP_FACTOR * plan.duration + CAP_SLACK)
         else:
-            q1 = cls.fallback_joints(robot, target, q, limits=limits, seed=plan.q_end)
+            q1 = yield from cls.fallback_joints_steps(
+                robot, target, q, limits=limits, seed=plan.q_end
+            )
             fallback = plan_joint_move(
                 q, q1, limits, speed_fraction=speed_fraction, min_duration=dt
             )
             cap = min(time_cap, fallback.duration)
-        steps = max(1, math.ceil(cap / dt - 1e-9))
-        return cls(plan, q.copy(), dt, time_cap, fallback, steps)
+        steps_cap = max(1, math.ceil(cap / dt - 1e-9))
+        return cls(plan, q.copy(), dt, time_cap, fallback, steps_cap)
+
+    @classmethod
+    def fallback_joints_steps(
+        cls, robot: Any, target: np.ndarray, q: np.ndarray, *, limits: Any, seed: np.ndarray
+    ) -> PlanSteps[np.ndarray]:
+        """:meth:`fallback_joints` in pieces: :func:`~qpik.motion.line.in_limit_ik_steps` for
+        this class; a subclass that overrides only :meth:`fallback_joints` runs it as one piece.
+        """
+        if cls.fallback_joints is not LineMove.fallback_joints:
+            yield GRID_STAGE
+            return cls.fallback_joints(robot, target, q, limits=limits, seed=seed)
+        q1, _ = yield from in_limit_ik_steps(
+            robot, target, q, limits=limits, seeds=[seed], margin=LINE_MARGIN
+        )
+        return q1
 
     @staticmethod
     def fallback_joints(

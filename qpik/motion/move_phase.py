@@ -16,16 +16,18 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..controller import StepStatus
+from .braking import brake_command
 from .commands import joint_move_command, posture_term, step_drift
 from .line import nullspace_envelope
 from .move import LineMove
+from .planning import Planning
 from .step import CommandKind, MotionStatus, MotionStep
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..controller import QPController
     from ..robots.limits import JointLimits
     from ..robots.protocol import Robot
-    from .reference import LinePlanner, TaskReference
+    from .reference import LinePlanner, PlannedPath, TaskReference
 
 
 class MovePhase:
@@ -51,7 +53,11 @@ class MovePhase:
     time_cap: float
     handover: str
     posture_gain: float
+    planning_budget: int
+    planning_time: float | None
     _line: LineMove | None
+    _planning: Planning[LineMove] | None
+    _plan_stats: dict[str, Any]
     _status: MotionStatus
     _cycle_kinematics: tuple[np.ndarray, Any] | None
     # methods of the other bases (annotations only: a stub here would shadow them in the MRO)
@@ -62,27 +68,95 @@ class MovePhase:
         """The cycle's :class:`~qpik.motion.step.MotionStep` (the subclass's)."""
         raise NotImplementedError  # pragma: no cover
 
+    def _plan_options(self) -> dict[str, Any]:
+        return {
+            "limits": self.limits,
+            "speed_fraction": self.speed_fraction,
+            "dt": self.dt,
+            "time_cap": self.time_cap,
+        }
+
     def _plan_from(self, q: np.ndarray) -> None:
-        self._line = self.move_type.plan_from(
-            self.planner,
-            self.robot,
-            q,
-            self.target,
-            limits=self.limits,
-            speed_fraction=self.speed_fraction,
-            dt=self.dt,
-            time_cap=self.time_cap,
+        """Plan the move from ``q`` in one call (at construction, before the loop)."""
+        planning = Planning(
+            self.move_type.plan_steps(
+                self.planner, self.robot, q, self.target, **self._plan_options()
+            ),
+            budget=2**62,
+            time_budget=None,
         )
+        planning.advance()
+        self._finish_plan(planning)
+
+    def _finish_plan(self, planning: Planning[LineMove]) -> None:
+        self._line = planning.result
+        self._planning = None
+        self._plan_stats = {
+            "plan_time": planning.wall_time,
+            "plan_cycles": planning.calls,
+            "plan_work": planning.work,
+        }
+
+    def _found(self, plan: PlannedPath) -> None:
+        """The line's plan is known (the fallback may still be planning)."""
+        if not plan.feasible:
+            self._status = MotionStatus.LINE_INFEASIBLE
+
+    def _plan_cycle(
+        self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, x_hat: np.ndarray
+    ) -> MotionStep | None:
+        """A cycle before the move has its plan: brake to rest, then plan a bounded piece per
+        cycle while holding rest (``MotionStatus.PLANNING``); None once the plan is there."""
+        planning = self._planning
+        if planning is None:
+            box = self.controller.box(q, v_prev, a_prev)
+            if np.any(box.lo > 0.0) or np.any(box.hi < 0.0):
+                return self._brake(q, v_prev, a_prev, x_hat, stopping=False)
+            self._status = MotionStatus.PLANNING
+            planning = Planning(
+                self.move_type.plan_steps(
+                    self.planner,
+                    self.robot,
+                    q.copy(),
+                    self.target,
+                    found=self._found,
+                    **self._plan_options(),
+                ),
+                budget=self.planning_budget,
+                time_budget=self.planning_time,
+            )
+            self._planning = planning
+        elapsed = planning.advance()
+        if planning.done:
+            self._finish_plan(planning)
+            if self._status is MotionStatus.PLANNING:
+                self._status = MotionStatus.WORKING
+        return self._result(
+            self._hold_command(q, v_prev, a_prev),
+            x_hat,
+            x_hat,
+            kind=CommandKind.HOLD,
+            plan_time=elapsed,
+        )
+
+    def _hold_command(
+        self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None
+    ) -> np.ndarray:
+        """The command of a planning cycle: rest. At rest (``v_prev = 0``, ``a_prev = 0`` or
+        None) inside the position limits, ``v = 0`` lies in every bound of the box (docs/design.md
+        §5), so the box is not computed; otherwise the box's brake (:func:`brake_command`)."""
+        lim = self.limits
+        at_rest = not np.any(v_prev) and (a_prev is None or not np.any(a_prev))
+        if at_rest and np.all(q >= lim.q_min) and np.all(q <= lim.q_max):
+            return np.zeros_like(v_prev)
+        return brake_command(v_prev, self.controller.box(q, v_prev, a_prev))
 
     def _move(
         self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, x_hat: np.ndarray
     ) -> MotionStep | None:
         """A cycle of the move, or None when it ends now (tracking takes this cycle)."""
         if self._line is None:
-            box = self.controller.box(q, v_prev, a_prev)
-            if np.any(box.lo > 0.0) or np.any(box.hi < 0.0):
-                return self._brake(q, v_prev, a_prev, x_hat, stopping=False)
-            self._plan_from(q)
+            return self._plan_cycle(q, v_prev, a_prev, x_hat)
         line = self._line
         assert line is not None
         if line.capped:

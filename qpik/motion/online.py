@@ -14,6 +14,13 @@ cycle of the move (phase :attr:`MotionPhase.COLD_START`):
    saturates;
 4. advance ``τ ← min(τ + s̃ dt, T)``.
 
+Planning: a move is planned at construction (``q`` given) or over the first cycles, a bounded
+piece of work per cycle (:mod:`qpik.motion.planning`) while the command holds rest inside the
+box (status :attr:`MotionStatus.PLANNING`; an infeasible line is reported as
+:attr:`MotionStatus.LINE_INFEASIBLE` as soon as the continuation fails, while the fallback's IK
+is still planned). Each :class:`MotionStep` reports its planning wall time (``plan_time``);
+:meth:`ColdStart.info` the totals (``plan_time``, ``plan_cycles``, ``plan_work``).
+
 The second-order drift is ``d = (x(q + v_prev dt) − x(q) − J v_prev dt) / dt``; the null space
 follows the planned joint path, ``z = f (q̇_p + K_p (q_p − q)) + k ρ ∇w``.
 
@@ -42,6 +49,7 @@ from .handover import HANDOVERS
 from .move import LineMove
 from .move_phase import MovePhase
 from .planner import time_optimal_line
+from .planning import Planning
 from .reference import (
     HoldReference,
     LinePlanner,
@@ -59,6 +67,12 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: the planner of the straight move (the one place to swap the timing method)
 DEFAULT_PLANNER: LinePlanner = time_optimal_line
+
+#: work units of planning per cycle (:mod:`qpik.motion.planning`: an IK iteration is one, a
+#: timing stage sixteen)
+PLANNING_BUDGET = 16
+#: wall time per cycle after which no further piece of planning starts [s]
+PLANNING_TIME = 4e-4
 
 #: ``np.shape`` of any input (the type checker's view: it takes objects of every type)
 _shape: Callable[[Any], tuple[int, ...]] = np.shape
@@ -101,13 +115,21 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     posture_gain : float
         ``K_p`` [1/s] of the null-space pull towards the planned joint path (0: none).
     q : (n,) array, optional
-        The current joint position [rad], to plan at construction (else at the first step;
-        planning takes ~0.1–0.3 s with :func:`~qpik.motion.planner.time_optimal_line`, mostly
-        the IK continuation, so a real-time loop plans before it starts). The time cap counts
-        from the plan.
+        The current joint position [rad], to plan at construction, in one call (planning takes
+        ~0.1–0.3 s with :func:`~qpik.motion.planner.time_optimal_line`, mostly the IK
+        continuation). Without it the move is planned over the first cycles: a bounded piece
+        per cycle while the arm holds rest (status ``PLANNING``, command kind ``HOLD``). The
+        time cap counts from the plan.
     planner : callable, optional
         ``planner(robot, q, x_target, *, limits, speed_fraction, min_duration) -> PlannedPath``
-        (default :data:`DEFAULT_PLANNER`).
+        (default :data:`DEFAULT_PLANNER`). With a ``steps`` attribute (its incremental form,
+        :mod:`qpik.motion.planning`) it is run over cycles; otherwise in one cycle.
+    planning_budget : int
+        Work units of planning per cycle, >= 1 (:mod:`qpik.motion.planning`: one IK iteration
+        is one unit, one timing stage sixteen; at least one piece is done per cycle).
+    planning_time : float or None
+        Wall time of planning per cycle after which no further piece starts [s] (None: the
+        work budget only).
 
     Examples
     --------
@@ -154,6 +176,8 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         posture_gain: float = 10.0,
         q: object | None = None,
         planner: LinePlanner | None = None,
+        planning_budget: int = PLANNING_BUDGET,
+        planning_time: float | None = PLANNING_TIME,
     ) -> None:
         self.controller = controller
         self.robot = controller.robot
@@ -177,6 +201,21 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         self.blend_time = check_scalar("blend_time", blend_time, low=0.0)
         self.ramp_time = check_scalar("ramp_time", ramp_time, low=0.0)
         self.posture_gain = check_scalar("posture_gain", posture_gain, low=0.0)
+        if isinstance(planning_budget, bool) or not isinstance(planning_budget, (int, np.integer)):
+            raise InvalidInputError(
+                f"planning_budget must be an integer >= 1 [work units], got {planning_budget!r}"
+            )
+        if planning_budget < 1:
+            raise InvalidInputError(
+                f"planning_budget must be an integer >= 1 [work units], got {planning_budget!r}"
+            )
+        self.planning_budget = int(planning_budget)
+        self.planning_time = (
+            None
+            if planning_time is None
+            else check_scalar("planning_time", planning_time, low=0.0, low_open=True)
+        )
+        self._plan_stats: dict[str, Any] = {}
         self._t0 = 0.0  # wall clock at the start of the current cycle [s]
         q0 = None if q is None else self.robot.check_q(q, "q")
         self.planner = DEFAULT_PLANNER if planner is None else planner
@@ -220,6 +259,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         self.target = target
         self._hold = HoldReference(target)
         self._line: LineMove | None = None
+        self._planning: Planning[LineMove] | None = None
         self._t_track = 0.0
         self._phase = MotionPhase.COLD_START
         self._status = MotionStatus.WORKING
@@ -264,7 +304,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
 
     def info(self) -> dict[str, Any]:
         """Planning facts of the current move (for reports)."""
-        return {} if self._line is None else self._line.info()
+        return {} if self._line is None else {**self._line.info(), **self._plan_stats}
 
     # --------------------------------------------------------------- commands
     def retarget(self, new_start: object, *, trajectory: TaskTrajectory | None = None) -> None:
@@ -352,6 +392,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         scale: float = 1.0,
         kind: CommandKind = CommandKind.QP,
         step: StepResult | None = None,
+        plan_time: float = 0.0,
     ) -> MotionStep:
         target = self.target if target is None else target
         T = self.duration
@@ -368,6 +409,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
             step=step,
             **self._errors(target, x_hat),
             solve_time=time.perf_counter() - self._t0,
+            plan_time=plan_time,
         )
 
     def _errors(self, target: np.ndarray, x_hat: np.ndarray) -> dict[str, float]:

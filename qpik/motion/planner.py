@@ -31,9 +31,10 @@ import numpy as np
 
 from ..compiled.jit import jit
 from ..trajectory import TrajectorySample
-from .line import JointLinePath, line_joint_path
+from .line import JointLinePath, line_joint_path_steps
+from .planning import GRID_STAGE, PlanSteps, drain
 from .reference import PlannedPath
-from .timing import time_optimal
+from .timing import time_optimal_steps
 
 if TYPE_CHECKING:  # pragma: no cover
     from scipy.interpolate import CubicSpline
@@ -169,6 +170,33 @@ def time_optimal_line(
 ) -> PlannedPath:
     """The straight line ``x(q) → x_target``, timed time-optimally along its joint path.
 
+    :func:`time_optimal_line_steps` run to its end in one call (its parameters). The planner's
+    ``steps`` attribute is that incremental form, which :class:`~qpik.motion.online.ColdStart`
+    runs over control cycles.
+    """
+    return drain(
+        time_optimal_line_steps(
+            robot,
+            q,
+            x_target,
+            limits=limits,
+            speed_fraction=speed_fraction,
+            min_duration=min_duration,
+        )
+    )
+
+
+def time_optimal_line_steps(
+    robot: Any,
+    q: np.ndarray,
+    x_target: np.ndarray,
+    *,
+    limits: Any,
+    speed_fraction: float,
+    min_duration: float,
+) -> PlanSteps[PlannedPath]:
+    """:func:`time_optimal_line` in pieces of bounded work (:mod:`qpik.motion.planning`).
+
     Parameters
     ----------
     robot : robot
@@ -190,24 +218,24 @@ def time_optimal_line(
         ``timing`` a :class:`LineTiming`; ``joint_reference`` the planned joint path on the same
         clock (None when the segment has zero length or the line is infeasible).
     """
-    path = line_joint_path(robot, q, x_target, limits=limits)
+    path = yield from line_joint_path_steps(robot, q, x_target, limits=limits)
     q_end = path.q_path[-1].copy()
     if path.length == 0.0 or not path.feasible:
         line = LineTiming(path.p0, path.direction, None, float(min_duration))
         return PlannedPath(
             line, path.feasible, path.reason, q_end, _facts(path, None, None, limits.v_max)
         )
+    yield GRID_STAGE
     spline = path.spline()
-    timing = time_optimal(
+    timing = yield from time_optimal_steps(
         spline, path.length, limits.v_max, limits.a_max, j_max=limits.j_max, grid=GRID,
         margin=speed_fraction,
     )  # fmt: skip
     line = LineTiming(path.p0, path.direction, timing)
-    return PlannedPath(
-        line,
-        True,
-        "",
-        q_end,
-        _facts(path, timing, spline, limits.v_max),
-        _joint_reference(line, spline),
-    )
+    yield GRID_STAGE
+    facts = _facts(path, timing, spline, limits.v_max)
+    return PlannedPath(line, True, "", q_end, facts, _joint_reference(line, spline))
+
+
+#: the incremental form of the planner (:class:`~qpik.motion.online.ColdStart` uses it)
+time_optimal_line.steps = time_optimal_line_steps  # type: ignore[attr-defined]

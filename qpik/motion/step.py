@@ -30,6 +30,8 @@ class MotionStatus(Enum):
     """How the move is going or how it ended (none is an error)."""
 
     WORKING = "working"  #: the move is under way (or braking before it is planned)
+    #: the move is being planned, a bounded piece per cycle, while the arm holds at rest
+    PLANNING = "planning"
     CONVERGED = "converged"  #: the path is done and ``‖x_start − x̂‖ < ε``
     TIME_CAPPED = "time_capped"  #: the move hit its time cap; tracking took over
     #: the line cannot be held; a bounded joint-space move was executed instead
@@ -44,6 +46,7 @@ class CommandKind(Enum):
     QP = "qp"  #: the QP (move along the line, or tracking)
     JOINT_MOVE = "joint_move"  #: the joint-space fallback of an infeasible line
     BRAKE = "brake"  #: braking before a new plan, or after :meth:`ColdStart.stop`
+    HOLD = "hold"  #: holding at rest inside the box while the move is planned
 
 
 @dataclass(frozen=True)
@@ -74,6 +77,8 @@ class MotionStep:
         The QP's result (None unless ``kind`` is ``QP``).
     solve_time : float
         Wall time of this cycle [s].
+    plan_time : float
+        Wall time of this cycle's share of the planning [s] (0 when it did not plan).
     """
 
     v: np.ndarray
@@ -88,3 +93,4 @@ class MotionStep:
     kind: CommandKind
     step: StepResult | None
     solve_time: float
+    plan_time: float = 0.0

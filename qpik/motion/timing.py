@@ -83,6 +83,7 @@ from .._validation import check_scalar, check_vector
 from ..errors import InvalidInputError
 from .acceleration_profile import AccelerationProfile, smoothed
 from .phase_plane import TINY_SLOPE, PhasePlaneGrid, controllable, forward, phase_plane_grid
+from .planning import BATCH, GRID_STAGE, PlanSteps, drain
 
 #: at most this many widenings of the jerk smoothing
 JERK_ITERATIONS = 4
@@ -230,13 +231,18 @@ def _derivatives(f: PathDerivative, s: np.ndarray, nu: int, n: int | None) -> np
 
 def _solve(
     f: PathDerivative, s0: float, length: float, grid: int, v: np.ndarray, a: np.ndarray, x0: float
-) -> tuple[AccelerationProfile, PhasePlaneGrid, bool]:
-    """The bang-bang plan on ``[s0, L]`` from ``ṡ² = x0``: ``(profile, grid, clamped)``."""
+) -> PlanSteps[tuple[AccelerationProfile, PhasePlaneGrid, bool]]:
+    """The bang-bang plan on ``[s0, L]`` from ``ṡ² = x0``, in stages (:mod:`.planning`):
+    ``(profile, grid, clamped)``."""
     s = np.linspace(s0, length, grid + 1)
     mid = 0.5 * (s[:-1] + s[1:])
     n = v.shape[0]
+    yield GRID_STAGE
     d1, d2 = _derivatives(f, s, 1, n), _derivatives(f, s, 2, n)
-    pg = phase_plane_grid(s, d1, d2, _derivatives(f, mid, 1, n), _derivatives(f, mid, 2, n), v, a)
+    yield GRID_STAGE
+    d1_mid, d2_mid = _derivatives(f, mid, 1, n), _derivatives(f, mid, 2, n)
+    yield GRID_STAGE
+    pg = phase_plane_grid(s, d1, d2, d1_mid, d2_mid, v, a)
     moving = np.abs(pg.a_coef) > TINY_SLOPE
     with np.errstate(divide="ignore", invalid="ignore"):
         alpha = np.where(moving, pg.bound / np.abs(pg.a_coef), np.inf)
@@ -245,7 +251,9 @@ def _solve(
     x_cap = pg.x_velocity.copy()
     x_cap[:-1] = np.minimum(x_cap[:-1], np.min(still, axis=1))
     delta = np.diff(s)
+    yield GRID_STAGE
     hi = controllable(alpha, beta, x_cap, delta)
+    yield GRID_STAGE
     x, u = forward(alpha, beta, hi, delta, min(x0, hi[0]))
     return AccelerationProfile.from_grid(s, x, u), pg, x0 > hi[0] * (1.0 + 1e-12)
 
@@ -256,21 +264,22 @@ def _peaks(
     width: float,
     t: np.ndarray,
     limits: list[np.ndarray],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> PlanSteps[np.ndarray]:
     """Largest ``|q̇|/v``, ``|q̈|/a``, ``|q⃛|/j`` over the joints and the profile times ``t``
-    (chain rule) of ``prof`` smoothed by ``width`` [s]; also ``s`` and ``ṡ`` at ``t``."""
-    s, v, a, j = smoothed(prof, width, t)
-    d1, d2 = _derivatives(f, s, 1, None), _derivatives(f, s, 2, None)
-    out = [
-        np.max(np.abs(d1 * v[:, None]) / limits[0]),
-        np.max(np.abs(d1 * a[:, None] + d2 * (v**2)[:, None]) / limits[1]),
-        math.nan,
-    ]
-    if len(limits) == 3:
-        d3 = _derivatives(f, s, 3, None)
-        jerk = d1 * j[:, None] + 3.0 * d2 * (v * a)[:, None] + d3 * (v**3)[:, None]
-        out[2] = np.max(np.abs(jerk) / limits[2])
-    return np.array(out), s, v
+    (chain rule) of ``prof`` smoothed by ``width`` [s], in batches of ``BATCH`` times."""
+    out = np.array([0.0, 0.0, math.nan if len(limits) < 3 else 0.0])
+    for start in range(0, t.shape[0], BATCH):
+        yield GRID_STAGE
+        s, v, a, j = smoothed(prof, width, t[start : start + BATCH])
+        d1, d2 = _derivatives(f, s, 1, None), _derivatives(f, s, 2, None)
+        out[0] = max(out[0], np.max(np.abs(d1 * v[:, None]) / limits[0]))
+        acc = d1 * a[:, None] + d2 * (v**2)[:, None]
+        out[1] = max(out[1], np.max(np.abs(acc) / limits[1]))
+        if len(limits) == 3:
+            d3 = _derivatives(f, s, 3, None)
+            jerk = d1 * j[:, None] + 3.0 * d2 * (v * a)[:, None] + d3 * (v**3)[:, None]
+            out[2] = max(out[2], np.max(np.abs(jerk) / limits[2]))
+    return out
 
 
 def _check_times(prof: AccelerationProfile, smoothing: float) -> np.ndarray:
@@ -320,6 +329,18 @@ def _first_width(prof: AccelerationProfile, d1: np.ndarray, j_max: np.ndarray) -
 
 
 def time_optimal(
+    path: object, length: float, v_max: object, a_max: object, **kw: Any
+) -> PlanSteps[PathTiming]:
+    """The time-optimal time law along ``q(s)``, ``s ∈ [0, L]``, to rest at ``L`` (module doc),
+    in stages of bounded work (:mod:`qpik.motion.planning`; the checks of the arguments run
+    before the first stage).
+
+    :func:`time_optimal_steps` run to its end in one call; the parameters are its.
+    """
+    return drain(time_optimal_steps(path, length, v_max, a_max, **kw))
+
+
+def time_optimal_steps(
     path: object,
     length: float,
     v_max: object,
@@ -329,8 +350,10 @@ def time_optimal(
     grid: int = 1000,
     sdot_start: float = 0.0,
     margin: float = 1.0,
-) -> PathTiming:
-    """The time-optimal time law along ``q(s)``, ``s ∈ [0, L]``, to rest at ``L`` (module doc).
+) -> PlanSteps[PathTiming]:
+    """The time-optimal time law along ``q(s)``, ``s ∈ [0, L]``, to rest at ``L`` (module doc),
+    in stages of bounded work (:mod:`qpik.motion.planning`; the checks of the arguments run
+    before the first stage).
 
     Parameters
     ----------
@@ -364,24 +387,31 @@ def time_optimal(
     if j_max is not None:
         limits.append(eta * _positive("j_max", j_max, n))
     grid = int(grid)
-    prof, pg, clamped = _solve(f, 0.0, length, grid, limits[0], limits[1], ds0**2)
+    yield GRID_STAGE
+    prof, pg, clamped = yield from _solve(f, 0.0, length, grid, limits[0], limits[1], ds0**2)
     width = 0.0
     if j_max is None:
-        peaks = _peaks(f, prof, 0.0, _check_times(prof, 0.0), limits)
+        peaks = yield from _peaks(f, prof, 0.0, _check_times(prof, 0.0), limits)
     else:
-        prof, pg, width, peaks, again = _smooth(f, prof, pg, length, grid, limits)
+        prof, pg, width, peaks, again = yield from _smooth(f, prof, pg, length, grid, limits)
         clamped = clamped or again
     status = TimingStatus.START_CLAMPED if clamped else TimingStatus.OK
     scale = 1.0
     if prof.v[0] == 0.0:
-        jerk_root = float(np.nan_to_num(peaks[0][2])) ** (1.0 / 3.0)
-        scale = max(1.0, peaks[0][0], math.sqrt(peaks[0][1]), jerk_root)
+        jerk_root = float(np.nan_to_num(peaks[2])) ** (1.0 / 3.0)
+        scale = max(1.0, peaks[0], math.sqrt(peaks[1]), jerk_root)
     roots = np.array([scale, scale**2, scale**3])
-    plan = _assemble(prof, pg, length, status, width, scale, peaks[0] / roots)
+    plan = _assemble(prof, pg, length, status, width, scale, peaks / roots)
     if width == 0.0:
         return plan
     t = np.linspace(0.0, prof.duration + width, 4 * grid + 1)
-    s_table, v_table, _, _ = smoothed(prof, width, t)
+    s_parts, v_parts = [], []
+    for start in range(0, t.shape[0], BATCH):
+        yield GRID_STAGE
+        s_b, v_b, _, _ = smoothed(prof, width, t[start : start + BATCH])
+        s_parts.append(s_b)
+        v_parts.append(v_b)
+    s_table, v_table = np.concatenate(s_parts), np.concatenate(v_parts)
     return PathTiming(**{**plan.__dict__, "_s_table": s_table, "_v_table": v_table / scale})
 
 
@@ -392,24 +422,25 @@ def _smooth(
     length: float,
     grid: int,
     limits: list[np.ndarray],
-) -> tuple[
-    AccelerationProfile, PhasePlaneGrid, float, tuple[np.ndarray, np.ndarray, np.ndarray], bool
-]:
-    """The jerk smoothing (module doc): ``(profile, grid, w, peaks, clamped)``."""
+) -> PlanSteps[tuple[AccelerationProfile, PhasePlaneGrid, float, np.ndarray, bool]]:
+    """The jerk smoothing (module doc), in stages: ``(profile, grid, w, peaks, clamped)``."""
     v0, bang_duration, clamped = float(prof.v[0]), prof.duration, False
+    yield GRID_STAGE
     width = _first_width(prof, _derivatives(f, prof.s, 1, None), limits[2])
     for it in range(JERK_ITERATIONS + 1):
         cap = MAX_SMOOTHING_SHARE * bang_duration
         if v0 > 0.0:  # a moving start: solve on [δ, L], δ = ṡ0 w/2 ≤ L/2 (module doc)
             cap = min(cap, length / v0)
             width = min(width, cap)
-            prof, pg, again = _solve(f, v0 * width / 2, length, grid, limits[0], limits[1], v0**2)
+            prof, pg, again = yield from _solve(
+                f, v0 * width / 2, length, grid, limits[0], limits[1], v0**2
+            )
             clamped = clamped or again
         width = min(width, cap)
-        peaks = _peaks(f, prof, width, _check_times(prof, width), limits)
-        if peaks[0][2] <= 1.0 + JERK_SLACK or width >= cap or it == JERK_ITERATIONS:
+        peaks = yield from _peaks(f, prof, width, _check_times(prof, width), limits)
+        if peaks[2] <= 1.0 + JERK_SLACK or width >= cap or it == JERK_ITERATIONS:
             break
-        width *= peaks[0][2]
+        width *= peaks[2]
     return prof, pg, width, peaks, clamped
 
 

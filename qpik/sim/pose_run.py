@@ -54,7 +54,12 @@ def run_qpik_pose(setup: Any, progress: Any = None) -> SimLog:
     robot = setup.robot
     cfg = setup.controller.model_copy(update={"scale_weight": cs.scale_weight})
     motion = ColdStart.from_config(
-        QPController(robot, cfg), target, cs, gain=setup.gain, ramp_time=sc.tracking.ramp_time
+        QPController(robot, cfg),
+        target,
+        cs,
+        gain=setup.gain,
+        ramp_time=sc.tracking.ramp_time,
+        q=setup.q_home,  # planned before the loop starts, from the known home at rest
     )
     assert isinstance(motion, PoseColdStart)  # a (4, 4) start makes a pose cold start
     loop = setup.new_loop(progress)

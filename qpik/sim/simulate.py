@@ -210,7 +210,7 @@ def motion_cold_start(
     gain: float,
 ) -> ColdStartResult:
     """The move of :class:`~qpik.motion.ColdStart` on ``loop`` (left at the handover)."""
-    motion = ColdStart.from_config(controller, x_start, options, gain=gain)
+    motion = ColdStart.from_config(controller, x_start, options, gain=gain, q=loop.q_cmd)
     return drive_motion(loop, motion, 0)[0]
 
 
@@ -236,6 +236,7 @@ def run_qpik(setup: Setup, progress: Any = None) -> SimLog:
             trajectory=setup.trajectory,
             gain=setup.gain,
             ramp_time=sc.tracking.ramp_time,
+            q=setup.q_home,  # planned before the loop starts, from the known home at rest
         )
         result, handover, last = drive_motion(loop, motion, steps)
         return loop.build_log(
