@@ -30,19 +30,16 @@ def main() -> None:
     mujoco.mj_forward(model, data)
     ellipse = Ellipse([0.070, 0.030, 0.060], [0.020, 0.010], [1, 0, 0], [0, 1, 0], period=5.0)
     x_start, x_home = ellipse.position(0.0), data.site_xpos[ee].copy()  # [m]
-    # the servos lag the command by ~5 ms: a lower jerk limit (50 rad/s³, not the arm's 1000)
-    # keeps the lagging arm within 0.1 mm of the straight line
+    # the servos lag by ~5 ms: a jerk limit of 50 rad/s³ (not 1000) keeps the arm on the line
     config = qpik.ControllerConfig(dt=DT, scale_weight=0.01, limits={"j_max": 50.0})
-    # without q the move is planned over the first cycles (a bounded piece of work each, status
-    # "planning") while the arm holds; the times below count from the move's start
+    # without q it plans over its first cycles while the arm holds; times count from the move
     motion = ColdStart(qpik.QPController(arm, config), x_start, trajectory=ellipse, gain=50.0)
     deviation, peak_speed, sync, handover, k, plan = 0.0, 0.0, None, None, 0, 0
     while handover is None or k < handover + round(TRACKING / DT):
         x_meas = data.site_xpos[ee].copy()  # measured end effector [m]
         out = motion.step(q_cmd, v, x_measured=x_meas, a_prev=a)
-        if out.kind is CommandKind.HOLD:
-            plan += 1  # a planning cycle
-        elif handover is None:
+        plan += out.kind is CommandKind.HOLD  # a planning cycle
+        if handover is None and out.kind is not CommandKind.HOLD:
             deviation = max(deviation, float(segment_distance(x_meas[None], x_home, x_start)[0]))
             near = np.linalg.norm(x_start - x_meas) < TOLERANCE  # the last entry counts
             sync = ((k - plan) * DT if sync is None else sync) if near else None
@@ -56,8 +53,7 @@ def main() -> None:
     print(f"status: {motion.status.value}\nplanned duration: {motion.duration:.3f} s")
     print(f"planning: {plan} cycles\nhandover: {(handover - plan) * DT:.3f} s")
     print(f"sync time: {'none' if sync is None else f'{sync:.3f} s'}")
-    print(f"line deviation: {deviation * 1e3:.4f} mm")
-    print(f"peak joint speed: {peak_speed:.4f} rad/s")
+    print(f"line deviation: {deviation * 1e3:.4f} mm\npeak joint speed: {peak_speed:.4f} rad/s")
 
 
 if __name__ == "__main__":
