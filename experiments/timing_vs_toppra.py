@@ -18,9 +18,12 @@ points, cubic spline). On that same path, under the same joint limits:
   the position, velocity, acceleration and jerk limits (finite differences of the commands from
   rest, this script's own check: tolerance 1e-9 of the limit), the velocity change across the
   handover over ``a_max dt``, and the median wall time of one ``step`` during the move. Run
-  twice: with the controller's default box (``executed``: velocity and acceleration bounded,
-  ``use_jerk`` off, so the jerk count is the plan's and the feedback's, not a bound of the box)
-  and with the jerk bound on (``executed_jerk``: every counted limit is the box's).
+  twice: with the controller's default box (``executed``: both arms declare ``j_max``, so the
+  box bounds the jerk too and every counted limit is the box's) and with ``use_jerk = false``
+  (``executed_jerk_off``: the jerk count is the plan's and the feedback's, not a bound of the
+  box). The plan is jerk-limited in both (the planner smooths whenever ``j_max`` is declared):
+  its cost is ``ratio_jerk`` (the jerk-limited plan over toppra's, which bounds velocity and
+  acceleration only), stated in the summary.
 
 Cases: the paper arm's default move (``q_home`` = 0.5 rad on every joint to (70, 30, 60) mm)
 and 20 homes uniform in ``[−π/2, π/2]⁵`` (seed :data:`SEED`); the Panda from its "ready" pose
@@ -65,8 +68,8 @@ SCALE_WEIGHT = 0.01  # μ of the QP's task scaling during the move (the cold sta
 #: null-space gain k of the move [rad/s per m³/rad]: w is ~3e-4 m³ on the paper arm, ~0.05 m³
 #: on the Panda, so the same joint-speed share of ∇w needs a ~100x smaller gain there
 NULLSPACE_GAIN = {"paper_arm": 300.0, "panda": 1.0}
-#: the executed runs: result key -> ``ControllerConfig.use_jerk``
-RUNS = {"executed": False, "executed_jerk": True}
+#: the executed runs: result key -> ``ControllerConfig.use_jerk`` (None: the default)
+RUNS = {"executed": None, "executed_jerk_off": False}
 GRID = 1000  # grid intervals of time_optimal and toppra
 REPEATS = 5  # plans per case for the median wall time
 DENSE = 20001  # samples of the independent limit check
@@ -148,7 +151,7 @@ def limit_violations(q: np.ndarray, v: np.ndarray, lim: Any, dt: float) -> dict[
 
 
 def executed(
-    robot: DHChain, q_home: np.ndarray, x_start: np.ndarray, *, use_jerk: bool = False
+    robot: DHChain, q_home: np.ndarray, x_start: np.ndarray, *, use_jerk: bool | None = None
 ) -> dict[str, Any]:
     """The executed move of :class:`~qpik.motion.ColdStart` from rest (module doc)."""
     cfg = ControllerConfig(dt=DT, scale_weight=SCALE_WEIGHT, use_jerk=use_jerk)
@@ -336,7 +339,7 @@ def table_markdown(summary: dict[str, dict[str, Any]]) -> str:
             continue
         body.append(
             [
-                f"{name}, use_jerk {'on' if RUNS[key] else 'off'}",
+                f"{name}, use_jerk {'default (on)' if RUNS[key] is None else 'off'}",
                 f"{e['converged']} / {e['cases']}",
                 _ratio(e["ratio_sync"]),
                 f"{e['line_deviation_max_m'] * 1e3:.5f}",
@@ -388,6 +391,12 @@ def run(out_dir: str | Path, quick: bool = False, **_: Any) -> dict[str, Any]:
         f"(ColdStart): sync {run_['sync_s']:.3f} s = {default['ratio_sync']:.3f} x toppra, "
         f"line deviation {run_['line_deviation_m'] * 1e3:.5f} mm, handover |Δv| "
         f"{run_['handover_dv_ratio']:.3f} a_max dt",
+        *(
+            f"{name}: the jerk bound costs {s['ratio_jerk']['median'] - 1:+.2%} (median) / "
+            f"{s['ratio_jerk']['max'] - 1:+.2%} (max) of the planned time over toppra "
+            f"(velocity and acceleration only)"
+            for name, s in summary.items()
+        ),
         *markdown.splitlines(),
     ]
     return {

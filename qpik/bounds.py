@@ -148,13 +148,24 @@ def jerk_stop_distance(
         )
 
 
+def jerk_bound_on(use_jerk: bool | None, limits: JointLimits, a_prev: object | None) -> bool:
+    """Whether the box bounds the jerk: never without ``limits.j_max``; with it, as
+    ``use_jerk`` says, and by default (``use_jerk`` None) whenever the step gets the previous
+    acceleration ``a_prev`` (the jerk bound needs it; a step without it has no jerk state)."""
+    if limits.j_max is None:
+        return False
+    if use_jerk is None:
+        return a_prev is not None
+    return bool(use_jerk)
+
+
 def joint_box(
     q: np.ndarray,
     v_prev: np.ndarray,
     dt: float,
     limits: JointLimits,
     a_prev: np.ndarray | None = None,
-    use_jerk: bool = False,
+    use_jerk: bool | None = False,
 ) -> JointBox:
     """The never-empty joint-velocity box for the next step (see module docstring).
 
@@ -170,15 +181,16 @@ def joint_box(
         Position [rad], velocity [rad/s], acceleration [rad/s²], jerk [rad/s³] limits.
     a_prev : (n,) array, optional
         Previous acceleration [rad/s²], needed for the jerk bound (zero if omitted).
-    use_jerk : bool
-        Apply ``limits.j_max`` (ignored when the limits have no jerk).
+    use_jerk : bool or None
+        Apply ``limits.j_max`` (ignored when the limits have no jerk); None: when ``a_prev`` is
+        given (:func:`jerk_bound_on`).
 
     Returns
     -------
     JointBox
         Never empty: ``lo <= hi`` for every joint.
     """
-    jerk = bool(use_jerk) and limits.j_max is not None
+    jerk = jerk_bound_on(use_jerk, limits, a_prev)
     n = q.shape[0]
     a0 = np.zeros(n) if a_prev is None else a_prev
     j_max = limits.j_max if jerk else np.full(n, np.inf)

@@ -201,8 +201,12 @@ class ControllerConfig(StrictModel):
         task first, then the secondary objective without degrading the task.
     dt : float
         Control period [s], in ``[1e-5, 1]`` (:data:`DT_RANGE`).
-    use_jerk : bool
+    use_jerk : bool or None
         Apply the robot's jerk limit in the joint box (best effort, see :mod:`qpik.bounds`).
+        Default (None, the field left out): on whenever the robot declares ``j_max`` and the
+        step gets the previous acceleration ``a_prev`` (:func:`qpik.bounds.jerk_bound_on`;
+        the online cold start and the simulator always pass it); ``false`` turns it off,
+        ``true`` applies it also without ``a_prev`` (taken as zero).
     fast_path : bool
         Use a persistent, warm-started solver workspace where qpik has one (daqp, proxqp, osqp);
         otherwise go through ``qpsolvers.solve_problem`` every step.
@@ -226,7 +230,7 @@ class ControllerConfig(StrictModel):
     solver: str = "daqp"
     priority: Literal["weighted", "strict"] = "weighted"
     dt: float = Field(default=1e-3, ge=DT_RANGE[0], le=DT_RANGE[1], json_schema_extra={"unit": "s"})
-    use_jerk: bool = False
+    use_jerk: bool | None = None
     fast_path: bool = True
     strict_regularization: float = Field(
         default=1e-5, ge=0.0, le=1e3, json_schema_extra={"unit": "m"}

@@ -199,7 +199,8 @@ def test_retarget_mid_move_stays_bounded_and_converges() -> None:
 def test_stop_brakes_to_rest_inside_the_bounds() -> None:
     robot = qpik.robots.paper_arm()
     q0, x_start = np.full(5, 0.5), np.array([0.070, 0.030, 0.060])
-    ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01))
+    # the jerk bound off: the stop's duration below is the acceleration-limited one
+    ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01, use_jerk=False))
     motion = ColdStart(ctrl, x_start, q=q0)
     q, v, a = q0.copy(), np.zeros(5), np.zeros(5)
     qs, vs = [q.copy()], []

@@ -264,6 +264,8 @@ class GeneralStep:
             return None
         lam = hot.damping if damping is None else damping
         k = hot.gain if nullspace_gain is None else nullspace_gain
+        if hot.jerk_auto:  # use_jerk None: the jerk bound applies when a_prev is given
+            hot.ws[2] = 0.0 if a_prev is None else 1.0
         if self._fused is None:
             return self._python_step(q, v_prev, u, z, a_prev, lam, k, Wm, u_s, Gm, hm, m, t0)
         space = self._spaces.get((m, Gm.shape[0])) or self._space(m, Gm.shape[0])

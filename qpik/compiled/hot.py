@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..bounds import jerk_bound_on
 from . import daqp_direct
 from .adapters import DaqpModel, Osqp, Proxqp
 from .chain_arrays import DHArrays, TreeArrays
@@ -54,8 +55,11 @@ class _HotBase:
         self.out_size = 7 * n + 6
         ws = np.zeros(workspace_size_kernel.py_func(n))
         ws[0], ws[1] = n, cfg.dt
-        use_jerk = bool(getattr(cfg, "use_jerk", False)) and limits.j_max is not None
-        ws[2] = 1.0 if use_jerk else 0.0
+        # the jerk flag: fixed, or (use_jerk None) set per step from a_prev (jerk_bound_on)
+        mode = getattr(cfg, "use_jerk", False)
+        #: the jerk flag ``ws[2]`` follows each step's ``a_prev`` (``use_jerk`` None)
+        self.jerk_auto = mode is None and limits.j_max is not None
+        ws[2] = 1.0 if jerk_bound_on(mode, limits, None) else 0.0
         arrays = DHArrays.from_chain(robot) if arrays is None else arrays
         ws[3] = arrays.kind
         params, _kin, lim, *_ = workspace_views.py_func(ws)
@@ -165,6 +169,8 @@ class QPHotPath(_HotBase):
             return None
         out = _empty(self.out_size)
         z = EMPTY if z is None else z
+        if self.jerk_auto:
+            self.ws[2] = 0.0 if a_prev is None else 1.0
         a_prev = EMPTY if a_prev is None else a_prev
         lam = self.damping if damping is None else damping
         k = self.gain if nullspace_gain is None else nullspace_gain

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from ..bounds import JointBox
+from ..bounds import JointBox, jerk_bound_on
 from ..hierarchy import CascadeResult
 from ..qp import LevelRows
 from ..solvers import QP, DaqpSolver, QPSolver, make_solver
@@ -169,11 +169,11 @@ class LevelsStep:
 
     def box(
         self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, limits: Any,
-        dt: float, use_jerk: bool,
+        dt: float, use_jerk: bool | None,
     ) -> JointBox:  # fmt: skip
         """:func:`qpik.bounds.joint_box` of these inputs, joint by joint in the compiled
         :func:`~qpik.compiled.box.joint_box_kernel` (the same formulas)."""
-        jerk = bool(use_jerk) and limits.j_max is not None
+        jerk = jerk_bound_on(use_jerk, limits, a_prev)
         if self._limits is None or self._limits[0] is not limits or self._limits[1] != jerk:
             n = limits.q_min.shape[0]
             j_max = limits.j_max if jerk else np.full(n, np.inf)

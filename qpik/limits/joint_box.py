@@ -28,13 +28,14 @@ class JointBoxLimit:
         Position [rad], velocity [rad/s], acceleration [rad/s²], jerk [rad/s³] limits.
     dt : float
         Control period [s].
-    use_jerk : bool
-        Apply ``limits.j_max`` (ignored when the limits have none).
+    use_jerk : bool or None
+        Apply ``limits.j_max`` (ignored when the limits have none); None: when the step gets
+        ``a_prev`` (:func:`qpik.bounds.jerk_bound_on`).
     """
 
     limits: JointLimits
     dt: float
-    use_jerk: bool = False
+    use_jerk: bool | None = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.limits, JointLimits):

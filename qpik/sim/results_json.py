@@ -107,12 +107,13 @@ RESULTS_KEYS: dict[str, str] = {
     "ratios to the limits, wall times per plan [s], and `executed`: the ColdStart move driven by "
     "a hand-written loop (status, `planned_s`, `handover_s`, `sync_s` [s], `line_deviation_m`, "
     "`violations` per quantity, `handover_dv_ratio` = max |Δv| / (a_max dt), `step_median_s`; "
-    "the controller's default box, `use_jerk` off), `executed_jerk` (the same with the jerk "
-    "bound on); `ratio_sync`, `ratio_sync_jerk` = their sync_s / toppra_s.",
+    "the controller's default box: the jerk bound on, both arms declare `j_max`), "
+    "`executed_jerk_off` (the same with `use_jerk` false); `ratio_sync`, `ratio_sync_jerk_off` "
+    "= their sync_s / toppra_s.",
     "timing_vs_toppra.summary": "Text lines: the default move and the markdown tables.",
     "timing_vs_toppra.per_arm": "Per arm: feasible lines, `ratio` and `ratio_jerk` (planned / "
     "toppra, median and max), dense peaks, median wall times [s], and `executed`, "
-    "`executed_jerk` (cases, converged, `ratio_sync` median and max, `line_deviation_max_m`, "
+    "`executed_jerk_off` (cases, converged, `ratio_sync` median and max, `line_deviation_max_m`, "
     "`handover_dv_ratio_max`, summed `violations`, `step_median_s`).",
     "timing_vs_toppra.cases": "Per arm, every home: the fields of `default_move`.",
     "timing_vs_toppra.markdown": "The planned and the executed tables as markdown.",
