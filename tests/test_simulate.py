@@ -135,6 +135,7 @@ def test_the_simulated_qpik_method_is_the_online_cold_start_a_user_calls() -> No
         trajectory=setup.trajectory,
         gain=setup.gain,
         ramp_time=sc.tracking.ramp_time,
+        q=setup.q_home,  # the simulator plans before its loop, from the home at rest
     )
     q, v, a = setup.q_home.copy(), np.zeros(5), np.zeros(5)
     for k in range(log.n_steps):

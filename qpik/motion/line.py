@@ -103,13 +103,28 @@ def limit_aware_ik_steps(
         err = float(np.linalg.norm(e))
         if err < tolerance or it >= max_iterations:
             break
-        dq = np.empty(robot.n)
-        jac = np.ascontiguousarray(jac, dtype=float)
-        if not clamped_dls_step(q, jac, e, np.asarray(z, dtype=float), lo, hi, damping, dq):
-            dq = _clamped_step(q, jac, e, z, lo, hi, damping)
-        q = np.clip(q + dq, lo, hi)
+        q = np.clip(q + clamped_update(q, jac, e, z, lo, hi, damping), lo, hi)
         it += 1
     return q, err, it
+
+
+def clamped_update(
+    q: np.ndarray,
+    jac: np.ndarray,
+    e: np.ndarray,
+    z: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    damping: float,
+) -> np.ndarray:
+    """The IK update ``Δq`` (n,) [rad] with joint clamping into ``[lo, hi]``: the compiled
+    :func:`~qpik.motion.ik_step.clamped_dls_step`, or :func:`_clamped_step` where its solve
+    fails (``jac`` (m, n) [m/rad or 1], ``e`` (m,), ``z`` (n,) the secondary step)."""
+    dq = np.empty(q.shape[0])
+    jac = np.ascontiguousarray(jac, dtype=float)
+    if clamped_dls_step(q, jac, e, np.asarray(z, dtype=float), lo, hi, damping, dq):
+        return dq
+    return _clamped_step(q, jac, e, z, lo, hi, damping)
 
 
 def _clamped_step(

@@ -198,6 +198,21 @@ class LineMove:
         free = feed_forward <= FREE_CLOCK_SHARE * gain_tolerance and not fell_back
         return 1.0 if free else scale
 
+    def line_state(self, x: np.ndarray) -> tuple[float, float] | None:
+        """``(δ, λ)`` of the measured position ``x`` (3,) [m] on a straight position line: its
+        distance ``δ`` [m] to the segment, at the measured progress ``s_m = clip((x − p_0)·d,
+        0, L)``, and the lead ``λ = s(τ) − s_m`` [m] of the plan over it; None for any other
+        plan (a pose line, a move of zero length)."""
+        timing = self.plan.timing
+        p0, d = getattr(timing, "p0", None), getattr(timing, "direction", None)
+        law = getattr(timing, "timing", None)
+        if p0 is None or d is None or law is None or np.shape(x) != (3,):
+            return None
+        e = x - p0
+        s_m = min(max(float(e @ d), 0.0), float(law.length))
+        lateral = e - s_m * d
+        return math.sqrt(float(lateral @ lateral)), float(timing.arc(self.tau)[0]) - s_m
+
     def advance(self, clock: float) -> None:
         """One command issued; ``τ ← min(τ + clock dt, T)`` (``clock`` [1])."""
         self.tau = min(self.tau + clock * self.dt, self.plan.duration)

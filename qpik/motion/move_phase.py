@@ -55,6 +55,8 @@ class MovePhase:
     posture_gain: float
     planning_budget: int
     planning_time: float | None
+    path_tolerance: float | None
+    max_lead: float | None
     _line: LineMove | None
     _planning: Planning[LineMove] | None
     _plan_stats: dict[str, Any]
@@ -192,8 +194,24 @@ class MovePhase:
         scale = float(res.scale) if scaled else 1.0
         out = self._result(res.v, x_d, x_hat, scale=scale, step=res)
         fell_back = res.status is StepStatus.FALLBACK  # the substitute applies no feed-forward
-        line.advance(line.clock(scale, ratio, threshold, fell_back))
+        line.advance(line.clock(scale, ratio, threshold, fell_back) * self._follow(line, x_hat))
         return out
+
+    def _follow(self, line: LineMove, x_hat: np.ndarray) -> float:
+        """Path following: the clock's share ``g ∈ [0, 1]`` from the measured state
+        (:meth:`~qpik.motion.move.LineMove.line_state`). ``g = 1`` while the measured
+        distance to the line ``δ ≤ δ_0`` (``path_tolerance``), falling linearly to 0 at
+        ``2 δ_0`` (the clock holds and the feedback, toward the reference on the line, corrects
+        the deviation first); 0 while the plan leads the measured progress by more than
+        ``max_lead``. None of the two disables the gate."""
+        tol, max_lead = self.path_tolerance, self.max_lead
+        state = None if tol is None and max_lead is None else line.line_state(x_hat)
+        if state is None:
+            return 1.0
+        deviation, lead = state
+        if max_lead is not None and lead > max_lead:
+            return 0.0
+        return 1.0 if tol is None or deviation <= tol else max(0.0, 2.0 - deviation / tol)
 
     def _within(self, target: np.ndarray, x_hat: np.ndarray) -> bool:
         """Whether ``x̂`` is within the tolerance of ``target``."""

@@ -12,7 +12,15 @@ cycle of the move (phase :attr:`MotionPhase.COLD_START`):
    null-space term (:func:`~qpik.motion.commands.posture_term`): the QP's scale
    ``s ∈ [0, 1]`` slows the path down along the line instead of leaving it when the joint box
    saturates;
-4. advance ``τ ← min(τ + s̃ dt, T)``.
+4. advance ``τ ← min(τ + g s̃ dt, T)``.
+
+Path following (opt-in, ``path_tolerance`` / ``max_lead``; ``g = 1`` without them):
+``g ∈ [0, 1]`` comes from the measured state ``x̂`` projected on the line
+(:meth:`MovePhase._follow`): 1 while ``x̂`` is within ``path_tolerance`` of the line, down to 0
+at twice that, so the clock slows and then holds while the feedback brings the arm back onto
+the line, and 0 while the plan leads the measured progress by more than ``max_lead``. The
+time-optimal timing stays the clock's upper bound; on an ideal plant the measured state
+follows the reference to ~1e-8 m and ``g = 1``: the same timing.
 
 Planning: a move is planned at construction (``q`` given) or over the first cycles, a bounded
 piece of work per cycle (:mod:`qpik.motion.planning`) while the command holds rest inside the
@@ -74,6 +82,12 @@ PLANNING_BUDGET = 16
 #: wall time per cycle after which no further piece of planning starts [s]
 PLANNING_TIME = 4e-4
 
+
+def _optional_positive(name: str, value: float | None) -> float | None:
+    """``value`` > 0 [m] checked; None (off) kept."""
+    return None if value is None else check_scalar(name, value, low=0.0, low_open=True)
+
+
 #: ``np.shape`` of any input (the type checker's view: it takes objects of every type)
 _shape: Callable[[Any], tuple[int, ...]] = np.shape
 
@@ -130,6 +144,12 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     planning_time : float or None
         Wall time of planning per cycle after which no further piece starts [s] (None: the
         work budget only).
+    path_tolerance : float or None
+        ``δ_0`` [m] of the path-following gate (module doc): the clock slows once the measured
+        distance to the line exceeds it and holds at twice it. None (default): off.
+    max_lead : float or None
+        The clock holds while the plan leads the measured progress along the line by more than
+        this [m]. None (default): off.
 
     Examples
     --------
@@ -178,6 +198,8 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         planner: LinePlanner | None = None,
         planning_budget: int = PLANNING_BUDGET,
         planning_time: float | None = PLANNING_TIME,
+        path_tolerance: float | None = None,
+        max_lead: float | None = None,
     ) -> None:
         self.controller = controller
         self.robot = controller.robot
@@ -216,6 +238,9 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
             else check_scalar("planning_time", planning_time, low=0.0, low_open=True)
         )
         self._plan_stats: dict[str, Any] = {}
+        #: the path-following gate (MovePhase._follow), off when None
+        self.path_tolerance = _optional_positive("path_tolerance", path_tolerance)
+        self.max_lead = _optional_positive("max_lead", max_lead)
         self._t0 = 0.0  # wall clock at the start of the current cycle [s]
         q0 = None if q is None else self.robot.check_q(q, "q")
         self.planner = DEFAULT_PLANNER if planner is None else planner

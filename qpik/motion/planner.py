@@ -159,31 +159,14 @@ def _facts(
     return facts
 
 
-def time_optimal_line(
-    robot: Any,
-    q: np.ndarray,
-    x_target: np.ndarray,
-    *,
-    limits: Any,
-    speed_fraction: float,
-    min_duration: float,
-) -> PlannedPath:
+def time_optimal_line(robot: Any, q: np.ndarray, x_target: np.ndarray, **kw: Any) -> PlannedPath:
     """The straight line ``x(q) → x_target``, timed time-optimally along its joint path.
 
-    :func:`time_optimal_line_steps` run to its end in one call (its parameters). The planner's
-    ``steps`` attribute is that incremental form, which :class:`~qpik.motion.online.ColdStart`
-    runs over control cycles.
+    :func:`time_optimal_line_steps` run to its end in one call (``kw``: its keywords). The
+    planner's ``steps`` attribute is that incremental form, which
+    :class:`~qpik.motion.online.ColdStart` runs over control cycles.
     """
-    return drain(
-        time_optimal_line_steps(
-            robot,
-            q,
-            x_target,
-            limits=limits,
-            speed_fraction=speed_fraction,
-            min_duration=min_duration,
-        )
-    )
+    return drain(time_optimal_line_steps(robot, q, x_target, **kw))
 
 
 def time_optimal_line_steps(

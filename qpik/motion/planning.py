@@ -12,13 +12,15 @@ result (``StopIteration.value``). The units:
 :func:`drain` runs a plan to its end in one call (the blocking form). :class:`Planning` runs it
 over cycles: each :meth:`Planning.advance` does pieces while their summed cost stays within
 ``budget`` units (at least one piece per call, so a plan always progresses; a piece never costs
-more than :data:`GRID_STAGE`) and, when ``time_budget`` is set, stops once that much wall time
-is spent. So the work of one call is bounded by ``max(budget, GRID_STAGE)`` units whatever the
+more than :data:`GRID_STAGE`) and, when ``time_budget`` is set, starts no piece whose expected
+time (an average of the recent pieces of its cost, in CPU time) would pass that much wall
+time. So the work of one call is bounded by ``max(budget, GRID_STAGE)`` units whatever the
 plan; the wall bound is what a real-time loop sets.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Generator
 from typing import Generic, TypeVar
@@ -34,7 +36,9 @@ KINEMATICS = 1
 #: arm and the Panda a stage takes about as long as 16 IK iterations, ~0.4 ms)
 GRID_STAGE = 16
 #: most path samples a timing stage evaluates in one piece [1]
-BATCH = 512
+BATCH = 256
+#: weight of a new sample in the expected time of a piece [1]
+LEARNING = 0.2
 
 
 def drain(steps: PlanSteps[T]) -> T:
@@ -72,6 +76,9 @@ class Planning(Generic[T]):
         Wall time spent in :meth:`advance` so far [s].
     last_work : int
         Units spent by the last :meth:`advance` [units].
+    unit_time : dict
+        Per piece cost [units]: the expected CPU time per unit of such a piece [s] (an
+        average over the recent pieces).
     """
 
     def __init__(self, steps: PlanSteps[T], budget: int, time_budget: float | None) -> None:
@@ -84,7 +91,17 @@ class Planning(Generic[T]):
         self.calls = 0
         self.wall_time = 0.0
         self.last_work = 0
+        self.unit_time: dict[int, float] = {}
         self._pending = self._next()
+
+    def _learn(self, cost: int, cpu: float) -> None:
+        """Update the expected CPU time per unit of pieces of ``cost`` (an average over the
+        recent pieces, weight :data:`LEARNING`; a sample is capped at twice the wall budget so
+        that a first-use compilation does not stall the plan)."""
+        cap = 2.0 * self.time_budget if self.time_budget is not None else math.inf
+        sample = min(cpu, cap) / cost
+        old = self.unit_time.get(cost)
+        self.unit_time[cost] = sample if old is None else old + LEARNING * (sample - old)
 
     def _next(self) -> int | None:
         """Resume the plan: the cost of its next piece, or None when it returned."""
@@ -96,7 +113,12 @@ class Planning(Generic[T]):
             return None
 
     def advance(self) -> float:
-        """Do this cycle's share of the plan (class doc); the wall time it took [s]."""
+        """Do this cycle's share of the plan (class doc); the wall time it took [s].
+
+        With ``time_budget``, a piece starts only if the time spent plus its expected time
+        (:attr:`unit_time` of its cost) stays within the budget (the first piece of a call
+        always runs).
+        """
         t0 = time.perf_counter()
         spent = 0
         while self._pending is not None:
@@ -104,10 +126,13 @@ class Planning(Generic[T]):
             if spent > 0 and spent + cost > self.budget:
                 break
             if spent > 0 and self.time_budget is not None:
-                if time.perf_counter() - t0 >= self.time_budget:
+                expected = cost * self.unit_time.get(cost, 0.0)
+                if time.perf_counter() - t0 + expected > self.time_budget:
                     break
+            c0 = time.thread_time()
             spent += cost
             self._pending = self._next()
+            self._learn(cost, time.thread_time() - c0)
         elapsed = time.perf_counter() - t0
         self.work += spent
         self.last_work = spent

@@ -38,9 +38,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
-from ..dls import _dls
 from ..tasks.pose import pose_error
-from .line import LINE_MARGIN, MAX_POINT_STEP, PLAN_RESIDUAL
+from .line import LINE_MARGIN, MAX_POINT_STEP, PLAN_RESIDUAL, clamped_update
 from .move import LineMove
 from .pose import PoseSample, pose_of, pose_sample
 from .reference import PlannedPath
@@ -83,19 +82,7 @@ def pose_ik(
         if float(np.linalg.norm(e)) < tolerance or it >= max_iterations:
             break
         jac = robot.pose_jacobian(q)
-        free = np.ones(n, dtype=bool)
-        dq = np.zeros(n)
-        while free.any():
-            dq_free = _dls(jac[:, free], e - jac[:, ~free] @ dq[~free], damping, np.zeros(n)[free])
-            trial = q.copy()
-            trial[free] += dq_free
-            out = free & ((trial < lo) | (trial > hi))
-            if not out.any():
-                dq[free] = dq_free
-                break
-            dq[out] = np.clip(trial[out], lo[out], hi[out]) - q[out]
-            free &= ~out
-        q = np.clip(q + dq, lo, hi)
+        q = np.clip(q + clamped_update(q, jac, e, np.zeros(n), lo, hi, damping), lo, hi)
         it += 1
     return q, float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])), it
 

@@ -332,8 +332,8 @@ def time_optimal(
     path: object, length: float, v_max: object, a_max: object, **kw: Any
 ) -> PlanSteps[PathTiming]:
     """The time-optimal time law along ``q(s)``, ``s ∈ [0, L]``, to rest at ``L`` (module doc),
-    in stages of bounded work (:mod:`qpik.motion.planning`; the checks of the arguments run
-    before the first stage).
+    in stages of bounded work (:mod:`qpik.motion.planning`; the checks of the arguments are the
+    first stage).
 
     :func:`time_optimal_steps` run to its end in one call; the parameters are its.
     """
@@ -352,8 +352,8 @@ def time_optimal_steps(
     margin: float = 1.0,
 ) -> PlanSteps[PathTiming]:
     """The time-optimal time law along ``q(s)``, ``s ∈ [0, L]``, to rest at ``L`` (module doc),
-    in stages of bounded work (:mod:`qpik.motion.planning`; the checks of the arguments run
-    before the first stage).
+    in stages of bounded work (:mod:`qpik.motion.planning`; the checks of the arguments are the
+    first stage).
 
     Parameters
     ----------
@@ -376,6 +376,7 @@ def time_optimal_steps(
     margin : float
         Share of the limits used, in ``(0, 1]``.
     """
+    yield GRID_STAGE
     length = check_scalar("length", length, low=0.0, low_open=True)
     ds0 = check_scalar("sdot_start", sdot_start, low=0.0)
     eta = check_scalar("margin", margin, low=0.0, high=1.0, low_open=True)
