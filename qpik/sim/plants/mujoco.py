@@ -223,6 +223,13 @@ class MujocoPlant(ServoMargins):
 
     # ---------------------------------------------------------------- the protocol
     @property
+    def time_constants(self) -> np.ndarray:
+        """The servos' time constants (n,) [s] at ``qpos0``, per controlled joint: ``M_jj/k_v``
+        (velocity servo) or ``sqrt(M_jj/k_p)`` (position servo), the first-order lag ``T_d``
+        a controller's actuator model can take (:class:`~qpik.sim.plants.servo.Servo`)."""
+        return self.servo.time_constant.copy()
+
+    @property
     def joint_names(self) -> tuple[str, ...]:
         """Controlled joints, in the order of ``q``."""
         return self.chain.joints
