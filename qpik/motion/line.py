@@ -34,7 +34,7 @@ from .planning import KINEMATICS, PlanSteps, drain
 if TYPE_CHECKING:  # pragma: no cover
     from scipy.interpolate import CubicSpline
 
-    from ..robots import DHChain
+    from ..robots import Robot
 
 ENVELOPE_SHARE = 0.2  # share of the segment over which the null-space gain ramps in and out
 #: planning keeps the joint path this far inside the position limits [rad] (the QP's box then
@@ -48,7 +48,7 @@ PLAN_RESIDUAL = 1e-6
 
 
 def limit_aware_ik(
-    robot: DHChain, x_target: object, q0: object, **kw: Any
+    robot: Robot, x_target: object, q0: object, **kw: Any
 ) -> tuple[np.ndarray, float, int]:
     r"""DLS IK of a position inside the joint position limits: ``(q, ‖e‖ [m], iterations)``.
 
@@ -58,7 +58,7 @@ def limit_aware_ik(
 
 
 def limit_aware_ik_steps(
-    robot: DHChain,
+    robot: Robot,
     x_target: object,
     q0: object,
     *,
@@ -154,7 +154,7 @@ def _clamped_step(
 
 
 def in_limit_ik(
-    robot: DHChain, x_target: object, q_ref: np.ndarray, **kw: Any
+    robot: Robot, x_target: object, q_ref: np.ndarray, **kw: Any
 ) -> tuple[np.ndarray, float]:
     """An IK solution of ``x_target`` inside the position limits, near ``q_ref``: ``(q, ‖e‖)``.
 
@@ -164,7 +164,7 @@ def in_limit_ik(
 
 
 def in_limit_ik_steps(
-    robot: DHChain,
+    robot: Robot,
     x_target: object,
     q_ref: np.ndarray,
     *,
@@ -255,7 +255,7 @@ class JointLinePath:
 
 
 def line_joint_path(
-    robot: DHChain, q_home: np.ndarray, x_target: np.ndarray, **kw: Any
+    robot: Robot, q_home: np.ndarray, x_target: np.ndarray, **kw: Any
 ) -> JointLinePath:
     """The joint path of the segment ``x(q_home) → x_target`` (module doc).
 
@@ -265,7 +265,7 @@ def line_joint_path(
 
 
 def line_joint_path_steps(
-    robot: DHChain,
+    robot: Robot,
     q_home: np.ndarray,
     x_target: np.ndarray,
     *,

@@ -39,6 +39,7 @@ from .timing import time_optimal_steps
 if TYPE_CHECKING:  # pragma: no cover
     from scipy.interpolate import CubicSpline
 
+    from ..robots.protocol import Robot
     from .timing import PathTiming
 
 #: grid intervals of the time-optimal timing (its duration converges as ``O(1/N)``: 1000 is
@@ -159,7 +160,7 @@ def _facts(
     return facts
 
 
-def time_optimal_line(robot: Any, q: np.ndarray, x_target: np.ndarray, **kw: Any) -> PlannedPath:
+def time_optimal_line(robot: Robot, q: np.ndarray, x_target: np.ndarray, **kw: Any) -> PlannedPath:
     """The straight line ``x(q) → x_target``, timed time-optimally along its joint path.
 
     :func:`time_optimal_line_steps` run to its end in one call (``kw``: its keywords). The
@@ -170,7 +171,7 @@ def time_optimal_line(robot: Any, q: np.ndarray, x_target: np.ndarray, **kw: Any
 
 
 def time_optimal_line_steps(
-    robot: Any,
+    robot: Robot,
     q: np.ndarray,
     x_target: np.ndarray,
     *,

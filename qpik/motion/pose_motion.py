@@ -33,6 +33,7 @@ import numpy as np
 from .._validation import check_scalar
 from ..tasks.pose import check_pose
 from ..trajectory import ramp_clock
+from .handover import checked_reference
 from .move import LineMove
 from .online import ColdStart
 from .pose import PoseHold, PoseReference, PoseTrajectory, pose_sample
@@ -109,7 +110,7 @@ class PoseColdStart(ColdStart):
     def _start(self, target: np.ndarray) -> None:
         super()._start(target)
         if target.shape == (4, 4):
-            self._hold = PoseHold(target)  # type: ignore[assignment]
+            self._hold = PoseHold(target)
 
     def _within(self, target: np.ndarray, x_hat: np.ndarray) -> bool:
         e_p, e_r = PoseReference.norms(self.task.error(target, x_hat))
@@ -165,7 +166,7 @@ class PoseColdStart(ColdStart):
         """``(X_r, ẋ_r)``: pose (4, 4) and twist (6,) of the trajectory on the ramped clock."""
         traj = self._trajectory if self._trajectory is not None else self._hold
         sig, dsig, _ = ramp_clock(t, self.ramp_time)
-        x, twist = pose_sample(traj.sample(sig))
+        x, twist = checked_reference(traj, t, sig, *pose_sample(traj.sample(sig)))
         return x, twist * dsig
 
     def _track(

@@ -37,8 +37,16 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 
-from .._validation import as_real_array, check_scalar, check_vector, short_repr
+from .._validation import (
+    as_real_array,
+    check_scalar,
+    check_vector,
+    frozen_copy,
+    overwrite,
+    short_repr,
+)
 from ..errors import InvalidInputError
+from ..robots.chain import MAX_LENGTH
 
 if TYPE_CHECKING:  # pragma: no cover
     from typing import Self
@@ -123,31 +131,27 @@ def check_weight(name: str, weight: object, m: int | None) -> np.ndarray:
     return arr
 
 
+def check_point(name: str, x: object) -> np.ndarray:
+    """A point (3,) [m]: finite real numbers within :data:`~qpik.robots.chain.MAX_LENGTH` (100 m)
+    per axis, the physical bound of the robots' lengths."""
+    p = check_vector(name, x, 3)
+    if not np.abs(p).max() <= MAX_LENGTH:
+        raise InvalidInputError(
+            f"{name} must be within {MAX_LENGTH:g} m on each axis, got {short_repr(p)} m"
+        )
+    return p
+
+
 def check_optional_vector(name: str, x: object, size: int) -> np.ndarray | None:
     """``None`` or a finite ``(size,)`` vector."""
     return None if x is None else check_vector(name, x, size)
 
 
 def constant(x: np.ndarray | None) -> np.ndarray | None:
-    """A read-only view of the task's own copy of a checked parameter (``None`` stays
-    ``None``): a caller's later change to its own array does not reach the task, and the task's
-    setters write new values into the copy in place (:func:`overwrite`), which the view shows.
-    """
-    if x is None:
-        return None
-    return _frozen(np.array(x, dtype=float).view())
-
-
-def overwrite(task: object, field: str, value: np.ndarray) -> None:
-    """Set ``task.field`` to the checked ``value``: written into the task's copy behind the
-    field's read-only view (:func:`constant`), no allocation; a field without such a copy (a
-    task unpickled or deep-copied) gets a new :func:`constant`."""
-    current = getattr(task, field)
-    base = None if current is None else current.base
-    if base.__class__ is np.ndarray and base.flags.writeable and base.shape == value.shape:
-        base[...] = value
-    else:
-        object.__setattr__(task, field, constant(value))
+    """The task's read-only copy of a checked parameter (``None`` stays ``None``;
+    :func:`~qpik._validation.frozen_copy`): the task's setters write new values into it in
+    place (:func:`~qpik._validation.overwrite`)."""
+    return None if x is None else frozen_copy(x)
 
 
 class Targeted:
@@ -279,7 +283,7 @@ def _clean(rows: TaskRows, n: int) -> bool:
     return math.isfinite(total)
 
 
-def check_rows(label: str, rows: object, n: int) -> TaskRows:
+def check_rows(label: str, rows: Any, n: int) -> TaskRows:
     """Validate what a task's ``compute`` returned (shapes against ``n``, finite values).
 
     Rows that already are float64 arrays of the right shapes with finite values and a valid
@@ -288,10 +292,10 @@ def check_rows(label: str, rows: object, n: int) -> TaskRows:
     checks, which raise :class:`~qpik.errors.InvalidInputError` naming ``label`` and the field.
     """
     cls = rows.__class__
-    if cls is CheckedRows and _checked_fits(rows, n):  # type: ignore[arg-type]
-        return rows  # type: ignore[return-value]
-    if cls is TaskRows and _clean(rows, n):  # type: ignore[arg-type]
-        return rows  # type: ignore[return-value]
+    if cls is CheckedRows and _checked_fits(rows, n):
+        return rows
+    if cls is TaskRows and _clean(rows, n):
+        return rows
     if not isinstance(rows, TaskRows):
         raise InvalidInputError(
             f"{label}.compute must return a qpik.tasks.TaskRows, got {type(rows).__name__}"

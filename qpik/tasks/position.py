@@ -12,11 +12,10 @@ of :meth:`qpik.controller.QPController.step`'s ``u`` form.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from .._validation import check_vector
 from ..robots.tip import is_compiled_pass, position_and_jacobian
 from .base import (
     CheckedRows,
@@ -25,10 +24,14 @@ from .base import (
     TaskRows,
     check_gain,
     check_optional_vector,
+    check_point,
     check_weight,
     constant,
     overwrite,
 )
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.protocol import Robot
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,7 +66,7 @@ class PositionTask(Driven, Task):
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "target", constant(check_vector("PositionTask.target", self.target, 3)))
+        set_(self, "target", constant(check_point("PositionTask.target", self.target)))
         set_(self, "gain", check_gain("PositionTask.gain", self.gain))
         set_(self, "weight", constant(check_weight("PositionTask.weight", self.weight, 3)))
         for name in ("feedforward", "scalable"):
@@ -71,14 +74,14 @@ class PositionTask(Driven, Task):
             set_(self, name, constant(value))
 
     def set_target(self, target: object) -> None:
-        """Move the target to ``p*`` (3,) [m] (finite real numbers), in place."""
-        overwrite(self, "target", check_vector("PositionTask.target", target, 3))
+        """Move the target to ``p*`` (3,) [m] (finite real numbers within 100 m), in place."""
+        overwrite(self, "target", check_point("PositionTask.target", target))
 
-    def error(self, robot: Any, q: np.ndarray) -> np.ndarray:
+    def error(self, robot: Robot, q: np.ndarray) -> np.ndarray:
         """``p* − p(q)`` (3,) [m]."""
         return self.target - robot.position(q)
 
-    def compute(self, robot: Any, q: np.ndarray) -> TaskRows:
+    def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """``J = J_v`` (3, n), ``u = ṗ* + K (p* − p)``."""
         x, jac = position_and_jacobian(robot, q)
         u = self.gain * (self.target - x)
