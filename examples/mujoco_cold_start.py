@@ -3,7 +3,7 @@
 The paper's arm as MJCF with a position servo per joint. Each control period the loop measures
 the end effector, calls ``ColdStart.step``, writes the integrated joint position to the servos
 and runs the physics. Headless; prints the sync time, the line deviation, the peak speed.
-Run: ``python examples/mujoco_cold_start.py`` (``QPIK_EXAMPLE_QUICK=1``: a shorter run).
+Run: ``python examples/mujoco_cold_start.py`` (``QPIK_EXAMPLE_QUICK=1``: shorter).
 """
 
 import os
@@ -30,8 +30,8 @@ def main() -> None:
     mujoco.mj_forward(model, data)
     ellipse = Ellipse([0.070, 0.030, 0.060], [0.020, 0.010], [1, 0, 0], [0, 1, 0], period=5.0)
     x_start, x_home = ellipse.position(0.0), data.site_xpos[ee].copy()  # [m]
-    # the servos lag by ~5 ms: a jerk limit of 50 rad/s³ (not 1000) keeps the arm on the line
-    config = qpik.ControllerConfig(dt=DT, scale_weight=0.01, limits={"j_max": 50.0})
+    # ~5 ms servo lag: plan smoothed at j = 50 rad/s³; no jerk bound in the box (it destabilises)
+    config = qpik.ControllerConfig(dt=DT, scale_weight=0.01, limits={"j_max": 50}, use_jerk=False)
     # without q it plans over its first cycles while the arm holds; times count from the move
     motion = ColdStart(qpik.QPController(arm, config), x_start, trajectory=ellipse, gain=50.0)
     deviation, peak_speed, sync, handover, k, plan = 0.0, 0.0, None, None, 0, 0
