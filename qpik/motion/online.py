@@ -130,9 +130,9 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     posture_gain : float
         ``K_p`` [1/s] of the null-space pull towards the planned joint path (0: none).
     q : (n,) array, optional
-        The current joint position [rad], to plan at construction, in one call (planning takes
-        ~0.1–0.3 s with :func:`~qpik.motion.planner.time_optimal_line`, mostly the IK
-        continuation). Without it the move is planned over the first cycles: a bounded piece
+        The current joint position [rad], to plan at construction, in one call (tens of ms
+        with :func:`~qpik.motion.planner.time_optimal_line`; ``experiments/plan_realtime.py``
+        measures it). Without it the move is planned over the first cycles: a bounded piece
         per cycle while the arm holds rest (status ``PLANNING``, command kind ``HOLD``). The
         time cap counts from the plan.
     planner : callable, optional
