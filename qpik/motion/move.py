@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .line import LINE_MARGIN, JointMove, in_limit_ik, in_limit_ik_steps, plan_joint_move
+from .planner import LineTiming
 from .planning import GRID_STAGE, PlanSteps, drain
 from .reference import LinePlanner, PlannedPath
 from .step import MotionStatus
@@ -207,12 +208,11 @@ class LineMove:
         0, L)``, and the lead ``λ = s(τ) − s_m`` [m] of the plan over it; None for any other
         plan (a pose line, a move of zero length)."""
         timing = self.plan.timing
-        p0, d = getattr(timing, "p0", None), getattr(timing, "direction", None)
-        law = getattr(timing, "timing", None)
-        if p0 is None or d is None or law is None or np.shape(x) != (3,):
+        if not isinstance(timing, LineTiming) or timing.timing is None or np.shape(x) != (3,):
             return None
-        e = x - p0
-        s_m = min(max(float(e @ d), 0.0), float(law.length))
+        d = timing.direction
+        e = x - timing.p0
+        s_m = min(max(float(e @ d), 0.0), float(timing.timing.length))
         lateral = e - s_m * d
         return math.sqrt(float(lateral @ lateral)), float(timing.arc(self.tau)[0]) - s_m
 

@@ -47,7 +47,7 @@ def drain(steps: PlanSteps[T]) -> T:
         try:
             next(steps)
         except StopIteration as done:
-            return done.value  # type: ignore[no-any-return]
+            return done.value
 
 
 class Planning(Generic[T]):

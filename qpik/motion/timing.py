@@ -330,10 +330,8 @@ def _first_width(prof: AccelerationProfile, d1: np.ndarray, j_max: np.ndarray) -
 
 def time_optimal(
     path: object, length: float, v_max: object, a_max: object, **kw: Any
-) -> PlanSteps[PathTiming]:
-    """The time-optimal time law along ``q(s)``, ``s ∈ [0, L]``, to rest at ``L`` (module doc),
-    in stages of bounded work (:mod:`qpik.motion.planning`; the checks of the arguments are the
-    first stage).
+) -> PathTiming:
+    """The time-optimal time law along ``q(s)``, ``s ∈ [0, L]``, to rest at ``L`` (module doc).
 
     :func:`time_optimal_steps` run to its end in one call; the parameters are its.
     """
