@@ -8,15 +8,17 @@ from typing import Any
 import numpy as np
 
 from ._validation import check_scalar, check_vector
+from .bounds import JointBox
 from .config import ControllerConfig
 from .errors import InvalidInputError
 from .hierarchy import Levels, parse_levels
 from .limits.base import check_limit_rows
 from .limits.joint_box import JointBoxLimit
+from .limits.relax import Relaxed, relax_rows
 from .qp import LevelRows
 from .robots.limits import JointLimits
 from .robots.protocol import Robot
-from .solvers import QP, QPSolver
+from .solvers import QP, QPSolver, make_solver
 from .step import BOX_VIOLATION_TOL, UNREACHABLE_RATIO, task_progress_ratio
 
 #: ``np.shape`` of any input (the type checker's view: it takes objects of every type)
@@ -39,6 +41,7 @@ class ControllerBase:
             config.limits.apply(robot.limits) if config.limits is not None else robot.limits
         )
         self.n = robot.n
+        self._phase1: QPSolver | None = None  # the relaxation's solver (qpik.limits.relax)
 
     @property
     def joint_box_limit(self) -> JointBoxLimit:
@@ -98,11 +101,34 @@ class ControllerBase:
         ratio = task_progress_ratio(jac, u, q, self.limits, self.config.dt)
         return ratio < UNREACHABLE_RATIO
 
+    def _relax(
+        self,
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        h_lo: np.ndarray | None,
+        soft: np.ndarray | None,
+        box: JointBox,
+    ) -> Relaxed | None:
+        """The relaxable rows met with the least violation the box allows
+        (:mod:`qpik.limits.relax`); None without relaxable rows."""
+        if soft is None or G is None or h is None:
+            return None
+        if self._phase1 is None:
+            self._phase1 = make_solver("daqp")  # the relaxation's own workspace
+        return relax_rows(G, h, h_lo, soft, box, self._phase1)
+
     def _limit_rows(
-        self, limits: Sequence[Any], q: np.ndarray, G: np.ndarray | None, h: np.ndarray | None
-    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        self,
+        limits: Sequence[Any],
+        q: np.ndarray,
+        G: np.ndarray | None,
+        h: np.ndarray | None,
+        v_prev: np.ndarray | None = None,
+    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
         """``G``/``h`` of the ``u`` form and every limit's rows, stacked (``h_lo`` None if
-        every row is one-sided)."""
+        every row is one-sided), and which rows are relaxable (a limit with ``relaxable =
+        True``, :mod:`qpik.limits.relax`; None when none is). A limit with
+        ``compute_with_velocity(robot, q, v_prev, dt)`` is given the previous command."""
         if isinstance(limits, (str, bytes)) or not isinstance(limits, Sequence):
             raise InvalidInputError(
                 f"limits must be a sequence of limits, got {type(limits).__name__}"
@@ -111,6 +137,7 @@ class ControllerBase:
         hs: list[Any]  # h is given with G
         los: list[np.ndarray | None]
         gs, hs, los = ([G], [h], [None]) if G is not None else ([], [], [])
+        soft = [np.zeros(G.shape[0], dtype=bool)] if G is not None else []
         for i, limit in enumerate(limits):
             if not callable(getattr(limit, "compute", None)):
                 raise InvalidInputError(
@@ -118,14 +145,22 @@ class ControllerBase:
                     f"LimitRows), got {type(limit).__name__}"
                 )
             label = f"limits[{i}] ({type(limit).__name__})"
-            rows = check_limit_rows(label, limit.compute(self.robot, q, self.config.dt), self.n)
+            moving = getattr(limit, "compute_with_velocity", None)  # rows that read v_prev
+            if moving is not None and v_prev is not None:
+                out = moving(self.robot, q, v_prev, self.config.dt)
+            else:
+                out = limit.compute(self.robot, q, self.config.dt)
+            rows = check_limit_rows(label, out, self.n)
             gs.append(rows.G)
             hs.append(rows.h)
             los.append(rows.h_lo)
+            soft.append(np.full(rows.G.shape[0], bool(getattr(limit, "relaxable", False))))
         if not gs:
-            return None, None, None
+            return None, None, None, None
+        mask = np.concatenate(soft)
+        mask = mask if mask.any() else None
         if len(gs) == 1 and los[0] is None:
-            return gs[0], hs[0], None
+            return gs[0], hs[0], None, mask
         lo = None
         if any(x is not None for x in los):
             parts = [
@@ -133,7 +168,7 @@ class ControllerBase:
                 for g, x in zip(gs, los, strict=True)
             ]
             lo = np.concatenate(parts)
-        return np.vstack(gs), np.concatenate(hs), lo
+        return np.vstack(gs), np.concatenate(hs), lo, mask
 
 
 def first_command(rows: LevelRows) -> np.ndarray:

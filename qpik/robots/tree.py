@@ -31,9 +31,11 @@ import numpy as np
 from .. import _tree
 from .._validation import as_real_array, check_vector, short_repr
 from ..compiled.chain_arrays import TreeArrays
+from ..compiled.frames_kernels import tree_frames_kernel
 from ..compiled.kinematics import KIND_TREE
 from ..errors import InvalidInputError, MissingDependencyError
 from .chain import MAX_LENGTH
+from .frames import FramesMixin, LinkFrames
 from .limits import JointLimits
 from .tip import CachedKinematics, TipCache
 
@@ -97,7 +99,7 @@ def _check_axis(axis: object, n: int) -> np.ndarray:
     return np.ascontiguousarray(scaled / np.linalg.norm(scaled, axis=1)[:, None])
 
 
-class TreeChain(CachedKinematics):
+class TreeChain(CachedKinematics, FramesMixin):
     r"""Kinematics of a serial chain :math:`T(q) = M_0 X_1(q_1) M_1 \cdots X_n(q_n) M_n`.
 
     Parameters
@@ -212,6 +214,16 @@ class TreeChain(CachedKinematics):
         return check_vector(name, q, self.n)
 
     # ------------------------------------------------------------- kinematics
+    def body_frames(self, q: object) -> LinkFrames:
+        """The bodies' world frames, joint axes and points at ``q`` (:mod:`qpik.robots.frames`:
+        body ``i`` is the child link of moving joint ``i``)."""
+        q = self.check_q(q)
+        n = self.n
+        poses, axes, points = np.empty((n + 1, 4, 4)), np.empty((n, 3)), np.empty((n, 3))
+        kernel = tree_frames_kernel if self.compiled else tree_frames_kernel.py_func
+        kernel(q, self._fixed, self._axis, self._prismatic, poses, axes, points)
+        return LinkFrames(poses, axes, points, self._prismatic.copy())
+
     def transform(self, q: object) -> np.ndarray:
         """Tip pose ``T(q)`` (4, 4): the same as :meth:`pose`."""
         return self.pose(q)
