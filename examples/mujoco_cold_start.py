@@ -3,7 +3,7 @@
 The paper's arm as MJCF with a position servo per joint. Each control period the loop measures
 the end effector, calls ``ColdStart.step``, writes the integrated joint position to the servos
 and runs the physics. Headless; prints the sync time, the line deviation, the peak speed.
-Run: ``python examples/mujoco_cold_start.py`` (``QPIK_EXAMPLE_QUICK=1``: a shorter run).
+Run: ``python examples/mujoco_cold_start.py`` (``QPIK_EXAMPLE_QUICK=1``: shorter).
 """
 
 import os
@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 
 import qpik
-from qpik.motion import ColdStart, MotionPhase
+from qpik.motion import ColdStart, CommandKind, MotionPhase
 from qpik.robots.mjcf import load_model
 from qpik.trajectory import Ellipse, segment_distance
 
@@ -30,18 +30,19 @@ def main() -> None:
     mujoco.mj_forward(model, data)
     ellipse = Ellipse([0.070, 0.030, 0.060], [0.020, 0.010], [1, 0, 0], [0, 1, 0], period=5.0)
     x_start, x_home = ellipse.position(0.0), data.site_xpos[ee].copy()  # [m]
-    # the servos lag the command by ~5 ms: a lower jerk limit (50 rad/s³, not the arm's 1000)
-    # keeps the lagging arm within 0.1 mm of the straight line
-    config = qpik.ControllerConfig(dt=DT, scale_weight=0.01, limits={"j_max": 50.0})
+    # ~5 ms servo lag: plan smoothed at j = 50 rad/s³; no jerk bound in the box (it destabilises)
+    config = qpik.ControllerConfig(dt=DT, scale_weight=0.01, limits={"j_max": 50}, use_jerk=False)
+    # without q it plans over its first cycles while the arm holds; times count from the move
     motion = ColdStart(qpik.QPController(arm, config), x_start, trajectory=ellipse, gain=50.0)
-    deviation, peak_speed, sync, handover, k = 0.0, 0.0, None, None, 0
+    deviation, peak_speed, sync, handover, k, plan = 0.0, 0.0, None, None, 0, 0
     while handover is None or k < handover + round(TRACKING / DT):
         x_meas = data.site_xpos[ee].copy()  # measured end effector [m]
         out = motion.step(q_cmd, v, x_measured=x_meas, a_prev=a)
-        if handover is None:
+        plan += out.kind is CommandKind.HOLD  # a planning cycle
+        if handover is None and out.kind is not CommandKind.HOLD:
             deviation = max(deviation, float(segment_distance(x_meas[None], x_home, x_start)[0]))
             near = np.linalg.norm(x_start - x_meas) < TOLERANCE  # the last entry counts
-            sync = (k * DT if sync is None else sync) if near else None
+            sync = ((k - plan) * DT if sync is None else sync) if near else None
             handover = None if out.phase is MotionPhase.COLD_START else k
         a, v = (out.v - v) / DT, out.v
         q_cmd = q_cmd + v * DT
@@ -50,10 +51,9 @@ def main() -> None:
         peak_speed = max(peak_speed, float(np.max(np.abs(data.qvel))))
         k += 1
     print(f"status: {motion.status.value}\nplanned duration: {motion.duration:.3f} s")
-    print(f"handover: {handover * DT:.3f} s")
+    print(f"planning: {plan} cycles\nhandover: {(handover - plan) * DT:.3f} s")
     print(f"sync time: {'none' if sync is None else f'{sync:.3f} s'}")
-    print(f"line deviation: {deviation * 1e3:.4f} mm")
-    print(f"peak joint speed: {peak_speed:.4f} rad/s")
+    print(f"line deviation: {deviation * 1e3:.4f} mm\npeak joint speed: {peak_speed:.4f} rad/s")
 
 
 if __name__ == "__main__":

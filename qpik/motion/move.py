@@ -27,12 +27,15 @@ effector leaves the line.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .line import LINE_MARGIN, JointMove, in_limit_ik, plan_joint_move
+from .line import LINE_MARGIN, JointMove, in_limit_ik, in_limit_ik_steps, plan_joint_move
+from .planner import LineTiming
+from .planning import GRID_STAGE, PlanSteps, drain
 from .reference import LinePlanner, PlannedPath
 from .step import MotionStatus
 
@@ -80,6 +83,13 @@ class LineMove:
 
     @classmethod
     def plan_from(
+        cls, planner: LinePlanner, robot: Any, q: np.ndarray, target: np.ndarray, **kw: Any
+    ) -> LineMove:
+        """Plan the move ``x(q) → target`` in one call (:meth:`plan_steps` run to its end)."""
+        return drain(cls.plan_steps(planner, robot, q, target, **kw))
+
+    @classmethod
+    def plan_steps(
         cls,
         planner: LinePlanner,
         robot: Robot,
@@ -90,22 +100,53 @@ class LineMove:
         speed_fraction: float,
         dt: float,
         time_cap: float,
-    ) -> LineMove:
-        """Plan the move ``x(q) → target`` (the fallback too when the line is infeasible)."""
-        plan = planner(
-            robot, q, target, limits=limits, speed_fraction=speed_fraction, min_duration=dt
-        )
+        found: Callable[[PlannedPath], None] | None = None,
+    ) -> PlanSteps[LineMove]:
+        """Plan the move ``x(q) → target`` (the fallback too when the line is infeasible) in
+        pieces of bounded work (:mod:`qpik.motion.planning`).
+
+        A planner with a ``steps`` attribute (the incremental form, as
+        :func:`~qpik.motion.planner.time_optimal_line`) is run piece by piece; any other planner
+        is one piece. ``found(plan)`` is called as soon as the line's plan is known, before the
+        fallback's IK (an infeasible line is reported from then on).
+        """
+        options = dict(limits=limits, speed_fraction=speed_fraction, min_duration=dt)
+        steps = getattr(planner, "steps", None)
+        if steps is not None:
+            plan = yield from steps(robot, q, target, **options)
+        else:
+            yield GRID_STAGE
+            plan = planner(robot, q, target, **options)
+        if found is not None:
+            found(plan)
         fallback = None
         if plan.feasible:
             cap = min(time_cap, CAP_FACTOR * plan.duration + CAP_SLACK)
         else:
-            q1 = cls.fallback_joints(robot, target, q, limits=limits, seed=plan.q_end)
+            q1 = yield from cls.fallback_joints_steps(
+                robot, target, q, limits=limits, seed=plan.q_end
+            )
             fallback = plan_joint_move(
                 q, q1, limits, speed_fraction=speed_fraction, min_duration=dt
             )
             cap = min(time_cap, fallback.duration)
-        steps = max(1, math.ceil(cap / dt - 1e-9))
-        return cls(plan, q.copy(), dt, time_cap, fallback, steps)
+        steps_cap = max(1, math.ceil(cap / dt - 1e-9))
+        return cls(plan, q.copy(), dt, time_cap, fallback, steps_cap)
+
+    @classmethod
+    def fallback_joints_steps(
+        cls, robot: Any, target: np.ndarray, q: np.ndarray, *, limits: Any, seed: np.ndarray
+    ) -> PlanSteps[np.ndarray]:
+        """:meth:`fallback_joints` in pieces: :func:`~qpik.motion.line.in_limit_ik_steps` for
+        this class; a subclass that overrides only :meth:`fallback_joints` runs it as one piece.
+        """
+        if cls.fallback_joints is not LineMove.fallback_joints:
+            yield GRID_STAGE
+            return cls.fallback_joints(robot, target, q, limits=limits, seed=seed)
+        q1, _ = yield from in_limit_ik_steps(
+            robot, target, q, limits=limits, seeds=[seed], margin=LINE_MARGIN
+        )
+        return q1
 
     @staticmethod
     def fallback_joints(
@@ -160,6 +201,20 @@ class LineMove:
         (module doc)."""
         free = feed_forward <= FREE_CLOCK_SHARE * gain_tolerance and not fell_back
         return 1.0 if free else scale
+
+    def line_state(self, x: np.ndarray) -> tuple[float, float] | None:
+        """``(δ, λ)`` of the measured position ``x`` (3,) [m] on a straight position line: its
+        distance ``δ`` [m] to the segment, at the measured progress ``s_m = clip((x − p_0)·d,
+        0, L)``, and the lead ``λ = s(τ) − s_m`` [m] of the plan over it; None for any other
+        plan (a pose line, a move of zero length)."""
+        timing = self.plan.timing
+        if not isinstance(timing, LineTiming) or timing.timing is None or np.shape(x) != (3,):
+            return None
+        d = timing.direction
+        e = x - timing.p0
+        s_m = min(max(float(e @ d), 0.0), float(timing.timing.length))
+        lateral = e - s_m * d
+        return math.sqrt(float(lateral @ lateral)), float(timing.arc(self.tau)[0]) - s_m
 
     def advance(self, clock: float) -> None:
         """One command issued; ``τ ← min(τ + clock dt, T)`` (``clock`` [1])."""

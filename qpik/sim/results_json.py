@@ -114,15 +114,16 @@ RESULTS_KEYS: dict[str, str] = {
     "`violations` per quantity, `handover_dv_ratio` = max |Δv| / (a_max dt), `step_median_s`, "
     "`fallback` (`joint_space_min_jerk` for an infeasible line, else empty), "
     "`solver_fallback_steps`; "
-    "the controller's default box, `use_jerk` off), `executed_jerk` (the same with the jerk "
-    "bound on); `ratio_sync`, `ratio_sync_jerk` = their sync_s / toppra_s.",
+    "the controller's default box: the jerk bound on, both arms declare `j_max`), "
+    "`executed_jerk_off` (the same with `use_jerk` false); `ratio_sync`, `ratio_sync_jerk_off` "
+    "= their sync_s / toppra_s.",
     "timing_vs_toppra.summary": "Text lines: the default move and the markdown tables.",
     "timing_vs_toppra.per_arm": "Per arm: feasible lines, `ratio` and `ratio_jerk` (planned / "
     "toppra, median and max), dense peaks, median wall times [s], and `executed`, "
-    "`executed_jerk` (cases, converged, `ratio_sync` median and max, `line_deviation_max_m`, "
+    "`executed_jerk_off` (cases, converged, `ratio_sync` median and max, `line_deviation_max_m`, "
     "`handover_dv_ratio_max`, summed `violations`, `solver_fallback_steps`, `step_median_s`, "
     "`synchronised`: runs within 0.1 mm at the end) "
-    "over the feasible lines, and `executed_fallback`, `executed_jerk_fallback`: the same "
+    "over the feasible lines, and `executed_fallback`, `executed_jerk_off_fallback`: the same "
     "(without `ratio_sync`) over the homes whose line is infeasible (the joint-space fallback).",
     "timing_vs_toppra.cases": "Per arm, every home: the fields of `default_move` (an infeasible "
     "line: `feasible` false, and its executed moves when executed).",
