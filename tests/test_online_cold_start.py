@@ -62,9 +62,12 @@ def check_move(robot, q0, x_start, motion, qs, vs, outs, h, *, jerk: bool) -> No
     assert np.linalg.norm(robot.position(qs[h]) - x_start) < motion.tolerance
     # handover: the velocity change across it stays within one step of a_max
     assert np.all(np.abs(vs[h] - vs[h - 1]) <= robot.limits.a_max * DT * (1 + 1e-9))
-    # duration known up front, and no overrun
-    assert outs[0].duration == pytest.approx(motion.duration)
-    assert h * DT <= motion.time_cap + DT
+    # duration known up front (from the move's first cycle: a plan over cycles holds before),
+    # and no overrun
+    planning = sum(o.kind.value == "hold" for o in outs[:h])
+    assert all(o.kind.value == "hold" for o in outs[:planning])
+    assert outs[planning].duration == pytest.approx(motion.duration)
+    assert (h - planning) * DT <= motion.time_cap + DT
     # no stall: the move ends shortly after the path clock reached T
     done = next(k for k, o in enumerate(outs) if o.progress >= 1.0)
     assert (h - done) * DT <= NO_STALL
@@ -196,7 +199,8 @@ def test_retarget_mid_move_stays_bounded_and_converges() -> None:
 def test_stop_brakes_to_rest_inside_the_bounds() -> None:
     robot = qpik.robots.paper_arm()
     q0, x_start = np.full(5, 0.5), np.array([0.070, 0.030, 0.060])
-    ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01))
+    # the jerk bound off: the stop's duration below is the acceleration-limited one
+    ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01, use_jerk=False))
     motion = ColdStart(ctrl, x_start, q=q0)
     q, v, a = q0.copy(), np.zeros(5), np.zeros(5)
     qs, vs = [q.copy()], []
