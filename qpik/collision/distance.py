@@ -23,12 +23,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from ..errors import MissingDependencyError
-from .shapes import BOX, CAPSULE, CYLINDER, PLANE, SPHERE, Shape
+from .shapes import BOX, CAPSULE, CYLINDER, PLANE, SPHERE, Box, Capsule, Cylinder, Shape, Sphere
+
+#: the shapes with a core segment and a radius (the ``.kind`` dispatch says which one it is)
+Round = Sphere | Capsule
 
 _ROUND = (SPHERE, CAPSULE)
 _EPS = 1e-12  # [m], below this two core points coincide and the normal is chosen
@@ -51,7 +54,7 @@ class Contact:
 
 def core_segment(shape: Shape, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The end points (3,), (3,) [m] of a sphere's or capsule's core segment in the world."""
-    h = shape.half_length  # type: ignore[union-attr]
+    h = cast(Round, shape).half_length
     z, c = pose[:3, 2], pose[:3, 3]
     return c - h * z, c + h * z
 
@@ -100,18 +103,18 @@ def _round_round(sa: Shape, ta: np.ndarray, sb: Shape, tb: np.ndarray) -> Contac
     delta = cb - ca
     dist = float(np.linalg.norm(delta))
     n = delta / dist if dist > _EPS else _any_normal(a1 - a0)
-    ra, rb = sa.radius, sb.radius  # type: ignore[union-attr]
+    ra, rb = cast(Round, sa).radius, cast(Round, sb).radius
     return Contact(dist - ra - rb, n, ca + ra * n, cb - rb * n)
 
 
 def _box_sphere(box: Shape, tb: np.ndarray, sphere: Shape, ts: np.ndarray) -> Contact:
     """Box ``a``, sphere ``b``."""
-    half = box.half_extents  # type: ignore[union-attr]
+    half = cast(Box, box).half_extents
     rot, origin = tb[:3, :3], tb[:3, 3]
     c = ts[:3, 3]
     local = rot.T @ (c - origin)
     clamped = np.clip(local, -half, half)
-    r = sphere.radius  # type: ignore[union-attr]
+    r = cast(Sphere, sphere).radius
     gap = local - clamped
     dist = float(np.linalg.norm(gap))
     if dist > 0.0:
@@ -133,25 +136,25 @@ def support_below(shape: Shape, pose: np.ndarray, normal: np.ndarray) -> np.ndar
     kind = shape.kind
     if kind in _ROUND:
         z = rot[:, 2]
-        h = shape.half_length  # type: ignore[union-attr]
+        h = cast(Round, shape).half_length
         s = float(normal @ z)
         end = c - h * z if s > 0.0 else c + h * z
         if s == 0.0:
             end = c.copy()
-        return end - shape.radius * normal  # type: ignore[union-attr]
+        return end - cast(Round, shape).radius * normal
     if kind == BOX:
         local = rot.T @ normal
-        half = shape.half_extents  # type: ignore[union-attr]
+        half = cast(Box, shape).half_extents
         return c + rot @ (-np.sign(local) * half)
     if kind == CYLINDER:
         z = rot[:, 2]
         s = float(normal @ z)
-        h = shape.half_length  # type: ignore[union-attr]
+        h = cast(Cylinder, shape).half_length
         end = c - math.copysign(h, s) * z if s != 0.0 else c.copy()
         radial = normal - s * z
         norm = float(np.linalg.norm(radial))
         if norm > 1e-15:
-            end = end - shape.radius * radial / norm  # type: ignore[union-attr]
+            end = end - cast(Cylinder, shape).radius * radial / norm
         return end
     raise ValueError(f"no support point for shape kind {kind}")
 
@@ -199,13 +202,15 @@ def coal_geometry(shape: Shape) -> Any:
     coal = _coal()
     kind = shape.kind
     if kind == SPHERE:
-        return coal.Sphere(shape.radius)  # type: ignore[union-attr]
+        return coal.Sphere(cast(Sphere, shape).radius)
     if kind == CAPSULE:
-        return coal.Capsule(shape.radius, shape.length)  # type: ignore[union-attr]
+        cap = cast(Capsule, shape)
+        return coal.Capsule(cap.radius, cap.length)
     if kind == CYLINDER:
-        return coal.Cylinder(shape.radius, shape.length)  # type: ignore[union-attr]
+        cyl = cast(Cylinder, shape)
+        return coal.Cylinder(cyl.radius, cyl.length)
     if kind == BOX:
-        return coal.Box(*shape.size)  # type: ignore[union-attr]
+        return coal.Box(*cast(Box, shape).size)
     return coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -33,9 +34,9 @@ class GeometryError(InvalidInputError):
     naming a missing link."""
 
 
-def _size(where: str, field: str, value: object, *, zero: bool = False) -> float:
+def _size(where: str, field: str, value: Any, *, zero: bool = False) -> float:
     try:
-        x = float(value)  # type: ignore[arg-type]
+        x = float(value)
     except (TypeError, ValueError):
         raise GeometryError(f"{where}: {field} must be a number [m], got {value!r}") from None
     low = "0" if zero else "> 0"
@@ -193,6 +194,6 @@ def shape_arrays(shapes: list[Shape]) -> dict[str, np.ndarray]:
     half = np.array([getattr(s, "half_length", 0.0) for s in shapes], dtype=float).reshape(k)
     ext = np.zeros((k, 3))
     for i, s in enumerate(shapes):
-        if s.kind == BOX:
-            ext[i] = s.half_extents  # type: ignore[union-attr]
+        if isinstance(s, Box):
+            ext[i] = s.half_extents
     return {"kind": kind, "radius": radius, "half": half, "ext": ext}

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .line import LINE_MARGIN, JointMove, in_limit_ik, in_limit_ik_steps, plan_joint_move
-from .planner import LineTiming
+from .planner import INCREMENTAL, LineTiming
 from .planning import GRID_STAGE, PlanSteps, drain
 from .reference import LinePlanner, PlannedPath
 from .step import MotionStatus
@@ -105,13 +105,13 @@ class LineMove:
         """Plan the move ``x(q) → target`` (the fallback too when the line is infeasible) in
         pieces of bounded work (:mod:`qpik.motion.planning`).
 
-        A planner with a ``steps`` attribute (the incremental form, as
+        A planner with an incremental form (:data:`~qpik.motion.planner.INCREMENTAL`, as
         :func:`~qpik.motion.planner.time_optimal_line`) is run piece by piece; any other planner
         is one piece. ``found(plan)`` is called as soon as the line's plan is known, before the
         fallback's IK (an infeasible line is reported from then on).
         """
         options = dict(limits=limits, speed_fraction=speed_fraction, min_duration=dt)
-        steps = getattr(planner, "steps", None)
+        steps = INCREMENTAL.get(planner)
         if steps is not None:
             plan = yield from steps(robot, q, target, **options)
         else:

@@ -221,5 +221,8 @@ def time_optimal_line_steps(
     return PlannedPath(line, True, "", q_end, facts, _joint_reference(line, spline))
 
 
-#: the incremental form of the planner (:class:`~qpik.motion.online.ColdStart` uses it)
-time_optimal_line.steps = time_optimal_line_steps  # type: ignore[attr-defined]
+#: the incremental form of each planner that has one (:class:`~qpik.motion.online.ColdStart`
+#: runs it piece by piece; any other planner is one piece)
+INCREMENTAL: dict[Callable[..., PlannedPath], Callable[..., PlanSteps[PlannedPath]]] = {
+    time_optimal_line: time_optimal_line_steps
+}
