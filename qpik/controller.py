@@ -29,7 +29,6 @@ commands (:mod:`qpik.step`).
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, cast
@@ -44,7 +43,6 @@ from .dls import _dls
 from .dls_controller import DLSController
 from .errors import InvalidInputError
 from .hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
-from .limits.base import infeasibility
 from .limits.relax import Relaxed
 from .qp import LevelRows
 from .robots.protocol import Robot
@@ -101,23 +99,6 @@ def _levels_path(controller: QPController) -> Any:
     if not hotpath.ENABLED:
         return None
     return LevelsStep.for_controller(controller, run_solver)
-
-
-def _explained(
-    out: CascadeResult,
-    box: JointBox,
-    G: np.ndarray | None,
-    h: np.ndarray | None,
-    h_lo: np.ndarray | None,
-) -> CascadeResult:
-    """``out``, its message led by why the limit rows cannot be met in the box when no stage
-    was solved and they cannot (:func:`qpik.limits.base.infeasibility`)."""
-    if out.v is not None or G is None or h is None:
-        return out
-    why = infeasibility(G, h, h_lo, box.lo, box.hi)
-    if not why:
-        return out
-    return dataclasses.replace(out, message=f"{why} (solver: {out.message})")
 
 
 _INF = float("inf")
@@ -310,7 +291,7 @@ class QPController(ControllerBase):
         if out is None:
             cascade = self._cascade(box, g_rows, h_rows, lo_rows)
             out = cascade.strict([rows], z) if strict else cascade.weighted(rows, z, lam)
-        out = _explained(out, box, g_rows, h_rows, lo_rows)
+        out = out.explained(box, g_rows, h_rows, lo_rows)
         u_first = u if u_s is None else u + u_s
         return self._finish(
             out, box, jac, u, u_first, lam, z, q, x, w, t0, [], u_s is not None, relaxed
@@ -359,7 +340,7 @@ class QPController(ControllerBase):
                 rows = levels[0] if levels else LevelRows(np.zeros((0, n)), np.zeros(0))
                 levels = [rows] if levels else []
                 out = cascade.weighted(rows, np.zeros(n) if zsum is None else zsum, lam)
-        out = _explained(out, box, g_rows, h_rows, lo_rows)
+        out = out.explained(box, g_rows, h_rows, lo_rows)
         first = levels[0] if levels else LevelRows(np.zeros((0, n)), np.zeros(0))
         z_fb = np.zeros(n) if zsum is None else zsum
         scalable = first.scalable is not None

@@ -66,7 +66,7 @@ fallback.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -76,6 +76,7 @@ from .compiled import strict_kernels
 from .compiled.strict_kernels import KKT_TOL as KKT_TOL
 from .compiled.strict_kernels import LOWER_REGULARIZATION, SLAB_WIDTH, TASK_TOL
 from .errors import InvalidInputError
+from .limits.base import infeasibility
 from .qp import LevelRows, keep_levels, level_qp, stack_level
 from .solvers import QP
 from .step import ACTIVE_TOL, BOX_VIOLATION_TOL, LevelReport
@@ -183,6 +184,19 @@ class CascadeResult:
     message: str
     fallback: bool
     solved: int
+
+    def explained(
+        self, box: JointBox, G: np.ndarray | None, h: np.ndarray | None, h_lo: np.ndarray | None
+    ) -> CascadeResult:
+        """This result, its message led by why the limit rows ``h_lo ≤ G v ≤ h`` cannot be met
+        in the box when no stage was solved and they cannot
+        (:func:`qpik.limits.base.infeasibility`)."""
+        if self.v is not None or G is None or h is None:
+            return self
+        why = infeasibility(G, h, h_lo, box.lo, box.hi)
+        if not why:
+            return self
+        return replace(self, message=f"{why} (solver: {self.message})")
 
 
 #: ``run(stage, qp) -> (x or None, message)``: solve ``qp`` with the solver of ``stage``
