@@ -884,7 +884,7 @@ def panda_from_urdf(panda: DHChain) -> Any:
     Raises
     ------
     MissingDependencyError
-        If example-robot-data or yourdfpy (``qpik[urdf]``) is not installed.
+        If example-robot-data is not installed.
     """
     from importlib import metadata
 

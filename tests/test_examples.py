@@ -166,7 +166,6 @@ NEEDS = {
     "mujoco_cold_start": "mujoco",
     "animate_run": "matplotlib",
     "live_view": "viser",
-    "urdf_pose_tracking": "yourdfpy",
 }
 
 
