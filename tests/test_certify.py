@@ -183,3 +183,15 @@ def test_a_step_that_raises_is_a_violation_and_ends_the_episode(monkeypatch: Any
     row = certify.episode(spec)
     assert row["raised"] == 1 and row["steps"] == 4 and row["violations"] >= 1
     assert row["error"] == "step 3: LinAlgError: SVD did not converge"
+
+
+def test_the_checkers_closed_form_is_dls_step() -> None:
+    """docs/design.md §3 written twice: batched here, ``qpik.dls_step`` in the library."""
+    from qpik import dls_step
+
+    rng = np.random.default_rng(5)
+    J, u, z = rng.normal(size=(50, 3, 7)), rng.normal(size=(50, 3)), rng.normal(size=(50, 7))
+    for lam in (0.0, 1e-3, 0.1):
+        got = cc.closed_form(J, u, z, lam)  # random J: full row rank, also at λ = 0
+        want = np.array([dls_step(J[k], u[k], lam, z[k]) for k in range(50)])
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
