@@ -57,7 +57,7 @@ from qpik.tasks import ManipulabilityTask, PoseTask, PositionTask, PostureTask
 
 from .certify_check import CODES, judge
 from .certify_report import COUNTS, docs_section, table, totals, write_docs
-from .checkpoint import RunInterrupted
+from .checkpoint import RunInterrupted, TaskStore, task_key
 from .common import BACKENDS, checkpoint_dir, parallel, progress, write_json
 
 ARMS = ("paper_arm", "arm7", "panda", "ur5", "ur5_limited")
@@ -349,10 +349,11 @@ def run(
             f"episodes={episodes} and steps={steps} at least 1"
         )
     specs = plan(episodes, steps, seed, solvers)
+    tasks = [(episode, (s,)) for s in specs]
+    store = TaskStore(checkpoint_dir(out, "certify"))
+    loaded = sum(store.path(task_key(f, a)).exists() for f, a in tasks)  # resumed, not rerun
     t0 = time.perf_counter()
-    rows = parallel(
-        [(episode, (s,)) for s in specs], jobs, backend, checkpoint=checkpoint_dir(out, "certify")
-    )
+    rows = parallel(tasks, jobs, backend, checkpoint=store.dir)
     wall = time.perf_counter() - t0
     per_solver, per_form, per_arm = (totals(rows, k) for k in ("solver", "form", "arm"))
     total = sum(r["steps"] for r in rows)
@@ -371,6 +372,8 @@ def run(
         "jobs": jobs,
         "solvers": list(solvers),
         "wall_time_s": wall,
+        "loaded_from_checkpoint": loaded,
+        "worker_time_s": sum(r["wall_s"] for r in rows),
         "steps_per_s": total / wall if wall > 0 else None,
         "totals": grand,
         "per_solver": per_solver,
