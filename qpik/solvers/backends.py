@@ -8,6 +8,7 @@ polish fails the solver's own point is returned with ``polished=False``.
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -21,10 +22,17 @@ from .refine import polish
 POLISHED_ACCURACY = 1e-8
 
 
-def finish(qp: QP, x: Any, y_box: Any = None, y_rows: Any = None) -> QPOutcome:
+def finish(
+    qp: QP, x: Any, y_box: Any = None, y_rows: Any = None, *, cross_check: bool = True
+) -> QPOutcome:
     """The outcome of a solver that reports success with point ``x`` (and multipliers).
 
     A non-finite or mis-shaped ``x`` is a failure; otherwise ``x`` is polished (module doc).
+    When the polish cannot certify ``x`` (for example an interior-point answer on an
+    ill-conditioned QP, stopped inside a bound that is active at the optimum), the same QP is
+    solved by daqp, an exact active-set method, and its polished answer is used, the message
+    saying so (``cross_check``: daqp's own answers are not checked against daqp). Only when
+    that fails too is the uncertified ``x`` returned (``polished=False``).
     """
     x = None if x is None else np.asarray(x, dtype=float)
     if x is None or x.shape != (qp.n,) or not np.all(np.isfinite(x)):
@@ -33,6 +41,11 @@ def finish(qp: QP, x: Any, y_box: Any = None, y_rows: Any = None) -> QPOutcome:
     yr = _vector(y_rows, qp.n_ineq)
     pol = polish(qp, x, y_box=yb, y_rows=yr)
     if not pol.success:
+        if cross_check:
+            exact = DaqpSolver().solve(qp)
+            if exact.found and exact.polished:
+                why = f"not polished ({pol.message}); the QP's exact answer from daqp used"
+                return replace(exact, message=why)
         return QPOutcome(x, True, f"not polished: {pol.message}")
     return QPOutcome(pol.x, True, "", True, pol.active, pol.y_box, pol.y_rows)
 
@@ -191,8 +204,8 @@ class DaqpSolver:
             return QPOutcome(None, False, f"daqp exitflag {exitflag}")
         lam = np.asarray(info.get("lam", ()), dtype=float) if isinstance(info, dict) else ()
         if len(lam) == n + p:
-            return finish(qp, x, lam[:n], lam[n:])
-        return finish(qp, x)
+            return finish(qp, x, lam[:n], lam[n:], cross_check=False)
+        return finish(qp, x, cross_check=False)
 
 
 class ProxqpSolver:
