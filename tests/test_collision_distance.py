@@ -174,12 +174,31 @@ def test_kernel_rows_match_numpy(make) -> None:
             np.testing.assert_allclose(b.h, a.h, atol=1e-9)
 
 
-def test_tree_frames_kernel_matches_numpy() -> None:
-    from qpik.robots.frames import tree_frames
+def _tree_frames(q: np.ndarray, fixed: np.ndarray, axis: np.ndarray, prismatic: np.ndarray):
+    """The bodies of ``M_0 X_1 M_1 ⋯`` in numpy, each joint's motion from scipy's rotation."""
+    from types import SimpleNamespace
 
+    from scipy.spatial.transform import Rotation
+
+    n = q.shape[0]
+    poses, axes, points = np.empty((n + 1, 4, 4)), np.empty((n, 3)), np.empty((n, 3))
+    poses[0] = np.eye(4)
+    for i in range(n):
+        joint = poses[i] @ fixed[i]
+        axes[i], points[i] = joint[:3, :3] @ axis[i], joint[:3, 3]
+        x = np.eye(4)
+        if prismatic[i]:
+            x[:3, 3] = q[i] * axis[i]
+        else:
+            x[:3, :3] = Rotation.from_rotvec(q[i] * axis[i]).as_matrix()
+        poses[i + 1] = joint @ x
+    return SimpleNamespace(poses=poses, axes=axes, points=points)
+
+
+def test_tree_frames_kernel_matches_numpy() -> None:
     robot = example_arm7()
     q = np.random.default_rng(2).uniform(-2, 2, robot.n)
-    ref = tree_frames(q, robot.fixed, robot.axis, robot.prismatic)
+    ref = _tree_frames(q, robot.fixed, robot.axis, robot.prismatic)
     for compiled in (True, False):
         got = robot.with_kernels(compiled).body_frames(q)
         np.testing.assert_allclose(got.poses, ref.poses, atol=1e-14)

@@ -288,13 +288,8 @@ class DHChain(CachedKinematics, FramesMixin):
         ``base T_1 ... T_n tool`` (= :meth:`pose`). Their origins are the points a drawing of
         the arm joins by its links (standard: frame ``i`` is on joint ``i + 1``'s axis;
         modified: on joint ``i``'s)."""
-        q = self.check_q(q)
-        out = np.empty((self.n + 2, 4, 4))
-        out[0] = self.base
-        for i, link in enumerate(self._links(q + self._offset)):
-            out[i + 1] = out[i] @ link
-        out[-1] = out[-2] @ self.tool
-        return out
+        poses = self.body_frames(q).poses  # base, base T_1, ..., base T_1 ... T_n
+        return np.concatenate([poses, (poses[-1] @ self.tool)[None]])
 
     def hessian(self, q: object) -> np.ndarray:
         r"""Kinematic Hessian ``H`` (n, 3, n) with ``H[i] = ∂J/∂q_i`` [m/rad²].

@@ -94,35 +94,6 @@ def dh_frames(links: np.ndarray, base: np.ndarray, modified: bool) -> LinkFrames
     )
 
 
-def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    x, y, z = axis
-    c, s = np.cos(angle), np.sin(angle)
-    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
-
-
-def tree_frames(
-    q: np.ndarray, fixed: np.ndarray, axis: np.ndarray, prismatic: np.ndarray
-) -> LinkFrames:
-    """Frames of the chain :math:`M_0 X_1 M_1 \\cdots` (:mod:`qpik._tree`) at ``q``."""
-    n = q.shape[0]
-    poses = np.empty((n + 1, 4, 4))
-    poses[0] = np.eye(4)
-    axes = np.empty((n, 3))
-    points = np.empty((n, 3))
-    for i in range(n):
-        joint = poses[i] @ fixed[i]
-        axes[i] = joint[:3, :3] @ axis[i]
-        points[i] = joint[:3, 3]
-        x = np.eye(4)
-        if prismatic[i]:
-            x[:3, 3] = q[i] * axis[i]
-        else:
-            x[:3, :3] = _rotation(axis[i], q[i])
-        poses[i + 1] = joint @ x
-    return LinkFrames(poses, axes, points, np.array(prismatic, dtype=bool))
-
-
 class FramesMixin:
     """``link_poses`` and ``point_jacobian`` for a chain that defines ``body_frames(q)``."""
 

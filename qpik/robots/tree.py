@@ -232,21 +232,9 @@ class TreeChain(CachedKinematics, FramesMixin):
         r"""World transforms along the chain at ``q`` (n + 2, 4, 4) [m]: the base (identity),
         joint ``i``'s frame :math:`M_0 X_1 M_1 \cdots X_{i-1} M_{i-1}` for ``i = 1..n`` (its
         origin on the joint's axis, a URDF joint's frame), and the tip (= :meth:`pose`)."""
-        q = self.check_q(q)
-        out = np.empty((self.n + 2, 4, 4))
-        out[0] = np.eye(4)
-        out[1] = self._fixed[0]
-        for i in range(self.n):
-            motion = np.eye(4)
-            axis = self._axis[i]
-            if self._prismatic[i]:
-                motion[:3, 3] = axis * q[i]
-            else:  # Rodrigues: R = I + sin(θ) K + (1 − cos θ) K²
-                x, y, z = axis
-                k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-                motion[:3, :3] += np.sin(q[i]) * k + (1.0 - np.cos(q[i])) * (k @ k)
-            out[i + 2] = out[i + 1] @ motion @ self._fixed[i + 1]
-        return out
+        # joint i's frame is body i - 1's times M_{i-1}; the last one (body n times M_n) the tip
+        joints = self.body_frames(q).poses @ self._fixed
+        return np.concatenate([np.eye(4)[None], joints])
 
     def hessian(self, q: object) -> np.ndarray:
         r"""Positional kinematic Hessian ``H`` (n, 3, n), ``H[i] = ∂J/∂q_i``:
