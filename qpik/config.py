@@ -12,12 +12,13 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from contextvars import ContextVar
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, Literal, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, TypeVar
 
 import numpy as np
 import tomllib
 from pydantic import (
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     ValidationError,
@@ -131,6 +132,15 @@ class StrictModel(BaseModel):
 def as_tuple(value: Any) -> Any:
     """A list (a TOML array) as a tuple, for fixed-length fields; anything else unchanged."""
     return tuple(value) if isinstance(value, list) else value
+
+
+def as_list(value: Any) -> Any:
+    """A tuple as a list, for variable-length fields; anything else unchanged."""
+    return list(value) if isinstance(value, tuple) else value
+
+
+#: a variable-length vector field (a TOML array or a tuple)
+Vector = Annotated[list[float], BeforeValidator(as_list)]
 
 
 class LimitsOverride(StrictModel):

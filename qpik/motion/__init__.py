@@ -1,5 +1,6 @@
 """Online motion: the bounded cold start and the handover as a per-cycle controller."""
 
+from .config import ColdStartConfig
 from .online import DEFAULT_PLANNER, ColdStart
 from .planner import LineTiming, time_optimal_line
 from .pose import PoseHold, PoseReference, PoseSample, PoseTrajectory
@@ -11,6 +12,7 @@ from .step import CommandKind, MotionPhase, MotionStatus, MotionStep
 __all__ = [
     "DEFAULT_PLANNER",
     "ColdStart",
+    "ColdStartConfig",
     "CommandKind",
     "LineTiming",
     "MotionPhase",

@@ -72,7 +72,7 @@ from .tracking import TrackingPhase, check_trajectory
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..controller import QPController, StepResult
-    from ..sim.scenario import ColdStartConfig
+    from .config import ColdStartConfig
 
 #: the planner of the straight move (the one place to swap the timing method)
 DEFAULT_PLANNER: LinePlanner = time_optimal_line

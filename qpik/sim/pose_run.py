@@ -40,8 +40,8 @@ def orientation_errors(robot: Any, target: np.ndarray, q: np.ndarray) -> np.ndar
 
 def run_qpik_pose(setup: Any, progress: Any = None) -> SimLog:
     """The pose cold start and the hold of ``setup``'s pose scenario (module doc)."""
-    from ..cold_start import cold_start_info, motion_result
     from ..controller import QPController
+    from ..motion.static import cold_start_info, motion_result
 
     sc = setup.scenario
     cs = sc.cold_start

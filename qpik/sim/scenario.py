@@ -32,6 +32,7 @@ from pydantic import BeforeValidator, Field, field_validator, model_validator
 from .._resources import data_dir
 from ..config import ControllerConfig, StrictModel, as_tuple, load_toml, validate_model
 from ..errors import ConfigError, LimitsError, QPIKError
+from ..motion.config import ColdStartConfig
 from ..robots import DHChain, from_table
 from ..trajectory import Ellipse, Segment, Trajectory
 
@@ -44,14 +45,6 @@ if TYPE_CHECKING:  # pragma: no cover
 
 Vec3 = Annotated[tuple[float, float, float], BeforeValidator(as_tuple)]
 Vec2 = Annotated[tuple[float, float], BeforeValidator(as_tuple)]
-
-
-def _as_list(value: Any) -> Any:
-    """A tuple as a list, for variable-length fields; anything else unchanged."""
-    return list(value) if isinstance(value, tuple) else value
-
-
-Vector = Annotated[list[float], BeforeValidator(_as_list)]
 
 
 class TrajectoryConfig(StrictModel):
@@ -156,28 +149,6 @@ class TrackingConfig(StrictModel):
     duration: float = Field(default=3.0, gt=0.0)  # [s] of tracking after the handover
     gain: float = Field(default=50.0, ge=0.0)  # K [1/s]
     ramp_time: float = Field(default=0.5, ge=0.0)  # [s] ramp-in of the trajectory clock
-
-
-class ColdStartConfig(StrictModel):
-    """Cold start (docs/design.md §6). See :mod:`qpik.cold_start` for the meaning of each field."""
-
-    table: ClassVar[str] = "cold_start"
-
-    mode: Literal["motion", "static"] = "motion"
-    q_home: Vector | None = None  # [rad]; None: 0.5 rad on every joint
-    tolerance: float = Field(default=1e-4, gt=0.0)  # ε [m]
-    max_iterations: int = Field(default=20, ge=1)  # static mode hard cap
-    static_damping: float = Field(default=0.01, ge=0.0)  # λ of the static iterations [m]
-    static_nullspace_gain: float = Field(default=0.05, ge=0.0)  # k per iteration [rad / (m³/rad)]
-    damping: float = Field(default=1e-3, ge=0.0)  # λ during the motion [m]
-    nullspace_gain: float = Field(default=300.0, ge=0.0)  # k during the motion [rad/s / (m³/rad)]
-    speed_fraction: float = Field(
-        default=1.0, gt=0.0, le=1.0
-    )  # η, share of the joint limits planned
-    scale_weight: float = Field(default=0.01, gt=0.0)  # μ of the QP's task scaling [1]
-    time_cap: float = Field(default=10.0, gt=0.0)  # hard cap on the motion [s]
-    handover: Literal["smooth", "linear"] = "smooth"
-    blend_time: float = Field(default=0.05, ge=0.0)  # [s] of the λ, k interpolation at the handover
 
 
 class MetricsConfig(StrictModel):

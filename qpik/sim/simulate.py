@@ -28,23 +28,24 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..cold_start import (
-    ColdStartResult,
-    cold_start_info,
-    motion_result,
-    smoothstep,
-    static_cold_start,
-)
 from ..config import ControllerConfig
 from ..errors import ConfigError
 from ..motion import ColdStart, MotionPhase, MotionStep
+from ..motion.config import ColdStartConfig
+from ..motion.line import smoothstep
+from ..motion.static import (
+    ColdStartResult,
+    cold_start_info,
+    motion_result,
+    static_cold_start,
+)
 from ..trajectory import TimeWarp, Trajectory
 from .estimator import make_estimator
 from .log import Phase, SimLog
 from .loop import ClosedLoop
 from .loop import manipulabilities as manipulabilities  # re-exported
 from .plants import make_plant
-from .scenario import ColdStartConfig, Scenario
+from .scenario import Scenario
 
 if TYPE_CHECKING:  # pragma: no cover
     from .scenario import ScenarioRobot
