@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+import math
+from typing import Any, ClassVar, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from ..config import StrictModel, Vector
 
@@ -31,3 +32,23 @@ class ColdStartConfig(StrictModel):
     time_cap: float = Field(default=10.0, gt=0.0)  # hard cap on the motion [s]
     handover: Literal["smooth", "linear"] = "smooth"
     blend_time: float = Field(default=0.05, ge=0.0)  # [s] of the λ, k interpolation at the handover
+    # the joints' first-order lag T_j [s] (qpik.motion.actuator): a number, one per joint, or
+    # "plant" (the plant's own: plant.lag, or the MuJoCo servos' time constants); None: off
+    actuator_lag: float | list[float] | Literal["plant"] | None = None
+    reference_lag: float | None = Field(default=None, ge=0.0, le=10.0)  # T_r [s]
+
+    @field_validator("actuator_lag", mode="before")
+    @classmethod
+    def _lag_values(cls, value: Any) -> Any:
+        if value is None or value == "plant":
+            return value
+        items = list(value) if isinstance(value, (list, tuple)) else [value]
+        for i, x in enumerate(items):
+            real = isinstance(x, (int, float)) and not isinstance(x, bool)
+            if not real or not math.isfinite(x) or not 0.0 <= x <= 10.0:
+                where = "" if not isinstance(value, (list, tuple)) else f"[{i}]"
+                raise ValueError(
+                    f"actuator_lag{where}={x!r} must be a time constant in [0, 10] s, a list of "
+                    "them (one per joint) or 'plant'"
+                )
+        return value

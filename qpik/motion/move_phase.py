@@ -27,6 +27,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..controller import QPController
     from ..robots.limits import JointLimits
     from ..robots.protocol import Robot
+    from .actuator import ActuatorLag
     from .reference import LinePlanner, PlannedPath, TaskReference
 
 
@@ -38,8 +39,13 @@ class MovePhase:
     """
 
     controller: QPController
+    _plan_controller: QPController  # the plan's QP (the controller, or under plan_limits)
     robot: Robot
     limits: JointLimits
+    plan_limits: JointLimits
+    actuator: ActuatorLag | None
+    _plan_v: np.ndarray | None
+    _plan_a: np.ndarray | None
     task: TaskReference
     planner: LinePlanner
     move_type: type[LineMove]
@@ -72,7 +78,7 @@ class MovePhase:
 
     def _plan_options(self) -> dict[str, Any]:
         return {
-            "limits": self.limits,
+            "limits": self.plan_limits,
             "speed_fraction": self.speed_fraction,
             "dt": self.dt,
             "time_cap": self.time_cap,
@@ -171,31 +177,68 @@ class MovePhase:
             self._status = MotionStatus.CONVERGED
             return self._end_move()
         x_d = line.sample(tau)
+        lag = self.actuator
         k = self.nullspace_gain * nullspace_envelope(tau / T, self.handover == "smooth")
         # the reference's chord over this step, not ẋ_d(τ): no O(ẍ_d dt / K) lead on the path
-        u, ff, grad = self._move_terms(q, v_prev, x_hat, x_d, line.sample(min(tau + self.dt, T)), k)
+        x_next = line.sample(min(tau + self.dt, T))
+        if lag is None:
+            u, ff, grad = self._move_terms(q, v_prev, x_hat, x_d, x_next, k)
+        else:  # the feedback toward the lagged reference x^r, the same chord x_next − x_d
+            lag.observe(v_prev)
+            x_r = lag.reference(x_d)
+            u, ff, grad = self._move_terms(q, v_prev, x_hat, x_r, x_r + (x_next - x_d), k)
         size, ratio, threshold = self._feed_forward_size(ff)
         scaled = tau < T and size > 1e-12
         z = posture_term(
             line.plan.joint_reference, tau, T, q, posture_gain=self.posture_gain, k=k, grad=grad
         )
+        plan_v, plan_a = self._plan_state(v_prev, a_prev)
         res = self.task.solve(
-            self.controller,
+            self._plan_controller,
             q,
-            v_prev,
+            plan_v,
             u,
             u_scalable=ff if scaled else None,
-            a_prev=a_prev,
+            a_prev=plan_a,
             damping=self.damping,
             nullspace_gain=k,
             z=z,
             **self._solve_extra(x_d),
         )
         scale = float(res.scale) if scaled else 1.0
-        out = self._result(res.v, x_d, x_hat, scale=scale, step=res)
+        v = res.v if lag is None else self._compensated(res.v, q, v_prev, a_prev, plan_v)
+        out = self._result(v, x_d, x_hat, scale=scale, step=res)
         fell_back = res.status is StepStatus.FALLBACK  # the substitute applies no feed-forward
         line.advance(line.clock(scale, ratio, threshold, fell_back) * self._follow(line, x_hat))
+        if lag is not None:
+            lag.advance_reference(x_d, line.sample(line.tau))
         return out
+
+    def _plan_state(
+        self, v_prev: np.ndarray, a_prev: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(v, a)`` the plan's QP starts from: the command's without an actuator model, else
+        its own last output (the motion before the compensation; rest at the move's start)."""
+        if self.actuator is None or self._plan_v is None:
+            return v_prev, a_prev
+        return self._plan_v, None if a_prev is None else self._plan_a
+
+    def _compensated(
+        self,
+        v_plan: np.ndarray,
+        q: np.ndarray,
+        v_prev: np.ndarray,
+        a_prev: np.ndarray | None,
+        plan_v: np.ndarray,
+    ) -> np.ndarray:
+        """The command of the plan's velocity ``v_plan`` through the lag's inverse
+        (:meth:`~qpik.motion.actuator.ActuatorLag.command`), clipped into the box of the
+        command's own state: the box stays the hard constraint."""
+        assert self.actuator is not None
+        self._plan_a = (v_plan - plan_v) / self.dt
+        self._plan_v = v_plan.copy()
+        command = self.actuator.command(v_plan)
+        return self.controller.box(q, v_prev, a_prev).clip(command)
 
     def _follow(self, line: LineMove, x_hat: np.ndarray) -> float:
         """Path following: the clock's share ``g ∈ [0, 1]`` from the measured state

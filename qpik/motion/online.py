@@ -53,6 +53,7 @@ import numpy as np
 from .._validation import check_scalar, check_vector
 from ..errors import InvalidInputError
 from ..tasks.base import check_point
+from .actuator import ActuatorLag
 from .braking import BrakingPhase
 from .handover import HANDOVERS
 from .move import LineMove
@@ -72,6 +73,7 @@ from .tracking import TrackingPhase, check_trajectory
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..controller import QPController, StepResult
+    from ..robots.limits import JointLimits
     from .config import ColdStartConfig
 
 #: the planner of the straight move (the one place to swap the timing method)
@@ -87,6 +89,39 @@ PLANNING_TIME = 4e-4
 def _optional_positive(name: str, value: float | None) -> float | None:
     """``value`` > 0 [m] checked; None (off) kept."""
     return None if value is None else check_scalar(name, value, low=0.0, low_open=True)
+
+
+def lag_model(
+    controller: QPController, actuator_lag: object | None, reference_lag: float | None
+) -> ActuatorLag | None:
+    """The :class:`~qpik.motion.actuator.ActuatorLag` of ``actuator_lag`` (None: none)."""
+    if actuator_lag is None:
+        if reference_lag is not None:
+            raise InvalidInputError(
+                f"reference_lag={reference_lag!r} s needs an actuator_lag (the joints' lags)"
+            )
+        return None
+    return ActuatorLag(
+        actuator_lag, int(controller.robot.n), controller.config.dt, reference_lag=reference_lag
+    )
+
+
+def plan_controller(controller: QPController, limits: JointLimits) -> QPController:
+    """``controller`` itself, or one like it under the reduced ``limits`` (the plan's QP)."""
+    if limits is controller.limits:
+        return controller
+    from ..config import LimitsOverride
+    from ..controller import QPController
+
+    override = LimitsOverride(
+        q_min=limits.q_min.tolist(),
+        q_max=limits.q_max.tolist(),
+        v_max=limits.v_max.tolist(),
+        a_max=limits.a_max.tolist(),
+        j_max=None if limits.j_max is None else limits.j_max.tolist(),
+    )
+    config = controller.config.model_copy(update={"limits": override})
+    return QPController(controller.robot, config)
 
 
 #: ``np.shape`` of any input (the type checker's view: it takes objects of every type)
@@ -151,6 +186,14 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     max_lead : float or None
         The clock holds while the plan leads the measured progress along the line by more than
         this [m]. None (default): off.
+    actuator_lag : float or (n,) array, optional
+        The joints' first-order lag ``T_j`` [s] (:mod:`qpik.motion.actuator`): the move is
+        planned within the limits left by the lag's compensation, the command compensated, and
+        the feedback compares ``x̂`` with the lagged reference. None (default): the command is
+        taken for the motion.
+    reference_lag : float, optional
+        ``T_r`` [s]: the common lag the compensated joints keep behind the plan (default the
+        largest ``T_j``; 0: full compensation). Only with ``actuator_lag``.
 
     Examples
     --------
@@ -201,12 +244,19 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         planning_time: float | None = PLANNING_TIME,
         path_tolerance: float | None = None,
         max_lead: float | None = None,
+        actuator_lag: object | None = None,
+        reference_lag: float | None = None,
     ) -> None:
+        # the actuator model first: a bad one is reported before any state is set
+        self.actuator = lag_model(controller, actuator_lag, reference_lag)
         self.controller = controller
         self.robot = controller.robot
         self._n = int(self.robot.n)
         self.dt = float(controller.config.dt)
         self.limits = controller.limits
+        #: the limits the plan and its QP use (the box's, less the lag compensation's share)
+        self.plan_limits = self.limits if self.actuator is None else self.actuator.limits(self.limits)
+        self._plan_controller = plan_controller(controller, self.plan_limits)
         self.task: TaskReference = PositionReference(self.robot)
         target = check_point("start", start)
         check_trajectory(trajectory)
@@ -261,8 +311,10 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         gain: float = 50.0,
         ramp_time: float = 0.5,
         q: object | None = None,
+        actuator_lag: object | None = None,
     ) -> ColdStart:
-        """A :class:`ColdStart` with the motion fields of a ``[cold_start]`` table."""
+        """A :class:`ColdStart` with the motion fields of a ``[cold_start]`` table
+        (``actuator_lag`` [s]: the table's, resolved against the plant by the caller)."""
         return cls(
             controller,
             start,
@@ -277,6 +329,8 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
             blend_time=options.blend_time,
             ramp_time=ramp_time,
             q=q,
+            actuator_lag=actuator_lag,
+            reference_lag=options.reference_lag,
         )
 
     # ----------------------------------------------------------------- state
@@ -290,6 +344,10 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         self._phase = MotionPhase.COLD_START
         self._status = MotionStatus.WORKING
         self._cycle_kinematics: tuple[np.ndarray, Any] | None = None
+        self._plan_v: np.ndarray | None = None  # the plan's QP velocity of the last move cycle
+        self._plan_a: np.ndarray | None = None  # and its acceleration [rad/s, rad/s²]
+        if self.actuator is not None:
+            self.actuator.reset()
 
     @property
     def phase(self) -> MotionPhase:

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._validation import check_scalar
+from ..errors import InvalidInputError
 from ..tasks.pose import check_pose
 from ..trajectory import ramp_clock
 from .handover import checked_reference
@@ -95,6 +96,11 @@ class PoseColdStart(ColdStart):
     ) -> None:
         pose = check_pose("start", start)
         check_trajectory(trajectory)
+        if options.get("actuator_lag") is not None:
+            raise InvalidInputError(
+                "actuator_lag: the actuator model compensates position moves only (its lagged "
+                "reference is a point on the line); a pose move runs without it"
+            )
         eps_r = check_scalar("orientation_tolerance", orientation_tolerance, low=0.0, low_open=True)
         q0 = None if q is None else controller.robot.check_q(q, "q")
         chosen = plan_pose_line if planner is None else planner

@@ -50,6 +50,11 @@ def run_qpik_pose(setup: Any, progress: Any = None) -> SimLog:
             f"cold_start.mode={cs.mode!r}: a pose scenario (trajectory.kind = 'pose_hold') runs "
             "the motion cold start only; use mode = 'motion'"
         )
+    if cs.actuator_lag is not None:
+        raise ConfigError(
+            f"cold_start.actuator_lag={cs.actuator_lag!r}: the actuator model compensates "
+            "position moves only; a pose scenario (trajectory.kind = 'pose_hold') runs without it"
+        )
     target = sc.trajectory.pose()
     robot = setup.robot
     cfg = setup.controller.model_copy(update={"scale_weight": cs.scale_weight})

@@ -247,6 +247,17 @@ class Scenario(StrictModel):
             except LimitsError as exc:
                 raise ConfigError(str(exc)) from None
         self.home(robot)
+        lag = self.cold_start.actuator_lag
+        if isinstance(lag, list) and len(lag) != robot.n:
+            raise ConfigError(
+                f"cold_start.actuator_lag must have {robot.n} entries (one per joint of "
+                f"{robot.name}), got {len(lag)}: {lag!r}"
+            )
+        if self.cold_start.reference_lag is not None and lag is None:
+            raise ConfigError(
+                f"cold_start.reference_lag={self.cold_start.reference_lag!r} s needs "
+                "cold_start.actuator_lag (the joints' lags)"
+            )
         traj = self.trajectory.build()
         reach = chain_reach(robot)
         base = robot.base[:3, 3]

@@ -217,6 +217,23 @@ def motion_cold_start(
     return drive_motion(loop, motion, 0)[0]
 
 
+def plant_lag(value: object, plant: Any, n: int) -> object:
+    """``cold_start.actuator_lag`` resolved: ``"plant"`` is the plant's own model, the MuJoCo
+    servos' ``time_constants`` or the kinematic plant's ``lag`` on every joint [s]."""
+    if value != "plant":
+        return value
+    constants = getattr(plant, "time_constants", None)
+    if constants is not None:
+        return np.asarray(constants, dtype=float)
+    lag = getattr(plant, "lag", None)
+    if lag is None:
+        raise ConfigError(
+            f"cold_start.actuator_lag = 'plant': the plant {type(plant).__name__} states no "
+            "lag (no time_constants or lag); give the time constants [s] instead"
+        )
+    return np.full(n, float(lag))
+
+
 def run_qpik(setup: Setup, progress: Any = None) -> SimLog:
     """The product: :class:`~qpik.motion.ColdStart` (``motion``: the move, the handover and
     the tracking), or the static cold start, a teleport and QP tracking (``static``)."""
@@ -240,6 +257,7 @@ def run_qpik(setup: Setup, progress: Any = None) -> SimLog:
             gain=setup.gain,
             ramp_time=sc.tracking.ramp_time,
             q=setup.q_home,  # planned before the loop starts, from the known home at rest
+            actuator_lag=plant_lag(cs.actuator_lag, loop.plant, setup.robot.n),
         )
         result, handover, last = drive_motion(loop, motion, steps)
         return loop.build_log(

@@ -1,0 +1,286 @@
+r"""The actuator model of the cold start: a first-order lag per joint (docs/design.md §6a).
+
+Model
+-----
+Joint ``j`` follows its velocity command ``c_j`` (zero-order hold over each period ``dt``)
+through a first-order lag, :math:`T_j \dot w_j + w_j = c_j` (``w`` the actual velocity),
+i.e. :math:`T_j \dot q_a + q_a = q_c` on positions: the paper's kinematic plant
+(:mod:`qpik.sim.plant`) and, on its diagonal, a velocity servo (:mod:`qpik.sim.plants.servo`).
+At the samples it is exact:
+
+.. math:: w_{k+1} = \alpha_j w_k + (1 - \alpha_j) c_k, \qquad \alpha_j = e^{-dt/T_j}.
+
+Compensation
+------------
+:class:`ActuatorLag` makes every joint follow the plan's velocity ``v`` (the QP's output)
+through one common lag ``T_r`` (``reference_lag``): the model's reference velocity
+:math:`w^r_{k+1} = \alpha_r w^r_k + (1 - \alpha_r) v_k` is what each joint should reach at the
+next sample, and the exact discrete inverse of joint ``j``'s lag gives the command
+
+.. math:: c_{j,k} = \frac{w^r_{j,k+1} - \alpha_j \hat w_{j,k}}{1 - \alpha_j}, \qquad
+          \hat w_{k+1} = \alpha_j \hat w_k + (1 - \alpha_j) c_k,
+
+``ŵ`` the model's actual velocity, updated with the command actually sent (so a command the box
+clipped is made up in the next cycles). ``T_r = 0`` is the full compensation, to first order
+:math:`c = v + T_j \dot v`; ``T_r = \max_j T_j`` (the default) only equalises the joints: every
+joint then lags like the slowest, the end effector stays on the line (a convex average of points
+of one straight segment, below), and a joint whose ``T_j = T_r`` is not compensated at all.
+
+Margins
+-------
+On a ramp ``v_k = v_0 + a k dt`` the inverse settles at :math:`c - v = (D_j - D_r)\,a` with the
+discrete lags :math:`D = dt/(1 - \alpha)` (≈ ``T + dt/2``; ``D = dt`` for ``T = 0``). With
+:math:`\Delta_j = |D_j - D_r|` the plan and the plan's QP use the reduced limits
+
+.. math:: j'_j = j_{max}\,\frac{dt}{dt + 2\Delta_j}, \quad a'_j = a_{max} - \Delta_j j'_j,
+          \quad v'_j = v_{max} - \Delta_j a'_j,
+
+so that :math:`|v| + \Delta_j |a| \le v_{max}` and :math:`|a| + \Delta_j |j| \le a_{max}`:
+the command, velocity and acceleration of the compensated motion fit the box, and its jerk
+:math:`j + \Delta_j (j_k - j_{k-1})/dt \le j'(1 + 2\Delta_j/dt) = j_{max}`. The box stays the
+hard constraint (the command is clipped into it). ``Δ = 0`` (every ``T_j = T_r``) leaves the
+limits unchanged: the lag of a command inside the box is a convex average of commanded
+positions (:mod:`qpik.sim.plant`), so the actual motion is inside the limits too.
+
+The feedback compares the measured position with the same lag of the reference,
+:math:`x^r_{k+1} = \alpha_r x^r_k + (1 - \alpha_r) x_{d,k} + \beta_r (x_{d,k+1} - x_{d,k})/dt`,
+:math:`\beta_r = dt - T_r (1 - \alpha_r)` (the plant's exact ramp update): on a straight line a
+convex average of points of the segment, so ``x^r`` never leaves it.
+
+Identification
+--------------
+:class:`LagIdentifier` estimates ``T_j`` online from the measured joint positions ``q_a`` and
+the commanded ones ``q_c`` (the integral of the commands): the model
+:math:`q_c - q_a = T \dot q_a` is linear in ``T``; with the regressor
+:math:`\varphi_k = (q_{a,k+1} - q_{a,k-1}) / (2 dt)` and :math:`r_k = q_{c,k} - q_{a,k}`,
+recursive least squares with forgetting factor ``λ`` per joint,
+
+.. math:: g = \frac{P\varphi}{\lambda + \varphi^2 P}, \quad \hat T \leftarrow \hat T
+          + g\,(r - \varphi \hat T), \quad P \leftarrow (P - g \varphi P)/\lambda,
+
+which for ``λ = 1`` is the least-squares :math:`\hat T = \sum \varphi r / \sum \varphi^2`.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .._validation import check_scalar
+from ..errors import InvalidInputError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..robots.limits import JointLimits
+
+__all__ = ["ActuatorLag", "LagIdentifier", "check_time_constants"]
+
+#: the largest time constant accepted [s]
+MAX_TIME_CONSTANT = 10.0
+
+
+def check_time_constants(name: str, value: object, n: int) -> np.ndarray:
+    """``T`` (n,) [s] from a scalar or a per-joint sequence: finite, in ``[0, 10]`` s.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming ``name``, the value and what is valid.
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(
+            f"{name} must be a number or {n} numbers [s] in [0, {MAX_TIME_CONSTANT}], "
+            f"got {value!r}"
+        ) from None
+    if isinstance(value, bool) or arr.dtype == bool:
+        raise InvalidInputError(f"{name} must be a number [s], not a bool, got {value!r}")
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise InvalidInputError(
+            f"{name} must be a number or {n} numbers [s] (one per joint), got shape "
+            f"{arr.shape}: {value!r}"
+        )
+    bad = np.flatnonzero(~np.isfinite(arr) | (arr < 0.0) | (arr > MAX_TIME_CONSTANT))
+    if bad.size:
+        i = int(bad[0])
+        raise InvalidInputError(
+            f"{name}[{i}]={float(arr[i])!r} s is not a time constant in [0, "
+            f"{MAX_TIME_CONSTANT}] s"
+        )
+    return arr
+
+
+def discrete_lag(time_constants: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(α, D)`` of the lags ``T`` [s] at ``dt`` [s]: ``α = exp(−dt/T)`` (0 for ``T = 0``)
+    and the discrete lag ``D = dt/(1 − α)`` [s] (module doc)."""
+    T = np.asarray(time_constants, dtype=float)
+    with np.errstate(divide="ignore"):
+        alpha = np.where(T > 0.0, np.exp(-dt / np.where(T > 0.0, T, 1.0)), 0.0)
+    return alpha, dt / (1.0 - alpha)
+
+
+class ActuatorLag:
+    """A first-order lag ``T_j`` per joint and its compensation (module doc).
+
+    Parameters
+    ----------
+    time_constants : float or (n,) array
+        ``T_j`` [s], finite, in ``[0, 10]`` (a scalar: every joint).
+    n : int
+        Number of joints.
+    dt : float
+        Control period [s], ``> 0``.
+    reference_lag : float, optional
+        ``T_r`` [s], ``>= 0``: the lag every joint keeps behind the plan (default the largest
+        ``T_j``; 0: full compensation).
+
+    Raises
+    ------
+    InvalidInputError
+        A negative, NaN or infinite time constant, or the wrong number of them, before any
+        state is set.
+    """
+
+    def __init__(
+        self, time_constants: object, n: int, dt: float, *, reference_lag: float | None = None
+    ) -> None:
+        T = check_time_constants("actuator_lag", time_constants, n)
+        dt = check_scalar("dt", dt, low=0.0, low_open=True)
+        T_r = (
+            float(np.max(T))
+            if reference_lag is None
+            else check_scalar("reference_lag", reference_lag, low=0.0, high=MAX_TIME_CONSTANT)
+        )
+        self.time_constants = T
+        self.reference_lag = T_r
+        self.dt = dt
+        self.alpha, D = discrete_lag(T, dt)
+        alpha_r, D_r = discrete_lag(np.array([T_r]), dt)
+        self.alpha_r = float(alpha_r[0])
+        self.beta_r = dt - T_r * (1.0 - self.alpha_r)
+        #: ``Δ_j = |D_j − D_r|`` [s], the compensation's share of the limits (module doc)
+        self.margin = np.abs(D - float(D_r[0]))
+        self.reset()
+
+    def reset(self) -> None:
+        """At rest: the model's actual and reference velocities zero, no task reference."""
+        n = self.time_constants.shape[0]
+        self._w = np.zeros(n)  # ŵ, the model's actual velocity [rad/s]
+        self._w_ref = np.zeros(n)  # w^r, the reference velocity [rad/s]
+        self._x_ref: np.ndarray | None = None  # x^r [m]
+
+    def limits(self, limits: JointLimits) -> JointLimits:
+        """The reduced limits ``v', a', j'`` the plan and its QP use (module doc; without a
+        jerk limit the acceleration takes the jerk's rule, ``a' = a_max dt/(dt + 2Δ)``)."""
+        m, dt = self.margin, self.dt
+        if not np.any(m):
+            return limits
+        share = dt / (dt + 2.0 * m)  # a step of the highest derivative bounded, over one period
+        if limits.j_max is None:
+            j, a = None, limits.a_max * share
+        else:
+            j = limits.j_max * share
+            a = limits.a_max - m * j
+        v = limits.v_max - m * a
+        if np.any(a <= 0.0) or np.any(v <= 0.0):
+            raise InvalidInputError(
+                f"actuator_lag: the lag margins {m.tolist()} s leave no velocity or "
+                f"acceleration within the limits (v' = {v.tolist()}, a' = {a.tolist()})"
+            )
+        return limits.with_overrides(v_max=v, a_max=a, j_max=j)
+
+    def observe(self, v_prev: np.ndarray) -> None:
+        """The command ``v_prev`` (n,) [rad/s] sent last cycle: ``ŵ ← α ŵ + (1 − α) c``."""
+        self._w = self.alpha * self._w + (1.0 - self.alpha) * v_prev
+
+    def command(self, v: np.ndarray) -> np.ndarray:
+        """The command ``c`` (n,) [rad/s] that brings the joints to ``w^r_{k+1}`` given the
+        plan's velocity ``v`` (n,) [rad/s]; advances ``w^r``."""
+        self._w_ref = self.alpha_r * self._w_ref + (1.0 - self.alpha_r) * v
+        return (self._w_ref - self.alpha * self._w) / (1.0 - self.alpha)
+
+    def reference(self, x_d: np.ndarray) -> np.ndarray:
+        """``x^r`` [m] of this cycle (``x_d`` (m,) the plan's reference, the first one)."""
+        if self._x_ref is None:
+            self._x_ref = np.array(x_d, dtype=float)
+        return self._x_ref
+
+    def advance_reference(self, x_d: np.ndarray, x_next: np.ndarray) -> None:
+        """``x^r ← α_r x^r + (1 − α_r) x_d + β_r (x_next − x_d)/dt`` (the ramp ``x_d → x_next``
+        over this period)."""
+        x_r = self.reference(x_d)
+        a, b = self.alpha_r, self.beta_r / self.dt
+        self._x_ref = a * x_r + (1.0 - a) * x_d + b * (x_next - x_d)
+
+
+class LagIdentifier:
+    """Recursive least squares of ``T_j`` from measured and commanded joint positions.
+
+    Parameters
+    ----------
+    n : int
+        Number of joints.
+    dt : float
+        Sample period [s], ``> 0``.
+    forgetting : float
+        ``λ`` in ``(0, 1]`` (1: plain least squares).
+    initial : float
+        The estimate before any data [s].
+    covariance : float
+        ``P_0`` [s²/rad², the inverse square of the regressor], ``> 0``: the prior weighs ``1/P_0``.
+
+    Notes
+    -----
+    Call :meth:`update` once per sample with ``q_cmd`` and ``q_meas`` (n,) [rad]; the
+    regression of sample ``k`` (module doc) uses the central difference around it, so it is
+    made one call later. A joint that does not move (``φ = 0``) keeps its estimate.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        dt: float,
+        *,
+        forgetting: float = 1.0,
+        initial: float = 0.0,
+        covariance: float = 1e3,
+    ) -> None:
+        self.dt = check_scalar("dt", dt, low=0.0, low_open=True)
+        self.forgetting = check_scalar("forgetting", forgetting, low=0.0, high=1.0, low_open=True)
+        self.estimate = np.full(n, check_scalar("initial", initial, low=0.0))
+        self.P = np.full(n, check_scalar("covariance", covariance, low=0.0, low_open=True))
+        self._prev: tuple[np.ndarray, np.ndarray] | None = None  # (q_cmd, q_meas) at k
+        self._prev2: np.ndarray | None = None  # q_meas at k − 1
+        self.n = n
+        self.samples = 0
+
+    def update(self, q_cmd: np.ndarray, q_meas: np.ndarray) -> np.ndarray:
+        """Add one sample; return the estimate ``T̂`` (n,) [s]."""
+        q_cmd = np.asarray(q_cmd, dtype=float)
+        q_meas = np.asarray(q_meas, dtype=float)
+        for name, arr in (("q_cmd", q_cmd), ("q_meas", q_meas)):
+            if arr.shape != (self.n,) or not np.all(np.isfinite(arr)):
+                raise InvalidInputError(
+                    f"{name} must be {self.n} finite joint positions [rad], got {arr!r}"
+                )
+        if self._prev is not None and self._prev2 is not None:
+            q_c, q_a = self._prev
+            phi = (q_meas - self._prev2) / (2.0 * self.dt)
+            r = q_c - q_a
+            lam, P = self.forgetting, self.P
+            g = P * phi / (lam + phi * phi * P)
+            self.estimate = self.estimate + g * (r - phi * self.estimate)
+            self.P = (P - g * phi * P) / lam
+            self.samples += 1
+        self._prev2 = None if self._prev is None else self._prev[1]
+        self._prev = (q_cmd.copy(), q_meas.copy())
+        return self.estimate.copy()
+
+    @property
+    def time_constants(self) -> np.ndarray:
+        """``T̂`` (n,) [s], clipped to ``>= 0``."""
+        return np.maximum(self.estimate, 0.0)
+
