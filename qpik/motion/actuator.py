@@ -80,62 +80,79 @@ MAX_TIME_CONSTANT = 10.0
 
 
 def check_time_constants(name: str, value: object, n: int) -> np.ndarray:
-    """``T`` (n,) [s] from a scalar or a per-joint sequence: finite, in ``[0, 10]`` s.
+    """``T`` [s] from a scalar, a per-joint (n,) sequence or a coupled (n, n) matrix: finite,
+    entries of a vector in ``[0, 10]`` s, a matrix's eigenvalues with real parts in
+    ``(0, 10]`` s.
 
     Raises
     ------
     InvalidInputError
         Naming ``name``, the value and what is valid.
     """
+    valid = f"a number, {n} numbers or an ({n}, {n}) matrix [s]"
+    if isinstance(value, bool):
+        raise InvalidInputError(f"{name} must be {valid}, not a bool, got {value!r}")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise InvalidInputError(
-            f"{name} must be a number or {n} numbers [s] in [0, {MAX_TIME_CONSTANT}], "
-            f"got {value!r}"
-        ) from None
-    if isinstance(value, bool) or arr.dtype == bool:
-        raise InvalidInputError(f"{name} must be a number [s], not a bool, got {value!r}")
+        raise InvalidInputError(f"{name} must be {valid}, got {value!r}") from None
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
-    if arr.shape != (n,):
+    if arr.shape not in ((n,), (n, n)):
         raise InvalidInputError(
-            f"{name} must be a number or {n} numbers [s] (one per joint), got shape "
-            f"{arr.shape}: {value!r}"
+            f"{name} must be {valid} (one per joint), got shape {arr.shape}: {value!r}"
         )
-    bad = np.flatnonzero(~np.isfinite(arr) | (arr < 0.0) | (arr > MAX_TIME_CONSTANT))
-    if bad.size:
-        i = int(bad[0])
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"{name} must be finite, got {value!r}")
+    if arr.ndim == 1:
+        bad = np.flatnonzero((arr < 0.0) | (arr > MAX_TIME_CONSTANT))
+        if bad.size:
+            i = int(bad[0])
+            raise InvalidInputError(
+                f"{name}[{i}]={float(arr[i])!r} s is not a time constant in [0, "
+                f"{MAX_TIME_CONSTANT}] s"
+            )
+        return arr
+    eig = np.linalg.eigvals(arr).real
+    if np.any(eig <= 0.0) or np.any(eig > MAX_TIME_CONSTANT):
         raise InvalidInputError(
-            f"{name}[{i}]={float(arr[i])!r} s is not a time constant in [0, "
-            f"{MAX_TIME_CONSTANT}] s"
+            f"{name}: a lag matrix needs eigenvalues with real parts in (0, "
+            f"{MAX_TIME_CONSTANT}] s, got {np.sort(eig).tolist()}"
         )
     return arr
 
 
 def discrete_lag(time_constants: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(α, D)`` of the lags ``T`` [s] at ``dt`` [s]: ``α = exp(−dt/T)`` (0 for ``T = 0``)
-    and the discrete lag ``D = dt/(1 − α)`` [s] (module doc)."""
+    """``(A, D)`` (n, n) of the lag ``T`` [s] ((n,) or (n, n)) at ``dt`` [s]:
+    ``A = exp(−dt T⁻¹)`` (``α = exp(−dt/T)`` on the diagonal of a vector, 0 for ``T = 0``) and
+    the discrete lag ``D = dt (I − A)⁻¹`` [s] (module doc)."""
     T = np.asarray(time_constants, dtype=float)
-    with np.errstate(divide="ignore"):
-        alpha = np.where(T > 0.0, np.exp(-dt / np.where(T > 0.0, T, 1.0)), 0.0)
-    return alpha, dt / (1.0 - alpha)
+    if T.ndim == 1:
+        with np.errstate(divide="ignore"):
+            alpha = np.where(T > 0.0, np.exp(-dt / np.where(T > 0.0, T, 1.0)), 0.0)
+        return np.diag(alpha), np.diag(dt / (1.0 - alpha))
+    from scipy.linalg import expm
+
+    A = expm(-dt * np.linalg.inv(T))
+    return A, dt * np.linalg.inv(np.eye(T.shape[0]) - A)
 
 
 class ActuatorLag:
-    """A first-order lag ``T_j`` per joint and its compensation (module doc).
+    r"""A first-order lag of the joints and its compensation (module doc).
 
     Parameters
     ----------
-    time_constants : float or (n,) array
-        ``T_j`` [s], finite, in ``[0, 10]`` (a scalar: every joint).
+    time_constants : float, (n,) or (n, n) array
+        ``T`` [s]: one per joint (a scalar: every joint), in ``[0, 10]``, or a coupled lag
+        :math:`\mathcal T \dot w + w = c` (e.g. :meth:`MujocoPlant.lag_matrix
+        <qpik.sim.plants.MujocoPlant.lag_matrix>`).
     n : int
         Number of joints.
     dt : float
         Control period [s], ``> 0``.
     reference_lag : float, optional
-        ``T_r`` [s], ``>= 0``: the lag every joint keeps behind the plan (default the largest
-        ``T_j``; 0: full compensation).
+        ``T_r`` [s], in ``[0, 10]``: the lag every joint keeps behind the plan (default the
+        largest diagonal ``T_jj``; 0: full compensation).
 
     Raises
     ------
@@ -149,25 +166,28 @@ class ActuatorLag:
     ) -> None:
         T = check_time_constants("actuator_lag", time_constants, n)
         dt = check_scalar("dt", dt, low=0.0, low_open=True)
+        diagonal = T if T.ndim == 1 else np.diag(T)
         T_r = (
-            float(np.max(T))
+            float(np.max(diagonal))
             if reference_lag is None
             else check_scalar("reference_lag", reference_lag, low=0.0, high=MAX_TIME_CONSTANT)
         )
         self.time_constants = T
         self.reference_lag = T_r
         self.dt = dt
-        self.alpha, D = discrete_lag(T, dt)
+        self.A, D = discrete_lag(T, dt)
+        #: ``(I − A)⁻¹`` (n, n): the lag's exact discrete inverse
+        self.inverse = np.linalg.inv(np.eye(n) - self.A)
         alpha_r, D_r = discrete_lag(np.array([T_r]), dt)
-        self.alpha_r = float(alpha_r[0])
+        self.alpha_r = float(alpha_r[0, 0])
         self.beta_r = dt - T_r * (1.0 - self.alpha_r)
-        #: ``Δ_j = |D_j − D_r|`` [s], the compensation's share of the limits (module doc)
-        self.margin = np.abs(D - float(D_r[0]))
+        #: ``Δ_j = Σ_l |D − D_r I|_jl`` [s], the compensation's share of the limits (module doc)
+        self.margin = np.sum(np.abs(D - float(D_r[0, 0]) * np.eye(n)), axis=1)
         self.reset()
 
     def reset(self) -> None:
         """At rest: the model's actual and reference velocities zero, no task reference."""
-        n = self.time_constants.shape[0]
+        n = self.A.shape[0]
         self._w = np.zeros(n)  # ŵ, the model's actual velocity [rad/s]
         self._w_ref = np.zeros(n)  # w^r, the reference velocity [rad/s]
         self._x_ref: np.ndarray | None = None  # x^r [m]
@@ -176,7 +196,7 @@ class ActuatorLag:
         """The reduced limits ``v', a', j'`` the plan and its QP use (module doc; without a
         jerk limit the acceleration takes the jerk's rule, ``a' = a_max dt/(dt + 2Δ)``)."""
         m, dt = self.margin, self.dt
-        if not np.any(m):
+        if not np.any(m > 1e-12 * dt):
             return limits
         share = dt / (dt + 2.0 * m)  # a step of the highest derivative bounded, over one period
         if limits.j_max is None:
@@ -193,14 +213,14 @@ class ActuatorLag:
         return limits.with_overrides(v_max=v, a_max=a, j_max=j)
 
     def observe(self, v_prev: np.ndarray) -> None:
-        """The command ``v_prev`` (n,) [rad/s] sent last cycle: ``ŵ ← α ŵ + (1 − α) c``."""
-        self._w = self.alpha * self._w + (1.0 - self.alpha) * v_prev
+        """The command ``v_prev`` (n,) [rad/s] sent last cycle: ``ŵ ← A ŵ + (I − A) c``."""
+        self._w = self.A @ self._w + (v_prev - self.A @ v_prev)
 
     def command(self, v: np.ndarray) -> np.ndarray:
-        """The command ``c`` (n,) [rad/s] that brings the joints to ``w^r_{k+1}`` given the
-        plan's velocity ``v`` (n,) [rad/s]; advances ``w^r``."""
+        """The command ``c = (I − A)⁻¹ (w^r_{k+1} − A ŵ)`` (n,) [rad/s] that brings the joints
+        to ``w^r_{k+1}`` given the plan's velocity ``v`` (n,) [rad/s]; advances ``w^r``."""
         self._w_ref = self.alpha_r * self._w_ref + (1.0 - self.alpha_r) * v
-        return (self._w_ref - self.alpha * self._w) / (1.0 - self.alpha)
+        return self.inverse @ (self._w_ref - self.A @ self._w)
 
     def reference(self, x_d: np.ndarray) -> np.ndarray:
         """``x^r`` [m] of this cycle (``x_d`` (m,) the plan's reference, the first one)."""

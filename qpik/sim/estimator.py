@@ -30,12 +30,14 @@ and ``without_measurement()`` for a sample whose measurement is missing, i.e. no
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Protocol
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from .._validation import check_scalar, check_vector
 from ..errors import InvalidInputError
+from ..motion.actuator import check_time_constants, discrete_lag
 from .plant import lag_coefficients
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -88,17 +90,36 @@ class FusionEstimator:
         Needs ``n`` and ``position(q)``.
     dt : float
         Control period [s].
-    lag : float
-        Model actuator time constant ``T_d`` [s], ``>= 0``.
+    lag : float, (n,) or (n, n) array, or callable
+        Model actuator time constant ``T_d`` [s], ``>= 0``; per joint; a configuration's
+        ``lag(q̂_a)`` (e.g. :meth:`MujocoPlant.lag_matrix
+        <qpik.sim.plants.MujocoPlant.lag_matrix>`), re-evaluated every :data:`LAG_REFRESH`
+        seconds of commands; or a coupled lag
+        :math:`\mathcal T \dot q_a + q_a = q_c` (:mod:`qpik.motion.actuator`), whose exact
+        ramp update is :math:`e_{k+1} = A e_k + (I - A)\mathcal T v_k` on
+        :math:`e = q_c - q_a`, :math:`A = e^{-dt\,\mathcal T^{-1}}` (the scalar one's
+        :math:`\alpha, \beta` on every joint).
     time_constant : float
         Bias time constant ``τ_b`` [s], ``> 0``.
     """
 
-    def __init__(self, robot: Robot, dt: float, lag: float, time_constant: float = 0.5):
+    def __init__(
+        self, robot: Robot, dt: float, lag: Any, time_constant: float = 0.5
+    ):
         self.robot = robot
         self.n = int(robot.n)
         self.dt = check_scalar("dt", dt, low=0.0, low_open=True)
-        self.lag = check_scalar("lag", lag, low=0.0)
+        self._coupled: tuple[np.ndarray, np.ndarray] | None = None  # (A, (I − A) T)
+        self._lag_of: Callable[[np.ndarray], np.ndarray] | None = None
+        self._refresh = max(1, round(LAG_REFRESH / self.dt))
+        self._steps = 0
+        if callable(lag):
+            self._lag_of = lag
+            lag = np.asarray(lag(np.zeros(self.n)), dtype=float)
+        if np.ndim(lag) == 0:
+            self.lag = check_scalar("lag", lag, low=0.0)
+        else:
+            self.lag = self._set_lag(lag)
         self.time_constant = check_scalar("time_constant", time_constant, low=0.0, low_open=True)
         self.gain = 1.0 - math.exp(-self.dt / self.time_constant)  # L [1]
         self.alpha, self.beta = lag_coefficients(self.dt, self.lag)
@@ -107,14 +128,32 @@ class FusionEstimator:
         self.bias = np.zeros(3)
         self._stage1 = np.zeros(3)
 
+    def _set_lag(self, lag: object) -> float:
+        """The coupled model of ``lag`` (n,) or (n, n) [s]; returns its largest ``T_jj``."""
+        T = check_time_constants("lag", lag, self.n)
+        A, _ = discrete_lag(T, self.dt)
+        T_m = np.diag(T) if T.ndim == 1 else T
+        self._coupled = (A, (np.eye(self.n) - A) @ T_m)
+        return float(np.max(np.diag(T_m)))
+
     def reset(self, q0: np.ndarray) -> None:
         q0 = check_vector("q0", q0, self.n)
+        self._steps = 0
         self._q_cmd = q0.copy()
         self._q_act = q0.copy()
         self.bias = np.zeros(3)
         self._stage1 = np.zeros(3)
 
     def predict(self, v: np.ndarray) -> None:
+        if self._lag_of is not None and self._steps % self._refresh == 0:
+            self._set_lag(self._lag_of(self._q_act))
+        self._steps += 1
+        if self._coupled is not None:
+            A, B = self._coupled
+            e = A @ (self._q_cmd - self._q_act) + B @ v
+            self._q_cmd = self._q_cmd + v * self.dt
+            self._q_act = self._q_cmd - e
+            return
         self._q_act = self.alpha * self._q_act + (1.0 - self.alpha) * self._q_cmd + self.beta * v
         self._q_cmd = self._q_cmd + v * self.dt
 
@@ -135,10 +174,12 @@ class FusionEstimator:
 
 
 ESTIMATORS = ("fusion", "measurement")
+#: period [s] of re-evaluating a configuration-dependent model lag ``lag(q̂_a)``
+LAG_REFRESH = 0.01
 
 
 def make_estimator(
-    kind: str, robot: Robot, dt: float, lag: float, time_constant: float = 0.5
+    kind: str, robot: Robot, dt: float, lag: Any, time_constant: float = 0.5
 ) -> Estimator:
     """Build an estimator by name: ``"fusion"`` or ``"measurement"``."""
     if kind == "measurement":

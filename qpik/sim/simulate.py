@@ -94,9 +94,19 @@ class Setup:
         """A fresh loop at ``q_home`` with the scenario's plant, estimator and seeded noise."""
         p = self.scenario.plant
         plant = make_plant(p, self.robot, self.dt)
-        est = make_estimator(p.estimator, self.robot, self.dt, p.lag, p.estimator_time_constant)
+        lag = self.actuator_lag(plant)
+        # the estimator runs the actuator model if given; the plant's own: at its configuration
+        model = p.lag if lag is None else lag
+        if self.scenario.cold_start.actuator_lag == "plant" and hasattr(plant, "lag_matrix"):
+            if getattr(plant, "actuator", None) == "velocity":
+                model = plant.lag_matrix
+        est = make_estimator(p.estimator, self.robot, self.dt, model, p.estimator_time_constant)
         rng = np.random.default_rng(self.scenario.seed)
         return ClosedLoop(self.robot, plant, est, rng, self.q_home, progress)
+
+    def actuator_lag(self, plant: Any) -> Any:
+        """``cold_start.actuator_lag`` resolved against ``plant`` (:func:`plant_lag`) [s]."""
+        return plant_lag(self.scenario.cold_start.actuator_lag, plant, self.q_home)
 
     def options(self, method: str) -> dict[str, Any]:
         """The ``[methods.<method>]`` table (empty if absent)."""
@@ -217,11 +227,14 @@ def motion_cold_start(
     return drive_motion(loop, motion, 0)[0]
 
 
-def plant_lag(value: object, plant: Any, n: int) -> object:
-    """``cold_start.actuator_lag`` resolved: ``"plant"`` is the plant's own model, the MuJoCo
-    servos' ``time_constants`` or the kinematic plant's ``lag`` on every joint [s]."""
+def plant_lag(value: object, plant: Any, q: np.ndarray) -> object:
+    """``cold_start.actuator_lag`` resolved: ``"plant"`` is the plant's own model [s], the
+    MuJoCo velocity servos' coupled lag at ``q`` (``lag_matrix``), else their
+    ``time_constants``, or the kinematic plant's ``lag`` on every joint."""
     if value != "plant":
         return value
+    if getattr(plant, "actuator", None) == "velocity" and hasattr(plant, "lag_matrix"):
+        return plant.lag_matrix(q)
     constants = getattr(plant, "time_constants", None)
     if constants is not None:
         return np.asarray(constants, dtype=float)
@@ -231,7 +244,7 @@ def plant_lag(value: object, plant: Any, n: int) -> object:
             f"cold_start.actuator_lag = 'plant': the plant {type(plant).__name__} states no "
             "lag (no time_constants or lag); give the time constants [s] instead"
         )
-    return np.full(n, float(lag))
+    return np.full(q.shape[0], float(lag))
 
 
 def run_qpik(setup: Setup, progress: Any = None) -> SimLog:
@@ -257,7 +270,7 @@ def run_qpik(setup: Setup, progress: Any = None) -> SimLog:
             gain=setup.gain,
             ramp_time=sc.tracking.ramp_time,
             q=setup.q_home,  # planned before the loop starts, from the known home at rest
-            actuator_lag=plant_lag(cs.actuator_lag, loop.plant, setup.robot.n),
+            actuator_lag=setup.actuator_lag(loop.plant),
         )
         result, handover, last = drive_motion(loop, motion, steps)
         return loop.build_log(

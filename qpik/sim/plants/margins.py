@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..._validation import check_vector
+from ...errors import InvalidInputError
 from .servo import advance
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -140,6 +141,38 @@ class ServoMargins:
                 mj.mj_mulM(m, d, res, e)
                 out[k, i] = res[dof]
         return out
+
+    def lag_matrix(self, q: np.ndarray) -> np.ndarray:
+        r"""The velocity servos' lag as a matrix :math:`\mathcal T(q) = (g^2 k_v)^{-1} M(q)`
+        (n, n) [s] at ``q`` (n,) [rad]: with gravity compensated and the velocity torques left
+        out, :math:`M \ddot q = g^2 k_v (v - \dot q)` is :math:`\mathcal T \ddot q + \dot q
+        = v`, a first-order lag coupled through the inertia (its diagonal is
+        :attr:`time_constants` at ``qpos0``). :mod:`qpik.motion.actuator` takes it.
+
+        Raises
+        ------
+        InvalidInputError
+            Position servos (a second-order response, not a first-order lag).
+        """
+        if self.actuator != "velocity":
+            raise InvalidInputError(
+                "lag_matrix: position servos respond as a second-order system, not a "
+                "first-order lag; use actuator = 'velocity' or give the lags [s]"
+            )
+        mj, m = self._mj, self.model
+        d = self.__dict__.get("_lag_data")
+        if d is None:  # a scratch state of its own (the plant's data is the simulation's)
+            d = self.__dict__["_lag_data"] = mj.MjData(m)
+        d.qpos[self.chain.qpos] = np.asarray(q, dtype=float)
+        mj.mj_fwdPosition(m, d)
+        e, res = np.zeros(m.nv), np.zeros(m.nv)
+        M = np.empty((self.n, self.n))
+        for i, dof in enumerate(self.chain.dof):
+            e[:] = 0.0
+            e[dof] = 1.0
+            mj.mj_mulM(m, d, res, e)
+            M[:, i] = res[self.chain.dof]
+        return M / (self.servo.gear**2 * self.servo.kv)[:, None]
 
     def command_offsets(self, q: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         r"""Equivalent velocity-command offsets ``e`` (N, n) [rad/s] of the Coriolis and
