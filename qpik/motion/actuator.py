@@ -131,9 +131,14 @@ def discrete_lag(time_constants: np.ndarray, dt: float) -> tuple[np.ndarray, np.
         with np.errstate(divide="ignore"):
             alpha = np.where(T > 0.0, np.exp(-dt / np.where(T > 0.0, T, 1.0)), 0.0)
         return np.diag(alpha), np.diag(dt / (1.0 - alpha))
-    from scipy.linalg import expm
+    lam, V = np.linalg.eig(T)  # real for K⁻¹M (similar to a symmetric matrix); else expm
+    if np.all(np.abs(lam.imag) <= 1e-12 * np.abs(lam.real)) and np.linalg.cond(V) < 1e8:
+        lam, V = lam.real, V.real
+        A = (V * np.exp(-dt / lam)) @ np.linalg.inv(V)
+    else:
+        from scipy.linalg import expm
 
-    A = expm(-dt * np.linalg.inv(T))
+        A = expm(-dt * np.linalg.inv(T))
     return A, dt * np.linalg.inv(np.eye(T.shape[0]) - A)
 
 
