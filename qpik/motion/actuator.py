@@ -308,4 +308,3 @@ class LagIdentifier:
     def time_constants(self) -> np.ndarray:
         """``T̂`` (n,) [s], clipped to ``>= 0``."""
         return np.maximum(self.estimate, 0.0)
-

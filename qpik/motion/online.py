@@ -255,7 +255,8 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         self.dt = float(controller.config.dt)
         self.limits = controller.limits
         #: the limits the plan and its QP use (the box's, less the lag compensation's share)
-        self.plan_limits = self.limits if self.actuator is None else self.actuator.limits(self.limits)
+        lag = self.actuator
+        self.plan_limits = self.limits if lag is None else lag.limits(self.limits)
         self._plan_controller = plan_controller(controller, self.plan_limits)
         self.task: TaskReference = PositionReference(self.robot)
         target = check_point("start", start)

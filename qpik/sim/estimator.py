@@ -82,7 +82,7 @@ class MeasurementEstimator:
 
 
 class FusionEstimator:
-    """Model prediction + second-order filtered measurement bias (see module doc).
+    r"""Model prediction + second-order filtered measurement bias (see module doc).
 
     Parameters
     ----------
@@ -103,9 +103,7 @@ class FusionEstimator:
         Bias time constant ``τ_b`` [s], ``> 0``.
     """
 
-    def __init__(
-        self, robot: Robot, dt: float, lag: Any, time_constant: float = 0.5
-    ):
+    def __init__(self, robot: Robot, dt: float, lag: Any, time_constant: float = 0.5):
         self.robot = robot
         self.n = int(robot.n)
         self.dt = check_scalar("dt", dt, low=0.0, low_open=True)
