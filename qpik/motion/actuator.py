@@ -71,9 +71,10 @@ from .._validation import check_scalar
 from ..errors import InvalidInputError
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ..controller import QPController
     from ..robots.limits import JointLimits
 
-__all__ = ["ActuatorLag", "LagIdentifier", "check_time_constants"]
+__all__ = ["ActuatorLag", "LagIdentifier", "check_time_constants", "lag_model"]
 
 #: the largest time constant accepted [s]
 MAX_TIME_CONSTANT = 10.0
@@ -239,6 +240,39 @@ class ActuatorLag:
         x_r = self.reference(x_d)
         a, b = self.alpha_r, self.beta_r / self.dt
         self._x_ref = a * x_r + (1.0 - a) * x_d + b * (x_next - x_d)
+
+
+def lag_model(
+    controller: QPController, actuator_lag: object | None, reference_lag: float | None
+) -> ActuatorLag | None:
+    """The :class:`~qpik.motion.actuator.ActuatorLag` of ``actuator_lag`` (None: none)."""
+    if actuator_lag is None:
+        if reference_lag is not None:
+            raise InvalidInputError(
+                f"reference_lag={reference_lag!r} s needs an actuator_lag (the joints' lags)"
+            )
+        return None
+    return ActuatorLag(
+        actuator_lag, int(controller.robot.n), controller.config.dt, reference_lag=reference_lag
+    )
+
+
+def plan_controller(controller: QPController, limits: JointLimits) -> QPController:
+    """``controller`` itself, or one like it under the reduced ``limits`` (the plan's QP)."""
+    if limits is controller.limits:
+        return controller
+    from ..config import LimitsOverride
+    from ..controller import QPController
+
+    override = LimitsOverride(
+        q_min=limits.q_min.tolist(),
+        q_max=limits.q_max.tolist(),
+        v_max=limits.v_max.tolist(),
+        a_max=limits.a_max.tolist(),
+        j_max=None if limits.j_max is None else limits.j_max.tolist(),
+    )
+    config = controller.config.model_copy(update={"limits": override})
+    return QPController(controller.robot, config)
 
 
 class LagIdentifier:

@@ -53,7 +53,7 @@ import numpy as np
 from .._validation import check_scalar, check_vector
 from ..errors import InvalidInputError
 from ..tasks.base import check_point
-from .actuator import ActuatorLag
+from .actuator import lag_model, plan_controller
 from .braking import BrakingPhase
 from .handover import HANDOVERS
 from .move import LineMove
@@ -73,7 +73,6 @@ from .tracking import TrackingPhase, check_trajectory
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..controller import QPController, StepResult
-    from ..robots.limits import JointLimits
     from .config import ColdStartConfig
 
 #: the planner of the straight move (the one place to swap the timing method)
@@ -89,39 +88,6 @@ PLANNING_TIME = 4e-4
 def _optional_positive(name: str, value: float | None) -> float | None:
     """``value`` > 0 [m] checked; None (off) kept."""
     return None if value is None else check_scalar(name, value, low=0.0, low_open=True)
-
-
-def lag_model(
-    controller: QPController, actuator_lag: object | None, reference_lag: float | None
-) -> ActuatorLag | None:
-    """The :class:`~qpik.motion.actuator.ActuatorLag` of ``actuator_lag`` (None: none)."""
-    if actuator_lag is None:
-        if reference_lag is not None:
-            raise InvalidInputError(
-                f"reference_lag={reference_lag!r} s needs an actuator_lag (the joints' lags)"
-            )
-        return None
-    return ActuatorLag(
-        actuator_lag, int(controller.robot.n), controller.config.dt, reference_lag=reference_lag
-    )
-
-
-def plan_controller(controller: QPController, limits: JointLimits) -> QPController:
-    """``controller`` itself, or one like it under the reduced ``limits`` (the plan's QP)."""
-    if limits is controller.limits:
-        return controller
-    from ..config import LimitsOverride
-    from ..controller import QPController
-
-    override = LimitsOverride(
-        q_min=limits.q_min.tolist(),
-        q_max=limits.q_max.tolist(),
-        v_max=limits.v_max.tolist(),
-        a_max=limits.a_max.tolist(),
-        j_max=None if limits.j_max is None else limits.j_max.tolist(),
-    )
-    config = controller.config.model_copy(update={"limits": override})
-    return QPController(controller.robot, config)
 
 
 #: ``np.shape`` of any input (the type checker's view: it takes objects of every type)
