@@ -79,7 +79,7 @@ DENSE = 20001  # samples of the independent limit check
 PAPER_START = (0.070, 0.030, 0.060)  # [m], the default trajectory's start
 
 
-def _toppra(
+def toppra_timing(
     spline: CubicSpline, robot: DHChain
 ) -> tuple[float, np.ndarray, np.ndarray, float, list]:
     """toppra's ``(duration [s], grid s [m], ṡ on it [m/s], wall time [s], dense peaks)``: the
@@ -210,7 +210,7 @@ def one_case(
     spline = line.spline()
     plain, wall, wall_min = _ours(spline, robot, jerk=False)
     smooth, wall_jerk, wall_jerk_min = _ours(spline, robot, jerk=True)
-    reference, grid, sd_ref, wall_ref, peaks_ref = _toppra(spline, robot)
+    reference, grid, sd_ref, wall_ref, peaks_ref = toppra_timing(spline, robot)
     row.update(
         time_optimal_s=plain.duration,
         time_optimal_jerk_s=smooth.duration,
@@ -235,7 +235,7 @@ def one_case(
     return row
 
 
-def _homes(robot: DHChain, count: int, rng: np.random.Generator) -> list[np.ndarray]:
+def homes(robot: DHChain, count: int, rng: np.random.Generator) -> list[np.ndarray]:
     lim = robot.limits
     if robot.name == "paper_arm":
         return [np.full(5, 0.5), *rng.uniform(-np.pi / 2, np.pi / 2, (count, 5))]
@@ -406,7 +406,7 @@ def run(
     tasks, names = [], []
     for name, (make, _x) in ARMS.items():
         rng = np.random.default_rng(SEED)
-        for k, q in enumerate(_homes(make(), count, rng)):
+        for k, q in enumerate(homes(make(), count, rng)):
             execute = not quick or (name == "paper_arm" and k == 0)
             tasks.append((arm_case, (name, q.tolist(), execute)))
             names.append(name)
