@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from qpik.motion.line import line_joint_path
+from qpik.robots import paper_arm
 from qpik.sim.scenario import Scenario, load_scenario
 from qpik.sim.simulate import simulate
 
@@ -78,7 +79,7 @@ def paper_home(q_home: list[float], tracking: float) -> dict[str, Any]:
         cold_start={"q_home": q_home},
         tracking={"duration": tracking},
     )
-    robot = sc.build_robot()
+    robot = paper_arm()
     line = line_joint_path(robot, np.array(q_home), np.array(sc.trajectory.start))
     row: dict[str, Any] = {"q_home": q_home, "feasible": line.feasible}
     if not line.feasible:
@@ -95,7 +96,7 @@ def scenario_rows(name: str, scenario: Scenario) -> dict[str, Any]:
         plant={"kind": "kinematic", "lag": 0.0, "noise_std": 0.0},
         cold_start={"actuator_lag": None, "reference_lag": None},
     )
-    out = {key: one_run(scenario, lag) for key, lag in MODELS.items()}
+    out: dict[str, Any] = {key: one_run(scenario, lag) for key, lag in MODELS.items()}
     out["ideal_sync_s"] = metrics_dict(simulate(ideal), ideal)["sync_time"]
     out["name"] = name
     return out
@@ -184,8 +185,7 @@ def run(
 ) -> dict[str, Any]:
     """Every row of the module doc; one task per home and per shipped scenario."""
     rng = np.random.default_rng(SEED)
-    robot = load_scenario().build_robot()
-    qs = homes(robot, 0 if quick else N_HOMES, rng)
+    qs = homes(paper_arm(), 0 if quick else N_HOMES, rng)
     tracking = 0.3 if quick else TRACKING
     named = _named(quick)
     tasks: list[tuple[Any, tuple[Any, ...]]] = [(paper_home, (q.tolist(), tracking)) for q in qs]

@@ -17,6 +17,10 @@ full limits, so the commands sit on ``v_max`` and ``a_max``; it shows how far th
 motion (MuJoCo's ``qvel`` and its difference at dt) goes beyond the commanded bounds, beside the
 bound derived from the servo dynamics (:meth:`qpik.sim.plants.MujocoPlant.measured_bounds`).
 
+Each plant also runs ``qpik`` with the plant's own actuator model (row ``qpik + actuator
+model``: ``cold_start.actuator_lag = "plant"``, :mod:`qpik.motion.actuator`), so the executed
+line deviation, the actual samples over the limits and the sync read model off beside model on.
+
 Metrics are those of :mod:`qpik.sim.metrics` (the "actual" velocity is the forward difference of
 the actual joint position at dt on every plant), plus the measured ``qvel`` on MuJoCo.
 """
@@ -51,6 +55,8 @@ PLANTS: dict[str, dict[str, Any]] = {
     "mujoco_position": {"kind": "mujoco", "actuator": "position"},
 }
 QUICK_PLANTS = ("kinematic", "mujoco_velocity")
+#: the row of ``qpik`` with ``cold_start.actuator_lag = "plant"`` (qpik.motion.actuator)
+LAG_ROW = "qpik + actuator model"
 #: the saturated case: fast ellipse, cold start at the full limits
 SATURATED = {
     "trajectory": {"period": 0.7},
@@ -96,12 +102,16 @@ def run(
         for method in METHODS:
             keys.append(("headline", plant, method))
             tasks.append((_case, (base.replace(plant=PLANTS[plant]), method, False)))
+        keys.append(("headline", plant, LAG_ROW))  # qpik with the plant's actuator model
+        lagged = base.replace(plant=PLANTS[plant], cold_start={"actuator_lag": "plant"})
+        tasks.append((_case, (lagged, "qpik", False)))
         keys.append(("saturated", plant, "qpik"))
         sat = base.replace(plant=PLANTS[plant], **SATURATED)
         tasks.append((_case, (sat, "qpik", True)))
     results = dict(zip(keys, parallel(tasks, jobs, backend), strict=True))
     limits = base.build_robot().limits
-    headline = {p: {m: _numbers(results[("headline", p, m)]) for m in METHODS} for p in plants}
+    rows = (*METHODS, LAG_ROW)
+    headline = {p: {m: _numbers(results[("headline", p, m)]) for m in rows} for p in plants}
     saturated = {p: _numbers(results[("saturated", p, "qpik")]) for p in plants}
     figures = [
         _error_figure(results, plants, out),

@@ -229,12 +229,15 @@ def motion_cold_start(
 
 def plant_lag(value: object, plant: Any, q: np.ndarray) -> object:
     """``cold_start.actuator_lag`` resolved: ``"plant"`` is the plant's own model [s], the
-    MuJoCo velocity servos' coupled lag at ``q`` (``lag_matrix``), else their
-    ``time_constants``, or the kinematic plant's ``lag`` on every joint."""
+    MuJoCo velocity servos' coupled lag at ``q`` (``lag_matrix``), the position servos' ramp
+    lag ``k_v/k_p``, another plant's ``time_constants``, or the kinematic plant's ``lag`` on
+    every joint."""
     if value != "plant":
         return value
     if getattr(plant, "actuator", None) == "velocity" and hasattr(plant, "lag_matrix"):
         return plant.lag_matrix(q)
+    if getattr(plant, "actuator", None) == "position":  # a ramp's lag k_v/k_p (servo module)
+        return plant.servo.kv / plant.servo.kp
     constants = getattr(plant, "time_constants", None)
     if constants is not None:
         return np.asarray(constants, dtype=float)
