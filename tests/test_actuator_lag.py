@@ -231,3 +231,24 @@ def test_the_mujoco_lag_matrix_diagonal_is_the_servo_time_constants() -> None:
     T = plant.lag_matrix(plant.model.qpos0[plant.chain.qpos])
     np.testing.assert_allclose(np.diag(T), plant.time_constants, rtol=1e-9)
     np.testing.assert_allclose(T, T.T, atol=1e-12)  # M/k_v with one gain on every joint
+
+
+def test_plant_resolves_to_the_plants_own_lag() -> None:
+    from qpik.sim.plant import KinematicPlant
+    from qpik.sim.simulate import plant_lag
+
+    robot = qpik.robots.paper_arm()
+    np.testing.assert_array_equal(
+        plant_lag("plant", KinematicPlant(robot, DT, lag=4e-3), Q0), np.full(5, 4e-3)
+    )
+    assert plant_lag(None, KinematicPlant(robot, DT), Q0) is None
+    with pytest.raises(ConfigError, match="states no lag"):
+        plant_lag("plant", object(), Q0)
+
+
+def test_a_pose_move_refuses_the_actuator_model() -> None:
+    robot = qpik.robots.example_arm7()
+    ctrl = QPController(robot, ControllerConfig(dt=DT))
+    q = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.9, 0.0])
+    with pytest.raises(InvalidInputError, match="position moves only"):
+        ColdStart(ctrl, robot.pose(q), actuator_lag=5e-3)

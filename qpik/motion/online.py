@@ -22,6 +22,11 @@ the line, and 0 while the plan leads the measured progress by more than ``max_le
 time-optimal timing stays the clock's upper bound; on an ideal plant the measured state
 follows the reference to ~1e-8 m and ``g = 1``: the same timing.
 
+Actuator model (opt-in, ``actuator_lag``; :mod:`qpik.motion.actuator`): the plan and the QP
+run under the limits the lag's compensation leaves, the QP's velocity goes through the lag's
+exact discrete inverse (then clipped into the command's box), and the feedback compares ``x̂``
+with the lagged reference, so the *executed* motion holds the line and the limits.
+
 Planning: a move is planned at construction (``q`` given) or over the first cycles, a bounded
 piece of work per cycle (:mod:`qpik.motion.planning`) while the command holds rest inside the
 box (status :attr:`MotionStatus.PLANNING`; an infeasible line is reported as
