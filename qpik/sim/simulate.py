@@ -45,6 +45,7 @@ from .log import Phase, SimLog
 from .loop import ClosedLoop
 from .loop import manipulabilities as manipulabilities  # re-exported
 from .plants import make_plant
+from .plants.recording import RecordingPlant
 from .scenario import Scenario
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -234,6 +235,8 @@ def plant_lag(value: object, plant: Any, q: np.ndarray) -> object:
     every joint."""
     if value != "plant":
         return value
+    while isinstance(plant, RecordingPlant):  # the recorder's plant is the model
+        plant = plant.plant
     if getattr(plant, "actuator", None) == "velocity" and hasattr(plant, "lag_matrix"):
         return plant.lag_matrix(q)
     if getattr(plant, "actuator", None) == "position":  # a ramp's lag k_v/k_p (servo module)
