@@ -188,37 +188,55 @@ class FaultySolver:
 
 
 class Target:
-    """Segments of moving targets (module doc); ``at(k)`` gives ``(x_d, ẋ_d, R_d)`` at step k."""
+    """Segments of moving targets (module doc), drawn up front for the whole episode.
 
-    def __init__(self, robot: Any, name: str, steps: int, dt: float, rng: np.random.Generator):
-        self.robot, self.scale, self.steps, self.dt, self.rng = robot, reach(name), steps, dt, rng
-        self.end = -1
+    ``xd``, ``xd_dot`` (steps, 3) [m, m/s] and ``rot`` (steps, 3, 3) are the target of each
+    step; with ``fault_rate``, ``armed`` (steps,) says on which steps the solver is made to
+    fail. The draws come in the order of a loop that, at each step, first starts a new
+    segment when the last one ended, then draws that step's fault: a segment's draws, then
+    one ``random()`` per step of it (drawn at once: the same numbers).
+    """
 
-    def _segment(self, k: int) -> None:
-        rng, robot = self.rng, self.robot
-        self.end = k + int(rng.integers(max(self.steps // 8, 1), max(self.steps // 2, 2)))
-        lo, hi = _range(robot)
-        pose = robot.pose(rng.uniform(lo, hi))
-        self.rot = pose[:3, :3]
-        if rng.random() < 0.2:  # beyond reach
-            d = rng.normal(size=3)
-            self.center = 1.3 * self.scale * d / np.linalg.norm(d)
-        else:
-            self.center = pose[:3, 3]
-        self.amp = rng.uniform(0, 0.1, 3) * self.scale
-        self.omega = rng.uniform(0, np.pi)
-        self.phase = rng.uniform(0, 2 * np.pi, 3)
-
-    def at(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        if k >= self.end:
-            self._segment(k)
-        arg = self.omega * k * self.dt + self.phase
-        x = self.center + self.amp * np.sin(arg)
-        return x, self.amp * self.omega * np.cos(arg), self.rot
+    def __init__(
+        self,
+        robot: Any,
+        name: str,
+        steps: int,
+        dt: float,
+        rng: np.random.Generator,
+        fault_rate: float | None = None,
+    ) -> None:
+        self.xd, self.xd_dot = np.empty((steps, 3)), np.empty((steps, 3))
+        self.rot = np.empty((steps, 3, 3))
+        self.armed = np.zeros(steps, bool)
+        scale, lo, hi, k = reach(name), *_range(robot), 0
+        while k < steps:
+            end = k + int(rng.integers(max(steps // 8, 1), max(steps // 2, 2)))
+            pose = robot.pose(rng.uniform(lo, hi))
+            if rng.random() < 0.2:  # beyond reach
+                d = rng.normal(size=3)
+                center = 1.3 * scale * d / np.linalg.norm(d)
+            else:
+                center = pose[:3, 3]
+            amp = rng.uniform(0, 0.1, 3) * scale
+            omega = rng.uniform(0, np.pi)
+            phase = rng.uniform(0, 2 * np.pi, 3)
+            stop = min(end, steps)
+            if fault_rate is not None:
+                self.armed[k:stop] = rng.random(stop - k) < fault_rate
+            arg = omega * np.arange(k, stop)[:, None] * dt + phase
+            self.xd[k:stop] = center + amp * np.sin(arg)
+            self.xd_dot[k:stop] = amp * omega * np.cos(arg)
+            self.rot[k:stop] = pose[:3, :3]
+            k = stop
 
 
 def episode(spec: dict[str, Any]) -> dict[str, Any]:
-    """Run and judge one episode (module doc); its spec and its counts."""
+    """Run and judge one episode (module doc); its spec and its counts.
+
+    The loop records each step's inputs and outcome into arrays made before it (and, for the
+    weighted forms, the kinematics the checker's closed form needs); the checker judges them
+    all at once after the loop."""
     t0 = time.perf_counter()
     robot = arm(spec["arm"])
     lim, n, dt, steps, form = robot.limits, robot.n, spec["dt"], spec["steps"], spec["form"]
@@ -240,43 +258,52 @@ def episode(spec: dict[str, Any]) -> dict[str, Any]:
     a_prev = np.zeros(n)
     viable = spec["start"] in ("inside", "at_limit", "singular")
     lo, hi = _range(robot)
-    middle = 0.5 * (lo + hi)
-    target = Target(robot, spec["arm"], steps, dt, rng)
+    target = Target(robot, spec["arm"], steps, dt, rng, FAULT_RATE if faulty else None)
     weighted = form != "strict"
     rec: dict[str, Any] = {k: np.zeros((steps, n)) for k in ("q", "v_prev", "a_prev", "v")}
     rec.update(status=np.zeros(steps, np.int8), relaxed=np.zeros((steps, n), bool))
     rec.update(message=np.zeros(steps, bool), fault=np.zeros(steps, bool))
     if weighted:
         rec.update(J=np.zeros((steps, 3, n)), u=np.zeros((steps, 3)), z=np.zeros((steps, n)))
+    Q, VP, AP, V, ST, REL, MSG, FLT = (rec[k] for k in
+        ("q", "v_prev", "a_prev", "v", "status", "relaxed", "message", "fault"))  # fmt: skip
+    XD, XD_DOT = target.xd, target.xd_dot
+    if weighted:
+        JJ, UU, ZZ = rec["J"], rec["u"], rec["z"]
+        kinematics = robot.kinematics
+    if form != "u":  # made once, the first task's target moved by its setters
+        tasks, first = _tasks(form, XD[0], XD_DOT[0], target.rot[0], 0.5 * (lo + hi), n)
+        goals, feedforward = _first_targets(first, target)
     codes = {s: CODES[s.value] for s in StepStatus}
-    error, tasks, first = "", None, None
+    step, jerk_arg, error = ctrl.step, None, ""
     for k in range(steps):
-        xd, xd_dot, rot = target.at(k)
-        rec["q"][k], rec["v_prev"][k], rec["a_prev"][k] = q, v_prev, a_prev
+        Q[k], VP[k], AP[k] = q, v_prev, a_prev
         if faulty is not None:
-            faulty.armed, faulty.fired = bool(rng.random() < FAULT_RATE), False
-        jerk_arg = a_prev if use_jerk else None
+            faulty.armed, faulty.fired = bool(target.armed[k]), False
+        if use_jerk:
+            jerk_arg = a_prev
         if weighted:
-            x, jac, _w, grad = robot.kinematics(q)
-            u, z = xd_dot + GAIN * (xd - x), NULLSPACE_GAIN * grad
-            rec["J"][k], rec["u"][k], rec["z"][k] = jac, u, z
+            x, jac, _w, grad = kinematics(q)
+            JJ[k], z = jac, ZZ[k]
+            UU[k] = u = XD_DOT[k] + GAIN * (XD[k] - x)
+            np.multiply(NULLSPACE_GAIN, grad, out=z)
         try:
             if form == "u":
-                res = ctrl.step(q, v_prev, u, z, a_prev=jerk_arg)
+                res = step(q, v_prev, u, z, a_prev=jerk_arg)
             else:
-                if tasks is None:
-                    tasks, first = _tasks(form, xd, xd_dot, rot, middle, n)
-                _move(first, xd, xd_dot, rot)
-                res = ctrl.step(q, v_prev, tasks=tasks, a_prev=jerk_arg)
+                first.set_target(goals[k])
+                first.set_feedforward(feedforward[k])
+                res = step(q, v_prev, tasks=tasks, a_prev=jerk_arg)
         except Exception as exc:  # never for valid input: a violation, the episode ends here
             error = f"step {k}: {type(exc).__name__}: {exc}"
             rec = {key: value[:k] for key, value in rec.items()}
             break
         v = res.v
-        rec["v"][k], rec["status"][k] = v, codes[res.status]
-        rec["relaxed"][k], rec["message"][k] = res.box.jerk_relaxed, bool(res.message)
+        V[k], ST[k], MSG[k] = v, codes[res.status], bool(res.message)
+        if use_jerk:  # the checker reads it only with the jerk bound on
+            REL[k] = res.box.jerk_relaxed
         if faulty is not None:
-            rec["fault"][k], faulty.armed = faulty.fired, False
+            FLT[k], faulty.armed = faulty.fired, False
         a_prev = (v - v_prev) / dt
         q, v_prev = q + v * dt, v
     limits = {k: getattr(lim, k) for k in ("q_min", "q_max", "v_max", "a_max", "j_max")}
@@ -288,6 +315,17 @@ def episode(spec: dict[str, Any]) -> dict[str, Any]:
     counts["raised"] = int(bool(error))
     return {**spec, **counts, "error": error, "jerk": use_jerk,
             "wall_s": time.perf_counter() - t0}  # fmt: skip
+
+
+def _first_targets(first: Any, target: Target) -> tuple[np.ndarray, np.ndarray]:
+    """The first strict task's target and feed-forward at each step: the position and
+    velocity of the target, or, for a pose task, the 4x4 pose and ``[ẋ_d, 0, 0, 0]``."""
+    if not isinstance(first, PoseTask):
+        return target.xd, target.xd_dot
+    steps = target.xd.shape[0]
+    goals = np.zeros((steps, 4, 4))
+    goals[:, :3, :3], goals[:, :3, 3], goals[:, 3, 3] = target.rot, target.xd, 1.0
+    return goals, np.concatenate([target.xd_dot, np.zeros((steps, 3))], axis=1)
 
 
 def _tasks(
@@ -310,17 +348,6 @@ def _pose(rot: np.ndarray, x: np.ndarray) -> np.ndarray:
     goal = np.eye(4)
     goal[:3, :3], goal[:3, 3] = rot, x
     return goal
-
-
-def _move(task: Any, xd: np.ndarray, xd_dot: np.ndarray, rot: np.ndarray) -> None:
-    """Move the first task's target and feed-forward to this step's (``set_target``,
-    ``set_feedforward``: the persistent-task loop)."""
-    if isinstance(task, PoseTask):
-        task.set_target(_pose(rot, xd))
-        task.set_feedforward(np.r_[xd_dot, 0.0, 0.0, 0.0])
-    else:
-        task.set_target(xd)
-        task.set_feedforward(xd_dot)
 
 
 def run(

@@ -68,20 +68,49 @@ def braking_distance(v: np.ndarray, a: np.ndarray, dt: float) -> np.ndarray:
 
 
 def braking_speed(room: np.ndarray, a: np.ndarray, dt: float) -> np.ndarray:
-    """Largest ``v ≥ 0`` with ``braking_distance(v) ≤ room`` [rad/s], by bisection (``room``
-    clipped at 0; an infinite room gives ``inf``)."""
+    """Largest ``v ≥ 0`` with ``braking_distance(v) ≤ room`` [rad/s] (``room`` clipped at 0;
+    an infinite room gives ``inf``), certified by :func:`braking_distance` itself.
+
+    ``D`` is increasing and linear between the speeds ``m a dt``, where it is
+    ``a dt² m (m + 1) / 2``; on the piece holding ``room`` it inverts to ``room / (dt (m + 1))
+    + a dt m / 2``. That value is only a guess: it is kept where ``D`` of a bracket
+    ``BRACKET`` around it straddles ``room``, and the bracket is then bisected on ``D`` to full
+    precision; elsewhere (never seen) the whole range is bisected, as without a guess.
+    """
     room = np.maximum(room, 0.0)
-    finite = np.isfinite(room)
-    s = np.where(finite, room, 0.0)
-    lo = np.zeros_like(s)
-    # D(v) ≥ v dt and D(v) ≥ v²/(2a) - v dt: both brackets are above the answer
-    hi = np.minimum(s / dt, np.sqrt(2.0 * a * s) + 2.0 * a * dt) * (1 + 1e-12) + 1e-300
-    for _ in range(80):
+    shape = room.shape
+    finite = np.isfinite(room).ravel()
+    s = np.where(finite, room.ravel(), 0.0)
+    a = np.broadcast_to(a, shape).ravel()
+    step = a * dt * dt
+    m = np.maximum(np.floor((np.sqrt(1.0 + 8.0 * s / step) - 1.0) / 2.0), 0.0)
+    guess = s / (dt * (m + 1.0)) + 0.5 * a * dt * m
+    lo = guess * (1.0 - BRACKET)
+    hi = guess * (1.0 + BRACKET) + 1e-300
+    held = (braking_distance(lo, a, dt) <= s) & (braking_distance(hi, a, dt) > s)
+    lo = _bisect(lo, hi, s, a, dt, 12)  # 2e-13 halved 12 times: below one ulp
+    miss = np.flatnonzero(~held)
+    if miss.size:  # the full bracket: D(v) ≥ v dt and D(v) ≥ v²/(2a) - v dt
+        sm, am = s[miss], a[miss]
+        top = np.minimum(sm / dt, np.sqrt(2.0 * am * sm) + 2.0 * am * dt) * (1 + 1e-12) + 1e-300
+        lo[miss] = _bisect(np.zeros_like(sm), top, sm, am, dt, 80)
+    return np.where(finite, lo, np.inf).reshape(shape)
+
+
+#: relative half-width of the bracket about the inverted guess in :func:`braking_speed`
+BRACKET = 1e-13
+
+
+def _bisect(
+    lo: np.ndarray, hi: np.ndarray, s: np.ndarray, a: np.ndarray, dt: float, k: int
+) -> np.ndarray:
+    """``k`` bisections of ``[lo, hi]`` keeping ``braking_distance(lo) ≤ s`` (1-D arrays)."""
+    for _ in range(k):
         mid = 0.5 * (lo + hi)
         ok = braking_distance(mid, a, dt) <= s
         lo = np.where(ok, mid, lo)
         hi = np.where(ok, hi, mid)
-    return np.where(finite, lo, np.inf)
+    return lo
 
 
 def box(
@@ -92,9 +121,8 @@ def box(
     qmin, qmax = lim["q_min"], lim["q_max"]
     acc_lo, acc_hi = v_prev - a * dt, v_prev + a * dt
     vel_lo, vel_hi = np.clip(-vmax, acc_lo, acc_hi), np.clip(vmax, acc_lo, acc_hi)
-    with np.errstate(invalid="ignore"):
-        up = braking_speed(qmax - q, a, dt)
-        down = braking_speed(q - qmin, a, dt)
+    with np.errstate(invalid="ignore"):  # both rooms in one call: [to q_max, to q_min]
+        up, down = braking_speed(np.stack([qmax - q, q - qmin]), a, dt)
     slack = OUTSIDE * np.maximum(1.0, np.abs(q))
     above, below = q > qmax + slack, q < qmin - slack
     pos_hi = np.where(above, -np.minimum(down, vmax), np.where(below, np.minimum(up, vmax), up))

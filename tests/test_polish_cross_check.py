@@ -10,7 +10,10 @@ OPTIMAL although the closed form lies outside the box.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+import pytest
 import qpsolvers
 
 from qpik.solvers import QP
@@ -76,3 +79,29 @@ def test_an_uncertified_point_is_replaced_by_the_exact_kkt_point() -> None:
         return float(0.5 * v @ qp.P @ v + qp.c @ v)
 
     assert obj(x) <= obj(CLARABEL)
+
+
+@pytest.mark.parametrize("name", ["osqp", "proxqp"])
+def test_the_compiled_adapters_replace_an_uncertified_point_too(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The hot path's osqp and proxqp adapters on the same QP, solved loosely (1e-3) and with
+    the box polish made to fail: the answer is the exact KKT point (quadprog's, independently),
+    not the solver's loose point."""
+    from qpik.compiled import adapters
+    from qpik.solvers import OsqpSolver, ProxqpSolver
+    from qpik.solvers.backends import triu_csc_values
+
+    qp = _qp()
+    P, c = np.ascontiguousarray(qp.P), np.ascontiguousarray(qp.c)
+    loose = {"eps_abs": 1e-3, "eps_rel": 1e-3}
+    if name == "osqp":
+        adapter: Any = adapters.Osqp(OsqpSolver(loose), 6, triu_csc_values(P))
+    else:
+        adapter = adapters.Proxqp(ProxqpSolver(loose), 6)
+    monkeypatch.setattr(adapters.BoxPolish, "__call__", lambda self, *args: None)
+    x = adapter.solve(P, c, LO.copy(), HI.copy())
+    ref = qpsolvers.solve_qp(qp.P, qp.c, lb=LO, ub=HI, solver="quadprog")
+    assert x is not None and ref is not None
+    np.testing.assert_allclose(x, ref, atol=1e-8)
+    assert x[2] == HI[2] and x[3] == HI[3]  # on the two active bounds exactly

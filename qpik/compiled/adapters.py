@@ -7,7 +7,10 @@ settings (:mod:`qpik.solvers`). ``solve(P, c, lo, hi)`` returns the solution or 
 proxqp's and osqp's points are polished onto their exact active set, as the general path's
 answers are (:func:`qpik.solvers.polish`), by the compiled kernel itself on the kernels'
 buffers (:func:`box_polish_kernel`, which runs
-:func:`~qpik.compiled.polish_kernels.polish_kernel`).
+:func:`~qpik.compiled.polish_kernels.polish_kernel`). A solved point the polish cannot certify
+is replaced by daqp's exact answer of the same QP, as on the general path
+(:func:`qpik.solvers.backends.exact_answer`); the solver's own point is kept only when daqp
+has none.
 """
 
 from __future__ import annotations
@@ -17,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from ..solvers import DaqpSolver, OsqpSolver, ProxqpSolver, polish
-from ..solvers.backends import fresh_proximal
+from ..solvers import QP, DaqpSolver, OsqpSolver, ProxqpSolver, polish
+from ..solvers.backends import exact_answer, fresh_proximal
 from .jit import COMPILE_ERRORS, entry, jit
 from .polish_kernels import POLISHED, polish_kernel
 
@@ -102,6 +105,13 @@ class BoxPolish:
         return self.x if code == POLISHED else None
 
 
+def _uncertified(P: np.ndarray, c: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: Any) -> Any:
+    """The answer for a solved point ``x`` the polish cannot certify: daqp's exact answer of
+    the box QP (:func:`~qpik.solvers.backends.exact_answer`), else ``x``."""
+    exact = exact_answer(QP(P, c, lo, hi))
+    return x if exact is None else exact.x
+
+
 class Proxqp:
     """A persistent ``proxqp.dense.QP`` with box constraints, as :class:`ProxqpSolver`."""
 
@@ -130,7 +140,9 @@ class Proxqp:
         polished = self._polish(P, c, lo, hi, results.x, results.z)
         if polished is not None:
             return polished
-        return results.x if results.info.status == self._solved else None
+        if results.info.status != self._solved:
+            return None
+        return _uncertified(P, c, lo, hi, results.x)
 
 
 class Osqp:
@@ -175,4 +187,4 @@ class Osqp:
         status = str(info.status).lower()
         if "solved" not in status or "inaccurate" in status:
             return None
-        return self._solver.solution.x
+        return _uncertified(P, c, lo, hi, sol.x)

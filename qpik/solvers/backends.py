@@ -41,13 +41,20 @@ def finish(
     yr = _vector(y_rows, qp.n_ineq)
     pol = polish(qp, x, y_box=yb, y_rows=yr)
     if not pol.success:
-        if cross_check:
-            exact = DaqpSolver().solve(qp)
-            if exact.found and exact.polished:
-                why = f"not polished ({pol.message}); the QP's exact answer from daqp used"
-                return replace(exact, message=why)
+        exact = exact_answer(qp) if cross_check else None
+        if exact is not None:
+            why = f"not polished ({pol.message}); the QP's exact answer from daqp used"
+            return replace(exact, message=why)
         return QPOutcome(x, True, f"not polished: {pol.message}")
     return QPOutcome(pol.x, True, "", True, pol.active, pol.y_box, pol.y_rows)
+
+
+def exact_answer(qp: QP) -> QPOutcome | None:
+    """daqp's polished answer of ``qp`` (an exact active-set method), or ``None`` if it has
+    none: what :func:`finish` (and the compiled osqp and proxqp adapters) put in place of a
+    point the polish cannot certify."""
+    exact = DaqpSolver().solve(qp)
+    return exact if exact.found and exact.polished else None
 
 
 def rescue(qp: QP, x: Any, y_box: Any, y_rows: Any, why: str) -> QPOutcome:
