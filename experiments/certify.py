@@ -70,6 +70,13 @@ NULLSPACE_GAIN = 0.5  # [rad/s per m³/rad]
 FAULT_EVERY = 6  # one episode in this many has a faulty solver
 FAULT_RATE = 0.05  # share of a faulty episode's steps whose solve fails
 EPISODES, STEPS, SEED = 240, 1000, 22
+#: how episodes are allotted to the solvers (module doc)
+ALLOTS = ("time", "episodes")
+#: [steps/s] per worker of each solver, the "steps/s per worker" column of the 1200-episode run
+#: (equal episodes, ``docs/guarantees.md``): ``allot="time"`` gives each solver episodes in
+#: proportion, so that each takes about the same worker time (a solver not listed: the least)
+SPEED = {"daqp": 1917, "osqp": 1319, "piqp": 1039, "quadprog": 922, "clarabel": 312,
+         "proxqp": 107}  # fmt: skip
 QUICK_EPISODES, QUICK_STEPS = 10, 40
 #: ``a_max`` [rad/s²] and ``j_max`` [rad/s³] of the URDF arms (the Panda's are published)
 URDF_LIMITS = {
@@ -113,8 +120,40 @@ def _range(robot: Any) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(lim.q_min, -2 * np.pi), np.minimum(lim.q_max, 2 * np.pi)
 
 
-def plan(episodes: int, steps: int, seed: int, solvers: tuple[str, ...]) -> list[dict[str, Any]]:
-    """The episodes' specifications (module doc): arms × solvers × forms cycled, the rest drawn."""
+def plan(
+    episodes: int, steps: int, seed: int, solvers: tuple[str, ...], allot: str = "time"
+) -> list[dict[str, Any]]:
+    """The episodes' specifications (module doc): which solver runs each episode by ``allot``
+    (:data:`ALLOTS`), each solver's episodes cycling its arms × forms, the rest drawn."""
+    if allot not in ALLOTS:
+        raise ConfigError(f"allot={allot!r} is not one of {list(ALLOTS)}")
+    if allot == "episodes":
+        return _plan_equal(episodes, steps, seed, solvers)
+    combos = list(itertools.product(ARMS, FORMS))
+    weight = {s: SPEED.get(s, min(SPEED.values())) for s in solvers}
+    cycle = {  # each solver's own seeded order of arms × forms
+        s: np.random.default_rng(np.random.SeedSequence([seed, len(combos), j])).permutation(
+            len(combos)
+        )
+        for j, s in enumerate(solvers)
+    }
+    done = dict.fromkeys(solvers, 0)
+    out = []
+    for i in range(episodes):
+        # the solver furthest behind its share: (episodes so far + 1) / weight is smallest
+        solver = min(solvers, key=lambda s: (done[s] + 1) / weight[s])
+        j, done[solver] = done[solver], done[solver] + 1
+        arm_name, form = combos[cycle[solver][j % len(combos)]]
+        rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
+        spec = _draw(rng, i, arm_name, solver, form, steps)
+        spec["fault"] = bool(rng.random() < 1.0 / FAULT_EVERY)
+        out.append(spec)
+    return out
+
+
+def _plan_equal(episodes: int, steps: int, seed: int, solvers: tuple[str, ...]) -> list[dict]:
+    """``allot="episodes"``: arms × solvers × forms cycled in a seeded order, every
+    :data:`FAULT_EVERY`-th episode faulty."""
     combos = list(itertools.product(ARMS, solvers, FORMS))
     order = np.random.default_rng(np.random.SeedSequence([seed, len(combos)])).permutation
     combos = [combos[j] for j in order(len(combos))]  # any len(combos) in a row: every one
@@ -122,22 +161,30 @@ def plan(episodes: int, steps: int, seed: int, solvers: tuple[str, ...]) -> list
     for i in range(episodes):
         rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
         arm_name, solver, form = combos[i % len(combos)]
-        out.append(
-            {
-                "index": i,
-                "arm": arm_name,
-                "solver": solver,
-                "form": form,
-                "dt": float(rng.choice(DTS)),
-                "jerk": bool(rng.integers(2)),
-                "start": str(rng.choice(STARTS)),
-                "damping": float(rng.choice(DAMPINGS)),
-                "fault": i % FAULT_EVERY == FAULT_EVERY - 1,
-                "steps": steps,
-                "seed": int(rng.integers(2**63)),
-            }
-        )
+        spec = _draw(rng, i, arm_name, solver, form, steps)
+        spec["fault"] = i % FAULT_EVERY == FAULT_EVERY - 1
+        out.append(spec)
     return out
+
+
+def _draw(
+    rng: np.random.Generator, i: int, arm_name: str, solver: str, form: str, steps: int
+) -> dict[str, Any]:
+    """The drawn part of episode ``i``'s specification (``fault`` is set by the caller)."""
+    spec = {
+        "index": i,
+        "arm": arm_name,
+        "solver": solver,
+        "form": form,
+        "dt": float(rng.choice(DTS)),
+        "jerk": bool(rng.integers(2)),
+        "start": str(rng.choice(STARTS)),
+        "damping": float(rng.choice(DAMPINGS)),
+        "fault": False,
+        "steps": steps,
+    }
+    spec["seed"] = int(rng.integers(2**63))
+    return spec
 
 
 def start_state(robot: Any, kind: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -360,10 +407,11 @@ def run(
     steps: int | None = None,
     seed: int = SEED,
     solvers: tuple[str, ...] | None = None,
+    allot: str = "time",
     **_: Any,
 ) -> dict[str, Any]:
     """The campaign (module doc); returns its totals, tables and speed. ``solvers`` [every
-    installed one] restricts the solvers."""
+    installed one] restricts the solvers; ``allot`` (:data:`ALLOTS`) shares the episodes out."""
     out = Path(out_dir)
     episodes = (QUICK_EPISODES if quick else EPISODES) if episodes is None else episodes
     steps = (QUICK_STEPS if quick else STEPS) if steps is None else steps
@@ -375,7 +423,7 @@ def run(
             f"solvers={list(solvers)!r} must be installed ones {list(installed)}, "
             f"episodes={episodes} and steps={steps} at least 1"
         )
-    specs = plan(episodes, steps, seed, solvers)
+    specs = plan(episodes, steps, seed, solvers, allot)
     tasks = [(episode, (s,)) for s in specs]
     store = TaskStore(checkpoint_dir(out, "certify"))
     loaded = sum(store.path(task_key(f, a)).exists() for f, a in tasks)  # resumed, not rerun
@@ -398,6 +446,8 @@ def run(
         "backend": backend,
         "jobs": jobs,
         "solvers": list(solvers),
+        "allot": allot,
+        "speed": {s: SPEED.get(s, min(SPEED.values())) for s in solvers},
         "wall_time_s": wall,
         "loaded_from_checkpoint": loaded,
         "worker_time_s": sum(r["wall_s"] for r in rows),
@@ -437,6 +487,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--solvers", default=None, help="comma-separated (default: every installed)"
     )
+    parser.add_argument(
+        "--allot",
+        default="time",
+        choices=ALLOTS,
+        help="episodes per solver: for equal worker time (SPEED) or equal (default %(default)s)",
+    )
     parser.add_argument("--docs", type=Path, default=None, help="write the generated section here")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     args = parser.parse_args(argv)  # fmt: skip
@@ -445,7 +501,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             res = run(args.out, args.quick, jobs=args.jobs, backend=args.backend,
                       episodes=args.episodes, steps=args.steps, seed=args.seed,
-                      solvers=args.solvers and tuple(args.solvers.split(",")))  # fmt: skip
+                      solvers=args.solvers and tuple(args.solvers.split(",")),
+                      allot=args.allot)  # fmt: skip
         except (RunInterrupted, ConfigError) as exc:
             lines.end("certify", "failed")
             print(f"certify: {exc}", file=sys.stderr)

@@ -79,6 +79,17 @@ def timing(result: dict[str, Any]) -> str:
     )
 
 
+def allotment(result: dict[str, Any]) -> str:
+    """How the episodes were shared out among the solvers (``--allot``)."""
+    if result.get("allot", "episodes") == "episodes":
+        return "the same number of episodes for every solver"
+    speed = ", ".join(f"{s} {v}" for s, v in result["speed"].items())
+    return (
+        "episodes allotted to the solvers in proportion to their steps/s per worker in an "
+        f"equal-episodes run ({speed}), for about equal worker time per solver"
+    )
+
+
 def docs_section(result: dict[str, Any], command: str) -> str:
     """The generated section of ``docs/guarantees.md``."""
     t = result["totals"]
@@ -89,7 +100,7 @@ def docs_section(result: dict[str, Any], command: str) -> str:
             f"{', '.join(result['solvers'])}): "
             f"{result['episodes']} episodes of {result['steps_per_episode']} steps, "
             + timing(result)
-            + f"; {t['violations']} violations "
+            + f"; {allotment(result)}; {t['violations']} violations "
             f"({t['raised']} steps raised), "
             f"{t['mislabelled']} mislabelled statuses, {t['faults_injected']} injected solver "
             f"faults (every one reported as FALLBACK unless counted as mislabelled).",

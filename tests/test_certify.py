@@ -195,3 +195,65 @@ def test_the_checkers_closed_form_is_dls_step() -> None:
         got = cc.closed_form(J, u, z, lam)  # random J: full row rank, also at λ = 0
         want = np.array([dls_step(J[k], u[k], lam, z[k]) for k in range(50)])
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+
+
+def test_braking_speed_without_its_guess_is_the_same(monkeypatch: Any) -> None:
+    """A bracket that misses everywhere (its half-width negative) leaves every room to the
+    full bisection: the same speeds, each the largest that stops within its room."""
+    dt, m = 1e-3, np.arange(6.0)
+    room = np.concatenate([9.0 * dt * dt * m * (m + 1) / 2, [1e-9, 0.02, 0.5, 2.0, 0.0, 7.0]])
+    a = np.full(room.size, 9.0)
+    fast = cc.braking_speed(room, a, dt)
+    monkeypatch.setattr(cc, "BRACKET", -0.5)
+    slow = cc.braking_speed(room, a, dt)
+    np.testing.assert_array_equal(fast, slow)
+    for k in range(room.size):  # the simulated sum of ~3000 steps rounds to ~1e-14 relative
+        assert _stop_distance(fast[k], 9.0, dt) <= room[k] * (1 + 1e-13) + 1e-15
+        assert _stop_distance(fast[k] * (1 + 1e-9) + 1e-12, 9.0, dt) > room[k]
+
+
+def test_the_target_draws_are_those_of_a_step_by_step_loop() -> None:
+    """The targets and fault flags drawn up front equal those of the loop they replace: at each
+    step a new segment when the last one ended, then that step's fault draw."""
+    robot, steps, dt = paper_arm(), 300, 4e-3
+    fast = certify.Target(robot, "paper_arm", steps, dt, np.random.default_rng(9), 0.05)
+    rng, end = np.random.default_rng(9), -1
+    lo, hi = certify._range(robot)
+    scale = certify.reach("paper_arm")
+    for k in range(steps):
+        if k >= end:
+            end = k + int(rng.integers(steps // 8, steps // 2))
+            pose = robot.pose(rng.uniform(lo, hi))
+            if rng.random() < 0.2:
+                d = rng.normal(size=3)
+                center = 1.3 * scale * d / np.linalg.norm(d)
+            else:
+                center = pose[:3, 3]
+            amp, omega = rng.uniform(0, 0.1, 3) * scale, rng.uniform(0, np.pi)
+            phase = rng.uniform(0, 2 * np.pi, 3)
+        armed = rng.random() < 0.05
+        arg = omega * k * dt + phase
+        assert fast.armed[k] == armed
+        np.testing.assert_allclose(fast.xd[k], center + amp * np.sin(arg), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(fast.xd_dot[k], amp * omega * np.cos(arg), atol=1e-15)
+        np.testing.assert_array_equal(fast.rot[k], pose[:3, :3])
+
+
+def test_episodes_are_allotted_for_equal_time() -> None:
+    """``allot="time"``: each solver's share of the episodes is its share of the summed speeds
+    (to one episode), each cycles all its arm x form pairs, and about one in FAULT_EVERY
+    episodes is faulty; ``allot="episodes"``: every solver the same number."""
+    solvers = ("daqp", "proxqp", "osqp")
+    specs = certify.plan(2000, 10, 1, solvers)
+    total = sum(certify.SPEED[s] for s in solvers)
+    for s in solvers:
+        mine = [p for p in specs if p["solver"] == s]
+        assert abs(len(mine) - 2000 * certify.SPEED[s] / total) <= 1
+        pairs = {(p["arm"], p["form"]) for p in mine[:15]}
+        assert len(pairs) == 15  # the first 15 of a solver: every arm x form once
+        assert len({(p["arm"], p["form"]) for p in mine if p["fault"]}) == 15 or len(mine) < 200
+    assert abs(sum(p["fault"] for p in specs) / 2000 - 1 / certify.FAULT_EVERY) < 0.03
+    equal = certify.plan(90, 10, 1, solvers, "episodes")
+    assert {s: sum(p["solver"] == s for p in equal) for s in solvers} == dict.fromkeys(solvers, 30)
+    with pytest.raises(certify.ConfigError, match="allot='fast'"):
+        certify.plan(1, 10, 1, solvers, "fast")
