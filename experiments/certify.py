@@ -7,8 +7,17 @@ Each **episode** is one closed loop ``q ← q + v dt`` of :class:`qpik.QPControl
   ``example-robot-data`` package the Panda URDF (tip ``panda_hand``) and the UR5 URDF with ±2π
   joints (``ur5_robot.urdf``) and with ±π joints (``ur5_joint_limited_robot.urdf``, tip
   ``tool0``); ``a_max`` and ``j_max`` of the URDF arms are :data:`URDF_LIMITS` (URDF has none);
-* **solver** — every installed one (:func:`qpik.available_solvers`); arms × solvers × forms are
-  cycled in a seeded order: each block of that many episodes has every combination once;
+* **solver** — every installed one (:func:`qpik.available_solvers`), by ``--allot``:
+  ``time`` (the default) gives each solver a share of the episodes proportional to its
+  steps/s per worker in an equal-episodes run (:data:`SPEED`), so that every solver takes
+  about the same worker time, the fast ones checking more steps (an episode goes to the solver
+  furthest behind its share); ``episodes`` gives each the same number (the slowest then set
+  the wall time: proxqp and clarabel took 74 % of it). Either way the table reports every
+  solver's episodes and steps;
+* **arm × form** — each solver's episodes cycle its own seeded order of the 15 pairs (with
+  ``allot="episodes"``: arms × solvers × forms in one seeded cycle), so a solver with 15
+  episodes or more has run every pair; with ``allot="time"`` that takes about
+  ``15 × ΣSPEED / SPEED[s]`` episodes of the campaign for solver ``s`` (790 for proxqp);
 * **form** — ``u``: ``step(q, v_prev, u, z)`` with ``u = ẋ_d + K (x_d − x)``, ``z = k ∇w``;
   ``weighted``: the same as tasks (:class:`~qpik.tasks.PositionTask` with the feed-forward and
   :class:`~qpik.tasks.ManipulabilityTask`, one weighted level); ``strict``: three strict levels
@@ -22,18 +31,23 @@ Each **episode** is one closed loop ``q ← q + v dt`` of :class:`qpik.QPControl
   ``singular`` (at rest at ``q = 0`` clipped into the range: stretched for these arms);
 * **targets** — segments of random length, each a point moving sinusoidally about a centre
   that is reachable (``x(q)`` of a random ``q``) or, one time in five, beyond reach;
-* **faults** — one episode in :data:`FAULT_EVERY` replaces the solver by one that raises, returns
-  NaN or a point outside the box on :data:`FAULT_RATE` of the steps (the general path then runs
-  every step).
+* **faults** — one episode in :data:`FAULT_EVERY` (drawn per episode with ``allot="time"``, so
+  every solver × arm × form gets some; every :data:`FAULT_EVERY`-th with ``"episodes"``)
+  replaces the solver by one that raises, returns NaN or a point outside the box on
+  :data:`FAULT_RATE` of the steps (the general path then runs every step).
 
-Every step is judged by :func:`experiments.certify_check.judge` (its module doc): violations,
-mislabelled statuses, fallbacks. A step that raises is a violation too (``raised``, the error in
+The loop records each step into arrays made before it (the targets and fault flags are drawn
+before it too, in the order a step-by-step loop draws them), and every step is then judged at
+once by :func:`experiments.certify_check.judge` (its module doc): violations, mislabelled
+statuses, fallbacks. A step that raises is a violation too (``raised``, the error in
 ``error``), and ends its episode. Episodes are the tasks of :func:`experiments.common.parallel`
 (``--backend loky|dask|ray``), checkpointed one by one under ``OUT/checkpoints/certify``.
 
 ``python -m experiments.certify --out DIR [--episodes N] [--steps S] [--backend B] [--jobs J]
-[--docs docs/guarantees.md]`` writes ``certify.json``, ``certify.md`` and, with ``--docs``, the
-generated section of that file (:mod:`experiments.certify_report`).
+[--address A] [--allot time|episodes] [--docs docs/guarantees.md]`` writes ``certify.json``, ``certify.md`` and, with ``--docs``, the
+generated section of that file (:mod:`experiments.certify_report`). ``--address`` runs the
+episodes on a running dask or Ray cluster (its scheduler's address; ``--jobs`` then does not
+apply).
 """
 
 from __future__ import annotations
@@ -42,6 +56,7 @@ import argparse
 import dataclasses
 import functools
 import itertools
+import os
 import shlex
 import sys
 import time
@@ -58,6 +73,7 @@ from qpik.tasks import ManipulabilityTask, PoseTask, PositionTask, PostureTask
 from .certify_check import CODES, judge
 from .certify_report import COUNTS, docs_section, table, totals, write_docs
 from .checkpoint import RunInterrupted, TaskStore, task_key
+from .cluster import ADDRESS_VARIABLES
 from .common import BACKENDS, checkpoint_dir, parallel, progress, write_json
 
 ARMS = ("paper_arm", "arm7", "panda", "ur5", "ur5_limited")
@@ -493,9 +509,19 @@ def main(argv: list[str] | None = None) -> int:
         choices=ALLOTS,
         help="episodes per solver: for equal worker time (SPEED) or equal (default %(default)s)",
     )
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="a running cluster's scheduler for --backend dask (tcp://HOST:8786) or ray "
+        "(HOST:6379); default $DASK_SCHEDULER_ADDRESS or $RAY_ADDRESS, else a local cluster",
+    )
     parser.add_argument("--docs", type=Path, default=None, help="write the generated section here")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     args = parser.parse_args(argv)  # fmt: skip
+    if args.address is not None:
+        if args.backend not in ADDRESS_VARIABLES:
+            parser.error(f"--address needs --backend dask or ray, not {args.backend!r}")
+        os.environ[ADDRESS_VARIABLES[args.backend]] = args.address  # read by experiments.cluster
     with progress("certify", args.quiet) as lines:
         lines.start("certify")
         try:

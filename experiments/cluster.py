@@ -30,6 +30,8 @@ Task = tuple[Callable[..., Any], tuple[Any, ...]]
 
 #: pip requirement of each cluster backend (the ``qpik[cluster]`` extra has both)
 REQUIREMENTS = {"dask": "dask[distributed]", "ray": "ray"}
+#: the environment variable naming each backend's running cluster (module doc)
+ADDRESS_VARIABLES = {"dask": "DASK_SCHEDULER_ADDRESS", "ray": "RAY_ADDRESS"}
 
 
 def _missing(backend: str, exc: ImportError) -> MissingDependencyError:
@@ -93,7 +95,7 @@ def _on_dask(tasks: Sequence[Task], jobs: int, on_result: OnResult = _ignore) ->
         client = None
     if client is not None:
         return gather(client)
-    address = os.environ.get("DASK_SCHEDULER_ADDRESS")
+    address = os.environ.get(ADDRESS_VARIABLES["dask"])
     if address:
         with Client(address) as client:
             return gather(client)
@@ -113,7 +115,7 @@ def _on_ray(tasks: Sequence[Task], jobs: int, on_result: OnResult = _ignore) -> 
         raise _missing("ray", exc) from exc
     started = not ray.is_initialized()
     if started:
-        ray.init(address=os.environ.get("RAY_ADDRESS"))
+        ray.init(address=os.environ.get(ADDRESS_VARIABLES["ray"]))
     try:
         remote = ray.remote(call)
         refs = [remote.remote(f, args) for f, args in tasks]
