@@ -6,14 +6,14 @@ Each **episode** is one closed loop ``q ← q + v dt`` of :class:`qpik.QPControl
 * **arm** — the paper arm (5-joint DH), the 7-DOF example URDF arm, and from the
   ``example-robot-data`` package the Panda URDF (tip ``panda_hand``) and the UR5 URDF with ±2π
   joints (``ur5_robot.urdf``) and with ±π joints (``ur5_joint_limited_robot.urdf``, tip
-  ``tool0``); ``a_max`` and ``j_max`` of the URDF arms are :data:`URDF_LIMITS` (URDF has none);
-* **solver** — every installed one (:func:`qpik.available_solvers`), by ``--allot``:
-  ``time`` (the default) gives each solver a share of the episodes proportional to its
-  steps/s per worker in an equal-episodes run (:data:`SPEED`), so that every solver takes
-  about the same worker time, the fast ones checking more steps (an episode goes to the solver
-  furthest behind its share); ``episodes`` gives each the same number (the slowest then set
-  the wall time: proxqp and clarabel took 74 % of it). Either way the table reports every
-  solver's episodes and steps;
+  ``tool0``); ``a_max``, ``j_max`` of the URDF arms: ``certify_plan.URDF_LIMITS`` (URDF has none);
+* **solver** — every installed one (:func:`qpik.available_solvers`), by ``--allot``: ``time``
+  (the default) gives each solver a share of the episodes proportional to its steps/s per
+  worker in an equal-episodes run (:data:`~experiments.certify_plan.SPEED`), so that every
+  solver takes about the same worker time, the fast ones checking more steps (an episode goes
+  to the solver furthest behind its share); ``episodes`` gives each the same number (the
+  slowest then set the wall time: proxqp and clarabel took 79 % of it). Either way the table
+  reports every solver's episodes and steps;
 * **arm × form** — each solver's episodes cycle its own seeded order of the 15 pairs (with
   ``allot="episodes"``: arms × solvers × forms in one seeded cycle), so a solver with 15
   episodes or more has run every pair; with ``allot="time"`` that takes about
@@ -24,17 +24,18 @@ Each **episode** is one closed loop ``q ← q + v dt`` of :class:`qpik.QPControl
   (a :class:`~qpik.tasks.PoseTask` on arms of six joints or more, else a position task; a
   :class:`~qpik.tasks.PostureTask` to the range's middle; the manipulability term); the tasks
   are made once per episode and their target moved by ``set_target``/``set_feedforward``;
-* ``dt`` 1, 4 or 10 ms; the jerk bound on or off; damping ``λ`` from :data:`DAMPINGS`;
+* ``dt`` 1, 4 or 10 ms; the jerk bound on or off; damping ``λ`` from ``DAMPINGS``;
 * **start** — ``inside`` (at rest, inside the range), ``at_limit`` (at rest, some joints exactly
   at a limit), ``near_limit`` (some joints within 1 mrad of a limit moving toward it at up to
   ``v_max``), ``outside`` (some joints up to 0.2 rad outside, any velocity up to 1.2 ``v_max``),
   ``singular`` (at rest at ``q = 0`` clipped into the range: stretched for these arms);
 * **targets** — segments of random length, each a point moving sinusoidally about a centre
   that is reachable (``x(q)`` of a random ``q``) or, one time in five, beyond reach;
-* **faults** — one episode in :data:`FAULT_EVERY` (drawn per episode with ``allot="time"``, so
-  every solver × arm × form gets some; every :data:`FAULT_EVERY`-th with ``"episodes"``)
-  replaces the solver by one that raises, returns NaN or a point outside the box on
-  :data:`FAULT_RATE` of the steps (the general path then runs every step).
+* **faults** — one episode in ``FAULT_EVERY`` (:mod:`experiments.certify_plan`; drawn per
+  episode with ``allot="time"``, so every solver × arm × form gets some; every
+  ``FAULT_EVERY``-th with ``"episodes"``) replaces the solver by one that raises, returns NaN
+  or a point outside the box on :data:`FAULT_RATE` of the steps (the general path then runs
+  every step).
 
 The loop records each step into arrays made before it (the targets and fault flags are drawn
 before it too, in the order a step-by-step loop draws them), and every step is then judged at
@@ -44,8 +45,9 @@ statuses, fallbacks. A step that raises is a violation too (``raised``, the erro
 (``--backend loky|dask|ray``), checkpointed one by one under ``OUT/checkpoints/certify``.
 
 ``python -m experiments.certify --out DIR [--episodes N] [--steps S] [--backend B] [--jobs J]
-[--address A] [--allot time|episodes] [--docs docs/guarantees.md]`` writes ``certify.json``, ``certify.md`` and, with ``--docs``, the
-generated section of that file (:mod:`experiments.certify_report`). ``--address`` runs the
+[--address A] [--allot time|episodes] [--docs docs/guarantees.md]`` writes ``certify.json``,
+``certify.md`` and, with ``--docs``, the generated section of that file
+(:mod:`experiments.certify_report`). ``--address`` runs the
 episodes on a running dask or Ray cluster (its scheduler's address; ``--jobs`` then does not
 apply).
 """
@@ -54,8 +56,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import functools
-import itertools
 import os
 import shlex
 import sys
@@ -67,164 +67,20 @@ import numpy as np
 
 from qpik import ControllerConfig, QPController, StepStatus, available_solvers
 from qpik.errors import ConfigError
-from qpik.robots import example_arm7, from_urdf, paper_arm
 from qpik.tasks import ManipulabilityTask, PoseTask, PositionTask, PostureTask
 
 from .certify_check import CODES, judge
+from .certify_plan import ALLOTS, SPEED, Target, arm, joint_range, plan, start_state
 from .certify_report import COUNTS, docs_section, table, totals, write_docs
 from .checkpoint import RunInterrupted, TaskStore, task_key
 from .cluster import ADDRESS_VARIABLES
 from .common import BACKENDS, checkpoint_dir, parallel, progress, write_json
 
-ARMS = ("paper_arm", "arm7", "panda", "ur5", "ur5_limited")
-FORMS = ("u", "weighted", "strict")
-DTS = (1e-3, 4e-3, 1e-2)  # [s]
-STARTS = ("inside", "at_limit", "near_limit", "outside", "singular")
-DAMPINGS = (1e-4, 1e-3, 1e-2, 1e-1)  # [m]
 GAIN = 10.0  # [1/s] task feedback K
 NULLSPACE_GAIN = 0.5  # [rad/s per m³/rad]
-FAULT_EVERY = 6  # one episode in this many has a faulty solver
 FAULT_RATE = 0.05  # share of a faulty episode's steps whose solve fails
 EPISODES, STEPS, SEED = 240, 1000, 22
-#: how episodes are allotted to the solvers (module doc)
-ALLOTS = ("time", "episodes")
-#: [steps/s] per worker of each solver, the "steps/s per worker" column of the 1200-episode run
-#: (equal episodes, ``docs/guarantees.md``): ``allot="time"`` gives each solver episodes in
-#: proportion, so that each takes about the same worker time (a solver not listed: the least)
-SPEED = {"daqp": 1917, "osqp": 1319, "piqp": 1039, "quadprog": 922, "clarabel": 312,
-         "proxqp": 107}  # fmt: skip
 QUICK_EPISODES, QUICK_STEPS = 10, 40
-#: ``a_max`` [rad/s²] and ``j_max`` [rad/s³] of the URDF arms (the Panda's are published)
-URDF_LIMITS = {
-    "panda": ([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0], [7500, 3750, 5000, 6250, 7500, 1e4, 1e4]),
-    "ur5": (10.0, 5000.0),
-}
-URDF_FILES = {
-    "panda": ("panda_description/urdf/panda.urdf", "panda_hand"),
-    "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
-    "ur5_limited": ("ur_description/urdf/ur5_joint_limited_robot.urdf", "tool0"),
-}
-
-
-@functools.cache
-def arm(name: str) -> Any:
-    """The robot ``name`` (:data:`ARMS`), built once per process."""
-    if name == "paper_arm":
-        return paper_arm()
-    if name == "arm7":
-        return example_arm7()
-    from importlib import metadata
-
-    rel, tip = URDF_FILES[name]
-    files = metadata.files("example-robot-data") or []
-    path = next(str(f.locate()) for f in files if str(f).endswith(rel))
-    a_max, j_max = URDF_LIMITS["panda" if name == "panda" else "ur5"]
-    return from_urdf(path, tip, a_max=a_max, j_max=j_max)
-
-
-@functools.cache
-def reach(name: str) -> float:
-    """Largest ``‖x(q)‖`` [m] over 256 seeded poses of arm ``name``: the targets' length scale."""
-    robot = arm(name)
-    lo, hi = _range(robot)
-    qs = np.random.default_rng(0).uniform(lo, hi, (256, robot.n))
-    return float(max(np.linalg.norm(robot.position(q)) for q in qs))
-
-
-def _range(robot: Any) -> tuple[np.ndarray, np.ndarray]:
-    lim = robot.limits
-    return np.maximum(lim.q_min, -2 * np.pi), np.minimum(lim.q_max, 2 * np.pi)
-
-
-def plan(
-    episodes: int, steps: int, seed: int, solvers: tuple[str, ...], allot: str = "time"
-) -> list[dict[str, Any]]:
-    """The episodes' specifications (module doc): which solver runs each episode by ``allot``
-    (:data:`ALLOTS`), each solver's episodes cycling its arms × forms, the rest drawn."""
-    if allot not in ALLOTS:
-        raise ConfigError(f"allot={allot!r} is not one of {list(ALLOTS)}")
-    if allot == "episodes":
-        return _plan_equal(episodes, steps, seed, solvers)
-    combos = list(itertools.product(ARMS, FORMS))
-    weight = {s: SPEED.get(s, min(SPEED.values())) for s in solvers}
-    cycle = {  # each solver's own seeded order of arms × forms
-        s: np.random.default_rng(np.random.SeedSequence([seed, len(combos), j])).permutation(
-            len(combos)
-        )
-        for j, s in enumerate(solvers)
-    }
-    done = dict.fromkeys(solvers, 0)
-    out = []
-    for i in range(episodes):
-        # the solver furthest behind its share: (episodes so far + 1) / weight is smallest
-        solver = min(solvers, key=lambda s: (done[s] + 1) / weight[s])
-        j, done[solver] = done[solver], done[solver] + 1
-        arm_name, form = combos[cycle[solver][j % len(combos)]]
-        rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
-        spec = _draw(rng, i, arm_name, solver, form, steps)
-        spec["fault"] = bool(rng.random() < 1.0 / FAULT_EVERY)
-        out.append(spec)
-    return out
-
-
-def _plan_equal(episodes: int, steps: int, seed: int, solvers: tuple[str, ...]) -> list[dict]:
-    """``allot="episodes"``: arms × solvers × forms cycled in a seeded order, every
-    :data:`FAULT_EVERY`-th episode faulty."""
-    combos = list(itertools.product(ARMS, solvers, FORMS))
-    order = np.random.default_rng(np.random.SeedSequence([seed, len(combos)])).permutation
-    combos = [combos[j] for j in order(len(combos))]  # any len(combos) in a row: every one
-    out = []
-    for i in range(episodes):
-        rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
-        arm_name, solver, form = combos[i % len(combos)]
-        spec = _draw(rng, i, arm_name, solver, form, steps)
-        spec["fault"] = i % FAULT_EVERY == FAULT_EVERY - 1
-        out.append(spec)
-    return out
-
-
-def _draw(
-    rng: np.random.Generator, i: int, arm_name: str, solver: str, form: str, steps: int
-) -> dict[str, Any]:
-    """The drawn part of episode ``i``'s specification (``fault`` is set by the caller)."""
-    spec = {
-        "index": i,
-        "arm": arm_name,
-        "solver": solver,
-        "form": form,
-        "dt": float(rng.choice(DTS)),
-        "jerk": bool(rng.integers(2)),
-        "start": str(rng.choice(STARTS)),
-        "damping": float(rng.choice(DAMPINGS)),
-        "fault": False,
-        "steps": steps,
-    }
-    spec["seed"] = int(rng.integers(2**63))
-    return spec
-
-
-def start_state(robot: Any, kind: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """``(q, v_prev)`` of a start ``kind`` (module doc)."""
-    lim, n = robot.limits, robot.n
-    lo, hi = _range(robot)
-    q = rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
-    v = np.zeros(n)
-    pick = rng.random(n) < 0.5
-    pick[rng.integers(n)] = True
-    upper = rng.random(n) < 0.5
-    edge = np.where(upper, hi, lo)
-    sign = np.where(upper, 1.0, -1.0)
-    if kind == "at_limit":
-        q = np.where(pick, edge, q)
-    elif kind == "near_limit":
-        q = np.where(pick, edge - sign * rng.uniform(0, 1e-3, n), q)
-        v = np.where(pick, sign * rng.uniform(0, 1, n) * lim.v_max, 0.0)
-    elif kind == "outside":
-        q = np.where(pick, edge + sign * rng.uniform(0, 0.2, n), q)
-        v = rng.uniform(-1.2, 1.2, n) * lim.v_max
-    elif kind == "singular":
-        q = np.clip(np.zeros(n), lo, hi)
-    return q, v
 
 
 class FaultySolver:
@@ -248,50 +104,6 @@ class FaultySolver:
         out = self.inner.solve(qp)
         x = np.full(qp.n, np.nan) if self.count % 3 == 1 else np.asarray(qp.ub, float) + 1.0
         return dataclasses.replace(out, x=x, found=True)
-
-
-class Target:
-    """Segments of moving targets (module doc), drawn up front for the whole episode.
-
-    ``xd``, ``xd_dot`` (steps, 3) [m, m/s] and ``rot`` (steps, 3, 3) are the target of each
-    step; with ``fault_rate``, ``armed`` (steps,) says on which steps the solver is made to
-    fail. The draws come in the order of a loop that, at each step, first starts a new
-    segment when the last one ended, then draws that step's fault: a segment's draws, then
-    one ``random()`` per step of it (drawn at once: the same numbers).
-    """
-
-    def __init__(
-        self,
-        robot: Any,
-        name: str,
-        steps: int,
-        dt: float,
-        rng: np.random.Generator,
-        fault_rate: float | None = None,
-    ) -> None:
-        self.xd, self.xd_dot = np.empty((steps, 3)), np.empty((steps, 3))
-        self.rot = np.empty((steps, 3, 3))
-        self.armed = np.zeros(steps, bool)
-        scale, lo, hi, k = reach(name), *_range(robot), 0
-        while k < steps:
-            end = k + int(rng.integers(max(steps // 8, 1), max(steps // 2, 2)))
-            pose = robot.pose(rng.uniform(lo, hi))
-            if rng.random() < 0.2:  # beyond reach
-                d = rng.normal(size=3)
-                center = 1.3 * scale * d / np.linalg.norm(d)
-            else:
-                center = pose[:3, 3]
-            amp = rng.uniform(0, 0.1, 3) * scale
-            omega = rng.uniform(0, np.pi)
-            phase = rng.uniform(0, 2 * np.pi, 3)
-            stop = min(end, steps)
-            if fault_rate is not None:
-                self.armed[k:stop] = rng.random(stop - k) < fault_rate
-            arg = omega * np.arange(k, stop)[:, None] * dt + phase
-            self.xd[k:stop] = center + amp * np.sin(arg)
-            self.xd_dot[k:stop] = amp * omega * np.cos(arg)
-            self.rot[k:stop] = pose[:3, :3]
-            k = stop
 
 
 def episode(spec: dict[str, Any]) -> dict[str, Any]:
@@ -320,7 +132,7 @@ def episode(spec: dict[str, Any]) -> dict[str, Any]:
     q, v_prev = start_state(robot, spec["start"], rng)
     a_prev = np.zeros(n)
     viable = spec["start"] in ("inside", "at_limit", "singular")
-    lo, hi = _range(robot)
+    lo, hi = joint_range(robot)
     target = Target(robot, spec["arm"], steps, dt, rng, FAULT_RATE if faulty else None)
     weighted = form != "strict"
     rec: dict[str, Any] = {k: np.zeros((steps, n)) for k in ("q", "v_prev", "a_prev", "v")}

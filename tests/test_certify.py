@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from experiments import certify, certify_report
+from experiments import certify, certify_plan, certify_report
 from experiments import certify_check as cc
 from qpik import joint_box
 from qpik.robots import paper_arm
@@ -152,7 +152,7 @@ def test_quick_campaign(tmp_path: Path) -> None:
     assert t["steps"] == 300
     assert t["violations"] == 0 and t["mislabelled"] == 0
     assert t["faults_injected"] >= 1
-    assert set(result["per_form"]) == set(certify.FORMS)
+    assert set(result["per_form"]) == set(certify_plan.FORMS)
     assert (tmp_path / "certify.md").exists()
     assert len(list((tmp_path / "checkpoints" / "certify").glob("*.pkl"))) == 10
     docs = tmp_path / "guarantees.md"
@@ -216,10 +216,10 @@ def test_the_target_draws_are_those_of_a_step_by_step_loop() -> None:
     """The targets and fault flags drawn up front equal those of the loop they replace: at each
     step a new segment when the last one ended, then that step's fault draw."""
     robot, steps, dt = paper_arm(), 300, 4e-3
-    fast = certify.Target(robot, "paper_arm", steps, dt, np.random.default_rng(9), 0.05)
+    fast = certify_plan.Target(robot, "paper_arm", steps, dt, np.random.default_rng(9), 0.05)
     rng, end = np.random.default_rng(9), -1
-    lo, hi = certify._range(robot)
-    scale = certify.reach("paper_arm")
+    lo, hi = certify_plan.joint_range(robot)
+    scale = certify_plan.reach("paper_arm")
     for k in range(steps):
         if k >= end:
             end = k + int(rng.integers(steps // 8, steps // 2))
@@ -244,16 +244,36 @@ def test_episodes_are_allotted_for_equal_time() -> None:
     (to one episode), each cycles all its arm x form pairs, and about one in FAULT_EVERY
     episodes is faulty; ``allot="episodes"``: every solver the same number."""
     solvers = ("daqp", "proxqp", "osqp")
-    specs = certify.plan(2000, 10, 1, solvers)
-    total = sum(certify.SPEED[s] for s in solvers)
+    specs = certify_plan.plan(2000, 10, 1, solvers)
+    total = sum(certify_plan.SPEED[s] for s in solvers)
     for s in solvers:
         mine = [p for p in specs if p["solver"] == s]
-        assert abs(len(mine) - 2000 * certify.SPEED[s] / total) <= 1
+        assert abs(len(mine) - 2000 * certify_plan.SPEED[s] / total) <= 1
         pairs = {(p["arm"], p["form"]) for p in mine[:15]}
         assert len(pairs) == 15  # the first 15 of a solver: every arm x form once
         assert len({(p["arm"], p["form"]) for p in mine if p["fault"]}) == 15 or len(mine) < 200
-    assert abs(sum(p["fault"] for p in specs) / 2000 - 1 / certify.FAULT_EVERY) < 0.03
-    equal = certify.plan(90, 10, 1, solvers, "episodes")
+    assert abs(sum(p["fault"] for p in specs) / 2000 - 1 / certify_plan.FAULT_EVERY) < 0.03
+    equal = certify_plan.plan(90, 10, 1, solvers, "episodes")
     assert {s: sum(p["solver"] == s for p in equal) for s in solvers} == dict.fromkeys(solvers, 30)
     with pytest.raises(certify.ConfigError, match="allot='fast'"):
-        certify.plan(1, 10, 1, solvers, "fast")
+        certify_plan.plan(1, 10, 1, solvers, "fast")
+
+
+def test_address_names_the_cluster_of_the_backend(monkeypatch: Any) -> None:
+    """``--address`` reaches experiments.cluster as the backend's variable; without a cluster
+    backend it is refused before any work."""
+    seen: dict[str, str] = {}
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", "")  # restored after the test
+
+    def stub(*args: Any, **kwargs: Any) -> Any:
+        import os
+
+        seen["address"] = os.environ["DASK_SCHEDULER_ADDRESS"]
+        raise certify.ConfigError("stop here")
+
+    monkeypatch.setattr(certify, "run", stub)
+    argv = ["--backend", "dask", "--address", "tcp://10.0.0.5:8786", "--quiet"]
+    assert certify.main(argv) == 2
+    assert seen == {"address": "tcp://10.0.0.5:8786"}
+    with pytest.raises(SystemExit):
+        certify.main(["--backend", "loky", "--address", "tcp://10.0.0.5:8786", "--quiet"])
