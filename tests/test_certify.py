@@ -166,6 +166,9 @@ def test_quick_campaign(tmp_path: Path) -> None:
     text = docs.read_text()
     assert text.startswith("# Title\n\nkept\n") and text.count(certify_report.BEGIN) == 1
     assert "`python -m experiments.certify --x`" in text and "300 checked steps" in text
+    assert "allotted to the solvers in proportion to their steps/s" in text  # says how
+    equal = {**result, "allot": "episodes"}
+    assert "the same number of episodes" in certify_report.docs_section(equal, "c")
 
 
 def test_a_step_that_raises_is_a_violation_and_ends_the_episode(monkeypatch: Any) -> None:
