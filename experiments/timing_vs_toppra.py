@@ -54,6 +54,7 @@ from qpik.config import ControllerConfig
 from qpik.controller import QPController, StepStatus
 from qpik.motion import ColdStart, MotionPhase
 from qpik.motion.line import line_joint_path
+from qpik.motion.reference import LinePlanner
 from qpik.motion.timing import PathTiming, time_optimal
 from qpik.robots import DHChain, panda, paper_arm
 from qpik.trajectory import segment_distance
@@ -154,12 +155,19 @@ def limit_violations(q: np.ndarray, v: np.ndarray, lim: Any, dt: float) -> dict[
 
 
 def executed(
-    robot: DHChain, q_home: np.ndarray, x_start: np.ndarray, *, use_jerk: bool | None = None
+    robot: DHChain,
+    q_home: np.ndarray,
+    x_start: np.ndarray,
+    *,
+    use_jerk: bool | None = None,
+    planner: LinePlanner | None = None,
 ) -> dict[str, Any]:
-    """The executed move of :class:`~qpik.motion.ColdStart` from rest (module doc)."""
+    """The executed move of :class:`~qpik.motion.ColdStart` from rest (module doc; ``planner``
+    the cold start's, None: its default)."""
     cfg = ControllerConfig(dt=DT, scale_weight=SCALE_WEIGHT, use_jerk=use_jerk)
     ctrl = QPController(robot, cfg)
-    motion = ColdStart(ctrl, x_start, nullspace_gain=NULLSPACE_GAIN[robot.name], q=q_home)
+    move = dict(nullspace_gain=NULLSPACE_GAIN[robot.name], q=q_home, planner=planner)
+    motion = ColdStart(ctrl, x_start, **move)
     q, v, a = q_home.copy(), np.zeros(robot.n), np.zeros(robot.n)
     qs, vs, walls, handover, solver_fallbacks = [q.copy()], [], [], None, 0
     while handover is None or len(vs) < handover + round(HOLD / DT):

@@ -106,12 +106,13 @@ class LineMove:
         pieces of bounded work (:mod:`qpik.motion.planning`).
 
         A planner with an incremental form (:data:`~qpik.motion.planner.INCREMENTAL`, as
-        :func:`~qpik.motion.planner.time_optimal_line`) is run piece by piece; any other planner
+        :func:`~qpik.motion.planner.time_optimal_line`, or its ``steps`` attribute, as
+        :data:`~qpik.motion.fastest.fastest_line`) is run piece by piece; any other planner
         is one piece. ``found(plan)`` is called as soon as the line's plan is known, before the
         fallback's IK (an infeasible line is reported from then on).
         """
         options = dict(limits=limits, speed_fraction=speed_fraction, min_duration=dt)
-        steps = INCREMENTAL.get(planner)
+        steps = INCREMENTAL.get(planner) or getattr(planner, "steps", None)
         if steps is not None:
             plan = yield from steps(robot, q, target, **options)
         else:

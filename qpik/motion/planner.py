@@ -203,6 +203,23 @@ def time_optimal_line_steps(
         clock (None when the segment has zero length or the line is infeasible).
     """
     path = yield from line_joint_path_steps(robot, q, x_target, limits=limits)
+    return (
+        yield from timed_path_steps(
+            path, limits=limits, speed_fraction=speed_fraction, min_duration=min_duration
+        )
+    )
+
+
+def timed_path_steps(
+    path: JointLinePath, *, limits: Any, speed_fraction: float, min_duration: float
+) -> PlanSteps[PlannedPath]:
+    """The plan of the straight move along the joint path ``path``: its time-optimal timing
+    (module doc, step 2) and the references on one clock (step 3), in pieces of bounded work.
+
+    The second half of :func:`time_optimal_line_steps`, for any joint path of the line (e.g.
+    one chosen through the null space, :mod:`qpik.motion.fastest`). ``limits``,
+    ``speed_fraction`` and ``min_duration`` as there.
+    """
     q_end = path.q_path[-1].copy()
     if path.length == 0.0 or not path.feasible:
         line = LineTiming(path.p0, path.direction, None, float(min_duration))
