@@ -43,6 +43,7 @@ its module doc.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
@@ -106,17 +107,17 @@ class _Paths:
         previous = None
         for k in range(1, self.points + 1):
             x, jac = robot.position_and_jacobian(q)
-            _, _, vt = np.linalg.svd(jac)
+            u, sv, vt = np.linalg.svd(jac)
             null = vt[3:].T
             if previous is not None:
                 null = null * np.where(np.sum(null * previous, axis=0) < 0.0, -1.0, 1.0)
             previous = null
             target = self.line[k]
-            step = np.linalg.lstsq(jac, target - x, rcond=None)[0]
+            step = vt[:3].T @ ((u.T @ (target - x)) / sv)  # J⁺ e from the SVD
             q_new = q + step + null @ (coef @ self.weights[k - 1]) / self.points
-            for _ in range(CORRECTIONS):
+            for _ in range(CORRECTIONS):  # Gauss–Newton: J⁺ e = Jᵀ (J Jᵀ)⁻¹ e
                 x, jac = robot.position_and_jacobian(q_new)
-                q_new = q_new + np.linalg.lstsq(jac, target - x, rcond=None)[0]
+                q_new = q_new + jac.T @ np.linalg.solve(jac @ jac.T, target - x)
             q_new = np.clip(q_new, self.lo, self.hi)
             if (
                 float(np.linalg.norm(robot.position(q_new) - target)) > PLAN_RESIDUAL
@@ -209,12 +210,19 @@ class _IncrementalPlanner:
     """A planner (:data:`~qpik.motion.reference.LinePlanner`) with its incremental form as the
     ``steps`` attribute (what :class:`~qpik.motion.online.ColdStart` runs over cycles)."""
 
-    def __init__(self, steps: Callable[..., PlanSteps[PlannedPath]]) -> None:
-        self.steps = steps
-        self.__doc__ = steps.__doc__
+    def __init__(self, steps: Callable[..., PlanSteps[PlannedPath]], **options: Any) -> None:
+        self.steps: Callable[..., PlanSteps[PlannedPath]] = (
+            functools.partial(steps, **options) if options else steps
+        )
+        self._plan = steps
 
     def __call__(self, robot: Robot, q: np.ndarray, x_target: np.ndarray, **kw: Any) -> Any:
         return drain(self.steps(robot, q, x_target, **kw))
+
+    def configured(self, **options: Any) -> _IncrementalPlanner:
+        """The same planner with keyword ``options`` set (e.g. ``basis``, ``evaluations``),
+        still incremental: ``ColdStart(ctrl, x, planner=fastest_line.configured(...))``."""
+        return _IncrementalPlanner(self._plan, **options)
 
 
 #: ``fastest_line(robot, q, x_target, *, limits, speed_fraction, min_duration, basis=4,
