@@ -22,6 +22,13 @@ def _log_rotation(r: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(r).as_rotvec()
 
 
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    """A read-only copy of ``arr`` (never the caller's own array)."""
+    out = np.array(arr, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
 class Obstacle:
     """A shape in the world (module doc).
 
@@ -34,6 +41,10 @@ class Obstacle:
         Linear velocity [m/s] of the frame's origin, or the twist ``(ṗ, ω)``; default 0.
     name : str
         The name a pair of :class:`~qpik.limits.CollisionLimit` may use.
+
+    ``pose`` and ``twist`` are read-only arrays, replaced (never changed in place) by
+    :meth:`move`: a new array is a new state, which is how the collision kernels know when to
+    re-read them.
     """
 
     def __init__(
@@ -51,8 +62,8 @@ class Obstacle:
             )
         self.shape = shape
         self.name = str(name)
-        self.pose = np.eye(4) if pose is None else check_pose(f"obstacle {name!r}", pose)
-        self.twist = self._twist(velocity)
+        self.pose = _frozen(np.eye(4) if pose is None else check_pose(f"obstacle {name!r}", pose))
+        self.twist = _frozen(self._twist(velocity))
 
     def _twist(self, velocity: object) -> np.ndarray:
         if velocity is None:
@@ -77,7 +88,7 @@ class Obstacle:
             twist = np.concatenate([lin, ang])
         else:
             twist = self._twist(velocity)
-        self.pose, self.twist = new, twist
+        self.pose, self.twist = _frozen(new), _frozen(twist)
 
     def point_velocity(self, point: np.ndarray) -> np.ndarray:
         """Velocity (3,) [m/s] of the obstacle's point ``point`` (3,) [m]."""

@@ -198,46 +198,35 @@ def approach_bound(d, d_min, gain, a_brake, dt):
 
 
 @jit()
-def collision_rows(
+def pair_rows(
     poses, axes, points, prismatic, body, kind, radius, half, ext,
     pairs, obs_pose, obs_twist, obs_kind, obs_radius, obs_half, obs_ext, obs_pairs,
-    d_min, d_influence, gain, a_brake, dt, v_max, a_max, a_cap, G, h, dist,
+    G, dist, extra,
 ):  # fmt: skip
-    """Fill the rows of every pair within ``d_influence``, or beyond it whose bound a command
-    within the velocity limits ``v_max`` (n,) could reach, into ``G`` (p, n), ``h`` (p,) and
-    their distances into ``dist`` (p,); return the number of rows, or −1 when a pair is not a
-    primitive pair of this kernel (the caller then runs the numpy path). The braking bound
-    decelerates at ``min(a_brake, BRAKE_SHARE Σ_j |G_j| a_max,j, a_cap_m)``, ``a_max`` (n,),
-    ``a_cap`` (p1 + p2,) a cap per pair (self pairs first; ``inf`` for none).
-
-    ``poses`` (k, 4, 4) the colliders' world poses, ``body`` (k,) their bodies, ``kind``,
-    ``radius``, ``half`` (k,), ``ext`` (k, 3) their shapes; ``pairs`` (p1, 2) robot pairs;
-    ``obs_*`` the obstacles' poses (m, 4, 4), twists (m, 6) and shapes; ``obs_pairs`` (p2, 2)
-    (collider, obstacle)."""
+    """Every pair's row ``nᵀ J_a(p_a) − nᵀ J_b(p_b)`` into ``G`` (p, n), its distance into
+    ``dist`` (p,) and the obstacle term ``nᵀ ṗ_obs(p_b)`` into ``extra`` (p,) (0 for a robot
+    pair), self pairs first; False when a pair is not a primitive pair of this kernel.
+    Arguments as :func:`collision_rows`'."""
     out = np.empty(10)
-    rows = 0
     n_self = pairs.shape[0]
     for m in range(n_self):
         i, j = pairs[m, 0], pairs[m, 1]
         ok = _contact(poses[i], kind[i], radius[i], half[i], ext[i],
                       poses[j], kind[j], radius[j], half[j], ext[j], out)  # fmt: skip
         if not ok:
-            return -1
-        _start_row(G, rows, body[i], out, axes, points, prismatic)
-        _add_point_row(G, rows, -1.0, body[j], out[1], out[2], out[3],
+            return False
+        _start_row(G, m, body[i], out, axes, points, prismatic)
+        _add_point_row(G, m, -1.0, body[j], out[1], out[2], out[3],
                        out[7], out[8], out[9], axes, points, prismatic)  # fmt: skip
-        a_eff = min(a_brake, BRAKE_SHARE * _reach(G, rows, a_max), a_cap[m])
-        h[rows] = approach_bound(out[0], d_min, gain, a_eff, dt)
-        dist[rows] = out[0]
-        if out[0] <= d_influence or h[rows] < _reach(G, rows, v_max):
-            rows += 1
+        dist[m], extra[m] = out[0], 0.0
     for m in range(obs_pairs.shape[0]):
         i, k = obs_pairs[m, 0], obs_pairs[m, 1]
+        row = n_self + m
         ok = _contact(poses[i], kind[i], radius[i], half[i], ext[i], obs_pose[k], obs_kind[k],
                       obs_radius[k], obs_half[k], obs_ext[k], out)  # fmt: skip
         if not ok:
-            return -1
-        _start_row(G, rows, body[i], out, axes, points, prismatic)
+            return False
+        _start_row(G, row, body[i], out, axes, points, prismatic)
         # the obstacle's velocity at its witness point: ṗ + ω × (p_b − origin)
         w0, w1, w2 = obs_twist[k, 3], obs_twist[k, 4], obs_twist[k, 5]
         r0 = out[7] - obs_pose[k, 0, 3]
@@ -246,13 +235,57 @@ def collision_rows(
         u0 = obs_twist[k, 0] + w1 * r2 - w2 * r1
         u1 = obs_twist[k, 1] + w2 * r0 - w0 * r2
         u2 = obs_twist[k, 2] + w0 * r1 - w1 * r0
-        extra = out[1] * u0 + out[2] * u1 + out[3] * u2
-        a_eff = min(a_brake, BRAKE_SHARE * _reach(G, rows, a_max), a_cap[n_self + m])
-        h[rows] = approach_bound(out[0], d_min, gain, a_eff, dt) + extra
-        dist[rows] = out[0]
-        if out[0] <= d_influence or h[rows] < _reach(G, rows, v_max):
+        dist[row], extra[row] = out[0], out[1] * u0 + out[2] * u1 + out[3] * u2
+    return True
+
+
+@jit()
+def finish_rows(
+    G_all, dist, extra, d_min, d_influence, gain, a_brake, dt, v_max, a_max, a_cap, G, h
+):  # fmt: skip
+    """The right-hand sides of the rows of :func:`pair_rows` and the distance cut: pair ``m``'s
+    row goes to ``G``, ``h`` (in pair order) when ``dist_m ≤ d_influence`` or when its bound
+    ``h_m`` is below ``Σ_j |G_m,j| v_max,j``; ``h_m = min(ξ g/dt, D⁻¹(g)) + extra_m``, ``D⁻¹`` at
+    ``min(a_brake, BRAKE_SHARE Σ_j |G_m,j| a_max,j, a_cap_m)``. Returns the number of rows."""
+    rows = 0
+    n = G_all.shape[1]
+    for m in range(G_all.shape[0]):
+        a_eff = min(a_brake, BRAKE_SHARE * _reach(G_all, m, a_max), a_cap[m])
+        bound = approach_bound(dist[m], d_min, gain, a_eff, dt) + extra[m]
+        if dist[m] <= d_influence or bound < _reach(G_all, m, v_max):
+            for c in range(n):
+                G[rows, c] = G_all[m, c]
+            h[rows] = bound
             rows += 1
     return rows
+
+
+@jit()
+def collision_rows(
+    poses, axes, points, prismatic, body, kind, radius, half, ext,
+    pairs, obs_pose, obs_twist, obs_kind, obs_radius, obs_half, obs_ext, obs_pairs,
+    d_min, d_influence, gain, a_brake, dt, v_max, a_max, a_cap, G, h, dist,
+):  # fmt: skip
+    """Fill the rows of every pair within ``d_influence``, or beyond it whose bound a command
+    within the velocity limits ``v_max`` (n,) could reach, into ``G`` (p, n), ``h`` (p,) and
+    every pair's distance into ``dist`` (p,); return the number of rows, or −1 when a pair is
+    not a primitive pair of this kernel (the caller then runs the numpy path). The braking
+    bound decelerates at ``min(a_brake, BRAKE_SHARE Σ_j |G_j| a_max,j, a_cap_m)``, ``a_max``
+    (n,), ``a_cap`` (p1 + p2,) a cap per pair (self pairs first; ``inf`` for none).
+
+    ``poses`` (k, 4, 4) the colliders' world poses, ``body`` (k,) their bodies, ``kind``,
+    ``radius``, ``half`` (k,), ``ext`` (k, 3) their shapes; ``pairs`` (p1, 2) robot pairs;
+    ``obs_*`` the obstacles' poses (m, 4, 4), twists (m, 6) and shapes; ``obs_pairs`` (p2, 2)
+    (collider, obstacle)."""
+    p = pairs.shape[0] + obs_pairs.shape[0]
+    G_all, extra = np.empty((p, G.shape[1])), np.empty(p)
+    ok = pair_rows(poses, axes, points, prismatic, body, kind, radius, half, ext, pairs,
+                   obs_pose, obs_twist, obs_kind, obs_radius, obs_half, obs_ext, obs_pairs,
+                   G_all, dist, extra)  # fmt: skip
+    if not ok:
+        return -1
+    return finish_rows(G_all, dist, extra, d_min, d_influence, gain, a_brake, dt, v_max, a_max,
+                       a_cap, G, h)  # fmt: skip
 
 
 @functools.cache

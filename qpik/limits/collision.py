@@ -53,12 +53,17 @@ from ..collision.geometry import Placed, RobotGeometry
 from ..collision.obstacles import Obstacle
 from ..collision.shapes import GeometryError, shape_arrays
 from ..compiled import collision_kernels as kernels
+from ..compiled import collision_step
+from ..compiled.chain_arrays import DHArrays, TreeArrays
 from ..compiled.jit import HAVE_NUMBA
+from ..robots.chain import DHChain
+from ..robots.tree import TreeChain
 from .base import Limit, LimitRows
 
 ALWAYS = 0.95  # a pair in contact in at least this fraction of random samples is left out
 DRIFT_HORIZON = 0.01  # [s] τ: how far ahead the drift of a pair's approach is read
 BRAKE_FLOOR = 0.05  # [m/s²]: the least braking deceleration a pair plans with
+_F64 = np.dtype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -127,8 +132,10 @@ class CollisionLimit(Limit):
     rng : numpy.random.Generator, optional
         For :func:`self_pairs` (needed when it runs).
     compiled : bool, optional
-        The rows of primitive pairs from the numba kernel (``True``), its plain Python run
+        The rows of primitive pairs from the numba kernels (``True``), their plain Python run
         (``False``, the same source), or numpy (``None``, the default when numba is missing).
+        On a DH or URDF (tree) chain the kernels run the whole limit in one call, the robot's
+        frames included (:mod:`qpik.compiled.collision_step`).
     """
 
     relaxable = True
@@ -166,9 +173,14 @@ class CollisionLimit(Limit):
         if compiled is None:
             compiled = True if HAVE_NUMBA else None
         self.compiled: Any = None  # the kernels' namespace (compiled or plain)
+        self._step_run: Any = None  # the fused step's namespace (compiled or plain)
         if compiled is not None:
             self.compiled = kernels.compiled_run() if compiled else kernels.plain_run()
+            run = collision_step.compiled_run() if compiled else collision_step.plain_run()
+            self._step_run = run
         self._packed: dict[str, Any] | None = None
+        self._fused: collision_step.CompiledRows | None = None
+        self._fused_off = False  # a pair the kernels do not handle: the placed path runs
         self.a_brake = check_scalar("CollisionLimit.a_brake", a_brake, low=0.0, low_open=True)
         if pairs is None:
             if self_collision:
@@ -189,6 +201,30 @@ class CollisionLimit(Limit):
             ]
         else:
             self.self_pairs, self.obstacle_pairs = self._resolve(pairs)
+
+    @property
+    def self_pairs(self) -> list[tuple[int, int]]:
+        """The robot pairs ``(i, j)`` (collider indices); setting them resets the kernels'
+        arrays."""
+        return self._self_pairs
+
+    @self_pairs.setter
+    def self_pairs(self, pairs: Sequence[tuple[int, int]]) -> None:
+        self._self_pairs = [(int(i), int(j)) for i, j in pairs]
+        self._forget()
+
+    @property
+    def obstacle_pairs(self) -> list[tuple[int, int]]:
+        """The (collider, obstacle) index pairs; setting them resets the kernels' arrays."""
+        return self._obstacle_pairs
+
+    @obstacle_pairs.setter
+    def obstacle_pairs(self, pairs: Sequence[tuple[int, int]]) -> None:
+        self._obstacle_pairs = [(int(i), int(k)) for i, k in pairs]
+        self._forget()
+
+    def _forget(self) -> None:
+        self._packed, self._fused, self._fused_off = None, None, False
 
     def _resolve(self, pairs: Sequence[tuple[str, str]]) -> tuple[list, list]:
         cols = self.geometry.colliders
@@ -262,14 +298,61 @@ class CollisionLimit(Limit):
 
     def compute(self, robot: Any, q: np.ndarray, dt: float) -> LimitRows:
         """The rows ``G v ≤ h`` of the pairs within ``d_influence`` at ``q`` (module doc):
-        with the kernel of :mod:`qpik.compiled.collision_kernels` when every pair is a
-        primitive pair of it (``compiled``), else in numpy."""
+        with the kernels of :mod:`qpik.compiled` when every pair is a primitive pair of them
+        (``compiled``; in one call on a DH or URDF chain), else in numpy."""
+        rows = self._fused_rows(q, None, dt)
+        if rows is not None:
+            return rows
         placed = self.geometry.place(q)
         if self.compiled is not None:
             rows = self._kernel_rows(placed, dt)
             if rows is not None:
                 return rows
         return self._numpy_rows(placed, dt)
+
+    def _fused_rows(self, q: object, v: object, dt: float) -> LimitRows | None:
+        """The rows from :func:`qpik.compiled.collision_step.collision_step` (frames, pairs,
+        drift along ``v`` when given, bounds, cut in one call); ``None`` where the placed
+        path must run (no kernels, another robot, a pair the kernels do not take, an input
+        to validate there)."""
+        fused = self._fused
+        if fused is None:
+            if self._step_run is None or self._fused_off:
+                return None
+            fused = self._fused = self._make_fused()
+            if fused is None:
+                self._fused_off = True
+                return None
+        n = fused.n
+        if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != (n,):  # type: ignore[attr-defined]
+            return None
+        if v is None:
+            v = fused.zeros
+        elif v.__class__ is not np.ndarray or v.dtype is not _F64 or v.shape != (n,):  # type: ignore[attr-defined]
+            return None
+        settings = (DRIFT_HORIZON, self.d_min, self.d_influence, self.gain, self.a_brake,
+                    BRAKE_FLOOR, float(dt))  # fmt: skip
+        count = fused.rows(q, v, self.obstacles, settings)
+        if count == collision_step.NOT_PRIMITIVE:
+            self._fused, self._fused_off = None, True
+            return None
+        if count < 0:
+            return None  # a non-finite state: the placed path validates it and raises
+        return LimitRows(fused.G[:count].copy(), fused.h[:count].copy())
+
+    def _make_fused(self) -> collision_step.CompiledRows | None:
+        robot = self.geometry.robot
+        if isinstance(robot, DHChain):
+            kin: Any = DHArrays.from_chain(robot)
+        elif isinstance(robot, TreeChain):
+            kin = TreeArrays.from_chain(robot)
+        else:
+            return None
+        a = self._arrays()
+        geom = {**a, "offset": np.array([c.offset for c in self.geometry.colliders])}
+        geom["offset"] = np.ascontiguousarray(geom["offset"].reshape(-1, 4, 4), dtype=float)
+        v_max, a_max = self._v_max(robot.n), self._a_max(robot.n)
+        return collision_step.CompiledRows(kin, geom, self._step_run, v_max, a_max)
 
     def _kernel_rows(
         self, placed: Placed, dt: float, a_cap: np.ndarray | None = None, every: bool = False
@@ -301,6 +384,9 @@ class CollisionLimit(Limit):
         """:meth:`compute`, with the braking deceleration of each pair lowered by the drift of
         its approach along the current motion (module doc): ``(G(q + τ v) − G(q)) v / τ``,
         ``τ =`` :data:`DRIFT_HORIZON`, ``v = v_prev`` (n,) [rad/s]; the kernel path only."""
+        rows = self._fused_rows(q, v_prev, dt)
+        if rows is not None:
+            return rows
         placed = self.geometry.place(q)
         if self.compiled is None or not np.any(v_prev):
             return self.compute(robot, q, dt)

@@ -1,0 +1,277 @@
+r"""A :class:`~qpik.limits.CollisionLimit`'s whole step in one kernel call (compiled with numba,
+else plain Python): the robot's body frames from its packed kinematics, the colliders' world
+poses, every pair's contact and row (:func:`qpik.compiled.collision_kernels.pair_rows`), the
+drift of each pair's approach along the previous command, the right-hand sides and the
+distance cut (:func:`~qpik.compiled.collision_kernels.finish_rows`).
+
+:func:`collision_step` runs, at ``q`` (n,) with the previous command ``v`` (n,):
+
+1. the body frames (:mod:`qpik.robots.frames`) of a DH chain (:func:`dh_frames_kernel`, the
+   formulas of :meth:`qpik.robots.DHChain.body_frames`) or of a URDF tree chain
+   (:func:`qpik.compiled.frames_kernels.tree_frames_kernel`), and the colliders' poses
+   ``T_body · offset``;
+2. every pair's row ``G_m``, distance and obstacle term;
+3. when ``v ≠ 0``: the rows ``G'_m`` at ``q + τ v`` and each pair's braking deceleration
+   ``max(min(a_brake, ½ Σ_j |G_m,j| a_max,j) − max(0, (G'_m − G_m) v / τ), a_floor)``
+   (``docs/design.md`` §13);
+4. the rows within ``d_influence`` (or whose bound a command inside the velocity limits could
+   reach), in pair order.
+
+No Python runs per pair: the per-cycle cost of the limit is this call and the copy of the
+obstacles' poses. Its result is the one :class:`~qpik.limits.CollisionLimit` computes from
+:meth:`~qpik.collision.RobotGeometry.place` and :func:`~qpik.compiled.collision_kernels.
+collision_rows` (the tests compare the three runs: compiled, plain, numpy).
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from . import box as _box
+from . import collision_kernels as _ck
+from . import frames_kernels as _fk
+from .collision_kernels import BRAKE_SHARE, _reach, finish_rows, pair_rows
+from .frames_kernels import tree_frames_kernel
+from .jit import jit, plain_namespace
+
+KIND_DH, KIND_TREE = 0, 1  # the robot's kinematics in :func:`collision_step`
+BAD_STATE = -2  # a non-finite q or v: the caller validates and raises
+NOT_PRIMITIVE = -1  # a pair this kernel does not handle: the caller runs the numpy path
+
+
+@jit()
+def dh_frames_kernel(q, d, a, ca, sa, offset, modified, base, poses, axes, points):
+    """Fill ``poses`` (n + 1, 4, 4), ``axes``, ``points`` (n, 3) of a DH chain at ``q`` (n,):
+    ``poses[0] = base``, ``poses[i + 1] = poses[i] · T_i(q_i + offset_i)`` (standard
+    ``Rz Tz Tx Rx``, modified ``Rx Tx Rz Tz``); joint ``i`` turns about ``z`` of frame ``i``
+    (standard) or ``i + 1`` (modified)."""
+    n = q.shape[0]
+    link = np.zeros((4, 4))
+    for r in range(4):
+        for c in range(4):
+            poses[0, r, c] = base[r, c]
+    for i in range(n):
+        ct, st = np.cos(q[i] + offset[i]), np.sin(q[i] + offset[i])
+        di, ai, cai, sai = d[i], a[i], ca[i], sa[i]
+        if modified:
+            link[0, 0], link[0, 1], link[0, 2], link[0, 3] = ct, -st, 0.0, ai
+            link[1, 0], link[1, 1], link[1, 2], link[1, 3] = st * cai, ct * cai, -sai, -di * sai
+            link[2, 0], link[2, 1], link[2, 2], link[2, 3] = st * sai, ct * sai, cai, di * cai
+        else:
+            link[0, 0], link[0, 1], link[0, 2], link[0, 3] = ct, -st * cai, st * sai, ai * ct
+            link[1, 0], link[1, 1], link[1, 2], link[1, 3] = st, ct * cai, -ct * sai, ai * st
+            link[2, 0], link[2, 1], link[2, 2], link[2, 3] = 0.0, sai, cai, di
+        link[3, 3] = 1.0
+        for r in range(4):
+            for c in range(4):
+                acc = 0.0
+                for k in range(4):
+                    acc += poses[i, r, k] * link[k, c]
+                poses[i + 1, r, c] = acc
+        carrier = i + 1 if modified else i
+        for r in range(3):
+            axes[i, r] = poses[carrier, r, 2]
+            points[i, r] = poses[carrier, r, 3]
+
+
+@jit()
+def place_colliders(q, kin, dh, modified, base, fixed, axis, prismatic, body, offset,
+                    frames, axes, points, col_poses):  # fmt: skip
+    """The body frames at ``q`` into ``frames``, ``axes``, ``points`` and the colliders' world
+    poses ``frames[body_c] · offset_c`` into ``col_poses`` (k, 4, 4). ``kin``: ``KIND_DH``
+    (``dh`` (5, n): ``d, a, cos α, sin α, offset``, ``modified``, ``base``) or ``KIND_TREE``
+    (``fixed``, ``axis``, ``prismatic``)."""
+    if kin == KIND_DH:
+        dh_frames_kernel(q, dh[0], dh[1], dh[2], dh[3], dh[4], modified, base, frames, axes,
+                         points)  # fmt: skip
+    else:
+        tree_frames_kernel(q, fixed, axis, prismatic, frames, axes, points)
+    for c in range(body.shape[0]):
+        b = body[c]
+        for r in range(4):
+            for k in range(4):
+                acc = 0.0
+                for j in range(4):
+                    acc += frames[b, r, j] * offset[c, j, k]
+                col_poses[c, r, k] = acc
+
+
+@jit()
+def collision_step(
+    q, v, tau, kin, dh, modified, base, fixed, axis, prismatic, body, offset,
+    kind, radius, half, ext, pairs, obs_pose, obs_twist, obs_kind, obs_radius, obs_half,
+    obs_ext, obs_pairs, d_min, d_influence, gain, a_brake, a_floor, dt, v_max, a_max,
+    frames, axes, points, col_poses, G_all, G_ahead, dist, extra, a_cap, G, h,
+):  # fmt: skip
+    """The rows of a collision limit at ``q`` (module doc) into ``G`` (p, n), ``h`` (p,);
+    every pair's distance into ``dist`` (p,). Returns the number of rows, ``NOT_PRIMITIVE``
+    or ``BAD_STATE``. ``v`` (n,) the previous command (zeros: no drift), ``tau`` [s] the drift
+    horizon, ``a_floor`` [m/s²] the least braking deceleration; the geometry and pair arrays
+    are :func:`~qpik.compiled.collision_kernels.collision_rows`'; ``frames`` .. ``a_cap`` are
+    scratch of the shapes of :func:`place_colliders` and (p, n), (p,) for the pairs (after a
+    call with ``v ≠ 0`` the frames are those of ``q + τ v``)."""
+    n = q.shape[0]
+    moving = False
+    for j in range(n):
+        if not (np.isfinite(q[j]) and np.isfinite(v[j])):
+            return BAD_STATE
+        if v[j] != 0.0:
+            moving = True
+    place_colliders(q, kin, dh, modified, base, fixed, axis, prismatic, body, offset, frames,
+                    axes, points, col_poses)  # fmt: skip
+    if not pair_rows(col_poses, axes, points, prismatic, body, kind, radius, half, ext, pairs,
+                     obs_pose, obs_twist, obs_kind, obs_radius, obs_half, obs_ext, obs_pairs,
+                     G_all, dist, extra):  # fmt: skip
+        return NOT_PRIMITIVE
+    p = G_all.shape[0]
+    for m in range(p):
+        a_cap[m] = np.inf
+    if moving:
+        ahead = np.empty(n)
+        for j in range(n):
+            ahead[j] = q[j] + tau * v[j]
+        place_colliders(ahead, kin, dh, modified, base, fixed, axis, prismatic, body, offset,
+                        frames, axes, points, col_poses)  # fmt: skip
+        pair_rows(
+            col_poses,
+            axes,
+            points,
+            prismatic,
+            body,
+            kind,
+            radius,
+            half,
+            ext,
+            pairs,
+            obs_pose,
+            obs_twist,
+            obs_kind,
+            obs_radius,
+            obs_half,
+            obs_ext,
+            obs_pairs,
+            G_ahead,
+            a_cap,
+            h,
+        )  # a_cap, h: scratch for the distances there
+        for m in range(p):
+            rate = 0.0
+            for j in range(n):
+                rate += (G_ahead[m, j] - G_all[m, j]) * v[j]
+            drift = max(rate / tau, 0.0)
+            share = BRAKE_SHARE * _reach(G_all, m, a_max)
+            a_cap[m] = max(min(a_brake, share) - drift, a_floor)
+    return finish_rows(G_all, dist, extra, d_min, d_influence, gain, a_brake, dt, v_max, a_max,
+                       a_cap, G, h)  # fmt: skip
+
+
+@functools.cache
+def plain_run() -> SimpleNamespace:
+    """The kernels of this module as plain Python, all the way down."""
+    return plain_namespace([_box, _ck, _fk, sys.modules[__name__]])
+
+
+def compiled_run() -> SimpleNamespace:
+    """The kernels as numba compiles them (plain Python without numba)."""
+    return SimpleNamespace(
+        collision_step=collision_step,
+        dh_frames_kernel=dh_frames_kernel,
+        place_colliders=place_colliders,
+    )
+
+
+class CompiledRows:
+    """The buffers and arrays of one limit's :func:`collision_step` (Python side, made once).
+
+    Parameters
+    ----------
+    kinematics : DHArrays or TreeArrays
+        The robot's packed kinematics (:mod:`qpik.compiled.chain_arrays`).
+    geometry : dict
+        ``body`` (k,) int64, ``offset`` (k, 4, 4), ``kind``, ``radius``, ``half`` (k,),
+        ``ext`` (k, 3), ``self`` (p1, 2) and ``obs`` (p2, 2) int64 pairs, ``obstacles`` the
+        obstacles' shape arrays (:func:`qpik.collision.shapes.shape_arrays`).
+    run : SimpleNamespace
+        :func:`compiled_run` or :func:`plain_run`.
+    v_max, a_max : (n,) arrays
+        The joint velocity [rad/s] and acceleration [rad/s²] limits the bounds read.
+    """
+
+    def __init__(
+        self,
+        kinematics: Any,
+        geometry: dict[str, Any],
+        run: SimpleNamespace,
+        v_max: np.ndarray,
+        a_max: np.ndarray,
+    ) -> None:
+        kin = kinematics
+        n = int(kin.n)
+        self.n = n
+        self.fn = run.collision_step
+        if hasattr(kin, "fixed"):
+            self.kin = KIND_TREE
+            self.dh, self.modified, self.base = np.zeros((5, n)), False, np.eye(4)
+            self.fixed = np.ascontiguousarray(kin.fixed, dtype=float)
+            self.axis = np.ascontiguousarray(kin.axis, dtype=float)
+            self.prismatic = np.asarray(kin.prismatic, dtype=float).copy()
+        else:
+            k = kin  # DHArrays
+            self.kin = KIND_DH
+            parts = (k.d, k.a, k.cos_alpha, k.sin_alpha, k.offset)
+            self.dh = np.ascontiguousarray(np.array(parts, dtype=float))
+            self.modified = bool(k.modified)
+            self.base = np.ascontiguousarray(k.base, dtype=float)
+            self.fixed, self.axis = np.zeros((1, 4, 4)), np.zeros((1, 3))
+            self.prismatic = np.zeros(n)
+        g = geometry
+        self.g = g
+        k_col = g["body"].shape[0]
+        m = g["obstacles"]["kind"].shape[0]
+        p = g["self"].shape[0] + g["obs"].shape[0]
+        self.frames = np.empty((n + 1, 4, 4))
+        self.axes, self.points = np.empty((n, 3)), np.empty((n, 3))
+        self.col_poses = np.empty((k_col, 4, 4))
+        self.G_all, self.G_ahead, self.G = np.empty((p, n)), np.empty((p, n)), np.empty((p, n))
+        self.dist, self.extra, self.a_cap, self.h = (np.empty(p) for _ in range(4))
+        self.obs_pose, self.obs_twist = np.zeros((m, 4, 4)), np.zeros((m, 6))
+        self.zeros = np.zeros(n)
+        self._seen: list[Any] = [None] * (2 * m)
+        self.v_max = np.ascontiguousarray(v_max, dtype=float)
+        self.a_max = np.ascontiguousarray(a_max, dtype=float)
+
+    def rows(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        obstacles: Any,
+        settings: tuple[float, ...],
+    ) -> int:
+        """:func:`collision_step` at ``q``, ``v`` (n,) float64 with the obstacles' current
+        poses and twists; ``settings`` ``(tau, d_min, d_influence, gain, a_brake, a_floor,
+        dt)``. Returns its count (rows in ``self.G``, ``self.h``) or code."""
+        seen = (
+            self._seen
+        )  # the pose and twist arrays last copied (read-only: replaced, not changed)
+        for k, ob in enumerate(obstacles):
+            pose, twist = ob.pose, ob.twist
+            if pose is not seen[2 * k] or twist is not seen[2 * k + 1]:
+                self.obs_pose[k], self.obs_twist[k] = pose, twist
+                seen[2 * k], seen[2 * k + 1] = pose, twist
+        g, o = self.g, self.g["obstacles"]
+        tau, d_min, d_inf, gain, a_brake, a_floor, dt = settings
+        return int(
+            self.fn(
+                q, v, tau, self.kin, self.dh, self.modified, self.base, self.fixed, self.axis,
+                self.prismatic, g["body"], g["offset"], g["kind"], g["radius"], g["half"],
+                g["ext"], g["self"], self.obs_pose, self.obs_twist, o["kind"], o["radius"],
+                o["half"], o["ext"], g["obs"], d_min, d_inf, gain, a_brake, a_floor, dt, self.v_max,
+                self.a_max, self.frames, self.axes, self.points, self.col_poses, self.G_all,
+                self.G_ahead, self.dist, self.extra, self.a_cap, self.G, self.h,
+            )
+        )  # fmt: skip
