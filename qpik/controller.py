@@ -43,6 +43,7 @@ from .dls import _dls
 from .dls_controller import DLSController
 from .errors import InvalidInputError
 from .hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
+from .limits.collision import compiled_rows
 from .limits.relax import Relaxed
 from .qp import LevelRows
 from .robots.protocol import Robot
@@ -208,6 +209,11 @@ class QPController(ControllerBase):
         ):
             nullspace_gain = check_scalar("nullspace_gain", nullspace_gain, low=0.0)
         hot = self._hot
+        rows_from = None
+        if limits and hot is not None and tasks is None and G is None and h is None:
+            # collision rows from their kernel, for the compiled u-form step (None: general path)
+            G, h = compiled_rows(limits, q, v_prev, self.config.dt)
+            rows_from, limits = (limits, ()) if G is not None else (None, limits)
         if (
             hot is not None
             and tasks is None
@@ -233,6 +239,8 @@ class QPController(ControllerBase):
                 )  # the parameters in step_general's order
             if res is not None:
                 return res
+        if rows_from is not None:  # the general path relaxes them: it takes the limits back
+            limits, G, h = rows_from, None, None
         if tasks is not None:
             given = {"u": u, "z": z, "G": G, "h": h, "u_scalable": u_scalable, "W": W}
             return self._step_tasks(

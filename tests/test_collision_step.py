@@ -17,6 +17,7 @@ from qpik.compiled.chain_arrays import DHArrays
 from qpik.errors import InvalidInputError
 from qpik.limits import CollisionLimit
 from qpik.robots import example_arm7, panda, paper_arm
+from qpik.step import StepStatus
 
 DT = 1e-3
 
@@ -156,3 +157,63 @@ def test_moved_obstacles_are_re_read_and_bad_states_raise() -> None:
     bad[2] = np.nan
     with pytest.raises(InvalidInputError):
         lim.compute(robot, bad, DT)
+
+
+def _u_form_pair():
+    from qpik import ControllerConfig, QPController, hotpath
+
+    robot = example_arm7()
+    cfg = ControllerConfig(dt=DT, priority="strict")
+    fast = QPController(robot, cfg)
+    saved = hotpath.ENABLED
+    hotpath.ENABLED = False
+    try:
+        slow = QPController(robot, cfg)
+    finally:
+        hotpath.ENABLED = saved
+    assert fast._hot is not None and slow._hot is None
+    return robot, RobotGeometry.capsule_chain(robot, 0.05), fast, slow
+
+
+Q7 = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0])
+
+
+def test_u_form_with_collision_rows_runs_compiled_and_matches_the_general_path() -> None:
+    """``step(q, v, u, z, limits=[CollisionLimit])`` takes the compiled step with the kernel's
+    rows: the same command as the general path (which relaxes), the margin held at 1 kHz."""
+    from qpik.tasks.pose import pose_error
+
+    robot, geom, fast, slow = _u_form_pair()
+    ball = Obstacle(Sphere(0.08), translation(0.45, 0.0, 0.55), name="ball")
+    lim = CollisionLimit(geom, [ball], self_collision=False)
+    target = robot.pose(Q7).copy()
+    target[:3, 3] = [0.45, 0.0, 0.55]  # inside the ball
+    q, v, worst = Q7.copy(), np.zeros(robot.n), np.inf
+    kinds = set()
+    for _ in range(1500):
+        u, z = 5.0 * pose_error(target, robot.pose(q)), Q7 - q
+        a, b = fast.step(q, v, u, z, limits=[lim]), slow.step(q, v, u, z, limits=[lim])
+        np.testing.assert_allclose(a.v, b.v, atol=1e-9)
+        kinds.add(type(a).__name__)
+        v = a.v
+        q = q + v * DT
+        worst = min(worst, lim.min_distance(q))
+    assert kinds == {"HotStepResult"}  # every step compiled
+    assert worst >= lim.d_min - 1e-4
+    assert lim.min_distance(q) <= lim.d_min + 5e-3  # it did press against the margin
+
+
+def test_u_form_rows_the_box_cannot_meet_go_to_the_general_path_and_relax() -> None:
+    """Inside the margin with an obstacle closing at 3 m/s the rows are infeasible in the box:
+    the compiled step gives way, the general path relaxes them (status RELAXED)."""
+    robot, geom, fast, slow = _u_form_pair()
+    tip = robot.position(Q7)
+    ball = Obstacle(Sphere(0.08), translation(tip[0] + 0.1, tip[1], tip[2]), [-3.0, 0.0, 0.0])
+    lim = CollisionLimit(geom, [ball], self_collision=False)
+    assert lim.min_distance(Q7) < 0.0
+    zero = np.zeros(robot.n)
+    a = fast.step(Q7, zero, np.zeros(6), zero, limits=[lim])
+    b = slow.step(Q7, zero, np.zeros(6), zero, limits=[lim])
+    assert a.status == b.status == StepStatus.RELAXED
+    assert a.relaxation > 0.0 and a.box.contains(a.v, 1e-9)
+    np.testing.assert_allclose(a.v, b.v, atol=1e-9)

@@ -435,3 +435,18 @@ class CollisionLimit(Limit):
         if not rows:
             return LimitRows(np.zeros((0, n)), np.zeros(0))
         return LimitRows(np.array(rows), np.array(rhs))
+
+
+def compiled_rows(
+    limits: Sequence[Any], q: object, v_prev: object, dt: float
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The rows ``(G, h)`` of ``limits`` when it is one :class:`CollisionLimit` whose fused
+    kernel runs at ``(q, v_prev)`` (:meth:`CollisionLimit.compute_with_velocity`): what the
+    controller's compiled ``u``-form step takes as its rows, a QP with them infeasible
+    sending the step to the general path, which relaxes them. ``(None, None)`` otherwise."""
+    if not isinstance(limits, (list, tuple)) or len(limits) != 1:
+        return None, None
+    if limits[0].__class__ is not CollisionLimit:
+        return None, None
+    rows = limits[0]._fused_rows(q, v_prev, dt)
+    return (None, None) if rows is None else (rows.G, rows.h)
