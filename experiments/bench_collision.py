@@ -1,5 +1,7 @@
-"""The collision case of ``qpik bench`` (:mod:`experiments.bench_step`): Panda pose + posture +
+"""The collision cases of ``qpik bench`` (:mod:`experiments.bench_step`): Panda pose + posture +
 20 active capsule pairs, qpik beside mink with its collision limit.
+
+    python -m experiments.bench_collision [--steps N] [--out DIR]   (these cases alone)
 
 The Panda of example-robot-data's URDF (arm ``panda_urdf``), its collision meshes as bounding
 capsules (:func:`qpik.collision.urdf_geometry`, the finger boxes left out), three capsule
@@ -8,9 +10,19 @@ obstacles (radius 4 cm, length 0.3 m) about 0.5 m in front of, beside and above 
 (``d_min`` 1 cm). On the pose-task states of the bench (the DH Panda's closed loop, its pose
 targets):
 
-* ``qp pose + posture + 20 capsule pairs``: ``QPController.step`` with strict levels
-  ``PoseTask`` (gain :data:`~experiments.bench_step.GAIN`) above ``PostureTask`` (toward the
-  first state) and :class:`qpik.limits.CollisionLimit` (its compiled rows);
+* ``qp pose + posture + 20 capsule pairs``: the tasks form, ``pose.set_target(T)`` then
+  ``QPController.step(q, v, tasks=[[pose], [posture]], limits=[limit])``, ``PoseTask`` (gain
+  :data:`~experiments.bench_step.GAIN`) above ``PostureTask`` (toward the first state) and
+  :class:`qpik.limits.CollisionLimit` (its kernel rows);
+* ``qp pose > posture (u form) + 20 capsule pairs``: the same problem in the ``u`` form of a
+  strict controller, the whole user cycle timed: ``u = K pose_error(T, robot.pose(q))``,
+  ``z = K_p (q_ref − q)``, ``step(q, v, u, z, limits=[limit])`` (the compiled step with the
+  limit's kernel rows), and the same without the limit (``..., no collision``);
+* ``CollisionLimit rows alone`` / ``mink CollisionAvoidanceLimit alone``: the limit's own
+  per-step work on the same pairs: ``limit.compute_with_velocity(robot, q, v, dt)`` (frames,
+  distances, rows, drift), and mink's ``compute_qp_inequalities(configuration, dt)`` after a
+  ``configuration.update(q)`` outside the timed part (which leaves mink's forward kinematics
+  out of its time);
 * ``mink FrameTask + PostureTask + CollisionAvoidanceLimit (20 pairs)``: mink's pose + posture
   step of :func:`experiments.bench_step.mink_pose_posture` on the MJCF of the same arm and
   capsules (:func:`experiments.collision_mjcf.scene_mjcf`) with ``CollisionAvoidanceLimit`` on
@@ -73,28 +85,78 @@ def collision_cases(
         targets.append(t)
     ctrl = QPController(urdf, bs._config("daqp"))
     posture = PostureTask(states.Q[0], gain=bs.POSTURE_GAIN)
+    pose = PoseTask(targets[0], gain=bs.GAIN)
+    levels = [[pose], [posture]]
     Q, V, _U = states.rows()
     info: dict[str, Any] = {"pairs": PAIRS, "rows_per_step": []}
     pc = time.perf_counter
 
     def qpik_run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
         for i in range(start, stop):
-            tasks = [[PoseTask(targets[i], gain=bs.GAIN)], [posture]]
             t0 = pc()
-            ctrl.step(Q[i], V[i], tasks=tasks, limits=[limit])
+            pose.set_target(targets[i])
+            ctrl.step(Q[i], V[i], tasks=levels, limits=[limit])
             out[pos] = pc() - t0
             pos += 1
 
     info["rows_per_step"] = int(limit.compute(urdf, Q[0], bs.DT).G.shape[0])
     cases = [bs.Case(f"qp pose + posture + {PAIRS} capsule pairs", arm, qpik_run, info)]
+    cases += _u_form_cases(urdf, limit, states, targets)
     try:
-        cases.append(_mink_case(urdf, limit, states, rotations))
+        cases += _mink_cases(urdf, limit, states, rotations)
     except MissingDependencyError as exc:
         notes.append(f"mink collision case skipped: {exc}")
     return cases
 
 
-def _mink_case(urdf: Any, limit: Any, states: Any, rotations: list[np.ndarray]) -> Any:
+def _u_form_cases(urdf: Any, limit: Any, states: Any, targets: list[np.ndarray]) -> list[Any]:
+    from qpik.config import ControllerConfig
+    from qpik.controller import QPController
+    from qpik.tasks.pose import pose_error
+
+    from . import bench_step as bs
+
+    cfg = ControllerConfig(
+        solver="daqp", damping=bs.DAMPING, nullspace_gain=bs.NULLSPACE_GAIN, dt=bs.DT,
+        priority="strict",
+    )  # fmt: skip
+    Q, V, _U = states.rows()
+    q_ref = states.Q[0]
+    gain, k_p, pc = bs.GAIN, bs.POSTURE_GAIN, time.perf_counter
+
+    def block(limits: list[Any]) -> Any:
+        ctrl = QPController(urdf, cfg)
+        step, fk = ctrl.step, urdf.pose
+
+        def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+            for i in range(start, stop):
+                q, v, target = Q[i], V[i], targets[i]
+                t0 = pc()
+                u = gain * pose_error(target, fk(q))
+                step(q, v, u, k_p * (q_ref - q), limits=limits)
+                out[pos] = pc() - t0
+                pos += 1
+
+        return run
+
+    def rows_alone(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        rows = limit.compute_with_velocity
+        for i in range(start, stop):
+            q, v = Q[i], V[i]
+            t0 = pc()
+            rows(urdf, q, v, bs.DT)
+            out[pos] = pc() - t0
+            pos += 1
+
+    name = "qp pose > posture (u form)"
+    return [
+        bs.Case(f"{name} + {PAIRS} capsule pairs", "panda_urdf", block([limit])),
+        bs.Case(f"{name}, no collision", "panda_urdf", block([])),
+        bs.Case(f"CollisionLimit rows alone ({PAIRS} pairs)", "panda_urdf", rows_alone),
+    ]
+
+
+def _mink_cases(urdf: Any, limit: Any, states: Any, rotations: list[np.ndarray]) -> list[Any]:
     from . import bench_step as bs
 
     try:
@@ -137,4 +199,79 @@ def _mink_case(urdf: Any, limit: Any, states: Any, rotations: list[np.ndarray]) 
     info: dict[str, Any] = {"pairs": len(pairs)}
     block = bs.peer_pose_block(peer, states, rotations, info)
     name = f"mink FrameTask + PostureTask + CollisionAvoidanceLimit ({len(pairs)} pairs)"
-    return bs.Case(name, "panda_urdf", block, info)
+    collision, pc = limits[2], time.perf_counter
+    Q, _V, _U = states.rows()
+
+    def alone(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+        for i in range(start, stop):
+            configuration.update(Q[i])
+            t0 = pc()
+            collision.compute_qp_inequalities(configuration, bs.DT)
+            out[pos] = pc() - t0
+            pos += 1
+
+    return [
+        bs.Case(name, "panda_urdf", block, info),
+        bs.Case(f"mink CollisionAvoidanceLimit alone ({len(pairs)} pairs)", "panda_urdf", alone),
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m experiments.bench_collision [--steps N] [--out DIR]``: the cases above
+    alone, interleaved as ``qpik bench`` runs them, with the Panda's tasks-form pose + posture
+    step without collision and mink's without its collision limit as references; prints the
+    table of medians and ratios, writes ``DIR/bench_collision.json``."""
+    import argparse
+    import copy
+    import json
+    from pathlib import Path
+
+    from qpik.robots import BUILTIN
+
+    from . import bench_step as bs
+
+    parser = argparse.ArgumentParser(prog="python -m experiments.bench_collision")
+    parser.add_argument("--steps", type=int, default=5000, help="timed steps per case")
+    parser.add_argument("--out", default="results/bench", help="output folder")
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(bs.SEED)
+    panda = BUILTIN["panda"]()
+    block = min(bs.BLOCK, args.steps)
+    states = bs.closed_loop_states(panda, max(args.steps, 2 * block, bs.HOLD * 4), rng)
+    rotations = bs.pose_targets(panda, states, copy.deepcopy(rng))[0]
+    notes: list[str] = []
+    cases = collision_cases(panda, states, rotations, notes)
+    peers, more = bs.peer_cases(panda, states, rotations)
+    cases += [c for c in peers if "PostureTask" in c.name and c.name.startswith("mink")]
+    cases += [c for c in bs.tasks_form_cases(panda, states, copy.deepcopy(rng))
+              if c.name == "qp daqp tasks PoseTask + PostureTask, strict, compiled"]  # fmt: skip
+    times = bs.interleave(cases, states.Q.shape[0], args.steps, block, rng)
+    med = {k: float(np.median(t) * 1e6) for k, t in times.items() if not k.endswith(bs.FIRST)}
+
+    def find(part: str) -> float | None:
+        return next((v for k, v in med.items() if part in k), None)
+
+    mink_of = {
+        "alone": find("CollisionAvoidanceLimit alone"),
+        "pairs": find("CollisionAvoidanceLimit ("),
+        "plain": find("mink FrameTask + PostureTask daqp"),
+    }
+    head = "| case | median [µs] | mink's same problem / this |"
+    lines = [f"steps per case: {args.steps}", head, "| --- | ---: | ---: |"]
+    for key, value in med.items():
+        kind = "alone" if "alone" in key else ("pairs" if "capsule pairs" in key else "plain")
+        ref = mink_of[kind]
+        ratio = f"{ref / value:.1f}" if ref and "mink" not in key else ""
+        lines.append(f"| {key} | {value:.1f} | {ratio} |")
+    table = "\n".join(lines + [f"note: {n}" for n in notes + more])
+    print(table)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = {"command": f"python -m experiments.bench_collision --steps {args.steps}",
+              "machine": bs.machine(), "median_us": med, "table": table}  # fmt: skip
+    (out / "bench_collision.json").write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
