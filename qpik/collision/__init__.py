@@ -6,6 +6,7 @@ The rows that keep them apart are :class:`qpik.limits.CollisionLimit`; the math 
 
 from .distance import Contact, distance
 from .geometry import Collider, RobotGeometry
+from .mjcf import mjcf_geometry
 from .obstacles import Obstacle
 from .shapes import (
     Box,
@@ -33,6 +34,7 @@ __all__ = [
     "Sphere",
     "distance",
     "make_shape",
+    "mjcf_geometry",
     "segment_pose",
     "translation",
     "urdf_geometry",

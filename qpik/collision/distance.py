@@ -185,6 +185,30 @@ def distance(sa: Shape, ta: np.ndarray, sb: Shape, tb: np.ndarray) -> Contact:
     return coal_distance(sa, ta, sb, tb)
 
 
+def bounding_radius(shape: Shape) -> float:
+    """The radius [m] of the smallest sphere about the shape's origin that holds it."""
+    kind = shape.kind
+    if kind in _ROUND:
+        return cast(Round, shape).radius + cast(Round, shape).half_length
+    if kind == CYLINDER:
+        return math.hypot(cast(Cylinder, shape).radius, cast(Cylinder, shape).half_length)
+    if kind == BOX:
+        return float(np.linalg.norm(cast(Box, shape).half_extents))
+    raise ValueError(f"no bounding sphere for shape kind {kind}")
+
+
+def bounding_spheres(sa: Shape, ta: np.ndarray, sb: Shape, tb: np.ndarray) -> Contact:
+    """The contact of the two shapes' bounding spheres (:func:`bounding_radius`): a distance
+    never above the shapes' own (they hold the shapes), the answer of a deep penetration whose
+    depth coal's EPA does not resolve (it returns a non-finite one)."""
+    ca, cb = ta[:3, 3], tb[:3, 3]
+    ra, rb = bounding_radius(sa), bounding_radius(sb)
+    delta = cb - ca
+    dist = float(np.linalg.norm(delta))
+    n = delta / dist if dist > _EPS else _any_normal(ta[:3, 2])
+    return Contact(dist - ra - rb, n, ca + ra * n, cb - rb * n)
+
+
 # ------------------------------------------------------------------------------ coal
 def _coal() -> Any:
     try:
@@ -225,6 +249,8 @@ def coal_distance(sa: Shape, ta: np.ndarray, sb: Shape, tb: np.ndarray) -> Conta
     t2 = coal.Transform3s(tb[:3, :3].copy(), tb[:3, 3].copy())
     d = float(coal.distance(coal_geometry(sa), t1, coal_geometry(sb), t2, req, res))
     pa, pb = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
+    if not (math.isfinite(d) and np.all(np.isfinite(pa)) and np.all(np.isfinite(pb))):
+        return bounding_spheres(sa, ta, sb, tb)  # coal's penetration solver gave up
     n = np.array(res.normal, dtype=float)
     norm = float(np.linalg.norm(n))
     n = n / norm if norm > 0.0 else _any_normal(pb - pa)

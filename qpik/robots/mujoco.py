@@ -41,6 +41,7 @@ import numpy as np
 from .._validation import check_vector
 from ..errors import ConfigError, InvalidInputError, QPIKError
 from .chain import DHChain, cross, manipulability_gradient_from
+from .frames import LinkFrames
 from .limits import JointLimits
 from .mjcf import EE_SITE, MissingDependencyError, joint_names, to_mjcf
 from .mjcf_source import MjcfSource, import_mujoco
@@ -222,6 +223,28 @@ class MujocoRobot:
             out[i + 1, :3, 3] = d.xanchor[j]
         out[-1] = self.pose(q)
         return out
+
+    def body_frames(self, q: object) -> LinkFrames:
+        """The bodies of :mod:`qpik.robots.frames` at ``q`` (for collision geometry,
+        :func:`qpik.collision.mjcf.mjcf_geometry`): body 0 the body the first joint's body
+        hangs from, body ``i`` the MuJoCo body of controlled joint ``i`` (``xpos``, ``xmat``),
+        the joints' world axes ``xaxis`` and anchors ``xanchor``. Needs the joints listed from
+        the world to the site (``joints=None`` lists them so)."""
+        order = np.argsort(self.chain.rank)
+        if not np.array_equal(order, np.arange(self.n)):
+            raise InvalidInputError(
+                f"body_frames needs the joints in chain order (world to site): "
+                f"{[self.chain.joints[i] for i in order]}, got {list(self.chain.joints)}"
+            )
+        self._forward(self.check_q(q))
+        d, model = self._data, self.model
+        poses = np.tile(np.eye(4), (self.n + 1, 1, 1))
+        bodies = [int(model.body_parentid[int(model.jnt_bodyid[self.chain.jnt[0]])])]
+        bodies += [int(model.jnt_bodyid[j]) for j in self.chain.jnt]
+        for i, b in enumerate(bodies):
+            poses[i, :3, :3], poses[i, :3, 3] = d.xmat[b].reshape(3, 3), d.xpos[b]
+        axes, points = d.xaxis[self.chain.jnt].copy(), d.xanchor[self.chain.jnt].copy()
+        return LinkFrames(poses, axes, points, np.zeros(self.n, dtype=bool))
 
     def axes(self, q: object) -> np.ndarray:
         """World axes ``z_j`` (n, 3) [1] of the controlled joints (MuJoCo's ``xaxis``)."""
