@@ -9,6 +9,7 @@ from conftest import panda_urdf
 
 from qpik.collision.geometry import RobotGeometry
 from qpik.collision.mesh import bounding_capsule
+from qpik.collision.obstacles import Obstacle
 from qpik.collision.shapes import Box, Capsule, GeometryError, Sphere, make_shape
 from qpik.collision.urdf import urdf_geometry
 from qpik.collision.urdf_links import urdf_links
@@ -112,3 +113,48 @@ def test_missing_link_and_bad_pose_are_named() -> None:
         RobotGeometry.from_links(robot, {3: (Sphere(0.1), np.full((4, 4), np.nan))})
     with pytest.raises(GeometryError, match="unknown shape"):
         RobotGeometry.from_links(robot, {3: "sphere"})
+
+
+_URDF = """<robot name="two">
+  <link name="base"/>
+  <link name="l1"><collision><geometry>{geometry}</geometry></collision></link>
+  <link name="l2"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-2" upper="2" velocity="1" effort="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0 0.3"/><axis xyz="0 1 0"/><limit lower="-2" upper="2" velocity="1" effort="1"/>
+  </joint>
+</robot>"""
+
+
+@pytest.mark.parametrize(
+    ("geometry", "words"),
+    [
+        ('<sphere radius="-0.05"/>', ["link 'l1'", "radius=-0.05", "valid: finite, > 0"]),
+        ('<cylinder radius="nan" length="0.2"/>', ["link 'l1'", "radius=nan", "valid: finite"]),
+        ('<box size="0.1 0 0.1"/>', ["link 'l1'", "size[1]=0.0", "valid: finite, > 0"]),
+    ],
+)
+def test_bad_urdf_collisions_name_the_link_and_what_is_valid(tmp_path, geometry, words) -> None:
+    path = tmp_path / "two.urdf"
+    path.write_text(_URDF.format(geometry=geometry))
+    robot = from_urdf(path, "l2", a_max=5.0)
+    with pytest.raises(GeometryError) as err:
+        urdf_geometry(robot)
+    message = str(err.value)
+    assert "\n" not in message
+    for w in words:
+        assert w in message, message
+
+
+def test_a_pair_naming_a_missing_link_lists_the_valid_names() -> None:
+    from qpik.limits import CollisionLimit
+
+    robot = panda()
+    geom = RobotGeometry.from_links(robot, {3: Sphere(0.1), 6: Sphere(0.1)})
+    ball = Obstacle(Sphere(0.1), name="ball")
+    with pytest.raises(GeometryError) as err:
+        CollisionLimit(geom, [ball], pairs=[("link4", "ball")])  # link4 has no shape
+    assert "'link4'" in str(err.value) and "['ball', 'link3', 'link6']" in str(err.value)
+    with pytest.raises(GeometryError, match=r"obstacle 'o': unknown shape str; valid: Sphere"):
+        Obstacle("sphere", name="o")

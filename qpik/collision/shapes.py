@@ -42,7 +42,7 @@ def _size(where: str, field: str, value: Any, *, zero: bool = False) -> float:
     low = "0" if zero else "> 0"
     if not math.isfinite(x) or x < 0.0 or (x == 0.0 and not zero) or x > MAX_SIZE:
         raise GeometryError(
-            f"{where}: {field}={value!r} is invalid; valid: finite, {low} and <= {MAX_SIZE:g} m"
+            f"{where}: {field}={x!r} is invalid; valid: finite, {low} and <= {MAX_SIZE:g} m"
         )
     return x
 
