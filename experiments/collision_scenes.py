@@ -1,6 +1,7 @@
 """Safety of the collision rows on seeded random scenes, qpik beside mink.
 
-    python -m experiments.collision_scenes [--scenes N] [--seconds S] [--seed K] [--no-mink]
+    python -m experiments.collision_scenes [--scenes N | --full] [--seconds S] [--seed K]
+        [--no-mink] [--jobs J] [--out DIR]
 
 Each scene (``numpy.random.default_rng([seed, i])``) takes one arm, alternately the 7-DOF
 example arm (:func:`qpik.robots.example_arm7`, one 5 cm capsule per link,
@@ -32,13 +33,22 @@ the scenes with one; the deepest step into the margin; scenes ending in contact 
 joint-box violations (qpik: outside the step's box by 1e-9) and NaN; relaxed (qpik) or
 infeasible (mink) steps; targets reached at the end (≤ 5 mm, ≤ 0.05 rad). Scenes with and
 without moving obstacles are counted apart.
+
+Scenes are independent tasks (:func:`scene_tallies`) run by :func:`experiments.common.parallel`
+on ``--jobs`` workers, each saved as it finishes under ``DIR/checkpoints/collision_scenes``: a
+rerun with the same settings and ``--out`` resumes. ``--full`` is the 10,000 scenes of the
+safety claim (2·10⁷ steps per method at the default 2 s). The table and the command that made
+it are printed and written to ``DIR/collision_scenes.md``.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -271,27 +281,63 @@ def run_scene(scene: Scene, method: str, steps: int, checker: Any, tally: Tally)
     tally.scenes += 1
 
 
-def run(scenes: int, seconds: float, seed: int, mink: bool) -> dict[str, Tally]:
-    """Every scene with every method (module doc)."""
-    from qpik.limits.collision import self_pairs
+FULL_SCENES = 10_000  # the scenes of --full
 
-    from .collision_check import Checker
+
+@functools.cache
+def _pool(seed: int) -> tuple[list[Arm], list[list[tuple[int, int]]]]:
+    """The arms and their self pairs (drawn from ``seed``), once per process."""
+    from qpik.limits.collision import self_pairs
 
     pool = arms()
     pairs = [self_pairs(a.geometry, np.random.default_rng([seed, 10_000 + k])) for k, a in
              enumerate(pool)]  # fmt: skip
-    methods = ["qpik", "mink"] if mink else ["qpik"]
-    tallies = {m: Tally() for m in methods}
-    steps = round(seconds / DT)
-    moving = 0
-    for i in range(scenes):
-        arm_k = i % len(pool)
-        scene = make_scene(pool[arm_k], np.random.default_rng([seed, i]), pairs[arm_k], seconds)
-        moving += int(scene.moving)
-        checker = Checker(scene.arm.urdf, scene.limit)
-        for m in methods:
-            run_scene(scene, m, steps, checker, tallies[m])
-    tallies["_moving"] = moving  # type: ignore[assignment]
+    return pool, pairs
+
+
+def scene_tallies(i: int, seconds: float, seed: int, methods: tuple[str, ...]) -> dict[str, Any]:
+    """Scene ``i`` (``default_rng([seed, i])``, arm ``i mod 2``) with every method: a
+    :class:`Tally` per method and ``"_moving"`` (whether an obstacle moves)."""
+    from .collision_check import Checker
+
+    pool, pairs = _pool(seed)
+    arm_k = i % len(pool)
+    scene = make_scene(pool[arm_k], np.random.default_rng([seed, i]), pairs[arm_k], seconds)
+    checker = Checker(scene.arm.urdf, scene.limit)
+    out: dict[str, Any] = {"_moving": int(scene.moving)}
+    for m in methods:
+        out[m] = Tally()
+        run_scene(scene, m, round(seconds / DT), checker, out[m])
+    return out
+
+
+def merge(parts: list[Tally]) -> Tally:
+    """The tallies of several scenes as one (sums; the deepest step the largest)."""
+    total = Tally()
+    for part in parts:
+        for f in fields(Tally):
+            a, b = getattr(total, f.name), getattr(part, f.name)
+            setattr(total, f.name, max(a, b) if f.name == "worst_mm" else a + b)
+    return total
+
+
+def run(
+    scenes: int,
+    seconds: float,
+    seed: int,
+    mink: bool,
+    jobs: int = 1,
+    checkpoint: str | Path | None = None,
+) -> dict[str, Any]:
+    """Every scene with every method (module doc), on ``jobs`` workers, checkpointed under
+    ``checkpoint`` (a directory) when given."""
+    from .common import parallel
+
+    methods = ("qpik", "mink") if mink else ("qpik",)
+    tasks = [(scene_tallies, (i, seconds, seed, methods)) for i in range(scenes)]
+    results = parallel(tasks, jobs, checkpoint=checkpoint)
+    tallies: dict[str, Any] = {m: merge([r[m] for r in results]) for m in methods}
+    tallies["_moving"] = sum(r["_moving"] for r in results)
     return tallies
 
 
@@ -320,15 +366,38 @@ def table(tallies: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line (module doc)."""
+    from .checkpoint import RunInterrupted
+    from .common import checkpoint_dir
+
     parser = argparse.ArgumentParser(prog="python -m experiments.collision_scenes",
                                      description=__doc__.split("\n\n")[0])  # fmt: skip
     parser.add_argument("--scenes", type=int, default=6, help="number of scenes (default 6)")
+    parser.add_argument("--full", action="store_true", help=f"{FULL_SCENES:,} scenes")
     parser.add_argument("--seconds", type=float, default=2.0, help="closed loop per scene [s]")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-mink", action="store_true", help="qpik only")
-    args = parser.parse_args(argv)
-    tallies = run(args.scenes, args.seconds, args.seed, not args.no_mink)
-    print(table(tallies))
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes (-1: every core)")
+    parser.add_argument("--out", default="results/collision", metavar="DIR",
+                        help="output folder (table, checkpoints)")  # fmt: skip
+    args = parser.parse_args(argv if argv is not None else sys.argv[1:])
+    scenes = FULL_SCENES if args.full else args.scenes
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    try:
+        tallies = run(scenes, args.seconds, args.seed, not args.no_mink, args.jobs,
+                      checkpoint_dir(out, "collision_scenes"))  # fmt: skip
+    except RunInterrupted as exc:
+        print(f"collision_scenes: {exc}", file=sys.stderr)
+        return 1
+    words = [
+        "python -m experiments.collision_scenes",
+        *(argv if argv is not None else sys.argv[1:]),
+    ]
+    text = f"command: `{' '.join(words)}` ({time.perf_counter() - t0:.0f} s wall)\n\n"
+    text += table(tallies) + "\n"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "collision_scenes.md").write_text(text)
+    print(text, end="")
     return 0
 
 

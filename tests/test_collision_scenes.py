@@ -20,3 +20,17 @@ def test_qpik_keeps_the_margin_on_random_scenes() -> None:
     assert t.contact_end == 0
     assert tallies["_moving"] >= 1  # the seeds draw moving obstacles too
     assert "| steps |" in collision_scenes.table(tallies)
+
+
+def test_scenes_are_checkpointed_and_resume_with_the_same_tallies(tmp_path) -> None:
+    """Two scenes (the example arm, then the Panda) saved as they finish; a rerun loads them
+    (their files are unchanged) and merges the same tallies."""
+    first = collision_scenes.run(2, 0.05, seed=5, mink=False, checkpoint=tmp_path)
+    files = sorted(p.name for p in tmp_path.glob("*.pkl"))
+    assert len(files) == 2
+    stamps = {p.name: p.stat().st_mtime_ns for p in tmp_path.glob("*.pkl")}
+    again = collision_scenes.run(2, 0.05, seed=5, mink=False, checkpoint=tmp_path)
+    assert {p.name: p.stat().st_mtime_ns for p in tmp_path.glob("*.pkl")} == stamps
+    assert again["qpik"] == first["qpik"] and first["qpik"].steps == 2 * 50
+    pool, _ = collision_scenes._pool(5)
+    assert [a.robot.name for a in pool][1].lower().startswith("panda")
