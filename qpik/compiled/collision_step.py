@@ -170,6 +170,67 @@ def collision_step(
                        a_cap, G, h)  # fmt: skip
 
 
+#: header of the packed integer array of :func:`collision_step_packed`
+HEADER = 7  # kin, modified, n, k (colliders), m (obstacles), p1 (self pairs), p2 (obstacle pairs)
+SETTINGS = 6  # tau, d_min, d_influence, gain, a_brake, a_floor: the head of the float array
+
+
+@jit()
+def layout(n, k, m, p):
+    """Offsets into the packed arrays of :func:`collision_step_packed` for ``n`` joints, ``k``
+    colliders, ``m`` obstacles, ``p`` pairs: of the float array ``dh`` (5n), ``base`` (16),
+    ``fixed`` (16(n + 1)), ``axis`` (3n), ``prismatic`` (n), ``offset`` (16k), ``radius``,
+    ``half`` (k), ``ext`` (3k), ``obs_radius``, ``obs_half`` (m), ``obs_ext`` (3m), ``v_max``,
+    ``a_max`` (n), its size; of the scratch ``frames`` (16(n + 1)), ``axes``, ``points`` (3n),
+    ``col_poses`` (16k), ``G_all``, ``G_ahead`` (pn), ``dist``, ``extra``, ``a_cap`` (p), its
+    size."""
+    f = np.empty(16, np.int64)
+    sizes = (5 * n, 16, 16 * (n + 1), 3 * n, n, 16 * k, k, k, 3 * k, m, m, 3 * m, n, n)
+    at = SETTINGS
+    for i in range(14):
+        f[i] = at
+        at += sizes[i]
+    f[14] = at
+    s = np.empty(10, np.int64)
+    scratch = (16 * (n + 1), 3 * n, 3 * n, 16 * k, p * n, p * n, p, p, p)
+    at = 0
+    for i in range(9):
+        s[i] = at
+        at += scratch[i]
+    s[9] = at
+    return f, s
+
+
+@jit()
+def collision_step_packed(q, v, dt, gi, gf, obs_pose, obs_twist, scratch, G, h):
+    """:func:`collision_step` on packed arrays (one call from Python with ten arguments):
+    ``gi`` int64 (:data:`HEADER`, then ``body``, ``kind`` (k), ``obs_kind`` (m), the self
+    pairs (2 p1) and the obstacle pairs (2 p2)), ``gf`` float64 (the :data:`SETTINGS`, then
+    the arrays of :func:`layout`), ``scratch`` float64 (:func:`layout`); ``obs_pose`` (m, 4,
+    4), ``obs_twist`` (m, 6) the obstacles' current state, ``G`` (p, n), ``h`` (p,) out."""
+    kin, modified, n, k, m, p1, p2 = gi[0], gi[1] != 0, gi[2], gi[3], gi[4], gi[5], gi[6]
+    p = p1 + p2
+    f, s = layout(n, k, m, p)
+    a = HEADER
+    body, kind, obs_kind = gi[a : a + k], gi[a + k : a + 2 * k], gi[a + 2 * k : a + 2 * k + m]
+    a += 2 * k + m
+    pairs = gi[a : a + 2 * p1].reshape((p1, 2))
+    obs_pairs = gi[a + 2 * p1 : a + 2 * p].reshape((p2, 2))
+    return collision_step(
+        q, v, gf[0], kin, gf[f[0] : f[1]].reshape((5, n)), modified,
+        gf[f[1] : f[2]].reshape((4, 4)), gf[f[2] : f[3]].reshape((n + 1, 4, 4)),
+        gf[f[3] : f[4]].reshape((n, 3)), gf[f[4] : f[5]], body,
+        gf[f[5] : f[6]].reshape((k, 4, 4)), kind, gf[f[6] : f[7]], gf[f[7] : f[8]],
+        gf[f[8] : f[9]].reshape((k, 3)), pairs, obs_pose, obs_twist, obs_kind,
+        gf[f[9] : f[10]], gf[f[10] : f[11]], gf[f[11] : f[12]].reshape((m, 3)), obs_pairs,
+        gf[1], gf[2], gf[3], gf[4], gf[5], dt, gf[f[12] : f[13]], gf[f[13] : f[14]],
+        scratch[s[0] : s[1]].reshape((n + 1, 4, 4)), scratch[s[1] : s[2]].reshape((n, 3)),
+        scratch[s[2] : s[3]].reshape((n, 3)), scratch[s[3] : s[4]].reshape((k, 4, 4)),
+        scratch[s[4] : s[5]].reshape((p, n)), scratch[s[5] : s[6]].reshape((p, n)),
+        scratch[s[6] : s[7]], scratch[s[7] : s[8]], scratch[s[8] : s[9]], G, h,
+    )  # fmt: skip
+
+
 @functools.cache
 def plain_run() -> SimpleNamespace:
     """The kernels of this module as plain Python, all the way down."""
@@ -180,13 +241,15 @@ def compiled_run() -> SimpleNamespace:
     """The kernels as numba compiles them (plain Python without numba)."""
     return SimpleNamespace(
         collision_step=collision_step,
+        collision_step_packed=collision_step_packed,
+        layout=layout,
         dh_frames_kernel=dh_frames_kernel,
         place_colliders=place_colliders,
     )
 
 
 class CompiledRows:
-    """The buffers and arrays of one limit's :func:`collision_step` (Python side, made once).
+    """The packed arrays and buffers of one limit's :func:`collision_step_packed` (made once).
 
     Parameters
     ----------
@@ -200,6 +263,11 @@ class CompiledRows:
         :func:`compiled_run` or :func:`plain_run`.
     v_max, a_max : (n,) arrays
         The joint velocity [rad/s] and acceleration [rad/s²] limits the bounds read.
+    settings : sequence of float
+        ``tau, d_min, d_influence, gain, a_brake, a_floor`` (:func:`collision_step`).
+
+    After :meth:`rows`, ``G[:count]``, ``h[:count]`` are the rows and ``dist`` (p,) every
+    pair's distance.
     """
 
     def __init__(
@@ -209,69 +277,50 @@ class CompiledRows:
         run: SimpleNamespace,
         v_max: np.ndarray,
         a_max: np.ndarray,
+        settings: Any,
     ) -> None:
-        kin = kinematics
-        n = int(kin.n)
-        self.n = n
-        self.fn = run.collision_step
-        if hasattr(kin, "fixed"):
-            self.kin = KIND_TREE
-            self.dh, self.modified, self.base = np.zeros((5, n)), False, np.eye(4)
-            self.fixed = np.ascontiguousarray(kin.fixed, dtype=float)
-            self.axis = np.ascontiguousarray(kin.axis, dtype=float)
-            self.prismatic = np.asarray(kin.prismatic, dtype=float).copy()
+        kin, g, o = kinematics, geometry, geometry["obstacles"]
+        n, k, m = int(kin.n), g["body"].shape[0], o["kind"].shape[0]
+        p1, p2 = g["self"].shape[0], g["obs"].shape[0]
+        p = p1 + p2
+        self.n, self.fn = n, run.collision_step_packed
+        tree = hasattr(kin, "fixed")
+        if tree:
+            dh, modified, base = np.zeros((5, n)), False, np.eye(4)
+            fixed, axis, prismatic = kin.fixed, kin.axis, kin.prismatic
         else:
-            k = kin  # DHArrays
-            self.kin = KIND_DH
-            parts = (k.d, k.a, k.cos_alpha, k.sin_alpha, k.offset)
-            self.dh = np.ascontiguousarray(np.array(parts, dtype=float))
-            self.modified = bool(k.modified)
-            self.base = np.ascontiguousarray(k.base, dtype=float)
-            self.fixed, self.axis = np.zeros((1, 4, 4)), np.zeros((1, 3))
-            self.prismatic = np.zeros(n)
-        g = geometry
-        self.g = g
-        k_col = g["body"].shape[0]
-        m = g["obstacles"]["kind"].shape[0]
-        p = g["self"].shape[0] + g["obs"].shape[0]
-        self.frames = np.empty((n + 1, 4, 4))
-        self.axes, self.points = np.empty((n, 3)), np.empty((n, 3))
-        self.col_poses = np.empty((k_col, 4, 4))
-        self.G_all, self.G_ahead, self.G = np.empty((p, n)), np.empty((p, n)), np.empty((p, n))
-        self.dist, self.extra, self.a_cap, self.h = (np.empty(p) for _ in range(4))
+            dh = np.array((kin.d, kin.a, kin.cos_alpha, kin.sin_alpha, kin.offset), dtype=float)
+            modified, base = bool(kin.modified), kin.base
+            fixed, axis, prismatic = np.zeros((n + 1, 4, 4)), np.zeros((n, 3)), np.zeros(n)
+        header = [KIND_TREE if tree else KIND_DH, int(modified), n, k, m, p1, p2]
+        ints = (header, g["body"], g["kind"], o["kind"], g["self"].ravel(), g["obs"].ravel())
+        self.gi = np.concatenate([np.asarray(x, dtype=np.int64).ravel() for x in ints])
+        floats = (settings, dh, base, fixed, axis, prismatic, g["offset"], g["radius"],
+                  g["half"], g["ext"], o["radius"], o["half"], o["ext"], v_max, a_max)  # fmt: skip
+        self.gf = np.concatenate([np.asarray(x, dtype=float).ravel() for x in floats])
+        f, s = run.layout(n, k, m, p)
+        assert self.gf.shape[0] == f[14] and len(settings) == SETTINGS
+        self.scratch = np.zeros(int(s[9]))
+        self.dist = self.scratch[s[6] : s[7]]
+        self.G, self.h = np.empty((p, n)), np.empty(p)
         self.obs_pose, self.obs_twist = np.zeros((m, 4, 4)), np.zeros((m, 6))
         self.zeros = np.zeros(n)
         self._seen: list[Any] = [None] * (2 * m)
-        self.v_max = np.ascontiguousarray(v_max, dtype=float)
-        self.a_max = np.ascontiguousarray(a_max, dtype=float)
+        self.params = tuple(float(x) for x in settings[1:5])
 
-    def rows(
-        self,
-        q: np.ndarray,
-        v: np.ndarray,
-        obstacles: Any,
-        settings: tuple[float, ...],
-    ) -> int:
-        """:func:`collision_step` at ``q``, ``v`` (n,) float64 with the obstacles' current
-        poses and twists; ``settings`` ``(tau, d_min, d_influence, gain, a_brake, a_floor,
-        dt)``. Returns its count (rows in ``self.G``, ``self.h``) or code."""
-        seen = (
-            self._seen
-        )  # the pose and twist arrays last copied (read-only: replaced, not changed)
+    def set_params(self, params: tuple[float, ...]) -> None:
+        """New ``d_min, d_influence, gain, a_brake`` (the settings' second to fifth)."""
+        self.gf[1:5] = params
+        self.params = tuple(params)
+
+    def rows(self, q: np.ndarray, v: np.ndarray, obstacles: Any, dt: float) -> int:
+        """:func:`collision_step_packed` at ``q``, ``v`` (n,) float64, the obstacles' current
+        poses and twists and the step ``dt`` [s]; its count (rows in ``G``, ``h``) or code."""
+        seen = self._seen  # the pose and twist arrays last copied (read-only: replaced)
         for k, ob in enumerate(obstacles):
             pose, twist = ob.pose, ob.twist
             if pose is not seen[2 * k] or twist is not seen[2 * k + 1]:
                 self.obs_pose[k], self.obs_twist[k] = pose, twist
                 seen[2 * k], seen[2 * k + 1] = pose, twist
-        g, o = self.g, self.g["obstacles"]
-        tau, d_min, d_inf, gain, a_brake, a_floor, dt = settings
-        return int(
-            self.fn(
-                q, v, tau, self.kin, self.dh, self.modified, self.base, self.fixed, self.axis,
-                self.prismatic, g["body"], g["offset"], g["kind"], g["radius"], g["half"],
-                g["ext"], g["self"], self.obs_pose, self.obs_twist, o["kind"], o["radius"],
-                o["half"], o["ext"], g["obs"], d_min, d_inf, gain, a_brake, a_floor, dt, self.v_max,
-                self.a_max, self.frames, self.axes, self.points, self.col_poses, self.G_all,
-                self.G_ahead, self.dist, self.extra, self.a_cap, self.G, self.h,
-            )
-        )  # fmt: skip
+        return int(self.fn(q, v, dt, self.gi, self.gf, self.obs_pose, self.obs_twist,
+                           self.scratch, self.G, self.h))  # fmt: skip

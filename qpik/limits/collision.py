@@ -330,9 +330,10 @@ class CollisionLimit(Limit):
             v = fused.zeros
         elif v.__class__ is not np.ndarray or v.dtype is not _F64 or v.shape != (n,):  # type: ignore[attr-defined]
             return None
-        settings = (DRIFT_HORIZON, self.d_min, self.d_influence, self.gain, self.a_brake,
-                    BRAKE_FLOOR, float(dt))  # fmt: skip
-        count = fused.rows(q, v, self.obstacles, settings)
+        params = (self.d_min, self.d_influence, self.gain, self.a_brake)
+        if params != fused.params:  # changed since the arrays were packed
+            fused.set_params(params)
+        count = fused.rows(q, v, self.obstacles, float(dt))
         if count == collision_step.NOT_PRIMITIVE:
             self._fused, self._fused_off = None, True
             return None
@@ -352,7 +353,9 @@ class CollisionLimit(Limit):
         geom = {**a, "offset": np.array([c.offset for c in self.geometry.colliders])}
         geom["offset"] = np.ascontiguousarray(geom["offset"].reshape(-1, 4, 4), dtype=float)
         v_max, a_max = self._v_max(robot.n), self._a_max(robot.n)
-        return collision_step.CompiledRows(kin, geom, self._step_run, v_max, a_max)
+        settings = (DRIFT_HORIZON, self.d_min, self.d_influence, self.gain, self.a_brake,
+                    BRAKE_FLOOR)  # fmt: skip
+        return collision_step.CompiledRows(kin, geom, self._step_run, v_max, a_max, settings)
 
     def _kernel_rows(
         self, placed: Placed, dt: float, a_cap: np.ndarray | None = None, every: bool = False
