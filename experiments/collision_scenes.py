@@ -331,10 +331,11 @@ def run(
 ) -> dict[str, Any]:
     """Every scene with every method (module doc), on ``jobs`` workers, checkpointed under
     ``checkpoint`` (a directory) when given."""
-    from .common import parallel
+    from . import collision_scenes as this  # the module by name (pickled for the workers),
+    from .common import parallel  # also when it runs as __main__
 
     methods = ("qpik", "mink") if mink else ("qpik",)
-    tasks = [(scene_tallies, (i, seconds, seed, methods)) for i in range(scenes)]
+    tasks = [(this.scene_tallies, (i, seconds, seed, methods)) for i in range(scenes)]
     results = parallel(tasks, jobs, checkpoint=checkpoint)
     tallies: dict[str, Any] = {m: merge([r[m] for r in results]) for m in methods}
     tallies["_moving"] = sum(r["_moving"] for r in results)
