@@ -159,18 +159,17 @@ def test_moved_obstacles_are_re_read_and_bad_states_raise() -> None:
         lim.compute(robot, bad, DT)
 
 
-def _u_form_pair():
+def _u_form_pair(monkeypatch):
+    """The example arm, its capsules, a strict controller compiled and one on the general
+    path."""
     from qpik import ControllerConfig, QPController, hotpath
 
     robot = example_arm7()
     cfg = ControllerConfig(dt=DT, priority="strict")
     fast = QPController(robot, cfg)
-    saved = hotpath.ENABLED
-    hotpath.ENABLED = False
-    try:
-        slow = QPController(robot, cfg)
-    finally:
-        hotpath.ENABLED = saved
+    monkeypatch.setattr(hotpath, "ENABLED", False)
+    slow = QPController(robot, cfg)
+    monkeypatch.undo()
     assert fast._hot is not None and slow._hot is None
     return robot, RobotGeometry.capsule_chain(robot, 0.05), fast, slow
 
@@ -178,12 +177,14 @@ def _u_form_pair():
 Q7 = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0])
 
 
-def test_u_form_with_collision_rows_runs_compiled_and_matches_the_general_path() -> None:
+def test_u_form_with_collision_rows_runs_compiled_and_matches_the_general_path(
+    monkeypatch,
+) -> None:
     """``step(q, v, u, z, limits=[CollisionLimit])`` takes the compiled step with the kernel's
     rows: the same command as the general path (which relaxes), the margin held at 1 kHz."""
     from qpik.tasks.pose import pose_error
 
-    robot, geom, fast, slow = _u_form_pair()
+    robot, geom, fast, slow = _u_form_pair(monkeypatch)
     ball = Obstacle(Sphere(0.08), translation(0.45, 0.0, 0.55), name="ball")
     lim = CollisionLimit(geom, [ball], self_collision=False)
     target = robot.pose(Q7).copy()
@@ -203,10 +204,10 @@ def test_u_form_with_collision_rows_runs_compiled_and_matches_the_general_path()
     assert lim.min_distance(q) <= lim.d_min + 5e-3  # it did press against the margin
 
 
-def test_u_form_rows_the_box_cannot_meet_go_to_the_general_path_and_relax() -> None:
+def test_u_form_rows_the_box_cannot_meet_go_to_the_general_path_and_relax(monkeypatch) -> None:
     """Inside the margin with an obstacle closing at 3 m/s the rows are infeasible in the box:
     the compiled step gives way, the general path relaxes them (status RELAXED)."""
-    robot, geom, fast, slow = _u_form_pair()
+    robot, geom, fast, slow = _u_form_pair(monkeypatch)
     tip = robot.position(Q7)
     ball = Obstacle(Sphere(0.08), translation(tip[0] + 0.1, tip[1], tip[2]), [-3.0, 0.0, 0.0])
     lim = CollisionLimit(geom, [ball], self_collision=False)
