@@ -324,11 +324,11 @@ class CollisionLimit(Limit):
                 self._fused_off = True
                 return None
         n = fused.n
-        if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != (n,):  # type: ignore[attr-defined]
+        if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != (n,):
             return None
         if v is None:
             v = fused.zeros
-        elif v.__class__ is not np.ndarray or v.dtype is not _F64 or v.shape != (n,):  # type: ignore[attr-defined]
+        elif v.__class__ is not np.ndarray or v.dtype is not _F64 or v.shape != (n,):
             return None
         params = (self.d_min, self.d_influence, self.gain, self.a_brake)
         if params != fused.params:  # changed since the arrays were packed
