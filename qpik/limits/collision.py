@@ -51,6 +51,7 @@ from .._validation import check_scalar
 from ..collision.distance import Contact, distance
 from ..collision.geometry import Placed, RobotGeometry
 from ..collision.obstacles import Obstacle
+from ..collision.pairs import self_pairs
 from ..collision.shapes import GeometryError, shape_arrays
 from ..compiled import collision_kernels as kernels
 from ..compiled import collision_step
@@ -60,7 +61,6 @@ from ..robots.chain import DHChain
 from ..robots.tree import TreeChain
 from .base import Limit, LimitRows
 
-ALWAYS = 0.95  # a pair in contact in at least this fraction of random samples is left out
 DRIFT_HORIZON = 0.01  # [s] τ: how far ahead the drift of a pair's approach is read
 BRAKE_FLOOR = 0.05  # [m/s²]: the least braking deceleration a pair plans with
 _F64 = np.dtype(np.float64)
@@ -73,36 +73,6 @@ class PairState:
     a: str
     b: str
     contact: Contact
-
-
-def self_pairs(
-    geometry: RobotGeometry, rng: np.random.Generator, samples: int = 200
-) -> list[tuple[int, int]]:
-    """Collider index pairs ``(i, j)``, ``i < j``, worth checking (module doc): not on one
-    body or adjacent bodies, not in contact at ``q = 0`` (clipped into the position limits) or
-    in ``≥ 95 %`` of ``samples`` uniform random configurations drawn with ``rng``."""
-    if not isinstance(rng, np.random.Generator):
-        raise GeometryError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-    cols = geometry.colliders
-    cand = [
-        (i, j)
-        for i in range(len(cols))
-        for j in range(i + 1, len(cols))
-        if abs(cols[i].body - cols[j].body) > 1
-    ]
-    if not cand:
-        return []
-    lim = geometry.robot.limits
-    lo = np.where(np.isfinite(lim.q_min), lim.q_min, -np.pi)
-    hi = np.where(np.isfinite(lim.q_max), lim.q_max, np.pi)
-    qs = [np.clip(np.zeros(lim.n), lo, hi)] + [rng.uniform(lo, hi) for _ in range(samples)]
-    hits = np.zeros((len(qs), len(cand)), dtype=bool)
-    for k, q in enumerate(qs):
-        poses = geometry.place(q).poses
-        for m, (i, j) in enumerate(cand):
-            hits[k, m] = distance(cols[i].shape, poses[i], cols[j].shape, poses[j]).d < 0.0
-    keep = ~hits[0] & (hits[1:].mean(axis=0) < ALWAYS)
-    return [p for p, ok in zip(cand, keep, strict=True) if ok]
 
 
 class CollisionLimit(Limit):
