@@ -42,6 +42,8 @@ def test_bench_quick_runs_and_writes_its_files(tmp_path, capsys, monkeypatch) ->
     # the collision case beside mink's (experiments/bench_collision.py)
     assert "panda_urdf/qp pose + posture + 20 capsule pairs" in data["steps"]
     assert any("CollisionAvoidanceLimit (20 pairs)" in key for key in data["steps"])
+    assert "panda_urdf/qp pose > posture (u form) + 20 capsule pairs" in data["steps"]
+    assert any("CollisionAvoidanceLimit alone" in key for key in data["steps"])
 
 
 def test_bench_rejects_a_bad_step_count(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
