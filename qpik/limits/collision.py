@@ -281,10 +281,17 @@ class CollisionLimit(Limit):
         return self._numpy_rows(placed, dt)
 
     def _fused_rows(self, q: object, v: object, dt: float) -> LimitRows | None:
-        """The rows from :func:`qpik.compiled.collision_step.collision_step` (frames, pairs,
-        drift along ``v`` when given, bounds, cut in one call); ``None`` where the placed
-        path must run (no kernels, another robot, a pair the kernels do not take, an input
-        to validate there)."""
+        """:meth:`_fused_arrays` as new arrays (``None`` where the placed path must run)."""
+        out = self._fused_arrays(q, v, dt)
+        return None if out is None else LimitRows(out[0].copy(), out[1].copy())
+
+    def _fused_arrays(
+        self, q: object, v: object, dt: float
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The rows ``(G, h)`` from :func:`qpik.compiled.collision_step.collision_step` (frames,
+        pairs, drift along ``v`` when given, bounds, cut in one call), views of the limit's
+        buffers that the next call overwrites; ``None`` where the placed path must run (no
+        kernels, another robot, a pair the kernels do not take, an input to validate there)."""
         fused = self._fused
         if fused is None:
             if self._step_run is None or self._fused_off:
@@ -309,7 +316,7 @@ class CollisionLimit(Limit):
             return None
         if count < 0:
             return None  # a non-finite state: the placed path validates it and raises
-        return LimitRows(fused.G[:count].copy(), fused.h[:count].copy())
+        return fused.G[:count], fused.h[:count]
 
     def _make_fused(self) -> collision_step.CompiledRows | None:
         robot = self.geometry.robot
@@ -416,10 +423,11 @@ def compiled_rows(
     """The rows ``(G, h)`` of ``limits`` when it is one :class:`CollisionLimit` whose fused
     kernel runs at ``(q, v_prev)`` (:meth:`CollisionLimit.compute_with_velocity`): what the
     controller's compiled ``u``-form step takes as its rows, a QP with them infeasible
-    sending the step to the general path, which relaxes them. ``(None, None)`` otherwise."""
+    sending the step to the general path, which relaxes them. ``(None, None)`` otherwise.
+    The arrays are the limit's buffers (the step reads them before the next call)."""
     if not isinstance(limits, (list, tuple)) or len(limits) != 1:
         return None, None
     if limits[0].__class__ is not CollisionLimit:
         return None, None
-    rows = limits[0]._fused_rows(q, v_prev, dt)
-    return (None, None) if rows is None else (rows.G, rows.h)
+    rows = limits[0]._fused_arrays(q, v_prev, dt)
+    return (None, None) if rows is None else rows
