@@ -51,14 +51,19 @@ from .._validation import check_scalar
 from ..collision.distance import Contact, distance
 from ..collision.geometry import Placed, RobotGeometry
 from ..collision.obstacles import Obstacle
+from ..collision.pairs import self_pairs
 from ..collision.shapes import GeometryError, shape_arrays
 from ..compiled import collision_kernels as kernels
+from ..compiled import collision_step
+from ..compiled.chain_arrays import DHArrays, TreeArrays
 from ..compiled.jit import HAVE_NUMBA
+from ..robots.chain import DHChain
+from ..robots.tree import TreeChain
 from .base import Limit, LimitRows
 
-ALWAYS = 0.95  # a pair in contact in at least this fraction of random samples is left out
 DRIFT_HORIZON = 0.01  # [s] τ: how far ahead the drift of a pair's approach is read
 BRAKE_FLOOR = 0.05  # [m/s²]: the least braking deceleration a pair plans with
+_F64 = np.dtype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -68,36 +73,6 @@ class PairState:
     a: str
     b: str
     contact: Contact
-
-
-def self_pairs(
-    geometry: RobotGeometry, rng: np.random.Generator, samples: int = 200
-) -> list[tuple[int, int]]:
-    """Collider index pairs ``(i, j)``, ``i < j``, worth checking (module doc): not on one
-    body or adjacent bodies, not in contact at ``q = 0`` (clipped into the position limits) or
-    in ``≥ 95 %`` of ``samples`` uniform random configurations drawn with ``rng``."""
-    if not isinstance(rng, np.random.Generator):
-        raise GeometryError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-    cols = geometry.colliders
-    cand = [
-        (i, j)
-        for i in range(len(cols))
-        for j in range(i + 1, len(cols))
-        if abs(cols[i].body - cols[j].body) > 1
-    ]
-    if not cand:
-        return []
-    lim = geometry.robot.limits
-    lo = np.where(np.isfinite(lim.q_min), lim.q_min, -np.pi)
-    hi = np.where(np.isfinite(lim.q_max), lim.q_max, np.pi)
-    qs = [np.clip(np.zeros(lim.n), lo, hi)] + [rng.uniform(lo, hi) for _ in range(samples)]
-    hits = np.zeros((len(qs), len(cand)), dtype=bool)
-    for k, q in enumerate(qs):
-        poses = geometry.place(q).poses
-        for m, (i, j) in enumerate(cand):
-            hits[k, m] = distance(cols[i].shape, poses[i], cols[j].shape, poses[j]).d < 0.0
-    keep = ~hits[0] & (hits[1:].mean(axis=0) < ALWAYS)
-    return [p for p, ok in zip(cand, keep, strict=True) if ok]
 
 
 class CollisionLimit(Limit):
@@ -127,8 +102,10 @@ class CollisionLimit(Limit):
     rng : numpy.random.Generator, optional
         For :func:`self_pairs` (needed when it runs).
     compiled : bool, optional
-        The rows of primitive pairs from the numba kernel (``True``), its plain Python run
+        The rows of primitive pairs from the numba kernels (``True``), their plain Python run
         (``False``, the same source), or numpy (``None``, the default when numba is missing).
+        On a DH or URDF (tree) chain the kernels run the whole limit in one call, the robot's
+        frames included (:mod:`qpik.compiled.collision_step`).
     """
 
     relaxable = True
@@ -166,9 +143,14 @@ class CollisionLimit(Limit):
         if compiled is None:
             compiled = True if HAVE_NUMBA else None
         self.compiled: Any = None  # the kernels' namespace (compiled or plain)
+        self._step_run: Any = None  # the fused step's namespace (compiled or plain)
         if compiled is not None:
             self.compiled = kernels.compiled_run() if compiled else kernels.plain_run()
+            run = collision_step.compiled_run() if compiled else collision_step.plain_run()
+            self._step_run = run
         self._packed: dict[str, Any] | None = None
+        self._fused: collision_step.CompiledRows | None = None
+        self._fused_off = False  # a pair the kernels do not handle: the placed path runs
         self.a_brake = check_scalar("CollisionLimit.a_brake", a_brake, low=0.0, low_open=True)
         if pairs is None:
             if self_collision:
@@ -189,6 +171,30 @@ class CollisionLimit(Limit):
             ]
         else:
             self.self_pairs, self.obstacle_pairs = self._resolve(pairs)
+
+    @property
+    def self_pairs(self) -> list[tuple[int, int]]:
+        """The robot pairs ``(i, j)`` (collider indices); setting them resets the kernels'
+        arrays."""
+        return self._self_pairs
+
+    @self_pairs.setter
+    def self_pairs(self, pairs: Sequence[tuple[int, int]]) -> None:
+        self._self_pairs = [(int(i), int(j)) for i, j in pairs]
+        self._forget()
+
+    @property
+    def obstacle_pairs(self) -> list[tuple[int, int]]:
+        """The (collider, obstacle) index pairs; setting them resets the kernels' arrays."""
+        return self._obstacle_pairs
+
+    @obstacle_pairs.setter
+    def obstacle_pairs(self, pairs: Sequence[tuple[int, int]]) -> None:
+        self._obstacle_pairs = [(int(i), int(k)) for i, k in pairs]
+        self._forget()
+
+    def _forget(self) -> None:
+        self._packed, self._fused, self._fused_off = None, None, False
 
     def _resolve(self, pairs: Sequence[tuple[str, str]]) -> tuple[list, list]:
         cols = self.geometry.colliders
@@ -262,14 +268,71 @@ class CollisionLimit(Limit):
 
     def compute(self, robot: Any, q: np.ndarray, dt: float) -> LimitRows:
         """The rows ``G v ≤ h`` of the pairs within ``d_influence`` at ``q`` (module doc):
-        with the kernel of :mod:`qpik.compiled.collision_kernels` when every pair is a
-        primitive pair of it (``compiled``), else in numpy."""
+        with the kernels of :mod:`qpik.compiled` when every pair is a primitive pair of them
+        (``compiled``; in one call on a DH or URDF chain), else in numpy."""
+        rows = self._fused_rows(q, None, dt)
+        if rows is not None:
+            return rows
         placed = self.geometry.place(q)
         if self.compiled is not None:
             rows = self._kernel_rows(placed, dt)
             if rows is not None:
                 return rows
         return self._numpy_rows(placed, dt)
+
+    def _fused_rows(self, q: object, v: object, dt: float) -> LimitRows | None:
+        """:meth:`_fused_arrays` as new arrays (``None`` where the placed path must run)."""
+        out = self._fused_arrays(q, v, dt)
+        return None if out is None else LimitRows(out[0].copy(), out[1].copy())
+
+    def _fused_arrays(
+        self, q: object, v: object, dt: float
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The rows ``(G, h)`` from :func:`qpik.compiled.collision_step.collision_step` (frames,
+        pairs, drift along ``v`` when given, bounds, cut in one call), views of the limit's
+        buffers that the next call overwrites; ``None`` where the placed path must run (no
+        kernels, another robot, a pair the kernels do not take, an input to validate there)."""
+        fused = self._fused
+        if fused is None:
+            if self._step_run is None or self._fused_off:
+                return None
+            fused = self._fused = self._make_fused()
+            if fused is None:
+                self._fused_off = True
+                return None
+        n = fused.n
+        if q.__class__ is not np.ndarray or q.dtype is not _F64 or q.shape != (n,):
+            return None
+        if v is None:
+            v = fused.zeros
+        elif v.__class__ is not np.ndarray or v.dtype is not _F64 or v.shape != (n,):
+            return None
+        params = (self.d_min, self.d_influence, self.gain, self.a_brake)
+        if params != fused.params:  # changed since the arrays were packed
+            fused.set_params(params)
+        count = fused.rows(q, v, self.obstacles, float(dt))
+        if count == collision_step.NOT_PRIMITIVE:
+            self._fused, self._fused_off = None, True
+            return None
+        if count < 0:
+            return None  # a non-finite state: the placed path validates it and raises
+        return fused.G[:count], fused.h[:count]
+
+    def _make_fused(self) -> collision_step.CompiledRows | None:
+        robot = self.geometry.robot
+        if isinstance(robot, DHChain):
+            kin: Any = DHArrays.from_chain(robot)
+        elif isinstance(robot, TreeChain):
+            kin = TreeArrays.from_chain(robot)
+        else:
+            return None
+        a = self._arrays()
+        geom = {**a, "offset": np.array([c.offset for c in self.geometry.colliders])}
+        geom["offset"] = np.ascontiguousarray(geom["offset"].reshape(-1, 4, 4), dtype=float)
+        v_max, a_max = self._v_max(robot.n), self._a_max(robot.n)
+        settings = (DRIFT_HORIZON, self.d_min, self.d_influence, self.gain, self.a_brake,
+                    BRAKE_FLOOR)  # fmt: skip
+        return collision_step.CompiledRows(kin, geom, self._step_run, v_max, a_max, settings)
 
     def _kernel_rows(
         self, placed: Placed, dt: float, a_cap: np.ndarray | None = None, every: bool = False
@@ -301,6 +364,9 @@ class CollisionLimit(Limit):
         """:meth:`compute`, with the braking deceleration of each pair lowered by the drift of
         its approach along the current motion (module doc): ``(G(q + τ v) − G(q)) v / τ``,
         ``τ =`` :data:`DRIFT_HORIZON`, ``v = v_prev`` (n,) [rad/s]; the kernel path only."""
+        rows = self._fused_rows(q, v_prev, dt)
+        if rows is not None:
+            return rows
         placed = self.geometry.place(q)
         if self.compiled is None or not np.any(v_prev):
             return self.compute(robot, q, dt)
@@ -349,3 +415,19 @@ class CollisionLimit(Limit):
         if not rows:
             return LimitRows(np.zeros((0, n)), np.zeros(0))
         return LimitRows(np.array(rows), np.array(rhs))
+
+
+def compiled_rows(
+    limits: Sequence[Any], q: object, v_prev: object, dt: float
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The rows ``(G, h)`` of ``limits`` when it is one :class:`CollisionLimit` whose fused
+    kernel runs at ``(q, v_prev)`` (:meth:`CollisionLimit.compute_with_velocity`): what the
+    controller's compiled ``u``-form step takes as its rows, a QP with them infeasible
+    sending the step to the general path, which relaxes them. ``(None, None)`` otherwise.
+    The arrays are the limit's buffers (the step reads them before the next call)."""
+    if not isinstance(limits, (list, tuple)) or len(limits) != 1:
+        return None, None
+    if limits[0].__class__ is not CollisionLimit:
+        return None, None
+    rows = limits[0]._fused_arrays(q, v_prev, dt)
+    return (None, None) if rows is None else rows
