@@ -36,13 +36,14 @@ import numpy as np
 import qpik
 from qpik.tasks import PoseTask, PostureTask
 t1 = time.perf_counter()
+from importlib import metadata
 try:
-    from example_robot_data import getModelPath
-    root = getModelPath("panda_description/urdf/panda.urdf")
-    urdf = root + "/panda_description/urdf/panda.urdf"
+    files = metadata.files("example-robot-data") or []
+    rel = "panda_description/urdf/panda.urdf"
+    urdf = next(str(f.locate()) for f in files if str(f).endswith(rel))
     robot = qpik.robots.from_urdf(urdf, tip="panda_hand", a_max=10.0)
     arm = "panda"
-except ImportError:
+except (metadata.PackageNotFoundError, StopIteration):
     robot, arm = qpik.robots.example_arm7(), "arm7"
 ctrl = qpik.QPController(robot, qpik.ControllerConfig.from_dict({"solver": "daqp", "dt": 1e-3}))
 q = np.clip(np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8]), robot.limits.q_min, robot.limits.q_max)
