@@ -19,6 +19,7 @@ from .errors import InvalidInputError
 
 _F64 = np.dtype(np.float64)
 _isfinite = np.isfinite
+_math_isfinite = math.isfinite
 #: dtype kinds accepted as real numbers: signed/unsigned integers and floats
 _REAL_KINDS = frozenset("iuf")
 _KIND_NAMES = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes"}
@@ -69,16 +70,42 @@ def as_real_array(name: str, x: object, what: str = "a numeric array") -> np.nda
     return raw.astype(np.float64, copy=False)
 
 
+def all_finite(x: np.ndarray) -> bool:
+    """Whether every entry of the float array ``x`` (any shape) is finite.
+
+    One product decides the common case: NaN and inf propagate through ``x · x`` (over the
+    flattened entries, a sum of squares), so a finite ``x · x`` means finite entries; only a
+    non-finite one (a NaN or inf entry, or finite entries beyond ~1e154 whose squares overflow)
+    takes the element-wise test. Exact either way, and a few times cheaper than
+    ``np.isfinite(x).all()`` on a short vector. The squares are never ``0 · inf`` nor
+    ``inf − inf``: no floating-point warning, except numpy's overflow warning for such huge
+    finite entries.
+    """
+    r = x if x.ndim == 1 else x.reshape(-1)
+    return _math_isfinite(r.dot(r)) or bool(_isfinite(x).all())
+
+
+def both_finite(x: np.ndarray, y: np.ndarray) -> bool:
+    """Whether every entry of the float arrays ``x`` and ``y`` is finite (:func:`all_finite`
+    of each; ``x · x + y · y`` when both are 1-D: a sum of two non-negative terms)."""
+    if x.ndim == 1 and y.ndim == 1 and _math_isfinite(x.dot(x) + y.dot(y)):
+        return True
+    return all_finite(x) and all_finite(y)
+
+
 def check_vector(
     name: str, x: object, size: int | None = None, *, finite: bool = True
 ) -> np.ndarray:
     """Return ``x`` as a 1-D float array of length ``size``, or raise naming ``name``.
 
     A float64 array of the right shape is returned as is after one finiteness test (the
-    per-cycle cost of a control loop's inputs: no copy, no conversion).
+    per-cycle cost of a control loop's inputs: no copy, no conversion; the test is
+    :func:`all_finite`'s, inlined).
     """
     if x.__class__ is np.ndarray and x.dtype is _F64 and x.ndim == 1:
-        if (size is None or x.shape[0] == size) and (not finite or _isfinite(x).all()):
+        if (size is None or x.shape[0] == size) and (
+            not finite or _math_isfinite(x.dot(x)) or _isfinite(x).all()
+        ):
             return x
     arr = as_real_array(name, x)
     if arr.ndim != 1 or (size is not None and arr.shape[0] != size):

@@ -10,8 +10,9 @@ from conftest import commanded_log
 
 import qpik
 from qpik import ConfigError, ControllerConfig, InvalidInputError, LimitsError
-from qpik._validation import check_matrix, check_scalar, check_vector
+from qpik._validation import all_finite, both_finite, check_matrix, check_scalar, check_vector
 from qpik.config import DT_RANGE
+from qpik.motion.handover import checked_reference
 from qpik.robots import DHChain, DHRow, JointLimits, from_table, paper_arm
 from qpik.robots.chain import MAX_LENGTH
 from qpik.robots.limits import RANGES
@@ -232,6 +233,49 @@ def test_vectors_reject_complex_bool_object_and_strings(value: object, match: st
         check_vector("q", value, 5)
     with pytest.raises(InvalidInputError, match="q must be a numeric array"):
         paper_arm().position(value)
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("fill", [0.0, 1.0, -3e150])
+def test_the_finiteness_test_finds_every_non_finite_entry(bad: float, fill: float) -> None:
+    """The product test against ``np.isfinite`` (the reference): a non-finite entry at any index
+    is found whatever the others hold (zeros, large values), without a floating-point warning."""
+    for n in (1, 3, 5):
+        ok = np.full(n, fill)
+        assert all_finite(ok) and both_finite(ok, ok) and check_vector("q", ok, n) is ok
+        assert all_finite(ok.reshape(n, 1))
+        for i in range(n):
+            x = ok.copy()
+            x[i] = bad
+            assert not all_finite(x) and not all_finite(x.reshape(1, n))
+            assert not both_finite(x, ok) and not both_finite(ok, x)
+            assert not both_finite(x, np.zeros(n)) and not both_finite(np.zeros(n), x)
+            with pytest.raises(InvalidInputError, match="q must be finite"):
+                check_vector("q", x, n)
+            with pytest.raises(
+                InvalidInputError, match=r"^trajectory T\.sample\(0\.5\) at t = 1 s"
+            ):
+                checked_reference(type("T", (), {})(), 1.0, 0.5, np.zeros(n), x)
+
+
+def test_finite_entries_whose_squares_overflow_pass_the_finiteness_test() -> None:
+    x = np.array([1e200, -1e300, 0.0])
+    with np.errstate(over="ignore"):
+        assert all_finite(x) and both_finite(x, x) and check_vector("q", x, 3) is x
+
+
+@pytest.mark.filterwarnings("error")
+def test_the_finiteness_test_matches_isfinite_on_random_arrays() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        shape = tuple(rng.integers(1, 5, size=rng.integers(1, 3)))
+        x = rng.normal(size=shape) * 10.0 ** rng.integers(-3, 150)
+        mask = rng.random(shape) < 0.1
+        x[mask] = rng.choice([np.nan, np.inf, -np.inf], size=int(mask.sum()))
+        assert all_finite(x) is bool(np.isfinite(x).all())
+        y = rng.normal(size=shape)
+        assert both_finite(x, y) is bool(np.isfinite(x).all() and np.isfinite(y).all())
 
 
 def test_scalars_reject_bool_and_strings_and_take_numpy_numbers() -> None:

@@ -17,12 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_real_array, short_repr
+from .._validation import all_finite, as_real_array, both_finite, short_repr
 from ..errors import InvalidInputError
 from ..trajectory import ramp_clock
 from .line import smoothstep
 
 HANDOVERS = ("smooth", "linear")
+_F64 = np.dtype(np.float64)
 
 
 def ramped_reference(trajectory: Any, t: float, ramp_time: float) -> tuple[np.ndarray, np.ndarray]:
@@ -42,10 +43,18 @@ def checked_reference(
     """``(position, velocity)`` of ``trajectory.sample(sig)`` as float arrays, or
     :class:`~qpik.errors.InvalidInputError` naming the trajectory, the tracking time ``t``
     [s] and the path time ``sig`` [s] when they are not real and finite."""
+    if (
+        isinstance(position, np.ndarray)
+        and isinstance(velocity, np.ndarray)
+        and position.dtype is _F64
+        and velocity.dtype is _F64
+        and both_finite(position, velocity)
+    ):
+        return position, velocity  # the per-cycle case: float arrays, two products
     name = f"trajectory {type(trajectory).__name__}.sample({sig:.6g}) at t = {t:.6g} s"
     x = as_real_array(f"{name}: position", position)
     xdot = as_real_array(f"{name}: velocity", velocity)
-    if not (np.isfinite(x).all() and np.isfinite(xdot).all()):
+    if not (all_finite(x) and all_finite(xdot)):
         raise InvalidInputError(
             f"{name} returned a non-finite reference: position {short_repr(x)}, velocity "
             f"{short_repr(xdot)}"
