@@ -1,9 +1,18 @@
 """The import graph of the ``qpik`` package: cycles, layering and the largest modules.
 
-Usage: ``python scripts/import_graph.py [PACKAGE_DIR]`` (default ``qpik``). Imports are read from
-the source (``ast``), not executed. ``eager`` edges are module-level imports (outside functions;
-``TYPE_CHECKING`` blocks left out); ``lazy`` edges also count imports inside functions. A cycle is
-a strongly connected component of more than one module.
+Usage: ``python scripts/import_graph.py [PACKAGE_DIR] [--rooms]`` (default ``qpik``). Imports
+are read from the source (``ast``), not executed. ``eager`` edges are module-level imports
+(outside functions; ``TYPE_CHECKING`` blocks left out); ``lazy`` edges also count imports inside
+functions. A cycle is a strongly connected component of more than one module.
+
+The file/folder view: a **room** is a top-level module or subpackage of the package
+(``qpik.bounds``, ``qpik.compiled``; the package's ``__init__`` is the room ``qpik``), an
+**arrow** a room → room edge of the eager + lazy graph (one per pair, however many module
+edges make it), and an arrow **backs up** when it imports from a room higher in
+:data:`LAYERS` than its own. A room is a **knot** when it reaches itself through other rooms
+(a strongly connected component of the room graph). ``compiled`` must import only itself.
+``--rooms`` lists every arrow (the module edges behind each arrow that backs up are printed
+in any case).
 """
 
 from __future__ import annotations
@@ -22,6 +31,29 @@ CONTROLLER = (
     "qpik.hotpath",
     "qpik._kernels",
 )
+
+
+#: the layer order, lowest first: a room may import from its own layer and those below
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("errors", "_optional", "_resources", "_validation"),  # foundations
+    ("compiled",),  # the kernels: numba or plain Python, each formula once
+    ("robots", "trajectory", "collision"),  # kinematics, references, geometry
+    ("bounds", "tasks", "solvers", "dls"),  # the joint box, task rows, QP solvers, closed form
+    ("limits", "qp", "step"),  # row limits, the QP's assembly, a step's result
+    ("hierarchy", "config"),  # the cascade of levels; the controller's configuration
+    ("engine", "hotpath"),  # the compiled steps' drivers and their choice
+    ("controller", "batch"),  # the controllers; batched closed form
+    ("motion",),  # online motions on top of a controller
+    ("cold_start",),
+    ("sim",),  # the simulator, scenarios, metrics
+    ("viz",),
+    ("commands",),
+    ("cli",),
+    ("",),  # the package's __init__: the public names
+)
+
+#: rooms that may import only themselves (and the standard library, numpy, numba...)
+SEALED = ("compiled",)
 
 
 def module_name(root: Path, path: Path) -> str:
@@ -141,11 +173,67 @@ def reach(g: dict[str, set[str]], start: str) -> set[str]:
     return seen
 
 
+def room(package: str, mod: str) -> str:
+    """The room of ``mod``: its top-level module or subpackage (``""`` for the package)."""
+    parts = mod.split(".")
+    return parts[1] if len(parts) > 1 and parts[0] == package else ""
+
+
+def rooms(package: str, g: dict[str, set[str]]) -> dict[tuple[str, str], list[tuple[str, str]]]:
+    """Room → room arrows, each with the module edges behind it."""
+    out: dict[tuple[str, str], list[tuple[str, str]]] = {}
+    for a, targets in g.items():
+        for b in targets:
+            ra, rb = room(package, a), room(package, b)
+            if ra != rb:
+                out.setdefault((ra, rb), []).append((a, b))
+    return out
+
+
+def layer_of(name: str) -> int:
+    """Index of ``name``'s layer in :data:`LAYERS` (-1: not placed, reported)."""
+    for i, layer in enumerate(LAYERS):
+        if name in layer:
+            return i
+    return -1
+
+
+def room_report(package: str, g: dict[str, set[str]], show_all: bool) -> None:
+    """Print the file/folder view (module doc)."""
+    arrows = rooms(package, g)
+    names = sorted({r for pair in arrows for r in pair} | {room(package, m) for m in g})
+    unplaced = [r or package for r in names if layer_of(r) < 0]
+    back = sorted(p for p in arrows if layer_of(p[1]) > layer_of(p[0]) >= 0)
+    graph_r = {r: {b for (a, b) in arrows if a == r} for r in names}
+    knots = cycles(graph_r)
+    sealed = {r: sorted({b for (a, b) in arrows if a == r}) for r in SEALED if r in names}
+
+    def label(r: str) -> str:
+        return r or package
+
+    print(f"rooms: {len(names)}, arrows: {len(arrows)}, back up: {len(back)}")
+    if unplaced:
+        print(f"  rooms not in LAYERS: {', '.join(unplaced)}")
+    for a, b in back:
+        edges = ", ".join(f"{x} -> {y}" for x, y in sorted(arrows[(a, b)]))
+        print(f"  backs up: {label(a)} -> {label(b)}  ({edges})")
+    print(f"room knots: {len(knots)}")
+    for k in knots:
+        print("  " + " <-> ".join(label(r) for r in k))
+    for r, targets in sealed.items():
+        print(f"{r} imports: {', '.join(label(t) for t in targets) if targets else 'only itself'}")
+    if show_all:
+        for a, b in sorted(arrows):
+            print(f"  {label(a)} -> {label(b)}  ({len(arrows[(a, b)])} module edges)")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print the report (module doc)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("package", nargs="?", default="qpik")
-    root = Path(parser.parse_args(argv).package).resolve()
+    parser.add_argument("--rooms", action="store_true", help="list every room arrow")
+    args = parser.parse_args(argv)
+    root = Path(args.package).resolve()
     eager, lazy, lines = graph(root)
     print(f"{len(lines)} modules, {sum(lines.values())} lines")
     for kind, g in (("eager", eager), ("eager + lazy", lazy)):
@@ -158,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
         if mod in lazy:
             bad = sorted(reach(lazy, mod) & sims)
             print(f"{mod} reaches the simulator: {bad if bad else 'no'}")
+    room_report(root.name, lazy, args.rooms)
     print("largest modules (lines):")
     for mod, n in sorted(lines.items(), key=lambda kv: -kv[1])[:8]:
         print(f"  {n:5d}  {mod}")
