@@ -201,12 +201,12 @@ def qpik_cases(robot: DHChain, states: States) -> list[Case]:
     """``dls``, the fast paths, the numpy path and every solver through plain qpsolvers."""
     arm = robot.name
     dls = DLSController(robot, _config("daqp"))
-    cases = [Case("dls", arm, controller_block(dls, states), {"hot": dls._hot is not None})]
+    cases = [Case("dls", arm, controller_block(dls, states), {"hot": dls.engine != "numpy"})]
     installed = available_solvers()
     for solver in FAST_SOLVERS:
         if solver in installed:
             ctrl = QPController(robot, _config(solver))
-            backend = ctrl._hot.backend if ctrl._hot is not None else "general"
+            backend = ctrl.engine if ctrl.engine != "numpy" else "general"
             cases.append(
                 Case(f"qp {solver} fast", arm, controller_block(ctrl, states), {"path": backend})
             )
@@ -390,7 +390,7 @@ def strict_pose_cases(robot: DHChain, pose: States) -> list[Case]:
         solver="daqp", damping=DAMPING, nullspace_gain=NULLSPACE_GAIN, dt=DT, priority="strict"
     )
     ctrl = QPController(robot, cfg)
-    if ctrl._hot is None:
+    if ctrl.engine == "numpy":
         return []
     general = with_hot_path(False, lambda: QPController(robot, cfg))
     Q, V, U = pose.rows()
@@ -410,7 +410,7 @@ def strict_pose_cases(robot: DHChain, pose: States) -> list[Case]:
 
     name = "qp daqp pose > posture, strict"
     return [
-        Case(f"{name}, compiled", robot.name, block(ctrl.step), {"path": ctrl._hot.backend}),
+        Case(f"{name}, compiled", robot.name, block(ctrl.step), {"path": ctrl.engine}),
         Case(f"{name}, general path", robot.name, block(general.step), {"path": "numpy"}),
     ]
 
@@ -422,7 +422,7 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
     ``rng`` is left as it was) and a ``PostureTask`` toward the start configuration (gain
     :data:`POSTURE_GAIN`):
 
-    * ``strict``: ``[[PoseTask], [PostureTask]]``, compiled (:mod:`qpik.compiled.levels`) and on
+    * ``strict``: ``[[PoseTask], [PostureTask]]``, compiled (:mod:`qpik.engine.levels`) and on
       the general path (the compiled path off);
     * the same strict step with proxqp and with osqp, compiled (the stages assembled by the
       kernel, solved from Python) and on the general path;
@@ -434,7 +434,7 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
     targets are; the step evaluates the tasks (errors, Jacobians), the box, the cascade and the
     result. Two more cases time the strict step's largest parts alone, on the same states: the
     tasks' rows (:func:`qpik.hierarchy.evaluate_levels`) and the compiled cascade
-    (:meth:`qpik.compiled.levels.LevelsStep.solve`, rows and box evaluated beforehand). Empty
+    (:meth:`qpik.engine.levels.LevelsStep.solve`, rows and box evaluated beforehand). Empty
     for another arm or without the compiled path."""
     from qpik.hierarchy import evaluate_levels, parse_levels
     from qpik.tasks import PoseTask, PostureTask
@@ -443,7 +443,7 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
         return []
     rotations, _U6 = pose_targets(robot, states, copy.deepcopy(rng))
     compiled = QPController(robot, _config("daqp"))
-    if compiled._levels is None:
+    if compiled.tasks_engine == "numpy":
         return []
     general = with_hot_path(False, lambda: QPController(robot, _config("daqp")))
     Q, V, _U = states.rows()
@@ -490,7 +490,7 @@ def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -
             pos += 1
 
     name, arm = "qp daqp tasks PoseTask + PostureTask", robot.name
-    path, numpy = {"path": compiled._levels.backend}, {"path": "numpy"}
+    path, numpy = {"path": compiled.tasks_engine}, {"path": "numpy"}
     cases = [
         Case(f"{name}, strict, compiled", arm, block(compiled.step, True, {}), path),
         Case(f"{name}, strict, general path", arm, block(general.step, True, {}), numpy),
@@ -922,13 +922,13 @@ def urdf_cases(
     dls = DLSController(urdf, _config("daqp"))
     ctrl = QPController(urdf, _config("daqp"))
     general = with_hot_path(False, lambda: QPController(urdf, _config("daqp")))
-    backend = ctrl._hot.backend if ctrl._hot is not None else "general"
+    backend = ctrl.engine if ctrl.engine != "numpy" else "general"
     cases = [
-        Case("dls", arm, controller_block(dls, states), {"hot": dls._hot is not None}),
+        Case("dls", arm, controller_block(dls, states), {"hot": dls.engine != "numpy"}),
         Case("qp daqp fast", arm, controller_block(ctrl, states), {"path": backend}),
         Case("qp daqp fast, numpy path", arm, controller_block(general, states), {"path": "numpy"}),
     ]
-    if ctrl._hot is not None:
+    if ctrl.engine != "numpy":
         _rotations, U6 = pose_targets(urdf, states, rng)
         pose = States(states.Q, states.V, U6, states.X, 0.0)
         block = general_block(ctrl.step, pose, {})
@@ -1089,7 +1089,7 @@ def profile_hot_step(robot: DHChain, states: States, calls: int) -> dict[str, fl
     ctrl = QPController(robot, _config("daqp"))
     hot = ctrl._hot
     dls = DLSController(robot, _config("daqp"))
-    if hot is None or hot.backend != "daqp-direct" or dls._hot is None:
+    if hot is None or hot.backend != "daqp-direct" or dls.engine == "numpy":
         return {}
     Q, V, U = states.rows()
     E = step_kernels.EMPTY

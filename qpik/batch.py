@@ -8,7 +8,7 @@ For each row ``i`` of ``Q`` (N, n), with the chain's position ``x(q)`` and Jacob
         = Z_i + J^T (J J^T + \lambda^2 I)^{-1} (U_i - J Z_i), \qquad J = J(Q_i),
 
 the reference step of docs/design.md §3, vectorised. Two backends compute it from one source, the
-kernels of :mod:`qpik._kernels`:
+kernels of :mod:`qpik.compiled.dh_kernels`:
 
 * ``"numba"`` (needs the ``qpik[fast]`` extra): the compiled per-arm kernels in a ``prange``
   loop over the arms, on all cores;
@@ -26,9 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _kernels
 from ._validation import check_matrix, check_scalar
-from .compiled import batch_kernels
+from .compiled import batch_kernels, dh_kernels
 from .compiled.chain_arrays import DHArrays
 from .errors import InvalidInputError, MissingDependencyError
 from .robots.chain import DHChain
@@ -38,12 +37,12 @@ BACKENDS = ("numpy", "numba")
 
 def available_backends() -> tuple[str, ...]:
     """The backends usable here: ``("numpy", "numba")``, or ``("numpy",)`` without numba."""
-    return BACKENDS if _kernels.HAVE_NUMBA else ("numpy",)
+    return BACKENDS if dh_kernels.HAVE_NUMBA else ("numpy",)
 
 
 def _resolve(backend: str) -> str:
     if backend == "auto":
-        return "numba" if _kernels.HAVE_NUMBA else "numpy"
+        return "numba" if dh_kernels.HAVE_NUMBA else "numpy"
     if backend not in BACKENDS:
         raise InvalidInputError(f"backend must be one of {['auto', *BACKENDS]}, got {backend!r}")
     if backend not in available_backends():
@@ -57,7 +56,7 @@ def _resolve(backend: str) -> str:
 # ----------------------------------------------------------------------------- numpy backend
 def _numpy_frames(dh: DHArrays, Q: np.ndarray) -> tuple[np.ndarray, ...]:
     """Batch-last forward pass: ``x`` (3, N), ``J`` (3, n, N), joint axes (n, 3, N)."""
-    plain = _kernels.plain_kernels()
+    plain = dh_kernels.plain_kernels()
     n, N = Q.shape[1], Q.shape[0]
     axes, points = np.empty((n, 3, N)), np.empty((n, 3, N))
     x, J, R = np.empty((3, N)), np.empty((3, n, N)), np.empty((3, 3, N))
@@ -77,7 +76,7 @@ def _numpy_dls(
     _, J, _ = _numpy_frames(dh, Q)
     z = np.zeros((dh.n, 1)) if Z is None else np.ascontiguousarray(Z.T)
     V = np.empty((dh.n, Q.shape[0]))
-    _kernels.plain_kernels().dls_kernel(J, np.ascontiguousarray(U.T), damping, z, V)
+    dh_kernels.plain_kernels().dls_kernel(J, np.ascontiguousarray(U.T), damping, z, V)
     return np.ascontiguousarray(V.T)
 
 

@@ -58,6 +58,10 @@ above the jerk interval).
 
 The formulas are written once, in :mod:`qpik.compiled.box`; this module runs them on whole joint
 vectors (numpy), the compiled hot path on scalars. The two runs agree bit for bit.
+
+:class:`JointBoxLimit` (exported as :class:`qpik.limits.JointBoxLimit`) is the box as the
+controllers hold it: the limits, ``dt`` and the jerk setting. It is not a row limit: the
+controller always applies it, as the QP's box bounds, and its fallback stays inside it.
 """
 
 from __future__ import annotations
@@ -67,7 +71,9 @@ from enum import IntEnum
 
 import numpy as np
 
+from ._validation import check_scalar
 from .compiled import box as _box
+from .errors import InvalidInputError
 from .robots.limits import JointLimits
 
 #: a joint is outside its range only beyond ``OUTSIDE_SLACK · max(1, |q|)`` [rad] (rounding)
@@ -199,3 +205,37 @@ def joint_box(
             q, v_prev, a0, limits.q_min, limits.q_max, limits.v_max, limits.a_max, j_max, dt, jerk
         )
     return JointBox(lo, hi, lo_src.astype(np.int8), hi_src.astype(np.int8), relaxed)
+
+
+@dataclass(frozen=True, eq=False)
+class JointBoxLimit:
+    """The never-empty joint-velocity box of each step.
+
+    Parameters
+    ----------
+    limits : JointLimits
+        Position [rad], velocity [rad/s], acceleration [rad/s²], jerk [rad/s³] limits.
+    dt : float
+        Control period [s].
+    use_jerk : bool or None
+        Apply ``limits.j_max`` (ignored when the limits have none); None: when the step gets
+        ``a_prev`` (:func:`qpik.bounds.jerk_bound_on`).
+    """
+
+    limits: JointLimits
+    dt: float
+    use_jerk: bool | None = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.limits, JointLimits):
+            raise InvalidInputError(
+                f"JointBoxLimit.limits must be a JointLimits, got {type(self.limits).__name__}"
+            )
+        object.__setattr__(
+            self, "dt", check_scalar("JointBoxLimit.dt", self.dt, low=0.0, low_open=True)
+        )
+
+    def box(self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None = None) -> JointBox:
+        """The box for the step from ``q`` (n,) [rad] after the command ``v_prev`` (n,) [rad/s]
+        (``a_prev`` (n,) [rad/s²] the previous acceleration, for the jerk bound)."""
+        return joint_box(q, v_prev, self.dt, self.limits, a_prev, self.use_jerk)

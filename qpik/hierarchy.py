@@ -57,7 +57,7 @@ The formulas of a lower stage (the keep rule, its rows, the centre check, lift a
 kernels of :mod:`qpik.compiled.strict_kernels`. The compiled strict step of the ``u`` form
 (:mod:`qpik.compiled.general_kernels`) and the compiled cascade of the tasks form, any number of
 levels, weighted or strict (:mod:`qpik.compiled.levels_kernels`, driven by
-:class:`qpik.compiled.levels.LevelsStep`; every stage with daqp's C routines, or assembled there
+:class:`qpik.engine.levels.LevelsStep`; every stage with daqp's C routines, or assembled there
 and solved by another solver), run the same kernels in the order of :meth:`Cascade.strict`;
 this cascade is their reference and, whenever they cannot decide (a solver failure), their
 fallback.

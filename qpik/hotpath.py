@@ -7,22 +7,22 @@ kernels are available (the ``qpik[fast]`` extra): a :class:`~qpik.robots.DHChain
 QP a solver fast path (``daqp``, ``proxqp``, ``osqp``; the strict priority: ``daqp``, through
 ``step_general`` only). The position task ``u`` (3,) runs :meth:`QPHotPath.step`; a pose
 task's twist ``u`` (6,), user rows, a task weight, task scaling and the strict priority run
-:meth:`QPHotPath.step_general` (:mod:`qpik.compiled.general`). Everything else goes
+:meth:`QPHotPath.step_general` (:mod:`qpik.engine.general`). Everything else goes
 through the general (numpy) path, which is also what runs without numba. The two run the same
 formulas (:mod:`qpik.compiled`: the box, the QP, the progress ratio and the status are
 each written once), the hot path only removes overhead; the tests compare them over random
 states, bounds active or not.
 
-The step itself (:mod:`qpik.compiled.hot`):
+The step itself (:mod:`qpik.engine.hot`):
 
 1. **one kernel** fills preallocated buffers with ``x``, ``J``, ``w``, ``∇w``
    (:func:`qpik.compiled.kinematics.robot_kinematics`: the DH forward pass of
-   :func:`qpik._kernels.fk_jac_grad` or the tree's of :func:`qpik._tree.pose_jacobian`,
-   then one ``∇w`` kernel for both), ``z = k ∇w``, the joint box
-   (:func:`qpik.compiled.box.joint_box_kernel`), the progress ratio and the scaled QP
-   (:mod:`qpik.compiled.qp_kernels`), after checking that every input is finite;
+   :func:`qpik.compiled.dh_kernels.fk_jac_grad` or the tree's of
+   :func:`qpik.compiled.tree_kernels.pose_jacobian`, then one ``∇w`` kernel for both), ``z = k
+   ∇w``, the joint box (:func:`qpik.compiled.box.joint_box_kernel`), the progress ratio and the
+   scaled QP (:mod:`qpik.compiled.qp_kernels`), after checking that every input is finite;
 2. **the solver** on those buffers: for ``daqp`` its C routines from the same kernel
-   (:mod:`qpik.compiled.daqp_direct`), else the solver adapters of :mod:`qpik.compiled.adapters`;
+   (:mod:`qpik.compiled.daqp_direct`), else the solver adapters of :mod:`qpik.engine.adapters`;
 3. **finishing** in the kernel: the solver's point is rejected if not finite or farther than
    ``BOX_VIOLATION_TOL`` outside the box, clipped into the box, the active joints and the status
    chosen as in the general path.
@@ -45,15 +45,15 @@ from collections.abc import Callable
 from typing import Any
 
 from .compiled import daqp_direct
-from .compiled.adapters import DaqpModel, Osqp, Proxqp
 from .compiled.chain_arrays import DHArrays, TreeArrays
 from .compiled.daqp_direct import DaqpDirect
-from .compiled.hot import DLSHotPath, HotStepResult, QPHotPath
 from .compiled.jit import COMPILE_ERRORS
 from .compiled.jit import HAVE_NUMBA as HAVE_NUMBA
+from .engine.adapters import DaqpModel, Osqp, Proxqp
+from .engine.hot import DLSHotPath, HotStepResult, QPHotPath
 from .robots.chain import DHChain
 from .robots.tree import TreeChain
-from .solvers import DaqpSolver, OsqpSolver, ProxqpSolver
+from .solvers import ACCURATE_OPTIONS, DaqpSolver, OsqpSolver, ProxqpSolver
 
 __all__ = [
     "ENABLED",
@@ -149,5 +149,5 @@ def dls_hot_path(controller: Any) -> DLSHotPath | None:
 
 def direct_verified() -> bool:
     """Whether daqp's direct binding passed its self-check in this process
-    (:func:`qpik.compiled.daqp_direct.direct_verified`)."""
-    return daqp_direct.direct_verified()
+    with the controllers' daqp settings (:func:`qpik.compiled.daqp_direct.direct_verified`)."""
+    return daqp_direct.direct_verified(ACCURATE_OPTIONS["daqp"])

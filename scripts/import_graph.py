@@ -29,7 +29,9 @@ CONTROLLER = (
     "qpik.solvers",
     "qpik.dls",
     "qpik.hotpath",
-    "qpik._kernels",
+    "qpik.engine.hot",
+    "qpik.engine.levels",
+    "qpik.compiled.dh_kernels",
 )
 
 
@@ -42,7 +44,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("limits", "qp", "step"),  # row limits, the QP's assembly, a step's result
     ("hierarchy", "config"),  # the cascade of levels; the controller's configuration
     ("engine", "hotpath"),  # the compiled steps' drivers and their choice
-    ("controller", "batch"),  # the controllers; batched closed form
+    ("controller", "batch", "testing"),  # the controllers; batched closed form; test hooks
     ("motion",),  # online motions on top of a controller
     ("cold_start",),
     ("sim",),  # the simulator, scenarios, metrics

@@ -150,7 +150,7 @@ def test_mink_and_the_compiled_pose_step_solve_the_same_pose_task() -> None:
     axes, _points, _T = robot._frames(q)
     J6 = np.vstack([robot.jacobian(q), axes.T])  # world frame, numpy forward kinematics
     ctrl = QPController(robot, ControllerConfig(nullspace_gain=0.0))
-    if ctrl._hot is None:
+    if ctrl.engine == "numpy":
         pytest.skip("no compiled hot path (numba not installed)")
     ours = ctrl._hot.step_general(q, np.zeros(robot.n), u6, damping=1e-6)
     mink, configuration, _task, limits = b.mink_setup(robot)
@@ -291,6 +291,6 @@ def test_the_user_rows_case_is_feasible_and_binds() -> None:
         assert np.all(kw["G"] @ centre < kw["h"])  # the centre is strictly inside the rows
     audit = bench_step.audit_steps(ctrl, states, {}, rows)
     assert audit["steps"] == 300 and audit["fallback"] == 0
-    if ctrl._hot is not None:
+    if ctrl.engine != "numpy":
         assert audit["compiled"] == 300 and audit["general_path"] == 0
     assert audit["row_active"] >= 30  # [steps] the rows bind on at least a tenth of them

@@ -25,6 +25,7 @@ from qpik.compiled import box, qp_kernels, step_kernels
 from qpik.controller import task_progress_ratio
 from qpik.qp import weighted_qp
 from qpik.robots import BUILTIN
+from qpik.testing import general_path
 
 pytestmark = pytest.mark.skipif(
     not hotpath.HAVE_NUMBA, reason="the hot path needs numba (qpik[fast]); general path only"
@@ -38,10 +39,9 @@ FAST = [s for s in hotpath.FAST_SOLVERS if s in qpik.available_solvers()]
 def _pair(cls, robot, cfg, monkeypatch):  # type: ignore[no-untyped-def]
     """The same controller twice: with the hot path, and forced onto the general path."""
     hot = cls(robot, cfg)
-    with monkeypatch.context() as m:
-        m.setattr(hotpath, "ENABLED", False)
+    with general_path():
         general = cls(robot, cfg)
-    assert hot._hot is not None and general._hot is None
+    assert hot.engine != "numpy" and general.engine == "numpy"
     return hot, general
 
 
@@ -130,11 +130,11 @@ def test_daqp_direct_is_bitwise_the_daqp_model(monkeypatch) -> None:  # type: ig
     robot = qpik.robots.paper_arm()
     cfg = ControllerConfig(nullspace_gain=50.0)
     direct = QPController(robot, cfg)
-    if direct._hot.backend != "daqp-direct":
+    if direct.engine != "daqp-direct":
         pytest.skip(f"daqp {importlib.metadata.version('daqp')}: no direct binding")
     monkeypatch.setattr(hotpath, "direct_verified", lambda: False)
     model = QPController(robot, cfg)
-    assert model._hot.backend == "daqp-model"
+    assert model.engine == "daqp-model"
     for q, v_prev, u, a_prev in _states(robot, np.random.default_rng(2), 40):
         a, b = direct.step(q, v_prev, u, a_prev=a_prev), model.step(q, v_prev, u, a_prev=a_prev)
         np.testing.assert_array_equal(a.v, b.v)
@@ -187,7 +187,7 @@ def test_inputs_the_kernels_do_not_take_go_through_the_general_path(monkeypatch)
 def test_other_configurations_have_no_hot_path(cfg: dict) -> None:
     if cfg.get("solver", "daqp") not in qpik.available_solvers():
         pytest.skip("solver not installed")
-    assert QPController(qpik.robots.paper_arm(), ControllerConfig(**cfg))._hot is None
+    assert QPController(qpik.robots.paper_arm(), ControllerConfig(**cfg)).engine == "numpy"
 
 
 def test_the_strict_form_is_only_in_step_general() -> None:
@@ -195,8 +195,8 @@ def test_the_strict_form_is_only_in_step_general() -> None:
     controller sends it to ``step_general`` (the compiled cascade)."""
     ctrl = QPController(qpik.robots.paper_arm(), ControllerConfig(priority="strict"))
     q, v0, u = np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01])
-    assert ctrl._hot is not None and ctrl._hot.step(q, v0, u, None, None, None, None) is None
-    if ctrl._hot.backend == "daqp-direct":
+    assert ctrl.engine != "numpy" and ctrl._hot.step(q, v0, u, None, None, None, None) is None
+    if ctrl.engine == "daqp-direct":
         assert isinstance(ctrl.step(q, v0, u), hotpath.HotStepResult)
 
 
@@ -235,7 +235,7 @@ def test_solver_failure_falls_back_on_the_general_path_and_recovers() -> None:
     ctrl = QPController(
         robot, ControllerConfig(nullspace_gain=50.0, solver_options={"iter_limit": 2})
     )
-    assert ctrl._hot is not None
+    assert ctrl.engine != "numpy"
     rng = np.random.default_rng(4)
     statuses = set()
     for q, v_prev, u, _a in _states(robot, rng, 40):
@@ -289,8 +289,8 @@ def test_hot_closed_loop_keeps_every_bound_with_jerk() -> None:
 def test_without_numba_the_controllers_use_the_numpy_path(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     monkeypatch.setattr(hotpath, "HAVE_NUMBA", False)
     robot = qpik.robots.paper_arm()
-    assert QPController(robot, ControllerConfig())._hot is None
-    assert DLSController(robot, ControllerConfig())._hot is None
+    assert QPController(robot, ControllerConfig()).engine == "numpy"
+    assert DLSController(robot, ControllerConfig()).engine == "numpy"
 
 
 def test_a_kernel_that_does_not_compile_turns_the_hot_path_off_with_a_warning(monkeypatch) -> None:  # type: ignore[no-untyped-def]
@@ -299,7 +299,7 @@ def test_a_kernel_that_does_not_compile_turns_the_hot_path_off_with_a_warning(mo
     robot = qpik.robots.paper_arm()
     with pytest.warns(RuntimeWarning, match="hot path is off.*simulated"):
         ctrl = QPController(robot, ControllerConfig())
-    assert ctrl._hot is None
+    assert ctrl.engine == "numpy"
     res = ctrl.step(np.full(5, 0.3), np.zeros(5), np.array([0.01, 0.0, 0.01]))
     assert not isinstance(res, hotpath.HotStepResult)  # the numpy path ran it
     assert res.status is not StepStatus.FALLBACK and res.box.contains(res.v)
@@ -440,7 +440,7 @@ def test_general_forms_equal_the_general_path(arm: str, route: str, monkeypatch)
     if route == "model":
         monkeypatch.setattr(hotpath, "direct_verified", lambda: False)
     hot, general = _pair(QPController, robot, ControllerConfig(nullspace_gain=50.0), monkeypatch)
-    if route == "fused" and hot._hot.backend != "daqp-direct":
+    if route == "fused" and hot.engine != "daqp-direct":
         pytest.skip("no direct daqp binding for this daqp release")
     rng = np.random.default_rng(21)
     compared, scaled = 0, 0
@@ -504,7 +504,7 @@ def test_strict_form_in_step_general_equals_the_general_path(monkeypatch) -> Non
     compares them along closed loops."""
     robot = BUILTIN["paper_arm"]()
     hot, general = _pair(QPController, robot, ControllerConfig(priority="strict"), monkeypatch)
-    if hot._hot.backend != "daqp-direct":
+    if hot.engine != "daqp-direct":
         pytest.skip("no direct daqp binding for this daqp release")
     q, v_prev, u = np.full(robot.n, 0.3), np.zeros(robot.n), np.array([0.01, 0.0, 0.0])
     res = hot._hot.step_general(q, v_prev, u)
@@ -522,13 +522,12 @@ def test_levels_solved_is_the_general_paths() -> None:
     for priority in ("weighted", "strict"):
         cfg = ControllerConfig(priority=priority)
         ctrl = QPController(robot, cfg)
-        with pytest.MonkeyPatch.context() as m:
-            m.setattr(hotpath, "ENABLED", False)
+        with general_path():
             general = QPController(robot, cfg)
         for kwargs in forms:
             r_hot, r_gen = ctrl.step(q, v0, u, **kwargs), general.step(q, v0, u, **kwargs)
             assert r_gen.levels_solved == 1 and r_gen.status is not StepStatus.FALLBACK
-            if ctrl._hot.backend == "daqp-direct" or priority == "weighted":
+            if ctrl.engine == "daqp-direct" or priority == "weighted":
                 assert isinstance(r_hot, hotpath.HotStepResult), (priority, kwargs)
             assert r_hot.levels_solved == 1, (priority, kwargs)
     dls = DLSController(robot, ControllerConfig())

@@ -1,5 +1,5 @@
-"""Compiled kernels (qpik._kernels, qpik.compiled.kinematics) and the batched step (qpik.batch)
-against references.
+"""Compiled kernels (qpik.compiled.dh_kernels, qpik.compiled.kinematics) and the batched step
+(qpik.batch) against references.
 
 References: ``DHChain.kinematics`` (numpy, SVD/trace form) for ``x, J, w, ∇w``; the normal
 equations of docs/design.md §4, ``(JᵀJ + λ²I) v = Jᵀu + λ²z``, solved by ``np.linalg.solve``
@@ -16,9 +16,9 @@ import pytest
 from conftest import BUILTIN_ARMS, central_difference, offset_chain, random_q, reach
 
 import qpik
-from qpik import _kernels, batch
+from qpik import batch
 from qpik.batch import available_backends, batch_dls_step, batch_kinematics
-from qpik.compiled import chain_arrays, kinematics
+from qpik.compiled import chain_arrays, dh_kernels, kinematics
 from qpik.errors import InvalidInputError, MissingDependencyError
 from qpik.robots import BUILTIN, CONVENTIONS, DHChain, JointLimits, paper_arm
 
@@ -169,10 +169,10 @@ def test_dls_kernel_matches_normal_equations(n):
         J = 0.1 * rng.normal(size=(3, n))
         u, z = rng.normal(size=3), rng.normal(size=n)  # [m/s], [rad/s]
         v = np.empty(n)
-        _kernels.dls_kernel(J, u, damping, z, v)
+        dh_kernels.dls_kernel(J, u, damping, z, v)
         ref = normal_equations_step(J, u, damping, z)
         assert np.max(np.abs(v - ref)) <= 1e-10 * np.max(np.abs(ref))
-        _kernels.dls_kernel(J, u, damping, z, z)  # v_out may alias z
+        dh_kernels.dls_kernel(J, u, damping, z, z)  # v_out may alias z
         np.testing.assert_array_equal(z, v)
 
 
@@ -180,7 +180,7 @@ def test_dls_kernel_at_singular_jacobian_is_finite():
     chain = paper_arm()
     J = chain.jacobian(np.zeros(chain.n))  # rank 2
     u, z, v = np.array([0.01, 0.0, 0.0]), np.zeros(chain.n), np.empty(chain.n)
-    _kernels.dls_kernel(J, u, 0.01, z, v)
+    dh_kernels.dls_kernel(J, u, 0.01, z, v)
     ref = normal_equations_step(J, u, 0.01, z)
     assert np.all(np.isfinite(v))
     assert np.max(np.abs(v - ref)) <= 1e-10 * np.max(np.abs(ref))
@@ -206,11 +206,11 @@ def test_plain_python_kernels_are_identical(builtin_arm):
             np.testing.assert_array_equal(got, want)
         out = [np.empty(3), np.empty((3, n)), np.empty(n)]
         work = [np.empty((n, 3)), np.empty((n, 3)), np.empty((3, n)), np.empty((3, 3))]
-        assert _kernels.fk_jac_grad.py_func(q, *kin.dh.args, *out, *work) == w
+        assert dh_kernels.fk_jac_grad.py_func(q, *kin.dh.args, *out, *work) == w
         u, z = rng.normal(size=3), rng.normal(size=n)
         v, v_py = np.empty(n), np.empty(n)
-        _kernels.dls_kernel(J, u, 0.02, z, v)
-        _kernels.dls_kernel.py_func(J, u, 0.02, z, v_py)
+        dh_kernels.dls_kernel(J, u, 0.02, z, v)
+        dh_kernels.dls_kernel.py_func(J, u, 0.02, z, v_py)
         np.testing.assert_array_equal(v_py, v)
 
 
@@ -219,15 +219,16 @@ def test_module_imports_and_works_without_numba(monkeypatch):
     the batch module offers only the numpy backend, naming the extra for the other.
     """
     monkeypatch.setitem(sys.modules, "numba", None)  # makes `import numba` raise ImportError
-    spec = importlib.util.spec_from_file_location("qpik._kernels_nonumba", _kernels.__file__)
+    name = "qpik.compiled.dh_kernels_nonumba"
+    spec = importlib.util.spec_from_file_location(name, dh_kernels.__file__)
     module = importlib.util.module_from_spec(spec)
     monkeypatch.setitem(sys.modules, spec.name, module)  # dataclasses look the module up
     spec.loader.exec_module(module)
     assert module.HAVE_NUMBA is False
     assert module.fk_jac_grad.py_func is module.fk_jac_grad
-    # the packed layer, loaded over the plain kernels (its `from .. import _kernels`)
-    monkeypatch.setattr(qpik, "_kernels", module)
-    monkeypatch.setitem(sys.modules, "qpik._kernels", module)
+    # the packed layer, loaded over the plain kernels (its `from . import dh_kernels`)
+    monkeypatch.setattr(qpik.compiled, "dh_kernels", module)
+    monkeypatch.setitem(sys.modules, "qpik.compiled.dh_kernels", module)
     kin_spec = importlib.util.spec_from_file_location(
         "qpik.compiled.kinematics_nonumba", kinematics.__file__
     )
@@ -249,7 +250,7 @@ def test_module_imports_and_works_without_numba(monkeypatch):
     want = chain_arrays.CompiledKinematics(chain).update(q)
     for g, w in zip(got, want, strict=True):
         np.testing.assert_array_equal(g, w)
-    monkeypatch.setattr(batch, "_kernels", module)
+    monkeypatch.setattr(batch, "dh_kernels", module)
     assert available_backends() == ("numpy",)
     Q = np.full((2, chain.n), 0.4)
     np.testing.assert_array_equal(batch_kinematics(chain, Q)[1][0], want[1])

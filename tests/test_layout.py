@@ -80,3 +80,39 @@ def test_run_progress_without_tqdm_is_a_no_op() -> None:
     )
     out = _run_without("tqdm", statement)
     assert out.returncode == 0, out.stderr
+
+
+def _qpik_imports(path: Path) -> set[str]:
+    """Every ``qpik`` module ``path`` imports (relative imports resolved; lazy ones too)."""
+    module = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+    package = module.split(".")[:-1]
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names if a.name.split(".")[0] == "qpik")
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = ".".join(package[: len(package) - node.level + 1])
+                target = f"{base}.{node.module}" if node.module else base
+            else:
+                target = node.module or ""
+            if target.split(".")[0] == "qpik":
+                found.update([target] + [f"{target}.{a.name}" for a in node.names])
+    return found
+
+
+def test_the_kernels_import_nothing_above_them() -> None:
+    """``qpik/compiled/`` imports only itself (and the errors); its drivers live in
+    ``qpik/engine/``."""
+    allowed = ("qpik.compiled", "qpik.errors", "qpik._optional")
+    offenders = {
+        str(p.relative_to(ROOT)): sorted(
+            m for m in _qpik_imports(p) if not m.startswith(allowed) and m != "qpik"
+        )
+        for p in sorted((ROOT / "qpik" / "compiled").glob("*.py"))
+    }
+    assert {p: m for p, m in offenders.items() if m} == {}
+    # the check can fail: a driver imports from above
+    assert any(
+        not m.startswith(allowed) for m in _qpik_imports(ROOT / "qpik" / "engine" / "hot.py")
+    )

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from qpik.compiled import polish_kernels
-from qpik.compiled.adapters import BoxPolish
 from qpik.compiled.jit import plain_namespace
+from qpik.engine.adapters import BoxPolish
 from qpik.solvers import QP, make_solver, polish
 
 

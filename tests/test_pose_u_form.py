@@ -11,22 +11,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qpik import hotpath
-from qpik.controller import ControllerConfig, DLSController, QPController
+from qpik.config import ControllerConfig
+from qpik.controller import DLSController, QPController
 from qpik.dls import dls_step
 from qpik.errors import InvalidInputError
 from qpik.robots import panda
+from qpik.testing import general_path
 
 ROBOT = panda()
 
 
 def _general(make):  # type: ignore[no-untyped-def]
-    saved = hotpath.ENABLED
-    hotpath.ENABLED = False
-    try:
+    with general_path():
         return make()
-    finally:
-        hotpath.ENABLED = saved
 
 
 def _states(rng: np.random.Generator, count: int) -> list[tuple[np.ndarray, ...]]:
@@ -49,7 +46,7 @@ def test_general_path_takes_the_twist_and_equals_the_compiled_path(priority: str
     cfg = ControllerConfig(priority=priority, dt=0.01)
     fast = QPController(ROBOT, cfg)
     slow = _general(lambda: QPController(ROBOT, cfg))
-    assert fast._hot is not None and slow._hot is None
+    assert fast.engine != "numpy" and slow.engine == "numpy"
     bound = 0
     for q, v, u in _states(np.random.default_rng(3), 40):
         a, b = fast.step(q, v, u), slow.step(q, v, u)

@@ -38,7 +38,7 @@ def _iterations(ctrl: QPController, hot: bool) -> np.ndarray:
 
 def test_hot_path_proxqp_iterations_stay_small() -> None:
     ctrl = QPController(ROBOT, _config("proxqp"))
-    assert ctrl._hot is not None
+    assert ctrl.engine != "numpy"
     iters = _iterations(ctrl, hot=True)
     # a warm-started solve of this 5-variable box QP takes a few iterations; the carried-over
     # parameters made every solve after the hard step take over 1,000
@@ -47,6 +47,6 @@ def test_hot_path_proxqp_iterations_stay_small() -> None:
 
 def test_general_path_proxqp_iterations_stay_small() -> None:
     ctrl = with_hot_path(False, lambda: QPController(ROBOT, _config("proxqp")))
-    assert ctrl._hot is None
+    assert ctrl.engine == "numpy"
     iters = _iterations(ctrl, hot=False)
     assert np.max(iters) < 300, (int(np.argmax(iters)), int(np.max(iters)))

@@ -28,6 +28,7 @@ from qpik.hierarchy import center_is_optimal
 from qpik.qp import LevelRows, Subspace, keep_levels, level_qp
 from qpik.step import StepStatus
 from qpik.tasks.base import TaskRows
+from qpik.testing import general_path
 
 pytestmark = pytest.mark.skipif(
     not hotpath.HAVE_NUMBA, reason="the compiled strict step needs numba (qpik[fast])"
@@ -44,10 +45,9 @@ DT = 1e-2  # [s] (at 1 ms the acceleration box is so narrow that stage 1 nearly 
 def _pair(robot, cfg, monkeypatch):  # type: ignore[no-untyped-def]
     """The same controller with the compiled path, and forced onto the general path."""
     hot = QPController(robot, cfg)
-    with monkeypatch.context() as m:
-        m.setattr(hotpath, "ENABLED", False)
+    with general_path():
         general = QPController(robot, cfg)
-    assert hot._hot is not None and general._hot is None
+    assert hot.engine != "numpy" and general.engine == "numpy"
     return hot, general
 
 

@@ -22,6 +22,7 @@ import qpik
 from qpik import ControllerConfig, QPController, hotpath
 from qpik.errors import InvalidInputError
 from qpik.tasks import OrientationTask, PoseTask, PositionTask, PostureTask
+from qpik.testing import general_path
 
 DT = 1e-3  # [s]
 RADIUS = 0.05  # [m]
@@ -32,8 +33,7 @@ POSTURE_WEIGHT = 1e-2  # [1/(rad/s)²]: in one weighted level the pose dominates
 
 def _controller(robot: Any, compiled: bool, monkeypatch: pytest.MonkeyPatch) -> QPController:
     cfg = ControllerConfig.from_dict({"solver": "daqp", "dt": DT})
-    with monkeypatch.context() as m:
-        m.setattr(hotpath, "ENABLED", compiled)
+    with general_path(not compiled):
         return QPController(robot, cfg)
 
 

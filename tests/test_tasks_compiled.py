@@ -1,4 +1,4 @@
-"""The tasks form's compiled cascade (qpik.compiled.levels) against the general one
+"""The tasks form's compiled cascade (qpik.engine.levels) against the general one
 (qpik.hierarchy.Cascade), on closed loops with bounds active.
 
 Tolerances. Both paths build every QP with the same kernels (qpik.compiled.qp_kernels,
@@ -36,6 +36,7 @@ from qpik import ControllerConfig, QPController, StepStatus, hotpath
 from qpik.limits import Limit, LimitRows, LinearLimit
 from qpik.solvers import POLISHED_ACCURACY
 from qpik.tasks import DampingTask, ManipulabilityTask, PoseTask, PositionTask, PostureTask
+from qpik.testing import general_path
 
 pytestmark = pytest.mark.skipif(
     not hotpath.HAVE_NUMBA, reason="the compiled cascade needs numba (qpik[fast])"
@@ -52,10 +53,9 @@ GAIN = 5.0  # [1/s]
 def _pair(robot: Any, cfg: ControllerConfig, monkeypatch) -> tuple[QPController, QPController]:  # type: ignore[no-untyped-def]
     """The same controller with the compiled cascade, and forced onto the general one."""
     compiled = QPController(robot, cfg)
-    with monkeypatch.context() as m:
-        m.setattr(hotpath, "ENABLED", False)
+    with general_path():
         general = QPController(robot, cfg)
-    assert compiled._levels is not None and general._levels is None
+    assert compiled.tasks_engine != "numpy" and general.tasks_engine == "numpy"
     return compiled, general
 
 
@@ -257,7 +257,7 @@ def test_strict_levels_with_another_solver(solver: str, monkeypatch) -> None:  #
     n = robot.n
     cfg = ControllerConfig(dt=DT, priority="strict", solver=solver)
     compiled, general = _pair(robot, cfg, monkeypatch)
-    assert compiled._levels.backend == solver
+    assert compiled.tasks_engine == solver
     rng = np.random.default_rng(24)
     q_ref = _home(robot)
     G = rng.normal(size=(2, n))
@@ -356,7 +356,7 @@ def test_many_shapes_keep_a_bounded_cache(monkeypatch) -> None:  # type: ignore[
     """A step per number of limit rows, 1 to ``MAX_SHAPES + 4``: each a new shape (buffer and
     daqp workspaces), the oldest dropped past ``MAX_SHAPES``; every step still the general
     path's, and the shapes seen first solve again after being dropped."""
-    from qpik.compiled.levels import MAX_SHAPES
+    from qpik.engine.levels import MAX_SHAPES
 
     robot = qpik.robots.panda()
     n = robot.n

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from conftest import central_difference
 
-from qpik import _tree
+from qpik.compiled import tree_kernels
 from qpik.errors import ConfigError, LimitsError, MissingDependencyError
 from qpik.robots import (
     UrdfError,
@@ -199,8 +199,8 @@ def test_hessian_and_manipulability_gradient_match_finite_differences(which: str
 def test_compiled_and_plain_kernels_agree() -> None:
     pytest.importorskip("numba")
     rng = np.random.default_rng(16)
-    assert isinstance(_tree.plain_kernels().pose_jacobian, FunctionType)  # plain Python
-    assert not isinstance(_tree.compiled_kernels().pose_jacobian, FunctionType)  # numba
+    assert isinstance(tree_kernels.plain_kernels().pose_jacobian, FunctionType)  # plain Python
+    assert not isinstance(tree_kernels.compiled_kernels().pose_jacobian, FunctionType)  # numba
     for compiled in (example_arm7(compiled=True), small_robot(compiled=True)):
         plain = compiled.with_kernels(False)
         assert compiled.compiled and not plain.compiled
@@ -330,7 +330,7 @@ def test_mimic_and_non_tree_and_file_errors(tmp_path: Path) -> None:
 
 
 def test_compiled_without_numba_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(_tree, "HAVE_NUMBA", False)
+    monkeypatch.setattr(tree_kernels, "HAVE_NUMBA", False)
     with pytest.raises(MissingDependencyError, match=r"pip install 'qpik\[fast\]'"):
         example_arm7(compiled=True)
     assert not example_arm7().compiled  # the default falls back to the plain kernels

@@ -3,7 +3,7 @@
 Robots: the 7-DOF example arm, the Panda from example-robot-data's URDF (tip ``panda_hand``)
 and a small chain with a prismatic joint (its angular Jacobian column is 0, not its axis).
 
-Tolerances. The hot path runs the tree's forward pass (qpik._tree, the robot's own
+Tolerances. The hot path runs the tree's forward pass (qpik.compiled.tree_kernels, the robot's own
 kernel) and ∇w by pivoted Gram–Schmidt (error ~ε·cond(J)), the general path ∇w by the trace
 form (~ε·cond(J)²), and both form the same QP in another order: as in tests/test_hotpath.py,
 with λ ≥ 1e-3 m and ‖J‖ ≲ 1 m, cond(P) ≤ 1e6 and |v| ≲ 10 rad/s, so the direct solvers (daqp,
@@ -26,6 +26,7 @@ from qpik.limits import LinearLimit
 from qpik.robots import example_arm7, from_urdf, from_urdf_string, manipulability_gradient_from
 from qpik.tasks import ManipulabilityTask, PoseTask
 from qpik.tasks.pose import pose_error
+from qpik.testing import general_path
 
 pytestmark = pytest.mark.skipif(
     not hotpath.HAVE_NUMBA, reason="the hot path needs numba (qpik[fast]); general path only"
@@ -76,10 +77,9 @@ ROBOTS = ("example_arm7", "panda_urdf", "prismatic")
 def _pair(cls, robot, cfg, monkeypatch):  # type: ignore[no-untyped-def]
     """The same controller twice: with the hot path, and forced onto the general path."""
     hot = cls(robot, cfg)
-    with monkeypatch.context() as m:
-        m.setattr(hotpath, "ENABLED", False)
+    with general_path():
         general = cls(robot, cfg)
-    assert hot._hot is not None and general._hot is None
+    assert hot.engine != "numpy" and general.engine == "numpy"
     return hot, general
 
 
@@ -95,12 +95,8 @@ def closed_loop_states(robot, rng, episodes=8, steps=24):  # type: ignore[no-unt
     """
     lim, n = robot.limits, robot.n
     cfg = ControllerConfig(nullspace_gain=0.0, dt=DT)
-    with_hot = hotpath.ENABLED
-    hotpath.ENABLED = False
-    try:
+    with general_path():
         ctrl = QPController(robot, cfg)
-    finally:
-        hotpath.ENABLED = with_hot
     states = []
     for episode in range(episodes):
         hard = episode % 2 == 0

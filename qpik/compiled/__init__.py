@@ -6,16 +6,16 @@
 * :mod:`~qpik.compiled.strict_kernels` — the strict cascade's lower stages: keep rule, rows,
   centre check (Lawson–Hanson), lift and snap;
 * :mod:`~qpik.compiled.levels_kernels` — the cascade of any number of levels, weighted or
-  strict, stage by stage or in one kernel with daqp; :mod:`~qpik.compiled.levels` — its driver
-  for the tasks form (:class:`~qpik.compiled.levels.LevelsStep`);
+  strict, stage by stage or in one kernel with daqp; :mod:`~qpik.engine.levels` — its driver
+  for the tasks form (:class:`~qpik.engine.levels.LevelsStep`);
 * :mod:`~qpik.compiled.kinematics` — DH kinematics on packed arrays, ``CompiledKinematics``;
 * :mod:`~qpik.compiled.batch_kernels` — the parallel kernels of :mod:`qpik.batch`;
 * :mod:`~qpik.compiled.step_kernels` — the hot step's workspace, build and closed form;
 * :mod:`~qpik.compiled.daqp_direct` — daqp's C routines called from the kernels;
-* :mod:`~qpik.compiled.adapters` — daqp.Model, proxqp and osqp on the kernels' buffers;
+* :mod:`~qpik.engine.adapters` — daqp.Model, proxqp and osqp on the kernels' buffers;
 * :mod:`~qpik.compiled.polish_kernels` — the active-set polish of a solver's point (one source
   for :func:`qpik.solvers.polish` and the osqp/proxqp hot path);
-* :mod:`~qpik.compiled.hot` — the hot step classes and their result object.
+* :mod:`~qpik.engine.hot` — the hot step classes and their result object.
 
-Forward kinematics, the Jacobian and ``∇w`` of DH chains are in :mod:`qpik._kernels`.
+Forward kinematics, the Jacobian and ``∇w`` of DH chains are in :mod:`qpik.compiled.dh_kernels`.
 """

@@ -1,7 +1,7 @@
 """The batched kernels of :mod:`qpik.batch`: per-arm kinematics and DLS steps over many
-states, in parallel (``prange``), from the kernels of :mod:`qpik._kernels`; the pose closed form
-(6 rows, :func:`pose_dls`) is written here once and runs compiled per arm and plain on arrays
-with a trailing batch axis (:func:`plain_batch_kernels`)."""
+states, in parallel (``prange``), from the kernels of :mod:`qpik.compiled.dh_kernels`; the pose
+closed form (6 rows, :func:`pose_dls`) is written here once and runs compiled per arm and plain on
+arrays with a trailing batch axis (:func:`plain_batch_kernels`)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .. import _kernels
-from .._kernels import chain_frames, dls_kernel, jacobian, prange
+from . import dh_kernels
+from .dh_kernels import chain_frames, dls_kernel, jacobian, prange
 from .jit import jit, plain_namespace
 
 
@@ -76,7 +76,7 @@ def batch_dls_kernel(
 def chunk_count(N: int) -> int:
     """Chunks (and workspaces) of the batched steps for ``N`` arms: 4 per numba thread, so
     that the threads share the work evenly, and at most ``N``."""
-    threads = _kernels.numba.get_num_threads() if _kernels.numba is not None else 1
+    threads = dh_kernels.numba.get_num_threads() if dh_kernels.numba is not None else 1
     return max(1, min(N, 4 * threads))
 
 
@@ -177,7 +177,7 @@ def batch_pose_dls_kernel(Q, d, a, cos_alpha, sin_alpha, offset, modified, base,
 
 @functools.cache
 def plain_batch_kernels() -> SimpleNamespace:
-    """The kernels of this module and of :mod:`qpik._kernels` as plain Python all the way down
-    (:func:`~qpik.compiled.jit.plain_namespace`): the numpy backend of :mod:`qpik.batch` runs
-    them on arrays with a trailing batch axis."""
-    return plain_namespace([_kernels, sys.modules[__name__]])
+    """The kernels of this module and of :mod:`qpik.compiled.dh_kernels` as plain Python all the
+    way down (:func:`~qpik.compiled.jit.plain_namespace`): the numpy backend of :mod:`qpik.batch`
+    runs them on arrays with a trailing batch axis."""
+    return plain_namespace([dh_kernels, sys.modules[__name__]])

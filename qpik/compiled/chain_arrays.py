@@ -15,8 +15,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .. import _kernels
-from .._kernels import HAVE_NUMBA
+from . import dh_kernels
+from .dh_kernels import HAVE_NUMBA
 from .kinematics import (
     KIND_DH,
     KIND_TREE,
@@ -98,7 +98,7 @@ class TreeArrays:
 
     ``fixed`` (n + 1, 4, 4) the fixed transforms ``M_0 .. M_n`` [m]; ``axis`` (n, 3) the unit
     joint axes in their joint frames; ``prismatic`` (n,) bools (model of
-    :mod:`qpik._tree`).
+    :mod:`qpik.compiled.tree_kernels`).
     """
 
     fixed: np.ndarray
@@ -227,12 +227,12 @@ class CompiledKinematics:
         return self.x, self.J, w, self.grad
 
     def dls(self, u: np.ndarray, damping: float, z: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """:func:`qpik._kernels.dls_kernel` into ``out`` (n,) at the Jacobian of the last
+        """:func:`qpik.compiled.dh_kernels.dls_kernel` into ``out`` (n,) at the Jacobian of the last
         :meth:`update`.
 
         ``u`` (3,) [m/s], ``damping`` λ [m], ``z`` (n,) [rad/s]; unchecked (hot path).
         """
-        _kernels.dls_kernel(self.J, u, damping, z, out)
+        dh_kernels.dls_kernel(self.J, u, damping, z, out)
         return out
 
     def warmup(self) -> float:

@@ -20,12 +20,12 @@ import functools
 import importlib.metadata
 import re
 import warnings
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from ..errors import SlowPathWarning
-from ..solvers import ACCURATE_OPTIONS
 from .jit import COMPILE_ERRORS, HAVE_NUMBA, entry
 from .step_kernels import (
     BUILD_SIG,
@@ -404,10 +404,15 @@ class DaqpDirect:
         self.close()
 
 
+def direct_verified(settings: Mapping[str, Any]) -> bool:
+    """Whether :class:`DaqpDirect` reproduces ``daqp.Model`` on a few box QPs, bound-active ones
+    included, bitwise, with daqp's ``settings`` (the controllers pass theirs,
+    ``qpik.solvers.ACCURATE_OPTIONS["daqp"]``); checked once per process and settings."""
+    return _verified(tuple(sorted(settings.items())))
+
+
 @functools.cache
-def direct_verified() -> bool:
-    """Whether :class:`DaqpDirect` reproduces ``daqp.Model`` on a few box QPs (checked once per
-    process, bitwise, with the controllers' daqp settings), bound-active ones included."""
+def _verified(items: tuple[tuple[str, Any], ...]) -> bool:
     if qp_daqp_kernel is None:
         return False
     import daqp
@@ -416,7 +421,7 @@ def direct_verified() -> bool:
     n = 5
     ws = np.zeros(workspace_size_kernel.py_func(n))
     ws[0] = n
-    settings = dict(ACCURATE_OPTIONS["daqp"])
+    settings = dict(items)
     direct = DaqpDirect.on_workspace(ws, settings)
     _, _, _, _, P, c, lo, hi, _ = workspace_views.py_func(ws)
     xs = workspace_solution.py_func(ws)

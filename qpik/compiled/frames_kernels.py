@@ -11,7 +11,7 @@ from .jit import jit
 @jit()
 def tree_frames_kernel(q, fixed, axis, prismatic, poses, axes, points):
     """Fill ``poses`` (n + 1, 4, 4), ``axes`` (n, 3), ``points`` (n, 3) at ``q`` (n,) for the
-    chain ``M_0 X_1(q_1) M_1 ⋯`` (:mod:`qpik._tree`): body ``i + 1`` is
+    chain ``M_0 X_1(q_1) M_1 ⋯`` (:mod:`qpik.compiled.tree_kernels`): body ``i + 1`` is
     ``poses[i] · M_i · X_i(q_i)``."""
     n = q.shape[0]
     for r in range(4):

@@ -1,7 +1,7 @@
 r"""The general QP forms in one kernel with daqp: task rows, weight, user rows, task scaling,
 strict priority.
 
-:func:`general_step_kernel` is the whole step of :mod:`qpik.compiled.general` when daqp's C
+:func:`general_step_kernel` is the whole step of :mod:`qpik.engine.general` when daqp's C
 routines are bound (:mod:`qpik.compiled.daqp_direct`): the state
 (:func:`~qpik.compiled.step_kernels.state`), the task Jacobian (position rows, and for a
 6-row task the joint axes as the angular rows), the QP of :func:`~qpik.compiled.qp_kernels.
@@ -356,7 +356,7 @@ def _compile(signature: str, fn: Any) -> Any:
         return None
     before = len(COMPILE_ERRORS)
     kernel = entry(signature)(fn)
-    if len(COMPILE_ERRORS) > before:  # not fatal: the Python route of qpik.compiled.general
+    if len(COMPILE_ERRORS) > before:  # not fatal: the Python route of qpik.engine.general
         del COMPILE_ERRORS[before:]
         return None
     return kernel

@@ -1,7 +1,7 @@
 """Compiling the kernels, and running the same source as plain Python.
 
-Every kernel of :mod:`qpik.compiled` and :mod:`qpik._kernels` is written once and runs three
-ways:
+Every kernel of :mod:`qpik.compiled` and :mod:`qpik.compiled.dh_kernels` is written once and runs
+three ways:
 
 * **compiled** (numba, the ``qpik[fast]`` extra), on scalars: the hot path;
 * **plain scalar**: the same functions as Python, every kernel name meaning its plain version
@@ -23,12 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from .. import _kernels
+from . import dh_kernels
 
-HAVE_NUMBA: bool = _kernels.HAVE_NUMBA
+HAVE_NUMBA: bool = dh_kernels.HAVE_NUMBA
 """Whether the kernels are compiled (numba importable) or run as plain Python."""
 
-jit = _kernels._jit
+jit = dh_kernels._jit
 
 COMPILE_ERRORS: list[str] = []
 """Entry kernels that failed to compile here (an untested numba/LLVM): the hot path is off."""
@@ -43,7 +43,7 @@ def entry(signature: str) -> Callable[[Any], Any]:
     (recorded in :data:`COMPILE_ERRORS`).
     """
     if not HAVE_NUMBA:
-        return _kernels._plain
+        return dh_kernels._plain
     import numba
 
     def decorate(fn: Any) -> Any:
@@ -51,7 +51,7 @@ def entry(signature: str) -> Callable[[Any], Any]:
             return numba.njit(signature, cache=True, error_model="numpy")(fn)
         except Exception as exc:  # the controllers must keep working on the general path
             COMPILE_ERRORS.append(f"{fn.__name__}: {type(exc).__name__}: {exc}")
-            return _kernels._plain(fn)
+            return dh_kernels._plain(fn)
 
     return decorate
 

@@ -2,21 +2,21 @@ r"""Robot kinematics on packed arrays: the layouts and :func:`robot_kinematics` 
 side, ``DHArrays``, ``TreeArrays``, ``chain_kinematics``, ``CompiledKinematics``, is
 :mod:`qpik.compiled.chain_arrays`).
 
-The kernels of :mod:`qpik._kernels` take fourteen arrays; here a robot is one parameter vector
-and the results one buffer (:func:`unpack_buffer`), compiled with numba or run as plain Python
-(:data:`HAVE_NUMBA`). Two kinds of robot share the buffer:
+The kernels of :mod:`qpik.compiled.dh_kernels` take fourteen arrays; here a robot is one parameter
+vector and the results one buffer (:func:`unpack_buffer`), compiled with numba or run as plain
+Python (:data:`HAVE_NUMBA`). Two kinds of robot share the buffer:
 
 * :data:`KIND_DH`, a DH chain (:meth:`~qpik.compiled.chain_arrays.DHArrays.packed`,
-  :func:`unpack_params`): the forward pass of :func:`qpik._kernels.fk_jac_grad`;
+  :func:`unpack_params`): the forward pass of :func:`qpik.compiled.dh_kernels.fk_jac_grad`;
 * :data:`KIND_TREE`, a serial chain of a kinematic tree (a URDF chain,
   :meth:`~qpik.compiled.chain_arrays.TreeArrays.packed`, :func:`unpack_tree`): the forward pass of
-  :func:`qpik._tree.pose_jacobian`, whose world Jacobian ``[J_v; J_ω]`` is split into
-  the buffer's ``J = J_v`` and ``axes = J_ωᵀ``.
+  :func:`qpik.compiled.tree_kernels.pose_jacobian`, whose world Jacobian ``[J_v; J_ω]`` is split
+  into the buffer's ``J = J_v`` and ``axes = J_ωᵀ``.
 
 In both, ``axes`` holds the angular Jacobian columns :math:`J_{\omega,j}` (the joint axis
 :math:`z_j` of a revolute joint, 0 for a prismatic one), so the positional Hessian of either is
 :math:`H_{ij} = J_{\omega,\min(i,j)} \times J_{v,\max(i,j)}` and one
-:func:`qpik._kernels.manipulability_gradient` gives ``w`` and ``∇w`` of both.
+:func:`qpik.compiled.dh_kernels.manipulability_gradient` gives ``w`` and ``∇w`` of both.
 
 :func:`tip_kinematics_packed` runs either kind's forward pass into a tip buffer
 (:func:`unpack_tip`: the tip pose, the world Jacobian ``[J_v; J_ω]``, ``∇w``) for the robots'
@@ -31,10 +31,10 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .. import _kernels, _tree
-from .._kernels import _jit, fk_jac_grad, manipulability_gradient
-from .._tree import pose_jacobian
+from . import dh_kernels, tree_kernels
+from .dh_kernels import _jit, fk_jac_grad, manipulability_gradient
 from .jit import plain_namespace
+from .tree_kernels import pose_jacobian
 
 KIND_DH = 0
 """The kinematics kind of a DH chain (:func:`unpack_params`)."""
@@ -120,11 +120,12 @@ def unpack_tree(params, n):
 
 @_jit()
 def tree_pass(q, fixed, axis, prismatic, T, J6, J_out, grad_out, axes, points, basis):
-    """The tree chain's forward pass: :func:`qpik._tree.pose_jacobian` into the tip pose
-    ``T`` (4, 4) and the world Jacobian ``J6`` (6, n), its rows split into ``J_out = J_v``
-    (3, n) and ``axes = J_ωᵀ`` (n, 3), then :func:`qpik._kernels.manipulability_gradient` into
-    ``grad_out = ∇w`` (n,); returns ``w``. ``points`` (n, 3) and ``basis`` (3, n) are
-    workspaces (the joint origins [m] after the call). Unchecked.
+    """The tree chain's forward pass: :func:`qpik.compiled.tree_kernels.pose_jacobian` into the tip
+    pose ``T`` (4, 4) and the world Jacobian ``J6`` (6, n), its rows split into ``J_out = J_v``
+    (3, n) and ``axes = J_ωᵀ`` (n, 3), then
+    :func:`qpik.compiled.dh_kernels.manipulability_gradient` into ``grad_out = ∇w`` (n,); returns
+    ``w``. ``points`` (n, 3) and ``basis`` (3, n) are workspaces (the joint origins [m] after the
+    call). Unchecked.
     """
     n = q.shape[0]
     pose_jacobian(q, fixed, axis, prismatic, T, J6, points)
@@ -270,6 +271,7 @@ def tip_kinematics_packed(q, params, kind, out):
 
 @functools.cache
 def plain_kernels() -> SimpleNamespace:
-    """Every kernel of this module, of :mod:`qpik._kernels` and of :mod:`qpik._tree` as
-    plain Python, all the way down (:func:`qpik.compiled.jit.plain_namespace`)."""
-    return plain_namespace([_tree, _kernels, sys.modules[__name__]])
+    """Every kernel of this module, of :mod:`qpik.compiled.dh_kernels` and of
+    :mod:`qpik.compiled.tree_kernels` as plain Python, all the way down
+    (:func:`qpik.compiled.jit.plain_namespace`)."""
+    return plain_namespace([tree_kernels, dh_kernels, sys.modules[__name__]])

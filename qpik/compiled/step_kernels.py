@@ -19,10 +19,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .. import _kernels, _tree
-from .._kernels import dls_kernel
-from . import box, kinematics, qp_kernels
+from . import box, dh_kernels, kinematics, qp_kernels, tree_kernels
 from .box import joint_box_kernel
+from .dh_kernels import dls_kernel
 from .jit import entry, jit, plain_namespace
 from .kinematics import (
     dh_params_size,
@@ -210,7 +209,7 @@ def qp_finish_kernel(xs, found, out, n):
 @entry(DLS_SIG)
 def dls_hot_kernel(q, v_prev, u, z, damping, gain, ws, out):
     """The closed-form step of :class:`~qpik.controller.DLSController`: checks, kinematics,
-    ``z``, :func:`qpik._kernels.dls_kernel`, the progress ratio. Returns a status index,
+    ``z``, :func:`qpik.compiled.dh_kernels.dls_kernel`, the progress ratio. Returns a status index,
     :data:`BAD_INPUT` or :data:`SOLVER_FAILED` (a non-finite step: ``λ = 0`` at a singularity,
     left to the general path's minimum-norm solve)."""
     n = int(ws[0])
@@ -242,8 +241,8 @@ def dls_hot_kernel(q, v_prev, u, z, damping, gain, ws, out):
 @functools.cache
 def plain_kernels() -> SimpleNamespace:
     """Every kernel of the hot step (this module, :mod:`qpik.compiled.box`,
-    :mod:`qpik.compiled.qp_kernels`, :mod:`qpik.compiled.kinematics`, :mod:`qpik._kernels`,
-    :mod:`qpik._tree`) as plain Python, all the way down, for the tests that compare
-    the two runs of one source."""
-    modules = [_tree, _kernels, kinematics, box, qp_kernels, sys.modules[__name__]]
+    :mod:`qpik.compiled.qp_kernels`, :mod:`qpik.compiled.kinematics`,
+    :mod:`qpik.compiled.dh_kernels`, :mod:`qpik.compiled.tree_kernels`) as plain Python, all the
+    way down, for the tests that compare the two runs of one source."""
+    modules = [tree_kernels, dh_kernels, kinematics, box, qp_kernels, sys.modules[__name__]]
     return plain_namespace(modules)

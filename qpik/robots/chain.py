@@ -37,8 +37,8 @@ derivative that points away from the singularity.
 
 One compiled forward pass (:func:`qpik.compiled.kinematics.tip_kinematics_packed`) gives the
 pose, the world Jacobian ``[J_v; J_ω]`` (:math:`J_{\omega,j} = z_j`), ``w`` and ``∇w``
-(:func:`qpik._kernels.manipulability_gradient`, finite at singularities); every method derives
-from it (:mod:`qpik.robots.tip`).
+(:func:`qpik.compiled.dh_kernels.manipulability_gradient`, finite at singularities); every method
+derives from it (:mod:`qpik.robots.tip`).
 """
 
 from __future__ import annotations
@@ -48,10 +48,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import _tree
-from .._kernels import HAVE_NUMBA
 from .._validation import as_real_array, check_vector, short_repr
+from ..compiled import tree_kernels
 from ..compiled.chain_arrays import DHArrays, chain_kinematics
+from ..compiled.dh_kernels import HAVE_NUMBA
 from ..compiled.kinematics import KIND_DH
 from ..errors import InvalidInputError
 from .frames import FramesMixin, LinkFrames, dh_frames
@@ -194,7 +194,7 @@ class DHChain(CachedKinematics, FramesMixin):
         self._cos_alpha, self._sin_alpha = np.cos(self._alpha), np.sin(self._alpha)
         self._params = DHArrays.from_chain(self).packed()
         self._tip = TipCache(self._params, KIND_DH, HAVE_NUMBA, self.check_q)
-        kernels = _tree.compiled_kernels() if HAVE_NUMBA else _tree.plain_kernels()
+        kernels = tree_kernels.compiled_kernels() if HAVE_NUMBA else tree_kernels.plain_kernels()
         self._hessian_kernel = kernels.position_hessian
 
     # ------------------------------------------------------------------ basics
@@ -295,7 +295,7 @@ class DHChain(CachedKinematics, FramesMixin):
         r"""Kinematic Hessian ``H`` (n, 3, n) with ``H[i] = ∂J/∂q_i`` [m/rad²].
 
         :math:`H[i][:, j] = z_{\min(i,j)} \times J_{\max(i,j)}`
-        (:func:`qpik._tree.position_hessian` on the world Jacobian ``[J; z^T]``).
+        (:func:`qpik.compiled.tree_kernels.position_hessian` on the world Jacobian ``[J; z^T]``).
         """
         out = np.empty((self.n, 3, self.n))
         self._hessian_kernel(np.array(self._tip(q).jacobian), out)

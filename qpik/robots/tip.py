@@ -198,8 +198,8 @@ class CachedKinematics:
         return self._tip(q).w
 
     def manipulability_gradient(self, q: object) -> np.ndarray:
-        """Analytic ``∇w(q)`` (n,) [m³/rad] (:func:`qpik._kernels.manipulability_gradient`,
-        finite at singularities)."""
+        """Analytic ``∇w(q)`` (n,) [m³/rad]
+        (:func:`qpik.compiled.dh_kernels.manipulability_gradient`, finite at singularities)."""
         return self._tip(q).grad.copy()
 
     def kinematics(self, q: object) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:

@@ -1,13 +1,13 @@
 r"""A serial chain of revolute, continuous and prismatic joints given by fixed transforms and axes.
 
 :class:`TreeChain` is the robot a URDF chain becomes (:func:`qpik.robots.from_urdf`): the model
-:math:`T(q) = M_0 X_1(q_1) M_1 \cdots X_n(q_n) M_n` of :mod:`qpik._tree`, whose kernels
-compute the pose, the world Jacobian and the positional Hessian, compiled with numba when it is
-installed (the ``qpik[fast]`` extra) and as plain Python otherwise. One forward pass gives the
+:math:`T(q) = M_0 X_1(q_1) M_1 \cdots X_n(q_n) M_n` of :mod:`qpik.compiled.tree_kernels`, whose
+kernels compute the pose, the world Jacobian and the positional Hessian, compiled with numba when
+it is installed (the ``qpik[fast]`` extra) and as plain Python otherwise. One forward pass gives the
 pose, the world Jacobian, the manipulability and its gradient
 (:func:`qpik.compiled.kinematics.tip_kinematics_packed`: :func:`qpik.compiled.kinematics.tree_pass`
-then :func:`qpik._kernels.manipulability_gradient`, the DH chains' ``∇w``), and every method
-derives from it (:mod:`qpik.robots.tip`). The controllers' compiled hot path
+then :func:`qpik.compiled.dh_kernels.manipulability_gradient`, the DH chains' ``∇w``), and every
+method derives from it (:mod:`qpik.robots.tip`). The controllers' compiled hot path
 (:mod:`qpik.hotpath`) runs the same forward pass in its state kernel
 (:func:`qpik.compiled.kinematics.tree_kinematics`).
 
@@ -28,8 +28,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .. import _tree
 from .._validation import as_real_array, check_vector, short_repr
+from ..compiled import tree_kernels
 from ..compiled.chain_arrays import TreeArrays
 from ..compiled.frames_kernels import tree_frames_kernel
 from ..compiled.kinematics import KIND_TREE
@@ -150,7 +150,7 @@ class TreeChain(CachedKinematics, FramesMixin):
         names = tuple(f"joint{i + 1}" for i in range(n)) if joint_names is None else joint_names
         if len(names) != n or len(set(names)) != n:
             raise InvalidInputError(f"joint_names must be {n} distinct names, got {names!r}")
-        if compiled and not _tree.HAVE_NUMBA:
+        if compiled and not tree_kernels.HAVE_NUMBA:
             raise MissingDependencyError(
                 "compiled=True needs numba, which is not installed; install it with "
                 "`pip install 'qpik[fast]'`, or pass compiled=None to run the plain kernels"
@@ -161,8 +161,8 @@ class TreeChain(CachedKinematics, FramesMixin):
         self.limits = limits
         self.joint_names: tuple[str, ...] = tuple(str(s) for s in names)
         self.name = str(name)
-        self.compiled = _tree.HAVE_NUMBA if compiled is None else bool(compiled)
-        self._k = _tree.compiled_kernels() if self.compiled else _tree.plain_kernels()
+        self.compiled = tree_kernels.HAVE_NUMBA if compiled is None else bool(compiled)
+        self._k = tree_kernels.compiled_kernels() if self.compiled else tree_kernels.plain_kernels()
         params = TreeArrays(self._fixed, self._axis, self._prismatic).packed()
         self._tip = TipCache(params, KIND_TREE, self.compiled, self.check_q)
 
@@ -239,7 +239,7 @@ class TreeChain(CachedKinematics, FramesMixin):
     def hessian(self, q: object) -> np.ndarray:
         r"""Positional kinematic Hessian ``H`` (n, 3, n), ``H[i] = ∂J/∂q_i``:
         :math:`H[i][:, j] = J_{\omega,\min(i,j)} \times J_{v,\max(i,j)}`
-        (:mod:`qpik._tree`)."""
+        (:mod:`qpik.compiled.tree_kernels`)."""
         out = np.empty((self.n, 3, self.n))
         self._k.position_hessian(np.array(self._tip(q).jacobian), out)
         return out

@@ -24,9 +24,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from .._kernels import _jit
 from .._optional import is_scipy_rotation
 from .._validation import as_real_array, short_repr
+from ..compiled.jit import jit
 from ..errors import InvalidInputError
 from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
 from .base import (
@@ -92,7 +92,7 @@ def set_rotation(name: str, target: object, out: np.ndarray) -> None:
         out[:3, :3] = check_rotation(name, target)
 
 
-@_jit()
+@jit()
 def rotation_kernel(r, out):
     """``out[:3, :3]`` = :func:`orthonormalize_kernel` of ``r[:3, :3]`` and ``True`` if that
     block is finite, within :data:`ORTHONORMAL_TOL` of orthonormal and of determinant within
@@ -115,7 +115,7 @@ def rotation_kernel(r, out):
     return True
 
 
-@_jit()
+@jit()
 def quaternion_kernel(m):
     r"""The unit quaternion ``(x, y, z, w)``, ``w ≥ 0`` (the shorter rotation), of the rotation
     matrix ``m`` (its upper-left 3x3 block).
@@ -151,7 +151,7 @@ def quaternion_kernel(m):
     return x * sign, y * sign, z * sign, w * sign
 
 
-@_jit()
+@jit()
 def rotation_error_kernel(target, rotation, out, o):
     r"""``out[o:o+3] = rotvec(R* Rᵀ)`` [rad] of ``target = R*`` and ``rotation = R`` (their
     upper-left 3x3 blocks).
@@ -181,7 +181,7 @@ def rotation_error_kernel(target, rotation, out, o):
     out[o + 2] = scale * z
 
 
-@_jit()
+@jit()
 def orthonormalize_kernel(r, out):
     """``out`` (3, 3): the rotation of the unit quaternion of ``r`` (:func:`quaternion_kernel`),
     scipy's ``as_matrix`` formula: ``r`` re-orthonormalised to rounding."""

@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from scipy.linalg import block_diag
 
-from .._kernels import _jit
 from .._validation import as_real_array, short_repr
+from ..compiled.jit import jit
 from ..errors import InvalidInputError
 from ..robots.chain import MAX_LENGTH
 from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
@@ -57,7 +57,7 @@ def check_pose(name: str, target: object) -> np.ndarray:
     return out
 
 
-@_jit()
+@jit()
 def pose_kernel(t, out):
     """``out`` = the transform ``t`` (4, 4) with its rotation re-orthonormalised
     (:func:`~qpik.tasks.orientation.rotation_kernel`) and ``True`` if ``t`` is finite, its last
@@ -169,7 +169,7 @@ class PoseTask(Driven, Task):
         return rows(jac, u, self._weight, self.scalable)
 
 
-@_jit()
+@jit()
 def pose_error_kernel(target, pose, out):
     """``out = [p* − p; rotvec(R* Rᵀ)]`` (6,) [m, rad] of ``pose`` (4, 4) against ``target``
     (4, 4) (:func:`~qpik.tasks.orientation.rotation_error_kernel` for the angular part)."""

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from .._kernels import _jit
+from ..compiled.jit import jit
 from ..robots.chain import MAX_LENGTH
 from ..robots.tip import is_compiled_pass, position_and_jacobian
 from .base import (
@@ -105,7 +105,7 @@ class PositionTask(Driven, Task):
         return rows(jac, u, self.weight, self.scalable)
 
 
-@_jit()
+@jit()
 def point_kernel(x, out):
     """``out = x`` (3,) and ``True`` if every entry is finite and within ``MAX_LENGTH`` [m];
     else ``False`` and ``out`` unchanged (:func:`~qpik.tasks.base.check_point`'s test)."""

@@ -68,7 +68,7 @@ from typing import Any
 
 import numpy as np
 
-from ._kernels import _cross, _dot  # the 3-vector products, shared with the DH kernels
+from .dh_kernels import _cross, _dot  # the 3-vector products, shared with the DH kernels
 
 numba: ModuleType | None  # None without the optional extra qpik[fast]
 try:

@@ -7,18 +7,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._controller_base import ControllerBase, first_command
-from .bounds import JointBox
-from .config import ControllerConfig
-from .dls import _dls
-from .errors import InvalidInputError
-from .hierarchy import evaluate_levels, level_reports
-from .qp import LevelRows
-from .robots.protocol import Robot
-from .step import LevelReport, StepResult, StepStatus
+from ..bounds import JointBox
+from ..config import ControllerConfig
+from ..dls import _dls
+from ..errors import InvalidInputError
+from ..hierarchy import evaluate_levels, level_reports
+from ..qp import LevelRows
+from ..robots.protocol import Robot
+from ..step import LevelReport, StepResult, StepStatus
+from .base import ControllerBase, first_command
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .tasks.base import TaskLevels
+    from ..tasks.base import TaskLevels
 
 
 class DLSController(ControllerBase):
@@ -30,9 +30,15 @@ class DLSController(ControllerBase):
 
     def __init__(self, robot: Robot, config: ControllerConfig | None = None) -> None:
         super().__init__(robot, config)
-        from .hotpath import dls_hot_path  # the compiled step, when it applies (qpik.hotpath)
+        from ..hotpath import dls_hot_path  # the compiled step, when it applies (qpik.hotpath)
 
         self._hot = dls_hot_path(self)
+
+    @property
+    def engine(self) -> str:
+        """``"compiled"`` when the steps run the compiled closed form (:mod:`qpik.hotpath`),
+        ``"numpy"`` on the general path (read-only)."""
+        return "numpy" if self._hot is None else "compiled"
 
     def reset(self) -> None:
         """No internal state; present for interface parity."""

@@ -28,14 +28,11 @@ from typing import Any
 import numpy as np
 
 from ..bounds import JointBox, jerk_bound_on
-from ..hierarchy import CascadeResult
-from ..qp import LevelRows
-from ..solvers import QP, DaqpSolver, QPSolver, make_solver
-from . import daqp_direct
-from .box import joint_box_kernel
-from .daqp_direct import DaqpDirect, direct_verified
-from .jit import COMPILE_ERRORS, HAVE_NUMBA
-from .levels_kernels import (
+from ..compiled import daqp_direct
+from ..compiled.box import joint_box_kernel
+from ..compiled.daqp_direct import DaqpDirect, direct_verified
+from ..compiled.jit import COMPILE_ERRORS, HAVE_NUMBA
+from ..compiled.levels_kernels import (
     DIMS,
     DONE,
     FAILED_QP,
@@ -58,6 +55,9 @@ from .levels_kernels import (
     qp_views,
     scratch_views,
 )
+from ..hierarchy import CascadeResult
+from ..qp import LevelRows
+from ..solvers import ACCURATE_OPTIONS, QP, DaqpSolver, QPSolver, make_solver
 
 #: ``run(solver, qp) -> (x or None, message)``
 Runner = Callable[[QPSolver, QP], "tuple[np.ndarray | None, str]"]
@@ -153,7 +153,7 @@ class LevelsStep:
             isinstance(solver, DaqpSolver)
             and set(solver.settings) <= set(DaqpDirect.SETTINGS_NAMES)
             and daqp_direct.qp_daqp_kernel is not None
-            and direct_verified()
+            and direct_verified(ACCURATE_OPTIONS["daqp"])
         )
         return cls(controller, run, direct)
 

@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
+from ..compiled.jit import COMPILE_ERRORS, entry, jit
+from ..compiled.polish_kernels import POLISHED, polish_kernel
 from ..solvers import DaqpSolver, OsqpSolver, ProxqpSolver, polish
 from ..solvers.backends import fresh_proximal
-from .jit import COMPILE_ERRORS, entry, jit
-from .polish_kernels import POLISHED, polish_kernel
 
 
 @jit()

@@ -7,19 +7,18 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import check_scalar, check_vector
-from .bounds import JointBox
-from .config import ControllerConfig
-from .errors import InvalidInputError
-from .hierarchy import Levels, parse_levels
-from .limits.base import check_limit_rows
-from .limits.joint_box import JointBoxLimit
-from .limits.relax import Relaxed, relax_rows
-from .qp import LevelRows
-from .robots.limits import JointLimits
-from .robots.protocol import Robot
-from .solvers import QP, QPSolver, make_solver
-from .step import BOX_VIOLATION_TOL, UNREACHABLE_RATIO, task_progress_ratio
+from .._validation import check_scalar, check_vector
+from ..bounds import JointBox, JointBoxLimit
+from ..config import ControllerConfig
+from ..errors import InvalidInputError
+from ..hierarchy import Levels, parse_levels
+from ..limits.base import check_limit_rows
+from ..limits.relax import Relaxed, relax_rows
+from ..qp import LevelRows
+from ..robots.limits import JointLimits
+from ..robots.protocol import Robot
+from ..solvers import QP, QPSolver, make_solver
+from ..step import BOX_VIOLATION_TOL, UNREACHABLE_RATIO, task_progress_ratio
 
 #: ``np.shape`` of any input (the type checker's view: it takes objects of every type)
 _shape: Callable[[Any], tuple[int, ...]] = np.shape

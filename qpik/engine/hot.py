@@ -3,7 +3,7 @@
 :class:`QPHotPath` and :class:`DLSHotPath` own the persistent workspace of a controller and
 run its step in the kernels of :mod:`qpik.compiled.step_kernels` (daqp in the same kernel when
 :class:`~qpik.compiled.daqp_direct.DaqpDirect` is available, else a solver adapter of
-:mod:`qpik.compiled.adapters` on the kernel's buffers). ``step`` returns ``None`` whenever the
+:mod:`qpik.engine.adapters` on the kernel's buffers). ``step`` returns ``None`` whenever the
 general path has to run the step instead. Results are :class:`HotStepResult` instances whose
 array fields live in one buffer per step. Like the solvers' warm starts, a hot path's buffers
 belong to its controller: use one controller per thread.
@@ -18,13 +18,11 @@ from typing import Any
 import numpy as np
 
 from ..bounds import jerk_bound_on
-from . import daqp_direct
-from .adapters import DaqpModel, Osqp, Proxqp
-from .chain_arrays import DHArrays, TreeArrays
-from .daqp_direct import DaqpDirect
-from .qp_kernels import PRESSED_TOL
-from .results import _STATUSES, _UNREACHABLE, HotStepResult, _DLSStepResult, _new, _result
-from .step_kernels import (
+from ..compiled import daqp_direct
+from ..compiled.chain_arrays import DHArrays, TreeArrays
+from ..compiled.daqp_direct import DaqpDirect
+from ..compiled.qp_kernels import PRESSED_TOL
+from ..compiled.step_kernels import (
     EMPTY,
     OK,
     SOLVER_FAILED,
@@ -34,6 +32,8 @@ from .step_kernels import (
     workspace_size_kernel,
     workspace_views,
 )
+from .adapters import DaqpModel, Osqp, Proxqp
+from .results import _STATUSES, _UNREACHABLE, HotStepResult, _DLSStepResult, _new, _result
 
 _pc = time.perf_counter
 _empty = np.empty
@@ -125,12 +125,12 @@ class QPHotPath(_HotBase):
         damping: float | None = None,
         nullspace_gain: float | None = None,
     ) -> HotStepResult | None:
-        """The general QP forms (:mod:`qpik.compiled.general`): ``u`` (3,) position or (6,)
+        """The general QP forms (:mod:`qpik.engine.general`): ``u`` (3,) position or (6,)
         pose task, optional ``W`` (m, m), ``G`` (p, n) / ``h`` (p,), ``u_scalable`` (m,);
         ``None`` when the general path has to run the step.
 
         The first call sets the general step up; this name is then bound to its
-        :meth:`~qpik.compiled.general.GeneralStep.step` (no call in between). The parameters
+        :meth:`~qpik.engine.general.GeneralStep.step` (no call in between). The parameters
         may be given by position, in this order (the controller does: no keyword matching)."""
         general = self._general_step()
         return general.step(q, v_prev, u, z, a_prev, G, h, W, u_scalable, damping, nullspace_gain)
@@ -146,7 +146,7 @@ class QPHotPath(_HotBase):
 
     def general_stages(self) -> Any:
         """What the last general-form step solved
-        (:class:`~qpik.compiled.general.GeneralStages`: the scaled QP, the ``z`` stage)."""
+        (:class:`~qpik.engine.general.GeneralStages`: the scaled QP, the ``z`` stage)."""
         return self._general_step().last_stages()
 
     def step(
@@ -197,7 +197,7 @@ class QPHotPath(_HotBase):
         return res
 
     def _build_and_solve(self, q, v_prev, u, z, a_prev, lam, k, out):
-        """The step with a solver adapter (:mod:`qpik.compiled.adapters`) between the build
+        """The step with a solver adapter (:mod:`qpik.engine.adapters`) between the build
         and the finish kernels: a status index or a negative code."""
         code = qp_build_kernel(q, v_prev, u, z, a_prev, lam, k, self.ws, out)
         if code != OK:

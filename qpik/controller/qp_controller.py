@@ -1,31 +1,5 @@
-r"""Per-step IK controllers: the damped task-priority QP and its closed-form reference.
-
-Both controllers take a step in one of two forms:
-
-* **tasks** — ``step(q, v_prev, tasks=[...], limits=(...))``: a flat list of tasks is one
-  weighted level, a list of lists are strict levels, the first highest (:mod:`qpik.hierarchy`
-  says how each level is solved and where ``λ`` and ``z`` enter); ``limits`` add rows
-  ``G v ≤ h`` (:mod:`qpik.limits`) under the joint box.
-* **u** — ``step(q, v_prev, u, z=None)``: one position task with the given task velocity
-  ``u`` (3,) [m/s] (for example ``ẋ_d + K (x_d − x̂)``), or one pose task with the twist
-  ``u`` (6,) [m/s, rad/s] (linear first, world frame, on the Jacobian ``[J_v; J_ω]`` of
-  ``robot.pose_jacobian``), plus the null-space term ``z`` (n,) [rad/s] (``None`` means
-  ``z = k ∇w(q)`` with ``k = config.nullspace_gain``); it is the tasks form with one
-  :class:`~qpik.tasks.PositionTask` (or pose task) and a
-  :class:`~qpik.tasks.ManipulabilityTask`, strict when ``config.priority == "strict"``.
-
-``q`` is the joint position the command integrates from [rad] (the commanded position of a
-position-controlled arm) and ``v_prev`` the previous command [rad/s].
-
-:class:`QPController` solves the QP of :mod:`qpik.qp` under the never-empty joint box of
-:mod:`qpik.bounds` and never returns a command outside that box or a non-finite one. If the solver
-fails (raises, reports failure, returns NaN or a point outside the box), it falls back to the
-closed-form step of the first level scaled uniformly into the box about the box point nearest
-zero, ``v = c + α (v_dls − c)`` with the largest ``α ∈ [0, 1]`` that fits, and says so in the
-status (a lower strict stage failing keeps the last solved stage instead).
-:class:`DLSController` is the unbounded closed-form reference path. Both flag unreachable
-commands (:mod:`qpik.step`).
-"""
+"""The damped task-priority QP controller, :class:`QPController` (:mod:`qpik.controller` says
+what a step takes and what it guarantees)."""
 
 from __future__ import annotations
 
@@ -35,18 +9,16 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from ._controller_base import ControllerBase, first_command, run_solver
-from ._validation import check_matrix, check_scalar, check_vector
-from .bounds import JointBox, joint_box
-from .config import ControllerConfig
-from .dls import _dls
-from .dls_controller import DLSController
-from .errors import InvalidInputError
-from .hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
-from .limits.relax import Relaxed
-from .qp import LevelRows
-from .robots.protocol import Robot
-from .solvers import (
+from .._validation import check_matrix, check_scalar, check_vector
+from ..bounds import JointBox, joint_box
+from ..config import ControllerConfig
+from ..dls import _dls
+from ..errors import InvalidInputError
+from ..hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
+from ..limits.relax import Relaxed
+from ..qp import LevelRows
+from ..robots.protocol import Robot
+from ..solvers import (
     QP,
     DaqpSolver,
     OsqpSolver,
@@ -55,46 +27,27 @@ from .solvers import (
     QpsolversSolver,
     make_solver,
 )
-from .step import (
+from ..step import (
     ACTIVE_TOL,
-    BOX_VIOLATION_TOL,
-    PRESSED_TOL,
-    UNREACHABLE_RATIO,
-    LevelReport,
     StepResult,
     StepStatus,
     scale_into_box,
     step_status,
-    task_progress_ratio,
 )
-
-__all__ = [
-    "ACTIVE_TOL",
-    "BOX_VIOLATION_TOL",
-    "PRESSED_TOL",
-    "UNREACHABLE_RATIO",
-    "DLSController",
-    "LevelReport",
-    "QPController",
-    "StepResult",
-    "StepStatus",
-    "scale_into_box",
-    "task_progress_ratio",
-]
-
+from .base import ControllerBase, first_command, run_solver
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .limits.base import LimitLike
-    from .tasks.base import TaskLevels
+    from ..limits.base import LimitLike
+    from ..tasks.base import TaskLevels
 
 _BUILT_IN = (DaqpSolver, OsqpSolver, ProxqpSolver, QpsolversSolver)
 
 
 def _levels_path(controller: QPController) -> Any:
-    """The compiled cascade of the tasks form (:mod:`qpik.compiled.levels`) when the compiled
+    """The compiled cascade of the tasks form (:mod:`qpik.engine.levels`) when the compiled
     path is on (:data:`qpik.hotpath.ENABLED`) and compiles here, else ``None``."""
-    from . import hotpath
-    from .compiled.levels import LevelsStep
+    from .. import hotpath
+    from ..engine.levels import LevelsStep
 
     if not hotpath.ENABLED:
         return None
@@ -129,10 +82,24 @@ class QPController(ControllerBase):
         self._stage2: QPSolver | None = self._make_solver() if cfg.priority == "strict" else None
         self._lower: list[QPSolver] = []  # stages 3, 4, ...
         self._hot_stage2 = self._stage2  # the stage-2 solver the compiled strict step stands in for
-        from .hotpath import qp_hot_path  # the fused step, when it applies (qpik.hotpath)
+        from ..hotpath import qp_hot_path  # the fused step, when it applies (qpik.hotpath)
 
         self._hot = qp_hot_path(self)
         self._levels = _levels_path(self)  # the tasks form's compiled cascade (qpik.compiled)
+
+    @property
+    def engine(self) -> str:
+        """The compiled step the ``u`` form runs (read-only, :mod:`qpik.hotpath`):
+        ``"daqp-direct"`` (daqp's C routines from the kernel), ``"daqp-model"``, ``"proxqp"``
+        or ``"osqp"``; ``"numpy"`` when every step takes the general path (no numba,
+        ``QPIK_HOTPATH=0``, a robot or solver the compiled step does not cover)."""
+        return "numpy" if self._hot is None else str(self._hot.backend)
+
+    @property
+    def tasks_engine(self) -> str:
+        """The compiled cascade the tasks form runs (read-only, :mod:`qpik.engine.levels`):
+        ``"daqp-direct"`` or the stage solver's name; ``"numpy"`` on the general path."""
+        return "numpy" if self._levels is None else str(self._levels.backend)
 
     def _make_solver(self) -> QPSolver:
         cfg = self.config
@@ -286,7 +253,7 @@ class QPController(ControllerBase):
         rows = LevelRows(jac, u, u_s, W)
         strict = self.config.priority == "strict" or lam == 0.0  # λ = 0: see ControllerConfig
         out = None
-        if strict and self._own_solvers():  # the stages assembled compiled (qpik.compiled.levels)
+        if strict and self._own_solvers():  # the stages assembled compiled (qpik.engine.levels)
             out = self._levels.solve([rows], z, box, g_rows, h_rows, lo_rows, lam, True)
         if out is None:
             cascade = self._cascade(box, g_rows, h_rows, lo_rows)

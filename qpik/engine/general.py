@@ -31,10 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from ..solvers import QP, make_solver
-from ..tasks.base import weight_sqrt
-from .daqp_direct import DaqpDirect
-from .general_kernels import (
+from ..compiled.daqp_direct import DaqpDirect
+from ..compiled.general_kernels import (
     NEW_WEIGHT,
     STAGE_CENTER,
     STAGE_PINNED,
@@ -44,7 +42,7 @@ from .general_kernels import (
     general_views,
     task_step_kernel,
 )
-from .qp_kernels import (
+from ..compiled.qp_kernels import (
     ACTIVE_TOL,
     BOX_VIOLATION_TOL,
     SOLVER_FAILED,
@@ -54,8 +52,10 @@ from .qp_kernels import (
     progress_ratio_kernel,
     weighted_qp_kernel,
 )
+from ..compiled.step_kernels import BAD_INPUT, EMPTY, OK, out_views, state_kernel, workspace_views
+from ..solvers import QP, make_solver
+from ..tasks.base import weight_sqrt
 from .results import _STATUSES, _UNREACHABLE, HotStepResult, _new
-from .step_kernels import BAD_INPUT, EMPTY, OK, out_views, state_kernel, workspace_views
 
 _NO_W = np.zeros((0, 0))
 _ROWS = {(3,): 3, (6,): 6}  # u's shape: the position task, the pose task
@@ -127,7 +127,7 @@ class _Space:
 
 
 class GeneralStep:
-    """The general-form step of one :class:`~qpik.compiled.hot.QPHotPath` (module doc)."""
+    """The general-form step of one :class:`~qpik.engine.hot.QPHotPath` (module doc)."""
 
     def __init__(self, hot: Any) -> None:
         cfg = hot.controller.config
