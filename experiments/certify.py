@@ -6,42 +6,57 @@ Each **episode** is one closed loop ``q ← q + v dt`` of :class:`qpik.QPControl
 * **arm** — the paper arm (5-joint DH), the 7-DOF example URDF arm, and from the
   ``example-robot-data`` package the Panda URDF (tip ``panda_hand``) and the UR5 URDF with ±2π
   joints (``ur5_robot.urdf``) and with ±π joints (``ur5_joint_limited_robot.urdf``, tip
-  ``tool0``); ``a_max`` and ``j_max`` of the URDF arms are :data:`URDF_LIMITS` (URDF has none);
-* **solver** — every installed one (:func:`qpik.available_solvers`); arms × solvers × forms are
-  cycled in a seeded order: each block of that many episodes has every combination once;
+  ``tool0``); ``a_max``, ``j_max`` of the URDF arms: ``certify_plan.URDF_LIMITS`` (URDF has none);
+* **solver** — every installed one (:func:`qpik.available_solvers`), by ``--allot``: ``time``
+  (the default) gives each solver a share of the episodes proportional to its steps/s per
+  worker in an equal-episodes run (:data:`~experiments.certify_plan.SPEED`), so that every
+  solver takes about the same worker time, the fast ones checking more steps (an episode goes
+  to the solver furthest behind its share); ``episodes`` gives each the same number (the
+  slowest then set the wall time: proxqp and clarabel took 79 % of it). Either way the table
+  reports every solver's episodes and steps;
+* **arm × form** — each solver's episodes cycle its own seeded order of the 15 pairs (with
+  ``allot="episodes"``: arms × solvers × forms in one seeded cycle), so a solver with 15
+  episodes or more has run every pair; with ``allot="time"`` that takes about
+  ``15 × ΣSPEED / SPEED[s]`` episodes of the campaign for solver ``s`` (790 for proxqp);
 * **form** — ``u``: ``step(q, v_prev, u, z)`` with ``u = ẋ_d + K (x_d − x)``, ``z = k ∇w``;
   ``weighted``: the same as tasks (:class:`~qpik.tasks.PositionTask` with the feed-forward and
   :class:`~qpik.tasks.ManipulabilityTask`, one weighted level); ``strict``: three strict levels
   (a :class:`~qpik.tasks.PoseTask` on arms of six joints or more, else a position task; a
   :class:`~qpik.tasks.PostureTask` to the range's middle; the manipulability term); the tasks
   are made once per episode and their target moved by ``set_target``/``set_feedforward``;
-* ``dt`` 1, 4 or 10 ms; the jerk bound on or off; damping ``λ`` from :data:`DAMPINGS`;
+* ``dt`` 1, 4 or 10 ms; the jerk bound on or off; damping ``λ`` from ``DAMPINGS``;
 * **start** — ``inside`` (at rest, inside the range), ``at_limit`` (at rest, some joints exactly
   at a limit), ``near_limit`` (some joints within 1 mrad of a limit moving toward it at up to
   ``v_max``), ``outside`` (some joints up to 0.2 rad outside, any velocity up to 1.2 ``v_max``),
   ``singular`` (at rest at ``q = 0`` clipped into the range: stretched for these arms);
 * **targets** — segments of random length, each a point moving sinusoidally about a centre
   that is reachable (``x(q)`` of a random ``q``) or, one time in five, beyond reach;
-* **faults** — one episode in :data:`FAULT_EVERY` replaces the solver by one that raises, returns
-  NaN or a point outside the box on :data:`FAULT_RATE` of the steps (the general path then runs
+* **faults** — one episode in ``FAULT_EVERY`` (:mod:`experiments.certify_plan`; drawn per
+  episode with ``allot="time"``, so every solver × arm × form gets some; every
+  ``FAULT_EVERY``-th with ``"episodes"``) replaces the solver by one that raises, returns NaN
+  or a point outside the box on :data:`FAULT_RATE` of the steps (the general path then runs
   every step).
 
-Every step is judged by :func:`experiments.certify_check.judge` (its module doc): violations,
-mislabelled statuses, fallbacks. A step that raises is a violation too (``raised``, the error in
+The loop records each step into arrays made before it (the targets and fault flags are drawn
+before it too, in the order a step-by-step loop draws them), and every step is then judged at
+once by :func:`experiments.certify_check.judge` (its module doc): violations, mislabelled
+statuses, fallbacks. A step that raises is a violation too (``raised``, the error in
 ``error``), and ends its episode. Episodes are the tasks of :func:`experiments.common.parallel`
 (``--backend loky|dask|ray``), checkpointed one by one under ``OUT/checkpoints/certify``.
 
 ``python -m experiments.certify --out DIR [--episodes N] [--steps S] [--backend B] [--jobs J]
-[--docs docs/guarantees.md]`` writes ``certify.json``, ``certify.md`` and, with ``--docs``, the
-generated section of that file (:mod:`experiments.certify_report`).
+[--address A] [--allot time|episodes] [--docs docs/guarantees.md]`` writes ``certify.json``,
+``certify.md`` and, with ``--docs``, the generated section of that file
+(:mod:`experiments.certify_report`). ``--address`` runs the
+episodes on a running dask or Ray cluster (its scheduler's address; ``--jobs`` then does not
+apply).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import functools
-import itertools
+import os
 import shlex
 import sys
 import time
@@ -52,116 +67,20 @@ import numpy as np
 
 from qpik import ControllerConfig, QPController, StepStatus, available_solvers
 from qpik.errors import ConfigError
-from qpik.robots import example_arm7, from_urdf, paper_arm
 from qpik.tasks import ManipulabilityTask, PoseTask, PositionTask, PostureTask
 
 from .certify_check import CODES, judge
+from .certify_plan import ALLOTS, SPEED, Target, arm, joint_range, plan, start_state
 from .certify_report import COUNTS, docs_section, table, totals, write_docs
 from .checkpoint import RunInterrupted, TaskStore, task_key
+from .cluster import ADDRESS_VARIABLES
 from .common import BACKENDS, checkpoint_dir, parallel, progress, write_json
 
-ARMS = ("paper_arm", "arm7", "panda", "ur5", "ur5_limited")
-FORMS = ("u", "weighted", "strict")
-DTS = (1e-3, 4e-3, 1e-2)  # [s]
-STARTS = ("inside", "at_limit", "near_limit", "outside", "singular")
-DAMPINGS = (1e-4, 1e-3, 1e-2, 1e-1)  # [m]
 GAIN = 10.0  # [1/s] task feedback K
 NULLSPACE_GAIN = 0.5  # [rad/s per m³/rad]
-FAULT_EVERY = 6  # one episode in this many has a faulty solver
 FAULT_RATE = 0.05  # share of a faulty episode's steps whose solve fails
 EPISODES, STEPS, SEED = 240, 1000, 22
 QUICK_EPISODES, QUICK_STEPS = 10, 40
-#: ``a_max`` [rad/s²] and ``j_max`` [rad/s³] of the URDF arms (the Panda's are published)
-URDF_LIMITS = {
-    "panda": ([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0], [7500, 3750, 5000, 6250, 7500, 1e4, 1e4]),
-    "ur5": (10.0, 5000.0),
-}
-URDF_FILES = {
-    "panda": ("panda_description/urdf/panda.urdf", "panda_hand"),
-    "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
-    "ur5_limited": ("ur_description/urdf/ur5_joint_limited_robot.urdf", "tool0"),
-}
-
-
-@functools.cache
-def arm(name: str) -> Any:
-    """The robot ``name`` (:data:`ARMS`), built once per process."""
-    if name == "paper_arm":
-        return paper_arm()
-    if name == "arm7":
-        return example_arm7()
-    from importlib import metadata
-
-    rel, tip = URDF_FILES[name]
-    files = metadata.files("example-robot-data") or []
-    path = next(str(f.locate()) for f in files if str(f).endswith(rel))
-    a_max, j_max = URDF_LIMITS["panda" if name == "panda" else "ur5"]
-    return from_urdf(path, tip, a_max=a_max, j_max=j_max)
-
-
-@functools.cache
-def reach(name: str) -> float:
-    """Largest ``‖x(q)‖`` [m] over 256 seeded poses of arm ``name``: the targets' length scale."""
-    robot = arm(name)
-    lo, hi = _range(robot)
-    qs = np.random.default_rng(0).uniform(lo, hi, (256, robot.n))
-    return float(max(np.linalg.norm(robot.position(q)) for q in qs))
-
-
-def _range(robot: Any) -> tuple[np.ndarray, np.ndarray]:
-    lim = robot.limits
-    return np.maximum(lim.q_min, -2 * np.pi), np.minimum(lim.q_max, 2 * np.pi)
-
-
-def plan(episodes: int, steps: int, seed: int, solvers: tuple[str, ...]) -> list[dict[str, Any]]:
-    """The episodes' specifications (module doc): arms × solvers × forms cycled, the rest drawn."""
-    combos = list(itertools.product(ARMS, solvers, FORMS))
-    order = np.random.default_rng(np.random.SeedSequence([seed, len(combos)])).permutation
-    combos = [combos[j] for j in order(len(combos))]  # any len(combos) in a row: every one
-    out = []
-    for i in range(episodes):
-        rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
-        arm_name, solver, form = combos[i % len(combos)]
-        out.append(
-            {
-                "index": i,
-                "arm": arm_name,
-                "solver": solver,
-                "form": form,
-                "dt": float(rng.choice(DTS)),
-                "jerk": bool(rng.integers(2)),
-                "start": str(rng.choice(STARTS)),
-                "damping": float(rng.choice(DAMPINGS)),
-                "fault": i % FAULT_EVERY == FAULT_EVERY - 1,
-                "steps": steps,
-                "seed": int(rng.integers(2**63)),
-            }
-        )
-    return out
-
-
-def start_state(robot: Any, kind: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """``(q, v_prev)`` of a start ``kind`` (module doc)."""
-    lim, n = robot.limits, robot.n
-    lo, hi = _range(robot)
-    q = rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
-    v = np.zeros(n)
-    pick = rng.random(n) < 0.5
-    pick[rng.integers(n)] = True
-    upper = rng.random(n) < 0.5
-    edge = np.where(upper, hi, lo)
-    sign = np.where(upper, 1.0, -1.0)
-    if kind == "at_limit":
-        q = np.where(pick, edge, q)
-    elif kind == "near_limit":
-        q = np.where(pick, edge - sign * rng.uniform(0, 1e-3, n), q)
-        v = np.where(pick, sign * rng.uniform(0, 1, n) * lim.v_max, 0.0)
-    elif kind == "outside":
-        q = np.where(pick, edge + sign * rng.uniform(0, 0.2, n), q)
-        v = rng.uniform(-1.2, 1.2, n) * lim.v_max
-    elif kind == "singular":
-        q = np.clip(np.zeros(n), lo, hi)
-    return q, v
 
 
 class FaultySolver:
@@ -187,38 +106,12 @@ class FaultySolver:
         return dataclasses.replace(out, x=x, found=True)
 
 
-class Target:
-    """Segments of moving targets (module doc); ``at(k)`` gives ``(x_d, ẋ_d, R_d)`` at step k."""
-
-    def __init__(self, robot: Any, name: str, steps: int, dt: float, rng: np.random.Generator):
-        self.robot, self.scale, self.steps, self.dt, self.rng = robot, reach(name), steps, dt, rng
-        self.end = -1
-
-    def _segment(self, k: int) -> None:
-        rng, robot = self.rng, self.robot
-        self.end = k + int(rng.integers(max(self.steps // 8, 1), max(self.steps // 2, 2)))
-        lo, hi = _range(robot)
-        pose = robot.pose(rng.uniform(lo, hi))
-        self.rot = pose[:3, :3]
-        if rng.random() < 0.2:  # beyond reach
-            d = rng.normal(size=3)
-            self.center = 1.3 * self.scale * d / np.linalg.norm(d)
-        else:
-            self.center = pose[:3, 3]
-        self.amp = rng.uniform(0, 0.1, 3) * self.scale
-        self.omega = rng.uniform(0, np.pi)
-        self.phase = rng.uniform(0, 2 * np.pi, 3)
-
-    def at(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        if k >= self.end:
-            self._segment(k)
-        arg = self.omega * k * self.dt + self.phase
-        x = self.center + self.amp * np.sin(arg)
-        return x, self.amp * self.omega * np.cos(arg), self.rot
-
-
 def episode(spec: dict[str, Any]) -> dict[str, Any]:
-    """Run and judge one episode (module doc); its spec and its counts."""
+    """Run and judge one episode (module doc); its spec and its counts.
+
+    The loop records each step's inputs and outcome into arrays made before it (and, for the
+    weighted forms, the kinematics the checker's closed form needs); the checker judges them
+    all at once after the loop."""
     t0 = time.perf_counter()
     robot = arm(spec["arm"])
     lim, n, dt, steps, form = robot.limits, robot.n, spec["dt"], spec["steps"], spec["form"]
@@ -239,44 +132,53 @@ def episode(spec: dict[str, Any]) -> dict[str, Any]:
     q, v_prev = start_state(robot, spec["start"], rng)
     a_prev = np.zeros(n)
     viable = spec["start"] in ("inside", "at_limit", "singular")
-    lo, hi = _range(robot)
-    middle = 0.5 * (lo + hi)
-    target = Target(robot, spec["arm"], steps, dt, rng)
+    lo, hi = joint_range(robot)
+    target = Target(robot, spec["arm"], steps, dt, rng, FAULT_RATE if faulty else None)
     weighted = form != "strict"
     rec: dict[str, Any] = {k: np.zeros((steps, n)) for k in ("q", "v_prev", "a_prev", "v")}
     rec.update(status=np.zeros(steps, np.int8), relaxed=np.zeros((steps, n), bool))
     rec.update(message=np.zeros(steps, bool), fault=np.zeros(steps, bool))
     if weighted:
         rec.update(J=np.zeros((steps, 3, n)), u=np.zeros((steps, 3)), z=np.zeros((steps, n)))
+    Q, VP, AP, V, ST, REL, MSG, FLT = (rec[k] for k in
+        ("q", "v_prev", "a_prev", "v", "status", "relaxed", "message", "fault"))  # fmt: skip
+    XD, XD_DOT = target.xd, target.xd_dot
+    if weighted:
+        JJ, UU, ZZ = rec["J"], rec["u"], rec["z"]
+        kinematics = robot.kinematics
+    if form != "u":  # made once, the first task's target moved by its setters
+        tasks, first = _tasks(form, XD[0], XD_DOT[0], target.rot[0], 0.5 * (lo + hi), n)
+        goals, feedforward = _first_targets(first, target)
     codes = {s: CODES[s.value] for s in StepStatus}
-    error, tasks, first = "", None, None
+    step, jerk_arg, error = ctrl.step, None, ""
     for k in range(steps):
-        xd, xd_dot, rot = target.at(k)
-        rec["q"][k], rec["v_prev"][k], rec["a_prev"][k] = q, v_prev, a_prev
+        Q[k], VP[k], AP[k] = q, v_prev, a_prev
         if faulty is not None:
-            faulty.armed, faulty.fired = bool(rng.random() < FAULT_RATE), False
-        jerk_arg = a_prev if use_jerk else None
+            faulty.armed, faulty.fired = bool(target.armed[k]), False
+        if use_jerk:
+            jerk_arg = a_prev
         if weighted:
-            x, jac, _w, grad = robot.kinematics(q)
-            u, z = xd_dot + GAIN * (xd - x), NULLSPACE_GAIN * grad
-            rec["J"][k], rec["u"][k], rec["z"][k] = jac, u, z
+            x, jac, _w, grad = kinematics(q)
+            JJ[k], z = jac, ZZ[k]
+            UU[k] = u = XD_DOT[k] + GAIN * (XD[k] - x)
+            np.multiply(NULLSPACE_GAIN, grad, out=z)
         try:
             if form == "u":
-                res = ctrl.step(q, v_prev, u, z, a_prev=jerk_arg)
+                res = step(q, v_prev, u, z, a_prev=jerk_arg)
             else:
-                if tasks is None:
-                    tasks, first = _tasks(form, xd, xd_dot, rot, middle, n)
-                _move(first, xd, xd_dot, rot)
-                res = ctrl.step(q, v_prev, tasks=tasks, a_prev=jerk_arg)
+                first.set_target(goals[k])
+                first.set_feedforward(feedforward[k])
+                res = step(q, v_prev, tasks=tasks, a_prev=jerk_arg)
         except Exception as exc:  # never for valid input: a violation, the episode ends here
             error = f"step {k}: {type(exc).__name__}: {exc}"
             rec = {key: value[:k] for key, value in rec.items()}
             break
         v = res.v
-        rec["v"][k], rec["status"][k] = v, codes[res.status]
-        rec["relaxed"][k], rec["message"][k] = res.box.jerk_relaxed, bool(res.message)
+        V[k], ST[k], MSG[k] = v, codes[res.status], bool(res.message)
+        if use_jerk:  # the checker reads it only with the jerk bound on
+            REL[k] = res.box.jerk_relaxed
         if faulty is not None:
-            rec["fault"][k], faulty.armed = faulty.fired, False
+            FLT[k], faulty.armed = faulty.fired, False
         a_prev = (v - v_prev) / dt
         q, v_prev = q + v * dt, v
     limits = {k: getattr(lim, k) for k in ("q_min", "q_max", "v_max", "a_max", "j_max")}
@@ -288,6 +190,17 @@ def episode(spec: dict[str, Any]) -> dict[str, Any]:
     counts["raised"] = int(bool(error))
     return {**spec, **counts, "error": error, "jerk": use_jerk,
             "wall_s": time.perf_counter() - t0}  # fmt: skip
+
+
+def _first_targets(first: Any, target: Target) -> tuple[np.ndarray, np.ndarray]:
+    """The first strict task's target and feed-forward at each step: the position and
+    velocity of the target, or, for a pose task, the 4x4 pose and ``[ẋ_d, 0, 0, 0]``."""
+    if not isinstance(first, PoseTask):
+        return target.xd, target.xd_dot
+    steps = target.xd.shape[0]
+    goals = np.zeros((steps, 4, 4))
+    goals[:, :3, :3], goals[:, :3, 3], goals[:, 3, 3] = target.rot, target.xd, 1.0
+    return goals, np.concatenate([target.xd_dot, np.zeros((steps, 3))], axis=1)
 
 
 def _tasks(
@@ -312,17 +225,6 @@ def _pose(rot: np.ndarray, x: np.ndarray) -> np.ndarray:
     return goal
 
 
-def _move(task: Any, xd: np.ndarray, xd_dot: np.ndarray, rot: np.ndarray) -> None:
-    """Move the first task's target and feed-forward to this step's (``set_target``,
-    ``set_feedforward``: the persistent-task loop)."""
-    if isinstance(task, PoseTask):
-        task.set_target(_pose(rot, xd))
-        task.set_feedforward(np.r_[xd_dot, 0.0, 0.0, 0.0])
-    else:
-        task.set_target(xd)
-        task.set_feedforward(xd_dot)
-
-
 def run(
     out_dir: str | Path,
     quick: bool = False,
@@ -333,10 +235,11 @@ def run(
     steps: int | None = None,
     seed: int = SEED,
     solvers: tuple[str, ...] | None = None,
+    allot: str = "time",
     **_: Any,
 ) -> dict[str, Any]:
     """The campaign (module doc); returns its totals, tables and speed. ``solvers`` [every
-    installed one] restricts the solvers."""
+    installed one] restricts the solvers; ``allot`` (:data:`ALLOTS`) shares the episodes out."""
     out = Path(out_dir)
     episodes = (QUICK_EPISODES if quick else EPISODES) if episodes is None else episodes
     steps = (QUICK_STEPS if quick else STEPS) if steps is None else steps
@@ -348,7 +251,7 @@ def run(
             f"solvers={list(solvers)!r} must be installed ones {list(installed)}, "
             f"episodes={episodes} and steps={steps} at least 1"
         )
-    specs = plan(episodes, steps, seed, solvers)
+    specs = plan(episodes, steps, seed, solvers, allot)
     tasks = [(episode, (s,)) for s in specs]
     store = TaskStore(checkpoint_dir(out, "certify"))
     loaded = sum(store.path(task_key(f, a)).exists() for f, a in tasks)  # resumed, not rerun
@@ -371,6 +274,8 @@ def run(
         "backend": backend,
         "jobs": jobs,
         "solvers": list(solvers),
+        "allot": allot,
+        "speed": {s: SPEED.get(s, min(SPEED.values())) for s in solvers},
         "wall_time_s": wall,
         "loaded_from_checkpoint": loaded,
         "worker_time_s": sum(r["wall_s"] for r in rows),
@@ -410,15 +315,32 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--solvers", default=None, help="comma-separated (default: every installed)"
     )
+    parser.add_argument(
+        "--allot",
+        default="time",
+        choices=ALLOTS,
+        help="episodes per solver: for equal worker time (SPEED) or equal (default %(default)s)",
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="a running cluster's scheduler for --backend dask (tcp://HOST:8786) or ray "
+        "(HOST:6379); default $DASK_SCHEDULER_ADDRESS or $RAY_ADDRESS, else a local cluster",
+    )
     parser.add_argument("--docs", type=Path, default=None, help="write the generated section here")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     args = parser.parse_args(argv)  # fmt: skip
+    if args.address is not None:
+        if args.backend not in ADDRESS_VARIABLES:
+            parser.error(f"--address needs --backend dask or ray, not {args.backend!r}")
+        os.environ[ADDRESS_VARIABLES[args.backend]] = args.address  # read by experiments.cluster
     with progress("certify", args.quiet) as lines:
         lines.start("certify")
         try:
             res = run(args.out, args.quick, jobs=args.jobs, backend=args.backend,
                       episodes=args.episodes, steps=args.steps, seed=args.seed,
-                      solvers=args.solvers and tuple(args.solvers.split(",")))  # fmt: skip
+                      solvers=args.solvers and tuple(args.solvers.split(",")),
+                      allot=args.allot)  # fmt: skip
         except (RunInterrupted, ConfigError) as exc:
             lines.end("certify", "failed")
             print(f"certify: {exc}", file=sys.stderr)

@@ -22,6 +22,11 @@ the line, and 0 while the plan leads the measured progress by more than ``max_le
 time-optimal timing stays the clock's upper bound; on an ideal plant the measured state
 follows the reference to ~1e-8 m and ``g = 1``: the same timing.
 
+Actuator model (opt-in, ``actuator_lag``; :mod:`qpik.motion.actuator`): the plan and the QP
+run under the limits the lag's compensation leaves, the QP's velocity goes through the lag's
+exact discrete inverse (then clipped into the command's box), and the feedback compares ``x̂``
+with the lagged reference, so the *executed* motion holds the line and the limits.
+
 Planning: a move is planned at construction (``q`` given) or over the first cycles, a bounded
 piece of work per cycle (:mod:`qpik.motion.planning`) while the command holds rest inside the
 box (status :attr:`MotionStatus.PLANNING`; an infeasible line is reported as
@@ -53,6 +58,7 @@ import numpy as np
 from .._validation import check_scalar, check_vector
 from ..errors import InvalidInputError
 from ..tasks.base import check_point
+from .actuator import lag_model, plan_controller
 from .braking import BrakingPhase
 from .handover import HANDOVERS
 from .move import LineMove
@@ -72,7 +78,7 @@ from .tracking import TrackingPhase, check_trajectory
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..controller import QPController, StepResult
-    from ..sim.scenario import ColdStartConfig
+    from .config import ColdStartConfig
 
 #: the planner of the straight move (the one place to swap the timing method)
 DEFAULT_PLANNER: LinePlanner = time_optimal_line
@@ -151,6 +157,14 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     max_lead : float or None
         The clock holds while the plan leads the measured progress along the line by more than
         this [m]. None (default): off.
+    actuator_lag : float or (n,) array, optional
+        The joints' first-order lag ``T_j`` [s] (:mod:`qpik.motion.actuator`): the move is
+        planned within the limits left by the lag's compensation, the command compensated, and
+        the feedback compares ``x̂`` with the lagged reference. None (default): the command is
+        taken for the motion.
+    reference_lag : float, optional
+        ``T_r`` [s]: the common lag the compensated joints keep behind the plan (default the
+        largest ``T_j``; 0: full compensation). Only with ``actuator_lag``.
 
     Examples
     --------
@@ -201,12 +215,20 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         planning_time: float | None = PLANNING_TIME,
         path_tolerance: float | None = None,
         max_lead: float | None = None,
+        actuator_lag: object | None = None,
+        reference_lag: float | None = None,
     ) -> None:
+        # the actuator model first: a bad one is reported before any state is set
+        self.actuator = lag_model(controller, actuator_lag, reference_lag)
         self.controller = controller
         self.robot = controller.robot
         self._n = int(self.robot.n)
         self.dt = float(controller.config.dt)
         self.limits = controller.limits
+        #: the limits the plan and its QP use (the box's, less the lag compensation's share)
+        lag = self.actuator
+        self.plan_limits = self.limits if lag is None else lag.limits(self.limits)
+        self._plan_controller = plan_controller(controller, self.plan_limits)
         self.task: TaskReference = PositionReference(self.robot)
         target = check_point("start", start)
         check_trajectory(trajectory)
@@ -261,8 +283,10 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         gain: float = 50.0,
         ramp_time: float = 0.5,
         q: object | None = None,
+        actuator_lag: object | None = None,
     ) -> ColdStart:
-        """A :class:`ColdStart` with the motion fields of a ``[cold_start]`` table."""
+        """A :class:`ColdStart` with the motion fields of a ``[cold_start]`` table
+        (``actuator_lag`` [s]: the table's, resolved against the plant by the caller)."""
         return cls(
             controller,
             start,
@@ -277,6 +301,8 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
             blend_time=options.blend_time,
             ramp_time=ramp_time,
             q=q,
+            actuator_lag=actuator_lag,
+            reference_lag=options.reference_lag,
         )
 
     # ----------------------------------------------------------------- state
@@ -290,6 +316,10 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         self._phase = MotionPhase.COLD_START
         self._status = MotionStatus.WORKING
         self._cycle_kinematics: tuple[np.ndarray, Any] | None = None
+        self._plan_v: np.ndarray | None = None  # the plan's QP velocity of the last move cycle
+        self._plan_a: np.ndarray | None = None  # and its acceleration [rad/s, rad/s²]
+        if self.actuator is not None:
+            self.actuator.reset()
 
     @property
     def phase(self) -> MotionPhase:

@@ -40,8 +40,8 @@ def orientation_errors(robot: Any, target: np.ndarray, q: np.ndarray) -> np.ndar
 
 def run_qpik_pose(setup: Any, progress: Any = None) -> SimLog:
     """The pose cold start and the hold of ``setup``'s pose scenario (module doc)."""
-    from ..cold_start import cold_start_info, motion_result
     from ..controller import QPController
+    from ..motion.static import cold_start_info, motion_result
 
     sc = setup.scenario
     cs = sc.cold_start
@@ -49,6 +49,11 @@ def run_qpik_pose(setup: Any, progress: Any = None) -> SimLog:
         raise ConfigError(
             f"cold_start.mode={cs.mode!r}: a pose scenario (trajectory.kind = 'pose_hold') runs "
             "the motion cold start only; use mode = 'motion'"
+        )
+    if cs.actuator_lag is not None:
+        raise ConfigError(
+            f"cold_start.actuator_lag={cs.actuator_lag!r}: the actuator model compensates "
+            "position moves only; a pose scenario (trajectory.kind = 'pose_hold') runs without it"
         )
     target = sc.trajectory.pose()
     robot = setup.robot

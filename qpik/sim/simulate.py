@@ -28,23 +28,25 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..cold_start import (
-    ColdStartResult,
-    cold_start_info,
-    motion_result,
-    smoothstep,
-    static_cold_start,
-)
 from ..config import ControllerConfig
 from ..errors import ConfigError
 from ..motion import ColdStart, MotionPhase, MotionStep
+from ..motion.config import ColdStartConfig
+from ..motion.line import smoothstep
+from ..motion.static import (
+    ColdStartResult,
+    cold_start_info,
+    motion_result,
+    static_cold_start,
+)
 from ..trajectory import TimeWarp, Trajectory
 from .estimator import make_estimator
 from .log import Phase, SimLog
 from .loop import ClosedLoop
 from .loop import manipulabilities as manipulabilities  # re-exported
 from .plants import make_plant
-from .scenario import ColdStartConfig, Scenario
+from .plants.recording import RecordingPlant
+from .scenario import Scenario
 
 if TYPE_CHECKING:  # pragma: no cover
     from .scenario import ScenarioRobot
@@ -93,9 +95,19 @@ class Setup:
         """A fresh loop at ``q_home`` with the scenario's plant, estimator and seeded noise."""
         p = self.scenario.plant
         plant = make_plant(p, self.robot, self.dt)
-        est = make_estimator(p.estimator, self.robot, self.dt, p.lag, p.estimator_time_constant)
+        lag = self.actuator_lag(plant)
+        # the estimator runs the actuator model if given; the plant's own: at its configuration
+        model = p.lag if lag is None else lag
+        if self.scenario.cold_start.actuator_lag == "plant" and hasattr(plant, "lag_matrix"):
+            if getattr(plant, "actuator", None) == "velocity":
+                model = plant.lag_matrix
+        est = make_estimator(p.estimator, self.robot, self.dt, model, p.estimator_time_constant)
         rng = np.random.default_rng(self.scenario.seed)
         return ClosedLoop(self.robot, plant, est, rng, self.q_home, progress)
+
+    def actuator_lag(self, plant: Any) -> Any:
+        """``cold_start.actuator_lag`` resolved against ``plant`` (:func:`plant_lag`) [s]."""
+        return plant_lag(self.scenario.cold_start.actuator_lag, plant, self.q_home)
 
     def options(self, method: str) -> dict[str, Any]:
         """The ``[methods.<method>]`` table (empty if absent)."""
@@ -216,6 +228,31 @@ def motion_cold_start(
     return drive_motion(loop, motion, 0)[0]
 
 
+def plant_lag(value: object, plant: Any, q: np.ndarray) -> object:
+    """``cold_start.actuator_lag`` resolved: ``"plant"`` is the plant's own model [s], the
+    MuJoCo velocity servos' coupled lag at ``q`` (``lag_matrix``), the position servos' ramp
+    lag ``k_v/k_p``, another plant's ``time_constants``, or the kinematic plant's ``lag`` on
+    every joint."""
+    if value != "plant":
+        return value
+    while isinstance(plant, RecordingPlant):  # the recorder's plant is the model
+        plant = plant.plant
+    if getattr(plant, "actuator", None) == "velocity" and hasattr(plant, "lag_matrix"):
+        return plant.lag_matrix(q)
+    if getattr(plant, "actuator", None) == "position":  # a ramp's lag k_v/k_p (servo module)
+        return plant.servo.kv / plant.servo.kp
+    constants = getattr(plant, "time_constants", None)
+    if constants is not None:
+        return np.asarray(constants, dtype=float)
+    lag = getattr(plant, "lag", None)
+    if lag is None:
+        raise ConfigError(
+            f"cold_start.actuator_lag = 'plant': the plant {type(plant).__name__} states no "
+            "lag (no time_constants or lag); give the time constants [s] instead"
+        )
+    return np.full(q.shape[0], float(lag))
+
+
 def run_qpik(setup: Setup, progress: Any = None) -> SimLog:
     """The product: :class:`~qpik.motion.ColdStart` (``motion``: the move, the handover and
     the tracking), or the static cold start, a teleport and QP tracking (``static``)."""
@@ -239,6 +276,7 @@ def run_qpik(setup: Setup, progress: Any = None) -> SimLog:
             gain=setup.gain,
             ramp_time=sc.tracking.ramp_time,
             q=setup.q_home,  # planned before the loop starts, from the known home at rest
+            actuator_lag=setup.actuator_lag(loop.plant),
         )
         result, handover, last = drive_motion(loop, motion, steps)
         return loop.build_log(
