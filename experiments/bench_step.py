@@ -76,13 +76,13 @@ from typing import Any
 
 import numpy as np
 
-from qpik import hotpath
 from qpik.compiled.chain_arrays import CompiledKinematics
 from qpik.config import ControllerConfig
 from qpik.controller import DLSController, QPController
 from qpik.errors import InvalidInputError, MissingDependencyError
 from qpik.robots import BUILTIN, DHChain
 from qpik.solvers import available_solvers
+from qpik.testing import general_path
 
 NAME = "bench_step"
 SEED = 8
@@ -188,13 +188,10 @@ def controller_block(ctrl: Any, states: States) -> Block:
 
 
 def with_hot_path(enabled: bool, make: Callable[[], Any]) -> Any:
-    """``make()`` with :data:`qpik.hotpath.ENABLED` set to ``enabled`` meanwhile."""
-    saved = hotpath.ENABLED
-    hotpath.ENABLED = enabled
-    try:
+    """``make()`` with the compiled steps as configured (``enabled``) or off
+    (:func:`qpik.testing.general_path`)."""
+    with general_path(not enabled):
         return make()
-    finally:
-        hotpath.ENABLED = saved
 
 
 def qpik_cases(robot: DHChain, states: States) -> list[Case]:
