@@ -88,7 +88,7 @@ def test_the_compiled_adapters_replace_an_uncertified_point_too(
     """The hot path's osqp and proxqp adapters on the same QP, solved loosely (1e-3) and with
     the box polish made to fail: the answer is the exact KKT point (quadprog's, independently),
     not the solver's loose point."""
-    from qpik.compiled import adapters
+    from qpik.engine import adapters
     from qpik.solvers import OsqpSolver, ProxqpSolver
     from qpik.solvers.backends import triu_csc_values
 

@@ -20,10 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from ..compiled.jit import COMPILE_ERRORS, entry, jit
+from ..compiled.polish_kernels import POLISHED, polish_kernel
 from ..solvers import QP, DaqpSolver, OsqpSolver, ProxqpSolver, polish
 from ..solvers.backends import exact_answer, fresh_proximal
-from .jit import COMPILE_ERRORS, entry, jit
-from .polish_kernels import POLISHED, polish_kernel
 
 
 @jit()
