@@ -18,7 +18,7 @@ import numpy as np
 from .errors import InvalidInputError
 
 _F64 = np.dtype(np.float64)
-_isfinite = np.isfinite
+_abs = np.abs
 _math_isfinite = math.isfinite
 #: dtype kinds accepted as real numbers: signed/unsigned integers and floats
 _REAL_KINDS = frozenset("iuf")
@@ -70,26 +70,36 @@ def as_real_array(name: str, x: object, what: str = "a numeric array") -> np.nda
     return raw.astype(np.float64, copy=False)
 
 
+#: the smallest subnormal: ``|x| · TINY < 1e-15`` for every finite float64 ``x``
+TINY = 5e-324
+#: constant vectors of :data:`TINY`, by length (the few lengths a controller sees)
+_TINY_VECTORS: dict[int, np.ndarray] = {}
+
+
+def _tiny(size: int) -> np.ndarray:
+    t = _TINY_VECTORS.get(size)
+    if t is None:
+        t = _TINY_VECTORS.setdefault(size, np.full(size, TINY))
+    return t
+
+
 def all_finite(x: np.ndarray) -> bool:
     """Whether every entry of the float array ``x`` (any shape) is finite.
 
-    One product decides the common case: NaN and inf propagate through ``x · x`` (over the
-    flattened entries, a sum of squares), so a finite ``x · x`` means finite entries; only a
-    non-finite one (a NaN or inf entry, or finite entries beyond ~1e154 whose squares overflow)
-    takes the element-wise test. Exact either way, and a few times cheaper than
-    ``np.isfinite(x).all()`` on a short vector. The squares are never ``0 · inf`` nor
-    ``inf − inf``: no floating-point warning, except numpy's overflow warning for such huge
-    finite entries.
+    One dot product decides: ``|x| · t`` with ``t`` a vector of the smallest subnormal
+    (:data:`TINY`). Each term is non-negative and, for a finite entry, below 1e-15 (it
+    underflows, never overflows), so the sum is finite exactly when every entry is: a NaN or an
+    inf entry propagates, and with no negative term there is no ``inf − inf``. Exact, about
+    twice as fast as ``np.isfinite(x).all()`` on a short vector, and no floating-point warning
+    for any input (underflow is ignored by numpy's default error state).
     """
     r = x if x.ndim == 1 else x.reshape(-1)
-    return _math_isfinite(r.dot(r)) or bool(_isfinite(x).all())
+    return _math_isfinite(_abs(r).dot(_tiny(r.shape[0])))
 
 
 def both_finite(x: np.ndarray, y: np.ndarray) -> bool:
     """Whether every entry of the float arrays ``x`` and ``y`` is finite (:func:`all_finite`
-    of each; ``x · x + y · y`` when both are 1-D: a sum of two non-negative terms)."""
-    if x.ndim == 1 and y.ndim == 1 and _math_isfinite(x.dot(x) + y.dot(y)):
-        return True
+    of each)."""
     return all_finite(x) and all_finite(y)
 
 
@@ -104,7 +114,7 @@ def check_vector(
     """
     if x.__class__ is np.ndarray and x.dtype is _F64 and x.ndim == 1:
         if (size is None or x.shape[0] == size) and (
-            not finite or _math_isfinite(x.dot(x)) or _isfinite(x).all()
+            not finite or _math_isfinite(_abs(x).dot(_tiny(x.shape[0])))
         ):
             return x
     arr = as_real_array(name, x)

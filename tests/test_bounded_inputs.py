@@ -239,7 +239,7 @@ def test_vectors_reject_complex_bool_object_and_strings(value: object, match: st
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 @pytest.mark.parametrize("fill", [0.0, 1.0, -3e150])
 def test_the_finiteness_test_finds_every_non_finite_entry(bad: float, fill: float) -> None:
-    """The product test against ``np.isfinite`` (the reference): a non-finite entry at any index
+    """The dot-product test against ``np.isfinite`` (the reference): a non-finite entry at any index
     is found whatever the others hold (zeros, large values), without a floating-point warning."""
     for n in (1, 3, 5):
         ok = np.full(n, fill)
@@ -259,10 +259,13 @@ def test_the_finiteness_test_finds_every_non_finite_entry(bad: float, fill: floa
                 checked_reference(type("T", (), {})(), 1.0, 0.5, np.zeros(n), x)
 
 
-def test_finite_entries_whose_squares_overflow_pass_the_finiteness_test() -> None:
-    x = np.array([1e200, -1e300, 0.0])
-    with np.errstate(over="ignore"):
-        assert all_finite(x) and both_finite(x, x) and check_vector("q", x, 3) is x
+@pytest.mark.filterwarnings("error")
+def test_the_largest_finite_entries_pass_the_finiteness_test_without_a_warning() -> None:
+    top = np.finfo(float).max
+    for x in (np.array([1e200, -1e300, 0.0]), np.array([top, -top, top]), np.full(7, top)):
+        assert all_finite(x) and both_finite(x, x) and check_vector("q", x, x.size) is x
+    both = np.array([np.inf, -np.inf, 1.0])  # no inf − inf inside the test: no warning either
+    assert not all_finite(both) and not both_finite(both, both)
 
 
 @pytest.mark.filterwarnings("error")
@@ -270,7 +273,7 @@ def test_the_finiteness_test_matches_isfinite_on_random_arrays() -> None:
     rng = np.random.default_rng(3)
     for _ in range(300):
         shape = tuple(rng.integers(1, 5, size=rng.integers(1, 3)))
-        x = rng.normal(size=shape) * 10.0 ** rng.integers(-3, 150)
+        x = rng.normal(size=shape) * 10.0 ** rng.integers(-300, 308)
         mask = rng.random(shape) < 0.1
         x[mask] = rng.choice([np.nan, np.inf, -np.inf], size=int(mask.sum()))
         assert all_finite(x) is bool(np.isfinite(x).all())
