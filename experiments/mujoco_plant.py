@@ -19,7 +19,9 @@ bound derived from the servo dynamics (:meth:`qpik.sim.plants.MujocoPlant.measur
 
 Each plant also runs ``qpik`` with the plant's own actuator model (row ``qpik + actuator
 model``: ``cold_start.actuator_lag = "plant"``, :mod:`qpik.motion.actuator`), so the executed
-line deviation, the actual samples over the limits and the sync read model off beside model on.
+line deviation, the actual samples over the limits and the sync read model off beside model on;
+the saturated case runs with the model too (``saturated_model``; the model compensates the
+tracking after the handover as it does the move).
 
 Metrics are those of :mod:`qpik.sim.metrics` (the "actual" velocity is the forward difference of
 the actual joint position at dt on every plant), plus the measured ``qvel`` on MuJoCo.
@@ -108,16 +110,20 @@ def run(
         keys.append(("saturated", plant, "qpik"))
         sat = base.replace(plant=PLANTS[plant], **SATURATED)
         tasks.append((_case, (sat, "qpik", True)))
+        keys.append(("saturated", plant, LAG_ROW))  # the same with the plant's actuator model
+        tasks.append((_case, (sat.replace(cold_start={"actuator_lag": "plant"}), "qpik", False)))
     results = dict(zip(keys, parallel(tasks, jobs, backend), strict=True))
     limits = base.build_robot().limits
     rows = (*METHODS, LAG_ROW)
     headline = {p: {m: _numbers(results[("headline", p, m)]) for m in rows} for p in plants}
     saturated = {p: _numbers(results[("saturated", p, "qpik")]) for p in plants}
+    saturated_model = {p: _numbers(results[("saturated", p, LAG_ROW)]) for p in plants}
     figures = [
         _error_figure(results, plants, out),
         _saturation_figure(results, plants, limits, out),
     ]
     summary = _summary(headline, saturated, float(limits.v_max[0]), float(limits.a_max[0]))
+    summary += _model_summary(saturated, saturated_model)
     return {
         "scenario": "packaged default (qpik/data/default.toml)"
         + (", tracking 1 s (quick)" if quick else ""),
@@ -127,6 +133,7 @@ def run(
         "limits": {"v_max": limits.v_max, "a_max": limits.a_max},
         "headline": headline,
         "saturated": saturated,
+        "saturated_model": saturated_model,
         "servo": {p: results[("headline", p, "qpik")].get("servo") for p in plants},
         "markdown": table_markdown(headline, saturated),
         "explanation": _explanation(
@@ -135,6 +142,25 @@ def run(
         "figures": figures,
         "summary": summary,
     }
+
+
+def _model_summary(off: dict[str, Any], on: dict[str, Any]) -> list[str]:
+    """The saturated case with the actuator model off and on: actual samples over the limits
+    (move and tracking), tracking RMS."""
+    lines = []
+    for plant in off:
+        a, b = off[plant], on[plant]
+        if "skipped" in a or "skipped" in b:
+            continue
+        jerk = [x["over_limits"].get("jerk_actual") for x in (a, b)]
+        lines.append(
+            f"{plant} saturated, actuator model off/on: actual v+a samples over "
+            f"{a['over_va_actual']}/{b['over_va_actual']}, jerk {jerk[0]}/{jerk[1]}; "
+            f"tracking RMS {fmt(a['tracking_rms_true'] * 1e3, 3)}/"
+            f"{fmt(b['tracking_rms_true'] * 1e3, 3)} mm; sync {fmt(a['sync_time'], 3)}/"
+            f"{fmt(b['sync_time'], 3)} s"
+        )
+    return lines
 
 
 def _numbers(case: dict[str, Any]) -> dict[str, Any]:

@@ -149,8 +149,12 @@ class QPController(ControllerBase):
             self._levels.reset()
 
     def box(self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None = None) -> JointBox:
-        """The joint box this controller would use at ``(q, v_prev)``."""
-        return joint_box(q, v_prev, self.config.dt, self.limits, a_prev, self.config.use_jerk)
+        """The joint box this controller would use at ``(q, v_prev)`` (the compiled kernel's
+        when this controller has one: the same formulas, without the per-joint Python loop)."""
+        cfg = self.config
+        if self._levels is not None:
+            return self._levels.box(q, v_prev, a_prev, self.limits, cfg.dt, cfg.use_jerk)
+        return joint_box(q, v_prev, cfg.dt, self.limits, a_prev, cfg.use_jerk)
 
     def step(
         self,

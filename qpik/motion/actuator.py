@@ -63,6 +63,7 @@ which for ``λ = 1`` is the least-squares :math:`\hat T = \sum \varphi r / \sum 
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -71,10 +72,11 @@ from .._validation import check_scalar
 from ..errors import InvalidInputError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..controller import QPController
+    from ..bounds import JointBox
+    from ..controller import QPController, StepResult
     from ..robots.limits import JointLimits
 
-__all__ = ["ActuatorLag", "LagIdentifier", "check_time_constants", "lag_model"]
+__all__ = ["ActuatorLag", "LagIdentifier", "check_time_constants", "command_step", "lag_model"]
 
 #: the largest time constant accepted [s]
 MAX_TIME_CONSTANT = 10.0
@@ -184,6 +186,10 @@ class ActuatorLag:
         self.A, D = discrete_lag(T, dt)
         #: ``(I − A)⁻¹`` (n, n): the lag's exact discrete inverse
         self.inverse = np.linalg.inv(np.eye(n) - self.A)
+        # a per-joint lag: the diagonals, for elementwise products in the cycle
+        self._diagonal = (
+            (np.diag(self.A).copy(), np.diag(self.inverse).copy()) if T.ndim == 1 else None
+        )
         alpha_r, D_r = discrete_lag(np.array([T_r]), dt)
         self.alpha_r = float(alpha_r[0, 0])
         self.beta_r = dt - T_r * (1.0 - self.alpha_r)
@@ -220,12 +226,19 @@ class ActuatorLag:
 
     def observe(self, v_prev: np.ndarray) -> None:
         """The command ``v_prev`` (n,) [rad/s] sent last cycle: ``ŵ ← A ŵ + (I − A) c``."""
-        self._w = self.A @ self._w + (v_prev - self.A @ v_prev)
+        if self._diagonal is not None:
+            alpha = self._diagonal[0]
+            self._w = alpha * (self._w - v_prev) + v_prev
+        else:
+            self._w = self.A @ (self._w - v_prev) + v_prev
 
     def command(self, v: np.ndarray) -> np.ndarray:
         """The command ``c = (I − A)⁻¹ (w^r_{k+1} − A ŵ)`` (n,) [rad/s] that brings the joints
         to ``w^r_{k+1}`` given the plan's velocity ``v`` (n,) [rad/s]; advances ``w^r``."""
         self._w_ref = self.alpha_r * self._w_ref + (1.0 - self.alpha_r) * v
+        if self._diagonal is not None:
+            alpha, inverse = self._diagonal
+            return inverse * (self._w_ref - alpha * self._w)
         return self.inverse @ (self._w_ref - self.A @ self._w)
 
     def reference(self, x_d: np.ndarray) -> np.ndarray:
@@ -240,6 +253,22 @@ class ActuatorLag:
         x_r = self.reference(x_d)
         a, b = self.alpha_r, self.beta_r / self.dt
         self._x_ref = a * x_r + (1.0 - a) * x_d + b * (x_next - x_d)
+
+
+def command_step(plan: StepResult, command: np.ndarray, box: JointBox) -> StepResult:
+    """The step of the command sent: the plan QP's result ``plan`` with ``v`` the compensated
+    ``command`` (n,) [rad/s] clipped into ``box`` (the command's own box, the real limits),
+    ``box`` and ``active`` that box's; ``status`` ``BOUND_LIMITED`` where the plan's was
+    ``OPTIMAL`` but the command sits at an edge of the box (clipped or not), the plan's
+    otherwise (``FALLBACK``, ``UNREACHABLE``, ``RELAXED``, ``BOUND_LIMITED`` kept)."""
+    from ..controller import ACTIVE_TOL, StepStatus
+
+    v = np.minimum(np.maximum(command, box.lo), box.hi)
+    active = (v <= box.lo + ACTIVE_TOL) | (v >= box.hi - ACTIVE_TOL)
+    status = plan.status
+    if status is StepStatus.OPTIMAL and active.any():
+        status = StepStatus.BOUND_LIMITED
+    return dataclasses.replace(plan, v=v, box=box, active=active, status=status)
 
 
 def lag_model(

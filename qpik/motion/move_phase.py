@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..controller import StepStatus
+from ..controller import ACTIVE_TOL, StepStatus
+from .actuator import command_step
 from .braking import brake_command
 from .commands import joint_move_command, posture_term, step_drift
 from .line import nullspace_envelope
@@ -24,7 +25,7 @@ from .planning import Planning
 from .step import CommandKind, MotionStatus, MotionStep
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..controller import QPController
+    from ..controller import QPController, StepResult
     from ..robots.limits import JointLimits
     from ..robots.protocol import Robot
     from .actuator import ActuatorLag
@@ -206,8 +207,10 @@ class MovePhase:
             **self._solve_extra(x_d),
         )
         scale = float(res.scale) if scaled else 1.0
-        v = res.v if lag is None else self._compensated(res.v, q, v_prev, a_prev, plan_v)
-        out = self._result(v, x_d, x_hat, scale=scale, step=res)
+        if lag is None:
+            out = self._result(res.v, x_d, x_hat, scale=scale, step=res)
+        else:
+            out = self._compensated_result(res, q, v_prev, a_prev, plan_v, x_d, x_hat, scale)
         fell_back = res.status is StepStatus.FALLBACK  # the substitute applies no feed-forward
         line.advance(line.clock(scale, ratio, threshold, fell_back) * self._follow(line, x_hat))
         if lag is not None:
@@ -223,22 +226,38 @@ class MovePhase:
             return v_prev, a_prev
         return self._plan_v, None if a_prev is None else self._plan_a
 
-    def _compensated(
+    def _compensated_result(
         self,
-        v_plan: np.ndarray,
+        res: StepResult,
         q: np.ndarray,
         v_prev: np.ndarray,
         a_prev: np.ndarray | None,
         plan_v: np.ndarray,
-    ) -> np.ndarray:
-        """The command of the plan's velocity ``v_plan`` through the lag's inverse
+        reference: np.ndarray,
+        x_hat: np.ndarray,
+        scale: float,
+        target: np.ndarray | None = None,
+    ) -> MotionStep:
+        """The cycle of the plan's result ``res``: its velocity through the lag's inverse
         (:meth:`~qpik.motion.actuator.ActuatorLag.command`), clipped into the box of the
-        command's own state: the box stays the hard constraint."""
+        command's own state (the box stays the hard constraint); the step reported is the
+        command's (:func:`~qpik.motion.actuator.command_step`), the plan's beside it."""
         assert self.actuator is not None
+        v_plan = res.v
         self._plan_a = (v_plan - plan_v) / self.dt
         self._plan_v = v_plan.copy()
         command = self.actuator.command(v_plan)
-        return self.controller.box(q, v_prev, a_prev).clip(command)
+        step = command_step(res, command, self.controller.box(q, v_prev, a_prev))
+        return self._result(
+            step.v,
+            reference,
+            x_hat,
+            target=target,
+            scale=scale,
+            step=step,
+            plan=res,
+            clipped=bool(np.any(np.abs(step.v - command) > ACTIVE_TOL)),
+        )
 
     def _follow(self, line: LineMove, x_hat: np.ndarray) -> float:
         """Path following: the clock's share ``g ∈ [0, 1]`` from the measured state

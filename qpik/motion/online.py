@@ -449,6 +449,8 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         kind: CommandKind = CommandKind.QP,
         step: StepResult | None = None,
         plan_time: float = 0.0,
+        plan: StepResult | None = None,
+        clipped: bool = False,
     ) -> MotionStep:
         target = self.target if target is None else target
         T = self.duration
@@ -466,6 +468,8 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
             **self._errors(target, x_hat),
             solve_time=time.perf_counter() - self._t0,
             plan_time=plan_time,
+            plan=plan,
+            clipped=clipped,
         )
 
     def _errors(self, target: np.ndarray, x_hat: np.ndarray) -> dict[str, float]:

@@ -74,11 +74,21 @@ class MotionStep:
     kind : CommandKind
         What produced ``v``.
     step : StepResult or None
-        The QP's result (None unless ``kind`` is ``QP``).
+        The QP's result (None unless ``kind`` is ``QP``). With an actuator model
+        (:mod:`qpik.motion.actuator`) it is the result of the command sent: ``step.v`` is ``v``
+        (the plan's velocity compensated and clipped into ``step.box``, the command's own box),
+        ``step.status`` ``BOUND_LIMITED`` when that command is at an edge of the box.
     solve_time : float
         Wall time of this cycle [s].
     plan_time : float
         Wall time of this cycle's share of the planning [s] (0 when it did not plan).
+    plan : StepResult or None
+        With an actuator model, the plan QP's own result (under the reduced limits, its ``v``
+        the motion the compensated command makes the joints follow); None without one.
+    clipped : bool
+        With an actuator model: the box clipped the compensated command by more than
+        ``ACTIVE_TOL`` (the lag's inverse asked for more than the box allows; the next cycles
+        make it up).
     """
 
     v: np.ndarray
@@ -94,3 +104,5 @@ class MotionStep:
     step: StepResult | None
     solve_time: float
     plan_time: float = 0.0
+    plan: StepResult | None = None
+    clipped: bool = False

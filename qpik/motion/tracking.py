@@ -8,10 +8,16 @@ with its clock ramped in from rest (:func:`~qpik.motion.handover.ramped_referenc
 (:func:`~qpik.motion.handover.blended_gains`). The phase stays ``HANDOVER`` while
 ``t < max(blend_time, ramp_time)``. The trajectory to track is any object
 with ``sample(t)`` (:func:`check_trajectory`).
+
+With an actuator model (:mod:`qpik.motion.actuator`) tracking runs as the move does: the QP
+under the reduced limits from its own last output, its velocity through the lag's inverse and
+clipped into the command's box, the feedback toward the lagged reference ``x^r`` (continued
+from the move's, so the handover has no jump), the reported step the command's.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -22,6 +28,7 @@ from .step import MotionPhase, MotionStep
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..controller import QPController
+    from .actuator import ActuatorLag
     from .reference import TaskReference, TaskTrajectory
 
 
@@ -54,6 +61,11 @@ class TrackingPhase:
     _t_track: float
     _trajectory: TaskTrajectory | None
     _hold: TaskTrajectory  # what tracking holds without a trajectory (a position or a pose)
+    actuator: ActuatorLag | None
+    _plan_controller: QPController  # the plan's QP (the controller, or under plan_limits)
+    # methods of MovePhase (annotations only: a stub here would shadow them in the MRO)
+    _plan_state: Callable[..., tuple[np.ndarray, np.ndarray | None]]
+    _compensated_result: Callable[..., MotionStep]
 
     def _result(self, *args: Any, **kwargs: Any) -> MotionStep:
         """The cycle's :class:`~qpik.motion.step.MotionStep` (the subclass's)."""
@@ -82,11 +94,24 @@ class TrackingPhase:
         t = self._t_track
         traj = self._trajectory if self._trajectory is not None else self._hold
         x_r, v_r = ramped_reference(traj, t, self.ramp_time)
-        u = v_r + self.gain * self.task.error(x_r, x_hat)
         lam, k = self._blend(t)
-        res = self.controller.step(q, v_prev, u, a_prev=a_prev, damping=lam, nullspace_gain=k)
         ramping = t < max(self.blend_time, self.ramp_time)
         self._phase = MotionPhase.HANDOVER if ramping else MotionPhase.TRACKING
-        out = self._result(res.v, x_r, x_hat, target=x_r, scale=float(res.scale), step=res)
+        lag = self.actuator
+        if lag is None:
+            u = v_r + self.gain * self.task.error(x_r, x_hat)
+            res = self.controller.step(q, v_prev, u, a_prev=a_prev, damping=lam, nullspace_gain=k)
+            out = self._result(res.v, x_r, x_hat, target=x_r, scale=float(res.scale), step=res)
+        else:  # as in the move: the plan's QP, the feedback toward the lagged reference
+            lag.observe(v_prev)
+            u = v_r + self.gain * self.task.error(lag.reference(x_r), x_hat)
+            plan_v, plan_a = self._plan_state(v_prev, a_prev)
+            res = self._plan_controller.step(
+                q, plan_v, u, a_prev=plan_a, damping=lam, nullspace_gain=k
+            )
+            out = self._compensated_result(
+                res, q, v_prev, a_prev, plan_v, x_r, x_hat, float(res.scale), target=x_r
+            )
+            lag.advance_reference(x_r, ramped_reference(traj, t + self.dt, self.ramp_time)[0])
         self._t_track = t + self.dt
         return out
