@@ -16,6 +16,8 @@ reported: the median over the moves of each move's worst cycle, and the worst ov
 also for the moving (QP) cycles alone: on a shared machine the wall worst of every kind of
 cycle is a preemption (the CPU time shows the work).
 One move per arm runs first, untimed (numba compiles its kernels on the first use).
+The same moves run again with an actuator model (``actuator_lag``: seeded per-joint lags of
+2–8 ms, :mod:`qpik.motion.actuator`), reported beside.
 
 Unreachable starts: targets at 1.5–2x the arm's reach from its base, in seeded random
 directions: the cycles until the status first reads ``line_infeasible`` (that many ms of a 1 kHz
@@ -40,6 +42,7 @@ from .common import exit_main, write_json
 
 NAME = "plan_realtime"
 SEED = 19
+LAG_SEED = 20  # the actuator model's lags
 DT = 1e-3  # [s]
 ARMS = ("paper_arm", "panda")
 MOVES, QUICK_MOVES = 20, 3
@@ -116,6 +119,10 @@ def run(out: Path, quick: bool = False, **_: Any) -> dict[str, Any]:
         q_w, x_w = moves[0]
         drive(ColdStart(ctrl, x_w), q_w)  # warm-up: numba compiles on first use
         rows = [drive(ColdStart(ctrl, x), q0) for q0, x in moves[1:]]
+        # the same moves with an actuator model (qpik.motion.actuator): lags of 2-8 ms
+        lag = np.random.default_rng(LAG_SEED).uniform(0.002, 0.008, robot.n)
+        drive(ColdStart(ctrl, x_w, actuator_lag=lag), q_w)  # warm-up
+        lagged = [drive(ColdStart(ctrl, x, actuator_lag=lag), q0) for q0, x in moves[1:]]
         base, reach = robot.base[:3, 3], chain_reach(robot)
         far = []
         for q0, _ in moves[1 : 1 + (QUICK_UNREACHABLE if quick else UNREACHABLE)]:
@@ -141,6 +148,14 @@ def run(out: Path, quick: bool = False, **_: Any) -> dict[str, Any]:
             if any(r["reported_cycles"] is not None for r in far)
             else None,
         }
+        entry["actuator_model"] = {
+            "lags_s": lag.tolist(),
+            "moves": lagged,
+            "worst_wall_ms": summary(lagged, "worst_wall_ms"),
+            "worst_cpu_ms": summary(lagged, "worst_cpu_ms"),
+            "worst_moving_cpu_ms": summary(lagged, "worst_moving_cpu_ms"),
+            "converged": sum(r["status"] == "converged" for r in lagged),
+        }
         result["arms"][arm] = entry
         s = entry
         result["summary"].append(
@@ -153,6 +168,14 @@ def run(out: Path, quick: bool = False, **_: Any) -> dict[str, Any]:
             f"{s['worst_moving_cpu_ms']['median']:.3f} ms); planning "
             f"cycles {s['planning_cycles']['median']:.0f} (plan wall "
             f"{s['plan_time_ms']['median']:.1f} ms); converged {s['converged']}/{len(rows)}"
+        )
+        lm = entry["actuator_model"]
+        result["summary"].append(
+            f"{arm} with the actuator model: worst step() median/max over {len(lagged)} moves: "
+            f"wall {lm['worst_wall_ms']['median']:.3f}/{lm['worst_wall_ms']['max']:.3f} ms, CPU "
+            f"{lm['worst_cpu_ms']['median']:.3f}/{lm['worst_cpu_ms']['max']:.3f} ms (moving "
+            f"cycles CPU {lm['worst_moving_cpu_ms']['median']:.3f} ms); converged "
+            f"{lm['converged']}/{len(lagged)}"
         )
         uc = entry["unreachable_cycles"]
         result["summary"].append(

@@ -1,4 +1,4 @@
-"""The actuator model after the move: the reported step, tracking on a coupled lag plant.
+"""The actuator model beyond the move: the reported step, tracking, an identified lag.
 
 The plant is the test's own: ``T ẇ + w = c``, ``q̇ = w`` with a coupled (5, 5) lag ``T``
 (symmetric, eigenvalues 0.64–6.0 ms; a diagonal ``T`` is the per-joint lag), explicit Euler at
@@ -12,12 +12,14 @@ of the actual joint positions.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import qpik
-from qpik import ControllerConfig, QPController
+from qpik import ControllerConfig, InvalidInputError, QPController
 from qpik.controller import StepStatus
-from qpik.motion import ColdStart, MotionPhase, MotionStep
-from qpik.trajectory import Ellipse
+from qpik.motion import ColdStart, CommandKind, MotionPhase, MotionStatus, MotionStep
+from qpik.motion.identify_phase import IDENTIFY_CYCLES
+from qpik.trajectory import Ellipse, segment_distance
 
 DT = 1e-3  # [s]
 Q0 = np.full(5, 0.5)
@@ -34,9 +36,9 @@ TRACKING = 400  # cycles after the handover
 FAST = Ellipse(X_START, [0.02, 0.01], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], 0.7)
 
 
-def motion(lag: object | None) -> ColdStart:
+def motion(lag: object | None, trajectory: object | None = FAST) -> ColdStart:
     ctrl = QPController(qpik.robots.paper_arm(), ControllerConfig(dt=DT, scale_weight=0.01))
-    return ColdStart(ctrl, X_START, q=Q0, actuator_lag=lag, trajectory=FAST, ramp_time=0.1)
+    return ColdStart(ctrl, X_START, q=Q0, actuator_lag=lag, trajectory=trajectory, ramp_time=0.1)
 
 
 def closed_loop(
@@ -52,7 +54,7 @@ def closed_loop(
     q_cmd, v, a = Q0.copy(), np.zeros(5), np.zeros(5)
     qs, cycles, handover = [q_a.copy()], [], None
     for k in range(4000):
-        out = cold.step(q_cmd, v, robot.position(q_a), a_prev=a)
+        out = cold.step(q_cmd, v, robot.position(q_a), a_prev=a, q_measured=q_a)
         cycles.append((q_cmd, v, a, out))
         if handover is None and out.phase is not MotionPhase.COLD_START:
             handover = k
@@ -130,3 +132,56 @@ def test_without_the_model_the_coupled_plant_overshoots_in_tracking() -> None:
     ``v_max`` after the handover (what the model prevents above)."""
     q_a, _, handover = closed_loop(motion(None), COUPLED)
     assert over_limits(q_a, handover)[0] > 20
+
+
+def executed_deviation(cold: ColdStart, q_a: np.ndarray, cycles: list, handover: int) -> float:  # type: ignore[type-arg]
+    """Largest distance [m] of ``x(q_a)`` from the planned segment ``x(q_home) → X_START``,
+    from the first move cycle to the arrival (the first sample at or after the handover within
+    0.1 mm of the target)."""
+    robot = cold.robot
+    kinds = [out.kind for *_, out in cycles]
+    start = next(i for i, k in enumerate(kinds) if k is CommandKind.QP)
+    x = np.array([robot.position(q) for q in q_a])
+    near = np.flatnonzero(np.linalg.norm(x[handover:] - X_START, axis=1) < 1e-4)
+    arrived = handover + int(near[0])
+    assert cold.q_home is not None
+    p0 = robot.position(cold.q_home)
+    return float(segment_distance(x[start : arrived + 1], p0, X_START).max())
+
+
+def test_an_identified_lag_holds_the_line_as_the_true_one() -> None:
+    """``actuator_lag="identify"`` on the per-joint lag plant: the excitation's regression
+    finds ``T`` within 2 % (the plant's Euler substeps and the central difference bias it by
+    ~0.5 %), and the executed line deviates at most 1.5x as much as with the true ``T``, with
+    no actual sample over the limits; without a model it deviates > 10x more."""
+    T = np.diag(LAGS)
+    runs = {}
+    for lag in (LAGS, "identify", None):
+        cold = motion(lag, trajectory=None)
+        q_a, cycles, handover = closed_loop(cold, T)
+        assert cold.status is MotionStatus.CONVERGED
+        assert over_limits(q_a, 0) == (0, 0)
+        runs[str(lag)] = (cold, executed_deviation(cold, q_a, cycles, handover), cycles)
+    ident, dev_ident, cycles = runs["identify"]
+    assert ident.actuator is not None
+    np.testing.assert_allclose(ident.actuator.time_constants, LAGS, rtol=0.02)
+    identifying = [out for *_, out in cycles if out.kind is CommandKind.IDENTIFY]
+    assert len(identifying) == IDENTIFY_CYCLES
+    assert all(out.status is MotionStatus.IDENTIFYING for out in identifying)
+    dev_true = runs[str(LAGS)][1]
+    assert dev_ident <= 1.5 * dev_true
+    assert runs["None"][1] > 10 * dev_true
+
+
+def test_identify_needs_the_measured_joints() -> None:
+    cold = motion("identify", trajectory=None)
+    with pytest.raises(InvalidInputError, match="q_measured"):
+        cold.step(Q0, np.zeros(5))
+    assert cold.identifying  # nothing changed: the next cycle still identifies
+    with pytest.raises(InvalidInputError, match="reference_lag"):
+        motion_with(actuator_lag="identify", reference_lag=-1.0)
+
+
+def motion_with(**options: object) -> ColdStart:
+    ctrl = QPController(qpik.robots.paper_arm(), ControllerConfig(dt=DT))
+    return ColdStart(ctrl, X_START, q=Q0, **options)

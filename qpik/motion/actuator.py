@@ -63,17 +63,17 @@ which for ``λ = 1`` is the least-squares :math:`\hat T = \sum \varphi r / \sum 
 
 from __future__ import annotations
 
-import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._validation import check_scalar
+from ..controller import ACTIVE_TOL, StepResult, StepStatus
 from ..errors import InvalidInputError
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..bounds import JointBox
-    from ..controller import QPController, StepResult
+    from ..controller import QPController
     from ..robots.limits import JointLimits
 
 __all__ = ["ActuatorLag", "LagIdentifier", "check_time_constants", "command_step", "lag_model"]
@@ -261,14 +261,16 @@ def command_step(plan: StepResult, command: np.ndarray, box: JointBox) -> StepRe
     ``box`` and ``active`` that box's; ``status`` ``BOUND_LIMITED`` where the plan's was
     ``OPTIMAL`` but the command sits at an edge of the box (clipped or not), the plan's
     otherwise (``FALLBACK``, ``UNREACHABLE``, ``RELAXED``, ``BOUND_LIMITED`` kept)."""
-    from ..controller import ACTIVE_TOL, StepStatus
-
     v = np.minimum(np.maximum(command, box.lo), box.hi)
     active = (v <= box.lo + ACTIVE_TOL) | (v >= box.hi - ACTIVE_TOL)
     status = plan.status
     if status is StepStatus.OPTIMAL and active.any():
         status = StepStatus.BOUND_LIMITED
-    return dataclasses.replace(plan, v=v, box=box, active=active, status=status)
+    return StepResult(
+        v=v, status=status, box=box, active=active, scale=plan.scale, x=plan.x, w=plan.w,
+        solve_time=plan.solve_time, message=plan.message, unreachable=plan.unreachable,
+        levels=plan.levels, levels_solved=plan.levels_solved, relaxation=plan.relaxation,
+    )  # fmt: skip
 
 
 def lag_model(

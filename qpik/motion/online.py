@@ -61,6 +61,7 @@ from ..tasks.base import check_point
 from .actuator import lag_model, plan_controller
 from .braking import BrakingPhase
 from .handover import HANDOVERS
+from .identify_phase import IdentifyPhase
 from .move import LineMove
 from .move_phase import MovePhase
 from .planner import time_optimal_line
@@ -99,7 +100,7 @@ def _optional_positive(name: str, value: float | None) -> float | None:
 _shape: Callable[[Any], tuple[int, ...]] = np.shape
 
 
-class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
+class ColdStart(MovePhase, BrakingPhase, TrackingPhase, IdentifyPhase):
     """Online cold start, handover and tracking (module doc).
 
     The braking and the tracking cycles come from :class:`~qpik.motion.braking.BrakingPhase`
@@ -157,10 +158,12 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
     max_lead : float or None
         The clock holds while the plan leads the measured progress along the line by more than
         this [m]. None (default): off.
-    actuator_lag : float or (n,) array, optional
+    actuator_lag : float, (n,) array or "identify", optional
         The joints' first-order lag ``T_j`` [s] (:mod:`qpik.motion.actuator`): the move is
         planned within the limits left by the lag's compensation, the command compensated, and
-        the feedback compares ``x̂`` with the lagged reference. None (default): the command is
+        the feedback compares ``x̂`` with the lagged reference. ``"identify"``: identified
+        first, from a short excitation at the home (:mod:`qpik.motion.identify_phase`; ``step``
+        then needs ``q_measured``), the move planned after it. None (default): the command is
         taken for the motion.
     reference_lag : float, optional
         ``T_r`` [s]: the common lag the compensated joints keep behind the plan (default the
@@ -219,7 +222,9 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         reference_lag: float | None = None,
     ) -> None:
         # the actuator model first: a bad one is reported before any state is set
-        self.actuator = lag_model(controller, actuator_lag, reference_lag)
+        self.actuator = lag_model(
+            controller, *self._setup_identify(controller, actuator_lag, reference_lag)
+        )
         self.controller = controller
         self.robot = controller.robot
         self._n = int(self.robot.n)
@@ -269,7 +274,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         self.planner = DEFAULT_PLANNER if planner is None else planner
         self._trajectory = trajectory
         self._start(target)
-        if q0 is not None:
+        if q0 is not None and self._identifier is None:
             self._plan_from(q0)
 
     @classmethod
@@ -387,6 +392,8 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         v_prev: object,
         x_measured: object | None = None,
         a_prev: object | None = None,
+        *,
+        q_measured: object | None = None,
     ) -> MotionStep:
         """One control cycle from the current state.
 
@@ -400,6 +407,9 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
             Task-space estimate ``x̂`` [m]; default the model's ``x(q)``.
         a_prev : (n,) array, optional
             Previous acceleration [rad/s²] (for the jerk bound).
+        q_measured : (n,) array, optional
+            Measured joint positions [rad]: needed while ``actuator_lag="identify"``
+            identifies the lag (:mod:`qpik.motion.identify_phase`), unused otherwise.
 
         Returns
         -------
@@ -414,6 +424,9 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase):
         out: MotionStep | None
         if self._phase is MotionPhase.STOPPING:
             out = self._brake(q, v_prev, a_prev, x_hat, stopping=True)
+        elif self._identifier is not None:
+            q_m = None if q_measured is None else check_vector("q_measured", q_measured, n)
+            out = self._identify(q, v_prev, a_prev, x_hat, q_m)
         elif self._phase is MotionPhase.COLD_START:
             out = self._move(q, v_prev, a_prev, x_hat)
         else:

@@ -37,6 +37,8 @@ class MotionStatus(Enum):
     #: the line cannot be held; a bounded joint-space move was executed instead
     LINE_INFEASIBLE = "line_infeasible"
     BRAKING = "braking"  #: :meth:`ColdStart.stop` was called; braking
+    #: the actuator lag is being identified before the plan (``actuator_lag="identify"``)
+    IDENTIFYING = "identifying"
     STOPPED = "stopped"  #: at rest after :meth:`ColdStart.stop`
 
 
@@ -47,6 +49,7 @@ class CommandKind(Enum):
     JOINT_MOVE = "joint_move"  #: the joint-space fallback of an infeasible line
     BRAKE = "brake"  #: braking before a new plan, or after :meth:`ColdStart.stop`
     HOLD = "hold"  #: holding at rest inside the box while the move is planned
+    IDENTIFY = "identify"  #: the excitation that identifies the actuator lag
 
 
 @dataclass(frozen=True)
