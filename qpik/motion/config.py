@@ -33,14 +33,16 @@ class ColdStartConfig(StrictModel):
     handover: Literal["smooth", "linear"] = "smooth"
     blend_time: float = Field(default=0.05, ge=0.0)  # [s] of the λ, k interpolation at the handover
     # the joints' first-order lag T_j [s] (qpik.motion.actuator): a number, one per joint, or
-    # "plant" (the plant's own: plant.lag, or the MuJoCo servos' time constants); None: off
-    actuator_lag: float | list[float] | Literal["plant"] | None = None
+    # "plant" (the plant's own: plant.lag, or the MuJoCo servos' time constants), "identify"
+    # (identified before the move from the measured joints, qpik.motion.identify_phase);
+    # None: off
+    actuator_lag: float | list[float] | Literal["plant", "identify"] | None = None
     reference_lag: float | None = Field(default=None, ge=0.0, le=10.0)  # T_r [s]
 
     @field_validator("actuator_lag", mode="before")
     @classmethod
     def _lag_values(cls, value: Any) -> Any:
-        if value is None or value == "plant":
+        if value is None or value in ("plant", "identify"):
             return value
         items = list(value) if isinstance(value, (list, tuple)) else [value]
         for i, x in enumerate(items):
@@ -49,6 +51,6 @@ class ColdStartConfig(StrictModel):
                 where = "" if not isinstance(value, (list, tuple)) else f"[{i}]"
                 raise ValueError(
                     f"actuator_lag{where}={x!r} must be a time constant in [0, 10] s, a list of "
-                    "them (one per joint) or 'plant'"
+                    "them (one per joint), 'plant' or 'identify'"
                 )
         return value

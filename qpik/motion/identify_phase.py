@@ -9,12 +9,12 @@ the lag is identified *before* the plan, from a short excitation at the home pos
 
 clipped into the box (``η`` = :data:`AMPLITUDE`): it starts and ends at rest with zero
 acceleration, and its position returns to the home within the lag (the command's integral over
-whole periods is 0). :class:`~qpik.motion.actuator.LagIdentifier` (``λ = 1``, a negligible prior) regresses the
-measured joint positions ``q_measured`` on the commanded ones ``q`` every cycle; after ``N``
-cycles the estimate ``T̂_j ≥ 0`` is the model, the plan is made from rest under its margins (over
-the following cycles, status ``PLANNING``) and the move runs as with a given ``actuator_lag``.
-A coupled lag is identified by its diagonal (the per-joint regression). The status reads
-:attr:`~qpik.motion.step.MotionStatus.IDENTIFYING` and the command kind
+whole periods is 0). :class:`~qpik.motion.actuator.LagIdentifier` (``λ = 1``, a negligible
+prior) regresses the measured joint positions ``q_measured`` on the commanded ones ``q`` every
+cycle; after ``N`` cycles the estimate ``T̂_j ≥ 0`` is the model, the plan is made from rest
+under its margins (over the following cycles, status ``PLANNING``) and the move runs as with a
+given ``actuator_lag``. A coupled lag is identified by its diagonal (the per-joint regression).
+The status reads :attr:`~qpik.motion.step.MotionStatus.IDENTIFYING` and the command kind
 :attr:`~qpik.motion.step.CommandKind.IDENTIFY` meanwhile.
 """
 

@@ -11,8 +11,11 @@ with ``sample(t)`` (:func:`check_trajectory`).
 
 With an actuator model (:mod:`qpik.motion.actuator`) tracking runs as the move does: the QP
 under the reduced limits from its own last output, its velocity through the lag's inverse and
-clipped into the command's box, the feedback toward the lagged reference ``x^r`` (continued
-from the move's, so the handover has no jump), the reported step the command's.
+clipped into the command's box, the reported step the command's. The feedback compares ``x̂``
+with the trajectory itself, not with its lag: the common lag ``T_r`` left by the compensation
+is then inside the loop, whose feed-forward and integrating plant leave no steady error on a
+constant velocity (the lagged reference would leave ``T_r ẋ_r``). At the handover the two
+references differ by less than the move's tolerance, so ``u`` changes by at most ``K ε``.
 """
 
 from __future__ import annotations
@@ -98,13 +101,12 @@ class TrackingPhase:
         ramping = t < max(self.blend_time, self.ramp_time)
         self._phase = MotionPhase.HANDOVER if ramping else MotionPhase.TRACKING
         lag = self.actuator
+        u = v_r + self.gain * self.task.error(x_r, x_hat)
         if lag is None:
-            u = v_r + self.gain * self.task.error(x_r, x_hat)
             res = self.controller.step(q, v_prev, u, a_prev=a_prev, damping=lam, nullspace_gain=k)
             out = self._result(res.v, x_r, x_hat, target=x_r, scale=float(res.scale), step=res)
-        else:  # as in the move: the plan's QP, the feedback toward the lagged reference
+        else:  # as in the move: the plan's QP from its own state, its velocity compensated
             lag.observe(v_prev)
-            u = v_r + self.gain * self.task.error(lag.reference(x_r), x_hat)
             plan_v, plan_a = self._plan_state(v_prev, a_prev)
             res = self._plan_controller.step(
                 q, plan_v, u, a_prev=plan_a, damping=lam, nullspace_gain=k
@@ -112,6 +114,5 @@ class TrackingPhase:
             out = self._compensated_result(
                 res, q, v_prev, a_prev, plan_v, x_r, x_hat, float(res.scale), target=x_r
             )
-            lag.advance_reference(x_r, ramped_reference(traj, t + self.dt, self.ramp_time)[0])
         self._t_track = t + self.dt
         return out

@@ -97,7 +97,7 @@ class Setup:
         plant = make_plant(p, self.robot, self.dt)
         lag = self.actuator_lag(plant)
         # the estimator runs the actuator model if given; the plant's own: at its configuration
-        model = p.lag if lag is None else lag
+        model = p.lag if lag is None or isinstance(lag, str) else lag  # "identify": later
         if self.scenario.cold_start.actuator_lag == "plant" and hasattr(plant, "lag_matrix"):
             if getattr(plant, "actuator", None) == "velocity":
                 model = plant.lag_matrix
@@ -186,7 +186,8 @@ def drive_motion(
 ) -> tuple[ColdStartResult, int, MotionStep]:
     """Drive the online controller ``motion`` on ``loop``: its move, then ``tracking_steps``.
 
-    Each step observes ``x̂``, calls ``motion.step(q_cmd, v_prev, x̂, a_prev)`` and applies
+    Each step observes ``x̂``, calls ``motion.step(q_cmd, v_prev, x̂, a_prev)`` (with the
+    plant's joint positions ``q_measured`` while it identifies the actuator lag) and applies
     its command. Returns the move's result, the handover index (first sample after the move)
     and the last (unapplied) cycle's output, whose reference is the final sample's.
     """
@@ -196,7 +197,8 @@ def drive_motion(
     result: ColdStartResult | None = None
     while True:
         x_hat = loop.observe()
-        out = motion.step(loop.q_cmd, loop.v_prev, x_hat, a_prev=loop.a_prev)
+        q_meas = loop.plant.q if motion.identifying else None  # the joint encoders
+        out = motion.step(loop.q_cmd, loop.v_prev, x_hat, a_prev=loop.a_prev, q_measured=q_meas)
         if result is None:
             errors.append(float(np.linalg.norm(motion.target - loop.plant.ee_position())))
             if out.phase is not MotionPhase.COLD_START:
