@@ -185,3 +185,27 @@ def test_identify_needs_the_measured_joints() -> None:
 def motion_with(**options: object) -> ColdStart:
     ctrl = QPController(qpik.robots.paper_arm(), ControllerConfig(dt=DT))
     return ColdStart(ctrl, X_START, q=Q0, **options)
+
+
+def test_a_scenario_identifies_the_plants_lag() -> None:
+    """``[cold_start] actuator_lag = "identify"`` on the paper's plant (5 ms on every joint,
+    noise off): the move converges with no actual sample over the limits, and the end effector
+    leaves the line by no more than the excitation moves it: each joint's excursion
+    ``|∫c| ≤ A/(π f)`` with ``A = 0.1 min(v_max, a_max/(2π f))`` = 6.4e-3 rad/s at
+    ``f`` = 25 Hz, i.e. 8.1e-5 rad, times ``n`` and the arm's reach 0.135 m: 55 µm."""
+    from qpik.sim.metrics import compute_metrics
+    from qpik.sim.scenario import load_scenario
+    from qpik.sim.simulate import simulate
+
+    sc = load_scenario().replace(
+        plant={"noise_std": 0.0},
+        tracking={"duration": 0.2},
+        cold_start={"actuator_lag": "identify"},
+    )
+    log = simulate(sc)
+    m = compute_metrics(log, sc.build_robot(), sync_tolerance=sc.metrics.sync_tolerance)
+    assert log.info.get("cold_start_status") == "converged"
+    assert m.total_over_limits == 0
+    f = 3 / 0.12
+    excursion = 0.1 * min(1.0, 10.0 / (2 * np.pi * f)) / (np.pi * f)
+    assert m.max_path_deviation <= 5 * 0.135 * excursion
