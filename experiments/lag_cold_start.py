@@ -195,6 +195,7 @@ def run(
     paper = _paper_summary(paper_rows)
     by_name = {r["name"]: r for r in named_rows}
     markdown = table_markdown(paper, by_name)
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
     (Path(out_dir) / "lag_cold_start.md").write_text(markdown + "\n")
     return {
         "paper_plant": paper,

@@ -25,13 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from qpik import ControllerConfig, QPController
+from qpik import QPController
 from qpik.motion import ColdStart, MotionPhase
-from qpik.robots import BUILTIN
 from qpik.tasks import PositionTask
 
 from .common import exit_main, write_json
-from .plan_realtime import DT, MAX_CYCLES, random_moves
+from .plan_realtime import DT, MAX_CYCLES, arm_controller, random_moves
 
 NAME = "lag_cycle_cost"
 SEED = 23
@@ -84,8 +83,7 @@ def run(out: Path, quick: bool = False, **_: Any) -> dict[str, Any]:
     rng = np.random.default_rng(SEED)
     result: dict[str, Any] = {"arms": {}, "summary": []}
     for arm in ARMS:
-        robot = BUILTIN[arm]()
-        ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01, use_jerk=True))
+        robot, ctrl = arm_controller(arm)
         lag = rng.uniform(0.002, 0.008, robot.n)
         moves = list(random_moves(robot, rng, (QUICK_MOVES if quick else MOVES) + 1))
         q_w, x_w = moves[0]

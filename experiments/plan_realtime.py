@@ -61,6 +61,12 @@ def random_moves(robot: Any, rng: np.random.Generator, count: int):  # type: ign
         yield q0, robot.position(q1)
 
 
+def arm_controller(arm: str) -> tuple[Any, QPController]:
+    """The built-in ``arm`` and its controller (``dt`` = 1 ms, ``use_jerk`` on)."""
+    robot = BUILTIN[arm]()
+    return robot, QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01, use_jerk=True))
+
+
 def drive(motion: ColdStart, q0: np.ndarray, *, until_infeasible: bool = False) -> dict[str, Any]:
     """Drive ``motion`` from rest at ``q0`` to the handover; per-cycle wall and CPU times."""
     q, v, a = q0.copy(), np.zeros(q0.size), np.zeros(q0.size)
@@ -113,8 +119,7 @@ def run(out: Path, quick: bool = False, **_: Any) -> dict[str, Any]:
     rng = np.random.default_rng(SEED)
     result: dict[str, Any] = {"arms": {}, "summary": []}
     for arm in ARMS:
-        robot = BUILTIN[arm]()
-        ctrl = QPController(robot, ControllerConfig(dt=DT, scale_weight=0.01, use_jerk=True))
+        robot, ctrl = arm_controller(arm)
         moves = list(random_moves(robot, rng, (QUICK_MOVES if quick else MOVES) + 1))
         q_w, x_w = moves[0]
         drive(ColdStart(ctrl, x_w), q_w)  # warm-up: numba compiles on first use
