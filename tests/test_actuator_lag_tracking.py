@@ -84,9 +84,9 @@ def over_limits(q_a: np.ndarray, start: int) -> tuple[int, int]:
 
 def test_the_reported_step_is_the_command_sent() -> None:
     """With the model on, ``out.step`` describes ``out.v`` (in its own box, the command's box
-    at the cycle's state, its status not ``OPTIMAL`` at an edge); ``out.plan`` is the plan's
+    at the cycle's state, its status not ``OPTIMAL`` at an edge); ``out.plan_step`` is the plan's
     QP, whose velocity the compensation changes; ``clipped`` says when the box cut the
-    compensated command (the test's own lag's inverse of ``out.plan.v``; within the reduced
+    compensated command (the test's own lag's inverse of ``out.plan_step.v``; within the reduced
     limits it does not here)."""
     cold = motion(LAGS)
     ctrl = cold.controller
@@ -99,7 +99,7 @@ def test_the_reported_step_is_the_command_sent() -> None:
         w_hat = alpha * w_hat + (1.0 - alpha) * v_prev  # the lag of the command sent last
         if out.step is None:
             continue
-        assert out.plan is not None
+        assert out.plan_step is not None
         np.testing.assert_array_equal(out.step.v, out.v)
         box = ctrl.box(q, v_prev, a_prev)
         np.testing.assert_array_equal(out.step.box.lo, box.lo)
@@ -108,11 +108,11 @@ def test_the_reported_step_is_the_command_sent() -> None:
         at_edge = np.any((out.v <= box.lo + 1e-9) | (out.v >= box.hi - 1e-9))
         if at_edge:
             assert out.step.status is not StepStatus.OPTIMAL
-        w_ref = alpha_r * w_ref + (1.0 - alpha_r) * out.plan.v
+        w_ref = alpha_r * w_ref + (1.0 - alpha_r) * out.plan_step.v
         command = (w_ref - alpha * w_hat) / (1.0 - alpha)
         np.testing.assert_allclose(np.clip(command, box.lo, box.hi), out.v, rtol=0, atol=1e-9)
         assert out.clipped == bool(np.any(np.abs(command - out.v) > 1e-9))
-        differs += bool(np.max(np.abs(out.plan.v - out.v)) > 1e-6)
+        differs += bool(np.max(np.abs(out.plan_step.v - out.v)) > 1e-6)
         edges += bool(at_edge)
     assert differs > len(cycles) // 2  # the compensation changes the plan's velocity
     assert edges > 0  # the fast ellipse saturates: some commands are at the box's edge
@@ -130,8 +130,11 @@ def test_tracking_on_a_coupled_lag_stays_within_the_actual_limits() -> None:
 def test_without_the_model_the_coupled_plant_overshoots_in_tracking() -> None:
     """The same loop with the command taken for the motion: the actual velocity goes past
     ``v_max`` after the handover (what the model prevents above)."""
-    q_a, _, handover = closed_loop(motion(None), COUPLED)
+    q_a, cycles, handover = closed_loop(motion(None), COUPLED)
     assert over_limits(q_a, handover)[0] > 20
+    # without a model the step is the QP's own: no plan step beside it, nothing clipped
+    assert all(out.plan_step is None and not out.clipped for *_, out in cycles)
+    assert all(out.step is None or out.step.v is out.v for *_, out in cycles)
 
 
 def executed_deviation(cold: ColdStart, q_a: np.ndarray, cycles: list, handover: int) -> float:  # type: ignore[type-arg]

@@ -255,7 +255,7 @@ class MovePhase:
             target=target,
             scale=scale,
             step=step,
-            plan=res,
+            plan_step=res,
             clipped=bool(np.any(np.abs(step.v - command) > ACTIVE_TOL)),
         )
 

@@ -462,7 +462,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase, IdentifyPhase):
         kind: CommandKind = CommandKind.QP,
         step: StepResult | None = None,
         plan_time: float = 0.0,
-        plan: StepResult | None = None,
+        plan_step: StepResult | None = None,
         clipped: bool = False,
     ) -> MotionStep:
         target = self.target if target is None else target
@@ -481,7 +481,7 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase, IdentifyPhase):
             **self._errors(target, x_hat),
             solve_time=time.perf_counter() - self._t0,
             plan_time=plan_time,
-            plan=plan,
+            plan_step=plan_step,
             clipped=clipped,
         )
 

@@ -85,7 +85,7 @@ class MotionStep:
         Wall time of this cycle [s].
     plan_time : float
         Wall time of this cycle's share of the planning [s] (0 when it did not plan).
-    plan : StepResult or None
+    plan_step : StepResult or None
         With an actuator model, the plan QP's own result (under the reduced limits, its ``v``
         the motion the compensated command makes the joints follow); None without one.
     clipped : bool
@@ -107,5 +107,5 @@ class MotionStep:
     step: StepResult | None
     solve_time: float
     plan_time: float = 0.0
-    plan: StepResult | None = None
+    plan_step: StepResult | None = None
     clipped: bool = False
