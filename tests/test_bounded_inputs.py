@@ -339,3 +339,25 @@ def test_general_controller_step_rejects_a_bool_damping() -> None:
     ctrl = qpik.QPController(paper_arm(), ControllerConfig(fast_path=False))
     with pytest.raises(InvalidInputError, match="damping must be a number"):
         ctrl.step(np.full(5, 0.5), np.zeros(5), np.zeros(3), damping=True)
+
+
+def test_the_controllers_box_checks_its_inputs_and_is_the_python_box() -> None:
+    """``QPController.box`` runs the compiled box kernel; it checks its inputs like ``step`` and
+    gives the box of :func:`qpik.bounds.joint_box` (the Python formulas) on random states."""
+    from qpik.bounds import joint_box
+
+    robot = paper_arm()
+    ctrl = qpik.QPController(robot, ControllerConfig(use_jerk=True))
+    with pytest.raises(InvalidInputError, match=r"q must have shape \(5,\)"):
+        ctrl.box(np.full(3, 0.5), np.zeros(5))
+    with pytest.raises(InvalidInputError, match="v_prev must be finite"):
+        ctrl.box(np.full(5, 0.5), np.full(5, np.nan))
+    lim, dt = robot.limits, ctrl.config.dt
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        q = rng.uniform(lim.q_min - 0.2, lim.q_max + 0.2)
+        v = rng.uniform(-1.2, 1.2, 5) * lim.v_max
+        a = rng.uniform(-1.0, 1.0, 5) * lim.a_max
+        got, want = ctrl.box(q, v, a), joint_box(q, v, dt, lim, a, True)
+        np.testing.assert_allclose(got.lo, want.lo, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.hi, want.hi, rtol=0, atol=1e-12)

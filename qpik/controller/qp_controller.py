@@ -116,9 +116,15 @@ class QPController(ControllerBase):
         if self._levels is not None:
             self._levels.reset()
 
-    def box(self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None = None) -> JointBox:
+    def box(self, q: object, v_prev: object, a_prev: object | None = None) -> JointBox:
         """The joint box this controller would use at ``(q, v_prev)`` (the compiled kernel's
-        when this controller has one: the same formulas, without the per-joint Python loop)."""
+        when this controller has one: the same formulas, without the per-joint Python loop).
+
+        ``q``, ``v_prev`` and ``a_prev`` are checked as :meth:`step` checks them (real, finite,
+        shape ``(n,)``; ``InvalidInputError`` otherwise)."""
+        n = self.n
+        q, v_prev = check_vector("q", q, n), check_vector("v_prev", v_prev, n)
+        a_prev = None if a_prev is None else check_vector("a_prev", a_prev, n)
         cfg = self.config
         if self._levels is not None:
             return self._levels.box(q, v_prev, a_prev, self.limits, cfg.dt, cfg.use_jerk)
