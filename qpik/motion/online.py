@@ -48,7 +48,6 @@ then plan from rest; :meth:`ColdStart.stop` brakes to rest (phase
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -60,6 +59,7 @@ from ..errors import InvalidInputError
 from ..tasks.base import check_point
 from .actuator import lag_model, plan_controller
 from .braking import BrakingPhase
+from .cycle import CycleReport
 from .handover import HANDOVERS
 from .identify_phase import IdentifyPhase
 from .move import LineMove
@@ -74,11 +74,11 @@ from .reference import (
     TaskReference,
     TaskTrajectory,
 )
-from .step import CommandKind, MotionPhase, MotionStatus, MotionStep
+from .step import MotionPhase, MotionStatus, MotionStep
 from .tracking import TrackingPhase, check_trajectory
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..controller import QPController, StepResult
+    from ..controller import QPController
     from .config import ColdStartConfig
 
 #: the planner of the straight move (the one place to swap the timing method)
@@ -100,7 +100,7 @@ def _optional_positive(name: str, value: float | None) -> float | None:
 _shape: Callable[[Any], tuple[int, ...]] = np.shape
 
 
-class ColdStart(MovePhase, BrakingPhase, TrackingPhase, IdentifyPhase):
+class ColdStart(CycleReport, MovePhase, BrakingPhase, TrackingPhase, IdentifyPhase):
     """Online cold start, handover and tracking (module doc).
 
     The braking and the tracking cycles come from :class:`~qpik.motion.braking.BrakingPhase`
@@ -434,58 +434,3 @@ class ColdStart(MovePhase, BrakingPhase, TrackingPhase, IdentifyPhase):
         if out is None:
             out = self._track(q, v_prev, a_prev, x_hat)
         return out
-
-    # -------------------------------------------------------------- internals
-    def _measured(self, q: np.ndarray, x_measured: object | None) -> np.ndarray:
-        """``x̂``: ``x_measured`` checked, or the model's ``x(q)`` when None.
-
-        During the move the model's pass ``(x, J, w, ∇w)`` at ``q`` is kept for the cycle's
-        command (:meth:`_move_terms`): one forward pass a cycle instead of two.
-        """
-        self._cycle_kinematics = None
-        if x_measured is None:
-            if self._phase is MotionPhase.COLD_START:
-                kin = self.robot.kinematics(q)
-                self._cycle_kinematics = (q, kin)
-                return np.array(kin[0], dtype=float)
-            return self.task.measure(q)
-        return check_vector("x_measured", x_measured, self.task.dim)
-
-    def _result(
-        self,
-        v: np.ndarray,
-        reference: np.ndarray,
-        x_hat: np.ndarray,
-        *,
-        target: np.ndarray | None = None,
-        scale: float = 1.0,
-        kind: CommandKind = CommandKind.QP,
-        step: StepResult | None = None,
-        plan_time: float = 0.0,
-        plan_step: StepResult | None = None,
-        clipped: bool = False,
-    ) -> MotionStep:
-        target = self.target if target is None else target
-        T = self.duration
-        return self.step_type(
-            v=v,
-            phase=self._phase,
-            status=self._status,
-            progress=self.progress,
-            duration=0.0 if T is None else T,
-            scale=scale,
-            reference=reference,
-            target=target,
-            kind=kind,
-            step=step,
-            **self._errors(target, x_hat),
-            solve_time=time.perf_counter() - self._t0,
-            plan_time=plan_time,
-            plan_step=plan_step,
-            clipped=clipped,
-        )
-
-    def _errors(self, target: np.ndarray, x_hat: np.ndarray) -> dict[str, float]:
-        """The cycle's error fields of its :attr:`step_type`: ``‖target − x̂‖`` [m]."""
-        e = self.task.error(target, x_hat)
-        return {"error": math.sqrt(float(e @ e))}
