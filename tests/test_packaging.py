@@ -156,3 +156,27 @@ def test_import_qpik_loads_no_mujoco_nor_scipys_heavy_parts() -> None:
     assert "qpik" in loaded and "mujoco" not in loaded
     heavy = {"scipy.spatial", "scipy.interpolate", "scipy.optimize", "scipy.sparse"}
     assert not heavy & modules, sorted(heavy & modules)
+
+
+def test_import_qpik_compiles_and_loads_no_kernel() -> None:
+    """``import qpik`` imports none of the modules holding entry kernels (the hot step, the
+    daqp binding, the cascade, the general forms, the batch kernels) and no numba dispatcher of
+    the modules it imports has a compiled (or cache-loaded) specialisation."""
+    code = (
+        "import json, sys, qpik\n"
+        "mods = sorted(m for m in sys.modules if m.startswith('qpik.'))\n"
+        "done = sorted(f'{m}.{k}' for m in mods for k, v in vars(sys.modules[m]).items()\n"
+        "              if hasattr(v, 'py_func') and getattr(v, 'overloads', None))\n"
+        "print(json.dumps([mods, done]))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    modules, compiled = json.loads(out.stdout)
+    entries = {
+        f"qpik.compiled.{m}"
+        for m in ("step_kernels", "daqp_direct", "levels_kernels", "general_kernels")
+    } | {"qpik.compiled.batch_kernels", "qpik.engine.hot", "qpik.hotpath"}
+    assert "qpik.compiled.jit" in modules  # the probe saw the kernel modules
+    assert not entries & set(modules), sorted(entries & set(modules))
+    assert compiled == []

@@ -31,8 +31,8 @@ from .step_kernels import (
     BUILD_SIG,
     OK,
     SOLVER_FAILED,
-    qp_build_kernel,
-    qp_finish_kernel,
+    qp_build,
+    qp_finish,
     workspace_size_kernel,
     workspace_solution,
     workspace_views,
@@ -252,7 +252,7 @@ def _qp_daqp_kernel(q, v_prev, u, z, a_prev, damping, gain, ws, out, handles):
     ``handles`` (16,) int64: ``[workspace, problem, result, update mask]`` addresses, then the
     ``DAQPResult`` struct (64 bytes; its exit flag is the int32 at byte 32 of it).
     """
-    code = qp_build_kernel(q, v_prev, u, z, a_prev, damping, gain, ws, out)
+    code = qp_build(q, v_prev, u, z, a_prev, damping, gain, ws, out)
     if code != OK:
         return code
     if _c_update_ldp(np.int32(handles[3]), handles[0], handles[1]) < 0:
@@ -260,7 +260,13 @@ def _qp_daqp_kernel(q, v_prev, u, z, a_prev, damping, gain, ws, out, handles):
     _c_solve(handles[2], handles[0])
     if handles.view(np.int32)[2 * 8 + 8] < 1:
         return SOLVER_FAILED
-    return qp_finish_kernel(workspace_solution(ws), True, out, int(ws[0]))
+    return qp_finish(workspace_solution(ws), True, out, int(ws[0]))
+
+
+def direct_available() -> bool:
+    """Whether daqp's C routines can be bound here (its layout is mirrored, numba is there):
+    what the direct kernels need, checked without compiling any of them."""
+    return HAVE_NUMBA and daqp_library() is not None
 
 
 def _compile_daqp_kernel() -> Any:
@@ -276,7 +282,14 @@ def _compile_daqp_kernel() -> Any:
     return kernel
 
 
-qp_daqp_kernel = _compile_daqp_kernel()
+def __getattr__(name: str) -> Any:
+    """``qp_daqp_kernel``: :func:`_qp_daqp_kernel` compiled on first reference (the u-form
+    step with daqp; ``None`` where it does not compile), so that importing this module or
+    running another step compiles nothing of it."""
+    if name != "qp_daqp_kernel":
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    kernel = globals()["qp_daqp_kernel"] = _compile_daqp_kernel()
+    return kernel
 
 
 class DaqpDirect:
@@ -325,7 +338,7 @@ class DaqpDirect:
         A: np.ndarray | None = None,
     ) -> None:
         lib = daqp_library()
-        if lib is None or qp_daqp_kernel is None:
+        if lib is None:
             raise RuntimeError("daqp's C layout is not one qpik mirrors")
         unknown = set(settings) - set(self.SETTINGS_NAMES)
         if unknown:
@@ -413,7 +426,7 @@ def direct_verified(settings: Mapping[str, Any]) -> bool:
 
 @functools.cache
 def _verified(items: tuple[tuple[str, Any], ...]) -> bool:
-    if qp_daqp_kernel is None:
+    if not direct_available():
         return False
     import daqp
 

@@ -352,7 +352,7 @@ TASK_SIG = f"int64({_A}, {_A}, {_A}, {_A}, {_A}, float64, float64, {_A}, {_A}, {
 
 def _compile(signature: str, fn: Any) -> Any:
     """``fn`` compiled with ``signature`` when daqp's C routines are bound; else ``None``."""
-    if daqp_direct.qp_daqp_kernel is None:
+    if not daqp_direct.direct_available():
         return None
     before = len(COMPILE_ERRORS)
     kernel = entry(signature)(fn)

@@ -56,6 +56,29 @@ def entry(signature: str) -> Callable[[Any], Any]:
     return decorate
 
 
+def lazy_entries(
+    module: str, entries: dict[str, tuple[str, Callable[..., Any]]]
+) -> Callable[[str], Any]:
+    """A module ``__getattr__`` compiling the entry kernels ``entries`` on first reference.
+
+    ``entries[name] = (signature, fn)``: ``module.name`` is ``entry(signature)(fn)``, compiled
+    (or loaded from numba's cache) when the name is first read and then stored in the module, so
+    importing the module compiles nothing and a controller compiles only the entries it uses.
+    Kernels called from other kernels must call ``fn``'s ``@jit`` body, not the entry.
+    """
+    import sys
+
+    def __getattr__(name: str) -> Any:
+        if name not in entries:
+            raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        signature, fn = entries[name]
+        kernel = entry(signature)(fn)
+        setattr(sys.modules[module], name, kernel)
+        return kernel
+
+    return __getattr__
+
+
 @jit()
 def where(cond, a, b):
     """``a if cond else b`` (``np.where`` in the array run)."""
@@ -99,6 +122,9 @@ def plain_namespace(
         glob = vars(module)
         namespace.update(glob)
         kernels.update({k: v.py_func for k, v in glob.items() if hasattr(v, "py_func")})
+        # the entries not compiled yet (lazy_entries): their Python functions
+        lazy = glob.get("LAZY_ENTRIES", {})
+        kernels.update({k: fn for k, (_sig, fn) in lazy.items() if k not in kernels})
     for name, fn in kernels.items():
         namespace[name] = FunctionType(fn.__code__, namespace, name, fn.__defaults__)
     namespace.update(overrides or {})

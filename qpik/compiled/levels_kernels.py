@@ -344,7 +344,7 @@ def levels_advance() -> Any:
 @functools.cache
 def levels_daqp() -> Any:
     """:func:`_levels_daqp` compiled when daqp's C routines are bound; else ``None``."""
-    if daqp_direct.qp_daqp_kernel is None:
+    if not daqp_direct.direct_available():
         return None
     before = len(COMPILE_ERRORS)
     kernel = entry(DAQP_SIG)(_levels_daqp)

@@ -15,14 +15,16 @@ from __future__ import annotations
 
 import functools
 import sys
+from collections.abc import Callable
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 
 from . import box, dh_kernels, kinematics, qp_kernels, tree_kernels
 from .box import joint_box_kernel
 from .dh_kernels import dls_kernel
-from .jit import entry, jit, plain_namespace
+from .jit import jit, lazy_entries, plain_namespace
 from .kinematics import (
     dh_params_size,
     robot_kinematics,
@@ -182,21 +184,25 @@ def state(q, v_prev, z, a_prev, gain, ws, out):
     return build(q, v_prev, ws[:0], z, a_prev, 0.0, gain, ws, out, False)
 
 
-@entry(STATE_SIG)
 def state_kernel(q, v_prev, z, a_prev, gain, ws, out):
     """:func:`state`, compiled with an explicit signature (another argument type raises
     ``TypeError``)."""
     return build(q, v_prev, ws[:0], z, a_prev, 0.0, gain, ws, out, False)
 
 
-@entry(BUILD_SIG)
-def qp_build_kernel(q, v_prev, u, z, a_prev, damping, gain, ws, out):
+@jit()
+def qp_build(q, v_prev, u, z, a_prev, damping, gain, ws, out):
     """:func:`build` of the position task (``u`` (3,) [m/s])."""
     return build(q, v_prev, u, z, a_prev, damping, gain, ws, out, True)
 
 
-@entry(FINISH_SIG)
-def qp_finish_kernel(xs, found, out, n):
+def qp_build_kernel(q, v_prev, u, z, a_prev, damping, gain, ws, out):
+    """:func:`qp_build`, the entry called from Python."""
+    return qp_build(q, v_prev, u, z, a_prev, damping, gain, ws, out)
+
+
+@jit()
+def qp_finish(xs, found, out, n):
     """:func:`qpik.compiled.qp_kernels.finish_kernel` on the solver's point ``xs`` (n,) and the
     step's buffer: a status index or :data:`SOLVER_FAILED` (also when ``found`` is False or
     ``xs`` has the wrong length)."""
@@ -206,7 +212,11 @@ def qp_finish_kernel(xs, found, out, n):
     return finish_kernel(xs, lo, hi, v, active, scal[1])
 
 
-@entry(DLS_SIG)
+def qp_finish_kernel(xs, found, out, n):
+    """:func:`qp_finish`, the entry called from Python."""
+    return qp_finish(xs, found, out, n)
+
+
 def dls_hot_kernel(q, v_prev, u, z, damping, gain, ws, out):
     """The closed-form step of :class:`~qpik.controller.DLSController`: checks, kinematics,
     ``z``, :func:`qpik.compiled.dh_kernels.dls_kernel`, the progress ratio. Returns a status index,
@@ -236,6 +246,19 @@ def dls_hot_kernel(q, v_prev, u, z, damping, gain, ws, out):
     scal[0] = w
     scal[1] = progress_ratio_kernel(J, u, q, lim[0], lim[1], lim[5])
     return STATUS_UNREACHABLE if scal[1] < UNREACHABLE_RATIO else STATUS_OPTIMAL
+
+
+#: the entries called from Python, compiled on first reference (:func:`~qpik.compiled.jit.
+#: lazy_entries`): a controller compiles only those of its step
+LAZY_ENTRIES: dict[str, tuple[str, Callable[..., Any]]] = {
+    "state_kernel": (STATE_SIG, state_kernel),
+    "qp_build_kernel": (BUILD_SIG, qp_build_kernel),
+    "qp_finish_kernel": (FINISH_SIG, qp_finish_kernel),
+    "dls_hot_kernel": (DLS_SIG, dls_hot_kernel),
+}
+for _name in LAZY_ENTRIES:
+    del globals()[_name]
+__getattr__ = lazy_entries(__name__, LAZY_ENTRIES)
 
 
 @functools.cache

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..bounds import jerk_bound_on
-from ..compiled import daqp_direct
+from ..compiled import daqp_direct, step_kernels
 from ..compiled.chain_arrays import DHArrays, TreeArrays
 from ..compiled.daqp_direct import DaqpDirect
 from ..compiled.qp_kernels import PRESSED_TOL
@@ -26,9 +26,6 @@ from ..compiled.step_kernels import (
     EMPTY,
     OK,
     SOLVER_FAILED,
-    dls_hot_kernel,
-    qp_build_kernel,
-    qp_finish_kernel,
     workspace_size_kernel,
     workspace_views,
 )
@@ -93,7 +90,7 @@ class QPHotPath(_HotBase):
         self.solver = make_solver(self)
         self._direct = isinstance(self.solver, DaqpDirect)
         self._handles = self.solver.handles if self._direct else None
-        self._fused = daqp_direct.qp_daqp_kernel
+        self._fused: Any = None  # the fused daqp kernel, compiled on the first step (_fuse)
         self._general: Any = None
         #: the strict priority: only :meth:`step_general` answers (the two-stage cascade)
         self.strict = controller.config.priority == "strict"
@@ -177,7 +174,7 @@ class QPHotPath(_HotBase):
         k = self.gain if nullspace_gain is None else nullspace_gain
         handles = self._handles
         try:
-            if handles is not None:
+            if handles is not None and (self._fused is not None or self._fuse()):
                 code = self._fused(q, v_prev, u, z, a_prev, lam, k, self.ws, out, handles)
             else:
                 code = self._build_and_solve(q, v_prev, u, z, a_prev, lam, k, out)
@@ -196,10 +193,19 @@ class QPHotPath(_HotBase):
         d["solve_time"] = _pc() - t0
         return res
 
+    def _fuse(self) -> bool:
+        """Compile the fused daqp kernel (first u-form step); where it does not compile, the
+        step goes to ``daqp.Model`` between the build and finish kernels from now on."""
+        self._fused = daqp_direct.qp_daqp_kernel
+        if self._fused is None:
+            self.solver = DaqpModel(self.general_solver, self.n)
+            self._direct, self._handles = False, None
+        return self._fused is not None
+
     def _build_and_solve(self, q, v_prev, u, z, a_prev, lam, k, out):
         """The step with a solver adapter (:mod:`qpik.engine.adapters`) between the build
         and the finish kernels: a status index or a negative code."""
-        code = qp_build_kernel(q, v_prev, u, z, a_prev, lam, k, self.ws, out)
+        code = step_kernels.qp_build_kernel(q, v_prev, u, z, a_prev, lam, k, self.ws, out)
         if code != OK:
             return code
         try:
@@ -208,7 +214,8 @@ class QPHotPath(_HotBase):
             return SOLVER_FAILED
         if xs is None:
             return SOLVER_FAILED
-        return qp_finish_kernel(np.ascontiguousarray(xs, dtype=float), True, out, self.n)
+        xs = np.ascontiguousarray(xs, dtype=float)
+        return step_kernels.qp_finish_kernel(xs, True, out, self.n)
 
 
 class DLSHotPath(_HotBase):
@@ -234,7 +241,7 @@ class DLSHotPath(_HotBase):
         lam = self.damping if damping is None else damping
         k = self.gain if nullspace_gain is None else nullspace_gain
         try:
-            code = dls_hot_kernel(q, v_prev, u, z, lam, k, self.ws, out)
+            code = step_kernels.dls_hot_kernel(q, v_prev, u, z, lam, k, self.ws, out)
         except TypeError:
             return None
         if code < 0:

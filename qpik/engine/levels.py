@@ -152,7 +152,7 @@ class LevelsStep:
         direct = (
             isinstance(solver, DaqpSolver)
             and set(solver.settings) <= set(DaqpDirect.SETTINGS_NAMES)
-            and daqp_direct.qp_daqp_kernel is not None
+            and daqp_direct.direct_available()
             and direct_verified(ACCURATE_OPTIONS["daqp"])
         )
         return cls(controller, run, direct)
@@ -161,11 +161,12 @@ class LevelsStep:
         """Compile the kernels on first use; whether the stage kernel is there."""
         if not self._compiled:
             self._compiled = True
-            self._advance = levels_advance()
+            # the stage kernel only for the route that runs it (one kernel with daqp)
             self._daqp = levels_daqp() if self._direct else None
             if self._daqp is None:  # the stages go to the solver from Python
                 self._settings, self.backend = None, self.solver.name
-        return self._advance is not None
+                self._advance = levels_advance()
+        return self._daqp is not None or self._advance is not None
 
     def box(
         self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None, limits: Any,
