@@ -14,7 +14,10 @@ filled for the cached runs:
 * ``second_step_s`` — the next step (compiled code only).
 
 ``python -m experiments.first_step [--repeats R]`` prints the medians over ``R`` cold and ``R``
-cached processes (default 3) as JSON.
+cached processes (default 3) as JSON. ``--kernels`` runs one cold process instead and prints
+what it compiles: each top-level numba compilation (a kernel called from Python, with the
+kernels it calls compiled inside it) with its seconds, by phase (``construct``: building the
+controller, ``steps``: the two steps).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -62,12 +66,43 @@ print(json.dumps({"arm": arm, "import_s": t1 - t0, "first_step_s": t3 - t1,
 """
 
 
-def run_child(cache_dir: str) -> dict:
+PROFILE = r"""
+import time
+from numba.core import dispatcher
+
+PHASE, DEPTH, LOG = ["import"], [0], []
+_compile = dispatcher.Dispatcher.compile
+
+
+def compile(self, sig):
+    t, before = time.perf_counter(), len(self.overloads)
+    DEPTH[0] += 1
+    try:
+        return _compile(self, sig)
+    finally:
+        DEPTH[0] -= 1
+        if DEPTH[0] == 0 and len(self.overloads) > before:
+            name = f"{self.py_func.__module__}.{self.py_func.__qualname__}"
+            LOG.append({"phase": PHASE[0], "kernel": name, "s": time.perf_counter() - t})
+
+
+dispatcher.Dispatcher.compile = compile
+"""
+
+
+def profile_source() -> str:
+    """:data:`CHILD` recording each top-level compilation (``--kernels``)."""
+    src = CHILD.replace("ctrl = qpik.", "PHASE[0] = 'construct'\nctrl = qpik.", 1)
+    src = src.replace("res = ctrl.step(", "PHASE[0] = 'steps'\nres = ctrl.step(", 1)
+    return PROFILE + src + "print(json.dumps(LOG))\n"
+
+
+def run_child(cache_dir: str, code: str = CHILD) -> Any:
     """One new process with ``NUMBA_CACHE_DIR = cache_dir``: its timings (module doc)."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
     root = Path(__file__).resolve().parents[1]
     out = subprocess.run(
-        [sys.executable, "-c", CHILD], env=env, cwd=root, capture_output=True, text=True,
+        [sys.executable, "-c", code], env=env, cwd=root, capture_output=True, text=True,
         check=True,
     )  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -80,7 +115,21 @@ def median(rows: list[dict], key: str) -> float:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="processes of each kind (3)")
+    parser.add_argument("--kernels", action="store_true", help="what one cold process compiles")
     args = parser.parse_args(argv)
+    if args.kernels:
+        with tempfile.TemporaryDirectory() as cache:
+            log = run_child(cache, profile_source())
+        phases = {p: [r for r in log if r["phase"] == p] for p in ("construct", "steps")}
+        summary = {
+            p: {
+                "seconds": round(sum(r["s"] for r in rows), 2),
+                "kernels": {r["kernel"]: round(r["s"], 2) for r in rows},
+            }
+            for p, rows in phases.items()
+        }
+        print(json.dumps(summary, indent=2))
+        return 0
     cold, cached = [], []
     for _ in range(args.repeats):
         with tempfile.TemporaryDirectory() as cache:
