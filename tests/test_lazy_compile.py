@@ -25,7 +25,7 @@ import qpik
 from qpik.compiled import daqp_direct, levels_kernels, step_kernels
 from qpik.tasks import PoseTask, PostureTask
 
-ENTRIES = sorted(step_kernels.LAZY_ENTRIES)
+ENTRIES = ["dls_hot_kernel", "qp_build_kernel", "qp_finish_kernel", "state_kernel"]
 
 
 def compiled():
