@@ -87,3 +87,30 @@ def test_the_other_steps_still_compile_their_kernels_on_use(probe: dict) -> None
     assert probe["engine"] == "daqp-direct"
     assert probe["u"]["qp_daqp"] and probe["u"]["entries"] == []
     assert probe["dls"]["entries"] == ["dls_hot_kernel"]
+
+
+def test_a_fused_daqp_kernel_that_does_not_compile_leaves_the_step_to_daqp_model(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The fused kernel is compiled on the first u-form step; where it does not compile
+    (``qp_daqp_kernel`` None) that step and the next run daqp.Model between the build and
+    finish kernels, with the velocity of the fused kernel (the same QP, daqp's self-checked
+    bitwise agreement)."""
+    import numpy as np
+
+    import qpik
+    from qpik.compiled import daqp_direct
+
+    robot = qpik.robots.example_arm7()
+    cfg = qpik.ControllerConfig.from_dict({"solver": "daqp", "dt": 1e-3})
+    q = 0.5 * (robot.limits.q_min + robot.limits.q_max)
+    v, u = np.zeros(robot.n), np.array([0.05, -0.02, 0.01])
+    fused = qpik.QPController(robot, cfg)
+    if fused.engine != "daqp-direct":
+        pytest.skip("daqp's C routines are not bound here")
+    ref = [fused.step(q, v, u).v, fused.step(q, v + 0.01, u).v]
+    monkeypatch.setattr(daqp_direct, "qp_daqp_kernel", None, raising=False)
+    ctrl = qpik.QPController(robot, cfg)
+    got = [ctrl.step(q, v, u).v, ctrl.step(q, v + 0.01, u).v]
+    assert ctrl.engine == "daqp-model"
+    np.testing.assert_allclose(got, ref, rtol=0.0, atol=1e-12)
