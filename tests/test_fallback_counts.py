@@ -59,7 +59,7 @@ def test_monte_carlo_summary_and_table_count_and_split_the_fallbacks(mc_runs: li
 
 def test_timing_reports_the_fallback_moves_apart() -> None:
     robot = paper_arm()
-    homes = timing_vs_toppra._homes(robot, 20, np.random.default_rng(timing_vs_toppra.SEED))
+    homes = timing_vs_toppra.homes(robot, 20, np.random.default_rng(timing_vs_toppra.SEED))
     start = np.array(timing_vs_toppra.PAPER_START)
     fallback = timing_vs_toppra.one_case(robot, homes[5], start)
     assert not fallback["feasible"]
