@@ -135,17 +135,20 @@ def test_an_unreachable_start_is_reported_early(arm: str, monkeypatch: pytest.Mo
     """A start 1.5x the arm's reach from its base: the line's continuation stops at its first
     unreachable point, so the status reads ``line_infeasible`` within 50 cycles (50 ms of a
     1 kHz loop) of bounded work each, while the arm holds; then the joint-space fallback runs
-    inside every bound."""
+    inside every bound. The work budget alone bounds a cycle here (``planning_time=None``), so
+    the count of cycles does not depend on how fast this machine runs them (with a cold numba
+    cache the first pieces compile, and a wall-time budget would spread them over more
+    cycles)."""
     robot = qpik.robots.BUILTIN[arm]()
     q0 = np.clip(np.full(robot.n, 0.4), robot.limits.q_min + 0.1, robot.limits.q_max - 0.1)
     x0 = robot.position(q0)
     base = robot.base[:3, 3]
     far = base + 1.5 * chain_reach(robot) * (x0 - base) / np.linalg.norm(x0 - base)
-    motion = ColdStart(controller(robot), far, time_cap=0.5)
+    motion = ColdStart(controller(robot), far, time_cap=0.5, planning_time=None)
     counter = Counter(robot, monkeypatch)
     qs, vs, outs, work = drive(motion, q0, counter)
     first = next(k for k, o in enumerate(outs) if o.status is MotionStatus.LINE_INFEASIBLE)
-    assert first < 50
+    assert first < 50, first
     assert all(o.status is MotionStatus.PLANNING for o in outs[:first])
     assert not motion.plan.feasible and "not reachable" in motion.plan.reason
     hold = [k for k, o in enumerate(outs) if o.kind.value == "hold"]
