@@ -60,7 +60,14 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..robots.protocol import Robot
     from .reference import PlannedPath
 
-__all__ = ["BASIS", "EVALUATIONS", "SEARCH_GRID", "fastest_line", "fastest_line_steps"]
+__all__ = [
+    "BASIS",
+    "EVALUATIONS",
+    "SEARCH_GRID",
+    "faster_path",
+    "fastest_line",
+    "fastest_line_steps",
+]
 
 #: Bernstein polynomials per null-space direction (the parameters of a path)
 BASIS = 4
