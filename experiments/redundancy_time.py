@@ -43,9 +43,9 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from qpik.motion.fastest import faster_path, fastest_line
+from qpik.motion.fastest import faster_plan_steps, fastest_line
 from qpik.motion.line import line_joint_path
-from qpik.motion.planner import time_optimal_line, timed_path_steps
+from qpik.motion.planner import time_optimal_line
 from qpik.motion.planning import drain
 from qpik.motion.timing import time_optimal
 from qpik.robots import DHChain
@@ -92,11 +92,8 @@ def one_home(arm: str, q_home: list[float], execute: bool) -> dict[str, Any]:
     reference = toppra_timing(line.spline(), robot)[0]
     default = time_optimal_line(robot, q0, x_t, **options)
     t0 = time.perf_counter()  # fastest_line's work after the continuation
-    path, candidates = faster_path(robot, line, limits=lim)
-    timed = drain(timed_path_steps(path, **options))
+    path, timed, candidates = drain(faster_plan_steps(robot, line, **options))
     wall = time.perf_counter() - t0
-    if timed.duration >= default.duration:  # fastest_line keeps the continuation's plan
-        path, timed = line, default
     spline = path.spline()
     points = np.array([robot.position(q) for q in path.q_path])
     row.update(

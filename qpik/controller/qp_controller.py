@@ -125,6 +125,10 @@ class QPController(ControllerBase):
         n = self.n
         q, v_prev = check_vector("q", q, n), check_vector("v_prev", v_prev, n)
         a_prev = None if a_prev is None else check_vector("a_prev", a_prev, n)
+        return self._box(q, v_prev, a_prev)
+
+    def _box(self, q: np.ndarray, v_prev: np.ndarray, a_prev: np.ndarray | None) -> JointBox:
+        """:meth:`box` of inputs the step has already checked."""
         cfg = self.config
         if self._levels is not None:
             return self._levels.box(q, v_prev, a_prev, self.limits, cfg.dt, cfg.use_jerk)
@@ -265,7 +269,7 @@ class QPController(ControllerBase):
         x, jac, w, grad = self._task_kinematics(q, m)
         if z is None:
             z = k * grad
-        box = self.box(q, v_prev, a_prev)
+        box = self._box(q, v_prev, a_prev)
         relaxed = self._relax(g_rows, h_rows, lo_rows, soft, box)
         h_rows = h_rows if relaxed is None else relaxed.h
         rows = LevelRows(jac, u, u_s, W)
@@ -303,11 +307,7 @@ class QPController(ControllerBase):
         g_rows, h_rows, lo_rows, soft = self._limit_rows(limits, q, None, None, v_prev)
         x, _jac, w, _grad = self.robot.kinematics(q)
         fast = self._levels is not None and self._own_solvers()
-        if fast:  # the same box, compiled
-            cfg = self.config
-            box = self._levels.box(q, v_prev, a_prev, self.limits, cfg.dt, cfg.use_jerk)
-        else:
-            box = self.box(q, v_prev, a_prev)
+        box = self._box(q, v_prev, a_prev)
         relaxed = self._relax(g_rows, h_rows, lo_rows, soft, box)
         h_rows = h_rows if relaxed is None else relaxed.h
         strict = parsed.strict or (lam == 0.0 and bool(levels))  # λ = 0: see ControllerConfig

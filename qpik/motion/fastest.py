@@ -65,6 +65,7 @@ __all__ = [
     "EVALUATIONS",
     "SEARCH_GRID",
     "faster_path",
+    "faster_plan_steps",
     "fastest_line",
     "fastest_line_steps",
 ]
@@ -186,29 +187,44 @@ def faster_path(
     return dataclasses.replace(path, q_path=q_path, ik_residual=residual), paths.evaluations
 
 
-def fastest_line_steps(
+def faster_plan_steps(
     robot: Robot,
-    q: np.ndarray,
-    x_target: np.ndarray,
+    start: JointLinePath,
     *,
     limits: Any,
     speed_fraction: float,
     min_duration: float,
     basis: int = BASIS,
     evaluations: int = EVALUATIONS,
-) -> PlanSteps[PlannedPath]:
-    """:func:`fastest_line` in pieces (:mod:`qpik.motion.planning`): the continuation and the
-    timings are pieces of bounded work; the search is one long piece (module doc)."""
+) -> PlanSteps[tuple[JointLinePath, PlannedPath, int]]:
+    """``(path, plan, candidates)``: the plan of the joint path ``start`` or, when shorter, of
+    the path :func:`faster_path` finds from it (module doc), in pieces; ``candidates`` the
+    paths the search timed."""
     options = dict(limits=limits, speed_fraction=speed_fraction, min_duration=min_duration)
-    start = yield from continuation_steps(robot, q, x_target, limits=limits)
     plan = yield from timed_path_steps(start, **options)
     yield GRID_STAGE
     path, count = faster_path(robot, start, limits=limits, basis=basis, evaluations=evaluations)
-    kept = "continuation"
     if path is not start:
         faster = yield from timed_path_steps(path, **options)
         if faster.duration < plan.duration:
-            plan, kept = faster, "null space"
+            return path, faster, count
+    return start, plan, count
+
+
+def fastest_line_steps(
+    robot: Robot,
+    q: np.ndarray,
+    x_target: np.ndarray,
+    *,
+    limits: Any,
+    **options: Any,
+) -> PlanSteps[PlannedPath]:
+    """:func:`fastest_line` in pieces (:mod:`qpik.motion.planning`): the continuation and the
+    timings are pieces of bounded work; the search is one long piece (module doc).
+    ``options``: those of :func:`faster_plan_steps`."""
+    start = yield from continuation_steps(robot, q, x_target, limits=limits)
+    path, plan, count = yield from faster_plan_steps(robot, start, limits=limits, **options)
+    kept = "null space" if path is not start else "continuation"
     facts = {**plan.facts, "path_search": kept, "path_candidates": count}
     return dataclasses.replace(plan, facts=facts)
 
