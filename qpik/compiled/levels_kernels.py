@@ -274,6 +274,16 @@ def advance_kernel(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, p
 
 
 def _levels_daqp(A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws, handles):
+    """:func:`levels_daqp_loop`, the entry called from Python."""
+    return levels_daqp_loop(
+        A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws, handles
+    )
+
+
+@jit()
+def levels_daqp_loop(
+    A, b, kept, W, offsets, wflags, u_s, z, G, h, h_lo, lo, hi, params, ws, handles
+):
     """:func:`levels_advance` with daqp on workspace ``handles[i]`` for QP block ``i`` (its
     bounds capped at daqp's ``±1e30``); a block daqp does not solve is :data:`FAILED`."""
     while True:

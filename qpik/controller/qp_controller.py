@@ -13,6 +13,7 @@ from .._validation import check_matrix, check_scalar, check_vector
 from ..bounds import JointBox, joint_box
 from ..config import ControllerConfig
 from ..dls import _dls
+from ..engine.tasks import MAX_PROGRAMS, TaskProgram, find_program, snapshot
 from ..errors import InvalidInputError
 from ..hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
 from ..limits.collision import compiled_rows
@@ -55,6 +56,17 @@ def _levels_path(controller: QPController) -> Any:
     return LevelsStep.for_controller(controller, run_solver)
 
 
+def _program_arrays(controller: QPController) -> Any:
+    """The robot's packed kinematics for the tasks programs: a DH or URDF tree chain whose
+    ``tip_kinematics`` is its own forward pass (a subclass with its own kinematics methods has
+    none), else ``None``."""
+    from ..hotpath import robot_arrays
+
+    if getattr(controller.robot, "tip_kinematics", None) is None:
+        return None
+    return robot_arrays(controller.robot)
+
+
 _INF = float("inf")
 _POSITION = (3,)  # the shape of a position task's u; a (6,) twist is the pose task
 
@@ -87,6 +99,10 @@ class QPController(ControllerBase):
 
         self._hot = qp_hot_path(self)
         self._levels = _levels_path(self)  # the tasks form's compiled cascade (qpik.compiled)
+        # the tasks form in one kernel call (qpik.engine.tasks): kept programs, their limits
+        self._programs: list[Any] = []
+        self._programs_for: Any = None
+        self._arrays = _program_arrays(self) if self._levels is not None else None
 
     @property
     def engine(self) -> str:
@@ -115,6 +131,9 @@ class QPController(ControllerBase):
             self._hot.reset()
         if self._levels is not None:
             self._levels.reset()
+        for program in self._programs:
+            if isinstance(program, TaskProgram):
+                program.reset()
 
     def box(self, q: object, v_prev: object, a_prev: object | None = None) -> JointBox:
         """The joint box this controller would use at ``(q, v_prev)`` (the compiled kernel's
@@ -189,6 +208,23 @@ class QPController(ControllerBase):
             nullspace_gain.__class__ is float and 0.0 <= nullspace_gain < _INF
         ):
             nullspace_gain = check_scalar("nullspace_gain", nullspace_gain, low=0.0)
+        if (
+            tasks is not None
+            and self._arrays is not None
+            and not limits
+            and u is None
+            and z is None
+            and G is None
+            and h is None
+            and u_scalable is None
+            and W is None
+            and nullspace_gain is None
+        ):
+            program = self._program(tasks)
+            if program is not None:
+                res = program.step(q, v_prev, a_prev, damping)
+                if res is not None:
+                    return res
         hot = self._hot
         rows_from = None
         if limits and hot is not None and tasks is None and G is None and h is None:
@@ -335,6 +371,30 @@ class QPController(ControllerBase):
         )  # fmt: skip
 
     # ----------------------------------------------------------------- internals
+    def _program(self, tasks: object) -> TaskProgram | None:
+        """The kept :class:`~qpik.engine.tasks.TaskProgram` of ``tasks`` (made on first use;
+        ``None``: the tasks, the solvers or the robot have no compiled form)."""
+        programs = self._programs
+        if self._programs_for is not self.limits:  # new limits: new programs
+            programs.clear()
+            self._programs_for = self.limits
+        found = find_program(programs, tasks)  # type: ignore[arg-type]
+        if found is False:
+            levels = self._levels
+            settings = None if levels is None else levels.daqp_settings
+            found = None
+            if settings is not None:
+                found = TaskProgram.build(self, tasks, self._arrays, settings)
+            snap = snapshot(tasks)
+            if snap is None:
+                return None
+            if len(programs) >= MAX_PROGRAMS:
+                del programs[0]
+            programs.append(found if found is not None else (snap, None))
+        if found is None or not self._own_solvers():
+            return None
+        return found  # type: ignore[return-value]
+
     def _own_solvers(self) -> bool:
         """Whether the compiled cascade may run the step: the stage solvers are the ones this
         controller made (with a replaced one the general cascade runs, and reports its

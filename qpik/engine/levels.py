@@ -76,7 +76,7 @@ def _c(x: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=float)
 
 
-class _Space:
+class LevelSpace:
     """The buffer of one shape (level sizes, weighted levels, limit rows, stages, scalable
     part) and, on the daqp route, one daqp workspace per QP block."""
 
@@ -134,7 +134,7 @@ class LevelsStep:
         self._settings = dict(self.solver.settings) if direct else None
         self._make = lambda: make_solver(cfg.solver, cfg.solver_options, fast=cfg.fast_path)
         self._solvers: dict[int, QPSolver] = {}
-        self._spaces: dict[tuple[Any, ...], _Space] = {}
+        self._spaces: dict[tuple[Any, ...], LevelSpace] = {}
         self._params = np.array([0.0, float(cfg.strict_regularization), float(cfg.scale_weight), 0])
         self.backend = "daqp-direct" if direct else self.solver.name
         self.answered = 0
@@ -197,6 +197,11 @@ class LevelsStep:
             lo, hi, lo_src.astype(np.int8), hi_src.astype(np.int8), relaxed.astype(bool)
         )
 
+    @property
+    def daqp_settings(self) -> dict[str, Any] | None:
+        """The daqp settings of the route with daqp's C routines (``None``: another route)."""
+        return self._settings
+
     def reset(self) -> None:
         """Forget the workspaces and warm starts."""
         for space in self._spaces.values():
@@ -235,7 +240,7 @@ class LevelsStep:
         if space is None:
             if len(self._spaces) >= MAX_SHAPES:  # the oldest shape goes (its workspaces freed)
                 del self._spaces[next(iter(self._spaces))]
-            space = self._spaces[key] = _Space(n, sizes, weighted, p, stages, self._settings)
+            space = self._spaces[key] = LevelSpace(n, sizes, weighted, p, stages, self._settings)
         kept, W = A, _NO_W
         if any(weighted):
             kept = _c(np.concatenate([r.kept for r in levels]))

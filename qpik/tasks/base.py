@@ -165,11 +165,55 @@ class Targeted:
         return dataclasses.replace(task, target=target)
 
 
+@dataclass(frozen=True, eq=False)
+class CompiledSpec:
+    """What the compiled step needs of a built-in task (:mod:`qpik.compiled.tasks_kernels`).
+
+    Attributes
+    ----------
+    kind : int
+        :data:`~qpik.compiled.tasks_kernels.KIND_POSE`, ``KIND_POSITION``, ...
+    rows : int
+        The task's rows (0: a null-space term).
+    constants : (k,) array
+        ``[K, W^{1/2}]``, the weight's root diagonal (rows,) or row-major (rows, rows).
+    full_weight : bool
+        Whether the root is a full matrix.
+    live : (l,) array, optional
+        The task's own array of the values its setters change (target, feed-forward, scalable
+        part and their flags), kept in step with its fields: the step reads it every cycle.
+    """
+
+    kind: int
+    rows: int
+    constants: np.ndarray
+    full_weight: bool
+    live: np.ndarray | None = None
+
+
+def weight_spec(
+    kind: int, gain: float, weight: np.ndarray, live: np.ndarray | None
+) -> CompiledSpec:
+    """The :class:`CompiledSpec` of a task of ``kind`` with gain ``K`` and ``weight`` (``(m,)``
+    or ``(m, m)``, checked)."""
+    root = weight_sqrt(weight)
+    constants = np.concatenate([[float(gain)], root.reshape(-1)])
+    return CompiledSpec(kind, weight.shape[0], constants, root.ndim == 2, live)
+
+
 class Driven(Targeted):
     """The feed-forward setters of a task with ``feedforward`` and ``scalable`` fields of
-    :attr:`_FF_SIZE` entries (the position, orientation and pose tasks)."""
+    :attr:`_FF_SIZE` entries (the position, orientation and pose tasks), and the task's live
+    values for the compiled step (:class:`CompiledSpec`: ``[target (_TARGET_SIZE), ff, flag,
+    scalable, flag]``, written by the setters)."""
 
     _FF_SIZE: ClassVar[int]
+    _TARGET_SIZE: ClassVar[int]
+    if TYPE_CHECKING:
+        _live: np.ndarray
+        target: Any
+        feedforward: Any
+        scalable: Any
 
     def set_feedforward(self, feedforward: object | None) -> None:
         """Replace the feed-forward ``feedforward`` (checked: finite, real, the task's size;
@@ -181,10 +225,31 @@ class Driven(Targeted):
         self._set_optional("scalable", scalable)
 
     def _set_optional(self, field: str, value: object | None) -> None:
+        f = self._FF_SIZE
+        at = self._TARGET_SIZE + (0 if field == "feedforward" else f + 1)
+        live = self._live
         if value is None:
             object.__setattr__(self, field, None)
+            live[at + f] = 0.0
             return
-        overwrite(self, field, check_vector(f"{type(self).__name__}.{field}", value, self._FF_SIZE))
+        overwrite(self, field, check_vector(f"{type(self).__name__}.{field}", value, f))
+        live[at : at + f] = getattr(self, field)
+        live[at + f] = 1.0
+
+    def _start_live(self) -> None:
+        """The live values from the fields (end of ``__post_init__``)."""
+        t, f = self._TARGET_SIZE, self._FF_SIZE
+        live = np.zeros(t + 2 * f + 2)
+        object.__setattr__(self, "_live", live)
+        self._live_target()
+        for at, value in ((t, self.feedforward), (t + f + 1, self.scalable)):
+            if value is not None:
+                live[at : at + f] = value
+                live[at + f] = 1.0
+
+    def _live_target(self) -> None:
+        """The target into the live values (after a ``set_target``)."""
+        self._live[: self._TARGET_SIZE] = self.target.reshape(-1)
 
 
 def weight_sqrt(weight: np.ndarray) -> np.ndarray:

@@ -16,7 +16,19 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .base import CheckedRows, Task, TaskRows, check_weight, constant, filled, identity, zeros
+from ..compiled.tasks_kernels import KIND_DAMPING
+from .base import (
+    CheckedRows,
+    CompiledSpec,
+    Task,
+    TaskRows,
+    check_weight,
+    constant,
+    filled,
+    identity,
+    weight_spec,
+    zeros,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..robots.protocol import Robot
@@ -42,6 +54,16 @@ class DampingTask(Task):
         m = shape[0] if shape else None
         weight = constant(check_weight("DampingTask.weight", self.weight, m))
         object.__setattr__(self, "weight", weight)
+
+    def compiled_spec(self, n: int) -> CompiledSpec | None:
+        """The task for the compiled step (:class:`~qpik.tasks.base.CompiledSpec`); ``None``
+        for a subclass with its own ``compute`` or a weight that is not for ``n`` joints."""
+        w = self.weight
+        if w.ndim == 1 and w.shape[0] == 1:
+            w = filled(n, float(w[0]))
+        if type(self).compute is not DampingTask.compute or w.shape[0] != n:
+            return None
+        return weight_spec(KIND_DAMPING, 0.0, w, None)
 
     def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = 0``."""

@@ -21,8 +21,9 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from ..compiled.tasks_kernels import KIND_MANIPULABILITY
 from ..robots.tip import is_compiled_pass, manipulability_gradient
-from .base import CheckedRows, Task, TaskRows, check_gain, identity, ones
+from .base import CheckedRows, CompiledSpec, Task, TaskRows, check_gain, identity, ones
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..robots.protocol import Robot
@@ -43,6 +44,13 @@ class ManipulabilityTask(Task):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "gain", check_gain("ManipulabilityTask.gain", self.gain))
+
+    def compiled_spec(self, n: int) -> CompiledSpec | None:
+        """The term for the compiled step (:class:`~qpik.tasks.base.CompiledSpec`: ``z +=
+        k ∇w``); ``None`` for a subclass with its own ``compute``."""
+        if type(self).compute is not ManipulabilityTask.compute:
+            return None
+        return CompiledSpec(KIND_MANIPULABILITY, 0, np.array([self.gain]), False)
 
     def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = k ∇w``."""

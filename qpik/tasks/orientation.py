@@ -27,10 +27,13 @@ import numpy as np
 from .._optional import is_scipy_rotation
 from .._validation import as_real_array, short_repr
 from ..compiled.jit import jit
+from ..compiled.rotation_kernels import quaternion_kernel, rotation_error_kernel
+from ..compiled.tasks_kernels import KIND_ORIENTATION
 from ..errors import InvalidInputError
 from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
 from .base import (
     CheckedRows,
+    CompiledSpec,
     Driven,
     Task,
     TaskRows,
@@ -39,6 +42,7 @@ from .base import (
     check_weight,
     constant,
     overwrite,
+    weight_spec,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -116,72 +120,6 @@ def rotation_kernel(r, out):
 
 
 @jit()
-def quaternion_kernel(m):
-    r"""The unit quaternion ``(x, y, z, w)``, ``w ≥ 0`` (the shorter rotation), of the rotation
-    matrix ``m`` (its upper-left 3x3 block).
-
-    Shepperd's choice: by the largest of :math:`m_{00}, m_{11}, m_{22}, \mathrm{tr}\,m`, the
-    quaternion component it gives best, the others from the sums and differences of ``m``'s
-    off-diagonal pairs (scipy's ``Rotation.from_matrix`` of an orthonormal matrix); then
-    normalised, and negated if ``w < 0`` (at ``w = 0``: the first non-zero of ``x, y, z``
-    made positive).
-    """
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    choice, best = 0, m[0, 0]
-    if m[1, 1] > best:
-        choice, best = 1, m[1, 1]
-    if m[2, 2] > best:
-        choice, best = 2, m[2, 2]
-    if trace > best:
-        choice = 3
-    if choice == 0:
-        x, y, z = 1.0 - trace + 2.0 * m[0, 0], m[1, 0] + m[0, 1], m[2, 0] + m[0, 2]
-        w = m[2, 1] - m[1, 2]
-    elif choice == 1:
-        x, y, z = m[1, 0] + m[0, 1], 1.0 - trace + 2.0 * m[1, 1], m[2, 1] + m[1, 2]
-        w = m[0, 2] - m[2, 0]
-    elif choice == 2:
-        x, y, z = m[2, 0] + m[0, 2], m[2, 1] + m[1, 2], 1.0 - trace + 2.0 * m[2, 2]
-        w = m[1, 0] - m[0, 1]
-    else:
-        x, y, z, w = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1], 1.0 + trace
-    sign = 1.0 / np.sqrt(x * x + y * y + z * z + w * w)
-    if w < 0.0 or (w == 0.0 and (x < 0.0 or (x == 0.0 and (y < 0.0 or (y == 0.0 and z < 0.0))))):
-        sign = -sign
-    return x * sign, y * sign, z * sign, w * sign
-
-
-@jit()
-def rotation_error_kernel(target, rotation, out, o):
-    r"""``out[o:o+3] = rotvec(R* Rᵀ)`` [rad] of ``target = R*`` and ``rotation = R`` (their
-    upper-left 3x3 blocks).
-
-    The quaternion of :math:`M = R^* R^T` (:func:`quaternion_kernel`), then
-    :math:`\theta = 2\,\mathrm{atan2}(\|v\|, w)` and ``rotvec = θ v / sin(θ/2)`` (the
-    series ``2 + θ²/12 + 7θ⁴/2880`` of ``θ / sin(θ/2)`` for ``θ ≤ 1e-3``), as scipy's
-    ``as_rotvec``. ``M`` is not re-orthonormalised: both inputs are rotations.
-    """
-    m = np.empty((3, 3))
-    for r in range(3):
-        for c in range(3):
-            m[r, c] = (
-                target[r, 0] * rotation[c, 0]
-                + target[r, 1] * rotation[c, 1]
-                + target[r, 2] * rotation[c, 2]
-            )
-    x, y, z, w = quaternion_kernel(m)
-    angle = 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), w)
-    if angle <= 1e-3:
-        a2 = angle * angle
-        scale = 2.0 + a2 / 12.0 + 7.0 * a2 * a2 / 2880.0
-    else:
-        scale = angle / np.sin(0.5 * angle)
-    out[o] = scale * x
-    out[o + 1] = scale * y
-    out[o + 2] = scale * z
-
-
-@jit()
 def orthonormalize_kernel(r, out):
     """``out`` (3, 3): the rotation of the unit quaternion of ``r`` (:func:`quaternion_kernel`),
     scipy's ``as_matrix`` formula: ``r`` re-orthonormalised to rounding."""
@@ -242,6 +180,7 @@ class OrientationTask(Driven, Task):
     feedforward: Any = None
     scalable: Any = None
     _FF_SIZE: ClassVar[int] = 3
+    _TARGET_SIZE: ClassVar[int] = 9
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -251,6 +190,7 @@ class OrientationTask(Driven, Task):
         for name in ("feedforward", "scalable"):
             value = check_optional_vector(f"OrientationTask.{name}", getattr(self, name), 3)
             set_(self, name, constant(value))
+        self._start_live()
 
     def set_target(self, target: object) -> None:
         """Turn the target to ``R*`` (3, 3) (a rotation, checked as by the constructor), in
@@ -260,6 +200,14 @@ class OrientationTask(Driven, Task):
             set_rotation("OrientationTask.target", target, buf)
         else:
             overwrite(self, "target", check_rotation("OrientationTask.target", target))
+        self._live_target()
+
+    def compiled_spec(self, n: int) -> CompiledSpec | None:
+        """The task for the compiled step (:class:`~qpik.tasks.base.CompiledSpec`); ``None``
+        for a subclass with its own ``compute``."""
+        if type(self).compute is not OrientationTask.compute:
+            return None
+        return weight_spec(KIND_ORIENTATION, self.gain, self.weight, self._live)
 
     def error(self, robot: Robot, q: np.ndarray) -> np.ndarray:
         """``rotvec(R* R(q)ᵀ)`` (3,) [rad]."""

@@ -21,11 +21,14 @@ from scipy.linalg import block_diag
 
 from .._validation import as_real_array, short_repr
 from ..compiled.jit import jit
+from ..compiled.rotation_kernels import pose_error_kernel
+from ..compiled.tasks_kernels import KIND_POSE
 from ..errors import InvalidInputError
 from ..robots.chain import MAX_LENGTH
 from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
 from .base import (
     CheckedRows,
+    CompiledSpec,
     Driven,
     Task,
     TaskRows,
@@ -35,8 +38,9 @@ from .base import (
     check_weight,
     constant,
     overwrite,
+    weight_spec,
 )
-from .orientation import as_matrix, check_rotation, rotation_error_kernel, rotation_kernel
+from .orientation import as_matrix, check_rotation, rotation_kernel
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..robots.protocol import Robot
@@ -116,6 +120,7 @@ class PoseTask(Driven, Task):
     feedforward: Any = None
     scalable: Any = None
     _FF_SIZE: ClassVar[int] = 6
+    _TARGET_SIZE: ClassVar[int] = 16
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -128,6 +133,7 @@ class PoseTask(Driven, Task):
             set_(self, name, constant(value))
         weight = _block_weight(self.position_weight, self.orientation_weight)
         set_(self, "_weight", constant(weight))
+        self._start_live()
 
     if TYPE_CHECKING:  # set by __post_init__, not a dataclass field at run time
         _weight: np.ndarray = field(init=False, repr=False)
@@ -152,6 +158,14 @@ class PoseTask(Driven, Task):
         )
         if not (fast and pose_kernel(t, buf)):
             overwrite(self, "target", check_pose("PoseTask.target", target))
+        self._live_target()
+
+    def compiled_spec(self, n: int) -> CompiledSpec | None:
+        """The task for the compiled step (:class:`~qpik.tasks.base.CompiledSpec`); ``None``
+        for a subclass with its own ``compute``."""
+        if type(self).compute is not PoseTask.compute:
+            return None
+        return weight_spec(KIND_POSE, self.gain, self._weight, self._live)
 
     def error(self, robot: Robot, q: np.ndarray) -> np.ndarray:
         """``[p* − p; rotvec(R* Rᵀ)]`` (6,) [m, rad]."""
@@ -167,15 +181,6 @@ class PoseTask(Driven, Task):
             u += self.feedforward
         rows = CheckedRows if is_compiled_pass(robot) else TaskRows
         return rows(jac, u, self._weight, self.scalable)
-
-
-@jit()
-def pose_error_kernel(target, pose, out):
-    """``out = [p* − p; rotvec(R* Rᵀ)]`` (6,) [m, rad] of ``pose`` (4, 4) against ``target``
-    (4, 4) (:func:`~qpik.tasks.orientation.rotation_error_kernel` for the angular part)."""
-    for r in range(3):
-        out[r] = target[r, 3] - pose[r, 3]
-    rotation_error_kernel(target, pose, out, 3)
 
 
 def pose_error(target: np.ndarray, pose: np.ndarray) -> np.ndarray:

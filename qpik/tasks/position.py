@@ -17,10 +17,12 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from ..compiled.jit import jit
+from ..compiled.tasks_kernels import KIND_POSITION
 from ..robots.chain import MAX_LENGTH
 from ..robots.tip import is_compiled_pass, position_and_jacobian
 from .base import (
     CheckedRows,
+    CompiledSpec,
     Driven,
     Task,
     TaskRows,
@@ -30,6 +32,7 @@ from .base import (
     check_weight,
     constant,
     overwrite,
+    weight_spec,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -67,6 +70,7 @@ class PositionTask(Driven, Task):
     feedforward: Any = None
     scalable: Any = None
     _FF_SIZE: ClassVar[int] = 3
+    _TARGET_SIZE: ClassVar[int] = 3
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -76,6 +80,7 @@ class PositionTask(Driven, Task):
         for name in ("feedforward", "scalable"):
             value = check_optional_vector(f"PositionTask.{name}", getattr(self, name), 3)
             set_(self, name, constant(value))
+        self._start_live()
 
     def set_target(self, target: object) -> None:
         """Move the target to ``p*`` (3,) [m] (finite real numbers within 100 m), in place; a
@@ -90,6 +95,14 @@ class PositionTask(Driven, Task):
         )
         if not (fast and point_kernel(x, buf)):
             overwrite(self, "target", check_point("PositionTask.target", target))
+        self._live_target()
+
+    def compiled_spec(self, n: int) -> CompiledSpec | None:
+        """The task for the compiled step (:class:`~qpik.tasks.base.CompiledSpec`); ``None``
+        for a subclass with its own ``compute``."""
+        if type(self).compute is not PositionTask.compute:
+            return None
+        return weight_spec(KIND_POSITION, self.gain, self.weight, self._live)
 
     def error(self, robot: Robot, q: np.ndarray) -> np.ndarray:
         """``p* − p(q)`` (3,) [m]."""

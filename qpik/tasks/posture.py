@@ -17,9 +17,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._validation import check_vector
+from ..compiled.tasks_kernels import KIND_POSTURE
 from ..errors import InvalidInputError
 from .base import (
     CheckedRows,
+    CompiledSpec,
     Targeted,
     Task,
     TaskRows,
@@ -28,6 +30,7 @@ from .base import (
     constant,
     identity,
     overwrite,
+    weight_spec,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -61,12 +64,24 @@ class PostureTask(Targeted, Task):
         object.__setattr__(self, "gain", check_gain("PostureTask.gain", self.gain))
         weight = check_weight("PostureTask.weight", self.weight, target.shape[0])
         object.__setattr__(self, "weight", constant(weight))
+        object.__setattr__(self, "_live", np.array(target, dtype=float))  # the compiled step's
+
+    if TYPE_CHECKING:  # set by __post_init__
+        _live: np.ndarray
 
     def set_target(self, target: object) -> None:
         """Move the reference to ``q*`` (n,) [rad] (finite real numbers, the same ``n``), in
         place."""
         n = self.target.shape[0]
         overwrite(self, "target", check_vector("PostureTask.target", target, n))
+        self._live[:] = self.target
+
+    def compiled_spec(self, n: int) -> CompiledSpec | None:
+        """The task for the compiled step (:class:`~qpik.tasks.base.CompiledSpec`); ``None``
+        for a subclass with its own ``compute`` or a target that is not ``(n,)``."""
+        if type(self).compute is not PostureTask.compute or self.target.shape[0] != n:
+            return None
+        return weight_spec(KIND_POSTURE, self.gain, self.weight, self._live)
 
     def compute(self, robot: Robot, q: np.ndarray) -> TaskRows:
         """``J = I``, ``u = K (q* − q)``."""

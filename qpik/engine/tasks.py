@@ -1,0 +1,269 @@
+"""The tasks form's step in one kernel call: :class:`TaskProgram`.
+
+A program is made once for one list of built-in tasks (every task has a ``compiled_spec``: the
+tasks of :mod:`qpik.tasks`, not a subclass with its own ``compute``) on a robot with compiled
+kinematics (a DH chain or a URDF tree chain), a daqp controller with daqp's C routines bound
+and no limit rows. It packs the tasks' kinds, weights' roots and gains, the robot's parameters,
+the limits and the cascade's workspace into flat arrays. Each step then gathers the tasks' live
+values (their targets and feed-forwards, which their setters keep in their own arrays) with one
+``numpy.concatenate`` and makes one call of :func:`qpik.compiled.tasks_kernels.tasks_daqp`: the
+rows, the box, the cascade, the clip, the status and the level reports, the same formulas and
+order as the general path (:meth:`qpik.controller.QPController.step`), which remains the
+reference and takes over whenever the kernel does not answer (bad input, a daqp failure).
+
+The controller keeps a few programs, matched to ``tasks`` by equality of the lists (the
+tasks compare by identity): the same task objects in the same levels, in a list made anew every
+cycle or kept, find their program.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..compiled.kinematics import tip_size
+from ..compiled.levels_kernels import DONE, FAILED, FAILED_QP
+from ..compiled.qp_kernels import PRESSED_TOL
+from ..compiled.tasks_kernels import (
+    CONSTS_,
+    HAS_Z,
+    I_HEADER,
+    LEVELS_,
+    LIVE_,
+    OFFSETS_,
+    PARAMS,
+    ROBOT_,
+    ROWS0_,
+    ROWS_,
+    STAGES_,
+    STRICT_,
+    TASK_INTS,
+    TASKS_,
+    fbuf_regions,
+    fbuf_size,
+    result_size,
+    tasks_daqp,
+)
+from ..hierarchy import parse_levels
+from ..step import LevelReport, StepStatus
+from .levels import LevelSpace
+from .results import _STATUSES, HotStepResult
+
+_pc = time.perf_counter
+_empty = np.empty
+_EMPTY = np.zeros(0)
+_new = object.__new__
+#: programs a controller keeps (the oldest goes)
+MAX_PROGRAMS = 8
+
+
+def snapshot(tasks: object) -> Any:
+    """A copy of the list structure of ``tasks`` (the same task objects), or ``None`` for
+    anything but a list or tuple of tasks or of lists or tuples of tasks."""
+    kind = tasks.__class__
+    if kind is not list and kind is not tuple:
+        return None
+    out = []
+    for item in tasks:  # type: ignore[attr-defined]
+        inner = item.__class__
+        out.append(inner(item) if inner is list or inner is tuple else item)
+    return kind(out)
+
+
+class TasksStepResult(HotStepResult):
+    """A :class:`~qpik.controller.StepResult` of a :class:`TaskProgram` step: the fields of
+    :class:`~qpik.engine.results.HotStepResult`, and ``levels`` built from the same buffer on
+    first access (``functools.cached_property``: the dataclass default ``()`` is a class
+    attribute, which a ``__getattr__`` would never see)."""
+
+    @functools.cached_property
+    def levels(self) -> tuple[LevelReport, ...]:  # type: ignore[override]
+        """One :class:`~qpik.step.LevelReport` per level with rows, views of the buffer."""
+        d = self.__dict__
+        out, (n, rows, offsets) = d["v"].base, d["_layout"]
+        o = 7 * n + 10
+        return tuple(
+            LevelReport(
+                out[o + lo : o + hi],
+                out[o + rows + lo : o + rows + hi],
+                float(out[o + 2 * rows + k]),
+            )
+            for k, (lo, hi) in enumerate(itertools.pairwise(offsets))
+        )
+
+
+class TaskProgram:
+    """One list of tasks packed for :func:`~qpik.compiled.tasks_kernels.tasks_daqp` (module
+    doc). Made by :meth:`build`; :meth:`step` returns ``None`` whenever the general path has to
+    run the step."""
+
+    def __init__(
+        self, controller: Any, tasks: Any, specs: list[list[Any]], strict: bool, arrays: Any,
+        settings: Any,
+    ) -> None:  # fmt: skip
+        cfg, limits, n = controller.config, controller.limits, controller.n
+        self.tasks = tasks
+        self.limits = limits
+        self.solver = controller.solver
+        row_levels = [[s for s in level if s.rows] for level in specs]
+        row_levels = [level for level in row_levels if level]
+        has_z = any(s.rows == 0 for level in specs for s in level)
+        sizes = [sum(s.rows for s in level) for level in row_levels]
+        rows, rows0, levels = sum(sizes), sizes[0], len(row_levels)
+        stages = levels - 1 + int(has_z) if strict else 0
+        flat = [(k, s) for k, level in enumerate(row_levels) for s in level]
+        flat += [(-1, s) for level in specs for s in level if s.rows == 0]
+        offsets = np.zeros(levels + 1, dtype=np.int64)
+        np.cumsum(sizes, out=offsets[1:])
+        itab = np.zeros(I_HEADER + TASK_INTS * len(flat) + 2 * levels + 1, dtype=np.int64)
+        consts, lives = [], []
+        c_at, l_at, r_at = 0, 0, np.zeros(levels, dtype=np.int64)
+        for t, (k, s) in enumerate(flat):
+            row = I_HEADER + TASK_INTS * t
+            r0 = int(offsets[k] + r_at[k]) if k >= 0 else 0
+            if k >= 0:
+                r_at[k] += s.rows
+            itab[row : row + TASK_INTS] = (s.kind, k, r0, s.rows, l_at, c_at, s.full_weight)
+            consts.append(s.constants)
+            c_at += s.constants.shape[0]
+            if s.live is not None:
+                lives.append(s.live)
+                l_at += s.live.shape[0]
+        at = I_HEADER + TASK_INTS * len(flat)
+        itab[at : at + levels + 1] = offsets
+        packed = arrays.packed()
+        itab[TASKS_], itab[LEVELS_], itab[ROWS_], itab[ROWS0_] = len(flat), levels, rows, rows0
+        itab[STAGES_], itab[STRICT_], itab[OFFSETS_] = stages, int(strict), at
+        itab[CONSTS_], itab[LIVE_], itab[ROBOT_] = c_at, l_at, packed.shape[0]
+        itab[HAS_Z] = int(has_z or not strict)  # the weighted level always has a z (0 without)
+        fbuf = np.zeros(fbuf_size.py_func(n, rows, rows0, c_at, l_at, packed.shape[0]))
+        regions = fbuf_regions.py_func(fbuf, n, rows, rows0, c_at, l_at, packed.shape[0])
+        c, live, rp, *_, lim, _kin, params = regions[:10]
+        c[:] = np.concatenate(consts)
+        rp[:] = packed
+        lim[0], lim[1], lim[2], lim[3] = limits.q_min, limits.q_max, limits.v_max, limits.a_max
+        lim[4] = np.inf if limits.j_max is None else limits.j_max
+        lim[5] = np.minimum(limits.a_max * cfg.dt * cfg.dt, PRESSED_TOL)
+        params[:] = (
+            float(cfg.damping), float(cfg.strict_regularization), float(cfg.scale_weight),
+            float(strict), float(cfg.dt), 0.0, float(arrays.kind),
+        )  # fmt: skip
+        use_jerk = cfg.use_jerk
+        self._jerk_auto = use_jerk is None and limits.j_max is not None
+        params[5] = float(bool(use_jerk) and limits.j_max is not None)
+        self._params = params
+        self._lam = float(cfg.damping)
+        self._strict = strict
+        self._lives = lives
+        self._live = live
+        self._itab, self._fbuf = itab, fbuf
+        self._space = LevelSpace(n, tuple(sizes), (False,) * levels, 0, stages, settings)
+        self._ws, self._handles = self._space.ws, self._space.handles
+        self._out_size = result_size.py_func(n, rows)
+        self._layout = (n, rows, tuple(int(o) for o in offsets))
+        self._kernel = tasks_daqp()
+        assert tip_size.py_func(n) > 0 and PARAMS == params.shape[0]
+
+    @classmethod
+    def build(
+        cls, controller: Any, tasks: object, arrays: Any, settings: Any
+    ) -> TaskProgram | None:
+        """The program of ``tasks`` for ``controller``, or ``None`` when a task has no
+        compiled form (a user's task, a subclass with its own ``compute``), the tasks are not
+        valid (the general path raises), or the kernel is not available here."""
+        snap = snapshot(tasks)
+        if snap is None or tasks_daqp() is None:
+            return None
+        try:
+            parsed = parse_levels(snap)
+        except Exception:  # the general path says what is wrong
+            return None
+        n = controller.n
+        specs: list[list[Any]] = []
+        for level in parsed.levels:
+            out = []
+            for task in level:
+                spec_of = getattr(task, "compiled_spec", None)
+                spec = None if spec_of is None else spec_of(n)
+                if spec is None:
+                    return None
+                out.append(spec)
+            specs.append(out)
+        if not any(s.rows for level in specs for s in level):
+            return None
+        return cls(controller, snap, specs, parsed.strict, arrays, settings)
+
+    def matches(self, tasks: object) -> bool:
+        """Whether ``tasks`` are this program's (the same objects in the same levels)."""
+        try:
+            return bool(tasks == self.tasks)
+        except Exception:  # an entry whose == does not give a truth value
+            return False
+
+    def reset(self) -> None:
+        """Forget the daqp workspaces' warm starts."""
+        self._space.reset()
+
+    def step(
+        self, q: object, v_prev: object, a_prev: object | None, damping: float | None
+    ) -> TasksStepResult | None:
+        """One step (arguments as :meth:`~qpik.controller.QPController.step`), or ``None``."""
+        t0 = _pc()
+        lives = self._lives
+        if lives:
+            np.concatenate(lives, out=self._live)
+        params = self._params
+        lam = self._lam if damping is None else damping
+        if lam == 0.0 and not self._strict:
+            return None  # λ = 0 turns one weighted level strict: the general path's rule
+        params[0] = lam
+        if self._jerk_auto:
+            params[5] = 0.0 if a_prev is None else 1.0
+        out = _empty(self._out_size)
+        ws = self._ws
+        try:
+            code = self._kernel(
+                q, v_prev, _EMPTY if a_prev is None else a_prev, self._itab, self._fbuf, ws,
+                self._handles, out,
+            )  # fmt: skip
+        except TypeError:  # an argument the compiled signature does not take
+            return None
+        if code != DONE:
+            if code == FAILED:
+                self._space.reset(int(ws[FAILED_QP]))
+            return None
+        n = self._layout[0]
+        res = _new(TasksStepResult)
+        d = res.__dict__
+        d["v"] = out[:n]
+        d["status"] = status = _STATUSES[int(out[7 * n + 8])]
+        d["scale"] = float(out[7 * n + 6])
+        d["levels_solved"] = int(out[7 * n + 7])
+        d["_layout"] = self._layout
+        if status is StepStatus.UNREACHABLE or out[7 * n + 9] != 0.0:
+            d["unreachable"] = True
+        d["solve_time"] = _pc() - t0
+        return res
+
+
+def find_program(
+    programs: list[TaskProgram | tuple[Any, None]], tasks: Sequence[Any]
+) -> TaskProgram | bool | None:
+    """The kept program of ``tasks``; ``None`` when ``tasks`` are known to have none; ``False``
+    when they are not known."""
+    for entry in programs:
+        if isinstance(entry, TaskProgram):
+            if entry.matches(tasks):
+                return entry
+        else:
+            try:
+                if tasks == entry[0]:
+                    return None
+            except Exception:
+                continue
+    return False
