@@ -18,7 +18,7 @@ import pytest
 from conftest import panda_urdf, random_q
 from scipy.spatial.transform import Rotation
 
-from qpik import ControllerConfig, InvalidInputError, QPController
+from qpik import ControllerConfig, InvalidInputError, QPController, hotpath
 from qpik.compiled import chain_arrays, kinematics
 from qpik.hierarchy import evaluate_levels, parse_levels
 from qpik.robots import (
@@ -42,6 +42,7 @@ from qpik.tasks import (
     rotation_error,
 )
 from qpik.tasks.base import check_rows, weight_sqrt
+from qpik.testing import general_path
 
 ROBOTS = {
     "panda_dh": panda,
@@ -216,9 +217,14 @@ def test_bad_q_raises_and_is_never_cached() -> None:
     assert robot.tip_kinematics(q) is kin
 
 
-def test_a_step_makes_one_forward_pass(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("compiled", [False, True], ids=["general path", "task program"])
+def test_a_step_makes_one_forward_pass(monkeypatch: pytest.MonkeyPatch, compiled: bool) -> None:
     """PoseTask + PostureTask + ManipulabilityTask and the controller's own kinematics: one
-    kernel call per step (four before: pose, pose Jacobian, ∇w, the step's x and w)."""
+    kernel call per step on the general path (four before: pose, pose Jacobian, ∇w, the step's
+    x and w); none through the robot with a task program, whose kernel makes its own pass (every
+    step answered there)."""
+    if compiled and not hotpath.HAVE_NUMBA:
+        pytest.skip("task programs need numba (qpik[fast])")
     for robot in (panda(), example_arm7()):
         calls = []
         kernel = robot._tip._kernel
@@ -231,12 +237,14 @@ def test_a_step_makes_one_forward_pass(monkeypatch: pytest.MonkeyPatch) -> None:
         q = 0.5 * (robot.limits.q_min + robot.limits.q_max)
         tasks = [PoseTask(robot.pose(q + 0.05), 2.0), PostureTask(q, 1.0, 1e-3)]
         tasks.append(ManipulabilityTask(0.1))
-        ctrl = QPController(robot, ControllerConfig(damping=1e-2))
+        with general_path(not compiled):
+            ctrl = QPController(robot, ControllerConfig(damping=1e-2))
         v = np.zeros(robot.n)
-        for _ in range(3):
+        for k in range(3):
             calls.clear()
             res = ctrl.step(q, v, tasks=tasks)
-            assert len(calls) == 1
+            assert len(calls) == (0 if compiled else 1)
+            assert ctrl.compiled_steps == (k + 1 if compiled else 0)
             q, v = q + res.v * 1e-3, res.v
 
 

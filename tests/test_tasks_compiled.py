@@ -114,9 +114,9 @@ def _closed_loop(
     for target in targets:
         tasks = make(q, target)
         ref = general.step(q, v, tasks=tasks, limits=limits)
-        before = compiled._levels.answered
+        before = compiled.compiled_steps
         got = compiled.step(q, v, tasks=tasks, limits=limits)
-        counts["compiled"] += compiled._levels.answered - before
+        counts["compiled"] += compiled.compiled_steps - before
         fell = StepStatus.FALLBACK in (got.status, ref.status)
         if flaky and fell and got.status is not ref.status:
             counts["either fell back"] += 1
@@ -299,10 +299,10 @@ def test_failures_and_replaced_solvers_go_to_the_general_cascade(monkeypatch) ->
     tasks = [[PoseTask(target, gain=GAIN)], [PostureTask(q + 0.01)]]
     e0 = np.eye(n)[:1]
     infeasible = (LinearLimit(np.vstack([e0, -e0]), np.array([-1.0, -1.0])),)  # 1 ≤ v_0 ≤ -1
-    before = compiled._levels.answered
+    before = compiled.compiled_steps
     got = compiled.step(q, v, tasks=tasks, limits=infeasible)
     ref = general.step(q, v, tasks=tasks, limits=infeasible)
-    assert ref.status is StepStatus.FALLBACK and compiled._levels.answered == before
+    assert ref.status is StepStatus.FALLBACK and compiled.compiled_steps == before
     _same(got, ref, 0.0)
     for attr in ("solver", "_stage2"):
         ctrl = QPController(robot, cfg)
@@ -311,7 +311,7 @@ def test_failures_and_replaced_solvers_go_to_the_general_cascade(monkeypatch) ->
         for _ in range(3):
             res = ctrl.step(q, v, tasks=tasks)
             assert res.status is not StepStatus.FALLBACK
-        assert ctrl._levels.answered == 0, attr
+        assert ctrl.compiled_steps == 0, attr
         assert replaced.calls >= 3 or attr == "_stage2"  # stage 2 may need no solve
         _same(res, general.step(q, v, tasks=tasks), 0.0)
 
@@ -337,9 +337,9 @@ def test_strict_u_form_with_another_solver(solver: str, monkeypatch) -> None:  #
         u = GAIN * (target - robot.position(q))
         kw = forms[k % len(forms)]
         ref = general.step(q, v, u, **kw)
-        before = compiled._levels.answered
+        before = compiled.compiled_steps
         got = compiled.step(q, v, u, **kw)
-        solved += compiled._levels.answered - before
+        solved += compiled.compiled_steps - before
         if solver == "proxqp" and StepStatus.FALLBACK in (got.status, ref.status):
             disagree += got.status is not ref.status  # see _closed_loop
         else:
@@ -373,7 +373,7 @@ def test_many_shapes_keep_a_bounded_cache(monkeypatch) -> None:  # type: ignore[
         got = compiled.step(q, v, tasks=tasks, limits=limits)
         _same(got, general.step(q, v, tasks=tasks, limits=limits), DIRECT_TOL)
         assert len(compiled._levels._spaces) <= MAX_SHAPES
-    assert compiled._levels.answered == MAX_SHAPES + 6
+    assert compiled.compiled_steps == MAX_SHAPES + 6
 
 
 def test_strict_position_then_the_z_stage(monkeypatch) -> None:  # type: ignore[no-untyped-def]

@@ -102,6 +102,7 @@ class QPController(ControllerBase):
         # the tasks form in one kernel call (qpik.engine.tasks): kept programs, their limits
         self._programs: list[Any] = []
         self._programs_for: Any = None
+        self._dropped = 0  # steps answered by programs no longer kept
         self._arrays = _program_arrays(self) if self._levels is not None else None
 
     @property
@@ -117,6 +118,16 @@ class QPController(ControllerBase):
         """The compiled cascade the tasks form runs (read-only, :mod:`qpik.engine.levels`):
         ``"daqp-direct"`` or the stage solver's name; ``"numpy"`` on the general path."""
         return "numpy" if self._levels is None else str(self._levels.backend)
+
+    @property
+    def compiled_steps(self) -> int:
+        """Steps of this controller answered by a compiled tasks path: a task program
+        (:mod:`qpik.engine.tasks`) or the compiled cascade (:mod:`qpik.engine.levels`, which
+        also runs the ``u`` form's strict and weighted-with-rows steps); the others took the
+        general cascade (read-only, a testing seam)."""
+        levels = 0 if self._levels is None else self._levels.answered
+        kept = sum(p.answered for p in self._programs if isinstance(p, TaskProgram))
+        return levels + kept + self._dropped
 
     def _make_solver(self) -> QPSolver:
         cfg = self.config
@@ -376,6 +387,7 @@ class QPController(ControllerBase):
         ``None``: the tasks, the solvers or the robot have no compiled form)."""
         programs = self._programs
         if self._programs_for is not self.limits:  # new limits: new programs
+            self._dropped += sum(p.answered for p in programs if isinstance(p, TaskProgram))
             programs.clear()
             self._programs_for = self.limits
         found = find_program(programs, tasks)  # type: ignore[arg-type]
@@ -389,7 +401,8 @@ class QPController(ControllerBase):
             if snap is None:
                 return None
             if len(programs) >= MAX_PROGRAMS:
-                del programs[0]
+                old = programs.pop(0)
+                self._dropped += old.answered if isinstance(old, TaskProgram) else 0
             programs.append(found if found is not None else (snap, None))
         if found is None or not self._own_solvers():
             return None

@@ -167,6 +167,8 @@ class TaskProgram:
         self._out_size = result_size.py_func(n, rows)
         self._layout = (n, rows, tuple(int(o) for o in offsets))
         self._kernel = tasks_daqp()
+        #: steps this program answered
+        self.answered = 0
         assert tip_size.py_func(n) > 0 and PARAMS == params.shape[0]
 
     @classmethod
@@ -247,6 +249,7 @@ class TaskProgram:
         d["_layout"] = self._layout
         if status is StepStatus.UNREACHABLE or out[7 * n + 9] != 0.0:
             d["unreachable"] = True
+        self.answered += 1
         d["solve_time"] = _pc() - t0
         return res
 
