@@ -44,6 +44,7 @@ from .bounds import JointBox
 from .compiled import strict_kernels
 from .compiled.qp_kernels import weighted_qp_matrices
 from .compiled.strict_kernels import FIXED_ROW_TOL as FIXED_ROW_TOL
+from .compiled.task_rows import root_times
 from .solvers import QP
 from .tasks.base import TaskRows, weight_sqrt
 
@@ -112,11 +113,13 @@ def stack_level(rows: Sequence[TaskRows]) -> LevelRows:
             cmds.append(s * r.velocity)
             if any_scalable:
                 scal.append(np.zeros_like(s) if r.scalable is None else s * r.scalable)
-        else:
-            blocks.append(s @ r.jacobian)
-            cmds.append(s @ r.velocity)
+        else:  # the products summed as the compiled step sums them (root_times)
+            blocks.append(root_times(s, r.jacobian))
+            cmds.append(root_times(s, r.velocity))
             if any_scalable:
-                scal.append(np.zeros(s.shape[0]) if r.scalable is None else s @ r.scalable)
+                scal.append(
+                    np.zeros(s.shape[0]) if r.scalable is None else root_times(s, r.scalable)
+                )
     if len(rows) == 1:  # one task: its rows as they are (vstack would copy them again)
         return LevelRows(blocks[0], cmds[0], scal[0] if any_scalable else None)
     return LevelRows(

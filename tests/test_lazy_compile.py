@@ -22,7 +22,7 @@ PROBE = r"""
 import json, sys
 import numpy as np
 import qpik
-from qpik.compiled import daqp_direct, levels_kernels, step_kernels
+from qpik.compiled import daqp_direct, levels_kernels, step_kernels, tasks_kernels
 from qpik.tasks import PoseTask, PostureTask
 
 ENTRIES = ["dls_hot_kernel", "qp_build_kernel", "qp_finish_kernel", "state_kernel"]
@@ -34,6 +34,7 @@ def compiled():
         "qp_daqp": "qp_daqp_kernel" in vars(daqp_direct),
         "advance": levels_kernels.levels_advance.cache_info().currsize,
         "levels_daqp": levels_kernels.levels_daqp.cache_info().currsize,
+        "tasks_daqp": tasks_kernels.tasks_daqp.cache_info().currsize,
         "batch": "qpik.compiled.batch_kernels" in sys.modules,
     }
 
@@ -68,16 +69,20 @@ def probe() -> dict:
 
 def test_constructing_a_controller_compiles_no_entry_kernel(probe: dict) -> None:
     assert probe["construct"] == {
-        "entries": [], "qp_daqp": False, "advance": 0, "levels_daqp": 0, "batch": False
+        "entries": [], "qp_daqp": False, "advance": 0, "levels_daqp": 0, "tasks_daqp": 0,
+        "batch": False,
     }  # fmt: skip
 
 
-def test_the_tasks_form_compiles_its_cascade_only(probe: dict) -> None:
-    """The strict tasks form with daqp runs one kernel (``levels_daqp``): neither the u-form
-    entries, nor the fused u-form daqp kernel, nor the Python-route stage kernel compile."""
+def test_the_tasks_form_compiles_its_program_kernel_only(probe: dict) -> None:
+    """The strict tasks form of built-in tasks with daqp runs one kernel (``tasks_daqp``, the
+    task program of qpik.engine.tasks): neither the u-form entries, nor the fused u-form daqp
+    kernel, nor the cascade's own entries (``levels_daqp``, the Python-route stage kernel)
+    compile."""
     assert probe["tasks_engine"] == "daqp-direct" and probe["tasks_v_finite"]
     assert probe["tasks"] == {
-        "entries": [], "qp_daqp": False, "advance": 0, "levels_daqp": 1, "batch": False
+        "entries": [], "qp_daqp": False, "advance": 0, "levels_daqp": 0, "tasks_daqp": 1,
+        "batch": False,
     }  # fmt: skip
 
 

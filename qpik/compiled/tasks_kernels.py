@@ -31,8 +31,9 @@ manipulability  (``z``)       ``z += k ∇w``
 ==============  ============  ==========================================================
 
 Layout. ``itab`` (int64): :data:`I_HEADER` entries (tasks, levels, rows, first-level rows,
-stages, strict, offset of ``offsets``, region sizes, ``z`` given), then :data:`TASK_INTS` per task (kind, level, first
-row, rows, offset of its live values in ``fbuf``, offset of its constants, full weight 0/1),
+stages, strict, offset of ``offsets``, region sizes, ``z`` given), then :data:`TASK_INTS` per
+task (kind, level, first row, rows, offset of its live values in ``fbuf``, offset of its
+constants, full weight 0/1),
 then ``offsets`` (levels + 1) and ``wflags`` (levels, zeros). ``fbuf`` (float64) holds the
 regions of :func:`fbuf_regions`. A task's constants are ``[K, W^{1/2}]`` (``(m,)`` diagonal or
 ``(m, m)`` row-major); its live values (written by its setters, gathered into ``fbuf`` every
@@ -60,10 +61,15 @@ from .kinematics import tip_kinematics_packed, tip_size
 from .levels_kernels import DONE, PHASE, SCALE, SOLVED, START, levels_daqp_loop, scratch_views
 from .qp_kernels import ACTIVE_TOL, UNREACHABLE_RATIO, progress_ratio_kernel, status_code
 from .rotation_kernels import pose_error_kernel, rotation_error_kernel
+from .task_rows import (
+    KIND_DAMPING,
+    KIND_MANIPULABILITY,
+    KIND_ORIENTATION,
+    KIND_POSITION,
+    KIND_POSTURE,
+    _weighted_rows,
+)
 
-# task kinds
-KIND_POSITION, KIND_ORIENTATION, KIND_POSE = 1, 2, 3
-KIND_POSTURE, KIND_DAMPING, KIND_MANIPULABILITY = 4, 5, 6
 #: ``itab`` header: tasks, levels, rows, first-level rows, stages, strict, offset of
 #: ``offsets``, sizes of the constants, live values and robot parameters, ``z`` given (0/1)
 I_HEADER = 12
@@ -129,36 +135,6 @@ def fbuf_regions(fbuf, n, rows, rows0, consts, live, robot):
 def fbuf_size(n, rows, rows0, consts, live, robot):
     """Length of ``fbuf`` (:func:`fbuf_regions`)."""
     return consts + live + robot + rows * n + 2 * rows + rows0 + 20 * n + tip_size(n) + 19
-
-
-@jit()
-def _weighted_rows(Jt, ut, st, m, n, c, full, A, b, u_s, r0, scalable):
-    """Rows ``r0..r0+m`` of ``A, b`` (and ``u_s`` when ``scalable``): ``W^{1/2}`` (``c``,
-    diagonal or row-major (m, m)) times ``Jt[:m], ut[:m], st[:m]``, as
-    :func:`qpik.qp.stack_level` forms them."""
-    if full == 0:
-        for i in range(m):
-            s = c[i]
-            for j in range(n):
-                A[r0 + i, j] = s * Jt[i, j]
-            b[r0 + i] = s * ut[i]
-            if scalable:
-                u_s[r0 + i] = s * st[i]
-        return
-    for i in range(m):
-        for j in range(n):
-            acc = 0.0
-            for k in range(m):
-                acc += c[i * m + k] * Jt[k, j]
-            A[r0 + i, j] = acc
-        acc = 0.0
-        acc_s = 0.0
-        for k in range(m):
-            acc += c[i * m + k] * ut[k]
-            acc_s += c[i * m + k] * st[k]
-        b[r0 + i] = acc
-        if scalable:
-            u_s[r0 + i] = acc_s
 
 
 @jit()

@@ -26,32 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from ..compiled.kinematics import tip_size
-from ..compiled.levels_kernels import DONE, FAILED, FAILED_QP
-from ..compiled.qp_kernels import PRESSED_TOL
-from ..compiled.tasks_kernels import (
-    CONSTS_,
-    HAS_Z,
-    I_HEADER,
-    LEVELS_,
-    LIVE_,
-    OFFSETS_,
-    PARAMS,
-    ROBOT_,
-    ROWS0_,
-    ROWS_,
-    STAGES_,
-    STRICT_,
-    TASK_INTS,
-    TASKS_,
-    fbuf_regions,
-    fbuf_size,
-    result_size,
-    tasks_daqp,
-)
 from ..hierarchy import parse_levels
 from ..step import LevelReport, StepStatus
-from .levels import LevelSpace
 from .results import _STATUSES, HotStepResult
 
 _pc = time.perf_counter
@@ -106,6 +82,11 @@ class TaskProgram:
         self, controller: Any, tasks: Any, specs: list[list[Any]], strict: bool, arrays: Any,
         settings: Any,
     ) -> None:  # fmt: skip
+        from ..compiled import levels_kernels as lk
+        from ..compiled import tasks_kernels as tk
+        from ..compiled.qp_kernels import PRESSED_TOL
+        from .levels import LevelSpace
+
         cfg, limits, n = controller.config, controller.limits, controller.n
         self.tasks = tasks
         self.limits = limits
@@ -120,29 +101,34 @@ class TaskProgram:
         flat += [(-1, s) for level in specs for s in level if s.rows == 0]
         offsets = np.zeros(levels + 1, dtype=np.int64)
         np.cumsum(sizes, out=offsets[1:])
-        itab = np.zeros(I_HEADER + TASK_INTS * len(flat) + 2 * levels + 1, dtype=np.int64)
+        itab = np.zeros(tk.I_HEADER + tk.TASK_INTS * len(flat) + 2 * levels + 1, dtype=np.int64)
         consts, lives = [], []
         c_at, l_at, r_at = 0, 0, np.zeros(levels, dtype=np.int64)
         for t, (k, s) in enumerate(flat):
-            row = I_HEADER + TASK_INTS * t
+            row = tk.I_HEADER + tk.TASK_INTS * t
             r0 = int(offsets[k] + r_at[k]) if k >= 0 else 0
             if k >= 0:
                 r_at[k] += s.rows
-            itab[row : row + TASK_INTS] = (s.kind, k, r0, s.rows, l_at, c_at, s.full_weight)
+            itab[row : row + tk.TASK_INTS] = (s.kind, k, r0, s.rows, l_at, c_at, s.full_weight)
             consts.append(s.constants)
             c_at += s.constants.shape[0]
             if s.live is not None:
                 lives.append(s.live)
                 l_at += s.live.shape[0]
-        at = I_HEADER + TASK_INTS * len(flat)
+        at = tk.I_HEADER + tk.TASK_INTS * len(flat)
         itab[at : at + levels + 1] = offsets
         packed = arrays.packed()
-        itab[TASKS_], itab[LEVELS_], itab[ROWS_], itab[ROWS0_] = len(flat), levels, rows, rows0
-        itab[STAGES_], itab[STRICT_], itab[OFFSETS_] = stages, int(strict), at
-        itab[CONSTS_], itab[LIVE_], itab[ROBOT_] = c_at, l_at, packed.shape[0]
-        itab[HAS_Z] = int(has_z or not strict)  # the weighted level always has a z (0 without)
-        fbuf = np.zeros(fbuf_size.py_func(n, rows, rows0, c_at, l_at, packed.shape[0]))
-        regions = fbuf_regions.py_func(fbuf, n, rows, rows0, c_at, l_at, packed.shape[0])
+        itab[tk.TASKS_], itab[tk.LEVELS_], itab[tk.ROWS_], itab[tk.ROWS0_] = (
+            len(flat),
+            levels,
+            rows,
+            rows0,
+        )
+        itab[tk.STAGES_], itab[tk.STRICT_], itab[tk.OFFSETS_] = stages, int(strict), at
+        itab[tk.CONSTS_], itab[tk.LIVE_], itab[tk.ROBOT_] = c_at, l_at, packed.shape[0]
+        itab[tk.HAS_Z] = int(has_z or not strict)  # the weighted level always has a z (0 without)
+        fbuf = np.zeros(tk.fbuf_size.py_func(n, rows, rows0, c_at, l_at, packed.shape[0]))
+        regions = tk.fbuf_regions.py_func(fbuf, n, rows, rows0, c_at, l_at, packed.shape[0])
         c, live, rp, *_, lim, _kin, params = regions[:10]
         c[:] = np.concatenate(consts)
         rp[:] = packed
@@ -164,12 +150,13 @@ class TaskProgram:
         self._itab, self._fbuf = itab, fbuf
         self._space = LevelSpace(n, tuple(sizes), (False,) * levels, 0, stages, settings)
         self._ws, self._handles = self._space.ws, self._space.handles
-        self._out_size = result_size.py_func(n, rows)
+        self._out_size = tk.result_size.py_func(n, rows)
         self._layout = (n, rows, tuple(int(o) for o in offsets))
-        self._kernel = tasks_daqp()
+        self._kernel = tk.tasks_daqp()
+        self._codes = (lk.DONE, lk.FAILED, lk.FAILED_QP)
         #: steps this program answered
         self.answered = 0
-        assert tip_size.py_func(n) > 0 and PARAMS == params.shape[0]
+        assert tk.PARAMS == params.shape[0]
 
     @classmethod
     def build(
@@ -178,6 +165,8 @@ class TaskProgram:
         """The program of ``tasks`` for ``controller``, or ``None`` when a task has no
         compiled form (a user's task, a subclass with its own ``compute``), the tasks are not
         valid (the general path raises), or the kernel is not available here."""
+        from ..compiled.tasks_kernels import tasks_daqp
+
         snap = snapshot(tasks)
         if snap is None or tasks_daqp() is None:
             return None
@@ -235,9 +224,10 @@ class TaskProgram:
             )  # fmt: skip
         except TypeError:  # an argument the compiled signature does not take
             return None
-        if code != DONE:
-            if code == FAILED:
-                self._space.reset(int(ws[FAILED_QP]))
+        done, failed, failed_qp = self._codes
+        if code != done:
+            if code == failed:
+                self._space.reset(int(ws[failed_qp]))
             return None
         n = self._layout[0]
         res = _new(TasksStepResult)

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..compiled.tasks_kernels import KIND_DAMPING
+from ..compiled.task_rows import KIND_DAMPING
 from .base import (
     CheckedRows,
     CompiledSpec,

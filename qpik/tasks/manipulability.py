@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from ..compiled.tasks_kernels import KIND_MANIPULABILITY
+from ..compiled.task_rows import KIND_MANIPULABILITY
 from ..robots.tip import is_compiled_pass, manipulability_gradient
 from .base import CheckedRows, CompiledSpec, Task, TaskRows, check_gain, identity, ones
 

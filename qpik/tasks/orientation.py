@@ -28,7 +28,7 @@ from .._optional import is_scipy_rotation
 from .._validation import as_real_array, short_repr
 from ..compiled.jit import jit
 from ..compiled.rotation_kernels import quaternion_kernel, rotation_error_kernel
-from ..compiled.tasks_kernels import KIND_ORIENTATION
+from ..compiled.task_rows import KIND_ORIENTATION
 from ..errors import InvalidInputError
 from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose
 from .base import (

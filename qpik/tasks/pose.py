@@ -22,7 +22,7 @@ from scipy.linalg import block_diag
 from .._validation import as_real_array, short_repr
 from ..compiled.jit import jit
 from ..compiled.rotation_kernels import pose_error_kernel
-from ..compiled.tasks_kernels import KIND_POSE
+from ..compiled.task_rows import KIND_POSE
 from ..errors import InvalidInputError
 from ..robots.chain import MAX_LENGTH
 from ..robots.tip import is_compiled_pass, pose_and_jacobian, tip_pose

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from ..compiled.jit import jit
-from ..compiled.tasks_kernels import KIND_POSITION
+from ..compiled.task_rows import KIND_POSITION
 from ..robots.chain import MAX_LENGTH
 from ..robots.tip import is_compiled_pass, position_and_jacobian
 from .base import (

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._validation import check_vector
-from ..compiled.tasks_kernels import KIND_POSTURE
+from ..compiled.task_rows import KIND_POSTURE
 from ..errors import InvalidInputError
 from .base import (
     CheckedRows,
