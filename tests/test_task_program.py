@@ -365,3 +365,19 @@ def test_readme_loop_runs_on_the_program() -> None:
         v, q = res.v, q + res.v * 1e-3
     assert ctrl.compiled_steps == 200
     assert np.linalg.norm(robot.position(q) - target[:3, 3]) < 1e-3  # on the circle
+
+
+def test_new_signatures_every_cycle_stop_making_programs() -> None:
+    """A list whose gain changes every cycle has a new signature each time: the first
+    ``MAX_BUILDS`` get programs, the rest the general path; every step is the general path's."""
+    from qpik.engine.tasks import MAX_BUILDS
+
+    robot = panda()
+    compiled, general = _pair(robot, ControllerConfig(dt=DT))
+    q = _home(robot)
+    v = np.zeros(robot.n)
+    posture = PostureTask(q)
+    for k in range(MAX_BUILDS + 6):
+        tasks = [PoseTask(robot.pose(q + 0.05), gain=1.0 + k), posture]
+        _same(compiled.step(q, v, tasks=tasks), general.step(q, v, tasks=tasks))
+    assert compiled.compiled_steps == MAX_BUILDS

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -10,15 +11,25 @@ import numpy as np
 from .._validation import check_scalar, check_vector
 from ..bounds import JointBox, JointBoxLimit
 from ..config import ControllerConfig
+from ..dls import _dls
 from ..errors import InvalidInputError
-from ..hierarchy import Levels, parse_levels
+from ..hierarchy import CascadeResult, Levels, level_reports, parse_levels
 from ..limits.base import check_limit_rows
 from ..limits.relax import Relaxed, relax_rows
 from ..qp import LevelRows
 from ..robots.limits import JointLimits
 from ..robots.protocol import Robot
 from ..solvers import QP, QPSolver, make_solver
-from ..step import BOX_VIOLATION_TOL, UNREACHABLE_RATIO, task_progress_ratio
+from ..step import (
+    ACTIVE_TOL,
+    BOX_VIOLATION_TOL,
+    UNREACHABLE_RATIO,
+    StepResult,
+    StepStatus,
+    scale_into_box,
+    step_status,
+    task_progress_ratio,
+)
 
 #: ``np.shape`` of any input (the type checker's view: it takes objects of every type)
 _shape: Callable[[Any], tuple[int, ...]] = np.shape
@@ -168,6 +179,63 @@ class ControllerBase:
             ]
             lo = np.concatenate(parts)
         return np.vstack(gs), np.concatenate(hs), lo, mask
+
+    def _finish(
+        self,
+        out: CascadeResult,
+        box: JointBox,
+        jac: np.ndarray,
+        u: np.ndarray,
+        u_first: np.ndarray,
+        lam: float,
+        z: np.ndarray,
+        q: np.ndarray,
+        x: np.ndarray,
+        w: float,
+        t0: float,
+        levels: Sequence[LevelRows],
+        scalable: bool,
+        relaxed: Relaxed | None = None,
+    ) -> StepResult:
+        """Clip, fall back if no stage was solved, choose the status, report the levels."""
+        scale, fallback, message = out.scale, out.fallback, out.message
+        if out.v is None and relaxed is not None:
+            # with relaxable rows the fallback is the point that meets them inside the box
+            v = relaxed.v_safe
+            scale = 0.0 if scalable else 1.0
+            fallback = True
+        elif out.v is None:
+            # The feed-forward u_s is not applied by the fallback: report s = 0 so that a path
+            # clock driven by s (motion cold start) waits while the feedback holds the arm.
+            v = scale_into_box(_dls(jac, u, lam, z), box)
+            scale = 0.0 if scalable else 1.0
+            fallback = True
+        else:
+            v = box.clip(out.v)
+        unreachable = self._unreachable(jac, u_first, q)
+        active = (v <= box.lo + ACTIVE_TOL) | (v >= box.hi - ACTIVE_TOL)
+        status = step_status(fallback, unreachable, active, scale)
+        amount = 0.0
+        if relaxed is not None and relaxed.count:
+            amount = relaxed.amount
+            message = f"{relaxed.message}; {message}" if message else relaxed.message
+            if not fallback:
+                status = StepStatus.RELAXED
+        return StepResult(
+            v=v,
+            status=status,
+            box=box,
+            active=active,
+            scale=scale,
+            x=x,
+            w=w,
+            solve_time=time.perf_counter() - t0,
+            message=message,
+            unreachable=unreachable,
+            levels=level_reports(levels, v, scale),
+            levels_solved=out.solved,
+            relaxation=amount,
+        )
 
 
 def first_command(rows: LevelRows) -> np.ndarray:

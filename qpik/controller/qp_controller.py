@@ -12,12 +12,10 @@ import numpy as np
 from .._validation import check_matrix, check_scalar, check_vector
 from ..bounds import JointBox, joint_box
 from ..config import ControllerConfig
-from ..dls import _dls
-from ..engine.tasks import MAX_PROGRAMS, TaskProgram, find_program, snapshot
+from ..engine.tasks import Programs, TaskProgram
 from ..errors import InvalidInputError
-from ..hierarchy import Cascade, CascadeResult, evaluate_levels, level_reports
+from ..hierarchy import Cascade, evaluate_levels
 from ..limits.collision import compiled_rows
-from ..limits.relax import Relaxed
 from ..qp import LevelRows
 from ..robots.protocol import Robot
 from ..solvers import (
@@ -30,11 +28,7 @@ from ..solvers import (
     make_solver,
 )
 from ..step import (
-    ACTIVE_TOL,
     StepResult,
-    StepStatus,
-    scale_into_box,
-    step_status,
 )
 from .base import ControllerBase, first_command, run_solver
 
@@ -54,17 +48,6 @@ def _levels_path(controller: QPController) -> Any:
     if not hotpath.ENABLED:
         return None
     return LevelsStep.for_controller(controller, run_solver)
-
-
-def _program_arrays(controller: QPController) -> Any:
-    """The robot's packed kinematics for the tasks programs: a DH or URDF tree chain whose
-    ``tip_kinematics`` is its own forward pass (a subclass with its own kinematics methods has
-    none), else ``None``."""
-    from ..hotpath import robot_arrays
-
-    if getattr(controller.robot, "tip_kinematics", None) is None:
-        return None
-    return robot_arrays(controller.robot)
 
 
 _INF = float("inf")
@@ -99,11 +82,8 @@ class QPController(ControllerBase):
 
         self._hot = qp_hot_path(self)
         self._levels = _levels_path(self)  # the tasks form's compiled cascade (qpik.compiled)
-        # the tasks form in one kernel call (qpik.engine.tasks): kept programs, their limits
-        self._programs: list[Any] = []
-        self._programs_for: Any = None
-        self._dropped = 0  # steps answered by programs no longer kept
-        self._arrays = _program_arrays(self) if self._levels is not None else None
+        # the tasks form in one kernel call (qpik.engine.tasks)
+        self._programs = Programs.for_controller(self, self._levels)
 
     @property
     def engine(self) -> str:
@@ -126,8 +106,7 @@ class QPController(ControllerBase):
         also runs the ``u`` form's strict and weighted-with-rows steps); the others took the
         general cascade (read-only, a testing seam)."""
         levels = 0 if self._levels is None else self._levels.answered
-        kept = sum(p.answered for p in self._programs if isinstance(p, TaskProgram))
-        return levels + kept + self._dropped
+        return levels + (0 if self._programs is None else self._programs.answered)
 
     def _make_solver(self) -> QPSolver:
         cfg = self.config
@@ -142,9 +121,8 @@ class QPController(ControllerBase):
             self._hot.reset()
         if self._levels is not None:
             self._levels.reset()
-        for program in self._programs:
-            if isinstance(program, TaskProgram):
-                program.reset()
+        if self._programs is not None:
+            self._programs.reset()
 
     def box(self, q: object, v_prev: object, a_prev: object | None = None) -> JointBox:
         """The joint box this controller would use at ``(q, v_prev)`` (the compiled kernel's
@@ -221,16 +199,10 @@ class QPController(ControllerBase):
             nullspace_gain = check_scalar("nullspace_gain", nullspace_gain, low=0.0)
         if (
             tasks is not None
-            and self._arrays is not None
+            and self._programs is not None
             and not limits
-            and u is None
-            and z is None
-            and G is None
-            and h is None
-            and u_scalable is None
-            and W is None
-            and nullspace_gain is None
-        ):
+            and all(x is None for x in (u, z, G, h, u_scalable, W, nullspace_gain))
+        ):  # the tasks form in one kernel call (qpik.engine.tasks)
             program = self._program(tasks)
             if program is not None:
                 res = program.step(q, v_prev, a_prev, damping)
@@ -383,30 +355,10 @@ class QPController(ControllerBase):
 
     # ----------------------------------------------------------------- internals
     def _program(self, tasks: object) -> TaskProgram | None:
-        """The kept :class:`~qpik.engine.tasks.TaskProgram` of ``tasks`` (made on first use;
-        ``None``: the tasks, the solvers or the robot have no compiled form)."""
-        programs = self._programs
-        if self._programs_for is not self.limits:  # new limits: new programs
-            self._dropped += sum(p.answered for p in programs if isinstance(p, TaskProgram))
-            programs.clear()
-            self._programs_for = self.limits
-        found = find_program(programs, tasks)  # type: ignore[arg-type]
-        if found is False:
-            levels = self._levels
-            settings = None if levels is None else levels.daqp_settings
-            found = None
-            if settings is not None:
-                found = TaskProgram.build(self, tasks, self._arrays, settings)
-            snap = snapshot(tasks)
-            if snap is None:
-                return None
-            if len(programs) >= MAX_PROGRAMS:
-                old = programs.pop(0)
-                self._dropped += old.answered if isinstance(old, TaskProgram) else 0
-            programs.append(found if found is not None else (snap, None))
-        if found is None or not self._own_solvers():
-            return None
-        return found  # type: ignore[return-value]
+        """The :class:`~qpik.engine.tasks.TaskProgram` of ``tasks`` while the stage solvers
+        are this controller's own (``None``: the general path's step)."""
+        program = self._programs.find(tasks)  # type: ignore[union-attr]
+        return program if program is not None and self._own_solvers() else None
 
     def _own_solvers(self) -> bool:
         """Whether the compiled cascade may run the step: the stage solvers are the ones this
@@ -449,60 +401,3 @@ class QPController(ControllerBase):
 
     def _run_stage(self, stage: int, qp: QP) -> tuple[np.ndarray | None, str]:
         return run_solver(self._stage_solver(stage), qp)
-
-    def _finish(
-        self,
-        out: CascadeResult,
-        box: JointBox,
-        jac: np.ndarray,
-        u: np.ndarray,
-        u_first: np.ndarray,
-        lam: float,
-        z: np.ndarray,
-        q: np.ndarray,
-        x: np.ndarray,
-        w: float,
-        t0: float,
-        levels: Sequence[LevelRows],
-        scalable: bool,
-        relaxed: Relaxed | None = None,
-    ) -> StepResult:
-        """Clip, fall back if no stage was solved, choose the status, report the levels."""
-        scale, fallback, message = out.scale, out.fallback, out.message
-        if out.v is None and relaxed is not None:
-            # with relaxable rows the fallback is the point that meets them inside the box
-            v = relaxed.v_safe
-            scale = 0.0 if scalable else 1.0
-            fallback = True
-        elif out.v is None:
-            # The feed-forward u_s is not applied by the fallback: report s = 0 so that a path
-            # clock driven by s (motion cold start) waits while the feedback holds the arm.
-            v = scale_into_box(_dls(jac, u, lam, z), box)
-            scale = 0.0 if scalable else 1.0
-            fallback = True
-        else:
-            v = box.clip(out.v)
-        unreachable = self._unreachable(jac, u_first, q)
-        active = (v <= box.lo + ACTIVE_TOL) | (v >= box.hi - ACTIVE_TOL)
-        status = step_status(fallback, unreachable, active, scale)
-        amount = 0.0
-        if relaxed is not None and relaxed.count:
-            amount = relaxed.amount
-            message = f"{relaxed.message}; {message}" if message else relaxed.message
-            if not fallback:
-                status = StepStatus.RELAXED
-        return StepResult(
-            v=v,
-            status=status,
-            box=box,
-            active=active,
-            scale=scale,
-            x=x,
-            w=w,
-            solve_time=time.perf_counter() - t0,
-            message=message,
-            unreachable=unreachable,
-            levels=level_reports(levels, v, scale),
-            levels_solved=out.solved,
-            relaxation=amount,
-        )

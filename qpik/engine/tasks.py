@@ -21,7 +21,6 @@ from __future__ import annotations
 import functools
 import itertools
 import time
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -36,6 +35,8 @@ _EMPTY = np.zeros(0)
 _new = object.__new__
 #: programs a controller keeps (the oldest goes)
 MAX_PROGRAMS = 8
+#: programs a controller makes at most (:class:`Programs`)
+MAX_BUILDS = 64
 
 
 def snapshot(tasks: object) -> Any:
@@ -49,6 +50,19 @@ def snapshot(tasks: object) -> Any:
         inner = item.__class__
         out.append(inner(item) if inner is list or inner is tuple else item)
     return kind(out)
+
+
+def _ordered(specs: list[list[Any]]) -> list[tuple[int, Any]]:
+    """The specs in the program's order, each with its row level: the tasks with rows level by
+    level (levels without rows skipped), then the null-space terms (level -1)."""
+    row_levels = [[s for s in level if s.rows] for level in specs]
+    row_levels = [level for level in row_levels if level]
+    flat = [(k, s) for k, level in enumerate(row_levels) for s in level]
+    return flat + [(-1, s) for level in specs for s in level if s.rows == 0]
+
+
+def _flat(specs: list[list[Any]]) -> list[Any]:
+    return [s for _k, s in _ordered(specs)]
 
 
 class TasksStepResult(HotStepResult):
@@ -90,6 +104,7 @@ class TaskProgram:
         cfg, limits, n = controller.config, controller.limits, controller.n
         self.tasks = tasks
         self.limits = limits
+        self.signature = signature(specs, strict)
         self.solver = controller.solver
         row_levels = [[s for s in level if s.rows] for level in specs]
         row_levels = [level for level in row_levels if level]
@@ -97,8 +112,7 @@ class TaskProgram:
         sizes = [sum(s.rows for s in level) for level in row_levels]
         rows, rows0, levels = sum(sizes), sizes[0], len(row_levels)
         stages = levels - 1 + int(has_z) if strict else 0
-        flat = [(k, s) for k, level in enumerate(row_levels) for s in level]
-        flat += [(-1, s) for level in specs for s in level if s.rows == 0]
+        flat = _ordered(specs)
         offsets = np.zeros(levels + 1, dtype=np.int64)
         np.cumsum(sizes, out=offsets[1:])
         itab = np.zeros(tk.I_HEADER + tk.TASK_INTS * len(flat) + 2 * levels + 1, dtype=np.int64)
@@ -158,36 +172,11 @@ class TaskProgram:
         self.answered = 0
         assert tk.PARAMS == params.shape[0]
 
-    @classmethod
-    def build(
-        cls, controller: Any, tasks: object, arrays: Any, settings: Any
-    ) -> TaskProgram | None:
-        """The program of ``tasks`` for ``controller``, or ``None`` when a task has no
-        compiled form (a user's task, a subclass with its own ``compute``), the tasks are not
-        valid (the general path raises), or the kernel is not available here."""
-        from ..compiled.tasks_kernels import tasks_daqp
-
-        snap = snapshot(tasks)
-        if snap is None or tasks_daqp() is None:
-            return None
-        try:
-            parsed = parse_levels(snap)
-        except Exception:  # the general path says what is wrong
-            return None
-        n = controller.n
-        specs: list[list[Any]] = []
-        for level in parsed.levels:
-            out = []
-            for task in level:
-                spec_of = getattr(task, "compiled_spec", None)
-                spec = None if spec_of is None else spec_of(n)
-                if spec is None:
-                    return None
-                out.append(spec)
-            specs.append(out)
-        if not any(s.rows for level in specs for s in level):
-            return None
-        return cls(controller, snap, specs, parsed.strict, arrays, settings)
+    def rebind(self, tasks: Any, specs: list[list[Any]]) -> None:
+        """Serve ``tasks`` (a snapshot) of this program's :attr:`signature`: their live
+        values from now on."""
+        self.tasks = tasks
+        self._lives = [s.live for s in _flat(specs) if s.live is not None]
 
     def matches(self, tasks: object) -> bool:
         """Whether ``tasks`` are this program's (the same objects in the same levels)."""
@@ -244,19 +233,124 @@ class TaskProgram:
         return res
 
 
-def find_program(
-    programs: list[TaskProgram | tuple[Any, None]], tasks: Sequence[Any]
-) -> TaskProgram | bool | None:
-    """The kept program of ``tasks``; ``None`` when ``tasks`` are known to have none; ``False``
-    when they are not known."""
-    for entry in programs:
-        if isinstance(entry, TaskProgram):
-            if entry.matches(tasks):
-                return entry
-        else:
+def program_specs(n: int, snap: Any) -> tuple[list[list[Any]], bool] | None:
+    """Each task's :class:`~qpik.tasks.base.CompiledSpec` by level, and whether the levels are
+    strict; ``None`` when a task has no compiled form (a user's task, a subclass with its own
+    ``compute``), no task has rows, or the list is not valid (the general path says why)."""
+    try:
+        parsed = parse_levels(snap)
+    except Exception:  # the general path raises it
+        return None
+    specs: list[list[Any]] = []
+    for level in parsed.levels:
+        out = []
+        for task in level:
+            spec_of = getattr(task, "compiled_spec", None)
+            spec = None if spec_of is None else spec_of(n)
+            if spec is None:
+                return None
+            out.append(spec)
+        specs.append(out)
+    if not any(s.rows for level in specs for s in level):
+        return None
+    return specs, parsed.strict
+
+
+def signature(specs: list[list[Any]], strict: bool) -> tuple[Any, ...]:
+    """What a program is made of but the tasks' live values: levels, kinds, rows, weights'
+    roots and gains. Two lists of the same signature share one program (rebound)."""
+    return (strict, *(tuple((s.kind, s.rows, s.full_weight, s.constants.tobytes(),
+                             0 if s.live is None else s.live.shape[0]) for s in level)
+                      for level in specs))  # fmt: skip
+
+
+class Programs:
+    """The task programs of one controller (at most :data:`MAX_PROGRAMS`, the oldest goes).
+
+    A list of tasks gets its program on first use; the same task objects find it again, in a
+    list kept or made anew. A list of new task objects of a known signature (:func:`signature`:
+    ``with_target`` every cycle) rebinds that signature's program to them, at the cost of their
+    specs. A controller that has made :data:`MAX_BUILDS` programs (lists of ever new
+    signatures, e.g. a gain changed every cycle) makes no more: such lists take the general
+    path, whose step costs less than a program's construction."""
+
+    def __init__(self, controller: Any, arrays: Any, settings: Any) -> None:
+        self._controller = controller
+        self._arrays, self._settings = arrays, settings
+        self._entries: list[list[Any]] = []  # [snapshot, program or None]
+        self._builds = 0
+        self._limits: Any = controller.limits
+        #: steps answered by programs no longer kept
+        self.dropped = 0
+
+    @classmethod
+    def for_controller(cls, controller: Any, levels: Any) -> Programs | None:
+        """The programs of ``controller``: with its compiled cascade ``levels``
+        (:class:`~qpik.engine.levels.LevelsStep`) on daqp's C routines, on a DH or URDF tree
+        chain whose ``tip_kinematics`` is its own forward pass (a subclass with its own
+        kinematics methods has none); else ``None``."""
+        from ..hotpath import robot_arrays
+
+        settings = None if levels is None else levels.daqp_settings
+        if settings is None or getattr(controller.robot, "tip_kinematics", None) is None:
+            return None
+        arrays = robot_arrays(controller.robot)
+        return None if arrays is None else cls(controller, arrays, settings)
+
+    @property
+    def answered(self) -> int:
+        """Steps answered by every program this controller made."""
+        return self.dropped + sum(e[1].answered for e in self._entries if e[1] is not None)
+
+    def reset(self) -> None:
+        """Forget the programs' warm starts."""
+        for entry in self._entries:
+            if entry[1] is not None:
+                entry[1].reset()
+
+    def find(self, tasks: object) -> TaskProgram | None:
+        """The program of ``tasks`` (module doc), or ``None`` (the general path's step)."""
+        ctrl = self._controller
+        if ctrl.limits is not self._limits:  # new limits: new programs
+            self.dropped = self.answered
+            self._entries.clear()
+            self._limits = ctrl.limits
+        for entry in self._entries:
+            program = entry[1]
+            if program is not None and program.matches(tasks):
+                return program
+        snap = snapshot(tasks)
+        if snap is None:
+            return None
+        for entry in self._entries:
             try:
-                if tasks == entry[0]:
+                if entry[1] is None and tasks == entry[0]:  # known to have no program
                     return None
-            except Exception:
+            except Exception:  # an entry whose == does not give a truth value
                 continue
-    return False
+        found = program_specs(ctrl.n, snap)
+        if found is not None:
+            key = signature(*found)
+            for entry in self._entries:
+                program = entry[1]
+                if program is not None and program.signature == key:
+                    program.rebind(snap, found[0])
+                    entry[0] = snap
+                    return program
+        program = None
+        if found is not None and self._builds < MAX_BUILDS and _kernel() is not None:
+            self._builds += 1
+            program = TaskProgram(ctrl, snap, *found, self._arrays, self._settings)
+        if len(self._entries) >= MAX_PROGRAMS:
+            old = self._entries.pop(0)
+            self.dropped += 0 if old[1] is None else old[1].answered
+        self._entries.append([snap, program])
+        return program
+
+
+def _kernel() -> Any:
+    """:func:`qpik.compiled.tasks_kernels.tasks_daqp` (compiled on first use; ``None``: not
+    here)."""
+    from ..compiled.tasks_kernels import tasks_daqp
+
+    return tasks_daqp()
