@@ -370,14 +370,17 @@ def test_readme_loop_runs_on_the_program() -> None:
 def test_new_signatures_every_cycle_stop_making_programs() -> None:
     """A list whose gain changes every cycle has a new signature each time: the first
     ``MAX_BUILDS`` get programs, the rest the general path; every step is the general path's."""
-    from qpik.engine.tasks import MAX_BUILDS
+    from qpik.engine.tasks import MAX_BUILDS, TasksStepResult
 
     robot = panda()
     compiled, general = _pair(robot, ControllerConfig(dt=DT))
     q = _home(robot)
     v = np.zeros(robot.n)
     posture = PostureTask(q)
+    programs = 0
     for k in range(MAX_BUILDS + 6):
         tasks = [PoseTask(robot.pose(q + 0.05), gain=1.0 + k), posture]
-        _same(compiled.step(q, v, tasks=tasks), general.step(q, v, tasks=tasks))
-    assert compiled.compiled_steps == MAX_BUILDS
+        got = compiled.step(q, v, tasks=tasks)
+        programs += isinstance(got, TasksStepResult)
+        _same(got, general.step(q, v, tasks=tasks))
+    assert programs == MAX_BUILDS  # the others: the general path's compiled cascade
