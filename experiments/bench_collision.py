@@ -244,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
     peers, more = bs.peer_cases(panda, states, rotations)
     cases += [c for c in peers if "PostureTask" in c.name and c.name.startswith("mink")]
     cases += [c for c in bs.tasks_form_cases(panda, states, copy.deepcopy(rng))
-              if c.name == "qp daqp tasks PoseTask + PostureTask, strict, compiled"]  # fmt: skip
+              if c.name == bs.STRICT]  # fmt: skip
     times = bs.interleave(cases, states.Q.shape[0], args.steps, block, rng)
     med = {k: float(np.median(t) * 1e6) for k, t in times.items() if not k.endswith(bs.FIRST)}
 

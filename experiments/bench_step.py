@@ -412,100 +412,95 @@ def strict_pose_cases(robot: DHChain, pose: States) -> list[Case]:
     ]
 
 
-def tasks_form_cases(robot: DHChain, states: States, rng: np.random.Generator) -> list[Case]:
-    """The tasks form on the Panda (``QPController.step(q, v_prev, tasks=...)``, the tasks
-    evaluated in the step): a ``PoseTask`` (gain :data:`GAIN`) on the targets of
-    :func:`pose_targets` (drawn from a copy of ``rng``, so the draw is the pose case's and
-    ``rng`` is left as it was) and a ``PostureTask`` toward the start configuration (gain
-    :data:`POSTURE_GAIN`):
+def tasks_form_cases(
+    robot: Any, states: States, rng: np.random.Generator, arm: str | None = None
+) -> list[Case]:
+    """The tasks form on the Panda as the README teaches it: one ``PoseTask`` (gain
+    :data:`GAIN`) and one ``PostureTask`` toward the start configuration (gain
+    :data:`POSTURE_GAIN`) kept for the whole run, the pose target of each state
+    (:func:`pose_targets`, drawn from a copy of ``rng``) set by ``pose.set_target(T)`` inside
+    the timed cycle, then ``QPController.step(q, v_prev, tasks=levels)``, the list kept:
 
-    * ``strict``: ``[[PoseTask], [PostureTask]]``, compiled (:mod:`qpik.engine.levels`) and on
-      the general path (the compiled path off);
-    * the same strict step with proxqp and with osqp, compiled (the stages assembled by the
-      kernel, solved from Python) and on the general path;
-    * ``posture cost 1e-3``: one weighted level ``[PoseTask, PostureTask]`` with the posture
-      weight :data:`POSTURE_COST` ² and ``λ`` = 1e-6 m, the QP of the peers'
-      ``FrameTask`` + ``PostureTask`` (:func:`mink_pose_posture`), compiled.
+    * ``weighted``: ``[pose, posture]`` with the posture weight :data:`POSTURE_COST` ² and
+      ``λ`` = 1e-6 m, the QP of the peers' ``FrameTask`` + ``PostureTask``
+      (:func:`mink_pose_posture`), compiled (a task program, :mod:`qpik.engine.tasks`);
+    * ``strict``: ``[[pose], [posture]]``, compiled and on the general path (numpy);
+    * the same strict step with proxqp and with osqp (the stages assembled by the kernel,
+      solved from Python) and their general path;
+    * ``with_target``: the strict step with a new ``PoseTask`` per cycle (value semantics,
+      made outside the timed cycle), the program rebound to it.
 
-    The ``PoseTask`` of each state is made outside the timed step, as the peers' SE(3)
-    targets are; the step evaluates the tasks (errors, Jacobians), the box, the cascade and the
-    result. Two more cases time the strict step's largest parts alone, on the same states: the
-    tasks' rows (:func:`qpik.hierarchy.evaluate_levels`) and the compiled cascade
-    (:meth:`qpik.engine.levels.LevelsStep.solve`, rows and box evaluated beforehand). Empty
-    for another arm or without the compiled path."""
-    from qpik.hierarchy import evaluate_levels, parse_levels
+    ``robot`` is the DH Panda, or (``arm`` ``"panda_urdf"``) the Panda from its URDF, on the DH
+    Panda's states. Empty for another arm or without the compiled path."""
     from qpik.tasks import PoseTask, PostureTask
 
-    if robot.name != "panda":
+    if robot.name != "panda" and arm is None:
         return []
+    arm = arm or robot.name
     rotations, _U6 = pose_targets(robot, states, copy.deepcopy(rng))
     compiled = QPController(robot, _config("daqp"))
     if compiled.tasks_engine == "numpy":
         return []
     general = with_hot_path(False, lambda: QPController(robot, _config("daqp")))
     Q, V, _U = states.rows()
-    poses = []  # built outside the timed step, as the peers' SE(3) targets are
+    targets = []
     for r, x in zip(rotations, states.X, strict=True):
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = r, x
-        poses.append(PoseTask(T, gain=GAIN))
-    posture = PostureTask(states.Q[0], gain=POSTURE_GAIN)
-    weighted = PostureTask(states.Q[0], gain=POSTURE_GAIN, weight=POSTURE_COST**2)
+        targets.append(T)
     pc = time.perf_counter
 
-    def block(step: Callable[..., Any], levels: bool, kw: dict[str, Any]) -> Block:
+    def block(ctrl: QPController, strict: bool, kw: dict[str, Any]) -> Block:
+        pose = PoseTask(targets[0], gain=GAIN)  # kept for the whole run, as in the README
+        weight = 1.0 if strict else POSTURE_COST**2
+        posture = PostureTask(states.Q[0], gain=POSTURE_GAIN, weight=weight)
+        levels = [[pose], [posture]] if strict else [pose, posture]
+        step, set_target = ctrl.step, pose.set_target
+
         def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
             for i in range(start, stop):
-                q, v, pose = Q[i], V[i], poses[i]
+                q, v, T = Q[i], V[i], targets[i]
                 t0 = pc()
-                step(q, v, tasks=[[pose], [posture]] if levels else [pose, weighted], **kw)
+                set_target(T)
+                step(q, v, tasks=levels, **kw)
                 out[pos] = pc() - t0
                 pos += 1
 
         return run
 
-    # where the strict compiled step's time goes: its two largest parts on their own
-    parsed = [parse_levels([[pose], [posture]]) for pose in poses]
-    rows = [evaluate_levels(p, robot, q) for p, q in zip(parsed, Q, strict=True)]
-    boxes = [compiled.box(q, v) for q, v in zip(Q, V, strict=True)]
-    cascade = compiled._levels.solve
+    def new_tasks(ctrl: QPController) -> Block:
+        poses = [PoseTask(T, gain=GAIN) for T in targets]  # made outside the timed cycle
+        posture = PostureTask(states.Q[0], gain=POSTURE_GAIN)
 
-    def tasks_only(start: int, stop: int, out: np.ndarray, pos: int) -> None:
-        for i in range(start, stop):
-            levels, q = parsed[i], Q[i]
-            t0 = pc()
-            evaluate_levels(levels, robot, q)
-            out[pos] = pc() - t0
-            pos += 1
+        def run(start: int, stop: int, out: np.ndarray, pos: int) -> None:
+            for i in range(start, stop):
+                q, v, pose = Q[i], V[i], poses[i]
+                t0 = pc()
+                ctrl.step(q, v, tasks=[[pose], [posture]])
+                out[pos] = pc() - t0
+                pos += 1
 
-    def cascade_only(start: int, stop: int, out: np.ndarray, pos: int) -> None:
-        for i in range(start, stop):
-            (levels, _z), box = rows[i], boxes[i]
-            t0 = pc()
-            cascade(levels, None, box, None, None, None, DAMPING, True)
-            out[pos] = pc() - t0
-            pos += 1
+        return run
 
-    name, arm = "qp daqp tasks PoseTask + PostureTask", robot.name
-    path, numpy = {"path": compiled.tasks_engine}, {"path": "numpy"}
+    name = "qp daqp tasks PoseTask + PostureTask"
+    path, numpy = {"path": "task program"}, {"path": "numpy"}
     cases = [
-        Case(f"{name}, strict, compiled", arm, block(compiled.step, True, {}), path),
-        Case(f"{name}, strict, general path", arm, block(general.step, True, {}), numpy),
         Case(
-            f"{name} (posture cost {POSTURE_COST:g}), compiled", arm,
-            block(compiled.step, False, {"damping": 1e-6}), path,
+            f"{name} (posture cost {POSTURE_COST:g}), weighted, set_target", arm,
+            block(compiled, False, {"damping": 1e-6}), path,
         ),
-        Case(f"{name}, strict: the tasks' rows (evaluate_levels)", arm, tasks_only),
-        Case(f"{name}, strict: the compiled cascade (LevelsStep.solve)", arm, cascade_only, path),
+        Case(f"{name}, strict, set_target", arm, block(compiled, True, {}), path),
+        Case(f"{name}, strict, general path", arm, block(general, True, {}), numpy),
+        Case(f"{name}, strict, with_target", arm, new_tasks(compiled), path),
     ]  # fmt: skip
     for solver in ("proxqp", "osqp"):
-        if solver not in available_solvers():
+        if solver not in available_solvers() or arm != robot.name:
             continue
         other = QPController(robot, _config(solver))
         slow = with_hot_path(False, lambda s=solver: QPController(robot, _config(s)))
         label = f"qp {solver} tasks PoseTask + PostureTask, strict"
-        cases.append(Case(f"{label}, compiled", arm, block(other.step, True, {}), {"path": solver}))
-        cases.append(Case(f"{label}, general path", arm, block(slow.step, True, {}), numpy))
+        cases.append(Case(f"{label}, compiled", arm, block(other, True, {}), {"path": solver}))
+        cases.append(Case(f"{label}, general path", arm, block(slow, True, {}), numpy))
     return cases
 
 
@@ -916,6 +911,7 @@ def urdf_cases(
         notes.append(f"panda_urdf skipped: {exc}")
         return []
     arm = "panda_urdf"
+    tasks_rng = copy.deepcopy(rng)
     dls = DLSController(urdf, _config("daqp"))
     ctrl = QPController(urdf, _config("daqp"))
     general = with_hot_path(False, lambda: QPController(urdf, _config("daqp")))
@@ -930,6 +926,7 @@ def urdf_cases(
         pose = States(states.Q, states.V, U6, states.X, 0.0)
         block = general_block(ctrl.step, pose, {})
         cases.append(Case("qp daqp pose task (6 rows), compiled", arm, block, {"path": backend}))
+    cases += tasks_form_cases(urdf, states, tasks_rng, arm)  # the pose case's draw
     return cases
 
 
@@ -1270,7 +1267,51 @@ def tables(result: dict[str, Any]) -> str:
         for key, label in labels.items():
             row = [_fmt(result["procedures"][a]["profile"][key]) for a in arms]
             lines.append(f"| {label} | " + " | ".join(row) + " |")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + targets_table(result)) + "\n"
+
+
+#: the tasks form's cases of the targets table
+WEIGHTED = (
+    f"qp daqp tasks PoseTask + PostureTask (posture cost {POSTURE_COST:g}), weighted, set_target"
+)
+STRICT = "qp daqp tasks PoseTask + PostureTask, strict, set_target"
+
+
+def targets_table(result: dict[str, Any]) -> list[str]:
+    """The tasks form's figures against its targets: the documented cycle (``set_target`` +
+    ``step(tasks=...)``, weighted, the peers' QP) median, its ratio to mink's and pink's
+    ``FrameTask`` + ``PostureTask`` cycle (the DH Panda's MJCF / Pinocchio model: the same arm),
+    strict over weighted, the 6-row ``u`` form over the strict tasks step, p99 / median."""
+    steps = result["steps"]
+    rows = []
+    mink = steps.get("panda/mink FrameTask + PostureTask daqp", {}).get("median_us")
+    pink = steps.get("panda/pink FrameTask + PostureTask daqp", {}).get("median_us")
+    for arm in ("panda", "panda_urdf"):
+        w, st = steps.get(f"{arm}/{WEIGHTED}"), steps.get(f"{arm}/{STRICT}")
+        u6 = steps.get(f"{arm}/qp daqp pose task (6 rows), compiled")
+        if w is None or st is None:
+            continue
+        wm, sm = w["median_us"], st["median_us"]
+        tail = max(w["p99_us"] / wm, st["p99_us"] / sm)
+
+        def check(value: float | None, ok: bool | None) -> str:
+            return "–" if value is None else f"{_fmt(value)} {'✓' if ok else '✗'}"
+
+        rows += [
+            f"| {arm} | weighted cycle, median [µs] (≤ 10) | {check(wm, wm <= 10)} |",
+            f"| {arm} | mink's cycle / weighted (≥ 8) | "
+            f"{check(mink / wm if mink else None, mink and mink / wm >= 8)} |",
+            f"| {arm} | pink's cycle / weighted (≥ 8) | "
+            f"{check(pink / wm if pink else None, pink and pink / wm >= 8)} |",
+            f"| {arm} | strict / weighted (≤ 2.5) | {check(sm / wm, sm / wm <= 2.5)} |",
+            f"| {arm} | 6-row u form / strict tasks step | "
+            f"{_fmt(u6['median_us'] / sm) if u6 else '–'} |",
+            f"| {arm} | p99 / median, weighted and strict (≤ 3) | {check(tail, tail <= 3)} |",
+        ]
+    if not rows:
+        return []
+    head = "The tasks form against its targets (same run; mink and pink on the DH Panda's models)"
+    return ["", head, "", "| arm | figure | value |", "| --- | --- | ---: |", *rows]
 
 
 # ============================================================================ run

@@ -35,10 +35,15 @@ def test_bench_quick_runs_and_writes_its_files(tmp_path, capsys, monkeypatch) ->
     assert {"pose, numpy"} <= set(data["procedures"]["panda"]["batch"])
     # the tasks-form cases and the peers' pose + posture cases run on the pose targets of
     # qpik's pose case
-    assert len(drawn) == 4  # qpik's pose case, the tasks form's and the peers' (same draw), URDF
+    # qpik's pose case, the tasks form's and the peers' (same draw), then the URDF's pose case
+    # and its tasks form (same draw)
+    assert len(drawn) == 5
     for k in (1, 2):
         np.testing.assert_array_equal(np.array(drawn[0][0]), np.array(drawn[k][0]))
-    assert any("tasks PoseTask + PostureTask, strict, compiled" in key for key in data["steps"])
+    np.testing.assert_array_equal(np.array(drawn[3][0]), np.array(drawn[4][0]))
+    for arm in ("panda", "panda_urdf"):
+        assert f"{arm}/qp daqp tasks PoseTask + PostureTask, strict, set_target" in data["steps"]
+    assert "The tasks form against its targets" in table
     # the collision case beside mink's (experiments/bench_collision.py)
     assert "panda_urdf/qp pose + posture + 20 capsule pairs" in data["steps"]
     assert any("CollisionAvoidanceLimit (20 pairs)" in key for key in data["steps"])
