@@ -384,3 +384,39 @@ def test_new_signatures_every_cycle_stop_making_programs() -> None:
         programs += isinstance(got, TasksStepResult)
         _same(got, general.step(q, v, tasks=tasks))
     assert programs == MAX_BUILDS  # the others: the general path's compiled cascade
+
+
+def test_the_readme_collision_loop_with_a_program() -> None:
+    """The README's collision loop (pose > posture behind a pole, above a table): the
+    collision limit's rows go into the program; every step where the rows fit the box is the
+    general path's (which computes the same rows, ``CollisionLimit.compute_with_velocity``) and
+    answered by the program; a step whose rows the box cannot meet is the general path's
+    (``RELAXED``)."""
+    from qpik import limits as qlimits
+    from qpik.collision import Capsule, Obstacle, Plane, RobotGeometry, translation
+    from qpik.engine.tasks import TasksStepResult
+
+    arm = example_arm7()
+    q, v = np.array([0.8, 0.7, 0.0, -1.2, 0.0, 0.9, 0.0]), np.zeros(7)
+    target = translation(*([0.45, -0.35, 0.35] - arm.position(q))) @ arm.pose(q)
+    table = Obstacle(Plane(), translation(0.0, 0.0, 0.05))
+    pole = Obstacle(Capsule(0.04, 0.8), translation(0.3, -0.1, 0.45))
+    geom = RobotGeometry.capsule_chain(arm, 0.05)
+    limit = qlimits.CollisionLimit(geom, [table, pole], rng=np.random.default_rng(0))
+    compiled, general = _pair(arm, ControllerConfig(dt=DT))
+    levels = [[PoseTask(target, gain=4.0)], [PostureTask(q.copy())]]
+    programs = relaxed = 0
+    for _ in range(1500):
+        got = compiled.step(q, v, tasks=levels, limits=[limit])
+        ref = general.step(q, v, tasks=levels, limits=[limit])
+        assert got.box.contains(got.v)
+        if ref.status is StepStatus.RELAXED or ref.status is StepStatus.FALLBACK:
+            relaxed += 1
+            assert not isinstance(got, TasksStepResult) and got.status is ref.status
+        else:
+            programs += isinstance(got, TasksStepResult)
+            _same(got, ref)
+        v = got.v
+        q = q + v * DT
+    assert programs == 1500 - relaxed and programs > 1000
+    assert limit.min_distance(q) >= limit.d_min - 1e-4

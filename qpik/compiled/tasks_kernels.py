@@ -226,15 +226,19 @@ def _finite(x):
     return True
 
 
-def _tasks_daqp(q, v_prev, a_prev, itab, fbuf, ws, handles, out):
-    """The module doc's step into ``out`` (:func:`result_size`); the return code."""
+def _tasks_daqp(q, v_prev, a_prev, itab, fbuf, ws, handles, out, G, h):
+    """The module doc's step into ``out`` (:func:`result_size`), under the limit rows
+    ``G v ≤ h`` ((p, n) and (p,), p = 0: none; ``ws`` and ``handles`` a workspace of ``p``
+    rows); the return code."""
     n = q.shape[0]
     rows, rows0 = itab[ROWS_], itab[ROWS0_]
     levels = itab[LEVELS_]
-    c, live, rp, A, b, u_s, z, lim, kin, params, Jt, ut, st, W, G, empty = fbuf_regions(
+    c, live, rp, A, b, u_s, z, lim, kin, params, Jt, ut, st, W, _G, empty = fbuf_regions(
         fbuf, n, rows, rows0, itab[CONSTS_], itab[LIVE_], itab[ROBOT_]
     )
     if v_prev.shape[0] != n or (a_prev.shape[0] != 0 and a_prev.shape[0] != n):
+        return BAD_INPUT
+    if G.shape[1] != n or h.shape[0] != G.shape[0] or int(ws[1]) != G.shape[0]:
         return BAD_INPUT
     if not (_finite(v_prev) and _finite(a_prev)):
         return BAD_INPUT
@@ -262,7 +266,7 @@ def _tasks_daqp(q, v_prev, a_prev, itab, fbuf, ws, handles, out):
     ws[PHASE] = START
     us = u_s if scalable == 1 else empty
     code = levels_daqp_loop(
-        A, b, A, W, offsets, wflags, us, zz, G, empty, empty, lo, hi, params[:4], ws, handles
+        A, b, A, W, offsets, wflags, us, zz, G, h, empty, lo, hi, params[:4], ws, handles
     )
     if code != DONE:
         return code
@@ -307,7 +311,7 @@ def _tasks_daqp(q, v_prev, a_prev, itab, fbuf, ws, handles, out):
 
 
 _V, _I = "float64[::1]", "int64[::1]"
-TASKS_SIG = f"int64({_V}, {_V}, {_V}, {_I}, {_V}, {_V}, int64[:, ::1], {_V})"
+TASKS_SIG = f"int64({_V}, {_V}, {_V}, {_I}, {_V}, {_V}, int64[:, ::1], {_V}, float64[:, ::1], {_V})"
 
 
 @functools.cache

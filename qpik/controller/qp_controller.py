@@ -200,12 +200,18 @@ class QPController(ControllerBase):
         if (
             tasks is not None
             and self._programs is not None
-            and not limits
-            and all(x is None for x in (u, z, G, h, u_scalable, W, nullspace_gain))
-        ):  # the tasks form in one kernel call (qpik.engine.tasks)
-            program = self._program(tasks)
+            and u is None
+            and z is None
+            and G is None
+            and h is None
+            and u_scalable is None
+            and W is None
+            and nullspace_gain is None
+        ):  # the tasks form in one kernel call (qpik.engine.tasks), a collision limit's rows
+            rows = compiled_rows(limits, q, v_prev, self.config.dt) if limits else (None, None)
+            program = None if limits and rows[0] is None else self._program(tasks)
             if program is not None:
-                res = program.step(q, v_prev, a_prev, damping)
+                res = program.step(q, v_prev, a_prev, damping, *rows)
                 if res is not None:
                     return res
         hot = self._hot

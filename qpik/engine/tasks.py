@@ -35,6 +35,8 @@ _EMPTY = np.zeros(0)
 _new = object.__new__
 #: programs a controller keeps (the oldest goes)
 MAX_PROGRAMS = 8
+#: workspaces (numbers of limit rows) a program keeps
+MAX_SPACES = 16
 #: programs a controller makes at most (:class:`Programs`)
 MAX_BUILDS = 64
 
@@ -162,8 +164,11 @@ class TaskProgram:
         self._lives = lives
         self._live = live
         self._itab, self._fbuf = itab, fbuf
-        self._space = LevelSpace(n, tuple(sizes), (False,) * levels, 0, stages, settings)
-        self._ws, self._handles = self._space.ws, self._space.handles
+        # one workspace per number of limit rows (the oldest goes past MAX_SPACES)
+        self._make_space = lambda p: LevelSpace(n, tuple(sizes), (False,) * levels, p, stages,
+                                                settings)  # fmt: skip
+        self._spaces: dict[int, Any] = {0: self._make_space(0)}
+        self._no_rows = (np.zeros((0, n)), _EMPTY)
         self._out_size = tk.result_size.py_func(n, rows)
         self._layout = (n, rows, tuple(int(o) for o in offsets))
         self._kernel = tk.tasks_daqp()
@@ -187,12 +192,16 @@ class TaskProgram:
 
     def reset(self) -> None:
         """Forget the daqp workspaces' warm starts."""
-        self._space.reset()
+        for space in self._spaces.values():
+            space.reset()
 
     def step(
-        self, q: object, v_prev: object, a_prev: object | None, damping: float | None
-    ) -> TasksStepResult | None:
-        """One step (arguments as :meth:`~qpik.controller.QPController.step`), or ``None``."""
+        self, q: object, v_prev: object, a_prev: object | None, damping: float | None,
+        G: np.ndarray | None = None, h: np.ndarray | None = None,
+    ) -> TasksStepResult | None:  # fmt: skip
+        """One step (arguments as :meth:`~qpik.controller.QPController.step`; ``G v ≤ h``
+        limit rows (p, n), (p,) C-contiguous float64, e.g. a collision limit's), or ``None``:
+        the general path runs the step (it also relaxes rows the box cannot meet)."""
         t0 = _pc()
         lives = self._lives
         if lives:
@@ -204,19 +213,27 @@ class TaskProgram:
         params[0] = lam
         if self._jerk_auto:
             params[5] = 0.0 if a_prev is None else 1.0
+        if G is None or h is None:
+            G, h = self._no_rows
+        p = G.shape[0]
+        space = self._spaces.get(p)
+        if space is None:
+            if len(self._spaces) >= MAX_SPACES:
+                del self._spaces[next(iter(self._spaces))]
+            space = self._spaces[p] = self._make_space(p)
         out = _empty(self._out_size)
-        ws = self._ws
+        ws = space.ws
         try:
             code = self._kernel(
                 q, v_prev, _EMPTY if a_prev is None else a_prev, self._itab, self._fbuf, ws,
-                self._handles, out,
+                space.handles, out, G, h,
             )  # fmt: skip
         except TypeError:  # an argument the compiled signature does not take
             return None
         done, failed, failed_qp = self._codes
         if code != done:
             if code == failed:
-                self._space.reset(int(ws[failed_qp]))
+                space.reset(int(ws[failed_qp]))
             return None
         n = self._layout[0]
         res = _new(TasksStepResult)
