@@ -58,7 +58,9 @@ kernels of :mod:`qpik.compiled.strict_kernels`. The compiled strict step of the 
 (:mod:`qpik.compiled.general_kernels`) and the compiled cascade of the tasks form, any number of
 levels, weighted or strict (:mod:`qpik.compiled.levels_kernels`, driven by
 :class:`qpik.engine.levels.LevelsStep`; every stage with daqp's C routines, or assembled there
-and solved by another solver), run the same kernels in the order of :meth:`Cascade.strict`;
+and solved by another solver), and the whole step of a list of built-in tasks
+(:mod:`qpik.engine.tasks`, rows included) run the same kernels in the order of
+:meth:`Cascade.strict`;
 this cascade is their reference and, whenever they cannot decide (a solver failure), their
 fallback.
 """
