@@ -78,12 +78,12 @@ class QPController(ControllerBase):
         self._stage2: QPSolver | None = self._make_solver() if cfg.priority == "strict" else None
         self._lower: list[QPSolver] = []  # stages 3, 4, ...
         self._hot_stage2 = self._stage2  # the stage-2 solver the compiled strict step stands in for
-        from ..hotpath import qp_hot_path  # the fused step, when it applies (qpik.hotpath)
+        from ..hotpath import qp_hot_path, robot_arrays  # the fused steps (qpik.hotpath)
 
         self._hot = qp_hot_path(self)
         self._levels = _levels_path(self)  # the tasks form's compiled cascade (qpik.compiled)
         # the tasks form in one kernel call (qpik.engine.tasks)
-        self._programs = Programs.for_controller(self, self._levels)
+        self._programs = Programs.for_controller(self, self._levels, robot_arrays(robot))
 
     @property
     def engine(self) -> str:

@@ -301,18 +301,18 @@ class Programs:
         self.dropped = 0
 
     @classmethod
-    def for_controller(cls, controller: Any, levels: Any) -> Programs | None:
+    def for_controller(cls, controller: Any, levels: Any, arrays: Any) -> Programs | None:
         """The programs of ``controller``: with its compiled cascade ``levels``
-        (:class:`~qpik.engine.levels.LevelsStep`) on daqp's C routines, on a DH or URDF tree
-        chain whose ``tip_kinematics`` is its own forward pass (a subclass with its own
-        kinematics methods has none); else ``None``."""
-        from ..hotpath import robot_arrays
-
+        (:class:`~qpik.engine.levels.LevelsStep`) on daqp's C routines, on a robot packed as
+        ``arrays`` (a DH or URDF tree chain, :func:`qpik.hotpath.robot_arrays`) whose
+        ``tip_kinematics`` is its own forward pass (a subclass with its own kinematics methods
+        has none); else ``None``."""
         settings = None if levels is None else levels.daqp_settings
-        if settings is None or getattr(controller.robot, "tip_kinematics", None) is None:
+        if settings is None or arrays is None:
             return None
-        arrays = robot_arrays(controller.robot)
-        return None if arrays is None else cls(controller, arrays, settings)
+        if getattr(controller.robot, "tip_kinematics", None) is None:
+            return None
+        return cls(controller, arrays, settings)
 
     @property
     def answered(self) -> int:
