@@ -46,14 +46,14 @@ def dls_step(
     u = check_vector("u", u, m)
     lam = check_scalar("damping", damping, low=0.0)
     z = np.zeros(n) if z is None else check_vector("z", z, n)
-    return _dls(J, u, lam, z)
+    return dls_unchecked(J, u, lam, z)
 
 
 #: ``max |J|`` outside ``[1/RESCALE, RESCALE]`` is scaled to 1 first (no overflow of ``J Jᵀ``)
 RESCALE = 1e100
 
 
-def _dls(J: np.ndarray, u: np.ndarray, lam: float, z: np.ndarray) -> np.ndarray:
+def dls_unchecked(J: np.ndarray, u: np.ndarray, lam: float, z: np.ndarray) -> np.ndarray:
     """Unchecked :func:`dls_step`: ``z + J_λ (u − J z)`` (the same formula, one solve).
 
     ``J Jᵀ + λ² I`` (m × m, any task dimension ``m``) is singular only for ``λ = 0`` at a
@@ -86,3 +86,7 @@ def _dls(J: np.ndarray, u: np.ndarray, lam: float, z: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(v)):  # nothing finite to be had from J: keep the secondary motion
         return z.copy()
     return v
+
+
+#: the name :mod:`qpik.controller.qp_controller` imports
+_dls = dls_unchecked

@@ -131,7 +131,7 @@ def qp_hot_path(controller: Any) -> QPHotPath | None:
     elif isinstance(general, OsqpSolver):
 
         def make(hot: QPHotPath) -> Any:
-            return Osqp(general, n, hot._px)
+            return Osqp(general, n, hot.px)
 
     else:
         return None

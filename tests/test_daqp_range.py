@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import tomllib
 
-from qpik.compiled import daqp_direct
+from qpik.compiled import daqp_binding, daqp_direct
 from qpik.compiled.jit import HAVE_NUMBA
 from qpik.errors import QPIKWarning, SlowPathWarning
 
@@ -63,7 +63,8 @@ def fresh_checks() -> Iterator[None]:
 def test_a_release_outside_the_range_warns_once_and_names_the_slow_path(
     version: str, monkeypatch: pytest.MonkeyPatch, fresh_checks: None
 ) -> None:
-    monkeypatch.setattr(daqp_direct, "daqp_version", lambda: version)
+    # patched where daqp_library looks it up (daqp_direct re-exports it)
+    monkeypatch.setattr(daqp_binding, "daqp_version", lambda: version)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         assert daqp_direct.daqp_library() is None

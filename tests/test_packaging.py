@@ -175,7 +175,13 @@ def test_import_qpik_compiles_and_loads_no_kernel() -> None:
     modules, compiled = json.loads(out.stdout)
     entries = {
         f"qpik.compiled.{m}"
-        for m in ("step_kernels", "daqp_direct", "levels_kernels", "general_kernels")
+        for m in (
+            "step_kernels",
+            "daqp_direct",
+            "daqp_binding",
+            "levels_kernels",
+            "general_kernels",
+        )
     } | {"qpik.compiled.batch_kernels", "qpik.engine.hot", "qpik.hotpath"}
     assert "qpik.compiled.jit" in modules  # the probe saw the kernel modules
     assert not entries & set(modules), sorted(entries & set(modules))

@@ -177,7 +177,7 @@ def _start_row(G, row, body, out, axes, points, prismatic):
 
 
 @jit()
-def _reach(G, row, v_max):
+def row_reach(G, row, v_max):
     """``Σ_j |G_row,j| v_max,j``: the largest ``G_row v`` inside the velocity limits."""
     acc = 0.0
     for j in range(G.shape[1]):
@@ -250,9 +250,9 @@ def finish_rows(
     rows = 0
     n = G_all.shape[1]
     for m in range(G_all.shape[0]):
-        a_eff = min(a_brake, BRAKE_SHARE * _reach(G_all, m, a_max), a_cap[m])
+        a_eff = min(a_brake, BRAKE_SHARE * row_reach(G_all, m, a_max), a_cap[m])
         bound = approach_bound(dist[m], d_min, gain, a_eff, dt) + extra[m]
-        if dist[m] <= d_influence or bound < _reach(G_all, m, v_max):
+        if dist[m] <= d_influence or bound < row_reach(G_all, m, v_max):
             for c in range(n):
                 G[rows, c] = G_all[m, c]
             h[rows] = bound

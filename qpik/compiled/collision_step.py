@@ -35,7 +35,7 @@ import numpy as np
 from . import box as _box
 from . import collision_kernels as _ck
 from . import frames_kernels as _fk
-from .collision_kernels import BRAKE_SHARE, _reach, finish_rows, pair_rows
+from .collision_kernels import BRAKE_SHARE, finish_rows, pair_rows, row_reach
 from .frames_kernels import tree_frames_kernel
 from .jit import jit, plain_namespace
 
@@ -164,7 +164,7 @@ def collision_step(
             for j in range(n):
                 rate += (G_ahead[m, j] - G_all[m, j]) * v[j]
             drift = max(rate / tau, 0.0)
-            share = BRAKE_SHARE * _reach(G_all, m, a_max)
+            share = BRAKE_SHARE * row_reach(G_all, m, a_max)
             a_cap[m] = max(min(a_brake, share) - drift, a_floor)
     return finish_rows(G_all, dist, extra, d_min, d_influence, gain, a_brake, dt, v_max, a_max,
                        a_cap, G, h)  # fmt: skip

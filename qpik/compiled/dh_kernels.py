@@ -94,17 +94,17 @@ RANK_TOL = 1e-12
 Kernel = Any
 
 
-def _plain(fn: Kernel) -> Kernel:
+def plain_kernel(fn: Kernel) -> Kernel:
     """Fallback for ``njit``: the function itself, with ``.py_func`` like a numba dispatcher."""
     fn.py_func = fn
     return fn
 
 
-def _jit(*, parallel: bool = False, inline: bool = False) -> Callable[[Callable[..., Any]], Kernel]:
+def jit(*, parallel: bool = False, inline: bool = False) -> Callable[[Callable[..., Any]], Kernel]:
     """``numba.njit(cache=True)`` (plain Python without numba); ``inline`` inlines the function
     into its callers at numba's IR level (small helpers taking arrays, called in loops)."""
     if numba is None:
-        return _plain
+        return plain_kernel
     # error_model="numpy": no zero-division checks (every division is guarded by the logic)
     return numba.njit(
         cache=True, parallel=parallel, error_model="numpy", inline="always" if inline else "never"
@@ -131,7 +131,7 @@ def plain_kernels() -> SimpleNamespace:
 
 
 # --------------------------------------------------------------------------- 3-vector helpers
-@_jit()
+@jit()
 def _turn(a, b, c, s):
     """Turn the frame axes ``(a, b)`` by the angle of cosine ``c``, sine ``s``."""
     return (
@@ -140,50 +140,50 @@ def _turn(a, b, c, s):
     )
 
 
-@_jit()
+@jit()
 def _axpy(p, t, v):
     """``p + t v``."""
     return (p[0] + t * v[0], p[1] + t * v[1], p[2] + t * v[2])
 
 
-@_jit()
+@jit()
 def _scale(v, t):
     """``t v``."""
     return (t * v[0], t * v[1], t * v[2])
 
 
-@_jit()
-def _cross(a, b):
+@jit()
+def cross3(a, b):
     """``a × b``."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@_jit()
-def _dot(a, b):
+@jit()
+def dot3(a, b):
     """``a · b``."""
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@_jit()
+@jit()
 def _row(m, i):
     """``m[i, 0:3]`` as a tuple (works with a trailing batch axis)."""
     return (m[i, 0], m[i, 1], m[i, 2])
 
 
-@_jit()
+@jit()
 def _col(m, k):
     """``m[0:3, k]`` as a tuple (works with a trailing batch axis)."""
     return (m[0, k], m[1, k], m[2, k])
 
 
-@_jit()
+@jit()
 def _set_col(m, k, v):
     m[0, k] = v[0]
     m[1, k] = v[1]
     m[2, k] = v[2]
 
 
-@_jit()
+@jit()
 def _set_row(m, i, v):
     m[i, 0] = v[0]
     m[i, 1] = v[1]
@@ -191,7 +191,7 @@ def _set_row(m, i, v):
 
 
 # --------------------------------------------------------------------------- kinematics
-@_jit()
+@jit()
 def chain_frames(
     q, d, a, cos_alpha, sin_alpha, offset, modified, base, tool, axes, points, x_out, R_out
 ):
@@ -226,19 +226,19 @@ def chain_frames(
         _set_col(R_out, k, _axpy(_axpy(_scale(c0, tool[0, k]), tool[1, k], c1), tool[2, k], c2))
 
 
-@_jit()
+@jit()
 def jacobian(axes, points, x, J_out):
     """Position Jacobian ``J_out[:, j] = z_j × (x − p_j)`` (3, n) [m/rad]."""
     for j in range(axes.shape[0]):
         p = _row(points, j)
-        jj = _cross(_row(axes, j), (x[0] - p[0], x[1] - p[1], x[2] - p[2]))
+        jj = cross3(_row(axes, j), (x[0] - p[0], x[1] - p[1], x[2] - p[2]))
         J_out[0, j] = jj[0]
         J_out[1, j] = jj[1]
         J_out[2, j] = jj[2]
 
 
 # --------------------------------------------------------------------------- manipulability
-@_jit()
+@jit()
 def _rowdot(m, i, k):
     s = 0.0
     for j in range(m.shape[1]):
@@ -246,7 +246,7 @@ def _rowdot(m, i, k):
     return s
 
 
-@_jit()
+@jit()
 def _null_completion(basis):
     """Overwrite ``basis[2]`` by a unit vector orthogonal to the orthonormal rows 0 and 1.
 
@@ -267,23 +267,23 @@ def _null_completion(basis):
         basis[2, k] /= norm
 
 
-@_jit()
+@jit()
 def _contract_hessian(J, axes, N, grad_out):
     """``grad_out[j] = Σ_k N_k · H_j[:, k]`` with ``H_j[:, k] = z_min(j,k) × J_max(j,k)``, O(n)."""
     n = J.shape[1]
     s = (0.0, 0.0, 0.0)  # Σ_{k ≥ j} J_k × N_k
     for j in range(n - 1, -1, -1):
-        c = _cross(_col(J, j), _col(N, j))
+        c = cross3(_col(J, j), _col(N, j))
         s = (s[0] + c[0], s[1] + c[1], s[2] + c[2])
-        grad_out[j] = _dot(_row(axes, j), s)
+        grad_out[j] = dot3(_row(axes, j), s)
     s = (0.0, 0.0, 0.0)  # Σ_{k < j} N_k × z_k
     for j in range(n):
-        grad_out[j] += _dot(_col(J, j), s)
-        c = _cross(_col(N, j), _row(axes, j))
+        grad_out[j] += dot3(_col(J, j), s)
+        c = cross3(_col(N, j), _row(axes, j))
         s = (s[0] + c[0], s[1] + c[1], s[2] + c[2])
 
 
-@_jit()
+@jit()
 def manipulability_gradient(J, axes, basis, grad_out):
     """Return ``w = sqrt(det(J Jᵀ))`` [m³] and fill ``grad_out`` (n,) with ``∇w`` [m³/rad].
 
@@ -340,7 +340,7 @@ def manipulability_gradient(J, axes, basis, grad_out):
     return r11 * r22 * r33
 
 
-@_jit()
+@jit()
 def fk_jac_grad(
     q,
     d,
@@ -391,7 +391,7 @@ def fk_jac_grad(
 
 
 # --------------------------------------------------------------------------- DLS step
-@_jit()
+@jit()
 def _solve_spd3(m00, m01, m02, m11, m12, m22, r0, r1, r2):
     """Solve ``M y = r`` for symmetric positive definite 3x3 ``M`` by ``L D Lᵀ``."""
     l10 = m01 / m00
@@ -408,7 +408,7 @@ def _solve_spd3(m00, m01, m02, m11, m12, m22, r0, r1, r2):
     return x0, x1, x2
 
 
-@_jit()
+@jit()
 def dls_kernel(J, u, damping, z, v_out):
     r"""Closed-form damped step into ``v_out`` (n,) [rad/s].
 

@@ -2,7 +2,7 @@ r"""The general QP forms in one kernel with daqp: task rows, weight, user rows, 
 strict priority.
 
 :func:`general_step_kernel` is the whole step of :mod:`qpik.engine.general` when daqp's C
-routines are bound (:mod:`qpik.compiled.daqp_direct`): the state
+routines are bound (:mod:`qpik.compiled.daqp_binding`): the state
 (:func:`~qpik.compiled.step_kernels.state`), the task Jacobian (position rows, and for a
 6-row task the joint axes as the angular rows), the QP of :func:`~qpik.compiled.qp_kernels.
 weighted_qp_kernel` with the user rows ``G v ≤ h`` as daqp's general constraints, daqp, and with
@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from . import daqp_direct
+from . import daqp_binding
 from .jit import COMPILE_ERRORS, entry, jit
 from .qp_kernels import (
     ACTIVE_TOL,
@@ -101,7 +101,7 @@ def _task_views(gws, n, m):
 
 
 @jit(inline=True)
-def _qp_views(gws, o, nv, rows):
+def qp_views(gws, o, nv, rows):
     """The views ``(P, c, A, lo, hi, x, lam)`` of a QP with ``nv`` variables and ``rows`` rows
     at offset ``o`` of ``gws``."""
     P = gws[o : o + nv * nv].reshape((nv, nv))
@@ -117,6 +117,10 @@ def _qp_views(gws, o, nv, rows):
     x = gws[o : o + nv]
     o += nv
     return P, c, A, lo, hi, x, gws[o : o + nv + rows]
+
+
+#: the name :mod:`qpik.compiled.levels_kernels` imports
+_qp_views = qp_views
 
 
 @jit(inline=True)
@@ -151,9 +155,9 @@ def general_views(gws):
     n, m, p = int(gws[0]), int(gws[1]), int(gws[2])
     o1, o2, o3, oc, oz = _offsets(n, m, p)
     W, J, u_all = _task_views(gws, n, m)
-    qp1 = _qp_views(gws, o1, n, p)
-    qp2 = _qp_views(gws, o2, n + 1, p)
-    qp3 = _qp_views(gws, o3, n, n + p)
+    qp1 = qp_views(gws, o1, n, p)
+    qp2 = qp_views(gws, o2, n + 1, p)
+    qp3 = qp_views(gws, o3, n, n + p)
     cascade = _cascade_views(gws, oc, n, m)
     return W, J, u_all, qp1, qp2, qp3, cascade, gws[oz : oz + n]
 
@@ -167,12 +171,16 @@ def _finite(x):
 
 
 @jit()
-def _daqp_solve(handles):
+def daqp_solve(handles):
     """daqp's ``update_ldp`` + ``solve`` on the workspace of ``handles``; True if solved."""
-    if daqp_direct._c_update_ldp(np.int32(handles[3]), handles[0], handles[1]) < 0:
+    if daqp_binding.c_update_ldp(np.int32(handles[3]), handles[0], handles[1]) < 0:
         return False
-    daqp_direct._c_solve(handles[2], handles[0])
+    daqp_binding.c_solve(handles[2], handles[0])
     return handles.view(np.int32)[2 * 8 + 8] >= 1
+
+
+#: the name :mod:`qpik.compiled.levels_kernels` imports
+_daqp_solve = daqp_solve
 
 
 @jit()
@@ -195,7 +203,7 @@ def _z_stage(gws, use_w, lo, hi, G, h, zz, h3):
     _o1, _o2, o3, oc, _oz = _offsets(n, m, p)
     J = gws[HEADER + m * m : HEADER + m * m + m * n].reshape((m, n))
     N, width, kept, W_half, v_bar, v_k, z_y = _cascade_views(gws, oc, n, m)
-    P3, c3, A3, lo3, hi3, x3, _l3 = _qp_views(gws, o3, n, n + p)
+    P3, c3, A3, lo3, hi3, x3, _l3 = qp_views(gws, o3, n, n + p)
     if use_w:
         for a in range(m):
             for j in range(n):
@@ -224,7 +232,7 @@ def _z_stage(gws, use_w, lo, hi, G, h, zz, h3):
     for i in range(rows_hi.shape[0]):
         rows_hi[i] = min(rows_hi[i], DAQP_INF)
         rows_lo[i] = max(rows_lo[i], -DAQP_INF)
-    if not _daqp_solve(h3):
+    if not daqp_solve(h3):
         return False
     lift_kernel(v_bar, N, x3, v_k)
     if not in_box_kernel(v_k, lo, hi, BOX_VIOLATION_TOL):
@@ -286,7 +294,7 @@ def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out,
     # z = 0: qpik.hierarchy.Cascade.first)
     z1 = gws[oz : oz + n] if strict else zz  # stage 1 of the strict form: z = 0
     lam1 = gws[9] if strict else damping
-    P1, c1, A1, lo1, hi1, x1, _l1 = _qp_views(gws, o1, n, p)
+    P1, c1, A1, lo1, hi1, x1, _l1 = qp_views(gws, o1, n, p)
     scal[2] = weighted_qp_kernel(J, u_all, z1, lam1, W, u_s[:0], 0.0, P1, c1)
     for i in range(n):
         lo1[i], hi1[i] = lo[i], hi[i]
@@ -294,12 +302,12 @@ def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out,
         for j in range(n):
             A1[r, j] = G[r, j]
         lo1[n + r], hi1[n + r] = -DAQP_INF, h[r]
-    if not _daqp_solve(handles[0]):
+    if not daqp_solve(handles[0]):
         return SOLVER_FAILED
     x = x1
     s = 1.0
     if use_s and _bounded(x1, lo, hi):
-        P2, c2, A2, lo2, hi2, x2, _l2 = _qp_views(gws, o2, n + 1, p)
+        P2, c2, A2, lo2, hi2, x2, _l2 = qp_views(gws, o2, n + 1, p)
         weighted_qp_kernel(J, u, z1, eps, W, u_s, weight, P2, c2)
         for i in range(n):
             lo2[i], hi2[i] = lo[i], hi[i]
@@ -309,7 +317,7 @@ def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out,
                 A2[r, j] = G[r, j]
             A2[r, n] = 0.0
             lo2[n + 1 + r], hi2[n + 1 + r] = -DAQP_INF, h[r]
-        if not _daqp_solve(handles[1]):
+        if not daqp_solve(handles[1]):
             return SOLVER_FAILED - 1
         gws[4] = 1.0
         x = x2[:n]
@@ -352,7 +360,7 @@ TASK_SIG = f"int64({_A}, {_A}, {_A}, {_A}, {_A}, float64, float64, {_A}, {_A}, {
 
 def _compile(signature: str, fn: Any) -> Any:
     """``fn`` compiled with ``signature`` when daqp's C routines are bound; else ``None``."""
-    if not daqp_direct.direct_available():
+    if not daqp_binding.direct_available():
         return None
     before = len(COMPILE_ERRORS)
     kernel = entry(signature)(fn)

@@ -28,7 +28,7 @@ from . import dh_kernels
 HAVE_NUMBA: bool = dh_kernels.HAVE_NUMBA
 """Whether the kernels are compiled (numba importable) or run as plain Python."""
 
-jit = dh_kernels._jit
+jit = dh_kernels.jit
 
 COMPILE_ERRORS: list[str] = []
 """Entry kernels that failed to compile here (an untested numba/LLVM): the hot path is off."""
@@ -43,7 +43,7 @@ def entry(signature: str) -> Callable[[Any], Any]:
     (recorded in :data:`COMPILE_ERRORS`).
     """
     if not HAVE_NUMBA:
-        return dh_kernels._plain
+        return dh_kernels.plain_kernel
     import numba
 
     def decorate(fn: Any) -> Any:
@@ -51,7 +51,7 @@ def entry(signature: str) -> Callable[[Any], Any]:
             return numba.njit(signature, cache=True, error_model="numpy")(fn)
         except Exception as exc:  # the controllers must keep working on the general path
             COMPILE_ERRORS.append(f"{fn.__name__}: {type(exc).__name__}: {exc}")
-            return dh_kernels._plain(fn)
+            return dh_kernels.plain_kernel(fn)
 
     return decorate
 

@@ -32,7 +32,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from . import dh_kernels, tree_kernels
-from .dh_kernels import _jit, fk_jac_grad, manipulability_gradient
+from .dh_kernels import fk_jac_grad, jit, manipulability_gradient
 from .jit import plain_namespace
 from .tree_kernels import pose_jacobian
 
@@ -44,7 +44,7 @@ KIND_TREE = 1
 
 # Packed form: one parameter vector and one buffer instead of fourteen arrays, because numba's
 # dispatch costs ~0.1 µs per argument, more than the forward pass of a 5-DOF arm.
-@_jit()
+@jit()
 def unpack_params(params, n):
     """Views ``(d, a, cos_alpha, sin_alpha, offset, modified, base, tool)`` of ``params``.
 
@@ -65,7 +65,7 @@ def unpack_params(params, n):
     )
 
 
-@_jit()
+@jit()
 def unpack_buffer(buf, n):
     """Views ``(x, J, grad, axes, points, basis)`` of ``buf`` (length :data:`buffer_size`
     ``12 + 13 n``; its last 9 entries are the tool's orientation, :func:`unpack_rotation`)."""
@@ -79,25 +79,25 @@ def unpack_buffer(buf, n):
     )
 
 
-@_jit()
+@jit()
 def unpack_rotation(buf, n):
     """The tool's world orientation ``R`` (3, 3) in ``buf`` (:func:`unpack_buffer`)."""
     return buf[3 + 13 * n : 12 + 13 * n].reshape((3, 3))
 
 
-@_jit()
+@jit()
 def dh_params_size(n):
     """Length of a DH chain's parameter vector (:func:`unpack_params`): ``5 n + 33``."""
     return 5 * n + 33
 
 
-@_jit()
+@jit()
 def tree_params_size(n):
     """Length of a tree chain's parameter vector (:func:`unpack_tree`): ``26 n + 32``."""
     return 16 * (n + 1) + 4 * n + 6 * n + 16
 
 
-@_jit()
+@jit()
 def unpack_tree(params, n):
     """Views ``(fixed, axis, prismatic, J6, T)`` of a tree chain's ``params``.
 
@@ -118,7 +118,7 @@ def unpack_tree(params, n):
     return fixed, axis, prismatic, J6, params[o : o + 16].reshape((4, 4))
 
 
-@_jit()
+@jit()
 def tree_pass(q, fixed, axis, prismatic, T, J6, J_out, grad_out, axes, points, basis):
     """The tree chain's forward pass: :func:`qpik.compiled.tree_kernels.pose_jacobian` into the tip
     pose ``T`` (4, 4) and the world Jacobian ``J6`` (6, n), its rows split into ``J_out = J_v``
@@ -136,7 +136,7 @@ def tree_pass(q, fixed, axis, prismatic, T, J6, J_out, grad_out, axes, points, b
     return manipulability_gradient(J_out, axes, basis, grad_out)
 
 
-@_jit()
+@jit()
 def tree_fk_jac_grad(q, params, x_out, J_out, grad_out, axes, points, basis, R_out):
     """The outputs of :func:`fk_jac_grad` for a tree chain: ``x_out`` (3,) [m],
     ``J_out = J_v`` (3, n), ``axes = J_ωᵀ`` (n, 3), ``grad_out = ∇w`` (n,), ``R_out`` (3, 3);
@@ -156,7 +156,7 @@ def tree_fk_jac_grad(q, params, x_out, J_out, grad_out, axes, points, basis, R_o
     return w
 
 
-@_jit()
+@jit()
 def tree_kinematics(q, params, buf):
     """:func:`tree_fk_jac_grad` on the packed layouts of :func:`unpack_tree` and
     :func:`unpack_buffer`; returns ``w``, or ``nan`` (buffer untouched) if ``q`` has a
@@ -173,7 +173,7 @@ def tree_kinematics(q, params, buf):
     return tree_fk_jac_grad(q, params, x, J, grad, axes, points, basis, R)
 
 
-@_jit(inline=True)
+@jit(inline=True)
 def robot_kinematics(q, params, kind, x_out, J_out, grad_out, axes, points, basis, R_out):
     """:func:`fk_jac_grad` of a DH chain (``kind`` :data:`KIND_DH`) or
     :func:`tree_fk_jac_grad` (:data:`KIND_TREE`) into the views of :func:`unpack_buffer` and
@@ -189,13 +189,13 @@ def robot_kinematics(q, params, kind, x_out, J_out, grad_out, axes, points, basi
     )  # fmt: skip
 
 
-@_jit()
+@jit()
 def buffer_size(n):
     """Length of the kinematics buffer of :func:`unpack_buffer`: ``12 + 13 n``."""
     return 12 + 13 * n
 
 
-@_jit()
+@jit()
 def fk_jac_grad_packed(q, params, buf):
     """:func:`fk_jac_grad` on the packed layouts of :func:`unpack_params` and
     :func:`unpack_buffer`; ``nan`` also if their lengths do not match ``n = len(q)``.
@@ -211,13 +211,13 @@ def fk_jac_grad_packed(q, params, buf):
     )
 
 
-@_jit()
+@jit()
 def tip_size(n):
     """Length of the tip buffer of :func:`tip_kinematics_packed`: ``28 + 20 n``."""
     return 16 + 7 * n + buffer_size(n)
 
 
-@_jit()
+@jit()
 def unpack_tip(out, n):
     """Views ``(T, J6, grad)`` of a tip buffer (:func:`tip_size`): the tip pose (4, 4), the
     world Jacobian ``[J_v; J_ω]`` (6, n) and ``∇w`` (n,); the kinematics buffer of
@@ -229,7 +229,7 @@ def unpack_tip(out, n):
     )
 
 
-@_jit()
+@jit()
 def tip_kinematics_packed(q, params, kind, out):
     """The tip pose, the world Jacobian and ``∇w`` of a DH chain (``kind`` :data:`KIND_DH`,
     :func:`fk_jac_grad`) or a tree chain (:data:`KIND_TREE`, :func:`tree_pass`) in one forward

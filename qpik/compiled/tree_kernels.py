@@ -68,7 +68,7 @@ from typing import Any
 
 import numpy as np
 
-from .dh_kernels import _cross, _dot  # the 3-vector products, shared with the DH kernels
+from .dh_kernels import cross3, dot3  # the 3-vector products, shared with the DH kernels
 
 numba: ModuleType | None  # None without the optional extra qpik[fast]
 try:
@@ -125,8 +125,8 @@ def _combine(c0, c1, c2, x, y, z):
 @_jit()
 def _rotate(c, z, ct, st):
     """``c`` turned about the unit axis ``z`` by the angle of cosine ``ct``, sine ``st``."""
-    zc = _cross(z, c)
-    k = _dot(z, c) * (1.0 - ct)
+    zc = cross3(z, c)
+    k = dot3(z, c) * (1.0 - ct)
     return (
         c[0] * ct + zc[0] * st + z[0] * k,
         c[1] * ct + zc[1] * st + z[1] * k,
@@ -180,7 +180,7 @@ def pose_jacobian(q, fixed, axis, prismatic, T_out, J_out, points):
     for j in range(n):
         if not prismatic[j]:
             z = (J_out[3, j], J_out[4, j], J_out[5, j])
-            v = _cross(z, (p[0] - points[j, 0], p[1] - points[j, 1], p[2] - points[j, 2]))
+            v = cross3(z, (p[0] - points[j, 0], p[1] - points[j, 1], p[2] - points[j, 2]))
             J_out[0, j], J_out[1, j], J_out[2, j] = v[0], v[1], v[2]
 
 
@@ -194,5 +194,5 @@ def position_hessian(J, H_out):
     for i in range(n):
         for j in range(n):
             a, b = min(i, j), max(i, j)
-            h = _cross((J[3, a], J[4, a], J[5, a]), (J[0, b], J[1, b], J[2, b]))
+            h = cross3((J[3, a], J[4, a], J[5, a]), (J[0, b], J[1, b], J[2, b]))
             H_out[i, 0, j], H_out[i, 1, j], H_out[i, 2, j] = h[0], h[1], h[2]

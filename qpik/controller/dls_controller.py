@@ -9,7 +9,7 @@ import numpy as np
 
 from ..bounds import JointBox
 from ..config import ControllerConfig
-from ..dls import _dls
+from ..dls import dls_unchecked
 from ..errors import InvalidInputError
 from ..hierarchy import evaluate_levels, level_reports
 from ..qp import LevelRows
@@ -67,7 +67,7 @@ class DLSController(ControllerBase):
         x, jac, w, grad = self._task_kinematics(q, u.shape[0])
         if z is None:
             z = k * grad
-        v = _dls(jac, u, lam, z)
+        v = dls_unchecked(jac, u, lam, z)
         return self._result(v, jac, u, q, x, w, t0, ())
 
     def _step_tasks(
@@ -93,7 +93,7 @@ class DLSController(ControllerBase):
         rows = levels[0] if levels else LevelRows(np.zeros((0, self.n)), np.zeros(0))
         zz = np.zeros(self.n) if zsum is None else zsum
         x, _jac, w, _grad = self.robot.kinematics(q)
-        v = _dls(rows.A, first_command(rows), lam, zz)
+        v = dls_unchecked(rows.A, first_command(rows), lam, zz)
         return self._result(
             v, rows.A, first_command(rows), q, x, w, t0, level_reports(levels, v, 1.0)
         )

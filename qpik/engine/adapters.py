@@ -61,7 +61,9 @@ class DaqpModel:
     """``daqp.Model`` on the kernel's buffers (when :class:`DaqpDirect` is not available)."""
 
     def __init__(self, general: DaqpSolver, n: int) -> None:
-        self._daqp = general._daqp
+        import daqp  # installed: ``general`` imported it
+
+        self._daqp = daqp
         self.settings = dict(general.settings)
         self.n = n
         self._model: Any = None
@@ -116,12 +118,14 @@ class Proxqp:
     """A persistent ``proxqp.dense.QP`` with box constraints, as :class:`ProxqpSolver`."""
 
     def __init__(self, general: ProxqpSolver, n: int) -> None:
-        self._proxqp = general._proxqp
+        from proxsuite import proxqp  # installed: ``general`` imported it
+
+        self._proxqp = proxqp
         self._general = general
         self.options = dict(general.options)
         self.n = n
         self._qp: Any = None
-        self._solved = general._proxqp.QPSolverOutput.PROXQP_SOLVED
+        self._solved = proxqp.QPSolverOutput.PROXQP_SOLVED
         self._polish = BoxPolish(n)
 
     def reset(self) -> None:
@@ -150,8 +154,11 @@ class Osqp:
     values of ``P``'s upper triangle come from the kernel (``px``)."""
 
     def __init__(self, general: OsqpSolver, n: int, px: np.ndarray) -> None:
-        self._osqp = general._osqp
-        self._sparse = general._sparse
+        import osqp  # installed: ``general`` imported them
+        from scipy import sparse
+
+        self._osqp = osqp
+        self._sparse = sparse
         self.options = dict(general.options)
         self.n = n
         self._px = px

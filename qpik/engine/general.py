@@ -55,7 +55,7 @@ from ..compiled.qp_kernels import (
 from ..compiled.step_kernels import BAD_INPUT, EMPTY, OK, out_views, state_kernel, workspace_views
 from ..solvers import QP, make_solver
 from ..tasks.base import weight_sqrt
-from .results import _STATUSES, _UNREACHABLE, HotStepResult, _new
+from .results import STATUSES, UNREACHABLE, HotStepResult, new_instance
 
 _NO_W = np.zeros((0, 0))
 _ROWS = {(3,): 3, (6,): 6}  # u's shape: the position task, the pose task
@@ -296,12 +296,12 @@ class GeneralStep:
                     space.solvers[min(SOLVER_FAILED - code, 2)].reset()
                 return None
         self._last = space
-        res = _new(HotStepResult)
+        res = new_instance(HotStepResult)
         d = res.__dict__
         d["v"] = out[: self.n]
-        d["status"] = status = _STATUSES[code]
+        d["status"] = status = STATUSES[code]
         d["scale"] = float(gws[7])
-        if status is _UNREACHABLE:
+        if status is UNREACHABLE:
             d["unreachable"] = True
         d["solve_time"] = _pc() - t0
         return res
@@ -391,12 +391,12 @@ class GeneralStep:
             return None
         if code == STATUS_OPTIMAL and s < 1.0 - 1e-9:
             code = STATUS_BOUND_LIMITED
-        res = _new(HotStepResult)
+        res = new_instance(HotStepResult)
         d = res.__dict__
         d["v"] = v
-        d["status"] = status = _STATUSES[code]
+        d["status"] = status = STATUSES[code]
         d["scale"] = s
-        if status is _UNREACHABLE:
+        if status is UNREACHABLE:
             d["unreachable"] = True
         d["solve_time"] = _pc() - t0
         return res

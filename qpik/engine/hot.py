@@ -30,7 +30,7 @@ from ..compiled.step_kernels import (
     workspace_views,
 )
 from .adapters import DaqpModel, Osqp, Proxqp
-from .results import _STATUSES, _UNREACHABLE, HotStepResult, _DLSStepResult, _new, _result
+from .results import STATUSES, UNREACHABLE, DLSStepResult, HotStepResult, build_result, new_instance
 
 _pc = time.perf_counter
 _empty = np.empty
@@ -84,9 +84,9 @@ class QPHotPath(_HotBase):
     ) -> None:
         super().__init__(controller, arrays)
         self.general_solver = controller.solver
-        _, _, _, _, self._P, self._c, self._lo, self._hi, self._px = workspace_views.py_func(
-            self.ws
-        )
+        # ``px``: the upper triangle of the QP's ``P``, column by column (osqp's ``P_x``), which
+        # the osqp adapter reads
+        _, _, _, _, self._P, self._c, self._lo, self._hi, self.px = workspace_views.py_func(self.ws)
         self.solver = make_solver(self)
         self._direct = isinstance(self.solver, DaqpDirect)
         self._handles = self.solver.handles if self._direct else None
@@ -184,11 +184,11 @@ class QPHotPath(_HotBase):
             if code == SOLVER_FAILED:
                 self.solver.reset()
             return None
-        res = _new(HotStepResult)  # _result inlined: this is the hot path
+        res = new_instance(HotStepResult)  # build_result inlined: this is the hot path
         d = res.__dict__
         d["v"] = out[: self.n]
-        d["status"] = status = _STATUSES[code]
-        if status is _UNREACHABLE:
+        d["status"] = status = STATUSES[code]
+        if status is UNREACHABLE:
             d["unreachable"] = True
         d["solve_time"] = _pc() - t0
         return res
@@ -246,4 +246,4 @@ class DLSHotPath(_HotBase):
             return None
         if code < 0:
             return None
-        return _result(_DLSStepResult, out, self.n, code, t0)
+        return build_result(DLSStepResult, out, self.n, code, t0)

@@ -10,7 +10,8 @@ import numpy as np
 from ..bounds import JointBox
 from ..step import StepResult, StepStatus
 
-_STATUSES = (StepStatus.OPTIMAL, StepStatus.BOUND_LIMITED, StepStatus.UNREACHABLE)
+#: the status of each kernel status code (:data:`qpik.compiled.qp_kernels.STATUS_OPTIMAL`, ...)
+STATUSES = (StepStatus.OPTIMAL, StepStatus.BOUND_LIMITED, StepStatus.UNREACHABLE)
 
 
 class HotStepResult(StepResult):
@@ -60,21 +61,26 @@ class HotStepResult(StepResult):
         return value
 
 
-class _DLSStepResult(HotStepResult):
+class DLSStepResult(HotStepResult):
+    """A :class:`HotStepResult` of the closed form: the unbounded box, no QP level solved."""
+
     _bounded = False
     levels_solved = 0  # the closed form solves no QP level (DLSController's general path)
 
 
-_new = object.__new__
-_UNREACHABLE = StepStatus.UNREACHABLE
+#: an instance without ``__init__`` (the fields go into its ``__dict__``)
+new_instance = object.__new__
+UNREACHABLE = StepStatus.UNREACHABLE
 
 
-def _result(cls: type, out: np.ndarray, n: int, code: int, t0: float) -> HotStepResult:
-    res: HotStepResult = _new(cls)
+def build_result(cls: type, out: np.ndarray, n: int, code: int, t0: float) -> HotStepResult:
+    """A ``cls`` (:class:`HotStepResult` or a subclass) on the step buffer ``out``: ``v`` its
+    first ``n`` entries, the status of ``code``, the solve time since ``t0`` [s]."""
+    res: HotStepResult = new_instance(cls)
     d = res.__dict__
     d["v"] = out[:n]
-    d["status"] = status = _STATUSES[code]
-    if status is _UNREACHABLE:
+    d["status"] = status = STATUSES[code]
+    if status is UNREACHABLE:
         d["unreachable"] = True
     d["solve_time"] = time.perf_counter() - t0
     return res

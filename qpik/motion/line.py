@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..dls import _dls
+from ..dls import dls_unchecked
 from ..trajectory import minimum_jerk, minimum_jerk_duration
 from .ik_step import clamped_dls_step
 from .planning import KINEMATICS, PlanSteps, drain
@@ -137,11 +137,11 @@ def _clamped_step(
     damping: float,
 ) -> np.ndarray:
     """The clamped update of :func:`~qpik.motion.ik_step.clamped_dls_step` in plain Python,
-    with :func:`~qpik.dls._dls`'s answers for a singular or non-finite system."""
+    with :func:`~qpik.dls.dls_unchecked`'s answers for a singular or non-finite system."""
     free = np.ones(q.shape[0], dtype=bool)
     dq = np.zeros(q.shape[0])
     while free.any():
-        dq_free = _dls(jac[:, free], e - jac[:, ~free] @ dq[~free], damping, z[free])
+        dq_free = dls_unchecked(jac[:, free], e - jac[:, ~free] @ dq[~free], damping, z[free])
         trial = q.copy()
         trial[free] += dq_free
         out = free & ((trial < lo) | (trial > hi))

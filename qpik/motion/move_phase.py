@@ -212,7 +212,7 @@ class MovePhase:
         else:
             out = self._compensated_result(res, q, v_prev, a_prev, plan_v, x_d, x_hat, scale)
         fell_back = res.status is StepStatus.FALLBACK  # the substitute applies no feed-forward
-        line.advance(line.clock(scale, ratio, threshold, fell_back) * self._follow(line, x_hat))
+        line.advance(line.clock(scale, ratio, threshold, fell_back) * self.path_gate(line, x_hat))
         if lag is not None:
             lag.advance_reference(x_d, line.sample(line.tau))
         return out
@@ -259,7 +259,7 @@ class MovePhase:
             clipped=bool(np.any(np.abs(step.v - command) > ACTIVE_TOL)),
         )
 
-    def _follow(self, line: LineMove, x_hat: np.ndarray) -> float:
+    def path_gate(self, line: LineMove, x_hat: np.ndarray) -> float:
         """Path following: the clock's share ``g ∈ [0, 1]`` from the measured state
         (:meth:`~qpik.motion.move.LineMove.line_state`). ``g = 1`` while the measured
         distance to the line ``δ ≤ δ_0`` (``path_tolerance``), falling linearly to 0 at

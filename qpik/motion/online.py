@@ -16,11 +16,12 @@ cycle of the move (phase :attr:`MotionPhase.COLD_START`):
 
 Path following (opt-in, ``path_tolerance`` / ``max_lead``; ``g = 1`` without them):
 ``g ∈ [0, 1]`` comes from the measured state ``x̂`` projected on the line
-(:meth:`MovePhase._follow`): 1 while ``x̂`` is within ``path_tolerance`` of the line, down to 0
-at twice that, so the clock slows and then holds while the feedback brings the arm back onto
-the line, and 0 while the plan leads the measured progress by more than ``max_lead``. The
-time-optimal timing stays the clock's upper bound; on an ideal plant the measured state
-follows the reference to ~1e-8 m and ``g = 1``: the same timing.
+(:meth:`~qpik.motion.move_phase.MovePhase.path_gate`): 1 while ``x̂`` is within
+``path_tolerance`` of the line, down to 0 at twice that, so the clock slows and then holds
+while the feedback brings the arm back onto the line, and 0 while the plan leads the measured
+progress by more than ``max_lead``. The time-optimal timing stays the clock's upper bound; on
+an ideal plant the measured state follows the reference to ~1e-8 m and ``g = 1``: the same
+timing.
 
 Actuator model (opt-in, ``actuator_lag``; :mod:`qpik.motion.actuator`): the plan and the QP
 run under the limits the lag's compensation leaves, the QP's velocity goes through the lag's
@@ -266,7 +267,7 @@ class ColdStart(CycleReport, MovePhase, BrakingPhase, TrackingPhase, IdentifyPha
             else check_scalar("planning_time", planning_time, low=0.0, low_open=True)
         )
         self._plan_stats: dict[str, Any] = {}
-        #: the path-following gate (MovePhase._follow), off when None
+        #: the path-following gate (MovePhase.path_gate), off when None
         self.path_tolerance = _optional_positive("path_tolerance", path_tolerance)
         self.max_lead = _optional_positive("max_lead", max_lead)
         self._t0 = 0.0  # wall clock at the start of the current cycle [s]

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._validation import check_scalar, check_vector
-from ..dls import _dls
+from ..dls import dls_unchecked
 from ..errors import InvalidInputError
 from .step import MotionStatus
 
@@ -152,7 +152,7 @@ def static_cold_start(
         errors.append(float(np.linalg.norm(e)))
         if errors[-1] < tol or iterations >= max_iterations:
             break
-        q = q + _dls(jac, e, lam, k * grad)
+        q = q + dls_unchecked(jac, e, lam, k * grad)
         history.append(q)
         iterations += 1
     status = ColdStartStatus.CONVERGED if errors[-1] < tol else ColdStartStatus.ITERATION_CAPPED

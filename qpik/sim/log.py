@@ -170,6 +170,10 @@ class LogRecorder:
         """Samples recorded so far."""
         return len(self._s["t"])
 
+    def q_act(self) -> np.ndarray:
+        """The actual configurations recorded so far (samples, n) [rad]."""
+        return np.asarray(self._s["q_act"])
+
     def build(
         self,
         *,

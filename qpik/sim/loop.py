@@ -148,7 +148,7 @@ class ClosedLoop:
     ) -> SimLog:
         """Record the final sample and return the log (``w`` of the actual configurations)."""
         self._record_state(x_ref, x_target, phase)
-        w = manipulabilities(self.robot, np.asarray(self.recorder._s["q_act"]))
+        w = manipulabilities(self.robot, self.recorder.q_act())
         return self.recorder.build(
             method=method,
             dt=self.dt,
