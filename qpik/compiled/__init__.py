@@ -12,9 +12,11 @@
 * :mod:`~qpik.compiled.batch_kernels` — the parallel kernels of :mod:`qpik.batch`;
 * :mod:`~qpik.compiled.step_kernels` — the hot step's workspace, build and closed form;
 * :mod:`~qpik.compiled.daqp_direct` — daqp's C routines called from the kernels;
+  :mod:`~qpik.compiled.daqp_binding` — daqp's C structs and library, bound for them;
 * :mod:`~qpik.engine.adapters` — daqp.Model, proxqp and osqp on the kernels' buffers;
 * :mod:`~qpik.compiled.polish_kernels` — the active-set polish of a solver's point (one source
-  for :func:`qpik.solvers.polish` and the osqp/proxqp hot path);
+  for :func:`qpik.solvers.polish` and the osqp/proxqp hot path); its tolerances, working-set
+  moves and KKT solve in :mod:`~qpik.compiled.polish_pieces`;
 * :mod:`~qpik.engine.hot` — the hot step classes and their result object.
 
 Forward kinematics, the Jacobian and ``∇w`` of DH chains are in :mod:`qpik.compiled.dh_kernels`.
