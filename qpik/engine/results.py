@@ -12,6 +12,8 @@ from ..step import StepResult, StepStatus
 
 #: the status of each kernel status code (:data:`qpik.compiled.qp_kernels.STATUS_OPTIMAL`, ...)
 STATUSES = (StepStatus.OPTIMAL, StepStatus.BOUND_LIMITED, StepStatus.UNREACHABLE)
+#: the name :mod:`qpik.engine.tasks` imports
+_STATUSES = STATUSES
 
 
 class HotStepResult(StepResult):
