@@ -41,7 +41,8 @@ from typing import Any
 import numpy as np
 
 from . import daqp_direct
-from .general_kernels import DAQP_INF, _daqp_solve, _qp_views
+from .general_kernels import DAQP_INF, daqp_solve
+from .general_kernels import qp_views as block_views
 from .jit import COMPILE_ERRORS, entry, jit
 from .polish_kernels import POLISHED, polish_kernel
 from .qp_kernels import ACTIVE_TOL, BOX_VIOLATION_TOL, weighted_qp_kernel
@@ -100,7 +101,7 @@ def qp_views(ws, index):
     if index >= 2:
         o += _block_size(n + 1, p) + (index - 2) * _block_size(n, n + p)
         nv, rows = n, n + p
-    return _qp_views(ws, o, nv, rows)
+    return block_views(ws, o, nv, rows)
 
 
 @jit()
@@ -297,7 +298,7 @@ def levels_daqp_loop(
         for i in range(lob.shape[0]):
             lob[i] = max(lob[i], -DAQP_INF)
             hib[i] = min(hib[i], DAQP_INF)
-        if not _daqp_solve(handles[index]):
+        if not daqp_solve(handles[index]):
             ws[FAILED_QP] = index
             return FAILED
         _polish(ws, index)

@@ -14,7 +14,7 @@ KIND_POSTURE, KIND_DAMPING, KIND_MANIPULABILITY = 4, 5, 6
 
 
 @jit()
-def _weighted_rows(Jt, ut, st, m, n, c, full, A, b, u_s, r0, scalable):
+def weighted_rows_kernel(Jt, ut, st, m, n, c, full, A, b, u_s, r0, scalable):
     """Rows ``r0..r0+m`` of ``A, b`` (and ``u_s`` when ``scalable``): ``W^{1/2}`` (``c``,
     diagonal or row-major (m, m)) times ``Jt[:m], ut[:m], st[:m]``, as
     :func:`qpik.qp.stack_level` forms them."""
@@ -45,12 +45,12 @@ def _weighted_rows(Jt, ut, st, m, n, c, full, A, b, u_s, r0, scalable):
 
 def root_times(root: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``W^{1/2} x`` for a full root ``root`` (m, m) and ``x`` (m,) or (m, n), summed in the
-    order :func:`_weighted_rows` sums (the general path's stacking, :func:`qpik.qp.stack_level`,
-    uses it so that both paths' rows agree to the last bit)."""
+    order :func:`weighted_rows_kernel` sums (the general path's stacking,
+    :func:`qpik.qp.stack_level`, uses it so that both paths' rows agree to the last bit)."""
     m = root.shape[0]
     mat = np.array(x, dtype=float, order="C").reshape(m, -1)
     n = mat.shape[1]
     c = np.array(root, dtype=float, order="C").reshape(-1)
     A, b, zeros = np.empty((m, n)), np.empty(m), np.zeros(m)
-    _weighted_rows(mat, zeros, zeros, m, n, c, 1, A, b, zeros, 0, False)
+    weighted_rows_kernel(mat, zeros, zeros, m, n, c, 1, A, b, zeros, 0, False)
     return A.reshape(x.shape)

@@ -67,7 +67,7 @@ from .task_rows import (
     KIND_ORIENTATION,
     KIND_POSITION,
     KIND_POSTURE,
-    _weighted_rows,
+    weighted_rows_kernel,
 )
 
 #: ``itab`` header: tasks, levels, rows, first-level rows, stages, strict, offset of
@@ -214,7 +214,7 @@ def task_rows_kernel(q, itab, consts, live, pose, jac, grad, A, b, u_s, z, Jt, u
             if level != 0:
                 return -1
             any_scalable = 1
-        _weighted_rows(Jt, ut, st, m, n, c, full, A, b, u_s, r0, level == 0)
+        weighted_rows_kernel(Jt, ut, st, m, n, c, full, A, b, u_s, r0, level == 0)
     return any_scalable
 
 

@@ -11,7 +11,7 @@ import numpy as np
 from .._validation import check_scalar, check_vector
 from ..bounds import JointBox, JointBoxLimit
 from ..config import ControllerConfig
-from ..dls import _dls
+from ..dls import dls_unchecked
 from ..errors import InvalidInputError
 from ..hierarchy import CascadeResult, Levels, level_reports, parse_levels
 from ..limits.base import check_limit_rows
@@ -207,7 +207,7 @@ class ControllerBase:
         elif out.v is None:
             # The feed-forward u_s is not applied by the fallback: report s = 0 so that a path
             # clock driven by s (motion cold start) waits while the feedback holds the arm.
-            v = scale_into_box(_dls(jac, u, lam, z), box)
+            v = scale_into_box(dls_unchecked(jac, u, lam, z), box)
             scale = 0.0 if scalable else 1.0
             fallback = True
         else:

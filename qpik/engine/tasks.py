@@ -27,7 +27,7 @@ import numpy as np
 
 from ..hierarchy import parse_levels
 from ..step import LevelReport, StepStatus
-from .results import _STATUSES, HotStepResult
+from .results import STATUSES, HotStepResult
 
 _pc = time.perf_counter
 _empty = np.empty
@@ -239,7 +239,7 @@ class TaskProgram:
         res = _new(TasksStepResult)
         d = res.__dict__
         d["v"] = out[:n]
-        d["status"] = status = _STATUSES[int(out[7 * n + 8])]
+        d["status"] = status = STATUSES[int(out[7 * n + 8])]
         d["scale"] = float(out[7 * n + 6])
         d["levels_solved"] = int(out[7 * n + 7])
         d["_layout"] = self._layout
