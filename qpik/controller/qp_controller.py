@@ -373,7 +373,13 @@ class QPController(ControllerBase):
         levels = self._levels
         if levels is None or self.solver is not levels.solver:
             return False
-        return all(s is None or type(s) in _BUILT_IN for s in (self._stage2, *self._lower))
+        stage2 = self._stage2
+        if stage2 is not None and type(stage2) not in _BUILT_IN:
+            return False
+        for s in self._lower:
+            if type(s) not in _BUILT_IN:
+                return False
+        return True
 
     def _cascade(
         self,

@@ -33,6 +33,7 @@ _pc = time.perf_counter
 _empty = np.empty
 _EMPTY = np.zeros(0)
 _new = object.__new__
+_UNREACHABLE = StepStatus.UNREACHABLE
 #: programs a controller keeps (the oldest goes)
 MAX_PROGRAMS = 8
 #: workspaces (numbers of limit rows) a program keeps
@@ -236,14 +237,15 @@ class TaskProgram:
                 space.reset(int(ws[failed_qp]))
             return None
         n = self._layout[0]
+        scale, solved, status_code, unreachable = out[7 * n + 6 : 7 * n + 10].tolist()
         res = _new(TasksStepResult)
         d = res.__dict__
         d["v"] = out[:n]
-        d["status"] = status = STATUSES[int(out[7 * n + 8])]
-        d["scale"] = float(out[7 * n + 6])
-        d["levels_solved"] = int(out[7 * n + 7])
+        d["status"] = status = STATUSES[int(status_code)]
+        d["scale"] = scale
+        d["levels_solved"] = int(solved)
         d["_layout"] = self._layout
-        if status is StepStatus.UNREACHABLE or out[7 * n + 9] != 0.0:
+        if unreachable != 0.0 or status is _UNREACHABLE:
             d["unreachable"] = True
         self.answered += 1
         d["solve_time"] = _pc() - t0
