@@ -95,10 +95,12 @@ def collision_cases(
         for i in range(start, stop):
             t0 = pc()
             pose.set_target(targets[i])
-            ctrl.step(Q[i], V[i], tasks=levels, limits=[limit])
+            res = ctrl.step(Q[i], V[i], tasks=levels, limits=[limit])
             out[pos] = pc() - t0
             pos += 1
+            statuses[res.status.value] = statuses.get(res.status.value, 0) + 1
 
+    statuses: dict[str, int] = info.setdefault("statuses", {})  # every step's, warm-up included
     info["rows_per_step"] = int(limit.compute(urdf, Q[0], bs.DT).G.shape[0])
     cases = [bs.Case(f"qp pose + posture + {PAIRS} capsule pairs", arm, qpik_run, info)]
     cases += _u_form_cases(urdf, limit, states, targets)

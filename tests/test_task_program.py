@@ -64,7 +64,9 @@ def _home(robot: Any) -> np.ndarray:
 def _same(got: Any, ref: Any) -> None:
     np.testing.assert_allclose(got.v, ref.v, rtol=0, atol=TOL)
     assert got.status is ref.status, (got.status, ref.status, ref.message)
-    assert got.message == ref.message == ""
+    assert got.message == ref.message
+    assert (ref.message == "") is (ref.status is not StepStatus.RELAXED)
+    assert got.relaxation == pytest.approx(ref.relaxation, rel=1e-9, abs=1e-12)
     assert got.scale == pytest.approx(ref.scale, abs=TOL)
     assert got.levels_solved == ref.levels_solved
     assert got.unreachable == ref.unreachable
@@ -388,10 +390,10 @@ def test_new_signatures_every_cycle_stop_making_programs() -> None:
 
 def test_the_readme_collision_loop_with_a_program() -> None:
     """The README's collision loop (pose > posture behind a pole, above a table): the
-    collision limit's rows go into the program; every step where the rows fit the box is the
-    general path's (which computes the same rows, ``CollisionLimit.compute_with_velocity``) and
-    answered by the program; a step whose rows the box cannot meet is the general path's
-    (``RELAXED``)."""
+    collision limit's rows go into the program, and every step is the general path's (which
+    computes the same rows, ``CollisionLimit.compute_with_velocity``) and answered by the
+    program, a step whose rows the box cannot meet too: the program relaxes them as the general
+    path does (``RELAXED``, the same relaxation and message) and runs its kernel again."""
     from qpik import limits as qlimits
     from qpik.collision import Capsule, Obstacle, Plane, RobotGeometry, translation
     from qpik.engine.tasks import TasksStepResult
@@ -405,18 +407,46 @@ def test_the_readme_collision_loop_with_a_program() -> None:
     limit = qlimits.CollisionLimit(geom, [table, pole], rng=np.random.default_rng(0))
     compiled, general = _pair(arm, ControllerConfig(dt=DT))
     levels = [[PoseTask(target, gain=4.0)], [PostureTask(q.copy())]]
-    programs = relaxed = 0
+    programs = 0
     for _ in range(1500):
         got = compiled.step(q, v, tasks=levels, limits=[limit])
         ref = general.step(q, v, tasks=levels, limits=[limit])
         assert got.box.contains(got.v)
-        if ref.status is StepStatus.RELAXED or ref.status is StepStatus.FALLBACK:
-            relaxed += 1
-            assert not isinstance(got, TasksStepResult) and got.status is ref.status
-        else:
-            programs += isinstance(got, TasksStepResult)
-            _same(got, ref)
+        assert ref.status is not StepStatus.FALLBACK, ref.message
+        programs += isinstance(got, TasksStepResult)
+        _same(got, ref)
         v = got.v
         q = q + v * DT
-    assert programs == 1500 - relaxed and programs > 1000
+    assert programs == 1500
     assert limit.min_distance(q) >= limit.d_min - 1e-4
+
+
+def test_a_relaxed_step_is_the_programs() -> None:
+    """An obstacle pushed into the arm faster than the box lets it give way: the rows cannot
+    be met, and the program relaxes them as the general path does (the same command, status
+    ``RELAXED``, relaxation and message), with no fallback; the command stays in the box."""
+    from qpik import limits as qlimits
+    from qpik.collision import Obstacle, RobotGeometry, Sphere, translation
+    from qpik.engine.tasks import TasksStepResult
+
+    arm = example_arm7()
+    q, v = np.array([0.8, 0.7, 0.0, -1.2, 0.0, 0.9, 0.0]), np.zeros(7)
+    geom = RobotGeometry.capsule_chain(arm, 0.05)
+    tip = arm.position(q)
+    start = tip + np.array([0.0, 0.0, 0.12])
+    ball = Obstacle(Sphere(0.03), translation(*start))
+    limit = qlimits.CollisionLimit(geom, [ball], self_collision=False)
+    compiled, general = _pair(arm, ControllerConfig(dt=DT))
+    levels = [[PoseTask(arm.pose(q), gain=4.0)], [PostureTask(q.copy())]]
+    relaxed = 0
+    for k in range(300):  # the ball falls onto the tool at 1 m/s: the box cannot dodge it
+        ball.move(translation(*(start - np.array([0.0, 0.0, 1.0 * k * DT]))), dt=DT)
+        got = compiled.step(q, v, tasks=levels, limits=[limit])
+        ref = general.step(q, v, tasks=levels, limits=[limit])
+        assert got.box.contains(got.v) and np.all(np.isfinite(got.v))
+        assert isinstance(got, TasksStepResult)
+        _same(got, ref)
+        relaxed += got.status is StepStatus.RELAXED
+        v = got.v
+        q = q + v * DT
+    assert relaxed > 20

@@ -25,7 +25,10 @@ from typing import Any
 
 import numpy as np
 
+from ..bounds import JointBox
 from ..hierarchy import parse_levels
+from ..limits.relax import Relaxed, relax_rows
+from ..solvers import make_solver
 from ..step import LevelReport, StepStatus
 from .results import STATUSES, HotStepResult
 
@@ -170,6 +173,7 @@ class TaskProgram:
                                                 settings)  # fmt: skip
         self._spaces: dict[int, Any] = {0: self._make_space(0)}
         self._no_rows = (np.zeros((0, n)), _EMPTY)
+        self._phase1: Any = None  # the relaxation's solver (made on first use)
         self._out_size = tk.result_size.py_func(n, rows)
         self._layout = (n, rows, tuple(int(o) for o in offsets))
         self._kernel = tk.tasks_daqp()
@@ -232,10 +236,25 @@ class TaskProgram:
         except TypeError:  # an argument the compiled signature does not take
             return None
         done, failed, failed_qp = self._codes
+        relaxed = None
         if code != done:
-            if code == failed:
-                space.reset(int(ws[failed_qp]))
-            return None
+            if code != failed:
+                return None
+            space.reset(int(ws[failed_qp]))
+            if p == 0:
+                return None
+            # the rows do not fit the box: relaxed as on the general path, the step again
+            relaxed = self._relax(out, G, h)
+            if relaxed is None:
+                return None
+            code = self._kernel(
+                q, v_prev, _EMPTY if a_prev is None else a_prev, self._itab, self._fbuf, ws,
+                space.handles, out, G, relaxed.h,
+            )  # fmt: skip
+            if code != done:
+                if code == failed:
+                    space.reset(int(ws[failed_qp]))
+                return None
         n = self._layout[0]
         scale, solved, status_code, unreachable = out[7 * n + 6 : 7 * n + 10].tolist()
         res = _new(TasksStepResult)
@@ -247,9 +266,29 @@ class TaskProgram:
         d["_layout"] = self._layout
         if unreachable != 0.0 or status is _UNREACHABLE:
             d["unreachable"] = True
+        if relaxed is not None:
+            d["relaxation"] = relaxed.amount
+            d["message"] = relaxed.message
+            if status is not StepStatus.FALLBACK:
+                d["status"] = StepStatus.RELAXED
         self.answered += 1
         d["solve_time"] = _pc() - t0
         return res
+
+    def _relax(self, out: np.ndarray, G: np.ndarray, h: np.ndarray) -> Relaxed | None:
+        """The limit rows ``G v ≤ h`` (all relaxable: a collision limit's) relaxed to the
+        least violation the step's box (in ``out``, written by the kernel before its cascade)
+        allows, by :func:`qpik.limits.relax.relax_rows` with this program's phase-1 solver:
+        the general path's relaxation; ``None`` when no row needed relaxing (the failure is
+        not the rows': the general path decides)."""
+        n = self._layout[0]
+        lo, hi = out[n + 3 : 2 * n + 3].copy(), out[2 * n + 3 : 3 * n + 3].copy()
+        box = JointBox(lo, hi, np.zeros(n, np.int8), np.zeros(n, np.int8), np.zeros(n, bool))
+        if self._phase1 is None:
+            self._phase1 = make_solver("daqp")
+        soft = np.ones(G.shape[0], dtype=bool)
+        relaxed = relax_rows(G, h, None, soft, box, self._phase1)
+        return relaxed if relaxed.count else None
 
 
 def program_specs(n: int, snap: Any) -> tuple[list[list[Any]], bool] | None:
