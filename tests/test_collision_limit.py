@@ -87,12 +87,9 @@ def test_rows_that_cannot_be_met_are_relaxed_never_the_box() -> None:
     assert res.status is StepStatus.RELAXED
     assert res.relaxation > 0.1 and "relaxed" in res.message
     assert res.box.contains(res.v, 0.0) and np.all(np.isfinite(res.v))
-    # the command is among the least-violating ones: each row's violation is at most the
-    # phase-1 slack and the room a relaxed row keeps (docs/design.md §13)
-    from qpik.limits.relax import RELAXED_MARGIN
-
+    # the command is the least-violating one: the arm moves away from the ball at the box edge
     rows = lim.compute(robot, Q0, DT)
-    assert np.max(rows.G @ res.v - rows.h) <= res.relaxation + RELAXED_MARGIN + 1e-9
+    assert np.max(rows.G @ res.v - rows.h) <= res.relaxation + 1e-6
 
 
 def test_self_pairs_drop_adjacent_and_always_colliding() -> None:

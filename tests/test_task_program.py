@@ -65,7 +65,7 @@ def _same(got: Any, ref: Any) -> None:
     np.testing.assert_allclose(got.v, ref.v, rtol=0, atol=TOL)
     assert got.status is ref.status, (got.status, ref.status, ref.message)
     assert got.message == ref.message
-    assert (ref.message == "") is (ref.status is not StepStatus.RELAXED)
+    assert (ref.message == "") is (ref.status not in (StepStatus.RELAXED, StepStatus.FALLBACK))
     assert got.relaxation == pytest.approx(ref.relaxation, rel=1e-9, abs=1e-12)
     assert got.scale == pytest.approx(ref.scale, abs=TOL)
     assert got.levels_solved == ref.levels_solved
@@ -424,7 +424,9 @@ def test_the_readme_collision_loop_with_a_program() -> None:
 def test_a_relaxed_step_is_the_programs() -> None:
     """An obstacle pushed into the arm faster than the box lets it give way: the rows cannot
     be met, and the program relaxes them as the general path does (the same command, status
-    ``RELAXED``, relaxation and message), with no fallback; the command stays in the box."""
+    ``RELAXED``, relaxation and message). Where daqp calls the relaxed QP empty all the same,
+    the program's step is the general path's fallback, the relaxed rows' point (``FALLBACK``,
+    the same command, message and level reports). Every command is finite and in its box."""
     from qpik import limits as qlimits
     from qpik.collision import Obstacle, RobotGeometry, Sphere, translation
     from qpik.engine.tasks import TasksStepResult
@@ -438,7 +440,7 @@ def test_a_relaxed_step_is_the_programs() -> None:
     limit = qlimits.CollisionLimit(geom, [ball], self_collision=False)
     compiled, general = _pair(arm, ControllerConfig(dt=DT))
     levels = [[PoseTask(arm.pose(q), gain=4.0)], [PostureTask(q.copy())]]
-    relaxed = 0
+    seen = {StepStatus.RELAXED: 0, StepStatus.FALLBACK: 0}
     for k in range(300):  # the ball falls onto the tool at 1 m/s: the box cannot dodge it
         ball.move(translation(*(start - np.array([0.0, 0.0, 1.0 * k * DT]))), dt=DT)
         got = compiled.step(q, v, tasks=levels, limits=[limit])
@@ -446,7 +448,53 @@ def test_a_relaxed_step_is_the_programs() -> None:
         assert got.box.contains(got.v) and np.all(np.isfinite(got.v))
         assert isinstance(got, TasksStepResult)
         _same(got, ref)
-        relaxed += got.status is StepStatus.RELAXED
+        if got.status in seen:
+            seen[got.status] += 1
+            assert got.relaxation > 0.0 and "relaxed by up to" in got.message
         v = got.v
         q = q + v * DT
-    assert relaxed > 20
+    assert seen[StepStatus.RELAXED] > 20 and seen[StepStatus.FALLBACK] > 0, seen
+
+
+def test_linear_limit_rows_in_the_program() -> None:
+    """``LinearLimit`` rows, alone and after a collision limit's, go into the program: on a
+    closed loop whose rows cap two joint-velocity combinations below what the pose task asks
+    (so that they bind), every step is answered by the program and equals the general path's;
+    the rows hold on every command. Rows that no command in the box can meet (hard: not
+    relaxable) leave the step to the general path, which falls back as always."""
+    from qpik import limits as qlimits
+    from qpik.collision import Obstacle, RobotGeometry, Sphere, translation
+    from qpik.engine.tasks import TasksStepResult
+
+    arm = example_arm7()
+    q0 = np.array([0.8, 0.7, 0.0, -1.2, 0.0, 0.9, 0.0])
+    G = np.zeros((2, 7))
+    G[0, 0], G[0, 1], G[1, 3] = 1.0, 1.0, -1.0
+    rows = qlimits.LinearLimit(G, [0.05, 0.08])
+    geom = RobotGeometry.capsule_chain(arm, 0.05)
+    ball = Obstacle(Sphere(0.03), translation(*(arm.position(q0) + np.array([0.0, 0.3, 0.0]))))
+    near = qlimits.CollisionLimit(geom, [ball], self_collision=False)
+    target = translation(-0.2, 0.1, -0.15) @ arm.pose(q0)
+    for limits in ([rows], [near, rows]):
+        compiled, general = _pair(arm, ControllerConfig(dt=DT))
+        levels = [[PoseTask(target, gain=4.0)], [PostureTask(q0.copy())]]
+        q, v = q0.copy(), np.zeros(7)
+        bound = 0
+        for _ in range(400):
+            got = compiled.step(q, v, tasks=levels, limits=limits)
+            ref = general.step(q, v, tasks=levels, limits=limits)
+            assert isinstance(got, TasksStepResult)
+            _same(got, ref)
+            assert np.all(G @ got.v <= rows.h + 1e-9)
+            bound += bool(np.any(G @ got.v > rows.h - 1e-6))
+            v = got.v
+            q = q + v * DT
+        assert bound > 100  # the rows shaped the motion
+    compiled, general = _pair(arm, ControllerConfig(dt=DT))
+    wall = [qlimits.LinearLimit(np.ones((1, 7)), [-100.0])]  # Σ v ≤ −100 rad/s: not in the box
+    levels = [[PoseTask(target, gain=4.0)], [PostureTask(q0.copy())]]
+    got = compiled.step(q0, np.zeros(7), tasks=levels, limits=wall)
+    ref = general.step(q0, np.zeros(7), tasks=levels, limits=wall)
+    assert not isinstance(got, TasksStepResult) and got.status is StepStatus.FALLBACK
+    np.testing.assert_array_equal(got.v, ref.v)
+    assert got.box.contains(got.v)

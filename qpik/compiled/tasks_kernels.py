@@ -80,8 +80,13 @@ TASK_INTS = 7
 # return codes besides DONE / FAILED
 BAD_INPUT, BAD_ROWS = -3, -4
 #: ``params`` of the entry (a region of ``fbuf``): the cascade's 4 (damping λ, strict
-#: regularisation, scale weight, strict), then ``dt``, the jerk flag, the robot's kind
-PARAMS = 7
+#: regularisation, scale weight, strict), then ``dt``, the jerk flag, the robot's kind, and
+#: the given-command flag (:data:`GIVEN_`)
+PARAMS = 8
+#: ``params[GIVEN_]`` not 0: no cascade; the command is the ``given`` region of ``fbuf``
+#: (clipped to the box), the step a fallback (no level solved, ``scale`` 0 with a scalable
+#: part, else 1), reported as every step is (the relaxed rows' point, :mod:`qpik.limits.relax`)
+GIVEN_ = 7
 
 
 @jit()
@@ -97,7 +102,7 @@ def result_size(n, rows):
 def fbuf_regions(fbuf, n, rows, rows0, consts, live, robot):
     """The regions of ``fbuf``: ``(consts, live, robot params, A (rows, n), b, u_s (rows0,),
     z (n,), lim (6, n), kin (tip_size(n),), params (PARAMS,), J scratch (6, n), u scratch (6,),
-    s scratch (6,), W (0, 0), G (0, n), empty (0,))``."""
+    s scratch (6,), W (0, 0), G (0, n), empty (0,), given (n,))``."""
     o = 0
     c = fbuf[o : o + consts]
     o += consts
@@ -128,13 +133,14 @@ def fbuf_regions(fbuf, n, rows, rows0, consts, live, robot):
     W = fbuf[o:o].reshape((0, 0))
     G = fbuf[o:o].reshape((0, n))
     empty = fbuf[o:o]
-    return c, lv, rp, A, b, u_s, z, lim, kin, params, Jt, ut, st, W, G, empty
+    given = fbuf[o : o + n]
+    return c, lv, rp, A, b, u_s, z, lim, kin, params, Jt, ut, st, W, G, empty, given
 
 
 @jit()
 def fbuf_size(n, rows, rows0, consts, live, robot):
     """Length of ``fbuf`` (:func:`fbuf_regions`)."""
-    return consts + live + robot + rows * n + 2 * rows + rows0 + 20 * n + tip_size(n) + 19
+    return consts + live + robot + rows * n + 2 * rows + rows0 + 14 * n + tip_size(n) + 20
 
 
 @jit()
@@ -233,7 +239,7 @@ def _tasks_daqp(q, v_prev, a_prev, itab, fbuf, ws, handles, out, G, h):
     n = q.shape[0]
     rows, rows0 = itab[ROWS_], itab[ROWS0_]
     levels = itab[LEVELS_]
-    c, live, rp, A, b, u_s, z, lim, kin, params, Jt, ut, st, W, _G, empty = fbuf_regions(
+    c, live, rp, A, b, u_s, z, lim, kin, params, Jt, ut, st, W, _G, empty, given = fbuf_regions(
         fbuf, n, rows, rows0, itab[CONSTS_], itab[LIVE_], itab[ROBOT_]
     )
     if v_prev.shape[0] != n or (a_prev.shape[0] != 0 and a_prev.shape[0] != n):
@@ -263,14 +269,19 @@ def _tasks_daqp(q, v_prev, a_prev, itab, fbuf, ws, handles, out, G, h):
     offsets = itab[itab[OFFSETS_] : itab[OFFSETS_] + levels + 1]
     wflags = itab[itab[OFFSETS_] + levels + 1 : itab[OFFSETS_] + 2 * levels + 1]
     zz = z if itab[HAS_Z] != 0 else empty
-    ws[PHASE] = START
-    us = u_s if scalable == 1 else empty
-    code = levels_daqp_loop(
-        A, b, A, W, offsets, wflags, us, zz, G, h, empty, lo, hi, params[:4], ws, handles
-    )
-    if code != DONE:
-        return code
-    v_bar = scratch_views(ws)[2]
+    if params[GIVEN_] != 0.0:
+        v_bar = given
+        ws[SCALE] = 0.0 if scalable == 1 else 1.0
+        ws[SOLVED] = 0.0
+    else:
+        ws[PHASE] = START
+        us = u_s if scalable == 1 else empty
+        code = levels_daqp_loop(
+            A, b, A, W, offsets, wflags, us, zz, G, h, empty, lo, hi, params[:4], ws, handles
+        )
+        if code != DONE:
+            return code
+        v_bar = scratch_views(ws)[2]
     any_active = False
     for i in range(n):
         vi = min(max(v_bar[i], lo[i]), hi[i])

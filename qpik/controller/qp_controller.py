@@ -36,6 +36,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..limits.base import LimitLike
     from ..tasks.base import TaskLevels
 
+_NO_ROWS = (None, None, True)
 _BUILT_IN = (DaqpSolver, OsqpSolver, ProxqpSolver, QpsolversSolver)
 
 
@@ -207,18 +208,18 @@ class QPController(ControllerBase):
             and u_scalable is None
             and W is None
             and nullspace_gain is None
-        ):  # the tasks form in one kernel call (qpik.engine.tasks), a collision limit's rows
-            rows = compiled_rows(limits, q, v_prev, self.config.dt) if limits else (None, None)
+        ):  # the tasks form in one kernel call (qpik.engine.tasks), the limits' rows
+            rows = compiled_rows(limits, q, v_prev, self.config.dt) if limits else _NO_ROWS
             program = None if limits and rows[0] is None else self._program(tasks)
             if program is not None:
-                res = program.step(q, v_prev, a_prev, damping, *rows)
-                if res is not None:
-                    return res
+                answer = program.step(q, v_prev, a_prev, damping, *rows)
+                if answer is not None:
+                    return answer
         hot = self._hot
         rows_from = None
         if limits and hot is not None and tasks is None and G is None and h is None:
             # collision rows from their kernel, for the compiled u-form step (None: general path)
-            G, h = compiled_rows(limits, q, v_prev, self.config.dt)
+            G, h, _soft = compiled_rows(limits, q, v_prev, self.config.dt)
             rows_from, limits = (limits, ()) if G is not None else (None, limits)
         if (
             hot is not None

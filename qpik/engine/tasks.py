@@ -37,6 +37,9 @@ _empty = np.empty
 _EMPTY = np.zeros(0)
 _new = object.__new__
 _UNREACHABLE = StepStatus.UNREACHABLE
+#: daqp's exit flag in a workspace's handles (int32 view; :mod:`qpik.compiled.daqp_binding`)
+_EXITFLAG = 2 * 8 + 8
+_UNSET = -(2**31)
 #: programs a controller keeps (the oldest goes)
 MAX_PROGRAMS = 8
 #: workspaces (numbers of limit rows) a program keeps
@@ -78,7 +81,7 @@ class TasksStepResult(HotStepResult):
     attribute, which a ``__getattr__`` would never see)."""
 
     @functools.cached_property
-    def levels(self) -> tuple[LevelReport, ...]:  # type: ignore[override]
+    def levels(self) -> tuple[LevelReport, ...]:
         """One :class:`~qpik.step.LevelReport` per level with rows, views of the buffer."""
         d = self.__dict__
         out, (n, rows, offsets) = d["v"].base, d["_layout"]
@@ -150,6 +153,7 @@ class TaskProgram:
         fbuf = np.zeros(tk.fbuf_size.py_func(n, rows, rows0, c_at, l_at, packed.shape[0]))
         regions = tk.fbuf_regions.py_func(fbuf, n, rows, rows0, c_at, l_at, packed.shape[0])
         c, live, rp, *_, lim, _kin, params = regions[:10]
+        self._given, self._given_at = regions[16], tk.GIVEN_
         c[:] = np.concatenate(consts)
         rp[:] = packed
         lim[0], lim[1], lim[2], lim[3] = limits.q_min, limits.q_max, limits.v_max, limits.a_max
@@ -157,7 +161,7 @@ class TaskProgram:
         lim[5] = np.minimum(limits.a_max * cfg.dt * cfg.dt, PRESSED_TOL)
         params[:] = (
             float(cfg.damping), float(cfg.strict_regularization), float(cfg.scale_weight),
-            float(strict), float(cfg.dt), 0.0, float(arrays.kind),
+            float(strict), float(cfg.dt), 0.0, float(arrays.kind), 0.0,
         )  # fmt: skip
         use_jerk = cfg.use_jerk
         self._jerk_auto = use_jerk is None and limits.j_max is not None
@@ -202,11 +206,13 @@ class TaskProgram:
 
     def step(
         self, q: object, v_prev: object, a_prev: object | None, damping: float | None,
-        G: np.ndarray | None = None, h: np.ndarray | None = None,
+        G: np.ndarray | None = None, h: np.ndarray | None = None, soft: Any = True,
     ) -> TasksStepResult | None:  # fmt: skip
         """One step (arguments as :meth:`~qpik.controller.QPController.step`; ``G v ≤ h``
-        limit rows (p, n), (p,) C-contiguous float64, e.g. a collision limit's), or ``None``:
-        the general path runs the step (it also relaxes rows the box cannot meet)."""
+        limit rows (p, n), (p,) C-contiguous float64, e.g. a collision limit's, ``soft`` which
+        of them are relaxable: a bool for all, or a (p,) bool array), or ``None``: the general
+        path runs the step. Relaxable rows the box cannot meet are relaxed as on the general
+        path (:meth:`_relax`), and the kernel runs again."""
         t0 = _pc()
         lives = self._lives
         if lives:
@@ -236,7 +242,7 @@ class TaskProgram:
         except TypeError:  # an argument the compiled signature does not take
             return None
         done, failed, failed_qp = self._codes
-        relaxed = None
+        relaxed, fallback = None, ""
         if code != done:
             if code != failed:
                 return None
@@ -244,17 +250,36 @@ class TaskProgram:
             if p == 0:
                 return None
             # the rows do not fit the box: relaxed as on the general path, the step again
-            relaxed = self._relax(out, G, h)
+            relaxed = self._relax(out, G, h, soft)
             if relaxed is None:
                 return None
+            flag = space.handles[0].view(np.int32)
+            flag[_EXITFLAG] = _UNSET
             code = self._kernel(
                 q, v_prev, _EMPTY if a_prev is None else a_prev, self._itab, self._fbuf, ws,
                 space.handles, out, G, relaxed.h,
             )  # fmt: skip
             if code != done:
-                if code == failed:
-                    space.reset(int(ws[failed_qp]))
-                return None
+                if code != failed:
+                    return None
+                index, exitflag = int(ws[failed_qp]), int(flag[_EXITFLAG])
+                space.reset(index)
+                if index != 0 or exitflag == _UNSET:
+                    return None  # a later stage's failure, or daqp's setup: the general path
+                # the first QP has no point all the same: the relaxed rows' point (the general
+                # path's fallback), reported by the kernel
+                fallback = f"daqp exitflag {exitflag}"
+                self._given[:] = relaxed.v_safe
+                params[self._given_at] = 1.0
+                try:
+                    code = self._kernel(
+                        q, v_prev, _EMPTY if a_prev is None else a_prev, self._itab,
+                        self._fbuf, ws, space.handles, out, G, relaxed.h,
+                    )  # fmt: skip
+                finally:
+                    params[self._given_at] = 0.0
+                if code != done:
+                    return None
         n = self._layout[0]
         scale, solved, status_code, unreachable = out[7 * n + 6 : 7 * n + 10].tolist()
         res = _new(TasksStepResult)
@@ -268,26 +293,33 @@ class TaskProgram:
             d["unreachable"] = True
         if relaxed is not None:
             d["relaxation"] = relaxed.amount
-            d["message"] = relaxed.message
-            if status is not StepStatus.FALLBACK:
+            if fallback:
+                d["status"] = StepStatus.FALLBACK
+                d["message"] = f"{relaxed.message}; {fallback}"
+            else:
                 d["status"] = StepStatus.RELAXED
+                d["message"] = relaxed.message
         self.answered += 1
         d["solve_time"] = _pc() - t0
         return res
 
-    def _relax(self, out: np.ndarray, G: np.ndarray, h: np.ndarray) -> Relaxed | None:
-        """The limit rows ``G v ≤ h`` (all relaxable: a collision limit's) relaxed to the
-        least violation the step's box (in ``out``, written by the kernel before its cascade)
-        allows, by :func:`qpik.limits.relax.relax_rows` with this program's phase-1 solver:
-        the general path's relaxation; ``None`` when no row needed relaxing (the failure is
-        not the rows': the general path decides)."""
+    def _relax(self, out: np.ndarray, G: np.ndarray, h: np.ndarray, soft: Any) -> Relaxed | None:
+        """The limit rows ``G v ≤ h`` whose ``soft`` flag is set (a collision limit's) relaxed
+        to the least violation the step's box (in ``out``, written by the kernel before its
+        cascade) allows, the others held, by :func:`qpik.limits.relax.relax_rows` with this
+        program's phase-1 solver: the general path's relaxation; ``None`` without relaxable
+        rows or when none needed relaxing (the failure is not theirs: the general path
+        decides)."""
+        p = G.shape[0]
+        mask = np.full(p, soft, dtype=bool) if soft.__class__ is bool else soft
+        if not mask.any():
+            return None
         n = self._layout[0]
         lo, hi = out[n + 3 : 2 * n + 3].copy(), out[2 * n + 3 : 3 * n + 3].copy()
         box = JointBox(lo, hi, np.zeros(n, np.int8), np.zeros(n, np.int8), np.zeros(n, bool))
         if self._phase1 is None:
             self._phase1 = make_solver("daqp")
-        soft = np.ones(G.shape[0], dtype=bool)
-        relaxed = relax_rows(G, h, None, soft, box, self._phase1)
+        relaxed = relax_rows(G, h, None, mask, box, self._phase1)
         return relaxed if relaxed.count else None
 
 

@@ -60,6 +60,7 @@ from ..compiled.jit import HAVE_NUMBA
 from ..robots.chain import DHChain
 from ..robots.tree import TreeChain
 from .base import Limit, LimitRows
+from .linear import LinearLimit
 
 DRIFT_HORIZON = 0.01  # [s] τ: how far ahead the drift of a pair's approach is read
 BRAKE_FLOOR = 0.05  # [m/s²]: the least braking deceleration a pair plans with
@@ -419,15 +420,31 @@ class CollisionLimit(Limit):
 
 def compiled_rows(
     limits: Sequence[Any], q: object, v_prev: object, dt: float
-) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """The rows ``(G, h)`` of ``limits`` when it is one :class:`CollisionLimit` whose fused
-    kernel runs at ``(q, v_prev)`` (:meth:`CollisionLimit.compute_with_velocity`): what the
-    controller's compiled ``u``-form step takes as its rows, a QP with them infeasible
-    sending the step to the general path, which relaxes them. ``(None, None)`` otherwise.
-    The arrays are the limit's buffers (the step reads them before the next call)."""
-    if not isinstance(limits, (list, tuple)) or len(limits) != 1:
-        return None, None
-    if limits[0].__class__ is not CollisionLimit:
-        return None, None
-    rows = limits[0]._fused_arrays(q, v_prev, dt)
-    return (None, None) if rows is None else rows
+) -> tuple[np.ndarray | None, np.ndarray | None, Any]:
+    """The rows ``(G, h, soft)`` of ``limits`` for the compiled steps, when each limit is a
+    :class:`CollisionLimit` whose fused kernel runs at ``(q, v_prev)``
+    (:meth:`CollisionLimit.compute_with_velocity`; relaxable rows) or a
+    :class:`~qpik.limits.LinearLimit` (hard rows), in the order of ``limits``, as the general
+    path stacks them; ``soft`` says which rows are relaxable: a bool for all of them, or a (p,)
+    bool array. ``(None, None, None)`` otherwise (the general path takes the limits). One
+    limit's arrays are its own buffers (the step reads them before the next call)."""
+    if not isinstance(limits, (list, tuple)) or not limits or q.__class__ is not np.ndarray:
+        return None, None, None
+    parts, kinds = [], []
+    for limit in limits:
+        kind = limit.__class__
+        if kind is CollisionLimit:
+            rows = limit._fused_arrays(q, v_prev, dt)
+        elif kind is LinearLimit and limit.G.shape[1] == q.shape[0]:
+            own = limit.compute(None, q, dt)
+            rows = (own.G, own.h)
+        else:
+            rows = None
+        if rows is None:
+            return None, None, None
+        parts.append((rows[0], rows[1]))
+        kinds.append(kind is CollisionLimit)
+    if len(parts) == 1:
+        return parts[0][0], parts[0][1], kinds[0]
+    soft = np.concatenate([np.full(g.shape[0], k) for (g, _h), k in zip(parts, kinds, strict=True)])
+    return np.vstack([g for g, _h in parts]), np.concatenate([h for _g, h in parts]), soft

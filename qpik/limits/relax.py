@@ -9,10 +9,11 @@ hardest braking) meets every row; otherwise by the phase-1 QP
    G_R v - s \le h_R,\ \ h_{lo,F} \le G_F v \le h_F,\ \ v \in \text{box},\ \ s \ge 0,
 
 (``R`` the relaxable rows, ``F`` the fixed ones, ``δ =`` :data:`REGULARIZATION`), solved with
-daqp. Rows with ``s_i > τ`` become ``G_i v ≤ max(h_i + s_i, G_i v) + τ_R`` (``τ =``
-:data:`MARGIN`, ``τ_R =`` :data:`RELAXED_MARGIN`); the QP then always has a point (the
-phase-1 ``v``, with room ``τ_R`` on every relaxed row), and serves the tasks among the
-least-violating commands. The box is never relaxed. If the phase-1 QP fails, each relaxable
+daqp. Rows with ``s_i > τ`` become ``G_i v ≤ max(h_i + s_i, G_i v) + τ`` (``τ =``
+:data:`MARGIN`, ``v`` the phase-1 point); the QP then always has a point (the phase-1 ``v``),
+and serves the tasks among the least-violating commands. That point may leave the QP only a
+sliver of width ``τ/‖G_i‖``, which the solver can call empty: the step's fallback is then
+``v`` itself (``FALLBACK``). The box is never relaxed. If the phase-1 QP fails, each relaxable
 row is relaxed on its own to the least it can be inside the box,
 ``h_i ← max(h_i, min_{v ∈ box} G_i v + τ)``, and the message says so. The step reports the
 largest ``s_i`` (status ``RELAXED``) when it exceeds :data:`REPORT_TOL` (smaller slacks come
@@ -29,11 +30,7 @@ from ..bounds import JointBox
 from ..solvers import QP, QPSolver
 
 REGULARIZATION = 1e-6  # δ: ties between least-violating points go to the braking point v_c
-MARGIN = 1e-6  # τ [row units]: the tolerance of "a point meets the rows"
-#: τ_R [row units]: room a relaxed row keeps past the phase-1 violation, so that the rows and
-#: the box do not leave the QP only a sliver of width τ/‖G_i‖, which daqp's primal tolerance
-#: can call empty (then the step is the fallback); for a collision row (m/s) 0.1 µm per 1 ms
-RELAXED_MARGIN = 1e-4
+MARGIN = 1e-6  # τ [row units]: room left over the phase-1 violation for the QP's tolerances
 REPORT_TOL = 1e-6  # [row units]: a smaller slack is the regularisation's, not reported
 _S_MAX = 1e9  # upper bound of a slack (daqp takes finite bounds)
 
@@ -90,7 +87,7 @@ def relax_rows(
         s[idx] = np.maximum(x[n:], 0.0)
         new_h = h.copy()
         over = s > MARGIN
-        new_h[over] = np.maximum(h[over] + s[over], (G @ v)[over]) + RELAXED_MARGIN
+        new_h[over] = np.maximum(h[over] + s[over], (G @ v)[over]) + MARGIN
         if _meets(G, new_h, h_lo, v):
             count = int((s > REPORT_TOL).sum())
             amount = float(s.max(initial=0.0)) if count else 0.0

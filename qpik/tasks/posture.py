@@ -65,9 +65,7 @@ class PostureTask(Targeted, Task):
         weight = check_weight("PostureTask.weight", self.weight, target.shape[0])
         object.__setattr__(self, "weight", constant(weight))
         object.__setattr__(self, "_live", np.array(target, dtype=float))  # the compiled step's
-
-    if TYPE_CHECKING:  # set by __post_init__
-        _live: np.ndarray
+        self._live: np.ndarray  # (declared here: a class-level annotation would be a field)
 
     def set_target(self, target: object) -> None:
         """Move the reference to ``q*`` (n,) [rad] (finite real numbers, the same ``n``), in
