@@ -249,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
               if c.name == bs.STRICT]  # fmt: skip
     times = bs.interleave(cases, states.Q.shape[0], args.steps, block, rng)
     med = {k: float(np.median(t) * 1e6) for k, t in times.items() if not k.endswith(bs.FIRST)}
+    p99 = {k: float(np.percentile(times[k], 99) * 1e6) for k in med}
 
     def find(part: str) -> float | None:
         return next((v for k, v in med.items() if part in k), None)
@@ -258,19 +259,25 @@ def main(argv: list[str] | None = None) -> int:
         "pairs": find("CollisionAvoidanceLimit ("),
         "plain": find("mink FrameTask + PostureTask daqp"),
     }
-    head = "| case | median [µs] | mink's same problem / this |"
-    lines = [f"steps per case: {args.steps}", head, "| --- | ---: | ---: |"]
+    head = "| case | median [µs] | p99 [µs] | mink's same problem / this |"
+    lines = [f"steps per case: {args.steps}", head, "| --- | ---: | ---: | ---: |"]
     for key, value in med.items():
         kind = "alone" if "alone" in key else ("pairs" if "capsule pairs" in key else "plain")
         ref = mink_of[kind]
         ratio = f"{ref / value:.1f}" if ref and "mink" not in key else ""
-        lines.append(f"| {key} | {value:.1f} | {ratio} |")
+        lines.append(f"| {key} | {value:.1f} | {p99[key]:.1f} | {ratio} |")
+    ours = [c for c in cases if c.name == f"qp pose + posture + {PAIRS} capsule pairs"]
+    statuses = ours[0].info.get("statuses", {}) if ours else {}
+    if statuses:  # the tasks-form collision case's steps, warm-up and first calls included
+        counts = ", ".join(f"{k} {v}" for k, v in sorted(statuses.items()))
+        lines.append(f"tasks form + {PAIRS} capsule pairs, step statuses: {counts}")
     table = "\n".join(lines + [f"note: {n}" for n in notes + more])
     print(table)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     result = {"command": f"python -m experiments.bench_collision --steps {args.steps}",
-              "machine": bs.machine(), "median_us": med, "table": table}  # fmt: skip
+              "machine": bs.machine(), "median_us": med, "p99_us": p99,
+              "statuses": statuses, "table": table}  # fmt: skip
     (out / "bench_collision.json").write_text(json.dumps(result, indent=2) + "\n")
     return 0
 
