@@ -5,8 +5,9 @@
 For the paper arm and the Panda, seeded moves of :mod:`experiments.plan_realtime` (a random home,
 a reachable target ``x(q_home + δ)``), each driven from rest by a hand-written ideal loop
 (``q ← q + v dt``, ``dt`` = 1 ms, ``use_jerk`` on) up to the handover. Every ``ColdStart.step``
-of the moving phase (after the planning cycles) is timed with ``time.perf_counter``, and on the
-same states, in the same loop, right after it, one plain tasks step
+of the moving phase (after the planning cycles) is timed with ``time.perf_counter``, and then,
+in a loop of its own over the same states (so that neither is timed right after the other has
+loaded its code and data), one plain tasks step
 ``QPController.step(q, v, tasks=[[PositionTask], [PostureTask]], a_prev=a)`` of a second
 controller of the same configuration (a position task toward the move's target, its target
 moved by ``set_target`` each cycle, a posture task toward the home): the step a user would
@@ -37,11 +38,13 @@ MOVES, QUICK_MOVES = 10, 2
 def drive(
     motion: ColdStart, plain: QPController, q0: np.ndarray, x: np.ndarray
 ) -> tuple[list[float], list[float]]:
-    """Moving-cycle times of ``motion`` and of the plain tasks step on the same states [s]."""
+    """Moving-cycle times of ``motion`` and of the plain tasks step on the same states [s]:
+    the cold start's loop first, alone, its moving states recorded; then the plain step alone
+    on those states, so that neither runs with the other's code and data just loaded."""
     q, v, a = q0.copy(), np.zeros(q0.size), np.zeros(q0.size)
     position, posture = PositionTask(x, gain=5.0), PostureTask(q0.copy(), gain=1.0)
     levels = [[position], [posture]]
-    cold, tasks = [], []
+    cold, tasks, states = [], [], []
     pc = time.perf_counter
     gc.disable()
     try:
@@ -51,16 +54,16 @@ def drive(
             t1 = pc()
             if out.phase is not MotionPhase.COLD_START:
                 break
-            moving = out.kind.value != "hold"
+            if out.kind.value != "hold":  # moving
+                cold.append(t1 - t0)
+                states.append((q, v, a))
+            a, v = (out.v - v) / DT, out.v
+            q = q + v * DT
+        for q, v, a in states:
             t2 = pc()
             position.set_target(x)
             plain.step(q, v, tasks=levels, a_prev=a)
-            t3 = pc()
-            if moving:
-                cold.append(t1 - t0)
-                tasks.append(t3 - t2)
-            a, v = (out.v - v) / DT, out.v
-            q = q + v * DT
+            tasks.append(pc() - t2)
     finally:
         gc.enable()
     return cold, tasks
