@@ -204,9 +204,12 @@ def test_u_form_with_collision_rows_runs_compiled_and_matches_the_general_path(
     assert lim.min_distance(q) <= lim.d_min + 5e-3  # it did press against the margin
 
 
-def test_u_form_rows_the_box_cannot_meet_go_to_the_general_path_and_relax(monkeypatch) -> None:
+def test_u_form_rows_the_box_cannot_meet_are_relaxed_in_the_compiled_step(monkeypatch) -> None:
     """Inside the margin with an obstacle closing at 3 m/s the rows are infeasible in the box:
-    the compiled step gives way, the general path relaxes them (status RELAXED)."""
+    the compiled step relaxes them as the general path does (status RELAXED, the same
+    relaxation and message) and answers the step itself."""
+    from qpik.engine.results import HotStepResult
+
     robot, geom, fast, slow = _u_form_pair(monkeypatch)
     tip = robot.position(Q7)
     ball = Obstacle(Sphere(0.08), translation(tip[0] + 0.1, tip[1], tip[2]), [-3.0, 0.0, 0.0])
@@ -215,6 +218,59 @@ def test_u_form_rows_the_box_cannot_meet_go_to_the_general_path_and_relax(monkey
     zero = np.zeros(robot.n)
     a = fast.step(Q7, zero, np.zeros(6), zero, limits=[lim])
     b = slow.step(Q7, zero, np.zeros(6), zero, limits=[lim])
+    assert isinstance(a, HotStepResult) and not isinstance(b, HotStepResult)
     assert a.status == b.status == StepStatus.RELAXED
-    assert a.relaxation > 0.0 and a.box.contains(a.v, 1e-9)
+    assert a.message == b.message and "relaxed by up to" in a.message
+    assert a.relaxation == pytest.approx(b.relaxation, rel=1e-9) and a.relaxation > 0.0
+    assert a.box.contains(a.v, 1e-9)
     np.testing.assert_allclose(a.v, b.v, atol=1e-9)
+
+
+@pytest.mark.parametrize("priority", ["strict", "weighted"])
+def test_u_form_relaxed_and_fallback_steps_are_the_general_paths(priority: str) -> None:
+    """A ball falling onto the tool at 1 m/s, faster than the box lets the arm give way, in
+    the ``u`` form: the compiled step relaxes the rows (RELAXED) and, where daqp calls the
+    relaxed QP empty all the same, gives the general path's fallback, the relaxed rows' point
+    (FALLBACK). Every field a user reads is the general path's, and every command is finite
+    and inside its box."""
+    from qpik import ControllerConfig, QPController
+    from qpik.engine.results import HotStepResult
+    from qpik.tasks.pose import pose_error
+    from qpik.testing import general_path
+
+    arm = example_arm7()
+    q, v = np.array([0.8, 0.7, 0.0, -1.2, 0.0, 0.9, 0.0]), np.zeros(7)
+    start = arm.position(q) + np.array([0.0, 0.0, 0.12])
+    ball = Obstacle(Sphere(0.03), translation(*start))
+    lim = CollisionLimit(RobotGeometry.capsule_chain(arm, 0.05), [ball], self_collision=False)
+    cfg = ControllerConfig(dt=DT, priority=priority)
+    fast = QPController(arm, cfg)
+    with general_path():
+        slow = QPController(arm, cfg)
+    target, q0 = arm.pose(q), q.copy()
+    seen = {StepStatus.RELAXED: 0, StepStatus.FALLBACK: 0}
+    for k in range(300):
+        ball.move(translation(*(start - np.array([0.0, 0.0, 1.0 * k * DT]))), dt=DT)
+        u, z = 4.0 * pose_error(target, arm.pose(q)), q0 - q
+        a, b = fast.step(q, v, u, z, limits=[lim]), slow.step(q, v, u, z, limits=[lim])
+        assert isinstance(a, HotStepResult)
+        assert a.box.contains(a.v) and np.all(np.isfinite(a.v))
+        np.testing.assert_allclose(a.v, b.v, rtol=0, atol=1e-9)
+        assert a.status is b.status, (k, a.status, b.status, b.message)
+        assert a.message == b.message
+        assert a.relaxation == pytest.approx(b.relaxation, rel=1e-9, abs=1e-12)
+        assert (a.scale, a.levels_solved, a.unreachable) == (
+            b.scale,
+            b.levels_solved,
+            b.unreachable,
+        )
+        np.testing.assert_array_equal(a.active, b.active)
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-13)
+        if a.status in seen:
+            seen[a.status] += 1
+            assert a.relaxation > 0.0 and "relaxed by up to" in a.message
+        v = a.v
+        q = q + v * DT
+    assert seen[StepStatus.RELAXED] > 20, seen
+    if priority == "strict":  # here daqp calls a relaxed first stage empty on some steps
+        assert seen[StepStatus.FALLBACK] > 0, seen

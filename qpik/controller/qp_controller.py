@@ -216,10 +216,10 @@ class QPController(ControllerBase):
                 if answer is not None:
                     return answer
         hot = self._hot
-        rows_from = None
+        rows_from, soft = None, None
         if limits and hot is not None and tasks is None and G is None and h is None:
             # collision rows from their kernel, for the compiled u-form step (None: general path)
-            G, h, _soft = compiled_rows(limits, q, v_prev, self.config.dt)
+            G, h, soft = compiled_rows(limits, q, v_prev, self.config.dt)
             rows_from, limits = (limits, ()) if G is not None else (None, limits)
         if (
             hot is not None
@@ -242,7 +242,7 @@ class QPController(ControllerBase):
                 res = hot.step(q, v_prev, u, z, a_prev, damping, nullspace_gain)
             else:
                 res = hot.step_general(
-                    q, v_prev, u, z, a_prev, G, h, W, u_scalable, damping, nullspace_gain
+                    q, v_prev, u, z, a_prev, G, h, W, u_scalable, damping, nullspace_gain, soft
                 )  # the parameters in step_general's order
             if res is not None:
                 return res

@@ -48,14 +48,24 @@ from ..compiled.qp_kernels import (
     SOLVER_FAILED,
     STATUS_BOUND_LIMITED,
     STATUS_OPTIMAL,
+    UNREACHABLE_RATIO,
     finish_kernel,
     progress_ratio_kernel,
     weighted_qp_kernel,
 )
 from ..compiled.step_kernels import BAD_INPUT, EMPTY, OK, out_views, state_kernel, workspace_views
 from ..solvers import QP, make_solver
+from ..step import StepStatus
 from ..tasks.base import weight_sqrt
-from .results import STATUSES, UNREACHABLE, HotStepResult, new_instance
+from .results import (
+    EXITFLAG,
+    STATUSES,
+    UNREACHABLE,
+    UNSET,
+    HotStepResult,
+    new_instance,
+    relax_on_out,
+)
 
 _NO_W = np.zeros((0, 0))
 _ROWS = {(3,): 3, (6,): 6}  # u's shape: the position task, the pose task
@@ -155,6 +165,7 @@ class GeneralStep:
         self._spaces: dict[tuple[int, int], _Space] = {}
         self._last: _Space | None = None
         self._scaled_ran = False
+        self._phase1: Any = None  # the relaxation's solver (made on first use)
 
     def reset(self) -> None:
         for solver in self._solvers.values():
@@ -224,10 +235,14 @@ class GeneralStep:
         u_scalable: Any = None,
         damping: float | None = None,
         nullspace_gain: float | None = None,
+        soft: Any = None,
     ) -> Any:
         """One step, or ``None`` (then the general path runs it). ``u`` (3,) is the position
         task, ``u`` (6,) the pose task (module doc); the rest as
-        :meth:`qpik.controller.QPController.step`.
+        :meth:`qpik.controller.QPController.step`; ``soft`` which rows of ``G`` are
+        relaxable (a bool for all, a (p,) bool array, or ``None``: none). When the box cannot
+        meet the rows, the relaxable ones are relaxed as on the general path and the kernel
+        runs again (:meth:`_relaxed`).
 
         What the kernel's signature checks (float64, contiguous, the dimensions) and what it
         checks itself (lengths, finite values, ``λ, k ≥ 0``) is not checked here; a weight
@@ -294,6 +309,9 @@ class GeneralStep:
             if code < 0:
                 if code <= SOLVER_FAILED:
                     space.solvers[min(SOLVER_FAILED - code, 2)].reset()
+                if code == SOLVER_FAILED and soft is not None and hm.shape[0]:
+                    args = (q, v_prev, u, z, a_prev, u_s, Wm, Gm, hm, lam, k, hot.ws, out, gws)
+                    return self._relaxed(args, space, soft, t0)
                 return None
         self._last = space
         res = new_instance(HotStepResult)
@@ -303,6 +321,59 @@ class GeneralStep:
         d["scale"] = float(gws[7])
         if status is UNREACHABLE:
             d["unreachable"] = True
+        d["solve_time"] = _pc() - t0
+        return res
+
+    def _relaxed(self, args: tuple[Any, ...], space: _Space, soft: Any, t0: float) -> Any:
+        """The step whose first QP the box and the rows ``G v ≤ h`` left empty (``args`` the
+        kernel's, the handles apart), answered as the general path answers it: the relaxable
+        rows relaxed to their least violation (:func:`~qpik.engine.results.relax_on_out`) and
+        the kernel again, status ``RELAXED``; if daqp still calls that QP empty, the relaxed
+        rows' point ``v_safe`` (the general path's fallback), status ``FALLBACK``. ``None``
+        when the rows were not the cause, or for any other failure (the general path)."""
+        q, v_prev, u, z, a_prev, u_s, Wm, Gm, hm, lam, k, ws, out, gws = args
+        n = self.n
+        if self._phase1 is None:
+            self._phase1 = make_solver("daqp")
+        relaxed = relax_on_out(out, n, Gm, hm, soft, self._phase1)
+        if relaxed is None:
+            return None
+        handles = space.handles
+        flag = handles[0].view(np.int32)
+        flag[EXITFLAG] = UNSET
+        try:
+            code = self._fused(
+                q, v_prev, u, z, a_prev, u_s, Wm, Gm, relaxed.h, lam, k, ws, out, gws, handles
+            )
+        except TypeError:
+            return None
+        self._last = space
+        res = new_instance(HotStepResult)
+        d = res.__dict__
+        d["v"] = v = out[:n]
+        d["relaxation"] = relaxed.amount
+        scale = float(gws[7])
+        if code >= 0:
+            d["status"] = StepStatus.RELAXED
+            d["message"] = relaxed.message
+            if STATUSES[code] is UNREACHABLE:
+                d["unreachable"] = True
+        else:
+            exitflag = int(flag[EXITFLAG])
+            if code <= SOLVER_FAILED:
+                space.solvers[min(SOLVER_FAILED - code, 2)].reset()
+            if code != SOLVER_FAILED or exitflag == UNSET:
+                return None  # a later stage's failure, or daqp's setup: the general path
+            v[:] = relaxed.v_safe
+            lo, hi = out[n + 3 : 2 * n + 3], out[2 * n + 3 : 3 * n + 3]
+            out[6 * n + 3 : 7 * n + 3] = (v <= lo + ACTIVE_TOL) | (v >= hi - ACTIVE_TOL)
+            scale = 1.0 if u_s is EMPTY else 0.0
+            d["status"] = StepStatus.FALLBACK
+            d["message"] = f"{relaxed.message}; daqp exitflag {exitflag}"
+            d["levels_solved"] = 0
+            if float(out[7 * n + 4]) < UNREACHABLE_RATIO:
+                d["unreachable"] = True
+        d["scale"] = scale
         d["solve_time"] = _pc() - t0
         return res
 

@@ -121,16 +121,19 @@ class QPHotPath(_HotBase):
         u_scalable: object = None,
         damping: float | None = None,
         nullspace_gain: float | None = None,
+        soft: object = None,
     ) -> HotStepResult | None:
         """The general QP forms (:mod:`qpik.engine.general`): ``u`` (3,) position or (6,)
-        pose task, optional ``W`` (m, m), ``G`` (p, n) / ``h`` (p,), ``u_scalable`` (m,);
-        ``None`` when the general path has to run the step.
+        pose task, optional ``W`` (m, m), ``G`` (p, n) / ``h`` (p,) (``soft``: which rows are
+        relaxable), ``u_scalable`` (m,); ``None`` when the general path has to run the step.
 
         The first call sets the general step up; this name is then bound to its
         :meth:`~qpik.engine.general.GeneralStep.step` (no call in between). The parameters
         may be given by position, in this order (the controller does: no keyword matching)."""
         general = self._general_step()
-        return general.step(q, v_prev, u, z, a_prev, G, h, W, u_scalable, damping, nullspace_gain)
+        return general.step(
+            q, v_prev, u, z, a_prev, G, h, W, u_scalable, damping, nullspace_gain, soft
+        )
 
     def _general_step(self) -> Any:
         if self._general is None:

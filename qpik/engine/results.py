@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..bounds import JointBox
+from ..limits.relax import Relaxed, relax_rows
 from ..step import StepResult, StepStatus
 
 #: the status of each kernel status code (:data:`qpik.compiled.qp_kernels.STATUS_OPTIMAL`, ...)
@@ -86,3 +87,27 @@ def build_result(cls: type, out: np.ndarray, n: int, code: int, t0: float) -> Ho
         d["unreachable"] = True
     d["solve_time"] = time.perf_counter() - t0
     return res
+
+
+#: daqp's exit flag in a workspace's handles row (int32 view; :mod:`qpik.compiled.daqp_binding`)
+EXITFLAG = 2 * 8 + 8
+#: the exit flag preset before a solve: still there, daqp's solve did not run
+UNSET = -(2**31)
+
+
+def relax_on_out(
+    out: np.ndarray, n: int, G: np.ndarray, h: np.ndarray, soft: Any, solver: Any
+) -> Relaxed | None:
+    """The limit rows ``G v ≤ h`` whose ``soft`` flag is set (a bool for all, or a (p,) bool
+    array: a collision limit's rows) relaxed to the least violation the step's box allows, the
+    others held (:func:`qpik.limits.relax.relax_rows`, the general path's relaxation, with the
+    phase-1 ``solver``). The box is the one a kernel wrote into the step buffer ``out`` (layout
+    of :func:`~qpik.compiled.step_kernels.out_views`) before its QP. ``None`` without
+    relaxable rows or when none needed relaxing (the failure is not theirs)."""
+    mask = np.full(G.shape[0], soft, dtype=bool) if soft.__class__ is bool else soft
+    if not mask.any():
+        return None
+    lo, hi = out[n + 3 : 2 * n + 3].copy(), out[2 * n + 3 : 3 * n + 3].copy()
+    box = JointBox(lo, hi, np.zeros(n, np.int8), np.zeros(n, np.int8), np.zeros(n, bool))
+    relaxed = relax_rows(G, h, None, mask, box, solver)
+    return relaxed if relaxed.count else None

@@ -25,21 +25,17 @@ from typing import Any
 
 import numpy as np
 
-from ..bounds import JointBox
 from ..hierarchy import parse_levels
-from ..limits.relax import Relaxed, relax_rows
+from ..limits.relax import Relaxed
 from ..solvers import make_solver
 from ..step import LevelReport, StepStatus
-from .results import STATUSES, HotStepResult
+from .results import EXITFLAG, STATUSES, UNSET, HotStepResult, relax_on_out
 
 _pc = time.perf_counter
 _empty = np.empty
 _EMPTY = np.zeros(0)
 _new = object.__new__
 _UNREACHABLE = StepStatus.UNREACHABLE
-#: daqp's exit flag in a workspace's handles (int32 view; :mod:`qpik.compiled.daqp_binding`)
-_EXITFLAG = 2 * 8 + 8
-_UNSET = -(2**31)
 #: programs a controller keeps (the oldest goes)
 MAX_PROGRAMS = 8
 #: workspaces (numbers of limit rows) a program keeps
@@ -254,7 +250,7 @@ class TaskProgram:
             if relaxed is None:
                 return None
             flag = space.handles[0].view(np.int32)
-            flag[_EXITFLAG] = _UNSET
+            flag[EXITFLAG] = UNSET
             code = self._kernel(
                 q, v_prev, _EMPTY if a_prev is None else a_prev, self._itab, self._fbuf, ws,
                 space.handles, out, G, relaxed.h,
@@ -262,9 +258,9 @@ class TaskProgram:
             if code != done:
                 if code != failed:
                     return None
-                index, exitflag = int(ws[failed_qp]), int(flag[_EXITFLAG])
+                index, exitflag = int(ws[failed_qp]), int(flag[EXITFLAG])
                 space.reset(index)
-                if index != 0 or exitflag == _UNSET:
+                if index != 0 or exitflag == UNSET:
                     return None  # a later stage's failure, or daqp's setup: the general path
                 # the first QP has no point all the same: the relaxed rows' point (the general
                 # path's fallback), reported by the kernel
@@ -304,23 +300,11 @@ class TaskProgram:
         return res
 
     def _relax(self, out: np.ndarray, G: np.ndarray, h: np.ndarray, soft: Any) -> Relaxed | None:
-        """The limit rows ``G v ≤ h`` whose ``soft`` flag is set (a collision limit's) relaxed
-        to the least violation the step's box (in ``out``, written by the kernel before its
-        cascade) allows, the others held, by :func:`qpik.limits.relax.relax_rows` with this
-        program's phase-1 solver: the general path's relaxation; ``None`` without relaxable
-        rows or when none needed relaxing (the failure is not theirs: the general path
-        decides)."""
-        p = G.shape[0]
-        mask = np.full(p, soft, dtype=bool) if soft.__class__ is bool else soft
-        if not mask.any():
-            return None
-        n = self._layout[0]
-        lo, hi = out[n + 3 : 2 * n + 3].copy(), out[2 * n + 3 : 3 * n + 3].copy()
-        box = JointBox(lo, hi, np.zeros(n, np.int8), np.zeros(n, np.int8), np.zeros(n, bool))
+        """The relaxable rows on the step's box (:func:`~qpik.engine.results.relax_on_out`),
+        with this program's phase-1 solver."""
         if self._phase1 is None:
             self._phase1 = make_solver("daqp")
-        relaxed = relax_rows(G, h, None, mask, box, self._phase1)
-        return relaxed if relaxed.count else None
+        return relax_on_out(out, self._layout[0], G, h, soft, self._phase1)
 
 
 def program_specs(n: int, snap: Any) -> tuple[list[list[Any]], bool] | None:
