@@ -113,17 +113,16 @@ def scratch_views(ws):
     n, p, stages, m, m0 = int(ws[N_]), int(ws[P_]), int(ws[STAGES]), int(ws[M_]), int(ws[M0_])
     o = HEADER + _block_size(n, p) + _block_size(n + 1, p) + stages * _block_size(n, n + p)
     N = ws[o : o + n * n].reshape((n, n))
-    o += n * n
-    out = []
-    for _ in range(5):
-        out.append(ws[o : o + n])
-        o += n
+    o += n * n  # five (n,) vectors, then aN, r, b_full (no list: a list allocates per call)
+    width, v_bar, v_k = ws[o : o + n], ws[o + n : o + 2 * n], ws[o + 2 * n : o + 3 * n]
+    z_y, zeros = ws[o + 3 * n : o + 4 * n], ws[o + 4 * n : o + 5 * n]
+    o += 5 * n
     aN = ws[o : o + m * n].reshape((m, n))
     o += m * n
     r = ws[o : o + m]
     o += m
     b_full = ws[o : o + m0]
-    return N, out[0], out[1], out[2], out[3], out[4], aN, r, b_full
+    return N, width, v_bar, v_k, z_y, zeros, aN, r, b_full
 
 
 @jit()
