@@ -5,7 +5,8 @@ r"""Small dense linear algebra of the kernels, written once (compiled and plain)
 * :func:`lu_solve`: LU with partial pivoting, the KKT solve of the polish
   (:mod:`qpik.compiled.polish_kernels`);
 * :func:`lstsq_min_norm`: the minimum-norm least-squares solution, where the LU meets an exact
-  zero pivot.
+  zero pivot; :func:`lstsq_columns` the same on chosen columns of a rectangular matrix (the
+  least-squares solves of :func:`qpik.compiled.strict_kernels.nnls_kernel`).
 
 Scalar loops over caller-owned arrays (no LAPACK call: a numba ``np.linalg`` call costs several
 µs on these 5–14-row systems), run compiled (numba) or as plain Python.
@@ -101,6 +102,48 @@ def lu_solve(A, b, k):
         if not np.isfinite(b[j]):
             return False
     return True
+
+
+@jit()
+def lstsq_columns(A, b, cols, U, V, w, s):
+    r"""``s[:c]``: the minimum-norm least-squares solution of ``A[:, cols[:c]] s = b``, ``c =
+    len(cols)`` (``numpy.linalg.lstsq(..., rcond=-1)``: singular values at or below
+    :math:`\varepsilon\sigma_{max}` cut).
+
+    The chosen columns of ``A`` (m, ·) are copied into ``U`` (m, ≥c) and made orthogonal by
+    :func:`jacobi_sweeps` (``V`` (≥c, ≥c) from ``I``): :math:`s = \sum_{\sigma_j > cut} v_j
+    (U_{:j}^T b)/\sigma_j^2`. ``w`` (≥c,) is scratch. No LAPACK call: numba's ``lstsq`` costs
+    a few µs on these 1–14-column systems.
+    """
+    m, c = A.shape[0], cols.shape[0]
+    for i in range(m):
+        for j in range(c):
+            U[i, j] = A[i, cols[j]]
+    for i in range(c):
+        for j in range(c):
+            V[i, j] = 1.0 if i == j else 0.0
+    jacobi_sweeps(U[:m, :c], V[:c, :c], False)
+    smax = 0.0
+    for j in range(c):
+        ss = 0.0
+        for t in range(m):
+            ss += U[t, j] * U[t, j]
+        w[j] = ss  # σ_j²
+        smax = max(smax, np.sqrt(ss))
+    cut = _EPS * smax
+    for j in range(c):
+        if np.sqrt(w[j]) > cut:
+            d = 0.0
+            for t in range(m):
+                d += U[t, j] * b[t]
+            w[j] = d / w[j]
+        else:
+            w[j] = 0.0
+    for i in range(c):
+        acc = 0.0
+        for j in range(c):
+            acc += V[i, j] * w[j]
+        s[i] = acc
 
 
 @jit()

@@ -32,7 +32,7 @@ import numpy as np
 
 from . import linalg
 from .jit import HAVE_NUMBA, jit, plain_namespace
-from .linalg import jacobi_sweeps
+from .linalg import jacobi_sweeps, lstsq_columns
 from .qp_kernels import ACTIVE_TOL
 
 #: ``τ`` [row units]: how much a stage may move the levels above along a weak direction
@@ -248,7 +248,8 @@ def nnls_kernel(A, b, x):
     grows by the largest entry of the dual :math:`w = A^T(b - A x)` above
     :math:`10\,\epsilon \max(m, k) \|A\|_1`, each least-squares solve on it (``lstsq``)
     stepping back to the feasible segment's end when an entry is not positive; at most
-    ``3 k`` solves (scipy's default), the point so far returned after that.
+    ``3 k`` solves (scipy's default), the point so far returned after that. The solves are
+    :func:`~qpik.compiled.linalg.lstsq_columns` (``numpy.linalg.lstsq``'s cut, no LAPACK).
     """
     m, k = A.shape
     for j in range(k):
@@ -264,6 +265,8 @@ def nnls_kernel(A, b, x):
     blocked = np.zeros(k, dtype=np.bool_)
     s = np.zeros(k)
     resid = np.empty(m)
+    cols = np.empty(k, dtype=np.int64)  # the passive columns, for the least-squares solves
+    U, V, sq, sol = np.empty((m, k)), np.empty((k, k)), np.empty(k), np.empty(k)
     solves = 0
     while solves < 3 * k:
         for i in range(m):  # the residual and the dual at x
@@ -287,15 +290,10 @@ def nnls_kernel(A, b, x):
             solves += 1
             size = 0
             for j in range(k):
-                size += passive[j]
-            sub = np.empty((m, size))
-            c = 0
-            for j in range(k):
                 if passive[j]:
-                    for i in range(m):
-                        sub[i, c] = A[i, j]
-                    c += 1
-            sol = np.linalg.lstsq(sub, b, rcond=-1.0)[0]
+                    cols[size] = j
+                    size += 1
+            lstsq_columns(A, b, cols[:size], U, V, sq, sol)
             c = 0
             for j in range(k):
                 s[j] = 0.0
