@@ -105,23 +105,11 @@ def lu_solve(A, b, k):
 
 
 @jit()
-def lstsq_columns(A, b, cols, U, V, w, s):
-    r"""``s[:c]``: the minimum-norm least-squares solution of ``A[:, cols[:c]] s = b``, ``c =
-    len(cols)`` (``numpy.linalg.lstsq(..., rcond=-1)``: singular values at or below
-    :math:`\varepsilon\sigma_{max}` cut).
-
-    The chosen columns of ``A`` (m, ·) are copied into ``U`` (m, ≥c) and made orthogonal by
-    :func:`jacobi_sweeps` (``V`` (≥c, ≥c) from ``I``): :math:`s = \sum_{\sigma_j > cut} v_j
-    (U_{:j}^T b)/\sigma_j^2`. ``w`` (≥c,) is scratch. No LAPACK call: numba's ``lstsq`` costs
-    a few µs on these 1–14-column systems.
-    """
-    m, c = A.shape[0], cols.shape[0]
-    for i in range(m):
-        for j in range(c):
-            U[i, j] = A[i, cols[j]]
-    for i in range(c):
-        for j in range(c):
-            V[i, j] = 1.0 if i == j else 0.0
+def _orthogonal_solve(U, V, b, m, c, rel_cut, w, s):
+    r"""``s[:c]`` from ``U`` (m, c) and ``V`` (c, c) with ``U = K V``: :func:`jacobi_sweeps`
+    makes the columns of ``U`` orthogonal (rotating ``V`` alike), so :math:`K = \sum_j u_j
+    \sigma_j v_j^T`, :math:`\sigma_j = \|U_{:j}\|`, and :math:`s = \sum_{\sigma_j > cut} v_j
+    (U_{:j}^T b)/\sigma_j^2`, ``cut = rel_cut`` :math:`\sigma_{max}`; ``w`` (≥c,) scratch."""
     jacobi_sweeps(U[:m, :c], V[:c, :c], False)
     smax = 0.0
     for j in range(c):
@@ -130,7 +118,7 @@ def lstsq_columns(A, b, cols, U, V, w, s):
             ss += U[t, j] * U[t, j]
         w[j] = ss  # σ_j²
         smax = max(smax, np.sqrt(ss))
-    cut = _EPS * smax
+    cut = rel_cut * smax
     for j in range(c):
         if np.sqrt(w[j]) > cut:
             d = 0.0
@@ -147,37 +135,32 @@ def lstsq_columns(A, b, cols, U, V, w, s):
 
 
 @jit()
-def lstsq_min_norm(K, r, k, U, V, w, s):
-    r"""``s[:k]``: the minimum-norm least-squares solution of ``K[:k, :k] s = r[:k]``.
+def lstsq_columns(A, b, cols, U, V, w, s):
+    r"""``s[:c]``: the minimum-norm least-squares solution of ``A[:, cols[:c]] s = b``, ``c =
+    len(cols)`` (``numpy.linalg.lstsq(..., rcond=-1)``: singular values at or below
+    :math:`\varepsilon\sigma_{max}` cut), by :func:`_orthogonal_solve` on the chosen columns
+    of ``A`` (m, ·) copied into ``U`` (m, ≥c), ``V`` (≥c, ≥c) from ``I``; ``w`` (≥c,) scratch.
+    No LAPACK call: numba's ``lstsq`` costs a few µs on these 1–14-column systems.
+    """
+    m, c = A.shape[0], cols.shape[0]
+    for i in range(m):
+        for j in range(c):
+            U[i, j] = A[i, cols[j]]
+    for i in range(c):
+        for j in range(c):
+            V[i, j] = 1.0 if i == j else 0.0
+    _orthogonal_solve(U, V, b, m, c, _EPS, w, s)
 
-    :func:`jacobi_sweeps` on the columns of ``U = K V`` (``V`` from ``I``) makes them
-    orthogonal, so :math:`K = \sum_j u_j \sigma_j v_j^T` with :math:`\sigma_j = \|U_{:j}\|`,
-    and :math:`s = \sum_{\sigma_j > k\varepsilon\sigma_{max}} v_j (U_{:j}^T r)/\sigma_j^2`
-    (``numpy.linalg.lstsq``'s default cut). ``U``, ``V`` (≥k, ≥k) and ``w`` (≥k,) are scratch.
+
+@jit()
+def lstsq_min_norm(K, r, k, U, V, w, s):
+    r"""``s[:k]``: the minimum-norm least-squares solution of ``K[:k, :k] s = r[:k]``
+    (``numpy.linalg.lstsq``'s default cut, :math:`k\varepsilon\sigma_{max}`), by
+    :func:`_orthogonal_solve` on ``U = K`` with ``V = I``. ``U``, ``V`` (≥k, ≥k) and ``w`` (≥k,)
+    are scratch.
     """
     for i in range(k):
         for j in range(k):
             U[i, j] = K[i, j]
             V[i, j] = 1.0 if i == j else 0.0
-    jacobi_sweeps(U[:k, :k], V[:k, :k], False)
-    smax = 0.0
-    for j in range(k):
-        ss = 0.0
-        for t in range(k):
-            ss += U[t, j] * U[t, j]
-        w[j] = ss  # σ_j²
-        smax = max(smax, np.sqrt(ss))
-    cut = k * _EPS * smax
-    for j in range(k):
-        if np.sqrt(w[j]) > cut:
-            d = 0.0
-            for t in range(k):
-                d += U[t, j] * r[t]
-            w[j] = d / w[j]
-        else:
-            w[j] = 0.0
-    for i in range(k):
-        acc = 0.0
-        for j in range(k):
-            acc += V[i, j] * w[j]
-        s[i] = acc
+    _orthogonal_solve(U, V, r, k, k, k * _EPS, w, s)
