@@ -75,6 +75,31 @@ def test_nnls_kernel_matches_scipy(run: str) -> None:
 
 
 @pytest.mark.parametrize("run", ["compiled", "plain"])
+def test_lstsq_columns_is_the_pseudo_inverse_solution(run: str) -> None:
+    """The least-squares solve of the NNLS on chosen columns (wide, tall, rank-deficient: a
+    repeated and a zero column) against numpy's pseudo-inverse, an independent LAPACK SVD:
+    the same minimum-norm solution to 1e-12 relative, in both runs."""
+    run_ns = strict_kernels if run == "compiled" else strict_kernels.plain_run()
+    rng = np.random.default_rng(11)
+    for trial in range(100):
+        m, k = int(rng.integers(1, 9)), int(rng.integers(2, 10))
+        A = rng.normal(size=(m, k))
+        if trial % 3 == 0:
+            A[:, 1] = A[:, 0]  # a repeated column
+        if trial % 5 == 0:
+            A[:, -1] = 0.0  # a zero column
+        b = rng.normal(size=m)
+        cols = np.sort(rng.choice(k, size=int(rng.integers(1, k + 1)), replace=False))
+        sub = A[:, cols]
+        want = np.linalg.pinv(sub, rcond=1e-14) @ b
+        U, V, w, s = np.empty((m, k)), np.empty((k, k)), np.empty(k), np.empty(k)
+        run_ns.lstsq_columns(A, b, cols.astype(np.int64), U, V, w, s)
+        got = s[: cols.shape[0]]
+        scale = max(1.0, float(np.abs(want).max()))
+        np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-12 * scale)
+
+
+@pytest.mark.parametrize("run", ["compiled", "plain"])
 def test_right_singular_kernel_matches_numpy_svd(run: str) -> None:
     """One-sided Jacobi against LAPACK's SVD on random matrices, rank-deficient ones (up to a
     1e-12 perturbation) included: the singular values to 1e-13 relative to ``σ_max``, ``V``

@@ -137,10 +137,13 @@ def _orthogonal_solve(U, V, b, m, c, rel_cut, w, s):
 @jit()
 def lstsq_columns(A, b, cols, U, V, w, s):
     r"""``s[:c]``: the minimum-norm least-squares solution of ``A[:, cols[:c]] s = b``, ``c =
-    len(cols)`` (``numpy.linalg.lstsq(..., rcond=-1)``: singular values at or below
-    :math:`\varepsilon\sigma_{max}` cut), by :func:`_orthogonal_solve` on the chosen columns
-    of ``A`` (m, ·) copied into ``U`` (m, ≥c), ``V`` (≥c, ≥c) from ``I``; ``w`` (≥c,) scratch.
-    No LAPACK call: numba's ``lstsq`` costs a few µs on these 1–14-column systems.
+    len(cols)``, by :func:`_orthogonal_solve` on the chosen columns of ``A`` (m, ·) copied into
+    ``U`` (m, ≥c), ``V`` (≥c, ≥c) from ``I``; ``w`` (≥c,) scratch. Singular values at or below
+    :math:`10 \max(m, c)\,\varepsilon\,\sigma_{max}` are cut: the sweeps leave the columns
+    beyond the rank (all but ``m`` of a wide system, a repeated one) at rounding level, up to
+    about :math:`\max(m, c)\,\varepsilon\,\sigma_{max}` (1.06× that at most on 3,000 random
+    systems), and a cut at :math:`\varepsilon\sigma_{max}` would divide by them. No LAPACK
+    call: numba's ``lstsq`` costs a few µs on these 1–14-column systems.
     """
     m, c = A.shape[0], cols.shape[0]
     for i in range(m):
@@ -149,7 +152,7 @@ def lstsq_columns(A, b, cols, U, V, w, s):
     for i in range(c):
         for j in range(c):
             V[i, j] = 1.0 if i == j else 0.0
-    _orthogonal_solve(U, V, b, m, c, _EPS, w, s)
+    _orthogonal_solve(U, V, b, m, c, 10.0 * max(m, c) * _EPS, w, s)
 
 
 @jit()

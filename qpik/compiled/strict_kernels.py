@@ -249,7 +249,7 @@ def nnls_kernel(A, b, x):
     :math:`10\,\epsilon \max(m, k) \|A\|_1`, each least-squares solve on it (``lstsq``)
     stepping back to the feasible segment's end when an entry is not positive; at most
     ``3 k`` solves (scipy's default), the point so far returned after that. The solves are
-    :func:`~qpik.compiled.linalg.lstsq_columns` (``numpy.linalg.lstsq``'s cut, no LAPACK).
+    :func:`~qpik.compiled.linalg.lstsq_columns` (the minimum-norm solution, no LAPACK).
     """
     m, k = A.shape
     for j in range(k):
