@@ -17,7 +17,8 @@ filled for the cached runs:
 cached processes (default 3) as JSON. ``--kernels`` runs one cold process instead and prints
 what it compiles: each top-level numba compilation (a kernel called from Python, with the
 kernels it calls compiled inside it) with its seconds, by phase (``construct``: building the
-controller, ``steps``: the two steps).
+controller, ``steps``: the two steps), and ``own``: how many functions numba compiled, at any
+depth, and the largest of their own times (each compilation's seconds less its callees').
 """
 
 from __future__ import annotations
@@ -70,20 +71,26 @@ PROFILE = r"""
 import time
 from numba.core import dispatcher
 
-PHASE, DEPTH, LOG = ["import"], [0], []
+PHASE, DEPTH, LOG, INNER, OWN = ["import"], [0], [], [], {}
 _compile = dispatcher.Dispatcher.compile
 
 
 def compile(self, sig):
     t, before = time.perf_counter(), len(self.overloads)
     DEPTH[0] += 1
+    INNER.append(0.0)
     try:
         return _compile(self, sig)
     finally:
         DEPTH[0] -= 1
+        inner, took = INNER.pop(), time.perf_counter() - t
+        if INNER:
+            INNER[-1] += took
+        name = f"{self.py_func.__module__}.{self.py_func.__qualname__}"
+        if len(self.overloads) > before:  # this compilation's own time, its callees' apart
+            OWN[name] = OWN.get(name, 0.0) + took - inner
         if DEPTH[0] == 0 and len(self.overloads) > before:
-            name = f"{self.py_func.__module__}.{self.py_func.__qualname__}"
-            LOG.append({"phase": PHASE[0], "kernel": name, "s": time.perf_counter() - t})
+            LOG.append({"phase": PHASE[0], "kernel": name, "s": took})
 
 
 dispatcher.Dispatcher.compile = compile
@@ -94,7 +101,7 @@ def profile_source() -> str:
     """:data:`CHILD` recording each top-level compilation (``--kernels``)."""
     src = CHILD.replace("ctrl = qpik.", "PHASE[0] = 'construct'\nctrl = qpik.", 1)
     src = src.replace("res = ctrl.step(", "PHASE[0] = 'steps'\nres = ctrl.step(", 1)
-    return PROFILE + src + "print(json.dumps(LOG))\n"
+    return PROFILE + src + "print(json.dumps({'log': LOG, 'own': OWN}))\n"
 
 
 def run_child(cache_dir: str, code: str = CHILD) -> Any:
@@ -119,14 +126,21 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.kernels:
         with tempfile.TemporaryDirectory() as cache:
-            log = run_child(cache, profile_source())
+            got = run_child(cache, profile_source())
+        log, own = got["log"], got["own"]
         phases = {p: [r for r in log if r["phase"] == p] for p in ("construct", "steps")}
-        summary = {
+        summary: dict[str, Any] = {
             p: {
                 "seconds": round(sum(r["s"] for r in rows), 2),
                 "kernels": {r["kernel"]: round(r["s"], 2) for r in rows},
             }
             for p, rows in phases.items()
+        }
+        ranked = sorted(own.items(), key=lambda kv: -kv[1])
+        summary["own"] = {
+            "compiled": len(own),
+            "seconds": round(sum(own.values()), 2),
+            "largest": {k: round(v, 2) for k, v in ranked[:15]},
         }
         print(json.dumps(summary, indent=2))
         return 0

@@ -301,3 +301,22 @@ def test_the_user_rows_case_is_feasible_and_binds() -> None:
     if ctrl.engine != "numpy":
         assert audit["compiled"] == 300 and audit["general_path"] == 0
     assert audit["row_active"] >= 30  # [steps] the rows bind on at least a tenth of them
+
+
+def test_tasks_cycle_parts_runs_on_the_program_it_profiles() -> None:
+    """``experiments.tasks_cycle_parts`` (it reads the task program's buffers) still finds its
+    program and times every part: each median positive and finite, the kernel inside the
+    program's step, which is inside the controller's (no timing threshold: only the nesting
+    of calls that contain one another)."""
+    from experiments import tasks_cycle_parts
+    from qpik.compiled.jit import HAVE_NUMBA
+
+    med = tasks_cycle_parts.parts_medians("panda", calls=200)
+    if not med:  # only where the step has no compiled path at all
+        assert not HAVE_NUMBA
+        pytest.skip("numba is not installed: no task program to profile")
+    names = {"cycle", "set_target", "step", "program", "kernel", "dispatch", "kinematics",
+             "rows", "box", "cascade"}  # fmt: skip
+    assert set(med) == names
+    assert all(np.isfinite(t) and t > 0.0 for t in med.values())
+    assert med["kernel"] < med["program"] < med["cycle"]
