@@ -29,10 +29,10 @@ and every link–obstacle pair). mink 1.3: ``FrameTask`` + ``PostureTask`` (gain
 + coal, :mod:`experiments.collision_check`) measures the smallest distance of those pairs.
 
 Printed per method: steps; steps more than 1 mm inside the margin (``d < d_min − 1 mm``) and
-the scenes with one; the deepest step into the margin; scenes ending in contact (``d < 0``);
-joint-box violations (qpik: outside the step's box by 1e-9) and NaN; relaxed (qpik) or
-infeasible (mink) steps; targets reached at the end (≤ 5 mm, ≤ 0.05 rad). Scenes with and
-without moving obstacles are counted apart.
+the scenes with one (listed below the table, with their arms); the deepest step into the
+margin; scenes ending in contact (``d < 0``); joint-box violations (qpik: outside the step's
+box by 1e-9) and NaN; relaxed (qpik) or infeasible (mink) steps; targets reached at the end
+(≤ 5 mm, ≤ 0.05 rad). Scenes with and without moving obstacles are counted apart.
 
 Scenes are independent tasks (:func:`scene_tallies`) run by :func:`experiments.common.parallel`
 on ``--jobs`` workers, each saved as it finishes under ``DIR/checkpoints/collision_scenes``: a
@@ -339,7 +339,33 @@ def run(
     results = parallel(tasks, jobs, checkpoint=checkpoint)
     tallies: dict[str, Any] = {m: merge([r[m] for r in results]) for m in methods}
     tallies["_moving"] = sum(r["_moving"] for r in results)
+    names = [a.robot.name for a in _pool(seed)[0]]
+    tallies["_deep"] = {  # per method: the scenes with a step > TOL_MM inside d_min
+        m: [(i, names[i % len(names)], bool(r["_moving"])) for i, r in enumerate(results)
+            if r[m].deep_steps]
+        for m in methods
+    }  # fmt: skip
     return tallies
+
+
+def deep_lines(tallies: dict[str, Any]) -> list[str]:
+    """Per method, the scenes with a step more than ``TOL_MM`` inside ``d_min``: their count
+    by arm and by obstacles (moving or static), and their indices (``default_rng([seed, i])``,
+    to rerun one)."""
+    lines = []
+    for m, deep in tallies.get("_deep", {}).items():
+        if not deep:
+            continue
+        arms: dict[str, int] = {}
+        for _i, arm, _moving in deep:
+            arms[arm] = arms.get(arm, 0) + 1
+        moving = sum(1 for *_x, mv in deep if mv)
+        by_arm = ", ".join(f"{a} {k}" for a, k in sorted(arms.items()))
+        scenes = ", ".join(str(i) for i, *_x in deep)
+        lines.append(f"{m}: {len(deep)} scenes with a step > {TOL_MM:g} mm inside d_min "
+                     f"({by_arm}; {moving} with moving obstacles, {len(deep) - moving} static): "
+                     f"{scenes}")  # fmt: skip
+    return lines
 
 
 def table(tallies: dict[str, Any]) -> str:
@@ -362,7 +388,8 @@ def table(tallies: dict[str, Any]) -> str:
     lines = [head, "", "| | " + " | ".join(methods) + " |", "| --- |" + " --- |" * len(methods)]
     for label, fn in rows:
         lines.append(f"| {label} | " + " | ".join(fn(tallies[m]) for m in methods) + " |")
-    return "\n".join(lines)
+    deep = deep_lines(tallies)
+    return "\n".join(lines + (["", *deep] if deep else []))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -34,3 +34,14 @@ def test_scenes_are_checkpointed_and_resume_with_the_same_tallies(tmp_path) -> N
     assert again["qpik"] == first["qpik"] and first["qpik"].steps == 2 * 50
     pool, _ = collision_scenes._pool(5)
     assert [a.robot.name for a in pool][1].lower().startswith("panda")
+
+
+def test_the_scenes_that_lose_the_margin_are_listed_by_arm() -> None:
+    """The listing under the table: per method, the count by arm and by obstacles, and the
+    scene indices in order (three made-up scenes, two arms)."""
+    tallies = {"_deep": {"qpik": [(3, "panda", True), (8, "arm7", False), (11, "panda", False)],
+                         "mink": []}}  # fmt: skip
+    (line,) = collision_scenes.deep_lines(tallies)
+    assert line.startswith("qpik: 3 scenes with a step > 1 mm inside d_min")
+    assert "arm7 1, panda 2; 1 with moving obstacles, 2 static" in line
+    assert line.endswith(": 3, 8, 11")
