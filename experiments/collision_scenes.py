@@ -2,6 +2,7 @@
 
     python -m experiments.collision_scenes [--scenes N | --full] [--seconds S] [--seed K]
         [--no-mink] [--jobs J] [--out DIR]
+    python -m experiments.collision_scenes --trace I     (qpik on scene I: :func:`trace_scene`)
 
 Each scene (``numpy.random.default_rng([seed, i])``) takes one arm, alternately the 7-DOF
 example arm (:func:`qpik.robots.example_arm7`, one 5 cm capsule per link,
@@ -281,6 +282,47 @@ def run_scene(scene: Scene, method: str, steps: int, checker: Any, tally: Tally)
     tally.scenes += 1
 
 
+def trace_scene(i: int, seconds: float = 2.0, seed: int = 0, every: int = 50) -> list[str]:
+    """qpik's closed loop on scene ``i`` (as :func:`scene_tallies` draws it), a line per step
+    from the first one more than ``TOL_MM`` inside ``d_min`` on, every ``every`` steps: the
+    step, its status, the smallest checked distance [mm], the largest joint speed
+    ``max |v_j|`` [rad/s] and ``max |v_j| / v_max,j``, the step's relaxation [m/s]; and the
+    obstacles' speeds [m/s]. For a scene the table lists (``--trace I``)."""
+    from .collision_check import Checker
+
+    pool, pairs = _pool(seed)
+    scene = make_scene(pool[i % len(pool)], np.random.default_rng([seed, i]), pairs[i % len(pool)],
+                       seconds)  # fmt: skip
+    checker = Checker(scene.arm.urdf, scene.limit)
+    robot, lim = scene.arm.robot, scene.limit
+    v_max = np.asarray(robot.limits.v_max, dtype=float)
+    q, v = scene.q0.copy(), np.zeros(robot.n)
+    _place_obstacles(scene, 0.0)
+    ctl = QPController(robot, ControllerConfig(dt=DT))
+    tasks = [[PoseTask(scene.target, gain=GAIN)], [PostureTask(scene.q0, gain=GAIN)]]
+    speeds = [float(np.linalg.norm(o.twist[:3])) for o in lim.obstacles]
+    lines = [f"scene {i}: {robot.name}, obstacles {[type(o.shape).__name__ for o in lim.obstacles]}"
+             f" at {[round(s, 3) for s in speeds]} m/s"]  # fmt: skip
+    first = None
+    for k in range(round(seconds / DT)):
+        res = ctl.step(q, v, tasks=tasks, limits=[lim])
+        v = res.v
+        q = q + v * DT
+        _place_obstacles(scene, (k + 1) * DT)
+        d = checker.min_distance(q)
+        if first is None and (D_MIN - d) * 1e3 > TOL_MM:
+            first = k
+        if first is not None and (k - first) % every == 0:
+            lines.append(
+                f"step {k}: {res.status.value}, d {d * 1e3:.2f} mm, max |v| "
+                f"{np.abs(v).max():.3f} rad/s ({np.max(np.abs(v) / v_max):.2f} v_max), "
+                f"relaxation {res.relaxation:.3g} m/s"
+            )
+    if first is None:
+        lines.append(f"no step more than {TOL_MM:g} mm inside d_min")
+    return lines
+
+
 FULL_SCENES = 10_000  # the scenes of --full
 
 
@@ -407,7 +449,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (-1: every core)")
     parser.add_argument("--out", default="results/collision", metavar="DIR",
                         help="output folder (table, checkpoints)")  # fmt: skip
+    parser.add_argument(
+        "--trace",
+        type=int,
+        metavar="I",
+        help="trace qpik on scene I from its first step inside the margin",
+    )
     args = parser.parse_args(argv if argv is not None else sys.argv[1:])
+    if args.trace is not None:
+        print("\n".join(trace_scene(args.trace, args.seconds, args.seed)))
+        return 0
     scenes = FULL_SCENES if args.full else args.scenes
     out = Path(args.out)
     t0 = time.perf_counter()

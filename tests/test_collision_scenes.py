@@ -45,3 +45,10 @@ def test_the_scenes_that_lose_the_margin_are_listed_by_arm() -> None:
     assert line.startswith("qpik: 3 scenes with a step > 1 mm inside d_min")
     assert "arm7 1, panda 2; 1 with moving obstacles, 2 static" in line
     assert line.endswith(": 3, 8, 11")
+
+
+def test_a_trace_names_the_scene_and_reports_the_margin() -> None:
+    """``--trace``: the scene's first line; a short scene the margin holds on says so."""
+    lines = collision_scenes.trace_scene(0, seconds=0.05, seed=3)
+    assert lines[0].startswith("scene 0: ")
+    assert lines[-1] == "no step more than 1 mm inside d_min"
