@@ -35,6 +35,7 @@ from .qp_kernels import (
     SOLVER_FAILED,
     STATUS_BOUND_LIMITED,
     STATUS_OPTIMAL,
+    all_finite,
     finish_kernel,
     progress_ratio_kernel,
     weighted_qp_kernel,
@@ -163,14 +164,6 @@ def general_views(gws):
 
 
 @jit()
-def _finite(x):
-    for i in range(x.shape[0]):
-        if not np.isfinite(x[i]):
-            return False
-    return True
-
-
-@jit()
 def daqp_solve(handles):
     """daqp's ``update_ldp`` + ``solve`` on the workspace of ``handles``; True if solved."""
     if daqp_binding.c_update_ldp(np.int32(handles[3]), handles[0], handles[1]) < 0:
@@ -259,13 +252,13 @@ def _general_step(q, v_prev, u, z, a_prev, u_s, W, G, h, damping, gain, ws, out,
     o1, o2, _o3, oc, oz = _offsets(n, m, p)
     Wc, J, u_all = _task_views(gws, n, m)
     strict = gws[8] != 0.0
-    if not (_finite(u) and _finite(u_s) and _finite(h)):
+    if not (all_finite(u) and all_finite(u_s) and all_finite(h)):
         return BAD_INPUT
     for a in range(W.shape[0]):
-        if not _finite(W[a]):
+        if not all_finite(W[a]):
             return BAD_INPUT
     for r in range(p):
-        if not _finite(G[r]):
+        if not all_finite(G[r]):
             return BAD_INPUT
     if use_w:
         if gws[3] == 0.0:

@@ -164,14 +164,31 @@ def finish_kernel(xs, lo, hi, v, active, ratio):
             return SOLVER_FAILED
         if xs[i] < lo[i] - BOX_VIOLATION_TOL or xs[i] > hi[i] + BOX_VIOLATION_TOL:
             return SOLVER_FAILED
+    any_active = clip_active(xs, lo, hi, v, active)
+    return status_code(ratio < UNREACHABLE_RATIO, any_active, 1.0)
+
+
+@jit()
+def clip_active(xs, lo, hi, v, active):
+    """``v`` (n,) ``xs`` clipped into ``[lo, hi]`` and ``active`` (n,) 1.0 where ``v`` is within
+    :data:`ACTIVE_TOL` of an edge, else 0.0; whether any joint is active."""
     any_active = False
-    for i in range(n):
+    for i in range(v.shape[0]):
         vi = min(max(xs[i], lo[i]), hi[i])
         v[i] = vi
         act = vi <= lo[i] + ACTIVE_TOL or vi >= hi[i] - ACTIVE_TOL
         active[i] = 1.0 if act else 0.0
         any_active = any_active or act
-    return status_code(ratio < UNREACHABLE_RATIO, any_active, 1.0)
+    return any_active
+
+
+@jit()
+def all_finite(x):
+    """Whether every entry of ``x`` (1-d) is finite."""
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return False
+    return True
 
 
 @jit()

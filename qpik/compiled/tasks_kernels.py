@@ -59,7 +59,13 @@ from .box import joint_box_kernel
 from .jit import COMPILE_ERRORS, entry, jit
 from .kinematics import tip_kinematics_packed, tip_size
 from .levels_kernels import DONE, PHASE, SCALE, SOLVED, START, levels_daqp_loop, scratch_views
-from .qp_kernels import ACTIVE_TOL, UNREACHABLE_RATIO, progress_ratio_kernel, status_code
+from .qp_kernels import (
+    UNREACHABLE_RATIO,
+    all_finite,
+    clip_active,
+    progress_ratio_kernel,
+    status_code,
+)
 from .rotation_kernels import pose_error_kernel, rotation_error_kernel
 from .task_rows import (
     KIND_DAMPING,
@@ -224,14 +230,6 @@ def task_rows_kernel(q, itab, consts, live, pose, jac, grad, A, b, u_s, z, Jt, u
     return any_scalable
 
 
-@jit()
-def _finite(x):
-    for i in range(x.shape[0]):
-        if not np.isfinite(x[i]):
-            return False
-    return True
-
-
 def _tasks_daqp(q, v_prev, a_prev, itab, fbuf, ws, handles, out, G, h):
     """The module doc's step into ``out`` (:func:`result_size`), under the limit rows
     ``G v ≤ h`` ((p, n) and (p,), p = 0: none; ``ws`` and ``handles`` a workspace of ``p``
@@ -246,7 +244,7 @@ def _tasks_daqp(q, v_prev, a_prev, itab, fbuf, ws, handles, out, G, h):
         return BAD_INPUT
     if G.shape[1] != n or h.shape[0] != G.shape[0] or int(ws[1]) != G.shape[0]:
         return BAD_INPUT
-    if not (_finite(v_prev) and _finite(a_prev)):
+    if not (all_finite(v_prev) and all_finite(a_prev)):
         return BAD_INPUT
     w = tip_kinematics_packed(q, rp, int(params[6]), kin)
     if not np.isfinite(w):
@@ -257,7 +255,8 @@ def _tasks_daqp(q, v_prev, a_prev, itab, fbuf, ws, handles, out, G, h):
     scalable = task_rows_kernel(q, itab, c, live, pose, jac, grad, A, b, u_s, z, Jt, ut, st)
     if scalable < 0:
         return BAD_ROWS
-    if not (_finite(b) and _finite(A.reshape(rows * n)) and _finite(u_s) and _finite(z)):
+    rows_ok = all_finite(b) and all_finite(A.reshape(rows * n))
+    if not (rows_ok and all_finite(u_s) and all_finite(z)):
         return BAD_ROWS
     v, x = out[0:n], out[n : n + 3]
     lo, hi = out[n + 3 : 2 * n + 3], out[2 * n + 3 : 3 * n + 3]
@@ -282,13 +281,7 @@ def _tasks_daqp(q, v_prev, a_prev, itab, fbuf, ws, handles, out, G, h):
         if code != DONE:
             return code
         v_bar = scratch_views(ws)[2]
-    any_active = False
-    for i in range(n):
-        vi = min(max(v_bar[i], lo[i]), hi[i])
-        v[i] = vi
-        a = vi <= lo[i] + ACTIVE_TOL or vi >= hi[i] - ACTIVE_TOL
-        active[i] = 1.0 if a else 0.0
-        any_active = any_active or a
+    any_active = clip_active(v_bar, lo, hi, v, active)
     for i in range(3):
         x[i] = pose[i, 3]
     out[7 * n + 3] = w
