@@ -19,10 +19,10 @@ targets):
   ``z = K_p (q_ref − q)``, ``step(q, v, u, z, limits=[limit])`` (the compiled step with the
   limit's kernel rows), and the same without the limit (``..., no collision``);
 * ``CollisionLimit rows alone`` / ``mink CollisionAvoidanceLimit alone``: the limit's own
-  per-step work on the same pairs: ``limit.compute_with_velocity(robot, q, v, dt)`` (frames,
-  distances, rows, drift), and mink's ``compute_qp_inequalities(configuration, dt)`` after a
-  ``configuration.update(q)`` outside the timed part (which leaves mink's forward kinematics
-  out of its time);
+  per-step work on the same pairs: ``limit.compute_with_velocity(robot, q, v, dt)``
+  (frames, distances, rows, the braking path), and mink's
+  ``compute_qp_inequalities(configuration, dt)`` after a ``configuration.update(q)``
+  outside the timed part (which leaves mink's forward kinematics out of its time);
 * ``mink FrameTask + PostureTask + CollisionAvoidanceLimit (20 pairs)``: mink's pose + posture
   step of :func:`experiments.bench_step.mink_pose_posture` on the MJCF of the same arm and
   capsules (:func:`experiments.collision_mjcf.scene_mjcf`) with ``CollisionAvoidanceLimit`` on

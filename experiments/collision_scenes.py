@@ -1,7 +1,7 @@
 """Safety of the collision rows on seeded random scenes, qpik beside mink.
 
-    python -m experiments.collision_scenes [--scenes N | --full] [--seconds S] [--seed K]
-        [--no-mink] [--jobs J] [--out DIR]
+    python -m experiments.collision_scenes [--scenes N | --full | --only I,J,...] [--seconds S]
+        [--seed K] [--no-mink] [--jobs J] [--out DIR]
     python -m experiments.collision_scenes --trace I     (qpik on scene I: :func:`trace_scene`)
 
 Each scene (``numpy.random.default_rng([seed, i])``) takes one arm, alternately the 7-DOF
@@ -370,21 +370,24 @@ def run(
     mink: bool,
     jobs: int = 1,
     checkpoint: str | Path | None = None,
+    only: list[int] | None = None,
 ) -> dict[str, Any]:
     """Every scene with every method (module doc), on ``jobs`` workers, checkpointed under
-    ``checkpoint`` (a directory) when given."""
+    ``checkpoint`` (a directory) when given; ``only``: those scene indices instead of
+    ``range(scenes)``."""
     from . import collision_scenes as this  # the module by name (pickled for the workers),
     from .common import parallel  # also when it runs as __main__
 
     methods = ("qpik", "mink") if mink else ("qpik",)
-    tasks = [(this.scene_tallies, (i, seconds, seed, methods)) for i in range(scenes)]
+    indices = list(range(scenes)) if only is None else list(only)
+    tasks = [(this.scene_tallies, (i, seconds, seed, methods)) for i in indices]
     results = parallel(tasks, jobs, checkpoint=checkpoint)
     tallies: dict[str, Any] = {m: merge([r[m] for r in results]) for m in methods}
     tallies["_moving"] = sum(r["_moving"] for r in results)
     names = [a.robot.name for a in _pool(seed)[0]]
     tallies["_deep"] = {  # per method: the scenes with a step > TOL_MM inside d_min
-        m: [(i, names[i % len(names)], bool(r["_moving"])) for i, r in enumerate(results)
-            if r[m].deep_steps]
+        m: [(i, names[i % len(names)], bool(r["_moving"])) for i, r in zip(indices, results,
+            strict=True) if r[m].deep_steps]
         for m in methods
     }  # fmt: skip
     return tallies
@@ -449,6 +452,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (-1: every core)")
     parser.add_argument("--out", default="results/collision", metavar="DIR",
                         help="output folder (table, checkpoints)")  # fmt: skip
+    parser.add_argument("--only", metavar="I,J,...",
+                        help="only these scene indices (those a table listed)")  # fmt: skip
     parser.add_argument(
         "--trace",
         type=int,
@@ -463,8 +468,9 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     t0 = time.perf_counter()
     try:
+        only = None if args.only is None else [int(x) for x in args.only.split(",") if x]
         tallies = run(scenes, args.seconds, args.seed, not args.no_mink, args.jobs,
-                      checkpoint_dir(out, "collision_scenes"))  # fmt: skip
+                      checkpoint_dir(out, "collision_scenes"), only)  # fmt: skip
     except RunInterrupted as exc:
         print(f"collision_scenes: {exc}", file=sys.stderr)
         return 1

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from qpik import ControllerConfig, QPController, hotpath
+from qpik.collision.distance import distance
 from qpik.collision.geometry import RobotGeometry
 from qpik.collision.obstacles import Obstacle
 from qpik.collision.shapes import GeometryError, Plane, Sphere, translation
@@ -155,18 +156,93 @@ def test_solver_failure_falls_back_to_a_point_that_meets_the_rows() -> None:
     assert np.all(rows.G @ res.v <= rows.h + res.relaxation + 1e-6)
 
 
-def test_drift_along_the_motion_only_lowers_the_bounds() -> None:
-    """Given the previous command, a pair whose approach accelerates along the motion brakes
-    earlier: its bound is at most the static one; at rest the rows are the static ones."""
+def test_moving_adds_braking_path_rows_to_the_static_rows() -> None:
+    """At rest the rows are the static ones; given a previous command, the static rows come
+    first, then one braking-path row per pair whose closest braking sample is within
+    ``d_influence``, and each of those is that sample's distance to first order in the
+    command: for a command ``v'`` near ``v``, ``d_min + t (h − G v')`` is the pair's
+    distance at the braking path's point of the same time, braking from ``v'``, to
+    O(|v' − v|²)."""
     robot, geom = _arm()
     tip = robot.pose(Q0)[:3, 3]
     ball = Obstacle(Sphere(0.06), translation(*(tip + np.array([0.25, 0.0, 0.0]))), name="ball")
-    lim = CollisionLimit(geom, [ball], d_influence=10.0, rng=np.random.default_rng(0))  # all
+    lim = CollisionLimit(geom, [ball], d_influence=10.0, self_collision=False)  # every pair
     static = lim.compute(robot, Q0, DT)
     at_rest = lim.compute_with_velocity(robot, Q0, np.zeros(robot.n), DT)
     np.testing.assert_array_equal(at_rest.G, static.G)
     np.testing.assert_array_equal(at_rest.h, static.h)
-    v = np.full(robot.n, 1.5)  # a fast swing
+    v = np.full(robot.n, 0.8)  # a fast swing
     moving = lim.compute_with_velocity(robot, Q0, v, DT)
-    np.testing.assert_array_equal(moving.G, static.G)
-    assert np.all(moving.h <= static.h + 1e-12) and np.any(moving.h < static.h - 1e-6)
+    p = static.G.shape[0]
+    np.testing.assert_array_equal(moving.G[:p], static.G)
+    np.testing.assert_array_equal(moving.h[:p], static.h)
+    assert moving.G.shape[0] == p + len(lim.obstacle_pairs)  # d_influence takes them all
+    # the first-order claim, on the pair of the last link against the ball, at its sample
+    a_max = np.asarray(robot.limits.a_max, dtype=float)
+    ramp = lim._ramp(robot.n)
+    T = float(np.max(np.abs(v) / a_max))
+    last = len(lim.obstacle_pairs) - 1
+    i = lim.obstacle_pairs[last][0]
+
+    def pair_d(q: np.ndarray) -> float:
+        return distance(geom.colliders[i].shape, geom.place(q).poses[i], ball.shape, ball.pose).d
+
+    def braked(v1: np.ndarray, t: float) -> np.ndarray:  # the braking path's point at time t
+        tau = np.minimum(t, np.abs(v1) / a_max)
+        return Q0 + v1 * (DT + ramp) + v1 * tau - 0.5 * a_max * np.sign(v1) * tau**2
+
+    times = [f * T for f in (0.25, 0.5, 0.75, 1.0)]
+    t_best = times[int(np.argmin([pair_d(braked(v, t)) for t in times]))]
+    g, h = moving.G[p + last], moving.h[p + last]
+    t_row = DT + ramp + t_best
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        dv = rng.normal(size=robot.n) * 1e-3
+        predicted = lim.d_min + t_row * (h - g @ (v + dv))
+        exact = pair_d(braked(v + dv, t_best))
+        change = abs(pair_d(braked(v, t_best)) - exact)  # first order in dv
+        assert abs(predicted - exact) < 0.05 * change + 1e-8
+
+
+def test_brake_point_is_each_joints_stop_at_full_deceleration() -> None:
+    """At ``frac = 1`` every joint has stopped at ``q + v (dt + c) + v |v| / (2 a_max)`` (its
+    stopping distance at ``a_max``), with ``∂q/∂v = dt + c + |v|/a_max``; halfway, a joint
+    that stops sooner than ``T/2`` has already stopped, and the slowest joint has covered
+    ``v t − a t²/2``."""
+    from qpik.compiled import collision_kernels as ck
+
+    q = np.array([0.1, -0.2, 0.3])
+    v = np.array([2.0, -0.5, 0.0])
+    a = np.array([10.0, 5.0, 8.0])
+    dt, c = 1e-3, 5e-3
+    qs, D = np.empty(3), np.empty(3)
+    t_end = ck.brake_point(q, v, dt, c, a, 1.0, qs, D)
+    assert t_end == pytest.approx(dt + c + 0.2)  # T = max(2/10, 0.5/5, 0) = 0.2 s
+    np.testing.assert_allclose(qs, q + v * (dt + c) + v * np.abs(v) / (2 * a), atol=1e-15)
+    np.testing.assert_allclose(D, dt + c + np.abs(v) / a, atol=1e-15)
+    t_half = ck.brake_point(q, v, dt, c, a, 0.5, qs, D)
+    assert t_half == pytest.approx(dt + c + 0.1)
+    assert qs[1] == pytest.approx(q[1] + v[1] * (dt + c) - 0.5**2 / (2 * 5.0))  # stopped
+    assert qs[0] == pytest.approx(q[0] + 2.0 * (dt + c) + 2.0 * 0.1 - 0.5 * 10.0 * 0.1**2)
+    assert qs[2] == q[2] and D[2] == pytest.approx(dt + c)
+
+
+def test_advance_pose_is_the_constant_twist_motion() -> None:
+    """An obstacle moved on for ``t`` at its twist: the origin by ``ṗ t``, the rotation by
+    ``exp([ω] t)`` (scipy's rotation vector)."""
+    from scipy.spatial.transform import Rotation
+
+    from qpik.compiled import collision_kernels as ck
+
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        pose = np.eye(4)
+        pose[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+        pose[:3, 3] = rng.normal(size=3)
+        twist, t = rng.normal(size=6), float(rng.uniform(0.01, 0.5))
+        out = np.empty((4, 4))
+        ck.advance_pose(pose, twist, t, out)
+        want = Rotation.from_rotvec(twist[3:] * t).as_matrix() @ pose[:3, :3]
+        np.testing.assert_allclose(out[:3, :3], want, atol=1e-12)
+        np.testing.assert_allclose(out[:3, 3], pose[:3, 3] + twist[:3] * t, atol=1e-15)
+        np.testing.assert_array_equal(out[3], [0.0, 0.0, 0.0, 1.0])

@@ -26,6 +26,9 @@ SPHERE, CAPSULE, BOX, PLANE = 0, 1, 3, 4
 #: that its braking bound plans with (the rest is room for the curvature of the motion, the
 #: obstacle and the other rows)
 BRAKE_SHARE = 0.5
+#: samples of the joint box's braking path each pair's braking-path row is read at (at
+#: ``T/4, T/2, 3T/4, T``, :func:`brake_point`)
+BRAKE_SAMPLES = 4
 
 
 @jit()
@@ -240,17 +243,15 @@ def pair_rows(
 
 
 @jit()
-def finish_rows(
-    G_all, dist, extra, d_min, d_influence, gain, a_brake, dt, v_max, a_max, a_cap, G, h
-):  # fmt: skip
+def finish_rows(G_all, dist, extra, d_min, d_influence, gain, a_brake, dt, v_max, a_max, G, h):
     """The right-hand sides of the rows of :func:`pair_rows` and the distance cut: pair ``m``'s
     row goes to ``G``, ``h`` (in pair order) when ``dist_m ≤ d_influence`` or when its bound
     ``h_m`` is below ``Σ_j |G_m,j| v_max,j``; ``h_m = min(ξ g/dt, D⁻¹(g)) + extra_m``, ``D⁻¹`` at
-    ``min(a_brake, BRAKE_SHARE Σ_j |G_m,j| a_max,j, a_cap_m)``. Returns the number of rows."""
+    ``min(a_brake, BRAKE_SHARE Σ_j |G_m,j| a_max,j)``. Returns the number of rows."""
     rows = 0
     n = G_all.shape[1]
     for m in range(G_all.shape[0]):
-        a_eff = min(a_brake, BRAKE_SHARE * row_reach(G_all, m, a_max), a_cap[m])
+        a_eff = min(a_brake, BRAKE_SHARE * row_reach(G_all, m, a_max))
         bound = approach_bound(dist[m], d_min, gain, a_eff, dt) + extra[m]
         if dist[m] <= d_influence or bound < row_reach(G_all, m, v_max):
             for c in range(n):
@@ -261,17 +262,102 @@ def finish_rows(
 
 
 @jit()
+def brake_point(q, v, dt, ramp, a_max, frac, qs, D):
+    r"""The joint box's braking from the command ``v`` (n,) [rad/s] at ``q`` (n,), sampled at
+    ``t = frac · T``, ``T = max_j |v_j| / a_max,j``: every joint keeps ``v_j`` for the step and
+    the jerk ramp (``dt + ramp``), then decelerates at ``a_max,j`` until it stops,
+
+    .. math:: q_j(t) = q_j + v_j (dt + c) + v_j τ_j − ½ a_{max,j}\,\mathrm{sgn}(v_j) τ_j^2,
+       \quad τ_j = \min(t, |v_j| / a_{max,j}),
+
+    into ``qs`` (n,), and ``∂q_j(t)/∂v_j = dt + c + τ_j`` (``t`` held) into ``D`` (n,). Returns
+    the time ``dt + c + t`` [s] of the sample (when the obstacles are read)."""
+    n = q.shape[0]
+    T = 0.0
+    for j in range(n):
+        if a_max[j] < np.inf:
+            T = max(T, abs(v[j]) / a_max[j])
+    t = frac * T
+    for j in range(n):
+        tau = min(t, abs(v[j]) / a_max[j]) if a_max[j] < np.inf else 0.0
+        step = v[j] * tau
+        if tau > 0.0:
+            step -= 0.5 * a_max[j] * np.sign(v[j]) * tau * tau
+        qs[j] = q[j] + v[j] * (dt + ramp) + step
+        D[j] = dt + ramp + tau
+    return dt + ramp + t
+
+
+@jit()
+def advance_pose(pose, twist, t, out):
+    """``pose`` (4, 4) moved for ``t`` [s] at the constant ``twist`` (6,) ``(ṗ, ω)`` (the origin's
+    velocity and the angular velocity, world frame) into ``out``: ``p + ṗ t``, ``exp([ω] t) R``
+    (Rodrigues)."""
+    w0, w1, w2 = twist[3] * t, twist[4] * t, twist[5] * t
+    angle = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    R = np.eye(3)
+    if angle > 0.0:
+        k0, k1, k2 = w0 / angle, w1 / angle, w2 / angle
+        c, s, C = np.cos(angle), np.sin(angle), 1.0 - np.cos(angle)
+        R[0, 0], R[0, 1], R[0, 2] = c + k0 * k0 * C, k0 * k1 * C - k2 * s, k0 * k2 * C + k1 * s
+        R[1, 0], R[1, 1], R[1, 2] = k1 * k0 * C + k2 * s, c + k1 * k1 * C, k1 * k2 * C - k0 * s
+        R[2, 0], R[2, 1], R[2, 2] = k2 * k0 * C - k1 * s, k2 * k1 * C + k0 * s, c + k2 * k2 * C
+    for r in range(3):
+        for col in range(3):
+            out[r, col] = R[r, 0] * pose[0, col] + R[r, 1] * pose[1, col] + R[r, 2] * pose[2, col]
+        out[r, 3] = pose[r, 3] + twist[r] * t
+        out[3, r] = 0.0
+    out[3, 3] = 1.0
+
+
+@jit()
+def keep_closest(G_s, dist_s, D, t_s, d_best, t_best, G_best):
+    """Per pair ``m``, keep the braking sample with the smallest distance: where ``dist_s[m] <
+    d_best[m] − 1e-12`` (a pair whose joints have stopped keeps its earlier sample, whatever
+    the rounding), ``d_best[m] = dist_s[m]``, ``t_best[m] = t_s`` and ``G_best[m] = G_s[m] ⊙
+    D`` (the row's derivative along the braking path, :func:`brake_point`)."""
+    for m in range(G_s.shape[0]):
+        if dist_s[m] < d_best[m] - 1e-12:
+            d_best[m], t_best[m] = dist_s[m], t_s
+            for j in range(G_s.shape[1]):
+                G_best[m, j] = G_s[m, j] * D[j]
+
+
+@jit()
+def brake_rows(G_best, d_best, t_best, v, d_min, d_influence, G, h, start):
+    r"""The braking-path rows (``docs/design.md`` §13) of the pairs whose closest braking sample
+    is within ``d_influence``, in pair order, into ``G``, ``h`` from row ``start``: pair ``m``'s
+    distance there to first order in the command, ``d_m − G_best,m (v' − v) ≥ d_min``, divided
+    by the sample's time ``t_m`` (a speed, as the other rows):
+
+    .. math:: \frac{G_{best,m}}{t_m} v' \le \frac{d_m − d_{min}}{t_m} + \frac{G_{best,m}}{t_m} v.
+
+    ``v`` (n,) the command the samples braked from. Returns the row count after them."""
+    rows = start
+    n = G_best.shape[1]
+    for m in range(G_best.shape[0]):
+        if d_best[m] <= d_influence:
+            acc = 0.0
+            for j in range(n):
+                g = G_best[m, j] / t_best[m]
+                G[rows, j] = g
+                acc += g * v[j]
+            h[rows] = (d_best[m] - d_min) / t_best[m] + acc
+            rows += 1
+    return rows
+
+
+@jit()
 def collision_rows(
     poses, axes, points, prismatic, body, kind, radius, half, ext,
     pairs, obs_pose, obs_twist, obs_kind, obs_radius, obs_half, obs_ext, obs_pairs,
-    d_min, d_influence, gain, a_brake, dt, v_max, a_max, a_cap, G, h, dist,
+    d_min, d_influence, gain, a_brake, dt, v_max, a_max, G, h, dist,
 ):  # fmt: skip
     """Fill the rows of every pair within ``d_influence``, or beyond it whose bound a command
     within the velocity limits ``v_max`` (n,) could reach, into ``G`` (p, n), ``h`` (p,) and
     every pair's distance into ``dist`` (p,); return the number of rows, or −1 when a pair is
     not a primitive pair of this kernel (the caller then runs the numpy path). The braking
-    bound decelerates at ``min(a_brake, BRAKE_SHARE Σ_j |G_j| a_max,j, a_cap_m)``, ``a_max``
-    (n,), ``a_cap`` (p1 + p2,) a cap per pair (self pairs first; ``inf`` for none).
+    bound decelerates at ``min(a_brake, BRAKE_SHARE Σ_j |G_j| a_max,j)``, ``a_max`` (n,).
 
     ``poses`` (k, 4, 4) the colliders' world poses, ``body`` (k,) their bodies, ``kind``,
     ``radius``, ``half`` (k,), ``ext`` (k, 3) their shapes; ``pairs`` (p1, 2) robot pairs;
@@ -285,7 +371,7 @@ def collision_rows(
     if not ok:
         return -1
     return finish_rows(G_all, dist, extra, d_min, d_influence, gain, a_brake, dt, v_max, a_max,
-                       a_cap, G, h)  # fmt: skip
+                       G, h)  # fmt: skip
 
 
 @functools.cache
@@ -296,4 +382,9 @@ def plain_run() -> SimpleNamespace:
 
 def compiled_run() -> SimpleNamespace:
     """The kernels as numba compiles them (plain Python without numba)."""
-    return SimpleNamespace(collision_rows=collision_rows, approach_bound=approach_bound)
+    return SimpleNamespace(
+        collision_rows=collision_rows,
+        approach_bound=approach_bound,
+        brake_point=brake_point,
+        advance_pose=advance_pose,
+    )

@@ -1,8 +1,9 @@
 r"""A :class:`~qpik.limits.CollisionLimit`'s whole step in one kernel call (compiled with numba,
 else plain Python): the robot's body frames from its packed kinematics, the colliders' world
 poses, every pair's contact and row (:func:`qpik.compiled.collision_kernels.pair_rows`), the
-drift of each pair's approach along the previous command, the right-hand sides and the
-distance cut (:func:`~qpik.compiled.collision_kernels.finish_rows`).
+right-hand sides and the distance cut (:func:`~qpik.compiled.collision_kernels.finish_rows`),
+and the braking-path rows along the previous command
+(:func:`~qpik.compiled.collision_kernels.brake_rows`).
 
 :func:`collision_step` runs, at ``q`` (n,) with the previous command ``v`` (n,):
 
@@ -11,11 +12,13 @@ distance cut (:func:`~qpik.compiled.collision_kernels.finish_rows`).
    (:func:`qpik.compiled.frames_kernels.tree_frames_kernel`), and the colliders' poses
    ``T_body · offset``;
 2. every pair's row ``G_m``, distance and obstacle term;
-3. when ``v ≠ 0``: the rows ``G'_m`` at ``q + τ v`` and each pair's braking deceleration
-   ``max(min(a_brake, ½ Σ_j |G_m,j| a_max,j) − max(0, (G'_m − G_m) v / τ), a_floor)``
-   (``docs/design.md`` §13);
-4. the rows within ``d_influence`` (or whose bound a command inside the velocity limits could
-   reach), in pair order.
+3. the rows within ``d_influence`` (or whose bound a command inside the velocity limits could
+   reach), in pair order;
+4. when ``v ≠ 0``: the joint box's braking from ``v`` sampled at ``BRAKE_SAMPLES`` times
+   (:func:`~qpik.compiled.collision_kernels.brake_point`), the obstacles moved on to each
+   sample's time, every pair's contact there, and one braking-path row per pair whose closest
+   sample is within ``d_influence`` (``docs/design.md`` §13), in pair order after the rows of
+   3.
 
 No Python runs per pair: the per-cycle cost of the limit is this call and the copy of the
 obstacles' poses. Its result is the one :class:`~qpik.limits.CollisionLimit` computes from
@@ -35,7 +38,14 @@ import numpy as np
 from . import box as _box
 from . import collision_kernels as _ck
 from . import frames_kernels as _fk
-from .collision_kernels import BRAKE_SHARE, finish_rows, pair_rows, row_reach
+from .collision_kernels import (
+    advance_pose,
+    brake_point,
+    brake_rows,
+    finish_rows,
+    keep_closest,
+    pair_rows,
+)
 from .frames_kernels import tree_frames_kernel
 from .jit import jit, plain_namespace
 
@@ -103,18 +113,21 @@ def place_colliders(q, kin, dh, modified, base, fixed, axis, prismatic, body, of
 
 @jit()
 def collision_step(
-    q, v, tau, kin, dh, modified, base, fixed, axis, prismatic, body, offset,
+    q, v, ramp, kin, dh, modified, base, fixed, axis, prismatic, body, offset,
     kind, radius, half, ext, pairs, obs_pose, obs_twist, obs_kind, obs_radius, obs_half,
-    obs_ext, obs_pairs, d_min, d_influence, gain, a_brake, a_floor, dt, v_max, a_max,
-    frames, axes, points, col_poses, G_all, G_ahead, dist, extra, a_cap, G, h,
+    obs_ext, obs_pairs, d_min, d_influence, gain, a_brake, samples, dt, v_max, a_max,
+    frames, axes, points, col_poses, G_all, G_s, G_best, dist, extra, dist_s, d_best, t_best,
+    obs_at, qs, D, G, h,
 ):  # fmt: skip
-    """The rows of a collision limit at ``q`` (module doc) into ``G`` (p, n), ``h`` (p,);
+    """The rows of a collision limit at ``q`` (module doc) into ``G`` (2p, n), ``h`` (2p,);
     every pair's distance into ``dist`` (p,). Returns the number of rows, ``NOT_PRIMITIVE``
-    or ``BAD_STATE``. ``v`` (n,) the previous command (zeros: no drift), ``tau`` [s] the drift
-    horizon, ``a_floor`` [m/s²] the least braking deceleration; the geometry and pair arrays
-    are :func:`~qpik.compiled.collision_kernels.collision_rows`'; ``frames`` .. ``a_cap`` are
-    scratch of the shapes of :func:`place_colliders` and (p, n), (p,) for the pairs (after a
-    call with ``v ≠ 0`` the frames are those of ``q + τ v``)."""
+    or ``BAD_STATE``. ``v`` (n,) the previous command (zeros: no braking-path rows),
+    ``ramp`` [s] the jerk ramp and ``samples`` the number of samples of the braking path
+    (:func:`~qpik.compiled.collision_kernels.brake_point`); the geometry and pair arrays are
+    :func:`~qpik.compiled.collision_kernels.collision_rows`'; ``frames`` .. ``D`` are scratch
+    of the shapes of :func:`place_colliders`, (p, n), (p,) for the pairs, (m, 4, 4) for the
+    obstacles and (n,) (after a call with ``v ≠ 0`` the frames are those of the last
+    sample)."""
     n = q.shape[0]
     moving = False
     for j in range(n):
@@ -128,51 +141,30 @@ def collision_step(
                      obs_pose, obs_twist, obs_kind, obs_radius, obs_half, obs_ext, obs_pairs,
                      G_all, dist, extra):  # fmt: skip
         return NOT_PRIMITIVE
+    rows = finish_rows(G_all, dist, extra, d_min, d_influence, gain, a_brake, dt, v_max, a_max,
+                       G, h)  # fmt: skip
+    if not moving:
+        return rows
     p = G_all.shape[0]
     for m in range(p):
-        a_cap[m] = np.inf
-    if moving:
-        ahead = np.empty(n)
-        for j in range(n):
-            ahead[j] = q[j] + tau * v[j]
-        place_colliders(ahead, kin, dh, modified, base, fixed, axis, prismatic, body, offset,
+        d_best[m] = np.inf
+    count = int(samples)
+    for s in range(count):
+        t_s = brake_point(q, v, dt, ramp, a_max, (s + 1.0) / count, qs, D)
+        place_colliders(qs, kin, dh, modified, base, fixed, axis, prismatic, body, offset,
                         frames, axes, points, col_poses)  # fmt: skip
-        pair_rows(
-            col_poses,
-            axes,
-            points,
-            prismatic,
-            body,
-            kind,
-            radius,
-            half,
-            ext,
-            pairs,
-            obs_pose,
-            obs_twist,
-            obs_kind,
-            obs_radius,
-            obs_half,
-            obs_ext,
-            obs_pairs,
-            G_ahead,
-            a_cap,
-            h,
-        )  # a_cap, h: scratch for the distances there
-        for m in range(p):
-            rate = 0.0
-            for j in range(n):
-                rate += (G_ahead[m, j] - G_all[m, j]) * v[j]
-            drift = max(rate / tau, 0.0)
-            share = BRAKE_SHARE * row_reach(G_all, m, a_max)
-            a_cap[m] = max(min(a_brake, share) - drift, a_floor)
-    return finish_rows(G_all, dist, extra, d_min, d_influence, gain, a_brake, dt, v_max, a_max,
-                       a_cap, G, h)  # fmt: skip
+        for k in range(obs_pose.shape[0]):
+            advance_pose(obs_pose[k], obs_twist[k], t_s, obs_at[k])
+        pair_rows(col_poses, axes, points, prismatic, body, kind, radius, half, ext, pairs,
+                  obs_at, obs_twist, obs_kind, obs_radius, obs_half, obs_ext, obs_pairs, G_s,
+                  dist_s, extra)  # fmt: skip
+        keep_closest(G_s, dist_s, D, t_s, d_best, t_best, G_best)
+    return brake_rows(G_best, d_best, t_best, v, d_min, d_influence, G, h, rows)
 
 
 #: header of the packed integer array of :func:`collision_step_packed`
 HEADER = 7  # kin, modified, n, k (colliders), m (obstacles), p1 (self pairs), p2 (obstacle pairs)
-SETTINGS = 6  # tau, d_min, d_influence, gain, a_brake, a_floor: the head of the float array
+SETTINGS = 6  # ramp, d_min, d_influence, gain, a_brake, samples: the head of the float array
 
 
 @jit()
@@ -182,8 +174,8 @@ def layout(n, k, m, p):
     ``fixed`` (16(n + 1)), ``axis`` (3n), ``prismatic`` (n), ``offset`` (16k), ``radius``,
     ``half`` (k), ``ext`` (3k), ``obs_radius``, ``obs_half`` (m), ``obs_ext`` (3m), ``v_max``,
     ``a_max`` (n), its size; of the scratch ``frames`` (16(n + 1)), ``axes``, ``points`` (3n),
-    ``col_poses`` (16k), ``G_all``, ``G_ahead`` (pn), ``dist``, ``extra``, ``a_cap`` (p), its
-    size."""
+    ``col_poses`` (16k), ``G_all``, ``G_s``, ``G_best`` (pn), ``dist``, ``extra``, ``dist_s``,
+    ``d_best``, ``t_best`` (p), ``obs_at`` (16m), ``qs``, ``D`` (n), its size."""
     f = np.empty(16, np.int64)
     sizes = (5 * n, 16, 16 * (n + 1), 3 * n, n, 16 * k, k, k, 3 * k, m, m, 3 * m, n, n)
     at = SETTINGS
@@ -191,13 +183,14 @@ def layout(n, k, m, p):
         f[i] = at
         at += sizes[i]
     f[14] = at
-    s = np.empty(10, np.int64)
-    scratch = (16 * (n + 1), 3 * n, 3 * n, 16 * k, p * n, p * n, p, p, p)
+    s = np.empty(16, np.int64)
+    scratch = (16 * (n + 1), 3 * n, 3 * n, 16 * k, p * n, p * n, p * n, p, p, p, p, p, 16 * m,
+               n, n)  # fmt: skip
     at = 0
-    for i in range(9):
+    for i in range(15):
         s[i] = at
         at += scratch[i]
-    s[9] = at
+    s[15] = at
     return f, s
 
 
@@ -227,7 +220,10 @@ def collision_step_packed(q, v, dt, gi, gf, obs_pose, obs_twist, scratch, G, h):
         scratch[s[0] : s[1]].reshape((n + 1, 4, 4)), scratch[s[1] : s[2]].reshape((n, 3)),
         scratch[s[2] : s[3]].reshape((n, 3)), scratch[s[3] : s[4]].reshape((k, 4, 4)),
         scratch[s[4] : s[5]].reshape((p, n)), scratch[s[5] : s[6]].reshape((p, n)),
-        scratch[s[6] : s[7]], scratch[s[7] : s[8]], scratch[s[8] : s[9]], G, h,
+        scratch[s[6] : s[7]].reshape((p, n)), scratch[s[7] : s[8]], scratch[s[8] : s[9]],
+        scratch[s[9] : s[10]], scratch[s[10] : s[11]], scratch[s[11] : s[12]],
+        scratch[s[12] : s[13]].reshape((m, 4, 4)), scratch[s[13] : s[14]],
+        scratch[s[14] : s[15]], G, h,
     )  # fmt: skip
 
 
@@ -264,10 +260,10 @@ class CompiledRows:
     v_max, a_max : (n,) arrays
         The joint velocity [rad/s] and acceleration [rad/s²] limits the bounds read.
     settings : sequence of float
-        ``tau, d_min, d_influence, gain, a_brake, a_floor`` (:func:`collision_step`).
+        ``ramp, d_min, d_influence, gain, a_brake, samples`` (:func:`collision_step`).
 
     After :meth:`rows`, ``G[:count]``, ``h[:count]`` are the rows and ``dist`` (p,) every
-    pair's distance.
+    pair's distance at ``q``.
     """
 
     def __init__(
@@ -300,9 +296,9 @@ class CompiledRows:
         self.gf = np.concatenate([np.asarray(x, dtype=float).ravel() for x in floats])
         f, s = run.layout(n, k, m, p)
         assert self.gf.shape[0] == f[14] and len(settings) == SETTINGS
-        self.scratch = np.zeros(int(s[9]))
-        self.dist = self.scratch[s[6] : s[7]]
-        self.G, self.h = np.empty((p, n)), np.empty(p)
+        self.scratch = np.zeros(int(s[15]))
+        self.dist = self.scratch[s[7] : s[8]]
+        self.G, self.h = np.empty((2 * p, n)), np.empty(2 * p)
         self.obs_pose, self.obs_twist = np.zeros((m, 4, 4)), np.zeros((m, 6))
         self.zeros = np.zeros(n)
         self._seen: list[Any] = [None] * (2 * m)

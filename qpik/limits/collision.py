@@ -23,13 +23,19 @@ braking of the joint box (``docs/design.md`` §5) in the gap, ``D⁻¹(g)`` at
 side is ``min(ξ g/dt, D⁻¹(g)) + nᵀṗ_obs``, and a pair farther than ``d_influence`` still gives
 its row when that bound is below ``Σ_j |G_j| v_max,j`` (a command inside the velocity limits
 could break it): a fast approach is braked at ``a_brake`` from as far as it takes, instead of
-at once when the pair enters ``d_influence``. The row is first order in the step; the change of
-the row itself along a fast motion (``Ġ v``, centripetal terms) can accelerate the approach by
-several m/s². Given the previous command (:meth:`CollisionLimit.compute_with_velocity`, which
-the controller calls), each pair's braking deceleration is lowered by that drift, read from the
-rows at ``q + τ v_prev`` (``τ`` = 10 ms): ``a ← max(a − max(0, (G(q + τv) − G(q)) v/τ),
-0.05 m/s²)``, so a motion curving toward an obstacle starts braking earlier. Inside the
-margin (``g < 0``) the row asks the pair to separate at ``k |g|``.
+at once when the pair enters ``d_influence``.
+
+These rows are first order in the step and see each pair alone: the change of the row along a
+fast motion (``Ġ v``, centripetal terms) and two pairs that need opposite joint accelerations
+are not in them. Given the previous command ``v`` (:meth:`CollisionLimit.compute_with_velocity`,
+which the controller calls), the limit also reads the **braking path**: the joint box's hardest
+braking from ``v`` (every joint at ``a_max,j`` after the step and the jerk ramp), sampled at
+``T/4 … T`` (``T = max_j |v_j|/a_max,j``), the obstacles moved on at their twist. Each pair
+whose closest sample is within ``d_influence`` gives one more row: its distance there to first
+order in the command stays ``≥ d_min``, divided by the sample's time (a speed, as the other
+rows). Braking is then always a way out that meets every pair at once, so a command that keeps
+these rows keeps the next step's rows feasible (``docs/design.md`` §13). Inside the margin
+(``g < 0``) the first row asks the pair to separate at ``k |g|``.
 
 Pairs: given by name, or all robot shape pairs on bodies that are not adjacent (same body or
 parent–child) and not in contact at the zero configuration or in at least 95 % of random ones
@@ -47,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_scalar
+from .._validation import check_scalar, check_vector
 from ..collision.distance import Contact, distance
 from ..collision.geometry import Placed, RobotGeometry
 from ..collision.obstacles import Obstacle
@@ -62,8 +68,6 @@ from ..robots.tree import TreeChain
 from .base import Limit, LimitRows
 from .linear import LinearLimit
 
-DRIFT_HORIZON = 0.01  # [s] τ: how far ahead the drift of a pair's approach is read
-BRAKE_FLOOR = 0.05  # [m/s²]: the least braking deceleration a pair plans with
 _F64 = np.dtype(np.float64)
 
 
@@ -290,9 +294,10 @@ class CollisionLimit(Limit):
         self, q: object, v: object, dt: float
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """The rows ``(G, h)`` from :func:`qpik.compiled.collision_step.collision_step` (frames,
-        pairs, drift along ``v`` when given, bounds, cut in one call), views of the limit's
-        buffers that the next call overwrites; ``None`` where the placed path must run (no
-        kernels, another robot, a pair the kernels do not take, an input to validate there)."""
+        pairs, bounds, cut and the braking-path rows along ``v`` when given, in one call),
+        views of the limit's buffers that the next call overwrites; ``None`` where the placed
+        path must run (no kernels, another robot, a pair the kernels do not take, an input to
+        validate there)."""
         fused = self._fused
         if fused is None:
             if self._step_run is None or self._fused_off:
@@ -331,14 +336,12 @@ class CollisionLimit(Limit):
         geom = {**a, "offset": np.array([c.offset for c in self.geometry.colliders])}
         geom["offset"] = np.ascontiguousarray(geom["offset"].reshape(-1, 4, 4), dtype=float)
         v_max, a_max = self._v_max(robot.n), self._a_max(robot.n)
-        settings = (DRIFT_HORIZON, self.d_min, self.d_influence, self.gain, self.a_brake,
-                    BRAKE_FLOOR)  # fmt: skip
+        settings = (self._ramp(robot.n), self.d_min, self.d_influence, self.gain, self.a_brake,
+                    kernels.BRAKE_SAMPLES)  # fmt: skip
         return collision_step.CompiledRows(kin, geom, self._step_run, v_max, a_max, settings)
 
-    def _kernel_rows(
-        self, placed: Placed, dt: float, a_cap: np.ndarray | None = None, every: bool = False
-    ) -> LimitRows | None:
-        """The kernel's rows; ``every``: one row per pair, in pair order (no distance cut)."""
+    def _kernel_rows(self, placed: Placed, dt: float) -> LimitRows | None:
+        """The kernel's rows (``None``: a pair the kernel does not take)."""
         a = self._arrays()
         f = placed.frames
         obs = a["obstacles"]
@@ -346,14 +349,12 @@ class CollisionLimit(Limit):
         obs_pose = np.array([o.pose for o in self.obstacles]).reshape(m, 4, 4)
         obs_twist = np.array([o.twist for o in self.obstacles]).reshape(m, 6)
         p = a["self"].shape[0] + a["obs"].shape[0]
-        cap = np.full(p, np.inf) if a_cap is None else a_cap
         G, h, dist = np.empty((p, f.n)), np.empty(p), np.empty(p)
         rows = self.compiled.collision_rows(
             placed.poses, f.axes, f.points, f.prismatic.astype(float), a["body"], a["kind"],
             a["radius"], a["half"], a["ext"], a["self"], obs_pose, obs_twist, obs["kind"],
-            obs["radius"], obs["half"], obs["ext"], a["obs"], self.d_min,
-            np.inf if every else self.d_influence, self.gain, self.a_brake, dt,
-            self._v_max(f.n), self._a_max(f.n), cap, G, h, dist,
+            obs["radius"], obs["half"], obs["ext"], a["obs"], self.d_min, self.d_influence,
+            self.gain, self.a_brake, dt, self._v_max(f.n), self._a_max(f.n), G, h, dist,
         )  # fmt: skip
         if rows < 0:
             return None
@@ -362,24 +363,47 @@ class CollisionLimit(Limit):
     def compute_with_velocity(
         self, robot: Any, q: np.ndarray, v_prev: np.ndarray, dt: float
     ) -> LimitRows:
-        """:meth:`compute`, with the braking deceleration of each pair lowered by the drift of
-        its approach along the current motion (module doc): ``(G(q + τ v) − G(q)) v / τ``,
-        ``τ =`` :data:`DRIFT_HORIZON`, ``v = v_prev`` (n,) [rad/s]; the kernel path only."""
+        """:meth:`compute`'s rows, then the braking-path rows along the previous command
+        ``v_prev`` (n,) [rad/s] (module doc, :meth:`braking_rows`); at ``v_prev = 0``
+        :meth:`compute`'s rows alone."""
         rows = self._fused_rows(q, v_prev, dt)
         if rows is not None:
             return rows
-        placed = self.geometry.place(q)
-        if self.compiled is None or not np.any(v_prev):
-            return self.compute(robot, q, dt)
-        now = self._kernel_rows(placed, dt, every=True)
-        ahead = self._kernel_rows(self.geometry.place(q + DRIFT_HORIZON * v_prev), dt, every=True)
-        if now is None or ahead is None:
-            return self._numpy_rows(placed, dt)
-        drift = np.maximum((ahead.G - now.G) @ v_prev / DRIFT_HORIZON, 0.0)
-        share = kernels.BRAKE_SHARE * (np.abs(now.G) @ self._a_max(now.G.shape[1]))
-        cap = np.maximum(np.minimum(self.a_brake, share) - drift, BRAKE_FLOOR)
-        rows = self._kernel_rows(placed, dt, cap)
-        return rows if rows is not None else self._numpy_rows(placed, dt)
+        base = self.compute(robot, q, dt)
+        v = check_vector("v_prev", v_prev, base.G.shape[1])
+        if not np.any(v):
+            return base
+        brake = self.braking_rows(np.asarray(q, dtype=float), v, dt)
+        return LimitRows(np.vstack([base.G, brake.G]), np.concatenate([base.h, brake.h]))
+
+    def braking_rows(self, q: np.ndarray, v: np.ndarray, dt: float) -> LimitRows:
+        """The braking-path rows (module doc) at ``q`` (n,) from the command ``v`` (n,)
+        [rad/s], with the numpy contacts (coal for the pairs without a closed form): the
+        samples of :func:`qpik.compiled.collision_kernels.brake_point`, the closest per pair
+        (``keep_closest``), its row (``brake_rows``), in pair order."""
+        run = kernels.plain_run()
+        n = q.shape[0]
+        a_max, ramp = self._a_max(n), self._ramp(n)
+        p = len(self.self_pairs) + len(self.obstacle_pairs)
+        d_best, t_best, G_best = np.full(p, np.inf), np.zeros(p), np.zeros((p, n))
+        qs, D = np.empty(n), np.empty(n)
+        for s in range(kernels.BRAKE_SAMPLES):
+            t_s = run.brake_point(q, v, dt, ramp, a_max, (s + 1.0) / kernels.BRAKE_SAMPLES, qs, D)
+            G_s, d_s, _extra = self._pair_contacts(self.geometry.place(qs), t_s)
+            run.keep_closest(G_s, d_s, D, t_s, d_best, t_best, G_best)
+        G, h = np.empty((p, n)), np.empty(p)
+        rows = run.brake_rows(G_best, d_best, t_best, v, self.d_min, self.d_influence, G, h, 0)
+        return LimitRows(G[:rows], h[:rows])
+
+    def _ramp(self, n: int) -> float:
+        """The jerk ramp ``c = max_j a_max,j / (2 j_max,j)`` [s] the braking path waits before
+        it decelerates (0 without finite jerk limits): from zero acceleration, braking at
+        ``a_max`` under ``j_max`` travels about ``v c`` more than braking at once."""
+        a_max = self._a_max(n)
+        j_max = np.asarray(getattr(self.geometry.robot.limits, "j_max", np.inf), dtype=float)
+        j_max = j_max if j_max.shape == (n,) else np.full(n, np.inf)
+        ok = np.isfinite(a_max) & np.isfinite(j_max) & (j_max > 0)
+        return float(np.max(0.5 * a_max[ok] / j_max[ok])) if np.any(ok) else 0.0
 
     def _v_max(self, n: int) -> np.ndarray:
         v_max = np.asarray(self.geometry.robot.limits.v_max, dtype=float)
@@ -389,33 +413,45 @@ class CollisionLimit(Limit):
         a_max = np.asarray(self.geometry.robot.limits.a_max, dtype=float)
         return a_max if a_max.shape == (n,) else np.full(n, np.inf)
 
-    def _numpy_rows(self, placed: Placed, dt: float) -> LimitRows:
+    def _pair_contacts(
+        self, placed: Placed, t: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every pair's row ``nᵀ(J_a − J_b)`` (p, n), distance (p,) and obstacle term
+        ``nᵀ ṗ_obs`` (p,) at the placed configuration, in numpy (:func:`distance`, coal for
+        the pairs without a closed form), the obstacles moved on for ``t`` [s] at their twist
+        (``advance_pose``; the obstacle term is that of ``t = 0``)."""
         cols = self.geometry.colliders
         poses, frames = placed.poses, placed.frames
-        v_max, a_max = self._v_max(frames.n), self._a_max(frames.n)
-        rows, rhs = [], []
-
-        def add(c: Contact, extra: float, ja: np.ndarray, jb: np.ndarray | None) -> None:
-            row = c.n @ ja if jb is None else c.n @ (ja - jb)
-            a_eff = min(self.a_brake, kernels.BRAKE_SHARE * float(np.abs(row) @ a_max))
-            bound = self.approach_bound(c.d, dt, a_eff) + extra
-            if c.d <= self.d_influence or bound < np.abs(row) @ v_max:  # it could bind
-                rows.append(row)
-                rhs.append(bound)
-
-        for i, j in self.self_pairs:
+        p = len(self.self_pairs) + len(self.obstacle_pairs)
+        G, dist, extra = np.zeros((p, frames.n)), np.empty(p), np.zeros(p)
+        for m, (i, j) in enumerate(self.self_pairs):
             c = distance(cols[i].shape, poses[i], cols[j].shape, poses[j])
-            ja = frames.point_jacobian(cols[i].body, c.pa)
-            add(c, 0.0, ja, frames.point_jacobian(cols[j].body, c.pb))
-        for i, k in self.obstacle_pairs:
+            ja, jb = (
+                frames.point_jacobian(cols[i].body, c.pa),
+                frames.point_jacobian(cols[j].body, c.pb),
+            )
+            G[m], dist[m] = c.n @ (ja - jb), c.d
+        advance = kernels.plain_run().advance_pose
+        for m, (i, k) in enumerate(self.obstacle_pairs, start=len(self.self_pairs)):
             ob = self.obstacles[k]
-            c = distance(cols[i].shape, poses[i], ob.shape, ob.pose)
-            extra = float(c.n @ ob.point_velocity(c.pb))
-            add(c, extra, frames.point_jacobian(cols[i].body, c.pa), None)
-        n = frames.n
-        if not rows:
-            return LimitRows(np.zeros((0, n)), np.zeros(0))
-        return LimitRows(np.array(rows), np.array(rhs))
+            pose = ob.pose
+            if t != 0.0:
+                pose = np.empty((4, 4))
+                advance(ob.pose, ob.twist, t, pose)
+            c = distance(cols[i].shape, poses[i], ob.shape, pose)
+            G[m], dist[m] = c.n @ frames.point_jacobian(cols[i].body, c.pa), c.d
+            extra[m] = float(c.n @ ob.point_velocity(c.pb))
+        return G, dist, extra
+
+    def _numpy_rows(self, placed: Placed, dt: float) -> LimitRows:
+        G_all, dist, extra = self._pair_contacts(placed)
+        n = placed.frames.n
+        G, h = np.empty(G_all.shape), np.empty(G_all.shape[0])
+        rows = kernels.plain_run().finish_rows(
+            G_all, dist, extra, self.d_min, self.d_influence, self.gain, self.a_brake, dt,
+            self._v_max(n), self._a_max(n), G, h,
+        )  # fmt: skip
+        return LimitRows(G[:rows].reshape(rows, n), h[:rows])
 
 
 def compiled_rows(
