@@ -175,8 +175,16 @@ def _clear_path(arm: Arm, ob: Obstacle, rng: np.random.Generator, seconds: float
     ob.move(ob.pose, np.zeros(3))
 
 
-def make_scene(arm: Arm, rng: np.random.Generator, self_pairs: list, seconds: float = 2.0) -> Scene:
-    """A valid random scene (module doc): resampled until every pair starts ≥ d_min + 1 mm."""
+def make_scene(
+    arm: Arm,
+    rng: np.random.Generator,
+    self_pairs: list,
+    seconds: float = 2.0,
+    brake_samples: int | None = None,
+) -> Scene:
+    """A valid random scene (module doc): resampled until every pair starts ≥ d_min + 1 mm;
+    ``brake_samples`` the limit's (``None``: its default)."""
+    more = {} if brake_samples is None else {"brake_samples": brake_samples}
     robot = arm.robot
     table = Obstacle(Plane(), translation(0.0, 0.0, arm.table_z), name="table")
     for _ in range(1000):
@@ -202,7 +210,7 @@ def make_scene(arm: Arm, rng: np.random.Generator, self_pairs: list, seconds: fl
         for ob in obs:
             _clear_path(arm, ob, rng, seconds)
         limit = CollisionLimit(arm.geometry, [table, *obs], d_min=D_MIN, d_influence=D_INFLUENCE,
-                               pairs=None, self_collision=False)  # fmt: skip
+                               pairs=None, self_collision=False, **more)  # fmt: skip
         limit.self_pairs = list(self_pairs)
         if limit.min_distance(q0) >= D_MIN + 1e-3:
             starts = [o.pose.copy() for o in limit.obstacles]
@@ -337,14 +345,17 @@ def _pool(seed: int) -> tuple[list[Arm], list[list[tuple[int, int]]]]:
     return pool, pairs
 
 
-def scene_tallies(i: int, seconds: float, seed: int, methods: tuple[str, ...]) -> dict[str, Any]:
+def scene_tallies(
+    i: int, seconds: float, seed: int, methods: tuple[str, ...], brake_samples: int | None = None
+) -> dict[str, Any]:
     """Scene ``i`` (``default_rng([seed, i])``, arm ``i mod 2``) with every method: a
     :class:`Tally` per method and ``"_moving"`` (whether an obstacle moves)."""
     from .collision_check import Checker
 
     pool, pairs = _pool(seed)
     arm_k = i % len(pool)
-    scene = make_scene(pool[arm_k], np.random.default_rng([seed, i]), pairs[arm_k], seconds)
+    scene = make_scene(pool[arm_k], np.random.default_rng([seed, i]), pairs[arm_k], seconds,
+                       brake_samples)  # fmt: skip
     checker = Checker(scene.arm.urdf, scene.limit)
     out: dict[str, Any] = {"_moving": int(scene.moving)}
     for m in methods:
@@ -371,16 +382,18 @@ def run(
     jobs: int = 1,
     checkpoint: str | Path | None = None,
     only: list[int] | None = None,
+    brake_samples: int | None = None,
 ) -> dict[str, Any]:
     """Every scene with every method (module doc), on ``jobs`` workers, checkpointed under
     ``checkpoint`` (a directory) when given; ``only``: those scene indices instead of
-    ``range(scenes)``."""
+    ``range(scenes)``; ``brake_samples``: the limit's (``None``: its default)."""
     from . import collision_scenes as this  # the module by name (pickled for the workers),
     from .common import parallel  # also when it runs as __main__
 
     methods = ("qpik", "mink") if mink else ("qpik",)
     indices = list(range(scenes)) if only is None else list(only)
-    tasks = [(this.scene_tallies, (i, seconds, seed, methods)) for i in indices]
+    more = () if brake_samples is None else (brake_samples,)
+    tasks = [(this.scene_tallies, (i, seconds, seed, methods, *more)) for i in indices]
     results = parallel(tasks, jobs, checkpoint=checkpoint)
     tallies: dict[str, Any] = {m: merge([r[m] for r in results]) for m in methods}
     tallies["_moving"] = sum(r["_moving"] for r in results)
@@ -452,6 +465,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (-1: every core)")
     parser.add_argument("--out", default="results/collision", metavar="DIR",
                         help="output folder (table, checkpoints)")  # fmt: skip
+    parser.add_argument("--brake-samples", type=int, metavar="K",
+                        help="CollisionLimit(brake_samples=K) (default: qpik's)")  # fmt: skip
     parser.add_argument("--only", metavar="I,J,...",
                         help="only these scene indices (those a table listed)")  # fmt: skip
     parser.add_argument(
@@ -470,7 +485,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         only = None if args.only is None else [int(x) for x in args.only.split(",") if x]
         tallies = run(scenes, args.seconds, args.seed, not args.no_mink, args.jobs,
-                      checkpoint_dir(out, "collision_scenes"), only)  # fmt: skip
+                      checkpoint_dir(out, "collision_scenes"), only,
+                      args.brake_samples)  # fmt: skip
     except RunInterrupted as exc:
         print(f"collision_scenes: {exc}", file=sys.stderr)
         return 1

@@ -123,6 +123,9 @@ def test_bad_parameters_and_pairs_are_named() -> None:
         CollisionLimit(geom, [ball, Obstacle(Plane(), name="t")], pairs=[("ball", "t")])
     with pytest.raises(GeometryError, match="plane is an obstacle"):
         RobotGeometry.from_links(robot, {3: Plane()})
+    for bad in (-1, 65, 2.0, True, "4"):
+        with pytest.raises(GeometryError, match=r"brake_samples"):
+            CollisionLimit(geom, [ball], brake_samples=bad, self_collision=False)
 
 
 class _Broken:
@@ -177,6 +180,8 @@ def test_moving_adds_braking_path_rows_to_the_static_rows() -> None:
     np.testing.assert_array_equal(moving.G[:p], static.G)
     np.testing.assert_array_equal(moving.h[:p], static.h)
     assert moving.G.shape[0] == p + len(lim.obstacle_pairs)  # d_influence takes them all
+    off = CollisionLimit(geom, [ball], d_influence=10.0, self_collision=False, brake_samples=0)
+    np.testing.assert_array_equal(off.compute_with_velocity(robot, Q0, v, DT).h, static.h)
     # the first-order claim, on the pair of the last link against the ball, at its sample
     a_max = np.asarray(robot.limits.a_max, dtype=float)
     ramp = lim._ramp(robot.n)

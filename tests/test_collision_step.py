@@ -1,6 +1,6 @@
 """The fused collision step (:mod:`qpik.compiled.collision_step`): its DH frames against the
 chain's numpy frames, its rows (compiled and plain) against the placed-kernel and numpy paths
-with and without the drift along the previous command, its distances against coal, and the
+with and without the braking path of the previous command, its distances against coal, and the
 obstacles it re-reads when they move."""
 
 from __future__ import annotations
@@ -74,7 +74,8 @@ def _scene(robot, rng):
 @pytest.mark.parametrize("make", [panda, paper_arm, example_arm7])  # DH (both) and URDF tree
 def test_fused_rows_match_the_placed_and_numpy_paths(make) -> None:
     """Rows, bounds and the distance cut (``d_influence`` 0.3 m keeps some pairs out) of the
-    fused step equal the numpy path's at rest, and the placed kernel's with the drift."""
+    fused step equal the numpy path's at rest, and with a previous command (the braking-path
+    rows after them) the placed kernel's and the numpy path's."""
     robot = make()
     rng = np.random.default_rng(5)
     limits = _scene(robot, rng)
@@ -86,6 +87,10 @@ def test_fused_rows_match_the_placed_and_numpy_paths(make) -> None:
         v = rng.uniform(-1.0, 1.0, robot.n)
         ref = limits[None].compute(robot, q, DT)
         ref_v = placed.compute_with_velocity(robot, q, v, DT)
+        numpy_v = limits[None].compute_with_velocity(robot, q, v, DT)  # numpy braking path
+        assert numpy_v.G.shape == ref_v.G.shape and numpy_v.G.shape[0] > ref.G.shape[0]
+        np.testing.assert_allclose(numpy_v.G, ref_v.G, atol=1e-12)
+        np.testing.assert_allclose(numpy_v.h, ref_v.h, atol=1e-9)
         counts.add(ref.G.shape[0])
         for mode in (False, True):
             got = limits[mode].compute(robot, q, DT)

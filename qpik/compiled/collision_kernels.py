@@ -385,6 +385,9 @@ def compiled_run() -> SimpleNamespace:
     return SimpleNamespace(
         collision_rows=collision_rows,
         approach_bound=approach_bound,
+        pair_rows=pair_rows,
         brake_point=brake_point,
         advance_pose=advance_pose,
+        keep_closest=keep_closest,
+        brake_rows=brake_rows,
     )

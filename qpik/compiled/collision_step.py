@@ -14,7 +14,7 @@ and the braking-path rows along the previous command
 2. every pair's row ``G_m``, distance and obstacle term;
 3. the rows within ``d_influence`` (or whose bound a command inside the velocity limits could
    reach), in pair order;
-4. when ``v ≠ 0``: the joint box's braking from ``v`` sampled at ``BRAKE_SAMPLES`` times
+4. when ``v ≠ 0``: the joint box's braking from ``v`` sampled at ``samples`` times
    (:func:`~qpik.compiled.collision_kernels.brake_point`), the obstacles moved on to each
    sample's time, every pair's contact there, and one braking-path row per pair whose closest
    sample is within ``d_influence`` (``docs/design.md`` §13), in pair order after the rows of
@@ -302,12 +302,13 @@ class CompiledRows:
         self.obs_pose, self.obs_twist = np.zeros((m, 4, 4)), np.zeros((m, 6))
         self.zeros = np.zeros(n)
         self._seen: list[Any] = [None] * (2 * m)
-        self.params = tuple(float(x) for x in settings[1:5])
+        self.params = tuple(float(x) for x in settings[1:6])
 
     def set_params(self, params: tuple[float, ...]) -> None:
-        """New ``d_min, d_influence, gain, a_brake`` (the settings' second to fifth)."""
-        self.gf[1:5] = params
-        self.params = tuple(params)
+        """New ``d_min, d_influence, gain, a_brake, samples`` (the settings' second to
+        sixth)."""
+        self.gf[1:6] = params
+        self.params = tuple(float(x) for x in params)
 
     def rows(self, q: np.ndarray, v: np.ndarray, obstacles: Any, dt: float) -> int:
         """:func:`collision_step_packed` at ``q``, ``v`` (n,) float64, the obstacles' current

@@ -33,8 +33,9 @@ braking from ``v`` (every joint at ``a_max,j`` after the step and the jerk ramp)
 ``T/4 … T`` (``T = max_j |v_j|/a_max,j``), the obstacles moved on at their twist. Each pair
 whose closest sample is within ``d_influence`` gives one more row: its distance there to first
 order in the command stays ``≥ d_min``, divided by the sample's time (a speed, as the other
-rows). Braking is then always a way out that meets every pair at once, so a command that keeps
-these rows keeps the next step's rows feasible (``docs/design.md`` §13). Inside the margin
+rows). Braking on along that path meets every pair at once, so a command that keeps these
+rows leaves the next step a command that keeps them too, to first order and between the
+samples (``docs/design.md`` §13). Inside the margin
 (``g < 0``) the first row asks the pair to separate at ``k |g|``.
 
 Pairs: given by name, or all robot shape pairs on bodies that are not adjacent (same body or
@@ -102,6 +103,10 @@ class CollisionLimit(Limit):
         Braking deceleration [m/s²] ``> 0`` of the approach the rows plan with: the approach
         speed never exceeds what stops within the gap at ``a_brake``, or at half the
         deceleration the joint box can give that pair, ``Σ_j |G_j| a_max,j / 2``, if smaller.
+    brake_samples : int
+        Samples of the braking path (module doc) at ``T/K, 2T/K, …, T`` for ``K`` samples,
+        ``≥ 0`` (0: no braking-path rows). Each costs the limit one more evaluation of the
+        frames and every pair per step.
     self_collision : bool
         With ``pairs=None``: include the robot's own pairs.
     rng : numpy.random.Generator, optional
@@ -125,6 +130,7 @@ class CollisionLimit(Limit):
         d_influence: float = 0.1,
         gain: float = 20.0,
         a_brake: float = 2.0,
+        brake_samples: int = kernels.BRAKE_SAMPLES,
         self_collision: bool = True,
         rng: np.random.Generator | None = None,
         compiled: bool | None = None,
@@ -157,6 +163,15 @@ class CollisionLimit(Limit):
         self._fused: collision_step.CompiledRows | None = None
         self._fused_off = False  # a pair the kernels do not handle: the placed path runs
         self.a_brake = check_scalar("CollisionLimit.a_brake", a_brake, low=0.0, low_open=True)
+        if isinstance(brake_samples, bool) or not isinstance(brake_samples, (int, np.integer)):
+            raise GeometryError(
+                f"CollisionLimit.brake_samples must be an int >= 0, got {brake_samples!r}"
+            )
+        if not 0 <= brake_samples <= 64:
+            raise GeometryError(
+                f"CollisionLimit.brake_samples={brake_samples!r} must be in [0, 64]"
+            )
+        self.brake_samples = int(brake_samples)
         if pairs is None:
             if self_collision:
                 if rng is None:
@@ -313,7 +328,7 @@ class CollisionLimit(Limit):
             v = fused.zeros
         elif v.__class__ is not np.ndarray or v.dtype is not _F64 or v.shape != (n,):
             return None
-        params = (self.d_min, self.d_influence, self.gain, self.a_brake)
+        params = (self.d_min, self.d_influence, self.gain, self.a_brake, self.brake_samples)
         if params != fused.params:  # changed since the arrays were packed
             fused.set_params(params)
         count = fused.rows(q, v, self.obstacles, float(dt))
@@ -337,7 +352,7 @@ class CollisionLimit(Limit):
         geom["offset"] = np.ascontiguousarray(geom["offset"].reshape(-1, 4, 4), dtype=float)
         v_max, a_max = self._v_max(robot.n), self._a_max(robot.n)
         settings = (self._ramp(robot.n), self.d_min, self.d_influence, self.gain, self.a_brake,
-                    kernels.BRAKE_SAMPLES)  # fmt: skip
+                    self.brake_samples)  # fmt: skip
         return collision_step.CompiledRows(kin, geom, self._step_run, v_max, a_max, settings)
 
     def _kernel_rows(self, placed: Placed, dt: float) -> LimitRows | None:
@@ -371,29 +386,52 @@ class CollisionLimit(Limit):
             return rows
         base = self.compute(robot, q, dt)
         v = check_vector("v_prev", v_prev, base.G.shape[1])
-        if not np.any(v):
+        if not np.any(v) or self.brake_samples == 0:
             return base
         brake = self.braking_rows(np.asarray(q, dtype=float), v, dt)
         return LimitRows(np.vstack([base.G, brake.G]), np.concatenate([base.h, brake.h]))
 
     def braking_rows(self, q: np.ndarray, v: np.ndarray, dt: float) -> LimitRows:
         """The braking-path rows (module doc) at ``q`` (n,) from the command ``v`` (n,)
-        [rad/s], with the numpy contacts (coal for the pairs without a closed form): the
-        samples of :func:`qpik.compiled.collision_kernels.brake_point`, the closest per pair
+        [rad/s]: the samples of :func:`qpik.compiled.collision_kernels.brake_point`, every
+        pair's contact there (the kernels' ``pair_rows`` on the placed frames when every pair
+        is a primitive pair of them, else numpy with coal), the closest per pair
         (``keep_closest``), its row (``brake_rows``), in pair order."""
-        run = kernels.plain_run()
+        run = kernels.plain_run() if self.compiled is None else self.compiled
         n = q.shape[0]
         a_max, ramp = self._a_max(n), self._ramp(n)
         p = len(self.self_pairs) + len(self.obstacle_pairs)
         d_best, t_best, G_best = np.full(p, np.inf), np.zeros(p), np.zeros((p, n))
         qs, D = np.empty(n), np.empty(n)
-        for s in range(kernels.BRAKE_SAMPLES):
-            t_s = run.brake_point(q, v, dt, ramp, a_max, (s + 1.0) / kernels.BRAKE_SAMPLES, qs, D)
-            G_s, d_s, _extra = self._pair_contacts(self.geometry.place(qs), t_s)
+        count = self.brake_samples
+        for s in range(count):
+            t_s = run.brake_point(q, v, dt, ramp, a_max, (s + 1.0) / count, qs, D)
+            placed = self.geometry.place(qs)
+            got = None if self.compiled is None else self._kernel_contacts(placed, t_s)
+            G_s, d_s = got if got is not None else self._pair_contacts(placed, t_s)[:2]
             run.keep_closest(G_s, d_s, D, t_s, d_best, t_best, G_best)
         G, h = np.empty((p, n)), np.empty(p)
         rows = run.brake_rows(G_best, d_best, t_best, v, self.d_min, self.d_influence, G, h, 0)
         return LimitRows(G[:rows], h[:rows])
+
+    def _kernel_contacts(self, placed: Placed, t: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Every pair's row (p, n) and distance (p,) from the kernels' ``pair_rows`` on the
+        placed frames, the obstacles moved on for ``t`` [s]; ``None``: a pair they do not
+        take."""
+        a, f, m = self._arrays(), placed.frames, len(self.obstacles)
+        obs = a["obstacles"]
+        obs_pose = np.empty((m, 4, 4))
+        obs_twist = np.array([o.twist for o in self.obstacles]).reshape(m, 6)
+        for k, ob in enumerate(self.obstacles):
+            self.compiled.advance_pose(ob.pose, obs_twist[k], t, obs_pose[k])
+        p = a["self"].shape[0] + a["obs"].shape[0]
+        G, dist, extra = np.empty((p, f.n)), np.empty(p), np.empty(p)
+        ok = self.compiled.pair_rows(
+            placed.poses, f.axes, f.points, f.prismatic.astype(float), a["body"], a["kind"],
+            a["radius"], a["half"], a["ext"], a["self"], obs_pose, obs_twist, obs["kind"],
+            obs["radius"], obs["half"], obs["ext"], a["obs"], G, dist, extra,
+        )  # fmt: skip
+        return (G, dist) if ok else None
 
     def _ramp(self, n: int) -> float:
         """The jerk ramp ``c = max_j a_max,j / (2 j_max,j)`` [s] the braking path waits before
