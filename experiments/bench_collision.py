@@ -42,7 +42,7 @@ PAIRS = 20
 D_INFLUENCE = 5.0  # [m]: every pair is active
 
 
-def _scene(urdf: Any) -> Any:
+def _scene(urdf: Any, brake_samples: int | None = None) -> Any:
     from qpik.collision import Capsule, Obstacle, RobotGeometry, urdf_geometry
     from qpik.collision.shapes import segment_pose
     from qpik.limits import CollisionLimit
@@ -57,20 +57,26 @@ def _scene(urdf: Any) -> Any:
     ):
         pose, length = segment_pose(a, b)
         obstacles.append(Obstacle(Capsule(0.04, length), pose, name=name))
-    limit = CollisionLimit(geom, obstacles, d_influence=D_INFLUENCE, self_collision=False)
+    more = {} if brake_samples is None else {"brake_samples": brake_samples}
+    limit = CollisionLimit(geom, obstacles, d_influence=D_INFLUENCE, self_collision=False, **more)
     limit.obstacle_pairs = limit.obstacle_pairs[:PAIRS]
     return limit
 
 
 def collision_cases(
-    panda: Any, states: Any, rotations: list[np.ndarray], notes: list[str]
+    panda: Any,
+    states: Any,
+    rotations: list[np.ndarray],
+    notes: list[str],
+    brake_samples: int | None = None,
 ) -> list[Any]:
-    """The two cases (module doc); empty, with a note, without the URDF, mink or coal."""
+    """The two cases (module doc); empty, with a note, without the URDF, mink or coal;
+    ``brake_samples`` the limit's (``None``: its default)."""
     from . import bench_step as bs
 
     try:
         urdf = bs.panda_from_urdf(panda)
-        limit = _scene(urdf)
+        limit = _scene(urdf, brake_samples)
     except MissingDependencyError as exc:
         notes.append(f"collision case skipped: {exc}")
         return []
@@ -219,10 +225,10 @@ def _mink_cases(urdf: Any, limit: Any, states: Any, rotations: list[np.ndarray])
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m experiments.bench_collision [--steps N] [--out DIR]``: the cases above
-    alone, interleaved as ``qpik bench`` runs them, with the Panda's tasks-form pose + posture
-    step without collision and mink's without its collision limit as references; prints the
-    table of medians and ratios, writes ``DIR/bench_collision.json``."""
+    """``python -m experiments.bench_collision [--steps N] [--out DIR] [--brake-samples K]``:
+    the cases above alone, interleaved as ``qpik bench`` runs them, with the Panda's tasks-form
+    pose + posture step without collision and mink's without its collision limit as
+    references; prints the table of medians and ratios, writes ``DIR/bench_collision.json``."""
     import argparse
     import copy
     import json
@@ -235,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m experiments.bench_collision")
     parser.add_argument("--steps", type=int, default=5000, help="timed steps per case")
     parser.add_argument("--out", default="results/bench", help="output folder")
+    parser.add_argument("--brake-samples", type=int, metavar="K",
+                        help="CollisionLimit(brake_samples=K) (default: qpik's)")  # fmt: skip
     args = parser.parse_args(argv)
     rng = np.random.default_rng(bs.SEED)
     panda = BUILTIN["panda"]()
@@ -242,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     states = bs.closed_loop_states(panda, max(args.steps, 2 * block, bs.HOLD * 4), rng)
     rotations = bs.pose_targets(panda, states, copy.deepcopy(rng))[0]
     notes: list[str] = []
-    cases = collision_cases(panda, states, rotations, notes)
+    cases = collision_cases(panda, states, rotations, notes, args.brake_samples)
     peers, more = bs.peer_cases(panda, states, rotations)
     cases += [c for c in peers if "PostureTask" in c.name and c.name.startswith("mink")]
     cases += [c for c in bs.tasks_form_cases(panda, states, copy.deepcopy(rng))
