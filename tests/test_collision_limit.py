@@ -232,22 +232,23 @@ def test_brake_point_is_each_joints_stop_at_full_deceleration() -> None:
     assert qs[2] == q[2] and D[2] == pytest.approx(dt + c)
 
 
-def test_advance_pose_is_the_constant_twist_motion() -> None:
-    """An obstacle moved on for ``t`` at its twist: the origin by ``ṗ t``, the rotation by
-    ``exp([ω] t)`` (scipy's rotation vector)."""
-    from scipy.spatial.transform import Rotation
-
-    from qpik.compiled import collision_kernels as ck
-
-    rng = np.random.default_rng(4)
-    for _ in range(5):
-        pose = np.eye(4)
-        pose[:3, :3] = Rotation.random(random_state=rng).as_matrix()
-        pose[:3, 3] = rng.normal(size=3)
-        twist, t = rng.normal(size=6), float(rng.uniform(0.01, 0.5))
-        out = np.empty((4, 4))
-        ck.advance_pose(pose, twist, t, out)
-        want = Rotation.from_rotvec(twist[3:] * t).as_matrix() @ pose[:3, :3]
-        np.testing.assert_allclose(out[:3, :3], want, atol=1e-12)
-        np.testing.assert_allclose(out[:3, 3], pose[:3, 3] + twist[:3] * t, atol=1e-15)
-        np.testing.assert_array_equal(out[3], [0.0, 0.0, 0.0, 1.0])
+def test_the_braking_path_reads_a_moving_obstacle_where_it_is() -> None:
+    """A moving obstacle's approach is in the first rows (``h`` lowered by its approach speed
+    ``−nᵀṗ``); the braking-path rows read it where it is, so they equal those of the same
+    obstacle standing still (a braked arm is no escape from an obstacle that keeps coming:
+    moved on along the braking path it would ask for what no command gives)."""
+    robot, geom = _arm()
+    centre = robot.pose(Q0)[:3, 3] + np.array([0.25, 0.0, 0.0])
+    out = []
+    for velocity in (None, np.array([-0.3, 0.0, 0.0])):
+        ball = Obstacle(Sphere(0.06), translation(*centre), velocity, name="ball")
+        lim = CollisionLimit(geom, [ball], d_influence=10.0, self_collision=False)
+        v = np.full(robot.n, 0.8)
+        out.append((lim.compute(robot, Q0, DT), lim.compute_with_velocity(robot, Q0, v, DT)))
+    (base_s, all_s), (base_c, all_c) = out
+    p = base_s.G.shape[0]
+    np.testing.assert_array_equal(base_c.G, base_s.G)
+    assert np.all(base_c.h < base_s.h)  # the ball comes at every link: less approach allowed
+    assert all_c.G.shape[0] > p
+    np.testing.assert_array_equal(all_c.G[p:], all_s.G[p:])
+    np.testing.assert_array_equal(all_c.h[p:], all_s.h[p:])

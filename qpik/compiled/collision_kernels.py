@@ -289,28 +289,6 @@ def brake_point(q, v, dt, ramp, a_max, frac, qs, D):
 
 
 @jit()
-def advance_pose(pose, twist, t, out):
-    """``pose`` (4, 4) moved for ``t`` [s] at the constant ``twist`` (6,) ``(ṗ, ω)`` (the origin's
-    velocity and the angular velocity, world frame) into ``out``: ``p + ṗ t``, ``exp([ω] t) R``
-    (Rodrigues)."""
-    w0, w1, w2 = twist[3] * t, twist[4] * t, twist[5] * t
-    angle = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
-    R = np.eye(3)
-    if angle > 0.0:
-        k0, k1, k2 = w0 / angle, w1 / angle, w2 / angle
-        c, s, C = np.cos(angle), np.sin(angle), 1.0 - np.cos(angle)
-        R[0, 0], R[0, 1], R[0, 2] = c + k0 * k0 * C, k0 * k1 * C - k2 * s, k0 * k2 * C + k1 * s
-        R[1, 0], R[1, 1], R[1, 2] = k1 * k0 * C + k2 * s, c + k1 * k1 * C, k1 * k2 * C - k0 * s
-        R[2, 0], R[2, 1], R[2, 2] = k2 * k0 * C - k1 * s, k2 * k1 * C + k0 * s, c + k2 * k2 * C
-    for r in range(3):
-        for col in range(3):
-            out[r, col] = R[r, 0] * pose[0, col] + R[r, 1] * pose[1, col] + R[r, 2] * pose[2, col]
-        out[r, 3] = pose[r, 3] + twist[r] * t
-        out[3, r] = 0.0
-    out[3, 3] = 1.0
-
-
-@jit()
 def keep_closest(G_s, dist_s, D, t_s, d_best, t_best, G_best):
     """Per pair ``m``, keep the braking sample with the smallest distance: where ``dist_s[m] <
     d_best[m] − 1e-12`` (a pair whose joints have stopped keeps its earlier sample, whatever
@@ -387,7 +365,6 @@ def compiled_run() -> SimpleNamespace:
         approach_bound=approach_bound,
         pair_rows=pair_rows,
         brake_point=brake_point,
-        advance_pose=advance_pose,
         keep_closest=keep_closest,
         brake_rows=brake_rows,
     )

@@ -15,8 +15,8 @@ and the braking-path rows along the previous command
 3. the rows within ``d_influence`` (or whose bound a command inside the velocity limits could
    reach), in pair order;
 4. when ``v ≠ 0``: the joint box's braking from ``v`` sampled at ``samples`` times
-   (:func:`~qpik.compiled.collision_kernels.brake_point`), the obstacles moved on to each
-   sample's time, every pair's contact there, and one braking-path row per pair whose closest
+   (:func:`~qpik.compiled.collision_kernels.brake_point`), every pair's contact there (the
+   obstacles where they are now), and one braking-path row per pair whose closest
    sample is within ``d_influence`` (``docs/design.md`` §13), in pair order after the rows of
    3.
 
@@ -39,7 +39,6 @@ from . import box as _box
 from . import collision_kernels as _ck
 from . import frames_kernels as _fk
 from .collision_kernels import (
-    advance_pose,
     brake_point,
     brake_rows,
     finish_rows,
@@ -117,7 +116,7 @@ def collision_step(
     kind, radius, half, ext, pairs, obs_pose, obs_twist, obs_kind, obs_radius, obs_half,
     obs_ext, obs_pairs, d_min, d_influence, gain, a_brake, samples, dt, v_max, a_max,
     frames, axes, points, col_poses, G_all, G_s, G_best, dist, extra, dist_s, d_best, t_best,
-    obs_at, qs, D, G, h,
+    qs, D, G, h,
 ):  # fmt: skip
     """The rows of a collision limit at ``q`` (module doc) into ``G`` (2p, n), ``h`` (2p,);
     every pair's distance into ``dist`` (p,). Returns the number of rows, ``NOT_PRIMITIVE``
@@ -153,10 +152,8 @@ def collision_step(
         t_s = brake_point(q, v, dt, ramp, a_max, (s + 1.0) / count, qs, D)
         place_colliders(qs, kin, dh, modified, base, fixed, axis, prismatic, body, offset,
                         frames, axes, points, col_poses)  # fmt: skip
-        for k in range(obs_pose.shape[0]):
-            advance_pose(obs_pose[k], obs_twist[k], t_s, obs_at[k])
         pair_rows(col_poses, axes, points, prismatic, body, kind, radius, half, ext, pairs,
-                  obs_at, obs_twist, obs_kind, obs_radius, obs_half, obs_ext, obs_pairs, G_s,
+                  obs_pose, obs_twist, obs_kind, obs_radius, obs_half, obs_ext, obs_pairs, G_s,
                   dist_s, extra)  # fmt: skip
         keep_closest(G_s, dist_s, D, t_s, d_best, t_best, G_best)
     return brake_rows(G_best, d_best, t_best, v, d_min, d_influence, G, h, rows)
@@ -175,7 +172,7 @@ def layout(n, k, m, p):
     ``half`` (k), ``ext`` (3k), ``obs_radius``, ``obs_half`` (m), ``obs_ext`` (3m), ``v_max``,
     ``a_max`` (n), its size; of the scratch ``frames`` (16(n + 1)), ``axes``, ``points`` (3n),
     ``col_poses`` (16k), ``G_all``, ``G_s``, ``G_best`` (pn), ``dist``, ``extra``, ``dist_s``,
-    ``d_best``, ``t_best`` (p), ``obs_at`` (16m), ``qs``, ``D`` (n), its size."""
+    ``d_best``, ``t_best`` (p), ``qs``, ``D`` (n), its size."""
     f = np.empty(16, np.int64)
     sizes = (5 * n, 16, 16 * (n + 1), 3 * n, n, 16 * k, k, k, 3 * k, m, m, 3 * m, n, n)
     at = SETTINGS
@@ -184,13 +181,12 @@ def layout(n, k, m, p):
         at += sizes[i]
     f[14] = at
     s = np.empty(16, np.int64)
-    scratch = (16 * (n + 1), 3 * n, 3 * n, 16 * k, p * n, p * n, p * n, p, p, p, p, p, 16 * m,
-               n, n)  # fmt: skip
+    scratch = (16 * (n + 1), 3 * n, 3 * n, 16 * k, p * n, p * n, p * n, p, p, p, p, p, n, n)
     at = 0
-    for i in range(15):
+    for i in range(14):
         s[i] = at
         at += scratch[i]
-    s[15] = at
+    s[14] = at
     return f, s
 
 
@@ -222,8 +218,7 @@ def collision_step_packed(q, v, dt, gi, gf, obs_pose, obs_twist, scratch, G, h):
         scratch[s[4] : s[5]].reshape((p, n)), scratch[s[5] : s[6]].reshape((p, n)),
         scratch[s[6] : s[7]].reshape((p, n)), scratch[s[7] : s[8]], scratch[s[8] : s[9]],
         scratch[s[9] : s[10]], scratch[s[10] : s[11]], scratch[s[11] : s[12]],
-        scratch[s[12] : s[13]].reshape((m, 4, 4)), scratch[s[13] : s[14]],
-        scratch[s[14] : s[15]], G, h,
+        scratch[s[12] : s[13]], scratch[s[13] : s[14]], G, h,
     )  # fmt: skip
 
 
@@ -296,7 +291,7 @@ class CompiledRows:
         self.gf = np.concatenate([np.asarray(x, dtype=float).ravel() for x in floats])
         f, s = run.layout(n, k, m, p)
         assert self.gf.shape[0] == f[14] and len(settings) == SETTINGS
-        self.scratch = np.zeros(int(s[15]))
+        self.scratch = np.zeros(int(s[14]))
         self.dist = self.scratch[s[7] : s[8]]
         self.G, self.h = np.empty((2 * p, n)), np.empty(2 * p)
         self.obs_pose, self.obs_twist = np.zeros((m, 4, 4)), np.zeros((m, 6))

@@ -30,8 +30,9 @@ fast motion (``Ġ v``, centripetal terms) and two pairs that need opposite joint
 are not in them. Given the previous command ``v`` (:meth:`CollisionLimit.compute_with_velocity`,
 which the controller calls), the limit also reads the **braking path**: the joint box's hardest
 braking from ``v`` (every joint at ``a_max,j`` after the step and the jerk ramp), sampled at
-``T/4 … T`` (``T = max_j |v_j|/a_max,j``), the obstacles moved on at their twist. Each pair
-whose closest sample is within ``d_influence`` gives one more row: its distance there to first
+``T/4 … T`` (``T = max_j |v_j|/a_max,j``), against the obstacles where they are (a moving
+obstacle's approach is the first row's ``nᵀṗ_obs``). Each pair whose closest sample is within
+``d_influence`` gives one more row: its distance there to first
 order in the command stays ``≥ d_min``, divided by the sample's time (a speed, as the other
 rows). Braking on along that path meets every pair at once, so a command that keeps these
 rows leaves the next step a command that keeps them too, to first order and between the
@@ -407,23 +408,20 @@ class CollisionLimit(Limit):
         for s in range(count):
             t_s = run.brake_point(q, v, dt, ramp, a_max, (s + 1.0) / count, qs, D)
             placed = self.geometry.place(qs)
-            got = None if self.compiled is None else self._kernel_contacts(placed, t_s)
-            G_s, d_s = got if got is not None else self._pair_contacts(placed, t_s)[:2]
+            got = None if self.compiled is None else self._kernel_contacts(placed)
+            G_s, d_s = got if got is not None else self._pair_contacts(placed)[:2]
             run.keep_closest(G_s, d_s, D, t_s, d_best, t_best, G_best)
         G, h = np.empty((p, n)), np.empty(p)
         rows = run.brake_rows(G_best, d_best, t_best, v, self.d_min, self.d_influence, G, h, 0)
         return LimitRows(G[:rows], h[:rows])
 
-    def _kernel_contacts(self, placed: Placed, t: float) -> tuple[np.ndarray, np.ndarray] | None:
+    def _kernel_contacts(self, placed: Placed) -> tuple[np.ndarray, np.ndarray] | None:
         """Every pair's row (p, n) and distance (p,) from the kernels' ``pair_rows`` on the
-        placed frames, the obstacles moved on for ``t`` [s]; ``None``: a pair they do not
-        take."""
+        placed frames, the obstacles where they are; ``None``: a pair they do not take."""
         a, f, m = self._arrays(), placed.frames, len(self.obstacles)
         obs = a["obstacles"]
-        obs_pose = np.empty((m, 4, 4))
+        obs_pose = np.array([o.pose for o in self.obstacles]).reshape(m, 4, 4)
         obs_twist = np.array([o.twist for o in self.obstacles]).reshape(m, 6)
-        for k, ob in enumerate(self.obstacles):
-            self.compiled.advance_pose(ob.pose, obs_twist[k], t, obs_pose[k])
         p = a["self"].shape[0] + a["obs"].shape[0]
         G, dist, extra = np.empty((p, f.n)), np.empty(p), np.empty(p)
         ok = self.compiled.pair_rows(
@@ -451,13 +449,10 @@ class CollisionLimit(Limit):
         a_max = np.asarray(self.geometry.robot.limits.a_max, dtype=float)
         return a_max if a_max.shape == (n,) else np.full(n, np.inf)
 
-    def _pair_contacts(
-        self, placed: Placed, t: float = 0.0
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _pair_contacts(self, placed: Placed) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every pair's row ``nᵀ(J_a − J_b)`` (p, n), distance (p,) and obstacle term
         ``nᵀ ṗ_obs`` (p,) at the placed configuration, in numpy (:func:`distance`, coal for
-        the pairs without a closed form), the obstacles moved on for ``t`` [s] at their twist
-        (``advance_pose``; the obstacle term is that of ``t = 0``)."""
+        the pairs without a closed form)."""
         cols = self.geometry.colliders
         poses, frames = placed.poses, placed.frames
         p = len(self.self_pairs) + len(self.obstacle_pairs)
@@ -469,14 +464,9 @@ class CollisionLimit(Limit):
                 frames.point_jacobian(cols[j].body, c.pb),
             )
             G[m], dist[m] = c.n @ (ja - jb), c.d
-        advance = kernels.plain_run().advance_pose
         for m, (i, k) in enumerate(self.obstacle_pairs, start=len(self.self_pairs)):
             ob = self.obstacles[k]
-            pose = ob.pose
-            if t != 0.0:
-                pose = np.empty((4, 4))
-                advance(ob.pose, ob.twist, t, pose)
-            c = distance(cols[i].shape, poses[i], ob.shape, pose)
+            c = distance(cols[i].shape, poses[i], ob.shape, ob.pose)
             G[m], dist[m] = c.n @ frames.point_jacobian(cols[i].body, c.pa), c.d
             extra[m] = float(c.n @ ob.point_velocity(c.pb))
         return G, dist, extra
