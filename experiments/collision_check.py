@@ -2,8 +2,9 @@
 signed distances, independent of qpik's frames and distance code.
 
 :class:`Checker` places every collider at ``oMf[link] · X`` (``X`` the shape's pose in its
-link's frame) from pinocchio and each obstacle at its pose, and returns the smallest signed
-distance [m] over the limit's pairs (coal's GJK/EPA, or its closed forms).
+link's frame) from pinocchio and each obstacle at its pose, and returns every pair's signed
+distance [m] (``distances``, the limit's pair order) or the smallest (``min_distance``), from
+coal's GJK/EPA or its closed forms.
 """
 
 from __future__ import annotations
@@ -55,8 +56,9 @@ class Checker:
     def _tf(self, t: np.ndarray) -> Any:
         return self.coal.Transform3s(np.ascontiguousarray(t[:3, :3]), t[:3, 3].copy())
 
-    def min_distance(self, q: np.ndarray) -> float:
-        """The smallest signed distance [m] over the pairs at ``q`` (obstacles where they are)."""
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """Every pair's signed distance [m] at ``q`` (self pairs, then obstacle pairs, as the
+        limit orders them; obstacles where they are)."""
         pin, coal = self.pin, self.coal
         qp = np.zeros(self.model.nq)
         qp[: q.shape[0]] = q
@@ -65,15 +67,19 @@ class Checker:
             self._tf(self.data.oMf[f].homogeneous @ x)
             for f, x in zip(self.frames, self.local, strict=True)
         ]
-        best = np.inf
+        out = []
         for i, j in self.limit.self_pairs:
             res = coal.DistanceResult()
-            d = coal.distance(self.shapes[i], tf[i], self.shapes[j], tf[j], self.req, res)
-            best = min(best, d)
+            out.append(coal.distance(self.shapes[i], tf[i], self.shapes[j], tf[j], self.req, res))
         obs = self.limit.obstacles
         otf = [self._tf(o.pose) for o in obs]
         for i, k in self.limit.obstacle_pairs:
             res = coal.DistanceResult()
-            d = coal.distance(self.shapes[i], tf[i], self.obs_shapes[k], otf[k], self.req, res)
-            best = min(best, d)
-        return float(best)
+            out.append(
+                coal.distance(self.shapes[i], tf[i], self.obs_shapes[k], otf[k], self.req, res)
+            )
+        return np.array(out, dtype=float)
+
+    def min_distance(self, q: np.ndarray) -> float:
+        """The smallest signed distance [m] over the pairs at ``q`` (obstacles where they are)."""
+        return float(np.min(self.distances(q), initial=np.inf))

@@ -33,7 +33,12 @@ Printed per method: steps; steps more than 1 mm inside the margin (``d < d_min �
 the scenes with one (listed below the table, with their arms); the deepest step into the
 margin; scenes ending in contact (``d < 0``); joint-box violations (qpik: outside the step's
 box by 1e-9) and NaN; relaxed (qpik) or infeasible (mink) steps; targets reached at the end
-(≤ 5 mm, ≤ 0.05 rad). Scenes with and without moving obstacles are counted apart.
+(≤ 5 mm, ≤ 0.05 rad). Scenes with and without moving obstacles are counted apart, and so are
+the scenes *pinched* at their first step more than 1 mm inside: there no joint velocity within
+``v_max`` (at any acceleration, ignoring the position limits) makes every pair within
+``d_min`` + 3 mm separate (:func:`separation_speed`, a linear programme on the checker's own
+distances), so from that step on no controller keeps the margin of all of them. It says
+nothing about the steps before, where looking further ahead might have left the trap.
 
 Scenes are independent tasks (:func:`scene_tallies`) run by :func:`experiments.common.parallel`
 on ``--jobs`` workers, each saved as it finishes under ``DIR/checkpoints/collision_scenes``: a
@@ -70,6 +75,7 @@ DT = 1e-3
 D_MIN, D_INFLUENCE = 0.01, 0.1
 GAIN = 5.0  # [1/s] pose and posture task gain
 TOL_MM = 1.0  # a step more than this [mm] inside the margin counts
+PINCH_NEAR = 3e-3  # [m]: the pairs within d_min + this that separation_speed asks to separate
 REACHED = (5e-3, 0.05)  # [m], [rad]
 
 
@@ -226,6 +232,47 @@ def _place_obstacles(scene: Scene, t: float) -> None:
         ob.move(pose, ob.twist.copy())
 
 
+def separation_speed(
+    distances: Any, q: np.ndarray, t: float, v_max: np.ndarray, near: float = PINCH_NEAR
+) -> float:
+    """The largest ``s`` [m/s] such that a joint velocity ``|v_j| ≤ v_max,j`` makes every
+    pair within ``d_min + near`` separate at ``ḋ_i = (∂d_i/∂q) v + ∂d_i/∂t ≥ s``: a linear
+    programme (scipy's HiGHS) on the central differences (step 1e-6) of ``distances(q, t)``,
+    every pair's distance (p,) at ``q`` with the obstacles at time ``t`` [s]. Negative: no
+    velocity, at any acceleration, keeps all those pairs from approaching (the obstacles close
+    in faster than the arm can leave them all: it is *pinched*); ``inf``: no pair is near."""
+    from scipy.optimize import linprog
+
+    h = 1e-6
+    idx = np.flatnonzero(distances(q, t) <= D_MIN + near)
+    if idx.size == 0:
+        return float("inf")
+    n = q.shape[0]
+    G = np.empty((idx.size, n))
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = h
+        G[:, j] = (distances(q + e, t)[idx] - distances(q - e, t)[idx]) / (2 * h)
+    rate = (distances(q, t + h)[idx] - distances(q, t - h)[idx]) / (2 * h)
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0  # max s  s.t.  s − G v ≤ ∂d/∂t
+    a_ub = np.hstack([-G, np.ones((idx.size, 1))])
+    bounds = [(-float(x), float(x)) for x in v_max] + [(None, None)]
+    res = linprog(cost, A_ub=a_ub, b_ub=rate, bounds=bounds, method="highs")
+    return float(res.x[-1]) if res.status == 0 else float("nan")
+
+
+def _scene_distances(scene: Scene, checker: Any) -> Any:
+    """``distances(q, t)`` for :func:`separation_speed`: the checker's, the obstacles placed at
+    ``t`` (the caller places them back)."""
+
+    def distances(q: np.ndarray, t: float) -> np.ndarray:
+        _place_obstacles(scene, t)
+        return checker.distances(q)
+
+    return distances
+
+
 @dataclass
 class Tally:
     """One method's counts over the scenes."""
@@ -234,6 +281,7 @@ class Tally:
     deep_steps: int = 0
     deep_scenes: int = 0
     deep_scenes_moving: int = 0
+    deep_pinched: int = 0  # of those, pinched at their first such step (separation_speed < 0)
     worst_mm: float = 0.0
     contact_end: int = 0
     box: int = 0
@@ -275,6 +323,11 @@ def run_scene(scene: Scene, method: str, steps: int, checker: Any, tally: Tally)
         d = checker.min_distance(q)
         inside = (D_MIN - d) * 1e3
         worst = max(worst, inside)
+        if inside > TOL_MM and deep == 0:
+            v_max = np.asarray(robot.limits.v_max, dtype=float)
+            s = separation_speed(_scene_distances(scene, checker), q, (k + 1) * DT, v_max)
+            tally.deep_pinched += int(s < 0.0)
+            _place_obstacles(scene, (k + 1) * DT)
         deep += int(inside > TOL_MM)
     tally.seconds += time.perf_counter() - t0
     err = pose_error(scene.target, robot.pose(q))
@@ -294,8 +347,9 @@ def trace_scene(i: int, seconds: float = 2.0, seed: int = 0, every: int = 50) ->
     """qpik's closed loop on scene ``i`` (as :func:`scene_tallies` draws it), a line per step
     from the first one more than ``TOL_MM`` inside ``d_min`` on, every ``every`` steps: the
     step, its status, the smallest checked distance [mm], the largest joint speed
-    ``max |v_j|`` [rad/s] and ``max |v_j| / v_max,j``, the step's relaxation [m/s]; and the
-    obstacles' speeds [m/s]. For a scene the table lists (``--trace I``)."""
+    ``max |v_j|`` [rad/s] and ``max |v_j| / v_max,j``, the step's relaxation [m/s], the
+    :func:`separation_speed` [mm/s] (negative: pinched); and the obstacles' speeds [m/s].
+    For a scene the table lists (``--trace I``)."""
     from .collision_check import Checker
 
     pool, pairs = _pool(seed)
@@ -321,10 +375,12 @@ def trace_scene(i: int, seconds: float = 2.0, seed: int = 0, every: int = 50) ->
         if first is None and (D_MIN - d) * 1e3 > TOL_MM:
             first = k
         if first is not None and (k - first) % every == 0:
+            sep = separation_speed(_scene_distances(scene, checker), q, (k + 1) * DT, v_max)
+            _place_obstacles(scene, (k + 1) * DT)
             lines.append(
                 f"step {k}: {res.status.value}, d {d * 1e3:.2f} mm, max |v| "
                 f"{np.abs(v).max():.3f} rad/s ({np.max(np.abs(v) / v_max):.2f} v_max), "
-                f"relaxation {res.relaxation:.3g} m/s"
+                f"relaxation {res.relaxation:.3g} m/s, separation {sep * 1e3:.1f} mm/s"
             )
     if first is None:
         lines.append(f"no step more than {TOL_MM:g} mm inside d_min")
@@ -399,8 +455,8 @@ def run(
     tallies["_moving"] = sum(r["_moving"] for r in results)
     names = [a.robot.name for a in _pool(seed)[0]]
     tallies["_deep"] = {  # per method: the scenes with a step > TOL_MM inside d_min
-        m: [(i, names[i % len(names)], bool(r["_moving"])) for i, r in zip(indices, results,
-            strict=True) if r[m].deep_steps]
+        m: [(i, names[i % len(names)], bool(r["_moving"]), bool(r[m].deep_pinched))
+            for i, r in zip(indices, results, strict=True) if r[m].deep_steps]
         for m in methods
     }  # fmt: skip
     return tallies
@@ -408,21 +464,23 @@ def run(
 
 def deep_lines(tallies: dict[str, Any]) -> list[str]:
     """Per method, the scenes with a step more than ``TOL_MM`` inside ``d_min``: their count
-    by arm and by obstacles (moving or static), and their indices (``default_rng([seed, i])``,
-    to rerun one)."""
+    by arm, by obstacles (moving or static) and pinched at their first such step
+    (:func:`separation_speed` < 0), and their indices (``default_rng([seed, i])``, to rerun
+    one; a pinched one marked)."""
     lines = []
     for m, deep in tallies.get("_deep", {}).items():
         if not deep:
             continue
         arms: dict[str, int] = {}
-        for _i, arm, _moving in deep:
+        for _i, arm, *_x in deep:
             arms[arm] = arms.get(arm, 0) + 1
-        moving = sum(1 for *_x, mv in deep if mv)
+        moving = sum(1 for _i, _a, mv, _p in deep if mv)
+        pinched = sum(1 for *_x, pin in deep if pin)
         by_arm = ", ".join(f"{a} {k}" for a, k in sorted(arms.items()))
-        scenes = ", ".join(str(i) for i, *_x in deep)
+        scenes = ", ".join(f"{i} (pinched)" if pin else str(i) for i, _a, _m, pin in deep)
         lines.append(f"{m}: {len(deep)} scenes with a step > {TOL_MM:g} mm inside d_min "
-                     f"({by_arm}; {moving} with moving obstacles, {len(deep) - moving} static): "
-                     f"{scenes}")  # fmt: skip
+                     f"({by_arm}; {moving} with moving obstacles, {len(deep) - moving} static; "
+                     f"{pinched} pinched at their first such step): {scenes}")  # fmt: skip
     return lines
 
 
@@ -433,8 +491,8 @@ def table(tallies: dict[str, Any]) -> str:
     rows = [
         ("steps", lambda t: f"{t.steps}"),
         (f"steps > {TOL_MM:g} mm inside d_min", lambda t: f"{t.deep_steps}"),
-        ("scenes with such a step (moving obstacles)",
-         lambda t: f"{t.deep_scenes} ({t.deep_scenes_moving})"),
+        ("scenes with such a step (moving obstacles; pinched)",
+         lambda t: f"{t.deep_scenes} ({t.deep_scenes_moving}; {t.deep_pinched})"),
         ("deepest step into the margin [mm]", lambda t: f"{t.worst_mm:.2f}"),
         ("scenes ending in contact (d < 0)", lambda t: f"{t.contact_end}"),
         ("box violations / NaN", lambda t: f"{t.box} / {t.nan}"),
