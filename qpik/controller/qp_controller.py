@@ -15,7 +15,7 @@ from ..config import ControllerConfig
 from ..engine.tasks import Programs, TaskProgram
 from ..errors import InvalidInputError
 from ..hierarchy import Cascade, evaluate_levels
-from ..limits.collision import compiled_rows
+from ..limits.stacked import compiled_rows
 from ..qp import LevelRows
 from ..robots.protocol import Robot
 from ..solvers import (

@@ -59,7 +59,7 @@ from .._validation import check_scalar, check_vector
 from ..collision.distance import Contact, distance
 from ..collision.geometry import Placed, RobotGeometry
 from ..collision.obstacles import Obstacle
-from ..collision.pairs import self_pairs
+from ..collision.pairs import named_pairs, obstacle_pairs, self_pairs
 from ..collision.shapes import GeometryError, shape_arrays
 from ..compiled import collision_kernels as kernels
 from ..compiled import collision_step
@@ -68,7 +68,6 @@ from ..compiled.jit import HAVE_NUMBA
 from ..robots.chain import DHChain
 from ..robots.tree import TreeChain
 from .base import Limit, LimitRows
-from .linear import LinearLimit
 
 _F64 = np.dtype(np.float64)
 
@@ -183,15 +182,9 @@ class CollisionLimit(Limit):
                 self.self_pairs = self_pairs(geometry, rng)
             else:
                 self.self_pairs = []
-            # a shape on the base (body 0) cannot move: no row for it against an obstacle
-            self.obstacle_pairs = [
-                (i, k)
-                for i, c in enumerate(geometry.colliders)
-                if c.body > 0
-                for k in range(len(self.obstacles))
-            ]
+            self.obstacle_pairs = obstacle_pairs(geometry, len(self.obstacles))
         else:
-            self.self_pairs, self.obstacle_pairs = self._resolve(pairs)
+            self.self_pairs, self.obstacle_pairs = named_pairs(geometry, self.obstacles, pairs)
 
     @property
     def self_pairs(self) -> list[tuple[int, int]]:
@@ -216,34 +209,6 @@ class CollisionLimit(Limit):
 
     def _forget(self) -> None:
         self._packed, self._fused, self._fused_off = None, None, False
-
-    def _resolve(self, pairs: Sequence[tuple[str, str]]) -> tuple[list, list]:
-        cols = self.geometry.colliders
-        by_link: dict[str, list[int]] = {}
-        for i, c in enumerate(cols):
-            by_link.setdefault(c.link, []).append(i)
-        obs = {o.name: k for k, o in enumerate(self.obstacles)}
-        valid = sorted(set(by_link) | set(obs))
-        self_p, obs_p = [], []
-        for m, pair in enumerate(pairs):
-            if not (isinstance(pair, (tuple, list)) and len(pair) == 2):
-                raise GeometryError(f"pairs[{m}] must be (name, name), got {pair!r}")
-            a, b = map(str, pair)
-            for name in (a, b):
-                if name not in by_link and name not in obs:
-                    raise GeometryError(
-                        f"pairs[{m}] names {name!r}, which is no link with a shape and no "
-                        f"obstacle; valid names: {valid}"
-                    )
-            if a in obs and b in obs:
-                raise GeometryError(f"pairs[{m}] = {pair!r} names two obstacles")
-            if a in obs:
-                a, b = b, a
-            if b in obs:
-                obs_p += [(i, obs[b]) for i in by_link[a]]
-            else:
-                self_p += [(i, j) for i in by_link[a] for j in by_link[b] if i != j]
-        return self_p, obs_p
 
     # ------------------------------------------------------------------ evaluation
     def pair_states(self, q: np.ndarray) -> list[PairState]:
@@ -302,16 +267,16 @@ class CollisionLimit(Limit):
         return self._numpy_rows(placed, dt)
 
     def _fused_rows(self, q: object, v: object, dt: float) -> LimitRows | None:
-        """:meth:`_fused_arrays` as new arrays (``None`` where the placed path must run)."""
-        out = self._fused_arrays(q, v, dt)
+        """:meth:`fused_arrays` as new arrays (``None`` where the placed path must run)."""
+        out = self.fused_arrays(q, v, dt)
         return None if out is None else LimitRows(out[0].copy(), out[1].copy())
 
-    def _fused_arrays(
-        self, q: object, v: object, dt: float
-    ) -> tuple[np.ndarray, np.ndarray] | None:
-        """The rows ``(G, h)`` from :func:`qpik.compiled.collision_step.collision_step` (frames,
-        pairs, bounds, cut and the braking-path rows along ``v`` when given, in one call),
-        views of the limit's buffers that the next call overwrites; ``None`` where the placed
+    def fused_arrays(self, q: object, v: object, dt: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The rows ``(G, h)`` at ``q`` (n,) float64 from
+        :func:`qpik.compiled.collision_step.collision_step` (frames, pairs, bounds, cut and the
+        braking-path rows along the previous command ``v`` (n,) float64 when not ``None``, in
+        one call), as views of the limit's buffers that the next call overwrites (for the
+        compiled steps, :func:`qpik.limits.stacked.compiled_rows`); ``None`` where the placed
         path must run (no kernels, another robot, a pair the kernels do not take, an input to
         validate there)."""
         fused = self._fused
@@ -480,35 +445,3 @@ class CollisionLimit(Limit):
             self._v_max(n), self._a_max(n), G, h,
         )  # fmt: skip
         return LimitRows(G[:rows].reshape(rows, n), h[:rows])
-
-
-def compiled_rows(
-    limits: Sequence[Any], q: object, v_prev: object, dt: float
-) -> tuple[np.ndarray | None, np.ndarray | None, Any]:
-    """The rows ``(G, h, soft)`` of ``limits`` for the compiled steps, when each limit is a
-    :class:`CollisionLimit` whose fused kernel runs at ``(q, v_prev)``
-    (:meth:`CollisionLimit.compute_with_velocity`; relaxable rows) or a
-    :class:`~qpik.limits.LinearLimit` (hard rows), in the order of ``limits``, as the general
-    path stacks them; ``soft`` says which rows are relaxable: a bool for all of them, or a (p,)
-    bool array. ``(None, None, None)`` otherwise (the general path takes the limits). One
-    limit's arrays are its own buffers (the step reads them before the next call)."""
-    if not isinstance(limits, (list, tuple)) or not limits or q.__class__ is not np.ndarray:
-        return None, None, None
-    parts, kinds = [], []
-    for limit in limits:
-        kind = limit.__class__
-        if kind is CollisionLimit:
-            rows = limit._fused_arrays(q, v_prev, dt)
-        elif kind is LinearLimit and limit.G.shape[1] == q.shape[0]:
-            own = limit.compute(None, q, dt)
-            rows = (own.G, own.h)
-        else:
-            rows = None
-        if rows is None:
-            return None, None, None
-        parts.append((rows[0], rows[1]))
-        kinds.append(kind is CollisionLimit)
-    if len(parts) == 1:
-        return parts[0][0], parts[0][1], kinds[0]
-    soft = np.concatenate([np.full(g.shape[0], k) for (g, _h), k in zip(parts, kinds, strict=True)])
-    return np.vstack([g for g, _h in parts]), np.concatenate([h for _g, h in parts]), soft
