@@ -3,6 +3,7 @@
     python -m experiments.collision_scenes [--scenes N | --full | --only I,J,...] [--seconds S]
         [--seed K] [--no-mink] [--jobs J] [--out DIR]
     python -m experiments.collision_scenes --trace I     (qpik on scene I: :func:`trace_scene`)
+    python -m experiments.collision_scenes --scenes N --speeds [I,J,...]   (:func:`speed_lines`)
 
 Each scene (``numpy.random.default_rng([seed, i])``) takes one arm, alternately the 7-DOF
 example arm (:func:`qpik.robots.example_arm7`, one 5 cm capsule per link,
@@ -388,6 +389,30 @@ def trace_scene(i: int, seconds: float = 2.0, seed: int = 0, every: int = 50) ->
 
 
 FULL_SCENES = 10_000  # the scenes of --full
+SPEED_BINS = (0.0, 0.08, 0.1, 0.12, 0.14, 0.16, 0.18, 0.2)  # [m/s] :func:`speed_lines`
+
+
+def fastest_obstacle(i: int, seconds: float = 2.0, seed: int = 0) -> float:
+    """The speed [m/s] of scene ``i``'s fastest obstacle (0: every obstacle stands still), as
+    :func:`scene_tallies` draws the scene."""
+    pool, pairs = _pool(seed)
+    scene = make_scene(pool[i % len(pool)], np.random.default_rng([seed, i]), pairs[i % len(pool)],
+                       seconds)  # fmt: skip
+    return max(float(np.linalg.norm(o.twist[:3])) for o in scene.obstacles)
+
+
+def speed_lines(indices: list[int], listed: list[int], seconds: float, seed: int) -> list[str]:
+    """How many of the scenes ``indices`` have every obstacle at or below each speed of
+    :data:`SPEED_BINS`, and the fastest obstacle of each scene in ``listed`` (``--speeds``:
+    to state the obstacle speed within which a table's scenes held the margin)."""
+    speeds = {i: fastest_obstacle(i, seconds, seed) for i in indices}
+    lines = [f"{len(indices)} scenes; with every obstacle at or below v [m/s]:"]
+    lines += [f"  v = {b:.2f}: {sum(1 for x in speeds.values() if x <= b + 1e-12)}"
+              for b in SPEED_BINS]  # fmt: skip
+    for i in listed:
+        v = speeds[i] if i in speeds else fastest_obstacle(i, seconds, seed)
+        lines.append(f"scene {i}: fastest obstacle {v:.3f} m/s")
+    return lines
 
 
 @functools.cache
@@ -533,9 +558,21 @@ def main(argv: list[str] | None = None) -> int:
         metavar="I",
         help="trace qpik on scene I from its first step inside the margin",
     )
+    parser.add_argument(
+        "--speeds",
+        metavar="I,J,...",
+        nargs="?",
+        const="",
+        help="obstacle speeds: of --scenes N, and of each scene listed",
+    )
     args = parser.parse_args(argv if argv is not None else sys.argv[1:])
     if args.trace is not None:
         print("\n".join(trace_scene(args.trace, args.seconds, args.seed)))
+        return 0
+    if args.speeds is not None:
+        listed = [int(x) for x in args.speeds.split(",") if x]
+        n = FULL_SCENES if args.full else args.scenes
+        print("\n".join(speed_lines(list(range(n)), listed, args.seconds, args.seed)))
         return 0
     scenes = FULL_SCENES if args.full else args.scenes
     out = Path(args.out)

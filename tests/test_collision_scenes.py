@@ -75,3 +75,15 @@ def test_a_trace_names_the_scene_and_reports_the_margin() -> None:
     lines = collision_scenes.trace_scene(0, seconds=0.05, seed=3)
     assert lines[0].startswith("scene 0: ")
     assert lines[-1] == "no step more than 1 mm inside d_min"
+
+
+def test_speed_lines_count_the_scenes_by_their_fastest_obstacle() -> None:
+    """Obstacles stand still or move at 5–20 cm/s (module doc): each scene's fastest speed is
+    0 or in [0.05, 0.2]; the counts grow with the speed and reach every scene at 0.2 m/s."""
+    speeds = [collision_scenes.fastest_obstacle(i, seed=3) for i in range(4)]
+    assert all(s == 0.0 or 0.05 <= s <= 0.2 for s in speeds)
+    lines = collision_scenes.speed_lines(list(range(4)), [2], 2.0, 3)
+    counts = [int(line.rsplit(": ", 1)[1]) for line in lines[1:-1]]
+    assert counts == sorted(counts) and counts[-1] == 4
+    assert counts[0] == sum(1 for s in speeds if s == 0.0)
+    assert lines[-1] == f"scene 2: fastest obstacle {speeds[2]:.3f} m/s"
