@@ -198,3 +198,14 @@ def panda_urdf() -> Path:
     found = [f for f in files if str(f).endswith("panda_description/urdf/panda.urdf")]
     assert found, "example-robot-data ships panda_description/urdf/panda.urdf"
     return Path(str(found[0].locate()))
+
+
+def assert_meet_relaxed_rows(rows: object, results: list, tol: float = 1e-5) -> None:
+    """Two steps of the same relaxed QP, solved by one daqp workspace and called empty by the
+    other (a sliver of width ``τ/‖G_i‖`` around the phase-1 point; their warm starts differ):
+    each answer is inside its box, with the same relaxation, and meets the rows ``rows``
+    (``LimitRows``) as relaxed."""
+    first = results[0]
+    for r in results:
+        assert r.box.contains(r.v) and r.relaxation == pytest.approx(first.relaxation)
+        assert np.all(rows.G @ r.v <= rows.h + r.relaxation + tol)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import assert_meet_relaxed_rows
 from scipy.spatial.transform import Rotation
 
 from qpik.collision.geometry import RobotGeometry
@@ -263,13 +264,8 @@ def test_u_form_relaxed_and_fallback_steps_are_the_general_paths(priority: str) 
         assert isinstance(a, HotStepResult)
         assert a.box.contains(a.v) and np.all(np.isfinite(a.v))
         if StepStatus.FALLBACK in (a.status, b.status) and a.status is not b.status:
-            # the same relaxed QP, a sliver of width τ/‖G_i‖ around the phase-1 point, solved
-            # by one daqp workspace and called empty by the other (their warm starts differ):
-            # both answers meet the rows as relaxed, inside the box
-            rows = lim.compute_with_velocity(arm, q, v, DT)
-            for r in (a, b):
-                assert r.box.contains(r.v) and r.relaxation == pytest.approx(a.relaxation)
-                assert np.all(rows.G @ r.v <= rows.h + r.relaxation + 1e-5)
+            # the same relaxed QP solved by one daqp workspace, called empty by the other
+            assert_meet_relaxed_rows(lim.compute_with_velocity(arm, q, v, DT), [a, b])
             diverged += 1
             v = a.v
             q = q + v * DT

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import panda_urdf
+from conftest import assert_meet_relaxed_rows, panda_urdf
 
 import qpik
 from qpik import ControllerConfig, InvalidInputError, QPController, StepStatus, hotpath
@@ -451,13 +451,8 @@ def test_a_relaxed_step_is_the_programs() -> None:
         assert got.box.contains(got.v) and np.all(np.isfinite(got.v))
         assert isinstance(got, TasksStepResult)
         if StepStatus.FALLBACK in (got.status, ref.status) and got.status is not ref.status:
-            # the same relaxed QP, a sliver of width τ/‖G_i‖ around the phase-1 point, solved
-            # by one daqp workspace and called empty by the other (their warm starts differ):
-            # both answers meet the rows as relaxed, inside the box
-            rows = limit.compute_with_velocity(arm, q, v, DT)
-            for r in (got, ref):
-                assert r.box.contains(r.v) and r.relaxation == pytest.approx(got.relaxation)
-                assert np.all(rows.G @ r.v <= rows.h + r.relaxation + 1e-5)
+            # the same relaxed QP solved by one daqp workspace, called empty by the other
+            assert_meet_relaxed_rows(limit.compute_with_velocity(arm, q, v, DT), [got, ref])
             diverged += 1
             v = got.v
             q = q + v * DT

@@ -323,19 +323,11 @@ class CollisionLimit(Limit):
 
     def _kernel_rows(self, placed: Placed, dt: float) -> LimitRows | None:
         """The kernel's rows (``None``: a pair the kernel does not take)."""
-        a = self._arrays()
-        f = placed.frames
-        obs = a["obstacles"]
-        m = len(self.obstacles)
-        obs_pose = np.array([o.pose for o in self.obstacles]).reshape(m, 4, 4)
-        obs_twist = np.array([o.twist for o in self.obstacles]).reshape(m, 6)
-        p = a["self"].shape[0] + a["obs"].shape[0]
-        G, h, dist = np.empty((p, f.n)), np.empty(p), np.empty(p)
+        n, p = placed.frames.n, len(self.self_pairs) + len(self.obstacle_pairs)
+        G, h, dist = np.empty((p, n)), np.empty(p), np.empty(p)
         rows = self.compiled.collision_rows(
-            placed.poses, f.axes, f.points, f.prismatic.astype(float), a["body"], a["kind"],
-            a["radius"], a["half"], a["ext"], a["self"], obs_pose, obs_twist, obs["kind"],
-            obs["radius"], obs["half"], obs["ext"], a["obs"], self.d_min, self.d_influence,
-            self.gain, self.a_brake, dt, self._v_max(f.n), self._a_max(f.n), G, h, dist,
+            *self._pair_args(placed), self.d_min, self.d_influence, self.gain, self.a_brake, dt,
+            self._v_max(n), self._a_max(n), G, h, dist,
         )  # fmt: skip
         if rows < 0:
             return None
@@ -383,18 +375,22 @@ class CollisionLimit(Limit):
     def _kernel_contacts(self, placed: Placed) -> tuple[np.ndarray, np.ndarray] | None:
         """Every pair's row (p, n) and distance (p,) from the kernels' ``pair_rows`` on the
         placed frames, the obstacles where they are; ``None``: a pair they do not take."""
+        n, p = placed.frames.n, len(self.self_pairs) + len(self.obstacle_pairs)
+        G, dist, extra = np.empty((p, n)), np.empty(p), np.empty(p)
+        ok = self.compiled.pair_rows(*self._pair_args(placed), G, dist, extra)
+        return (G, dist) if ok else None
+
+    def _pair_args(self, placed: Placed) -> tuple[Any, ...]:
+        """The kernels' pair arguments (``pair_rows``, ``collision_rows``) at the placed frames:
+        the colliders' poses and frames, shapes and pairs, the obstacles' current poses and
+        twists, shapes and pairs."""
         a, f, m = self._arrays(), placed.frames, len(self.obstacles)
         obs = a["obstacles"]
         obs_pose = np.array([o.pose for o in self.obstacles]).reshape(m, 4, 4)
         obs_twist = np.array([o.twist for o in self.obstacles]).reshape(m, 6)
-        p = a["self"].shape[0] + a["obs"].shape[0]
-        G, dist, extra = np.empty((p, f.n)), np.empty(p), np.empty(p)
-        ok = self.compiled.pair_rows(
-            placed.poses, f.axes, f.points, f.prismatic.astype(float), a["body"], a["kind"],
-            a["radius"], a["half"], a["ext"], a["self"], obs_pose, obs_twist, obs["kind"],
-            obs["radius"], obs["half"], obs["ext"], a["obs"], G, dist, extra,
-        )  # fmt: skip
-        return (G, dist) if ok else None
+        return (placed.poses, f.axes, f.points, f.prismatic.astype(float), a["body"], a["kind"],
+                a["radius"], a["half"], a["ext"], a["self"], obs_pose, obs_twist, obs["kind"],
+                obs["radius"], obs["half"], obs["ext"], a["obs"])  # fmt: skip
 
     def _ramp(self, n: int) -> float:
         """The jerk ramp ``c = max_j a_max,j / (2 j_max,j)`` [s] the braking path waits before
