@@ -271,7 +271,8 @@ def brake_point(q, v, dt, ramp, a_max, frac, qs, D):
        \quad τ_j = \min(t, |v_j| / a_{max,j}),
 
     into ``qs`` (n,), and ``∂q_j(t)/∂v_j = dt + c + τ_j`` (``t`` held) into ``D`` (n,). Returns
-    the time ``dt + c + t`` [s] of the sample (when the obstacles are read)."""
+    the sample's time ``dt + c + t`` [s] from now (what its row is divided by,
+    :func:`brake_rows`)."""
     n = q.shape[0]
     T = 0.0
     for j in range(n):

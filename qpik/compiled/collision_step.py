@@ -124,9 +124,8 @@ def collision_step(
     ``ramp`` [s] the jerk ramp and ``samples`` the number of samples of the braking path
     (:func:`~qpik.compiled.collision_kernels.brake_point`); the geometry and pair arrays are
     :func:`~qpik.compiled.collision_kernels.collision_rows`'; ``frames`` .. ``D`` are scratch
-    of the shapes of :func:`place_colliders`, (p, n), (p,) for the pairs, (m, 4, 4) for the
-    obstacles and (n,) (after a call with ``v ≠ 0`` the frames are those of the last
-    sample)."""
+    of the shapes of :func:`place_colliders`, (p, n), (p,) for the pairs and (n,) (after a
+    call with ``v ≠ 0`` the frames are those of the last sample)."""
     n = q.shape[0]
     moving = False
     for j in range(n):
